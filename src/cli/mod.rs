@@ -1,0 +1,80 @@
+//! Command-line front end: one file per command (DESIGN.md §8).
+
+use crate::error::{Error, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+pub mod decode;
+pub mod demo;
+pub mod eval;
+pub mod info;
+pub mod rpm;
+pub mod synth;
+pub mod tune;
+
+#[derive(Parser, Debug)]
+#[command(name = "rotorcast", version, about = "Drone propeller RPM from event cameras, and RPM-modulated Kalman forecasting on FRED")]
+pub struct Cli {
+    #[command(flatten)]
+    pub global: GlobalOpts,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Options every command takes.
+#[derive(Args, Clone, Debug)]
+pub struct GlobalOpts {
+    /// Where RPM kernels run: auto picks the GPU when an adapter exists, else the CPU.
+    #[arg(long, global = true, value_enum, default_value_t = Backend::Auto)]
+    pub backend: Backend,
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true)]
+    pub threads: Option<usize>,
+    /// No progress bars or notes on stderr.
+    #[arg(long, global = true)]
+    pub quiet: bool,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    Auto,
+    Gpu,
+    Cpu,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Format, geometry, event and trigger counts, time range and event rate of an event file.
+    Info(info::InfoArgs),
+    /// Print events as `t,x,y,p` lines (t in µs after the time shift).
+    Decode(decode::DecodeArgs),
+    /// RPM per (track, annotated frame) from events and boxes.
+    Rpm(rpm::RpmArgs),
+    /// Score forecasting methods on FRED sequences (ADE/FDE at 0.4 s and 0.8 s).
+    Eval(eval::EvalArgs),
+    /// Tune filter noise and RPM normalisation on a training split.
+    Tune(tune::TuneArgs),
+    /// Write a synthetic FRED-layout dataset with ground truth.
+    Synth(synth::SynthArgs),
+    /// Generate a small synthetic dataset and run the full evaluation on it.
+    Demo(demo::DemoArgs),
+}
+
+pub fn run(cli: Cli) -> Result<()> {
+    if let Some(n) = cli.global.threads {
+        if n == 0 {
+            return Err(Error::Usage("--threads must be at least 1".into()));
+        }
+        // Fails only if a pool was already built, which cannot happen before this point.
+        let _ = rayon::ThreadPoolBuilder::new().num_threads(n).build_global();
+    }
+    let g = &cli.global;
+    match cli.command {
+        Command::Info(a) => info::run(a, g),
+        Command::Decode(a) => decode::run(a, g),
+        Command::Rpm(a) => rpm::run(a, g),
+        Command::Eval(a) => eval::run(a, g),
+        Command::Tune(a) => tune::run(a, g),
+        Command::Synth(a) => synth::run(a, g),
+        Command::Demo(a) => demo::run(a, g),
+    }
+}

@@ -1,0 +1,4 @@
+//! The FRED dataset: annotation files, split files and the sequence folder layout.
+
+pub mod annotations;
+pub mod splits;
