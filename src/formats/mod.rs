@@ -1,3 +1,375 @@
-//! Event file formats: one module per format, each with a streaming decoder (an
-//! [`EventSource`](crate::events::EventSource)) and an encoder (an
+//! Event file formats: Prophesee EVT 3.0, EVT 2.0, EVT 2.1 (both word layouts) `.raw` files
+//! and `.dat` files (FORMATS.md). Each has a streaming decoder (an
+//! [`EventSource`](crate::events::EventSource) with bounded memory) and an encoder (an
 //! [`EventSink`](crate::events::EventSink)).
+//!
+//! - [`open`] detects the format from the header (or the `.dat` extension) and streams events
+//!   in batches; [`open_seekable`] does the same and can also restrict the stream to a time
+//!   range `[t0, t1)` through a coarse index ([`SeekableSource::seek_range`]).
+//! - [`open_bytes`] decodes an in-memory file (tests, fuzzing).
+//! - [`create`] writes a file; the writers also work on any `Write` (e.g.
+//!   [`evt3::Evt3Writer::new`]).
+//!
+//! Times are µs after the time shift: by default OpenEB's (so times match Metavision tools and
+//! FRED's annotations), [`OpenOptions::ts_shift_us`] when a `events.raw.tmp_index` gives one,
+//! none with `time_shift: false`.
+
+pub mod dat;
+pub mod evt2;
+pub mod evt21;
+pub mod evt3;
+pub mod header;
+pub mod index;
+pub mod stream;
+mod timebase;
+
+use crate::error::{Error, Result};
+use crate::events::{DecodeStats, EventBatch, EventSink, EventSource, Geometry, Trigger};
+use header::Header;
+use std::fs::File;
+use std::io::{BufWriter, Cursor, Read, Seek};
+use std::path::Path;
+use stream::{WordDecoder, WordReader};
+
+/// The formats this module reads and writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+pub enum Format {
+    /// Prophesee EVT 3.0 (16-bit words).
+    Evt3,
+    /// Prophesee EVT 2.0 (32-bit words).
+    Evt2,
+    /// Prophesee EVT 2.1, GenX320 layout (64-bit little-endian words, mask in the low half).
+    Evt21,
+    /// Prophesee EVT 2.1, IMX636 layout (`endianness=legacy`: info word, then mask word).
+    Evt21Legacy,
+    /// Prophesee DAT (8-byte CD records).
+    Dat,
+}
+
+impl Format {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Format::Evt3 => "EVT3",
+            Format::Evt2 => "EVT2",
+            Format::Evt21 => "EVT2.1",
+            Format::Evt21Legacy => "EVT2.1 (legacy layout)",
+            Format::Dat => "DAT",
+        }
+    }
+}
+
+impl std::fmt::Display for Format {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// How decoded times are shifted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TimeShift {
+    /// Times as encoded.
+    None,
+    /// OpenEB's default: EVT3 subtracts `(first_TIME_HIGH − 1) << 12` (nothing when it is 0),
+    /// EVT2/2.1 subtract `first_TIME_HIGH << 6`; DAT times are not shifted.
+    Default,
+    /// Subtract this many µs (a FRED `events.raw.tmp_index`'s `ts_shift_us`).
+    Fixed(i64),
+}
+
+/// Options for [`open`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct OpenOptions {
+    /// Apply a time shift (default true): `ts_shift_us` when given, else OpenEB's default.
+    pub time_shift: bool,
+    /// Geometry to use instead of the header's (`--geometry WxH`); required when the header
+    /// does not say.
+    pub geometry: Option<Geometry>,
+    /// Shift from `events.raw.tmp_index`, used instead of the default shift.
+    pub ts_shift_us: Option<i64>,
+}
+
+impl Default for OpenOptions {
+    fn default() -> Self {
+        OpenOptions {
+            time_shift: true,
+            geometry: None,
+            ts_shift_us: None,
+        }
+    }
+}
+
+impl OpenOptions {
+    pub fn shift(&self) -> TimeShift {
+        match (self.time_shift, self.ts_shift_us) {
+            (false, _) => TimeShift::None,
+            (true, Some(s)) => TimeShift::Fixed(s),
+            (true, None) => TimeShift::Default,
+        }
+    }
+}
+
+/// Summary of a file's coarse time index.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct IndexSummary {
+    pub events: u64,
+    pub time_range: Option<(i64, i64)>,
+    pub checkpoints: usize,
+}
+
+/// An event source that can also stream only the events of a time range.
+pub trait SeekableSource: EventSource {
+    /// The file's format.
+    fn format(&self) -> Format;
+
+    /// Restrict the stream to events with `t0 <= t < t1` (times after the shift). The next
+    /// `next_batch` calls yield exactly those events, in file order, then `false`. The first
+    /// call builds the time index (one decoding pass over the file); later calls seek through
+    /// it. Triggers are not range-filtered; `take_triggers` returns those decoded on the way.
+    fn seek_range(&mut self, t0: i64, t1: i64) -> Result<()>;
+
+    /// Stream the whole file again from its start.
+    fn rewind(&mut self) -> Result<()>;
+
+    /// Build (once) and summarise the time index.
+    fn index_summary(&mut self) -> Result<IndexSummary>;
+}
+
+struct Reader<D: WordDecoder, R: Read + Seek + Send> {
+    format: Format,
+    inner: WordReader<D, R>,
+}
+
+impl<D: WordDecoder, R: Read + Seek + Send> EventSource for Reader<D, R> {
+    fn geometry(&self) -> Geometry {
+        self.inner.geometry()
+    }
+    fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
+        self.inner.next_batch(batch, max)
+    }
+    fn take_triggers(&mut self) -> Vec<Trigger> {
+        self.inner.take_triggers()
+    }
+    fn stats(&self) -> DecodeStats {
+        self.inner.stats()
+    }
+}
+
+impl<D: WordDecoder, R: Read + Seek + Send> SeekableSource for Reader<D, R> {
+    fn format(&self) -> Format {
+        self.format
+    }
+    fn seek_range(&mut self, t0: i64, t1: i64) -> Result<()> {
+        self.inner.seek_range(t0, t1)
+    }
+    fn rewind(&mut self) -> Result<()> {
+        self.inner.rewind()
+    }
+    fn index_summary(&mut self) -> Result<IndexSummary> {
+        let ix = self.inner.time_index()?;
+        Ok(IndexSummary {
+            events: ix.events(),
+            time_range: ix.time_range(),
+            checkpoints: ix.entries().len(),
+        })
+    }
+}
+
+/// Adapts a seekable source to the plain trait object `open` returns.
+struct Plain(Box<dyn SeekableSource>);
+
+impl EventSource for Plain {
+    fn geometry(&self) -> Geometry {
+        self.0.geometry()
+    }
+    fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
+        self.0.next_batch(batch, max)
+    }
+    fn take_triggers(&mut self) -> Vec<Trigger> {
+        self.0.take_triggers()
+    }
+    fn stats(&self) -> DecodeStats {
+        self.0.stats()
+    }
+}
+
+/// Open an event file, detecting its format from the header (`% format …`, `% evt …`) or, for
+/// DAT, the `.dat` extension.
+pub fn open(path: &Path, opts: &OpenOptions) -> Result<Box<dyn EventSource>> {
+    Ok(Box::new(Plain(open_seekable(path, opts)?)))
+}
+
+/// As [`open`], with time-range seeking.
+pub fn open_seekable(path: &Path, opts: &OpenOptions) -> Result<Box<dyn SeekableSource>> {
+    if is_hdf5(path) {
+        return Err(Error::unsupported(
+            path,
+            "Prophesee HDF5 (events.hdf5) is not supported by the raw/dat readers yet",
+        ));
+    }
+    if path.is_dir() {
+        return Err(Error::read(
+            path,
+            std::io::Error::new(std::io::ErrorKind::InvalidInput, "is a folder, not an event file"),
+        ));
+    }
+    let f = File::open(path).map_err(|e| Error::read(path, e))?;
+    from_reader(path, f, opts)
+}
+
+/// Decode an in-memory file; `label` names it in errors and decides DAT by its extension.
+pub fn open_bytes(label: &Path, bytes: Vec<u8>, opts: &OpenOptions) -> Result<Box<dyn SeekableSource>> {
+    from_reader(label, Cursor::new(bytes), opts)
+}
+
+fn is_hdf5(path: &Path) -> bool {
+    matches!(
+        path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()),
+        Some(e) if e == "hdf5" || e == "h5"
+    )
+}
+
+fn is_dat(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("dat"))
+}
+
+/// The format a header declares, if any.
+pub fn detect(path: &Path, h: &Header) -> Result<Format> {
+    let legacy = h
+        .format_option("endianness")
+        .or_else(|| h.get("endianness"))
+        .is_some_and(|v| v.eq_ignore_ascii_case("legacy"));
+    let evt21 = if legacy {
+        Format::Evt21Legacy
+    } else {
+        Format::Evt21
+    };
+    if let Some(name) = h.format_name() {
+        return match name.to_ascii_uppercase().as_str() {
+            "EVT3" | "EVT3.0" | "EVT30" => Ok(Format::Evt3),
+            "EVT2" | "EVT2.0" | "EVT20" => Ok(Format::Evt2),
+            "EVT21" | "EVT2.1" => Ok(evt21),
+            other => Err(Error::header(path, format!("unknown `% format {other}`"))),
+        };
+    }
+    if let Some(v) = h.get("evt") {
+        return match v.trim() {
+            "3.0" | "3" => Ok(Format::Evt3),
+            "2.0" | "2" => Ok(Format::Evt2),
+            "2.1" => Ok(evt21),
+            other => Err(Error::header(path, format!("unknown `% evt {other}`"))),
+        };
+    }
+    if is_dat(path) {
+        return Ok(Format::Dat);
+    }
+    Err(Error::header(
+        path,
+        if h.lines.is_empty() {
+            "no `% ` header lines: not a Prophesee .raw file (or its header is missing)".to_string()
+        } else {
+            "header has no `% format` or `% evt` line, cannot tell the event format".to_string()
+        },
+    ))
+}
+
+fn need_geometry(path: &Path, found: Option<Geometry>, opts: &OpenOptions) -> Result<Geometry> {
+    opts.geometry.or(found).ok_or_else(|| {
+        Error::header(
+            path,
+            "header gives no sensor geometry (no width/height, `% geometry` or known system_ID); \
+             pass --geometry WxH",
+        )
+    })
+}
+
+fn from_reader<R: Read + Seek + Send + 'static>(
+    path: &Path,
+    mut r: R,
+    opts: &OpenOptions,
+) -> Result<Box<dyn SeekableSource>> {
+    let h = header::read_header(&mut r, path)?;
+    let format = detect(path, &h)?;
+    let shift = opts.shift();
+    fn boxed<D: WordDecoder, R: Read + Seek + Send + 'static>(
+        format: Format,
+        inner: WordReader<D, R>,
+    ) -> Box<dyn SeekableSource> {
+        Box::new(Reader { format, inner })
+    }
+    Ok(match format {
+        Format::Evt3 => {
+            let g = need_geometry(path, header::raw_geometry(&h), opts)?;
+            let d = evt3::Evt3Decoder::new(g, shift);
+            boxed(format, WordReader::new(path, r, h.len, g, d)?)
+        }
+        Format::Evt2 => {
+            let g = need_geometry(path, header::raw_geometry(&h), opts)?;
+            let d = evt2::Evt2Decoder::new(g, shift);
+            boxed(format, WordReader::new(path, r, h.len, g, d)?)
+        }
+        Format::Evt21 | Format::Evt21Legacy => {
+            let g = need_geometry(path, header::raw_geometry(&h), opts)?;
+            let d = evt21::Evt21Decoder::new(g, shift, format == Format::Evt21Legacy);
+            boxed(format, WordReader::new(path, r, h.len, g, d)?)
+        }
+        Format::Dat => {
+            let g = need_geometry(path, header::dat_geometry(&h), opts)?;
+            let start = dat::read_preamble(&mut r, path, h.len)?;
+            let d = dat::DatDecoder::new(g, shift);
+            boxed(format, WordReader::new(path, r, start, g, d)?)
+        }
+    })
+}
+
+/// Create an event file of `format` at `path` (buffered; call `finish` to flush).
+pub fn create(path: &Path, format: Format, geometry: Geometry) -> Result<Box<dyn EventSink>> {
+    let f = File::create(path).map_err(|e| Error::write(path, e))?;
+    let w = BufWriter::with_capacity(1 << 20, f);
+    Ok(match format {
+        Format::Evt3 => Box::new(evt3::Evt3Writer::with_path(w, geometry, path)?),
+        Format::Evt2 => Box::new(evt2::Evt2Writer::with_path(w, geometry, path)?),
+        Format::Evt21 => Box::new(evt21::Evt21Writer::with_path(w, geometry, false, path)?),
+        Format::Evt21Legacy => Box::new(evt21::Evt21Writer::with_path(w, geometry, true, path)?),
+        Format::Dat => Box::new(dat::DatWriter::with_path(w, geometry, path)?),
+    })
+}
+
+/// Encode events into an in-memory file of `format` (tests, fuzzing, examples).
+pub fn encode_to_vec(
+    format: Format,
+    geometry: Geometry,
+    events: &EventBatch,
+    triggers: &[Trigger],
+) -> Result<Vec<u8>> {
+    let label = Path::new("<memory>");
+    let out = Vec::new();
+    Ok(match format {
+        Format::Evt3 => {
+            let mut w = evt3::Evt3Writer::with_path(out, geometry, label)?;
+            w.write_triggers(triggers)?;
+            w.write(events)?;
+            w.finish_into()?
+        }
+        Format::Evt2 => {
+            let mut w = evt2::Evt2Writer::with_path(out, geometry, label)?;
+            w.write_triggers(triggers)?;
+            w.write(events)?;
+            w.finish_into()?
+        }
+        Format::Evt21 | Format::Evt21Legacy => {
+            let legacy = format == Format::Evt21Legacy;
+            let mut w = evt21::Evt21Writer::with_path(out, geometry, legacy, label)?;
+            w.write_triggers(triggers)?;
+            w.write(events)?;
+            w.finish_into()?
+        }
+        Format::Dat => {
+            let mut w = dat::DatWriter::with_path(out, geometry, label)?;
+            w.write_triggers(triggers)?;
+            w.write(events)?;
+            w.finish_into()?
+        }
+    })
+}

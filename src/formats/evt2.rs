@@ -1,0 +1,247 @@
+//! Prophesee EVT 2.0: 32-bit little-endian words (FORMATS.md).
+//!
+//! `t = (time_high << 6) | t_low`, 34 bits; the time base wraps when TIME_HIGH goes back by at
+//! least half its range. Words before the first TIME_HIGH are skipped. OTHERS, CONTINUED and
+//! unknown types are ignored and counted; events outside the geometry are dropped and counted.
+//! The default time shift subtracts `first_TIME_HIGH << 6`.
+
+use super::stream::{Columns, WordDecoder};
+use super::timebase::TimeEncoder;
+use super::TimeShift;
+use crate::error::{Error, Result};
+use crate::events::{DecodeStats, EventBatch, EventSink, Geometry, Trigger};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+pub(crate) const CD_OFF: u32 = 0x0;
+pub(crate) const CD_ON: u32 = 0x1;
+pub(crate) const TIME_HIGH: u32 = 0x8;
+pub(crate) const EXT_TRIGGER: u32 = 0xA;
+
+/// TIME_HIGH has 28 bits; a step back by at least half the range is a wrap.
+pub(crate) const HIGH_BITS: u32 = 28;
+
+/// The TIME_HIGH bookkeeping EVT 2.0 and 2.1 share.
+#[derive(Clone, Debug)]
+pub(crate) struct TimeHigh {
+    mode: TimeShift,
+    pub started: bool,
+    shift: i64,
+    high: u32,
+    loops: i64,
+    /// `time_high << 6`, with loops, shifted.
+    pub base: i64,
+}
+
+impl TimeHigh {
+    pub fn new(mode: TimeShift) -> Self {
+        TimeHigh { mode, started: false, shift: 0, high: 0, loops: 0, base: 0 }
+    }
+
+    #[inline]
+    pub fn set(&mut self, high: u32, stats: &mut DecodeStats) {
+        if !self.started {
+            self.started = true;
+            self.shift = match self.mode {
+                TimeShift::None => 0,
+                TimeShift::Default => (high as i64) << 6,
+                TimeShift::Fixed(s) => s,
+            };
+        } else if high < self.high && self.high - high >= 1 << (HIGH_BITS - 1) {
+            self.loops += 1 << (HIGH_BITS + 6);
+            stats.time_wraps += 1;
+        }
+        self.high = high;
+        self.base = self.loops + ((high as i64) << 6) - self.shift;
+    }
+}
+
+/// EVT 2.0 decoder state.
+#[derive(Clone, Debug)]
+pub struct Evt2Decoder {
+    width: u32,
+    height: u32,
+    time: TimeHigh,
+}
+
+impl Evt2Decoder {
+    pub fn new(geometry: Geometry, shift: TimeShift) -> Self {
+        Evt2Decoder { width: geometry.width, height: geometry.height, time: TimeHigh::new(shift) }
+    }
+}
+
+impl WordDecoder for Evt2Decoder {
+    const WORD: usize = 4;
+    const MAX_PER_WORD: usize = 1;
+
+    fn decode(
+        &mut self,
+        data: &[u8],
+        out: &mut EventBatch,
+        limit: usize,
+        triggers: &mut Vec<Trigger>,
+        stats: &mut DecodeStats,
+    ) -> usize {
+        let mut used = 0;
+        let mut cols = Columns::new(out, limit);
+        for w in data.chunks_exact(4) {
+            if !cols.room(1) {
+                break;
+            }
+            used += 4;
+            let w = u32::from_le_bytes([w[0], w[1], w[2], w[3]]);
+            let ty = w >> 28;
+            if !self.time.started {
+                if ty == TIME_HIGH {
+                    self.time.set(w & 0x0FFF_FFFF, stats);
+                }
+                continue;
+            }
+            match ty {
+                CD_OFF | CD_ON => {
+                    let y = w & 0x7FF;
+                    let x = (w >> 11) & 0x7FF;
+                    if x < self.width && y < self.height {
+                        let t = self.time.base + ((w >> 22) & 0x3F) as i64;
+                        cols.push(t, x as u16, y as u16, ty as u8);
+                    } else {
+                        stats.out_of_sensor += 1;
+                    }
+                }
+                TIME_HIGH => self.time.set(w & 0x0FFF_FFFF, stats),
+                EXT_TRIGGER => triggers.push(Trigger {
+                    t: self.time.base + ((w >> 22) & 0x3F) as i64,
+                    id: ((w >> 8) & 0x1F) as u8,
+                    value: (w & 1) as u8,
+                }),
+                _ => stats.unknown_words += 1,
+            }
+        }
+        used
+    }
+}
+
+/// Writes EVT 2.0 with a `% evt 2.0`, `% format EVT2;height=H;width=W`, `% geometry`, `% end`
+/// header. Times must be ≥ 0; backward steps must stay within one 2³⁴ µs time-base loop.
+/// Triggers given to `write_triggers` go before the first event at or after their time.
+pub struct Evt2Writer<W: Write> {
+    w: W,
+    path: PathBuf,
+    geometry: Geometry,
+    buf: Vec<u8>,
+    time: TimeEncoder,
+    highs: Vec<u64>,
+    pending: Vec<Trigger>,
+}
+
+impl<W: Write> Evt2Writer<W> {
+    pub fn new(w: W, geometry: Geometry) -> Result<Self> {
+        Self::with_path(w, geometry, Path::new("<memory>"))
+    }
+
+    pub fn with_path(w: W, geometry: Geometry, path: &Path) -> Result<Self> {
+        check_geometry(geometry, path, "EVT2")?;
+        let header = format!(
+            "% evt 2.0\n% format EVT2;height={h};width={w}\n% geometry {w}x{h}\n% end\n",
+            w = geometry.width,
+            h = geometry.height
+        );
+        Ok(Evt2Writer {
+            w,
+            path: path.to_path_buf(),
+            geometry,
+            buf: header.into_bytes(),
+            time: TimeEncoder::new(HIGH_BITS, 6, "EVT2"),
+            highs: Vec::new(),
+            pending: Vec::new(),
+        })
+    }
+
+    fn word(&mut self, w: u32) {
+        self.buf.extend_from_slice(&w.to_le_bytes());
+    }
+
+    fn time_words(&mut self, t: i64) -> Result<u32> {
+        let mut highs = std::mem::take(&mut self.highs);
+        highs.clear();
+        let low = self.time.set(t, &mut highs, &self.path)?;
+        for &h in &highs {
+            self.word((TIME_HIGH << 28) | h as u32);
+        }
+        self.highs = highs;
+        Ok(low as u32)
+    }
+
+    fn flush_triggers_until(&mut self, t: i64) -> Result<()> {
+        let n = self.pending.partition_point(|tr| tr.t <= t);
+        let due: Vec<Trigger> = self.pending.drain(..n).collect();
+        for tr in due {
+            let low = self.time_words(tr.t)?;
+            self.word((EXT_TRIGGER << 28) | (low << 22) | (((tr.id & 0x1F) as u32) << 8) | (tr.value & 1) as u32);
+        }
+        Ok(())
+    }
+
+    pub fn write(&mut self, b: &EventBatch) -> Result<()> {
+        for i in 0..b.len() {
+            let (t, x, y, p) = (b.t[i], b.x[i], b.y[i], b.p[i] & 1);
+            check_pixel(self.geometry, x, y, &self.path)?;
+            if !self.pending.is_empty() {
+                self.flush_triggers_until(t)?;
+            }
+            let low = self.time_words(t)?;
+            self.word(((p as u32) << 28) | (low << 22) | ((x as u32) << 11) | y as u32);
+            if self.buf.len() >= 1 << 16 {
+                flush(&mut self.w, &mut self.buf, &self.path)?;
+            }
+        }
+        Ok(())
+    }
+
+    pub fn finish_into(mut self) -> Result<W> {
+        self.flush_triggers_until(i64::MAX)?;
+        flush(&mut self.w, &mut self.buf, &self.path)?;
+        self.w.flush().map_err(|e| Error::write(&self.path, e))?;
+        Ok(self.w)
+    }
+}
+
+impl<W: Write> EventSink for Evt2Writer<W> {
+    fn write_batch(&mut self, batch: &EventBatch) -> Result<()> {
+        self.write(batch)
+    }
+    fn write_triggers(&mut self, triggers: &[Trigger]) -> Result<()> {
+        self.pending.extend_from_slice(triggers);
+        self.pending.sort_by_key(|t| t.t);
+        Ok(())
+    }
+    fn finish(self: Box<Self>) -> Result<()> {
+        self.finish_into().map(|_| ())
+    }
+}
+
+pub(crate) fn check_geometry(g: Geometry, path: &Path, name: &str) -> Result<()> {
+    if g.width == 0 || g.height == 0 || g.width > 2048 || g.height > 2048 {
+        return Err(Error::Usage(format!(
+            "{}: {name} cannot encode geometry {g} (each side 1..=2048)",
+            path.display()
+        )));
+    }
+    Ok(())
+}
+
+pub(crate) fn check_pixel(g: Geometry, x: u16, y: u16, path: &Path) -> Result<()> {
+    if !g.contains(x as u32, y as u32) {
+        return Err(Error::Runtime(format!(
+            "{}: event at ({x}, {y}) outside the {g} sensor",
+            path.display()
+        )));
+    }
+    Ok(())
+}
+
+pub(crate) fn flush<W: Write>(w: &mut W, buf: &mut Vec<u8>, path: &Path) -> Result<()> {
+    w.write_all(buf).map_err(|e| Error::write(path, e))?;
+    buf.clear();
+    Ok(())
+}

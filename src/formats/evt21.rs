@@ -1,0 +1,228 @@
+//! Prophesee EVT 2.1: 64-bit words, up to 32 events per word (FORMATS.md).
+//!
+//! Each word is a 32-bit info half (`type:4 t_low:6 x:11 y:11`, type in the top bits, as EVT
+//! 2.0) and a 32-bit valid mask: one event at `(x + i, y)` per set bit i. The GenX320 layout
+//! stores the word as one little-endian u64 with the mask in bits 31..0; the legacy (IMX636)
+//! layout stores the info half first, then the mask. Time base, wraps, shift, triggers and
+//! unknown words as EVT 2.0.
+
+use super::evt2::{check_geometry, flush, TimeHigh, CD_OFF, CD_ON, EXT_TRIGGER, HIGH_BITS, TIME_HIGH};
+use super::stream::{Columns, WordDecoder};
+use super::timebase::TimeEncoder;
+use super::TimeShift;
+use crate::error::{Error, Result};
+use crate::events::{DecodeStats, EventBatch, EventSink, Geometry, Trigger};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// EVT 2.1 decoder state.
+#[derive(Clone, Debug)]
+pub struct Evt21Decoder {
+    width: u32,
+    height: u32,
+    legacy: bool,
+    time: TimeHigh,
+}
+
+impl Evt21Decoder {
+    pub fn new(geometry: Geometry, shift: TimeShift, legacy: bool) -> Self {
+        Evt21Decoder { width: geometry.width, height: geometry.height, legacy, time: TimeHigh::new(shift) }
+    }
+}
+
+/// Split a stored 64-bit word into (info, mask).
+#[inline(always)]
+fn halves(v: u64, legacy: bool) -> (u32, u32) {
+    if legacy {
+        (v as u32, (v >> 32) as u32)
+    } else {
+        ((v >> 32) as u32, v as u32)
+    }
+}
+
+#[inline(always)]
+fn join(info: u32, mask: u32, legacy: bool) -> u64 {
+    if legacy {
+        ((mask as u64) << 32) | info as u64
+    } else {
+        ((info as u64) << 32) | mask as u64
+    }
+}
+
+impl WordDecoder for Evt21Decoder {
+    const WORD: usize = 8;
+    const MAX_PER_WORD: usize = 32;
+
+    fn decode(
+        &mut self,
+        data: &[u8],
+        out: &mut EventBatch,
+        limit: usize,
+        triggers: &mut Vec<Trigger>,
+        stats: &mut DecodeStats,
+    ) -> usize {
+        let mut used = 0;
+        let mut cols = Columns::new(out, limit);
+        for w in data.chunks_exact(8) {
+            if !cols.room(32) {
+                break;
+            }
+            used += 8;
+            let v = u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
+            let (info, mask) = halves(v, self.legacy);
+            let ty = info >> 28;
+            if !self.time.started {
+                if ty == TIME_HIGH {
+                    self.time.set(info & 0x0FFF_FFFF, stats);
+                }
+                continue;
+            }
+            match ty {
+                CD_OFF | CD_ON => {
+                    let y = info & 0x7FF;
+                    let x = (info >> 11) & 0x7FF;
+                    let t = self.time.base + ((info >> 22) & 0x3F) as i64;
+                    let y_ok = y < self.height;
+                    let mut m = mask;
+                    while m != 0 {
+                        let i = m.trailing_zeros();
+                        let xi = x + i;
+                        if y_ok && xi < self.width {
+                            cols.push(t, xi as u16, y as u16, ty as u8);
+                        } else {
+                            stats.out_of_sensor += 1;
+                        }
+                        m &= m - 1;
+                    }
+                }
+                TIME_HIGH => self.time.set(info & 0x0FFF_FFFF, stats),
+                EXT_TRIGGER => triggers.push(Trigger {
+                    t: self.time.base + ((info >> 22) & 0x3F) as i64,
+                    id: ((info >> 8) & 0x1F) as u8,
+                    value: (info & 1) as u8,
+                }),
+                _ => stats.unknown_words += 1,
+            }
+        }
+        used
+    }
+}
+
+/// Writes EVT 2.1 (`legacy` selects the IMX636 layout and says so in the header with
+/// `endianness=legacy`). Events sharing time, row and polarity with increasing x within 32
+/// pixels share one word. Time rules and triggers as [`Evt2Writer`](super::evt2::Evt2Writer).
+pub struct Evt21Writer<W: Write> {
+    w: W,
+    path: PathBuf,
+    geometry: Geometry,
+    legacy: bool,
+    buf: Vec<u8>,
+    time: TimeEncoder,
+    highs: Vec<u64>,
+    pending: Vec<Trigger>,
+}
+
+impl<W: Write> Evt21Writer<W> {
+    pub fn new(w: W, geometry: Geometry, legacy: bool) -> Result<Self> {
+        Self::with_path(w, geometry, legacy, Path::new("<memory>"))
+    }
+
+    pub fn with_path(w: W, geometry: Geometry, legacy: bool, path: &Path) -> Result<Self> {
+        check_geometry(geometry, path, "EVT2.1")?;
+        let endian = if legacy { "endianness=legacy;" } else { "" };
+        let header = format!(
+            "% evt 2.1\n% format EVT21;{endian}height={h};width={w}\n% geometry {w}x{h}\n% end\n",
+            w = geometry.width,
+            h = geometry.height
+        );
+        Ok(Evt21Writer {
+            w,
+            path: path.to_path_buf(),
+            geometry,
+            legacy,
+            buf: header.into_bytes(),
+            time: TimeEncoder::new(HIGH_BITS, 6, "EVT2.1"),
+            highs: Vec::new(),
+            pending: Vec::new(),
+        })
+    }
+
+    fn word(&mut self, info: u32, mask: u32) {
+        self.buf.extend_from_slice(&join(info, mask, self.legacy).to_le_bytes());
+    }
+
+    fn time_words(&mut self, t: i64) -> Result<u32> {
+        let mut highs = std::mem::take(&mut self.highs);
+        highs.clear();
+        let low = self.time.set(t, &mut highs, &self.path)?;
+        for &h in &highs {
+            self.word((TIME_HIGH << 28) | h as u32, 0);
+        }
+        self.highs = highs;
+        Ok(low as u32)
+    }
+
+    fn flush_triggers_until(&mut self, t: i64) -> Result<()> {
+        let n = self.pending.partition_point(|tr| tr.t <= t);
+        let due: Vec<Trigger> = self.pending.drain(..n).collect();
+        for tr in due {
+            let low = self.time_words(tr.t)?;
+            let info = (EXT_TRIGGER << 28) | (low << 22) | (((tr.id & 0x1F) as u32) << 8) | (tr.value & 1) as u32;
+            self.word(info, 0);
+        }
+        Ok(())
+    }
+
+    pub fn write(&mut self, b: &EventBatch) -> Result<()> {
+        let n = b.len();
+        let mut i = 0;
+        while i < n {
+            let (t, x, y, p) = (b.t[i], b.x[i] as u32, b.y[i], b.p[i] & 1);
+            super::evt2::check_pixel(self.geometry, b.x[i], y, &self.path)?;
+            if !self.pending.is_empty() {
+                self.flush_triggers_until(t)?;
+            }
+            let low = self.time_words(t)?;
+            let mut mask = 1u32;
+            let mut j = i + 1;
+            while j < n
+                && b.t[j] == t
+                && b.y[j] == y
+                && (b.p[j] & 1) == p
+                && b.x[j] > b.x[j - 1]
+                && (b.x[j] as u32) < x + 32
+            {
+                super::evt2::check_pixel(self.geometry, b.x[j], y, &self.path)?;
+                mask |= 1 << (b.x[j] as u32 - x);
+                j += 1;
+            }
+            self.word(((p as u32) << 28) | (low << 22) | (x << 11) | y as u32, mask);
+            i = j;
+            if self.buf.len() >= 1 << 16 {
+                flush(&mut self.w, &mut self.buf, &self.path)?;
+            }
+        }
+        Ok(())
+    }
+
+    pub fn finish_into(mut self) -> Result<W> {
+        self.flush_triggers_until(i64::MAX)?;
+        flush(&mut self.w, &mut self.buf, &self.path)?;
+        self.w.flush().map_err(|e| Error::write(&self.path, e))?;
+        Ok(self.w)
+    }
+}
+
+impl<W: Write> EventSink for Evt21Writer<W> {
+    fn write_batch(&mut self, batch: &EventBatch) -> Result<()> {
+        self.write(batch)
+    }
+    fn write_triggers(&mut self, triggers: &[Trigger]) -> Result<()> {
+        self.pending.extend_from_slice(triggers);
+        self.pending.sort_by_key(|t| t.t);
+        Ok(())
+    }
+    fn finish(self: Box<Self>) -> Result<()> {
+        self.finish_into().map(|_| ())
+    }
+}

@@ -1,0 +1,420 @@
+//! The streaming machinery every word-based format shares: a fixed-size read buffer over any
+//! `Read + Seek` (a file, or a `Cursor` over bytes in tests), a per-format [`WordDecoder`] that
+//! turns whole words into events, exact `max`-sized batches, and time-range seeking through a
+//! [`TimeIndex`](super::index::TimeIndex).
+//!
+//! Why a read buffer and not a memory map: pages of a mapped file count towards the process's
+//! resident set while they stay mapped, so a 1 GB recording read through a map shows ~1 GB RSS.
+//! Reading 1 MiB at a time keeps the peak memory of a decode constant; the copy costs far less
+//! than decoding.
+
+use super::index::{IndexEntry, TimeIndex};
+use crate::error::{Error, Result};
+use crate::events::{DecodeStats, EventBatch, EventSource, Geometry, Trigger, DEFAULT_BATCH};
+use std::io::{Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+/// Bytes read per refill.
+pub const READ_CHUNK: usize = 1 << 20;
+
+/// A format's word decoder: all its state between words, so that cloning it at a word boundary
+/// is a complete checkpoint for seeking.
+pub trait WordDecoder: Clone + Send + 'static {
+    /// Bytes per word.
+    const WORD: usize;
+    /// Most events a single word can emit.
+    const MAX_PER_WORD: usize;
+
+    /// Decode whole words from `data` (its length is a multiple of `WORD`), appending events to
+    /// `out` while `out.len() + MAX_PER_WORD <= limit`. Returns the bytes consumed.
+    fn decode(
+        &mut self,
+        data: &[u8],
+        out: &mut EventBatch,
+        limit: usize,
+        triggers: &mut Vec<Trigger>,
+        stats: &mut DecodeStats,
+    ) -> usize;
+}
+
+/// A reader of one word-based format over `R`.
+pub struct WordReader<D: WordDecoder, R: Read + Seek + Send> {
+    path: PathBuf,
+    geometry: Geometry,
+    r: R,
+    /// Byte offset of the first payload byte (after the header and any preamble).
+    payload_start: u64,
+    buf: Vec<u8>,
+    /// Unconsumed bytes are `buf[start..end]`; `buf_offset` is the file offset of `buf[0]`.
+    start: usize,
+    end: usize,
+    buf_offset: u64,
+    eof: bool,
+    initial: D,
+    decoder: D,
+    triggers: Vec<Trigger>,
+    stats: DecodeStats,
+    /// Events decoded but not yet handed out (small `max`, or range filtering).
+    spill: EventBatch,
+    index: Option<TimeIndex<D>>,
+    range: Option<Range>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Range {
+    t0: i64,
+    t1: i64,
+    done: bool,
+}
+
+impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
+    /// `r` must be positioned anywhere; reading starts at `payload_start`.
+    pub fn new(
+        path: &Path,
+        mut r: R,
+        payload_start: u64,
+        geometry: Geometry,
+        decoder: D,
+    ) -> Result<Self> {
+        r.seek(SeekFrom::Start(payload_start))
+            .map_err(|e| Error::read(path, e))?;
+        Ok(WordReader {
+            path: path.to_path_buf(),
+            geometry,
+            r,
+            payload_start,
+            buf: vec![0; READ_CHUNK],
+            start: 0,
+            end: 0,
+            buf_offset: payload_start,
+            eof: false,
+            initial: decoder.clone(),
+            decoder,
+            triggers: Vec::new(),
+            stats: DecodeStats::default(),
+            spill: EventBatch::default(),
+            index: None,
+            range: None,
+        })
+    }
+
+    /// File offset of the next unconsumed byte.
+    pub fn offset(&self) -> u64 {
+        self.buf_offset + self.start as u64
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Make at least one whole word available unless the stream is over. Returns the number of
+    /// whole-word bytes available (0 at the end). A trailing partial word is a corrupt-data
+    /// error at its offset.
+    fn fill(&mut self) -> Result<usize> {
+        let avail = self.end - self.start;
+        if avail >= D::WORD {
+            return Ok(avail - avail % D::WORD);
+        }
+        if self.eof {
+            if avail > 0 {
+                return Err(Error::corrupt(
+                    &self.path,
+                    self.offset(),
+                    format!(
+                        "file ends inside a {}-byte word ({avail} stray bytes; truncated file?)",
+                        D::WORD
+                    ),
+                ));
+            }
+            return Ok(0);
+        }
+        self.buf.copy_within(self.start..self.end, 0);
+        self.buf_offset += self.start as u64;
+        self.start = 0;
+        self.end = avail;
+        while self.end < self.buf.len() {
+            match self.r.read(&mut self.buf[self.end..]) {
+                Ok(0) => {
+                    self.eof = true;
+                    break;
+                }
+                Ok(n) => self.end += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(Error::read(&self.path, e)),
+            }
+            // One successful read is enough; the buffer refills again when drained.
+            if self.end - self.start >= D::WORD {
+                break;
+            }
+        }
+        self.fill()
+    }
+
+    /// Decode into `out` until it holds `limit - MAX_PER_WORD` or more events or the stream ends.
+    /// Returns false when the stream is exhausted (nothing more will come).
+    fn decode_into(&mut self, out: &mut EventBatch, limit: usize) -> Result<bool> {
+        while out.len() + D::MAX_PER_WORD <= limit {
+            let avail = self.fill()?;
+            if avail == 0 {
+                return Ok(false);
+            }
+            if let Some(range) = &mut self.range {
+                if let Some(ix) = &self.index {
+                    if ix.nothing_before_after(self.buf_offset + self.start as u64, range.t1) {
+                        range.done = true;
+                        return Ok(false);
+                    }
+                }
+            }
+            let data = &self.buf[self.start..self.start + avail];
+            let used = self.decoder.decode(
+                data,
+                out,
+                limit,
+                &mut self.triggers,
+                &mut self.stats,
+            );
+            self.start += used;
+        }
+        Ok(true)
+    }
+
+    /// Rewind to `offset` with decoder state `d` (a checkpoint).
+    fn restore(&mut self, offset: u64, d: D) -> Result<()> {
+        self.r
+            .seek(SeekFrom::Start(offset))
+            .map_err(|e| Error::read(&self.path, e))?;
+        self.buf_offset = offset;
+        self.start = 0;
+        self.end = 0;
+        self.eof = false;
+        self.decoder = d;
+        self.spill.clear();
+        Ok(())
+    }
+
+    /// Build (once) the coarse time index: one pass over the whole file, a checkpoint every
+    /// [`DEFAULT_BATCH`] events. Restores the current position afterwards.
+    pub fn time_index(&mut self) -> Result<&TimeIndex<D>> {
+        if self.index.is_none() {
+            let saved_offset = self.offset();
+            let saved = self.decoder.clone();
+            let saved_spill = std::mem::take(&mut self.spill);
+            let saved_range = self.range.take();
+            let saved_stats = self.stats;
+            let saved_triggers = self.triggers.len();
+            self.restore(self.payload_start, self.initial.clone())?;
+            let mut entries = Vec::new();
+            let mut batch = EventBatch::with_capacity(DEFAULT_BATCH);
+            let mut max_before = i64::MIN;
+            loop {
+                let offset = self.offset();
+                let decoder = self.decoder.clone();
+                batch.clear();
+                let more = self.decode_into(&mut batch, DEFAULT_BATCH)?;
+                let (mut lo, mut hi) = (i64::MAX, i64::MIN);
+                for &t in &batch.t {
+                    lo = lo.min(t);
+                    hi = hi.max(t);
+                }
+                entries.push(IndexEntry {
+                    offset,
+                    decoder,
+                    max_t_before: max_before,
+                    min_t: lo,
+                    max_t: hi,
+                    events: batch.len() as u64,
+                });
+                max_before = max_before.max(hi);
+                if !more {
+                    break;
+                }
+            }
+            self.triggers.truncate(saved_triggers);
+            self.stats = saved_stats;
+            self.index = Some(TimeIndex::new(entries));
+            self.restore(saved_offset, saved)?;
+            self.spill = saved_spill;
+            self.range = saved_range;
+        }
+        // Just built or already present.
+        self.index
+            .as_ref()
+            .ok_or_else(|| Error::Runtime("time index missing after build".into()))
+    }
+
+    /// Restrict the stream to events with `t0 <= t < t1` (after the time shift) and position it
+    /// at the last index checkpoint before which every event is earlier than `t0`. The following
+    /// `next_batch` calls yield exactly the events of the range in file order, then `false`.
+    /// Builds the index on first use (one pass over the file).
+    pub fn seek_range(&mut self, t0: i64, t1: i64) -> Result<()> {
+        self.time_index()?;
+        let (offset, d) = match &self.index {
+            Some(ix) => ix.checkpoint_for(t0),
+            None => (self.payload_start, self.initial.clone()),
+        };
+        self.restore(offset, d)?;
+        self.triggers.clear();
+        self.range = Some(Range {
+            t0,
+            t1,
+            done: t1 <= t0,
+        });
+        Ok(())
+    }
+
+    /// Back to streaming the whole file from its start.
+    pub fn rewind(&mut self) -> Result<()> {
+        self.range = None;
+        self.triggers.clear();
+        self.restore(self.payload_start, self.initial.clone())
+    }
+
+    fn next_filtered(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
+        let Some(range) = self.range else {
+            return Ok(false);
+        };
+        let mut scratch = std::mem::take(&mut self.spill);
+        while batch.len() < max && !(range.done && scratch.is_empty()) {
+            if scratch.is_empty() {
+                let more = self.decode_into(&mut scratch, DEFAULT_BATCH)?;
+                // Keep only in-range events.
+                let mut k = 0;
+                for i in 0..scratch.len() {
+                    let t = scratch.t[i];
+                    if t >= range.t0 && t < range.t1 {
+                        scratch.t[k] = t;
+                        scratch.x[k] = scratch.x[i];
+                        scratch.y[k] = scratch.y[i];
+                        scratch.p[k] = scratch.p[i];
+                        k += 1;
+                    }
+                }
+                scratch.truncate(k);
+                if !more {
+                    if let Some(r) = &mut self.range {
+                        r.done = true;
+                    }
+                    if scratch.is_empty() {
+                        break;
+                    }
+                }
+            }
+            let take = (max - batch.len()).min(scratch.len());
+            batch.t.extend_from_slice(&scratch.t[..take]);
+            batch.x.extend_from_slice(&scratch.x[..take]);
+            batch.y.extend_from_slice(&scratch.y[..take]);
+            batch.p.extend_from_slice(&scratch.p[..take]);
+            scratch.drain_front(take);
+            if self.range.is_some_and(|r| r.done) && scratch.is_empty() {
+                break;
+            }
+        }
+        self.spill = scratch;
+        Ok(!batch.is_empty())
+    }
+}
+
+impl<D: WordDecoder, R: Read + Seek + Send> EventSource for WordReader<D, R> {
+    fn geometry(&self) -> Geometry {
+        self.geometry
+    }
+
+    fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
+        batch.clear();
+        let max = max.max(1);
+        if self.range.is_some() {
+            return self.next_filtered(batch, max);
+        }
+        if self.spill.is_empty() && max >= 4 * D::MAX_PER_WORD {
+            self.decode_into(batch, max)?;
+            return Ok(!batch.is_empty());
+        }
+        // Small batches: decode a normal batch aside and hand it out piecewise.
+        if self.spill.is_empty() {
+            let mut spill = std::mem::take(&mut self.spill);
+            self.decode_into(&mut spill, 4096)?;
+            self.spill = spill;
+        }
+        let take = max.min(self.spill.len());
+        batch.t.extend_from_slice(&self.spill.t[..take]);
+        batch.x.extend_from_slice(&self.spill.x[..take]);
+        batch.y.extend_from_slice(&self.spill.y[..take]);
+        batch.p.extend_from_slice(&self.spill.p[..take]);
+        self.spill.drain_front(take);
+        Ok(!batch.is_empty())
+    }
+
+    fn take_triggers(&mut self) -> Vec<Trigger> {
+        std::mem::take(&mut self.triggers)
+    }
+
+    fn stats(&self) -> DecodeStats {
+        self.stats
+    }
+}
+
+/// Append-only columns with capacity reserved up front, so the decoders' hot loops write
+/// without per-push capacity checks. `push` is only called while `len < limit`.
+pub struct Columns<'a> {
+    out: &'a mut EventBatch,
+    n: usize,
+    limit: usize,
+}
+
+impl<'a> Columns<'a> {
+    pub fn new(out: &'a mut EventBatch, limit: usize) -> Self {
+        let n = out.len();
+        let extra = limit.saturating_sub(n);
+        out.t.reserve(extra);
+        out.x.reserve(extra);
+        out.y.reserve(extra);
+        out.p.reserve(extra);
+        let limit = limit
+            .min(out.t.capacity())
+            .min(out.x.capacity())
+            .min(out.y.capacity())
+            .min(out.p.capacity());
+        Columns { out, n, limit }
+    }
+
+    /// True when `k` more events fit.
+    #[inline(always)]
+    pub fn room(&self, k: usize) -> bool {
+        self.n + k <= self.limit
+    }
+
+    /// Write one event. Caller guarantees `room(1)` (checked in debug builds; in release the
+    /// write is skipped rather than overflowing if the guarantee is broken).
+    #[inline(always)]
+    pub fn push(&mut self, t: i64, x: u16, y: u16, p: u8) {
+        debug_assert!(self.n < self.limit);
+        if self.n < self.limit {
+            // SAFETY: n < limit <= capacity of every column; set_len in Drop covers only
+            // written slots.
+            unsafe {
+                *self.out.t.as_mut_ptr().add(self.n) = t;
+                *self.out.x.as_mut_ptr().add(self.n) = x;
+                *self.out.y.as_mut_ptr().add(self.n) = y;
+                *self.out.p.as_mut_ptr().add(self.n) = p;
+            }
+            self.n += 1;
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.n
+    }
+}
+
+impl Drop for Columns<'_> {
+    fn drop(&mut self) {
+        // SAFETY: slots below n were written by push (or existed before).
+        unsafe {
+            self.out.t.set_len(self.n);
+            self.out.x.set_len(self.n);
+            self.out.y.set_len(self.n);
+            self.out.p.set_len(self.n);
+        }
+    }
+}
