@@ -3,7 +3,7 @@
 
 mod common;
 
-use rotorcast::events::{Event, EventBatch, DEFAULT_BATCH};
+use rotorcast::events::{read_all, Event, EventBatch, Geometry, DEFAULT_BATCH};
 use rotorcast::formats::{self, OpenOptions};
 use std::path::Path;
 
@@ -77,9 +77,133 @@ fn evk4_evt3_matches_readme_facts() {
 }
 
 #[test]
+fn evk4_evt3_default_shift_subtracts_first_time_high_minus_one() {
+    let Some(p) = common::shared_fixture("events/evk4_evt3.raw") else { return };
+    let f = facts(&p, &OpenOptions::default());
+    assert_eq!((f.t_first, f.t_last), (5_856, 10_773_853));
+    let mut src = formats::open(&p, &raw()).unwrap();
+    let _ = read_all(&mut *src).unwrap();
+    assert_eq!(src.stats().time_wraps, 1, "the file crosses the 24-bit time base once");
+}
+
+#[test]
+fn evk4_dat_matches_evt3_with_constant_time_difference() {
+    let (Some(raw_p), Some(dat_p)) = (
+        common::shared_fixture("events/evk4_evt3.raw"),
+        common::shared_fixture("events/evk4_same_as_evt3.dat"),
+    ) else {
+        return;
+    };
+    let mut a = formats::open(&raw_p, &raw()).unwrap();
+    let mut b = formats::open(&dat_p, &raw()).unwrap();
+    assert_eq!(b.geometry(), Geometry::GEN41);
+    let (ea, _) = read_all(&mut *a).unwrap();
+    let (eb, _) = read_all(&mut *b).unwrap();
+    assert_eq!(ea.len(), 1_218_618);
+    assert_eq!(ea.len(), eb.len());
+    assert_eq!(ea.x, eb.x);
+    assert_eq!(ea.y, eb.y);
+    assert_eq!(ea.p, eb.p);
+    assert!(ea.t.iter().zip(&eb.t).all(|(ta, tb)| ta - tb == 11_194_368));
+    let f = facts(&dat_p, &OpenOptions::default());
+    assert_eq!((f.t_first, f.t_last), (5_856, 10_773_853), "DAT times are not shifted");
+}
+
+#[test]
+fn gen3_sparklers_evt2_matches_readme_facts() {
+    let Some(p) = common::shared_fixture("events/gen3_sparklers_evt2.raw") else { return };
+    let src = formats::open(&p, &raw()).unwrap();
+    assert_eq!(src.geometry(), Geometry::GEN3, "system_ID 21");
+    let f = facts(&p, &raw());
+    assert_eq!((f.events, f.on, f.off), (521_252, 185_861, 335_391));
+    assert_eq!((f.t_min, f.t_max), (913_716_224, 913_812_095));
+}
+
+#[test]
+fn gen3_spinner_evt2_matches_readme_facts() {
+    let Some(p) = common::shared_fixture("events/gen3_spinner_evt2.raw") else { return };
+    let f = facts(&p, &raw());
+    assert_eq!((f.events, f.on, f.off), (539_481, 367_855, 171_626));
+    assert_eq!((f.t_min, f.t_max), (1_317_888, 1_367_888));
+    // Default EVT2 shift: first TIME_HIGH << 6.
+    let g = facts(&p, &OpenOptions::default());
+    assert_eq!(g.t_min, 0);
+    assert_eq!(g.t_max, 50_000);
+}
+
+#[test]
 fn gen41_street_evt3_vendored_matches_readme_facts() {
     let p = common::vendored("gen41_street_evt3.raw");
+    let src = formats::open(&p, &raw()).unwrap();
+    assert_eq!(src.geometry(), Geometry::GEN41, "system_ID 48");
     let f = facts(&p, &raw());
-    eprintln!("{f:?}");
     assert_eq!((f.events, f.on, f.off), (219_596, 115_532, 104_064));
+    // "over ≈8.8 ms from t ≈ 11 718 656 µs"
+    assert_eq!(f.t_min, 11_718_656);
+    assert!((8_700..8_900).contains(&(f.t_max - f.t_min)), "{}", f.t_max - f.t_min);
+    // TIME_LOW steps back 9 times in this file (811 → 800 …) with no events in between: none
+    // may count as a wrap (that would push times 16.7 s ahead and break the range above).
+    let mut src = formats::open(&p, &raw()).unwrap();
+    let (ev, _) = read_all(&mut *src).unwrap();
+    assert!(ev.t.windows(2).all(|w| w[1] >= w[0]));
+    assert_eq!(src.stats().time_wraps, 0);
+}
+
+/// The same bytes through the `evt3` crate (a different implementation): identical events.
+#[test]
+fn gen41_street_evt3_agrees_with_the_evt3_crate() {
+    let p = common::vendored("gen41_street_evt3.raw");
+    let bytes = std::fs::read(&p).unwrap();
+    let h = formats::header::read_header(&mut &bytes[..], &p).unwrap();
+    let mut dec = evt3::Evt3Decoder::new();
+    let (mut cd, mut tr) = (Vec::new(), Vec::new());
+    dec.decode_bytes(&bytes[h.len as usize..], &mut cd, &mut tr).unwrap();
+    let mut src = formats::open(&p, &raw()).unwrap();
+    let (ours, _) = read_all(&mut *src).unwrap();
+    assert_eq!(ours.len(), cd.len());
+    for (i, e) in cd.iter().enumerate() {
+        assert_eq!(
+            ours.get(i),
+            Event { t: e.timestamp as i64, x: e.x, y: e.y, p: e.polarity },
+            "event {i}"
+        );
+    }
+}
+
+#[test]
+fn batch_size_does_not_change_the_stream() {
+    let p = common::vendored("gen41_street_evt3.raw");
+    let mut src = formats::open(&p, &raw()).unwrap();
+    let (all, _) = read_all(&mut *src).unwrap();
+    for max in [1usize, 7, 13, 100, 4096] {
+        let mut src = formats::open(&p, &raw()).unwrap();
+        let mut got = EventBatch::default();
+        let mut b = EventBatch::default();
+        while src.next_batch(&mut b, max).unwrap() {
+            assert!(b.len() <= max);
+            got.extend_from(&b);
+        }
+        assert_eq!(got, all, "max {max}");
+    }
+}
+
+#[test]
+fn ts_shift_us_replaces_the_default_shift() {
+    let p = common::vendored("gen41_street_evt3.raw");
+    let opts = OpenOptions { ts_shift_us: Some(11_000_000), ..Default::default() };
+    let f = facts(&p, &opts);
+    assert_eq!(f.t_min, 718_656);
+    let opts = OpenOptions { time_shift: false, ts_shift_us: Some(11_000_000), ..Default::default() };
+    assert_eq!(facts(&p, &opts).t_min, 11_718_656, "--no-time-shift wins");
+}
+
+#[test]
+fn geometry_override_replaces_the_header() {
+    let p = common::vendored("gen41_street_evt3.raw");
+    let g = Geometry { width: 640, height: 480 };
+    let mut src = formats::open(&p, &OpenOptions { geometry: Some(g), ..raw() }).unwrap();
+    assert_eq!(src.geometry(), g);
+    let (ev, _) = read_all(&mut *src).unwrap();
+    assert!(ev.x.iter().all(|&x| x < 640) && ev.y.iter().all(|&y| y < 480));
+    assert_eq!(ev.len() as u64 + src.stats().out_of_sensor, 219_596);
 }
