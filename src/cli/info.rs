@@ -1,12 +1,184 @@
-//! `rotorcast info`.
+//! `rotorcast info <EVENTS> [--json] [--geometry WxH] [--no-time-shift]`: format, geometry,
+//! event counts (ON/OFF), triggers, ignored words, time range, mean and peak event rate, file
+//! size. Streams the file once; memory is one batch plus one counter per second of recording.
 
 use super::GlobalOpts;
 use crate::error::{Error, Result};
+use crate::events::{EventBatch, Geometry, DEFAULT_BATCH};
+use crate::formats::{self, header::parse_geometry, OpenOptions};
 use clap::Args;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
-pub struct InfoArgs {}
+pub struct InfoArgs {
+    /// Event file (.raw EVT 3.0/2.0/2.1, .dat).
+    pub events: PathBuf,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Sensor geometry WxH, for files whose header does not say (overrides the header).
+    #[arg(long, value_name = "WxH", value_parser = geometry_arg)]
+    pub geometry: Option<Geometry>,
+    /// Keep times as encoded (no OpenEB time shift).
+    #[arg(long)]
+    pub no_time_shift: bool,
+}
 
-pub fn run(_args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
-    Err(Error::Usage("`info` is not built yet".into()))
+/// clap parser for `--geometry WxH`.
+pub fn geometry_arg(s: &str) -> std::result::Result<Geometry, String> {
+    parse_geometry(s).ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT with both sides 1..=65535 (e.g. 1280x720)"))
+}
+
+/// What `info` reports.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Info {
+    pub file: String,
+    pub format: String,
+    pub geometry: Geometry,
+    pub file_size_bytes: u64,
+    pub time_shift: bool,
+    pub events: u64,
+    pub events_on: u64,
+    pub events_off: u64,
+    pub triggers: u64,
+    pub unknown_words: u64,
+    pub out_of_sensor: u64,
+    pub time_wraps: u64,
+    /// Times of the first and last event in file order, µs.
+    pub t_first_us: Option<i64>,
+    pub t_last_us: Option<i64>,
+    pub t_min_us: Option<i64>,
+    pub t_max_us: Option<i64>,
+    pub duration_s: f64,
+    /// Events per second over the whole span (`None` for a span of 0).
+    pub mean_rate_per_s: Option<f64>,
+    /// Most events in one 1 s bin (bins start at the first event's time).
+    pub peak_rate_per_s: u64,
+}
+
+/// Stream `path` once and gather the [`Info`].
+pub fn gather(path: &Path, opts: &OpenOptions) -> Result<Info> {
+    let file_size_bytes = std::fs::metadata(path).map_err(|e| Error::read(path, e))?.len();
+    let mut src = formats::open_seekable(path, opts)?;
+    let mut b = EventBatch::with_capacity(DEFAULT_BATCH);
+    let (mut on, mut n, mut triggers) = (0u64, 0u64, 0u64);
+    let (mut t_first, mut t_last) = (None, None);
+    let (mut lo, mut hi) = (i64::MAX, i64::MIN);
+    let mut bins: BTreeMap<i64, u64> = BTreeMap::new();
+    while src.next_batch(&mut b, DEFAULT_BATCH)? {
+        let anchor = *t_first.get_or_insert(b.t[0]);
+        t_last = b.t.last().copied();
+        n += b.len() as u64;
+        on += b.p.iter().map(|&p| p as u64).sum::<u64>();
+        // Runs of one bin are the rule (times are nearly sorted): count them without a lookup each.
+        let mut cur_bin = i64::MIN;
+        let mut cur_count = 0u64;
+        for &t in &b.t {
+            lo = lo.min(t);
+            hi = hi.max(t);
+            let bin = (t - anchor).div_euclid(1_000_000);
+            if bin != cur_bin {
+                if cur_count > 0 {
+                    *bins.entry(cur_bin).or_default() += cur_count;
+                }
+                cur_bin = bin;
+                cur_count = 0;
+            }
+            cur_count += 1;
+        }
+        if cur_count > 0 {
+            *bins.entry(cur_bin).or_default() += cur_count;
+        }
+        triggers += src.take_triggers().len() as u64;
+    }
+    triggers += src.take_triggers().len() as u64;
+    let stats = src.stats();
+    let span_us = if n > 0 { hi - lo } else { 0 };
+    let duration_s = span_us as f64 / 1e6;
+    Ok(Info {
+        file: path.display().to_string(),
+        format: src.format().name().to_string(),
+        geometry: src.geometry(),
+        file_size_bytes,
+        time_shift: opts.time_shift,
+        events: n,
+        events_on: on,
+        events_off: n - on,
+        triggers,
+        unknown_words: stats.unknown_words,
+        out_of_sensor: stats.out_of_sensor,
+        time_wraps: stats.time_wraps,
+        t_first_us: t_first,
+        t_last_us: t_last,
+        t_min_us: (n > 0).then_some(lo),
+        t_max_us: (n > 0).then_some(hi),
+        duration_s,
+        mean_rate_per_s: (span_us > 0).then(|| n as f64 / duration_s),
+        peak_rate_per_s: bins.values().copied().max().unwrap_or(0),
+    })
+}
+
+fn opt(v: Option<i64>) -> String {
+    v.map_or("-".into(), |v| v.to_string())
+}
+
+pub fn run(args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
+    let opts = OpenOptions {
+        time_shift: !args.no_time_shift,
+        geometry: args.geometry,
+        ts_shift_us: None,
+    };
+    let info = gather(&args.events, &opts)?;
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    let text = if args.json {
+        let mut s = serde_json::to_string_pretty(&info)
+            .map_err(|e| Error::Runtime(format!("cannot serialise info: {e}")))?;
+        s.push('\n');
+        s
+    } else {
+        format!(
+            "file            {}\n\
+             format          {}\n\
+             geometry        {}\n\
+             file size       {} bytes\n\
+             time shift      {}\n\
+             events          {} ({} ON, {} OFF)\n\
+             triggers        {}\n\
+             ignored words   {} (unknown types, OTHERS, CONTINUED)\n\
+             out of sensor   {}\n\
+             time wraps      {}\n\
+             first/last t    {} / {} µs\n\
+             time range      {} .. {} µs ({:.6} s)\n\
+             mean rate       {}\n\
+             peak rate       {} events in the busiest 1 s bin\n",
+            info.file,
+            info.format,
+            info.geometry,
+            info.file_size_bytes,
+            if info.time_shift { "on (OpenEB default)" } else { "off" },
+            info.events,
+            info.events_on,
+            info.events_off,
+            info.triggers,
+            info.unknown_words,
+            info.out_of_sensor,
+            info.time_wraps,
+            opt(info.t_first_us),
+            opt(info.t_last_us),
+            opt(info.t_min_us),
+            opt(info.t_max_us),
+            info.duration_s,
+            info.mean_rate_per_s.map_or("-".into(), |r| format!("{r:.0} events/s")),
+            info.peak_rate_per_s,
+        )
+    };
+    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(e) => Err(Error::write("<stdout>", e)),
+    }
 }
