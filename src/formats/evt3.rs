@@ -4,7 +4,8 @@
 //! skipped; every TIME_HIGH sets the time to `high << 12` (low part 0) until the next TIME_LOW;
 //! the 24-bit time base wraps when TIME_HIGH goes back by at least 2048; a TIME_LOW decrease is
 //! never a wrap (Gen4.1 streams step back a few µs and the times are kept as encoded). Events
-//! with ADDR_Y ≥ height or x ≥ width are dropped and counted (`out_of_sensor`). OTHERS,
+//! with ADDR_Y ≥ height or x ≥ width, and events before any ADDR_Y, are dropped and counted
+//! (`out_of_sensor`). OTHERS,
 //! CONTINUED and unknown word types (Lucid's 0x9999 padding) are ignored and counted
 //! (`unknown_words`). The default time shift subtracts `(first_TIME_HIGH − 1) << 12`, or
 //! nothing when the first TIME_HIGH is 0.

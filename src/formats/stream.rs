@@ -58,6 +58,9 @@ pub struct WordReader<D: WordDecoder, R: Read + Seek + Send> {
     spill: EventBatch,
     index: Option<TimeIndex<D>>,
     range: Option<Range>,
+    /// An error met after some events of a batch were decoded: those events are handed out
+    /// first, the error on the next call.
+    deferred: Option<Error>,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -95,6 +98,7 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
             spill: EventBatch::default(),
             index: None,
             range: None,
+            deferred: None,
         })
     }
 
@@ -153,8 +157,18 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
     /// Decode into `out` until it holds `limit - MAX_PER_WORD` or more events or the stream ends.
     /// Returns false when the stream is exhausted (nothing more will come).
     fn decode_into(&mut self, out: &mut EventBatch, limit: usize) -> Result<bool> {
+        if let Some(e) = self.deferred.take() {
+            return Err(e);
+        }
         while out.len() + D::MAX_PER_WORD <= limit {
-            let avail = self.fill()?;
+            let avail = match self.fill() {
+                Ok(n) => n,
+                Err(e) if !out.is_empty() => {
+                    self.deferred = Some(e);
+                    return Ok(false);
+                }
+                Err(e) => return Err(e),
+            };
             if avail == 0 {
                 return Ok(false);
             }
@@ -190,6 +204,7 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
         self.eof = false;
         self.decoder = d;
         self.spill.clear();
+        self.deferred = None;
         Ok(())
     }
 
@@ -226,6 +241,9 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
                     events: batch.len() as u64,
                 });
                 max_before = max_before.max(hi);
+                if let Some(e) = self.deferred.take() {
+                    return Err(e);
+                }
                 if !more {
                     break;
                 }
@@ -277,6 +295,9 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
         let mut scratch = std::mem::take(&mut self.spill);
         while batch.len() < max && !(range.done && scratch.is_empty()) {
             if scratch.is_empty() {
+                if self.deferred.is_some() && !batch.is_empty() {
+                    break;
+                }
                 let more = self.decode_into(&mut scratch, DEFAULT_BATCH)?;
                 // Keep only in-range events.
                 let mut k = 0;
@@ -291,7 +312,7 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
                     }
                 }
                 scratch.truncate(k);
-                if !more {
+                if !more && self.deferred.is_none() {
                     if let Some(r) = &mut self.range {
                         r.done = true;
                     }
