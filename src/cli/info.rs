@@ -69,7 +69,9 @@ pub fn gather(path: &Path, opts: &OpenOptions) -> Result<Info> {
     let (mut lo, mut hi) = (i64::MAX, i64::MIN);
     let mut bins: BTreeMap<i64, u64> = BTreeMap::new();
     while src.next_batch(&mut b, DEFAULT_BATCH)? {
-        let anchor = *t_first.get_or_insert(b.t[0]);
+        triggers += src.take_triggers().len() as u64;
+        let Some(&first) = b.t.first() else { continue };
+        let anchor = *t_first.get_or_insert(first);
         t_last = b.t.last().copied();
         n += b.len() as u64;
         on += b.p.iter().map(|&p| p as u64).sum::<u64>();
@@ -92,7 +94,6 @@ pub fn gather(path: &Path, opts: &OpenOptions) -> Result<Info> {
         if cur_count > 0 {
             *bins.entry(cur_bin).or_default() += cur_count;
         }
-        triggers += src.take_triggers().len() as u64;
     }
     triggers += src.take_triggers().len() as u64;
     let stats = src.stats();

@@ -17,6 +17,11 @@ use std::path::{Path, PathBuf};
 /// Bytes read per refill.
 pub const READ_CHUNK: usize = 1 << 20;
 
+/// A batch call returns early once this many triggers wait in `take_triggers` (a file that is
+/// mostly triggers must not make one call hold them all). The batch may then be empty while
+/// the stream goes on: only `false` means the end.
+pub const TRIGGER_BACKLOG: usize = 1 << 16;
+
 /// A format's word decoder: all its state between words, so that cloning it at a word boundary
 /// is a complete checkpoint for seeking.
 pub trait WordDecoder: Clone + Send + 'static {
@@ -189,6 +194,9 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
                 &mut self.stats,
             );
             self.start += used;
+            if self.triggers.len() >= TRIGGER_BACKLOG {
+                return Ok(true);
+            }
         }
         Ok(true)
     }
@@ -289,50 +297,49 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
     }
 
     fn next_filtered(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
-        let Some(range) = self.range else {
-            return Ok(false);
-        };
-        let mut scratch = std::mem::take(&mut self.spill);
-        while batch.len() < max && !(range.done && scratch.is_empty()) {
-            if scratch.is_empty() {
-                if self.deferred.is_some() && !batch.is_empty() {
-                    break;
-                }
-                let more = self.decode_into(&mut scratch, DEFAULT_BATCH)?;
-                // Keep only in-range events.
-                let mut k = 0;
-                for i in 0..scratch.len() {
-                    let t = scratch.t[i];
-                    if t >= range.t0 && t < range.t1 {
-                        scratch.t[k] = t;
-                        scratch.x[k] = scratch.x[i];
-                        scratch.y[k] = scratch.y[i];
-                        scratch.p[k] = scratch.p[i];
-                        k += 1;
-                    }
-                }
-                scratch.truncate(k);
-                if !more && self.deferred.is_none() {
-                    if let Some(r) = &mut self.range {
-                        r.done = true;
-                    }
-                    if scratch.is_empty() {
-                        break;
-                    }
+        loop {
+            let take = (max - batch.len()).min(self.spill.len());
+            if take > 0 {
+                batch.t.extend_from_slice(&self.spill.t[..take]);
+                batch.x.extend_from_slice(&self.spill.x[..take]);
+                batch.y.extend_from_slice(&self.spill.y[..take]);
+                batch.p.extend_from_slice(&self.spill.p[..take]);
+                self.spill.drain_front(take);
+            }
+            if batch.len() >= max {
+                return Ok(true);
+            }
+            let Some(range) = self.range else {
+                return Ok(!batch.is_empty());
+            };
+            if range.done {
+                return Ok(!batch.is_empty());
+            }
+            if (self.deferred.is_some() && !batch.is_empty()) || self.triggers.len() >= TRIGGER_BACKLOG {
+                return Ok(true);
+            }
+            let mut scratch = std::mem::take(&mut self.spill);
+            let more = self.decode_into(&mut scratch, DEFAULT_BATCH)?;
+            // Keep only in-range events, in order.
+            let mut k = 0;
+            for i in 0..scratch.len() {
+                let t = scratch.t[i];
+                if t >= range.t0 && t < range.t1 {
+                    scratch.t[k] = t;
+                    scratch.x[k] = scratch.x[i];
+                    scratch.y[k] = scratch.y[i];
+                    scratch.p[k] = scratch.p[i];
+                    k += 1;
                 }
             }
-            let take = (max - batch.len()).min(scratch.len());
-            batch.t.extend_from_slice(&scratch.t[..take]);
-            batch.x.extend_from_slice(&scratch.x[..take]);
-            batch.y.extend_from_slice(&scratch.y[..take]);
-            batch.p.extend_from_slice(&scratch.p[..take]);
-            scratch.drain_front(take);
-            if self.range.is_some_and(|r| r.done) && scratch.is_empty() {
-                break;
+            scratch.truncate(k);
+            self.spill = scratch;
+            if !more && self.deferred.is_none() {
+                if let Some(r) = &mut self.range {
+                    r.done = true;
+                }
             }
         }
-        self.spill = scratch;
-        Ok(!batch.is_empty())
     }
 }
 
@@ -348,13 +355,14 @@ impl<D: WordDecoder, R: Read + Seek + Send> EventSource for WordReader<D, R> {
             return self.next_filtered(batch, max);
         }
         if self.spill.is_empty() && max >= 4 * D::MAX_PER_WORD {
-            self.decode_into(batch, max)?;
-            return Ok(!batch.is_empty());
+            let more = self.decode_into(batch, max)?;
+            return Ok(more || !batch.is_empty());
         }
         // Small batches: decode a normal batch aside and hand it out piecewise.
+        let mut more = true;
         if self.spill.is_empty() {
             let mut spill = std::mem::take(&mut self.spill);
-            self.decode_into(&mut spill, 4096)?;
+            more = self.decode_into(&mut spill, 4096)?;
             self.spill = spill;
         }
         let take = max.min(self.spill.len());
@@ -363,7 +371,7 @@ impl<D: WordDecoder, R: Read + Seek + Send> EventSource for WordReader<D, R> {
         batch.y.extend_from_slice(&self.spill.y[..take]);
         batch.p.extend_from_slice(&self.spill.p[..take]);
         self.spill.drain_front(take);
-        Ok(!batch.is_empty())
+        Ok(more || !batch.is_empty())
     }
 
     fn take_triggers(&mut self) -> Vec<Trigger> {
