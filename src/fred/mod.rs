@@ -2,3 +2,4 @@
 
 pub mod annotations;
 pub mod splits;
+pub mod sequence;
