@@ -24,11 +24,8 @@ const VECT_BASE_X: u16 = 0x3;
 const VECT_12: u16 = 0x4;
 const VECT_8: u16 = 0x5;
 const TIME_LOW: u16 = 0x6;
-const CONTINUED_4: u16 = 0x7;
 const TIME_HIGH: u16 = 0x8;
 const EXT_TRIGGER: u16 = 0xA;
-const OTHERS: u16 = 0xE;
-const CONTINUED_12: u16 = 0xF;
 
 /// A TIME_HIGH that goes back by at least this much (in 4096 µs steps) is a wrap.
 const WRAP_THRESHOLD: u32 = 2048;
@@ -95,36 +92,6 @@ impl Evt3Decoder {
         self.base = self.loops + ((high as i64) << 12) - self.shift;
         self.t = self.base;
     }
-
-    /// Emit events for the set bits of a vector mask at `vbase`, then advance it.
-    #[inline(always)]
-    fn vector(&mut self, mask: u32, bits: u32, out: &mut Columns, stats: &mut DecodeStats) {
-        let base = self.vbase;
-        self.vbase = base + bits;
-        if mask == 0 {
-            return;
-        }
-        if self.y_valid && base + bits <= self.width {
-            let mut m = mask;
-            while m != 0 {
-                let i = m.trailing_zeros();
-                out.push(self.t, (base + i) as u16, self.y, self.vp);
-                m &= m - 1;
-            }
-        } else {
-            let mut m = mask;
-            while m != 0 {
-                let i = m.trailing_zeros();
-                let x = base + i;
-                if self.y_valid && x < self.width {
-                    out.push(self.t, x as u16, self.y, self.vp);
-                } else {
-                    stats.out_of_sensor += 1;
-                }
-                m &= m - 1;
-            }
-        }
-    }
 }
 
 impl WordDecoder for Evt3Decoder {
@@ -139,10 +106,9 @@ impl WordDecoder for Evt3Decoder {
         triggers: &mut Vec<Trigger>,
         stats: &mut DecodeStats,
     ) -> usize {
-        let mut words = data.chunks_exact(2);
         let mut used = 0usize;
         if !self.started {
-            for w in words.by_ref() {
+            for w in data.chunks_exact(2) {
                 used += 2;
                 let w = u16::from_le_bytes([w[0], w[1]]);
                 if w >> 12 == TIME_HIGH {
@@ -154,44 +120,104 @@ impl WordDecoder for Evt3Decoder {
                 return used;
             }
         }
+        let data = &data[used..];
         let mut cols = Columns::new(out, limit);
-        for w in words {
-            if !cols.room(Self::MAX_PER_WORD) {
-                break;
-            }
-            used += 2;
-            let w = u16::from_le_bytes([w[0], w[1]]);
+        // The hot loop keeps all state in locals and writes through raw column pointers
+        // (stores through raw pointers would otherwise force the compiler to reload `self`
+        // and the column pointers after every event).
+        let (tp, xp, yp, pp, mut n, cap) = cols.raw_parts();
+        if cap < n + Self::MAX_PER_WORD {
+            return used;
+        }
+        let stop = cap - Self::MAX_PER_WORD;
+        let (width, height) = (self.width, self.height);
+        let mut t = self.t;
+        let mut y = self.y;
+        let mut y_valid = self.y_valid;
+        let mut vbase = self.vbase;
+        let mut vp = self.vp;
+        let mut unknown = 0u64;
+        let mut dropped = 0u64;
+        let mut k = 0usize;
+        let words = data.len() / 2;
+        macro_rules! emit {
+            ($x:expr, $p:expr) => {{
+                // SAFETY: n <= stop + 12 <= cap, the reserved capacity of every column.
+                unsafe {
+                    *tp.add(n) = t;
+                    *xp.add(n) = $x;
+                    *yp.add(n) = y;
+                    *pp.add(n) = $p;
+                }
+                n += 1;
+            }};
+        }
+        while k < words && n <= stop {
+            let w = u16::from_le_bytes([data[2 * k], data[2 * k + 1]]);
+            k += 1;
             match w >> 12 {
                 ADDR_Y => {
-                    self.y = w & 0x7FF;
-                    self.y_valid = (self.y as u32) < self.height;
+                    y = w & 0x7FF;
+                    y_valid = (y as u32) < height;
                 }
                 ADDR_X => {
                     let x = w & 0x7FF;
-                    if self.y_valid && (x as u32) < self.width {
-                        cols.push(self.t, x, self.y, ((w >> 11) & 1) as u8);
+                    if y_valid && (x as u32) < width {
+                        emit!(x, ((w >> 11) & 1) as u8);
                     } else {
-                        stats.out_of_sensor += 1;
+                        dropped += 1;
                     }
                 }
                 VECT_BASE_X => {
-                    self.vbase = (w & 0x7FF) as u32;
-                    self.vp = ((w >> 11) & 1) as u8;
+                    vbase = (w & 0x7FF) as u32;
+                    vp = ((w >> 11) & 1) as u8;
                 }
-                VECT_12 => self.vector((w & 0xFFF) as u32, 12, &mut cols, stats),
-                VECT_8 => self.vector((w & 0xFF) as u32, 8, &mut cols, stats),
-                TIME_LOW => self.t = self.base + (w & 0xFFF) as i64,
-                TIME_HIGH => self.time_high((w & 0xFFF) as u32, stats),
+                ty @ (VECT_12 | VECT_8) => {
+                    let bits = if ty == VECT_12 { 12 } else { 8 };
+                    let mut m = (w as u32) & ((1 << bits) - 1);
+                    let base = vbase;
+                    vbase += bits;
+                    if y_valid && base + bits <= width {
+                        while m != 0 {
+                            let i = m.trailing_zeros();
+                            emit!((base + i) as u16, vp);
+                            m &= m - 1;
+                        }
+                    } else {
+                        while m != 0 {
+                            let x = base + m.trailing_zeros();
+                            if y_valid && x < width {
+                                emit!(x as u16, vp);
+                            } else {
+                                dropped += 1;
+                            }
+                            m &= m - 1;
+                        }
+                    }
+                }
+                TIME_LOW => t = self.base + (w & 0xFFF) as i64,
+                TIME_HIGH => {
+                    self.time_high((w & 0xFFF) as u32, stats);
+                    t = self.t;
+                }
                 EXT_TRIGGER => triggers.push(Trigger {
-                    t: self.t,
+                    t,
                     id: ((w >> 8) & 0xF) as u8,
                     value: (w & 1) as u8,
                 }),
-                OTHERS | CONTINUED_4 | CONTINUED_12 => stats.unknown_words += 1,
-                _ => stats.unknown_words += 1,
+                // OTHERS, CONTINUED_4, CONTINUED_12 and unknown types (e.g. 0x9999 padding).
+                _ => unknown += 1,
             }
         }
-        used
+        cols.set_len(n);
+        self.t = t;
+        self.y = y;
+        self.y_valid = y_valid;
+        self.vbase = vbase;
+        self.vp = vp;
+        stats.unknown_words += unknown;
+        stats.out_of_sensor += dropped;
+        used + 2 * k
     }
 }
 

@@ -434,6 +434,27 @@ impl<'a> Columns<'a> {
     pub fn len(&self) -> usize {
         self.n
     }
+
+    /// Raw column pointers, current length and usable capacity, for hot loops that write
+    /// slots `len..cap` themselves and then call [`Columns::set_len`].
+    #[inline]
+    pub fn raw_parts(&mut self) -> (*mut i64, *mut u16, *mut u16, *mut u8, usize, usize) {
+        (
+            self.out.t.as_mut_ptr(),
+            self.out.x.as_mut_ptr(),
+            self.out.y.as_mut_ptr(),
+            self.out.p.as_mut_ptr(),
+            self.n,
+            self.limit,
+        )
+    }
+
+    /// Declare slots below `n` written (after writing them through [`Columns::raw_parts`]).
+    /// `n` is clamped to the capacity.
+    #[inline]
+    pub fn set_len(&mut self, n: usize) {
+        self.n = n.min(self.limit);
+    }
 }
 
 impl Drop for Columns<'_> {
