@@ -66,6 +66,26 @@ fn ours(bytes: &[u8]) -> u64 {
     n
 }
 
+/// Our decoder alone on the payload, fed 1 MiB slices like the crate below (no reader, no copy).
+fn ours_decoder(payload: &[u8]) -> u64 {
+    use rotorcast::formats::{evt3::Evt3Decoder, stream::WordDecoder, TimeShift};
+    let mut dec = Evt3Decoder::new(Geometry::GEN41, TimeShift::Default);
+    let mut b = EventBatch::with_capacity(DEFAULT_BATCH);
+    let (mut trig, mut stats) = (Vec::new(), Default::default());
+    let mut n = 0u64;
+    for chunk in payload.chunks(1 << 20) {
+        let mut rest = chunk;
+        while !rest.is_empty() {
+            let used = dec.decode(rest, &mut b, DEFAULT_BATCH, &mut trig, &mut stats);
+            rest = &rest[used..];
+            n += b.len() as u64;
+            black_box(&b);
+            b.clear();
+        }
+    }
+    n
+}
+
 fn evt3_crate(payload: &[u8]) -> u64 {
     let mut dec = evt3::Evt3Decoder::new();
     let mut sink = evt3::ColumnarEventSink::with_cd_capacity(1 << 20);
@@ -84,11 +104,13 @@ fn bench_one(c: &mut Criterion, name: &str, bytes: &[u8]) {
     let payload = &bytes[h.len as usize..];
     let n = ours(bytes);
     assert_eq!(n, evt3_crate(payload), "both decoders see the same events");
+    assert_eq!(n, ours_decoder(payload));
     let mut g = c.benchmark_group(format!("decode_evt3/{name}"));
     g.throughput(Throughput::Elements(n));
     g.sample_size(10);
     g.measurement_time(std::time::Duration::from_secs(8));
-    g.bench_function("rotorcast", |bch| bch.iter(|| ours(black_box(bytes))));
+    g.bench_function("rotorcast_reader", |bch| bch.iter(|| ours(black_box(bytes))));
+    g.bench_function("rotorcast_decoder", |bch| bch.iter(|| ours_decoder(black_box(payload))));
     g.bench_function("evt3_crate", |bch| bch.iter(|| evt3_crate(black_box(payload))));
     g.finish();
 }

@@ -132,6 +132,8 @@ impl WordDecoder for Evt3Decoder {
         let stop = cap - Self::MAX_PER_WORD;
         let (width, height) = (self.width, self.height);
         let mut t = self.t;
+        let (mut base, mut high, mut loops, shift) = (self.base, self.high, self.loops, self.shift);
+        let mut wraps = 0u64;
         let mut y = self.y;
         let mut y_valid = self.y_valid;
         let mut vbase = self.vbase;
@@ -195,10 +197,17 @@ impl WordDecoder for Evt3Decoder {
                         }
                     }
                 }
-                TIME_LOW => t = self.base + (w & 0xFFF) as i64,
+                TIME_LOW => t = base + (w & 0xFFF) as i64,
                 TIME_HIGH => {
-                    self.time_high((w & 0xFFF) as u32, stats);
-                    t = self.t;
+                    // Real streams repeat TIME_HIGH constantly: keep this path short.
+                    let h = (w & 0xFFF) as u32;
+                    if h < high && high - h >= WRAP_THRESHOLD {
+                        loops += 1 << 24;
+                        wraps += 1;
+                    }
+                    high = h;
+                    base = loops + ((h as i64) << 12) - shift;
+                    t = base;
                 }
                 EXT_TRIGGER => triggers.push(Trigger {
                     t,
@@ -211,6 +220,10 @@ impl WordDecoder for Evt3Decoder {
         }
         cols.set_len(n);
         self.t = t;
+        self.base = base;
+        self.high = high;
+        self.loops = loops;
+        stats.time_wraps += wraps;
         self.y = y;
         self.y_valid = y_valid;
         self.vbase = vbase;
