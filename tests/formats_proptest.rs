@@ -228,3 +228,35 @@ proptest! {
         let _ = decode_ignoring_errors(label(f), bytes);
     }
 }
+
+/// The mutation fuzzing above is not vacuous: mutated inputs both decode (with events) and
+/// fail with typed errors, for every format in the corpus.
+#[test]
+fn mutations_reach_both_decoding_and_errors() {
+    let corpus = corpus();
+    let mut s = 42u64;
+    let mut rnd = move || {
+        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        s >> 33
+    };
+    for (f, bytes) in &corpus {
+        let (mut ok_with_events, mut errors) = (0, 0);
+        for _ in 0..200 {
+            let mut b = bytes.clone();
+            for _ in 0..rnd() % 20 {
+                let k = rnd() as usize % b.len();
+                b[k] ^= rnd() as u8;
+            }
+            if rnd() % 2 == 0 {
+                let k = rnd() as usize % b.len();
+                b.truncate(k);
+            }
+            match decode_ignoring_errors(label(*f), b) {
+                Some(n) if n > 0 => ok_with_events += 1,
+                Some(_) => {}
+                None => errors += 1,
+            }
+        }
+        assert!(ok_with_events > 20 && errors > 20, "{f}: {ok_with_events} ok, {errors} errors");
+    }
+}

@@ -134,7 +134,7 @@ pub fn parse_geometry(s: &str) -> Option<Geometry> {
 pub fn raw_geometry(h: &Header) -> Option<Geometry> {
     let opt = |k| h.format_option(k).and_then(|v| v.parse::<u32>().ok());
     if let (Some(width), Some(height)) = (opt("width"), opt("height")) {
-        if width > 0 && height > 0 {
+        if (1..=65535).contains(&width) && (1..=65535).contains(&height) {
             return Some(Geometry { width, height });
         }
     }
@@ -152,7 +152,8 @@ pub fn raw_geometry(h: &Header) -> Option<Geometry> {
 pub fn dat_geometry(h: &Header) -> Option<Geometry> {
     let width: u32 = h.get_ci("Width")?.parse().ok()?;
     let height: u32 = h.get_ci("Height")?.parse().ok()?;
-    (width > 0 && height > 0).then_some(Geometry { width, height })
+    let ok = |v: u32| (1..=65535).contains(&v);
+    (ok(width) && ok(height)).then_some(Geometry { width, height })
 }
 
 #[cfg(test)]
