@@ -1,0 +1,265 @@
+//! [`Hdf5Source`]: streams `/CD/events` in file order, decoding the chunks a batch needs in
+//! parallel (rayon) straight into the caller's batch columns. Memory is the caller's batch plus
+//! one decoded chunk (≤ 65 535 events) for batches that start or end inside a chunk.
+
+use super::container::Container;
+use super::ecf::OutColumns;
+use crate::error::Result;
+use crate::events::{DecodeStats, EventBatch, EventSource, Geometry, Trigger};
+use rayon::prelude::*;
+
+/// A streaming reader of a Prophesee HDF5 event file. Times are as stored (no time shift).
+pub struct Hdf5Source {
+    c: Container,
+    geometry: Geometry,
+    /// Next event (dataset index) to deliver.
+    pos: u64,
+    /// A decoded chunk for deliveries that start or end inside it.
+    carry: EventBatch,
+    carry_chunk: Option<usize>,
+    scratch: Vec<u8>,
+    /// After a seek: drop leading events before this time.
+    skip_before: Option<i64>,
+    /// Stop before the first event at or after this time.
+    end_time: Option<i64>,
+    done: bool,
+    next_trigger: usize,
+    triggers_out: Vec<Trigger>,
+}
+
+impl Hdf5Source {
+    pub fn new(c: Container) -> Self {
+        Hdf5Source {
+            geometry: c.geometry,
+            c,
+            pos: 0,
+            carry: EventBatch::default(),
+            carry_chunk: None,
+            scratch: Vec::new(),
+            skip_before: None,
+            end_time: None,
+            done: false,
+            next_trigger: 0,
+            triggers_out: Vec::new(),
+        }
+    }
+
+    /// The parsed container (chunk table, index, triggers, whether geometry came from the file).
+    pub fn container(&self) -> &Container {
+        &self.c
+    }
+
+    /// Events in the file.
+    pub fn len(&self) -> u64 {
+        self.c.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.c.len == 0
+    }
+
+    /// Override the geometry (the file's attributes, or 1280×720 when it has none).
+    pub fn set_geometry(&mut self, g: Geometry) {
+        self.geometry = g;
+    }
+
+    /// First and last event times as stored, decoding only the last chunk; `None` when empty.
+    pub fn time_span(&self) -> Result<Option<(i64, i64)>> {
+        let Some(last) = self.c.chunks.len().checked_sub(1) else {
+            return Ok(None);
+        };
+        let first = self.c.chunk_first_time(0)?;
+        let mut b = EventBatch::default();
+        self.c.decode_chunk_append(last, &mut Vec::new(), &mut b)?;
+        Ok(b.t.last().map(|&t_last| (first, t_last)))
+    }
+
+    /// Restart the stream at the first event with time ≥ `t` (µs, as stored), using
+    /// `/CD/indexes` when present and a binary search over chunk start times otherwise. Events
+    /// are delivered from there in file order; triggers before `t` are skipped.
+    pub fn seek(&mut self, t: i64) -> Result<()> {
+        let start = match &self.c.index {
+            Some(ix) => ix.seek_point(t),
+            None => self.chunk_start_before(t)?,
+        };
+        self.seek_event(start);
+        self.skip_before = Some(t);
+        self.next_trigger = self
+            .c
+            .triggers
+            .iter()
+            .position(|tr| tr.t >= t)
+            .unwrap_or(self.c.triggers.len());
+        Ok(())
+    }
+
+    /// Restart the stream at event `index` (clipped to the file's length).
+    pub fn seek_event(&mut self, index: u64) {
+        self.pos = index.min(self.c.len);
+        self.skip_before = None;
+        self.done = false;
+        self.triggers_out.clear();
+    }
+
+    /// Stop the stream before the first event at or after `end` (µs); `None` reads to the end.
+    /// With [`seek`](Self::seek) this reads a time range `[start, end)`.
+    pub fn set_end_time(&mut self, end: Option<i64>) {
+        self.end_time = end;
+    }
+
+    /// First event of the last chunk whose first time is below `t` (binary search; assumes
+    /// chunks are in time order, as Metavision writes them).
+    fn chunk_start_before(&self, t: i64) -> Result<u64> {
+        let (mut lo, mut hi) = (0usize, self.c.chunks.len());
+        // Invariant: chunks before `lo` start before `t` or lo == 0; chunks at/after `hi` do not.
+        while lo + 1 < hi {
+            let mid = (lo + hi) / 2;
+            if self.c.chunk_first_time(mid)? < t {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Ok(self.c.chunks.get(lo).map_or(0, |c| c.first_event))
+    }
+
+    /// Append up to `max − batch.len()` events from `pos` on.
+    fn fill(&mut self, batch: &mut EventBatch, max: usize) -> Result<()> {
+        while batch.len() < max && self.pos < self.c.len {
+            let space = max - batch.len();
+            let ci = self.c.chunk_of(self.pos);
+            let chunk = self.c.chunks[ci];
+            if self.pos == chunk.first_event && space >= chunk.events {
+                let mut end = ci;
+                let mut total = 0;
+                while end < self.c.chunks.len() && total + self.c.chunks[end].events <= space {
+                    total += self.c.chunks[end].events;
+                    end += 1;
+                }
+                self.decode_whole(ci..end, total, batch)?;
+                self.pos += total as u64;
+            } else {
+                if self.carry_chunk != Some(ci) {
+                    self.carry.clear();
+                    self.carry_chunk = None;
+                    self.c
+                        .decode_chunk_append(ci, &mut self.scratch, &mut self.carry)?;
+                    self.carry_chunk = Some(ci);
+                }
+                let off = (self.pos - chunk.first_event) as usize;
+                let take = space.min(chunk.events - off);
+                let r = off..off + take;
+                batch.t.extend_from_slice(&self.carry.t[r.clone()]);
+                batch.x.extend_from_slice(&self.carry.x[r.clone()]);
+                batch.y.extend_from_slice(&self.carry.y[r.clone()]);
+                batch.p.extend_from_slice(&self.carry.p[r]);
+                self.pos += take as u64;
+            }
+        }
+        Ok(())
+    }
+
+    /// Decode whole chunks `range` (holding `total` events) in parallel into the end of `batch`.
+    fn decode_whole(
+        &mut self,
+        range: std::ops::Range<usize>,
+        total: usize,
+        batch: &mut EventBatch,
+    ) -> Result<()> {
+        let base = batch.len();
+        batch.t.resize(base + total, 0);
+        batch.x.resize(base + total, 0);
+        batch.y.resize(base + total, 0);
+        batch.p.resize(base + total, 0);
+        let mut parts = Vec::with_capacity(range.len());
+        {
+            let (mut t, mut x) = (&mut batch.t[base..], &mut batch.x[base..]);
+            let (mut y, mut p) = (&mut batch.y[base..], &mut batch.p[base..]);
+            for i in range {
+                let m = self.c.chunks[i].events;
+                let (t1, t2) = std::mem::take(&mut t).split_at_mut(m);
+                let (x1, x2) = std::mem::take(&mut x).split_at_mut(m);
+                let (y1, y2) = std::mem::take(&mut y).split_at_mut(m);
+                let (p1, p2) = std::mem::take(&mut p).split_at_mut(m);
+                (t, x, y, p) = (t2, x2, y2, p2);
+                parts.push((i, OutColumns { t: t1, x: x1, y: y1, p: p1 }));
+            }
+        }
+        let c = &self.c;
+        let results: Vec<Result<()>> = parts
+            .into_par_iter()
+            .map_init(Vec::new, |buf, (i, cols)| c.decode_chunk(i, buf, cols))
+            .collect();
+        if let Some(e) = results.into_iter().find_map(|r| r.err()) {
+            batch.truncate(base);
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    fn release_triggers(&mut self, upto: i64) {
+        let end = self.end_time.unwrap_or(i64::MAX);
+        while let Some(tr) = self.c.triggers.get(self.next_trigger) {
+            if tr.t > upto && !self.done {
+                break;
+            }
+            if tr.t < end {
+                self.triggers_out.push(*tr);
+            }
+            self.next_trigger += 1;
+        }
+    }
+}
+
+impl EventSource for Hdf5Source {
+    fn geometry(&self) -> Geometry {
+        self.geometry
+    }
+
+    fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
+        batch.clear();
+        let max = max.max(1);
+        while !self.done {
+            if let Err(e) = self.fill(batch, max) {
+                self.done = true;
+                batch.clear();
+                return Err(e);
+            }
+            if batch.is_empty() {
+                self.done = true;
+                break;
+            }
+            if let Some(t) = self.skip_before {
+                match batch.t.iter().position(|&ti| ti >= t) {
+                    Some(i) => {
+                        batch.drain_front(i);
+                        self.skip_before = None;
+                    }
+                    None => {
+                        batch.clear();
+                        continue;
+                    }
+                }
+            }
+            if let Some(end) = self.end_time {
+                if let Some(i) = batch.t.iter().position(|&ti| ti >= end) {
+                    batch.truncate(i);
+                    self.done = true;
+                }
+            }
+            let upto = batch.t.last().copied().unwrap_or(i64::MIN);
+            self.release_triggers(upto);
+            return Ok(!batch.is_empty());
+        }
+        self.release_triggers(i64::MAX);
+        Ok(false)
+    }
+
+    fn take_triggers(&mut self) -> Vec<Trigger> {
+        std::mem::take(&mut self.triggers_out)
+    }
+
+    fn stats(&self) -> DecodeStats {
+        DecodeStats::default()
+    }
+}

@@ -1,0 +1,156 @@
+//! Every Prophesee HDF5 fixture decodes to exactly its ground truth, through the streaming
+//! source, with triggers, seeking and time ranges.
+
+mod common;
+mod hdf5_support;
+
+use hdf5_support::{assert_same_events, read_truth};
+use rotorcast::events::{read_all, EventBatch, EventSource, Geometry};
+use rotorcast::formats::hdf5;
+use std::path::{Path, PathBuf};
+
+fn folder(name: &str) -> Option<PathBuf> {
+    if name == "a_small_50k" {
+        return Some(common::vendored("hdf5/a_small_50k"));
+    }
+    common::shared_fixture(&format!("hdf5/{name}"))
+}
+
+fn check_whole_file(dir: &Path, n_events: usize, n_chunks: usize) -> EventBatch {
+    let truth = read_truth(&dir.join("events.bin"));
+    assert_eq!(truth.len(), n_events);
+    let mut src = hdf5::open(&dir.join("events.hdf5")).unwrap();
+    assert_eq!(src.len(), n_events as u64);
+    assert_eq!(src.container().chunks.len(), n_chunks);
+    assert_eq!(src.geometry(), Geometry::GEN41, "no geometry attributes: FRED default");
+    assert!(!src.container().geometry_from_file);
+    let (got, _) = read_all(&mut src).unwrap();
+    assert_same_events(&got, &truth, &dir.display().to_string());
+    // Odd batch sizes exercise batches that start and end inside chunks.
+    let mut src = hdf5::open(&dir.join("events.hdf5")).unwrap();
+    let mut all = EventBatch::default();
+    let mut b = EventBatch::default();
+    let mut sizes = [1, 7, 16_383, 40_000, 3].iter().cycle();
+    while src.next_batch(&mut b, *sizes.next().unwrap()).unwrap() {
+        all.extend_from(&b);
+    }
+    assert_same_events(&all, &truth, "odd batch sizes");
+    truth
+}
+
+#[test]
+fn a_small_50k_decodes_to_its_ground_truth_including_the_short_last_chunk() {
+    let dir = folder("a_small_50k").unwrap();
+    let truth = check_whole_file(&dir, 50_000, 4);
+    let src = hdf5::open(&dir.join("events.hdf5")).unwrap();
+    assert_eq!(src.container().chunks[3].events, 848);
+    assert_eq!(src.time_span().unwrap(), Some((1011, 1_257_691)));
+    assert_eq!(truth.t[0], 1011);
+}
+
+#[test]
+fn b_multichunk_2m_decodes_to_its_ground_truth_with_its_ten_triggers() {
+    let Some(dir) = folder("b_multichunk_2M") else { return };
+    let truth = check_whole_file(&dir, 2_000_003, 123);
+    let mut src = hdf5::open(&dir.join("events.hdf5")).unwrap();
+    assert_eq!(src.container().chunks[122].events, 1155);
+    let mut b = EventBatch::default();
+    let mut triggers = vec![];
+    let mut last_t = i64::MIN;
+    while src.next_batch(&mut b, 100_000).unwrap() {
+        last_t = *b.t.last().unwrap();
+        for tr in src.take_triggers() {
+            assert!(tr.t <= last_t, "trigger at {} released before events reach it", tr.t);
+            triggers.push(tr);
+        }
+    }
+    triggers.extend(src.take_triggers());
+    assert_eq!(triggers.len(), 10);
+    assert_eq!(last_t, 5_029_979_606);
+    assert_eq!(triggers[0].t, 5_000_000_123);
+    assert!(triggers.iter().all(|t| t.value <= 1));
+    assert!(triggers.windows(2).all(|w| w[0].t <= w[1].t));
+    assert_eq!(truth.t[0], 5_000_000_123);
+}
+
+#[test]
+fn c_empty_yields_no_events_and_no_triggers() {
+    let Some(dir) = folder("c_empty") else { return };
+    check_whole_file(&dir, 0, 0);
+    let mut src = hdf5::open(&dir.join("events.hdf5")).unwrap();
+    assert!(src.container().index.is_none(), "no offset attribute");
+    assert_eq!(src.time_span().unwrap(), None);
+    src.seek(1000).unwrap();
+    assert!(!src.next_batch(&mut EventBatch::default(), 10).unwrap());
+    assert!(src.take_triggers().is_empty());
+}
+
+#[test]
+fn d_deep_btree_with_4375_sixteen_event_chunks_decodes_to_its_ground_truth() {
+    let Some(dir) = folder("d_deep_btree_chunk16") else { return };
+    check_whole_file(&dir, 70_000, 4375);
+}
+
+/// Events with time in [t0, t1), by brute force over the ground truth, from the first one ≥ t0.
+fn truth_range(truth: &EventBatch, t0: i64, t1: Option<i64>) -> EventBatch {
+    let start = truth.t.iter().position(|&t| t >= t0).unwrap_or(truth.len());
+    let mut out = EventBatch::default();
+    for i in start..truth.len() {
+        if t1.is_some_and(|e| truth.t[i] >= e) {
+            break;
+        }
+        out.push(truth.get(i));
+    }
+    out
+}
+
+#[test]
+fn seeking_by_time_through_the_index_matches_the_ground_truth() {
+    for name in ["a_small_50k", "b_multichunk_2M", "d_deep_btree_chunk16"] {
+        let Some(dir) = folder(name) else { continue };
+        let truth = read_truth(&dir.join("events.bin"));
+        let mut src = hdf5::open(&dir.join("events.hdf5")).unwrap();
+        assert!(src.container().index.is_some(), "{name} has /CD/indexes");
+        let (first, last) = (truth.t[0], *truth.t.last().unwrap());
+        let span = last - first;
+        for (k, frac) in [0.0, 0.001, 0.25, 0.5, 0.77, 0.999, 1.0].iter().enumerate() {
+            let t0 = first + (span as f64 * frac) as i64 + k as i64;
+            let t1 = (k % 2 == 0).then_some(t0 + 33_333);
+            src.seek(t0).unwrap();
+            src.set_end_time(t1);
+            let (got, _) = read_all(&mut src).unwrap();
+            let want = truth_range(&truth, t0, t1);
+            assert_same_events(&got, &want, &format!("{name} seek {t0} until {t1:?}"));
+        }
+        // Before the recording and past it.
+        src.set_end_time(None);
+        src.seek(first - 10_000).unwrap();
+        assert_eq!(read_all(&mut src).unwrap().0.len(), truth.len());
+        src.seek(last + 1).unwrap();
+        assert_eq!(read_all(&mut src).unwrap().0.len(), 0);
+    }
+}
+
+#[test]
+fn index_seek_points_are_at_or_before_the_first_event_at_their_time() {
+    let dir = folder("a_small_50k").unwrap();
+    let truth = read_truth(&dir.join("events.bin"));
+    let src = hdf5::open(&dir.join("events.hdf5")).unwrap();
+    let ix = src.container().index.clone().unwrap();
+    assert_eq!(ix.t_first, 1011);
+    assert_eq!(ix.ids.len(), 630);
+    for t in (truth.t[0]..*truth.t.last().unwrap()).step_by(997) {
+        let first_at = truth.t.iter().position(|&ti| ti >= t).unwrap() as u64;
+        let sp = ix.seek_point(t);
+        assert!(sp <= first_at, "seek point {sp} after first event {first_at} at t {t}");
+        // And useful: the point lies within 5 index steps (10 ms) before the wanted time.
+        assert!(truth.t[sp as usize] >= t - 5 * hdf5::container::INDEX_STEP_US, "t {t} sp {sp} t_sp {} first_at {first_at} k {}", truth.t[sp as usize], (t - 1011) / 2000 + 1);
+    }
+}
+
+#[test]
+fn a_missing_file_is_a_read_error_naming_it() {
+    let e = hdf5::open(Path::new("/nonexistent/events.hdf5")).err().unwrap();
+    assert!(e.to_string().contains("/nonexistent/events.hdf5"), "{e}");
+    assert_eq!(e.exit_code(), 2);
+}
