@@ -154,3 +154,17 @@ fn a_missing_file_is_a_read_error_naming_it() {
     assert!(e.to_string().contains("/nonexistent/events.hdf5"), "{e}");
     assert_eq!(e.exit_code(), 2);
 }
+
+#[test]
+fn events_outside_an_overridden_geometry_are_dropped_and_counted() {
+    let dir = folder("a_small_50k").unwrap();
+    let truth = read_truth(&dir.join("events.bin"));
+    let g = Geometry { width: 640, height: 480 };
+    let inside: EventBatch = truth.iter().filter(|e| g.contains(e.x as u32, e.y as u32)).collect();
+    assert!(inside.len() < truth.len() && !inside.is_empty());
+    let mut src = hdf5::open(&dir.join("events.hdf5")).unwrap();
+    src.set_geometry(g);
+    let (got, _) = read_all(&mut src).unwrap();
+    assert_same_events(&got, &inside, "inside 640x480");
+    assert_eq!(src.stats().out_of_sensor, (truth.len() - inside.len()) as u64);
+}

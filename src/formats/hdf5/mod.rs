@@ -10,7 +10,8 @@
 //!
 //! Times are used exactly as stored: no time shift is applied. Geometry comes from root
 //! attributes `width`/`height` (or `geometry = "WxH"`) and defaults to 1280×720 (FRED's camera)
-//! when the file has none; events are not filtered against it.
+//! when the file has none; events outside it are dropped and counted (`DecodeStats::out_of_sensor`),
+//! as the `.raw` readers do.
 
 pub mod container;
 pub mod ecf;

@@ -23,6 +23,7 @@ pub struct Hdf5Source {
     /// Stop before the first event at or after this time.
     end_time: Option<i64>,
     done: bool,
+    stats: DecodeStats,
     next_trigger: usize,
     triggers_out: Vec<Trigger>,
 }
@@ -39,6 +40,7 @@ impl Hdf5Source {
             skip_before: None,
             end_time: None,
             done: false,
+            stats: DecodeStats::default(),
             next_trigger: 0,
             triggers_out: Vec::new(),
         }
@@ -58,7 +60,8 @@ impl Hdf5Source {
         self.c.len == 0
     }
 
-    /// Override the geometry (the file's attributes, or 1280×720 when it has none).
+    /// Override the geometry (the file's attributes, or 1280×720 when it has none). Events
+    /// outside it are dropped and counted in [`DecodeStats::out_of_sensor`].
     pub fn set_geometry(&mut self, g: Geometry) {
         self.geometry = g;
     }
@@ -197,6 +200,27 @@ impl Hdf5Source {
         Ok(())
     }
 
+    /// Drop events outside the geometry (as the `.raw` readers do), counting them. Returns
+    /// true when nothing is left of the batch.
+    fn drop_out_of_sensor(&mut self, b: &mut EventBatch) -> bool {
+        let (w, h) = (self.geometry.width, self.geometry.height);
+        let outside = |x: u16, y: u16| x as u32 >= w || y as u32 >= h;
+        let bad = b.x.iter().zip(&b.y).filter(|(&x, &y)| outside(x, y)).count();
+        if bad == 0 {
+            return false;
+        }
+        self.stats.out_of_sensor += bad as u64;
+        let mut k = 0;
+        for i in 0..b.len() {
+            if !outside(b.x[i], b.y[i]) {
+                (b.t[k], b.x[k], b.y[k], b.p[k]) = (b.t[i], b.x[i], b.y[i], b.p[i]);
+                k += 1;
+            }
+        }
+        b.truncate(k);
+        k == 0
+    }
+
     fn release_triggers(&mut self, upto: i64) {
         let end = self.end_time.unwrap_or(i64::MAX);
         while let Some(tr) = self.c.triggers.get(self.next_trigger) {
@@ -229,6 +253,9 @@ impl EventSource for Hdf5Source {
                 self.done = true;
                 break;
             }
+            if self.drop_out_of_sensor(batch) {
+                continue;
+            }
             if let Some(t) = self.skip_before {
                 match batch.t.iter().position(|&ti| ti >= t) {
                     Some(i) => {
@@ -260,6 +287,6 @@ impl EventSource for Hdf5Source {
     }
 
     fn stats(&self) -> DecodeStats {
-        DecodeStats::default()
+        self.stats
     }
 }
