@@ -1,19 +1,15 @@
-use hdf5_pure::File;
+use rotorcast::events::{EventBatch, EventSource, DEFAULT_BATCH};
+use std::time::Instant;
 fn main() {
-    for p in std::env::args().skip(1) {
-        let f = File::open_streaming(&p).unwrap();
-        println!("== {p} root attrs {:?}", f.root().attrs());
-        println!("groups {:?}", f.root().groups());
-        for ds in ["/CD/events", "/CD/indexes", "/EXT_TRIGGER/events"] {
-            match f.dataset(ds) {
-                Ok(d) => {
-                    println!("{ds}: shape {:?} chunk {:?} filters {:?} layout {:?} attrs {:?} esize {:?}", d.shape(), d.chunk_shape(), d.filter_pipeline(), d.layout(), d.attrs(), d.element_size());
-                    println!("  datatype {:?}", d.datatype());
-                    match d.chunks() { Ok(c) => { println!("  nchunks {} first {:?} last {:?}", c.len(), c.first(), c.last()); } Err(e) => println!("  chunks err {e}") }
-                    if ds != "/CD/events" { match d.read_raw() { Ok(r) => println!("  raw {} bytes {:?}", r.len(), &r[..r.len().min(64)]), Err(e) => println!("  raw err {e}") } }
-                }
-                Err(e) => println!("{ds}: {e}"),
-            }
-        }
+    let p = std::path::PathBuf::from(std::env::args().nth(1).unwrap());
+    for _ in 0..3 {
+        let t = Instant::now();
+        let mut src = rotorcast::formats::hdf5::open(&p).unwrap();
+        let t_open = t.elapsed();
+        let mut b = EventBatch::with_capacity(DEFAULT_BATCH);
+        let mut n = 0;
+        while src.next_batch(&mut b, DEFAULT_BATCH).unwrap() { n += b.len(); }
+        let t_all = t.elapsed();
+        println!("open {:?} total {:?} n {n} -> {:.1} Mev/s", t_open, t_all, n as f64 / t_all.as_secs_f64() / 1e6);
     }
 }

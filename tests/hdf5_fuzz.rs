@@ -20,22 +20,45 @@ struct Tracking;
 static LARGEST: AtomicUsize = AtomicUsize::new(0);
 static PANICS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    static REPORTING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Note a request; print where a huge one comes from (once per request, not recursively).
+fn note(size: usize) {
+    LARGEST.fetch_max(size, Ordering::Relaxed);
+    if size >= ALLOC_LIMIT && !REPORTING.with(|r| r.replace(true)) {
+        eprintln!("huge allocation of {size} bytes:\n{}", std::backtrace::Backtrace::force_capture());
+        REPORTING.with(|r| r.set(false));
+    }
+}
+
 unsafe impl GlobalAlloc for Tracking {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        LARGEST.fetch_max(l.size(), Ordering::Relaxed);
+        note(l.size());
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, new: usize) -> *mut u8 {
-        LARGEST.fetch_max(new, Ordering::Relaxed);
+        note(new);
         unsafe { System.realloc(p, l, new) }
     }
 }
 
 #[global_allocator]
 static ALLOC: Tracking = Tracking;
+
+/// Fuzz tests run one at a time (the counters are global); returns the guard.
+fn exclusive() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let g = LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    count_panics();
+    PANICS.store(0, Ordering::SeqCst);
+    LARGEST.store(0, Ordering::SeqCst);
+    g
+}
 
 /// Count every panic, including ones caught inside the library.
 fn count_panics() {
@@ -128,7 +151,7 @@ fn vector_bytes(name: &str) -> Vec<u8> {
 
 #[test]
 fn mutated_ecf_streams_decode_or_fail_cleanly() {
-    count_panics();
+    let _g = exclusive();
     let vectors: Vec<Vec<u8>> = hdf5_support::VECTORS.iter().map(|n| vector_bytes(n)).collect();
     let mut runner = TestRunner::new(config(3000));
     let strategy = (0..vectors.len(), prop::collection::vec(mutation(64), 1..6));
@@ -164,7 +187,7 @@ fn mutated_ecf_streams_decode_or_fail_cleanly() {
 
 #[test]
 fn random_bytes_after_a_valid_header_decode_or_fail_cleanly() {
-    count_panics();
+    let _g = exclusive();
     let mut runner = TestRunner::new(config(2000));
     let strategy = (0u32..=0xFFFF, 0u32..4, any::<u64>(), prop::collection::vec(any::<u8>(), 0..2000));
     runner
@@ -198,7 +221,7 @@ fn read_container(path: &std::path::Path) -> Result<usize, String> {
 }
 
 fn fuzz_container(fixture: &str, default_cases: u32) {
-    count_panics();
+    let _g = exclusive();
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let src = if fixture == "a_small_50k" {
         dir.join("tests/data/hdf5/a_small_50k/events.hdf5")
@@ -221,7 +244,11 @@ fn fuzz_container(fixture: &str, default_cases: u32) {
             let mut data = original.clone();
             apply(&mut data, &muts);
             std::fs::write(&path, &data).unwrap();
-            match read_container(&path) {
+            LARGEST.store(0, Ordering::SeqCst);
+            let outcome = read_container(&path);
+            let largest = LARGEST.load(Ordering::SeqCst);
+            prop_assert!(largest < ALLOC_LIMIT, "allocation of {} bytes", largest);
+            match outcome {
                 Ok(_) => ok.set(ok.get() + 1),
                 Err(msg) => {
                     err.set(err.get() + 1);

@@ -90,7 +90,7 @@ impl Container {
         let file_len = file.metadata().map_err(|e| Error::read(path, e))?.len();
         // hdf5-pure parses untrusted metadata; keep a parser panic from taking the caller down.
         let meta = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            read_metadata(path, file_len)
+            read_metadata(path, &file, file_len)
         }))
         .unwrap_or_else(|_| {
             Err(Error::header(
@@ -341,12 +341,15 @@ fn dataset_len(path: &Path, name: &str, ds: &hdf5_pure::Dataset) -> Result<u64> 
     }
 }
 
-/// Read a small 1-D dataset's raw records, refusing a length the file cannot hold.
+/// Read a small unfiltered 1-D dataset's records (`/CD/indexes`, `/EXT_TRIGGER/events`)
+/// ourselves, by chunk address like the events: a forged length or chunk size is an error
+/// before any allocation it would imply (hdf5-pure's `read_raw` trusts stored chunk sizes).
 fn read_records(
     path: &Path,
     name: &str,
     ds: &hdf5_pure::Dataset,
     record: usize,
+    file: &std::fs::File,
     file_len: u64,
 ) -> Result<Vec<u8>> {
     let n = dataset_len(path, name, ds)?;
@@ -360,18 +363,91 @@ fn read_records(
     if n == 0 {
         return Ok(vec![]);
     }
-    let raw = ds.read_raw().map_err(|e| h5err(path, name, e))?;
-    if raw.len() as u64 != n * record as u64 {
-        return Err(Error::corrupt(
+    if !ds.filters().is_empty() {
+        return Err(Error::unsupported(
             path,
-            0,
-            format!("{name}: read {} bytes for {n} records", raw.len()),
+            format!("{name}: filtered ({:?}); only unfiltered is supported", ds.filters()),
         ));
     }
-    Ok(raw)
+    let mut out = vec![0u8; n as usize * record];
+    let read = |buf: &mut [u8], at: u64| -> Result<()> {
+        if at.saturating_add(buf.len() as u64) > file_len {
+            return Err(Error::corrupt(
+                path,
+                at,
+                format!("{name}: {} bytes at {at} run past the end of the file", buf.len()),
+            ));
+        }
+        read_exact_at(file, buf, at).map_err(|e| Error::read(path, e))
+    };
+    match ds.layout().map_err(|e| h5err(path, name, e))? {
+        hdf5_pure::Layout::Contiguous { address, .. } => match address {
+            Some(at) => read(&mut out, at)?,
+            None => {
+                return Err(Error::corrupt(
+                    path,
+                    0,
+                    format!("{name}: {n} records but no storage allocated"),
+                ))
+            }
+        },
+        hdf5_pure::Layout::Chunked { chunk_shape, .. } => {
+            let per = match chunk_shape.as_slice() {
+                [c] if *c > 0 => *c,
+                other => {
+                    return Err(Error::unsupported(
+                        path,
+                        format!("{name}: chunk shape {other:?}"),
+                    ))
+                }
+            };
+            let chunks = ds.chunks().map_err(|e| h5err(path, name, e))?;
+            let mut covered = 0u64;
+            for c in chunks {
+                let first = c.offset.first().copied().unwrap_or(u64::MAX);
+                if first >= n {
+                    continue;
+                }
+                let count = (n - first).min(per);
+                if first % per != 0 || c.storage_size < count * record as u64 {
+                    return Err(Error::corrupt(
+                        path,
+                        c.address,
+                        format!(
+                            "{name}: chunk at record {first} stores {} bytes for {count} records",
+                            c.storage_size
+                        ),
+                    ));
+                }
+                let at = (first as usize) * record;
+                read(&mut out[at..at + count as usize * record], c.address)?;
+                covered += count;
+            }
+            if covered != n {
+                return Err(Error::corrupt(
+                    path,
+                    0,
+                    format!("{name}: chunks cover {covered} of {n} records"),
+                ));
+            }
+        }
+        _ => {
+            // Compact (data inside the object header, so bounded by it) and anything else.
+            let raw = ds.read_raw().map_err(|e| h5err(path, name, e))?;
+            if raw.len() != out.len() {
+                return Err(Error::corrupt(
+                    path,
+                    0,
+                    format!("{name}: read {} bytes for {n} records", raw.len()),
+                ));
+            }
+            out = raw;
+        }
+    }
+    Ok(out)
 }
 
-fn read_metadata(path: &Path, file_len: u64) -> Result<Metadata> {
+fn read_metadata(path: &Path, file: &std::fs::File, file_len: u64) -> Result<Metadata> {
     let h5 = hdf5_pure::File::open_streaming(path).map_err(|e| h5err(path, "open", e))?;
     let ev = h5
         .dataset("/CD/events")
@@ -417,11 +493,11 @@ fn read_metadata(path: &Path, file_len: u64) -> Result<Metadata> {
     };
     let chunks = chunk_table(path, &ev, len, chunk_len, filtered, file_len)?;
     let index = match h5.dataset("/CD/indexes") {
-        Ok(ds) => read_index(path, &ds, len, file_len)?,
+        Ok(ds) => read_index(path, &ds, len, file, file_len)?,
         Err(_) => None,
     };
     let triggers = match h5.dataset("/EXT_TRIGGER/events") {
-        Ok(ds) => read_triggers(path, &ds, file_len)?,
+        Ok(ds) => read_triggers(path, &ds, file, file_len)?,
         Err(_) => vec![],
     };
     let attrs = h5.root().attrs().unwrap_or_default();
@@ -505,6 +581,7 @@ fn read_index(
     path: &Path,
     ds: &hdf5_pure::Dataset,
     len: u64,
+    file: &std::fs::File,
     file_len: u64,
 ) -> Result<Option<TimeIndex>> {
     let name = "/CD/indexes";
@@ -519,7 +596,7 @@ fn read_index(
     let Some(offset) = attrs.get("offset").and_then(attr_i64) else {
         return Ok(None);
     };
-    let raw = read_records(path, name, ds, INDEX_RECORD, file_len)?;
+    let raw = read_records(path, name, ds, INDEX_RECORD, file, file_len)?;
     if raw.len() < 2 * INDEX_RECORD {
         return Ok(None);
     }
@@ -533,7 +610,12 @@ fn read_index(
     }))
 }
 
-fn read_triggers(path: &Path, ds: &hdf5_pure::Dataset, file_len: u64) -> Result<Vec<Trigger>> {
+fn read_triggers(
+    path: &Path,
+    ds: &hdf5_pure::Dataset,
+    file: &std::fs::File,
+    file_len: u64,
+) -> Result<Vec<Trigger>> {
     let name = "/EXT_TRIGGER/events";
     check_record(
         path,
@@ -542,7 +624,7 @@ fn read_triggers(path: &Path, ds: &hdf5_pure::Dataset, file_len: u64) -> Result<
         TRIGGER_RECORD as u32,
         &[("p", (0, 2, true)), ("t", (8, 8, true)), ("id", (16, 2, true))],
     )?;
-    let raw = read_records(path, name, ds, TRIGGER_RECORD, file_len)?;
+    let raw = read_records(path, name, ds, TRIGGER_RECORD, file, file_len)?;
     raw.chunks_exact(TRIGGER_RECORD)
         .enumerate()
         .map(|(k, r)| {

@@ -198,56 +198,81 @@ fn decode_times(s: &[u8], mut pos: usize, t0: u64, t: &mut [i64]) -> Result<usiz
     let n = t.len();
     let mut cur = t0;
     let mut k = 0;
-    while k < n {
-        let b = byte_at(s, pos, "timestamps")?;
+    // Fast path for short runs (count < 15) away from the end: store a fixed block of 16
+    // (vector stores, no count-dependent loop); slots past the run are overwritten later.
+    while k + 16 <= n {
+        let Some(&b) = s.get(pos) else { break };
         let (hi, lo) = (b >> 4, b & 15);
-        if hi != 15 {
-            let run_at = pos;
-            pos += 1;
-            cur = cur.wrapping_add(hi as u64);
-            let count = if lo == 15 {
-                let c = u16_at(s, pos, "timestamp run length")? as usize;
-                pos += 2;
-                c
-            } else {
-                lo as usize
-            };
-            if count == 1 {
-                t[k] = cur as i64;
-                k += 1;
-            } else {
-                if count > n - k {
-                    return err(
-                        run_at,
-                        format!(
-                            "timestamp run of {count} passes the stream's {n} events (at event {k})"
-                        ),
-                    );
-                }
-                t[k..k + count].fill(cur as i64);
-                k += count;
-            }
-        } else {
-            // Delta escape: nibbles least significant first, while the high nibble is 15.
-            let mut dt = lo as u64;
-            let mut shift = 4u32;
-            pos += 1;
-            loop {
-                let b = byte_at(s, pos, "timestamps")?;
-                if b >> 4 != 15 {
-                    break;
-                }
-                if shift >= 64 {
-                    return err(pos, "time delta escape longer than 16 nibbles");
-                }
-                dt |= ((b & 15) as u64) << shift;
-                shift += 4;
-                pos += 1;
-            }
-            cur = cur.wrapping_add(dt);
+        if hi == 15 || lo == 15 {
+            time_step(s, &mut pos, &mut cur, t, &mut k)?;
+            continue;
         }
+        cur = cur.wrapping_add(hi as u64);
+        t[k..k + 16].copy_from_slice(&[cur as i64; 16]);
+        k += lo as usize;
+        pos += 1;
+    }
+    while k < n {
+        time_step(s, &mut pos, &mut cur, t, &mut k)?;
     }
     Ok(pos)
+}
+
+/// One element of section T, fully checked: a run byte (with its optional u16 count) or a
+/// delta escape.
+fn time_step(
+    s: &[u8],
+    pos: &mut usize,
+    cur: &mut u64,
+    t: &mut [i64],
+    k: &mut usize,
+) -> Result<(), EcfError> {
+    let n = t.len();
+    let b = byte_at(s, *pos, "timestamps")?;
+    let (hi, lo) = (b >> 4, b & 15);
+    if hi != 15 {
+        let run_at = *pos;
+        *pos += 1;
+        *cur = cur.wrapping_add(hi as u64);
+        let count = if lo == 15 {
+            let c = u16_at(s, *pos, "timestamp run length")? as usize;
+            *pos += 2;
+            c
+        } else {
+            lo as usize
+        };
+        if count > n - *k {
+            return err(
+                run_at,
+                format!(
+                    "timestamp run of {count} passes the stream's {n} events (at event {})",
+                    *k
+                ),
+            );
+        }
+        t[*k..*k + count].fill(*cur as i64);
+        *k += count;
+    } else {
+        // Delta escape: nibbles least significant first, while the high nibble is 15; the byte
+        // that ends it is the next run byte.
+        let mut dt = lo as u64;
+        let mut shift = 4u32;
+        *pos += 1;
+        loop {
+            let b = byte_at(s, *pos, "timestamps")?;
+            if b >> 4 != 15 {
+                break;
+            }
+            if shift >= 64 {
+                return err(*pos, "time delta escape longer than 16 nibbles");
+            }
+            dt |= ((b & 15) as u64) << shift;
+            shift += 4;
+            *pos += 1;
+        }
+        *cur = cur.wrapping_add(dt);
+    }
+    Ok(())
 }
 
 fn section<'a>(s: &'a [u8], pos: usize, len: usize, what: &str) -> Result<&'a [u8], EcfError> {
@@ -354,6 +379,18 @@ fn decode_p12(s: &[u8], pos: usize, x: &mut [u16], p: &mut [u8]) -> Result<usize
 fn decode_y_runs(s: &[u8], mut pos: usize, y: &mut [u16]) -> Result<usize, EcfError> {
     let n = y.len();
     let mut k = 0;
+    // Fast path for runs < 31 away from the end: a fixed 32-slot store, then advance by count.
+    while k + 32 <= n {
+        let Some(w) = s.get(pos..pos + 2) else { break };
+        let w = u16::from_le_bytes([w[0], w[1]]);
+        let count = (w & 31) as usize;
+        if count == 31 {
+            break;
+        }
+        y[k..k + 32].copy_from_slice(&[w >> 5; 32]);
+        k += count;
+        pos += 2;
+    }
     while k < n {
         let run_at = pos;
         let w = u16_at(s, pos, "y runs")?;
@@ -379,28 +416,44 @@ fn decode_y_runs(s: &[u8], mut pos: usize, y: &mut [u16]) -> Result<usize, EcfEr
     Ok(pos)
 }
 
+/// For each 5-bit x mask: the offsets of the values a word emits (0, then j + 1 for each set
+/// bit 4 − j), padded with zeros to 8.
+const MASK_OFFSETS: [[u16; 8]; 32] = {
+    let mut table = [[0u16; 8]; 32];
+    let mut m = 0;
+    while m < 32 {
+        let mut k = 1;
+        let mut j = 0;
+        while j < 5 {
+            if m & (0x10 >> j) != 0 {
+                table[m][k] = j as u16 + 1;
+                k += 1;
+            }
+            j += 1;
+        }
+        m += 1;
+    }
+    table
+};
+
 /// Section X: u16 words `x << 5 | mask`; mask bit `4 − j` adds `x + j + 1`. The last word may
 /// claim values past `n` (stale mask bits of the reference encoder): they are dropped.
 fn decode_x_masks(s: &[u8], mut pos: usize, x: &mut [u16]) -> Result<usize, EcfError> {
     let n = x.len();
     let mut k = 0;
-    // While a word's up to 6 values surely fit, write without per-value checks.
-    while k + 6 <= n {
-        let w = u16_at(s, pos, "x masks")?;
+    // Away from the end: store base + the mask's 8 precomputed offsets, advance by the number
+    // of values the word holds.
+    while k + 8 <= n {
+        let Some(w) = s.get(pos..pos + 2) else { break };
+        let w = u16::from_le_bytes([w[0], w[1]]);
         pos += 2;
-        let base = w >> 5;
-        x[k] = base;
-        k += 1;
-        let mut m = w & 31;
-        let mut j = 1;
-        while m != 0 {
-            if m & 0x10 != 0 {
-                x[k] = base + j;
-                k += 1;
-            }
-            m = (m << 1) & 31;
-            j += 1;
+        let (base, m) = (w >> 5, (w & 31) as usize);
+        let offs = &MASK_OFFSETS[m];
+        let dst = &mut x[k..k + 8];
+        for j in 0..8 {
+            dst[j] = base + offs[j];
         }
+        k += 1 + m.count_ones() as usize;
     }
     while k < n {
         let w = u16_at(s, pos, "x masks")?;
@@ -422,6 +475,17 @@ fn decode_x_masks(s: &[u8], mut pos: usize, x: &mut [u16]) -> Result<usize, EcfE
 fn decode_p_runs(s: &[u8], mut pos: usize, p: &mut [u8]) -> Result<usize, EcfError> {
     let n = p.len();
     let mut k = 0;
+    // Fast path for runs < 127 away from the end: a fixed 128-slot store.
+    while k + 128 <= n {
+        let Some(&b) = s.get(pos) else { break };
+        let count = (b & 127) as usize;
+        if count == 127 {
+            break;
+        }
+        p[k..k + 128].copy_from_slice(&[b >> 7; 128]);
+        k += count;
+        pos += 1;
+    }
     while k < n {
         let run_at = pos;
         let b = byte_at(s, pos, "polarity runs")?;
