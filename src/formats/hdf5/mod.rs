@@ -7,6 +7,8 @@
 //!   geometry), through the pure-Rust `hdf5-pure` crate.
 //! - [`Hdf5Source`]: the streaming [`EventSource`](crate::events::EventSource), decoding chunks
 //!   in parallel, with time seeking.
+//! - [`Hdf5Writer`] ([`create`]): an [`EventSink`](crate::events::EventSink) writing the same
+//!   layout with ECF chunks.
 //!
 //! Times are used exactly as stored: no time shift is applied. Geometry comes from root
 //! attributes `width`/`height` (or `geometry = "WxH"`) and defaults to 1280×720 (FRED's camera)
@@ -16,9 +18,11 @@
 pub mod container;
 pub mod ecf;
 mod source;
+pub mod writer;
 
 pub use container::{Container, DEFAULT_GEOMETRY, ECF_FILTER_ID};
 pub use source::Hdf5Source;
+pub use writer::{create, Hdf5Writer};
 
 use crate::error::Result;
 use std::path::Path;
