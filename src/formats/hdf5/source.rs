@@ -126,10 +126,12 @@ impl Hdf5Source {
         Ok(self.c.chunks.get(lo).map_or(0, |c| c.first_event))
     }
 
-    /// Append up to `max − batch.len()` events from `pos` on.
-    fn fill(&mut self, batch: &mut EventBatch, max: usize) -> Result<()> {
-        while batch.len() < max && self.pos < self.c.len {
-            let space = max - batch.len();
+    /// Write up to `max − filled` events from `pos` on into `batch` after its first `filled`
+    /// events; returns the new fill. Columns may be longer than the fill (stale slots are
+    /// overwritten rather than cleared and re-zeroed: reusing a batch costs no memset).
+    fn fill(&mut self, batch: &mut EventBatch, mut filled: usize, max: usize) -> Result<usize> {
+        while filled < max && self.pos < self.c.len {
+            let space = max - filled;
             let ci = self.c.chunk_of(self.pos);
             let chunk = self.c.chunks[ci];
             if self.pos == chunk.first_event && space >= chunk.events {
@@ -139,7 +141,8 @@ impl Hdf5Source {
                     total += self.c.chunks[end].events;
                     end += 1;
                 }
-                self.decode_whole(ci..end, total, batch)?;
+                self.decode_whole(ci..end, filled, total, batch)?;
+                filled += total;
                 self.pos += total as u64;
             } else {
                 if self.carry_chunk != Some(ci) {
@@ -151,29 +154,29 @@ impl Hdf5Source {
                 }
                 let off = (self.pos - chunk.first_event) as usize;
                 let take = space.min(chunk.events - off);
-                let r = off..off + take;
-                batch.t.extend_from_slice(&self.carry.t[r.clone()]);
-                batch.x.extend_from_slice(&self.carry.x[r.clone()]);
-                batch.y.extend_from_slice(&self.carry.y[r.clone()]);
-                batch.p.extend_from_slice(&self.carry.p[r]);
+                let (r, w) = (off..off + take, filled..filled + take);
+                ensure_len(batch, filled + take);
+                batch.t[w.clone()].copy_from_slice(&self.carry.t[r.clone()]);
+                batch.x[w.clone()].copy_from_slice(&self.carry.x[r.clone()]);
+                batch.y[w.clone()].copy_from_slice(&self.carry.y[r.clone()]);
+                batch.p[w].copy_from_slice(&self.carry.p[r]);
+                filled += take;
                 self.pos += take as u64;
             }
         }
-        Ok(())
+        Ok(filled)
     }
 
-    /// Decode whole chunks `range` (holding `total` events) in parallel into the end of `batch`.
+    /// Decode whole chunks `range` (holding `total` events) in parallel into `batch` from
+    /// event `base` on.
     fn decode_whole(
         &mut self,
         range: std::ops::Range<usize>,
+        base: usize,
         total: usize,
         batch: &mut EventBatch,
     ) -> Result<()> {
-        let base = batch.len();
-        batch.t.resize(base + total, 0);
-        batch.x.resize(base + total, 0);
-        batch.y.resize(base + total, 0);
-        batch.p.resize(base + total, 0);
+        ensure_len(batch, base + total);
         let mut parts = Vec::with_capacity(range.len());
         {
             let (mut t, mut x) = (&mut batch.t[base..], &mut batch.x[base..]);
@@ -194,7 +197,6 @@ impl Hdf5Source {
             .map_init(Vec::new, |buf, (i, cols)| c.decode_chunk(i, buf, cols))
             .collect();
         if let Some(e) = results.into_iter().find_map(|r| r.err()) {
-            batch.truncate(base);
             return Err(e);
         }
         Ok(())
@@ -235,19 +237,37 @@ impl Hdf5Source {
     }
 }
 
+/// Make every column at least `n` long (zeroing only the growth).
+fn ensure_len(b: &mut EventBatch, n: usize) {
+    if b.t.len() < n {
+        b.t.resize(n, 0);
+    }
+    if b.x.len() < n {
+        b.x.resize(n, 0);
+    }
+    if b.y.len() < n {
+        b.y.resize(n, 0);
+    }
+    if b.p.len() < n {
+        b.p.resize(n, 0);
+    }
+}
+
 impl EventSource for Hdf5Source {
     fn geometry(&self) -> Geometry {
         self.geometry
     }
 
     fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
-        batch.clear();
         let max = max.max(1);
         while !self.done {
-            if let Err(e) = self.fill(batch, max) {
-                self.done = true;
-                batch.clear();
-                return Err(e);
+            match self.fill(batch, 0, max) {
+                Ok(filled) => batch.truncate(filled),
+                Err(e) => {
+                    self.done = true;
+                    batch.clear();
+                    return Err(e);
+                }
             }
             if batch.is_empty() {
                 self.done = true;
@@ -278,6 +298,7 @@ impl EventSource for Hdf5Source {
             self.release_triggers(upto);
             return Ok(!batch.is_empty());
         }
+        batch.clear();
         self.release_triggers(i64::MAX);
         Ok(false)
     }
