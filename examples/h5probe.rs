@@ -2,7 +2,7 @@ use rotorcast::events::{EventBatch, EventSource, DEFAULT_BATCH};
 use std::time::Instant;
 fn main() {
     let p = std::path::PathBuf::from(std::env::args().nth(1).unwrap());
-    for _ in 0..3 {
+    for _ in 0..std::env::var("ITERS").ok().and_then(|s| s.parse().ok()).unwrap_or(3) {
         let t = Instant::now();
         let mut src = rotorcast::formats::hdf5::open(&p).unwrap();
         let t_open = t.elapsed();

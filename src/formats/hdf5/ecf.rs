@@ -288,6 +288,34 @@ fn section<'a>(s: &'a [u8], pos: usize, len: usize, what: &str) -> Result<&'a [u
     }
 }
 
+/// Four 24-bit values from 3 little-endian u32 words (`g` holds at least 12 bytes).
+#[inline(always)]
+fn unpack24(g: &[u8]) -> [u32; 4] {
+    let w0 = u32::from_le_bytes([g[0], g[1], g[2], g[3]]);
+    let w1 = u32::from_le_bytes([g[4], g[5], g[6], g[7]]);
+    let w2 = u32::from_le_bytes([g[8], g[9], g[10], g[11]]);
+    [
+        w0 >> 8,
+        (w0 & 0xFF) | (w1 >> 16) << 8,
+        (w1 & 0xFFFF) | (w2 >> 24) << 16,
+        w2 & 0xFF_FFFF,
+    ]
+}
+
+/// Four 12-bit values from 3 little-endian u16 words (`g` holds at least 6 bytes).
+#[inline(always)]
+fn unpack12(g: &[u8]) -> [u16; 4] {
+    let w0 = u16::from_le_bytes([g[0], g[1]]);
+    let w1 = u16::from_le_bytes([g[2], g[3]]);
+    let w2 = u16::from_le_bytes([g[4], g[5]]);
+    [
+        w0 >> 4,
+        (w0 & 0xF) | (w1 >> 8) << 4,
+        (w1 & 0xFF) | (w2 >> 12) << 8,
+        w2 & 0xFFF,
+    ]
+}
+
 /// Section P24: y, x, p in 24 bits, 4 events per 3 little-endian u32 words.
 fn decode_p24(
     s: &[u8],
@@ -299,17 +327,6 @@ fn decode_p24(
     let n = x.len();
     let groups = n.div_ceil(4);
     let sec = section(s, pos, groups * 12, "packed y/x/p")?;
-    let unpack = |g: &[u8]| -> [u32; 4] {
-        let w0 = u32::from_le_bytes([g[0], g[1], g[2], g[3]]);
-        let w1 = u32::from_le_bytes([g[4], g[5], g[6], g[7]]);
-        let w2 = u32::from_le_bytes([g[8], g[9], g[10], g[11]]);
-        [
-            w0 >> 8,
-            (w0 & 0xFF) | (w1 >> 16) << 8,
-            (w1 & 0xFFFF) | (w2 >> 24) << 16,
-            w2 & 0xFF_FFFF,
-        ]
-    };
     let full = n / 4;
     let (xs, ys, ps) = (&mut x[..full * 4], &mut y[..full * 4], &mut p[..full * 4]);
     for (((g, xg), yg), pg) in sec
@@ -318,7 +335,7 @@ fn decode_p24(
         .zip(ys.chunks_exact_mut(4))
         .zip(ps.chunks_exact_mut(4))
     {
-        let v = unpack(g);
+        let v = unpack24(g);
         for j in 0..4 {
             yg[j] = ((v[j] >> 12) & 0x7FF) as u16;
             xg[j] = ((v[j] >> 1) & 0x7FF) as u16;
@@ -326,7 +343,7 @@ fn decode_p24(
         }
     }
     if full * 4 < n {
-        let v = unpack(&sec[full * 12..]);
+        let v = unpack24(&sec[full * 12..]);
         for j in 0..n - full * 4 {
             y[full * 4 + j] = ((v[j] >> 12) & 0x7FF) as u16;
             x[full * 4 + j] = ((v[j] >> 1) & 0x7FF) as u16;
@@ -341,17 +358,6 @@ fn decode_p12(s: &[u8], pos: usize, x: &mut [u16], p: &mut [u8]) -> Result<usize
     let n = x.len();
     let groups = n.div_ceil(4);
     let sec = section(s, pos, groups * 6, "packed x/p")?;
-    let unpack = |g: &[u8]| -> [u16; 4] {
-        let w0 = u16::from_le_bytes([g[0], g[1]]);
-        let w1 = u16::from_le_bytes([g[2], g[3]]);
-        let w2 = u16::from_le_bytes([g[4], g[5]]);
-        [
-            w0 >> 4,
-            (w0 & 0xF) | (w1 >> 8) << 4,
-            (w1 & 0xFF) | (w2 >> 12) << 8,
-            w2 & 0xFFF,
-        ]
-    };
     let full = n / 4;
     let (xs, ps) = (&mut x[..full * 4], &mut p[..full * 4]);
     for ((g, xg), pg) in sec
@@ -359,14 +365,14 @@ fn decode_p12(s: &[u8], pos: usize, x: &mut [u16], p: &mut [u8]) -> Result<usize
         .zip(xs.chunks_exact_mut(4))
         .zip(ps.chunks_exact_mut(4))
     {
-        let v = unpack(g);
+        let v = unpack12(g);
         for j in 0..4 {
             xg[j] = v[j] >> 1;
             pg[j] = (v[j] & 1) as u8;
         }
     }
     if full * 4 < n {
-        let v = unpack(&sec[full * 6..]);
+        let v = unpack12(&sec[full * 6..]);
         for j in 0..n - full * 4 {
             x[full * 4 + j] = v[j] >> 1;
             p[full * 4 + j] = (v[j] & 1) as u8;

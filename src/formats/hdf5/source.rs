@@ -24,6 +24,8 @@ pub struct Hdf5Source {
     end_time: Option<i64>,
     done: bool,
     stats: DecodeStats,
+    /// Events outside the geometry in the batch being filled (counted while decoding).
+    outside: usize,
     next_trigger: usize,
     triggers_out: Vec<Trigger>,
 }
@@ -41,6 +43,7 @@ impl Hdf5Source {
             end_time: None,
             done: false,
             stats: DecodeStats::default(),
+            outside: 0,
             next_trigger: 0,
             triggers_out: Vec::new(),
         }
@@ -159,7 +162,8 @@ impl Hdf5Source {
                 batch.t[w.clone()].copy_from_slice(&self.carry.t[r.clone()]);
                 batch.x[w.clone()].copy_from_slice(&self.carry.x[r.clone()]);
                 batch.y[w.clone()].copy_from_slice(&self.carry.y[r.clone()]);
-                batch.p[w].copy_from_slice(&self.carry.p[r]);
+                batch.p[w.clone()].copy_from_slice(&self.carry.p[r]);
+                self.outside += count_outside(&batch.x[w.clone()], &batch.y[w], self.geometry);
                 filled += take;
                 self.pos += take as u64;
             }
@@ -192,25 +196,34 @@ impl Hdf5Source {
             }
         }
         let c = &self.c;
-        let results: Vec<Result<()>> = parts
+        let g = self.geometry;
+        // Each task also counts its events outside the geometry, while they are in cache.
+        let results: Vec<Result<usize>> = parts
             .into_par_iter()
-            .map_init(Vec::new, |buf, (i, cols)| c.decode_chunk(i, buf, cols))
+            .map_init(Vec::new, |buf, (i, cols)| {
+                let OutColumns { t, x, y, p } = cols;
+                let reborrowed = OutColumns { t: &mut *t, x: &mut *x, y: &mut *y, p: &mut *p };
+                c.decode_chunk(i, buf, reborrowed)?;
+                Ok(count_outside(x, y, g))
+            })
             .collect();
-        if let Some(e) = results.into_iter().find_map(|r| r.err()) {
-            return Err(e);
+        let mut outside = 0;
+        for r in results {
+            outside += r?;
         }
+        self.outside += outside;
         Ok(())
     }
 
-    /// Drop events outside the geometry (as the `.raw` readers do), counting them. Returns
-    /// true when nothing is left of the batch.
+    /// Drop events outside the geometry (as the `.raw` readers do) when the fill counted any,
+    /// counting them. Returns true when nothing is left of the batch.
     fn drop_out_of_sensor(&mut self, b: &mut EventBatch) -> bool {
-        let (w, h) = (self.geometry.width, self.geometry.height);
-        let outside = |x: u16, y: u16| x as u32 >= w || y as u32 >= h;
-        let bad = b.x.iter().zip(&b.y).filter(|(&x, &y)| outside(x, y)).count();
+        let bad = std::mem::take(&mut self.outside);
         if bad == 0 {
             return false;
         }
+        let (w, h) = (self.geometry.width, self.geometry.height);
+        let outside = |x: u16, y: u16| x as u32 >= w || y as u32 >= h;
         self.stats.out_of_sensor += bad as u64;
         let mut k = 0;
         for i in 0..b.len() {
@@ -237,6 +250,14 @@ impl Hdf5Source {
     }
 }
 
+/// Events of columns `x`, `y` outside `g` (branch-free, so it vectorises).
+fn count_outside(x: &[u16], y: &[u16], g: Geometry) -> usize {
+    x.iter()
+        .zip(y)
+        .map(|(&x, &y)| ((x as u32 >= g.width) | (y as u32 >= g.height)) as usize)
+        .sum()
+}
+
 /// Make every column at least `n` long (zeroing only the growth).
 fn ensure_len(b: &mut EventBatch, n: usize) {
     if b.t.len() < n {
@@ -261,6 +282,7 @@ impl EventSource for Hdf5Source {
     fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
         let max = max.max(1);
         while !self.done {
+            self.outside = 0;
             match self.fill(batch, 0, max) {
                 Ok(filled) => batch.truncate(filled),
                 Err(e) => {
