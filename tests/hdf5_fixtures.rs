@@ -168,3 +168,57 @@ fn events_outside_an_overridden_geometry_are_dropped_and_counted() {
     assert_same_events(&got, &inside, "inside 640x480");
     assert_eq!(src.stats().out_of_sensor, (truth.len() - inside.len()) as u64);
 }
+
+#[test]
+fn a_corrupt_chunk_is_an_error_naming_file_chunk_and_byte_offset() {
+    let dir = folder("a_small_50k").unwrap();
+    let original = std::fs::read(dir.join("events.hdf5")).unwrap();
+    let chunk = hdf5::open(&dir.join("events.hdf5")).unwrap().container().chunks[2];
+    let tmp = tempfile::tempdir().unwrap();
+    let at = chunk.address as usize;
+
+    // A forged count: the stream claims 100 events where the dataset needs 16 384.
+    let mut data = original.clone();
+    let flags = data[at] & 3;
+    data[at..at + 4].copy_from_slice(&(100u32 << 2 | flags as u32).to_le_bytes());
+    let path = tmp.path().join("forged_n.hdf5");
+    std::fs::write(&path, &data).unwrap();
+    let mut src = hdf5::open(&path).unwrap();
+    let mut b = EventBatch::default();
+    let mut delivered = 0;
+    let err = loop {
+        match src.next_batch(&mut b, 16_384) {
+            Ok(true) => delivered += b.len(),
+            Ok(false) => panic!("corruption not detected"),
+            Err(e) => break e,
+        }
+    };
+    assert_eq!(delivered, 2 * 16_384, "chunks 0 and 1 are intact and delivered");
+    match &err {
+        rotorcast::Error::Corrupt { path: p, offset, msg } => {
+            assert_eq!(p, &path);
+            assert_eq!(*offset, chunk.address);
+            assert!(msg.contains("chunk 2 (events 32768..49152)"), "{msg}");
+            assert!(msg.contains("holds 100 events"), "{msg}");
+        }
+        other => panic!("wrong error {other:?}"),
+    }
+    assert_eq!(err.exit_code(), 2);
+    assert!(!src.next_batch(&mut b, 16_384).unwrap(), "the stream ends after an error");
+
+    // Garbage inside the timestamps: the offset lies inside the chunk's stored bytes.
+    let mut data = original;
+    for b in &mut data[at + 12..at + 40] {
+        *b = 0xF0; // a delta escape longer than 16 nibbles
+    }
+    let path = tmp.path().join("bad_times.hdf5");
+    std::fs::write(&path, &data).unwrap();
+    let err = read_all(&mut hdf5::open(&path).unwrap()).unwrap_err();
+    match err {
+        rotorcast::Error::Corrupt { offset, msg, .. } => {
+            assert!((chunk.address..chunk.address + chunk.stored_size as u64).contains(&offset));
+            assert!(msg.contains("chunk 2") && msg.contains("16 nibbles"), "{msg}");
+        }
+        other => panic!("wrong error {other:?}"),
+    }
+}
