@@ -31,9 +31,17 @@ fn every_reference_vector_decodes_to_its_expected_events_with_its_encoding() {
         assert_eq!(want.len() as u64, m[name]["n"].as_u64().unwrap(), "{name}");
         assert_eq!(stream.len() as u64, m[name]["ecf_bytes"].as_u64().unwrap());
         let h = ecf::header(&stream).unwrap();
-        assert_eq!(h.coords.name(), m[name]["variant"].as_str().unwrap(), "{name}");
+        assert_eq!(
+            h.coords.name(),
+            m[name]["variant"].as_str().unwrap(),
+            "{name}"
+        );
         let mut got = EventBatch::default();
-        assert_eq!(ecf::decode(&stream, &mut got).unwrap(), want.len(), "{name}");
+        assert_eq!(
+            ecf::decode(&stream, &mut got).unwrap(),
+            want.len(),
+            "{name}"
+        );
         assert_same_events(&got, &want, name);
     }
 }
@@ -55,16 +63,27 @@ fn our_encoder_picks_the_reference_encoding_and_reproduces_its_bytes() {
         };
         let mut ours = vec![];
         let coords = ecf::encode(&slice(&input), None, &mut ours).unwrap();
-        assert_eq!(coords, ecf::header(&stream).unwrap().coords, "{name}: encoding choice");
+        assert_eq!(
+            coords,
+            ecf::header(&stream).unwrap().coords,
+            "{name}: encoding choice"
+        );
         let mut back = EventBatch::default();
         ecf::decode(&ours, &mut back).unwrap();
         assert_same_events(&back, &events, name);
         if ours != stream {
-            assert_eq!(ours.len(), stream.len(), "{name}: same size even where padding differs");
+            assert_eq!(
+                ours.len(),
+                stream.len(),
+                "{name}: same size even where padding differs"
+            );
             differing.push(name);
         }
     }
-    assert_eq!(differing, stale, "vectors whose bytes differ from the reference encoder's");
+    assert_eq!(
+        differing, stale,
+        "vectors whose bytes differ from the reference encoder's"
+    );
 }
 
 #[test]
@@ -74,22 +93,40 @@ fn backwards_timestamps_are_clamped_like_the_reference_v09() {
     assert_ne!(input.t, expected.t, "the vector is lossy");
     let mut s = vec![];
     ecf::encode(&slice(&input), None, &mut s).unwrap();
-    assert_eq!(s, std::fs::read(vector("v09_unsorted_ts_lossy", "ecf")).unwrap());
+    assert_eq!(
+        s,
+        std::fs::read(vector("v09_unsorted_ts_lossy", "ecf")).unwrap()
+    );
     let mut got = EventBatch::default();
     ecf::decode(&s, &mut got).unwrap();
     assert_same_events(&got, &expected, "v09");
     // The clamp is the running maximum.
     let mut max = i64::MIN;
-    let clamped: Vec<i64> = input.t.iter().map(|&t| { max = max.max(t); max }).collect();
+    let clamped: Vec<i64> = input
+        .t
+        .iter()
+        .map(|&t| {
+            max = max.max(t);
+            max
+        })
+        .collect();
     assert_eq!(got.t, clamped);
 }
 
 #[test]
 fn the_encoder_rejects_what_ecf_cannot_store() {
     let ev = |x, y, p, t| Event { x, y, p, t };
-    for bad in [ev(2048, 0, 0, 0), ev(0, 2048, 0, 0), ev(0, 0, 2, 0), ev(0, 0, 0, -1)] {
+    for bad in [
+        ev(2048, 0, 0, 0),
+        ev(0, 2048, 0, 0),
+        ev(0, 0, 2, 0),
+        ev(0, 0, 0, -1),
+    ] {
         let b: EventBatch = [bad].into_iter().collect();
-        assert!(ecf::encode(&slice(&b), None, &mut vec![]).is_err(), "{bad:?}");
+        assert!(
+            ecf::encode(&slice(&b), None, &mut vec![]).is_err(),
+            "{bad:?}"
+        );
     }
     let b: EventBatch = (0..65_536).map(|i| ev(0, 0, 0, i)).collect();
     assert!(matches!(
@@ -124,9 +161,17 @@ fn chunk_strategy(max_n: usize) -> impl Strategy<Value = EventBatch> {
                     let (xx, yy) = if line {
                         ((x as usize + k + k / 3).min(2047) as u16, y)
                     } else {
-                        ((x as usize * 7 + k * 131) as u16 % 2048, (y as usize + k * 3) as u16 % 2048)
+                        (
+                            (x as usize * 7 + k * 131) as u16 % 2048,
+                            (y as usize + k * 3) as u16 % 2048,
+                        )
                     };
-                    b.push(Event { t: t + (k / 5) as i64, x: xx, y: yy, p: p ^ (k % 2) as u8 & line as u8 });
+                    b.push(Event {
+                        t: t + (k / 5) as i64,
+                        x: xx,
+                        y: yy,
+                        p: p ^ (k % 2) as u8 & line as u8,
+                    });
                 }
                 t += (len / 5) as i64; // keep times non-decreasing (the lossless case)
             }
@@ -179,7 +224,12 @@ proptest! {
 #[test]
 fn a_full_65535_event_chunk_round_trips_in_every_encoding() {
     let b: EventBatch = (0..ecf::MAX_EVENTS as i64)
-        .map(|i| Event { t: i / 3, x: (i % 2048) as u16, y: (i / 700 % 2048) as u16, p: (i / 5 % 2) as u8 })
+        .map(|i| Event {
+            t: i / 3,
+            x: (i % 2048) as u16,
+            y: (i / 700 % 2048) as u16,
+            p: (i / 5 % 2) as u8,
+        })
         .collect();
     for coords in Coords::ALL {
         let mut s = vec![];

@@ -28,7 +28,10 @@ thread_local! {
 fn note(size: usize) {
     LARGEST.fetch_max(size, Ordering::Relaxed);
     if size >= ALLOC_LIMIT && !REPORTING.with(|r| r.replace(true)) {
-        eprintln!("huge allocation of {size} bytes:\n{}", std::backtrace::Backtrace::force_capture());
+        eprintln!(
+            "huge allocation of {size} bytes:\n{}",
+            std::backtrace::Backtrace::force_capture()
+        );
         REPORTING.with(|r| r.set(false));
     }
 }
@@ -73,7 +76,9 @@ fn count_panics() {
 }
 
 fn config(default_cases: u32) -> Config {
-    let cases = std::env::var("HDF5_FUZZ_CASES").ok().and_then(|s| s.parse().ok());
+    let cases = std::env::var("HDF5_FUZZ_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok());
     Config {
         cases: cases.unwrap_or(default_cases),
         failure_persistence: None,
@@ -103,9 +108,20 @@ fn mutation(hot_len: usize) -> impl Strategy<Value = Mutation> {
         (pos.clone(), any::<u8>()).prop_map(|(at, value)| Mutation::Set { at, value }),
         (0usize..usize::MAX / 2).prop_map(|keep| Mutation::Truncate { keep }),
         prop::collection::vec(any::<u8>(), 1..64).prop_map(|extra| Mutation::Extend { extra }),
-        (pos.clone(), prop_oneof![any::<u32>(), Just(u32::MAX), Just(0xFFFF << 2), Just(0x3FFFF << 2)])
+        (
+            pos.clone(),
+            prop_oneof![
+                any::<u32>(),
+                Just(u32::MAX),
+                Just(0xFFFF << 2),
+                Just(0x3FFFF << 2)
+            ]
+        )
             .prop_map(|(at, value)| Mutation::ForgeU32 { at, value }),
-        (pos, prop_oneof![any::<u64>(), Just(u64::MAX), Just(1 << 40), Just(0)])
+        (
+            pos,
+            prop_oneof![any::<u64>(), Just(u64::MAX), Just(1 << 40), Just(0)]
+        )
             .prop_map(|(at, value)| Mutation::ForgeU64 { at, value }),
     ]
 }
@@ -152,7 +168,10 @@ fn vector_bytes(name: &str) -> Vec<u8> {
 #[test]
 fn mutated_ecf_streams_decode_or_fail_cleanly() {
     let _g = exclusive();
-    let vectors: Vec<Vec<u8>> = hdf5_support::VECTORS.iter().map(|n| vector_bytes(n)).collect();
+    let vectors: Vec<Vec<u8>> = hdf5_support::VECTORS
+        .iter()
+        .map(|n| vector_bytes(n))
+        .collect();
     let mut runner = TestRunner::new(config(3000));
     let strategy = (0..vectors.len(), prop::collection::vec(mutation(64), 1..6));
     let (ok, err) = (std::cell::Cell::new(0u32), std::cell::Cell::new(0u32));
@@ -189,7 +208,12 @@ fn mutated_ecf_streams_decode_or_fail_cleanly() {
 fn random_bytes_after_a_valid_header_decode_or_fail_cleanly() {
     let _g = exclusive();
     let mut runner = TestRunner::new(config(2000));
-    let strategy = (0u32..=0xFFFF, 0u32..4, any::<u64>(), prop::collection::vec(any::<u8>(), 0..2000));
+    let strategy = (
+        0u32..=0xFFFF,
+        0u32..4,
+        any::<u64>(),
+        prop::collection::vec(any::<u8>(), 0..2000),
+    );
     runner
         .run(&strategy, |(n, flags, t0, body)| {
             let mut s = (n << 2 | flags).to_le_bytes().to_vec();
@@ -252,7 +276,11 @@ fn fuzz_container(fixture: &str, default_cases: u32) {
                 Ok(_) => ok.set(ok.get() + 1),
                 Err(msg) => {
                     err.set(err.get() + 1);
-                    prop_assert!(msg.contains("mutated.hdf5"), "error does not name the file: {}", msg);
+                    prop_assert!(
+                        msg.contains("mutated.hdf5"),
+                        "error does not name the file: {}",
+                        msg
+                    );
                     // Group by message shape: the text after the file name, digits elided.
                     let kind = msg
                         .split_once("mutated.hdf5")
@@ -270,8 +298,16 @@ fn fuzz_container(fixture: &str, default_cases: u32) {
     let (ok, err, kinds) = (ok.get(), err.get(), kinds.into_inner());
     eprintln!("{fixture} container fuzz: {ok} read, {err} rejected; error kinds {kinds:#?}");
     assert!(err > 0, "mutations were detected at all");
-    assert_eq!(PANICS.load(Ordering::SeqCst), 0, "a panic happened (see stderr)");
-    assert!(LARGEST.load(Ordering::Relaxed) < ALLOC_LIMIT, "largest allocation {}", LARGEST.load(Ordering::Relaxed));
+    assert_eq!(
+        PANICS.load(Ordering::SeqCst),
+        0,
+        "a panic happened (see stderr)"
+    );
+    assert!(
+        LARGEST.load(Ordering::Relaxed) < ALLOC_LIMIT,
+        "largest allocation {}",
+        LARGEST.load(Ordering::Relaxed)
+    );
 }
 
 #[test]

@@ -8,7 +8,13 @@ use hdf5_support::{assert_same_events, read_truth};
 use rotorcast::events::{read_all, Event, EventBatch, EventSink, EventSource, Geometry, Trigger};
 use rotorcast::formats::hdf5;
 
-fn write(path: &std::path::Path, g: Geometry, events: &EventBatch, triggers: &[Trigger], batch: usize) {
+fn write(
+    path: &std::path::Path,
+    g: Geometry,
+    events: &EventBatch,
+    triggers: &[Trigger],
+    batch: usize,
+) {
     let mut w: Box<dyn EventSink> = Box::new(hdf5::create(path, g).unwrap());
     let mut i = 0;
     while i < events.len() {
@@ -28,8 +34,16 @@ fn write(path: &std::path::Path, g: Geometry, events: &EventBatch, triggers: &[T
 fn a_written_copy_of_a_small_50k_reads_back_identically_with_index_and_triggers() {
     let truth = read_truth(&common::vendored("hdf5/a_small_50k/events.bin"));
     let triggers = vec![
-        Trigger { t: 2000, id: 0, value: 1 },
-        Trigger { t: 600_000, id: 3, value: 0 },
+        Trigger {
+            t: 2000,
+            id: 0,
+            value: 1,
+        },
+        Trigger {
+            t: 600_000,
+            id: 3,
+            value: 0,
+        },
     ];
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("copy.hdf5");
@@ -55,7 +69,13 @@ fn a_written_copy_of_a_small_50k_reads_back_identically_with_index_and_triggers(
     // Our encoder reproduces the reference's choices: the same stored chunk sizes as the
     // Prophesee-written original.
     let original = hdf5::open(&common::vendored("hdf5/a_small_50k/events.hdf5")).unwrap();
-    let sizes = |s: &hdf5::Hdf5Source| s.container().chunks.iter().map(|c| c.stored_size).collect::<Vec<_>>();
+    let sizes = |s: &hdf5::Hdf5Source| {
+        s.container()
+            .chunks
+            .iter()
+            .map(|c| c.stored_size)
+            .collect::<Vec<_>>()
+    };
     assert_eq!(sizes(&src), sizes(&original));
 }
 
@@ -76,7 +96,12 @@ fn many_chunks_build_a_multi_level_chunk_btree_that_reads_back() {
     // 64 chunks fill one B-tree leaf: 71 chunks need two leaves under a root node.
     let n = 16_384 * 70 + 5;
     let events: EventBatch = (0..n as i64)
-        .map(|i| Event { t: 10 + i / 7, x: (i * 31 % 1280) as u16, y: (i / 50 % 720) as u16, p: (i % 3 == 0) as u8 })
+        .map(|i| Event {
+            t: 10 + i / 7,
+            x: (i * 31 % 1280) as u16,
+            y: (i / 50 % 720) as u16,
+            p: (i % 3 == 0) as u8,
+        })
         .collect();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("many.hdf5");

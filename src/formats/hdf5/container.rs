@@ -247,7 +247,9 @@ impl Container {
         read_exact_at(&self.file, &mut b[..need], c.address)
             .map_err(|e| Error::read(&self.path, e))?;
         let at = if c.ecf { 4 } else { 8 };
-        Ok(i64::from_le_bytes(b[at..at + 8].try_into().unwrap_or([0; 8])))
+        Ok(i64::from_le_bytes(
+            b[at..at + 8].try_into().unwrap_or([0; 8]),
+        ))
     }
 }
 
@@ -366,7 +368,10 @@ fn read_records(
     if !ds.filters().is_empty() {
         return Err(Error::unsupported(
             path,
-            format!("{name}: filtered ({:?}); only unfiltered is supported", ds.filters()),
+            format!(
+                "{name}: filtered ({:?}); only unfiltered is supported",
+                ds.filters()
+            ),
         ));
     }
     let mut out = vec![0u8; n as usize * record];
@@ -375,7 +380,10 @@ fn read_records(
             return Err(Error::corrupt(
                 path,
                 at,
-                format!("{name}: {} bytes at {at} run past the end of the file", buf.len()),
+                format!(
+                    "{name}: {} bytes at {at} run past the end of the file",
+                    buf.len()
+                ),
             ));
         }
         read_exact_at(file, buf, at).map_err(|e| Error::read(path, e))
@@ -519,7 +527,9 @@ fn chunk_table(
     filtered: bool,
     file_len: u64,
 ) -> Result<Vec<ChunkInfo>> {
-    let mut raw = ev.chunks().map_err(|e| h5err(path, "/CD/events chunk index", e))?;
+    let mut raw = ev
+        .chunks()
+        .map_err(|e| h5err(path, "/CD/events chunk index", e))?;
     raw.sort_by_key(|c| c.offset.first().copied().unwrap_or(u64::MAX));
     let needed = len.div_ceil(chunk_len as u64);
     let mut chunks = Vec::with_capacity(needed.min(raw.len() as u64) as usize);
@@ -622,7 +632,11 @@ fn read_triggers(
         name,
         ds,
         TRIGGER_RECORD as u32,
-        &[("p", (0, 2, true)), ("t", (8, 8, true)), ("id", (16, 2, true))],
+        &[
+            ("p", (0, 2, true)),
+            ("t", (8, 8, true)),
+            ("id", (16, 2, true)),
+        ],
     )?;
     let raw = read_records(path, name, ds, TRIGGER_RECORD, file, file_len)?;
     raw.chunks_exact(TRIGGER_RECORD)

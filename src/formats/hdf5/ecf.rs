@@ -97,7 +97,10 @@ pub fn header(stream: &[u8]) -> Result<Header, EcfError> {
     let h = u32::from_le_bytes([stream[0], stream[1], stream[2], stream[3]]);
     let n = (h >> 2) as usize;
     if n > MAX_EVENTS {
-        return err(0, format!("header claims {n} events, more than {MAX_EVENTS}"));
+        return err(
+            0,
+            format!("header claims {n} events, more than {MAX_EVENTS}"),
+        );
     }
     // F1 is tested first, as the reference decoder does.
     let coords = if h & 0b10 != 0 {
@@ -645,7 +648,10 @@ pub fn encode(
             return Err(bad("p", ev.p[i] as i64));
         }
         if ev.t[i] < 0 {
-            return Err(EncodeError::NegativeTime { index: i, t: ev.t[i] });
+            return Err(EncodeError::NegativeTime {
+                index: i,
+                t: ev.t[i],
+            });
         }
     }
     let coords = coords.unwrap_or_else(|| {
@@ -801,7 +807,13 @@ mod tests {
 
     #[test]
     fn each_encoding_round_trips_a_small_chunk() {
-        let b = batch(&[(5, 1, 2, 1), (5, 2, 2, 0), (40, 3, 2, 1), (41, 2047, 2047, 0), (41, 0, 0, 1)]);
+        let b = batch(&[
+            (5, 1, 2, 1),
+            (5, 2, 2, 0),
+            (40, 3, 2, 1),
+            (41, 2047, 2047, 0),
+            (41, 0, 0, 1),
+        ]);
         for c in Coords::ALL {
             let mut s = vec![];
             encode(&EventSlice::of(&b, 0..b.len()), Some(c), &mut s).unwrap();

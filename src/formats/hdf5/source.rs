@@ -192,7 +192,15 @@ impl Hdf5Source {
                 let (y1, y2) = std::mem::take(&mut y).split_at_mut(m);
                 let (p1, p2) = std::mem::take(&mut p).split_at_mut(m);
                 (t, x, y, p) = (t2, x2, y2, p2);
-                parts.push((i, OutColumns { t: t1, x: x1, y: y1, p: p1 }));
+                parts.push((
+                    i,
+                    OutColumns {
+                        t: t1,
+                        x: x1,
+                        y: y1,
+                        p: p1,
+                    },
+                ));
             }
         }
         let c = &self.c;
@@ -202,7 +210,12 @@ impl Hdf5Source {
             .into_par_iter()
             .map_init(Vec::new, |buf, (i, cols)| {
                 let OutColumns { t, x, y, p } = cols;
-                let reborrowed = OutColumns { t: &mut *t, x: &mut *x, y: &mut *y, p: &mut *p };
+                let reborrowed = OutColumns {
+                    t: &mut *t,
+                    x: &mut *x,
+                    y: &mut *y,
+                    p: &mut *p,
+                };
                 c.decode_chunk(i, buf, reborrowed)?;
                 Ok(count_outside(x, y, g))
             })

@@ -92,10 +92,7 @@ impl Hdf5Writer {
         self.scratch.clear();
         let ev = EventSlice::of(&self.pending, 0..self.pending.len());
         ecf::encode(&ev, None, &mut self.scratch).map_err(|e| {
-            Error::unsupported(
-                &self.path,
-                format!("event {} onwards: {e}", self.n_events),
-            )
+            Error::unsupported(&self.path, format!("event {} onwards: {e}", self.n_events))
         })?;
         let bytes = std::mem::take(&mut self.scratch);
         let address = self.put(&bytes)?;
@@ -152,8 +149,11 @@ impl EventSink for Hdf5Writer {
         self.flush_chunk()?;
         let n = self.n_events;
         // /CD/events: ECF chunks already on disk; its B-tree now.
-        let ev_chunks: Vec<(u64, u64, u32)> =
-            self.chunks.iter().map(|c| (c.first, c.address, c.size)).collect();
+        let ev_chunks: Vec<(u64, u64, u32)> = self
+            .chunks
+            .iter()
+            .map(|c| (c.first, c.address, c.size))
+            .collect();
         let ev_btree = self.chunk_btree(&ev_chunks, CHUNK_EVENTS as u64)?;
         // /CD/indexes and /EXT_TRIGGER/events: unfiltered, written whole chunks at a time.
         let index_rows: Vec<u8> = if n == 0 {
@@ -182,22 +182,43 @@ impl EventSink for Hdf5Writer {
 
         let ev_type = compound(
             EVENT_RECORD as u32,
-            &[("x", 0, 2, false), ("y", 2, 2, false), ("p", 4, 2, true), ("t", 8, 8, true)],
+            &[
+                ("x", 0, 2, false),
+                ("y", 2, 2, false),
+                ("p", 4, 2, true),
+                ("t", 8, 8, true),
+            ],
         );
-        let ix_type = compound(INDEX_RECORD as u32, &[("id", 0, 8, false), ("ts", 8, 8, true)]);
+        let ix_type = compound(
+            INDEX_RECORD as u32,
+            &[("id", 0, 8, false), ("ts", 8, 8, true)],
+        );
         let tr_type = compound(
             TRIGGER_RECORD as u32,
             &[("p", 0, 2, true), ("t", 8, 8, true), ("id", 16, 2, true)],
         );
-        let mut ev_msgs = dataset_messages(n, &ev_type, CHUNK_EVENTS as u32, EVENT_RECORD, ev_btree);
+        let mut ev_msgs =
+            dataset_messages(n, &ev_type, CHUNK_EVENTS as u32, EVENT_RECORD, ev_btree);
         ev_msgs.push((0x000B, ecf_pipeline()));
         let ev_oh = self.put(&object_header(&ev_msgs))?;
-        let mut ix_msgs = dataset_messages(n_index, &ix_type, CHUNK_EVENTS as u32, INDEX_RECORD, index_btree);
+        let mut ix_msgs = dataset_messages(
+            n_index,
+            &ix_type,
+            CHUNK_EVENTS as u32,
+            INDEX_RECORD,
+            index_btree,
+        );
         if let Some(first) = self.t_first {
             ix_msgs.push((0x000C, string_attr("offset", &(-first).to_string())));
         }
         let ix_oh = self.put(&object_header(&ix_msgs))?;
-        let tr_msgs = dataset_messages(n_trig, &tr_type, CHUNK_EVENTS as u32, TRIGGER_RECORD, trig_btree);
+        let tr_msgs = dataset_messages(
+            n_trig,
+            &tr_type,
+            CHUNK_EVENTS as u32,
+            TRIGGER_RECORD,
+            trig_btree,
+        );
         let tr_oh = self.put(&object_header(&tr_msgs))?;
 
         let cd = self.group(&[("events", ev_oh), ("indexes", ix_oh)], vec![])?;
@@ -242,11 +263,15 @@ impl Hdf5Writer {
         }
         // Each entry: (first key: (size, offset), child address); plus the end offset.
         let end = chunks.last().map_or(0, |c| c.0 + chunk_len);
-        let mut level: Vec<((u32, u64), u64)> = chunks.iter().map(|&(f, a, s)| ((s, f), a)).collect();
+        let mut level: Vec<((u32, u64), u64)> =
+            chunks.iter().map(|&(f, a, s)| ((s, f), a)).collect();
         let mut depth = 0u8;
         loop {
             let mut next = vec![];
-            let groups: Vec<_> = level.chunks(2 * CHUNK_BTREE_K).map(|g| g.to_vec()).collect();
+            let groups: Vec<_> = level
+                .chunks(2 * CHUNK_BTREE_K)
+                .map(|g| g.to_vec())
+                .collect();
             let single = groups.len() == 1;
             for (gi, g) in groups.iter().enumerate() {
                 let end_key = groups.get(gi + 1).map_or(end, |ng| ng[0].0 .1);
@@ -310,7 +335,10 @@ impl Hdf5Writer {
         tree.extend_from_slice(&0u64.to_le_bytes());
         tree.extend_from_slice(&snod_addr.to_le_bytes());
         tree.extend_from_slice(&offsets.last().copied().unwrap_or(0).to_le_bytes());
-        tree.resize(24 + (2 * GROUP_INTERNAL_K + 1) * 8 + 2 * GROUP_INTERNAL_K * 8, 0);
+        tree.resize(
+            24 + (2 * GROUP_INTERNAL_K + 1) * 8 + 2 * GROUP_INTERNAL_K * 8,
+            0,
+        );
         let tree_addr = self.put(&tree)?;
         let mut stab = tree_addr.to_le_bytes().to_vec();
         stab.extend_from_slice(&heap_addr.to_le_bytes());
