@@ -270,3 +270,36 @@ fn a_corrupt_chunk_is_an_error_naming_file_chunk_and_byte_offset() {
         other => panic!("wrong error {other:?}"),
     }
 }
+
+#[test]
+fn seeking_without_an_index_or_with_a_wrong_one_still_finds_every_event() {
+    let dir = folder("a_small_50k").unwrap();
+    let truth = read_truth(&dir.join("events.bin"));
+    let data = std::fs::read(dir.join("events.hdf5")).unwrap();
+    let src = hdf5::open(&dir.join("events.hdf5")).unwrap();
+    // Where the /CD/indexes records sit: find entry 2's bytes {124, 2002}.
+    let entry2: Vec<u8> = [124u64.to_le_bytes(), 2002i64.to_le_bytes()].concat();
+    let at = data.windows(16).position(|w| w == entry2.as_slice()).unwrap();
+    let n_entries = src.container().index.as_ref().unwrap().ids.len();
+    let tmp = tempfile::tempdir().unwrap();
+    let t0 = 700_000;
+    let want = truth_range(&truth, t0, None);
+    // (a) every id pushed forward by 5000 events: the check catches it and falls back.
+    let mut forward = data.clone();
+    for k in 2..n_entries {
+        let p = at + (k - 2) * 16;
+        let id = u64::from_le_bytes(forward[p..p + 8].try_into().unwrap());
+        forward[p..p + 8].copy_from_slice(&(id + 5000).to_le_bytes());
+    }
+    // (b) a non-monotonic index is ignored.
+    let mut shuffled = data;
+    shuffled[at + 16..at + 24].copy_from_slice(&1u64.to_le_bytes());
+    for (name, bytes) in [("forward", forward), ("shuffled", shuffled)] {
+        let path = tmp.path().join(format!("{name}.hdf5"));
+        std::fs::write(&path, bytes).unwrap();
+        let mut src = hdf5::open(&path).unwrap();
+        src.seek(t0).unwrap();
+        let (got, _) = read_all(&mut src).unwrap();
+        assert_same_events(&got, &want, name);
+    }
+}

@@ -610,10 +610,13 @@ fn read_index(
     if raw.len() < 2 * INDEX_RECORD {
         return Ok(None);
     }
-    let ids = raw
+    let ids: Vec<u64> = raw
         .chunks_exact(INDEX_RECORD)
         .map(|r| u64::from_le_bytes(r[..8].try_into().unwrap_or([0; 8])).min(len))
         .collect();
+    if ids.windows(2).any(|w| w[1] < w[0]) {
+        return Ok(None); // not a usable seek index; seeking falls back to chunk start times
+    }
     Ok(Some(TimeIndex {
         t_first: offset.checked_neg().unwrap_or(i64::MAX),
         ids,

@@ -82,11 +82,16 @@ impl Hdf5Source {
 
     /// Restart the stream at the first event with time ≥ `t` (µs, as stored), using
     /// `/CD/indexes` when present and a binary search over chunk start times otherwise. Events
-    /// are delivered from there in file order; triggers before `t` are skipped.
+    /// are delivered from there in file order; triggers before `t` are skipped. Assumes
+    /// time-sorted events, as Metavision writes them. An index point is checked (the event
+    /// before it must precede `t`); one that fails falls back to the binary search, so a wrong
+    /// index cannot make a seek skip events.
     pub fn seek(&mut self, t: i64) -> Result<()> {
-        let start = match &self.c.index {
-            Some(ix) => ix.seek_point(t),
-            None => self.chunk_start_before(t)?,
+        let from_index = self.c.index.as_ref().map(|ix| ix.seek_point(t));
+        let start = match from_index {
+            Some(0) => 0,
+            Some(sp) if self.event_time(sp - 1)? < t => sp,
+            _ => self.chunk_start_before(t)?,
         };
         self.seek_event(start);
         self.skip_before = Some(t);
@@ -111,6 +116,19 @@ impl Hdf5Source {
     /// With [`seek`](Self::seek) this reads a time range `[start, end)`.
     pub fn set_end_time(&mut self, end: Option<i64>) {
         self.end_time = end;
+    }
+
+    /// Time of event `index` (< len), decoding its chunk into the carry buffer.
+    fn event_time(&mut self, index: u64) -> Result<i64> {
+        let ci = self.c.chunk_of(index);
+        if self.carry_chunk != Some(ci) {
+            self.carry.clear();
+            self.carry_chunk = None;
+            self.c
+                .decode_chunk_append(ci, &mut self.scratch, &mut self.carry)?;
+            self.carry_chunk = Some(ci);
+        }
+        Ok(self.carry.t[(index - self.c.chunks[ci].first_event) as usize])
     }
 
     /// First event of the last chunk whose first time is below `t` (binary search; assumes
@@ -148,13 +166,7 @@ impl Hdf5Source {
                 filled += total;
                 self.pos += total as u64;
             } else {
-                if self.carry_chunk != Some(ci) {
-                    self.carry.clear();
-                    self.carry_chunk = None;
-                    self.c
-                        .decode_chunk_append(ci, &mut self.scratch, &mut self.carry)?;
-                    self.carry_chunk = Some(ci);
-                }
+                self.event_time(self.pos)?; // loads chunk `ci` into the carry
                 let off = (self.pos - chunk.first_event) as usize;
                 let take = space.min(chunk.events - off);
                 let (r, w) = (off..off + take, filled..filled + take);
