@@ -232,7 +232,12 @@ fn random_bytes_after_a_valid_header_decode_or_fail_cleanly() {
 /// Open and fully read a (possibly corrupt) container; every error must name the file.
 fn read_container(path: &std::path::Path) -> Result<usize, String> {
     let mut src = hdf5::open(path).map_err(|e| e.to_string())?;
-    let _ = src.time_span();
+    // Seek into the middle (index or chunk-time path), read a little, then restart.
+    if let Ok(Some((first, last))) = src.time_span() {
+        let _ = src.seek(first / 2 + last / 2);
+        let _ = src.next_batch(&mut EventBatch::default(), 1000);
+    }
+    src.seek_event(0);
     let mut b = EventBatch::default();
     let mut n = 0;
     loop {
