@@ -111,3 +111,37 @@ fn many_chunks_build_a_multi_level_chunk_btree_that_reads_back() {
     let (got, _) = read_all(&mut src).unwrap();
     assert_same_events(&got, &events, "71 chunks");
 }
+
+#[test]
+fn events_the_codec_cannot_store_or_absurd_time_spans_are_errors_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.hdf5");
+    let wide: EventBatch = [Event {
+        t: 0,
+        x: 3000,
+        y: 1,
+        p: 0,
+    }]
+    .into_iter()
+    .collect();
+    let mut w: Box<dyn EventSink> = Box::new(hdf5::create(&path, Geometry::GEN41).unwrap());
+    w.write_batch(&wide).unwrap();
+    let e = w.finish().unwrap_err();
+    assert!(
+        e.to_string().contains("bad.hdf5") && e.to_string().contains("x = 3000"),
+        "{e}"
+    );
+    // A jump of 2^62 µs would need an index of 2^52 entries: refused, not allocated.
+    let jump: EventBatch = [0, 1 << 62]
+        .iter()
+        .map(|&t| Event {
+            t,
+            x: 1,
+            y: 1,
+            p: 0,
+        })
+        .collect();
+    let mut w = hdf5::create(&path, Geometry::GEN41).unwrap();
+    let e = w.write_batch(&jump).unwrap_err();
+    assert!(e.to_string().contains("time index"), "{e}");
+}

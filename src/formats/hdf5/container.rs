@@ -54,7 +54,7 @@ impl TimeIndex {
         if self.ids.len() < 2 || t <= self.t_first {
             return 0;
         }
-        let k = ((t - self.t_first) / INDEX_STEP_US) as usize + 1;
+        let k = (t.saturating_sub(self.t_first) / INDEX_STEP_US) as usize + 1;
         self.ids[k.min(self.ids.len() - 1)]
     }
 }

@@ -25,6 +25,8 @@ const SUPERBLOCK_BYTES: u64 = 96;
 const CHUNK_BTREE_K: usize = 32;
 const GROUP_LEAF_K: usize = 4;
 const GROUP_INTERNAL_K: usize = 16;
+/// Bound on `/CD/indexes` entries kept in memory (16 bytes each; 2^26 entries = 37 hours).
+const MAX_INDEX_ENTRIES: i64 = 1 << 26;
 
 /// A streaming writer of Prophesee HDF5 event files.
 pub struct Hdf5Writer {
@@ -108,14 +110,24 @@ impl Hdf5Writer {
     }
 
     /// Extend the index for the event with dataset id `id` at time `t`.
-    fn index_event(&mut self, id: u64, t: i64) {
+    fn index_event(&mut self, id: u64, t: i64) -> Result<()> {
         let first = *self.t_first.get_or_insert(t);
         // A running maximum keeps the index monotonic when times step back.
         self.t_max = self.t_max.max(t);
-        let rel = self.t_max - first;
+        let rel = self.t_max.saturating_sub(first);
+        if rel / INDEX_STEP_US >= MAX_INDEX_ENTRIES {
+            return Err(Error::unsupported(
+                &self.path,
+                format!(
+                    "event {id} at t = {t} µs is {rel} µs after the first event: the time index \
+                     would exceed {MAX_INDEX_ENTRIES} entries"
+                ),
+            ));
+        }
         while self.index.len() as i64 - 1 <= rel / INDEX_STEP_US {
             self.index.push((id, rel));
         }
+        Ok(())
     }
 }
 
@@ -126,7 +138,7 @@ impl EventSink for Hdf5Writer {
             let take = (CHUNK_EVENTS - self.pending.len()).min(batch.len() - i);
             for k in i..i + take {
                 let id = self.n_events + self.pending.len() as u64 + (k - i) as u64;
-                self.index_event(id, batch.t[k]);
+                self.index_event(id, batch.t[k])?;
             }
             self.pending.t.extend_from_slice(&batch.t[i..i + take]);
             self.pending.x.extend_from_slice(&batch.x[i..i + take]);
@@ -209,7 +221,10 @@ impl EventSink for Hdf5Writer {
             index_btree,
         );
         if let Some(first) = self.t_first {
-            ix_msgs.push((0x000C, string_attr("offset", &(-first).to_string())));
+            ix_msgs.push((
+                0x000C,
+                string_attr("offset", &first.saturating_neg().to_string()),
+            ));
         }
         let ix_oh = self.put(&object_header(&ix_msgs))?;
         let tr_msgs = dataset_messages(
