@@ -18,6 +18,7 @@ pub mod dat;
 pub mod evt2;
 pub mod evt21;
 pub mod evt3;
+pub mod hdf5;
 pub mod header;
 pub mod index;
 pub mod stream;
@@ -44,6 +45,8 @@ pub enum Format {
     Evt21Legacy,
     /// Prophesee DAT (8-byte CD records).
     Dat,
+    /// Prophesee HDF5 (`/CD/events`, ECF-compressed chunks): FRED's current release.
+    Hdf5,
 }
 
 impl Format {
@@ -54,6 +57,7 @@ impl Format {
             Format::Evt21 => "EVT2.1",
             Format::Evt21Legacy => "EVT2.1 (legacy layout)",
             Format::Dat => "DAT",
+            Format::Hdf5 => "HDF5 (ECF)",
         }
     }
 }
@@ -174,6 +178,60 @@ impl<D: WordDecoder, R: Read + Seek + Send> SeekableSource for Reader<D, R> {
     }
 }
 
+/// The HDF5 reader behind the [`SeekableSource`] interface, with an optional fixed time shift
+/// (`--event-time-offset-us`, or a sequence's `ts_shift_us`).
+struct Hdf5Seekable {
+    inner: hdf5::Hdf5Source,
+    shift: i64,
+}
+
+impl EventSource for Hdf5Seekable {
+    fn geometry(&self) -> Geometry {
+        self.inner.geometry()
+    }
+    fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
+        let more = self.inner.next_batch(batch, max)?;
+        if self.shift != 0 {
+            batch.t.iter_mut().for_each(|t| *t -= self.shift);
+        }
+        Ok(more)
+    }
+    fn take_triggers(&mut self) -> Vec<Trigger> {
+        let mut tr = self.inner.take_triggers();
+        tr.iter_mut().for_each(|x| x.t -= self.shift);
+        tr
+    }
+    fn stats(&self) -> DecodeStats {
+        self.inner.stats()
+    }
+}
+
+impl SeekableSource for Hdf5Seekable {
+    fn format(&self) -> Format {
+        Format::Hdf5
+    }
+    fn seek_range(&mut self, t0: i64, t1: i64) -> Result<()> {
+        self.inner.seek(t0.saturating_add(self.shift))?;
+        self.inner.set_end_time(Some(t1.saturating_add(self.shift)));
+        Ok(())
+    }
+    fn rewind(&mut self) -> Result<()> {
+        self.inner.seek_event(0);
+        self.inner.set_end_time(None);
+        Ok(())
+    }
+    fn index_summary(&mut self) -> Result<IndexSummary> {
+        Ok(IndexSummary {
+            events: self.inner.len(),
+            time_range: self
+                .inner
+                .time_span()?
+                .map(|(a, b)| (a - self.shift, b - self.shift)),
+            checkpoints: self.inner.container().index.as_ref().map_or(0, |ix| ix.ids.len()),
+        })
+    }
+}
+
 /// Adapts a seekable source to the plain trait object `open` returns.
 struct Plain(Box<dyn SeekableSource>);
 
@@ -201,10 +259,16 @@ pub fn open(path: &Path, opts: &OpenOptions) -> Result<Box<dyn EventSource>> {
 /// As [`open`], with time-range seeking.
 pub fn open_seekable(path: &Path, opts: &OpenOptions) -> Result<Box<dyn SeekableSource>> {
     if is_hdf5(path) {
-        return Err(Error::unsupported(
-            path,
-            "Prophesee HDF5 (events.hdf5) is not supported by the raw/dat readers yet",
-        ));
+        let mut s = hdf5::open(path)?;
+        if let Some(g) = opts.geometry {
+            s.set_geometry(g);
+        }
+        // HDF5 times are used as stored (docs/hdf5.md); only an explicit shift applies.
+        let shift = match opts.shift() {
+            TimeShift::Fixed(s) => s,
+            TimeShift::None | TimeShift::Default => 0,
+        };
+        return Ok(Box::new(Hdf5Seekable { inner: s, shift }));
     }
     if path.is_dir() {
         return Err(Error::read(
@@ -320,6 +384,12 @@ fn from_reader<R: Read + Seek + Send + 'static>(
             let d = dat::DatDecoder::new(g, shift);
             boxed(format, WordReader::new(path, r, start, g, d)?)
         }
+        Format::Hdf5 => {
+            return Err(Error::unsupported(
+                path,
+                "HDF5 is read from a file path (formats::open), not from a byte stream",
+            ))
+        }
     })
 }
 
@@ -333,6 +403,10 @@ pub fn create(path: &Path, format: Format, geometry: Geometry) -> Result<Box<dyn
         Format::Evt21 => Box::new(evt21::Evt21Writer::with_path(w, geometry, false, path)?),
         Format::Evt21Legacy => Box::new(evt21::Evt21Writer::with_path(w, geometry, true, path)?),
         Format::Dat => Box::new(dat::DatWriter::with_path(w, geometry, path)?),
+        Format::Hdf5 => {
+            drop(w);
+            Box::new(hdf5::create(path, geometry)?)
+        }
     })
 }
 
@@ -370,6 +444,12 @@ pub fn encode_to_vec(
             w.write_triggers(triggers)?;
             w.write(events)?;
             w.finish_into()?
+        }
+        Format::Hdf5 => {
+            return Err(Error::unsupported(
+                label,
+                "HDF5 is written to a file path (formats::create), not to memory",
+            ))
         }
     })
 }
