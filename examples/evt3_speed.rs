@@ -1,3 +1,7 @@
+//! Decode speed of rotorcast's EVT 3.0 reader against the `evt3` crate, timed in on-CPU
+//! thread time (`/proc/thread-self/schedstat`), so that other processes on a shared machine
+//! do not count: `cargo run --release --example evt3_speed [syn|evk4[_crate]]`.
+
 use rotorcast::events::{EventBatch, Geometry, DEFAULT_BATCH, Event};
 use rotorcast::formats::{self, Format, OpenOptions, header};
 use std::path::Path;
@@ -52,7 +56,7 @@ fn main() {
     let syn = formats::encode_to_vec(Format::Evt3, Geometry::GEN41, &ev, &[]).unwrap();
     let evk4 = std::fs::read("../shared/fixtures/events/evk4_evt3.raw").unwrap();
     let which = std::env::args().nth(1).unwrap_or_default();
-    if which.len() > 0 {
+    if !which.is_empty() {
         let bytes = if which.starts_with("syn") { &syn } else { &evk4 };
         let h = header::read_header(&mut &bytes[..], Path::new("x")).unwrap();
         let payload = &bytes[h.len as usize..];

@@ -167,7 +167,7 @@ mod tests {
     #[test]
     fn header_ends_at_first_non_percent_line_or_end_marker() {
         let h = parse(b"% evt 3.0\n% format EVT3;height=720;width=1280\r\n\x01\x02").unwrap();
-        assert_eq!(h.len, 46);
+        assert_eq!(h.len, 47);
         assert_eq!(h.get("evt"), Some("3.0"));
         assert_eq!(h.format_name(), Some("EVT3"));
         assert_eq!(raw_geometry(&h), Some(Geometry::GEN41));

@@ -435,6 +435,10 @@ impl<'a> Columns<'a> {
         self.n
     }
 
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
     /// Raw column pointers, current length and usable capacity, for hot loops that write
     /// slots `len..cap` themselves and then call [`Columns::set_len`].
     #[inline]
