@@ -84,6 +84,10 @@ fn evk4_evt3_default_shift_subtracts_first_time_high_minus_one() {
     let mut src = formats::open(&p, &raw()).unwrap();
     let _ = read_all(&mut *src).unwrap();
     assert_eq!(src.stats().time_wraps, 1, "the file crosses the 24-bit time base once");
+    // Counted independently from the words after the first TIME_HIGH: 134 599 OTHERS (0xE),
+    // 107 680 CONTINUED_4 (0x7), 215 360 CONTINUED_12 (0xF).
+    assert_eq!(src.stats().unknown_words, 134_599 + 107_680 + 215_360);
+    assert_eq!(src.stats().out_of_sensor, 0);
 }
 
 #[test]

@@ -67,3 +67,88 @@ fn every_format_round_trips_the_tricky_stream() {
         assert_eq!(back, events, "{f}");
     }
 }
+
+fn evt3_words(words: &[u16], g: Geometry) -> (EventBatch, Vec<Trigger>, rotorcast::events::DecodeStats) {
+    let mut bytes = format!("% format EVT3;height={};width={}\n", g.height, g.width).into_bytes();
+    for w in words {
+        bytes.extend_from_slice(&w.to_le_bytes());
+    }
+    let mut src = formats::open_bytes(Path::new("w.raw"), bytes, &no_shift()).unwrap();
+    let (ev, tr) = read_all(&mut *src).unwrap();
+    (ev, tr, src.stats())
+}
+
+/// Hand-written EVT3 words: padding and OTHERS are counted, rows and columns outside the
+/// sensor are dropped and counted, vectors clip at the right edge, words before the first
+/// TIME_HIGH are skipped, TIME_HIGH resets the low part, triggers come apart.
+#[test]
+fn evt3_word_level_semantics() {
+    let g = Geometry { width: 20, height: 10 };
+    let words = [
+        0x2005, // ADDR_X before any TIME_HIGH: skipped
+        0x8001, // TIME_HIGH 1 → t = 4096
+        0x9999, // Lucid padding: unknown
+        0x0003, // ADDR_Y 3
+        0x2805, // ADDR_X 5, ON
+        0x6010, // TIME_LOW 16 → t = 4112
+        0x300E, // VECT_BASE_X 14, OFF
+        0x4FFF, // VECT_12: x 14..26, only 14..20 inside → 6 events, 6 dropped
+        0x000C, // ADDR_Y 12 ≥ height
+        0x2001, // dropped
+        0xE014, // OTHERS: unknown
+        0xF123, // CONTINUED_12: unknown
+        0x0002, // ADDR_Y 2
+        0x8001, // TIME_HIGH 1 again → t back to 4096 (low part restarts)
+        0x3800, // VECT_BASE_X 0, ON
+        0x5081, // VECT_8 bits 0 and 7 → x 0 and 7
+        0x4001, // VECT_12 at base 8: bit 0 → x 8
+        0xA301, // EXT_TRIGGER id 3 value 1
+    ];
+    let (ev, tr, st) = evt3_words(&words, g);
+    let want: Vec<Event> = [(4096, 5, 3, 1)]
+        .into_iter()
+        .chain((14..20).map(|x| (4112, x, 3, 0)))
+        .chain([(4096, 0, 2, 1), (4096, 7, 2, 1), (4096, 8, 2, 1)])
+        .map(|(t, x, y, p)| Event { t, x, y, p })
+        .collect();
+    assert_eq!(ev.iter().collect::<Vec<_>>(), want);
+    assert_eq!(tr, vec![Trigger { t: 4096, id: 3, value: 1 }]);
+    assert_eq!(st.unknown_words, 3);
+    assert_eq!(st.out_of_sensor, 7);
+    assert_eq!(st.time_wraps, 0);
+}
+
+/// A TIME_HIGH step back of ≥ 2048 is a wrap (+2^24 µs); a TIME_LOW step back never is.
+#[test]
+fn evt3_wrap_rules() {
+    let g = Geometry::GEN41;
+    let words = [0x8FFE, 0x0001, 0x6800, 0x2001, 0x6700, 0x2002, 0x8001, 0x2003, 0x8000, 0x2004];
+    let (ev, _, st) = evt3_words(&words, g);
+    let t: Vec<i64> = ev.t.clone();
+    let high = 0xFFEi64 << 12;
+    assert_eq!(t, vec![high + 0x800, high + 0x700, (1 << 24) + (1 << 12), 1 << 24]);
+    assert_eq!(st.time_wraps, 1, "0xFFE → 0x001 wraps; 0x001 → 0x000 does not");
+}
+
+/// Long recordings: DAT's 32-bit times (wrap every 2^32 µs ≈ 71.6 min), EVT2/2.1's 34-bit
+/// times (≈ 4.77 h) and EVT3's 24-bit base (16.8 s) all unwrap over ~11 h.
+#[test]
+fn long_recordings_unwrap_in_every_format() {
+    let g = Geometry::GEN3;
+    let step = (1i64 << 31) - 1;
+    let events: EventBatch = (0..20i64).map(|k| Event { t: k * step, x: k as u16, y: 1, p: 1 }).collect();
+    let last = 19 * step;
+    for (f, wraps) in [
+        (Format::Evt3, last >> 24),
+        (Format::Evt2, last >> 34),
+        (Format::Evt21, last >> 34),
+        (Format::Dat, last >> 32),
+    ] {
+        let bytes = formats::encode_to_vec(f, g, &events, &[]).unwrap();
+        let label = if f == Format::Dat { "l.dat" } else { "l.raw" };
+        let mut src = formats::open_bytes(Path::new(label), bytes, &no_shift()).unwrap();
+        let (back, _) = read_all(&mut *src).unwrap();
+        assert_eq!(back, events, "{f}");
+        assert_eq!(src.stats().time_wraps as i64, wraps, "{f}");
+    }
+}
