@@ -62,7 +62,8 @@ pub struct Info {
 /// Stream `path` once and gather the [`Info`].
 pub fn gather(path: &Path, opts: &OpenOptions) -> Result<Info> {
     let file_size_bytes = std::fs::metadata(path).map_err(|e| Error::read(path, e))?.len();
-    let mut src = formats::open_seekable(path, opts)?;
+    let format = formats::format_of(path)?;
+    let mut src = formats::open(path, opts)?;
     let mut b = EventBatch::with_capacity(DEFAULT_BATCH);
     let (mut on, mut n, mut triggers) = (0u64, 0u64, 0u64);
     let (mut t_first, mut t_last) = (None, None);
@@ -101,7 +102,7 @@ pub fn gather(path: &Path, opts: &OpenOptions) -> Result<Info> {
     let duration_s = span_us as f64 / 1e6;
     Ok(Info {
         file: path.display().to_string(),
-        format: src.format().name().to_string(),
+        format: format.name().to_string(),
         geometry: src.geometry(),
         file_size_bytes,
         time_shift: opts.time_shift,

@@ -216,6 +216,19 @@ pub fn open_seekable(path: &Path, opts: &OpenOptions) -> Result<Box<dyn Seekable
     from_reader(path, f, opts)
 }
 
+/// The format of an event file, from its header (or `.dat` extension) alone.
+pub fn format_of(path: &Path) -> Result<Format> {
+    if is_hdf5(path) {
+        return Err(Error::unsupported(
+            path,
+            "Prophesee HDF5 (events.hdf5) is not supported by the raw/dat readers yet",
+        ));
+    }
+    let mut f = File::open(path).map_err(|e| Error::read(path, e))?;
+    let h = header::read_header(&mut f, path)?;
+    detect(path, &h)
+}
+
 /// Decode an in-memory file; `label` names it in errors and decides DAT by its extension.
 pub fn open_bytes(label: &Path, bytes: Vec<u8>, opts: &OpenOptions) -> Result<Box<dyn SeekableSource>> {
     from_reader(label, Cursor::new(bytes), opts)
