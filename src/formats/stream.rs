@@ -194,6 +194,11 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
                 &mut self.stats,
             );
             self.start += used;
+            if used == 0 {
+                // No room for one more word's events (cannot happen with reserved capacity;
+                // guards against spinning).
+                return Ok(true);
+            }
             if self.triggers.len() >= TRIGGER_BACKLOG {
                 return Ok(true);
             }
