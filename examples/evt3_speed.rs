@@ -44,6 +44,24 @@ fn ours(bytes: &[u8]) -> u64 {
     while src.next_batch(&mut b, DEFAULT_BATCH).unwrap() { n += b.len() as u64; s = s.wrapping_add(b.t[b.len()/2]); }
     std::hint::black_box(s); n
 }
+fn decoder(payload: &[u8]) -> u64 {
+    use rotorcast::formats::{evt3::Evt3Decoder, stream::WordDecoder, TimeShift};
+    let mut dec = Evt3Decoder::new(Geometry::GEN41, TimeShift::Default);
+    let mut b = EventBatch::with_capacity(DEFAULT_BATCH);
+    let (mut trig, mut stats) = (Vec::new(), Default::default());
+    let mut n = 0u64;
+    for chunk in payload.chunks(1 << 20) {
+        let mut rest = chunk;
+        while !rest.is_empty() {
+            let used = dec.decode(rest, &mut b, DEFAULT_BATCH, &mut trig, &mut stats);
+            rest = &rest[used..];
+            n += b.len() as u64;
+            std::hint::black_box(&b);
+            b.clear();
+        }
+    }
+    n
+}
 fn crate_(payload: &[u8]) -> u64 {
     let mut dec = evt3::Evt3Decoder::new();
     let mut sink = evt3::ColumnarEventSink::with_cd_capacity(1 << 20);
@@ -62,7 +80,7 @@ fn main() {
         let payload = &bytes[h.len as usize..];
         let t0 = Instant::now();
         let mut n = 0;
-        for _ in 0..10 { n += if which.ends_with("crate") { crate_(payload) } else { ours(bytes) }; }
+        for _ in 0..10 { n += if which.ends_with("crate") { crate_(payload) } else if which.ends_with("dec") { decoder(payload) } else { ours(bytes) }; }
         println!("{which}: {:.1} M/s", n as f64 / t0.elapsed().as_secs_f64() / 1e6);
         return;
     }

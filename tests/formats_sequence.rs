@@ -84,6 +84,8 @@ fn bad_ts_shift_is_an_error_naming_the_index() {
     fs::write(&p, b"% ts_shift_us twelve\n").unwrap();
     let e = read_ts_shift(&p).unwrap_err();
     assert!(e.to_string().contains("tmp_index") && e.to_string().contains("twelve"), "{e}");
+    fs::write(&p, b"% ts_shift_us -9223372036854775808\n").unwrap();
+    assert!(read_ts_shift(&p).unwrap_err().to_string().contains("out of range"));
     fs::write(&p, b"% other 1\n").unwrap();
     assert_eq!(read_ts_shift(&p).unwrap(), None);
 }

@@ -157,65 +157,64 @@ impl WordDecoder for Evt3Decoder {
         while k < words && n <= stop {
             let w = u16::from_le_bytes([data[2 * k], data[2 * k + 1]]);
             k += 1;
-            match w >> 12 {
-                ADDR_Y => {
-                    y = w & 0x7FF;
-                    y_valid = (y as u32) < height;
+            let ty = w >> 12;
+            // Tested in order of frequency in real recordings (ADDR_Y, ADDR_X, TIME_LOW,
+            // TIME_HIGH, then the rest); conditional branches predict better than a jump table.
+            if ty == ADDR_Y {
+                y = w & 0x7FF;
+                y_valid = (y as u32) < height;
+            } else if ty == ADDR_X {
+                let x = w & 0x7FF;
+                if y_valid && (x as u32) < width {
+                    emit!(x, ((w >> 11) & 1) as u8);
+                } else {
+                    dropped += 1;
                 }
-                ADDR_X => {
-                    let x = w & 0x7FF;
-                    if y_valid && (x as u32) < width {
-                        emit!(x, ((w >> 11) & 1) as u8);
-                    } else {
-                        dropped += 1;
+            } else if ty == TIME_LOW {
+                t = base + (w & 0xFFF) as i64;
+            } else if ty == TIME_HIGH {
+                let h = (w & 0xFFF) as u32;
+                if h < high && high - h >= WRAP_THRESHOLD {
+                    loops += 1 << 24;
+                    wraps += 1;
+                }
+                high = h;
+                base = loops + ((h as i64) << 12) - shift;
+                t = base;
+            } else if ty == VECT_12 || ty == VECT_8 {
+                let bits = if ty == VECT_12 { 12 } else { 8 };
+                let mut m = (w as u32) & ((1 << bits) - 1);
+                let b0 = vbase;
+                vbase = vbase.wrapping_add(bits);
+                if y_valid && width >= bits && b0 <= width - bits {
+                    while m != 0 {
+                        let i = m.trailing_zeros();
+                        emit!((b0 + i) as u16, vp);
+                        m &= m - 1;
                     }
-                }
-                VECT_BASE_X => {
-                    vbase = (w & 0x7FF) as u32;
-                    vp = ((w >> 11) & 1) as u8;
-                }
-                ty @ (VECT_12 | VECT_8) => {
-                    let bits = if ty == VECT_12 { 12 } else { 8 };
-                    let mut m = (w as u32) & ((1 << bits) - 1);
-                    let base = vbase;
-                    vbase += bits;
-                    if y_valid && base + bits <= width {
-                        while m != 0 {
-                            let i = m.trailing_zeros();
-                            emit!((base + i) as u16, vp);
-                            m &= m - 1;
+                } else {
+                    while m != 0 {
+                        let x = b0.wrapping_add(m.trailing_zeros());
+                        if y_valid && x < width {
+                            emit!(x as u16, vp);
+                        } else {
+                            dropped += 1;
                         }
-                    } else {
-                        while m != 0 {
-                            let x = base + m.trailing_zeros();
-                            if y_valid && x < width {
-                                emit!(x as u16, vp);
-                            } else {
-                                dropped += 1;
-                            }
-                            m &= m - 1;
-                        }
+                        m &= m - 1;
                     }
                 }
-                TIME_LOW => t = base + (w & 0xFFF) as i64,
-                TIME_HIGH => {
-                    // Real streams repeat TIME_HIGH constantly: keep this path short.
-                    let h = (w & 0xFFF) as u32;
-                    if h < high && high - h >= WRAP_THRESHOLD {
-                        loops += 1 << 24;
-                        wraps += 1;
-                    }
-                    high = h;
-                    base = loops + ((h as i64) << 12) - shift;
-                    t = base;
-                }
-                EXT_TRIGGER => triggers.push(Trigger {
+            } else if ty == VECT_BASE_X {
+                vbase = (w & 0x7FF) as u32;
+                vp = ((w >> 11) & 1) as u8;
+            } else if ty == EXT_TRIGGER {
+                triggers.push(Trigger {
                     t,
                     id: ((w >> 8) & 0xF) as u8,
                     value: (w & 1) as u8,
-                }),
+                });
+            } else {
                 // OTHERS, CONTINUED_4, CONTINUED_12 and unknown types (e.g. 0x9999 padding).
-                _ => unknown += 1,
+                unknown += 1;
             }
         }
         cols.set_len(n);

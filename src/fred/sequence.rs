@@ -142,10 +142,11 @@ pub fn read_ts_shift(path: &Path) -> Result<Option<i64>> {
     let h = header::read_header(&mut r, path)?;
     match h.get("ts_shift_us") {
         None => Ok(None),
-        Some(v) => v
-            .trim()
-            .parse::<i64>()
-            .map(Some)
-            .map_err(|_| Error::header(path, format!("`% ts_shift_us {v}` is not an integer"))),
+        Some(v) => match v.trim().parse::<i64>() {
+            // Beyond ±2^50 µs (35 years) it cannot be a real shift.
+            Ok(s) if s.unsigned_abs() < 1 << 50 => Ok(Some(s)),
+            Ok(_) => Err(Error::header(path, format!("`% ts_shift_us {v}` is out of range"))),
+            Err(_) => Err(Error::header(path, format!("`% ts_shift_us {v}` is not an integer"))),
+        },
     }
 }
