@@ -6,7 +6,8 @@
 //! - [`open`] detects the format from the header (or the `.dat` extension) and streams events
 //!   in batches; [`open_seekable`] does the same and can also restrict the stream to a time
 //!   range `[t0, t1)` through a coarse index ([`SeekableSource::seek_range`]).
-//! - [`open_bytes`] decodes an in-memory file (tests, fuzzing).
+//! - [`open_bytes`] decodes an in-memory file (tests, fuzzing), [`open_reader`] any
+//!   `Read + Seek`; [`format_of`] reads only the header.
 //! - [`create`] writes a file; the writers also work on any `Write` (e.g.
 //!   [`evt3::Evt3Writer::new`]).
 //!
@@ -213,7 +214,7 @@ pub fn open_seekable(path: &Path, opts: &OpenOptions) -> Result<Box<dyn Seekable
         ));
     }
     let f = File::open(path).map_err(|e| Error::read(path, e))?;
-    from_reader(path, f, opts)
+    open_reader(path, f, opts)
 }
 
 /// The format of an event file, from its header (or `.dat` extension) alone.
@@ -231,7 +232,7 @@ pub fn format_of(path: &Path) -> Result<Format> {
 
 /// Decode an in-memory file; `label` names it in errors and decides DAT by its extension.
 pub fn open_bytes(label: &Path, bytes: Vec<u8>, opts: &OpenOptions) -> Result<Box<dyn SeekableSource>> {
-    from_reader(label, Cursor::new(bytes), opts)
+    open_reader(label, Cursor::new(bytes), opts)
 }
 
 fn is_hdf5(path: &Path) -> bool {
@@ -297,7 +298,9 @@ fn need_geometry(path: &Path, found: Option<Geometry>, opts: &OpenOptions) -> Re
     })
 }
 
-fn from_reader<R: Read + Seek + Send + 'static>(
+/// Decode from any `Read + Seek` (a file, a `Cursor`); `label` names it in errors and decides
+/// DAT by its extension when the header does not say.
+pub fn open_reader<R: Read + Seek + Send + 'static>(
     path: &Path,
     mut r: R,
     opts: &OpenOptions,
