@@ -4,16 +4,9 @@ use clap::Parser;
 
 fn main() {
     let cli = rotorcast::cli::Cli::parse();
-    match rotorcast::cli::run(cli) {
-        Ok(()) => {}
-        Err(err) => {
-            eprintln!("rotorcast: error: {err}");
-            let mut source = std::error::Error::source(&err);
-            while let Some(s) = source {
-                eprintln!("  caused by: {s}");
-                source = s.source();
-            }
-            std::process::exit(err.exit_code());
-        }
+    if let Err(err) = rotorcast::cli::run(cli) {
+        // Every error's message already includes its cause (file, offset, OS error).
+        eprintln!("rotorcast: error: {err}");
+        std::process::exit(err.exit_code());
     }
 }

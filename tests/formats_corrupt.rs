@@ -135,5 +135,5 @@ fn missing_files_and_folders_are_read_errors() {
     let e = formats::open(Path::new("tests"), &OpenOptions::default()).err().unwrap();
     assert!(e.to_string().contains("folder"), "{e}");
     let e = formats::open(Path::new("x/events.hdf5"), &OpenOptions::default()).err().unwrap();
-    assert!(matches!(e, Error::Unsupported { .. }), "{e}");
+    assert!(matches!(e, Error::Read { .. }) && e.to_string().contains("x/events.hdf5"), "{e}");
 }

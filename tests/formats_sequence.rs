@@ -2,7 +2,6 @@
 
 mod common;
 
-use rotorcast::error::Error;
 use rotorcast::events::read_all;
 use rotorcast::formats::OpenOptions;
 use rotorcast::fred::annotations::ParseOptions;
@@ -42,16 +41,25 @@ fn raw_sequence_uses_the_tmp_index_shift() {
 }
 
 #[test]
-fn hdf5_is_preferred_and_reported_unsupported_for_now() {
+fn hdf5_is_preferred_and_read_with_times_as_stored() {
     let root = tempfile::tempdir().unwrap();
     let d = seq_dir(root.path(), "7");
     fs::copy(common::vendored("gen41_street_evt3.raw"), d.join("Event/events.raw")).unwrap();
-    fs::write(d.join("Event/events.hdf5"), b"\x89HDF\r\n\x1a\n").unwrap();
+    fs::copy(common::vendored("hdf5/a_small_50k/events.hdf5"), d.join("Event/events.hdf5")).unwrap();
     let s = Sequence::open(&d, AnnotationFile::Coordinates).unwrap();
     assert_eq!(s.events_kind, Some(EventFileKind::Hdf5));
     assert_eq!(s.ts_shift_us, None, "the raw file's index does not apply to the HDF5 file");
+    let (ev, _) = read_all(&mut *s.open_events(&OpenOptions::default()).unwrap().unwrap()).unwrap();
+    assert_eq!(ev.len(), 50_000);
+    assert_eq!((ev.t[0], ev.t[49_999]), (1011, 1_257_691), "no time shift on HDF5 times");
+    // An explicit shift (--event-time-offset-us) is subtracted.
+    let opts = OpenOptions { ts_shift_us: Some(1000), ..OpenOptions::default() };
+    let (ev, _) = read_all(&mut *s.open_events(&opts).unwrap().unwrap()).unwrap();
+    assert_eq!(ev.t[0], 11);
+    // A broken HDF5 file is an error naming it, not a panic.
+    fs::write(d.join("Event/events.hdf5"), b"\x89HDF\r\n\x1a\n").unwrap();
     let e = s.open_events(&OpenOptions::default()).err().unwrap();
-    assert!(matches!(e, Error::Unsupported { .. }) && e.to_string().contains("events.hdf5"), "{e}");
+    assert!(e.to_string().contains("events.hdf5") && e.exit_code() == 2, "{e}");
 }
 
 #[test]

@@ -161,7 +161,11 @@ pub fn run(args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
             info.format,
             info.geometry,
             info.file_size_bytes,
-            if info.time_shift { "on (OpenEB default)" } else { "off" },
+            match (info.format == formats::Format::Hdf5.name(), info.time_shift) {
+                (true, _) => "none (HDF5 times are used as stored; compare first/last t with the annotations)",
+                (false, true) => "on (OpenEB default)",
+                (false, false) => "off",
+            },
             info.events,
             info.events_on,
             info.events_off,

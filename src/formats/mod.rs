@@ -284,10 +284,7 @@ pub fn open_seekable(path: &Path, opts: &OpenOptions) -> Result<Box<dyn Seekable
 /// The format of an event file, from its header (or `.dat` extension) alone.
 pub fn format_of(path: &Path) -> Result<Format> {
     if is_hdf5(path) {
-        return Err(Error::unsupported(
-            path,
-            "Prophesee HDF5 (events.hdf5) is not supported by the raw/dat readers yet",
-        ));
+        return Ok(Format::Hdf5);
     }
     let mut f = File::open(path).map_err(|e| Error::read(path, e))?;
     let h = header::read_header(&mut f, path)?;

@@ -118,8 +118,7 @@ impl Sequence {
     }
 
     /// Open the event file, with `ts_shift_us` from the index when the caller gave none.
-    /// `Ok(None)` when the sequence has no event file. The HDF5 file is opened through
-    /// [`formats::open`], which reports it as unsupported until an HDF5 reader is wired in.
+    /// `Ok(None)` when the sequence has no event file.
     pub fn open_events(&self, opts: &OpenOptions) -> Result<Option<Box<dyn EventSource>>> {
         let Some(path) = &self.events else { return Ok(None) };
         let mut opts = *opts;
