@@ -1,1 +1,14 @@
-//! synth (see DESIGN.md).
+//! Synthetic FRED-like scenes with ground truth (issue 3).
+//!
+//! [`scene`] draws drones (class, body, rotors, flight path, RPM profiles) from a
+//! [`SceneConfig`] and a seed; [`render`] turns a scene into time-ordered events, streaming, slice
+//! by slice; [`dataset`] writes whole sequences in FRED's layout with ground-truth CSVs.
+//! Everything is deterministic for a seed, independent of the thread count.
+
+pub mod motion;
+pub mod render;
+pub mod rng;
+pub mod scene;
+
+pub use render::{GenStats, Generator, Origin};
+pub use scene::{DroneClass, DroneTruth, MotionKind, Scene, SceneConfig, SensorConfig};

@@ -1,0 +1,473 @@
+//! Event generation from the scene geometry, slice by slice, in time order.
+//!
+//! Per slice `[t0, t1)` (default 1 ms):
+//! - **Rotor discs.** A pixel at polar position (ρ, φ) in a disc is covered by a blade while the
+//!   blade angle θ(t) lies in `[φ, φ + δ(ρ))` modulo the blade pitch `2π/N_b`, with angular width
+//!   `δ = chord/ρ`. When the leading edge reaches it (θ ≡ φ) it gets OFF events (darker), when
+//!   the trailing edge leaves (θ ≡ φ + δ) ON events: `⌊contrast/threshold + u⌋` of them (1 to
+//!   `max_events_per_edge`), spread over the edge's crossing time of the pixel. θ(t) integrates
+//!   the rotor's RPM profile (trapezoid per slice, linear inside). Pixels in the hub or under the
+//!   body and arms give no blade events.
+//! - **Body outline.** The body and arms are a dark shape moving over the bright sky; each pixel
+//!   in its neighbourhood keeps a log-intensity reference and fires an event every time its
+//!   anti-aliased log intensity moves one threshold away from it (an ideal DVS pixel).
+//! - **Noise** uniform over the sensor (Poisson), and **hot pixels** firing at their own rates.
+//!
+//! Then every event gets Gaussian timestamp jitter (clipped at ±4σ). Events are sorted within a
+//! pending buffer and emitted once no later slice can produce an earlier one; on emission the
+//! refractory period (per pixel), random drops, and the optional event-rate cap apply, in that
+//! order. Randomness comes from per-slice streams keyed by (seed, slice), so the output depends
+//! only on the scene and its seed. Memory: a few per-pixel arrays plus one slice of events.
+
+use super::rng::{hash, unit, Rng};
+use super::scene::{Drone, Pose, Scene};
+use crate::events::{EventBatch, EventSink};
+use crate::error::Result;
+use std::f64::consts::TAU;
+
+/// What produced an event (for tests and diagnostics; not written to files).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Origin {
+    Noise,
+    HotPixel,
+    /// Body outline of drone index `i` (0-based position in `Scene::drones`).
+    Body(usize),
+    /// Blade edges of drone index `i`.
+    Rotor(usize),
+}
+
+impl Origin {
+    fn code(self) -> u64 {
+        match self {
+            Origin::Noise => 0,
+            Origin::HotPixel => 1,
+            Origin::Body(i) => 2 + 2 * i as u64,
+            Origin::Rotor(i) => 3 + 2 * i as u64,
+        }
+    }
+
+    fn from_code(c: u64) -> Origin {
+        match c {
+            0 => Origin::Noise,
+            1 => Origin::HotPixel,
+            c if c % 2 == 0 => Origin::Body((c as usize - 2) / 2),
+            c => Origin::Rotor((c as usize - 3) / 2),
+        }
+    }
+
+    /// The drone this event belongs to, if any.
+    pub fn drone(self) -> Option<usize> {
+        match self {
+            Origin::Body(i) | Origin::Rotor(i) => Some(i),
+            _ => None,
+        }
+    }
+}
+
+// Sort key: t (30 bits, µs) | y (11) | x (11) | p (1) | origin (11). Sorting keys sorts by time
+// first and breaks ties by content, so the order never depends on generation order.
+const T_SHIFT: u32 = 34;
+/// Longest sequence the key can hold (µs).
+pub const MAX_DURATION_US: i64 = (1 << 30) - 1;
+/// Largest sensor side the key can hold.
+pub const MAX_SIDE: u32 = 2048;
+/// Most drones a scene can label.
+pub const MAX_DRONES: usize = 1000;
+
+#[inline]
+fn key(t: i64, x: u32, y: u32, p: u8, origin: u64) -> u64 {
+    ((t as u64) << T_SHIFT) | ((y as u64) << 23) | ((x as u64) << 12) | ((p as u64) << 11) | origin
+}
+
+/// Counts of what was emitted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct GenStats {
+    pub events: u64,
+    pub on: u64,
+    /// Events suppressed by the refractory period, dropped at random, or cut by the rate cap.
+    pub refractory: u64,
+    pub dropped: u64,
+    pub rate_capped: u64,
+}
+
+/// Streaming generator for one scene. Call [`Generator::step`] until it returns false.
+pub struct Generator<'a> {
+    scene: &'a Scene,
+    slice: i64,
+    n_slices: i64,
+    /// Blade angle per drone per rotor (rad, reduced modulo 2π).
+    phases: Vec<Vec<f64>>,
+    /// Per pixel: current log intensity and the reference of the last event (body model).
+    lum: Vec<f32>,
+    lref: Vec<f32>,
+    /// Per pixel: time of the last fired event (µs).
+    last_fire: Vec<i32>,
+    pending: Vec<u64>,
+    fresh: Vec<u64>,
+    stats: GenStats,
+}
+
+const NEVER: i32 = i32::MIN / 2;
+
+impl<'a> Generator<'a> {
+    pub fn new(scene: &'a Scene) -> Generator<'a> {
+        let g = scene.config.geometry;
+        let n = g.width as usize * g.height as usize;
+        let slice_us = scene.config.slice_us.max(1);
+        let dur = scene.duration_us();
+        let mut gen = Generator {
+            scene,
+            slice: 0,
+            n_slices: (dur + slice_us - 1) / slice_us,
+            phases: scene.drones.iter().map(|d| d.rotors.iter().map(|r| r.phase0).collect()).collect(),
+            lum: vec![0.0; n],
+            lref: vec![0.0; n],
+            last_fire: vec![NEVER; n],
+            pending: Vec::new(),
+            fresh: Vec::new(),
+            stats: GenStats::default(),
+        };
+        // Start with each body already in place, so t = 0 has no spurious burst.
+        for d in &scene.drones {
+            let pose = d.pose(0.0);
+            let (x1, y1, x2, y2) = gen.region(d, &pose, &pose);
+            for y in y1..y2 {
+                for x in x1..x2 {
+                    let l = gen.body_log(d, &pose, x, y);
+                    let i = y as usize * g.width as usize + x as usize;
+                    gen.lum[i] = l;
+                    gen.lref[i] = l;
+                }
+            }
+        }
+        gen
+    }
+
+    pub fn stats(&self) -> GenStats {
+        self.stats
+    }
+
+    /// Simulated time reached so far (µs).
+    pub fn time_us(&self) -> i64 {
+        (self.slice * self.scene.config.slice_us.max(1)).min(self.scene.duration_us())
+    }
+
+    /// Generate one slice and append every event that is now final (time-sorted) to `out`,
+    /// with its origin to `origins` when given. Returns false once the scene is exhausted.
+    pub fn step(&mut self, out: &mut EventBatch, mut origins: Option<&mut Vec<Origin>>) -> bool {
+        if self.slice >= self.n_slices {
+            return false;
+        }
+        let cfg = &self.scene.config;
+        let slice_us = cfg.slice_us.max(1);
+        let t0 = self.slice * slice_us;
+        let t1 = (t0 + slice_us).min(self.scene.duration_us());
+        let mut rng = Rng::new(&[self.scene.seed, 1, self.slice as u64]);
+        self.fresh.clear();
+        for (i, d) in self.scene.drones.iter().enumerate() {
+            self.rotor_events(i, d, t0, t1, &mut rng);
+            self.body_events(i, d, t0, t1, &mut rng);
+        }
+        self.noise_events(t0, t1, &mut rng);
+        self.pending.append(&mut self.fresh);
+        self.pending.sort_unstable();
+        self.slice += 1;
+        let last = self.slice >= self.n_slices;
+        let watermark = if last {
+            self.scene.duration_us()
+        } else {
+            t1 - (4.0 * cfg.sensor.jitter_us).ceil() as i64 - 1
+        };
+        let n_ready = self.pending.partition_point(|&k| ((k >> T_SHIFT) as i64) < watermark);
+        let mut erng = Rng::new(&[self.scene.seed, 2, self.slice as u64]);
+        self.emit(n_ready, t1 - t0, out, origins.as_deref_mut(), &mut erng);
+        self.pending.drain(..n_ready);
+        if last {
+            self.pending.clear(); // events jittered past the end of the recording
+        }
+        true
+    }
+
+    fn emit(&mut self, n: usize, dt_us: i64, out: &mut EventBatch, mut origins: Option<&mut Vec<Origin>>, rng: &mut Rng) {
+        let s = &self.scene.config.sensor;
+        let w = self.scene.config.geometry.width as usize;
+        let start = out.len();
+        for &k in &self.pending[..n] {
+            let t = (k >> T_SHIFT) as i64;
+            let y = ((k >> 23) & 0x7FF) as u16;
+            let x = ((k >> 12) & 0x7FF) as u16;
+            let p = ((k >> 11) & 1) as u8;
+            let idx = y as usize * w + x as usize;
+            if (t as i32).wrapping_sub(self.last_fire[idx]) < s.refractory_us as i32 {
+                self.stats.refractory += 1;
+                continue;
+            }
+            self.last_fire[idx] = t as i32;
+            if s.drop_prob > 0.0 && rng.chance(s.drop_prob) {
+                self.stats.dropped += 1;
+                continue;
+            }
+            out.t.push(t);
+            out.x.push(x);
+            out.y.push(y);
+            out.p.push(p);
+            if let Some(o) = origins.as_deref_mut() {
+                o.push(Origin::from_code(k & 0x7FF));
+            }
+        }
+        if let Some(cap) = s.max_rate {
+            let allowed = cap * dt_us as f64 * 1e-6;
+            let got = out.len() - start;
+            if got as f64 > allowed {
+                let keep_p = allowed / got as f64;
+                let mut j = start;
+                for i in start..out.len() {
+                    if rng.chance(keep_p) {
+                        out.t[j] = out.t[i];
+                        out.x[j] = out.x[i];
+                        out.y[j] = out.y[i];
+                        out.p[j] = out.p[i];
+                        if let Some(o) = origins.as_deref_mut() {
+                            o[j] = o[i];
+                        }
+                        j += 1;
+                    }
+                }
+                self.stats.rate_capped += (out.len() - j) as u64;
+                out.truncate(j);
+                if let Some(o) = origins {
+                    o.truncate(j);
+                }
+            }
+        }
+        let added = &out.p[start..];
+        self.stats.events += added.len() as u64;
+        self.stats.on += added.iter().map(|&p| p as u64).sum::<u64>();
+    }
+
+    #[inline]
+    fn push(&mut self, t: f64, x: u32, y: u32, p: u8, origin: Origin, rng: &mut Rng) {
+        let j = self.scene.config.sensor.jitter_us;
+        let t = if j > 0.0 { t + (j * rng.normal()).clamp(-4.0 * j, 4.0 * j) } else { t };
+        let t = (t.round() as i64).max(0);
+        self.fresh.push(key(t, x, y, p, origin.code()));
+    }
+
+    /// Contrast threshold of pixel (x, y): the configured one with a fixed per-pixel mismatch.
+    #[inline]
+    fn threshold(&self, x: u32, y: u32) -> f64 {
+        let s = &self.scene.config.sensor;
+        if s.threshold_mismatch == 0.0 {
+            return s.threshold;
+        }
+        let h = hash(&[self.scene.seed, 3, x as u64, y as u64]);
+        // Sum of three uniforms, scaled to unit variance: cheap and close to normal.
+        let u = unit(h) + unit(h << 21) + unit(h << 42) - 1.5;
+        (s.threshold * (1.0 + s.threshold_mismatch * 2.0 * u)).max(0.05)
+    }
+
+    fn rotor_events(&mut self, di: usize, d: &Drone, t0: i64, t1: i64, rng: &mut Rng) {
+        let g = self.scene.config.geometry;
+        let s = &self.scene.config.sensor;
+        let (ts0, ts1) = (t0 as f64 * 1e-6, t1 as f64 * 1e-6);
+        let dt_us = (t1 - t0) as f64;
+        let pose = d.pose(0.5 * (ts0 + ts1));
+        let pitch = TAU / d.blades as f64;
+        let contrast = (1.0 / s.blade_brightness).ln();
+        let max_n = s.max_events_per_edge.max(1);
+        for ri in 0..d.rotors.len() {
+            let rpm0 = d.rotor_rpm(ri, ts0);
+            let rpm1 = d.rotor_rpm(ri, ts1);
+            let dtheta = TAU * (rpm0 + rpm1) / 120.0 * (ts1 - ts0);
+            let theta0 = self.phases[di][ri].rem_euclid(TAU);
+            let theta1 = theta0 + dtheta;
+            self.phases[di][ri] = theta1;
+            if dtheta <= 0.0 {
+                continue;
+            }
+            let omega = dtheta / dt_us; // rad per µs
+            let spin = d.rotors[ri].spin;
+            let (rcx, rcy) = d.rotor_center(&pose, ri);
+            let rx = d.rotor_radius * pose.s;
+            let ry = rx * pose.f;
+            let xa = (rcx - rx).floor().max(0.0) as u32;
+            let xb = ((rcx + rx).ceil().max(0.0) as u32).min(g.width);
+            let ya = (rcy - ry).floor().max(0.0) as u32;
+            let yb = ((rcy + ry).ceil().max(0.0) as u32).min(g.height);
+            let hub2 = d.hub * d.hub;
+            for y in ya..yb {
+                let dy = (y as f64 + 0.5 - rcy) / ry;
+                for x in xa..xb {
+                    let dx = (x as f64 + 0.5 - rcx) / rx;
+                    let r2 = dx * dx + dy * dy;
+                    if !(hub2..=1.0).contains(&r2) {
+                        continue;
+                    }
+                    if d.body_sdf_px(&pose, x as f64 + 0.5, y as f64 + 0.5) < 0.5 {
+                        continue;
+                    }
+                    let rho = r2.sqrt();
+                    let phi = (spin * dy.atan2(dx)).rem_euclid(TAU);
+                    let delta = (d.chord / rho).min(0.6 * pitch);
+                    // Time for the edge to sweep across one pixel, µs.
+                    let tau = (1.0 / (omega * rho * rx)).min(s.max_edge_us);
+                    let n_mean = contrast / self.threshold(x, y);
+                    for (edge, p) in [(phi, 0u8), (phi + delta, 1u8)] {
+                        // Crossings θ = edge + m·pitch inside (θ0, θ1].
+                        let mut m = ((theta0 - edge) / pitch).floor() + 1.0;
+                        loop {
+                            let th = edge + m * pitch;
+                            if th > theta1 {
+                                break;
+                            }
+                            let te = t0 as f64 + (th - theta0) / omega;
+                            let n = ((n_mean + rng.f64()).floor() as u32).clamp(1, max_n);
+                            for k in 0..n {
+                                let t = te + tau * (k as f64 + 0.5) / n as f64;
+                                self.push(t, x, y, p, Origin::Rotor(di), rng);
+                            }
+                            m += 1.0;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Pixel range covering the body at both poses, padded by a pixel, clipped to the sensor.
+    fn region(&self, d: &Drone, a: &Pose, b: &Pose) -> (u32, u32, u32, u32) {
+        let g = self.scene.config.geometry;
+        let (ax1, ay1, ax2, ay2) = d.body_extent(a);
+        let (bx1, by1, bx2, by2) = d.body_extent(b);
+        let clip = |v: f64, hi: u32| (v.max(0.0) as u32).min(hi);
+        (
+            clip(ax1.min(bx1).floor() - 1.0, g.width),
+            clip(ay1.min(by1).floor() - 1.0, g.height),
+            clip(ax2.max(bx2).ceil() + 1.0, g.width),
+            clip(ay2.max(by2).ceil() + 1.0, g.height),
+        )
+    }
+
+    /// Log intensity of pixel (x, y) given the body at `pose` (area coverage from the signed
+    /// distance of the pixel centre, so motion below a pixel changes the intensity smoothly).
+    #[inline]
+    fn body_log(&self, d: &Drone, pose: &Pose, x: u32, y: u32) -> f32 {
+        let sd = d.body_sdf_px(pose, x as f64 + 0.5, y as f64 + 0.5);
+        let cov = (0.5 - sd).clamp(0.0, 1.0);
+        let b = self.scene.config.sensor.body_brightness;
+        (1.0 + (b - 1.0) * cov).ln() as f32
+    }
+
+    fn body_events(&mut self, di: usize, d: &Drone, t0: i64, t1: i64, rng: &mut Rng) {
+        let w = self.scene.config.geometry.width as usize;
+        let pose0 = d.pose(t0 as f64 * 1e-6);
+        let pose1 = d.pose(t1 as f64 * 1e-6);
+        let (x1, y1, x2, y2) = self.region(d, &pose0, &pose1);
+        let dt = (t1 - t0) as f64;
+        for y in y1..y2 {
+            for x in x1..x2 {
+                let idx = y as usize * w + x as usize;
+                let l_new = self.body_log(d, &pose1, x, y);
+                let l_old = self.lum[idx];
+                self.lum[idx] = l_new;
+                let c = self.threshold(x, y) as f32;
+                let mut r = self.lref[idx];
+                if (l_new - r).abs() < c {
+                    continue;
+                }
+                let span = l_new - l_old;
+                while l_new - r >= c || r - l_new >= c {
+                    let (p, level) = if l_new > r { (1u8, r + c) } else { (0u8, r - c) };
+                    let frac = if span != 0.0 { ((level - l_old) / span).clamp(0.0, 1.0) } else { 1.0 };
+                    self.push(t0 as f64 + frac as f64 * dt, x, y, p, Origin::Body(di), rng);
+                    r = level;
+                }
+                self.lref[idx] = r;
+            }
+        }
+    }
+
+    fn noise_events(&mut self, t0: i64, t1: i64, rng: &mut Rng) {
+        let s = &self.scene.config.sensor;
+        let g = self.scene.config.geometry;
+        let dt = (t1 - t0) as f64;
+        let n = rng.poisson(s.noise_rate * dt * 1e-6);
+        let on = s.noise_on_fraction;
+        for _ in 0..n {
+            let x = rng.below(g.width as u64) as u32;
+            let y = rng.below(g.height as u64) as u32;
+            let t = t0 as f64 + rng.f64() * dt;
+            let p = rng.chance(on) as u8;
+            self.push(t, x, y, p, Origin::Noise, rng);
+        }
+        for &(x, y, rate) in &self.scene.hot_pixels {
+            let n = rng.poisson(rate * dt * 1e-6);
+            for _ in 0..n {
+                let t = t0 as f64 + rng.f64() * dt;
+                let p = rng.chance(0.5) as u8;
+                self.push(t, x as u32, y as u32, p, Origin::HotPixel, rng);
+            }
+        }
+    }
+}
+
+impl Scene {
+    /// All events with `t ∈ [t0_us, t1_us)`, in time order, generated from t = 0 (so they are
+    /// exactly the events a full run writes in that range). For tests and small scenes.
+    pub fn events(&self, t0_us: i64, t1_us: i64) -> EventBatch {
+        self.labelled_events(t0_us, t1_us).0
+    }
+
+    /// Like [`Scene::events`], with what produced each event.
+    pub fn labelled_events(&self, t0_us: i64, t1_us: i64) -> (EventBatch, Vec<Origin>) {
+        let mut gen = Generator::new(self);
+        let mut all = EventBatch::default();
+        let mut orig = Vec::new();
+        let mut chunk = EventBatch::default();
+        let mut corig = Vec::new();
+        while gen.step(&mut chunk, Some(&mut corig)) {
+            for i in 0..chunk.len() {
+                if chunk.t[i] >= t0_us && chunk.t[i] < t1_us {
+                    all.push(chunk.get(i));
+                    orig.push(corig[i]);
+                }
+            }
+            let done = chunk.t.last().is_some_and(|&t| t >= t1_us);
+            chunk.clear();
+            corig.clear();
+            if done {
+                break;
+            }
+        }
+        (all, orig)
+    }
+
+    /// Stream the whole scene into `sink` in batches of about `batch` events, calling
+    /// `progress(simulated µs)` after each batch. Memory stays bounded by the batch and a slice.
+    pub fn write_events(
+        &self,
+        sink: &mut dyn EventSink,
+        batch: usize,
+        progress: &mut dyn FnMut(i64),
+    ) -> Result<GenStats> {
+        let mut gen = Generator::new(self);
+        let mut buf = EventBatch::with_capacity(batch + 8192);
+        let mut reported = 0;
+        while gen.step(&mut buf, None) {
+            if buf.len() >= batch {
+                sink.write_batch(&buf)?;
+                buf.clear();
+            }
+            let now = gen.time_us();
+            if now - reported >= 100_000 {
+                progress(now - reported);
+                reported = now;
+            }
+        }
+        if !buf.is_empty() {
+            sink.write_batch(&buf)?;
+        }
+        progress(gen.time_us() - reported);
+        Ok(gen.stats())
+    }
+}
