@@ -1,12 +1,152 @@
-//! `rotorcast synth`.
+//! `rotorcast synth`: write a synthetic FRED-layout dataset with ground truth.
 
 use super::GlobalOpts;
 use crate::error::{Error, Result};
+use crate::events::Geometry;
+use crate::synth::{write_dataset_with_progress, DatasetConfig, DroneClass, MotionKind};
 use clap::Args;
+use std::path::PathBuf;
+use std::time::Instant;
 
 #[derive(Args, Debug)]
-pub struct SynthArgs {}
+pub struct SynthArgs {
+    /// Output folder (created): `<out>/<id>/Event/events.raw`, `coordinates.txt`, truth CSVs.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of sequences.
+    #[arg(long, default_value_t = 4)]
+    pub sequences: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Seconds per sequence.
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// Drones per sequence: `N` or a range `A-B` drawn per sequence.
+    #[arg(long, default_value = "1-2")]
+    pub drones: String,
+    /// Blades per rotor for all drones (default: per class; FPV cineape20 has 3).
+    #[arg(long)]
+    pub blades: Option<u32>,
+    /// Rotors per drone.
+    #[arg(long, default_value_t = 4)]
+    pub rotors: u32,
+    /// Drone classes to draw from, comma-separated FRED names or aliases
+    /// (mini2, mini3, tello, cineape20, air75); default all.
+    #[arg(long, value_delimiter = ',')]
+    pub classes: Vec<String>,
+    /// Box width range in pixels `A-B` (default: per class).
+    #[arg(long)]
+    pub span: Option<String>,
+    /// Sensor size WxH.
+    #[arg(long, default_value = "1280x720")]
+    pub geometry: String,
+    /// Background noise over the whole sensor, events/s.
+    #[arg(long, default_value_t = 50_000.0)]
+    pub noise_rate: f64,
+    /// Event-rate controller cap, events/s (as a camera's ERC: events dropped above it).
+    #[arg(long)]
+    pub max_rate: Option<f64>,
+    /// Hot pixels on the sensor.
+    #[arg(long, default_value_t = 16)]
+    pub hot_pixels: usize,
+    /// Probability that an event is lost.
+    #[arg(long, default_value_t = 0.05)]
+    pub drop: f64,
+    /// Timestamp jitter (1 σ), µs.
+    #[arg(long, default_value_t = 15.0)]
+    pub jitter_us: f64,
+    /// Refractory period, µs.
+    #[arg(long, default_value_t = 5)]
+    pub refractory_us: i64,
+    /// Contrast threshold (log intensity).
+    #[arg(long, default_value_t = 0.6)]
+    pub threshold: f64,
+    /// Drones hover in place at constant RPM (for checking estimators).
+    #[arg(long)]
+    pub steady: bool,
+    /// Fraction of sequences in the test split.
+    #[arg(long, default_value_t = 0.25)]
+    pub test_fraction: f64,
+}
 
-pub fn run(_args: SynthArgs, _g: &GlobalOpts) -> Result<()> {
-    Err(Error::Usage("`synth` is not built yet".into()))
+fn parse_range<T: std::str::FromStr + Copy>(s: &str, what: &str) -> Result<(T, T)> {
+    let bad = || Error::Usage(format!("--{what} {s:?}: expected N or A-B"));
+    let parse = |v: &str| v.trim().parse::<T>().map_err(|_| bad());
+    match s.split_once('-') {
+        Some((a, b)) => Ok((parse(a)?, parse(b)?)),
+        None => {
+            let v = parse(s)?;
+            Ok((v, v))
+        }
+    }
+}
+
+/// Build the dataset configuration from the arguments (shared with `demo`-like callers).
+pub fn config(a: &SynthArgs) -> Result<DatasetConfig> {
+    let mut cfg = DatasetConfig { sequences: a.sequences, seed: a.seed, ..DatasetConfig::default() };
+    cfg.drones = parse_range(&a.drones, "drones")?;
+    cfg.test_fraction = a.test_fraction;
+    let s = &mut cfg.scene;
+    let (w, h) = a
+        .geometry
+        .split_once('x')
+        .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
+        .ok_or_else(|| Error::Usage(format!("--geometry {:?}: expected WxH", a.geometry)))?;
+    s.geometry = Geometry { width: w, height: h };
+    s.duration_s = a.duration;
+    s.blades = a.blades;
+    s.rotors = a.rotors;
+    s.classes = a
+        .classes
+        .iter()
+        .map(|c| DroneClass::from_name(c).ok_or_else(|| Error::Usage(format!("--classes: unknown class {c:?}"))))
+        .collect::<Result<_>>()?;
+    s.span_px = a.span.as_deref().map(|v| parse_range::<f64>(v, "span")).transpose()?;
+    s.motion = if a.steady { MotionKind::Steady } else { MotionKind::Manoeuvre };
+    let se = &mut s.sensor;
+    se.noise_rate = a.noise_rate;
+    se.max_rate = a.max_rate;
+    se.hot_pixels = a.hot_pixels;
+    se.drop_prob = a.drop;
+    se.jitter_us = a.jitter_us;
+    se.refractory_us = a.refractory_us;
+    se.threshold = a.threshold;
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+pub fn run(args: SynthArgs, g: &GlobalOpts) -> Result<()> {
+    let cfg = config(&args)?;
+    let total_us = (cfg.sequences as f64 * cfg.scene.duration_s * 1e6) as u64;
+    let bar = if g.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(total_us / 1000);
+        if let Ok(style) = indicatif::ProgressStyle::with_template("synth {bar:40} {pos}/{len} ms simulated ({eta})") {
+            b.set_style(style);
+        }
+        b
+    };
+    let start = Instant::now();
+    let summary = write_dataset_with_progress(&args.out, &cfg, &|us| bar.inc((us / 1000) as u64))?;
+    bar.finish_and_clear();
+    let secs = start.elapsed().as_secs_f64();
+    if !g.quiet {
+        for s in &summary.sequences {
+            eprintln!(
+                "sequence {}: {} drone(s), {:.1} s, {} events ({:.2} M ev/s), {} boxes",
+                s.id, s.drones, s.duration_s, s.stats.events, s.rate / 1e6, s.boxes
+            );
+        }
+        let ev = summary.events();
+        eprintln!(
+            "wrote {} sequences ({} train, {} test) to {} in {secs:.2} s: {ev} events, {:.1} M ev/s generated",
+            summary.sequences.len(),
+            summary.train.len(),
+            summary.test.len(),
+            summary.root.display(),
+            ev as f64 / secs / 1e6
+        );
+    }
+    Ok(())
 }

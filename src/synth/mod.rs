@@ -5,6 +5,7 @@
 //! by slice; [`dataset`] writes whole sequences in FRED's layout with ground-truth CSVs.
 //! Everything is deterministic for a seed, independent of the thread count.
 
+pub mod dataset;
 pub mod motion;
 pub mod render;
 pub mod rng;
@@ -12,3 +13,4 @@ pub mod scene;
 
 pub use render::{GenStats, Generator, Origin};
 pub use scene::{DroneClass, DroneTruth, MotionKind, Scene, SceneConfig, SensorConfig};
+pub use dataset::{write_dataset, write_dataset_with_progress, DatasetConfig, DatasetSummary, SequenceSummary};

@@ -13,13 +13,13 @@
 //!   anti-aliased log intensity moves one threshold away from it (an ideal DVS pixel).
 //! - **Noise** uniform over the sensor (Poisson), and **hot pixels** firing at their own rates.
 //!
-//! Then every event gets Gaussian timestamp jitter (clipped at ±4σ). Events are sorted within a
+//! Then every event gets nearly Gaussian timestamp jitter (bounded at ±3.46σ). Events are sorted within a
 //! pending buffer and emitted once no later slice can produce an earlier one; on emission the
 //! refractory period (per pixel), random drops, and the optional event-rate cap apply, in that
 //! order. Randomness comes from per-slice streams keyed by (seed, slice), so the output depends
 //! only on the scene and its seed. Memory: a few per-pixel arrays plus one slice of events.
 
-use super::rng::{hash, unit, Rng};
+use super::rng::{hash, splitmix64, unit, Rng};
 use super::scene::{Drone, Pose, Scene};
 use crate::events::{EventBatch, EventSink};
 use crate::error::Result;
@@ -79,6 +79,14 @@ fn key(t: i64, x: u32, y: u32, p: u8, origin: u64) -> u64 {
     ((t as u64) << T_SHIFT) | ((y as u64) << 23) | ((x as u64) << 12) | ((p as u64) << 11) | origin
 }
 
+/// A cheap, nearly Gaussian deviate of unit variance from one random word (Irwin–Hall sum of
+/// four 16-bit uniforms, scaled): bounded by ±3.46, which is the jitter clip.
+#[inline]
+fn approx_normal(bits: u64) -> f64 {
+    let s = (bits & 0xFFFF) + ((bits >> 16) & 0xFFFF) + ((bits >> 32) & 0xFFFF) + (bits >> 48);
+    (s as f64 / 65536.0 - 2.0) * 3f64.sqrt()
+}
+
 /// Counts of what was emitted.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct GenStats {
@@ -105,6 +113,17 @@ pub struct Generator<'a> {
     pending: Vec<u64>,
     fresh: Vec<u64>,
     stats: GenStats,
+    /// Seed part of the per-pixel threshold hash.
+    pixel_salt: u64,
+    /// Body distance cache (see `body_events`): per pixel the signed distance last computed,
+    /// the owner drone's travel then, and the owner (drone index + 1, 0 = none).
+    sdf_cache: Vec<f32>,
+    sdf_travel: Vec<f32>,
+    sdf_owner: Vec<u16>,
+    /// Per drone: a bound on how far any point of its body has moved since t = 0 (pixels).
+    travel: Vec<f64>,
+    /// Off only in the test that proves the cache changes nothing.
+    use_sdf_cache: bool,
 }
 
 const NEVER: i32 = i32::MIN / 2;
@@ -126,6 +145,12 @@ impl<'a> Generator<'a> {
             pending: Vec::new(),
             fresh: Vec::new(),
             stats: GenStats::default(),
+            pixel_salt: hash(&[scene.seed, 3]),
+            sdf_cache: vec![0.0; n],
+            sdf_travel: vec![0.0; n],
+            sdf_owner: vec![0; n],
+            travel: vec![0.0; scene.drones.len()],
+            use_sdf_cache: true,
         };
         // Start with each body already in place, so t = 0 has no spurious burst.
         for d in &scene.drones {
@@ -176,7 +201,7 @@ impl<'a> Generator<'a> {
         let watermark = if last {
             self.scene.duration_us()
         } else {
-            t1 - (4.0 * cfg.sensor.jitter_us).ceil() as i64 - 1
+            t1 - (3.5 * cfg.sensor.jitter_us).ceil() as i64 - 1
         };
         let n_ready = self.pending.partition_point(|&k| ((k >> T_SHIFT) as i64) < watermark);
         let mut erng = Rng::new(&[self.scene.seed, 2, self.slice as u64]);
@@ -248,7 +273,7 @@ impl<'a> Generator<'a> {
     #[inline]
     fn push(&mut self, t: f64, x: u32, y: u32, p: u8, origin: Origin, rng: &mut Rng) {
         let j = self.scene.config.sensor.jitter_us;
-        let t = if j > 0.0 { t + (j * rng.normal()).clamp(-4.0 * j, 4.0 * j) } else { t };
+        let t = if j > 0.0 { t + j * approx_normal(rng.next_u64()) } else { t };
         let t = (t.round() as i64).max(0);
         self.fresh.push(key(t, x, y, p, origin.code()));
     }
@@ -260,7 +285,8 @@ impl<'a> Generator<'a> {
         if s.threshold_mismatch == 0.0 {
             return s.threshold;
         }
-        let h = hash(&[self.scene.seed, 3, x as u64, y as u64]);
+        let mut st = self.pixel_salt ^ ((x as u64) << 32 | y as u64);
+        let h = splitmix64(&mut st);
         // Sum of three uniforms, scaled to unit variance: cheap and close to normal.
         let u = unit(h) + unit(h << 21) + unit(h << 42) - 1.5;
         (s.threshold * (1.0 + s.threshold_mismatch * 2.0 * u)).max(0.05)
@@ -303,7 +329,7 @@ impl<'a> Generator<'a> {
                     if !(hub2..=1.0).contains(&r2) {
                         continue;
                     }
-                    if d.body_sdf_px(&pose, x as f64 + 0.5, y as f64 + 0.5) < 0.5 {
+                    if d.occludes_rotor(&pose, ri, x as f64 + 0.5, y as f64 + 0.5) {
                         continue;
                     }
                     let rho = r2.sqrt();
@@ -352,7 +378,11 @@ impl<'a> Generator<'a> {
     /// distance of the pixel centre, so motion below a pixel changes the intensity smoothly).
     #[inline]
     fn body_log(&self, d: &Drone, pose: &Pose, x: u32, y: u32) -> f32 {
-        let sd = d.body_sdf_px(pose, x as f64 + 0.5, y as f64 + 0.5);
+        self.log_of_sdf(d.body_sdf_px(pose, x as f64 + 0.5, y as f64 + 0.5))
+    }
+
+    #[inline]
+    fn log_of_sdf(&self, sd: f64) -> f32 {
         let cov = (0.5 - sd).clamp(0.0, 1.0);
         let b = self.scene.config.sensor.body_brightness;
         (1.0 + (b - 1.0) * cov).ln() as f32
@@ -364,10 +394,31 @@ impl<'a> Generator<'a> {
         let pose1 = d.pose(t1 as f64 * 1e-6);
         let (x1, y1, x2, y2) = self.region(d, &pose0, &pose1);
         let dt = (t1 - t0) as f64;
+        // At a fixed pixel the distance changes by at most `moved` per slice (a shift of the
+        // centre by Δc changes it by ≤ |Δc|/f, a scale change by ≤ |Δs|·2·(reach + 1)/f over
+        // the region), so a pixel whose cached distance exceeds the growth of `travel` since
+        // by a pixel still has the same (zero or full) coverage: skip it.
+        let reach = (1.0 + d.arm_half_width).max(d.body_half_length + d.body_radius);
+        let moved = (((pose1.cx - pose0.cx).powi(2) + (pose1.cy - pose0.cy).powi(2)).sqrt()
+            + (pose1.s - pose0.s).abs() * 2.0 * (reach + 1.0))
+            / pose1.f;
+        self.travel[di] += moved;
+        let travel = self.travel[di];
+        let owner = di as u16 + 1;
         for y in y1..y2 {
             for x in x1..x2 {
                 let idx = y as usize * w + x as usize;
-                let l_new = self.body_log(d, &pose1, x, y);
+                if self.use_sdf_cache
+                    && self.sdf_owner[idx] == owner
+                    && (self.sdf_cache[idx].abs() as f64) - (travel - self.sdf_travel[idx] as f64) > 1.0
+                {
+                    continue;
+                }
+                let sd = d.body_sdf_px(&pose1, x as f64 + 0.5, y as f64 + 0.5);
+                self.sdf_cache[idx] = sd as f32;
+                self.sdf_travel[idx] = travel as f32;
+                self.sdf_owner[idx] = owner;
+                let l_new = self.log_of_sdf(sd);
                 let l_old = self.lum[idx];
                 self.lum[idx] = l_new;
                 let c = self.threshold(x, y) as f32;
@@ -469,5 +520,51 @@ impl Scene {
         }
         progress(gen.time_us() - reported);
         Ok(gen.stats())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::events::Geometry;
+    use crate::synth::scene::SceneConfig;
+
+    fn run(scene: &Scene, cache: bool) -> (EventBatch, Vec<Origin>) {
+        let mut g = Generator::new(scene);
+        g.use_sdf_cache = cache;
+        let (mut b, mut o) = (EventBatch::default(), Vec::new());
+        while g.step(&mut b, Some(&mut o)) {}
+        (b, o)
+    }
+
+    #[test]
+    fn body_distance_cache_changes_no_event() {
+        let cfg = SceneConfig {
+            geometry: Geometry { width: 320, height: 240 },
+            duration_s: 1.5,
+            drones: 2,
+            ..SceneConfig::default()
+        };
+        let scene = Scene::new(cfg, 11);
+        let (a, oa) = run(&scene, true);
+        let (b, ob) = run(&scene, false);
+        let body = oa.iter().filter(|o| matches!(o, Origin::Body(_))).count();
+        assert!(body > 1000, "the scene must have body events to compare: {body}");
+        assert_eq!(a, b);
+        assert_eq!(oa, ob);
+    }
+
+    #[test]
+    fn events_are_time_sorted_and_inside_the_sensor() {
+        let cfg = SceneConfig {
+            geometry: Geometry { width: 200, height: 150 },
+            duration_s: 0.5,
+            ..SceneConfig::default()
+        };
+        let (b, _) = run(&Scene::new(cfg, 5), true);
+        assert!(b.len() > 10_000);
+        assert!(b.t.windows(2).all(|w| w[0] <= w[1]));
+        assert!(b.x.iter().all(|&x| x < 200) && b.y.iter().all(|&y| y < 150));
+        assert!(*b.t.first().unwrap() >= 0 && *b.t.last().unwrap() < 500_000);
     }
 }

@@ -234,6 +234,8 @@ pub struct Rotor {
     pub spin: f64,
     /// Blade angle at t = 0 (rad).
     pub phase0: f64,
+    /// Rotor centre in the drone plane, `(cos angle, sin angle)` (arm lengths).
+    pub plane: (f64, f64),
 }
 
 /// One drone of a scene.
@@ -255,6 +257,8 @@ pub struct Drone {
     pub chord: f64,
     /// Body capsule half-length and radius, arm half-width (arm lengths).
     pub body_half_length: f64,
+    /// Half-axis of the body capsule in the drone plane: `body_half_length · (cos yaw, sin yaw)`.
+    pub body_axis: (f64, f64),
     pub body_radius: f64,
     pub arm_half_width: f64,
     pub path: Path,
@@ -311,8 +315,7 @@ impl Drone {
     /// Rotor `i`'s centre in the drone plane (arm lengths).
     #[inline]
     pub fn rotor_plane(&self, i: usize) -> (f64, f64) {
-        let a = self.rotors[i].angle;
-        (a.cos(), a.sin())
+        self.rotors[i].plane
     }
 
     /// Rotor `i`'s centre in the image.
@@ -326,21 +329,34 @@ impl Drone {
     pub fn body_sdf_px(&self, pose: &Pose, x: f64, y: f64) -> f64 {
         let u = (x - pose.cx) / pose.s;
         let v = (y - pose.cy) / (pose.s * pose.f);
-        let (c, s) = (self.yaw.cos(), self.yaw.sin());
-        let (hx, hy) = (c * self.body_half_length, s * self.body_half_length);
+        let (hx, hy) = self.body_axis;
         let mut d = capsule(u, v, -hx, -hy, hx, hy, self.body_radius);
-        for i in 0..self.rotors.len() {
-            let (rx, ry) = self.rotor_plane(i);
-            d = d.min(capsule(u, v, 0.0, 0.0, rx, ry, self.arm_half_width));
+        for r in &self.rotors {
+            d = d.min(capsule(u, v, 0.0, 0.0, r.plane.0, r.plane.1, self.arm_half_width));
         }
         d * pose.s
     }
 
+    /// True when image point (x, y), inside rotor `i`'s disc, lies under the body or an arm
+    /// (within half a pixel): blades over the dark body give no events there. Only the rotor's
+    /// own arm and the body capsule can reach into its disc when arms are ≥ 60° apart.
+    pub fn occludes_rotor(&self, pose: &Pose, i: usize, x: f64, y: f64) -> bool {
+        if self.rotors.len() > 6 {
+            return self.body_sdf_px(pose, x, y) < 0.5;
+        }
+        let u = (x - pose.cx) / pose.s;
+        let v = (y - pose.cy) / (pose.s * pose.f);
+        let (hx, hy) = self.body_axis;
+        let (rx, ry) = self.rotors[i].plane;
+        let d = capsule(u, v, -hx, -hy, hx, hy, self.body_radius)
+            .min(capsule(u, v, 0.0, 0.0, rx, ry, self.arm_half_width));
+        d * pose.s < 0.5
+    }
+
     /// Image extent (x1, y1, x2, y2) of the body capsule and arms.
     pub fn body_extent(&self, pose: &Pose) -> (f64, f64, f64, f64) {
-        let (c, s) = (self.yaw.cos(), self.yaw.sin());
-        let hx = (c * self.body_half_length).abs() + self.body_radius;
-        let hy = (s * self.body_half_length).abs() + self.body_radius;
+        let hx = self.body_axis.0.abs() + self.body_radius;
+        let hy = self.body_axis.1.abs() + self.body_radius;
         let (mut x1, mut y1) = (pose.cx - hx * pose.s, pose.cy - hy * pose.s * pose.f);
         let (mut x2, mut y2) = (pose.cx + hx * pose.s, pose.cy + hy * pose.s * pose.f);
         for i in 0..self.rotors.len() {
@@ -403,10 +419,14 @@ impl Drone {
         // Box width ≈ 2·(arm + disc radius) arm lengths.
         let px_per_unit = span_px / (2.0 * (1.0 + prof.rotor_radius));
         let rotors: Vec<Rotor> = (0..n_rot)
-            .map(|i| Rotor {
-                angle: yaw + FRAC_PI_4 + TAU * i as f64 / n_rot as f64,
-                spin: if i % 2 == 0 { 1.0 } else { -1.0 },
-                phase0: rng.range(0.0, TAU),
+            .map(|i| {
+                let angle = yaw + FRAC_PI_4 + TAU * i as f64 / n_rot as f64;
+                Rotor {
+                    angle,
+                    spin: if i % 2 == 0 { 1.0 } else { -1.0 },
+                    phase0: rng.range(0.0, TAU),
+                    plane: (angle.cos(), angle.sin()),
+                }
             })
             .collect();
         let mut drone = Drone {
@@ -421,6 +441,7 @@ impl Drone {
             hub: 0.18,
             chord: 0.2,
             body_half_length: 0.35,
+            body_axis: (0.35 * yaw.cos(), 0.35 * yaw.sin()),
             body_radius: 0.22,
             arm_half_width: 0.07,
             path: Path::fixed([0.0, 0.0, 1.0]),

@@ -1,0 +1,261 @@
+//! Writing synthetic sequences in FRED's layout, with ground truth.
+//!
+//! ```text
+//! <out>/<id>/Event/events.raw     EVT 3.0 (header geometry as configured, default 1280×720)
+//! <out>/<id>/coordinates.txt      time: x1, y1, x2, y2, id, class   (FRED's formatting, CRLF)
+//! <out>/<id>/truth_rpm.csv        k,time_s,track_id,rotor,blades,rpm,mean_rpm
+//! <out>/<id>/truth_track.csv      k,time_s,track_id,cx,cy
+//! <out>/<id>/scene.json           the drawn scene (drones, paths, RPM models, sensor) and seed
+//! <out>/train_split.txt, test_split.txt   ids written `N/`
+//! ```
+//! Sequences run in parallel (rayon), each from its own seed `hash(dataset seed, id)`, so the
+//! files are the same for any thread count.
+
+use super::render::{GenStats, MAX_DRONES, MAX_DURATION_US, MAX_SIDE};
+use super::rng::hash;
+use super::scene::{Scene, SceneConfig};
+use crate::error::{Error, Result};
+use crate::events::DEFAULT_BATCH;
+use crate::formats::{self, Format};
+use rayon::prelude::*;
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+/// What a dataset holds.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DatasetConfig {
+    pub sequences: usize,
+    pub seed: u64,
+    /// Drones per sequence, drawn uniformly from this inclusive range.
+    pub drones: (usize, usize),
+    /// Scene template (its `drones` field is replaced per sequence).
+    pub scene: SceneConfig,
+    /// Fraction of sequences in the test split (at least one when there are sequences).
+    pub test_fraction: f64,
+}
+
+impl Default for DatasetConfig {
+    fn default() -> Self {
+        DatasetConfig {
+            sequences: 4,
+            seed: 0,
+            drones: (1, 2),
+            scene: SceneConfig::default(),
+            test_fraction: 0.25,
+        }
+    }
+}
+
+impl DatasetConfig {
+    /// The dataset `rotorcast demo` generates: 4 sequences of 12 s with 1–2 drones of the
+    /// 2-blade classes (so the default `--blades 2` of `rpm` applies), FRED's sensor size.
+    pub fn demo(seed: u64) -> DatasetConfig {
+        use super::scene::DroneClass::*;
+        let mut scene = SceneConfig { duration_s: 12.0, ..SceneConfig::default() };
+        scene.classes = vec![DjiMini2, DjiMini3, DjiTelloEdu, BetafpvAir75];
+        DatasetConfig { sequences: 4, seed, drones: (1, 2), scene, test_fraction: 0.25 }
+    }
+
+    /// Check the limits the generator has (key layout, EVT3 addresses).
+    pub fn validate(&self) -> Result<()> {
+        let s = &self.scene;
+        let usage = |m: String| Err(Error::Usage(m));
+        if s.geometry.width == 0 || s.geometry.height == 0 || s.geometry.width > MAX_SIDE || s.geometry.height > MAX_SIDE {
+            return usage(format!("sensor {} must be between 1x1 and {MAX_SIDE}x{MAX_SIDE}", s.geometry));
+        }
+        if !(s.duration_s > 0.0) || s.duration_s * 1e6 > MAX_DURATION_US as f64 {
+            return usage(format!("duration {} s must be in (0, {}] s", s.duration_s, MAX_DURATION_US / 1_000_000));
+        }
+        if self.drones.0 > self.drones.1 || self.drones.1 > MAX_DRONES {
+            return usage(format!("drones {}-{}: need min ≤ max ≤ {MAX_DRONES}", self.drones.0, self.drones.1));
+        }
+        if s.blades == Some(0) || s.rotors == 0 {
+            return usage("blades and rotors must be at least 1".into());
+        }
+        if s.slice_us < 1 {
+            return usage("slice must be at least 1 µs".into());
+        }
+        let se = &s.sensor;
+        let prob = |p: f64| (0.0..=1.0).contains(&p);
+        if !prob(se.drop_prob) || !prob(se.noise_on_fraction) || se.noise_rate < 0.0 || se.jitter_us < 0.0 {
+            return usage("drop probability and ON fraction must be in [0, 1], noise rate and jitter ≥ 0".into());
+        }
+        if !(se.threshold > 0.0) || !(se.blade_brightness > 0.0 && se.blade_brightness < 1.0) || !(se.body_brightness > 0.0 && se.body_brightness < 1.0) {
+            return usage("threshold must be > 0 and blade/body brightness in (0, 1) (darker than the sky)".into());
+        }
+        if !(0.0..=1.0).contains(&self.test_fraction) {
+            return usage("test fraction must be in [0, 1]".into());
+        }
+        Ok(())
+    }
+
+    /// The scene of sequence `id`.
+    pub fn scene(&self, id: u32) -> Scene {
+        let seed = hash(&[self.seed, 0xDA7A, id as u64]);
+        let (lo, hi) = self.drones;
+        let drones = lo + (hash(&[seed, 0xD2]) % (hi - lo + 1) as u64) as usize;
+        Scene::new(SceneConfig { drones, ..self.scene.clone() }, seed)
+    }
+
+    /// Test ids are the last `max(1, round(n·fraction))` ids; the rest train.
+    pub fn split(&self) -> (Vec<u32>, Vec<u32>) {
+        let n = self.sequences;
+        let n_test = if n == 0 { 0 } else { ((n as f64 * self.test_fraction).round() as usize).clamp(1, n) };
+        let ids: Vec<u32> = (0..n as u32).collect();
+        (ids[..n - n_test].to_vec(), ids[n - n_test..].to_vec())
+    }
+}
+
+/// What one written sequence holds.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SequenceSummary {
+    pub id: u32,
+    pub dir: PathBuf,
+    pub duration_s: f64,
+    pub drones: usize,
+    pub frames: i64,
+    pub boxes: usize,
+    pub stats: GenStats,
+    /// Events per second over the sequence.
+    pub rate: f64,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DatasetSummary {
+    pub root: PathBuf,
+    pub sequences: Vec<SequenceSummary>,
+    pub train: Vec<u32>,
+    pub test: Vec<u32>,
+}
+
+impl DatasetSummary {
+    pub fn events(&self) -> u64 {
+        self.sequences.iter().map(|s| s.stats.events).sum()
+    }
+}
+
+/// Annotation time of frame k as FRED writes it: `round(k·0.033333, 6)` printed like Python's
+/// `repr` (`0.0`, `0.033333`, `0.33333`, `0.299997`).
+pub fn fred_time(k: i64) -> String {
+    let s = format!("{:.6}", k as f64 * 0.033333);
+    let s = s.trim_end_matches('0');
+    if s.ends_with('.') {
+        format!("{s}0")
+    } else {
+        s.to_string()
+    }
+}
+
+/// A coordinate as FRED's files print whole-pixel floats (`511.0`).
+fn fred_float(v: f64) -> String {
+    let s = format!("{v}");
+    if s.contains('.') { s } else { format!("{s}.0") }
+}
+
+fn write_text(path: &Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).map_err(|e| Error::write(path, e))
+}
+
+/// `coordinates.txt`, `truth_rpm.csv` and `truth_track.csv` of a scene. Returns the number of
+/// annotated boxes (drones out of view have no line, as in FRED).
+pub fn write_truth(dir: &Path, scene: &Scene) -> Result<usize> {
+    let mut coords = String::new();
+    let mut rpm = String::from("k,time_s,track_id,rotor,blades,rpm,mean_rpm\n");
+    let mut track = String::from("k,time_s,track_id,cx,cy\n");
+    let mut boxes = 0;
+    for k in 0..scene.frames() {
+        let time = fred_time(k);
+        for d in scene.truth_at(k) {
+            if let Some(b) = d.bbox {
+                boxes += 1;
+                let _ = write!(
+                    coords,
+                    "{time}: {}, {}, {}, {}, {}, {}\r\n",
+                    fred_float(b.x1),
+                    fred_float(b.y1),
+                    fred_float(b.x2),
+                    fred_float(b.y2),
+                    fred_float(d.track_id as f64),
+                    d.class.name()
+                );
+            }
+            let mean = d.mean_rpm();
+            for (r, v) in d.rotor_rpm.iter().enumerate() {
+                let _ = writeln!(rpm, "{k},{time},{},{r},{},{v:.3},{mean:.3}", d.track_id, d.blades);
+            }
+            let _ = writeln!(track, "{k},{time},{},{:.4},{:.4}", d.track_id, d.center.0, d.center.1);
+        }
+    }
+    write_text(&dir.join("coordinates.txt"), &coords)?;
+    write_text(&dir.join("truth_rpm.csv"), &rpm)?;
+    write_text(&dir.join("truth_track.csv"), &track)?;
+    Ok(boxes)
+}
+
+/// Write one sequence folder `<root>/<id>/`; `progress` gets simulated µs as they are done.
+pub fn write_sequence(root: &Path, id: u32, scene: &Scene, progress: &mut dyn FnMut(i64)) -> Result<SequenceSummary> {
+    let dir = root.join(id.to_string());
+    let ev_dir = dir.join("Event");
+    std::fs::create_dir_all(&ev_dir).map_err(|e| Error::write(&ev_dir, e))?;
+    let boxes = write_truth(&dir, scene)?;
+    let json = serde_json::to_string_pretty(scene).map_err(|e| Error::Runtime(format!("scene.json: {e}")))?;
+    write_text(&dir.join("scene.json"), &json)?;
+    let raw = ev_dir.join("events.raw");
+    let mut sink = formats::create(&raw, Format::Evt3, scene.config.geometry)?;
+    let stats = scene.write_events(&mut *sink, DEFAULT_BATCH, progress)?;
+    sink.finish()?;
+    let duration_s = scene.duration_us() as f64 * 1e-6;
+    Ok(SequenceSummary {
+        id,
+        dir,
+        duration_s,
+        drones: scene.drones.len(),
+        frames: scene.frames(),
+        boxes,
+        stats,
+        rate: stats.events as f64 / duration_s,
+    })
+}
+
+/// Write a whole dataset (sequences in parallel) plus its split files.
+pub fn write_dataset(root: &Path, cfg: &DatasetConfig) -> Result<DatasetSummary> {
+    write_dataset_with_progress(root, cfg, &|_| {})
+}
+
+/// As [`write_dataset`]; `progress` gets simulated µs from all sequences as they are done
+/// (total: `sequences · duration`).
+pub fn write_dataset_with_progress(root: &Path, cfg: &DatasetConfig, progress: &(dyn Fn(i64) + Sync)) -> Result<DatasetSummary> {
+    cfg.validate()?;
+    std::fs::create_dir_all(root).map_err(|e| Error::write(root, e))?;
+    let sequences = (0..cfg.sequences as u32)
+        .into_par_iter()
+        .map(|id| write_sequence(root, id, &cfg.scene(id), &mut |us| progress(us)))
+        .collect::<Result<Vec<_>>>()?;
+    let (train, test) = cfg.split();
+    for (name, ids) in [("train_split.txt", &train), ("test_split.txt", &test)] {
+        let path = root.join(name);
+        let mut f = std::fs::File::create(&path).map_err(|e| Error::write(&path, e))?;
+        for id in ids.iter() {
+            writeln!(f, "{id}/").map_err(|e| Error::write(&path, e))?;
+        }
+    }
+    Ok(DatasetSummary { root: root.to_path_buf(), sequences, train, test })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn times_print_like_freds_files() {
+        assert_eq!(fred_time(0), "0.0");
+        assert_eq!(fred_time(1), "0.033333");
+        assert_eq!(fred_time(9), "0.299997");
+        assert_eq!(fred_time(10), "0.33333");
+        assert_eq!(fred_time(300), "9.9999");
+        assert_eq!(fred_time(406), "13.533198");
+        assert_eq!(fred_float(511.0), "511.0");
+        assert_eq!(fred_float(1280.0), "1280.0");
+    }
+}
