@@ -134,8 +134,8 @@ pub fn run(args: SynthArgs, g: &GlobalOpts) -> Result<()> {
     if !g.quiet {
         for s in &summary.sequences {
             eprintln!(
-                "sequence {}: {} drone(s), {:.1} s, {} events ({:.2} M ev/s), {} boxes",
-                s.id, s.drones, s.duration_s, s.stats.events, s.rate / 1e6, s.boxes
+                "sequence {}: {} drone(s) ({}), {:.1} s, {} events ({:.2} M ev/s), {} boxes",
+                s.id, s.drones, s.classes.join(", "), s.duration_s, s.stats.events, s.rate / 1e6, s.boxes
             );
         }
         let ev = summary.events();

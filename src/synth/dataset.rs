@@ -48,12 +48,17 @@ impl Default for DatasetConfig {
 }
 
 impl DatasetConfig {
-    /// The dataset `rotorcast demo` generates: 4 sequences of 12 s with 1–2 drones of the
-    /// 2-blade classes (so the default `--blades 2` of `rpm` applies), FRED's sensor size.
+    /// The dataset `rotorcast demo` generates: 4 sequences of 8 s with 1–2 drones of the
+    /// 2-blade classes (so `rpm`'s default `--blades 2` applies), drawn small (26–48 px boxes,
+    /// as FRED's distant drones) so the whole set is ~15–30 M events, FRED's sensor size.
     pub fn demo(seed: u64) -> DatasetConfig {
         use super::scene::DroneClass::*;
-        let mut scene = SceneConfig { duration_s: 12.0, ..SceneConfig::default() };
-        scene.classes = vec![DjiMini2, DjiMini3, DjiTelloEdu, BetafpvAir75];
+        let scene = SceneConfig {
+            duration_s: 8.0,
+            classes: vec![DjiMini2, DjiMini3, DjiTelloEdu, BetafpvAir75],
+            span_px: Some((26.0, 48.0)),
+            ..SceneConfig::default()
+        };
         DatasetConfig { sequences: 4, seed, drones: (1, 2), scene, test_fraction: 0.25 }
     }
 
@@ -114,6 +119,8 @@ pub struct SequenceSummary {
     pub dir: PathBuf,
     pub duration_s: f64,
     pub drones: usize,
+    /// Class names of the drones, by track id.
+    pub classes: Vec<String>,
     pub frames: i64,
     pub boxes: usize,
     pub stats: GenStats,
@@ -211,6 +218,7 @@ pub fn write_sequence(root: &Path, id: u32, scene: &Scene, progress: &mut dyn Fn
         dir,
         duration_s,
         drones: scene.drones.len(),
+        classes: scene.drones.iter().map(|d| d.class.name().to_string()).collect(),
         frames: scene.frames(),
         boxes,
         stats,

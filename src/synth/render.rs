@@ -87,6 +87,34 @@ fn approx_normal(bits: u64) -> f64 {
     (s as f64 / 65536.0 - 2.0) * 3f64.sqrt()
 }
 
+/// `x.floor()` without the libm call (baseline x86-64 has no rounding instruction).
+#[inline]
+fn floor(x: f64) -> f64 {
+    let i = x as i64 as f64;
+    if i > x { i - 1.0 } else { i }
+}
+
+/// atan2 to within 1e-5 rad (Abramowitz & Stegun 4.4.49); at blade speeds that is < 0.1 µs.
+#[inline]
+fn atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (mn, mx) = if ax < ay { (ax, ay) } else { (ay, ax) };
+    if mx == 0.0 {
+        return 0.0;
+    }
+    let a = mn / mx;
+    let s = a * a;
+    let mut r = a * (0.9998660 + s * (-0.3302995 + s * (0.1801410 + s * (-0.0851330 + s * 0.0208351))));
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 { -r } else { r }
+}
+
 /// Counts of what was emitted.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct GenStats {
@@ -274,7 +302,7 @@ impl<'a> Generator<'a> {
     fn push(&mut self, t: f64, x: u32, y: u32, p: u8, origin: Origin, rng: &mut Rng) {
         let j = self.scene.config.sensor.jitter_us;
         let t = if j > 0.0 { t + j * approx_normal(rng.next_u64()) } else { t };
-        let t = (t.round() as i64).max(0);
+        let t = (floor(t + 0.5) as i64).max(0);
         self.fresh.push(key(t, x, y, p, origin.code()));
     }
 
@@ -299,6 +327,7 @@ impl<'a> Generator<'a> {
         let dt_us = (t1 - t0) as f64;
         let pose = d.pose(0.5 * (ts0 + ts1));
         let pitch = TAU / d.blades as f64;
+        let inv_pitch = 1.0 / pitch;
         let contrast = (1.0 / s.blade_brightness).ln();
         let max_n = s.max_events_per_edge.max(1);
         for ri in 0..d.rotors.len() {
@@ -316,14 +345,23 @@ impl<'a> Generator<'a> {
             let (rcx, rcy) = d.rotor_center(&pose, ri);
             let rx = d.rotor_radius * pose.s;
             let ry = rx * pose.f;
-            let xa = (rcx - rx).floor().max(0.0) as u32;
-            let xb = ((rcx + rx).ceil().max(0.0) as u32).min(g.width);
             let ya = (rcy - ry).floor().max(0.0) as u32;
             let yb = ((rcy + ry).ceil().max(0.0) as u32).min(g.height);
             let hub2 = d.hub * d.hub;
+            let wmax = g.width as f64 - 1.0;
             for y in ya..yb {
                 let dy = (y as f64 + 0.5 - rcy) / ry;
-                for x in xa..xb {
+                if dy * dy > 1.0 {
+                    continue;
+                }
+                // Pixels of this row whose centres lie in the disc.
+                let half = (1.0 - dy * dy).sqrt() * rx;
+                let xl = floor(rcx - half - 0.5) + 1.0;
+                let xr = floor(rcx + half - 0.5);
+                if xr < 0.0 || xl > wmax {
+                    continue;
+                }
+                for x in (xl.max(0.0) as u32)..=(xr.min(wmax) as u32) {
                     let dx = (x as f64 + 0.5 - rcx) / rx;
                     let r2 = dx * dx + dy * dy;
                     if !(hub2..=1.0).contains(&r2) {
@@ -333,14 +371,15 @@ impl<'a> Generator<'a> {
                         continue;
                     }
                     let rho = r2.sqrt();
-                    let phi = (spin * dy.atan2(dx)).rem_euclid(TAU);
+                    let phi = spin * atan2(dy, dx);
+                    let phi = if phi < 0.0 { phi + TAU } else { phi };
                     let delta = (d.chord / rho).min(0.6 * pitch);
                     // Time for the edge to sweep across one pixel, µs.
                     let tau = (1.0 / (omega * rho * rx)).min(s.max_edge_us);
                     let n_mean = contrast / self.threshold(x, y);
                     for (edge, p) in [(phi, 0u8), (phi + delta, 1u8)] {
                         // Crossings θ = edge + m·pitch inside (θ0, θ1].
-                        let mut m = ((theta0 - edge) / pitch).floor() + 1.0;
+                        let mut m = floor((theta0 - edge) * inv_pitch) + 1.0;
                         loop {
                             let th = edge + m * pitch;
                             if th > theta1 {
@@ -535,6 +574,19 @@ mod tests {
         let (mut b, mut o) = (EventBatch::default(), Vec::new());
         while g.step(&mut b, Some(&mut o)) {}
         (b, o)
+    }
+
+    #[test]
+    fn fast_atan2_and_floor_match_std() {
+        for i in 0..20_000 {
+            let a = i as f64 * 0.000314159 * 2.0 - 3.1;
+            for r in [0.3, 7.0] {
+                let (y, x) = (r * a.sin(), r * a.cos());
+                assert!((atan2(y, x) - y.atan2(x)).abs() < 1.2e-5, "{a}");
+            }
+            let v = (i as f64 - 10_000.0) * 0.37;
+            assert_eq!(floor(v), v.floor());
+        }
     }
 
     #[test]

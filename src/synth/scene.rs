@@ -306,6 +306,17 @@ fn capsule(px: f64, py: f64, ax: f64, ay: f64, bx: f64, by: f64, r: f64) -> f64 
     (ex * ex + ey * ey).sqrt() - r
 }
 
+/// Squared distance from point p to segment a–b (no square root: for inside/outside tests).
+#[inline]
+fn segment_d2(px: f64, py: f64, ax: f64, ay: f64, bx: f64, by: f64) -> f64 {
+    let (dx, dy) = (bx - ax, by - ay);
+    let (qx, qy) = (px - ax, py - ay);
+    let l2 = dx * dx + dy * dy;
+    let h = if l2 > 0.0 { ((qx * dx + qy * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    let (ex, ey) = (qx - h * dx, qy - h * dy);
+    ex * ex + ey * ey
+}
+
 impl Drone {
     pub fn pose(&self, t_s: f64) -> Pose {
         let st: PathState = self.path.state(t_s);
@@ -348,9 +359,9 @@ impl Drone {
         let v = (y - pose.cy) / (pose.s * pose.f);
         let (hx, hy) = self.body_axis;
         let (rx, ry) = self.rotors[i].plane;
-        let d = capsule(u, v, -hx, -hy, hx, hy, self.body_radius)
-            .min(capsule(u, v, 0.0, 0.0, rx, ry, self.arm_half_width));
-        d * pose.s < 0.5
+        let half_px = 0.5 / pose.s;
+        segment_d2(u, v, -hx, -hy, hx, hy) < (self.body_radius + half_px).powi(2)
+            || segment_d2(u, v, 0.0, 0.0, rx, ry) < (self.arm_half_width + half_px).powi(2)
     }
 
     /// Image extent (x1, y1, x2, y2) of the body capsule and arms.
