@@ -17,6 +17,11 @@ use std::path::{Path, PathBuf};
 /// Bytes read per refill.
 pub const READ_CHUNK: usize = 1 << 20;
 
+/// A batch call returns early once this many triggers wait in `take_triggers` (a file that is
+/// mostly triggers must not make one call hold them all). The batch may then be empty while
+/// the stream goes on: only `false` means the end.
+pub const TRIGGER_BACKLOG: usize = 1 << 16;
+
 /// A format's word decoder: all its state between words, so that cloning it at a word boundary
 /// is a complete checkpoint for seeking.
 pub trait WordDecoder: Clone + Send + 'static {
@@ -58,6 +63,9 @@ pub struct WordReader<D: WordDecoder, R: Read + Seek + Send> {
     spill: EventBatch,
     index: Option<TimeIndex<D>>,
     range: Option<Range>,
+    /// An error met after some events of a batch were decoded: those events are handed out
+    /// first, the error on the next call.
+    deferred: Option<Error>,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -95,6 +103,7 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
             spill: EventBatch::default(),
             index: None,
             range: None,
+            deferred: None,
         })
     }
 
@@ -153,8 +162,18 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
     /// Decode into `out` until it holds `limit - MAX_PER_WORD` or more events or the stream ends.
     /// Returns false when the stream is exhausted (nothing more will come).
     fn decode_into(&mut self, out: &mut EventBatch, limit: usize) -> Result<bool> {
+        if let Some(e) = self.deferred.take() {
+            return Err(e);
+        }
         while out.len() + D::MAX_PER_WORD <= limit {
-            let avail = self.fill()?;
+            let avail = match self.fill() {
+                Ok(n) => n,
+                Err(e) if !out.is_empty() => {
+                    self.deferred = Some(e);
+                    return Ok(false);
+                }
+                Err(e) => return Err(e),
+            };
             if avail == 0 {
                 return Ok(false);
             }
@@ -175,6 +194,9 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
                 &mut self.stats,
             );
             self.start += used;
+            if self.triggers.len() >= TRIGGER_BACKLOG {
+                return Ok(true);
+            }
         }
         Ok(true)
     }
@@ -190,6 +212,7 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
         self.eof = false;
         self.decoder = d;
         self.spill.clear();
+        self.deferred = None;
         Ok(())
     }
 
@@ -226,6 +249,9 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
                     events: batch.len() as u64,
                 });
                 max_before = max_before.max(hi);
+                if let Some(e) = self.deferred.take() {
+                    return Err(e);
+                }
                 if !more {
                     break;
                 }
@@ -271,47 +297,49 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
     }
 
     fn next_filtered(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
-        let Some(range) = self.range else {
-            return Ok(false);
-        };
-        let mut scratch = std::mem::take(&mut self.spill);
-        while batch.len() < max && !(range.done && scratch.is_empty()) {
-            if scratch.is_empty() {
-                let more = self.decode_into(&mut scratch, DEFAULT_BATCH)?;
-                // Keep only in-range events.
-                let mut k = 0;
-                for i in 0..scratch.len() {
-                    let t = scratch.t[i];
-                    if t >= range.t0 && t < range.t1 {
-                        scratch.t[k] = t;
-                        scratch.x[k] = scratch.x[i];
-                        scratch.y[k] = scratch.y[i];
-                        scratch.p[k] = scratch.p[i];
-                        k += 1;
-                    }
-                }
-                scratch.truncate(k);
-                if !more {
-                    if let Some(r) = &mut self.range {
-                        r.done = true;
-                    }
-                    if scratch.is_empty() {
-                        break;
-                    }
+        loop {
+            let take = (max - batch.len()).min(self.spill.len());
+            if take > 0 {
+                batch.t.extend_from_slice(&self.spill.t[..take]);
+                batch.x.extend_from_slice(&self.spill.x[..take]);
+                batch.y.extend_from_slice(&self.spill.y[..take]);
+                batch.p.extend_from_slice(&self.spill.p[..take]);
+                self.spill.drain_front(take);
+            }
+            if batch.len() >= max {
+                return Ok(true);
+            }
+            let Some(range) = self.range else {
+                return Ok(!batch.is_empty());
+            };
+            if range.done {
+                return Ok(!batch.is_empty());
+            }
+            if (self.deferred.is_some() && !batch.is_empty()) || self.triggers.len() >= TRIGGER_BACKLOG {
+                return Ok(true);
+            }
+            let mut scratch = std::mem::take(&mut self.spill);
+            let more = self.decode_into(&mut scratch, DEFAULT_BATCH)?;
+            // Keep only in-range events, in order.
+            let mut k = 0;
+            for i in 0..scratch.len() {
+                let t = scratch.t[i];
+                if t >= range.t0 && t < range.t1 {
+                    scratch.t[k] = t;
+                    scratch.x[k] = scratch.x[i];
+                    scratch.y[k] = scratch.y[i];
+                    scratch.p[k] = scratch.p[i];
+                    k += 1;
                 }
             }
-            let take = (max - batch.len()).min(scratch.len());
-            batch.t.extend_from_slice(&scratch.t[..take]);
-            batch.x.extend_from_slice(&scratch.x[..take]);
-            batch.y.extend_from_slice(&scratch.y[..take]);
-            batch.p.extend_from_slice(&scratch.p[..take]);
-            scratch.drain_front(take);
-            if self.range.is_some_and(|r| r.done) && scratch.is_empty() {
-                break;
+            scratch.truncate(k);
+            self.spill = scratch;
+            if !more && self.deferred.is_none() {
+                if let Some(r) = &mut self.range {
+                    r.done = true;
+                }
             }
         }
-        self.spill = scratch;
-        Ok(!batch.is_empty())
     }
 }
 
@@ -327,13 +355,14 @@ impl<D: WordDecoder, R: Read + Seek + Send> EventSource for WordReader<D, R> {
             return self.next_filtered(batch, max);
         }
         if self.spill.is_empty() && max >= 4 * D::MAX_PER_WORD {
-            self.decode_into(batch, max)?;
-            return Ok(!batch.is_empty());
+            let more = self.decode_into(batch, max)?;
+            return Ok(more || !batch.is_empty());
         }
         // Small batches: decode a normal batch aside and hand it out piecewise.
+        let mut more = true;
         if self.spill.is_empty() {
             let mut spill = std::mem::take(&mut self.spill);
-            self.decode_into(&mut spill, 4096)?;
+            more = self.decode_into(&mut spill, 4096)?;
             self.spill = spill;
         }
         let take = max.min(self.spill.len());
@@ -342,7 +371,7 @@ impl<D: WordDecoder, R: Read + Seek + Send> EventSource for WordReader<D, R> {
         batch.y.extend_from_slice(&self.spill.y[..take]);
         batch.p.extend_from_slice(&self.spill.p[..take]);
         self.spill.drain_front(take);
-        Ok(!batch.is_empty())
+        Ok(more || !batch.is_empty())
     }
 
     fn take_triggers(&mut self) -> Vec<Trigger> {
@@ -404,6 +433,27 @@ impl<'a> Columns<'a> {
 
     pub fn len(&self) -> usize {
         self.n
+    }
+
+    /// Raw column pointers, current length and usable capacity, for hot loops that write
+    /// slots `len..cap` themselves and then call [`Columns::set_len`].
+    #[inline]
+    pub fn raw_parts(&mut self) -> (*mut i64, *mut u16, *mut u16, *mut u8, usize, usize) {
+        (
+            self.out.t.as_mut_ptr(),
+            self.out.x.as_mut_ptr(),
+            self.out.y.as_mut_ptr(),
+            self.out.p.as_mut_ptr(),
+            self.n,
+            self.limit,
+        )
+    }
+
+    /// Declare slots below `n` written (after writing them through [`Columns::raw_parts`]).
+    /// `n` is clamped to the capacity.
+    #[inline]
+    pub fn set_len(&mut self, n: usize) {
+        self.n = n.min(self.limit);
     }
 }
 
