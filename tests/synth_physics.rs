@@ -200,8 +200,8 @@ fn every_drone_event_near_frame_k_lies_in_its_annotated_box() {
             let b = truth.bbox.expect("drones stay in view");
             let (mut x1, mut x2) = (f64::MAX, f64::MIN);
             let mut n = 0;
-            for j in lo..hi {
-                if origin[j].drone() != Some(i) {
+            for (j, o) in origin.iter().enumerate().take(hi).skip(lo) {
+                if o.drone() != Some(i) {
                     continue;
                 }
                 let (x, y) = (ev.x[j] as f64, ev.y[j] as f64);

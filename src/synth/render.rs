@@ -207,7 +207,7 @@ impl<'a> Generator<'a> {
 
     /// Generate one slice and append every event that is now final (time-sorted) to `out`,
     /// with its origin to `origins` when given. Returns false once the scene is exhausted.
-    pub fn step(&mut self, out: &mut EventBatch, mut origins: Option<&mut Vec<Origin>>) -> bool {
+    pub fn step(&mut self, out: &mut EventBatch, origins: Option<&mut Vec<Origin>>) -> bool {
         if self.slice >= self.n_slices {
             return false;
         }
@@ -233,7 +233,7 @@ impl<'a> Generator<'a> {
         };
         let n_ready = self.pending.partition_point(|&k| ((k >> T_SHIFT) as i64) < watermark);
         let mut erng = Rng::new(&[self.scene.seed, 2, self.slice as u64]);
-        self.emit(n_ready, t1 - t0, out, origins.as_deref_mut(), &mut erng);
+        self.emit(n_ready, t1 - t0, out, origins, &mut erng);
         self.pending.drain(..n_ready);
         if last {
             self.pending.clear(); // events jittered past the end of the recording
@@ -516,10 +516,10 @@ impl Scene {
         let mut chunk = EventBatch::default();
         let mut corig = Vec::new();
         while gen.step(&mut chunk, Some(&mut corig)) {
-            for i in 0..chunk.len() {
-                if chunk.t[i] >= t0_us && chunk.t[i] < t1_us {
-                    all.push(chunk.get(i));
-                    orig.push(corig[i]);
+            for (e, &o) in chunk.iter().zip(&corig) {
+                if e.t >= t0_us && e.t < t1_us {
+                    all.push(e);
+                    orig.push(o);
                 }
             }
             let done = chunk.t.last().is_some_and(|&t| t >= t1_us);
