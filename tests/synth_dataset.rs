@@ -4,7 +4,7 @@
 use rotorcast::events::read_all;
 use rotorcast::formats::{self, OpenOptions};
 use rotorcast::fred::annotations::{self, ParseOptions};
-use rotorcast::synth::{write_dataset, DatasetConfig, SceneConfig};
+use rotorcast::synth::{truth, write_dataset, DatasetConfig, SceneConfig};
 use std::path::Path;
 
 fn small(seed: u64) -> DatasetConfig {
@@ -88,6 +88,24 @@ fn coordinates_and_truth_files_match_the_in_memory_truth() {
         assert!((r[6].parse::<f64>().unwrap() - truth.mean_rpm()).abs() < 1e-3);
         let track = std::fs::read_to_string(s.dir.join("truth_track.csv")).unwrap();
         assert_eq!(track.lines().count() - 1, scene.frames() as usize * scene.drones.len());
+        // The readers give back the same truth.
+        let rpm = truth::read_rpm(&s.dir.join("truth_rpm.csv")).unwrap();
+        let centres = truth::read_track(&s.dir.join("truth_track.csv")).unwrap();
+        assert_eq!(rpm.len(), scene.frames() as usize * scene.drones.len());
+        for k in [0, 5, scene.frames() - 1] {
+            for t in scene.truth_at(k) {
+                let r = &rpm[&(t.track_id, k)];
+                assert_eq!(r.blades, t.blades);
+                assert!((r.mean_rpm - t.mean_rpm()).abs() < 1e-3);
+                assert!(r.rotor_rpm.iter().zip(&t.rotor_rpm).all(|(a, b)| (a - b).abs() < 1e-3));
+                let c = centres[&(t.track_id, k)];
+                assert!((c.0 - t.center.0).abs() < 1e-4 && (c.1 - t.center.1).abs() < 1e-4);
+            }
+        }
+        let bad = s.dir.join("bad.csv");
+        std::fs::write(&bad, "k,time_s,track_id,rotor,blades,rpm,mean_rpm\n0,0.0,1,0,2,5000.0\n").unwrap();
+        let e = truth::read_rpm(&bad).unwrap_err();
+        assert!(e.to_string().contains("bad.csv:2"), "{e}");
     }
     assert_eq!(std::fs::read_to_string(dir.path().join("train_split.txt")).unwrap(), "0/\n1/\n");
     assert_eq!(std::fs::read_to_string(dir.path().join("test_split.txt")).unwrap(), "2/\n");

@@ -76,6 +76,9 @@ fn blade_passage_rate_at_a_disc_pixel_is_blades_times_rev_per_s() {
         let scene = steady(class, blades, SensorConfig::clean(), seed);
         let d = &scene.drones[0];
         let nb = d.blades as f64;
+        let hover: f64 = d.rpm.rotors.iter().map(|r| r.hover).sum::<f64>() / d.rotors.len() as f64;
+        assert!((scene.window_mean_rpm(0, 0.1, 0.2) - hover).abs() < 1e-9);
+        assert!((scene.truth_at(3)[0].mean_rpm() - hover).abs() < 1e-9);
         let ev = scene.events(0, scene.duration_us());
         let pixels = disc_pixels(&scene);
         assert!(pixels.len() >= 12, "{class:?}: too few disc pixels {}", pixels.len());

@@ -2,7 +2,8 @@
 //!
 //! [`scene`] draws drones (class, body, rotors, flight path, RPM profiles) from a
 //! [`SceneConfig`] and a seed; [`render`] turns a scene into time-ordered events, streaming, slice
-//! by slice; [`dataset`] writes whole sequences in FRED's layout with ground-truth CSVs.
+//! by slice; [`dataset`] writes whole sequences in FRED's layout with ground-truth CSVs, which
+//! [`truth`] reads back.
 //! Everything is deterministic for a seed, independent of the thread count.
 
 pub mod dataset;
@@ -10,6 +11,7 @@ pub mod motion;
 pub mod render;
 pub mod rng;
 pub mod scene;
+pub mod truth;
 
 pub use render::{GenStats, Generator, Origin};
 pub use scene::{DroneClass, DroneTruth, MotionKind, Scene, SceneConfig, SensorConfig};

@@ -533,6 +533,20 @@ impl Scene {
         self.duration_us() / FRAME_PERIOD_US + 1
     }
 
+    /// Mean over rotors and over `(t0_s, t1_s]` of drone `i`'s RPM (1 ms steps): the truth to
+    /// compare with an estimator that averages over a window, e.g. DESIGN.md's 100 ms.
+    pub fn window_mean_rpm(&self, i: usize, t0_s: f64, t1_s: f64) -> f64 {
+        let d = &self.drones[i];
+        let n = (((t1_s - t0_s) * 1000.0).round() as usize).max(1);
+        let step = (t1_s - t0_s) / n as f64;
+        let mut sum = 0.0;
+        for j in 1..=n {
+            let t = (t0_s + j as f64 * step).max(0.0);
+            sum += (0..d.rotors.len()).map(|r| d.rotor_rpm(r, t)).sum::<f64>() / d.rotors.len() as f64;
+        }
+        sum / n as f64
+    }
+
     /// Ground truth of every drone at frame k (time 33 333·k µs).
     pub fn truth_at(&self, k: i64) -> Vec<DroneTruth> {
         let t = (k * FRAME_PERIOD_US) as f64 * 1e-6;

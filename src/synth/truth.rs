@@ -1,0 +1,76 @@
+//! Reading the ground truth a synthetic sequence was written with (`truth_rpm.csv`,
+//! `truth_track.csv`), for tools that compare estimates against it without the scene in memory.
+
+use crate::error::{Error, Result};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The drone's RPM truth at one frame: mean over its rotors, and each rotor's.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameRpm {
+    pub time_s: f64,
+    pub blades: u32,
+    pub mean_rpm: f64,
+    pub rotor_rpm: Vec<f64>,
+}
+
+/// `truth_rpm.csv` keyed by (track id, frame k). Errors name the file and line.
+pub fn read_rpm(path: &Path) -> Result<BTreeMap<(u32, i64), FrameRpm>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::read(path, e))?;
+    let mut lines = text.lines().enumerate();
+    match lines.next() {
+        Some((_, h)) if h.trim() == "k,time_s,track_id,rotor,blades,rpm,mean_rpm" => {}
+        _ => return Err(Error::parse(path, 1, "expected header k,time_s,track_id,rotor,blades,rpm,mean_rpm")),
+    }
+    let mut out: BTreeMap<(u32, i64), FrameRpm> = BTreeMap::new();
+    for (i, line) in lines {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let bad = |m: &str| Error::parse(path, i + 1, format!("{m}: {line:?}"));
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        if f.len() != 7 {
+            return Err(bad("expected 7 fields"));
+        }
+        let k: i64 = f[0].parse().map_err(|_| bad("bad frame index"))?;
+        let time_s: f64 = f[1].parse().map_err(|_| bad("bad time"))?;
+        let track: u32 = f[2].parse().map_err(|_| bad("bad track id"))?;
+        let rotor: usize = f[3].parse().map_err(|_| bad("bad rotor index"))?;
+        let blades: u32 = f[4].parse().map_err(|_| bad("bad blade count"))?;
+        let rpm: f64 = f[5].parse().map_err(|_| bad("bad rpm"))?;
+        let mean_rpm: f64 = f[6].parse().map_err(|_| bad("bad mean rpm"))?;
+        let e = out.entry((track, k)).or_insert(FrameRpm { time_s, blades, mean_rpm, rotor_rpm: Vec::new() });
+        if rotor != e.rotor_rpm.len() {
+            return Err(bad("rotor rows out of order"));
+        }
+        e.rotor_rpm.push(rpm);
+    }
+    Ok(out)
+}
+
+/// `truth_track.csv` keyed by (track id, frame k): the true centre (x, y) in pixels.
+pub fn read_track(path: &Path) -> Result<BTreeMap<(u32, i64), (f64, f64)>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::read(path, e))?;
+    let mut lines = text.lines().enumerate();
+    match lines.next() {
+        Some((_, h)) if h.trim() == "k,time_s,track_id,cx,cy" => {}
+        _ => return Err(Error::parse(path, 1, "expected header k,time_s,track_id,cx,cy")),
+    }
+    let mut out = BTreeMap::new();
+    for (i, line) in lines {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let bad = |m: &str| Error::parse(path, i + 1, format!("{m}: {line:?}"));
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        if f.len() != 5 {
+            return Err(bad("expected 5 fields"));
+        }
+        let k: i64 = f[0].parse().map_err(|_| bad("bad frame index"))?;
+        let track: u32 = f[2].parse().map_err(|_| bad("bad track id"))?;
+        let cx: f64 = f[3].parse().map_err(|_| bad("bad cx"))?;
+        let cy: f64 = f[4].parse().map_err(|_| bad("bad cy"))?;
+        out.insert((track, k), (cx, cy));
+    }
+    Ok(out)
+}
