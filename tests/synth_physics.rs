@@ -176,10 +176,10 @@ fn rate_cap_limits_the_event_rate() {
 
 #[test]
 fn default_scenes_have_fred_like_event_rates() {
-    for seed in 0..4 {
-        let cfg = SceneConfig { duration_s: 0.3, drones: 1 + seed as usize % 2, ..SceneConfig::default() };
+    for seed in 0..6 {
+        let cfg = SceneConfig { duration_s: 0.25, drones: 1 + seed as usize % 2, ..SceneConfig::default() };
         let scene = Scene::new(cfg, seed);
-        let rate = scene.events(0, scene.duration_us()).len() as f64 / 0.3;
+        let rate = scene.events(0, scene.duration_us()).len() as f64 / 0.25;
         assert!((1e5..4e6).contains(&rate), "seed {seed}: {rate:.0} events/s");
     }
 }

@@ -82,7 +82,7 @@ impl DroneClass {
                 rpm_max: 12000.0,
                 blades: 2,
                 rotor_radius: 0.56,
-                span_px: (40.0, 90.0),
+                span_px: (36.0, 80.0),
                 accel: (150.0, 700.0),
             },
             DroneClass::DjiTelloEdu => ClassProfile {
@@ -100,7 +100,7 @@ impl DroneClass {
                 rpm_max: 30000.0,
                 blades: 3,
                 rotor_radius: 0.6,
-                span_px: (30.0, 70.0),
+                span_px: (24.0, 56.0),
                 accel: (300.0, 1500.0),
             },
             DroneClass::BetafpvAir75 => ClassProfile {
