@@ -199,6 +199,10 @@ fn every_drone_event_near_frame_k_lies_in_its_annotated_box() {
         let tk = k * FRAME_PERIOD_US;
         let lo = ev.t.partition_point(|&t| t < tk - 500);
         let hi = ev.t.partition_point(|&t| t <= tk + 500);
+        // Drones are drawn apart (occlusion is not modelled): their boxes never meet.
+        let boxes: Vec<_> = scene.truth_at(k).iter().map(|t| t.bbox.unwrap()).collect();
+        let (a, b) = (boxes[0], boxes[1]);
+        assert!(a.x2 <= b.x1 || b.x2 <= a.x1 || a.y2 <= b.y1 || b.y2 <= a.y1, "frame {k}: {a:?} meets {b:?}");
         for (i, truth) in scene.truth_at(k).iter().enumerate() {
             let b = truth.bbox.expect("drones stay in view");
             let (mut x1, mut x2) = (f64::MAX, f64::MIN);

@@ -3,8 +3,8 @@
 //! A path is a chain of minimum-jerk moves between waypoints `(x, y, scale)` separated by
 //! hovers, plus a small hover wobble: position, velocity and acceleration are smooth and known
 //! analytically. RPM follows the thrust the path needs: each rotor's RPM rises with the
-//! acceleration the drone will have `lead_s` later (RPM rises before a manoeuvre), more on the
-//! rotors that must lift the side the drone tilts away from, and with upward acceleration.
+//! acceleration the drone will have `lead_s` later (RPM rises before a manoeuvre), slightly more
+//! on the rotors that lift the side the drone tilts away from, and with upward acceleration.
 
 use super::rng::Rng;
 use std::f64::consts::TAU;
@@ -186,10 +186,11 @@ impl RpmProfile {
         let st = path.state(t + self.lead_s);
         let (ax, ay) = (st.ax / self.a_ref, st.ay / self.a_ref);
         let mag = (ax * ax + ay * ay).sqrt();
-        // Tilting towards the acceleration lifts the rotors on the far side; climbing
-        // (image up, negative y) needs more thrust from all rotors.
+        // Tilting towards the acceleration needs a little more thrust from the rotors on the
+        // far side (a 10 % differential of the burst); climbing (image up, negative y) needs
+        // more thrust from all rotors.
         let along = if mag > 1e-9 { (r.dir.0 * ax + r.dir.1 * ay) / mag } else { 0.0 };
-        let boost = 0.75 * mag * (1.0 - 0.35 * along) - 0.25 * ay;
+        let boost = 0.75 * mag * (1.0 - 0.1 * along) - 0.25 * ay;
         let mut rpm = if boost >= 0.0 {
             r.hover + (r.max - r.hover) * boost
         } else {

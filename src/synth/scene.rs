@@ -509,9 +509,23 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// Draw a scene. Occlusion between drones is not modelled, so drones are drawn apart: a
+    /// drone whose box would touch an earlier drone's (4 px margin) at any frame is redrawn, up
+    /// to 50 times (after that it is kept: only possible when the sensor is crowded).
     pub fn new(config: SceneConfig, seed: u64) -> Scene {
         let mut rng = Rng::new(&[seed, 0x5CE2E]);
-        let drones = (0..config.drones).map(|i| Drone::draw(&config, i as u32 + 1, &mut rng)).collect();
+        let mut drones: Vec<Drone> = Vec::with_capacity(config.drones);
+        let frames = (config.duration_s * 1e6) as i64 / FRAME_PERIOD_US + 1;
+        for i in 0..config.drones {
+            let mut d = Drone::draw(&config, i as u32 + 1, &mut rng);
+            for _ in 0..50 {
+                if !drones.iter().any(|o| Self::boxes_meet(&d, o, frames)) {
+                    break;
+                }
+                d = Drone::draw(&config, i as u32 + 1, &mut rng);
+            }
+            drones.push(d);
+        }
         let g = config.geometry;
         let hot_pixels = (0..config.sensor.hot_pixels)
             .map(|_| {
@@ -522,6 +536,16 @@ impl Scene {
             })
             .collect();
         Scene { config, seed, drones, hot_pixels }
+    }
+
+    fn boxes_meet(a: &Drone, b: &Drone, frames: i64) -> bool {
+        (0..frames).any(|k| {
+            let t = (k * FRAME_PERIOD_US) as f64 * 1e-6;
+            let (ax1, ay1, ax2, ay2) = a.extent(&a.pose(t));
+            let (bx1, by1, bx2, by2) = b.extent(&b.pose(t));
+            let m = 4.0;
+            ax1 < bx2 + m && bx1 < ax2 + m && ay1 < by2 + m && by1 < ay2 + m
+        })
     }
 
     pub fn duration_us(&self) -> i64 {
