@@ -11,7 +11,7 @@
 //! Sequences run in parallel (rayon), each from its own seed `hash(dataset seed, id)`, so the
 //! files are the same for any thread count.
 
-use super::render::{GenStats, MAX_DRONES, MAX_DURATION_US, MAX_SIDE};
+use super::render::{GenStats, MAX_DRONES};
 use super::rng::hash;
 use super::scene::{Scene, SceneConfig};
 use crate::error::{Error, Result};
@@ -62,48 +62,14 @@ impl DatasetConfig {
         DatasetConfig { sequences: 4, seed, drones: (1, 2), scene, test_fraction: 0.25 }
     }
 
-    /// Check the limits the generator has (key layout, EVT3 addresses).
+    /// Check the scene template (see [`SceneConfig::validate`]), drone range and split.
     pub fn validate(&self) -> Result<()> {
-        let s = &self.scene;
-        let usage = |m: String| Err(Error::Usage(m));
-        if s.geometry.width == 0 || s.geometry.height == 0 || s.geometry.width > MAX_SIDE || s.geometry.height > MAX_SIDE {
-            return usage(format!("sensor {} must be between 1x1 and {MAX_SIDE}x{MAX_SIDE}", s.geometry));
-        }
-        if s.duration_s.is_nan() || s.duration_s <= 0.0 || s.duration_s * 1e6 > MAX_DURATION_US as f64 {
-            return usage(format!("duration {} s must be in (0, {}] s", s.duration_s, MAX_DURATION_US / 1_000_000));
-        }
+        self.scene.validate()?;
         if self.drones.0 > self.drones.1 || self.drones.1 > MAX_DRONES {
-            return usage(format!("drones {}-{}: need min ≤ max ≤ {MAX_DRONES}", self.drones.0, self.drones.1));
-        }
-        if s.blades == Some(0) || s.rotors == 0 {
-            return usage("blades and rotors must be at least 1".into());
-        }
-        if s.slice_us < 1 {
-            return usage("slice must be at least 1 µs".into());
-        }
-        let se = &s.sensor;
-        let prob = |p: f64| (0.0..=1.0).contains(&p);
-        let non_neg = |v: f64| v >= 0.0 && v.is_finite();
-        if !prob(se.drop_prob) || !prob(se.noise_on_fraction) || !non_neg(se.noise_rate) || !non_neg(se.jitter_us) {
-            return usage("drop probability and ON fraction must be in [0, 1], noise rate and jitter ≥ 0".into());
-        }
-        if !non_neg(se.hot_rate.0) || !non_neg(se.hot_rate.1) || se.refractory_us < 0 || se.max_edge_us.is_nan() || se.max_edge_us <= 0.0 {
-            return usage("hot-pixel rates, refractory period and edge time must be ≥ 0".into());
-        }
-        if se.max_rate.is_some_and(|r| r.is_nan() || r <= 0.0) {
-            return usage("the rate cap must be > 0 events/s".into());
-        }
-        if let Some((lo, hi)) = s.span_px {
-            if !(lo > 0.0 && lo <= hi && hi.is_finite()) {
-                return usage(format!("span {lo}-{hi}: need 0 < min ≤ max pixels"));
-            }
-        }
-        let unit_open = |v: f64| v > 0.0 && v < 1.0;
-        if se.threshold.is_nan() || se.threshold <= 0.0 || !unit_open(se.blade_brightness) || !unit_open(se.body_brightness) {
-            return usage("threshold must be > 0 and blade/body brightness in (0, 1) (darker than the sky)".into());
+            return Err(Error::Usage(format!("drones {}-{}: need min ≤ max ≤ {MAX_DRONES}", self.drones.0, self.drones.1)));
         }
         if !(0.0..=1.0).contains(&self.test_fraction) {
-            return usage("test fraction must be in [0, 1]".into());
+            return Err(Error::Usage("test fraction must be in [0, 1]".into()));
         }
         Ok(())
     }

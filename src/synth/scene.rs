@@ -9,7 +9,9 @@
 //! drone is seen at an angle.
 
 use super::motion::{Bounds, Path, PathState, RotorRpm, RpmProfile};
+use super::render::{MAX_DRONES, MAX_DURATION_US, MAX_SIDE};
 use super::rng::Rng;
+use crate::error::{Error, Result};
 use crate::events::Geometry;
 use crate::fred::annotations::{BBox, FRAME_PERIOD_US};
 use std::f64::consts::{FRAC_PI_4, TAU};
@@ -223,6 +225,53 @@ impl Default for SceneConfig {
             slice_us: 1000,
         }
     }
+}
+
+impl SceneConfig {
+    /// Check the limits the generator has (key layout, EVT3 addresses) and that every
+    /// parameter is in range. [`Scene::new`] and the generator assume a valid configuration.
+    pub fn validate(&self) -> Result<()> {
+        let s = self;
+        let usage = |m: String| Err(Error::Usage(m));
+        if s.geometry.width == 0 || s.geometry.height == 0 || s.geometry.width > MAX_SIDE || s.geometry.height > MAX_SIDE {
+            return usage(format!("sensor {} must be between 1x1 and {MAX_SIDE}x{MAX_SIDE}", s.geometry));
+        }
+        if s.duration_s.is_nan() || s.duration_s <= 0.0 || s.duration_s * 1e6 > MAX_DURATION_US as f64 {
+            return usage(format!("duration {} s must be in (0, {}] s", s.duration_s, MAX_DURATION_US / 1_000_000));
+        }
+        if s.drones > MAX_DRONES {
+            return usage(format!("{} drones: at most {MAX_DRONES}", s.drones));
+        }
+        if s.blades == Some(0) || s.rotors == 0 {
+            return usage("blades and rotors must be at least 1".into());
+        }
+        if s.slice_us < 1 {
+            return usage("slice must be at least 1 µs".into());
+        }
+        let se = &s.sensor;
+        let prob = |p: f64| (0.0..=1.0).contains(&p);
+        let non_neg = |v: f64| v >= 0.0 && v.is_finite();
+        if !prob(se.drop_prob) || !prob(se.noise_on_fraction) || !non_neg(se.noise_rate) || !non_neg(se.jitter_us) {
+            return usage("drop probability and ON fraction must be in [0, 1], noise rate and jitter ≥ 0".into());
+        }
+        if !non_neg(se.hot_rate.0) || !non_neg(se.hot_rate.1) || se.refractory_us < 0 || se.max_edge_us.is_nan() || se.max_edge_us <= 0.0 {
+            return usage("hot-pixel rates, refractory period and edge time must be ≥ 0".into());
+        }
+        if se.max_rate.is_some_and(|r| r.is_nan() || r <= 0.0) {
+            return usage("the rate cap must be > 0 events/s".into());
+        }
+        if let Some((lo, hi)) = s.span_px {
+            if !(lo > 0.0 && lo <= hi && hi.is_finite()) {
+                return usage(format!("span {lo}-{hi}: need 0 < min ≤ max pixels"));
+            }
+        }
+        let unit_open = |v: f64| v > 0.0 && v < 1.0;
+        if se.threshold.is_nan() || se.threshold <= 0.0 || !unit_open(se.blade_brightness) || !unit_open(se.body_brightness) {
+            return usage("threshold must be > 0 and blade/body brightness in (0, 1) (darker than the sky)".into());
+        }
+        Ok(())
+    }
+
 }
 
 /// One rotor's fixed geometry.
