@@ -49,14 +49,15 @@ impl Default for DatasetConfig {
 
 impl DatasetConfig {
     /// The dataset `rotorcast demo` generates: 4 sequences of 8 s with 1–2 drones of the
-    /// 2-blade classes (so `rpm`'s default `--blades 2` applies), drawn small (26–48 px boxes,
-    /// as FRED's distant drones) so the whole set is ~15–30 M events, FRED's sensor size.
+    /// 2-blade classes (so `rpm`'s default `--blades 2` applies), drawn small (24–40 px boxes,
+    /// as FRED's distant drones) so the whole set is ~30 M events (seed 0: 30.1 M), FRED's
+    /// sensor size.
     pub fn demo(seed: u64) -> DatasetConfig {
         use super::scene::DroneClass::*;
         let scene = SceneConfig {
             duration_s: 8.0,
             classes: vec![DjiMini2, DjiMini3, DjiTelloEdu, BetafpvAir75],
-            span_px: Some((26.0, 48.0)),
+            span_px: Some((24.0, 40.0)),
             ..SceneConfig::default()
         };
         DatasetConfig { sequences: 4, seed, drones: (1, 2), scene, test_fraction: 0.25 }
