@@ -150,3 +150,26 @@ pub fn run(args: SynthArgs, g: &GlobalOpts) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Wrap {
+        #[command(flatten)]
+        a: SynthArgs,
+    }
+
+    #[test]
+    fn documented_demo_command_builds_the_demo_preset() {
+        let w = Wrap::parse_from(
+            "x --out D --sequences 4 --duration 8 --classes mini2,mini3,tello,air75 --drones 1-2 --span 24-40 --seed 0"
+                .split(' '),
+        );
+        let got = serde_json::to_string(&config(&w.a).unwrap()).unwrap();
+        let want = serde_json::to_string(&DatasetConfig::demo(0)).unwrap();
+        assert_eq!(got, want);
+    }
+}
