@@ -1,0 +1,215 @@
+//! Reports of an [`Evaluation`]: the paper-style table, the JSON of DESIGN.md §8, per-sequence
+//! and per-window CSV, and SVG plots ([`plots`]).
+
+use crate::error::{Error, Result};
+use crate::eval::summary::HorizonSummary;
+use crate::eval::{Evaluation, Outcome};
+use crate::track::{Method, DT_S, HORIZONS};
+use serde_json::{json, Map, Value};
+use std::fmt::Write as _;
+use std::path::Path;
+
+pub use super::plots::write_plots;
+
+/// The paper's table (FRED test split, pixels): ADE 0.4, ADE 0.8, FDE 0.4, FDE 0.8.
+pub fn paper_row(m: Method) -> Option<[f64; 4]> {
+    match m {
+        Method::Linear => Some([16.45, 37.93, 32.90, 83.32]),
+        Method::Kalman => Some([16.40, 37.08, 32.80, 81.54]),
+        Method::KalmanRpm => Some([15.35, 34.85, 31.16, 77.76]),
+        _ => None,
+    }
+}
+
+/// Horizon label in seconds as DESIGN.md §8 writes it ("0.4", "0.8").
+pub fn horizon_label(h: usize) -> String {
+    format!("{:.1}", h as f64 * DT_S)
+}
+
+fn cell(v: Option<f64>) -> String {
+    v.map_or("—".into(), |v| format!("{v:.2}"))
+}
+
+/// The table laid out like the paper's: one row per method, ADE and FDE at 0.4 s and 0.8 s
+/// (ours, then the paper's in brackets), window counts; then per-sequence medians [quartiles]
+/// and the difference to `kalman` with its bootstrap interval.
+pub fn table(ev: &Evaluation) -> String {
+    let mut s = String::new();
+    let n_seq = ev.sequences.len();
+    let _ = writeln!(s, "Forecasting on {} ({} sequence{}), pixels; mean over windows [paper, FRED test]", ev.split, n_seq, if n_seq == 1 { "" } else { "s" });
+    let _ = writeln!(s, "{:<17} {:>16} {:>16} {:>16} {:>16} {:>15}", "method", "ADE 0.4 s", "ADE 0.8 s", "FDE 0.4 s", "FDE 0.8 s", "windows 0.4/0.8");
+    for m in &ev.methods {
+        let paper = paper_row(m.method);
+        let [h4, h8] = [&m.horizons[0], &m.horizons[1]];
+        let vals = [h4.ade, h8.ade, h4.fde, h8.fde];
+        let mut row = format!("{:<17}", m.method.name());
+        for (i, v) in vals.iter().enumerate() {
+            let p = paper.map_or(String::new(), |p| format!(" [{:.2}]", p[i]));
+            let _ = write!(row, " {:>16}", format!("{}{}", cell(*v), p));
+        }
+        let _ = write!(row, " {:>15}", format!("{}/{}", h4.windows, h8.windows));
+        if !m.unavailable.is_empty() {
+            let _ = write!(row, "  unavailable in {} of {}: {}", m.unavailable.len(), n_seq, m.unavailable[0].1);
+        }
+        let _ = writeln!(s, "{row}");
+    }
+    let _ = writeln!(s, "\nPer-sequence means: median [q1, q3]");
+    for m in &ev.methods {
+        let q = |h: &HorizonSummary, fde: bool| {
+            let q = if fde { h.fde_per_sequence } else { h.ade_per_sequence };
+            q.map_or("—".into(), |q| format!("{:.2} [{:.2}, {:.2}]", q.median, q.q1, q.q3))
+        };
+        let [h4, h8] = [&m.horizons[0], &m.horizons[1]];
+        let _ = writeln!(s, "{:<17} ADE {} / {}   FDE {} / {}   ({} sequences)", m.method.name(), q(h4, false), q(h8, false), q(h4, true), q(h8, true), h4.sequences);
+    }
+    if ev.methods.iter().any(|m| m.vs_kalman.iter().any(Option::is_some)) {
+        let _ = writeln!(s, "\nDifference to kalman (window mean, negative = better), 95% paired bootstrap interval over sequences");
+        for m in &ev.methods {
+            let mut parts = Vec::new();
+            for (hi, d) in m.vs_kalman.iter().enumerate() {
+                if let Some((a, f)) = d {
+                    let l = horizon_label(HORIZONS[hi]);
+                    parts.push(format!("ADE {l}: {:+.2} [{:+.2}, {:+.2}]", a.window_mean.estimate, a.window_mean.lo, a.window_mean.hi));
+                    parts.push(format!("FDE {l}: {:+.2} [{:+.2}, {:+.2}]", f.window_mean.estimate, f.window_mean.lo, f.window_mean.hi));
+                }
+            }
+            if !parts.is_empty() {
+                let n = m.vs_kalman.iter().flatten().next().map_or(0, |d| d.0.sequences);
+                let _ = writeln!(s, "{:<17} {}  ({} seq)", m.method.name(), parts.join("  "), n);
+            }
+        }
+    }
+    s
+}
+
+fn horizon_json(h: &HorizonSummary) -> Value {
+    json!({
+        "ade": h.ade, "fde": h.fde, "windows": h.windows, "sequences": h.sequences,
+        "ade_per_sequence": h.ade_per_sequence, "fde_per_sequence": h.fde_per_sequence,
+        "step_mean": h.step_mean.iter().map(|v| if v.is_finite() { json!(v) } else { Value::Null }).collect::<Vec<_>>(),
+    })
+}
+
+/// JSON per DESIGN.md §8, plus quartiles, the bootstrap, unavailability, timings and config.
+pub fn json(ev: &Evaluation) -> Value {
+    let mut methods = Map::new();
+    for m in &ev.methods {
+        let mut o = Map::new();
+        for h in &m.horizons {
+            o.insert(horizon_label(h.horizon), horizon_json(h));
+        }
+        let mut vs = Map::new();
+        for (hi, d) in m.vs_kalman.iter().enumerate() {
+            if let Some((a, f)) = d {
+                vs.insert(horizon_label(HORIZONS[hi]), json!({"ade": a, "fde": f}));
+            }
+        }
+        if !vs.is_empty() {
+            o.insert("vs_kalman".into(), Value::Object(vs));
+        }
+        o.insert("unavailable".into(), json!(m.unavailable.iter().map(|(id, why)| json!({"id": id, "reason": why})).collect::<Vec<_>>()));
+        if let Some(p) = paper_row(m.method) {
+            o.insert("paper".into(), json!({"0.4": {"ade": p[0], "fde": p[2]}, "0.8": {"ade": p[1], "fde": p[3]}}));
+        }
+        methods.insert(m.method.name().into(), Value::Object(o));
+    }
+    let sequences: Vec<Value> = ev
+        .sequences
+        .iter()
+        .map(|r| {
+            let mut ms = Map::new();
+            let mut unavailable = Map::new();
+            for (m, o) in &r.methods {
+                match o {
+                    Outcome::Scored(hs) => {
+                        let mut hm = Map::new();
+                        for (hi, s) in hs.iter().enumerate() {
+                            let (ade, fde) = s.mean().map_or((None, None), |(a, f)| (Some(a), Some(f)));
+                            hm.insert(horizon_label(HORIZONS[hi]), json!({"ade": ade, "fde": fde, "windows": s.windows.len()}));
+                        }
+                        ms.insert(m.name().into(), Value::Object(hm));
+                    }
+                    Outcome::Unavailable(u) => {
+                        unavailable.insert(m.name().into(), json!(u.to_string()));
+                    }
+                }
+            }
+            json!({"id": r.id, "tracks": r.tracks, "frames": r.frames, "replaced": r.replaced, "methods": ms, "unavailable": unavailable})
+        })
+        .collect();
+    let timings: Map<String, Value> = ev.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect();
+    json!({"split": ev.split, "methods": methods, "sequences": sequences, "timings_s": timings, "config": ev.config})
+}
+
+pub fn write_json(ev: &Evaluation, path: &Path) -> Result<()> {
+    let text = serde_json::to_string_pretty(&json(ev)).map_err(|e| Error::Runtime(format!("JSON: {e}")))?;
+    write_text(path, &(text + "\n"))
+}
+
+fn write_text(path: &Path, text: &str) -> Result<()> {
+    if path == Path::new("-") {
+        print!("{text}");
+        return Ok(());
+    }
+    std::fs::write(path, text).map_err(|e| Error::write(path, e))
+}
+
+fn csv_err(path: &Path) -> impl Fn(csv::Error) -> Error + '_ {
+    move |e| Error::write(path, std::io::Error::other(e.to_string()))
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or(String::new(), |v| format!("{v:.6}"))
+}
+
+/// `sequence,method,horizon_s,windows,ade,fde,available`; unavailable methods get a row with
+/// `available=false` and empty errors.
+pub fn write_sequence_csv(ev: &Evaluation, path: &Path) -> Result<()> {
+    let mut w = csv::Writer::from_path(path).map_err(csv_err(path))?;
+    w.write_record(["sequence", "method", "horizon_s", "windows", "ade", "fde", "available"]).map_err(csv_err(path))?;
+    for r in &ev.sequences {
+        for (m, o) in &r.methods {
+            for (hi, &h) in HORIZONS.iter().enumerate() {
+                let rec = match o {
+                    Outcome::Scored(hs) => {
+                        let s = &hs[hi];
+                        let mean = s.mean();
+                        [r.id.clone(), m.name().into(), horizon_label(h), s.windows.len().to_string(), opt(mean.map(|x| x.0)), opt(mean.map(|x| x.1)), "true".into()]
+                    }
+                    Outcome::Unavailable(_) => [r.id.clone(), m.name().into(), horizon_label(h), "0".into(), String::new(), String::new(), "false".into()],
+                };
+                w.write_record(&rec).map_err(csv_err(path))?;
+            }
+        }
+    }
+    w.flush().map_err(|e| Error::write(path, e))
+}
+
+/// `sequence,track,k,time_s,method,horizon_s,ade,fde`: one row per window, method and horizon.
+pub fn write_window_csv(ev: &Evaluation, path: &Path) -> Result<()> {
+    let mut w = csv::Writer::from_path(path).map_err(csv_err(path))?;
+    w.write_record(["sequence", "track", "k", "time_s", "method", "horizon_s", "ade", "fde"]).map_err(csv_err(path))?;
+    for r in &ev.sequences {
+        for (m, o) in &r.methods {
+            let Outcome::Scored(hs) = o else { continue };
+            for (hi, s) in hs.iter().enumerate() {
+                let hl = horizon_label(HORIZONS[hi]);
+                for win in &s.windows {
+                    let t = crate::fred::annotations::frame_time_us(win.k) as f64 * 1e-6;
+                    w.write_record([
+                        r.id.as_str(),
+                        &win.track.to_string(),
+                        &win.k.to_string(),
+                        &format!("{t:.6}"),
+                        m.name(),
+                        &hl,
+                        &format!("{:.6}", win.ade),
+                        &format!("{:.6}", win.fde),
+                    ])
+                    .map_err(csv_err(path))?;
+                }
+            }
+        }
+    }
+    w.flush().map_err(|e| Error::write(path, e))
+}
