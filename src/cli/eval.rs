@@ -1,12 +1,225 @@
-//! `rotorcast eval`.
+//! `rotorcast eval`: score forecasting methods on FRED sequences (DESIGN.md §6, §8).
 
 use super::GlobalOpts;
 use crate::error::{Error, Result};
+use crate::eval::dataset::{self, SequenceFiles};
+use crate::eval::{report, BootstrapOptions, Evaluation, SequenceInput};
+use crate::fred::splits::Half;
+use crate::track::{Method, TrackConfig};
 use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 #[derive(Args, Debug)]
-pub struct EvalArgs {}
+pub struct EvalArgs {
+    /// FRED root: one folder per sequence id.
+    #[arg(long, conflicts_with = "sequence", required_unless_present = "sequence")]
+    pub fred: Option<PathBuf>,
+    /// canonical | challenging (their test half unless --half train), all (every sequence
+    /// folder under --fred), or a file of ids (`N/` per line).
+    #[arg(long, default_value = "canonical")]
+    pub split: String,
+    /// Which half of a named split.
+    #[arg(long, value_enum, default_value_t = HalfArg::Test)]
+    pub half: HalfArg,
+    /// One sequence folder (`coordinates.txt`, optional `Event/`, optional `rpm.csv`).
+    #[arg(long)]
+    pub sequence: Option<PathBuf>,
+    /// Methods, comma-separated: linear, kalman, kalman-rpm, imm, adaptive, kalman-rpm-rotor,
+    /// oracle-rpm, or `all` / `paper`.
+    #[arg(long, default_value = "linear,kalman,kalman-rpm")]
+    pub methods: String,
+    /// Annotation file name inside each sequence folder.
+    #[arg(long, default_value = "coordinates.txt")]
+    pub annotations: String,
+    /// RPM CSV for --sequence (columns time_s,track_id,rpm), instead of `<seq>/rpm.csv`.
+    #[arg(long, requires = "sequence")]
+    pub rpm_csv: Option<PathBuf>,
+    /// Filter and normalisation parameters (JSON written by `rotorcast tune`).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Write the results as JSON (`-` for stdout).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write per-sequence CSV here, and per-window CSV beside it as `<stem>.windows.csv`.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Write SVG plots into this folder.
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
+    /// Sequences of the split that are missing are skipped (and listed) instead of an error.
+    #[arg(long)]
+    pub skip_missing: bool,
+    /// Bootstrap resamples.
+    #[arg(long, default_value_t = crate::eval::bootstrap::DEFAULT_RESAMPLES)]
+    pub bootstrap: usize,
+    /// Bootstrap seed.
+    #[arg(long, default_value_t = crate::eval::bootstrap::DEFAULT_SEED)]
+    pub seed: u64,
+}
 
-pub fn run(_args: EvalArgs, _g: &GlobalOpts) -> Result<()> {
-    Err(Error::Usage("`eval` is not built yet".into()))
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HalfArg {
+    Train,
+    Test,
+}
+
+impl From<HalfArg> for Half {
+    fn from(h: HalfArg) -> Half {
+        match h {
+            HalfArg::Train => Half::Train,
+            HalfArg::Test => Half::Test,
+        }
+    }
+}
+
+/// Sequences of a `--fred`/`--split` or `--sequence` choice, loaded with a progress bar.
+pub struct Loaded {
+    pub split: String,
+    pub inputs: Vec<SequenceInput>,
+    pub skipped: Vec<(String, String)>,
+    pub with_events_no_rpm: Vec<String>,
+}
+
+pub fn load_sequences(
+    fred: Option<&Path>,
+    sequence: Option<&Path>,
+    split: &str,
+    half: Half,
+    annotation_file: &str,
+    rpm_csv: Option<&Path>,
+    skip_missing: bool,
+    quiet: bool,
+) -> Result<Loaded> {
+    let (split_name, jobs): (String, Vec<(String, Result<SequenceFiles>)>) = match (fred, sequence) {
+        (_, Some(dir)) => {
+            let id = dir.file_name().map_or("sequence".into(), |s| s.to_string_lossy().to_string());
+            ("sequence".into(), vec![(id, dataset::find_files(dir, annotation_file))])
+        }
+        (Some(root), None) => {
+            let ids = dataset::resolve_split(root, split, half, annotation_file)?;
+            let name = match (split, half) {
+                ("canonical" | "challenging", Half::Test) => format!("{split} test"),
+                ("canonical" | "challenging", Half::Train) => format!("{split} train"),
+                _ => split.to_string(),
+            };
+            (name, ids.into_iter().map(|id| { let f = dataset::find_files(&root.join(&id), annotation_file); (id, f) }).collect())
+        }
+        (None, None) => return Err(Error::Usage("give --fred DIR or --sequence DIR".into())),
+    };
+    let mut found = Vec::new();
+    let mut skipped = Vec::new();
+    for (id, files) in jobs {
+        match files {
+            Ok(f) => found.push((id, f)),
+            Err(e) if skip_missing => skipped.push((id, e.to_string())),
+            Err(e) => return Err(e),
+        }
+    }
+    let bar = progress(found.len() as u64, "loading", quiet);
+    let inputs = found
+        .par_iter()
+        .map(|(id, f)| {
+            let s = dataset::load(id, f, rpm_csv);
+            bar.inc(1);
+            s
+        })
+        .collect::<Result<Vec<_>>>()?;
+    bar.finish_and_clear();
+    let with_events_no_rpm = found
+        .iter()
+        .zip(&inputs)
+        .filter(|((_, f), s)| f.events.is_some() && s.rpm.is_none())
+        .map(|((id, _), _)| id.clone())
+        .collect();
+    Ok(Loaded { split: split_name, inputs, skipped, with_events_no_rpm })
+}
+
+pub fn progress(n: u64, what: &'static str, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(n);
+    if let Ok(style) = ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} sequences ({elapsed})") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_message(what);
+    bar
+}
+
+pub fn read_config(path: Option<&Path>) -> Result<TrackConfig> {
+    path.map_or_else(|| Ok(TrackConfig::default()), TrackConfig::read)
+}
+
+pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
+    let methods = Method::parse_list(&args.methods).map_err(|e| Error::Usage(format!("--methods: {e}")))?;
+    let cfg = read_config(args.config.as_deref())?;
+    let mut timings = Vec::new();
+    let t0 = Instant::now();
+    let loaded = load_sequences(
+        args.fred.as_deref(),
+        args.sequence.as_deref(),
+        &args.split,
+        args.half.into(),
+        &args.annotations,
+        args.rpm_csv.as_deref(),
+        args.skip_missing,
+        g.quiet,
+    )?;
+    timings.push(("load".to_string(), t0.elapsed().as_secs_f64()));
+    if !g.quiet {
+        for (id, why) in &loaded.skipped {
+            eprintln!("rotorcast: skipped sequence {id}: {why}");
+        }
+        if !loaded.with_events_no_rpm.is_empty() && methods.contains(&Method::KalmanRpm) {
+            eprintln!(
+                "rotorcast: {} sequence(s) have events but no rpm.csv; RPM estimation from events inside eval is not wired in this build, so kalman-rpm is unavailable there (run `rotorcast rpm` first)",
+                loaded.with_events_no_rpm.len()
+            );
+        }
+    }
+    let t1 = Instant::now();
+    let boot = BootstrapOptions { resamples: args.bootstrap, seed: args.seed };
+    let bar = progress(loaded.inputs.len() as u64, "scoring", g.quiet);
+    let results = loaded
+        .inputs
+        .par_iter()
+        .map(|s| {
+            let r = crate::eval::score_sequence(s, &methods, &cfg);
+            bar.inc(1);
+            r
+        })
+        .collect::<Result<Vec<_>>>()?;
+    bar.finish_and_clear();
+    timings.push(("forecast+score".to_string(), t1.elapsed().as_secs_f64()));
+    let t2 = Instant::now();
+    let summary = crate::eval::summarise(&results, &methods, boot);
+    timings.push(("summary+bootstrap".to_string(), t2.elapsed().as_secs_f64()));
+    let mut ev = Evaluation { split: loaded.split, sequences: results, methods: summary, timings, config: cfg };
+    let t3 = Instant::now();
+    let replaced: usize = ev.sequences.iter().map(|s| s.replaced).sum();
+    print!("{}", report::table(&ev));
+    println!("Annotation lines replaced by a later line for the same frame: {replaced}");
+    if let Some(p) = &args.csv {
+        report::write_sequence_csv(&ev, p)?;
+        report::write_window_csv(&ev, &windows_csv_path(p))?;
+    }
+    if let Some(dir) = &args.plots {
+        report::write_plots(&ev, dir)?;
+    }
+    ev.timings.push(("write".to_string(), t3.elapsed().as_secs_f64()));
+    if let Some(p) = &args.json {
+        report::write_json(&ev, p)?;
+    }
+    let times: Vec<String> = ev.timings.iter().map(|(k, v)| format!("{k} {v:.3} s")).collect();
+    println!("Time per stage: {}", times.join(", "));
+    Ok(())
+}
+
+/// `out.csv` → `out.windows.csv`.
+pub fn windows_csv_path(p: &Path) -> PathBuf {
+    let stem = p.file_stem().map_or("eval".into(), |s| s.to_string_lossy().to_string());
+    p.with_file_name(format!("{stem}.windows.csv"))
 }

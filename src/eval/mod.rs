@@ -2,9 +2,11 @@
 //! bootstrap against `kalman`, and the reports (table, JSON, CSV, SVG).
 
 pub mod bootstrap;
+pub mod dataset;
 pub mod metrics;
 pub mod plots;
 pub mod report;
+pub mod rpm_csv;
 pub mod score;
 pub mod summary;
 pub mod windows;
@@ -22,4 +24,20 @@ pub struct Evaluation {
     /// Wall time per stage, in order.
     pub timings: Vec<(String, f64)>,
     pub config: crate::track::TrackConfig,
+}
+
+/// Score every sequence (in parallel) and summarise; results keep the input order.
+pub fn evaluate(
+    inputs: &[SequenceInput],
+    methods: &[crate::track::Method],
+    cfg: &crate::track::TrackConfig,
+    boot: BootstrapOptions,
+) -> crate::error::Result<(Vec<SequenceResult>, Vec<MethodSummary>)> {
+    use rayon::prelude::*;
+    let results = inputs
+        .par_iter()
+        .map(|s| score_sequence(s, methods, cfg))
+        .collect::<crate::error::Result<Vec<_>>>()?;
+    let summary = summarise(&results, methods, boot);
+    Ok((results, summary))
 }

@@ -65,12 +65,15 @@ pub fn table(ev: &Evaluation) -> String {
     if ev.methods.iter().any(|m| m.vs_kalman.iter().any(Option::is_some)) {
         let _ = writeln!(s, "\nDifference to kalman (window mean, negative = better), 95% paired bootstrap interval over sequences");
         for m in &ev.methods {
+            // Same column order as the table: ADE 0.4, ADE 0.8, FDE 0.4, FDE 0.8.
             let mut parts = Vec::new();
-            for (hi, d) in m.vs_kalman.iter().enumerate() {
-                if let Some((a, f)) = d {
-                    let l = horizon_label(HORIZONS[hi]);
-                    parts.push(format!("ADE {l}: {:+.2} [{:+.2}, {:+.2}]", a.window_mean.estimate, a.window_mean.lo, a.window_mean.hi));
-                    parts.push(format!("FDE {l}: {:+.2} [{:+.2}, {:+.2}]", f.window_mean.estimate, f.window_mean.lo, f.window_mean.hi));
+            for fde in [false, true] {
+                for (hi, d) in m.vs_kalman.iter().enumerate() {
+                    if let Some((a, f)) = d {
+                        let (name, x) = if fde { ("FDE", f) } else { ("ADE", a) };
+                        let l = horizon_label(HORIZONS[hi]);
+                        parts.push(format!("{name} {l}: {:+.2} [{:+.2}, {:+.2}]", x.window_mean.estimate, x.window_mean.lo, x.window_mean.hi));
+                    }
                 }
             }
             if !parts.is_empty() {
