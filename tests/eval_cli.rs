@@ -1,0 +1,146 @@
+//! `rotorcast eval` end to end on the real FRED annotation files (tests/data), laid out as
+//! sequence folders with annotations only: linear and kalman are scored, kalman-rpm is marked
+//! unavailable; with an rpm.csv it is scored; bad input exits with code 2 naming the file.
+
+mod common;
+
+use rotorcast::eval::windows::count;
+use rotorcast::fred::annotations::{read, ParseOptions};
+use std::path::Path;
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_rotorcast"))
+}
+
+fn layout(dir: &Path, seqs: &[u32]) {
+    for s in seqs {
+        let d = dir.join(s.to_string());
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::copy(common::vendored(&format!("seq{s}_coordinates.txt")), d.join("coordinates.txt")).unwrap();
+    }
+}
+
+#[test]
+fn eval_scores_linear_and_kalman_on_each_real_annotation_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    layout(tmp.path(), &[0, 60, 132, 230]);
+    for s in [0u32, 60, 132, 230] {
+        let ann = read(&common::vendored(&format!("seq{s}_coordinates.txt")), ParseOptions::default()).unwrap();
+        let json = tmp.path().join(format!("{s}.json"));
+        let out = bin()
+            .args(["--quiet", "eval", "--sequence"])
+            .arg(tmp.path().join(s.to_string()))
+            .args(["--methods", "linear,kalman,kalman-rpm", "--json"])
+            .arg(&json)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "seq {s}: {}", String::from_utf8_lossy(&out.stderr));
+        let table = String::from_utf8_lossy(&out.stdout);
+        assert!(table.contains("linear") && table.contains("[16.45]") && table.contains("Time per stage"), "{table}");
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+        for m in ["linear", "kalman"] {
+            for (h, hz) in [("0.4", 12), ("0.8", 24)] {
+                let r = &v["methods"][m][h];
+                assert_eq!(r["windows"].as_u64().unwrap() as usize, count(&ann, hz), "seq {s} {m} {h}");
+                let (ade, fde) = (r["ade"].as_f64().unwrap(), r["fde"].as_f64().unwrap());
+                // Real drones move: errors are positive, FDE exceeds ADE, 0.8 s exceeds 0.4 s.
+                assert!(ade > 0.5 && fde > ade, "seq {s} {m} {h}: {ade} {fde}");
+                assert_eq!(v["sequences"][0]["methods"][m][h]["windows"], r["windows"]);
+            }
+            assert!(v["methods"][m]["0.8"]["ade"].as_f64() > v["methods"][m]["0.4"]["ade"].as_f64());
+        }
+        assert_eq!(v["methods"]["kalman-rpm"]["0.4"]["windows"], 0);
+        assert!(v["methods"]["kalman-rpm"]["0.4"]["ade"].is_null());
+        assert_eq!(v["methods"]["kalman-rpm"]["unavailable"][0]["id"], s.to_string());
+        assert!(v["sequences"][0]["unavailable"]["kalman-rpm"].is_string());
+        assert_eq!(v["sequences"][0]["replaced"].as_u64().unwrap() as usize, ann.replaced);
+    }
+}
+
+#[test]
+fn a_split_file_over_a_fred_root_gives_csv_plots_and_a_bootstrap_against_kalman() {
+    let tmp = tempfile::tempdir().unwrap();
+    layout(tmp.path(), &[0, 132]);
+    // An rpm.csv for seq 0 (as `rotorcast rpm` writes it): kalman-rpm is scored there only.
+    let ann = read(&common::vendored("seq0_coordinates.txt"), ParseOptions::default()).unwrap();
+    let mut rpm = String::from("time_s,track_id,rpm,samples\n");
+    for f in &ann.tracks[0].frames {
+        let v = 9000.0 + 3000.0 * (f.k as f64 * 0.05).sin();
+        rpm.push_str(&format!("{:.6},0,{v:.1},100\n", f.k as f64 * 0.033333));
+    }
+    std::fs::write(tmp.path().join("0/rpm.csv"), rpm).unwrap();
+    let split = tmp.path().join("ids.txt");
+    std::fs::write(&split, "0/\n132/\n").unwrap();
+    let csv = tmp.path().join("out.csv");
+    let plots = tmp.path().join("plots");
+    let json = tmp.path().join("out.json");
+    let out = bin()
+        .args(["--quiet", "eval", "--fred"])
+        .arg(tmp.path())
+        .arg("--split")
+        .arg(&split)
+        .args(["--methods", "paper,imm,adaptive", "--csv"])
+        .arg(&csv)
+        .arg("--plots")
+        .arg(&plots)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let per_seq = std::fs::read_to_string(&csv).unwrap();
+    // 2 sequences × 5 methods × 2 horizons + header.
+    assert_eq!(per_seq.lines().count(), 21);
+    assert!(per_seq.contains("132,kalman-rpm,0.4,0,,,false"), "{per_seq}");
+    let windows = std::fs::read_to_string(tmp.path().join("out.windows.csv")).unwrap();
+    let n0 = count(&ann, 12) + count(&ann, 24);
+    let seq0_rows = windows.lines().filter(|l| l.starts_with("0,")).count();
+    assert_eq!(seq0_rows, 5 * n0, "seq 0 windows × 5 methods");
+    for f in ["boxplot.svg", "error_vs_horizon.svg"] {
+        let svg = std::fs::read_to_string(plots.join(f)).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("kalman"), "{f}");
+    }
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(v["methods"]["kalman-rpm"]["0.4"]["windows"].as_u64().unwrap() as usize, count(&ann, 12));
+    let b = &v["methods"]["imm"]["vs_kalman"]["0.4"]["ade"];
+    assert_eq!(b["sequences"], 2);
+    let (lo, est, hi) = (b["window_mean"]["lo"].as_f64().unwrap(), b["window_mean"]["estimate"].as_f64().unwrap(), b["window_mean"]["hi"].as_f64().unwrap());
+    assert!(lo <= est && est <= hi, "{lo} {est} {hi}");
+    assert_eq!(v["methods"]["kalman-rpm"]["vs_kalman"]["0.4"]["ade"]["sequences"], 1);
+}
+
+#[test]
+fn bad_input_exits_with_code_two_naming_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = bin().args(["--quiet", "eval", "--sequence"]).arg(tmp.path().join("nope")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nope"));
+
+    let d = tmp.path().join("7");
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::write(d.join("coordinates.txt"), "0.0: 1, 2, 3, 4\n0.033333: 1, 2, x, 4\n").unwrap();
+    let out = bin().args(["--quiet", "eval", "--sequence"]).arg(&d).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("coordinates.txt:2:"), "{err}");
+
+    std::fs::write(d.join("coordinates.txt"), "0.0: 1, 2, 3, 4\n").unwrap();
+    std::fs::write(d.join("rpm.csv"), "time_s,track_id,rpm\n0.0,0,fast\n").unwrap();
+    let out = bin().args(["--quiet", "eval", "--sequence"]).arg(&d).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("rpm.csv:2:"));
+
+    let cfg = tmp.path().join("cfg.json");
+    std::fs::write(&cfg, "{\"noise\": {\"q_p\": 1.0, \"qv\": 2.0}}").unwrap();
+    let out = bin().args(["--quiet", "eval", "--sequence"]).arg(&d).arg("--config").arg(&cfg).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cfg.json:1:"));
+
+    let out = bin().args(["--quiet", "eval", "--sequence"]).arg(&d).args(["--methods", "kalman,magic"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown method \"magic\""));
+
+    let out = bin().args(["--quiet", "eval", "--fred"]).arg(tmp.path()).args(["--split", "canonical"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "canonical test sequences are not in this folder");
+}
