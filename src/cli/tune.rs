@@ -1,12 +1,93 @@
-//! `rotorcast tune`.
+//! `rotorcast tune`: coordinate search of the forecasting parameters on a training split
+//! (never a test split), writing a config that `rotorcast eval --config` reads.
 
+use super::eval::load_sequences;
 use super::GlobalOpts;
 use crate::error::{Error, Result};
+use crate::eval::tune::{objective, tune, TuneEvent, STAGES};
+use crate::fred::splits::{self, Half};
+use crate::track::TrackConfig;
 use clap::Args;
+use std::path::PathBuf;
+use std::time::Instant;
 
 #[derive(Args, Debug)]
-pub struct TuneArgs {}
+pub struct TuneArgs {
+    /// FRED root (or a synthetic dataset in FRED layout).
+    #[arg(long)]
+    pub fred: PathBuf,
+    /// train (= canonical train), canonical or challenging (their train halves), all (every
+    /// sequence folder: only for synthetic data, needs --synthetic), or a file of ids.
+    #[arg(long, default_value = "train")]
+    pub split: String,
+    /// The root is synthetic training data: FRED's test ids mean nothing there.
+    #[arg(long)]
+    pub synthetic: bool,
+    /// Where to write the tuned config (JSON).
+    #[arg(long, default_value = "rotorcast-tuned.json")]
+    pub out: PathBuf,
+    /// Start from this config instead of the shipped defaults.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Annotation file name inside each sequence folder.
+    #[arg(long, default_value = "coordinates.txt")]
+    pub annotations: String,
+    /// Rounds of coordinate search per stage.
+    #[arg(long, default_value_t = 6)]
+    pub rounds: usize,
+    /// Sequences of the split that are missing are skipped (and listed) instead of an error.
+    #[arg(long)]
+    pub skip_missing: bool,
+}
 
-pub fn run(_args: TuneArgs, _g: &GlobalOpts) -> Result<()> {
-    Err(Error::Usage("`tune` is not built yet".into()))
+pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
+    let split = if args.split == "train" { "canonical" } else { args.split.as_str() };
+    // Test ids must never be tuned on: a named split uses its train half; a file or `all` on
+    // real FRED data is checked against both test halves.
+    let guard: Vec<u32> = match split {
+        "canonical" | "challenging" => splits::named(split, Half::Test).unwrap_or_default(),
+        _ if args.synthetic => Vec::new(),
+        "all" => return Err(Error::Usage("--split all tunes on every sequence, test ones included: only for synthetic data (add --synthetic)".into())),
+        _ => ["canonical", "challenging"].iter().flat_map(|n| splits::named(n, Half::Test).unwrap_or_default()).collect(),
+    };
+    let start = super::eval::read_config(args.config.as_deref())?;
+    let t0 = Instant::now();
+    let loaded = load_sequences(Some(&args.fred), None, split, Half::Train, &args.annotations, None, args.skip_missing, g.quiet)?;
+    if let Some(bad) = loaded.inputs.iter().find(|s| s.id.parse::<u32>().is_ok_and(|id| guard.contains(&id))) {
+        return Err(Error::Usage(format!("sequence {} is in a FRED test split; tune only on training data (or pass --synthetic for a synthetic dataset)", bad.id)));
+    }
+    if loaded.inputs.is_empty() {
+        return Err(Error::Usage(format!("{}: no sequences to tune on", args.fred.display())));
+    }
+    for (id, why) in &loaded.skipped {
+        if !g.quiet {
+            eprintln!("rotorcast: skipped sequence {id}: {why}");
+        }
+    }
+    println!("Tuning on {} ({} sequences), objective = mean of ADE/FDE at 0.4 s and 0.8 s", loaded.split, loaded.inputs.len());
+    let before: Vec<_> = STAGES.iter().map(|&m| (m, objective(&loaded.inputs, m, &start))).collect();
+    let quiet = g.quiet;
+    let tuned = tune(&loaded.inputs, start, args.rounds, |e| match e {
+        TuneEvent::StageStart { method, objective } => println!("{:<17} start {objective:.4}", method.name()),
+        TuneEvent::StageSkipped { method } => println!("{:<17} skipped (no sequence where it can run)", method.name()),
+        TuneEvent::Accepted { method, param, value, objective } if !quiet => {
+            println!("{:<17}   {param} = {value:.6} → {objective:.4}", method.name())
+        }
+        TuneEvent::StageDone { method, objective, evaluations } => {
+            println!("{:<17} done  {objective:.4} ({evaluations} evaluations)", method.name())
+        }
+        _ => {}
+    });
+    println!("\nObjective before → after:");
+    for (m, b) in before {
+        let a = objective(&loaded.inputs, m, &tuned);
+        if let (Some(b), Some(a)) = (b, a) {
+            println!("  {:<17} {b:.4} → {a:.4}", m.name());
+        }
+    }
+    tuned.write(&args.out)?;
+    // The written file must read back as a valid config (what `eval --config` will do).
+    TrackConfig::read(&args.out)?;
+    println!("Wrote {} (tuning took {:.2} s)", args.out.display(), t0.elapsed().as_secs_f64());
+    Ok(())
 }

@@ -9,6 +9,7 @@ pub mod report;
 pub mod rpm_csv;
 pub mod score;
 pub mod summary;
+pub mod tune;
 pub mod windows;
 
 pub use score::{score_sequence, Outcome, SequenceInput, SequenceResult};

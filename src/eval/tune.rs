@@ -1,0 +1,170 @@
+//! Coordinate search of the forecasting parameters on a training set.
+//!
+//! Objective: the mean of a method's four primary figures (ADE and FDE at 0.4 s and 0.8 s,
+//! each the mean over all windows). Stages run in order, each tuning the parameters of one
+//! method with the earlier stages' results fixed: the shared noise (Q, R) on `kalman`, then the
+//! RPM normalisation on `kalman-rpm`, the IMM on `imm`, the NIS adaptation on `adaptive`, the
+//! rotor-spread gain on `kalman-rpm-rotor`. A stage whose method cannot run on any sequence is
+//! skipped. Each round tries every parameter at a few multiples (log-scaled parameters) or
+//! offsets (linear ones), keeping a change only when the objective improves; the step shrinks
+//! after a round without improvement.
+
+use crate::eval::score::{score_sequence, SequenceInput};
+use crate::track::rpm_norm::RangeMode;
+use crate::track::{Method, TrackConfig};
+use rayon::prelude::*;
+
+/// Mean of the four primary figures of `method` over `inputs`; `None` when it has no window.
+pub fn objective(inputs: &[SequenceInput], method: Method, cfg: &TrackConfig) -> Option<f64> {
+    let sums = inputs
+        .par_iter()
+        .filter_map(|s| score_sequence(s, &[method], cfg).ok())
+        .map(|r| {
+            let mut acc = [0.0f64; 6]; // ade4, fde4, n4, ade8, fde8, n8
+            for hi in 0..2 {
+                if let Some(h) = r.scores(method, hi) {
+                    acc[hi * 3] += h.ade_sum();
+                    acc[hi * 3 + 1] += h.fde_sum();
+                    acc[hi * 3 + 2] += h.windows.len() as f64;
+                }
+            }
+            acc
+        })
+        .reduce(|| [0.0; 6], |a, b| std::array::from_fn(|i| a[i] + b[i]));
+    if sums[2] == 0.0 || sums[5] == 0.0 {
+        return None;
+    }
+    Some((sums[0] / sums[2] + sums[1] / sums[2] + sums[3] / sums[5] + sums[4] / sums[5]) / 4.0)
+}
+
+#[derive(Clone, Copy)]
+enum Scale {
+    /// Multiply by factors; bounds.
+    Log(f64, f64),
+    /// Add offsets of `step`; bounds.
+    Linear(f64, f64, f64),
+}
+
+struct Param {
+    name: &'static str,
+    get: fn(&TrackConfig) -> f64,
+    set: fn(&mut TrackConfig, f64),
+    scale: Scale,
+}
+
+fn stage_params(method: Method) -> Vec<Param> {
+    macro_rules! p {
+        ($name:expr, $($f:ident).+, $scale:expr) => {
+            Param { name: $name, get: |c| c.$($f).+ as f64, set: |c, v| c.$($f).+ = v as _, scale: $scale }
+        };
+    }
+    match method {
+        Method::Kalman => vec![
+            p!("noise.q_p", noise.q_p, Scale::Log(1e-4, 1e4)),
+            p!("noise.q_v", noise.q_v, Scale::Log(1e-2, 1e7)),
+            p!("noise.r_p", noise.r_p, Scale::Log(1e-4, 1e4)),
+            p!("noise.r_v", noise.r_v, Scale::Log(1e-2, 1e7)),
+        ],
+        Method::KalmanRpm => vec![
+            p!("rpm_norm.smoothing", rpm_norm.smoothing, Scale::Linear(0.05, 1.0, 0.15)),
+            p!("rpm_norm.rdot_scale_s", rpm_norm.rdot_scale_s, Scale::Log(1e-3, 10.0)),
+            p!("rpm_norm.hold_frames", rpm_norm.hold_frames, Scale::Linear(0.0, 90.0, 10.0)),
+            Param {
+                name: "rpm_norm.range.lo_pct",
+                get: |c| match c.rpm_norm.range { RangeMode::Track { lo_pct, .. } => lo_pct, _ => 0.0 },
+                set: |c, v| if let RangeMode::Track { lo_pct, .. } = &mut c.rpm_norm.range { *lo_pct = v },
+                scale: Scale::Linear(0.0, 45.0, 5.0),
+            },
+            Param {
+                name: "rpm_norm.range.hi_pct",
+                get: |c| match c.rpm_norm.range { RangeMode::Track { hi_pct, .. } => hi_pct, _ => 100.0 },
+                set: |c, v| if let RangeMode::Track { hi_pct, .. } = &mut c.rpm_norm.range { *hi_pct = v },
+                scale: Scale::Linear(55.0, 100.0, 5.0),
+            },
+        ],
+        Method::Imm => vec![
+            p!("imm.quiet_scale", imm.quiet_scale, Scale::Log(1e-3, 1.0)),
+            p!("imm.manoeuvre_scale", imm.manoeuvre_scale, Scale::Log(1.0, 1e3)),
+            p!("imm.q_a", imm.q_a, Scale::Log(1.0, 1e8)),
+            p!("imm.p_stay", imm.p_stay, Scale::Linear(0.5, 0.99, 0.05)),
+            p!("imm.ca_forecast_gain", imm.ca_forecast_gain, Scale::Linear(0.0, 1.0, 0.25)),
+        ],
+        Method::Adaptive => vec![
+            p!("adaptive.ema", adaptive.ema, Scale::Log(0.005, 1.0)),
+            p!("adaptive.min", adaptive.min, Scale::Log(0.01, 1.0)),
+            p!("adaptive.max", adaptive.max, Scale::Log(1.0, 1e3)),
+        ],
+        Method::KalmanRpmRotor => vec![p!("rotor.spread_gain", rotor.spread_gain, Scale::Linear(0.0, 8.0, 0.5))],
+        Method::Linear | Method::OracleRpm => vec![],
+    }
+}
+
+/// The methods whose parameters are tuned, in stage order.
+pub const STAGES: [Method; 5] = [Method::Kalman, Method::KalmanRpm, Method::Imm, Method::Adaptive, Method::KalmanRpmRotor];
+
+/// One accepted change or a stage result, for the log.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TuneEvent {
+    StageStart { method: Method, objective: f64 },
+    StageSkipped { method: Method },
+    Accepted { method: Method, param: &'static str, value: f64, objective: f64 },
+    StageDone { method: Method, objective: f64, evaluations: usize },
+}
+
+/// Tune `start` on `inputs`; `log` receives progress. `rounds` bounds the rounds per stage.
+pub fn tune(inputs: &[SequenceInput], start: TrackConfig, rounds: usize, mut log: impl FnMut(&TuneEvent)) -> TrackConfig {
+    let mut cfg = start;
+    for method in STAGES {
+        let Some(mut best) = objective(inputs, method, &cfg) else {
+            log(&TuneEvent::StageSkipped { method });
+            continue;
+        };
+        log(&TuneEvent::StageStart { method, objective: best });
+        let params = stage_params(method);
+        let mut evaluations = 1;
+        let mut shrink = 0;
+        for _ in 0..rounds {
+            let mut improved = false;
+            for p in &params {
+                let cur = (p.get)(&cfg);
+                let candidates: Vec<f64> = match p.scale {
+                    Scale::Log(lo, hi) => {
+                        let f: &[f64] = if shrink == 0 { &[0.25, 0.5, 2.0, 4.0] } else { &[0.7071, 1.4142] };
+                        f.iter().map(|m| (cur * m).clamp(lo, hi)).collect()
+                    }
+                    Scale::Linear(lo, hi, step) => {
+                        let s = step / (1 << shrink) as f64;
+                        [-2.0, -1.0, 1.0, 2.0].iter().map(|m| (cur + m * s).clamp(lo, hi)).collect()
+                    }
+                };
+                for v in candidates {
+                    if v == (p.get)(&cfg) {
+                        continue;
+                    }
+                    let mut trial = cfg;
+                    (p.set)(&mut trial, v);
+                    if trial.validate().is_err() {
+                        continue;
+                    }
+                    evaluations += 1;
+                    if let Some(o) = objective(inputs, method, &trial) {
+                        if o < best - 1e-9 * best.abs() {
+                            best = o;
+                            cfg = trial;
+                            improved = true;
+                            log(&TuneEvent::Accepted { method, param: p.name, value: (p.get)(&cfg), objective: o });
+                        }
+                    }
+                }
+            }
+            if !improved {
+                shrink += 1;
+                if shrink > 2 {
+                    break;
+                }
+            }
+        }
+        log(&TuneEvent::StageDone { method, objective: best, evaluations });
+    }
+    cfg
+}
