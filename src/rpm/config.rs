@@ -1,0 +1,102 @@
+//! Parameters of RPM estimation, with the paper's defaults (DESIGN.md §4).
+
+use crate::error::{Error, Result};
+
+/// All parameters of the RPM stage. `Default` gives the paper's values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RpmConfig {
+    /// Percentile of the active pixels' counts that makes the propeller threshold τ (1..=100).
+    pub percentile: u32,
+    /// Window length: events in `(t_k − window_us, t_k]` count.
+    pub window_us: i64,
+    /// Extra time before the window whose events only serve as `last_on`/`last_off` history.
+    /// Must be at least the histogram range (`bins × bin_us`) for the histogram to be exact.
+    pub lookback_us: i64,
+    /// Number of histogram bins.
+    pub bins: u32,
+    /// Bin width in µs.
+    pub bin_us: u32,
+    /// A job with fewer histogram samples has no RPM.
+    pub min_samples: u32,
+    /// Blades per propeller when the drone class is unknown or not listed.
+    pub blades: u32,
+    /// Blades per propeller by drone class name (exact match), overriding `blades`.
+    pub blades_by_class: Vec<(String, u32)>,
+    /// Also estimate one RPM per rotor (propeller pixels split into `rotors` clusters).
+    pub per_rotor: bool,
+    /// Rotors per drone for the per-rotor split.
+    pub rotors: u32,
+    /// Keep each job's histogram and maps in its estimate (for plots).
+    pub keep_plots: bool,
+    /// How far (µs) the stream may step back in time; a job is finished only once the stream
+    /// is this far past `t_k`. Events later than this behind the newest seen are counted as late.
+    pub reorder_slack_us: i64,
+    /// Events per job batch before it is processed (bounds memory).
+    pub batch_events: usize,
+}
+
+impl Default for RpmConfig {
+    fn default() -> Self {
+        RpmConfig {
+            percentile: 70,
+            window_us: 100_000,
+            lookback_us: 25_600,
+            bins: 256,
+            bin_us: 100,
+            min_samples: 16,
+            blades: 2,
+            blades_by_class: Vec::new(),
+            per_rotor: false,
+            rotors: 4,
+            keep_plots: false,
+            reorder_slack_us: 2_000,
+            batch_events: 1 << 22,
+        }
+    }
+}
+
+impl RpmConfig {
+    /// Histogram range in µs: intervals `0 < Δ < range` are counted.
+    pub fn range_us(&self) -> i64 {
+        self.bins as i64 * self.bin_us as i64
+    }
+
+    /// Blades per propeller for a drone class.
+    pub fn blades_for(&self, class: Option<&str>) -> u32 {
+        class
+            .and_then(|c| self.blades_by_class.iter().find(|(name, _)| name == c))
+            .map(|(_, b)| *b)
+            .unwrap_or(self.blades)
+    }
+
+    /// Reject parameter sets that would make the definition inexact or overflow `u32` times.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Usage(m));
+        if !(1..=100).contains(&self.percentile) {
+            return bad(format!("percentile {} is not in 1..=100", self.percentile));
+        }
+        if self.window_us <= 0 || self.bins == 0 || self.bin_us == 0 {
+            return bad("window, bins and bin width must be positive".into());
+        }
+        if self.lookback_us < self.range_us() {
+            return bad(format!(
+                "look-back {} µs is shorter than the histogram range {} µs",
+                self.lookback_us,
+                self.range_us()
+            ));
+        }
+        if self.window_us + self.lookback_us > u32::MAX as i64 / 2 {
+            return bad("window plus look-back does not fit job-relative u32 times".into());
+        }
+        if self.blades == 0 || self.blades_by_class.iter().any(|(_, b)| *b == 0) {
+            return bad("blades per propeller must be at least 1".into());
+        }
+        if self.per_rotor && self.rotors == 0 {
+            return bad("rotors per drone must be at least 1".into());
+        }
+        if self.reorder_slack_us < 0 {
+            return bad("reorder slack must not be negative".into());
+        }
+        Ok(())
+    }
+}

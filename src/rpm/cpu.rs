@@ -1,0 +1,121 @@
+//! The per-job stages on the CPU: the reference (oracle) that GPU kernels of the same names
+//! mirror. Each stage is a loop over one job's events in the layout of [`super::jobs`]; the
+//! integer outputs (`F`, `τ`, `H`) are exactly DESIGN.md §4.
+
+use super::jobs::{JobEvent, StageParams};
+
+/// Step 1: `map[p]` = events (both polarities) at local pixel `p` with `t ∈ W`.
+/// `map` must have the job's `width × height` cells; it is overwritten.
+pub fn freq_map(events: &[JobEvent], params: &StageParams, map: &mut [u32]) {
+    map.fill(0);
+    for e in events {
+        if e.t > params.window_start {
+            map[e.index()] += 1;
+        }
+    }
+}
+
+/// Step 2 result.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Threshold {
+    /// `|A|`: pixels with at least one event in the window.
+    pub active: u32,
+    /// `τ = v[⌈pct · |A| / 100⌉]` (1-based nearest rank over the ascending counts); 0 when `A` is empty.
+    pub tau: u32,
+    /// `|P|`: active pixels with `F ≥ τ`.
+    pub propeller: u32,
+}
+
+impl Threshold {
+    /// Whether a pixel with count `f` is a propeller pixel.
+    #[inline]
+    pub fn is_propeller(&self, f: u32) -> bool {
+        f > 0 && f >= self.tau
+    }
+}
+
+/// Step 2: nearest-rank percentile over the active pixels' counts. The rank is computed in
+/// integers, `⌈pct·|A|/100⌉`, so it has no floating-point edge cases. `scratch` is reused.
+pub fn threshold(map: &[u32], percentile: u32, scratch: &mut Vec<u32>) -> Threshold {
+    scratch.clear();
+    scratch.extend(map.iter().copied().filter(|&f| f > 0));
+    let active = scratch.len() as u32;
+    if active == 0 {
+        return Threshold::default();
+    }
+    let rank = (percentile as u64 * active as u64).div_ceil(100).max(1) as usize;
+    let (_, tau, _) = scratch.select_nth_unstable(rank - 1);
+    let tau = *tau;
+    let propeller = map.iter().filter(|&&f| f > 0 && f >= tau).count() as u32;
+    Threshold {
+        active,
+        tau,
+        propeller,
+    }
+}
+
+/// Per-pixel state of the period walk; reused across jobs.
+#[derive(Default)]
+pub struct WalkState {
+    /// Job-relative time of the last ON / OFF event, 0 for none (job times are ≥ 1).
+    last_on: Vec<u32>,
+    last_off: Vec<u32>,
+}
+
+/// Step 3's walk, shared by every histogram: over the pixels where `member(pixel)` is true,
+/// in (time, file order), call `f(pixel, t_on, Δ)` for every ON event at `t_on ∈ W` whose
+/// `last_on` and `last_off` exist with `last_off > last_on` and `0 < Δ = t_on − last_on < range`.
+pub fn for_each_period(
+    events: &[JobEvent],
+    params: &StageParams,
+    pixels: usize,
+    state: &mut WalkState,
+    member: impl Fn(usize) -> bool,
+    mut f: impl FnMut(usize, u32, u32),
+) {
+    state.last_on.clear();
+    state.last_on.resize(pixels, 0);
+    state.last_off.clear();
+    state.last_off.resize(pixels, 0);
+    let range = params.range_us();
+    for e in events {
+        let i = e.index();
+        if !member(i) {
+            continue;
+        }
+        if !e.is_on() {
+            state.last_off[i] = e.t;
+            continue;
+        }
+        let (on, off) = (state.last_on[i], state.last_off[i]);
+        if on != 0 && off != 0 && off > on && e.t > params.window_start {
+            let delta = e.t - on;
+            if delta > 0 && delta < range {
+                f(i, e.t, delta);
+            }
+        }
+        state.last_on[i] = e.t;
+    }
+}
+
+/// Step 3: the ON-to-ON-across-OFF period histogram over the propeller pixels.
+/// `hist` must have `params.bins` cells; it is overwritten.
+pub fn period_hist(
+    events: &[JobEvent],
+    params: &StageParams,
+    map: &[u32],
+    thr: &Threshold,
+    state: &mut WalkState,
+    hist: &mut [u32],
+) {
+    hist.fill(0);
+    let bin_us = params.bin_us;
+    for_each_period(
+        events,
+        params,
+        map.len(),
+        state,
+        |i| thr.is_propeller(map[i]),
+        |_, _, d| hist[(d / bin_us) as usize] += 1,
+    );
+}

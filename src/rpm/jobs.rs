@@ -1,0 +1,412 @@
+//! Jobs and job batches: one job per (track, annotated frame k), with its box and time span,
+//! built by streaming the events once in time order (DESIGN.md §4).
+//!
+//! A [`JobBatch`] is laid out for upload as-is to a GPU: a job table of [`JobDesc`] rows and one
+//! contiguous array of [`JobEvent`]s, each job owning the slice `event_offset..+event_count`,
+//! all plain `u32` fields (`#[repr(C)]`, `bytemuck::Pod`). Times inside a job are µs after the
+//! job's look-back start, so they fit `u32`; pixels are indices into the job's box.
+//!
+//! Ordering: a job's events are stably sorted by time, so within a job events run in
+//! (time, file order). An event that arrives out of order (real EVT3 streams step back a few
+//! µs) still lands in every live job whose box and span contain it, and takes its place by time.
+//! A job is finished once the stream's newest time is more than `reorder_slack_us` past `t_k`;
+//! an event arriving later than that cannot reach the finished job and is counted in
+//! [`BuildStats::late_events`] (events more than the slack behind the newest time).
+
+use super::config::RpmConfig;
+use crate::events::{EventBatch, Geometry};
+use crate::fred::annotations::{frame_time_us, Annotations, BBox};
+use bytemuck::{Pod, Zeroable};
+
+/// One row of the job table.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct JobDesc {
+    /// Box origin on the sensor (pixels).
+    pub x0: u32,
+    pub y0: u32,
+    /// Box size after rounding outward and clipping; 0 when the box is empty.
+    pub width: u32,
+    pub height: u32,
+    /// This job's events are `events[event_offset .. event_offset + event_count]`.
+    pub event_offset: u32,
+    pub event_count: u32,
+    /// This job's maps (width × height cells) start here in a batch-wide map buffer.
+    pub map_offset: u32,
+    pub _pad: u32,
+}
+
+impl JobDesc {
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+/// One event inside a job.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct JobEvent {
+    /// µs after the job's look-back start `t_k − window − look-back` (so ≥ 1).
+    pub t: u32,
+    /// `(local pixel index << 1) | polarity`, local index `(y − y0) · width + (x − x0)`, ON = 1.
+    pub pixel: u32,
+}
+
+impl JobEvent {
+    #[inline]
+    pub fn index(self) -> usize {
+        (self.pixel >> 1) as usize
+    }
+    #[inline]
+    pub fn is_on(self) -> bool {
+        self.pixel & 1 == 1
+    }
+}
+
+/// The per-batch constants every stage reads (a GPU uniform).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct StageParams {
+    /// Job-relative time of the window start: an event is in `W` when `t > window_start`.
+    pub window_start: u32,
+    /// Job-relative time of `t_k` (the last time in the job).
+    pub span: u32,
+    pub bins: u32,
+    pub bin_us: u32,
+    pub percentile: u32,
+    pub min_samples: u32,
+    pub _pad: [u32; 2],
+}
+
+impl StageParams {
+    pub fn new(cfg: &RpmConfig) -> Self {
+        StageParams {
+            window_start: cfg.lookback_us as u32,
+            span: (cfg.lookback_us + cfg.window_us) as u32,
+            bins: cfg.bins,
+            bin_us: cfg.bin_us,
+            percentile: cfg.percentile,
+            min_samples: cfg.min_samples,
+            _pad: [0; 2],
+        }
+    }
+
+    /// Histogram range in µs.
+    pub fn range_us(&self) -> u32 {
+        self.bins * self.bin_us
+    }
+}
+
+/// What a job is, besides its GPU row.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JobMeta {
+    pub track_id: u32,
+    pub k: i64,
+    /// Frame time `33333·k` µs.
+    pub t_k: i64,
+    /// Blades per propeller for this track's class.
+    pub blades: u32,
+    /// The box as annotated.
+    pub bbox: BBox,
+}
+
+/// A planned job: where and when it collects events.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JobSpec {
+    pub meta: JobMeta,
+    /// Pixel box `[x0, x1) × [y0, y1)`, rounded outward and clipped (may be empty).
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+}
+
+/// Round a box outward to whole pixels and clip it to the sensor: `[⌊x1⌋, ⌈x2⌉) × [⌊y1⌋, ⌈y2⌉)`
+/// intersected with `[0, width) × [0, height)`. Returns `(x0, y0, x1, y1)`, end-exclusive;
+/// `x0 == x1` or `y0 == y1` means empty.
+pub fn pixel_box(b: &BBox, g: Geometry) -> (u32, u32, u32, u32) {
+    let clip = |v: f64, hi: u32| v.clamp(0.0, hi as f64) as u32;
+    let x0 = clip(b.x1.floor(), g.width);
+    let y0 = clip(b.y1.floor(), g.height);
+    let x1 = clip(b.x2.ceil(), g.width).max(x0);
+    let y1 = clip(b.y2.ceil(), g.height).max(y0);
+    (x0, y0, x1, y1)
+}
+
+/// One job per (track, annotated frame), ordered by (t_k, track id).
+pub fn plan_jobs(annotations: &Annotations, g: Geometry, cfg: &RpmConfig) -> Vec<JobSpec> {
+    let mut jobs = Vec::with_capacity(annotations.frame_count());
+    for track in &annotations.tracks {
+        let blades = cfg.blades_for(track.class.as_deref());
+        for f in &track.frames {
+            let (x0, y0, x1, y1) = pixel_box(&f.bbox, g);
+            jobs.push(JobSpec {
+                meta: JobMeta {
+                    track_id: track.id,
+                    k: f.k,
+                    t_k: frame_time_us(f.k),
+                    blades,
+                    bbox: f.bbox,
+                },
+                x0,
+                y0,
+                x1,
+                y1,
+            });
+        }
+    }
+    jobs.sort_by_key(|j| (j.meta.t_k, j.meta.track_id));
+    jobs
+}
+
+/// A batch of finished jobs, ready for the per-job stages.
+#[derive(Clone, Debug, Default)]
+pub struct JobBatch {
+    pub params: StageParams,
+    pub jobs: Vec<JobDesc>,
+    pub meta: Vec<JobMeta>,
+    pub events: Vec<JobEvent>,
+    /// Cells of the batch-wide map buffer (Σ width·height).
+    pub map_len: usize,
+}
+
+impl JobBatch {
+    pub fn len(&self) -> usize {
+        self.jobs.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.jobs.is_empty()
+    }
+    pub fn job_events(&self, i: usize) -> &[JobEvent] {
+        let j = &self.jobs[i];
+        &self.events[j.event_offset as usize..(j.event_offset + j.event_count) as usize]
+    }
+}
+
+/// Counters of a job build.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BuildStats {
+    /// Events read from the source.
+    pub events_seen: u64,
+    /// Event copies made into jobs (an event in three jobs counts three times).
+    pub events_assigned: u64,
+    /// Events that arrived more than the reorder slack behind the newest time seen.
+    pub late_events: u64,
+    /// Jobs built.
+    pub jobs: u64,
+    /// Most jobs collecting events at once.
+    pub max_live_jobs: usize,
+}
+
+struct LiveJob {
+    spec: JobSpec,
+    /// Exclusive start of the job's span (`t_k − window − look-back`).
+    t_lo: i64,
+    events: Vec<JobEvent>,
+}
+
+impl LiveJob {
+    fn width(&self) -> u32 {
+        self.spec.x1 - self.spec.x0
+    }
+}
+
+/// Streams events once and hands out batches of finished jobs, in plan order.
+///
+/// Memory: only live jobs (whose span the stream is inside) and finished jobs waiting for a
+/// batch hold events; events outside every live job are dropped at once.
+pub struct JobBuilder {
+    params: StageParams,
+    window_us: i64,
+    lookback_us: i64,
+    slack: i64,
+    batch_events: usize,
+    plan: std::vec::IntoIter<JobSpec>,
+    next_planned: Option<JobSpec>,
+    live: Vec<LiveJob>,
+    ready: Vec<LiveJob>,
+    ready_events: usize,
+    /// Union of the live jobs' boxes, `[x0, x1) × [y0, y1)`: a quick reject for most events.
+    union: (u32, u32, u32, u32),
+    max_t: i64,
+    next_change: i64,
+    stats: BuildStats,
+}
+
+/// Jobs per batch at most, so that small-box batches still come out regularly.
+const BATCH_JOBS: usize = 512;
+
+impl JobBuilder {
+    pub fn new(plan: Vec<JobSpec>, cfg: &RpmConfig) -> Self {
+        let mut plan = plan.into_iter();
+        let next_planned = plan.next();
+        let mut b = JobBuilder {
+            params: StageParams::new(cfg),
+            window_us: cfg.window_us,
+            lookback_us: cfg.lookback_us,
+            slack: cfg.reorder_slack_us,
+            batch_events: cfg.batch_events.max(1),
+            plan,
+            next_planned,
+            live: Vec::new(),
+            ready: Vec::new(),
+            ready_events: 0,
+            union: (0, 0, 0, 0),
+            max_t: i64::MIN,
+            next_change: i64::MIN,
+            stats: BuildStats::default(),
+        };
+        b.next_change = b.compute_next_change();
+        b
+    }
+
+    pub fn stats(&self) -> BuildStats {
+        self.stats
+    }
+
+    /// Assign a batch of events (in file order) to the live jobs that contain them.
+    pub fn push(&mut self, ev: &EventBatch) {
+        self.stats.events_seen += ev.len() as u64;
+        let n = ev.len();
+        let (t, x, y, p) = (&ev.t[..n], &ev.x[..n], &ev.y[..n], &ev.p[..n]);
+        for i in 0..n {
+            let ti = t[i];
+            if ti > self.max_t {
+                self.max_t = ti;
+                if ti >= self.next_change {
+                    self.update_live();
+                }
+            } else if ti < self.max_t.saturating_sub(self.slack) {
+                self.stats.late_events += 1;
+            }
+            let (xi, yi) = (x[i] as u32, y[i] as u32);
+            let (ux0, uy0, ux1, uy1) = self.union;
+            if xi < ux0 || xi >= ux1 || yi < uy0 || yi >= uy1 {
+                continue;
+            }
+            let pol = (p[i] != 0) as u32;
+            for job in &mut self.live {
+                let s = &job.spec;
+                if xi >= s.x0 && xi < s.x1 && yi >= s.y0 && yi < s.y1 && ti > job.t_lo && ti <= s.meta.t_k {
+                    let local = (yi - s.y0) * (s.x1 - s.x0) + (xi - s.x0);
+                    job.events.push(JobEvent {
+                        t: (ti - job.t_lo) as u32,
+                        pixel: (local << 1) | pol,
+                    });
+                }
+            }
+        }
+    }
+
+    /// End of stream: every remaining job (also those never reached) is finished.
+    pub fn finish(&mut self) {
+        for spec in self.next_planned.take().into_iter().chain(self.plan.by_ref()) {
+            let t_lo = spec.meta.t_k - self.window_us - self.lookback_us;
+            self.live.push(LiveJob {
+                spec,
+                t_lo,
+                events: Vec::new(),
+            });
+        }
+        for job in std::mem::take(&mut self.live) {
+            self.retire(job);
+        }
+        self.union = (0, 0, 0, 0);
+        self.next_change = i64::MAX;
+    }
+
+    /// A batch of finished jobs when enough have gathered (or any, with `force`).
+    pub fn take_batch(&mut self, force: bool) -> Option<JobBatch> {
+        if self.ready.is_empty()
+            || !(force || self.ready_events >= self.batch_events || self.ready.len() >= BATCH_JOBS)
+        {
+            return None;
+        }
+        let ready = std::mem::take(&mut self.ready);
+        let mut batch = JobBatch {
+            params: self.params,
+            jobs: Vec::with_capacity(ready.len()),
+            meta: Vec::with_capacity(ready.len()),
+            events: Vec::with_capacity(self.ready_events),
+            map_len: 0,
+        };
+        self.ready_events = 0;
+        for job in ready {
+            let width = job.width();
+            let height = job.spec.y1 - job.spec.y0;
+            batch.jobs.push(JobDesc {
+                x0: job.spec.x0,
+                y0: job.spec.y0,
+                width,
+                height,
+                event_offset: batch.events.len() as u32,
+                event_count: job.events.len() as u32,
+                map_offset: batch.map_len as u32,
+                _pad: 0,
+            });
+            batch.map_len += width as usize * height as usize;
+            batch.events.extend_from_slice(&job.events);
+            batch.meta.push(job.spec.meta);
+        }
+        Some(batch)
+    }
+
+    fn retire(&mut self, mut job: LiveJob) {
+        // Stable: equal times keep file order.
+        if !job.events.is_sorted_by_key(|e| e.t) {
+            job.events.sort_by_key(|e| e.t);
+        }
+        self.stats.jobs += 1;
+        self.stats.events_assigned += job.events.len() as u64;
+        self.ready_events += job.events.len();
+        self.ready.push(job);
+    }
+
+    /// The stream's newest time passed a job start or a job finish: update the live set.
+    fn update_live(&mut self) {
+        while let Some(spec) = self.next_planned.take() {
+            let t_lo = spec.meta.t_k - self.window_us - self.lookback_us;
+            if t_lo >= self.max_t {
+                self.next_planned = Some(spec);
+                break;
+            }
+            self.live.push(LiveJob {
+                spec,
+                t_lo,
+                events: Vec::new(),
+            });
+            self.next_planned = self.plan.next();
+        }
+        // Live jobs are in plan order, so those past their end form a prefix.
+        let done = self
+            .live
+            .iter()
+            .take_while(|j| self.max_t > j.spec.meta.t_k + self.slack)
+            .count();
+        for job in self.live.drain(..done).collect::<Vec<_>>() {
+            self.retire(job);
+        }
+        self.stats.max_live_jobs = self.stats.max_live_jobs.max(self.live.len());
+        let mut u = (u32::MAX, u32::MAX, 0, 0);
+        for j in self.live.iter().map(|j| &j.spec).filter(|s| s.x1 > s.x0 && s.y1 > s.y0) {
+            u = (u.0.min(j.x0), u.1.min(j.y0), u.2.max(j.x1), u.3.max(j.y1));
+        }
+        self.union = if u.2 > 0 { u } else { (0, 0, 0, 0) };
+        self.next_change = self.compute_next_change();
+    }
+
+    /// The smallest newest-time at which the live set changes.
+    fn compute_next_change(&self) -> i64 {
+        let start = self
+            .next_planned
+            .as_ref()
+            .map(|s| s.meta.t_k - self.window_us - self.lookback_us + 1)
+            .unwrap_or(i64::MAX);
+        let end = self
+            .live
+            .first()
+            .map(|j| j.spec.meta.t_k + self.slack + 1)
+            .unwrap_or(i64::MAX);
+        start.min(end)
+    }
+}
