@@ -57,9 +57,9 @@ pub fn threshold(map: &[u32], percentile: u32, scratch: &mut Vec<u32>) -> Thresh
 /// Per-pixel state of the period walk; reused across jobs.
 #[derive(Default)]
 pub struct WalkState {
-    /// Job-relative time of the last ON / OFF event, 0 for none (job times are ≥ 1).
-    last_on: Vec<u32>,
-    last_off: Vec<u32>,
+    /// Per pixel: job-relative time of the last ON and the last OFF event, 0 for none (job
+    /// times are ≥ 1). Interleaved so one cache line serves both.
+    last: Vec<[u32; 2]>,
 }
 
 /// Step 3's walk, shared by every histogram: over the pixels where `member(pixel)` is true,
@@ -73,28 +73,28 @@ pub fn for_each_period(
     member: impl Fn(usize) -> bool,
     mut f: impl FnMut(usize, u32, u32),
 ) {
-    state.last_on.clear();
-    state.last_on.resize(pixels, 0);
-    state.last_off.clear();
-    state.last_off.resize(pixels, 0);
+    state.last.clear();
+    state.last.resize(pixels, [0, 0]);
     let range = params.range_us();
-    for e in events {
+    let last = &mut state.last[..pixels];
+    for &e in events {
         let i = e.index();
         if !member(i) {
             continue;
         }
+        let s = &mut last[i];
         if !e.is_on() {
-            state.last_off[i] = e.t;
+            s[1] = e.t;
             continue;
         }
-        let (on, off) = (state.last_on[i], state.last_off[i]);
-        if on != 0 && off != 0 && off > on && e.t > params.window_start {
+        let [on, off] = *s;
+        if on != 0 && off > on && e.t > params.window_start {
             let delta = e.t - on;
             if delta > 0 && delta < range {
                 f(i, e.t, delta);
             }
         }
-        state.last_on[i] = e.t;
+        s[0] = e.t;
     }
 }
 

@@ -231,7 +231,13 @@ pub struct JobBuilder {
     max_t: i64,
     next_change: i64,
     stats: BuildStats,
+    /// Emptied event buffers of retired jobs and batches, reused to avoid page faults.
+    spare_job_events: Vec<Vec<JobEvent>>,
+    spare_batch: Option<JobBatch>,
 }
+
+/// Event buffers kept for reuse at most.
+const SPARE_BUFFERS: usize = 64;
 
 /// Jobs per batch at most, so that small-box batches still come out regularly.
 const BATCH_JOBS: usize = 512;
@@ -255,6 +261,8 @@ impl JobBuilder {
             max_t: i64::MIN,
             next_change: i64::MIN,
             stats: BuildStats::default(),
+            spare_job_events: Vec::new(),
+            spare_batch: None,
         };
         b.next_change = b.compute_next_change();
         b
@@ -300,13 +308,10 @@ impl JobBuilder {
 
     /// End of stream: every remaining job (also those never reached) is finished.
     pub fn finish(&mut self) {
-        for spec in self.next_planned.take().into_iter().chain(self.plan.by_ref()) {
-            let t_lo = spec.meta.t_k - self.window_us - self.lookback_us;
-            self.live.push(LiveJob {
-                spec,
-                t_lo,
-                events: Vec::new(),
-            });
+        let rest: Vec<JobSpec> = self.next_planned.take().into_iter().chain(self.plan.by_ref()).collect();
+        for spec in rest {
+            let job = self.new_live(spec);
+            self.live.push(job);
         }
         for job in std::mem::take(&mut self.live) {
             self.retire(job);
@@ -323,15 +328,15 @@ impl JobBuilder {
             return None;
         }
         let ready = std::mem::take(&mut self.ready);
-        let mut batch = JobBatch {
-            params: self.params,
-            jobs: Vec::with_capacity(ready.len()),
-            meta: Vec::with_capacity(ready.len()),
-            events: Vec::with_capacity(self.ready_events),
-            map_len: 0,
-        };
+        let mut batch = self.spare_batch.take().unwrap_or_default();
+        batch.params = self.params;
+        batch.jobs.clear();
+        batch.meta.clear();
+        batch.events.clear();
+        batch.events.reserve(self.ready_events);
+        batch.map_len = 0;
         self.ready_events = 0;
-        for job in ready {
+        for mut job in ready {
             let width = job.width();
             let height = job.spec.y1 - job.spec.y0;
             batch.jobs.push(JobDesc {
@@ -347,8 +352,25 @@ impl JobBuilder {
             batch.map_len += width as usize * height as usize;
             batch.events.extend_from_slice(&job.events);
             batch.meta.push(job.spec.meta);
+            if self.spare_job_events.len() < SPARE_BUFFERS {
+                job.events.clear();
+                self.spare_job_events.push(job.events);
+            }
         }
         Some(batch)
+    }
+
+    /// Hand back a processed batch so its buffers serve the next one.
+    pub fn recycle(&mut self, batch: JobBatch) {
+        self.spare_batch = Some(batch);
+    }
+
+    fn new_live(&mut self, spec: JobSpec) -> LiveJob {
+        LiveJob {
+            t_lo: spec.meta.t_k - self.window_us - self.lookback_us,
+            spec,
+            events: self.spare_job_events.pop().unwrap_or_default(),
+        }
     }
 
     fn retire(&mut self, mut job: LiveJob) {
@@ -370,11 +392,8 @@ impl JobBuilder {
                 self.next_planned = Some(spec);
                 break;
             }
-            self.live.push(LiveJob {
-                spec,
-                t_lo,
-                events: Vec::new(),
-            });
+            let job = self.new_live(spec);
+            self.live.push(job);
             self.next_planned = self.plan.next();
         }
         // Live jobs are in plan order, so those past their end form a prefix.

@@ -109,7 +109,16 @@ pub fn process_job(batch: &JobBatch, i: usize, cfg: &RpmConfig, method: RpmMetho
     s.hist.resize(params.bins as usize, 0);
     cpu::freq_map(events, params, &mut s.map);
     let thr = cpu::threshold(&s.map, params.percentile, &mut s.counts);
-    cpu::period_hist(events, params, &s.map, &thr, &mut s.walk, &mut s.hist);
+    if method == RpmMethod::Refined {
+        // One walk gives both the intervals and (binned) the paper's histogram.
+        collect_periods(events, params, &s.map, &mut s.walk, &mut s.periods, |f| thr.is_propeller(f));
+        s.hist.fill(0);
+        for p in &s.periods {
+            s.hist[(p.delta / params.bin_us) as usize] += 1;
+        }
+    } else {
+        cpu::period_hist(events, params, &s.map, &thr, &mut s.walk, &mut s.hist);
+    }
     let paper = peak::paper_estimate(&s.hist, params, meta.blades);
     let window_events = s.map.iter().sum();
     let mut est = RpmEstimate {
@@ -128,7 +137,6 @@ pub fn process_job(batch: &JobBatch, i: usize, cfg: &RpmConfig, method: RpmMetho
         plot: None,
     };
     if method == RpmMethod::Refined {
-        collect_periods(events, params, &s.map, &mut s.walk, &mut s.periods, |f| thr.is_propeller(f));
         let r = refined::refined_estimate(&s.periods, &s.hist, params, meta.blades);
         (est.rpm, est.period_us, est.confidence) = (r.rpm, r.period_us, r.confidence);
     }
@@ -255,7 +263,7 @@ pub fn estimate_sequence_with(
     while !exhausted || pending.is_some() {
         let work = pending.take();
         let (done, next) = rayon::join(
-            || work.map(|b| process_batch(&b, cfg, method)),
+            || work.map(|b| (process_batch(&b, cfg, method), b)),
             || -> Result<Option<JobBatch>> {
                 while !exhausted {
                     if source.next_batch(&mut events, DEFAULT_BATCH)? {
@@ -271,7 +279,8 @@ pub fn estimate_sequence_with(
                 Ok(builder.take_batch(true))
             },
         );
-        if let Some(rows) = done {
+        if let Some((rows, used)) = done {
+            builder.recycle(used);
             out.extend(rows);
             progress(Progress {
                 events_read: builder.stats().events_seen,
