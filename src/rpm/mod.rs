@@ -10,6 +10,7 @@
 pub mod config;
 pub mod cpu;
 pub mod jobs;
+pub mod output;
 pub mod peak;
 pub mod refined;
 pub mod rotors;
