@@ -48,13 +48,7 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         ));
     }
     let (events_path, boxes_path) = match (&args.sequence, &args.events, &args.boxes) {
-        (Some(dir), _, _) => {
-            let seq = crate::fred::sequence::Sequence::open(dir)?;
-            let events = seq.events_path().ok_or_else(|| {
-                Error::read(dir, std::io::Error::new(std::io::ErrorKind::NotFound, "no event file in Event/"))
-            })?;
-            (events.to_path_buf(), seq.coordinates_path().to_path_buf())
-        }
+        (Some(dir), _, _) => sequence_files(dir)?,
         (None, Some(e), Some(b)) => (e.clone(), b.clone()),
         _ => return Err(Error::Usage("give --events FILE --boxes FILE, or --sequence DIR".into())),
     };
@@ -121,4 +115,25 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         write_csv(&mut w, &rows, &columns).map_err(|e| Error::write(&path, e))?;
         w.flush().map_err(|e| Error::write(&path, e))
     }
+}
+
+/// A FRED sequence folder's event file (`Event/events.raw`, else `Event/events.hdf5`) and its
+/// `coordinates.txt`. Missing pieces are read errors naming the path.
+fn sequence_files(dir: &std::path::Path) -> Result<(PathBuf, PathBuf)> {
+    let missing = |p: PathBuf, what: &str| {
+        Error::read(p, std::io::Error::new(std::io::ErrorKind::NotFound, what.to_string()))
+    };
+    if !dir.is_dir() {
+        return Err(missing(dir.to_path_buf(), "no such sequence folder"));
+    }
+    let events = ["events.raw", "events.hdf5"]
+        .iter()
+        .map(|f| dir.join("Event").join(f))
+        .find(|p| p.is_file())
+        .ok_or_else(|| missing(dir.join("Event"), "no events.raw or events.hdf5 in it"))?;
+    let boxes = dir.join("coordinates.txt");
+    if !boxes.is_file() {
+        return Err(missing(boxes, "no annotation file"));
+    }
+    Ok((events, boxes))
 }

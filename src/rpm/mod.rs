@@ -7,6 +7,7 @@
 //! independent, so results do not depend on the thread count.
 
 
+pub mod accuracy;
 pub mod config;
 pub mod cpu;
 pub mod jobs;
