@@ -1,6 +1,6 @@
 //! `rotorcast eval`: score forecasting methods on FRED sequences (DESIGN.md §6, §8).
 
-use super::GlobalOpts;
+use super::{Backend, GlobalOpts};
 use crate::error::{Error, Result};
 use crate::eval::dataset::{self, SequenceFiles};
 use crate::eval::{report, BootstrapOptions, Evaluation, SequenceInput};
@@ -34,7 +34,8 @@ pub struct EvalArgs {
     /// Annotation file name inside each sequence folder.
     #[arg(long, default_value = "coordinates.txt")]
     pub annotations: String,
-    /// RPM CSV for --sequence (columns time_s,track_id,rpm), instead of `<seq>/rpm.csv`.
+    /// RPM CSV for --sequence (columns time_s,track_id,rpm), instead of `<seq>/rpm.csv` or
+    /// estimating from the events.
     #[arg(long, requires = "sequence")]
     pub rpm_csv: Option<PathBuf>,
     /// Filter and normalisation parameters (JSON written by `rotorcast tune`).
@@ -80,7 +81,8 @@ pub struct Loaded {
     pub split: String,
     pub inputs: Vec<SequenceInput>,
     pub skipped: Vec<(String, String)>,
-    pub with_events_no_rpm: Vec<String>,
+    /// Event file of each input, if it has one.
+    pub events: Vec<Option<PathBuf>>,
 }
 
 pub fn load_sequences(
@@ -128,13 +130,31 @@ pub fn load_sequences(
         })
         .collect::<Result<Vec<_>>>()?;
     bar.finish_and_clear();
-    let with_events_no_rpm = found
-        .iter()
-        .zip(&inputs)
-        .filter(|((_, f), s)| f.events.is_some() && s.rpm.is_none())
-        .map(|((id, _), _)| id.clone())
+    let events = found.iter().map(|(_, f)| f.events.clone()).collect();
+    Ok(Loaded { split: split_name, inputs, skipped, events })
+}
+
+/// Estimate RPM from the events of every sequence that has an event file but no RPM yet
+/// (one sequence at a time: each estimation is parallel inside and streams its file).
+/// Returns the number of sequences estimated.
+pub fn estimate_missing_rpm(loaded: &mut Loaded, per_rotor: bool, quiet: bool) -> Result<usize> {
+    let todo: Vec<usize> = (0..loaded.inputs.len())
+        .filter(|&i| loaded.events[i].is_some() && (loaded.inputs[i].rpm.is_none() || (per_rotor && loaded.inputs[i].rotor_rpm.is_none())))
         .collect();
-    Ok(Loaded { split: split_name, inputs, skipped, with_events_no_rpm })
+    let bar = progress(todo.len() as u64, "rpm", quiet);
+    for &i in &todo {
+        let (Some(ev), s) = (&loaded.events[i], &mut loaded.inputs[i]) else { continue };
+        let (rpm, rotors) = dataset::estimate_rpm(ev, &s.annotations, per_rotor)?;
+        if s.rpm.is_none() {
+            s.rpm = Some(rpm);
+        }
+        if per_rotor {
+            s.rotor_rpm = Some(rotors);
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(todo.len())
 }
 
 pub fn progress(n: u64, what: &'static str, quiet: bool) -> ProgressBar {
@@ -169,16 +189,23 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
         g.quiet,
     )?;
     timings.push(("load".to_string(), t0.elapsed().as_secs_f64()));
+    let mut loaded = loaded;
     if !g.quiet {
         for (id, why) in &loaded.skipped {
             eprintln!("rotorcast: skipped sequence {id}: {why}");
         }
-        if !loaded.with_events_no_rpm.is_empty() && methods.contains(&Method::KalmanRpm) {
-            eprintln!(
-                "rotorcast: {} sequence(s) have events but no rpm.csv; RPM estimation from events inside eval is not wired in this build, so kalman-rpm is unavailable there (run `rotorcast rpm` first)",
-                loaded.with_events_no_rpm.len()
-            );
+    }
+    let per_rotor = methods.contains(&Method::KalmanRpmRotor);
+    if methods.contains(&Method::KalmanRpm) || per_rotor {
+        if g.backend == Backend::Gpu {
+            return Err(Error::Usage("--backend gpu: this build estimates RPM on the CPU only; use --backend cpu or auto".into()));
         }
+        let t = Instant::now();
+        let n = estimate_missing_rpm(&mut loaded, per_rotor, g.quiet)?;
+        if n > 0 && !g.quiet {
+            eprintln!("rotorcast: estimated RPM from events for {n} sequence(s) (backend cpu, paper estimator)");
+        }
+        timings.push(("rpm".to_string(), t.elapsed().as_secs_f64()));
     }
     let t1 = Instant::now();
     let boot = BootstrapOptions { resamples: args.bootstrap, seed: args.seed };

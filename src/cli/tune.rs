@@ -52,7 +52,9 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
     };
     let start = super::eval::read_config(args.config.as_deref())?;
     let t0 = Instant::now();
-    let loaded = load_sequences(Some(&args.fred), None, split, Half::Train, &args.annotations, None, args.skip_missing, g.quiet)?;
+    let mut loaded = load_sequences(Some(&args.fred), None, split, Half::Train, &args.annotations, None, args.skip_missing, g.quiet)?;
+    // RPM (and per-rotor RPM) from events where a sequence has them and no rpm.csv.
+    super::eval::estimate_missing_rpm(&mut loaded, true, g.quiet)?;
     if let Some(bad) = loaded.inputs.iter().find(|s| s.id.parse::<u32>().is_ok_and(|id| guard.contains(&id))) {
         return Err(Error::Usage(format!("sequence {} is in a FRED test split; tune only on training data (or pass --synthetic for a synthetic dataset)", bad.id)));
     }

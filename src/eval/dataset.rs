@@ -3,13 +3,18 @@
 //! A FRED root holds one folder per sequence id, `<root>/<id>/coordinates.txt` with, when
 //! recorded, `<id>/Event/events.raw` or `<id>/Event/events.hdf5`. RPM for `kalman-rpm` comes
 //! from `<id>/rpm.csv` (the output of `rotorcast rpm`) when present; a sequence with neither
-//! RPM nor events still scores `linear` and `kalman`.
+//! RPM nor events still scores `linear` and `kalman`. Otherwise RPM is estimated from the
+//! events with the paper's estimator ([`estimate_rpm`]). Synthetic sequences (`rotorcast synth`)
+//! also carry `truth_rpm.csv`, the true RPM that `oracle-rpm` uses.
 
 use crate::error::{Error, Result};
 use crate::eval::rpm_csv;
 use crate::eval::SequenceInput;
 use crate::fred::annotations::{self, ParseOptions};
 use crate::fred::splits::{self, Half};
+use crate::formats;
+use crate::rpm::{self, RpmConfig, RpmEstimate, RpmMethod};
+use crate::track::methods::{RotorRpmSeries, RpmSeries};
 use std::path::{Path, PathBuf};
 
 /// Ids to evaluate: a named split's half, `all` (every numeric folder under `root` with an
@@ -50,6 +55,7 @@ pub struct SequenceFiles {
     pub annotations: PathBuf,
     pub events: Option<PathBuf>,
     pub rpm_csv: Option<PathBuf>,
+    pub truth_rpm: Option<PathBuf>,
 }
 
 pub fn find_files(dir: &Path, annotation_file: &str) -> Result<SequenceFiles> {
@@ -62,13 +68,48 @@ pub fn find_files(dir: &Path, annotation_file: &str) -> Result<SequenceFiles> {
     }
     let events = ["Event/events.raw", "Event/events.hdf5"].iter().map(|p| dir.join(p)).find(|p| p.is_file());
     let rpm_csv = Some(dir.join("rpm.csv")).filter(|p| p.is_file());
-    Ok(SequenceFiles { dir: dir.to_path_buf(), annotations, events, rpm_csv })
+    let truth_rpm = Some(dir.join("truth_rpm.csv")).filter(|p| p.is_file());
+    Ok(SequenceFiles { dir: dir.to_path_buf(), annotations, events, rpm_csv, truth_rpm })
 }
 
 /// Load annotations and any precomputed RPM of a sequence folder.
 pub fn load(id: &str, files: &SequenceFiles, rpm_override: Option<&Path>) -> Result<SequenceInput> {
     let annotations = annotations::read(&files.annotations, ParseOptions::default())?;
     let rpm_path = rpm_override.or(files.rpm_csv.as_deref());
-    let rpm = rpm_path.map(rpm_csv::read).transpose()?;
-    Ok(SequenceInput { id: id.to_string(), annotations, rpm, rotor_rpm: None, true_rpm: None })
+    let (rpm, rotor_rpm) = match rpm_path.map(rpm_csv::read_with_rotors).transpose()? {
+        Some((r, rot)) => (Some(r), rot),
+        None => (None, None),
+    };
+    let true_rpm = files.truth_rpm.as_deref().map(rpm_csv::read_truth).transpose()?;
+    Ok(SequenceInput { id: id.to_string(), annotations, rpm, rotor_rpm, true_rpm })
+}
+
+/// Estimate RPM (and, with `per_rotor`, per-rotor RPM) from a sequence's event file with the
+/// paper's estimator (DESIGN.md §4), streaming. Jobs without an estimate are absent from the
+/// series; rotors without an estimate are left out of that frame's list.
+pub fn estimate_rpm(
+    events: &Path,
+    annotations: &crate::fred::annotations::Annotations,
+    per_rotor: bool,
+) -> Result<(RpmSeries, RotorRpmSeries)> {
+    let cfg = RpmConfig { per_rotor, ..RpmConfig::default() };
+    let mut source = formats::open(events, &formats::OpenOptions::default())?;
+    let rows = rpm::estimate_sequence(source.as_mut(), annotations, &cfg, RpmMethod::Paper)?;
+    Ok(series_from_estimates(&rows))
+}
+
+/// RPM series from `rpm` rows.
+pub fn series_from_estimates(rows: &[RpmEstimate]) -> (RpmSeries, RotorRpmSeries) {
+    let mut rpm = RpmSeries::new();
+    let mut rotors = RotorRpmSeries::new();
+    for r in rows {
+        if let Some(v) = r.rpm {
+            rpm.insert((r.track_id, r.k), v);
+        }
+        let per: Vec<f64> = r.rotors.iter().filter_map(|x| x.rpm).collect();
+        if !per.is_empty() {
+            rotors.insert((r.track_id, r.k), per);
+        }
+    }
+    (rpm, rotors)
 }
