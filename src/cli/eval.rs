@@ -227,8 +227,14 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     let mut ev = Evaluation { split: loaded.split, sequences: results, methods: summary, timings, config: cfg };
     let t3 = Instant::now();
     let replaced: usize = ev.sequences.iter().map(|s| s.replaced).sum();
-    print!("{}", report::table(&ev));
-    println!("Annotation lines replaced by a later line for the same frame: {replaced}");
+    // With `--json -` stdout carries the JSON alone; the table goes to stderr.
+    let json_to_stdout = args.json.as_deref() == Some(Path::new("-"));
+    let text = format!("{}Annotation lines replaced by a later line for the same frame: {replaced}\n", report::table(&ev));
+    if json_to_stdout {
+        eprint!("{text}");
+    } else {
+        print!("{text}");
+    }
     if let Some(p) = &args.csv {
         report::write_sequence_csv(&ev, p)?;
         report::write_window_csv(&ev, &windows_csv_path(p))?;
@@ -241,7 +247,11 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
         report::write_json(&ev, p)?;
     }
     let times: Vec<String> = ev.timings.iter().map(|(k, v)| format!("{k} {v:.3} s")).collect();
-    println!("Time per stage: {}", times.join(", "));
+    if json_to_stdout {
+        eprintln!("Time per stage: {}", times.join(", "));
+    } else {
+        println!("Time per stage: {}", times.join(", "));
+    }
     Ok(())
 }
 

@@ -4,7 +4,7 @@
 use super::eval::load_sequences;
 use super::GlobalOpts;
 use crate::error::{Error, Result};
-use crate::eval::tune::{objective, tune, TuneEvent, STAGES};
+use crate::eval::tune::{objective, tune_stages, TuneEvent, STAGES};
 use crate::fred::splits::{self, Half};
 use crate::track::TrackConfig;
 use clap::Args;
@@ -38,6 +38,10 @@ pub struct TuneArgs {
     /// Sequences of the split that are missing are skipped (and listed) instead of an error.
     #[arg(long)]
     pub skip_missing: bool,
+    /// Stages to run, by method: kalman (noise Q, R), kalman-rpm (RPM normalisation), imm,
+    /// adaptive, kalman-rpm-rotor; default all. The others keep the starting config's values.
+    #[arg(long, default_value = "kalman,kalman-rpm,imm,adaptive,kalman-rpm-rotor")]
+    pub stages: String,
 }
 
 pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
@@ -51,6 +55,10 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
         _ => ["canonical", "challenging"].iter().flat_map(|n| splits::named(n, Half::Test).unwrap_or_default()).collect(),
     };
     let start = super::eval::read_config(args.config.as_deref())?;
+    let stages = crate::track::Method::parse_list(&args.stages).map_err(|e| Error::Usage(format!("--stages: {e}")))?;
+    if let Some(m) = stages.iter().find(|m| !STAGES.contains(m)) {
+        return Err(Error::Usage(format!("--stages: {} has no parameters to tune", m.name())));
+    }
     let t0 = Instant::now();
     let mut loaded = load_sequences(Some(&args.fred), None, split, Half::Train, &args.annotations, None, args.skip_missing, g.quiet)?;
     // RPM (and per-rotor RPM) from events where a sequence has them and no rpm.csv.
@@ -69,7 +77,7 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
     println!("Tuning on {} ({} sequences), objective = mean of ADE/FDE at 0.4 s and 0.8 s", loaded.split, loaded.inputs.len());
     let before: Vec<_> = STAGES.iter().map(|&m| (m, objective(&loaded.inputs, m, &start))).collect();
     let quiet = g.quiet;
-    let tuned = tune(&loaded.inputs, start, args.rounds, |e| match e {
+    let tuned = tune_stages(&loaded.inputs, start, &stages, args.rounds, |e| match e {
         TuneEvent::StageStart { method, objective } => println!("{:<17} start {objective:.4}", method.name()),
         TuneEvent::StageSkipped { method } => println!("{:<17} skipped (no sequence where it can run)", method.name()),
         TuneEvent::Accepted { method, param, value, objective } if !quiet => {

@@ -112,9 +112,14 @@ pub enum TuneEvent {
 }
 
 /// Tune `start` on `inputs`; `log` receives progress. `rounds` bounds the rounds per stage.
-pub fn tune(inputs: &[SequenceInput], start: TrackConfig, rounds: usize, mut log: impl FnMut(&TuneEvent)) -> TrackConfig {
+pub fn tune(inputs: &[SequenceInput], start: TrackConfig, rounds: usize, log: impl FnMut(&TuneEvent)) -> TrackConfig {
+    tune_stages(inputs, start, &STAGES, rounds, log)
+}
+
+/// [`tune`] restricted to some stages (in [`STAGES`] order; others keep `start`'s values).
+pub fn tune_stages(inputs: &[SequenceInput], start: TrackConfig, stages: &[Method], rounds: usize, mut log: impl FnMut(&TuneEvent)) -> TrackConfig {
     let mut cfg = start;
-    for method in STAGES {
+    for method in STAGES.into_iter().filter(|m| stages.contains(m)) {
         let Some(mut best) = objective(inputs, method, &cfg) else {
             log(&TuneEvent::StageSkipped { method });
             continue;

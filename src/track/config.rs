@@ -65,32 +65,36 @@ impl Default for TrackConfig {
     }
 }
 
+/// IMM defaults: tuned with the noise defaults on FRED canonical-train sequences 0 and 132.
 impl Default for ImmConfig {
     fn default() -> Self {
         Self {
-            quiet_scale: 0.25,
-            manoeuvre_scale: 4.0,
-            q_a: 1.0e4,
+            quiet_scale: 0.002,
+            manoeuvre_scale: 1.0,
+            q_a: 2.0e4,
             a_var0: 1.0e5,
-            p_stay: 0.95,
-            ca_forecast_gain: 0.5,
+            p_stay: 0.99,
+            ca_forecast_gain: 0.625,
         }
     }
 }
 
+/// Adaptive defaults: on FRED train annotations the search drove α_v to 1 (no adaptation
+/// helps); these keep a slow EMA that may only inflate Q, up to 4×.
 impl Default for AdaptiveConfig {
     fn default() -> Self {
         Self {
-            ema: 0.1,
-            min: 0.25,
-            max: 16.0,
+            ema: 0.025,
+            min: 1.0,
+            max: 4.0,
         }
     }
 }
 
+/// Rotor-spread gain: tuned on the synthetic training set (it reached the search bound 8).
 impl Default for RotorConfig {
     fn default() -> Self {
-        Self { spread_gain: 1.0 }
+        Self { spread_gain: 8.0 }
     }
 }
 

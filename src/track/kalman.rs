@@ -96,13 +96,15 @@ pub struct Noise {
 }
 
 impl Default for Noise {
-    /// The shipped defaults (docs/eval.md says where they come from).
+    /// The shipped defaults: tuned on FRED's canonical-train annotations of sequences 0 and 132
+    /// (docs/bench-eval.md). r_v is large because FRED's hand-drawn, whole-pixel boxes make the
+    /// finite-difference velocity very noisy; the filter then learns velocity from positions.
     fn default() -> Self {
         Self {
-            q_p: 4.0,
-            q_v: 400.0,
-            r_p: 4.0,
-            r_v: 4000.0,
+            q_p: 0.01,
+            q_v: 1600.0,
+            r_p: 2.0,
+            r_v: 1.0e6,
         }
     }
 }

@@ -48,14 +48,16 @@ pub struct RpmNorm {
 }
 
 impl Default for RpmNorm {
+    /// Tuned on a synthetic training set (`rotorcast synth --seed 1000 --sequences 8
+    /// --duration 30`) with the default noise fixed (docs/bench-eval.md).
     fn default() -> Self {
         Self {
             range: RangeMode::Track {
-                lo_pct: 5.0,
-                hi_pct: 95.0,
+                lo_pct: 17.5,
+                hi_pct: 57.5,
             },
-            smoothing: 0.5,
-            rdot_scale_s: 0.1,
+            smoothing: 0.2,
+            rdot_scale_s: 10.0,
             missing: Missing::Hold,
             hold_frames: 15,
             min_span_rpm: 100.0,
