@@ -85,16 +85,20 @@ pub struct Loaded {
     pub events: Vec<Option<PathBuf>>,
 }
 
-pub fn load_sequences(
-    fred: Option<&Path>,
-    sequence: Option<&Path>,
-    split: &str,
-    half: Half,
-    annotation_file: &str,
-    rpm_csv: Option<&Path>,
-    skip_missing: bool,
-    quiet: bool,
-) -> Result<Loaded> {
+/// Which sequences to load and how.
+pub struct LoadRequest<'a> {
+    pub fred: Option<&'a Path>,
+    pub sequence: Option<&'a Path>,
+    pub split: &'a str,
+    pub half: Half,
+    pub annotation_file: &'a str,
+    pub rpm_csv: Option<&'a Path>,
+    pub skip_missing: bool,
+    pub quiet: bool,
+}
+
+pub fn load_sequences(req: &LoadRequest) -> Result<Loaded> {
+    let LoadRequest { fred, sequence, split, half, annotation_file, rpm_csv, skip_missing, quiet } = *req;
     let (split_name, jobs): (String, Vec<(String, Result<SequenceFiles>)>) = match (fred, sequence) {
         (_, Some(dir)) => {
             let id = dir.file_name().map_or("sequence".into(), |s| s.to_string_lossy().to_string());
@@ -178,16 +182,16 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     let cfg = read_config(args.config.as_deref())?;
     let mut timings = Vec::new();
     let t0 = Instant::now();
-    let loaded = load_sequences(
-        args.fred.as_deref(),
-        args.sequence.as_deref(),
-        &args.split,
-        args.half.into(),
-        &args.annotations,
-        args.rpm_csv.as_deref(),
-        args.skip_missing,
-        g.quiet,
-    )?;
+    let loaded = load_sequences(&LoadRequest {
+        fred: args.fred.as_deref(),
+        sequence: args.sequence.as_deref(),
+        split: &args.split,
+        half: args.half.into(),
+        annotation_file: &args.annotations,
+        rpm_csv: args.rpm_csv.as_deref(),
+        skip_missing: args.skip_missing,
+        quiet: g.quiet,
+    })?;
     timings.push(("load".to_string(), t0.elapsed().as_secs_f64()));
     let mut loaded = loaded;
     if !g.quiet {

@@ -1,7 +1,7 @@
 //! `rotorcast tune`: coordinate search of the forecasting parameters on a training split
 //! (never a test split), writing a config that `rotorcast eval --config` reads.
 
-use super::eval::load_sequences;
+use super::eval::{load_sequences, LoadRequest};
 use super::GlobalOpts;
 use crate::error::{Error, Result};
 use crate::eval::tune::{objective, tune_stages, TuneEvent, STAGES};
@@ -60,7 +60,16 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
         return Err(Error::Usage(format!("--stages: {} has no parameters to tune", m.name())));
     }
     let t0 = Instant::now();
-    let mut loaded = load_sequences(Some(&args.fred), None, split, Half::Train, &args.annotations, None, args.skip_missing, g.quiet)?;
+    let mut loaded = load_sequences(&LoadRequest {
+        fred: Some(&args.fred),
+        sequence: None,
+        split,
+        half: Half::Train,
+        annotation_file: &args.annotations,
+        rpm_csv: None,
+        skip_missing: args.skip_missing,
+        quiet: g.quiet,
+    })?;
     // RPM (and per-rotor RPM) from events where a sequence has them and no rpm.csv.
     super::eval::estimate_missing_rpm(&mut loaded, true, g.quiet)?;
     if let Some(bad) = loaded.inputs.iter().find(|s| s.id.parse::<u32>().is_ok_and(|id| guard.contains(&id))) {

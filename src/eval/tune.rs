@@ -134,7 +134,7 @@ pub fn tune_stages(inputs: &[SequenceInput], start: TrackConfig, stages: &[Metho
                 let cur = (p.get)(&cfg);
                 let candidates: Vec<f64> = match p.scale {
                     Scale::Log(lo, hi) => {
-                        let f: &[f64] = if shrink == 0 { &[0.25, 0.5, 2.0, 4.0] } else { &[0.7071, 1.4142] };
+                        let f: &[f64] = if shrink == 0 { &[0.25, 0.5, 2.0, 4.0] } else { &[std::f64::consts::FRAC_1_SQRT_2, std::f64::consts::SQRT_2] };
                         f.iter().map(|m| (cur * m).clamp(lo, hi)).collect()
                     }
                     Scale::Linear(lo, hi, step) => {

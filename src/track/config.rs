@@ -7,7 +7,7 @@ use crate::track::kalman::Noise;
 use crate::track::rpm_norm::RpmNorm;
 use std::path::Path;
 
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrackConfig {
     /// Q and R of the constant-velocity filter (shared by kalman, kalman-rpm, adaptive, …).
@@ -51,18 +51,6 @@ pub struct AdaptiveConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct RotorConfig {
     pub spread_gain: f64,
-}
-
-impl Default for TrackConfig {
-    fn default() -> Self {
-        Self {
-            noise: Noise::default(),
-            rpm_norm: RpmNorm::default(),
-            imm: ImmConfig::default(),
-            adaptive: AdaptiveConfig::default(),
-            rotor: RotorConfig::default(),
-        }
-    }
 }
 
 /// IMM defaults: tuned with the noise defaults on FRED canonical-train sequences 0 and 132.
