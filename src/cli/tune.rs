@@ -42,6 +42,9 @@ pub struct TuneArgs {
     /// adaptive, kalman-rpm-rotor; default all. The others keep the starting config's values.
     #[arg(long, default_value = "kalman,kalman-rpm,imm,adaptive,kalman-rpm-rotor")]
     pub stages: String,
+    /// The kalman-rpm stage also tunes the noise (Q, R) for kalman-rpm's own objective.
+    #[arg(long)]
+    pub rpm_noise: bool,
 }
 
 pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
@@ -86,7 +89,7 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
     println!("Tuning on {} ({} sequences), objective = mean of ADE/FDE at 0.4 s and 0.8 s", loaded.split, loaded.inputs.len());
     let before: Vec<_> = STAGES.iter().map(|&m| (m, objective(&loaded.inputs, m, &start))).collect();
     let quiet = g.quiet;
-    let tuned = tune_stages(&loaded.inputs, start, &stages, args.rounds, |e| match e {
+    let tuned = tune_stages(&loaded.inputs, start, &stages, args.rounds, args.rpm_noise, |e| match e {
         TuneEvent::StageStart { method, objective } => println!("{:<17} start {objective:.4}", method.name()),
         TuneEvent::StageSkipped { method } => println!("{:<17} skipped (no sequence where it can run)", method.name()),
         TuneEvent::Accepted { method, param, value, objective } if !quiet => {

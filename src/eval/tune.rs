@@ -52,19 +52,25 @@ struct Param {
     scale: Scale,
 }
 
-fn stage_params(method: Method) -> Vec<Param> {
+fn stage_params(method: Method, rpm_noise: bool) -> Vec<Param> {
     macro_rules! p {
         ($name:expr, $($f:ident).+, $scale:expr) => {
             Param { name: $name, get: |c| c.$($f).+ as f64, set: |c, v| c.$($f).+ = v as _, scale: $scale }
         };
     }
+    let noise = || vec![
+        p!("noise.q_p", noise.q_p, Scale::Log(1e-4, 1e4)),
+        p!("noise.q_v", noise.q_v, Scale::Log(1e-2, 1e7)),
+        p!("noise.r_p", noise.r_p, Scale::Log(1e-4, 1e4)),
+        p!("noise.r_v", noise.r_v, Scale::Log(1e-2, 1e7)),
+    ];
     match method {
-        Method::Kalman => vec![
-            p!("noise.q_p", noise.q_p, Scale::Log(1e-4, 1e4)),
-            p!("noise.q_v", noise.q_v, Scale::Log(1e-2, 1e7)),
-            p!("noise.r_p", noise.r_p, Scale::Log(1e-4, 1e4)),
-            p!("noise.r_v", noise.r_v, Scale::Log(1e-2, 1e7)),
-        ],
+        Method::Kalman => noise(),
+        Method::KalmanRpm if rpm_noise => {
+            let mut v = stage_params(Method::KalmanRpm, false);
+            v.extend(noise());
+            v
+        }
         Method::KalmanRpm => vec![
             p!("rpm_norm.smoothing", rpm_norm.smoothing, Scale::Linear(0.05, 1.0, 0.15)),
             p!("rpm_norm.rdot_scale_s", rpm_norm.rdot_scale_s, Scale::Log(1e-3, 10.0)),
@@ -113,11 +119,20 @@ pub enum TuneEvent {
 
 /// Tune `start` on `inputs`; `log` receives progress. `rounds` bounds the rounds per stage.
 pub fn tune(inputs: &[SequenceInput], start: TrackConfig, rounds: usize, log: impl FnMut(&TuneEvent)) -> TrackConfig {
-    tune_stages(inputs, start, &STAGES, rounds, log)
+    tune_stages(inputs, start, &STAGES, rounds, false, log)
 }
 
 /// [`tune`] restricted to some stages (in [`STAGES`] order; others keep `start`'s values).
-pub fn tune_stages(inputs: &[SequenceInput], start: TrackConfig, stages: &[Method], rounds: usize, mut log: impl FnMut(&TuneEvent)) -> TrackConfig {
+/// With `rpm_noise`, the `kalman-rpm` stage also searches Q and R (then shared by `kalman`):
+/// this asks whether RPM modulation helps over its own best noise, not only over `kalman`'s.
+pub fn tune_stages(
+    inputs: &[SequenceInput],
+    start: TrackConfig,
+    stages: &[Method],
+    rounds: usize,
+    rpm_noise: bool,
+    mut log: impl FnMut(&TuneEvent),
+) -> TrackConfig {
     let mut cfg = start;
     for method in STAGES.into_iter().filter(|m| stages.contains(m)) {
         let Some(mut best) = objective(inputs, method, &cfg) else {
@@ -125,7 +140,7 @@ pub fn tune_stages(inputs: &[SequenceInput], start: TrackConfig, stages: &[Metho
             continue;
         };
         log(&TuneEvent::StageStart { method, objective: best });
-        let params = stage_params(method);
+        let params = stage_params(method, rpm_noise);
         let mut evaluations = 1;
         let mut shrink = 0;
         for _ in 0..rounds {
