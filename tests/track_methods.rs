@@ -140,3 +140,47 @@ fn rpm_normalisation_matches_hand_values() {
     let got: Vec<f64> = s.iter().map(|n| n.unwrap().r).collect();
     assert!((got[0] - 0.0).abs() < 1e-12 && (got[1] - 2.0 / 3.0).abs() < 1e-12 && (got[2] - 1.0).abs() < 1e-12, "{got:?}");
 }
+
+#[test]
+fn imm_follows_a_constant_acceleration_track_better_than_kalman() {
+    // x = 300 + ½·a·t² with a = 400 px/s²: the CA model should take over and cut the error.
+    let text: String = (0..120)
+        .map(|k| {
+            let t = k as f64 * DT_S;
+            let x = 300.0 + 0.5 * 400.0 * t * t;
+            format!("{t:.6}: {}, 100, {}, 120\n", x - 10.0, x + 10.0)
+        })
+        .collect();
+    let ann = parse(&text, Path::new("ca.txt"), ParseOptions::default()).unwrap();
+    let r = score_sequence(&SequenceInput { id: "ca".into(), annotations: ann, ..Default::default() }, &[Method::Kalman, Method::Imm], &TrackConfig::default()).unwrap();
+    let (k, _) = r.scores(Method::Kalman, 1).unwrap().mean().unwrap();
+    let (i, _) = r.scores(Method::Imm, 1).unwrap().mean().unwrap();
+    // Constant velocity under-predicts ½·a·(0.8 s)² = 128 px at the end of the horizon.
+    assert!(k > 30.0, "kalman ADE 0.8 s {k}");
+    assert!(i < 0.5 * k, "imm {i} vs kalman {k}");
+}
+
+#[test]
+fn adaptive_raises_q_after_a_manoeuvre_and_equals_kalman_when_it_cannot_adapt() {
+    // Straight flight, then an abrupt reversal at 270 px/s: NIS scales with ν² (4.4 for a 90 px/s
+    // reversal with the default noise), so the first innovation has NIS ≈ 39,
+    // EMA(NIS/4) jumps above 1 and the forecasts change.
+    let text: String = (0..100)
+        .map(|k| {
+            let x = if k < 50 { 200.0 + 9.0 * k as f64 } else { 650.0 - 9.0 * (k - 50) as f64 };
+            format!("{:.6}: {}, 100, {}, 120\n", k as f64 * 0.033333, x - 10.0, x + 10.0)
+        })
+        .collect();
+    let ann = parse(&text, Path::new("turn.txt"), ParseOptions::default()).unwrap();
+    let track = &ann.tracks[0];
+    let mut cfg = TrackConfig::default();
+    cfg.adaptive.ema = 0.5;
+    let kalman = forecast_track(Method::Kalman, &cfg, track, &RpmInputs::default()).unwrap();
+    let adaptive = forecast_track(Method::Adaptive, &cfg, track, &RpmInputs::default()).unwrap();
+    assert_eq!(kalman[0][..52], adaptive[0][..52], "NIS is small on the straight part: α_v stays at its floor 1");
+    assert_ne!(kalman, adaptive, "after the reversal α_v rises above 1");
+    let mut frozen = cfg;
+    frozen.adaptive.min = 1.0;
+    frozen.adaptive.max = 1.0;
+    assert_eq!(kalman, forecast_track(Method::Adaptive, &frozen, track, &RpmInputs::default()).unwrap());
+}
