@@ -48,12 +48,17 @@ impl Default for DatasetConfig {
 }
 
 impl DatasetConfig {
-    /// The dataset `rotorcast demo` generates: 4 sequences of 12 s with 1–2 drones of the
-    /// 2-blade classes (so the default `--blades 2` of `rpm` applies), FRED's sensor size.
+    /// The dataset `rotorcast demo` generates: 4 sequences of 8 s with 1–2 drones of the
+    /// 2-blade classes (so `rpm`'s default `--blades 2` applies), drawn small (26–48 px boxes,
+    /// as FRED's distant drones) so the whole set is ~15–30 M events, FRED's sensor size.
     pub fn demo(seed: u64) -> DatasetConfig {
         use super::scene::DroneClass::*;
-        let mut scene = SceneConfig { duration_s: 12.0, ..SceneConfig::default() };
-        scene.classes = vec![DjiMini2, DjiMini3, DjiTelloEdu, BetafpvAir75];
+        let scene = SceneConfig {
+            duration_s: 8.0,
+            classes: vec![DjiMini2, DjiMini3, DjiTelloEdu, BetafpvAir75],
+            span_px: Some((26.0, 48.0)),
+            ..SceneConfig::default()
+        };
         DatasetConfig { sequences: 4, seed, drones: (1, 2), scene, test_fraction: 0.25 }
     }
 
@@ -64,7 +69,7 @@ impl DatasetConfig {
         if s.geometry.width == 0 || s.geometry.height == 0 || s.geometry.width > MAX_SIDE || s.geometry.height > MAX_SIDE {
             return usage(format!("sensor {} must be between 1x1 and {MAX_SIDE}x{MAX_SIDE}", s.geometry));
         }
-        if !(s.duration_s > 0.0) || s.duration_s * 1e6 > MAX_DURATION_US as f64 {
+        if s.duration_s.is_nan() || s.duration_s <= 0.0 || s.duration_s * 1e6 > MAX_DURATION_US as f64 {
             return usage(format!("duration {} s must be in (0, {}] s", s.duration_s, MAX_DURATION_US / 1_000_000));
         }
         if self.drones.0 > self.drones.1 || self.drones.1 > MAX_DRONES {
@@ -78,10 +83,23 @@ impl DatasetConfig {
         }
         let se = &s.sensor;
         let prob = |p: f64| (0.0..=1.0).contains(&p);
-        if !prob(se.drop_prob) || !prob(se.noise_on_fraction) || se.noise_rate < 0.0 || se.jitter_us < 0.0 {
+        let non_neg = |v: f64| v >= 0.0 && v.is_finite();
+        if !prob(se.drop_prob) || !prob(se.noise_on_fraction) || !non_neg(se.noise_rate) || !non_neg(se.jitter_us) {
             return usage("drop probability and ON fraction must be in [0, 1], noise rate and jitter ≥ 0".into());
         }
-        if !(se.threshold > 0.0) || !(se.blade_brightness > 0.0 && se.blade_brightness < 1.0) || !(se.body_brightness > 0.0 && se.body_brightness < 1.0) {
+        if !non_neg(se.hot_rate.0) || !non_neg(se.hot_rate.1) || se.refractory_us < 0 || se.max_edge_us.is_nan() || se.max_edge_us <= 0.0 {
+            return usage("hot-pixel rates, refractory period and edge time must be ≥ 0".into());
+        }
+        if se.max_rate.is_some_and(|r| r.is_nan() || r <= 0.0) {
+            return usage("the rate cap must be > 0 events/s".into());
+        }
+        if let Some((lo, hi)) = s.span_px {
+            if !(lo > 0.0 && lo <= hi && hi.is_finite()) {
+                return usage(format!("span {lo}-{hi}: need 0 < min ≤ max pixels"));
+            }
+        }
+        let unit_open = |v: f64| v > 0.0 && v < 1.0;
+        if se.threshold.is_nan() || se.threshold <= 0.0 || !unit_open(se.blade_brightness) || !unit_open(se.body_brightness) {
             return usage("threshold must be > 0 and blade/body brightness in (0, 1) (darker than the sky)".into());
         }
         if !(0.0..=1.0).contains(&self.test_fraction) {
@@ -114,6 +132,8 @@ pub struct SequenceSummary {
     pub dir: PathBuf,
     pub duration_s: f64,
     pub drones: usize,
+    /// Class names of the drones, by track id.
+    pub classes: Vec<String>,
     pub frames: i64,
     pub boxes: usize,
     pub stats: GenStats,
@@ -211,6 +231,7 @@ pub fn write_sequence(root: &Path, id: u32, scene: &Scene, progress: &mut dyn Fn
         dir,
         duration_s,
         drones: scene.drones.len(),
+        classes: scene.drones.iter().map(|d| d.class.name().to_string()).collect(),
         frames: scene.frames(),
         boxes,
         stats,

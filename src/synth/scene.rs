@@ -82,7 +82,7 @@ impl DroneClass {
                 rpm_max: 12000.0,
                 blades: 2,
                 rotor_radius: 0.56,
-                span_px: (40.0, 90.0),
+                span_px: (36.0, 80.0),
                 accel: (150.0, 700.0),
             },
             DroneClass::DjiTelloEdu => ClassProfile {
@@ -100,7 +100,7 @@ impl DroneClass {
                 rpm_max: 30000.0,
                 blades: 3,
                 rotor_radius: 0.6,
-                span_px: (30.0, 70.0),
+                span_px: (24.0, 56.0),
                 accel: (300.0, 1500.0),
             },
             DroneClass::BetafpvAir75 => ClassProfile {
@@ -306,6 +306,17 @@ fn capsule(px: f64, py: f64, ax: f64, ay: f64, bx: f64, by: f64, r: f64) -> f64 
     (ex * ex + ey * ey).sqrt() - r
 }
 
+/// Squared distance from point p to segment a–b (no square root: for inside/outside tests).
+#[inline]
+fn segment_d2(px: f64, py: f64, ax: f64, ay: f64, bx: f64, by: f64) -> f64 {
+    let (dx, dy) = (bx - ax, by - ay);
+    let (qx, qy) = (px - ax, py - ay);
+    let l2 = dx * dx + dy * dy;
+    let h = if l2 > 0.0 { ((qx * dx + qy * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    let (ex, ey) = (qx - h * dx, qy - h * dy);
+    ex * ex + ey * ey
+}
+
 impl Drone {
     pub fn pose(&self, t_s: f64) -> Pose {
         let st: PathState = self.path.state(t_s);
@@ -348,9 +359,9 @@ impl Drone {
         let v = (y - pose.cy) / (pose.s * pose.f);
         let (hx, hy) = self.body_axis;
         let (rx, ry) = self.rotors[i].plane;
-        let d = capsule(u, v, -hx, -hy, hx, hy, self.body_radius)
-            .min(capsule(u, v, 0.0, 0.0, rx, ry, self.arm_half_width));
-        d * pose.s < 0.5
+        let half_px = 0.5 / pose.s;
+        segment_d2(u, v, -hx, -hy, hx, hy) < (self.body_radius + half_px).powi(2)
+            || segment_d2(u, v, 0.0, 0.0, rx, ry) < (self.arm_half_width + half_px).powi(2)
     }
 
     /// Image extent (x1, y1, x2, y2) of the body capsule and arms.
@@ -498,9 +509,23 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// Draw a scene. Occlusion between drones is not modelled, so drones are drawn apart: a
+    /// drone whose box would touch an earlier drone's (4 px margin) at any frame is redrawn, up
+    /// to 50 times (after that it is kept: only possible when the sensor is crowded).
     pub fn new(config: SceneConfig, seed: u64) -> Scene {
         let mut rng = Rng::new(&[seed, 0x5CE2E]);
-        let drones = (0..config.drones).map(|i| Drone::draw(&config, i as u32 + 1, &mut rng)).collect();
+        let mut drones: Vec<Drone> = Vec::with_capacity(config.drones);
+        let frames = (config.duration_s * 1e6) as i64 / FRAME_PERIOD_US + 1;
+        for i in 0..config.drones {
+            let mut d = Drone::draw(&config, i as u32 + 1, &mut rng);
+            for _ in 0..50 {
+                if !drones.iter().any(|o| Self::boxes_meet(&d, o, frames)) {
+                    break;
+                }
+                d = Drone::draw(&config, i as u32 + 1, &mut rng);
+            }
+            drones.push(d);
+        }
         let g = config.geometry;
         let hot_pixels = (0..config.sensor.hot_pixels)
             .map(|_| {
@@ -513,6 +538,16 @@ impl Scene {
         Scene { config, seed, drones, hot_pixels }
     }
 
+    fn boxes_meet(a: &Drone, b: &Drone, frames: i64) -> bool {
+        (0..frames).any(|k| {
+            let t = (k * FRAME_PERIOD_US) as f64 * 1e-6;
+            let (ax1, ay1, ax2, ay2) = a.extent(&a.pose(t));
+            let (bx1, by1, bx2, by2) = b.extent(&b.pose(t));
+            let m = 4.0;
+            ax1 < bx2 + m && bx1 < ax2 + m && ay1 < by2 + m && by1 < ay2 + m
+        })
+    }
+
     pub fn duration_us(&self) -> i64 {
         (self.config.duration_s * 1e6).round() as i64
     }
@@ -520,6 +555,20 @@ impl Scene {
     /// Annotation frames `k = 0..frames()` have `t_k = 33 333·k µs ≤ duration`.
     pub fn frames(&self) -> i64 {
         self.duration_us() / FRAME_PERIOD_US + 1
+    }
+
+    /// Mean over rotors and over `(t0_s, t1_s]` of drone `i`'s RPM (1 ms steps): the truth to
+    /// compare with an estimator that averages over a window, e.g. DESIGN.md's 100 ms.
+    pub fn window_mean_rpm(&self, i: usize, t0_s: f64, t1_s: f64) -> f64 {
+        let d = &self.drones[i];
+        let n = (((t1_s - t0_s) * 1000.0).round() as usize).max(1);
+        let step = (t1_s - t0_s) / n as f64;
+        let mut sum = 0.0;
+        for j in 1..=n {
+            let t = (t0_s + j as f64 * step).max(0.0);
+            sum += (0..d.rotors.len()).map(|r| d.rotor_rpm(r, t)).sum::<f64>() / d.rotors.len() as f64;
+        }
+        sum / n as f64
     }
 
     /// Ground truth of every drone at frame k (time 33 333·k µs).
