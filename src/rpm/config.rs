@@ -1,5 +1,6 @@
 //! Parameters of RPM estimation, with the paper's defaults (DESIGN.md §4).
 
+use super::refined::RefinedParams;
 use crate::error::{Error, Result};
 
 /// All parameters of the RPM stage. `Default` gives the paper's values.
@@ -33,6 +34,8 @@ pub struct RpmConfig {
     pub reorder_slack_us: i64,
     /// Events per job batch before it is processed (bounds memory).
     pub batch_events: usize,
+    /// Tuning of the refined estimator.
+    pub refined: RefinedParams,
 }
 
 impl Default for RpmConfig {
@@ -51,6 +54,7 @@ impl Default for RpmConfig {
             keep_plots: false,
             reorder_slack_us: 2_000,
             batch_events: 1 << 22,
+            refined: RefinedParams::default(),
         }
     }
 }

@@ -24,7 +24,6 @@ use crate::events::{EventBatch, EventSource, DEFAULT_BATCH};
 use crate::fred::annotations::Annotations;
 use cpu::{Threshold, WalkState};
 use rayon::prelude::*;
-use refined::Period;
 
 /// Which estimator turns a job's intervals into an RPM.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
@@ -97,7 +96,7 @@ pub struct JobScratch {
     counts: Vec<u32>,
     walk: WalkState,
     hist: Vec<u32>,
-    periods: Vec<Period>,
+    refined: refined::RefinedScratch,
 }
 
 /// Run one job of a batch.
@@ -111,16 +110,7 @@ pub fn process_job(batch: &JobBatch, i: usize, cfg: &RpmConfig, method: RpmMetho
     s.hist.resize(params.bins as usize, 0);
     cpu::freq_map(events, params, &mut s.map);
     let thr = cpu::threshold(&s.map, params.percentile, &mut s.counts);
-    if method == RpmMethod::Refined {
-        // One walk gives both the intervals and (binned) the paper's histogram.
-        collect_periods(events, params, &s.map, &mut s.walk, &mut s.periods, |f| thr.is_propeller(f));
-        s.hist.fill(0);
-        for p in &s.periods {
-            s.hist[(p.delta / params.bin_us) as usize] += 1;
-        }
-    } else {
-        cpu::period_hist(events, params, &s.map, &thr, &mut s.walk, &mut s.hist);
-    }
+    cpu::period_hist(events, params, &s.map, &thr, &mut s.walk, &mut s.hist);
     let paper = peak::paper_estimate(&s.hist, params, meta.blades);
     let window_events = s.map.iter().sum();
     let mut est = RpmEstimate {
@@ -138,15 +128,26 @@ pub fn process_job(batch: &JobBatch, i: usize, cfg: &RpmConfig, method: RpmMetho
         rotors: Vec::new(),
         plot: None,
     };
+    // The refined method picks its own (larger) propeller set; the paper's stays as defined.
+    let rotor_thr = match method {
+        RpmMethod::Paper => thr,
+        RpmMethod::Refined => cpu::threshold(&s.map, cfg.refined.percentile, &mut s.counts),
+    };
+    let split = (cfg.per_rotor || method == RpmMethod::Refined)
+        .then(|| rotors::split_rotors(&s.map, desc.width, cfg.rotors, |f| rotor_thr.is_propeller(f)));
     if method == RpmMethod::Refined {
-        let r = refined::refined_estimate(&s.periods, &s.hist, params, meta.blades);
+        let map = &s.map;
+        let rs = &mut s.refined;
+        refined::burst_intervals(events, params, pixels, &mut rs.bursts, |i| rotor_thr.is_propeller(map[i]), &mut rs.intervals);
+        let n_rotors = split.as_ref().map_or(0, |sp| sp.centres.len());
+        let labels = split.as_ref().map(|sp| sp.labels.as_slice());
+        let r = refined::refined_estimate(&rs.intervals, labels, n_rotors, params, &cfg.refined, meta.blades, paper.samples);
         (est.rpm, est.period_us, est.confidence) = (r.rpm, r.period_us, r.confidence);
     }
-    let mut labels = None;
     if cfg.per_rotor {
-        let split = rotors::split_rotors(&s.map, desc.width, cfg.rotors, |f| thr.is_propeller(f));
-        est.rotors = rotor_estimates(events, params, desc, meta.blades, method, &split, s);
-        labels = Some(split.labels);
+        if let Some(split) = &split {
+            est.rotors = rotor_estimates(events, params, desc, meta.blades, method, split, cfg, s);
+        }
     }
     if cfg.keep_plots {
         est.plot = Some(JobPlot {
@@ -156,27 +157,14 @@ pub fn process_job(batch: &JobBatch, i: usize, cfg: &RpmConfig, method: RpmMetho
             height: desc.height,
             freq_map: s.map.clone(),
             hist: s.hist.clone(),
-            rotor_labels: labels,
+            rotor_labels: split.map(|sp| sp.labels),
         });
     }
     est
 }
 
-/// All intervals (µs) of the pixels whose count passes `member`, in walk order.
-fn collect_periods(
-    events: &[JobEvent],
-    params: &StageParams,
-    map: &[u32],
-    walk: &mut WalkState,
-    out: &mut Vec<Period>,
-    member: impl Fn(u32) -> bool,
-) {
-    out.clear();
-    cpu::for_each_period(events, params, map.len(), walk, |i| member(map[i]), |_, t, delta| {
-        out.push(Period { t, delta })
-    });
-}
-
+/// Each rotor's RPM with the job's method: the paper's over the rotor's own histogram, or the
+/// refined period of the rotor's burst intervals (already in `s.refined.intervals`).
 fn rotor_estimates(
     events: &[JobEvent],
     params: &StageParams,
@@ -184,19 +172,15 @@ fn rotor_estimates(
     blades: u32,
     method: RpmMethod,
     split: &rotors::RotorSplit,
+    cfg: &RpmConfig,
     s: &mut JobScratch,
 ) -> Vec<RotorEstimate> {
     let n = split.centres.len();
     let bins = params.bins as usize;
     let mut hists = vec![0u32; n * bins];
-    let mut periods: Vec<Vec<Period>> = vec![Vec::new(); n];
     let labels = &split.labels;
-    cpu::for_each_period(events, params, labels.len(), &mut s.walk, |i| labels[i] != rotors::NONE, |i, t, delta| {
-        let r = labels[i] as usize;
-        hists[r * bins + (delta / params.bin_us) as usize] += 1;
-        if method == RpmMethod::Refined {
-            periods[r].push(Period { t, delta });
-        }
+    cpu::for_each_period(events, params, labels.len(), &mut s.walk, |i| labels[i] != rotors::NONE, |i, _, delta| {
+        hists[labels[i] as usize * bins + (delta / params.bin_us) as usize] += 1;
     });
     (0..n)
         .map(|r| {
@@ -204,7 +188,20 @@ fn rotor_estimates(
             let paper = peak::paper_estimate(hist, params, blades);
             let rpm = match method {
                 RpmMethod::Paper => paper.rpm,
-                RpmMethod::Refined => refined::refined_estimate(&periods[r], hist, params, blades).rpm,
+                RpmMethod::Refined => {
+                    let mine: Vec<refined::Interval> = s
+                        .refined
+                        .intervals
+                        .iter()
+                        .copied()
+                        .filter(|iv| labels[iv.pixel as usize] as usize == r)
+                        .collect();
+                    if paper.samples >= params.min_samples.max(1) {
+                        refined::period_at_tk(&mine, params, &cfg.refined).map(|p| peak::rpm_from_period_us(p, blades))
+                    } else {
+                        None
+                    }
+                }
             };
             RotorEstimate {
                 cx: desc.x0 as f64 + split.centres[r].0,

@@ -1,121 +1,264 @@
 //! A refined estimator (`--rpm-method refined`), beyond the paper.
 //!
-//! The paper's estimate has two error sources: 100 µs bins (±3 % at a 1.7 ms blade-passage
-//! period) and a 100 ms window that lags RPM changes. This estimator keeps every interval at µs
-//! resolution with its ON time, and
-//! 1. finds the mode on the paper's histogram, smoothed over three bins so that a peak split
-//!    across a bin edge is not lost, then checks the half period (a missed blade doubles Δ):
-//!    if the band around `T/2` holds at least `HALF_RATIO` of the mode's band, it takes `T/2`;
-//! 2. narrows to the intervals within ±`BAND` of the mode and takes their median (µs precision);
-//! 3. adapts the window to the period: only intervals ending in the last `ADAPT_PERIODS · T`
-//!    (at least `MIN_WINDOW_US`, at most the job window) count, when they are at least
-//!    `min_samples`; this cuts the lag behind RPM bursts;
-//! 4. reports a confidence: the share of all window intervals inside the final band.
+//! The paper's interval runs from the *last* ON of one blade's ON burst to the *first* ON of the
+//! next, so it is short by the burst's spread: a pixel's events spread over the time the blade
+//! edge takes to cross it, which is a large share of the period on the small rotors FRED shows
+//! (≈ 5 px radius). Its 100 µs bins are coarse, and its 100 ms window lags RPM bursts. Here:
+//! 1. **Burst centres.** Per propeller pixel, consecutive ON events not separated by an OFF form
+//!    a burst; its centre is the midpoint of its first and last ON. An interval is the time
+//!    between the centres of consecutive bursts (the OFF between them is the next blade's leading
+//!    edge), kept at µs resolution with its time. The spread cancels.
+//! 2. **Per rotor.** The propeller pixels are split into rotors ([`super::rotors`]); each rotor's
+//!    period is estimated alone and the job's RPM is the mean of its rotors' RPMs (the quantity
+//!    the truth reports); the whole box is the fallback when no rotor has enough intervals.
+//! 3. **Mode, then a local line.** A rotor's mode is the peak of its 3-bin smoothed histogram,
+//!    checked against the half period (a missed blade doubles Δ). Intervals within ±`BAND` of
+//!    the mode are fitted by a straight line `Δ(t)` (least squares, one trimming pass at
+//!    ±`TRIM`) over the last `FIT_WINDOW_US`, and the line is read at `t_k`, which removes the
+//!    lag of a window average when the RPM ramps.
+//! 4. **Confidence**: the share of the job's intervals within ±`BAND` of its period.
 //!
-//! It reads the same job events and the same propeller pixels as the paper's estimator.
+//! No estimate when the paper's rule gives none (`ΣH < min_samples`), so both methods cover the
+//! same jobs.
 
-use super::jobs::StageParams;
+use super::cpu::WalkState;
+use super::jobs::{JobEvent, StageParams};
 use super::peak::rpm_from_period_us;
 
-/// One ON-to-ON-across-OFF interval: ON time (job-relative µs) and length Δ (µs).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Period {
-    pub t: u32,
-    pub delta: u32,
+/// One interval between burst centres: centre time of the later burst (job-relative µs), Δ.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interval {
+    pub t: f64,
+    pub delta: f64,
+    pub pixel: u32,
 }
 
-/// Half-width of the band around the mode, relative.
-pub const BAND: f64 = 0.06;
-/// The half period wins when its band holds this share of the mode band's count.
-pub const HALF_RATIO: f64 = 0.5;
-/// Adaptive window length in blade-passage periods.
-pub const ADAPT_PERIODS: f64 = 12.0;
-/// Shortest adaptive window.
-pub const MIN_WINDOW_US: f64 = 20_000.0;
+/// Tuning of the refined estimator (defaults chosen on synthetic scenes, seeds 101–104,
+/// independent of the test seeds).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RefinedParams {
+    /// Half-width of the band around the mode, relative.
+    pub band: f64,
+    /// Residual band of the trimming pass around the fitted line, relative.
+    pub trim: f64,
+    /// The half period wins when its band holds this share of the mode band's count.
+    pub half_ratio: f64,
+    /// Only intervals ending in the last `fit_window_us` before `t_k` are used (when there are
+    /// at least `min_intervals` of them; else the whole window).
+    pub fit_window_us: f64,
+    /// Fewest intervals for an estimate (per rotor, or for the whole box).
+    pub min_intervals: usize,
+    /// Fit a line Δ(t) and read it at `t_k` (else: the band median).
+    pub fit_line: bool,
+    /// Percentile of the active pixels' counts that selects this method's propeller pixels:
+    /// lower than the paper's 70, because slower rotors fire less and would drop out.
+    pub percentile: u32,
+}
+
+impl Default for RefinedParams {
+    fn default() -> Self {
+        RefinedParams {
+            band: 0.08,
+            trim: 0.03,
+            half_ratio: 0.5,
+            fit_window_us: 25_000.0,
+            min_intervals: 16,
+            fit_line: true,
+            percentile: 20,
+        }
+    }
+}
 
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RefinedEstimate {
     pub period_us: Option<f64>,
     pub rpm: Option<f64>,
-    /// Intervals the final median used.
-    pub used: u32,
-    /// Share of the window's intervals within ±BAND of the final period (0..=1).
+    /// Share of the intervals within ±BAND of the period (0..=1).
     pub confidence: Option<f64>,
 }
 
-/// Estimate from the intervals of one job (or one rotor) and that job's paper histogram.
-/// `periods` is reordered. No estimate when `ΣH < min_samples` (same rule as the paper).
-pub fn refined_estimate(
-    periods: &[Period],
-    hist: &[u32],
+/// Burst-centre intervals of the pixels where `member(pixel)` holds, in walk order
+/// (time, file order). An interval counts when its later centre lies in `W` and `0 < Δ < range`.
+pub fn burst_intervals(
+    events: &[JobEvent],
     params: &StageParams,
-    blades: u32,
-) -> RefinedEstimate {
-    let total = periods.len() as u32;
-    if total < params.min_samples.max(1) {
-        return RefinedEstimate::default();
-    }
-    let bin = params.bin_us as f64;
-    // 1. Smoothed mode (lowest on ties), then the half-period check.
-    let smooth = |b: usize| {
-        let l = if b > 0 { hist[b - 1] } else { 0 };
-        let r = hist.get(b + 1).copied().unwrap_or(0);
-        2 * hist[b] + l + r
-    };
-    let mut best = 0usize;
-    for b in 1..hist.len() {
-        if smooth(b) > smooth(best) {
-            best = b;
+    pixels: usize,
+    state: &mut BurstState,
+    member: impl Fn(usize) -> bool,
+    out: &mut Vec<Interval>,
+) {
+    out.clear();
+    state.px.clear();
+    state.px.resize(pixels, Burst::default());
+    let range = params.range_us() as f64;
+    let w0 = params.window_start as f64;
+    for &e in events {
+        let i = e.index();
+        if !member(i) {
+            continue;
         }
-    }
-    let deltas: Vec<u32> = periods.iter().map(|p| p.delta).collect();
-    let mut mode = band_median(&deltas, (best as f64 + 0.5) * bin, 2.0 * BAND)
-        .unwrap_or((best as f64 + 0.5) * bin);
-    let in_band = |d: &[u32], c: f64| d.iter().filter(|&&x| (x as f64 - c).abs() <= BAND * c).count();
-    let half = mode / 2.0;
-    if half >= bin && in_band(&deltas, half) as f64 >= HALF_RATIO * in_band(&deltas, mode) as f64 {
-        mode = half;
-    }
-    // 2.–3. Median within the band, over the adaptive window.
-    let window = (ADAPT_PERIODS * mode).clamp(MIN_WINDOW_US, (params.span - params.window_start) as f64);
-    let t_from = params.span as f64 - window;
-    let mut recent: Vec<u32> = periods
-        .iter()
-        .filter(|p| p.t as f64 > t_from && (p.delta as f64 - mode).abs() <= BAND * mode)
-        .map(|p| p.delta)
-        .collect();
-    if (recent.len() as u32) < params.min_samples.max(1) {
-        recent = deltas.iter().copied().filter(|&d| (d as f64 - mode).abs() <= BAND * mode).collect();
-    }
-    let Some(period) = band_median(&recent, mode, BAND) else {
-        return RefinedEstimate::default();
-    };
-    let used = recent.len() as u32;
-    let confidence = in_band(&deltas, period) as f64 / total as f64;
-    RefinedEstimate {
-        period_us: Some(period),
-        rpm: Some(rpm_from_period_us(period, blades)),
-        used,
-        confidence: Some(confidence),
+        let b = &mut state.px[i];
+        if e.is_on() {
+            if b.first == 0 {
+                b.first = e.t;
+            }
+            b.last = e.t;
+        } else if b.first != 0 {
+            // The OFF closes the ON burst.
+            let centre = 0.5 * (b.first as f64 + b.last as f64);
+            if b.prev > 0.0 && centre > w0 {
+                let delta = centre - b.prev;
+                if delta > 0.0 && delta < range {
+                    out.push(Interval { t: centre, delta, pixel: i as u32 });
+                }
+            }
+            b.prev = centre;
+            b.first = 0;
+        }
     }
 }
 
-/// Median (lower middle, then mean of the two middles) of the values within ±`rel` of `centre`.
-fn band_median(values: &[u32], centre: f64, rel: f64) -> Option<f64> {
-    let mut v: Vec<u32> = values
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Burst {
+    /// First and last ON of the open burst (0: none open).
+    first: u32,
+    last: u32,
+    /// Centre of the previous closed burst (0: none).
+    prev: f64,
+}
+
+/// Per-pixel burst state, reused across jobs.
+#[derive(Default)]
+pub struct BurstState {
+    px: Vec<Burst>,
+}
+
+/// Scratch of the refined estimator.
+#[derive(Default)]
+pub struct RefinedScratch {
+    pub bursts: BurstState,
+    pub intervals: Vec<Interval>,
+    pub walk: WalkState,
+}
+
+/// The period (µs) at `t_k` of one set of intervals, or `None` with too few.
+pub fn period_at_tk(intervals: &[Interval], params: &StageParams, rp: &RefinedParams) -> Option<f64> {
+    let t_end = params.span as f64;
+    let recent: Vec<Interval> = intervals.iter().copied().filter(|iv| iv.t > t_end - rp.fit_window_us).collect();
+    let use_iv: &[Interval] = if recent.len() >= rp.min_intervals { &recent } else { intervals };
+    if use_iv.len() < rp.min_intervals {
+        return None;
+    }
+    let bin = params.bin_us as f64;
+    let bins = params.bins as usize;
+    let mut hist = vec![0u32; bins];
+    for iv in use_iv {
+        hist[((iv.delta / bin) as usize).min(bins - 1)] += 1;
+    }
+    let smooth = |b: usize| {
+        let l = if b > 0 { hist[b - 1] } else { 0 };
+        2 * hist[b] + l + hist.get(b + 1).copied().unwrap_or(0)
+    };
+    let best = (0..bins).fold(0, |best, b| if smooth(b) > smooth(best) { b } else { best });
+    let in_band = |c: f64| use_iv.iter().filter(|iv| (iv.delta - c).abs() <= rp.band * c).count();
+    let mut mode = median_in_band(use_iv, (best as f64 + 0.5) * bin, rp.band)?;
+    if let Some(h) = median_in_band(use_iv, mode / 2.0, rp.band) {
+        if in_band(h) as f64 >= rp.half_ratio * in_band(mode) as f64 {
+            mode = h;
+        }
+    }
+    mode = median_in_band(use_iv, mode, rp.band)?;
+    if !rp.fit_line {
+        return Some(mode);
+    }
+    let near: Vec<(f64, f64)> = use_iv
+        .iter()
+        .filter(|iv| (iv.delta - mode).abs() <= rp.band * mode)
+        .map(|iv| (iv.t - t_end, iv.delta))
+        .collect();
+    if near.len() < rp.min_intervals {
+        return Some(mode);
+    }
+    let (a, b) = fit_line(&near)?;
+    let trimmed: Vec<(f64, f64)> = near
         .iter()
         .copied()
-        .filter(|&d| (d as f64 - centre).abs() <= rel * centre)
+        .filter(|&(t, d)| (d - (a + b * t)).abs() <= rp.trim * mode)
+        .collect();
+    let (a, _) = if trimmed.len() >= rp.min_intervals { fit_line(&trimmed)? } else { (a, b) };
+    // A line read at its end is only trusted near the mode.
+    Some(if (a - mode).abs() <= rp.band * mode { a } else { mode })
+}
+
+/// Least squares `d = a + b·t`; `None` when degenerate.
+fn fit_line(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let n = pts.len() as f64;
+    let (st, sd) = pts.iter().fold((0.0, 0.0), |(st, sd), &(t, d)| (st + t, sd + d));
+    let (mt, md) = (st / n, sd / n);
+    let (mut stt, mut std_) = (0.0, 0.0);
+    for &(t, d) in pts {
+        stt += (t - mt) * (t - mt);
+        std_ += (t - mt) * (d - md);
+    }
+    if stt <= 0.0 {
+        return Some((md, 0.0));
+    }
+    let b = std_ / stt;
+    Some((md - b * mt, b))
+}
+
+/// Median of the intervals within ±`rel` of `centre`.
+fn median_in_band(intervals: &[Interval], centre: f64, rel: f64) -> Option<f64> {
+    let mut v: Vec<f64> = intervals
+        .iter()
+        .map(|iv| iv.delta)
+        .filter(|d| (d - centre).abs() <= rel * centre)
         .collect();
     if v.is_empty() {
         return None;
     }
-    v.sort_unstable();
+    v.sort_by(f64::total_cmp);
     let n = v.len();
-    let m = if n % 2 == 1 {
-        v[n / 2] as f64
+    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+}
+
+/// The refined estimate of one job from its propeller pixels' burst intervals and (optionally)
+/// its rotor labels. `paper_samples` is the paper's ΣH, which decides coverage.
+pub fn refined_estimate(
+    intervals: &[Interval],
+    labels: Option<&[u8]>,
+    rotors: usize,
+    params: &StageParams,
+    rp: &RefinedParams,
+    blades: u32,
+    paper_samples: u32,
+) -> RefinedEstimate {
+    if paper_samples < params.min_samples.max(1) || intervals.is_empty() {
+        return RefinedEstimate::default();
+    }
+    let mut rotor_rpms = Vec::new();
+    if let Some(labels) = labels {
+        for r in 0..rotors {
+            let mine: Vec<Interval> =
+                intervals.iter().copied().filter(|iv| labels[iv.pixel as usize] as usize == r).collect();
+            if let Some(p) = period_at_tk(&mine, params, rp) {
+                rotor_rpms.push(rpm_from_period_us(p, blades));
+            }
+        }
+    }
+    let rpm = if rotor_rpms.is_empty() {
+        period_at_tk(intervals, params, rp).map(|p| rpm_from_period_us(p, blades))
     } else {
-        (v[n / 2 - 1] as f64 + v[n / 2] as f64) / 2.0
+        Some(rotor_rpms.iter().sum::<f64>() / rotor_rpms.len() as f64)
     };
-    Some(m)
+    let Some(rpm) = rpm else {
+        return RefinedEstimate::default();
+    };
+    let period = 60.0e6 / (rpm * blades as f64);
+    let near = intervals.iter().filter(|iv| (iv.delta - period).abs() <= rp.band * period).count();
+    RefinedEstimate {
+        period_us: Some(period),
+        rpm: Some(rpm),
+        confidence: Some(near as f64 / intervals.len() as f64),
+    }
 }

@@ -1,10 +1,11 @@
 //! Per-rotor split (beyond the paper): the propeller pixels of one job are split into `k`
 //! rotors by k-means on pixel coordinates, so each rotor gets its own histogram and RPM.
 //!
-//! Deterministic: the centres start on a `cols × rows` grid over the propeller pixels' bounding
-//! box (for k = 4 the box's quadrant centres, where a quadcopter's rotors sit), Lloyd iterations
-//! run until no label changes (at most `MAX_ITER`), ties go to the lower rotor index, and a
-//! rotor that ends with no pixel is dropped. Fewer propeller pixels than `k` gives fewer rotors.
+//! Deterministic: the centres start at farthest points (the pixel farthest from the pixels'
+//! mean, then each time the pixel farthest from its nearest centre, ties to the lowest index),
+//! Lloyd iterations run until no label changes (at most `MAX_ITER`), ties go to the lower rotor
+//! index, and a rotor that ends with no pixel is dropped. Fewer distinct propeller pixels than
+//! `k` give fewer rotors. Rotors are numbered in the order their centres were chosen.
 
 /// Label of a pixel that is no propeller pixel.
 pub const NONE: u8 = u8::MAX;
@@ -34,18 +35,31 @@ pub fn split_rotors(map: &[u32], width: u32, k: u32, is_propeller: impl Fn(u32) 
     if pts.is_empty() {
         return RotorSplit { labels, ..Default::default() };
     }
-    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for &(_, x, y) in &pts {
-        (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+    // Farthest-point start: the pixel farthest from the mean, then repeatedly the pixel
+    // farthest from its nearest centre (ties: the lowest pixel index).
+    let n = pts.len() as f64;
+    let mean = pts.iter().fold((0.0, 0.0), |m, &(_, x, y)| (m.0 + x / n, m.1 + y / n));
+    let d2 = |a: (f64, f64), x: f64, y: f64| (x - a.0).powi(2) + (y - a.1).powi(2);
+    let mut nearest: Vec<f64> = pts.iter().map(|&(_, x, y)| d2(mean, x, y)).collect();
+    let mut centres: Vec<(f64, f64)> = Vec::with_capacity(k);
+    while centres.len() < k {
+        let (j, &dj) = nearest
+            .iter()
+            .enumerate()
+            .fold((0, &-1.0), |best, (j, d)| if *d > *best.1 { (j, d) } else { best });
+        if dj <= 0.0 && !centres.is_empty() {
+            break; // fewer distinct pixels than rotors
+        }
+        let c = (pts[j].1, pts[j].2);
+        centres.push(c);
+        for (nd, &(_, x, y)) in nearest.iter_mut().zip(&pts) {
+            *nd = nd.min(d2(c, x, y));
+        }
+        if centres.len() == 1 {
+            nearest = pts.iter().map(|&(_, x, y)| d2(c, x, y)).collect();
+        }
     }
-    let cols = (k as f64).sqrt().ceil() as usize;
-    let rows = k.div_ceil(cols);
-    let mut centres: Vec<(f64, f64)> = (0..k)
-        .map(|c| {
-            let (cx, cy) = ((c % cols) as f64 + 0.5, (c / cols) as f64 + 0.5);
-            (x0 + (x1 - x0) * cx / cols as f64, y0 + (y1 - y0) * cy / rows as f64)
-        })
-        .collect();
+    let k = centres.len();
     let mut assign = vec![usize::MAX; pts.len()];
     for _ in 0..MAX_ITER {
         let mut changed = false;
