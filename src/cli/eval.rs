@@ -81,8 +81,8 @@ pub struct Loaded {
     pub split: String,
     pub inputs: Vec<SequenceInput>,
     pub skipped: Vec<(String, String)>,
-    /// Event file of each input, if it has one.
-    pub events: Vec<Option<PathBuf>>,
+    /// The sequence folder of each input (its event file, if any, and time shift).
+    pub sequences: Vec<crate::fred::sequence::Sequence>,
 }
 
 /// Which sequences to load and how.
@@ -99,19 +99,20 @@ pub struct LoadRequest<'a> {
 
 pub fn load_sequences(req: &LoadRequest) -> Result<Loaded> {
     let LoadRequest { fred, sequence, split, half, annotation_file, rpm_csv, skip_missing, quiet } = *req;
+    let which = dataset::annotation_kind(annotation_file)?;
     let (split_name, jobs): (String, Vec<(String, Result<SequenceFiles>)>) = match (fred, sequence) {
         (_, Some(dir)) => {
             let id = dir.file_name().map_or("sequence".into(), |s| s.to_string_lossy().to_string());
-            ("sequence".into(), vec![(id, dataset::find_files(dir, annotation_file))])
+            ("sequence".into(), vec![(id, dataset::find_files(dir, which))])
         }
         (Some(root), None) => {
-            let ids = dataset::resolve_split(root, split, half, annotation_file)?;
+            let ids = dataset::resolve_split(root, split, half, which)?;
             let name = match (split, half) {
                 ("canonical" | "challenging", Half::Test) => format!("{split} test"),
                 ("canonical" | "challenging", Half::Train) => format!("{split} train"),
                 _ => split.to_string(),
             };
-            (name, ids.into_iter().map(|id| { let f = dataset::find_files(&root.join(&id), annotation_file); (id, f) }).collect())
+            (name, ids.into_iter().map(|id| { let f = dataset::find_files(&root.join(&id), which); (id, f) }).collect())
         }
         (None, None) => return Err(Error::Usage("give --fred DIR or --sequence DIR".into())),
     };
@@ -134,8 +135,8 @@ pub fn load_sequences(req: &LoadRequest) -> Result<Loaded> {
         })
         .collect::<Result<Vec<_>>>()?;
     bar.finish_and_clear();
-    let events = found.iter().map(|(_, f)| f.events.clone()).collect();
-    Ok(Loaded { split: split_name, inputs, skipped, events })
+    let sequences = found.into_iter().map(|(_, f)| f.sequence).collect();
+    Ok(Loaded { split: split_name, inputs, skipped, sequences })
 }
 
 /// Estimate RPM from the events of every sequence that has an event file but no RPM yet
@@ -143,19 +144,31 @@ pub fn load_sequences(req: &LoadRequest) -> Result<Loaded> {
 /// Returns the number of sequences estimated.
 pub fn estimate_missing_rpm(loaded: &mut Loaded, per_rotor: bool, quiet: bool) -> Result<usize> {
     let todo: Vec<usize> = (0..loaded.inputs.len())
-        .filter(|&i| loaded.events[i].is_some() && (loaded.inputs[i].rpm.is_none() || (per_rotor && loaded.inputs[i].rotor_rpm.is_none())))
+        .filter(|&i| loaded.sequences[i].events.is_some() && (loaded.inputs[i].rpm.is_none() || (per_rotor && loaded.inputs[i].rotor_rpm.is_none())))
         .collect();
     let bar = progress(todo.len() as u64, "rpm", quiet);
     for &i in &todo {
-        let (Some(ev), s) = (&loaded.events[i], &mut loaded.inputs[i]) else { continue };
-        let (rpm, rotors) = dataset::estimate_rpm(ev, &s.annotations, per_rotor)?;
+        let s = &mut loaded.inputs[i];
+        let estimated = match dataset::estimate_rpm(&loaded.sequences[i], &s.annotations, per_rotor) {
+            Ok(e) => e,
+            // An event format this build cannot read leaves the RPM methods unavailable there
+            // (reported), rather than failing the whole split.
+            Err(e @ Error::Unsupported { .. }) => {
+                if !quiet {
+                    eprintln!("rotorcast: sequence {}: {e}; RPM methods unavailable there", s.id);
+                }
+                None
+            }
+            Err(e) => return Err(e),
+        };
+        bar.inc(1);
+        let Some((rpm, rotors)) = estimated else { continue };
         if s.rpm.is_none() {
             s.rpm = Some(rpm);
         }
         if per_rotor {
             s.rotor_rpm = Some(rotors);
         }
-        bar.inc(1);
     }
     bar.finish_and_clear();
     Ok(todo.len())

@@ -10,7 +10,8 @@
 use crate::error::{Error, Result};
 use crate::eval::rpm_csv;
 use crate::eval::SequenceInput;
-use crate::fred::annotations::{self, ParseOptions};
+use crate::fred::annotations::ParseOptions;
+use crate::fred::sequence::{AnnotationFile, Sequence};
 use crate::fred::splits::{self, Half};
 use crate::formats;
 use crate::rpm::{self, RpmConfig, RpmEstimate, RpmMethod};
@@ -19,7 +20,8 @@ use std::path::{Path, PathBuf};
 
 /// Ids to evaluate: a named split's half, `all` (every numeric folder under `root` with an
 /// annotation file, sorted), or a split file.
-pub fn resolve_split(root: &Path, split: &str, half: Half, annotation_file: &str) -> Result<Vec<String>> {
+pub fn resolve_split(root: &Path, split: &str, half: Half, which: AnnotationFile) -> Result<Vec<String>> {
+    let annotation_file = which.file_name();
     if let Some(ids) = splits::named(split, half) {
         return Ok(ids.iter().map(u32::to_string).collect());
     }
@@ -48,33 +50,34 @@ pub fn resolve_split(root: &Path, split: &str, half: Half, annotation_file: &str
     Ok(splits::read(path)?.iter().map(u32::to_string).collect())
 }
 
-/// What was found in a sequence folder.
+/// What was found in a sequence folder: FRED's files ([`Sequence`]: event file, annotation file,
+/// time shift) plus the evaluation's own optional inputs.
 #[derive(Clone, Debug)]
 pub struct SequenceFiles {
-    pub dir: PathBuf,
-    pub annotations: PathBuf,
-    pub events: Option<PathBuf>,
+    pub sequence: Sequence,
     pub rpm_csv: Option<PathBuf>,
     pub truth_rpm: Option<PathBuf>,
 }
 
-pub fn find_files(dir: &Path, annotation_file: &str) -> Result<SequenceFiles> {
-    if !dir.is_dir() {
-        return Err(Error::read(dir, std::io::Error::new(std::io::ErrorKind::NotFound, "sequence folder not found")));
-    }
-    let annotations = dir.join(annotation_file);
-    if !annotations.is_file() {
-        return Err(Error::read(&annotations, std::io::Error::new(std::io::ErrorKind::NotFound, "annotation file not found")));
-    }
-    let events = ["Event/events.raw", "Event/events.hdf5"].iter().map(|p| dir.join(p)).find(|p| p.is_file());
+/// The annotation file kind for a file name (`coordinates.txt`, `coordinates_rgb.txt`,
+/// `interpolated_coordinates.txt`).
+pub fn annotation_kind(name: &str) -> Result<AnnotationFile> {
+    [AnnotationFile::Coordinates, AnnotationFile::Rgb, AnnotationFile::Interpolated]
+        .into_iter()
+        .find(|k| k.file_name() == name)
+        .ok_or_else(|| Error::Usage(format!("--annotations {name:?}: expected coordinates.txt, coordinates_rgb.txt or interpolated_coordinates.txt")))
+}
+
+pub fn find_files(dir: &Path, which: AnnotationFile) -> Result<SequenceFiles> {
+    let sequence = Sequence::open(dir, which)?;
     let rpm_csv = Some(dir.join("rpm.csv")).filter(|p| p.is_file());
     let truth_rpm = Some(dir.join("truth_rpm.csv")).filter(|p| p.is_file());
-    Ok(SequenceFiles { dir: dir.to_path_buf(), annotations, events, rpm_csv, truth_rpm })
+    Ok(SequenceFiles { sequence, rpm_csv, truth_rpm })
 }
 
 /// Load annotations and any precomputed RPM of a sequence folder.
 pub fn load(id: &str, files: &SequenceFiles, rpm_override: Option<&Path>) -> Result<SequenceInput> {
-    let annotations = annotations::read(&files.annotations, ParseOptions::default())?;
+    let annotations = files.sequence.read_annotations(ParseOptions::default())?;
     let rpm_path = rpm_override.or(files.rpm_csv.as_deref());
     let (rpm, rotor_rpm) = match rpm_path.map(rpm_csv::read_with_rotors).transpose()? {
         Some((r, rot)) => (Some(r), rot),
@@ -85,17 +88,19 @@ pub fn load(id: &str, files: &SequenceFiles, rpm_override: Option<&Path>) -> Res
 }
 
 /// Estimate RPM (and, with `per_rotor`, per-rotor RPM) from a sequence's event file with the
-/// paper's estimator (DESIGN.md §4), streaming. Jobs without an estimate are absent from the
-/// series; rotors without an estimate are left out of that frame's list.
+/// paper's estimator (DESIGN.md §4), streaming, with the sequence's time shift
+/// (`events.raw.tmp_index`). `None` when the sequence has no event file. Jobs without an
+/// estimate are absent from the series; rotors without an estimate are left out of that
+/// frame's list.
 pub fn estimate_rpm(
-    events: &Path,
+    sequence: &Sequence,
     annotations: &crate::fred::annotations::Annotations,
     per_rotor: bool,
-) -> Result<(RpmSeries, RotorRpmSeries)> {
+) -> Result<Option<(RpmSeries, RotorRpmSeries)>> {
     let cfg = RpmConfig { per_rotor, ..RpmConfig::default() };
-    let mut source = formats::open(events, &formats::OpenOptions::default())?;
+    let Some(mut source) = sequence.open_events(&formats::OpenOptions::default())? else { return Ok(None) };
     let rows = rpm::estimate_sequence(source.as_mut(), annotations, &cfg, RpmMethod::Paper)?;
-    Ok(series_from_estimates(&rows))
+    Ok(Some(series_from_estimates(&rows)))
 }
 
 /// RPM series from `rpm` rows.

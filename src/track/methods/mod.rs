@@ -55,7 +55,7 @@ pub enum Method {
 /// Why a method cannot run on a sequence.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum Unavailable {
-    #[error("no RPM estimates for this sequence (no event file or rpm.csv)")]
+    #[error("no RPM estimates for this sequence (no readable event file, no rpm.csv)")]
     NoRpm,
     #[error("no per-rotor RPM estimates")]
     NoRotorRpm,
