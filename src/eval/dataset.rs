@@ -1,0 +1,120 @@
+//! Which sequences an evaluation covers and what each brings (annotations, RPM).
+//!
+//! A FRED root holds one folder per sequence id, `<root>/<id>/coordinates.txt` with, when
+//! recorded, `<id>/Event/events.raw` or `<id>/Event/events.hdf5`. RPM for `kalman-rpm` comes
+//! from `<id>/rpm.csv` (the output of `rotorcast rpm`) when present; a sequence with neither
+//! RPM nor events still scores `linear` and `kalman`. Otherwise RPM is estimated from the
+//! events with the paper's estimator ([`estimate_rpm`]). Synthetic sequences (`rotorcast synth`)
+//! also carry `truth_rpm.csv`, the true RPM that `oracle-rpm` uses.
+
+use crate::error::{Error, Result};
+use crate::eval::rpm_csv;
+use crate::eval::SequenceInput;
+use crate::fred::annotations::ParseOptions;
+use crate::fred::sequence::{AnnotationFile, Sequence};
+use crate::fred::splits::{self, Half};
+use crate::formats;
+use crate::rpm::{self, RpmConfig, RpmEstimate, RpmMethod};
+use crate::track::methods::{RotorRpmSeries, RpmSeries};
+use std::path::{Path, PathBuf};
+
+/// Ids to evaluate: a named split's half, `all` (every numeric folder under `root` with an
+/// annotation file, sorted), or a split file.
+pub fn resolve_split(root: &Path, split: &str, half: Half, which: AnnotationFile) -> Result<Vec<String>> {
+    let annotation_file = which.file_name();
+    if let Some(ids) = splits::named(split, half) {
+        return Ok(ids.iter().map(u32::to_string).collect());
+    }
+    if split == "all" {
+        let rd = std::fs::read_dir(root).map_err(|e| Error::read(root, e))?;
+        let mut ids: Vec<(u64, String)> = Vec::new();
+        for entry in rd {
+            let entry = entry.map_err(|e| Error::read(root, e))?;
+            let name = entry.file_name().to_string_lossy().to_string();
+            if let Ok(n) = name.parse::<u64>() {
+                if entry.path().join(annotation_file).is_file() {
+                    ids.push((n, name));
+                }
+            }
+        }
+        ids.sort();
+        if ids.is_empty() {
+            return Err(Error::Usage(format!("{}: no sequence folders `<id>/{annotation_file}` found", root.display())));
+        }
+        return Ok(ids.into_iter().map(|(_, s)| s).collect());
+    }
+    let path = Path::new(split);
+    if !path.is_file() {
+        return Err(Error::Usage(format!("--split {split:?}: not canonical, challenging, all, or an existing file")));
+    }
+    Ok(splits::read(path)?.iter().map(u32::to_string).collect())
+}
+
+/// What was found in a sequence folder: FRED's files ([`Sequence`]: event file, annotation file,
+/// time shift) plus the evaluation's own optional inputs.
+#[derive(Clone, Debug)]
+pub struct SequenceFiles {
+    pub sequence: Sequence,
+    pub rpm_csv: Option<PathBuf>,
+    pub truth_rpm: Option<PathBuf>,
+}
+
+/// The annotation file kind for a file name (`coordinates.txt`, `coordinates_rgb.txt`,
+/// `interpolated_coordinates.txt`).
+pub fn annotation_kind(name: &str) -> Result<AnnotationFile> {
+    [AnnotationFile::Coordinates, AnnotationFile::Rgb, AnnotationFile::Interpolated]
+        .into_iter()
+        .find(|k| k.file_name() == name)
+        .ok_or_else(|| Error::Usage(format!("--annotations {name:?}: expected coordinates.txt, coordinates_rgb.txt or interpolated_coordinates.txt")))
+}
+
+pub fn find_files(dir: &Path, which: AnnotationFile) -> Result<SequenceFiles> {
+    let sequence = Sequence::open(dir, which)?;
+    let rpm_csv = Some(dir.join("rpm.csv")).filter(|p| p.is_file());
+    let truth_rpm = Some(dir.join("truth_rpm.csv")).filter(|p| p.is_file());
+    Ok(SequenceFiles { sequence, rpm_csv, truth_rpm })
+}
+
+/// Load annotations and any precomputed RPM of a sequence folder.
+pub fn load(id: &str, files: &SequenceFiles, rpm_override: Option<&Path>) -> Result<SequenceInput> {
+    let annotations = files.sequence.read_annotations(ParseOptions::default())?;
+    let rpm_path = rpm_override.or(files.rpm_csv.as_deref());
+    let (rpm, rotor_rpm) = match rpm_path.map(rpm_csv::read_with_rotors).transpose()? {
+        Some((r, rot)) => (Some(r), rot),
+        None => (None, None),
+    };
+    let true_rpm = files.truth_rpm.as_deref().map(rpm_csv::read_truth).transpose()?;
+    Ok(SequenceInput { id: id.to_string(), annotations, rpm, rotor_rpm, true_rpm })
+}
+
+/// Estimate RPM (and, with `per_rotor`, per-rotor RPM) from a sequence's event file with the
+/// paper's estimator (DESIGN.md §4), streaming, with the sequence's time shift
+/// (`events.raw.tmp_index`). `None` when the sequence has no event file. Jobs without an
+/// estimate are absent from the series; rotors without an estimate are left out of that
+/// frame's list.
+pub fn estimate_rpm(
+    sequence: &Sequence,
+    annotations: &crate::fred::annotations::Annotations,
+    per_rotor: bool,
+) -> Result<Option<(RpmSeries, RotorRpmSeries)>> {
+    let cfg = RpmConfig { per_rotor, ..RpmConfig::default() };
+    let Some(mut source) = sequence.open_events(&formats::OpenOptions::default())? else { return Ok(None) };
+    let rows = rpm::estimate_sequence(source.as_mut(), annotations, &cfg, RpmMethod::Paper)?;
+    Ok(Some(series_from_estimates(&rows)))
+}
+
+/// RPM series from `rpm` rows.
+pub fn series_from_estimates(rows: &[RpmEstimate]) -> (RpmSeries, RotorRpmSeries) {
+    let mut rpm = RpmSeries::new();
+    let mut rotors = RotorRpmSeries::new();
+    for r in rows {
+        if let Some(v) = r.rpm {
+            rpm.insert((r.track_id, r.k), v);
+        }
+        let per: Vec<f64> = r.rotors.iter().filter_map(|x| x.rpm).collect();
+        if !per.is_empty() {
+            rotors.insert((r.track_id, r.k), per);
+        }
+    }
+    (rpm, rotors)
+}
