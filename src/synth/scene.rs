@@ -82,7 +82,7 @@ impl DroneClass {
                 rpm_max: 12000.0,
                 blades: 2,
                 rotor_radius: 0.56,
-                span_px: (40.0, 90.0),
+                span_px: (36.0, 80.0),
                 accel: (150.0, 700.0),
             },
             DroneClass::DjiTelloEdu => ClassProfile {
@@ -100,7 +100,7 @@ impl DroneClass {
                 rpm_max: 30000.0,
                 blades: 3,
                 rotor_radius: 0.6,
-                span_px: (30.0, 70.0),
+                span_px: (24.0, 56.0),
                 accel: (300.0, 1500.0),
             },
             DroneClass::BetafpvAir75 => ClassProfile {
@@ -234,6 +234,8 @@ pub struct Rotor {
     pub spin: f64,
     /// Blade angle at t = 0 (rad).
     pub phase0: f64,
+    /// Rotor centre in the drone plane, `(cos angle, sin angle)` (arm lengths).
+    pub plane: (f64, f64),
 }
 
 /// One drone of a scene.
@@ -255,6 +257,8 @@ pub struct Drone {
     pub chord: f64,
     /// Body capsule half-length and radius, arm half-width (arm lengths).
     pub body_half_length: f64,
+    /// Half-axis of the body capsule in the drone plane: `body_half_length · (cos yaw, sin yaw)`.
+    pub body_axis: (f64, f64),
     pub body_radius: f64,
     pub arm_half_width: f64,
     pub path: Path,
@@ -302,6 +306,17 @@ fn capsule(px: f64, py: f64, ax: f64, ay: f64, bx: f64, by: f64, r: f64) -> f64 
     (ex * ex + ey * ey).sqrt() - r
 }
 
+/// Squared distance from point p to segment a–b (no square root: for inside/outside tests).
+#[inline]
+fn segment_d2(px: f64, py: f64, ax: f64, ay: f64, bx: f64, by: f64) -> f64 {
+    let (dx, dy) = (bx - ax, by - ay);
+    let (qx, qy) = (px - ax, py - ay);
+    let l2 = dx * dx + dy * dy;
+    let h = if l2 > 0.0 { ((qx * dx + qy * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    let (ex, ey) = (qx - h * dx, qy - h * dy);
+    ex * ex + ey * ey
+}
+
 impl Drone {
     pub fn pose(&self, t_s: f64) -> Pose {
         let st: PathState = self.path.state(t_s);
@@ -311,8 +326,7 @@ impl Drone {
     /// Rotor `i`'s centre in the drone plane (arm lengths).
     #[inline]
     pub fn rotor_plane(&self, i: usize) -> (f64, f64) {
-        let a = self.rotors[i].angle;
-        (a.cos(), a.sin())
+        self.rotors[i].plane
     }
 
     /// Rotor `i`'s centre in the image.
@@ -326,21 +340,34 @@ impl Drone {
     pub fn body_sdf_px(&self, pose: &Pose, x: f64, y: f64) -> f64 {
         let u = (x - pose.cx) / pose.s;
         let v = (y - pose.cy) / (pose.s * pose.f);
-        let (c, s) = (self.yaw.cos(), self.yaw.sin());
-        let (hx, hy) = (c * self.body_half_length, s * self.body_half_length);
+        let (hx, hy) = self.body_axis;
         let mut d = capsule(u, v, -hx, -hy, hx, hy, self.body_radius);
-        for i in 0..self.rotors.len() {
-            let (rx, ry) = self.rotor_plane(i);
-            d = d.min(capsule(u, v, 0.0, 0.0, rx, ry, self.arm_half_width));
+        for r in &self.rotors {
+            d = d.min(capsule(u, v, 0.0, 0.0, r.plane.0, r.plane.1, self.arm_half_width));
         }
         d * pose.s
     }
 
+    /// True when image point (x, y), inside rotor `i`'s disc, lies under the body or an arm
+    /// (within half a pixel): blades over the dark body give no events there. Only the rotor's
+    /// own arm and the body capsule can reach into its disc when arms are ≥ 60° apart.
+    pub fn occludes_rotor(&self, pose: &Pose, i: usize, x: f64, y: f64) -> bool {
+        if self.rotors.len() > 6 {
+            return self.body_sdf_px(pose, x, y) < 0.5;
+        }
+        let u = (x - pose.cx) / pose.s;
+        let v = (y - pose.cy) / (pose.s * pose.f);
+        let (hx, hy) = self.body_axis;
+        let (rx, ry) = self.rotors[i].plane;
+        let half_px = 0.5 / pose.s;
+        segment_d2(u, v, -hx, -hy, hx, hy) < (self.body_radius + half_px).powi(2)
+            || segment_d2(u, v, 0.0, 0.0, rx, ry) < (self.arm_half_width + half_px).powi(2)
+    }
+
     /// Image extent (x1, y1, x2, y2) of the body capsule and arms.
     pub fn body_extent(&self, pose: &Pose) -> (f64, f64, f64, f64) {
-        let (c, s) = (self.yaw.cos(), self.yaw.sin());
-        let hx = (c * self.body_half_length).abs() + self.body_radius;
-        let hy = (s * self.body_half_length).abs() + self.body_radius;
+        let hx = self.body_axis.0.abs() + self.body_radius;
+        let hy = self.body_axis.1.abs() + self.body_radius;
         let (mut x1, mut y1) = (pose.cx - hx * pose.s, pose.cy - hy * pose.s * pose.f);
         let (mut x2, mut y2) = (pose.cx + hx * pose.s, pose.cy + hy * pose.s * pose.f);
         for i in 0..self.rotors.len() {
@@ -403,10 +430,14 @@ impl Drone {
         // Box width ≈ 2·(arm + disc radius) arm lengths.
         let px_per_unit = span_px / (2.0 * (1.0 + prof.rotor_radius));
         let rotors: Vec<Rotor> = (0..n_rot)
-            .map(|i| Rotor {
-                angle: yaw + FRAC_PI_4 + TAU * i as f64 / n_rot as f64,
-                spin: if i % 2 == 0 { 1.0 } else { -1.0 },
-                phase0: rng.range(0.0, TAU),
+            .map(|i| {
+                let angle = yaw + FRAC_PI_4 + TAU * i as f64 / n_rot as f64;
+                Rotor {
+                    angle,
+                    spin: if i % 2 == 0 { 1.0 } else { -1.0 },
+                    phase0: rng.range(0.0, TAU),
+                    plane: (angle.cos(), angle.sin()),
+                }
             })
             .collect();
         let mut drone = Drone {
@@ -421,6 +452,7 @@ impl Drone {
             hub: 0.18,
             chord: 0.2,
             body_half_length: 0.35,
+            body_axis: (0.35 * yaw.cos(), 0.35 * yaw.sin()),
             body_radius: 0.22,
             arm_half_width: 0.07,
             path: Path::fixed([0.0, 0.0, 1.0]),
@@ -477,9 +509,23 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// Draw a scene. Occlusion between drones is not modelled, so drones are drawn apart: a
+    /// drone whose box would touch an earlier drone's (4 px margin) at any frame is redrawn, up
+    /// to 50 times (after that it is kept: only possible when the sensor is crowded).
     pub fn new(config: SceneConfig, seed: u64) -> Scene {
         let mut rng = Rng::new(&[seed, 0x5CE2E]);
-        let drones = (0..config.drones).map(|i| Drone::draw(&config, i as u32 + 1, &mut rng)).collect();
+        let mut drones: Vec<Drone> = Vec::with_capacity(config.drones);
+        let frames = (config.duration_s * 1e6) as i64 / FRAME_PERIOD_US + 1;
+        for i in 0..config.drones {
+            let mut d = Drone::draw(&config, i as u32 + 1, &mut rng);
+            for _ in 0..50 {
+                if !drones.iter().any(|o| Self::boxes_meet(&d, o, frames)) {
+                    break;
+                }
+                d = Drone::draw(&config, i as u32 + 1, &mut rng);
+            }
+            drones.push(d);
+        }
         let g = config.geometry;
         let hot_pixels = (0..config.sensor.hot_pixels)
             .map(|_| {
@@ -492,6 +538,16 @@ impl Scene {
         Scene { config, seed, drones, hot_pixels }
     }
 
+    fn boxes_meet(a: &Drone, b: &Drone, frames: i64) -> bool {
+        (0..frames).any(|k| {
+            let t = (k * FRAME_PERIOD_US) as f64 * 1e-6;
+            let (ax1, ay1, ax2, ay2) = a.extent(&a.pose(t));
+            let (bx1, by1, bx2, by2) = b.extent(&b.pose(t));
+            let m = 4.0;
+            ax1 < bx2 + m && bx1 < ax2 + m && ay1 < by2 + m && by1 < ay2 + m
+        })
+    }
+
     pub fn duration_us(&self) -> i64 {
         (self.config.duration_s * 1e6).round() as i64
     }
@@ -499,6 +555,20 @@ impl Scene {
     /// Annotation frames `k = 0..frames()` have `t_k = 33 333·k µs ≤ duration`.
     pub fn frames(&self) -> i64 {
         self.duration_us() / FRAME_PERIOD_US + 1
+    }
+
+    /// Mean over rotors and over `(t0_s, t1_s]` of drone `i`'s RPM (1 ms steps): the truth to
+    /// compare with an estimator that averages over a window, e.g. DESIGN.md's 100 ms.
+    pub fn window_mean_rpm(&self, i: usize, t0_s: f64, t1_s: f64) -> f64 {
+        let d = &self.drones[i];
+        let n = (((t1_s - t0_s) * 1000.0).round() as usize).max(1);
+        let step = (t1_s - t0_s) / n as f64;
+        let mut sum = 0.0;
+        for j in 1..=n {
+            let t = (t0_s + j as f64 * step).max(0.0);
+            sum += (0..d.rotors.len()).map(|r| d.rotor_rpm(r, t)).sum::<f64>() / d.rotors.len() as f64;
+        }
+        sum / n as f64
     }
 
     /// Ground truth of every drone at frame k (time 33 333·k µs).
