@@ -3,7 +3,9 @@
 
 use super::{Backend, GlobalOpts};
 use crate::error::{Error, Result};
+use crate::formats::OpenOptions;
 use crate::fred::annotations::{self, ParseOptions};
+use crate::fred::sequence::{AnnotationFile, Sequence};
 use crate::rpm::output::{write_csv, Columns};
 use crate::rpm::{estimate_sequence_with, Progress, RpmConfig, RpmMethod};
 use clap::Args;
@@ -24,6 +26,10 @@ pub struct RpmArgs {
     /// Blades per propeller (default 2).
     #[arg(long)]
     pub blades: Option<u32>,
+    /// Blades for one drone class, `CLASS=N` as the class is written in the boxes file
+    /// (repeatable; e.g. `--class-blades "DarwinFPV cineape20=3"`).
+    #[arg(long, value_name = "CLASS=N")]
+    pub class_blades: Vec<String>,
     /// Output CSV, `-` for stdout.
     #[arg(long, default_value = "-")]
     pub out: String,
@@ -47,11 +53,6 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
             "--backend gpu: this build has no GPU RPM path; use --backend cpu or auto".into(),
         ));
     }
-    let (events_path, boxes_path) = match (&args.sequence, &args.events, &args.boxes) {
-        (Some(dir), _, _) => sequence_files(dir)?,
-        (None, Some(e), Some(b)) => (e.clone(), b.clone()),
-        _ => return Err(Error::Usage("give --events FILE --boxes FILE, or --sequence DIR".into())),
-    };
     let mut cfg = RpmConfig {
         percentile: args.percentile,
         per_rotor: args.per_rotor,
@@ -61,9 +62,31 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
     if let Some(b) = args.blades {
         cfg.blades = b;
     }
+    for spec in &args.class_blades {
+        let parsed = spec
+            .rsplit_once('=')
+            .and_then(|(class, n)| Some((class.trim().to_string(), n.trim().parse::<u32>().ok()?)));
+        match parsed {
+            Some(pair) => cfg.blades_by_class.push(pair),
+            None => return Err(Error::Usage(format!("--class-blades {spec:?}: expected CLASS=N"))),
+        }
+    }
     cfg.validate()?;
+    let (mut source, boxes_path) = match (&args.sequence, &args.events, &args.boxes) {
+        (Some(dir), _, _) => {
+            let seq = Sequence::open(dir, AnnotationFile::Coordinates)?;
+            let source = seq.open_events(&OpenOptions::default())?.ok_or_else(|| {
+                Error::read(
+                    dir.join("Event"),
+                    std::io::Error::new(std::io::ErrorKind::NotFound, "no events.hdf5 or events.raw: no RPM without events"),
+                )
+            })?;
+            (source, seq.annotations.clone())
+        }
+        (None, Some(e), Some(b)) => (crate::formats::open(e, &OpenOptions::default())?, b.clone()),
+        _ => return Err(Error::Usage("give --events FILE --boxes FILE, or --sequence DIR".into())),
+    };
     let annotations = annotations::read(&boxes_path, ParseOptions::default())?;
-    let mut source = crate::formats::open(&events_path, &crate::formats::OpenOptions::default())?;
     if !g.quiet {
         eprintln!(
             "rpm: backend cpu, method {:?}, {} jobs from {}",
@@ -117,23 +140,3 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
     }
 }
 
-/// A FRED sequence folder's event file (`Event/events.raw`, else `Event/events.hdf5`) and its
-/// `coordinates.txt`. Missing pieces are read errors naming the path.
-fn sequence_files(dir: &std::path::Path) -> Result<(PathBuf, PathBuf)> {
-    let missing = |p: PathBuf, what: &str| {
-        Error::read(p, std::io::Error::new(std::io::ErrorKind::NotFound, what.to_string()))
-    };
-    if !dir.is_dir() {
-        return Err(missing(dir.to_path_buf(), "no such sequence folder"));
-    }
-    let events = ["events.raw", "events.hdf5"]
-        .iter()
-        .map(|f| dir.join("Event").join(f))
-        .find(|p| p.is_file())
-        .ok_or_else(|| missing(dir.join("Event"), "no events.raw or events.hdf5 in it"))?;
-    let boxes = dir.join("coordinates.txt");
-    if !boxes.is_file() {
-        return Err(missing(boxes, "no annotation file"));
-    }
-    Ok((events, boxes))
-}
