@@ -98,6 +98,9 @@ impl RpmConfig {
         if self.per_rotor && self.rotors == 0 {
             return bad("rotors per drone must be at least 1".into());
         }
+        if !(1..=1 << 30).contains(&self.batch_events) {
+            return bad(format!("batch size {} is not in 1..=2^30 events", self.batch_events));
+        }
         if self.reorder_slack_us < 0 {
             return bad("reorder slack must not be negative".into());
         }

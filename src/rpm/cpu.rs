@@ -73,16 +73,18 @@ pub fn for_each_period(
     member: impl Fn(usize) -> bool,
     mut f: impl FnMut(usize, u32, u32),
 ) {
+    // Non-members are marked in the state itself (`last_on = NOT_MEMBER`), so the walk reads
+    // one array per event.
     state.last.clear();
-    state.last.resize(pixels, [0, 0]);
+    state.last.extend((0..pixels).map(|i| if member(i) { [0, 0] } else { [NOT_MEMBER, 0] }));
     let range = params.range_us();
     let last = &mut state.last[..pixels];
     for &e in events {
         let i = e.index();
-        if !member(i) {
+        let s = &mut last[i];
+        if s[0] == NOT_MEMBER {
             continue;
         }
-        let s = &mut last[i];
         if !e.is_on() {
             s[1] = e.t;
             continue;
@@ -98,6 +100,37 @@ pub fn for_each_period(
     }
 }
 
+/// `last_on` of a pixel outside the walk (job times never reach it: they are < 2³¹).
+const NOT_MEMBER: u32 = u32::MAX;
+
+/// `⌊d / b⌋` by a multiply: with `m = ⌈2³²/b⌉`, exact for every `d < 2³² / b`.
+#[derive(Clone, Copy, Debug)]
+pub struct BinDivider {
+    b: u32,
+    m: u64,
+    exact_below: u64,
+}
+
+impl BinDivider {
+    pub fn new(b: u32) -> Self {
+        let b = b.max(1);
+        BinDivider {
+            b,
+            m: (1u64 << 32).div_ceil(b as u64),
+            exact_below: (1u64 << 32) / b as u64,
+        }
+    }
+
+    #[inline]
+    pub fn div(&self, d: u32) -> u32 {
+        if (d as u64) < self.exact_below {
+            ((d as u64 * self.m) >> 32) as u32
+        } else {
+            d / self.b
+        }
+    }
+}
+
 /// Step 3: the ON-to-ON-across-OFF period histogram over the propeller pixels.
 /// `hist` must have `params.bins` cells; it is overwritten.
 pub fn period_hist(
@@ -109,13 +142,13 @@ pub fn period_hist(
     hist: &mut [u32],
 ) {
     hist.fill(0);
-    let bin_us = params.bin_us;
+    let bin = BinDivider::new(params.bin_us);
     for_each_period(
         events,
         params,
         map.len(),
         state,
         |i| thr.is_propeller(map[i]),
-        |_, _, d| hist[(d / bin_us) as usize] += 1,
+        |_, _, d| hist[bin.div(d) as usize] += 1,
     );
 }

@@ -198,6 +198,17 @@ pub struct BuildStats {
     pub max_live_jobs: usize,
 }
 
+#[derive(Clone, Copy)]
+struct HotJob {
+    x0: u32,
+    y0: u32,
+    width: u32,
+    height: u32,
+    t_lo: i64,
+    /// `t_k − t_lo`: an event belongs when `1 ≤ t − t_lo ≤ span`.
+    span: u64,
+}
+
 struct LiveJob {
     spec: JobSpec,
     /// Exclusive start of the job's span (`t_k − window − look-back`).
@@ -224,8 +235,10 @@ pub struct JobBuilder {
     plan: std::vec::IntoIter<JobSpec>,
     next_planned: Option<JobSpec>,
     live: Vec<LiveJob>,
-    ready: Vec<LiveJob>,
-    ready_events: usize,
+    /// The live jobs' boxes and spans, packed for the per-event test (same order as `live`).
+    hot: Vec<HotJob>,
+    /// Finished jobs, appended as they retire.
+    building: Option<JobBatch>,
     /// Union of the live jobs' boxes, `[x0, x1) × [y0, y1)`: a quick reject for most events.
     union: (u32, u32, u32, u32),
     max_t: i64,
@@ -255,8 +268,8 @@ impl JobBuilder {
             plan,
             next_planned,
             live: Vec::new(),
-            ready: Vec::new(),
-            ready_events: 0,
+            hot: Vec::new(),
+            building: None,
             union: (0, 0, 0, 0),
             max_t: i64::MIN,
             next_change: i64::MIN,
@@ -277,33 +290,50 @@ impl JobBuilder {
         self.stats.events_seen += ev.len() as u64;
         let n = ev.len();
         let (t, x, y, p) = (&ev.t[..n], &ev.x[..n], &ev.y[..n], &ev.p[..n]);
+        // Hot state in locals: the compiler cannot keep fields of `self` in registers across
+        // the pushes below.
+        let mut max_t = self.max_t;
+        let mut next_change = self.next_change;
+        let mut late = 0u64;
+        let (mut ux0, mut uy0, mut uw, mut uh) = self.union_rect();
         for i in 0..n {
             let ti = t[i];
-            if ti > self.max_t {
-                self.max_t = ti;
-                if ti >= self.next_change {
+            if ti > max_t {
+                max_t = ti;
+                if ti >= next_change {
+                    self.max_t = max_t;
                     self.update_live();
+                    next_change = self.next_change;
+                    (ux0, uy0, uw, uh) = self.union_rect();
                 }
-            } else if ti < self.max_t.saturating_sub(self.slack) {
-                self.stats.late_events += 1;
+            } else if ti < max_t.saturating_sub(self.slack) {
+                late += 1;
             }
             let (xi, yi) = (x[i] as u32, y[i] as u32);
-            let (ux0, uy0, ux1, uy1) = self.union;
-            if xi < ux0 || xi >= ux1 || yi < uy0 || yi >= uy1 {
+            // Unsigned wrap-around makes each range test one comparison.
+            if xi.wrapping_sub(ux0) >= uw || yi.wrapping_sub(uy0) >= uh {
                 continue;
             }
             let pol = (p[i] != 0) as u32;
-            for job in &mut self.live {
-                let s = &job.spec;
-                if xi >= s.x0 && xi < s.x1 && yi >= s.y0 && yi < s.y1 && ti > job.t_lo && ti <= s.meta.t_k {
-                    let local = (yi - s.y0) * (s.x1 - s.x0) + (xi - s.x0);
+            for (h, job) in self.hot.iter().zip(self.live.iter_mut()) {
+                let (lx, ly) = (xi.wrapping_sub(h.x0), yi.wrapping_sub(h.y0));
+                let rel = ti.wrapping_sub(h.t_lo) as u64;
+                if lx < h.width && ly < h.height && rel.wrapping_sub(1) < h.span {
                     job.events.push(JobEvent {
-                        t: (ti - job.t_lo) as u32,
-                        pixel: (local << 1) | pol,
+                        t: rel as u32,
+                        pixel: ((ly * h.width + lx) << 1) | pol,
                     });
                 }
             }
         }
+        self.max_t = max_t;
+        self.stats.late_events += late;
+    }
+
+    /// The live boxes' union as (x0, y0, width, height).
+    fn union_rect(&self) -> (u32, u32, u32, u32) {
+        let (x0, y0, x1, y1) = self.union;
+        (x0, y0, x1 - x0, y1 - y0)
     }
 
     /// End of stream: every remaining job (also those never reached) is finished.
@@ -317,47 +347,17 @@ impl JobBuilder {
             self.retire(job);
         }
         self.union = (0, 0, 0, 0);
+        self.hot.clear();
         self.next_change = i64::MAX;
     }
 
     /// A batch of finished jobs when enough have gathered (or any, with `force`).
     pub fn take_batch(&mut self, force: bool) -> Option<JobBatch> {
-        if self.ready.is_empty()
-            || !(force || self.ready_events >= self.batch_events || self.ready.len() >= BATCH_JOBS)
-        {
+        let b = self.building.as_ref()?;
+        if b.is_empty() || !(force || b.events.len() >= self.batch_events || b.len() >= BATCH_JOBS) {
             return None;
         }
-        let ready = std::mem::take(&mut self.ready);
-        let mut batch = self.spare_batch.take().unwrap_or_default();
-        batch.params = self.params;
-        batch.jobs.clear();
-        batch.meta.clear();
-        batch.events.clear();
-        batch.events.reserve(self.ready_events);
-        batch.map_len = 0;
-        self.ready_events = 0;
-        for mut job in ready {
-            let width = job.width();
-            let height = job.spec.y1 - job.spec.y0;
-            batch.jobs.push(JobDesc {
-                x0: job.spec.x0,
-                y0: job.spec.y0,
-                width,
-                height,
-                event_offset: batch.events.len() as u32,
-                event_count: job.events.len() as u32,
-                map_offset: batch.map_len as u32,
-                _pad: 0,
-            });
-            batch.map_len += width as usize * height as usize;
-            batch.events.extend_from_slice(&job.events);
-            batch.meta.push(job.spec.meta);
-            if self.spare_job_events.len() < SPARE_BUFFERS {
-                job.events.clear();
-                self.spare_job_events.push(job.events);
-            }
-        }
-        Some(batch)
+        self.building.take()
     }
 
     /// Hand back a processed batch so its buffers serve the next one.
@@ -373,6 +373,8 @@ impl JobBuilder {
         }
     }
 
+    /// Sort a finished job's events and append it to the batch being built; its buffer is
+    /// reused by a later job.
     fn retire(&mut self, mut job: LiveJob) {
         // Stable: equal times keep file order.
         if !job.events.is_sorted_by_key(|e| e.t) {
@@ -380,8 +382,35 @@ impl JobBuilder {
         }
         self.stats.jobs += 1;
         self.stats.events_assigned += job.events.len() as u64;
-        self.ready_events += job.events.len();
-        self.ready.push(job);
+        let params = self.params;
+        let batch = self.building.get_or_insert_with(|| {
+            let mut b = self.spare_batch.take().unwrap_or_default();
+            b.params = params;
+            b.jobs.clear();
+            b.meta.clear();
+            b.events.clear();
+            b.map_len = 0;
+            b
+        });
+        let width = job.width();
+        let height = job.spec.y1 - job.spec.y0;
+        batch.jobs.push(JobDesc {
+            x0: job.spec.x0,
+            y0: job.spec.y0,
+            width,
+            height,
+            event_offset: batch.events.len() as u32,
+            event_count: job.events.len() as u32,
+            map_offset: batch.map_len as u32,
+            _pad: 0,
+        });
+        batch.map_len += width as usize * height as usize;
+        batch.events.extend_from_slice(&job.events);
+        batch.meta.push(job.spec.meta);
+        if self.spare_job_events.len() < SPARE_BUFFERS {
+            job.events.clear();
+            self.spare_job_events.push(job.events);
+        }
     }
 
     /// The stream's newest time passed a job start or a job finish: update the live set.
@@ -411,6 +440,18 @@ impl JobBuilder {
             u = (u.0.min(j.x0), u.1.min(j.y0), u.2.max(j.x1), u.3.max(j.y1));
         }
         self.union = if u.2 > 0 { u } else { (0, 0, 0, 0) };
+        self.hot = self
+            .live
+            .iter()
+            .map(|j| HotJob {
+                x0: j.spec.x0,
+                y0: j.spec.y0,
+                width: j.spec.x1 - j.spec.x0,
+                height: j.spec.y1 - j.spec.y0,
+                t_lo: j.t_lo,
+                span: (j.spec.meta.t_k - j.t_lo) as u64,
+            })
+            .collect();
         self.next_change = self.compute_next_change();
     }
 

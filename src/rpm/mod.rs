@@ -8,6 +8,7 @@
 
 
 pub mod accuracy;
+pub mod bench;
 pub mod config;
 pub mod cpu;
 pub mod jobs;
