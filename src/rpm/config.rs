@@ -53,7 +53,7 @@ impl Default for RpmConfig {
             rotors: 4,
             keep_plots: false,
             reorder_slack_us: 2_000,
-            batch_events: 1 << 22,
+            batch_events: 1 << 20,
             refined: RefinedParams::default(),
         }
     }

@@ -198,34 +198,52 @@ pub struct BuildStats {
     pub max_live_jobs: usize,
 }
 
-#[derive(Clone, Copy)]
-struct HotJob {
-    x0: u32,
-    y0: u32,
-    width: u32,
-    height: u32,
-    t_lo: i64,
-    /// `t_k − t_lo`: an event belongs when `1 ≤ t − t_lo ≤ span`.
-    span: u64,
+/// An event kept for a track: what a job of that track may take.
+#[derive(Clone, Copy, Debug, Default)]
+struct Kept {
+    t: i64,
+    x: u16,
+    y: u16,
+    on: u32,
+}
+
+/// Events inside the union box of one track's live jobs, in file order. Jobs of the track take
+/// their events from it when they finish, so each event is stored once per track however many
+/// of the track's (overlapping) windows contain it.
+struct TrackBuf {
+    /// Union box of this track's live jobs as (x0, y0, width, height); width 0 when none.
+    rect: (u32, u32, u32, u32),
+    /// `events[..fill]` are kept; the rest is room that lets the hot loop store every candidate
+    /// and advance `fill` only when it belongs (no branch to mispredict).
+    events: Vec<Kept>,
+    fill: usize,
+    /// Stream position of `events[0]` (positions count kept events since the start).
+    base: usize,
+}
+
+impl TrackBuf {
+    fn reserve_slots(&mut self, n: usize) {
+        if self.events.len() < self.fill + n {
+            self.events.resize(self.fill + n, Kept::default());
+        }
+    }
 }
 
 struct LiveJob {
     spec: JobSpec,
     /// Exclusive start of the job's span (`t_k − window − look-back`).
     t_lo: i64,
-    events: Vec<JobEvent>,
-}
-
-impl LiveJob {
-    fn width(&self) -> u32 {
-        self.spec.x1 - self.spec.x0
-    }
+    /// Index into the builder's track buffers.
+    track: usize,
+    /// Stream position in its track buffer when the job started: no earlier kept event can
+    /// belong to it (each had `t ≤` the newest time then, which was `≤ t_lo`).
+    start: usize,
 }
 
 /// Streams events once and hands out batches of finished jobs, in plan order.
 ///
-/// Memory: only live jobs (whose span the stream is inside) and finished jobs waiting for a
-/// batch hold events; events outside every live job are dropped at once.
+/// Memory: per track, the events inside the union box of its live jobs since the oldest live
+/// job started, plus the batch being built; events outside every live box are dropped at once.
 pub struct JobBuilder {
     params: StageParams,
     window_us: i64,
@@ -235,28 +253,32 @@ pub struct JobBuilder {
     plan: std::vec::IntoIter<JobSpec>,
     next_planned: Option<JobSpec>,
     live: Vec<LiveJob>,
-    /// The live jobs' boxes and spans, packed for the per-event test (same order as `live`).
-    hot: Vec<HotJob>,
+    tracks: Vec<TrackBuf>,
+    /// Track id → index into `tracks`.
+    track_index: std::collections::HashMap<u32, usize>,
     /// Finished jobs, appended as they retire.
     building: Option<JobBatch>,
-    /// Union of the live jobs' boxes, `[x0, x1) × [y0, y1)`: a quick reject for most events.
-    union: (u32, u32, u32, u32),
+    /// Candidate slots every track buffer keeps free during a `push` (its batch length).
+    slots: usize,
     max_t: i64,
     next_change: i64,
     stats: BuildStats,
-    /// Emptied event buffers of retired jobs and batches, reused to avoid page faults.
-    spare_job_events: Vec<Vec<JobEvent>>,
     spare_batch: Option<JobBatch>,
 }
-
-/// Event buffers kept for reuse at most.
-const SPARE_BUFFERS: usize = 64;
 
 /// Jobs per batch at most, so that small-box batches still come out regularly.
 const BATCH_JOBS: usize = 512;
 
 impl JobBuilder {
     pub fn new(plan: Vec<JobSpec>, cfg: &RpmConfig) -> Self {
+        let mut track_index = std::collections::HashMap::new();
+        let mut tracks = Vec::new();
+        for j in &plan {
+            track_index.entry(j.meta.track_id).or_insert_with(|| {
+                tracks.push(TrackBuf { rect: (0, 0, 0, 0), events: Vec::new(), fill: 0, base: 0 });
+                tracks.len() - 1
+            });
+        }
         let mut plan = plan.into_iter();
         let next_planned = plan.next();
         let mut b = JobBuilder {
@@ -268,13 +290,13 @@ impl JobBuilder {
             plan,
             next_planned,
             live: Vec::new(),
-            hot: Vec::new(),
+            tracks,
+            track_index,
             building: None,
-            union: (0, 0, 0, 0),
+            slots: 0,
             max_t: i64::MIN,
             next_change: i64::MIN,
             stats: BuildStats::default(),
-            spare_job_events: Vec::new(),
             spare_batch: None,
         };
         b.next_change = b.compute_next_change();
@@ -291,11 +313,17 @@ impl JobBuilder {
         let n = ev.len();
         let (t, x, y, p) = (&ev.t[..n], &ev.x[..n], &ev.y[..n], &ev.p[..n]);
         // Hot state in locals: the compiler cannot keep fields of `self` in registers across
-        // the pushes below.
+        // the stores below.
         let mut max_t = self.max_t;
         let mut next_change = self.next_change;
         let mut late = 0u64;
-        let (mut ux0, mut uy0, mut uw, mut uh) = self.union_rect();
+        self.slots = n;
+        for tb in &mut self.tracks {
+            if tb.rect.2 > 0 {
+                tb.reserve_slots(n);
+            }
+        }
+        let mut active = self.active_tracks();
         for i in 0..n {
             let ti = t[i];
             if ti > max_t {
@@ -304,36 +332,29 @@ impl JobBuilder {
                     self.max_t = max_t;
                     self.update_live();
                     next_change = self.next_change;
-                    (ux0, uy0, uw, uh) = self.union_rect();
+                    active = self.active_tracks();
                 }
             } else if ti < max_t.saturating_sub(self.slack) {
                 late += 1;
             }
             let (xi, yi) = (x[i] as u32, y[i] as u32);
-            // Unsigned wrap-around makes each range test one comparison.
-            if xi.wrapping_sub(ux0) >= uw || yi.wrapping_sub(uy0) >= uh {
-                continue;
-            }
-            let pol = (p[i] != 0) as u32;
-            for (h, job) in self.hot.iter().zip(self.live.iter_mut()) {
-                let (lx, ly) = (xi.wrapping_sub(h.x0), yi.wrapping_sub(h.y0));
-                let rel = ti.wrapping_sub(h.t_lo) as u64;
-                if lx < h.width && ly < h.height && rel.wrapping_sub(1) < h.span {
-                    job.events.push(JobEvent {
-                        t: rel as u32,
-                        pixel: ((ly * h.width + lx) << 1) | pol,
-                    });
-                }
+            let kept = Kept { t: ti, x: x[i], y: y[i], on: (p[i] != 0) as u32 };
+            for &k in &active {
+                let tb = &mut self.tracks[k];
+                let (x0, y0, w, h) = tb.rect;
+                // Unsigned wrap-around makes each range test one comparison.
+                let inside = (xi.wrapping_sub(x0) < w) & (yi.wrapping_sub(y0) < h);
+                tb.events[tb.fill] = kept;
+                tb.fill += inside as usize;
             }
         }
         self.max_t = max_t;
         self.stats.late_events += late;
     }
 
-    /// The live boxes' union as (x0, y0, width, height).
-    fn union_rect(&self) -> (u32, u32, u32, u32) {
-        let (x0, y0, x1, y1) = self.union;
-        (x0, y0, x1 - x0, y1 - y0)
+    /// Tracks with at least one live job with a non-empty box.
+    fn active_tracks(&self) -> Vec<usize> {
+        (0..self.tracks.len()).filter(|&k| self.tracks[k].rect.2 > 0).collect()
     }
 
     /// End of stream: every remaining job (also those never reached) is finished.
@@ -346,8 +367,11 @@ impl JobBuilder {
         for job in std::mem::take(&mut self.live) {
             self.retire(job);
         }
-        self.union = (0, 0, 0, 0);
-        self.hot.clear();
+        for tb in &mut self.tracks {
+            tb.rect = (0, 0, 0, 0);
+            tb.events = Vec::new();
+            tb.fill = 0;
+        }
         self.next_change = i64::MAX;
     }
 
@@ -366,22 +390,19 @@ impl JobBuilder {
     }
 
     fn new_live(&mut self, spec: JobSpec) -> LiveJob {
+        let track = self.track_index.get(&spec.meta.track_id).copied().unwrap_or(0);
+        let tb = &self.tracks[track];
         LiveJob {
             t_lo: spec.meta.t_k - self.window_us - self.lookback_us,
+            start: tb.base + tb.fill,
+            track,
             spec,
-            events: self.spare_job_events.pop().unwrap_or_default(),
         }
     }
 
-    /// Sort a finished job's events and append it to the batch being built; its buffer is
-    /// reused by a later job.
-    fn retire(&mut self, mut job: LiveJob) {
-        // Stable: equal times keep file order.
-        if !job.events.is_sorted_by_key(|e| e.t) {
-            job.events.sort_by_key(|e| e.t);
-        }
-        self.stats.jobs += 1;
-        self.stats.events_assigned += job.events.len() as u64;
+    /// Take a finished job's events from its track buffer (box and span test), sort them by
+    /// time (stable: equal times keep file order) and append the job to the batch being built.
+    fn retire(&mut self, job: LiveJob) {
         let params = self.params;
         let batch = self.building.get_or_insert_with(|| {
             let mut b = self.spare_batch.take().unwrap_or_default();
@@ -392,28 +413,52 @@ impl JobBuilder {
             b.map_len = 0;
             b
         });
-        let width = job.width();
-        let height = job.spec.y1 - job.spec.y0;
+        let s = &job.spec;
+        let (width, height) = (s.x1 - s.x0, s.y1 - s.y0);
+        let offset = batch.events.len();
+        let tb = &self.tracks[job.track];
+        let from = job.start.saturating_sub(tb.base).min(tb.fill);
+        let cand = &tb.events[from..tb.fill];
+        if width > 0 && height > 0 {
+            batch.events.resize(offset + cand.len(), JobEvent::default());
+            let out = &mut batch.events[offset..];
+            let span = (s.meta.t_k - job.t_lo) as u64;
+            let mut fill = 0;
+            for e in cand {
+                let (lx, ly) = ((e.x as u32).wrapping_sub(s.x0), (e.y as u32).wrapping_sub(s.y0));
+                let rel = e.t.wrapping_sub(job.t_lo) as u64;
+                let inside = (lx < width) & (ly < height) & (rel.wrapping_sub(1) < span);
+                out[fill] = JobEvent {
+                    t: rel as u32,
+                    pixel: (ly.wrapping_mul(width).wrapping_add(lx) << 1) | e.on,
+                };
+                fill += inside as usize;
+            }
+            batch.events.truncate(offset + fill);
+        }
+        let mine = &mut batch.events[offset..];
+        if !mine.is_sorted_by_key(|e| e.t) {
+            mine.sort_by_key(|e| e.t);
+        }
+        let count = mine.len();
         batch.jobs.push(JobDesc {
-            x0: job.spec.x0,
-            y0: job.spec.y0,
+            x0: s.x0,
+            y0: s.y0,
             width,
             height,
-            event_offset: batch.events.len() as u32,
-            event_count: job.events.len() as u32,
+            event_offset: offset as u32,
+            event_count: count as u32,
             map_offset: batch.map_len as u32,
             _pad: 0,
         });
         batch.map_len += width as usize * height as usize;
-        batch.events.extend_from_slice(&job.events);
         batch.meta.push(job.spec.meta);
-        if self.spare_job_events.len() < SPARE_BUFFERS {
-            job.events.clear();
-            self.spare_job_events.push(job.events);
-        }
+        self.stats.jobs += 1;
+        self.stats.events_assigned += count as u64;
     }
 
-    /// The stream's newest time passed a job start or a job finish: update the live set.
+    /// The stream's newest time passed a job start or a job finish: update the live set, the
+    /// tracks' union boxes, and drop kept events no live job can need.
     fn update_live(&mut self) {
         while let Some(spec) = self.next_planned.take() {
             let t_lo = spec.meta.t_k - self.window_us - self.lookback_us;
@@ -435,23 +480,29 @@ impl JobBuilder {
             self.retire(job);
         }
         self.stats.max_live_jobs = self.stats.max_live_jobs.max(self.live.len());
-        let mut u = (u32::MAX, u32::MAX, 0, 0);
-        for j in self.live.iter().map(|j| &j.spec).filter(|s| s.x1 > s.x0 && s.y1 > s.y0) {
-            u = (u.0.min(j.x0), u.1.min(j.y0), u.2.max(j.x1), u.3.max(j.y1));
+        let slots = self.slots;
+        for (k, tb) in self.tracks.iter_mut().enumerate() {
+            let mut u = (u32::MAX, u32::MAX, 0, 0);
+            let mut oldest = tb.base + tb.fill;
+            for j in self.live.iter().filter(|j| j.track == k) {
+                oldest = oldest.min(j.start);
+                let s = &j.spec;
+                if s.x1 > s.x0 && s.y1 > s.y0 {
+                    u = (u.0.min(s.x0), u.1.min(s.y0), u.2.max(s.x1), u.3.max(s.y1));
+                }
+            }
+            tb.rect = if u.2 > 0 { (u.0, u.1, u.2 - u.0, u.3 - u.1) } else { (0, 0, 0, 0) };
+            // Drop the prefix no live job needs once it is at least half the buffer.
+            let dead = oldest - tb.base;
+            if dead > 0 && 2 * dead >= tb.fill {
+                tb.events.copy_within(dead..tb.fill, 0);
+                tb.fill -= dead;
+                tb.base = oldest;
+            }
+            if tb.rect.2 > 0 {
+                tb.reserve_slots(slots);
+            }
         }
-        self.union = if u.2 > 0 { u } else { (0, 0, 0, 0) };
-        self.hot = self
-            .live
-            .iter()
-            .map(|j| HotJob {
-                x0: j.spec.x0,
-                y0: j.spec.y0,
-                width: j.spec.x1 - j.spec.x0,
-                height: j.spec.y1 - j.spec.y0,
-                t_lo: j.t_lo,
-                span: (j.spec.meta.t_k - j.t_lo) as u64,
-            })
-            .collect();
         self.next_change = self.compute_next_change();
     }
 
