@@ -60,6 +60,8 @@ pub struct WalkState {
     /// Per pixel: job-relative time of the last ON and the last OFF event, 0 for none (job
     /// times are ≥ 1). Interleaved so one cache line serves both.
     last: Vec<[u32; 2]>,
+    /// Histogram with a spill cell (for [`period_hist`]).
+    hist: Vec<u32>,
 }
 
 /// Step 3's walk, shared by every histogram: over the pixels where `member(pixel)` is true,
@@ -133,6 +135,10 @@ impl BinDivider {
 
 /// Step 3: the ON-to-ON-across-OFF period histogram over the propeller pixels.
 /// `hist` must have `params.bins` cells; it is overwritten.
+///
+/// Same walk as [`for_each_period`], written without data-dependent branches (polarities of
+/// interleaved pixels defeat branch prediction): every event updates its pixel's state by
+/// selects, and an interval that does not count lands in a spill cell past the last bin.
 pub fn period_hist(
     events: &[JobEvent],
     params: &StageParams,
@@ -141,14 +147,34 @@ pub fn period_hist(
     state: &mut WalkState,
     hist: &mut [u32],
 ) {
-    hist.fill(0);
+    let bins = params.bins as usize;
+    state.last.clear();
+    state
+        .last
+        .extend(map.iter().map(|&f| if thr.is_propeller(f) { [0, 0] } else { [NOT_MEMBER, 0] }));
+    state.hist.clear();
+    state.hist.resize(bins + 1, 0);
+    let (last, spill_hist) = (&mut state.last[..], &mut state.hist[..bins + 1]);
     let bin = BinDivider::new(params.bin_us);
-    for_each_period(
-        events,
-        params,
-        map.len(),
-        state,
-        |i| thr.is_propeller(map[i]),
-        |_, _, d| hist[bin.div(d) as usize] += 1,
-    );
+    let range = params.range_us();
+    let w0 = params.window_start;
+    for &e in events {
+        let i = e.index();
+        let [on, off] = last[i];
+        let member = on != NOT_MEMBER;
+        let is_on = e.is_on();
+        let delta = e.t.wrapping_sub(on);
+        let counted = member
+            & is_on
+            & (on != 0)
+            & (off > on)
+            & (e.t > w0)
+            & (delta.wrapping_sub(1) < range.wrapping_sub(1));
+        if counted {
+            spill_hist[(bin.div(delta) as usize).min(bins)] += 1;
+        }
+        // ON sets last_on, OFF sets last_off; a non-member keeps its NOT_MEMBER mark.
+        last[i][(!is_on) as usize] = if is_on & !member { NOT_MEMBER } else { e.t };
+    }
+    hist[..bins].copy_from_slice(&spill_hist[..bins]);
 }
