@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 use rotorcast::events::{EventBatch, VecSource};
-use rotorcast::rpm::accuracy::{mean_rpm_errors, per_rotor_errors, scene_annotations, scene_config, Accuracy};
+use rotorcast::rpm::accuracy::{mean_rpm_errors, per_rotor_error_lists, scene_annotations, scene_config, Accuracy};
 use rotorcast::rpm::{estimate_sequence, RpmConfig, RpmEstimate, RpmMethod};
 use rotorcast::synth::{Scene, SceneConfig};
 use std::sync::OnceLock;
@@ -64,11 +64,11 @@ fn paper_estimates_nearly_every_frame_within_its_known_bias() {
     eprintln!("paper: median {:.4}, p90 {:.4}, coverage {:.3}, frames {}", a.median, a.p90, a.coverage(), a.frames);
     assert_eq!(a.frames, 12 * 46, "scored jobs: 12 drones, 1.5 s = frames 0..=45");
     assert!(a.coverage() >= 0.8, "coverage {}", a.coverage());
-    // The goal is a median ≤ 3 %; on these scenes the paper's definition sits at ≈ 4.4 %
+    // The goal is a median ≤ 3 %; on these scenes the paper's definition sits at ≈ 3.9 %
     // (ON bursts spread over the edge-crossing time shorten its interval, the 100 ms window
     // lags RPM bursts, and its single peak picks one rotor, not their mean). See docs/bench-rpm.md.
-    assert!(a.median <= 0.06, "median {}", a.median);
-    assert!(a.p90 <= 0.12, "p90 {}", a.p90);
+    assert!(a.median <= 0.05, "median {}", a.median);
+    assert!(a.p90 <= 0.10, "p90 {}", a.p90);
 }
 
 #[test]
@@ -84,25 +84,24 @@ fn refined_meets_one_percent_median_three_percent_p90_and_ninety_percent_coverag
 fn per_rotor_estimates_find_four_rotors_and_match_each_rotors_truth() {
     let base = RpmConfig { per_rotor: true, ..RpmConfig::default() };
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
-        let per_case: Vec<(Vec<usize>, Accuracy)> = cases()
+        let per_case: Vec<(Vec<usize>, (Vec<f64>, usize))> = cases()
             .par_iter()
             .map(|c| {
                 let rows = run(c, &base, method);
                 let counts = rows.iter().filter(|r| r.rpm.is_some()).map(|r| r.rotors.len()).collect();
-                (counts, per_rotor_errors(&c.scene, &rows).1)
+                (counts, per_rotor_error_lists(&c.scene, &rows).1)
             })
             .collect();
         let rotor_counts: Vec<usize> = per_case.iter().flat_map(|(n, _)| n.iter().copied()).collect();
-        let each: Vec<Accuracy> = per_case.iter().map(|(_, a)| *a).collect();
-        let total: usize = each.iter().map(|a| a.frames).sum();
         let four = rotor_counts.iter().filter(|&&n| n == 4).count() as f64 / rotor_counts.len() as f64;
-        let med: Vec<f64> = each.iter().map(|a| a.median).collect();
-        eprintln!("{method:?} per rotor: medians {med:?}, rotors scored {total}, share with 4 rotors {four:.3}");
+        let errors: Vec<f64> = per_case.iter().flat_map(|(_, (e, _))| e.iter().copied()).collect();
+        let each = Accuracy::from_errors(errors, per_case.iter().map(|(_, (_, n))| n).sum());
+        eprintln!("{method:?} each rotor vs its own truth: median {:.4}, p90 {:.4}, coverage {:.3}; 4 rotors in {four:.3}", each.median, each.p90, each.coverage());
         assert!(four >= 0.9, "{four}");
-        let worst = med.iter().copied().fold(0.0, f64::max);
+        assert!(each.coverage() >= 0.9, "{}", each.coverage());
         match method {
-            RpmMethod::Paper => assert!(worst <= 0.06, "{worst}"),
-            RpmMethod::Refined => assert!(worst <= 0.005, "{worst}"),
+            RpmMethod::Paper => assert!(each.median <= 0.05 && each.p90 <= 0.12, "{each:?}"),
+            RpmMethod::Refined => assert!(each.median <= 0.005 && each.p90 <= 0.03, "{each:?}"),
         }
     }
 }

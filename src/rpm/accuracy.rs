@@ -101,6 +101,13 @@ pub fn mean_rpm_errors(scene: &Scene, rows: &[RpmEstimate]) -> (Vec<f64>, usize)
 /// Per-rotor scores: (a) the mean of a job's rotor estimates against the mean rotor RPM, and
 /// (b) each rotor estimate against the true RPM of the nearest true rotor centre.
 pub fn per_rotor_errors(scene: &Scene, rows: &[RpmEstimate]) -> (Accuracy, Accuracy) {
+    let ((a, fa), (b, fb)) = per_rotor_error_lists(scene, rows);
+    (Accuracy::from_errors(a, fa), Accuracy::from_errors(b, fb))
+}
+
+/// The relative errors behind [`per_rotor_errors`] with their denominators (scored jobs, true
+/// rotors of scored jobs), for pooling over scenes.
+pub fn per_rotor_error_lists(scene: &Scene, rows: &[RpmEstimate]) -> ((Vec<f64>, usize), (Vec<f64>, usize)) {
     let (mut mean_err, mut each_err, mut rotors_total, mut frames) = (Vec::new(), Vec::new(), 0, 0);
     for r in rows {
         let Some(truth) = truth_of(scene, r) else { continue };
@@ -129,10 +136,7 @@ pub fn per_rotor_errors(scene: &Scene, rows: &[RpmEstimate]) -> (Accuracy, Accur
             each_err.push((rpm - t).abs() / t);
         }
     }
-    (
-        Accuracy::from_errors(mean_err, frames),
-        Accuracy::from_errors(each_err, rotors_total),
-    )
+    ((mean_err, frames), (each_err, rotors_total))
 }
 
 fn truth_of(scene: &Scene, r: &RpmEstimate) -> Option<crate::synth::DroneTruth> {

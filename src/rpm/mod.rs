@@ -166,6 +166,7 @@ pub fn process_job(batch: &JobBatch, i: usize, cfg: &RpmConfig, method: RpmMetho
 
 /// Each rotor's RPM with the job's method: the paper's over the rotor's own histogram, or the
 /// refined period of the rotor's burst intervals (already in `s.refined.intervals`).
+#[allow(clippy::too_many_arguments)] // the job's pieces, passed apart to keep borrows disjoint
 fn rotor_estimates(
     events: &[JobEvent],
     params: &StageParams,
