@@ -6,6 +6,10 @@
 //! all plain `u32` fields (`#[repr(C)]`, `bytemuck::Pod`). Times inside a job are µs after the
 //! job's look-back start, so they fit `u32`; pixels are indices into the job's box.
 //!
+//! Building: per track, the events inside the union box of its live jobs are kept once, in file
+//! order; a finishing job takes its own (box and span test) from that buffer, and the prefix no
+//! live job needs is dropped.
+//!
 //! Ordering: a job's events are stably sorted by time, so within a job events run in
 //! (time, file order). An event that arrives out of order (real EVT3 streams step back a few
 //! µs) still lands in every live job whose box and span contain it, and takes its place by time.
