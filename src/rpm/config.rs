@@ -53,7 +53,7 @@ impl Default for RpmConfig {
             rotors: 4,
             keep_plots: false,
             reorder_slack_us: 2_000,
-            batch_events: 1 << 22,
+            batch_events: 1 << 20,
             refined: RefinedParams::default(),
         }
     }
@@ -97,6 +97,9 @@ impl RpmConfig {
         }
         if self.per_rotor && self.rotors == 0 {
             return bad("rotors per drone must be at least 1".into());
+        }
+        if !(1..=1 << 30).contains(&self.batch_events) {
+            return bad(format!("batch size {} is not in 1..=2^30 events", self.batch_events));
         }
         if self.reorder_slack_us < 0 {
             return bad("reorder slack must not be negative".into());

@@ -60,6 +60,8 @@ pub struct WalkState {
     /// Per pixel: job-relative time of the last ON and the last OFF event, 0 for none (job
     /// times are ≥ 1). Interleaved so one cache line serves both.
     last: Vec<[u32; 2]>,
+    /// Histogram with a spill cell (for [`period_hist`]).
+    hist: Vec<u32>,
 }
 
 /// Step 3's walk, shared by every histogram: over the pixels where `member(pixel)` is true,
@@ -73,16 +75,18 @@ pub fn for_each_period(
     member: impl Fn(usize) -> bool,
     mut f: impl FnMut(usize, u32, u32),
 ) {
+    // Non-members are marked in the state itself (`last_on = NOT_MEMBER`), so the walk reads
+    // one array per event.
     state.last.clear();
-    state.last.resize(pixels, [0, 0]);
+    state.last.extend((0..pixels).map(|i| if member(i) { [0, 0] } else { [NOT_MEMBER, 0] }));
     let range = params.range_us();
     let last = &mut state.last[..pixels];
     for &e in events {
         let i = e.index();
-        if !member(i) {
+        let s = &mut last[i];
+        if s[0] == NOT_MEMBER {
             continue;
         }
-        let s = &mut last[i];
         if !e.is_on() {
             s[1] = e.t;
             continue;
@@ -98,8 +102,43 @@ pub fn for_each_period(
     }
 }
 
+/// `last_on` of a pixel outside the walk (job times never reach it: they are < 2³¹).
+const NOT_MEMBER: u32 = u32::MAX;
+
+/// `⌊d / b⌋` by a multiply: with `m = ⌈2³²/b⌉`, exact for every `d < 2³² / b`.
+#[derive(Clone, Copy, Debug)]
+pub struct BinDivider {
+    b: u32,
+    m: u64,
+    exact_below: u64,
+}
+
+impl BinDivider {
+    pub fn new(b: u32) -> Self {
+        let b = b.max(1);
+        BinDivider {
+            b,
+            m: (1u64 << 32).div_ceil(b as u64),
+            exact_below: (1u64 << 32) / b as u64,
+        }
+    }
+
+    #[inline]
+    pub fn div(&self, d: u32) -> u32 {
+        if (d as u64) < self.exact_below {
+            ((d as u64 * self.m) >> 32) as u32
+        } else {
+            d / self.b
+        }
+    }
+}
+
 /// Step 3: the ON-to-ON-across-OFF period histogram over the propeller pixels.
 /// `hist` must have `params.bins` cells; it is overwritten.
+///
+/// Same walk as [`for_each_period`], written without data-dependent branches (polarities of
+/// interleaved pixels defeat branch prediction): every event updates its pixel's state by
+/// selects, and an interval that does not count lands in a spill cell past the last bin.
 pub fn period_hist(
     events: &[JobEvent],
     params: &StageParams,
@@ -108,14 +147,34 @@ pub fn period_hist(
     state: &mut WalkState,
     hist: &mut [u32],
 ) {
-    hist.fill(0);
-    let bin_us = params.bin_us;
-    for_each_period(
-        events,
-        params,
-        map.len(),
-        state,
-        |i| thr.is_propeller(map[i]),
-        |_, _, d| hist[(d / bin_us) as usize] += 1,
-    );
+    let bins = params.bins as usize;
+    state.last.clear();
+    state
+        .last
+        .extend(map.iter().map(|&f| if thr.is_propeller(f) { [0, 0] } else { [NOT_MEMBER, 0] }));
+    state.hist.clear();
+    state.hist.resize(bins + 1, 0);
+    let (last, spill_hist) = (&mut state.last[..], &mut state.hist[..bins + 1]);
+    let bin = BinDivider::new(params.bin_us);
+    let range = params.range_us();
+    let w0 = params.window_start;
+    for &e in events {
+        let i = e.index();
+        let [on, off] = last[i];
+        let member = on != NOT_MEMBER;
+        let is_on = e.is_on();
+        let delta = e.t.wrapping_sub(on);
+        let counted = member
+            & is_on
+            & (on != 0)
+            & (off > on)
+            & (e.t > w0)
+            & (delta.wrapping_sub(1) < range.wrapping_sub(1));
+        if counted {
+            spill_hist[(bin.div(delta) as usize).min(bins)] += 1;
+        }
+        // ON sets last_on, OFF sets last_off; a non-member keeps its NOT_MEMBER mark.
+        last[i][(!is_on) as usize] = if is_on & !member { NOT_MEMBER } else { e.t };
+    }
+    hist[..bins].copy_from_slice(&spill_hist[..bins]);
 }
