@@ -10,48 +10,8 @@ use rotorcast::formats::{self, header, Format, OpenOptions};
 use std::hint::black_box;
 use std::path::Path;
 
-/// A FRED-like scene: a few drones whose propellers fire short runs of pixels along rows,
-/// plus sparse background noise, at ~5 M events/s.
 fn synthetic(n: usize) -> EventBatch {
-    let mut b = EventBatch::with_capacity(n);
-    let mut s = 0x9E37_79B9_7F4A_7C15u64;
-    let mut rnd = || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        s
-    };
-    let mut t = 0i64;
-    while b.len() < n {
-        t += 1;
-        for drone in 0..3u64 {
-            let cx = 200 + drone * 350;
-            let cy = 200 + drone * 120;
-            // 1–2 rows of a blade edge: runs of 2–11 pixels.
-            for _ in 0..1 + (rnd() & 1) {
-                let r = rnd();
-                let y = (cy + (r & 63)) as u16;
-                let x0 = (cx + ((r >> 8) & 127)) as u16;
-                let len = 2 + ((r >> 16) % 10) as u16;
-                let p = ((r >> 32) & 1) as u8;
-                for i in 0..len {
-                    if (r >> (40 + i)) & 3 != 0 {
-                        b.t.push(t);
-                        b.x.push(x0 + i);
-                        b.y.push(y);
-                        b.p.push(p);
-                    }
-                }
-            }
-        }
-        let r = rnd();
-        b.t.push(t);
-        b.x.push((r % 1280) as u16);
-        b.y.push(((r >> 20) % 720) as u16);
-        b.p.push(((r >> 40) & 1) as u8);
-    }
-    b.truncate(n);
-    b
+    rotorcast::bench::decode::FredLikeStream::take(n)
 }
 
 fn ours(bytes: &[u8]) -> u64 {
@@ -66,37 +26,12 @@ fn ours(bytes: &[u8]) -> u64 {
     n
 }
 
-/// Our decoder alone on the payload, fed 1 MiB slices like the crate below (no reader, no copy).
 fn ours_decoder(payload: &[u8]) -> u64 {
-    use rotorcast::formats::{evt3::Evt3Decoder, stream::WordDecoder, TimeShift};
-    let mut dec = Evt3Decoder::new(Geometry::GEN41, TimeShift::Default);
-    let mut b = EventBatch::with_capacity(DEFAULT_BATCH);
-    let (mut trig, mut stats) = (Vec::new(), Default::default());
-    let mut n = 0u64;
-    for chunk in payload.chunks(1 << 20) {
-        let mut rest = chunk;
-        while !rest.is_empty() {
-            let used = dec.decode(rest, &mut b, DEFAULT_BATCH, &mut trig, &mut stats);
-            rest = &rest[used..];
-            n += b.len() as u64;
-            black_box(&b);
-            b.clear();
-        }
-    }
-    n
+    rotorcast::bench::decode::evt3_decoder_only(payload)
 }
 
 fn evt3_crate(payload: &[u8]) -> u64 {
-    let mut dec = evt3::Evt3Decoder::new();
-    let mut sink = evt3::ColumnarEventSink::with_cd_capacity(1 << 20);
-    let mut n = 0u64;
-    for chunk in payload.chunks(1 << 20) {
-        dec.decode_bytes_into(chunk, &mut sink);
-        n += sink.cd.len() as u64;
-        black_box(&sink);
-        sink.clear();
-    }
-    n
+    rotorcast::bench::decode::evt3_crate(payload)
 }
 
 fn bench_one(c: &mut Criterion, name: &str, bytes: &[u8]) {

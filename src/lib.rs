@@ -6,6 +6,7 @@
 //! estimates RPM; [`track`] runs the Kalman filters and forecasts; [`eval`] scores forecasts;
 //! [`synth`] makes scenes with ground truth; [`cli`] is the command-line front end.
 
+pub mod bench;
 pub mod cli;
 pub mod error;
 pub mod eval;

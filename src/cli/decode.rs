@@ -3,11 +3,10 @@
 //! p 1 = ON, 0 = OFF), to stdout or OUT. Formats integers by hand into a 1 MiB buffer: printing
 //! is the bottleneck of this command, not decoding.
 
-use super::info::geometry_arg;
 use super::GlobalOpts;
 use crate::error::{Error, Result};
-use crate::events::{EventBatch, Geometry, DEFAULT_BATCH};
-use crate::formats::{self, OpenOptions};
+use crate::events::{EventBatch, DEFAULT_BATCH};
+use crate::formats;
 use clap::Args;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -22,12 +21,8 @@ pub struct DecodeArgs {
     /// Write to this file instead of stdout (`-` = stdout).
     #[arg(long, value_name = "OUT|-")]
     pub csv: Option<PathBuf>,
-    /// Sensor geometry WxH, for files whose header does not say (overrides the header).
-    #[arg(long, value_name = "WxH", value_parser = geometry_arg)]
-    pub geometry: Option<Geometry>,
-    /// Keep times as encoded (no OpenEB time shift).
-    #[arg(long)]
-    pub no_time_shift: bool,
+    #[command(flatten)]
+    pub file: super::EventFileArgs,
 }
 
 /// Append the decimal digits of `v` to `out`.
@@ -66,11 +61,7 @@ pub fn format_lines(b: &EventBatch, range: std::ops::Range<usize>, out: &mut Vec
 }
 
 pub fn run(args: DecodeArgs, _g: &GlobalOpts) -> Result<()> {
-    let opts = OpenOptions {
-        time_shift: !args.no_time_shift,
-        geometry: args.geometry,
-        ts_shift_us: None,
-    };
+    let opts = args.file.open_options();
     let mut src = formats::open(&args.events, &opts)?;
     let (mut w, label): (Box<dyn Write>, PathBuf) = match &args.csv {
         Some(p) if p.as_os_str() != "-" => {

@@ -59,6 +59,8 @@ pub struct EvalArgs {
     /// Bootstrap seed.
     #[arg(long, default_value_t = crate::eval::bootstrap::DEFAULT_SEED)]
     pub seed: u64,
+    #[command(flatten)]
+    pub file: super::EventFileArgs,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -142,14 +144,14 @@ pub fn load_sequences(req: &LoadRequest) -> Result<Loaded> {
 /// Estimate RPM from the events of every sequence that has an event file but no RPM yet
 /// (one sequence at a time: each estimation is parallel inside and streams its file).
 /// Returns the number of sequences estimated.
-pub fn estimate_missing_rpm(loaded: &mut Loaded, per_rotor: bool, quiet: bool) -> Result<usize> {
+pub fn estimate_missing_rpm(loaded: &mut Loaded, per_rotor: bool, open: &crate::formats::OpenOptions, quiet: bool) -> Result<usize> {
     let todo: Vec<usize> = (0..loaded.inputs.len())
         .filter(|&i| loaded.sequences[i].events.is_some() && (loaded.inputs[i].rpm.is_none() || (per_rotor && loaded.inputs[i].rotor_rpm.is_none())))
         .collect();
     let bar = progress(todo.len() as u64, "rpm", quiet);
     for &i in &todo {
         let s = &mut loaded.inputs[i];
-        let estimated = match dataset::estimate_rpm(&loaded.sequences[i], &s.annotations, per_rotor) {
+        let estimated = match dataset::estimate_rpm(&loaded.sequences[i], &s.annotations, per_rotor, open) {
             Ok(e) => e,
             // An event format this build cannot read leaves the RPM methods unavailable there
             // (reported), rather than failing the whole split.
@@ -218,7 +220,7 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
             return Err(Error::Usage("--backend gpu: this build estimates RPM on the CPU only; use --backend cpu or auto".into()));
         }
         let t = Instant::now();
-        let n = estimate_missing_rpm(&mut loaded, per_rotor, g.quiet)?;
+        let n = estimate_missing_rpm(&mut loaded, per_rotor, &args.file.open_options(), g.quiet)?;
         if n > 0 && !g.quiet {
             eprintln!("rotorcast: estimated RPM from events for {n} sequence(s) (backend cpu, paper estimator)");
         }

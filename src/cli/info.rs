@@ -19,12 +19,8 @@ pub struct InfoArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Sensor geometry WxH, for files whose header does not say (overrides the header).
-    #[arg(long, value_name = "WxH", value_parser = geometry_arg)]
-    pub geometry: Option<Geometry>,
-    /// Keep times as encoded (no OpenEB time shift).
-    #[arg(long)]
-    pub no_time_shift: bool,
+    #[command(flatten)]
+    pub file: super::EventFileArgs,
 }
 
 /// clap parser for `--geometry WxH`.
@@ -40,6 +36,8 @@ pub struct Info {
     pub geometry: Geometry,
     pub file_size_bytes: u64,
     pub time_shift: bool,
+    /// A fixed shift subtracted instead of the default (`--event-time-offset-us`).
+    pub time_offset_us: Option<i64>,
     pub events: u64,
     pub events_on: u64,
     pub events_off: u64,
@@ -106,6 +104,7 @@ pub fn gather(path: &Path, opts: &OpenOptions) -> Result<Info> {
         geometry: src.geometry(),
         file_size_bytes,
         time_shift: opts.time_shift,
+        time_offset_us: opts.ts_shift_us.filter(|_| opts.time_shift),
         events: n,
         events_on: on,
         events_off: n - on,
@@ -128,11 +127,7 @@ fn opt(v: Option<i64>) -> String {
 }
 
 pub fn run(args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
-    let opts = OpenOptions {
-        time_shift: !args.no_time_shift,
-        geometry: args.geometry,
-        ts_shift_us: None,
-    };
+    let opts = args.file.open_options();
     let info = gather(&args.events, &opts)?;
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
@@ -161,10 +156,11 @@ pub fn run(args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
             info.format,
             info.geometry,
             info.file_size_bytes,
-            match (info.format == formats::Format::Hdf5.name(), info.time_shift) {
-                (true, _) => "none (HDF5 times are used as stored; compare first/last t with the annotations)",
-                (false, true) => "on (OpenEB default)",
-                (false, false) => "off",
+            match (info.time_offset_us, info.format == formats::Format::Hdf5.name(), info.time_shift) {
+                (Some(us), _, _) => format!("fixed: {us} µs subtracted"),
+                (None, true, _) => "none (HDF5 times are used as stored; compare first/last t with the annotations)".into(),
+                (None, false, true) => "on (OpenEB default)".into(),
+                (None, false, false) => "off".into(),
             },
             info.events,
             info.events_on,

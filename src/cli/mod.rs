@@ -3,6 +3,7 @@
 use crate::error::{Error, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
+pub mod bench;
 pub mod decode;
 pub mod demo;
 pub mod eval;
@@ -34,6 +35,31 @@ pub struct GlobalOpts {
     pub quiet: bool,
 }
 
+/// How event files are opened; shared by every command that reads events.
+#[derive(Args, Clone, Debug, Default)]
+pub struct EventFileArgs {
+    /// Sensor geometry WxH, for files whose header does not say (overrides the header).
+    #[arg(long, value_name = "WxH", value_parser = info::geometry_arg)]
+    pub geometry: Option<crate::events::Geometry>,
+    /// Keep times as encoded (no OpenEB time shift, no `ts_shift_us`).
+    #[arg(long)]
+    pub no_time_shift: bool,
+    /// Subtract this many µs from every event time instead of the default shift (aligns files
+    /// whose times do not match the annotations, e.g. HDF5 files, which are read as stored).
+    #[arg(long, value_name = "US", allow_hyphen_values = true)]
+    pub event_time_offset_us: Option<i64>,
+}
+
+impl EventFileArgs {
+    pub fn open_options(&self) -> crate::formats::OpenOptions {
+        crate::formats::OpenOptions {
+            time_shift: !self.no_time_shift,
+            geometry: self.geometry,
+            ts_shift_us: self.event_time_offset_us,
+        }
+    }
+}
+
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Backend {
     Auto,
@@ -57,6 +83,8 @@ pub enum Command {
     Synth(synth::SynthArgs),
     /// Generate a small synthetic dataset and run the full evaluation on it.
     Demo(demo::DemoArgs),
+    /// Throughput of decoding and RPM beside baselines measured in the same run.
+    Bench(bench::BenchArgs),
 }
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -76,5 +104,6 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Tune(a) => tune::run(a, g),
         Command::Synth(a) => synth::run(a, g),
         Command::Demo(a) => demo::run(a, g),
+        Command::Bench(a) => bench::run(a, g),
     }
 }

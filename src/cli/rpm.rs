@@ -3,7 +3,6 @@
 
 use super::{Backend, GlobalOpts};
 use crate::error::{Error, Result};
-use crate::formats::OpenOptions;
 use crate::fred::annotations::{self, ParseOptions};
 use crate::fred::sequence::{AnnotationFile, Sequence};
 use crate::rpm::output::{write_csv, Columns};
@@ -45,6 +44,8 @@ pub struct RpmArgs {
     /// Percentile of active-pixel counts for the propeller threshold.
     #[arg(long, default_value_t = 70)]
     pub percentile: u32,
+    #[command(flatten)]
+    pub file: super::EventFileArgs,
 }
 
 pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
@@ -75,7 +76,7 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
     let (mut source, boxes_path) = match (&args.sequence, &args.events, &args.boxes) {
         (Some(dir), _, _) => {
             let seq = Sequence::open(dir, AnnotationFile::Coordinates)?;
-            let source = seq.open_events(&OpenOptions::default())?.ok_or_else(|| {
+            let source = seq.open_events(&args.file.open_options())?.ok_or_else(|| {
                 Error::read(
                     dir.join("Event"),
                     std::io::Error::new(std::io::ErrorKind::NotFound, "no events.hdf5 or events.raw: no RPM without events"),
@@ -83,7 +84,7 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
             })?;
             (source, seq.annotations.clone())
         }
-        (None, Some(e), Some(b)) => (crate::formats::open(e, &OpenOptions::default())?, b.clone()),
+        (None, Some(e), Some(b)) => (crate::formats::open(e, &args.file.open_options())?, b.clone()),
         _ => return Err(Error::Usage("give --events FILE --boxes FILE, or --sequence DIR".into())),
     };
     let annotations = annotations::read(&boxes_path, ParseOptions::default())?;

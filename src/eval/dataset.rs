@@ -96,9 +96,10 @@ pub fn estimate_rpm(
     sequence: &Sequence,
     annotations: &crate::fred::annotations::Annotations,
     per_rotor: bool,
+    open: &formats::OpenOptions,
 ) -> Result<Option<(RpmSeries, RotorRpmSeries)>> {
     let cfg = RpmConfig { per_rotor, ..RpmConfig::default() };
-    let Some(mut source) = sequence.open_events(&formats::OpenOptions::default())? else { return Ok(None) };
+    let Some(mut source) = sequence.open_events(open)? else { return Ok(None) };
     let rows = rpm::estimate_sequence(source.as_mut(), annotations, &cfg, RpmMethod::Paper)?;
     Ok(Some(series_from_estimates(&rows)))
 }

@@ -1,0 +1,56 @@
+//! Throughput measurements for `rotorcast bench` and the criterion benches: each stage against a
+//! baseline measured in the same run, on inputs generated here (no dataset needed).
+
+pub mod decode;
+
+/// One measured setting.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Figure {
+    pub stage: String,
+    pub variant: String,
+    pub events: u64,
+    /// Best wall time of the repeats.
+    pub seconds: f64,
+    /// Whether this row is the stage's baseline.
+    pub baseline: bool,
+}
+
+impl Figure {
+    pub fn events_per_s(&self) -> f64 {
+        self.events as f64 / self.seconds
+    }
+}
+
+/// Best wall time of `repeats` runs of `f` (which returns the events it processed).
+pub fn best_of(repeats: usize, mut f: impl FnMut() -> crate::Result<u64>) -> crate::Result<(f64, u64)> {
+    let mut best = f64::INFINITY;
+    let mut n = 0;
+    for _ in 0..repeats.max(1) {
+        let t = std::time::Instant::now();
+        n = f()?;
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    Ok((best, n))
+}
+
+/// A table of figures: each row with its throughput and its ratio to its stage's baseline.
+pub fn format_table(figs: &[Figure]) -> String {
+    let mut s = format!(
+        "{:<14} {:<38} {:>12} {:>10} {:>12} {:>12}\n",
+        "stage", "variant", "events", "seconds", "M events/s", "× baseline"
+    );
+    for f in figs {
+        let base = figs.iter().find(|b| b.stage == f.stage && b.baseline);
+        let ratio = base.map_or(String::from("-"), |b| format!("{:.2}", f.events_per_s() / b.events_per_s()));
+        s.push_str(&format!(
+            "{:<14} {:<38} {:>12} {:>10.4} {:>12.1} {:>12}\n",
+            f.stage,
+            f.variant,
+            f.events,
+            f.seconds,
+            f.events_per_s() / 1e6,
+            if f.baseline { "baseline".to_string() } else { ratio }
+        ));
+    }
+    s
+}

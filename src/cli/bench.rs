@@ -1,0 +1,80 @@
+//! `rotorcast bench`: throughput (events/s) of the decoding and RPM stages on generated
+//! FRED-like inputs, each beside a baseline measured in the same run: EVT 3.0 decoding against
+//! the `evt3` crate, the HDF5 reader and the RPM stage against their own single-thread runs.
+
+use super::GlobalOpts;
+use crate::bench::{self, Figure};
+use crate::error::{Error, Result};
+use crate::rpm::bench::BenchOptions;
+use crate::rpm::RpmMethod;
+use clap::Args;
+use std::path::PathBuf;
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Millions of events for the decoding benches.
+    #[arg(long, default_value_t = 20.0)]
+    pub decode_millions: f64,
+    /// Simulated seconds of the RPM bench's sequence (2 drones, FRED-like background).
+    #[arg(long, default_value_t = 4.0)]
+    pub rpm_seconds: f64,
+    /// Timed runs per setting; the best is reported.
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    /// Only these stages (comma-separated: decode, rpm).
+    #[arg(long, default_value = "decode,rpm")]
+    pub only: String,
+    /// Also write the figures as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
+    let stages: Vec<&str> = args.only.split(',').map(str::trim).collect();
+    if let Some(bad) = stages.iter().find(|s| !["decode", "rpm"].contains(s)) {
+        return Err(Error::Usage(format!("--only: unknown stage {bad:?} (decode, rpm)")));
+    }
+    if !(args.decode_millions > 0.0 && args.rpm_seconds > 0.0) {
+        return Err(Error::Usage("--decode-millions and --rpm-seconds must be positive".into()));
+    }
+    let threads = rayon::current_num_threads();
+    if !g.quiet {
+        eprintln!(
+            "bench: {threads} thread(s), {} repeats, backend cpu (best wall time reported)",
+            args.repeats
+        );
+    }
+    let mut figs: Vec<Figure> = Vec::new();
+    if stages.contains(&"decode") {
+        figs.extend(bench::decode::run((args.decode_millions * 1e6) as usize, args.repeats)?);
+    }
+    if stages.contains(&"rpm") {
+        let mut t = vec![1];
+        if threads > 1 {
+            t.push(threads);
+        }
+        let o = BenchOptions {
+            seconds: args.rpm_seconds,
+            threads: t,
+            methods: vec![RpmMethod::Paper, RpmMethod::Refined],
+            repeats: args.repeats,
+            ..BenchOptions::default()
+        };
+        for f in crate::rpm::bench::run(&o)? {
+            let method = format!("{:?}", f.method).to_lowercase();
+            figs.push(Figure {
+                stage: "rpm".into(),
+                variant: format!("{method} ({} thread{})", f.threads, if f.threads == 1 { "" } else { "s" }),
+                events: f.events,
+                seconds: f.seconds,
+                baseline: f.method == RpmMethod::Paper && f.threads == 1,
+            });
+        }
+    }
+    print!("{}", bench::format_table(&figs));
+    if let Some(p) = &args.json {
+        let text = serde_json::to_string_pretty(&figs).map_err(|e| Error::Runtime(format!("bench JSON: {e}")))?;
+        std::fs::write(p, text).map_err(|e| Error::write(p, e))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,85 @@
+//! The README's main job (`rotorcast demo`) and `rotorcast bench`, run as a user runs them.
+
+use std::process::Command;
+
+fn rotorcast() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_rotorcast"))
+}
+
+#[test]
+fn demo_generates_estimates_and_evaluates_every_method_on_the_same_windows() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let o = rotorcast()
+        .args(["--quiet", "demo", "--sequences", "2", "--duration", "2.5", "--seed", "3", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "demo failed: {}{}", stdout, String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("RPM against the generator's truth"), "{stdout}");
+    let coverage: Vec<f64> = stdout
+        .lines()
+        .filter(|l| l.starts_with("paper (DESIGN.md §4)") || l.starts_with("refined"))
+        .map(|l| l.split('%').nth(2).unwrap().trim().parse().unwrap())
+        .collect();
+    assert_eq!(coverage.len(), 2, "{stdout}");
+    assert!(coverage.iter().all(|&c| c > 80.0), "RPM coverage {coverage:?}");
+    // eval.json: every method scored on the same windows, RPM methods available.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("eval.json")).unwrap()).unwrap();
+    let m = &json["methods"];
+    let windows = m["kalman"]["0.4"]["windows"].as_u64().unwrap();
+    assert!(windows > 50, "{windows} windows");
+    for name in ["linear", "kalman-rpm", "imm", "oracle-rpm"] {
+        assert_eq!(m[name]["0.4"]["windows"].as_u64(), Some(windows), "{name}");
+        assert!(m[name]["0.8"]["ade"].as_f64().unwrap() > 0.0, "{name}");
+    }
+    assert!(out.join("0/rpm.csv").is_file() && out.join("plots").is_dir());
+    // The same seed gives the same numbers.
+    let out2 = dir.path().join("again");
+    let o2 = rotorcast()
+        .args(["--quiet", "demo", "--sequences", "2", "--duration", "2.5", "--seed", "3", "--out"])
+        .arg(&out2)
+        .output()
+        .unwrap();
+    assert!(o2.status.success());
+    let json2: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out2.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(json["methods"], json2["methods"]);
+}
+
+#[test]
+fn demo_refuses_a_folder_that_is_not_empty() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("precious.txt"), "x").unwrap();
+    let o = rotorcast().args(["demo", "--out"]).arg(dir.path()).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("not empty") && err.contains(&*dir.path().to_string_lossy()), "{err}");
+}
+
+#[test]
+fn bench_prints_each_stage_beside_its_baseline() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("bench.json");
+    let o = rotorcast()
+        .args(["--quiet", "bench", "--decode-millions", "0.3", "--rpm-seconds", "0.6", "--repeats", "1", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
+    for row in ["evt3 crate 0.4", "rotorcast reader", "rotorcast ECF reader", "paper (1 thread)", "refined"] {
+        assert!(stdout.contains(row), "missing {row}: {stdout}");
+    }
+    let figs: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let stages: std::collections::BTreeSet<&str> = figs.iter().map(|f| f["stage"].as_str().unwrap()).collect();
+    for stage in &stages {
+        let baselines = figs.iter().filter(|f| f["stage"] == *stage && f["baseline"] == true).count();
+        assert_eq!(baselines, 1, "stage {stage} has one baseline");
+    }
+    assert!(figs.iter().all(|f| f["events"].as_u64().unwrap() > 0 && f["seconds"].as_f64().unwrap() > 0.0));
+    let o = rotorcast().args(["bench", "--only", "gpu"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
