@@ -9,7 +9,7 @@ use super::stream::{Columns, WordDecoder};
 use super::timebase::TimeEncoder;
 use super::TimeShift;
 use crate::error::{Error, Result};
-use crate::events::{DecodeStats, EventBatch, EventSink, Geometry, Trigger};
+use crate::events::{DecodeStats, EventBatch, Geometry, Trigger};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -206,19 +206,7 @@ impl<W: Write> Evt2Writer<W> {
     }
 }
 
-impl<W: Write> EventSink for Evt2Writer<W> {
-    fn write_batch(&mut self, batch: &EventBatch) -> Result<()> {
-        self.write(batch)
-    }
-    fn write_triggers(&mut self, triggers: &[Trigger]) -> Result<()> {
-        self.pending.extend_from_slice(triggers);
-        self.pending.sort_by_key(|t| t.t);
-        Ok(())
-    }
-    fn finish(self: Box<Self>) -> Result<()> {
-        self.finish_into().map(|_| ())
-    }
-}
+super::raw_event_sink!(Evt2Writer);
 
 pub(crate) fn check_geometry(g: Geometry, path: &Path, name: &str) -> Result<()> {
     if g.width == 0 || g.height == 0 || g.width > 2048 || g.height > 2048 {

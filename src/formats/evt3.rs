@@ -14,7 +14,7 @@ use super::stream::{Columns, WordDecoder};
 use super::timebase::TimeEncoder;
 use super::TimeShift;
 use crate::error::{Error, Result};
-use crate::events::{DecodeStats, EventBatch, EventSink, Geometry, Trigger};
+use crate::events::{DecodeStats, EventBatch, Geometry, Trigger};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -403,18 +403,4 @@ impl<W: Write> Evt3Writer<W> {
     }
 }
 
-impl<W: Write> EventSink for Evt3Writer<W> {
-    fn write_batch(&mut self, batch: &EventBatch) -> Result<()> {
-        self.write(batch)
-    }
-
-    fn write_triggers(&mut self, triggers: &[Trigger]) -> Result<()> {
-        self.pending.extend_from_slice(triggers);
-        self.pending.sort_by_key(|t| t.t);
-        Ok(())
-    }
-
-    fn finish(self: Box<Self>) -> Result<()> {
-        self.finish_into().map(|_| ())
-    }
-}
+super::raw_event_sink!(Evt3Writer);
