@@ -144,3 +144,27 @@ fn bad_input_exits_with_code_two_naming_the_file() {
     let out = bin().args(["--quiet", "eval", "--fred"]).arg(tmp.path()).args(["--split", "canonical"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2), "canonical test sequences are not in this folder");
 }
+
+#[test]
+fn a_split_with_absent_sequences_names_the_first_or_skips_them_when_asked() {
+    let tmp = tempfile::tempdir().unwrap();
+    layout(tmp.path(), &[60, 230]); // both in the canonical test split; the other 45 are absent
+    let out = bin().args(["eval", "--fred"]).arg(tmp.path()).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("sequence 8 of split `canonical test`") && err.contains("--skip-missing"), "{err}");
+    let json = tmp.path().join("e.json");
+    let out = bin()
+        .args(["--quiet", "eval", "--skip-missing", "--methods", "linear,kalman", "--json"])
+        .arg(&json)
+        .arg("--fred")
+        .arg(tmp.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let ids: Vec<&str> = v["sequences"].as_array().unwrap().iter().map(|s| s["id"].as_str().unwrap()).collect();
+    assert_eq!(ids, vec!["60", "230"]);
+    // Windows of the two files together: the sum of their own (DESIGN.md §6).
+    assert_eq!(v["methods"]["kalman"]["0.4"]["windows"].as_u64(), Some(3283 + 3467));
+}

@@ -124,6 +124,11 @@ pub fn load_sequences(req: &LoadRequest) -> Result<Loaded> {
         match files {
             Ok(f) => found.push((id, f)),
             Err(e) if skip_missing => skipped.push((id, e.to_string())),
+            Err(Error::Read { path, source }) if split_name != "sequence" => {
+                // Name the split and the way out: a partial download is common.
+                let msg = format!("{source} (sequence {id} of split `{split_name}`; --skip-missing skips absent sequences)");
+                return Err(Error::Read { path, source: std::io::Error::new(source.kind(), msg) });
+            }
             Err(e) => return Err(e),
         }
     }
