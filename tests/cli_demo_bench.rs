@@ -83,3 +83,16 @@ fn bench_prints_each_stage_beside_its_baseline() {
     let o = rotorcast().args(["bench", "--only", "gpu"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn backend_gpu_is_refused_clearly_by_every_rpm_command_and_info_ignores_it() {
+    for cmd in [&["demo"][..], &["bench"], &["rpm", "--sequence", "x"], &["eval", "--sequence", "x"]] {
+        let o = rotorcast().arg("--backend").arg("gpu").args(cmd).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{cmd:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("CPU only"), "{cmd:?}: {err}");
+    }
+    let data = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/gen41_street_evt3.raw");
+    let o = rotorcast().args(["--backend", "gpu", "info", data]).output().unwrap();
+    assert!(o.status.success());
+}

@@ -1,6 +1,6 @@
 //! `rotorcast eval`: score forecasting methods on FRED sequences (DESIGN.md §6, §8).
 
-use super::{Backend, GlobalOpts};
+use super::GlobalOpts;
 use crate::error::{Error, Result};
 use crate::eval::dataset::{self, SequenceFiles};
 use crate::eval::{report, BootstrapOptions, Evaluation, SequenceInput};
@@ -221,9 +221,6 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     }
     let per_rotor = methods.contains(&Method::KalmanRpmRotor);
     if methods.contains(&Method::KalmanRpm) || per_rotor {
-        if g.backend == Backend::Gpu {
-            return Err(Error::Usage("--backend gpu: this build estimates RPM on the CPU only; use --backend cpu or auto".into()));
-        }
         let t = Instant::now();
         let n = estimate_missing_rpm(&mut loaded, per_rotor, &args.file.open_options(), g.quiet)?;
         if n > 0 && !g.quiet {

@@ -24,7 +24,8 @@ pub struct Cli {
 /// Options every command takes.
 #[derive(Args, Clone, Debug)]
 pub struct GlobalOpts {
-    /// Where RPM kernels run: auto picks the GPU when an adapter exists, else the CPU.
+    /// Where the RPM stages run. This version has the CPU path only: `auto` and `cpu` run there
+    /// (and say so), `gpu` is refused.
     #[arg(long, global = true, value_enum, default_value_t = Backend::Auto)]
     pub backend: Backend,
     /// Worker threads (default: all cores).
@@ -96,6 +97,15 @@ pub fn run(cli: Cli) -> Result<()> {
         let _ = rayon::ThreadPoolBuilder::new().num_threads(n).build_global();
     }
     let g = &cli.global;
+    let computes_rpm = matches!(
+        cli.command,
+        Command::Rpm(_) | Command::Eval(_) | Command::Tune(_) | Command::Demo(_) | Command::Bench(_)
+    );
+    if computes_rpm && g.backend == Backend::Gpu {
+        return Err(Error::Usage(
+            "--backend gpu: this version computes RPM on the CPU only; use --backend cpu or auto".into(),
+        ));
+    }
     match cli.command {
         Command::Info(a) => info::run(a, g),
         Command::Decode(a) => decode::run(a, g),

@@ -1,7 +1,7 @@
 //! `rotorcast rpm`: RPM per (track, annotated frame) from an event file and its boxes
 //! (DESIGN.md §8). Writes `time_s,track_id,rpm,samples`, `rpm` empty when a job has no estimate.
 
-use super::{Backend, GlobalOpts};
+use super::GlobalOpts;
 use crate::error::{Error, Result};
 use crate::fred::annotations::{self, ParseOptions};
 use crate::fred::sequence::{AnnotationFile, Sequence};
@@ -49,11 +49,6 @@ pub struct RpmArgs {
 }
 
 pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
-    if g.backend == Backend::Gpu {
-        return Err(Error::Usage(
-            "--backend gpu: this build has no GPU RPM path; use --backend cpu or auto".into(),
-        ));
-    }
     let mut cfg = RpmConfig {
         percentile: args.percentile,
         per_rotor: args.per_rotor,
