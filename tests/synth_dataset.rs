@@ -163,12 +163,24 @@ fn cli_writes_a_dataset_and_rejects_bad_options() {
     let rpm = std::fs::read_to_string(out.join("0/truth_rpm.csv")).unwrap();
     assert!(rpm.lines().skip(1).all(|l| l.split(',').nth(4) == Some("3")));
     for bad in [["--drones", "3-1"], ["--blades", "0"], ["--classes", "zeppelin"]] {
+        let fresh = dir.path().join(format!("bad{}", bad[1]));
         let o = std::process::Command::new(bin)
             .args(["--quiet", "synth", "--out"])
-            .arg(&out)
+            .arg(&fresh)
             .args(bad)
             .output()
             .unwrap();
         assert_eq!(o.status.code(), Some(2), "{bad:?}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(!String::from_utf8_lossy(&o.stderr).contains("not empty"), "{bad:?}");
     }
+    // Never overwrite an existing dataset: a folder that is not empty is refused untouched.
+    let before = std::fs::read(out.join("1/coordinates.txt")).unwrap();
+    let o = std::process::Command::new(bin)
+        .args(["--quiet", "synth", "--seed", "9", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not empty"));
+    assert_eq!(std::fs::read(out.join("1/coordinates.txt")).unwrap(), before);
 }

@@ -43,7 +43,7 @@ pub fn run(args: DemoArgs, g: &GlobalOpts) -> Result<()> {
     let temp;
     let root: PathBuf = match &args.out {
         Some(dir) => {
-            ensure_empty(dir)?;
+            super::ensure_new_or_empty(dir)?;
             dir.clone()
         }
         None => {
@@ -92,20 +92,6 @@ pub fn run(args: DemoArgs, g: &GlobalOpts) -> Result<()> {
         println!("demo: the temporary dataset was removed; `--out DIR` keeps it");
     }
     Ok(())
-}
-
-/// A folder for `--out` must be new or empty, so the demo never mixes with other data.
-fn ensure_empty(dir: &Path) -> Result<()> {
-    match std::fs::read_dir(dir) {
-        Ok(mut entries) => {
-            if entries.next().is_some() {
-                return Err(Error::Usage(format!("--out {}: folder is not empty", dir.display())));
-            }
-            Ok(())
-        }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-        Err(e) => Err(Error::read(dir, e)),
-    }
 }
 
 fn generate(root: &Path, cfg: &DatasetConfig, quiet: bool) -> Result<DatasetSummary> {

@@ -117,3 +117,16 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench(a) => bench::run(a, g),
     }
 }
+
+/// An output folder for generated datasets must be new or empty, so that generating never
+/// overwrites a real dataset's files (sequence folders are named like FRED's).
+pub fn ensure_new_or_empty(dir: &std::path::Path) -> Result<()> {
+    match std::fs::read_dir(dir) {
+        Ok(mut entries) => match entries.next() {
+            None => Ok(()),
+            Some(_) => Err(Error::Usage(format!("--out {}: folder is not empty", dir.display()))),
+        },
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(Error::read(dir, e)),
+    }
+}

@@ -116,6 +116,7 @@ pub fn config(a: &SynthArgs) -> Result<DatasetConfig> {
 }
 
 pub fn run(args: SynthArgs, g: &GlobalOpts) -> Result<()> {
+    super::ensure_new_or_empty(&args.out)?;
     let cfg = config(&args)?;
     let total_us = (cfg.sequences as f64 * cfg.scene.duration_s * 1e6) as u64;
     let bar = if g.quiet {
