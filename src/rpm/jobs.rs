@@ -217,8 +217,7 @@ struct Kept {
 struct TrackBuf {
     /// Union box of this track's live jobs as (x0, y0, width, height); width 0 when none.
     rect: (u32, u32, u32, u32),
-    /// `events[..fill]` are kept; the rest is room that lets the hot loop store every candidate
-    /// and advance `fill` only when it belongs (no branch to mispredict).
+    /// `events[..fill]` are kept; the rest is room for [`TrackBuf::keep_inside`]'s candidates.
     events: Vec<Kept>,
     fill: usize,
     /// Stream position of `events[0]` (positions count kept events since the start).
@@ -226,10 +225,24 @@ struct TrackBuf {
 }
 
 impl TrackBuf {
-    fn reserve_slots(&mut self, n: usize) {
+    /// Keep the events inside `rect` (events in file order).
+    fn keep_inside(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
+        let n = t.len();
         if self.events.len() < self.fill + n {
             self.events.resize(self.fill + n, Kept::default());
         }
+        let (x0, y0, w, h) = self.rect;
+        // Every candidate is stored and `fill` advances only when it belongs: no branch to
+        // mispredict. Unsigned wrap-around makes each range test one comparison.
+        let out = &mut self.events[self.fill..self.fill + n];
+        let mut fill = 0;
+        for j in 0..n {
+            let (xi, yi) = (x[j], y[j]);
+            let inside = ((xi as u32).wrapping_sub(x0) < w) & ((yi as u32).wrapping_sub(y0) < h);
+            out[fill] = Kept { t: t[j], x: xi, y: yi, on: (p[j] != 0) as u32 };
+            fill += inside as usize;
+        }
+        self.fill += fill;
     }
 }
 
@@ -262,8 +275,6 @@ pub struct JobBuilder {
     track_index: std::collections::HashMap<u32, usize>,
     /// Finished jobs, appended as they retire.
     building: Option<JobBatch>,
-    /// Candidate slots every track buffer keeps free during a `push` (its batch length).
-    slots: usize,
     max_t: i64,
     next_change: i64,
     stats: BuildStats,
@@ -297,7 +308,6 @@ impl JobBuilder {
             tracks,
             track_index,
             building: None,
-            slots: 0,
             max_t: i64::MIN,
             next_change: i64::MIN,
             stats: BuildStats::default(),
@@ -316,49 +326,36 @@ impl JobBuilder {
         self.stats.events_seen += ev.len() as u64;
         let n = ev.len();
         let (t, x, y, p) = (&ev.t[..n], &ev.x[..n], &ev.y[..n], &ev.p[..n]);
-        // Hot state in locals: the compiler cannot keep fields of `self` in registers across
-        // the stores below.
-        let mut max_t = self.max_t;
-        let mut next_change = self.next_change;
-        let mut late = 0u64;
-        self.slots = n;
-        for tb in &mut self.tracks {
-            if tb.rect.2 > 0 {
-                tb.reserve_slots(n);
-            }
-        }
-        let mut active = self.active_tracks();
-        for i in 0..n {
-            let ti = t[i];
-            if ti > max_t {
-                max_t = ti;
+        let mut i = 0;
+        while i < n {
+            // The live set only changes when the newest time reaches `next_change`, so the
+            // events before that see fixed track boxes: find that segment, then keep its events
+            // track by track in tight loops.
+            let (next_change, slack) = (self.next_change, self.slack);
+            let mut max_t = self.max_t;
+            let mut late = 0u64;
+            let mut end = i;
+            while end < n {
+                let ti = t[end];
                 if ti >= next_change {
-                    self.max_t = max_t;
-                    self.update_live();
-                    next_change = self.next_change;
-                    active = self.active_tracks();
+                    break;
                 }
-            } else if ti < max_t.saturating_sub(self.slack) {
-                late += 1;
+                late += (ti < max_t.saturating_sub(slack)) as u64;
+                max_t = max_t.max(ti);
+                end += 1;
             }
-            let (xi, yi) = (x[i] as u32, y[i] as u32);
-            let kept = Kept { t: ti, x: x[i], y: y[i], on: (p[i] != 0) as u32 };
-            for &k in &active {
-                let tb = &mut self.tracks[k];
-                let (x0, y0, w, h) = tb.rect;
-                // Unsigned wrap-around makes each range test one comparison.
-                let inside = (xi.wrapping_sub(x0) < w) & (yi.wrapping_sub(y0) < h);
-                tb.events[tb.fill] = kept;
-                tb.fill += inside as usize;
+            self.max_t = max_t;
+            self.stats.late_events += late;
+            for tb in self.tracks.iter_mut().filter(|tb| tb.rect.2 > 0) {
+                tb.keep_inside(&t[i..end], &x[i..end], &y[i..end], &p[i..end]);
             }
+            if end < n {
+                // `next_change > max_t`, so this event is the newest: it moves the live set.
+                self.max_t = t[end];
+                self.update_live();
+            }
+            i = end;
         }
-        self.max_t = max_t;
-        self.stats.late_events += late;
-    }
-
-    /// Tracks with at least one live job with a non-empty box.
-    fn active_tracks(&self) -> Vec<usize> {
-        (0..self.tracks.len()).filter(|&k| self.tracks[k].rect.2 > 0).collect()
     }
 
     /// End of stream: every remaining job (also those never reached) is finished.
@@ -484,7 +481,6 @@ impl JobBuilder {
             self.retire(job);
         }
         self.stats.max_live_jobs = self.stats.max_live_jobs.max(self.live.len());
-        let slots = self.slots;
         for (k, tb) in self.tracks.iter_mut().enumerate() {
             let mut u = (u32::MAX, u32::MAX, 0, 0);
             let mut oldest = tb.base + tb.fill;
@@ -502,9 +498,6 @@ impl JobBuilder {
                 tb.events.copy_within(dead..tb.fill, 0);
                 tb.fill -= dead;
                 tb.base = oldest;
-            }
-            if tb.rect.2 > 0 {
-                tb.reserve_slots(slots);
             }
         }
         self.next_change = self.compute_next_change();
