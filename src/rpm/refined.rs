@@ -88,16 +88,18 @@ pub fn burst_intervals(
     out: &mut Vec<Interval>,
 ) {
     out.clear();
+    // Non-members are marked in the state itself, so the walk reads one array per event.
     state.px.clear();
-    state.px.resize(pixels, Burst::default());
+    state.px.extend((0..pixels).map(|i| Burst { first: if member(i) { 0 } else { NOT_MEMBER }, ..Burst::default() }));
     let range = params.range_us() as f64;
     let w0 = params.window_start as f64;
+    let px = &mut state.px[..pixels];
     for &e in events {
         let i = e.index();
-        if !member(i) {
+        let b = &mut px[i];
+        if b.first == NOT_MEMBER {
             continue;
         }
-        let b = &mut state.px[i];
         if e.is_on() {
             if b.first == 0 {
                 b.first = e.t;
@@ -117,6 +119,9 @@ pub fn burst_intervals(
         }
     }
 }
+
+/// `Burst::first` of a pixel outside the walk (job times never reach it: they are < 2³¹).
+const NOT_MEMBER: u32 = u32::MAX;
 
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Burst {
@@ -238,10 +243,15 @@ pub fn refined_estimate(
     }
     let mut rotor_rpms = Vec::new();
     if let Some(labels) = labels {
-        for r in 0..rotors {
-            let mine: Vec<Interval> =
-                intervals.iter().copied().filter(|iv| labels[iv.pixel as usize] as usize == r).collect();
-            if let Some(p) = period_at_tk(&mine, params, rp) {
+        // Each rotor's intervals, in walk order, bucketed in one pass.
+        let mut by_rotor: Vec<Vec<Interval>> = vec![Vec::new(); rotors];
+        for iv in intervals {
+            if let Some(mine) = by_rotor.get_mut(labels[iv.pixel as usize] as usize) {
+                mine.push(*iv);
+            }
+        }
+        for mine in &by_rotor {
+            if let Some(p) = period_at_tk(mine, params, rp) {
                 rotor_rpms.push(rpm_from_period_us(p, blades));
             }
         }
