@@ -60,8 +60,9 @@ pub struct WalkState {
     /// Per pixel: job-relative time of the last ON and the last OFF event, 0 for none (job
     /// times are ≥ 1). Interleaved so one cache line serves both.
     last: Vec<[u32; 2]>,
-    /// Histogram with a spill cell (for [`period_hist`]).
+    /// Histogram with a spill cell, and the packed per-pixel state (for [`period_hist`]).
     hist: Vec<u32>,
+    packed: Vec<u32>,
 }
 
 /// Step 3's walk, shared by every histogram: over the pixels where `member(pixel)` is true,
@@ -134,11 +135,18 @@ impl BinDivider {
 }
 
 /// Step 3: the ON-to-ON-across-OFF period histogram over the propeller pixels.
-/// `hist` must have `params.bins` cells; it is overwritten.
+/// `hist` must have `params.bins` cells; it is overwritten. `events` are in job order (sorted
+/// by time, as [`super::jobs::JobBuilder`] lays them out).
 ///
 /// Same walk as [`for_each_period`], written without data-dependent branches (polarities of
 /// interleaved pixels defeat branch prediction): every event updates its pixel's state by
 /// selects, and an interval that does not count lands in a spill cell past the last bin.
+///
+/// The state is one `u32` per pixel, `(last_on << 1) | off_since`, half the size of
+/// `[last_on, last_off]` so that a large box's state stays in L1: because times do not
+/// decrease, `last_off > last_on` holds exactly when an OFF later than `last_on` came after it.
+/// (`(last_on << 1) | 1` cannot reach [`NOT_MEMBER`]: that needs `last_on = 2³¹ − 1`, the
+/// largest job time, after which no OFF is later.)
 pub fn period_hist(
     events: &[JobEvent],
     params: &StageParams,
@@ -148,33 +156,36 @@ pub fn period_hist(
     hist: &mut [u32],
 ) {
     let bins = params.bins as usize;
-    state.last.clear();
+    state.packed.clear();
     state
-        .last
-        .extend(map.iter().map(|&f| if thr.is_propeller(f) { [0, 0] } else { [NOT_MEMBER, 0] }));
+        .packed
+        .extend(map.iter().map(|&f| if thr.is_propeller(f) { 0 } else { NOT_MEMBER }));
     state.hist.clear();
     state.hist.resize(bins + 1, 0);
-    let (last, spill_hist) = (&mut state.last[..], &mut state.hist[..bins + 1]);
+    let (last, spill_hist) = (&mut state.packed[..], &mut state.hist[..bins + 1]);
     let bin = BinDivider::new(params.bin_us);
     let range = params.range_us();
     let w0 = params.window_start;
     for &e in events {
         let i = e.index();
-        let [on, off] = last[i];
-        let member = on != NOT_MEMBER;
+        let s = last[i];
+        let member = s != NOT_MEMBER;
+        let (on, off_since) = (s >> 1, s & 1 == 1);
         let is_on = e.is_on();
         let delta = e.t.wrapping_sub(on);
         let counted = member
             & is_on
             & (on != 0)
-            & (off > on)
+            & off_since
             & (e.t > w0)
             & (delta.wrapping_sub(1) < range.wrapping_sub(1));
         if counted {
             spill_hist[(bin.div(delta) as usize).min(bins)] += 1;
         }
-        // ON sets last_on, OFF sets last_off; a non-member keeps its NOT_MEMBER mark.
-        last[i][(!is_on) as usize] = if is_on & !member { NOT_MEMBER } else { e.t };
+        // ON: last_on = t, no OFF since; OFF: note it when later than last_on. A non-member
+        // keeps its NOT_MEMBER mark.
+        let next = if is_on { e.t << 1 } else { s | (e.t > on) as u32 };
+        last[i] = if member { next } else { s };
     }
     hist[..bins].copy_from_slice(&spill_hist[..bins]);
 }
