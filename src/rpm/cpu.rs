@@ -36,35 +36,21 @@ impl Threshold {
 
 /// Step 2: nearest-rank percentile over the active pixels' counts. The rank is computed in
 /// integers, `⌈pct·|A|/100⌉`, so it has no floating-point edge cases. `scratch` is reused.
-///
-/// By counting, not selecting: `scratch[v]` = pixels with count `v`, then the ascending walk
-/// stops at the rank. That is O(pixels + max count), and the max count is at most the job's
-/// window events, which the stages read anyway.
 pub fn threshold(map: &[u32], percentile: u32, scratch: &mut Vec<u32>) -> Threshold {
-    let (active, max) = map.iter().fold((0u32, 0u32), |(a, m), &f| (a + (f > 0) as u32, m.max(f)));
+    scratch.clear();
+    scratch.extend(map.iter().copied().filter(|&f| f > 0));
+    let active = scratch.len() as u32;
     if active == 0 {
         return Threshold::default();
     }
-    let rank = (percentile as u64 * active as u64).div_ceil(100).max(1);
-    scratch.clear();
-    scratch.resize(max as usize + 1, 0);
-    for &f in map {
-        scratch[f as usize] += 1;
-    }
-    // `below`: active pixels with a count under `v`.
-    let mut below = 0u64;
-    let mut tau = max;
-    for (v, &n) in scratch.iter().enumerate().skip(1) {
-        if below + n as u64 >= rank {
-            tau = v as u32;
-            break;
-        }
-        below += n as u64;
-    }
+    let rank = (percentile as u64 * active as u64).div_ceil(100).max(1) as usize;
+    let (_, tau, _) = scratch.select_nth_unstable(rank - 1);
+    let tau = *tau;
+    let propeller = map.iter().filter(|&&f| f > 0 && f >= tau).count() as u32;
     Threshold {
         active,
         tau,
-        propeller: active - below as u32,
+        propeller,
     }
 }
 
