@@ -222,9 +222,15 @@ fn median_in_band(intervals: &[Interval], centre: f64, rel: f64) -> Option<f64> 
     if v.is_empty() {
         return None;
     }
-    v.sort_by(f64::total_cmp);
+    // Selection, not a sort: the middle values are the same.
     let n = v.len();
-    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+    let (lower, &mut mid, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
+    Some(if n % 2 == 1 {
+        mid
+    } else {
+        let below = lower.iter().copied().max_by(f64::total_cmp).unwrap_or(mid);
+        0.5 * (below + mid)
+    })
 }
 
 /// The refined estimate of one job from its propeller pixels' burst intervals and (optionally)
