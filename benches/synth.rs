@@ -1,5 +1,5 @@
 //! Generation speed of the synthetic scene generator (events/s) and the time to write the demo
-//! dataset. Record figures in docs/bench-synth.md.
+//! dataset. Record figures in BENCHMARKS.md.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rotorcast::events::EventBatch;

@@ -66,7 +66,7 @@ fn paper_estimates_nearly_every_frame_within_its_known_bias() {
     assert!(a.coverage() >= 0.8, "coverage {}", a.coverage());
     // The goal is a median ≤ 3 %; on these scenes the paper's definition sits at ≈ 3.9 %
     // (ON bursts spread over the edge-crossing time shorten its interval, the 100 ms window
-    // lags RPM bursts, and its single peak picks one rotor, not their mean). See docs/bench-rpm.md.
+    // lags RPM bursts, and its single peak picks one rotor, not their mean). See BENCHMARKS.md.
     assert!(a.median <= 0.05, "median {}", a.median);
     assert!(a.p90 <= 0.10, "p90 {}", a.p90);
 }

@@ -285,7 +285,7 @@ pub fn open_seekable(path: &Path, opts: &OpenOptions) -> Result<Box<dyn Seekable
         if let Some(g) = opts.geometry {
             s.set_geometry(g);
         }
-        // HDF5 times are used as stored (docs/hdf5.md); only an explicit shift applies.
+        // HDF5 times are used as stored (README, HDF5 section); only an explicit shift applies.
         let shift = match opts.shift() {
             TimeShift::Fixed(s) => s,
             TimeShift::None | TimeShift::Default => 0,

@@ -119,22 +119,3 @@ pub fn run(o: &BenchOptions) -> Result<Vec<BenchFigure>> {
     }
     Ok(out)
 }
-
-/// A plain-text table of the figures, with the 50 M events/s goal as the baseline.
-pub fn format_table(figs: &[BenchFigure]) -> String {
-    let mut s = String::from("rpm stage (job building + RPM), synthetic FRED-like sequence\n");
-    s.push_str("method   threads  events      jobs  best s   M events/s  vs 50 M/s goal\n");
-    for f in figs {
-        s.push_str(&format!(
-            "{:<8} {:>7}  {:>10}  {:>4}  {:>6.3}  {:>10.1}  {:>5.2}×\n",
-            format!("{:?}", f.method).to_lowercase(),
-            f.threads,
-            f.events,
-            f.jobs,
-            f.seconds,
-            f.events_per_s / 1e6,
-            f.events_per_s / 50e6
-        ));
-    }
-    s
-}

@@ -97,7 +97,7 @@ pub struct Noise {
 
 impl Default for Noise {
     /// The shipped defaults: tuned on FRED's canonical-train annotations of sequences 0 and 132
-    /// (docs/bench-eval.md). r_v is large because FRED's hand-drawn, whole-pixel boxes make the
+    /// (BENCHMARKS.md). r_v is large because FRED's hand-drawn, whole-pixel boxes make the
     /// finite-difference velocity very noisy; the filter then learns velocity from positions.
     fn default() -> Self {
         Self {

@@ -49,7 +49,7 @@ pub struct RpmNorm {
 
 impl Default for RpmNorm {
     /// Tuned on a synthetic training set (`rotorcast synth --seed 1000 --sequences 8
-    /// --duration 30`) with the default noise fixed (docs/bench-eval.md).
+    /// --duration 30`) with the default noise fixed (BENCHMARKS.md).
     fn default() -> Self {
         Self {
             range: RangeMode::Track {
