@@ -225,6 +225,55 @@ impl EventSource for VecSource {
     }
 }
 
+/// Counts what passes through a source: events, and the first and last time seen (for event
+/// rates per sequence; FRED has heavily subsampled files that users need to see).
+pub struct Metered<'a> {
+    inner: &'a mut dyn EventSource,
+    pub events: u64,
+    pub t_first: Option<i64>,
+    pub t_last: Option<i64>,
+}
+
+impl<'a> Metered<'a> {
+    pub fn new(inner: &'a mut dyn EventSource) -> Self {
+        Metered {
+            inner,
+            events: 0,
+            t_first: None,
+            t_last: None,
+        }
+    }
+
+    /// Mean events per second between the first and last event (`None` below two distinct times).
+    pub fn rate_per_s(&self) -> Option<f64> {
+        match (self.t_first, self.t_last) {
+            (Some(a), Some(b)) if b > a => Some(self.events as f64 / ((b - a) as f64 / 1e6)),
+            _ => None,
+        }
+    }
+}
+
+impl EventSource for Metered<'_> {
+    fn geometry(&self) -> Geometry {
+        self.inner.geometry()
+    }
+    fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
+        let more = self.inner.next_batch(batch, max)?;
+        if let (Some(&a), Some(&b)) = (batch.t.first(), batch.t.last()) {
+            self.t_first.get_or_insert(a);
+            self.t_last = Some(b);
+            self.events += batch.len() as u64;
+        }
+        Ok(more)
+    }
+    fn take_triggers(&mut self) -> Vec<Trigger> {
+        self.inner.take_triggers()
+    }
+    fn stats(&self) -> DecodeStats {
+        self.inner.stats()
+    }
+}
+
 /// Read a whole source into memory. Only for tests and small files: the pipeline streams.
 pub fn read_all(source: &mut dyn EventSource) -> Result<(EventBatch, Vec<Trigger>)> {
     let mut all = EventBatch::default();
@@ -261,5 +310,16 @@ mod tests {
         assert_eq!(sizes, vec![4, 4, 2]);
         let mut src = VecSource::new(Geometry::GEN3, events.clone(), vec![]);
         assert_eq!(read_all(&mut src).unwrap().0, events);
+    }
+
+    #[test]
+    fn metered_source_counts_events_and_their_time_span() {
+        let events: EventBatch = (0..=1000).map(|i| Event { t: 1000 * i, x: 0, y: 0, p: 1 }).collect();
+        let mut inner = VecSource::new(Geometry::GEN3, events, vec![]);
+        let mut m = Metered::new(&mut inner);
+        let (all, _) = read_all(&mut m).unwrap();
+        assert_eq!((m.events, m.t_first, m.t_last), (1001, Some(0), Some(1_000_000)));
+        assert_eq!(m.rate_per_s(), Some(1001.0));
+        assert_eq!(all.len(), 1001);
     }
 }

@@ -26,4 +26,11 @@ fn every_method_runs_on_a_synthetic_sequence_on_the_same_windows() {
         assert!(v["methods"][m]["unavailable"].as_array().unwrap().is_empty(), "{m}");
     }
     assert!(v["timings_s"]["rpm"].as_f64().is_some());
+    // Without --quiet, eval reports each sequence's events and rate as it reads them; the
+    // count must be the file's (decoded independently here).
+    let mut src = rotorcast::formats::open(&root.join("0/Event/events.raw"), &Default::default()).unwrap();
+    let n = rotorcast::events::read_all(&mut *src).unwrap().0.len();
+    let out = Command::new(bin).args(["eval", "--methods", "kalman-rpm", "--fred"]).arg(&root).args(["--split", "all"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&format!("sequence 0: {n} events read, ")) && err.contains(" M events/s"), "{err}");
 }

@@ -169,7 +169,14 @@ pub fn estimate_missing_rpm(loaded: &mut Loaded, per_rotor: bool, open: &crate::
             Err(e) => return Err(e),
         };
         bar.inc(1);
-        let Some((rpm, rotors)) = estimated else { continue };
+        let Some((rpm, rotors, read)) = estimated else { continue };
+        if !quiet {
+            // Rates per sequence make subsampled recordings visible (FRED issue #12).
+            let rate = read.rate_per_s.map_or("-".into(), |r| format!("{:.2} M", r / 1e6));
+            bar.suspend(|| {
+                eprintln!("rotorcast: sequence {}: {} events read, {rate} events/s", s.id, read.events)
+            });
+        }
         if s.rpm.is_none() {
             s.rpm = Some(rpm);
         }

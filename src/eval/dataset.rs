@@ -91,17 +91,27 @@ pub fn load(id: &str, files: &SequenceFiles, rpm_override: Option<&Path>) -> Res
 /// paper's estimator (DESIGN.md §4), streaming, with the sequence's time shift
 /// (`events.raw.tmp_index`). `None` when the sequence has no event file. Jobs without an
 /// estimate are absent from the series; rotors without an estimate are left out of that
-/// frame's list.
+/// frame's list. Also returns what was read: events and their mean rate.
 pub fn estimate_rpm(
     sequence: &Sequence,
     annotations: &crate::fred::annotations::Annotations,
     per_rotor: bool,
     open: &formats::OpenOptions,
-) -> Result<Option<(RpmSeries, RotorRpmSeries)>> {
+) -> Result<Option<(RpmSeries, RotorRpmSeries, EventsRead)>> {
     let cfg = RpmConfig { per_rotor, ..RpmConfig::default() };
     let Some(mut source) = sequence.open_events(open)? else { return Ok(None) };
-    let rows = rpm::estimate_sequence(source.as_mut(), annotations, &cfg, RpmMethod::Paper)?;
-    Ok(Some(series_from_estimates(&rows)))
+    let mut metered = crate::events::Metered::new(source.as_mut());
+    let rows = rpm::estimate_sequence(&mut metered, annotations, &cfg, RpmMethod::Paper)?;
+    let read = EventsRead { events: metered.events, rate_per_s: metered.rate_per_s() };
+    let (rpm, rotors) = series_from_estimates(&rows);
+    Ok(Some((rpm, rotors, read)))
+}
+
+/// Events read from a sequence's file while estimating its RPM.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EventsRead {
+    pub events: u64,
+    pub rate_per_s: Option<f64>,
 }
 
 /// RPM series from `rpm` rows.
