@@ -142,25 +142,7 @@ impl Container {
         out: &mut EventBatch,
     ) -> Result<()> {
         let m = self.chunks[i].events;
-        let base = out.len();
-        out.t.resize(base + m, 0);
-        out.x.resize(base + m, 0);
-        out.y.resize(base + m, 0);
-        out.p.resize(base + m, 0);
-        let res = self.decode_chunk(
-            i,
-            buf,
-            OutColumns {
-                t: &mut out.t[base..],
-                x: &mut out.x[base..],
-                y: &mut out.y[base..],
-                p: &mut out.p[base..],
-            },
-        );
-        if res.is_err() {
-            out.truncate(base);
-        }
-        res
+        super::ecf::append_with(out, m, |cols| self.decode_chunk(i, buf, cols))
     }
 
     fn corrupt(&self, i: usize, c: &ChunkInfo, at: usize, msg: impl std::fmt::Display) -> Error {

@@ -122,27 +122,34 @@ pub struct OutColumns<'a> {
     pub p: &'a mut [u8],
 }
 
-/// Decode a whole stream, appending its `n` events to `out`. Returns `n`.
-pub fn decode(stream: &[u8], out: &mut EventBatch) -> Result<usize, EcfError> {
-    let n = header(stream)?.n;
+/// Grow `out` by `n` zeroed events and let `fill` write them; on error `out` is left as it was,
+/// so a corrupt chunk never leaves half-decoded events behind.
+pub fn append_with<T, E>(
+    out: &mut EventBatch,
+    n: usize,
+    fill: impl FnOnce(OutColumns<'_>) -> Result<T, E>,
+) -> Result<T, E> {
     let base = out.len();
     out.t.resize(base + n, 0);
     out.x.resize(base + n, 0);
     out.y.resize(base + n, 0);
     out.p.resize(base + n, 0);
-    let res = decode_into(
-        stream,
-        OutColumns {
-            t: &mut out.t[base..],
-            x: &mut out.x[base..],
-            y: &mut out.y[base..],
-            p: &mut out.p[base..],
-        },
-    );
+    let res = fill(OutColumns {
+        t: &mut out.t[base..],
+        x: &mut out.x[base..],
+        y: &mut out.y[base..],
+        p: &mut out.p[base..],
+    });
     if res.is_err() {
         out.truncate(base);
     }
     res
+}
+
+/// Decode a whole stream, appending its `n` events to `out`. Returns `n`.
+pub fn decode(stream: &[u8], out: &mut EventBatch) -> Result<usize, EcfError> {
+    let n = header(stream)?.n;
+    append_with(out, n, |cols| decode_into(stream, cols))
 }
 
 /// Decode a stream into columns whose length must equal the header's `n` (see [`header`]);
