@@ -14,24 +14,38 @@ pub struct FrameRpm {
     pub rotor_rpm: Vec<f64>,
 }
 
-/// `truth_rpm.csv` keyed by (track id, frame k). Errors name the file and line.
-pub fn read_rpm(path: &Path) -> Result<BTreeMap<(u32, i64), FrameRpm>> {
+/// Call `row(fields, bad)` for each data line of a CSV whose first line must be `header` and
+/// whose lines have as many fields; `bad(msg)` makes an error naming the file and line.
+fn for_each_row(
+    path: &Path,
+    header: &str,
+    mut row: impl FnMut(&[&str], &dyn Fn(&str) -> Error) -> Result<()>,
+) -> Result<()> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::read(path, e))?;
     let mut lines = text.lines().enumerate();
     match lines.next() {
-        Some((_, h)) if h.trim() == "k,time_s,track_id,rotor,blades,rpm,mean_rpm" => {}
-        _ => return Err(Error::parse(path, 1, "expected header k,time_s,track_id,rotor,blades,rpm,mean_rpm")),
+        Some((_, h)) if h.trim() == header => {}
+        _ => return Err(Error::parse(path, 1, format!("expected header {header}"))),
     }
-    let mut out: BTreeMap<(u32, i64), FrameRpm> = BTreeMap::new();
+    let fields = header.split(',').count();
     for (i, line) in lines {
         if line.trim().is_empty() {
             continue;
         }
         let bad = |m: &str| Error::parse(path, i + 1, format!("{m}: {line:?}"));
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        if f.len() != 7 {
-            return Err(bad("expected 7 fields"));
+        if f.len() != fields {
+            return Err(bad(&format!("expected {fields} fields")));
         }
+        row(&f, &bad)?;
+    }
+    Ok(())
+}
+
+/// `truth_rpm.csv` keyed by (track id, frame k). Errors name the file and line.
+pub fn read_rpm(path: &Path) -> Result<BTreeMap<(u32, i64), FrameRpm>> {
+    let mut out: BTreeMap<(u32, i64), FrameRpm> = BTreeMap::new();
+    for_each_row(path, "k,time_s,track_id,rotor,blades,rpm,mean_rpm", |f, bad| {
         let k: i64 = f[0].parse().map_err(|_| bad("bad frame index"))?;
         let time_s: f64 = f[1].parse().map_err(|_| bad("bad time"))?;
         let track: u32 = f[2].parse().map_err(|_| bad("bad track id"))?;
@@ -44,33 +58,21 @@ pub fn read_rpm(path: &Path) -> Result<BTreeMap<(u32, i64), FrameRpm>> {
             return Err(bad("rotor rows out of order"));
         }
         e.rotor_rpm.push(rpm);
-    }
+        Ok(())
+    })?;
     Ok(out)
 }
 
 /// `truth_track.csv` keyed by (track id, frame k): the true centre (x, y) in pixels.
 pub fn read_track(path: &Path) -> Result<BTreeMap<(u32, i64), (f64, f64)>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::read(path, e))?;
-    let mut lines = text.lines().enumerate();
-    match lines.next() {
-        Some((_, h)) if h.trim() == "k,time_s,track_id,cx,cy" => {}
-        _ => return Err(Error::parse(path, 1, "expected header k,time_s,track_id,cx,cy")),
-    }
     let mut out = BTreeMap::new();
-    for (i, line) in lines {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let bad = |m: &str| Error::parse(path, i + 1, format!("{m}: {line:?}"));
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        if f.len() != 5 {
-            return Err(bad("expected 5 fields"));
-        }
+    for_each_row(path, "k,time_s,track_id,cx,cy", |f, bad| {
         let k: i64 = f[0].parse().map_err(|_| bad("bad frame index"))?;
         let track: u32 = f[2].parse().map_err(|_| bad("bad track id"))?;
         let cx: f64 = f[3].parse().map_err(|_| bad("bad cx"))?;
         let cy: f64 = f[4].parse().map_err(|_| bad("bad cy"))?;
         out.insert((track, k), (cx, cy));
-    }
+        Ok(())
+    })?;
     Ok(out)
 }
