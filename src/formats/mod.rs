@@ -429,19 +429,11 @@ pub fn open_reader<R: Read + Seek + Send + 'static>(
 
 /// Create an event file of `format` at `path` (buffered; call `finish` to flush).
 pub fn create(path: &Path, format: Format, geometry: Geometry) -> Result<Box<dyn EventSink>> {
+    if format == Format::Hdf5 {
+        return Ok(Box::new(hdf5::create(path, geometry)?));
+    }
     let f = File::create(path).map_err(|e| Error::write(path, e))?;
-    let w = BufWriter::with_capacity(1 << 20, f);
-    Ok(match format {
-        Format::Evt3 => Box::new(evt3::Evt3Writer::with_path(w, geometry, path)?),
-        Format::Evt2 => Box::new(evt2::Evt2Writer::with_path(w, geometry, path)?),
-        Format::Evt21 => Box::new(evt21::Evt21Writer::with_path(w, geometry, false, path)?),
-        Format::Evt21Legacy => Box::new(evt21::Evt21Writer::with_path(w, geometry, true, path)?),
-        Format::Dat => Box::new(dat::DatWriter::with_path(w, geometry, path)?),
-        Format::Hdf5 => {
-            drop(w);
-            Box::new(hdf5::create(path, geometry)?)
-        }
-    })
+    raw_sink(BufWriter::with_capacity(1 << 20, f), format, geometry, path)
 }
 
 /// Encode events into an in-memory file of `format` (tests, fuzzing, examples).
@@ -451,38 +443,31 @@ pub fn encode_to_vec(
     events: &EventBatch,
     triggers: &[Trigger],
 ) -> Result<Vec<u8>> {
-    let label = Path::new("<memory>");
-    let out = Vec::new();
+    let mut out = Vec::new();
+    let mut sink = raw_sink(&mut out, format, geometry, Path::new("<memory>"))?;
+    sink.write_triggers(triggers)?;
+    sink.write_batch(events)?;
+    sink.finish()?;
+    Ok(out)
+}
+
+/// The writer of a stream format over any `Write`; `path` names it in errors.
+fn raw_sink<'a, W: std::io::Write + 'a>(
+    w: W,
+    format: Format,
+    geometry: Geometry,
+    path: &Path,
+) -> Result<Box<dyn EventSink + 'a>> {
     Ok(match format {
-        Format::Evt3 => {
-            let mut w = evt3::Evt3Writer::with_path(out, geometry, label)?;
-            w.write_triggers(triggers)?;
-            w.write(events)?;
-            w.finish_into()?
-        }
-        Format::Evt2 => {
-            let mut w = evt2::Evt2Writer::with_path(out, geometry, label)?;
-            w.write_triggers(triggers)?;
-            w.write(events)?;
-            w.finish_into()?
-        }
-        Format::Evt21 | Format::Evt21Legacy => {
-            let legacy = format == Format::Evt21Legacy;
-            let mut w = evt21::Evt21Writer::with_path(out, geometry, legacy, label)?;
-            w.write_triggers(triggers)?;
-            w.write(events)?;
-            w.finish_into()?
-        }
-        Format::Dat => {
-            let mut w = dat::DatWriter::with_path(out, geometry, label)?;
-            w.write_triggers(triggers)?;
-            w.write(events)?;
-            w.finish_into()?
-        }
+        Format::Evt3 => Box::new(evt3::Evt3Writer::with_path(w, geometry, path)?),
+        Format::Evt2 => Box::new(evt2::Evt2Writer::with_path(w, geometry, path)?),
+        Format::Evt21 => Box::new(evt21::Evt21Writer::with_path(w, geometry, false, path)?),
+        Format::Evt21Legacy => Box::new(evt21::Evt21Writer::with_path(w, geometry, true, path)?),
+        Format::Dat => Box::new(dat::DatWriter::with_path(w, geometry, path)?),
         Format::Hdf5 => {
             return Err(Error::unsupported(
-                label,
-                "HDF5 is written to a file path (formats::create), not to memory",
+                path,
+                "HDF5 is written to a file path (formats::create), not to a byte stream",
             ))
         }
     })
