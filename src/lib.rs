@@ -3,7 +3,7 @@
 //!
 //! Data flow (DESIGN.md §2): [`formats`] decode files into [`events`] batches; [`fred`] parses
 //! annotations and finds sequence files; [`rpm`] builds jobs (track, frame, box, window) and
-//! estimates RPM; [`track`] runs the Kalman filters and forecasts; [`eval`] scores forecasts;
+//! estimates RPM on the CPU, or with [`gpu`]'s WGSL kernels; [`track`] runs the Kalman filters and forecasts; [`eval`] scores forecasts;
 //! [`synth`] makes scenes with ground truth; [`cli`] is the command-line front end.
 
 pub mod bench;
@@ -13,6 +13,7 @@ pub mod eval;
 pub mod events;
 pub mod formats;
 pub mod fred;
+pub mod gpu;
 pub mod rpm;
 pub mod synth;
 pub mod track;

@@ -10,7 +10,7 @@ use crate::formats::{self, OpenOptions};
 use crate::fred::annotations::{self, ParseOptions};
 use crate::rpm::accuracy::{mean_rpm_errors, per_rotor_error_lists, scene_config, Accuracy};
 use crate::rpm::output::{write_csv, Columns};
-use crate::rpm::{estimate_sequence, RpmConfig, RpmMethod};
+use crate::rpm::{estimate_sequence_on, BatchStages, RpmConfig, RpmMethod};
 use crate::synth::{write_dataset_with_progress, DatasetConfig, DatasetSummary};
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -57,7 +57,8 @@ pub fn run(args: DemoArgs, g: &GlobalOpts) -> Result<()> {
 
     let summary = generate(&root, &cfg, g.quiet)?;
     let t_gen = start.elapsed().as_secs_f64();
-    let rpm_table = rpm_against_truth(&summary, &cfg, g.quiet)?;
+    let stages = super::backend::open_stages(g)?;
+    let rpm_table = rpm_against_truth(&summary, &cfg, &stages, g.quiet)?;
     let t_rpm = start.elapsed().as_secs_f64() - t_gen;
     println!("{rpm_table}");
 
@@ -82,9 +83,10 @@ pub fn run(args: DemoArgs, g: &GlobalOpts) -> Result<()> {
     super::eval::run(eval, g)?;
     let total = start.elapsed().as_secs_f64();
     println!(
-        "demo: {} sequences, {} events; generation {t_gen:.1} s, RPM {t_rpm:.1} s, total {total:.1} s (backend cpu)",
+        "demo: {} sequences, {} events; generation {t_gen:.1} s, RPM {t_rpm:.1} s, total {total:.1} s ({})",
         summary.sequences.len(),
-        summary.events()
+        summary.events(),
+        stages.describe()
     );
     if keep {
         println!("demo: dataset, eval.json, eval.csv and plots/ are in {}", root.display());
@@ -126,7 +128,7 @@ fn generate(root: &Path, cfg: &DatasetConfig, quiet: bool) -> Result<DatasetSumm
 /// Estimate RPM from each written event file with both estimators, score them against the
 /// scene's truth, and leave the paper estimator's rows (with per-rotor columns) as
 /// `<id>/rpm.csv`, which `eval` then reads instead of estimating again.
-fn rpm_against_truth(summary: &DatasetSummary, cfg: &DatasetConfig, quiet: bool) -> Result<String> {
+fn rpm_against_truth(summary: &DatasetSummary, cfg: &DatasetConfig, stages: &dyn BatchStages, quiet: bool) -> Result<String> {
     let bar = super::eval::progress(summary.sequences.len() as u64, "rpm", quiet);
     let mut paper = Vec::new();
     let mut refined = Vec::new();
@@ -139,7 +141,7 @@ fn rpm_against_truth(summary: &DatasetSummary, cfg: &DatasetConfig, quiet: bool)
         let rpm_cfg = scene_config(&scene, &RpmConfig { per_rotor: true, ..RpmConfig::default() });
         let run = |method| -> Result<_> {
             let mut src = formats::open(&events, &OpenOptions::default())?;
-            estimate_sequence(src.as_mut(), &boxes, &rpm_cfg, method)
+            Ok(estimate_sequence_on(stages, src.as_mut(), &boxes, &rpm_cfg, method, &mut |_| {})?.0)
         };
         let rows = run(RpmMethod::Paper)?;
         let (e, f) = mean_rpm_errors(&scene, &rows);

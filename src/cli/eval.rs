@@ -149,14 +149,20 @@ pub fn load_sequences(req: &LoadRequest) -> Result<Loaded> {
 /// Estimate RPM from the events of every sequence that has an event file but no RPM yet
 /// (one sequence at a time: each estimation is parallel inside and streams its file).
 /// Returns the number of sequences estimated.
-pub fn estimate_missing_rpm(loaded: &mut Loaded, per_rotor: bool, open: &crate::formats::OpenOptions, quiet: bool) -> Result<usize> {
+pub fn estimate_missing_rpm(
+    loaded: &mut Loaded,
+    per_rotor: bool,
+    open: &crate::formats::OpenOptions,
+    stages: &dyn crate::rpm::BatchStages,
+    quiet: bool,
+) -> Result<usize> {
     let todo: Vec<usize> = (0..loaded.inputs.len())
         .filter(|&i| loaded.sequences[i].events.is_some() && (loaded.inputs[i].rpm.is_none() || (per_rotor && loaded.inputs[i].rotor_rpm.is_none())))
         .collect();
     let bar = progress(todo.len() as u64, "rpm", quiet);
     for &i in &todo {
         let s = &mut loaded.inputs[i];
-        let estimated = match dataset::estimate_rpm(&loaded.sequences[i], &s.annotations, per_rotor, open) {
+        let estimated = match dataset::estimate_rpm(&loaded.sequences[i], &s.annotations, per_rotor, open, stages) {
             Ok(e) => e,
             // An event format this build cannot read leaves the RPM methods unavailable there
             // (reported), rather than failing the whole split.
@@ -229,9 +235,11 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     let per_rotor = methods.contains(&Method::KalmanRpmRotor);
     if methods.contains(&Method::KalmanRpm) || per_rotor {
         let t = Instant::now();
-        let n = estimate_missing_rpm(&mut loaded, per_rotor, &args.file.open_options(), g.quiet)?;
+        let needs_events = (0..loaded.inputs.len()).any(|i| loaded.sequences[i].events.is_some());
+        let stages = if needs_events { super::backend::open_stages(g)? } else { super::backend::Stages::Cpu(crate::rpm::CpuStages) };
+        let n = estimate_missing_rpm(&mut loaded, per_rotor, &args.file.open_options(), &stages, g.quiet)?;
         if n > 0 && !g.quiet {
-            eprintln!("rotorcast: estimated RPM from events for {n} sequence(s) (backend cpu, paper estimator)");
+            eprintln!("rotorcast: estimated RPM from events for {n} sequence(s) ({}, paper estimator)", stages.describe());
         }
         timings.push(("rpm".to_string(), t.elapsed().as_secs_f64()));
     }

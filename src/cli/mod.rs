@@ -3,6 +3,7 @@
 use crate::error::{Error, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
+pub mod backend;
 pub mod bench;
 pub mod decode;
 pub mod demo;
@@ -24,8 +25,9 @@ pub struct Cli {
 /// Options every command takes.
 #[derive(Args, Clone, Debug)]
 pub struct GlobalOpts {
-    /// Where the RPM stages run. This version has the CPU path only: `auto` and `cpu` run there
-    /// (and say so), `gpu` is refused.
+    /// Where the RPM stages run: `auto` takes a hardware GPU adapter when there is one and the
+    /// CPU otherwise; `gpu` takes any adapter (software ones such as lavapipe included) and fails
+    /// (exit 1) when there is none; `cpu` never touches the GPU. Same rows on every path.
     #[arg(long, global = true, value_enum, default_value_t = Backend::Auto)]
     pub backend: Backend,
     /// Worker threads (default: all cores).
@@ -97,15 +99,6 @@ pub fn run(cli: Cli) -> Result<()> {
         let _ = rayon::ThreadPoolBuilder::new().num_threads(n).build_global();
     }
     let g = &cli.global;
-    let computes_rpm = matches!(
-        cli.command,
-        Command::Rpm(_) | Command::Eval(_) | Command::Tune(_) | Command::Demo(_) | Command::Bench(_)
-    );
-    if computes_rpm && g.backend == Backend::Gpu {
-        return Err(Error::Usage(
-            "--backend gpu: this version computes RPM on the CPU only; use --backend cpu or auto".into(),
-        ));
-    }
     match cli.command {
         Command::Info(a) => info::run(a, g),
         Command::Decode(a) => decode::run(a, g),

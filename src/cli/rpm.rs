@@ -6,7 +6,7 @@ use crate::error::{Error, Result};
 use crate::fred::annotations::{self, ParseOptions};
 use crate::fred::sequence::{AnnotationFile, Sequence};
 use crate::rpm::output::{write_csv, Columns};
-use crate::rpm::{estimate_sequence_with, Progress, RpmConfig, RpmMethod};
+use crate::rpm::{estimate_sequence_on, Progress, RpmConfig, RpmMethod};
 use clap::Args;
 use std::io::Write;
 use std::path::PathBuf;
@@ -83,9 +83,10 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         _ => return Err(Error::Usage("give --events FILE --boxes FILE, or --sequence DIR".into())),
     };
     let annotations = annotations::read(&boxes_path, ParseOptions::default())?;
+    let stages = super::backend::open_stages(g)?;
     if !g.quiet {
         eprintln!(
-            "rpm: backend cpu, method {:?}, {} jobs from {}",
+            "rpm: method {:?}, {} jobs from {}",
             args.rpm_method,
             annotations.frame_count(),
             boxes_path.display()
@@ -105,7 +106,7 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
             b.set_message(format!("{:.1} M events", p.events_read as f64 / 1e6));
         }
     };
-    let (rows, stats) = estimate_sequence_with(source.as_mut(), &annotations, &cfg, args.rpm_method, &mut on_progress)?;
+    let (rows, stats) = estimate_sequence_on(&stages, source.as_mut(), &annotations, &cfg, args.rpm_method, &mut on_progress)?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }

@@ -76,7 +76,8 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
         quiet: g.quiet,
     })?;
     // RPM (and per-rotor RPM) from events where a sequence has them and no rpm.csv.
-    super::eval::estimate_missing_rpm(&mut loaded, true, &args.file.open_options(), g.quiet)?;
+    let rpm_stages = super::backend::open_stages(g)?;
+    super::eval::estimate_missing_rpm(&mut loaded, true, &args.file.open_options(), &rpm_stages, g.quiet)?;
     if let Some(bad) = loaded.inputs.iter().find(|s| s.id.parse::<u32>().is_ok_and(|id| guard.contains(&id))) {
         return Err(Error::Usage(format!("sequence {} is in a FRED test split; tune only on training data (or pass --synthetic for a synthetic dataset)", bad.id)));
     }

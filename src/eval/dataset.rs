@@ -97,11 +97,12 @@ pub fn estimate_rpm(
     annotations: &crate::fred::annotations::Annotations,
     per_rotor: bool,
     open: &formats::OpenOptions,
+    stages: &dyn rpm::BatchStages,
 ) -> Result<Option<(RpmSeries, RotorRpmSeries, EventsRead)>> {
     let cfg = RpmConfig { per_rotor, ..RpmConfig::default() };
     let Some(mut source) = sequence.open_events(open)? else { return Ok(None) };
     let mut metered = crate::events::Metered::new(source.as_mut());
-    let rows = rpm::estimate_sequence(&mut metered, annotations, &cfg, RpmMethod::Paper)?;
+    let (rows, _) = rpm::estimate_sequence_on(stages, &mut metered, annotations, &cfg, RpmMethod::Paper, &mut |_| {})?;
     let read = EventsRead { events: metered.events, rate_per_s: metered.rate_per_s() };
     let (rpm, rotors) = series_from_estimates(&rows);
     Ok(Some((rpm, rotors, read)))

@@ -189,3 +189,41 @@ pub fn period_hist(
     }
     hist[..bins].copy_from_slice(&spill_hist[..bins]);
 }
+
+/// The ordering step (mirror of `shaders/pixel_sort.wgsl`): a stable counting sort of one
+/// job's events by cell. `start[p]..end[p]` index `sorted` for cell `p`; a sorted entry is
+/// `[t, (index in job << 1) | polarity]`, so each cell's events keep (time, file order).
+/// The CPU stages walk the job in time order directly and do not need it; the GPU does, and
+/// this mirror is what its output is tested against.
+pub fn pixel_sort(events: &[JobEvent], pixels: usize, start: &mut Vec<u32>, end: &mut Vec<u32>, sorted: &mut Vec<[u32; 2]>) {
+    start.clear();
+    start.resize(pixels, 0);
+    for e in events {
+        start[e.index()] += 1;
+    }
+    let mut sum = 0u32;
+    for s in start.iter_mut() {
+        (*s, sum) = (sum, sum + *s);
+    }
+    end.clear();
+    end.extend_from_slice(start);
+    sorted.clear();
+    sorted.resize(events.len(), [0, 0]);
+    for (i, e) in events.iter().enumerate() {
+        let cursor = &mut end[e.index()];
+        sorted[*cursor as usize] = [e.t, ((i as u32) << 1) | (e.pixel & 1)];
+        *cursor += 1;
+    }
+}
+
+/// Per-rotor histograms (mirror of `shaders/period_hist.wgsl`'s `rotor_hist`): the walk of
+/// [`for_each_period`] over the cells with a rotor label, one histogram of `params.bins` cells
+/// per rotor, rotor `r` at `hists[r·bins..]`. `hists` is overwritten (`n_rotors · bins` cells).
+pub fn rotor_hist(events: &[JobEvent], params: &StageParams, labels: &[u8], n_rotors: usize, state: &mut WalkState, hists: &mut Vec<u32>) {
+    let bins = params.bins as usize;
+    hists.clear();
+    hists.resize(n_rotors * bins, 0);
+    for_each_period(events, params, labels.len(), state, |i| labels[i] != super::rotors::NONE, |i, _, delta| {
+        hists[labels[i] as usize * bins + (delta / params.bin_us) as usize] += 1;
+    });
+}

@@ -97,13 +97,49 @@ pub struct JobScratch {
     counts: Vec<u32>,
     walk: WalkState,
     hist: Vec<u32>,
+    rotor_hists: Vec<u32>,
     refined: refined::RefinedScratch,
 }
 
-/// Run one job of a batch.
+/// What the per-job stages hand the estimators, however they were computed (the CPU stages of
+/// [`cpu`] or the GPU kernels of [`crate::gpu`]). The estimators themselves (peak pick, the
+/// refined fit, the k-means rotor split) always run on the CPU, on these values.
+pub struct StageOutputs<'a> {
+    /// `F` over the box; `None` when it was not needed (paper method, no rotors, no plots).
+    pub map: Option<&'a [u32]>,
+    pub thr: Threshold,
+    /// `ΣF`: the job's events in the window.
+    pub window_events: u32,
+    /// `H`.
+    pub hist: &'a [u32],
+    /// The threshold that selects the rotor-split and refined pixels (the paper's `τ`, or the
+    /// refined percentile's).
+    pub rotor_thr: Threshold,
+    /// Refined method only: burst intervals in the CPU walk's order.
+    pub intervals: &'a [refined::Interval],
+}
+
+/// Whether a job needs its rotor split (and so its map) for this configuration.
+pub fn needs_split(cfg: &RpmConfig, method: RpmMethod) -> bool {
+    cfg.per_rotor || method == RpmMethod::Refined
+}
+
+/// The threshold a method selects its rotor/refined pixels with, given the paper's.
+pub fn rotor_threshold(map: &[u32], thr: Threshold, cfg: &RpmConfig, method: RpmMethod, scratch: &mut Vec<u32>) -> Threshold {
+    match method {
+        RpmMethod::Paper => thr,
+        RpmMethod::Refined => cpu::threshold(map, cfg.refined.percentile, scratch),
+    }
+}
+
+/// The k-means rotor split of a job's map, when the configuration needs one.
+pub fn split_for(map: &[u32], width: u32, rotor_thr: Threshold, cfg: &RpmConfig, method: RpmMethod) -> Option<rotors::RotorSplit> {
+    needs_split(cfg, method).then(|| rotors::split_rotors(map, width, cfg.rotors, |f| rotor_thr.is_propeller(f)))
+}
+
+/// Run one job of a batch on the CPU.
 pub fn process_job(batch: &JobBatch, i: usize, cfg: &RpmConfig, method: RpmMethod, s: &mut JobScratch) -> RpmEstimate {
     let desc = &batch.jobs[i];
-    let meta = &batch.meta[i];
     let params = &batch.params;
     let events = batch.job_events(i);
     let pixels = desc.pixels();
@@ -112,8 +148,48 @@ pub fn process_job(batch: &JobBatch, i: usize, cfg: &RpmConfig, method: RpmMetho
     cpu::freq_map(events, params, &mut s.map);
     let thr = cpu::threshold(&s.map, params.percentile, &mut s.counts);
     cpu::period_hist(events, params, &s.map, &thr, &mut s.walk, &mut s.hist);
-    let paper = peak::paper_estimate(&s.hist, params, meta.blades);
-    let window_events = s.map.iter().sum();
+    // The refined method picks its own (larger) propeller set; the paper's stays as defined.
+    let rotor_thr = rotor_threshold(&s.map, thr, cfg, method, &mut s.counts);
+    let split = split_for(&s.map, desc.width, rotor_thr, cfg, method);
+    let rs = &mut s.refined;
+    rs.intervals.clear();
+    if method == RpmMethod::Refined {
+        let map = &s.map;
+        refined::burst_intervals(events, params, pixels, &mut rs.bursts, |i| rotor_thr.is_propeller(map[i]), &mut rs.intervals);
+    }
+    let rotor_hists = match (&split, cfg.per_rotor) {
+        (Some(sp), true) => {
+            cpu::rotor_hist(events, params, &sp.labels, sp.centres.len(), &mut s.walk, &mut s.rotor_hists);
+            Some(s.rotor_hists.as_slice())
+        }
+        _ => None,
+    };
+    let out = StageOutputs {
+        map: Some(&s.map),
+        thr,
+        window_events: s.map.iter().sum(),
+        hist: &s.hist,
+        rotor_thr,
+        intervals: &rs.intervals,
+    };
+    finish_job(batch, i, cfg, method, &out, split, rotor_hists)
+}
+
+/// Turn one job's stage outputs into its row: the paper's peak pick, the refined fit, and the
+/// per-rotor estimates from the rotor split and its histograms (`n_rotors · bins` cells).
+pub fn finish_job(
+    batch: &JobBatch,
+    i: usize,
+    cfg: &RpmConfig,
+    method: RpmMethod,
+    out: &StageOutputs,
+    split: Option<rotors::RotorSplit>,
+    rotor_hists: Option<&[u32]>,
+) -> RpmEstimate {
+    let desc = &batch.jobs[i];
+    let meta = &batch.meta[i];
+    let params = &batch.params;
+    let paper = peak::paper_estimate(out.hist, params, meta.blades);
     let mut est = RpmEstimate {
         track_id: meta.track_id,
         k: meta.k,
@@ -123,32 +199,20 @@ pub fn process_job(batch: &JobBatch, i: usize, cfg: &RpmConfig, method: RpmMetho
         period_us: paper.period_us,
         peak_bin: paper.peak_bin,
         confidence: None,
-        threshold: thr,
-        window_events,
+        threshold: out.thr,
+        window_events: out.window_events,
         blades: meta.blades,
         rotors: Vec::new(),
         plot: None,
     };
-    // The refined method picks its own (larger) propeller set; the paper's stays as defined.
-    let rotor_thr = match method {
-        RpmMethod::Paper => thr,
-        RpmMethod::Refined => cpu::threshold(&s.map, cfg.refined.percentile, &mut s.counts),
-    };
-    let split = (cfg.per_rotor || method == RpmMethod::Refined)
-        .then(|| rotors::split_rotors(&s.map, desc.width, cfg.rotors, |f| rotor_thr.is_propeller(f)));
     if method == RpmMethod::Refined {
-        let map = &s.map;
-        let rs = &mut s.refined;
-        refined::burst_intervals(events, params, pixels, &mut rs.bursts, |i| rotor_thr.is_propeller(map[i]), &mut rs.intervals);
         let n_rotors = split.as_ref().map_or(0, |sp| sp.centres.len());
         let labels = split.as_ref().map(|sp| sp.labels.as_slice());
-        let r = refined::refined_estimate(&rs.intervals, labels, n_rotors, params, &cfg.refined, meta.blades, paper.samples);
+        let r = refined::refined_estimate(out.intervals, labels, n_rotors, params, &cfg.refined, meta.blades, paper.samples);
         (est.rpm, est.period_us, est.confidence) = (r.rpm, r.period_us, r.confidence);
     }
-    if cfg.per_rotor {
-        if let Some(split) = &split {
-            est.rotors = rotor_estimates(events, params, desc, meta.blades, method, split, cfg, s);
-        }
+    if let (Some(split), Some(hists)) = (&split, rotor_hists) {
+        est.rotors = rotor_estimates(hists, out.intervals, params, desc, meta.blades, method, split, cfg);
     }
     if cfg.keep_plots {
         est.plot = Some(JobPlot {
@@ -156,8 +220,8 @@ pub fn process_job(batch: &JobBatch, i: usize, cfg: &RpmConfig, method: RpmMetho
             y0: desc.y0,
             width: desc.width,
             height: desc.height,
-            freq_map: s.map.clone(),
-            hist: s.hist.clone(),
+            freq_map: out.map.map(<[u32]>::to_vec).unwrap_or_default(),
+            hist: out.hist.to_vec(),
             rotor_labels: split.map(|sp| sp.labels),
         });
     }
@@ -165,39 +229,29 @@ pub fn process_job(batch: &JobBatch, i: usize, cfg: &RpmConfig, method: RpmMetho
 }
 
 /// Each rotor's RPM with the job's method: the paper's over the rotor's own histogram, or the
-/// refined period of the rotor's burst intervals (already in `s.refined.intervals`).
-#[allow(clippy::too_many_arguments)] // the job's pieces, passed apart to keep borrows disjoint
+/// refined period of the rotor's burst intervals.
+#[allow(clippy::too_many_arguments)] // the job's pieces, each used once
 fn rotor_estimates(
-    events: &[JobEvent],
+    hists: &[u32],
+    intervals: &[refined::Interval],
     params: &StageParams,
     desc: &JobDesc,
     blades: u32,
     method: RpmMethod,
     split: &rotors::RotorSplit,
     cfg: &RpmConfig,
-    s: &mut JobScratch,
 ) -> Vec<RotorEstimate> {
-    let n = split.centres.len();
     let bins = params.bins as usize;
-    let mut hists = vec![0u32; n * bins];
     let labels = &split.labels;
-    cpu::for_each_period(events, params, labels.len(), &mut s.walk, |i| labels[i] != rotors::NONE, |i, _, delta| {
-        hists[labels[i] as usize * bins + (delta / params.bin_us) as usize] += 1;
-    });
-    (0..n)
+    (0..split.centres.len())
         .map(|r| {
             let hist = &hists[r * bins..(r + 1) * bins];
             let paper = peak::paper_estimate(hist, params, blades);
             let rpm = match method {
                 RpmMethod::Paper => paper.rpm,
                 RpmMethod::Refined => {
-                    let mine: Vec<refined::Interval> = s
-                        .refined
-                        .intervals
-                        .iter()
-                        .copied()
-                        .filter(|iv| labels[iv.pixel as usize] as usize == r)
-                        .collect();
+                    let mine: Vec<refined::Interval> =
+                        intervals.iter().copied().filter(|iv| labels[iv.pixel as usize] as usize == r).collect();
                     if paper.samples >= params.min_samples.max(1) {
                         refined::period_at_tk(&mine, params, &cfg.refined).map(|p| peak::rpm_from_period_us(p, blades))
                     } else {
@@ -243,10 +297,39 @@ pub fn estimate_sequence(
     Ok(estimate_sequence_with(source, annotations, cfg, method, &mut |_| {})?.0)
 }
 
+/// Where the per-job stages of a batch run: [`CpuStages`] here, `gpu::GpuStages` on a device.
+/// Both give identical rows (the GPU kernels are tested bit for bit against [`cpu`]).
+pub trait BatchStages: Sync {
+    /// Every job of the batch, results in job order.
+    fn process(&self, batch: &JobBatch, cfg: &RpmConfig, method: RpmMethod) -> Result<Vec<RpmEstimate>>;
+}
+
+/// The CPU stages, jobs in parallel on the rayon pool.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CpuStages;
+
+impl BatchStages for CpuStages {
+    fn process(&self, batch: &JobBatch, cfg: &RpmConfig, method: RpmMethod) -> Result<Vec<RpmEstimate>> {
+        Ok(process_batch(batch, cfg, method))
+    }
+}
+
 /// [`estimate_sequence`] with a progress callback (called after each batch) and the build counters.
-///
-/// Reading and job building of the next events overlap with the previous batch's jobs.
 pub fn estimate_sequence_with(
+    source: &mut dyn EventSource,
+    annotations: &Annotations,
+    cfg: &RpmConfig,
+    method: RpmMethod,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(Vec<RpmEstimate>, BuildStats)> {
+    estimate_sequence_on(&CpuStages, source, annotations, cfg, method, progress)
+}
+
+/// [`estimate_sequence_with`] on the given stages (CPU or GPU).
+///
+/// Reading and job building of the next events overlap with the previous batch's stages.
+pub fn estimate_sequence_on(
+    stages: &dyn BatchStages,
     source: &mut dyn EventSource,
     annotations: &Annotations,
     cfg: &RpmConfig,
@@ -264,7 +347,7 @@ pub fn estimate_sequence_with(
     while !exhausted || pending.is_some() {
         let work = pending.take();
         let (done, next) = rayon::join(
-            || work.map(|b| (process_batch(&b, cfg, method), b)),
+            || work.map(|b| stages.process(&b, cfg, method).map(|rows| (rows, b))),
             || -> Result<Option<JobBatch>> {
                 while !exhausted {
                     if source.next_batch(&mut events, DEFAULT_BATCH)? {
@@ -280,7 +363,8 @@ pub fn estimate_sequence_with(
                 Ok(builder.take_batch(true))
             },
         );
-        if let Some((rows, used)) = done {
+        if let Some(done) = done {
+            let (rows, used) = done?;
             builder.recycle(used);
             out.extend(rows);
             progress(Progress {

@@ -1,0 +1,63 @@
+// The refined method's input, mirror of `rpm::refined::burst_intervals`: per cell where
+// `F > 0` and `F ≥ τ` (the refined threshold), ON bursts closed by an OFF; an interval is the
+// time between consecutive burst centres. Kept in integers, doubled, so they are exact:
+// `c2 = first + last` (twice the centre), `d2 = c2 − previous c2`; counted when the centre is
+// in `W` (`c2 > 2·w0`) and `0 < d2 < 2·range`. One invocation per cell; each interval goes to
+// its job's region (`event_offset + slot`) as `vec4(index of the closing OFF in the job, c2,
+// d2, local cell)`, and the host orders a job's intervals by that index, which is the CPU
+// walk's order.
+
+@group(0) @binding(3) var<storage, read> freq: array<u32>;
+@group(0) @binding(5) var<storage, read> offsets: array<u32>;
+@group(0) @binding(6) var<storage, read> sorted: array<vec2<u32>>;
+@group(0) @binding(7) var<storage, read> thr: array<vec4<u32>>;
+@group(0) @binding(11) var<storage, read_write> interval_count: array<atomic<u32>>;
+@group(0) @binding(12) var<storage, read_write> intervals: array<vec4<u32>>;
+@group(0) @binding(13) var<storage, read_write> too_long: array<atomic<u32>>;
+
+@compute @workgroup_size(256)
+fn burst_intervals(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let c = linear_id(wid, nwg, lid);
+    if (c >= batch.map_len) {
+        return;
+    }
+    let j = job_of_cell(c);
+    let f = freq[c];
+    if (f == 0u || f < thr[j].y) {
+        return;
+    }
+    if (offsets[batch.map_len + c] - offsets[c] > WALK_LIMIT) {
+        atomicOr(&too_long[j], 1u);
+        return;
+    }
+    let job = jobs[j];
+    let range2 = 2u * batch.bins * batch.bin_us;
+    let w0_2 = 2u * batch.window_start;
+    var first = 0u;
+    var last = 0u;
+    var prev2 = 0u;
+    for (var q = offsets[c]; q < offsets[batch.map_len + c]; q++) {
+        let e = sorted[job.event_offset + q];
+        if ((e.y & 1u) == 1u) {
+            if (first == 0u) {
+                first = e.x;
+            }
+            last = e.x;
+        } else if (first != 0u) {
+            let c2 = first + last;
+            if (prev2 > 0u && c2 > w0_2 && c2 > prev2) {
+                let d2 = c2 - prev2;
+                if (d2 < range2) {
+                    let slot = atomicAdd(&interval_count[j], 1u);
+                    intervals[job.event_offset + slot] = vec4<u32>(e.y >> 1u, c2, d2, c - job.map_offset);
+                }
+            }
+            prev2 = c2;
+            first = 0u;
+        }
+    }
+}

@@ -1,0 +1,27 @@
+// Stage 1, mirror of `rpm::cpu::freq_map`: per job cell, the events in the window `W`
+// (`t > window_start`, both polarities). It also counts every event of the cell (look-back
+// included) for `pixel_sort`, which lays each cell's events out contiguously.
+// One invocation per event; counts are integer atomics, so the result is order-free.
+
+@group(0) @binding(2) var<storage, read> events: array<vec2<u32>>;
+@group(0) @binding(3) var<storage, read_write> freq: array<atomic<u32>>;
+// [start | count]: this stage adds to the second half; `pixel_offsets` turns it into offsets.
+@group(0) @binding(5) var<storage, read_write> offsets: array<atomic<u32>>;
+
+@compute @workgroup_size(256)
+fn freq_map(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let i = linear_id(wid, nwg, lid);
+    if (i >= batch.n_events) {
+        return;
+    }
+    let e = events[i];
+    let cell = jobs[job_of_event(i)].map_offset + (e.y >> 1u);
+    atomicAdd(&offsets[batch.map_len + cell], 1u);
+    if (e.x > batch.window_start) {
+        atomicAdd(&freq[cell], 1u);
+    }
+}

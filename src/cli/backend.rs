@@ -1,0 +1,87 @@
+//! `--backend auto|gpu|cpu`: where the RPM stages run, chosen once per command and announced on
+//! stderr (`rpm: CPU stages, …` or `rpm: GPU stages, adapter: NAME (BACKEND, DEVICE TYPE)`).
+
+use super::{Backend, GlobalOpts};
+use crate::error::{Error, Result};
+use crate::gpu::{GpuStages, Need};
+use crate::rpm::{BatchStages, CpuStages, JobBatch, RpmConfig, RpmEstimate, RpmMethod};
+
+/// The stages a command runs its RPM jobs on.
+pub enum Stages {
+    Cpu(CpuStages),
+    Gpu(Box<GpuStages>),
+}
+
+impl BatchStages for Stages {
+    fn process(
+        &self,
+        batch: &JobBatch,
+        cfg: &RpmConfig,
+        method: RpmMethod,
+    ) -> Result<Vec<RpmEstimate>> {
+        match self {
+            Stages::Cpu(c) => c.process(batch, cfg, method),
+            Stages::Gpu(g) => g.process(batch, cfg, method),
+        }
+    }
+}
+
+impl Stages {
+    pub fn gpu(&self) -> Option<&GpuStages> {
+        match self {
+            Stages::Gpu(g) => Some(g),
+            Stages::Cpu(_) => None,
+        }
+    }
+
+    /// One line naming the path, for stderr and for reports.
+    pub fn describe(&self) -> String {
+        match self {
+            Stages::Cpu(_) => format!("CPU stages, {} threads", rayon::current_num_threads()),
+            Stages::Gpu(g) => format!("GPU stages, adapter: {}", g.adapter()),
+        }
+    }
+}
+
+/// What wgpu was asked to look at, for the "no adapter" message.
+fn looked_for() -> String {
+    let mut what = "Vulkan, Metal and DX12 adapters".to_string();
+    for var in ["WGPU_BACKEND", "WGPU_ADAPTER_NAME"] {
+        if let Ok(v) = std::env::var(var) {
+            what.push_str(&format!("; {var}={v}"));
+        }
+    }
+    what
+}
+
+/// Open the stages `--backend` asks for. `cpu` never touches wgpu; `auto` takes a hardware
+/// adapter when there is one and the CPU otherwise; `gpu` takes any adapter, software ones
+/// included, and is an error (exit 1) when there is none.
+pub fn open_stages(g: &GlobalOpts) -> Result<Stages> {
+    let stages = match g.backend {
+        Backend::Cpu => Stages::Cpu(CpuStages),
+        Backend::Auto => match GpuStages::open(Need::Hardware)? {
+            Some(s) => Stages::Gpu(Box::new(s)),
+            None => Stages::Cpu(CpuStages),
+        },
+        Backend::Gpu => match GpuStages::open(Need::Any)? {
+            Some(s) => Stages::Gpu(Box::new(s)),
+            None => {
+                return Err(Error::Runtime(format!(
+                    "--backend gpu: no GPU adapter found (looked for {}); install a Vulkan driver \
+                     (mesa-vulkan-drivers gives the lavapipe software adapter) or use --backend cpu",
+                    looked_for()
+                )))
+            }
+        },
+    };
+    if !g.quiet {
+        let why = if g.backend == Backend::Auto && stages.gpu().is_none() {
+            " (no hardware GPU adapter)"
+        } else {
+            ""
+        };
+        eprintln!("rpm: {}{why}", stages.describe());
+    }
+    Ok(stages)
+}

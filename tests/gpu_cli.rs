@@ -1,0 +1,87 @@
+//! The real binary: `rotorcast rpm --backend gpu` and `--backend cpu` write byte-identical CSV
+//! for each estimator, with and without `--per-rotor`, on a synthetic multi-drone sequence;
+//! every run names its path on stderr; `--backend gpu` without a usable adapter exits 1.
+
+mod gpu_common;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn rotorcast(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_rotorcast"));
+    c.args(args);
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("run rotorcast")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// One 0.5 s sequence with four drones, written by `synth`.
+fn sequence(dir: &Path) -> String {
+    let out = dir.join("ds");
+    let o = rotorcast(&["--quiet", "synth", "--out", out.to_str().unwrap(), "--sequences", "1", "--duration", "0.5", "--drones", "4", "--seed", "5"], &[]);
+    assert!(o.status.success(), "synth: {}", stderr(&o));
+    out.join("0").to_string_lossy().into_owned()
+}
+
+#[test]
+fn gpu_and_cpu_write_identical_csv_for_every_method() {
+    let Some(_) = gpu_common::gpu() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let seq = sequence(dir.path());
+    for method in ["paper", "refined"] {
+        for per_rotor in [false, true] {
+            let mut csv = Vec::new();
+            for backend in ["cpu", "gpu"] {
+                let path = dir.path().join(format!("{method}-{per_rotor}-{backend}.csv"));
+                let mut args = vec!["--backend", backend, "rpm", "--sequence", &seq, "--rpm-method", method, "--out", path.to_str().unwrap()];
+                if per_rotor {
+                    args.push("--per-rotor");
+                }
+                let o = rotorcast(&args, &[]);
+                let err = stderr(&o);
+                assert!(o.status.success(), "{backend} {method}: {err}");
+                let said = if backend == "gpu" { "rpm: GPU stages, adapter: " } else { "rpm: CPU stages, " };
+                assert!(err.contains(said), "{backend} must say which path ran: {err}");
+                csv.push(std::fs::read(&path).unwrap());
+            }
+            let rows = csv[0].iter().filter(|&&b| b == b'\n').count();
+            assert!(rows > 40, "{method}: {rows} lines");
+            assert!(csv[0] == csv[1], "{method}, per_rotor {per_rotor}: GPU CSV differs from CPU CSV");
+        }
+    }
+}
+
+#[test]
+fn backend_gpu_without_a_matching_adapter_exits_1_and_says_what_it_looked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = sequence(dir.path());
+    let o = rotorcast(&["--backend", "gpu", "rpm", "--sequence", &seq], &[("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere")]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("no GPU adapter found") && err.contains("WGPU_ADAPTER_NAME=no-such-adapter-anywhere"), "{err}");
+}
+
+#[test]
+fn backend_cpu_and_auto_name_the_path_they_ran() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = sequence(dir.path());
+    let o = rotorcast(&["--backend", "cpu", "rpm", "--sequence", &seq, "--out", "-"], &[]);
+    assert!(o.status.success());
+    assert!(stderr(&o).contains("rpm: CPU stages, "), "{}", stderr(&o));
+    // `auto` never takes a software adapter: on a machine whose only adapter is lavapipe (CI)
+    // it runs on the CPU and says why; with a hardware GPU it names the adapter.
+    let o = rotorcast(&["--backend", "auto", "rpm", "--sequence", &seq, "--out", "-"], &[]);
+    assert!(o.status.success());
+    let err = stderr(&o);
+    assert!(err.contains("rpm: CPU stages, ") && err.contains("(no hardware GPU adapter)") || err.contains("rpm: GPU stages, adapter: "), "{err}");
+    if let Some(g) = gpu_common::gpu() {
+        if g.info().device_type == wgpu::DeviceType::Cpu {
+            assert!(err.contains("(no hardware GPU adapter)"), "auto must not take {}: {err}", g.adapter());
+        }
+    }
+}

@@ -1,0 +1,203 @@
+//! The GPU the GPU tests run on, and the CPU oracle they compare it with.
+//!
+//! With `CI` set a missing adapter fails the test (CI installs lavapipe); elsewhere the test
+//! prints why it was skipped and returns. The adapter used is printed once per test binary.
+#![allow(dead_code)]
+
+use rotorcast::fred::annotations::BBox;
+use rotorcast::gpu::{GpuStages, Need};
+use rotorcast::rpm::cpu::{self, Threshold, WalkState};
+use rotorcast::rpm::refined::{self, BurstState, Interval};
+use rotorcast::rpm::rotors::{split_rotors, RotorSplit};
+use rotorcast::rpm::{JobBatch, JobDesc, JobEvent, JobMeta, StageParams};
+use std::sync::OnceLock;
+
+pub fn gpu() -> Option<&'static GpuStages> {
+    static GPU: OnceLock<Option<GpuStages>> = OnceLock::new();
+    let g = GPU.get_or_init(|| {
+        let g = GpuStages::open(Need::Any).expect("an adapter was found but failed to open");
+        match &g {
+            Some(s) => eprintln!("gpu tests: adapter: {}", s.adapter()),
+            None => eprintln!(
+                "gpu tests: no adapter (available: {:?})",
+                rotorcast::gpu::device::list_adapters()
+            ),
+        }
+        g
+    });
+    if g.is_none() {
+        if std::env::var_os("CI").is_some() {
+            panic!("CI is set but no GPU adapter was found: .ci/run installs lavapipe (mesa-vulkan-drivers)");
+        }
+        eprintln!(
+            "SKIPPED: no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
+        );
+    }
+    g.as_ref()
+}
+
+/// A batch from hand-made jobs: `(x0, y0, width, height, events in time order)`.
+pub fn batch(params: StageParams, jobs: Vec<(u32, u32, u32, u32, Vec<JobEvent>)>) -> JobBatch {
+    let mut b = JobBatch {
+        params,
+        ..JobBatch::default()
+    };
+    for (n, (x0, y0, width, height, events)) in jobs.into_iter().enumerate() {
+        b.jobs.push(JobDesc {
+            x0,
+            y0,
+            width,
+            height,
+            event_offset: b.events.len() as u32,
+            event_count: events.len() as u32,
+            map_offset: b.map_len as u32,
+            _pad: 0,
+        });
+        b.map_len += (width * height) as usize;
+        b.events.extend(events);
+        b.meta.push(JobMeta {
+            track_id: n as u32,
+            k: n as i64,
+            t_k: 33_333 * n as i64,
+            blades: 2,
+            bbox: BBox {
+                x1: x0 as f64,
+                y1: y0 as f64,
+                x2: (x0 + width) as f64,
+                y2: (y0 + height) as f64,
+            },
+        });
+    }
+    b
+}
+
+/// Every stage of one job on the CPU, in the GPU's output layout.
+pub struct CpuJob {
+    pub map: Vec<u32>,
+    pub thr: [u32; 4],
+    pub hist: Vec<u32>,
+    pub start: Vec<u32>,
+    pub end: Vec<u32>,
+    pub sorted: Vec<[u32; 2]>,
+    pub thr_refined: [u32; 4],
+    pub intervals: Vec<Interval>,
+    pub split: RotorSplit,
+    pub rotor_hist: Vec<u32>,
+}
+
+fn quad(t: Threshold, sum: u32) -> [u32; 4] {
+    [t.active, t.tau, t.propeller, sum]
+}
+
+pub fn cpu_job(b: &JobBatch, i: usize, refined_percentile: u32, rotors: u32) -> CpuJob {
+    let d = &b.jobs[i];
+    let p = &b.params;
+    let ev = b.job_events(i);
+    let pixels = d.pixels();
+    let mut map = vec![0; pixels];
+    cpu::freq_map(ev, p, &mut map);
+    let sum = map.iter().sum();
+    let mut scratch = Vec::new();
+    let thr = cpu::threshold(&map, p.percentile, &mut scratch);
+    let mut walk = WalkState::default();
+    let mut hist = vec![0; p.bins as usize];
+    cpu::period_hist(ev, p, &map, &thr, &mut walk, &mut hist);
+    let (mut start, mut end, mut sorted) = (Vec::new(), Vec::new(), Vec::new());
+    cpu::pixel_sort(ev, pixels, &mut start, &mut end, &mut sorted);
+    let thr_r = cpu::threshold(&map, refined_percentile, &mut scratch);
+    let mut intervals = Vec::new();
+    refined::burst_intervals(
+        ev,
+        p,
+        pixels,
+        &mut BurstState::default(),
+        |c| thr_r.is_propeller(map[c]),
+        &mut intervals,
+    );
+    let split = split_rotors(&map, d.width, rotors, |f| thr.is_propeller(f));
+    let mut rotor_hist = Vec::new();
+    cpu::rotor_hist(
+        ev,
+        p,
+        &split.labels,
+        split.centres.len(),
+        &mut walk,
+        &mut rotor_hist,
+    );
+    CpuJob {
+        map,
+        thr: quad(thr, sum),
+        hist,
+        start,
+        end,
+        sorted,
+        thr_refined: quad(thr_r, sum),
+        intervals,
+        split,
+        rotor_hist,
+    }
+}
+
+/// Run every stage of `b` on the GPU and on the CPU and assert each output equal, per job.
+pub fn assert_stages_equal(gpu: &GpuStages, b: &JobBatch, refined_percentile: u32, rotors: u32) {
+    let cpu: Vec<CpuJob> = (0..b.len())
+        .map(|i| cpu_job(b, i, refined_percentile, rotors))
+        .collect();
+    let splits: Vec<RotorSplit> = cpu.iter().map(|c| c.split.clone()).collect();
+    let g = gpu
+        .debug_outputs(b, Some(refined_percentile), Some(&splits))
+        .expect("gpu stages");
+    let (map, offsets, sorted) = (
+        g.map.as_ref().unwrap(),
+        g.offsets.as_ref().unwrap(),
+        g.sorted.as_ref().unwrap(),
+    );
+    let bins = b.params.bins as usize;
+    let mut rotor_at = 0;
+    for (i, c) in cpu.iter().enumerate() {
+        let d = &b.jobs[i];
+        let cells = d.map_offset as usize..d.map_offset as usize + d.pixels();
+        let evs = d.event_offset as usize..(d.event_offset + d.event_count) as usize;
+        let what = format!(
+            "job {i} ({}x{} box, {} events)",
+            d.width, d.height, d.event_count
+        );
+        assert_eq!(&map[cells.clone()], &c.map[..], "freq_map, {what}");
+        assert_eq!(
+            &offsets[cells.clone()],
+            &c.start[..],
+            "pixel_sort starts, {what}"
+        );
+        let ends: Vec<u32> = cells.clone().map(|k| offsets[b.map_len + k]).collect();
+        if let Some(k) = (0..ends.len()).find(|&k| ends[k] != c.end[k]) {
+            panic!(
+                "pixel_sort ends, {what}: first difference at cell {k}: gpu {} cpu {} (start {})",
+                ends[k], c.end[k], c.start[k]
+            );
+        }
+        assert_eq!(&sorted[evs], &c.sorted[..], "pixel_sort order, {what}");
+        assert_eq!(g.thr[i], c.thr, "threshold [|A|, τ, |P|, ΣF], {what}");
+        assert_eq!(
+            &g.hist[i * bins..(i + 1) * bins],
+            &c.hist[..],
+            "period_hist, {what}"
+        );
+        assert_eq!(
+            g.thr_refined.as_ref().unwrap()[i],
+            c.thr_refined,
+            "refined threshold, {what}"
+        );
+        assert_eq!(
+            g.intervals.as_ref().unwrap()[i],
+            c.intervals,
+            "burst_intervals, {what}"
+        );
+        let n = c.split.centres.len() * bins;
+        assert_eq!(
+            &g.rotor_hist.as_ref().unwrap()[rotor_at..rotor_at + n],
+            &c.rotor_hist[..],
+            "rotor_hist, {what}"
+        );
+        rotor_at += n;
+    }
+}

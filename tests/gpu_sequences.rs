@@ -1,0 +1,79 @@
+//! GPU == CPU on whole synthetic sequences with many drones at once: every batch the job
+//! builder hands out, stage by stage, and the final rows of every estimator with and without
+//! rotors, over small and large batches.
+
+mod gpu_common;
+
+use gpu_common::{assert_stages_equal, gpu};
+use rotorcast::events::{EventBatch, EventSource, VecSource};
+use rotorcast::rpm::accuracy::{scene_annotations, scene_config};
+use rotorcast::rpm::jobs::{plan_jobs, JobBuilder};
+use rotorcast::rpm::{estimate_sequence_on, BatchStages, CpuStages, RpmConfig, RpmMethod};
+use rotorcast::synth::{Scene, SceneConfig};
+use std::sync::OnceLock;
+
+/// Six drones for 0.4 s (what the tests afford on lavapipe, which is slower than one CPU core).
+fn scene() -> &'static (Scene, EventBatch) {
+    static S: OnceLock<(Scene, EventBatch)> = OnceLock::new();
+    S.get_or_init(|| {
+        let scene = Scene::new(SceneConfig { duration_s: 0.4, drones: 6, ..SceneConfig::default() }, 11);
+        let events = scene.events(0, scene.duration_us() + 1);
+        (scene, events)
+    })
+}
+
+#[test]
+fn every_batch_of_a_six_drone_scene_matches_stage_by_stage() {
+    let Some(g) = gpu() else { return };
+    let (scene, events) = scene();
+    let cfg = scene_config(scene, &RpmConfig { batch_events: 200_000, ..RpmConfig::default() });
+    let plan = plan_jobs(&scene_annotations(scene), scene.config.geometry, &cfg);
+    let mut builder = JobBuilder::new(plan, &cfg);
+    let mut src = VecSource::new(scene.config.geometry, events.clone(), vec![]);
+    let mut buf = EventBatch::with_capacity(1 << 16);
+    let (mut batches, mut jobs) = (0, 0);
+    loop {
+        let more = src.next_batch(&mut buf, 1 << 16).unwrap();
+        if more {
+            builder.push(&buf);
+        } else {
+            builder.finish();
+        }
+        while let Some(b) = builder.take_batch(!more) {
+            assert_stages_equal(g, &b, cfg.refined.percentile, cfg.rotors);
+            (batches, jobs) = (batches + 1, jobs + b.len());
+        }
+        if !more {
+            break;
+        }
+    }
+    assert!(batches >= 2, "the scene should fill several batches, got {batches}");
+    assert_eq!(jobs, scene_annotations(scene).frame_count());
+}
+
+#[test]
+fn six_drone_rows_are_identical_for_every_method_with_and_without_rotors() {
+    let Some(g) = gpu() else { return };
+    let (scene, events) = scene();
+    let ann = scene_annotations(scene);
+    // Each estimator with and without rotors, over small (many per sequence) and large batches.
+    let combos = [
+        (RpmMethod::Paper, false, 50_000),
+        (RpmMethod::Paper, true, 1 << 20),
+        (RpmMethod::Refined, false, 1 << 20),
+        (RpmMethod::Refined, true, 50_000),
+    ];
+    for (method, per_rotor, batch_events) in combos {
+        let cfg = scene_config(scene, &RpmConfig { per_rotor, batch_events, keep_plots: true, ..RpmConfig::default() });
+        let run = |stages: &dyn BatchStages| {
+            let mut src = VecSource::new(scene.config.geometry, events.clone(), vec![]);
+            estimate_sequence_on(stages, &mut src, &ann, &cfg, method, &mut |_| {}).unwrap().0
+        };
+        let (cpu, gpu_rows) = (run(&CpuStages), run(g));
+        assert_eq!(cpu.len(), ann.frame_count());
+        assert!(cpu.iter().filter(|r| r.rpm.is_some()).count() > cpu.len() / 2, "most jobs have an RPM");
+        for (c, r) in cpu.iter().zip(&gpu_rows) {
+            assert_eq!(c, r, "{method:?}, per_rotor {per_rotor}, batch {batch_events}: track {} frame {}", c.track_id, c.k);
+        }
+    }
+}

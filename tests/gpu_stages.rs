@@ -1,0 +1,161 @@
+//! GPU == CPU, bit for bit, stage by stage: frequency maps, the cell sort, τ / |A| / |P|,
+//! histograms, refined burst intervals and per-rotor histograms, on hand-built jobs and on
+//! random batches (proptest). Runs on whatever adapter wgpu finds (lavapipe on CI).
+
+mod gpu_common;
+
+use gpu_common::{assert_stages_equal, batch, gpu};
+use proptest::prelude::*;
+use rotorcast::rpm::{JobEvent, RpmConfig, StageParams};
+
+const ON: u32 = 1;
+const OFF: u32 = 0;
+
+fn params() -> StageParams {
+    StageParams::new(&RpmConfig::default())
+}
+
+fn ev(t: u32, cell: u32, p: u32) -> JobEvent {
+    JobEvent {
+        t,
+        pixel: (cell << 1) | p,
+    }
+}
+
+/// OFF/ON square wave at one cell: `n` periods of `period` µs from `t0`.
+fn wave(cell: u32, t0: u32, period: u32, n: u32) -> Vec<JobEvent> {
+    (0..n)
+        .flat_map(|j| {
+            [
+                ev(t0 + j * period, cell, OFF),
+                ev(t0 + j * period + period / 2, cell, ON),
+            ]
+        })
+        .collect()
+}
+
+fn merged(mut parts: Vec<Vec<JobEvent>>) -> Vec<JobEvent> {
+    let mut all: Vec<JobEvent> = parts.drain(..).flatten().collect();
+    all.sort_by_key(|e| e.t); // stable: equal times keep their order
+    all
+}
+
+#[test]
+fn hand_built_jobs_match_the_cpu() {
+    let Some(g) = gpu() else { return };
+    let p = params();
+    let span = p.span;
+    let jobs = vec![
+        // An empty box and a box without events.
+        (5, 5, 0, 0, vec![]),
+        (0, 0, 4, 4, vec![]),
+        // One event.
+        (3, 3, 2, 2, vec![ev(span, 3, ON)]),
+        // A box on the sensor's corner and edges, with two rotors' square waves.
+        (
+            0,
+            0,
+            12,
+            12,
+            merged(vec![
+                wave(0, 1, 1000, 120),
+                wave(143, 7, 700, 170),
+                wave(13, 30_000, 1300, 60),
+            ]),
+        ),
+        (
+            1268,
+            708,
+            12,
+            12,
+            merged(vec![wave(11, 3, 900, 130), wave(132, 5, 900, 130)]),
+        ),
+        // Equal timestamps across cells and within a cell.
+        (
+            40,
+            40,
+            3,
+            3,
+            (0..600)
+                .map(|j| ev(1 + (j / 6) * 250, j % 9, j % 2))
+                .collect(),
+        ),
+        // Times at both ends of the job's span, and the window start itself.
+        (
+            7,
+            9,
+            2,
+            1,
+            vec![
+                ev(1, 0, OFF),
+                ev(p.window_start, 0, ON),
+                ev(p.window_start + 1, 0, OFF),
+                ev(span, 0, ON),
+            ],
+        ),
+    ];
+    assert_stages_equal(g, &batch(p, jobs), 20, 4);
+}
+
+#[test]
+fn a_job_over_the_whole_sensor_matches_the_cpu() {
+    let Some(g) = gpu() else { return };
+    let p = params();
+    // 1280 × 720 cells (larger than any workgroup memory), events spread over the sensor.
+    let cells = 1280 * 720;
+    let mut parts: Vec<Vec<JobEvent>> = (0..40u32)
+        .map(|k| wave(k * 23_017 % cells, 1 + k * 37, 800 + 10 * k, 120))
+        .collect();
+    parts.push(
+        (0..5000u32)
+            .map(|j| ev(1 + j * 25, (j * 7919) % cells, j % 2))
+            .collect(),
+    );
+    let jobs = vec![
+        (0, 0, 1280, 720, merged(parts)),
+        (100, 100, 6, 6, wave(7, 11, 1000, 100)),
+    ];
+    assert_stages_equal(g, &batch(p, jobs), 20, 4);
+}
+
+/// Random jobs: box sizes, event counts (zero included), times with repeats, polarities.
+fn random_job(p: StageParams) -> impl Strategy<Value = (u32, u32, u32, u32, Vec<JobEvent>)> {
+    (0u32..1270, 0u32..710, 0u32..14, 0u32..14).prop_flat_map(move |(x0, y0, w, h)| {
+        let cells = w * h;
+        let events = if cells == 0 {
+            Just(vec![]).boxed()
+        } else {
+            // Few distinct times so that equal timestamps are common; some cells crowded.
+            prop::collection::vec((0u32..400, 0..cells, 0u32..2, any::<bool>()), 0..500)
+                .prop_map(move |raw| {
+                    let mut v: Vec<JobEvent> = raw
+                        .into_iter()
+                        .map(|(slot, c, pol, hot)| {
+                            let t = 1 + slot * (p.span / 400);
+                            ev(t.min(p.span), if hot { c % 3.min(cells) } else { c }, pol)
+                        })
+                        .collect();
+                    v.sort_by_key(|e| e.t);
+                    v
+                })
+                .boxed()
+        };
+        events.prop_map(move |e| (x0, y0, w, h, e))
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    #[test]
+    fn random_batches_match_the_cpu(
+        jobs in prop::collection::vec(random_job(params()), 1..24),
+        percentile in 1u32..=100,
+        refined in 1u32..=100,
+        rotors in 1u32..6,
+    ) {
+        let Some(g) = gpu() else { return Ok(()) };
+        let p = StageParams { percentile, ..params() };
+        assert_stages_equal(g, &batch(p, jobs), refined, rotors);
+    }
+}
