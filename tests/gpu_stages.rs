@@ -159,3 +159,43 @@ proptest! {
         assert_stages_equal(g, &batch(p, jobs), refined, rotors);
     }
 }
+
+/// A batch split into many groups by a small binding limit, a job too large for any group
+/// (run by the CPU stages), and a job with a cell too long for one invocation's walk (flagged
+/// by the kernel, rerun on the CPU): the rows equal the CPU's and the fallbacks are counted.
+#[test]
+fn split_batches_and_cpu_fallbacks_give_the_cpu_rows() {
+    if gpu().is_none() {
+        return;
+    }
+    use rotorcast::gpu::{GpuStages, Need};
+    use rotorcast::rpm::{BatchStages, CpuStages, RpmMethod};
+    // 4 KiB bindings: at most 512 events (8 bytes each, 256 with the refined method's
+    // 16-byte intervals) per group.
+    let g = GpuStages::open(Need::Any).unwrap().unwrap().with_binding_limit(4096);
+    let p = params();
+    let mut jobs: Vec<_> = (0..12u32).map(|k| (10 * k, 20, 6, 5, merged(vec![wave(k % 30, 1 + k, 900 + 50 * k, 60), wave(29 - k % 30, 3, 1100, 50)]))).collect();
+    // 1200 events: more than one binding holds.
+    jobs.insert(5, (300, 300, 10, 10, merged((0..6).map(|c| wave(c * 13, 1 + c, 1000, 100)).collect())));
+    // One cell with 40 000 events, past WALK_LIMIT (32 768): only fits one group with a
+    // large binding, so this part runs unlimited.
+    let long = (0..40_000u32).map(|j| ev(1 + j * 3, 0, j % 2)).collect::<Vec<_>>();
+    for method in [RpmMethod::Paper, RpmMethod::Refined] {
+        for per_rotor in [false, true] {
+            let cfg = RpmConfig { per_rotor, ..RpmConfig::default() };
+            let b = batch(p, jobs.clone());
+            g.reset_timings();
+            let (cpu, rows) = (CpuStages.process(&b, &cfg, method).unwrap(), g.process(&b, &cfg, method).unwrap());
+            assert_eq!(cpu, rows, "{method:?}, per_rotor {per_rotor}");
+            let t = g.timings();
+            assert!(t.groups >= 3, "{method:?}: {} groups", t.groups);
+            assert_eq!(t.cpu_fallback_jobs, 1, "{method:?}: the 1200-event job runs on the CPU");
+        }
+        let whole = gpu().unwrap();
+        let b = batch(p, vec![(0, 0, 2, 2, long.clone()), (5, 5, 3, 3, wave(4, 1, 1000, 100))]);
+        let cfg = RpmConfig::default();
+        whole.reset_timings();
+        assert_eq!(CpuStages.process(&b, &cfg, method).unwrap(), whole.process(&b, &cfg, method).unwrap(), "{method:?}: long cell");
+        assert_eq!(whole.timings().cpu_fallback_jobs, 1, "{method:?}: the long cell's job is rerun on the CPU");
+    }
+}

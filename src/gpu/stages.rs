@@ -174,6 +174,8 @@ pub struct GpuStages {
     pipes: Pipelines,
     pool: Mutex<Pool>,
     timings: Mutex<GpuTimings>,
+    /// A smaller largest-binding size than the device's (tests of batch splitting).
+    binding_limit: Option<u64>,
 }
 
 fn pipeline(
@@ -244,6 +246,7 @@ impl GpuStages {
             pipes,
             pool: Mutex::new(Pool::new()),
             timings: Mutex::new(GpuTimings::default()),
+            binding_limit: None,
         })
     }
 
@@ -274,10 +277,15 @@ impl GpuStages {
     }
 
     fn binding_cap(&self) -> u64 {
-        self.dev
-            .limits
-            .max_storage_buffer_binding_size
-            .min(self.dev.limits.max_buffer_size)
+        let device = self.dev.limits.max_storage_buffer_binding_size.min(self.dev.limits.max_buffer_size);
+        self.binding_limit.map_or(device, |l| l.min(device))
+    }
+
+    /// Split batches as if the device's largest storage binding were `bytes` (at most the
+    /// device's own): how the tests exercise groups and the CPU fallback on any adapter.
+    pub fn with_binding_limit(mut self, bytes: u64) -> Self {
+        self.binding_limit = Some(bytes);
+        self
     }
 
     /// The end of the largest group of whole jobs from `first` that fits the device's limits
