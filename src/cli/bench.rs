@@ -21,8 +21,10 @@ pub struct BenchArgs {
     /// Timed runs per setting; the best is reported.
     #[arg(long, default_value_t = 3)]
     pub repeats: usize,
-    /// Only these stages (comma-separated: decode, rpm).
-    #[arg(long, default_value = "decode,rpm")]
+    /// Only these stages (comma-separated: decode, rpm, gpu). `gpu` times the RPM stages alone
+    /// on the CPU and on the GPU over the same batches (with `--backend auto`, a hardware
+    /// adapter only; `--backend gpu` also benches a software adapter such as lavapipe).
+    #[arg(long, default_value = "decode,rpm,gpu")]
     pub only: String,
     /// Also write the figures as JSON.
     #[arg(long)]
@@ -31,8 +33,8 @@ pub struct BenchArgs {
 
 pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
     let stages: Vec<&str> = args.only.split(',').map(str::trim).collect();
-    if let Some(bad) = stages.iter().find(|s| !["decode", "rpm"].contains(s)) {
-        return Err(Error::Usage(format!("--only: unknown stage {bad:?} (decode, rpm)")));
+    if let Some(bad) = stages.iter().find(|s| !["decode", "rpm", "gpu"].contains(s)) {
+        return Err(Error::Usage(format!("--only: unknown stage {bad:?} (decode, rpm, gpu)")));
     }
     if !(args.decode_millions > 0.0 && args.rpm_seconds > 0.0) {
         return Err(Error::Usage("--decode-millions and --rpm-seconds must be positive".into()));
@@ -40,7 +42,7 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
     let threads = rayon::current_num_threads();
     if !g.quiet {
         eprintln!(
-            "bench: {threads} thread(s), {} repeats, backend cpu (best wall time reported)",
+            "bench: {threads} thread(s), {} repeats (best wall time reported)",
             args.repeats
         );
     }
@@ -71,10 +73,58 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
             });
         }
     }
+    if stages.contains(&"gpu") {
+        figs.extend(gpu_figures(&args, g)?);
+    }
     print!("{}", bench::format_table(&figs));
     if let Some(p) = &args.json {
         let text = serde_json::to_string_pretty(&figs).map_err(|e| Error::Runtime(format!("bench JSON: {e}")))?;
         std::fs::write(p, text).map_err(|e| Error::write(p, e))?;
     }
     Ok(())
+}
+
+/// The RPM stages alone over the same prebuilt batches: CPU (all threads, the baseline) and
+/// GPU, with the GPU's upload, compute and readback shown as their own rows (events/s over
+/// each phase's time alone).
+fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<Vec<Figure>> {
+    use crate::gpu::{GpuStages, Need};
+    let need = match g.backend {
+        super::Backend::Cpu => {
+            eprintln!("bench: gpu rows skipped (--backend cpu)");
+            return Ok(Vec::new());
+        }
+        super::Backend::Auto => Need::Hardware,
+        super::Backend::Gpu => Need::Any,
+    };
+    let Some(gpu) = GpuStages::open(need)? else {
+        let why = if need == Need::Hardware { "no hardware GPU adapter; --backend gpu also benches software ones" } else { "no GPU adapter" };
+        eprintln!("bench: gpu rows skipped ({why})");
+        return Ok(Vec::new());
+    };
+    if !g.quiet {
+        eprintln!("bench: gpu rows on adapter: {}", gpu.adapter());
+    }
+    let o = BenchOptions { seconds: args.rpm_seconds, ..BenchOptions::default() };
+    let input = crate::rpm::bench::BenchInput::generate(&o);
+    let batches = crate::gpu::bench::build_batches(&input)?;
+    let mut figs = Vec::new();
+    let threads = rayon::current_num_threads();
+    for method in [RpmMethod::Paper, RpmMethod::Refined] {
+        let f = crate::gpu::bench::run(&input, &batches, &gpu, method, args.repeats)?;
+        let m = format!("{method:?}").to_lowercase();
+        let row = |variant: String, seconds: f64, baseline: bool| Figure { stage: format!("{m} stages"), variant, events: f.events, seconds, baseline };
+        figs.push(row(format!("{m}, cpu ({threads} threads)"), f.cpu_seconds, true));
+        figs.push(row(format!("{m}, gpu total"), f.gpu_seconds, false));
+        figs.push(row(format!("{m}, gpu upload"), f.gpu.upload.as_secs_f64(), false));
+        figs.push(row(format!("{m}, gpu compute"), f.gpu.compute.as_secs_f64(), false));
+        figs.push(row(format!("{m}, gpu readback"), f.gpu.readback.as_secs_f64(), false));
+        if !g.quiet {
+            eprintln!(
+                "bench: {m}: {} batches, {} jobs, {} event copies; gpu {} groups, {} jobs on the CPU fallback",
+                f.batches, f.jobs, f.assigned, f.gpu.groups, f.gpu.cpu_fallback_jobs
+            );
+        }
+    }
+    Ok(figs)
 }

@@ -24,6 +24,7 @@
 //! [`cpu::rotor_hist`]: crate::rpm::cpu::rotor_hist
 //! [`refined::burst_intervals`]: crate::rpm::refined::burst_intervals
 
+pub mod bench;
 mod buffers;
 pub mod device;
 pub mod shaders;
