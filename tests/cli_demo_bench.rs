@@ -80,17 +80,27 @@ fn bench_prints_each_stage_beside_its_baseline() {
         assert_eq!(baselines, 1, "stage {stage} has one baseline");
     }
     assert!(figs.iter().all(|f| f["events"].as_u64().unwrap() > 0 && f["seconds"].as_f64().unwrap() > 0.0));
-    let o = rotorcast().args(["bench", "--only", "gpu"]).output().unwrap();
+    let o = rotorcast().args(["bench", "--only", "gpus"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
 
 #[test]
-fn backend_gpu_is_refused_clearly_by_every_rpm_command_and_info_ignores_it() {
-    for cmd in [&["demo"][..], &["bench"], &["rpm", "--sequence", "x"], &["eval", "--sequence", "x"]] {
-        let o = rotorcast().arg("--backend").arg("gpu").args(cmd).output().unwrap();
-        assert_eq!(o.status.code(), Some(2), "{cmd:?}");
+fn backend_gpu_without_an_adapter_fails_with_exit_1_for_every_rpm_command_and_info_ignores_it() {
+    // No adapter's name contains this, so `--backend gpu` finds none (as on a machine without
+    // a Vulkan driver); each command that computes RPM says what it looked for and exits 1.
+    let none = ("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere");
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    let o = rotorcast().args(["--quiet", "synth", "--sequences", "1", "--duration", "0.5", "--out"]).arg(&ds).output().unwrap();
+    assert!(o.status.success());
+    let seq = ds.join("0");
+    let seq = seq.to_str().unwrap();
+    let cmds: [&[&str]; 4] = [&["demo", "--sequences", "1", "--duration", "0.5"], &["bench", "--only", "gpu", "--rpm-seconds", "0.2"], &["rpm", "--sequence", seq], &["eval", "--sequence", seq, "--methods", "kalman-rpm"]];
+    for cmd in cmds {
+        let o = rotorcast().env(none.0, none.1).arg("--backend").arg("gpu").args(cmd).output().unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains("CPU only"), "{cmd:?}: {err}");
+        assert_eq!(o.status.code(), Some(1), "{cmd:?}: {err}");
+        assert!(err.contains("no GPU adapter found") && err.contains("no-such-adapter-anywhere"), "{cmd:?}: {err}");
     }
     let data = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/gen41_street_evt3.raw");
     let o = rotorcast().args(["--backend", "gpu", "info", data]).output().unwrap();

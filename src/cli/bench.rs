@@ -88,18 +88,12 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
 /// GPU, with the GPU's upload, compute and readback shown as their own rows (events/s over
 /// each phase's time alone).
 fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<Vec<Figure>> {
-    use crate::gpu::{GpuStages, Need};
-    let need = match g.backend {
-        super::Backend::Cpu => {
-            eprintln!("bench: gpu rows skipped (--backend cpu)");
-            return Ok(Vec::new());
+    // `gpu` without an adapter is an error here too; `auto` without a hardware one skips.
+    let stages = super::backend::open_stages(&GlobalOpts { quiet: true, ..g.clone() })?;
+    let Some(gpu) = stages.gpu() else {
+        if !g.quiet {
+            eprintln!("bench: gpu rows skipped ({}; --backend gpu also benches software adapters)", stages.describe());
         }
-        super::Backend::Auto => Need::Hardware,
-        super::Backend::Gpu => Need::Any,
-    };
-    let Some(gpu) = GpuStages::open(need)? else {
-        let why = if need == Need::Hardware { "no hardware GPU adapter; --backend gpu also benches software ones" } else { "no GPU adapter" };
-        eprintln!("bench: gpu rows skipped ({why})");
         return Ok(Vec::new());
     };
     if !g.quiet {
@@ -111,7 +105,7 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<Vec<Figure>> {
     let mut figs = Vec::new();
     let threads = rayon::current_num_threads();
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
-        let f = crate::gpu::bench::run(&input, &batches, &gpu, method, args.repeats)?;
+        let f = crate::gpu::bench::run(&input, &batches, gpu, method, args.repeats)?;
         let m = format!("{method:?}").to_lowercase();
         let row = |variant: String, seconds: f64, baseline: bool| Figure { stage: format!("{m} stages"), variant, events: f.events, seconds, baseline };
         figs.push(row(format!("{m}, cpu ({threads} threads)"), f.cpu_seconds, true));

@@ -43,12 +43,3 @@ impl Slot {
         })
     }
 }
-
-/// A binding of the first `bytes` (padded) of a buffer.
-pub fn binding(buffer: &wgpu::Buffer, bytes: u64) -> wgpu::BindingResource<'_> {
-    wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-        buffer,
-        offset: 0,
-        size: std::num::NonZeroU64::new(padded(bytes)),
-    })
-}

@@ -14,7 +14,7 @@
 //! CPU, from the read-back map) go up and `rotor_hist` runs in a second round. The host clock
 //! around each wait gives the upload / compute / readback split of [`GpuTimings`].
 
-use super::buffers::{binding, padded, Slot};
+use super::buffers::{padded, Slot};
 use super::device::{describe, GpuDevice, Need};
 use super::shaders::{self, Stage};
 use crate::error::{Error, Result};
@@ -195,6 +195,26 @@ fn pipeline(
     })
 }
 
+/// A group's buffers by binding number: every shader in `shaders/` uses one numbering
+/// (0 batch, 1 jobs, 2 events, 3 freq, 5 offsets, 6 sorted, 7 thr, 8 hist, 9 labels,
+/// 10 rotor base, 11 interval counts, 12 intervals, 13 too-long flags), so each pipeline's bind
+/// group is that table restricted to the numbers it uses.
+#[derive(Clone, Copy, Default)]
+struct Table<'a>([Option<(&'a wgpu::Buffer, u64, u64)>; 14]);
+
+impl<'a> Table<'a> {
+    /// Binding `n`: the first `bytes` of `buffer`.
+    fn with(self, n: usize, buffer: &'a wgpu::Buffer, bytes: u64) -> Self {
+        self.at(n, buffer, 0, bytes)
+    }
+
+    /// Binding `n`: `bytes` of `buffer` from `offset`.
+    fn at(mut self, n: usize, buffer: &'a wgpu::Buffer, offset: u64, bytes: u64) -> Self {
+        self.0[n] = Some((buffer, offset, bytes));
+        self
+    }
+}
+
 fn u32s(n: usize) -> u64 {
     4 * n as u64
 }
@@ -326,22 +346,18 @@ impl GpuStages {
         end
     }
 
-    fn bind(
-        &self,
-        pipe: &wgpu::ComputePipeline,
-        entries: Vec<(u32, wgpu::BindingResource<'_>)>,
-    ) -> wgpu::BindGroup {
-        let entries: Vec<wgpu::BindGroupEntry> = entries
-            .into_iter()
-            .map(|(binding, resource)| wgpu::BindGroupEntry { binding, resource })
-            .collect();
-        self.dev
-            .device
-            .create_bind_group(&wgpu::BindGroupDescriptor {
-                label: None,
-                layout: &pipe.get_bind_group_layout(0),
-                entries: &entries,
+    /// A bind group of `pipe` with the bindings `numbers` taken from `table`. A number the
+    /// table lacks is left out, and wgpu's validation (inside the batch's error scope) reports it.
+    fn bind(&self, pipe: &wgpu::ComputePipeline, table: &Table, numbers: &[u32]) -> wgpu::BindGroup {
+        let entries: Vec<wgpu::BindGroupEntry> = numbers
+            .iter()
+            .filter_map(|&n| {
+                let (buffer, offset, bytes) = table.0.get(n as usize).copied().flatten()?;
+                let size = std::num::NonZeroU64::new(padded(bytes));
+                Some(wgpu::BindGroupEntry { binding: n, resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer, offset, size }) })
             })
+            .collect();
+        self.dev.device.create_bind_group(&wgpu::BindGroupDescriptor { label: None, layout: &pipe.get_bind_group_layout(0), entries: &entries })
     }
 
     /// Run `f` inside validation and out-of-memory error scopes; a captured error is returned
@@ -510,85 +526,32 @@ impl GpuStages {
 
         let compute = {
             let p = &self.pipes;
-            let g_freq = self.bind(
-                &p.freq_map,
-                vec![
-                    (0, binding(ua, 48)),
-                    (1, binding(jobs_buf, 32 * n_jobs as u64)),
-                    (2, binding(ev_buf, ev_b)),
-                    (3, binding(freq, map_b)),
-                    (5, binding(offsets, off_b)),
-                ],
-            );
-            let g_offsets = self.bind(
-                &p.pixel_offsets,
-                vec![
-                    (0, binding(ua, 48)),
-                    (1, binding(jobs_buf, 32 * n_jobs as u64)),
-                    (5, binding(offsets, off_b)),
-                ],
-            );
+            let t = Table::default()
+                .with(0, ua, 48)
+                .with(1, jobs_buf, 32 * n_jobs as u64)
+                .with(2, ev_buf, ev_b)
+                .with(3, freq, map_b)
+                .with(5, offsets, off_b)
+                .with(6, sorted, ev_b)
+                .with(7, thr_a, thr_b)
+                .with(8, hist, hist_b)
+                .with(11, icount, u32s(n_jobs))
+                .with(12, intervals, iv_b)
+                .with(13, too_long, u32s(n_jobs));
+            // The refined method's threshold: its own percentile in, its own τ out.
+            let t_refined = t.with(0, ub, 48).with(7, thr_r, thr_b);
+            let g_freq = self.bind(&p.freq_map, &t, &[0, 1, 2, 3, 5]);
+            let g_offsets = self.bind(&p.pixel_offsets, &t, &[0, 1, 5]);
             let g_scatter: Vec<wgpu::BindGroup> = (0..windows)
-                .map(|w| {
-                    let u = wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                        buffer: us,
-                        offset: w * UNIFORM_STRIDE,
-                        size: std::num::NonZeroU64::new(48),
-                    });
-                    self.bind(
-                        &p.pixel_scatter,
-                        vec![
-                            (0, u),
-                            (1, binding(jobs_buf, 32 * n_jobs as u64)),
-                            (2, binding(ev_buf, ev_b)),
-                            (5, binding(offsets, off_b)),
-                            (6, binding(sorted, ev_b)),
-                        ],
-                    )
-                })
+                .map(|w| self.bind(&p.pixel_scatter, &t.at(0, us, w * UNIFORM_STRIDE, 48), &[0, 1, 2, 5, 6]))
                 .collect();
-            let g_thr = |u: &wgpu::Buffer, out: &wgpu::Buffer| {
-                self.bind(
-                    &p.threshold,
-                    vec![
-                        (0, binding(u, 48)),
-                        (1, binding(jobs_buf, 32 * n_jobs as u64)),
-                        (3, binding(freq, map_b)),
-                        (7, binding(out, thr_b)),
-                    ],
-                )
-            };
-            let g_thr_a = g_thr(ua, thr_a);
-            let g_hist = self.bind(
-                &p.period_hist,
-                vec![
-                    (0, binding(ua, 48)),
-                    (1, binding(jobs_buf, 32 * n_jobs as u64)),
-                    (3, binding(freq, map_b)),
-                    (5, binding(offsets, off_b)),
-                    (6, binding(sorted, ev_b)),
-                    (7, binding(thr_a, thr_b)),
-                    (8, binding(hist, hist_b)),
-                    (13, binding(too_long, u32s(n_jobs))),
-                ],
-            );
+            let g_thr_a = self.bind(&p.threshold, &t, &[0, 1, 3, 7]);
+            let g_hist = self.bind(&p.period_hist, &t, &[0, 1, 3, 5, 6, 7, 8, 13]);
             let refined = want.refined.map(|_| {
-                let g_thr_b = g_thr(ub, thr_r);
-                let g_bursts = self.bind(
-                    &p.burst_intervals,
-                    vec![
-                        (0, binding(ub, 48)),
-                        (1, binding(jobs_buf, 32 * n_jobs as u64)),
-                        (3, binding(freq, map_b)),
-                        (5, binding(offsets, off_b)),
-                        (6, binding(sorted, ev_b)),
-                        (7, binding(thr_r, thr_b)),
-                        (11, binding(icount, u32s(n_jobs))),
-                        (12, binding(intervals, iv_b)),
-                        (13, binding(too_long, u32s(n_jobs))),
-                    ],
-                );
-                (g_thr_b, g_bursts)
+                (
+                    self.bind(&p.threshold, &t_refined, &[0, 1, 3, 7]),
+                    self.bind(&p.burst_intervals, &t_refined, &[0, 1, 3, 5, 6, 7, 11, 12, 13]),
+                )
             });
             let mut enc = device.create_command_encoder(&Default::default());
             enc.clear_buffer(freq, 0, Some(padded(map_b)));
@@ -727,19 +690,16 @@ impl GpuStages {
         let offsets = pool.offsets.get(device, u32s(2 * map_len), cap);
         let ev_b = 8 * n_events as u64;
         let sorted = pool.sorted.get(device, ev_b, cap);
-        let group = self.bind(
-            &self.pipes.rotor_hist,
-            vec![
-                (0, binding(ua, 48)),
-                (1, binding(jobs_buf, 32 * n_jobs as u64)),
-                (5, binding(offsets, u32s(2 * map_len))),
-                (6, binding(sorted, ev_b)),
-                (8, binding(hist, hist_b)),
-                (9, binding(lab, u32s(map_len))),
-                (10, binding(base, u32s(n_jobs))),
-                (13, binding(too_long, u32s(n_jobs))),
-            ],
-        );
+        let table = Table::default()
+            .with(0, ua, 48)
+            .with(1, jobs_buf, 32 * n_jobs as u64)
+            .with(5, offsets, u32s(2 * map_len))
+            .with(6, sorted, ev_b)
+            .with(8, hist, hist_b)
+            .with(9, lab, u32s(map_len))
+            .with(10, base, u32s(n_jobs))
+            .with(13, too_long, u32s(n_jobs));
+        let group = self.bind(&self.pipes.rotor_hist, &table, &[0, 1, 5, 6, 8, 9, 10, 13]);
         let mut enc = device.create_command_encoder(&Default::default());
         enc.clear_buffer(hist, 0, Some(padded(hist_b)));
         {
