@@ -113,6 +113,12 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<Vec<Figure>> {
         figs.push(row(format!("{m}, gpu upload"), f.gpu.upload.as_secs_f64(), false));
         figs.push(row(format!("{m}, gpu compute"), f.gpu.compute.as_secs_f64(), false));
         figs.push(row(format!("{m}, gpu readback"), f.gpu.readback.as_secs_f64(), false));
+        for k in crate::gpu::Kernel::ALL {
+            let dt = f.profiled.kernels[k as usize].as_secs_f64();
+            if dt > 0.0 {
+                figs.push(row(format!("{m}, gpu {} (profiled)", k.name()), dt, false));
+            }
+        }
         if !g.quiet {
             eprintln!(
                 "bench: {m}: {} batches, {} jobs, {} event copies; gpu {} groups, {} jobs on the CPU fallback",

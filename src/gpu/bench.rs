@@ -48,6 +48,8 @@ pub struct StageFigure {
     /// Best wall time of the GPU stages, and that run's phase split.
     pub gpu_seconds: f64,
     pub gpu: GpuTimings,
+    /// One more run with every kernel waited for and timed apart (slower in all).
+    pub profiled: GpuTimings,
 }
 
 /// Time the stages of every batch on the CPU and on the GPU (best of `repeats`), and check
@@ -76,6 +78,11 @@ pub fn run(input: &BenchInput, batches: &[JobBatch], gpu: &GpuStages, method: Rp
             (gpu_best, split) = (dt, gpu.timings());
         }
     }
+    gpu.reset_timings();
+    gpu.set_profile(true);
+    let profiled = time(gpu).map(|_| gpu.timings());
+    gpu.set_profile(false);
+    let profiled = profiled?;
     Ok(StageFigure {
         method,
         events: input.events.len() as u64,
@@ -85,5 +92,6 @@ pub fn run(input: &BenchInput, batches: &[JobBatch], gpu: &GpuStages, method: Rp
         cpu_seconds: cpu_best,
         gpu_seconds: gpu_best,
         gpu: split,
+        profiled,
     })
 }

@@ -69,6 +69,35 @@ pub struct GpuTimings {
     pub events: u64,
     /// Jobs too large for the device, run by the CPU stages instead.
     pub cpu_fallback_jobs: u64,
+    /// Per kernel ([`Kernel`] order), only with [`GpuStages::set_profile`].
+    pub kernels: [Duration; Kernel::ALL.len()],
+}
+
+/// The kernels, for the per-kernel split of [`GpuTimings::kernels`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kernel {
+    FreqMap,
+    PixelOffsets,
+    PixelScatter,
+    Threshold,
+    PeriodHist,
+    BurstIntervals,
+}
+
+impl Kernel {
+    pub const ALL: [Kernel; 6] = [Kernel::FreqMap, Kernel::PixelOffsets, Kernel::PixelScatter, Kernel::Threshold, Kernel::PeriodHist, Kernel::BurstIntervals];
+
+    /// The entry point's name in `shaders/`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::FreqMap => "freq_map",
+            Kernel::PixelOffsets => "pixel_offsets",
+            Kernel::PixelScatter => "pixel_scatter",
+            Kernel::Threshold => "threshold",
+            Kernel::PeriodHist => "period_hist",
+            Kernel::BurstIntervals => "burst_intervals",
+        }
+    }
 }
 
 impl GpuTimings {
@@ -176,6 +205,8 @@ pub struct GpuStages {
     timings: Mutex<GpuTimings>,
     /// A smaller largest-binding size than the device's (tests of batch splitting).
     binding_limit: Option<u64>,
+    /// Wait after every kernel and time it (bench).
+    profile: std::sync::atomic::AtomicBool,
 }
 
 fn pipeline(
@@ -267,6 +298,7 @@ impl GpuStages {
             pool: Mutex::new(Pool::new()),
             timings: Mutex::new(GpuTimings::default()),
             binding_limit: None,
+            profile: std::sync::atomic::AtomicBool::new(false),
         })
     }
 
@@ -299,6 +331,11 @@ impl GpuStages {
     fn binding_cap(&self) -> u64 {
         let device = self.dev.limits.max_storage_buffer_binding_size.min(self.dev.limits.max_buffer_size);
         self.binding_limit.map_or(device, |l| l.min(device))
+    }
+
+    /// Time every kernel apart (one submission and wait each) into [`GpuTimings::kernels`].
+    pub fn set_profile(&self, on: bool) {
+        self.profile.store(on, std::sync::atomic::Ordering::Relaxed);
     }
 
     /// Split batches as if the device's largest storage binding were `bytes` (at most the
@@ -559,34 +596,46 @@ impl GpuStages {
             enc.clear_buffer(hist, 0, Some(padded(hist_b)));
             enc.clear_buffer(icount, 0, Some(padded(u32s(n_jobs))));
             enc.clear_buffer(too_long, 0, Some(padded(u32s(n_jobs))));
-            {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("rpm stages"),
-                    timestamp_writes: None,
-                });
-                let mut run =
-                    |pipe: &wgpu::ComputePipeline, group: &wgpu::BindGroup, (x, y): (u32, u32)| {
-                        if x > 0 {
-                            pass.set_pipeline(pipe);
-                            pass.set_bind_group(0, group, &[]);
-                            pass.dispatch_workgroups(x, y, 1);
-                        }
-                    };
-                let per_job = (n_jobs as u32, 1);
-                run(&p.freq_map, &g_freq, grid(events.len()));
-                run(&p.pixel_offsets, &g_offsets, per_job);
-                for g in &g_scatter {
-                    run(&p.pixel_scatter, g, per_job);
-                }
-                run(&p.threshold, &g_thr_a, per_job);
-                run(&p.period_hist, &g_hist, grid(map_len));
-                if let Some((g_thr_b, g_bursts)) = &refined {
-                    run(&p.threshold, g_thr_b, per_job);
-                    run(&p.burst_intervals, g_bursts, grid(map_len));
-                }
+            let per_job = (n_jobs as u32, 1);
+            let mut steps: Vec<(Kernel, &wgpu::ComputePipeline, &wgpu::BindGroup, (u32, u32))> = vec![
+                (Kernel::FreqMap, &p.freq_map, &g_freq, grid(events.len())),
+                (Kernel::PixelOffsets, &p.pixel_offsets, &g_offsets, per_job),
+            ];
+            steps.extend(g_scatter.iter().map(|g| (Kernel::PixelScatter, &p.pixel_scatter, g, per_job)));
+            steps.push((Kernel::Threshold, &p.threshold, &g_thr_a, per_job));
+            steps.push((Kernel::PeriodHist, &p.period_hist, &g_hist, grid(map_len)));
+            if let Some((g_thr_b, g_bursts)) = &refined {
+                steps.push((Kernel::Threshold, &p.threshold, g_thr_b, per_job));
+                steps.push((Kernel::BurstIntervals, &p.burst_intervals, g_bursts, grid(map_len)));
             }
-            queue.submit([enc.finish()]);
-            self.wait_timed()?
+            let record = |enc: &mut wgpu::CommandEncoder, steps: &[(Kernel, &wgpu::ComputePipeline, &wgpu::BindGroup, (u32, u32))]| {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("rpm stages"), timestamp_writes: None });
+                for &(_, pipe, group, (x, y)) in steps {
+                    if x > 0 {
+                        pass.set_pipeline(pipe);
+                        pass.set_bind_group(0, group, &[]);
+                        pass.dispatch_workgroups(x, y, 1);
+                    }
+                }
+            };
+            if self.profile.load(std::sync::atomic::Ordering::Relaxed) {
+                // One submission per kernel, each waited for: slower, but says where time goes.
+                queue.submit([enc.finish()]);
+                let mut total = self.wait_timed()?;
+                for step in &steps {
+                    let mut enc = device.create_command_encoder(&Default::default());
+                    record(&mut enc, std::slice::from_ref(step));
+                    queue.submit([enc.finish()]);
+                    let dt = self.wait_timed()?;
+                    total += dt;
+                    self.add_timings(|t| t.kernels[step.0 as usize] += dt);
+                }
+                total
+            } else {
+                record(&mut enc, &steps);
+                queue.submit([enc.finish()]);
+                self.wait_timed()?
+            }
         };
 
         let mut parts: Vec<(&wgpu::Buffer, u64)> =
