@@ -29,9 +29,16 @@ pub fn gpu() -> Option<&'static GpuStages> {
         if std::env::var_os("CI").is_some() {
             panic!("CI is set but no GPU adapter was found: .ci/run installs lavapipe (mesa-vulkan-drivers)");
         }
-        eprintln!(
-            "SKIPPED: no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
-        );
+        // Written to the process's stderr, not the test's captured output, so that
+        // `cargo test` shows it (once per test binary: its GPU tests check nothing here).
+        static SAID: std::sync::Once = std::sync::Once::new();
+        SAID.call_once(|| {
+            use std::io::Write;
+            let _ = writeln!(
+                std::io::stderr(),
+                "SKIPPED: the GPU tests of this binary ran no GPU check: no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
+            );
+        });
     }
     g.as_ref()
 }
