@@ -53,7 +53,7 @@ fn ade_and_fde_of_a_hand_made_forecast() {
     assert_eq!(steps, [5.0, 10.0, 1.0]);
     assert_eq!((ade, fde), (16.0 / 3.0, 1.0));
     // Moving forecast: 1 px per frame along x, truth stays at x = 0 → error h at step h.
-    let m = Motion { p: [0.0, 0.0], v: [1.0 / DT_S, 0.0], a: [0.0; 2] };
+    let m = Motion { p: [0.0, 0.0], v: [1.0 / DT_S, 0.0], a: [0.0; 2], decay: 0.0 };
     let (ade, fde) = displacement_errors(&m, &[[0.0, 0.0]; 12], &mut [0.0; 12]);
     assert!((ade - 6.5).abs() < 1e-9 && (fde - 12.0).abs() < 1e-9, "{ade} {fde}");
 }

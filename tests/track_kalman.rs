@@ -71,7 +71,7 @@ fn rollout_applies_the_transition_without_updates() {
     assert!((x[0] - (1.0 + 30.0 * t)).abs() < 1e-9 && (x[1] - (2.0 - 60.0 * t)).abs() < 1e-9);
     assert_eq!((x[2], x[3]), (30.0, -60.0));
     // The scorer's polynomial forecast is the same rollout.
-    let m = rotorcast::track::Motion { p: [1.0, 2.0], v: [30.0, -60.0], a: [0.0; 2] };
+    let m = rotorcast::track::Motion { p: [1.0, 2.0], v: [30.0, -60.0], a: [0.0; 2], decay: 0.0 };
     let p = m.at(t);
     assert!((p[0] - x[0]).abs() < 1e-9 && (p[1] - x[1]).abs() < 1e-9);
 }

@@ -41,7 +41,14 @@ fn a_constant_velocity_track_is_forecast_with_zero_error_by_every_method() {
     ann.tracks.push(cv_track(1, (0..60).chain(65..120), 240.0, -90.0));
     ann.tracks.push(cv_track(2, 10..80, -35.0, 410.0));
     let input = with_rpm(ann);
-    let r = score_sequence(&input, &Method::ALL, &TrackConfig::default()).unwrap();
+    // Forecast damping deliberately shortens every forecast; with λ = 0 each method is exact.
+    let mut cfg = TrackConfig::default();
+    cfg.damped.decay_per_s = 0.0;
+    cfg.imm_ct.decay_per_s = 0.0;
+    // The turn models keep the switching probability, so their ±ω×v arcs bend a straight forecast
+    // slightly (0.8 px at 0.8 s); at ω = 0 they are CV models.
+    cfg.imm_ct.turn_rate = 0.0;
+    let r = score_sequence(&input, &Method::ALL, &cfg).unwrap();
     for (m, o) in &r.methods {
         let Outcome::Scored(hs) = o else { panic!("{} unavailable", m.name()) };
         // windows: (60−16)+(55−16)+(70−16) at H=12, (60−28)+(55−28)+(70−28) at H=24.

@@ -4,6 +4,7 @@ use crate::error::{Error, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 pub mod bench;
+pub mod crossval;
 pub mod decode;
 pub mod demo;
 pub mod eval;
@@ -80,6 +81,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Tune filter noise and RPM normalisation on a training split.
     Tune(tune::TuneArgs),
+    /// Held-out figures: tune on each fold's training sequences, score the held-out ones.
+    Crossval(crossval::CrossvalArgs),
     /// Write a synthetic FRED-layout dataset with ground truth.
     Synth(synth::SynthArgs),
     /// Generate a small synthetic dataset and run the full evaluation on it.
@@ -112,6 +115,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Rpm(a) => rpm::run(a, g),
         Command::Eval(a) => eval::run(a, g),
         Command::Tune(a) => tune::run(a, g),
+        Command::Crossval(a) => crossval::run(a, g),
         Command::Synth(a) => synth::run(a, g),
         Command::Demo(a) => demo::run(a, g),
         Command::Bench(a) => bench::run(a, g),

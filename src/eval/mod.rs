@@ -2,6 +2,7 @@
 //! bootstrap against `kalman`, and the reports (table, JSON, CSV, SVG).
 
 pub mod bootstrap;
+pub mod crossval;
 pub mod dataset;
 pub mod metrics;
 pub mod plots;

@@ -37,6 +37,9 @@ pub fn table(ev: &Evaluation) -> String {
     let mut s = String::new();
     let n_seq = ev.sequences.len();
     let _ = writeln!(s, "Forecasting on {} ({} sequence{}), pixels; mean over windows [paper, FRED test]", ev.split, n_seq, if n_seq == 1 { "" } else { "s" });
+    if matches!(ev.config.rpm_norm.range, crate::track::rpm_norm::RangeMode::Track { .. }) {
+        let _ = writeln!(s, "note: rpm_norm.range = track (whole-track percentiles, look-ahead): RPM figures are OFFLINE, not forecasts");
+    }
     let _ = writeln!(s, "{:<17} {:>16} {:>16} {:>16} {:>16} {:>15}", "method", "ADE 0.4 s", "ADE 0.8 s", "FDE 0.4 s", "FDE 0.8 s", "windows 0.4/0.8");
     for m in &ev.methods {
         let paper = paper_row(m.method);

@@ -4,7 +4,11 @@
 //! each the mean over all windows). Stages run in order, each tuning the parameters of one
 //! method with the earlier stages' results fixed: the shared noise (Q, R) on `kalman`, then the
 //! RPM normalisation on `kalman-rpm`, the IMM on `imm`, the NIS adaptation on `adaptive`, the
-//! rotor-spread gain on `kalman-rpm-rotor`. A stage whose method cannot run on any sequence is
+//! rotor-spread gain on `kalman-rpm-rotor`, the forecast damping on `kalman-damped`, the
+//! `imm-ct` bank (with its own Q, R), then `imm-rpm`'s RPM gains with `imm-ct` fixed. Methods
+//! that share `noise` with `kalman` (kalman-rpm, adaptive, kalman-damped, …) are tuned after it;
+//! the IMMs own their noise (pinned at the start), so no stage can raise another IMM's
+//! objective and no method's objective rises from start to end of its own stage. A stage whose method cannot run on any sequence is
 //! skipped. Each round tries every parameter at a few multiples (log-scaled parameters) or
 //! offsets (linear ones), keeping a change only when the objective improves; the step shrinks
 //! after a round without improvement.
@@ -58,6 +62,21 @@ fn stage_params(method: Method, rpm_noise: bool) -> Vec<Param> {
             Param { name: $name, get: |c| c.$($f).+ as f64, set: |c, v| c.$($f).+ = v as _, scale: $scale }
         };
     }
+    // An IMM's own copy of Q and R (the shared noise until the first change).
+    macro_rules! own_noise {
+        ($name:expr, $m:ident, $f:ident, $scale:expr) => {
+            Param {
+                name: $name,
+                get: |c| c.$m.noise.unwrap_or(c.noise).$f,
+                set: |c, v| {
+                    let mut n = c.$m.noise.unwrap_or(c.noise);
+                    n.$f = v;
+                    c.$m.noise = Some(n);
+                },
+                scale: $scale,
+            }
+        };
+    }
     let noise = || vec![
         p!("noise.q_p", noise.q_p, Scale::Log(1e-4, 1e4)),
         p!("noise.q_v", noise.q_v, Scale::Log(1e-2, 1e7)),
@@ -94,6 +113,10 @@ fn stage_params(method: Method, rpm_noise: bool) -> Vec<Param> {
             p!("imm.q_a", imm.q_a, Scale::Log(1.0, 1e8)),
             p!("imm.p_stay", imm.p_stay, Scale::Linear(0.5, 0.99, 0.05)),
             p!("imm.ca_forecast_gain", imm.ca_forecast_gain, Scale::Linear(0.0, 1.0, 0.25)),
+            own_noise!("imm.noise.q_p", imm, q_p, Scale::Log(1e-4, 1e4)),
+            own_noise!("imm.noise.q_v", imm, q_v, Scale::Log(1e-2, 1e7)),
+            own_noise!("imm.noise.r_p", imm, r_p, Scale::Log(1e-4, 1e4)),
+            own_noise!("imm.noise.r_v", imm, r_v, Scale::Log(1e-2, 1e7)),
         ],
         Method::Adaptive => vec![
             p!("adaptive.ema", adaptive.ema, Scale::Log(0.005, 1.0)),
@@ -101,12 +124,39 @@ fn stage_params(method: Method, rpm_noise: bool) -> Vec<Param> {
             p!("adaptive.max", adaptive.max, Scale::Log(1.0, 1e3)),
         ],
         Method::KalmanRpmRotor => vec![p!("rotor.spread_gain", rotor.spread_gain, Scale::Linear(0.0, 8.0, 0.5))],
+        Method::KalmanDamped => vec![p!("damped.decay_per_s", damped.decay_per_s, Scale::Linear(0.0, 6.0, 0.5))],
+        Method::ImmCt => vec![
+            p!("imm_ct.quiet_scale", imm_ct.quiet_scale, Scale::Log(1e-4, 1.0)),
+            p!("imm_ct.q_a", imm_ct.q_a, Scale::Log(1.0, 1e8)),
+            p!("imm_ct.turn_rate", imm_ct.turn_rate, Scale::Linear(0.0, 6.0, 0.5)),
+            p!("imm_ct.ct_scale", imm_ct.ct_scale, Scale::Log(1e-4, 10.0)),
+            p!("imm_ct.p_stay", imm_ct.p_stay, Scale::Linear(0.5, 0.995, 0.05)),
+            p!("imm_ct.ca_forecast_gain", imm_ct.ca_forecast_gain, Scale::Linear(0.0, 1.0, 0.25)),
+            p!("imm_ct.decay_per_s", imm_ct.decay_per_s, Scale::Linear(0.0, 6.0, 0.5)),
+            own_noise!("imm_ct.noise.q_p", imm_ct, q_p, Scale::Log(1e-4, 1e4)),
+            own_noise!("imm_ct.noise.q_v", imm_ct, q_v, Scale::Log(1e-2, 1e7)),
+            own_noise!("imm_ct.noise.r_p", imm_ct, r_p, Scale::Log(1e-4, 1e4)),
+            own_noise!("imm_ct.noise.r_v", imm_ct, r_v, Scale::Log(1e-2, 1e7)),
+        ],
+        Method::ImmRpm => vec![
+            p!("imm_rpm.r_gain", imm_rpm.r_gain, Scale::Linear(-4.0, 8.0, 1.0)),
+            p!("imm_rpm.rdot_gain", imm_rpm.rdot_gain, Scale::Linear(-4.0, 8.0, 1.0)),
+        ],
         Method::Linear | Method::OracleRpm => vec![],
     }
 }
 
 /// The methods whose parameters are tuned, in stage order.
-pub const STAGES: [Method; 5] = [Method::Kalman, Method::KalmanRpm, Method::Imm, Method::Adaptive, Method::KalmanRpmRotor];
+pub const STAGES: [Method; 8] = [
+    Method::Kalman,
+    Method::KalmanRpm,
+    Method::Imm,
+    Method::Adaptive,
+    Method::KalmanRpmRotor,
+    Method::KalmanDamped,
+    Method::ImmCt,
+    Method::ImmRpm,
+];
 
 /// One accepted change or a stage result, for the log.
 #[derive(Clone, Debug, PartialEq)]
@@ -134,6 +184,15 @@ pub fn tune_stages(
     mut log: impl FnMut(&TuneEvent),
 ) -> TrackConfig {
     let mut cfg = start;
+    // The IMMs keep their own copy of Q and R: pinned to the starting noise here, the `kalman`
+    // stage's changes to the shared noise cannot raise their objectives (issue 13: imm's rose
+    // 39.2721 → 39.2806 when it shared them), and their own stages tune the copy.
+    if stages.contains(&Method::Imm) {
+        cfg.imm.noise.get_or_insert(start.noise);
+    }
+    if stages.contains(&Method::ImmCt) {
+        cfg.imm_ct.noise.get_or_insert(start.noise);
+    }
     for method in STAGES.into_iter().filter(|m| stages.contains(m)) {
         let Some(mut best) = objective(inputs, method, &cfg) else {
             log(&TuneEvent::StageSkipped { method });

@@ -76,13 +76,11 @@ impl Accuracy {
     }
 }
 
-/// Nearest-rank quantile of sorted values (NaN when empty).
+/// Quantile `q ∈ [0, 1]` of sorted values (NaN when empty), by the crate's one rule:
+/// [`crate::track::rpm_norm::percentile`] (linear interpolation between order statistics, as
+/// numpy's default; RPM normalisation, quartiles and bootstrap intervals use it too).
 pub fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
-    sorted[rank - 1]
+    crate::track::rpm_norm::percentile(sorted, 100.0 * q).unwrap_or(f64::NAN)
 }
 
 /// Relative errors of the job estimates (rows of tracks the scene lacks are not scored) against the truth's mean rotor RPM at the job's frame.

@@ -16,6 +16,61 @@ pub struct TrackConfig {
     pub imm: ImmConfig,
     pub adaptive: AdaptiveConfig,
     pub rotor: RotorConfig,
+    pub measure: MeasureConfig,
+    pub damped: DampedConfig,
+    pub imm_ct: ImmCtConfig,
+    pub imm_rpm: ImmRpmConfig,
+}
+
+/// How the filters' measurement is built from box centres (shared by every filter).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MeasureConfig {
+    /// Frames over which the velocity measurement differences the centres, `≥ 1`
+    /// (1 = DESIGN.md §5's one-frame difference).
+    pub velocity_baseline: u32,
+}
+
+/// `kalman-damped`: the `kalman` filter, forecast with velocity decaying at `decay_per_s`
+/// (`p(t) = p + v (1 − e^{−λt})/λ`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DampedConfig {
+    /// λ in 1/s, ≥ 0.
+    pub decay_per_s: f64,
+}
+
+/// `imm-ct`: quiet CV, constant acceleration and two coordinated turns at `±turn_rate`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ImmCtConfig {
+    /// q_v multiplier of the CV model (and of the CA model's velocity).
+    pub quiet_scale: f64,
+    /// Acceleration process noise of the CA model, (px/s²)² per step.
+    pub q_a: f64,
+    /// Prior acceleration variance when the CA model starts, (px/s²)².
+    pub a_var0: f64,
+    /// Turn rate ω of the coordinated-turn models, rad/s.
+    pub turn_rate: f64,
+    /// q_v multiplier of the coordinated-turn models.
+    pub ct_scale: f64,
+    /// Probability of staying in the same model from one frame to the next.
+    pub p_stay: f64,
+    /// Scale of the CA model's acceleration in the forecast.
+    pub ca_forecast_gain: f64,
+    /// Forecast damping λ in 1/s (0 = none).
+    pub decay_per_s: f64,
+    /// Own Q and R (`null`: the shared `noise`), as for `imm`.
+    pub noise: Option<Noise>,
+}
+
+/// `imm-rpm`: `imm-ct` with the manoeuvring models' prior probability multiplied by
+/// `exp(r_gain·r + rdot_gain·max(0, ṙ))` (r, ṙ from `rpm_norm`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ImmRpmConfig {
+    pub r_gain: f64,
+    pub rdot_gain: f64,
 }
 
 /// Interacting multiple models: a quiet CV model, a manoeuvring CV model and a CA model.
@@ -34,13 +89,20 @@ pub struct ImmConfig {
     pub p_stay: f64,
     /// Scale of the CA model's acceleration in the forecast (1 = full; damps its extrapolation).
     pub ca_forecast_gain: f64,
+    /// The IMM's own Q and R; `null`: the shared `noise`. `tune` pins it so that tuning the
+    /// shared noise on `kalman` cannot move (and worsen) the IMM's objective.
+    pub noise: Option<Noise>,
 }
 
-/// NIS-adaptive process noise: `α_v = clamp(EMA(NIS/4), min, max)`.
+/// NIS-adaptive process noise: `α_v = clamp(EMA_ema(NIS) / EMA_baseline_ema(NIS), min, max)`,
+/// the recent NIS relative to the filter's own long-run NIS.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AdaptiveConfig {
+    /// Factor of the fast NIS average.
     pub ema: f64,
+    /// Factor of the slow (baseline) NIS average, `≤ ema`.
+    pub baseline_ema: f64,
     pub min: f64,
     pub max: f64,
 }
@@ -63,19 +125,57 @@ impl Default for ImmConfig {
             a_var0: 1.0e5,
             p_stay: 0.99,
             ca_forecast_gain: 0.625,
+            noise: None,
         }
     }
 }
 
-/// Adaptive defaults: on FRED train annotations the search drove α_v to 1 (no adaptation
-/// helps); these keep a slow EMA that may only inflate Q, up to 4×.
+/// Adaptive defaults: a fast average over ~3 frames against a baseline over ~100 frames; Q may
+/// shrink to half or grow 8× (BENCHMARKS.md, issue 12).
 impl Default for AdaptiveConfig {
     fn default() -> Self {
         Self {
-            ema: 0.025,
-            min: 1.0,
-            max: 4.0,
+            ema: 0.3,
+            baseline_ema: 0.01,
+            min: 0.5,
+            max: 8.0,
         }
+    }
+}
+
+/// Velocity over 4 frames, the baseline `linear` uses (BENCHMARKS.md: chosen on FRED canonical
+/// train sequences 0 and 132).
+impl Default for MeasureConfig {
+    fn default() -> Self {
+        Self { velocity_baseline: 4 }
+    }
+}
+
+impl Default for DampedConfig {
+    fn default() -> Self {
+        Self { decay_per_s: 0.5 }
+    }
+}
+
+impl Default for ImmCtConfig {
+    fn default() -> Self {
+        Self {
+            quiet_scale: 0.002,
+            q_a: 2.0e4,
+            a_var0: 1.0e5,
+            turn_rate: 1.0,
+            ct_scale: 0.05,
+            p_stay: 0.95,
+            ca_forecast_gain: 0.5,
+            decay_per_s: 0.5,
+            noise: None,
+        }
+    }
+}
+
+impl Default for ImmRpmConfig {
+    fn default() -> Self {
+        Self { r_gain: 1.0, rdot_gain: 1.0 }
     }
 }
 
@@ -116,9 +216,32 @@ impl TrackConfig {
         if !(i.p_stay > 0.0 && i.p_stay < 1.0) || !(0.0..=1.0).contains(&i.ca_forecast_gain) {
             return Err(format!("imm.p_stay must be in (0,1) and ca_forecast_gain in [0,1], got {i:?}"));
         }
+        for n in [self.imm.noise, self.imm_ct.noise].into_iter().flatten() {
+            if !n.is_valid() {
+                return Err(format!("imm noise variances must be finite and > 0, got {n:?}"));
+            }
+        }
         let a = &self.adaptive;
-        if !(a.ema > 0.0 && a.ema <= 1.0 && pos(a.min) && a.min <= a.max && a.max.is_finite()) {
-            return Err(format!("adaptive needs 0 < ema ≤ 1 and 0 < min ≤ max, got {a:?}"));
+        if !(a.ema > 0.0 && a.ema <= 1.0 && a.baseline_ema > 0.0 && a.baseline_ema <= a.ema && pos(a.min) && a.min <= a.max && a.max.is_finite()) {
+            return Err(format!("adaptive needs 0 < baseline_ema ≤ ema ≤ 1 and 0 < min ≤ max, got {a:?}"));
+        }
+        if !(1..=30).contains(&self.measure.velocity_baseline) {
+            return Err(format!("measure.velocity_baseline must be 1…30 frames, got {}", self.measure.velocity_baseline));
+        }
+        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
+        if !nonneg(self.damped.decay_per_s) {
+            return Err(format!("damped.decay_per_s must be ≥ 0, got {}", self.damped.decay_per_s));
+        }
+        let t = &self.imm_ct;
+        if !(pos(t.quiet_scale) && pos(t.q_a) && pos(t.a_var0) && pos(t.ct_scale) && nonneg(t.turn_rate) && nonneg(t.decay_per_s)) {
+            return Err(format!("imm_ct scales and variances must be finite and > 0 (turn_rate, decay_per_s ≥ 0), got {t:?}"));
+        }
+        if !(t.p_stay > 0.0 && t.p_stay < 1.0) || !(0.0..=1.0).contains(&t.ca_forecast_gain) {
+            return Err(format!("imm_ct.p_stay must be in (0,1) and ca_forecast_gain in [0,1], got {t:?}"));
+        }
+        let g = &self.imm_rpm;
+        if !(g.r_gain.is_finite() && g.rdot_gain.is_finite() && g.r_gain.abs() <= 20.0 && g.rdot_gain.abs() <= 20.0) {
+            return Err(format!("imm_rpm gains must be finite, |gain| ≤ 20, got {g:?}"));
         }
         if !(self.rotor.spread_gain.is_finite() && self.rotor.spread_gain >= 0.0) {
             return Err(format!("rotor.spread_gain must be ≥ 0, got {}", self.rotor.spread_gain));

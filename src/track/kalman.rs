@@ -104,7 +104,7 @@ impl Default for Noise {
             q_p: 0.01,
             q_v: 1600.0,
             r_p: 2.0,
-            r_v: 1.0e6,
+            r_v: 2000.0,
         }
     }
 }

@@ -5,9 +5,10 @@
 //! 1. **Smoothing.** An exponential moving average `s ← s + β (rpm − s)` over the frames that
 //!    have an estimate (`β = 1`: none). It restarts when more than `hold_frames` frames passed
 //!    since the last estimate.
-//! 2. **Range.** `track`: the `lo_pct`/`hi_pct` percentiles of the track's smoothed RPM over the
-//!    whole sequence (offline, robust to outliers; the default). `causal`: running min/max of
-//!    the smoothed RPM so far. `fixed`: a `[lo, hi]` in RPM (e.g. per drone class).
+//! 2. **Range.** `causal` (the default): running min/max of the smoothed RPM so far, so a
+//!    forecast at frame k uses no RPM after k. `track`: the `lo_pct`/`hi_pct` percentiles of the
+//!    track's smoothed RPM over the whole sequence — look-ahead, an explicitly **offline**
+//!    option (reports say so). `fixed`: a `[lo, hi]` in RPM (e.g. per drone class).
 //!    `r = clamp((s − lo)/(hi − lo), 0, 1)`; a range narrower than `min_span_rpm` gives `r = 0`
 //!    (no evidence of throttle change, so the filter behaves as plain `kalman`).
 //! 3. **Rate.** `ṙ = clamp(τ (r_k − r_j)/((k − j) Δt), −1, 1)` with `j` the previous frame with an
@@ -52,10 +53,9 @@ impl Default for RpmNorm {
     /// --duration 30`) with the default noise fixed (BENCHMARKS.md).
     fn default() -> Self {
         Self {
-            range: RangeMode::Track {
-                lo_pct: 17.5,
-                hi_pct: 57.5,
-            },
+            // Causal: a forecast at frame k sees only RPM up to k (issue 12). `track` stays an
+            // explicit, offline option.
+            range: RangeMode::Causal,
             smoothing: 0.2,
             rdot_scale_s: 10.0,
             missing: Missing::Hold,
@@ -169,7 +169,9 @@ impl RpmNorm {
     }
 }
 
-/// Percentile with linear interpolation between order statistics (`sorted` ascending).
+/// Percentile `pct ∈ [0, 100]` with linear interpolation between order statistics (`sorted`
+/// ascending; numpy's default). The crate's one quantile rule: `rpm::accuracy::quantile`,
+/// `eval::metrics::Quartiles` and the bootstrap intervals all call it.
 pub fn percentile(sorted: &[f64], pct: f64) -> Option<f64> {
     if sorted.is_empty() {
         return None;

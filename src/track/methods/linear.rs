@@ -13,6 +13,7 @@ pub fn run_linear(c: &[[f64; 2]]) -> Vec<Option<Motion>> {
                     (c[i][1] - c[i - 4][1]) / (4.0 * DT_S),
                 ],
                 a: [0.0; 2],
+                decay: 0.0,
             })
         })
         .collect()

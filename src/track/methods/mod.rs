@@ -13,7 +13,7 @@ mod linear;
 
 pub use adaptive::run_adaptive;
 pub use cv::run_cv;
-pub use imm::run_imm;
+pub use imm::{run_imm, run_imm_ct};
 pub use linear::run_linear;
 
 use crate::fred::annotations::{Frame, Track};
@@ -50,6 +50,9 @@ pub enum Method {
     Adaptive,
     KalmanRpmRotor,
     OracleRpm,
+    KalmanDamped,
+    ImmCt,
+    ImmRpm,
 }
 
 /// Why a method cannot run on a sequence.
@@ -64,7 +67,7 @@ pub enum Unavailable {
 }
 
 impl Method {
-    pub const ALL: [Method; 7] = [
+    pub const ALL: [Method; 10] = [
         Method::Linear,
         Method::Kalman,
         Method::KalmanRpm,
@@ -72,6 +75,9 @@ impl Method {
         Method::Adaptive,
         Method::KalmanRpmRotor,
         Method::OracleRpm,
+        Method::KalmanDamped,
+        Method::ImmCt,
+        Method::ImmRpm,
     ];
     /// The paper's three methods, `eval`'s default.
     pub const PAPER: [Method; 3] = [Method::Linear, Method::Kalman, Method::KalmanRpm];
@@ -85,6 +91,9 @@ impl Method {
             Method::Adaptive => "adaptive",
             Method::KalmanRpmRotor => "kalman-rpm-rotor",
             Method::OracleRpm => "oracle-rpm",
+            Method::KalmanDamped => "kalman-damped",
+            Method::ImmCt => "imm-ct",
+            Method::ImmRpm => "imm-rpm",
         }
     }
 
@@ -116,10 +125,24 @@ impl Method {
         Ok(out)
     }
 
+    /// Whether the method uses estimated RPM (so `eval` should estimate it from events).
+    pub fn needs_rpm(self) -> bool {
+        matches!(self, Method::KalmanRpm | Method::KalmanRpmRotor | Method::ImmRpm)
+    }
+
+    /// The RPM-free method an RPM-informed one is compared with (same filter, no RPM).
+    pub fn rpm_free_counterpart(self) -> Option<Method> {
+        match self {
+            Method::KalmanRpm | Method::KalmanRpmRotor | Method::OracleRpm => Some(Method::Kalman),
+            Method::ImmRpm => Some(Method::ImmCt),
+            _ => None,
+        }
+    }
+
     /// Whether the method can run with these inputs.
     pub fn check(self, inputs: &RpmInputs) -> Result<(), Unavailable> {
         match self {
-            Method::KalmanRpm if inputs.rpm.is_none() => Err(Unavailable::NoRpm),
+            Method::KalmanRpm | Method::ImmRpm if inputs.rpm.is_none() => Err(Unavailable::NoRpm),
             Method::KalmanRpmRotor if inputs.rotor_rpm.is_none() => Err(Unavailable::NoRotorRpm),
             Method::OracleRpm if inputs.true_rpm.is_none() => Err(Unavailable::NoTrueRpm),
             _ => Ok(()),
@@ -138,15 +161,14 @@ pub fn centres(frames: &[Frame]) -> Vec<[f64; 2]> {
         .collect()
 }
 
-/// DESIGN.md §5's measurement at segment frame `i ≥ 1`: the centre and the finite-difference
-/// velocity from frame `i − 1`.
-pub fn measurement(c: &[[f64; 2]], i: usize) -> Vector4<f64> {
-    Vector4::new(
-        c[i][0],
-        c[i][1],
-        (c[i][0] - c[i - 1][0]) / DT_S,
-        (c[i][1] - c[i - 1][1]) / DT_S,
-    )
+/// The measurement at segment frame `i ≥ 1`: the centre and the finite-difference velocity over
+/// `b = min(baseline, i)` frames, `(c_i − c_{i−b})/(bΔt)`. `baseline = 1` is DESIGN.md §5's
+/// one-frame difference; on hand-drawn whole-pixel boxes its noise is `√2·σ/Δt` (σ the centre
+/// noise), which a longer baseline divides by `b` (see [`crate::track::config::MeasureConfig`]).
+pub fn measurement(c: &[[f64; 2]], i: usize, baseline: usize) -> Vector4<f64> {
+    let b = baseline.clamp(1, i);
+    let dt = b as f64 * DT_S;
+    Vector4::new(c[i][0], c[i][1], (c[i][0] - c[i - b][0]) / dt, (c[i][1] - c[i - b][1]) / dt)
 }
 
 /// Forecasts of `method` for every frame of every segment of `track` (segments in the order of
@@ -158,13 +180,20 @@ pub fn forecast_track(
     inputs: &RpmInputs,
 ) -> Result<Vec<Vec<Option<Motion>>>, Unavailable> {
     method.check(inputs)?;
-    // Per-frame α_v over the whole track (normalisation spans segments; see rpm_norm).
+    // Per-frame α_v (or imm-rpm's tilt) over the whole track (normalisation spans segments; see
+    // rpm_norm).
     let alphas: Option<Vec<f64>> = match method {
         Method::KalmanRpm | Method::OracleRpm => {
             let series = if method == Method::KalmanRpm { inputs.rpm } else { inputs.true_rpm };
             let series = series.ok_or(Unavailable::NoRpm)?;
             let norm = cfg.rpm_norm.normalise(&track.frames, |k| series.get(&(track.id, k)).copied());
             Some(norm.into_iter().map(alpha_rpm).collect())
+        }
+        Method::ImmRpm => {
+            let series = inputs.rpm.ok_or(Unavailable::NoRpm)?;
+            let norm = cfg.rpm_norm.normalise(&track.frames, |k| series.get(&(track.id, k)).copied());
+            let g = cfg.imm_rpm;
+            Some(norm.into_iter().map(|n| n.map_or(0.0, |n| g.r_gain * n.r + g.rdot_gain * n.rdot.max(0.0))).collect())
         }
         Method::KalmanRpmRotor => {
             let series = inputs.rotor_rpm.ok_or(Unavailable::NoRotorRpm)?;
@@ -189,14 +218,23 @@ pub fn forecast_track(
     let mut offset = 0;
     for seg in track.segments() {
         let c = centres(seg);
+        let b = cfg.measure.velocity_baseline as usize;
+        let a = alphas.as_deref().unwrap_or(&[]);
         let motions = match method {
             Method::Linear => run_linear(&c),
-            Method::Kalman => run_cv(&c, &cfg.noise, |_| 1.0),
-            Method::Imm => run_imm(&c, &cfg.noise, &cfg.imm),
-            Method::Adaptive => run_adaptive(&c, &cfg.noise, &cfg.adaptive),
+            Method::Kalman => run_cv(&c, &cfg.noise, b, |_| 1.0),
+            Method::KalmanDamped => {
+                let mut m = run_cv(&c, &cfg.noise, b, |_| 1.0);
+                m.iter_mut().flatten().for_each(|m| *m = m.damped(cfg.damped.decay_per_s));
+                m
+            }
+            Method::Imm => run_imm(&c, &cfg.imm.noise.unwrap_or(cfg.noise), b, &cfg.imm),
+            Method::ImmCt => run_imm_ct(&c, &cfg.imm_ct.noise.unwrap_or(cfg.noise), b, &cfg.imm_ct, |_| 0.0),
+            // `a` holds the per-frame tilt for imm-rpm (0 where no RPM).
+            Method::ImmRpm => run_imm_ct(&c, &cfg.imm_ct.noise.unwrap_or(cfg.noise), b, &cfg.imm_ct, |i| a.get(offset + i).copied().unwrap_or(0.0)),
+            Method::Adaptive => run_adaptive(&c, &cfg.noise, b, &cfg.adaptive),
             Method::KalmanRpm | Method::OracleRpm | Method::KalmanRpmRotor => {
-                let a = alphas.as_deref().unwrap_or(&[]);
-                run_cv(&c, &cfg.noise, |i| a.get(offset + i).copied().unwrap_or(1.0))
+                run_cv(&c, &cfg.noise, b, |i| a.get(offset + i).copied().unwrap_or(1.0))
             }
         };
         offset += seg.len();
