@@ -7,7 +7,7 @@ use crate::error::{Error, Result};
 use crate::eval::bootstrap::{Interval, DEFAULT_RESAMPLES, DEFAULT_SEED};
 use crate::eval::crossval::{self, Crossval, Figures, Fold, Options};
 use crate::eval::dataset;
-use crate::eval::tune::TuneEvent;
+use crate::eval::tune::{Objective, TuneEvent};
 use crate::fred::splits::Half;
 use crate::track::rpm_norm::RangeMode;
 use crate::track::{Method, TrackConfig};
@@ -32,8 +32,13 @@ pub struct CrossvalArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Rounds of coordinate search per stage.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 8)]
     pub rounds: usize,
+    /// Tuning objective: `relative` (each training sequence's four figures divided by linear's,
+    /// averaged: every sequence weighs the same) or `windows` (window means over all training
+    /// sequences, what `tune` uses; the sequence with the largest errors dominates).
+    #[arg(long, default_value = "relative", value_parser = ["relative", "windows"])]
+    pub objective: String,
     /// Windows per bootstrap block (consecutive windows of one track segment).
     #[arg(long, default_value_t = 48)]
     pub block: usize,
@@ -84,7 +89,8 @@ pub fn run(args: CrossvalArgs, g: &GlobalOpts) -> Result<()> {
         }
         inputs.push(input);
     }
-    let opts = Options { rounds: args.rounds, block: args.block, resamples: args.bootstrap, seed: args.seed };
+    let objective = if args.objective == "windows" { Objective::Windows } else { Objective::RelativeToLinear };
+    let opts = Options { rounds: args.rounds, block: args.block, resamples: args.bootstrap, seed: args.seed, objective };
     let quiet = g.quiet;
     let cv = crossval::run(&inputs, &folds, &methods, start, opts, |fold, e| {
         if let TuneEvent::StageDone { method, objective, evaluations } = e {
@@ -191,6 +197,6 @@ pub fn to_json(cv: &Crossval, opts: Options) -> Value {
                    "held_out": figures_json(&f.figures)})
         })
         .collect();
-    json!({"held_out": true, "block_windows": opts.block, "resamples": opts.resamples, "seed": opts.seed,
+    json!({"held_out": true, "objective": format!("{:?}", opts.objective), "block_windows": opts.block, "resamples": opts.resamples, "seed": opts.seed,
            "folds": folds, "pooled": figures_json(&cv.pooled)})
 }

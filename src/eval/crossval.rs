@@ -16,7 +16,7 @@
 use crate::error::{Error, Result};
 use crate::eval::bootstrap::{Interval, SplitMix64};
 use crate::eval::score::{score_sequence, SequenceInput, SequenceResult};
-use crate::eval::tune::{tune_stages, TuneEvent, STAGES};
+use crate::eval::tune::{tune_stages_with, Objective, TuneEvent, STAGES};
 use crate::track::rpm_norm::percentile;
 use crate::track::{Method, TrackConfig, HORIZONS};
 use std::path::Path;
@@ -93,6 +93,7 @@ pub struct Options {
     pub block: usize,
     pub resamples: usize,
     pub seed: u64,
+    pub objective: Objective,
 }
 
 /// One method's held-out figures, in the order ADE 0.4, ADE 0.8, FDE 0.4, FDE 0.8.
@@ -140,8 +141,8 @@ pub fn stages_for(methods: &[Method]) -> Vec<Method> {
 
 /// Tune on one fold's training inputs only. Kept separate so that what tuning sees is exactly
 /// its argument.
-pub fn tune_fold(train: &[SequenceInput], start: TrackConfig, methods: &[Method], rounds: usize, log: impl FnMut(&TuneEvent)) -> TrackConfig {
-    tune_stages(train, start, &stages_for(methods), rounds, false, log)
+pub fn tune_fold(train: &[SequenceInput], start: TrackConfig, methods: &[Method], rounds: usize, goal: Objective, log: impl FnMut(&TuneEvent)) -> TrackConfig {
+    tune_stages_with(train, start, &stages_for(methods), rounds, false, goal, log)
 }
 
 /// Run every fold. `inputs` must hold every sequence the folds name.
@@ -161,7 +162,7 @@ pub fn run(
     let mut pooled: Vec<SequenceResult> = Vec::new();
     for fold in folds {
         let train: Vec<SequenceInput> = fold.train.iter().map(|id| find(id).cloned()).collect::<Result<_>>()?;
-        let tuned = tune_fold(&train, start, &methods, opts.rounds, |e| log(&fold.name, e));
+        let tuned = tune_fold(&train, start, &methods, opts.rounds, opts.objective, |e| log(&fold.name, e));
         let results: Vec<SequenceResult> = fold
             .test
             .iter()

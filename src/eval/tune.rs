@@ -41,6 +41,44 @@ pub fn objective(inputs: &[SequenceInput], method: Method, cfg: &TrackConfig) ->
     Some((sums[0] / sums[2] + sums[1] / sums[2] + sums[3] / sums[5] + sums[4] / sums[5]) / 4.0)
 }
 
+/// What a stage minimises.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Objective {
+    /// [`objective`]: the four figures as window means over all training sequences. A sequence
+    /// with large errors (fast, near drones) dominates.
+    #[default]
+    Windows,
+    /// [`relative_objective`]: each figure of each training sequence divided by `linear`'s,
+    /// averaged over figures and sequences; every sequence weighs the same whatever its scale.
+    RelativeToLinear,
+}
+
+/// Per-sequence `[ADE 0.4, ADE 0.8, FDE 0.4, FDE 0.8]` means of `method`; `None` where it has no
+/// window or cannot run.
+fn per_sequence(inputs: &[SequenceInput], method: Method, cfg: &TrackConfig) -> Vec<Option<[f64; 4]>> {
+    inputs
+        .par_iter()
+        .map(|s| {
+            let r = score_sequence(s, &[method], cfg).ok()?;
+            let (a4, f4) = r.scores(method, 0)?.mean()?;
+            let (a8, f8) = r.scores(method, 1)?.mean()?;
+            Some([a4, a8, f4, f8])
+        })
+        .collect()
+}
+
+/// Mean over sequences (where both run) and the four figures of `method / linear`.
+pub fn relative_objective(inputs: &[SequenceInput], method: Method, cfg: &TrackConfig, linear: &[Option<[f64; 4]>]) -> Option<f64> {
+    let m = per_sequence(inputs, method, cfg);
+    let ratios: Vec<f64> = m
+        .iter()
+        .zip(linear)
+        .filter_map(|(m, l)| Some((*m)?.iter().zip(&(*l)?).map(|(a, b)| a / b).sum::<f64>() / 4.0))
+        .filter(|r| r.is_finite())
+        .collect();
+    (!ratios.is_empty()).then(|| ratios.iter().sum::<f64>() / ratios.len() as f64)
+}
+
 #[derive(Clone, Copy)]
 enum Scale {
     /// Multiply by factors; bounds.
@@ -181,8 +219,30 @@ pub fn tune_stages(
     stages: &[Method],
     rounds: usize,
     rpm_noise: bool,
+    log: impl FnMut(&TuneEvent),
+) -> TrackConfig {
+    tune_stages_with(inputs, start, stages, rounds, rpm_noise, Objective::Windows, log)
+}
+
+/// [`tune_stages`] with a choice of [`Objective`].
+pub fn tune_stages_with(
+    inputs: &[SequenceInput],
+    start: TrackConfig,
+    stages: &[Method],
+    rounds: usize,
+    rpm_noise: bool,
+    goal: Objective,
     mut log: impl FnMut(&TuneEvent),
 ) -> TrackConfig {
+    // linear has no parameters: its per-sequence figures are computed once.
+    let linear = match goal {
+        Objective::RelativeToLinear => per_sequence(inputs, Method::Linear, &start),
+        Objective::Windows => Vec::new(),
+    };
+    let objective = |inputs: &[SequenceInput], method: Method, cfg: &TrackConfig| match goal {
+        Objective::Windows => objective(inputs, method, cfg),
+        Objective::RelativeToLinear => relative_objective(inputs, method, cfg, &linear),
+    };
     let mut cfg = start;
     // The IMMs keep their own copy of Q and R: pinned to the starting noise here, the `kalman`
     // stage's changes to the shared noise cannot raise their objectives (issue 13: imm's rose

@@ -115,17 +115,22 @@ pub struct RotorConfig {
     pub spread_gain: f64,
 }
 
-/// IMM defaults: tuned with the noise defaults on FRED canonical-train sequences 0 and 132.
+/// The tuned defaults of `imm`, `imm-ct` and `kalman-damped` come from one run: `rotorcast
+/// crossval` (relative objective, 8 rounds) on FRED canonical-train sequences 0 and 132 only
+/// (BENCHMARKS.md, "Held-out forecasting").
+const IMM_NOISE: Noise = Noise { q_p: 0.113137, q_v: 565.685, r_p: 2.0, r_v: 4000.0 };
+const IMM_CT_NOISE: Noise = Noise { q_p: 0.16, q_v: 800.0, r_p: 2.0, r_v: 5656.85 };
+
 impl Default for ImmConfig {
     fn default() -> Self {
         Self {
-            quiet_scale: 0.002,
-            manoeuvre_scale: 1.0,
-            q_a: 2.0e4,
+            quiet_scale: 0.016,
+            manoeuvre_scale: 32.0,
+            q_a: 5000.0,
             a_var0: 1.0e5,
-            p_stay: 0.99,
-            ca_forecast_gain: 0.625,
-            noise: None,
+            p_stay: 0.965,
+            ca_forecast_gain: 0.75,
+            noise: Some(IMM_NOISE),
         }
     }
 }
@@ -153,26 +158,28 @@ impl Default for MeasureConfig {
 
 impl Default for DampedConfig {
     fn default() -> Self {
-        Self { decay_per_s: 0.5 }
+        Self { decay_per_s: 0.625 }
     }
 }
 
 impl Default for ImmCtConfig {
     fn default() -> Self {
         Self {
-            quiet_scale: 0.002,
-            q_a: 2.0e4,
+            quiet_scale: 0.008,
+            q_a: 2500.0,
             a_var0: 1.0e5,
-            turn_rate: 1.0,
-            ct_scale: 0.05,
-            p_stay: 0.95,
-            ca_forecast_gain: 0.5,
-            decay_per_s: 0.5,
-            noise: None,
+            turn_rate: 0.25,
+            ct_scale: 0.008839,
+            p_stay: 0.995,
+            ca_forecast_gain: 0.8125,
+            decay_per_s: 0.75,
+            noise: Some(IMM_CT_NOISE),
         }
     }
 }
 
+/// `imm-rpm` gains: unit tilt per unit of r and of rising ṙ (untuned; the synthetic runs in
+/// BENCHMARKS.md tune them per fold).
 impl Default for ImmRpmConfig {
     fn default() -> Self {
         Self { r_gain: 1.0, rdot_gain: 1.0 }

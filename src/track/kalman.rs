@@ -96,15 +96,17 @@ pub struct Noise {
 }
 
 impl Default for Noise {
-    /// The shipped defaults: tuned on FRED's canonical-train annotations of sequences 0 and 132
-    /// (BENCHMARKS.md). r_v is large because FRED's hand-drawn, whole-pixel boxes make the
-    /// finite-difference velocity very noisy; the filter then learns velocity from positions.
+    /// The shipped defaults: tuned (`rotorcast crossval`'s relative objective, 8 rounds) on FRED's
+    /// canonical-train annotations of sequences 0 and 132 with the 4-frame velocity baseline
+    /// (BENCHMARKS.md, "Held-out forecasting"). Velocity measured over 4 frames has noise
+    /// `√2·σ/(4Δt)`; r_v = 32 000 (px/s)² still weighs it well below the positions, which are
+    /// hand-drawn whole-pixel boxes.
     fn default() -> Self {
         Self {
-            q_p: 0.01,
-            q_v: 1600.0,
-            r_p: 2.0,
-            r_v: 2000.0,
+            q_p: 1.0e-4,
+            q_v: 400.0,
+            r_p: 1.0,
+            r_v: 32000.0,
         }
     }
 }
