@@ -135,15 +135,16 @@ impl Default for ImmConfig {
     }
 }
 
-/// Adaptive defaults: a fast average over ~3 frames against a baseline over ~100 frames; Q may
-/// shrink to half or grow 8× (BENCHMARKS.md, issue 12).
+/// Adaptive defaults, tuned with the others (crossval on FRED canonical train 0 + 132): the
+/// search kept `α_v ≤ 1`, i.e. on hand-drawn boxes adaptation helps by *lowering* Q on quiet
+/// stretches (recent NIS below the track's usual), not by raising it after manoeuvres.
 impl Default for AdaptiveConfig {
     fn default() -> Self {
         Self {
-            ema: 0.3,
+            ema: 0.106066,
             baseline_ema: 0.01,
-            min: 0.5,
-            max: 8.0,
+            min: 0.015625,
+            max: 1.0,
         }
     }
 }
