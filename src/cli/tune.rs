@@ -39,8 +39,9 @@ pub struct TuneArgs {
     #[arg(long)]
     pub skip_missing: bool,
     /// Stages to run, by method: kalman (noise Q, R), kalman-rpm (RPM normalisation), imm,
-    /// adaptive, kalman-rpm-rotor; default all. The others keep the starting config's values.
-    #[arg(long, default_value = "kalman,kalman-rpm,imm,adaptive,kalman-rpm-rotor")]
+    /// adaptive, kalman-rpm-rotor, kalman-damped, imm-ct, imm-rpm; default all. The others keep
+    /// the starting config's values.
+    #[arg(long, default_value = "kalman,kalman-rpm,imm,adaptive,kalman-rpm-rotor,kalman-damped,imm-ct,imm-rpm")]
     pub stages: String,
     /// The kalman-rpm stage also tunes the noise (Q, R) for kalman-rpm's own objective.
     #[arg(long)]
