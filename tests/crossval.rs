@@ -122,3 +122,30 @@ fn tuning_never_raises_any_tuned_methods_objective() {
     }
     assert!(tuned.imm.noise.is_some() && tuned.imm_ct.noise.is_some());
 }
+
+#[test]
+fn bootstrap_blocks_are_cut_at_track_changes_gaps_and_block_length() {
+    use rotorcast::eval::bootstrap::DEFAULT_SEED;
+    use rotorcast::eval::crossval::{block_bootstrap, Options};
+    use rotorcast::eval::score::score_sequence;
+    use rotorcast::eval::tune::Objective;
+    use rotorcast::fred::annotations::parse;
+    // Track 1: 60 frames; track 2: 30 frames, a gap, 40 frames. Windows per segment: len − 4 − H.
+    let line = |id: u32, k: i64| {
+        let x = 100.0 + 3.0 * k as f64 + ((k * 7) % 3) as f64;
+        format!("{:.6}: {x}, 50, {}, 70, {id}, drone\n", k as f64 * 0.033333, x + 20.0)
+    };
+    let text: String = (0..60).map(|k| line(1, k)).chain((0..30).chain(40..80).map(|k| line(2, k))).collect();
+    let ann = parse(&text, Path::new("b.txt"), ParseOptions::default()).unwrap();
+    let r = score_sequence(&SequenceInput { id: "b".into(), annotations: ann, ..Default::default() }, &[Method::Linear, Method::Kalman], &TrackConfig::default()).unwrap();
+    let opts = Options { rounds: 0, block: 10, resamples: 200, seed: DEFAULT_SEED, objective: Objective::RelativeToLinear };
+    let f = block_bootstrap(&[r], &[Method::Linear, Method::Kalman], opts).unwrap();
+    // H = 12: 44 → 5 blocks, 14 → 2, 24 → 3. H = 24: 32 → 4, 2 → 1, 12 → 2.
+    assert_eq!(f.blocks, [10, 7]);
+    assert_eq!(f.methods[0].windows, [44 + 14 + 24, 32 + 2 + 12]);
+    let k = &f.methods[1];
+    assert_eq!(k.method, Method::Kalman);
+    let rel = k.vs_linear.unwrap()[0];
+    let expect = k.figures[0].estimate / f.methods[0].figures[0].estimate - 1.0;
+    assert!((rel.estimate - expect).abs() < 1e-12 && rel.lo <= rel.estimate && rel.estimate <= rel.hi, "{rel:?}");
+}

@@ -250,6 +250,9 @@ pub fn block_bootstrap(results: &[SequenceResult], methods: &[Method], opts: Opt
             why.map(|w| unavailable.push((m, w))).is_none()
         })
         .collect();
+    if scored.is_empty() {
+        return Ok(Figures { methods: Vec::new(), unavailable, blocks: [0, 0] });
+    }
     let mut per_h = Vec::new();
     for hi in 0..HORIZONS.len() {
         per_h.push(blocks(results, &scored, hi, opts.block.max(1))?);
