@@ -222,6 +222,9 @@ fn blocks(results: &[SequenceResult], methods: &[Method], hi: usize, block: usiz
     Ok(Blocks { windows, sums })
 }
 
+/// A statistic of every method's (ADE, FDE) means.
+type Stat<'a> = &'a dyn Fn(&[(f64, f64)]) -> f64;
+
 /// Means (ADE, FDE) of every method over a multiset of blocks.
 fn means(b: &Blocks, idx: impl Iterator<Item = usize> + Clone) -> Vec<(f64, f64)> {
     let n: usize = idx.clone().map(|i| b.windows[i]).sum();
@@ -275,7 +278,7 @@ pub fn block_bootstrap(results: &[SequenceResult], methods: &[Method], opts: Opt
     }
     // Figure f ∈ 0..4 → (horizon, metric): ADE 0.4, ADE 0.8, FDE 0.4, FDE 0.8.
     let pick = |f: usize, v: &[(f64, f64)], m: usize| if f < 2 { v[m].0 } else { v[m].1 };
-    let interval = |f: usize, stat: &dyn Fn(&[(f64, f64)]) -> f64| {
+    let interval = |f: usize, stat: Stat| {
         let h = f % 2;
         let mut v: Vec<f64> = draws[h].iter().map(|d| stat(d)).filter(|x| x.is_finite()).collect();
         v.sort_by(f64::total_cmp);
