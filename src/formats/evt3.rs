@@ -122,14 +122,12 @@ impl WordDecoder for Evt3Decoder {
         }
         let data = &data[used..];
         let mut cols = Columns::new(out, limit);
-        // The hot loop keeps all state in locals and writes through raw column pointers
-        // (stores through raw pointers would otherwise force the compiler to reload `self`
-        // and the column pointers after every event).
-        let (tp, xp, yp, pp, mut n, cap) = cols.raw_parts();
-        if cap < n + Self::MAX_PER_WORD {
+        // The hot loop keeps all state in locals (stores through the column pointers would
+        // otherwise force the compiler to reload `self` after every event) and checks room
+        // once per word: a word emits at most MAX_PER_WORD events.
+        if !cols.room(Self::MAX_PER_WORD) {
             return used;
         }
-        let stop = cap - Self::MAX_PER_WORD;
         let (width, height) = (self.width, self.height);
         let mut t = self.t;
         let (mut base, mut high, mut loops, shift) = (self.base, self.high, self.loops, self.shift);
@@ -144,17 +142,11 @@ impl WordDecoder for Evt3Decoder {
         let words = data.len() / 2;
         macro_rules! emit {
             ($x:expr, $p:expr) => {{
-                // SAFETY: n <= stop + 12 <= cap, the reserved capacity of every column.
-                unsafe {
-                    *tp.add(n) = t;
-                    *xp.add(n) = $x;
-                    *yp.add(n) = y;
-                    *pp.add(n) = $p;
-                }
-                n += 1;
+                // SAFETY: room(MAX_PER_WORD) held before this word, which emits at most that.
+                unsafe { cols.push_unchecked(t, $x, y, $p) }
             }};
         }
-        while k < words && n <= stop {
+        while k < words && cols.room(Self::MAX_PER_WORD) {
             let w = u16::from_le_bytes([data[2 * k], data[2 * k + 1]]);
             k += 1;
             let ty = w >> 12;
@@ -217,7 +209,7 @@ impl WordDecoder for Evt3Decoder {
                 unknown += 1;
             }
         }
-        cols.set_len(n);
+        drop(cols);
         self.t = t;
         self.base = base;
         self.high = high;

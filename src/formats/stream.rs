@@ -389,9 +389,34 @@ impl<D: WordDecoder, R: Read + Seek + Send> EventSource for WordReader<D, R> {
 }
 
 /// Append-only columns with capacity reserved up front, so the decoders' hot loops write
-/// without per-push capacity checks. `push` is only called while `len < limit`.
+/// without per-push capacity checks on the `Vec`s.
+///
+/// Sound by construction: the only way to lengthen the columns is [`Columns::push`] (or
+/// [`Columns::push_unchecked`], whose caller promises room), each of which writes the slot
+/// before counting it, so `Drop` never declares an unwritten slot initialised. There is no
+/// way from safe code to set the length directly:
+///
+/// ```compile_fail
+/// // Would expose four uninitialised events (the soundness hole of earlier versions).
+/// let mut b = rotorcast::events::EventBatch::default();
+/// rotorcast::formats::stream::Columns::new(&mut b, 4).set_len(4);
+/// ```
+///
+/// ```
+/// let mut b = rotorcast::events::EventBatch::default();
+/// let mut c = rotorcast::formats::stream::Columns::new(&mut b, 4);
+/// c.push(7, 1, 2, 1);
+/// drop(c);
+/// assert_eq!(b.t, [7]);
+/// ```
 pub struct Columns<'a> {
     out: &'a mut EventBatch,
+    // Cached column pointers: the hot loops keep them in registers instead of reloading the
+    // `Vec` headers after every store. Valid while `out` is borrowed (nothing reallocates).
+    t: *mut i64,
+    x: *mut u16,
+    y: *mut u16,
+    p: *mut u8,
     n: usize,
     limit: usize,
 }
@@ -399,17 +424,30 @@ pub struct Columns<'a> {
 impl<'a> Columns<'a> {
     pub fn new(out: &'a mut EventBatch, limit: usize) -> Self {
         let n = out.len();
+        // Columns of unequal length (a caller's bug) are cut to the shortest, so that every
+        // slot below `n` is initialised in all four.
+        let n = n.min(out.x.len()).min(out.y.len()).min(out.p.len());
+        out.truncate(n);
         let extra = limit.saturating_sub(n);
         out.t.reserve(extra);
         out.x.reserve(extra);
         out.y.reserve(extra);
         out.p.reserve(extra);
         let limit = limit
+            .max(n)
             .min(out.t.capacity())
             .min(out.x.capacity())
             .min(out.y.capacity())
             .min(out.p.capacity());
-        Columns { out, n, limit }
+        Columns {
+            t: out.t.as_mut_ptr(),
+            x: out.x.as_mut_ptr(),
+            y: out.y.as_mut_ptr(),
+            p: out.p.as_mut_ptr(),
+            out,
+            n,
+            limit,
+        }
     }
 
     /// True when `k` more events fit.
@@ -418,22 +456,45 @@ impl<'a> Columns<'a> {
         self.n + k <= self.limit
     }
 
-    /// Write one event. Caller guarantees `room(1)` (checked in debug builds; in release the
-    /// write is skipped rather than overflowing if the guarantee is broken).
+    /// Slots still free (`limit - len`).
+    #[inline(always)]
+    pub fn spare(&self) -> usize {
+        self.limit - self.n
+    }
+
+    /// Write one event; a push past the limit is skipped (debug builds assert).
     #[inline(always)]
     pub fn push(&mut self, t: i64, x: u16, y: u16, p: u8) {
         debug_assert!(self.n < self.limit);
         if self.n < self.limit {
-            // SAFETY: n < limit <= capacity of every column; set_len in Drop covers only
-            // written slots.
-            unsafe {
-                *self.out.t.as_mut_ptr().add(self.n) = t;
-                *self.out.x.as_mut_ptr().add(self.n) = x;
-                *self.out.y.as_mut_ptr().add(self.n) = y;
-                *self.out.p.as_mut_ptr().add(self.n) = p;
-            }
-            self.n += 1;
+            // SAFETY: n < limit <= capacity of every column.
+            unsafe { self.write(t, x, y, p) }
         }
+    }
+
+    /// Write one event without the limit check, for hot loops that check room once per word.
+    ///
+    /// # Safety
+    /// The caller guarantees `self.len() < limit`, e.g. through `room(k)` before `k` pushes.
+    #[inline(always)]
+    pub unsafe fn push_unchecked(&mut self, t: i64, x: u16, y: u16, p: u8) {
+        debug_assert!(self.n < self.limit);
+        // SAFETY: forwarded from the caller.
+        unsafe { self.write(t, x, y, p) }
+    }
+
+    /// SAFETY: `self.n < self.limit`.
+    #[inline(always)]
+    unsafe fn write(&mut self, t: i64, x: u16, y: u16, p: u8) {
+        // SAFETY: n < limit <= capacity of every column, so each slot is inside its
+        // allocation; the slot is written before `n` counts it.
+        unsafe {
+            self.t.add(self.n).write(t);
+            self.x.add(self.n).write(x);
+            self.y.add(self.n).write(y);
+            self.p.add(self.n).write(p);
+        }
+        self.n += 1;
     }
 
     pub fn len(&self) -> usize {
@@ -443,37 +504,61 @@ impl<'a> Columns<'a> {
     pub fn is_empty(&self) -> bool {
         self.n == 0
     }
-
-    /// Raw column pointers, current length and usable capacity, for hot loops that write
-    /// slots `len..cap` themselves and then call [`Columns::set_len`].
-    #[inline]
-    pub fn raw_parts(&mut self) -> (*mut i64, *mut u16, *mut u16, *mut u8, usize, usize) {
-        (
-            self.out.t.as_mut_ptr(),
-            self.out.x.as_mut_ptr(),
-            self.out.y.as_mut_ptr(),
-            self.out.p.as_mut_ptr(),
-            self.n,
-            self.limit,
-        )
-    }
-
-    /// Declare slots below `n` written (after writing them through [`Columns::raw_parts`]).
-    /// `n` is clamped to the capacity.
-    #[inline]
-    pub fn set_len(&mut self, n: usize) {
-        self.n = n.min(self.limit);
-    }
 }
 
 impl Drop for Columns<'_> {
     fn drop(&mut self) {
-        // SAFETY: slots below n were written by push (or existed before).
+        // SAFETY: n <= capacity, and every slot below n existed before `new` or was written by
+        // `write` before n counted it.
         unsafe {
             self.out.t.set_len(self.n);
             self.out.x.set_len(self.n);
             self.out.y.set_len(self.n);
             self.out.p.set_len(self.n);
         }
+    }
+}
+
+#[cfg(test)]
+mod columns_tests {
+    use super::*;
+
+    #[test]
+    fn dropping_unwritten_columns_adds_nothing() {
+        let mut b = EventBatch::default();
+        drop(Columns::new(&mut b, 4));
+        assert!(b.is_empty());
+        assert!(b.t.capacity() >= 4);
+    }
+
+    #[test]
+    fn pushes_append_after_existing_events_and_stop_at_the_limit() {
+        let mut b: EventBatch = [crate::events::Event { t: 1, x: 2, y: 3, p: 1 }].into_iter().collect();
+        let mut c = Columns::new(&mut b, 3);
+        assert_eq!(c.len(), 1);
+        assert!(c.room(2) && !c.room(3));
+        c.push(4, 5, 6, 0);
+        // SAFETY: len 2 < limit 3.
+        unsafe { c.push_unchecked(7, 8, 9, 1) };
+        assert!(!c.room(1));
+        drop(c);
+        assert_eq!(b.t, [1, 4, 7]);
+        assert_eq!(b.x, [2, 5, 8]);
+        assert_eq!(b.y, [3, 6, 9]);
+        assert_eq!(b.p, [1, 0, 1]);
+    }
+
+    #[test]
+    fn unequal_columns_are_cut_to_the_shortest_before_writing() {
+        let mut b = EventBatch::default();
+        b.t.extend([1, 2, 3]);
+        b.x.extend([1, 2]);
+        b.y.extend([1, 2, 3]);
+        b.p.extend([1, 2, 3]);
+        let mut c = Columns::new(&mut b, 4);
+        c.push(9, 9, 9, 1);
+        drop(c);
+        assert_eq!(b.t, [1, 2, 9]);
+        assert_eq!(b.x, [1, 2, 9]);
     }
 }
