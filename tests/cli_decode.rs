@@ -14,8 +14,9 @@ fn rotorcast(args: &[&str]) -> (i32, String, String) {
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn decode_prints_header_and_events_with_limit() {
-    let Some(p) = common::shared_fixture("events/evk4_evt3.raw") else { return };
+    let p = common::shared_fixture("events/evk4_evt3.raw");
     let (code, out, err) = rotorcast(&["decode", "--limit", "3", p.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
     let lines: Vec<&str> = out.lines().collect();

@@ -40,8 +40,9 @@ fn info_json_reports_the_vendored_evt3_file() {
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn info_json_reports_evk4_rates_and_ignored_words() {
-    let Some(p) = common::shared_fixture("events/evk4_evt3.raw") else { return };
+    let p = common::shared_fixture("events/evk4_evt3.raw");
     let v = json(&["info", "--json", p.to_str().unwrap()]);
     assert_eq!(v["events"], 1_218_618);
     assert_eq!(v["t_first_us"], 5_856);
@@ -56,8 +57,9 @@ fn info_json_reports_evk4_rates_and_ignored_words() {
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn info_text_names_format_and_counts() {
-    let Some(p) = common::shared_fixture("events/gen3_spinner_evt2.raw") else { return };
+    let p = common::shared_fixture("events/gen3_spinner_evt2.raw");
     let (code, out, _) = rotorcast(&["info", p.to_str().unwrap()]);
     assert_eq!(code, 0);
     assert!(out.contains("EVT2") && out.contains("640x480"), "{out}");

@@ -66,8 +66,9 @@ fn raw() -> OpenOptions {
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn evk4_evt3_matches_readme_facts() {
-    let Some(p) = common::shared_fixture("events/evk4_evt3.raw") else { return };
+    let p = common::shared_fixture("events/evk4_evt3.raw");
     let f = facts(&p, &raw());
     assert_eq!((f.events, f.on, f.off), (1_218_618, 553_295, 665_323));
     assert_eq!((f.t_first, f.t_last), (11_200_224, 21_968_221));
@@ -77,8 +78,9 @@ fn evk4_evt3_matches_readme_facts() {
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn evk4_evt3_default_shift_subtracts_first_time_high_minus_one() {
-    let Some(p) = common::shared_fixture("events/evk4_evt3.raw") else { return };
+    let p = common::shared_fixture("events/evk4_evt3.raw");
     let f = facts(&p, &OpenOptions::default());
     assert_eq!((f.t_first, f.t_last), (5_856, 10_773_853));
     let mut src = formats::open(&p, &raw()).unwrap();
@@ -91,13 +93,12 @@ fn evk4_evt3_default_shift_subtracts_first_time_high_minus_one() {
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn evk4_dat_matches_evt3_with_constant_time_difference() {
-    let (Some(raw_p), Some(dat_p)) = (
+    let (raw_p, dat_p) = (
         common::shared_fixture("events/evk4_evt3.raw"),
         common::shared_fixture("events/evk4_same_as_evt3.dat"),
-    ) else {
-        return;
-    };
+    );
     let mut a = formats::open(&raw_p, &raw()).unwrap();
     let mut b = formats::open(&dat_p, &raw()).unwrap();
     assert_eq!(b.geometry(), Geometry::GEN41);
@@ -114,8 +115,9 @@ fn evk4_dat_matches_evt3_with_constant_time_difference() {
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn gen3_sparklers_evt2_matches_readme_facts() {
-    let Some(p) = common::shared_fixture("events/gen3_sparklers_evt2.raw") else { return };
+    let p = common::shared_fixture("events/gen3_sparklers_evt2.raw");
     let src = formats::open(&p, &raw()).unwrap();
     assert_eq!(src.geometry(), Geometry::GEN3, "system_ID 21");
     let f = facts(&p, &raw());
@@ -124,8 +126,9 @@ fn gen3_sparklers_evt2_matches_readme_facts() {
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn gen3_spinner_evt2_matches_readme_facts() {
-    let Some(p) = common::shared_fixture("events/gen3_spinner_evt2.raw") else { return };
+    let p = common::shared_fixture("events/gen3_spinner_evt2.raw");
     let f = facts(&p, &raw());
     assert_eq!((f.events, f.on, f.off), (539_481, 367_855, 171_626));
     assert_eq!((f.t_min, f.t_max), (1_317_888, 1_367_888));

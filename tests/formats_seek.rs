@@ -21,8 +21,9 @@ fn range(src: &mut dyn SeekableSource, t0: i64, t1: i64, max: usize) -> EventBat
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn evk4_ranges_match_a_full_filter() {
-    let Some(p) = common::shared_fixture("events/evk4_evt3.raw") else { return };
+    let p = common::shared_fixture("events/evk4_evt3.raw");
     let opts = OpenOptions::default();
     let mut src = formats::open_seekable(&p, &opts).unwrap();
     let (all, _) = read_all(&mut *src).unwrap();

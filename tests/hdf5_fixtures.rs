@@ -9,9 +9,9 @@ use rotorcast::events::{read_all, EventBatch, EventSource, Geometry};
 use rotorcast::formats::hdf5;
 use std::path::{Path, PathBuf};
 
-fn folder(name: &str) -> Option<PathBuf> {
+fn folder(name: &str) -> PathBuf {
     if name == "a_small_50k" {
-        return Some(common::vendored("hdf5/a_small_50k"));
+        return common::vendored("hdf5/a_small_50k");
     }
     common::shared_fixture(&format!("hdf5/{name}"))
 }
@@ -44,7 +44,7 @@ fn check_whole_file(dir: &Path, n_events: usize, n_chunks: usize) -> EventBatch 
 
 #[test]
 fn a_small_50k_decodes_to_its_ground_truth_including_the_short_last_chunk() {
-    let dir = folder("a_small_50k").unwrap();
+    let dir = folder("a_small_50k");
     let truth = check_whole_file(&dir, 50_000, 4);
     let src = hdf5::open(&dir.join("events.hdf5")).unwrap();
     assert_eq!(src.container().chunks[3].events, 848);
@@ -53,10 +53,9 @@ fn a_small_50k_decodes_to_its_ground_truth_including_the_short_last_chunk() {
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn b_multichunk_2m_decodes_to_its_ground_truth_with_its_ten_triggers() {
-    let Some(dir) = folder("b_multichunk_2M") else {
-        return;
-    };
+    let dir = folder("b_multichunk_2M");
     let truth = check_whole_file(&dir, 2_000_003, 123);
     let mut src = hdf5::open(&dir.join("events.hdf5")).unwrap();
     assert_eq!(src.container().chunks[122].events, 1155);
@@ -84,8 +83,9 @@ fn b_multichunk_2m_decodes_to_its_ground_truth_with_its_ten_triggers() {
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn c_empty_yields_no_events_and_no_triggers() {
-    let Some(dir) = folder("c_empty") else { return };
+    let dir = folder("c_empty");
     check_whole_file(&dir, 0, 0);
     let mut src = hdf5::open(&dir.join("events.hdf5")).unwrap();
     assert!(src.container().index.is_none(), "no offset attribute");
@@ -96,10 +96,9 @@ fn c_empty_yields_no_events_and_no_triggers() {
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn d_deep_btree_with_4375_sixteen_event_chunks_decodes_to_its_ground_truth() {
-    let Some(dir) = folder("d_deep_btree_chunk16") else {
-        return;
-    };
+    let dir = folder("d_deep_btree_chunk16");
     check_whole_file(&dir, 70_000, 4375);
 }
 
@@ -118,8 +117,19 @@ fn truth_range(truth: &EventBatch, t0: i64, t1: Option<i64>) -> EventBatch {
 
 #[test]
 fn seeking_by_time_through_the_index_matches_the_ground_truth() {
-    for name in ["a_small_50k", "b_multichunk_2M", "d_deep_btree_chunk16"] {
-        let Some(dir) = folder(name) else { continue };
+    check_seeking("a_small_50k");
+}
+
+#[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+fn seeking_in_the_shared_fixtures_matches_their_ground_truth() {
+    check_seeking("b_multichunk_2M");
+    check_seeking("d_deep_btree_chunk16");
+}
+
+fn check_seeking(name: &str) {
+    {
+        let dir = folder(name);
         let truth = read_truth(&dir.join("events.bin"));
         let mut src = hdf5::open(&dir.join("events.hdf5")).unwrap();
         assert!(src.container().index.is_some(), "{name} has /CD/indexes");
@@ -145,7 +155,7 @@ fn seeking_by_time_through_the_index_matches_the_ground_truth() {
 
 #[test]
 fn index_seek_points_are_at_or_before_the_first_event_at_their_time() {
-    let dir = folder("a_small_50k").unwrap();
+    let dir = folder("a_small_50k");
     let truth = read_truth(&dir.join("events.bin"));
     let src = hdf5::open(&dir.join("events.hdf5")).unwrap();
     let ix = src.container().index.clone().unwrap();
@@ -179,7 +189,7 @@ fn a_missing_file_is_a_read_error_naming_it() {
 
 #[test]
 fn events_outside_an_overridden_geometry_are_dropped_and_counted() {
-    let dir = folder("a_small_50k").unwrap();
+    let dir = folder("a_small_50k");
     let truth = read_truth(&dir.join("events.bin"));
     let g = Geometry {
         width: 640,
@@ -202,7 +212,7 @@ fn events_outside_an_overridden_geometry_are_dropped_and_counted() {
 
 #[test]
 fn a_corrupt_chunk_is_an_error_naming_file_chunk_and_byte_offset() {
-    let dir = folder("a_small_50k").unwrap();
+    let dir = folder("a_small_50k");
     let original = std::fs::read(dir.join("events.hdf5")).unwrap();
     let chunk = hdf5::open(&dir.join("events.hdf5"))
         .unwrap()
@@ -273,7 +283,7 @@ fn a_corrupt_chunk_is_an_error_naming_file_chunk_and_byte_offset() {
 
 #[test]
 fn seeking_without_an_index_or_with_a_wrong_one_still_finds_every_event() {
-    let dir = folder("a_small_50k").unwrap();
+    let dir = folder("a_small_50k");
     let truth = read_truth(&dir.join("events.bin"));
     let data = std::fs::read(dir.join("events.hdf5")).unwrap();
     let src = hdf5::open(&dir.join("events.hdf5")).unwrap();

@@ -7,6 +7,8 @@
 
 mod hdf5_support;
 
+mod common;
+
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use rotorcast::events::{EventBatch, EventSource};
@@ -255,12 +257,9 @@ fn fuzz_container(fixture: &str, default_cases: u32) {
     let src = if fixture == "a_small_50k" {
         dir.join("tests/data/hdf5/a_small_50k/events.hdf5")
     } else {
-        dir.join(format!("../shared/fixtures/hdf5/{fixture}/events.hdf5"))
+        common::shared_fixture(&format!("hdf5/{fixture}/events.hdf5"))
     };
-    let Ok(original) = std::fs::read(&src) else {
-        eprintln!("skipping: {} not present", src.display());
-        return;
-    };
+    let original = std::fs::read(&src).unwrap_or_else(|e| panic!("{}: {e}", src.display()));
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("mutated.hdf5");
     // Metadata (superblock, object headers, B-tree, heaps) sits before the first chunk at
@@ -321,11 +320,13 @@ fn mutated_a_small_50k_containers_read_or_fail_cleanly() {
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn mutated_deep_btree_containers_read_or_fail_cleanly() {
     fuzz_container("d_deep_btree_chunk16", 60);
 }
 
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn mutated_empty_containers_read_or_fail_cleanly() {
     fuzz_container("c_empty", 150);
 }

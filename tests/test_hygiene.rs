@@ -1,0 +1,63 @@
+//! The test suite itself (issue 12): no test may pass without checking anything. A test that
+//! needs `../shared/fixtures` is ignored, visibly, where they are absent, and runs (failing if
+//! they are missing) where they are present or `CI` is set.
+
+use std::path::Path;
+
+fn test_sources() -> Vec<(String, String)> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests");
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "rs") && p.file_name().is_some_and(|n| n != "test_hygiene.rs") {
+            out.push((p.display().to_string(), std::fs::read_to_string(&p).unwrap()));
+        }
+    }
+    let common = dir.join("common/mod.rs");
+    out.push((common.display().to_string(), std::fs::read_to_string(&common).unwrap()));
+    assert!(out.len() > 20, "found the test files");
+    out
+}
+
+#[test]
+fn build_script_enables_shared_fixture_tests_exactly_when_they_can_run() {
+    let present = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures").is_dir();
+    let ci = std::env::var_os("CI").is_some();
+    // `build.rs` decides at build time; a stale build (fixtures added since) also fails here.
+    assert_eq!(cfg!(shared_fixtures), present || ci, "present {present}, CI {ci}");
+}
+
+#[test]
+fn no_test_returns_early_or_prints_a_skip_instead_of_being_ignored() {
+    for (path, text) in test_sources() {
+        assert!(!text.contains("eprintln!(\"skipping") && !text.contains("println!(\"skipping"), "{path}: prints a skip instead of #[ignore]");
+        for bad in ["else { return", "else {\n        return", "else { continue"] {
+            for (i, _) in text.match_indices(bad) {
+                let before = &text[text[..i].rfind('\n').map_or(0, |k| k + 1)..i];
+                assert!(
+                    !before.contains("shared_fixture") && !before.contains("folder("),
+                    "{path}: a fixture lookup returns early: {before}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn every_test_reading_shared_fixtures_is_marked_ignorable() {
+    let marker = "#[cfg_attr(not(shared_fixtures), ignore";
+    for (path, text) in test_sources() {
+        let parts: Vec<&str> = text.split("#[test]").collect();
+        for part in &parts[1..] {
+            // The test's own body: up to the next top-level item.
+            let body = part.split("\n}\n").next().unwrap_or(part);
+            let uses = body.contains("shared_fixture(")
+                || ["b_multichunk_2M", "c_empty", "d_deep_btree_chunk16"].iter().any(|n| body.contains(&format!("(\"{n}\"")));
+            let guarded = body.contains("cfg!(shared_fixtures)");
+            if uses && !guarded {
+                let attrs: String = part.lines().take(3).collect::<Vec<_>>().join("\n");
+                assert!(attrs.contains(marker), "{path}: a test reads ../shared without {marker}: {}", attrs);
+            }
+        }
+    }
+}
