@@ -33,7 +33,9 @@ pub enum RpmMethod {
     /// The paper's: histogram peak bin centre (DESIGN.md §4). Never changes.
     #[default]
     Paper,
-    /// µs-resolution median around a harmonic-checked mode, over a period-adaptive window.
+    /// Burst-centre intervals at µs resolution per rotor: a harmonic-checked mode, then a
+    /// least-squares line over the intervals of a fixed 25 ms before t_k (the whole window
+    /// when that holds too few), read at t_k.
     Refined,
 }
 

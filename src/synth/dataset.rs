@@ -47,7 +47,26 @@ impl Default for DatasetConfig {
     }
 }
 
+/// Most sequences one dataset may hold (FRED has 231).
+pub const MAX_SEQUENCES: usize = 10_000;
+/// Upper estimate of one drone's event rate at the default spans (measured 1.1–1.3 M ev/s
+/// per drone over 10 and 100 drones, 1 s, no noise).
+pub const PER_DRONE_RATE: f64 = 2e6;
+/// Most events per second a dataset's scenes may produce: Prophesee's IMX636 reads out about
+/// 1 G ev/s at most; more is not a camera.
+pub const MAX_CAMERA_RATE: f64 = 1e9;
+/// Most events a whole dataset may hold (≈ 8.6 GB of EVT 3.0 at ~2 bytes per event).
+pub const MAX_DATASET_EVENTS: f64 = 4_294_967_296.0;
+
 impl DatasetConfig {
+    /// Upper estimate of a sequence's event rate: noise, the hottest hot pixels and the most
+    /// drones at [`PER_DRONE_RATE`], capped by the event-rate controller when one is set.
+    pub fn peak_rate(&self) -> f64 {
+        let se = &self.scene.sensor;
+        let r = se.noise_rate + se.hot_pixels as f64 * se.hot_rate.1 + self.drones.1 as f64 * PER_DRONE_RATE;
+        se.max_rate.map_or(r, |m| r.min(m))
+    }
+
     /// The dataset `rotorcast demo` generates: 4 sequences of 8 s with 1–2 drones of the
     /// 2-blade classes (so `rpm`'s default `--blades 2` applies), drawn small (24–40 px boxes,
     /// as FRED's distant drones) so the whole set is ~30 M events (seed 0: 30.1 M), FRED's
@@ -68,6 +87,40 @@ impl DatasetConfig {
         self.scene.validate()?;
         if self.drones.0 > self.drones.1 || self.drones.1 > MAX_DRONES {
             return Err(Error::Usage(format!("drones {}-{}: need min ≤ max ≤ {MAX_DRONES}", self.drones.0, self.drones.1)));
+        }
+        if self.sequences > MAX_SEQUENCES {
+            return Err(Error::Usage(format!("{} sequences: at most {MAX_SEQUENCES}", self.sequences)));
+        }
+        let se = &self.scene.sensor;
+        let pixels = self.scene.geometry.width as u64 * self.scene.geometry.height as u64;
+        if se.hot_pixels as u64 > pixels / 100 {
+            return Err(Error::Usage(format!(
+                "{} hot pixels: at most 1 % of the {} sensor's {pixels} pixels ({}); real sensors have far fewer",
+                se.hot_pixels,
+                self.scene.geometry,
+                pixels / 100
+            )));
+        }
+        let rate = self.peak_rate();
+        if rate > MAX_CAMERA_RATE {
+            return Err(Error::Usage(format!(
+                "an estimated {:.2} G events/s ({} drones × ~{:.0} M ev/s, noise, hot pixels) is more than a \
+                 camera reads out (≤ {:.0} G ev/s): use fewer drones, less noise or --max-rate",
+                rate / 1e9,
+                self.drones.1,
+                PER_DRONE_RATE / 1e6,
+                MAX_CAMERA_RATE / 1e9
+            )));
+        }
+        let events = rate * self.scene.duration_s * self.sequences as f64;
+        if events > MAX_DATASET_EVENTS {
+            return Err(Error::Usage(format!(
+                "an estimated {:.2} G events ({:.1} GB of EVT 3.0) in all: at most {:.1} G events; \
+                 use fewer or shorter sequences",
+                events / 1e9,
+                events * 2.0 / 1e9,
+                MAX_DATASET_EVENTS / 1e9
+            )));
         }
         if !(0.0..=1.0).contains(&self.test_fraction) {
             return Err(Error::Usage("test fraction must be in [0, 1]".into()));
@@ -213,19 +266,41 @@ pub fn write_dataset(root: &Path, cfg: &DatasetConfig) -> Result<DatasetSummary>
 
 /// As [`write_dataset`]; `progress` gets simulated µs from all sequences as they are done
 /// (total: `sequences · duration`).
+///
+/// Everything is written into a temporary folder beside `root`, renamed to `root` at the end
+/// (`root` must then be absent or empty): a failed or interrupted run leaves no partial dataset.
 pub fn write_dataset_with_progress(root: &Path, cfg: &DatasetConfig, progress: &(dyn Fn(i64) + Sync)) -> Result<DatasetSummary> {
     cfg.validate()?;
-    std::fs::create_dir_all(root).map_err(|e| Error::write(root, e))?;
-    let sequences = (0..cfg.sequences as u32)
+    let parent = match root.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    std::fs::create_dir_all(parent).map_err(|e| Error::write(parent, e))?;
+    // Dropped (and removed) on any error below.
+    let tmp = tempfile::Builder::new()
+        .prefix(".rotorcast-synth-")
+        .tempdir_in(parent)
+        .map_err(|e| Error::write(parent, e))?;
+    let work = tmp.path().to_path_buf();
+    let mut sequences = (0..cfg.sequences as u32)
         .into_par_iter()
-        .map(|id| write_sequence(root, id, &cfg.scene(id), &mut |us| progress(us)))
+        .map(|id| write_sequence(&work, id, &cfg.scene(id), &mut |us| progress(us)))
         .collect::<Result<Vec<_>>>()?;
     let (train, test) = cfg.split();
     for (name, ids) in [("train_split.txt", &train), ("test_split.txt", &test)] {
-        let path = root.join(name);
+        let path = work.join(name);
         let mut f = std::fs::File::create(&path).map_err(|e| Error::write(&path, e))?;
         for id in ids.iter() {
             writeln!(f, "{id}/").map_err(|e| Error::write(&path, e))?;
+        }
+    }
+    // rename(2) replaces an empty folder; a non-empty one is an error and the work is removed.
+    std::fs::rename(&work, root).map_err(|e| Error::write(root, e))?;
+    // Renamed away: nothing left for the guard to remove.
+    let _ = tmp.keep();
+    for s in &mut sequences {
+        if let Ok(rel) = s.dir.strip_prefix(&work) {
+            s.dir = root.join(rel);
         }
     }
     Ok(DatasetSummary { root: root.to_path_buf(), sequences, train, test })
