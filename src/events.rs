@@ -29,6 +29,23 @@ impl Geometry {
     pub fn contains(&self, x: u32, y: u32) -> bool {
         x < self.width && y < self.height
     }
+
+    /// Longest side accepted from a header or `--geometry`: 8× the largest event sensor sold
+    /// (IMX636, 1280×720), far past what any format's coordinates can address (EVT 3.0/2.x:
+    /// 11 bits).
+    pub const MAX_SIDE: u32 = 1 << 14;
+    /// Most pixels accepted: `2·width·height < 2³¹`, so per-pixel, per-polarity indices fit in
+    /// an `i32`/`u32` and a per-pixel map of 8-byte cells stays ≤ 256 MiB.
+    pub const MAX_PIXELS: u64 = 1 << 25;
+    pub const LIMIT_TEXT: &'static str =
+        "each side must be 1..=16384 and width·height ≤ 33554432 (2^25, so 2·width·height < 2^31)";
+
+    /// True when the geometry is within [`Geometry::MAX_SIDE`] and [`Geometry::MAX_PIXELS`].
+    pub fn is_supported(&self) -> bool {
+        (1..=Self::MAX_SIDE).contains(&self.width)
+            && (1..=Self::MAX_SIDE).contains(&self.height)
+            && self.width as u64 * self.height as u64 <= Self::MAX_PIXELS
+    }
 }
 
 impl std::fmt::Display for Geometry {
@@ -149,6 +166,9 @@ impl FromIterator<Event> for EventBatch {
 pub struct DecodeStats {
     /// Words of a type this decoder does not know, or known types it ignores (e.g. OTHERS).
     pub unknown_words: u64,
+    /// The part of `unknown_words` the format does not define at all (not OTHERS/CONTINUED,
+    /// which cameras write): out-of-protocol words, a sign of damage (`formats::validate`).
+    pub invalid_words: u64,
     /// Events dropped because they lie outside the sensor geometry.
     pub out_of_sensor: u64,
     /// Times the time base wrapped.
@@ -175,6 +195,18 @@ pub trait EventSource: Send {
     /// Decoder counters so far.
     fn stats(&self) -> DecodeStats {
         DecodeStats::default()
+    }
+
+    /// File offset of the next byte the decoder will read (word-stream formats only), so that
+    /// damage can be reported where it is.
+    fn byte_offset(&self) -> Option<u64> {
+        None
+    }
+
+    /// Signs of damage seen so far, when the source checks for them (files opened through
+    /// [`crate::formats`] do; see [`crate::formats::validate`]).
+    fn damage(&self) -> Option<crate::formats::validate::DamageReport> {
+        None
     }
 }
 
@@ -271,6 +303,12 @@ impl EventSource for Metered<'_> {
     }
     fn stats(&self) -> DecodeStats {
         self.inner.stats()
+    }
+    fn byte_offset(&self) -> Option<u64> {
+        self.inner.byte_offset()
+    }
+    fn damage(&self) -> Option<crate::formats::validate::DamageReport> {
+        self.inner.damage()
     }
 }
 

@@ -60,7 +60,7 @@ pub fn format_lines(b: &EventBatch, range: std::ops::Range<usize>, out: &mut Vec
     }
 }
 
-pub fn run(args: DecodeArgs, _g: &GlobalOpts) -> Result<()> {
+pub fn run(args: DecodeArgs, g: &GlobalOpts) -> Result<()> {
     let opts = args.file.open_options();
     let mut src = formats::open(&args.events, &opts)?;
     let (mut w, label): (Box<dyn Write>, PathBuf) = match &args.csv {
@@ -71,6 +71,7 @@ pub fn run(args: DecodeArgs, _g: &GlobalOpts) -> Result<()> {
         _ => (Box::new(std::io::stdout().lock()), PathBuf::from("<stdout>")),
     };
     let result = write_all(&mut *src, &mut w, args.limit, &label);
+    super::warn_if_damaged(&*src, &args.events, g.quiet);
     match result {
         Err(Error::Write { source, .. }) if source.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
         other => other,

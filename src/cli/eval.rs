@@ -170,6 +170,9 @@ pub fn estimate_missing_rpm(loaded: &mut Loaded, per_rotor: bool, open: &crate::
         };
         bar.inc(1);
         let Some((rpm, rotors, read)) = estimated else { continue };
+        if let (Some(r), Some(path), false) = (read.damage.filter(|r| r.is_damaged()), &loaded.sequences[i].events, quiet) {
+            bar.suspend(|| eprintln!("{}", r.warning(path)));
+        }
         if !quiet {
             // Rates per sequence make subsampled recordings visible (FRED issue #12).
             let rate = read.rate_per_s.map_or("-".into(), |r| format!("{:.2} M", r / 1e6));

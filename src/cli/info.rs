@@ -5,7 +5,7 @@
 use super::GlobalOpts;
 use crate::error::{Error, Result};
 use crate::events::{EventBatch, Geometry, DEFAULT_BATCH};
-use crate::formats::{self, header::parse_geometry, OpenOptions};
+use crate::formats::{self, header::parse_geometry, validate::DamageReport, OpenOptions};
 use clap::Args;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -25,7 +25,7 @@ pub struct InfoArgs {
 
 /// clap parser for `--geometry WxH`.
 pub fn geometry_arg(s: &str) -> std::result::Result<Geometry, String> {
-    parse_geometry(s).ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT with both sides 1..=65535 (e.g. 1280x720)"))
+    parse_geometry(s).ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT (e.g. 1280x720) where {}", Geometry::LIMIT_TEXT))
 }
 
 /// What `info` reports.
@@ -43,6 +43,8 @@ pub struct Info {
     pub events_off: u64,
     pub triggers: u64,
     pub unknown_words: u64,
+    /// The part of `unknown_words` of types the format does not define (a sign of damage).
+    pub invalid_words: u64,
     pub out_of_sensor: u64,
     pub time_wraps: u64,
     /// Times of the first and last event in file order, µs.
@@ -55,6 +57,9 @@ pub struct Info {
     pub mean_rate_per_s: Option<f64>,
     /// Most events in one 1 s bin (bins start at the first event's time).
     pub peak_rate_per_s: u64,
+    /// Signs of damage (`formats::validate`); `damaged` summarises them.
+    pub damage: Option<DamageReport>,
+    pub damaged: bool,
 }
 
 /// Stream `path` once and gather the [`Info`].
@@ -110,6 +115,7 @@ pub fn gather(path: &Path, opts: &OpenOptions) -> Result<Info> {
         events_off: n - on,
         triggers,
         unknown_words: stats.unknown_words,
+        invalid_words: stats.invalid_words,
         out_of_sensor: stats.out_of_sensor,
         time_wraps: stats.time_wraps,
         t_first_us: t_first,
@@ -119,6 +125,8 @@ pub fn gather(path: &Path, opts: &OpenOptions) -> Result<Info> {
         duration_s,
         mean_rate_per_s: (span_us > 0).then(|| n as f64 / duration_s),
         peak_rate_per_s: bins.values().copied().max().unwrap_or(0),
+        damage: src.damage(),
+        damaged: src.damage().is_some_and(|r| r.is_damaged()),
     })
 }
 
@@ -126,9 +134,14 @@ fn opt(v: Option<i64>) -> String {
     v.map_or("-".into(), |v| v.to_string())
 }
 
-pub fn run(args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
+pub fn run(args: InfoArgs, g: &GlobalOpts) -> Result<()> {
     let opts = args.file.open_options();
     let info = gather(&args.events, &opts)?;
+    if let Some(r) = info.damage.filter(|r| r.is_damaged()) {
+        if !g.quiet {
+            eprintln!("{}", r.warning(&args.events));
+        }
+    }
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     let text = if args.json {
@@ -145,13 +158,14 @@ pub fn run(args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
              time shift      {}\n\
              events          {} ({} ON, {} OFF)\n\
              triggers        {}\n\
-             ignored words   {} (unknown types, OTHERS, CONTINUED)\n\
+             ignored words   {} (unknown types, OTHERS, CONTINUED; {} of undefined types)\n\
              out of sensor   {}\n\
              time wraps      {}\n\
              first/last t    {} / {} µs\n\
              time range      {} .. {} µs ({:.6} s)\n\
              mean rate       {}\n\
-             peak rate       {} events in the busiest 1 s bin\n",
+             peak rate       {} events in the busiest 1 s bin\n\
+             damage          {}\n",
             info.file,
             info.format,
             info.geometry,
@@ -167,6 +181,7 @@ pub fn run(args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
             info.events_off,
             info.triggers,
             info.unknown_words,
+            info.invalid_words,
             info.out_of_sensor,
             info.time_wraps,
             opt(info.t_first_us),
@@ -176,6 +191,11 @@ pub fn run(args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
             info.duration_s,
             info.mean_rate_per_s.map_or("-".into(), |r| format!("{r:.0} events/s")),
             info.peak_rate_per_s,
+            match info.damage {
+                Some(r) if r.is_damaged() => r.describe(),
+                Some(_) => "none seen".into(),
+                None => "not checked".into(),
+            },
         )
     };
     match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {

@@ -47,9 +47,20 @@ pub struct EventFileArgs {
     pub no_time_shift: bool,
     /// Subtract this many µs from every event time instead of the default shift (aligns files
     /// whose times do not match the annotations, e.g. HDF5 files, which are read as stored).
-    #[arg(long, value_name = "US", allow_hyphen_values = true)]
+    /// At most ±2^40 µs (12.7 days); a shift that puts the first event more than 1 s before 0
+    /// is refused when the file is read.
+    #[arg(long, value_name = "US", allow_hyphen_values = true,
+          value_parser = clap::value_parser!(i64).range(-MAX_TIME_OFFSET_US..=MAX_TIME_OFFSET_US))]
     pub event_time_offset_us: Option<i64>,
+    /// Treat signs of damaged data (time jumps, steps back, events outside the sensor,
+    /// undefined words) as an error (exit 2) instead of a `warning:` line.
+    #[arg(long)]
+    pub strict: bool,
 }
+
+/// Bound of `--event-time-offset-us`: longer than any recording's clock reading, small enough
+/// that shifted times never overflow.
+pub const MAX_TIME_OFFSET_US: i64 = 1 << 40;
 
 impl EventFileArgs {
     pub fn open_options(&self) -> crate::formats::OpenOptions {
@@ -57,6 +68,17 @@ impl EventFileArgs {
             time_shift: !self.no_time_shift,
             geometry: self.geometry,
             ts_shift_us: self.event_time_offset_us,
+            strict: self.strict,
+        }
+    }
+}
+
+/// Print the one `warning:` line for a source whose data looked damaged (unless `--quiet`;
+/// with `--strict` reading already failed).
+pub fn warn_if_damaged(src: &dyn crate::events::EventSource, path: &std::path::Path, quiet: bool) {
+    if let Some(r) = src.damage().filter(|r| r.is_damaged()) {
+        if !quiet {
+            eprintln!("{}", r.warning(path));
         }
     }
 }

@@ -68,7 +68,7 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         }
     }
     cfg.validate()?;
-    let (mut source, boxes_path) = match (&args.sequence, &args.events, &args.boxes) {
+    let (mut source, boxes_path, events_path) = match (&args.sequence, &args.events, &args.boxes) {
         (Some(dir), _, _) => {
             let seq = Sequence::open(dir, AnnotationFile::Coordinates)?;
             let source = seq.open_events(&args.file.open_options())?.ok_or_else(|| {
@@ -77,9 +77,9 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
                     std::io::Error::new(std::io::ErrorKind::NotFound, "no events.hdf5 or events.raw: no RPM without events"),
                 )
             })?;
-            (source, seq.annotations.clone())
+            (source, seq.annotations.clone(), seq.events.clone().unwrap_or_default())
         }
-        (None, Some(e), Some(b)) => (crate::formats::open(e, &args.file.open_options())?, b.clone()),
+        (None, Some(e), Some(b)) => (crate::formats::open(e, &args.file.open_options())?, b.clone(), e.clone()),
         _ => return Err(Error::Usage("give --events FILE --boxes FILE, or --sequence DIR".into())),
     };
     let annotations = annotations::read(&boxes_path, ParseOptions::default())?;
@@ -109,6 +109,7 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    super::warn_if_damaged(source.as_ref(), &events_path, g.quiet);
     if !g.quiet {
         let with = rows.iter().filter(|r| r.rpm.is_some()).count();
         eprintln!(

@@ -101,8 +101,9 @@ pub fn estimate_rpm(
     let cfg = RpmConfig { per_rotor, ..RpmConfig::default() };
     let Some(mut source) = sequence.open_events(open)? else { return Ok(None) };
     let mut metered = crate::events::Metered::new(source.as_mut());
+    use crate::events::EventSource as _;
     let rows = rpm::estimate_sequence(&mut metered, annotations, &cfg, RpmMethod::Paper)?;
-    let read = EventsRead { events: metered.events, rate_per_s: metered.rate_per_s() };
+    let read = EventsRead { events: metered.events, rate_per_s: metered.rate_per_s(), damage: metered.damage() };
     let (rpm, rotors) = series_from_estimates(&rows);
     Ok(Some((rpm, rotors, read)))
 }
@@ -112,6 +113,9 @@ pub fn estimate_rpm(
 pub struct EventsRead {
     pub events: u64,
     pub rate_per_s: Option<f64>,
+    /// Signs of damage in the events read (`formats::validate`): a sequence whose report
+    /// `is_damaged()` is suspect.
+    pub damage: Option<crate::formats::validate::DamageReport>,
 }
 
 /// RPM series from `rpm` rows.

@@ -102,6 +102,7 @@ impl WordDecoder for DatDecoder {
             let p = w >> 28;
             if p > 1 {
                 stats.unknown_words += 1;
+                stats.invalid_words += 1;
             } else if x < self.width && y < self.height {
                 cols.push(self.loops + t as i64 - self.shift, x as u16, y as u16, p as u8);
             } else {

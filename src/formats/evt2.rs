@@ -114,7 +114,11 @@ impl WordDecoder for Evt2Decoder {
                     id: ((w >> 8) & 0x1F) as u8,
                     value: (w & 1) as u8,
                 }),
-                _ => stats.unknown_words += 1,
+                ty => {
+                    stats.unknown_words += 1;
+                    // OTHERS (0xE) and CONTINUED (0xF) are defined and written by cameras.
+                    stats.invalid_words += (ty != 0xE && ty != 0xF) as u64;
+                }
             }
         }
         used

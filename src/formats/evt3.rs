@@ -26,6 +26,9 @@ const VECT_8: u16 = 0x5;
 const TIME_LOW: u16 = 0x6;
 const TIME_HIGH: u16 = 0x8;
 const EXT_TRIGGER: u16 = 0xA;
+const CONTINUED_4: u16 = 0x7;
+const OTHERS: u16 = 0xE;
+const CONTINUED_12: u16 = 0xF;
 
 /// A TIME_HIGH that goes back by at least this much (in 4096 µs steps) is a wrap.
 const WRAP_THRESHOLD: u32 = 2048;
@@ -137,6 +140,7 @@ impl WordDecoder for Evt3Decoder {
         let mut vbase = self.vbase;
         let mut vp = self.vp;
         let mut unknown = 0u64;
+        let mut invalid = 0u64;
         let mut dropped = 0u64;
         let mut k = 0usize;
         let words = data.len() / 2;
@@ -205,8 +209,10 @@ impl WordDecoder for Evt3Decoder {
                     value: (w & 1) as u8,
                 });
             } else {
-                // OTHERS, CONTINUED_4, CONTINUED_12 and unknown types (e.g. 0x9999 padding).
+                // OTHERS, CONTINUED_4, CONTINUED_12 and unknown types (e.g. 0x9999 padding);
+                // only the latter are out of protocol.
                 unknown += 1;
+                invalid += (ty != OTHERS && ty != CONTINUED_4 && ty != CONTINUED_12) as u64;
             }
         }
         drop(cols);
@@ -220,6 +226,7 @@ impl WordDecoder for Evt3Decoder {
         self.vbase = vbase;
         self.vp = vp;
         stats.unknown_words += unknown;
+        stats.invalid_words += invalid;
         stats.out_of_sensor += dropped;
         used + 2 * k
     }

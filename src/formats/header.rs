@@ -119,14 +119,14 @@ fn read_some<R: Read>(r: &mut R, buf: &mut [u8], path: &Path) -> Result<usize> {
     }
 }
 
-/// Parse `WxH` (as in `--geometry 1280x720` and `% geometry 1280x720`). Both sides must be
-/// 1..=65535.
+/// Parse `WxH` (as in `--geometry 1280x720` and `% geometry 1280x720`) within
+/// [`Geometry::is_supported`].
 pub fn parse_geometry(s: &str) -> Option<Geometry> {
     let (w, h) = s.trim().split_once(['x', 'X'])?;
     let width: u32 = w.trim().parse().ok()?;
     let height: u32 = h.trim().parse().ok()?;
-    let ok = |v: u32| (1..=65535).contains(&v);
-    (ok(width) && ok(height)).then_some(Geometry { width, height })
+    let g = Geometry { width, height };
+    g.is_supported().then_some(g)
 }
 
 /// Geometry of a `.raw` file: `height=`/`width=` in `% format`, then `% geometry WxH`, then the
@@ -198,5 +198,10 @@ mod tests {
         assert_eq!(parse_geometry("0x720"), None);
         assert_eq!(parse_geometry("1280"), None);
         assert_eq!(parse_geometry("axb"), None);
+        // 2·w·h must stay below 2^31 (pixel indices downstream).
+        assert_eq!(parse_geometry("65535x65535"), None);
+        assert_eq!(parse_geometry("16384x2048"), Some(Geometry { width: 16384, height: 2048 }));
+        assert_eq!(parse_geometry("16384x2049"), None);
+        assert_eq!(parse_geometry("16385x1"), None);
     }
 }

@@ -45,6 +45,7 @@ pub mod header;
 pub mod index;
 pub mod stream;
 mod timebase;
+pub mod validate;
 
 use crate::error::{Error, Result};
 use crate::events::{DecodeStats, EventBatch, EventSink, EventSource, Geometry, Trigger};
@@ -112,6 +113,8 @@ pub struct OpenOptions {
     pub geometry: Option<Geometry>,
     /// Shift from `events.raw.tmp_index`, used instead of the default shift.
     pub ts_shift_us: Option<i64>,
+    /// Signs of damage (see [`validate`]) are an error instead of a [`validate::DamageReport`].
+    pub strict: bool,
 }
 
 impl Default for OpenOptions {
@@ -120,6 +123,7 @@ impl Default for OpenOptions {
             time_shift: true,
             geometry: None,
             ts_shift_us: None,
+            strict: false,
         }
     }
 }
@@ -178,6 +182,9 @@ impl<D: WordDecoder, R: Read + Seek + Send> EventSource for Reader<D, R> {
     fn stats(&self) -> DecodeStats {
         self.inner.stats()
     }
+    fn byte_offset(&self) -> Option<u64> {
+        Some(self.inner.offset())
+    }
 }
 
 impl<D: WordDecoder, R: Read + Seek + Send> SeekableSource for Reader<D, R> {
@@ -214,13 +221,13 @@ impl EventSource for Hdf5Seekable {
     fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
         let more = self.inner.next_batch(batch, max)?;
         if self.shift != 0 {
-            batch.t.iter_mut().for_each(|t| *t -= self.shift);
+            batch.t.iter_mut().for_each(|t| *t = t.saturating_sub(self.shift));
         }
         Ok(more)
     }
     fn take_triggers(&mut self) -> Vec<Trigger> {
         let mut tr = self.inner.take_triggers();
-        tr.iter_mut().for_each(|x| x.t -= self.shift);
+        tr.iter_mut().for_each(|x| x.t = x.t.saturating_sub(self.shift));
         tr
     }
     fn stats(&self) -> DecodeStats {
@@ -248,7 +255,7 @@ impl SeekableSource for Hdf5Seekable {
             time_range: self
                 .inner
                 .time_span()?
-                .map(|(a, b)| (a - self.shift, b - self.shift)),
+                .map(|(a, b)| (a.saturating_sub(self.shift), b.saturating_sub(self.shift))),
             checkpoints: self.inner.container().index.as_ref().map_or(0, |ix| ix.ids.len()),
         })
     }
@@ -270,6 +277,12 @@ impl EventSource for Plain {
     fn stats(&self) -> DecodeStats {
         self.0.stats()
     }
+    fn byte_offset(&self) -> Option<u64> {
+        self.0.byte_offset()
+    }
+    fn damage(&self) -> Option<validate::DamageReport> {
+        self.0.damage()
+    }
 }
 
 /// Open an event file, detecting its format from the header (`% format …`, `% evt …`) or, for
@@ -281,16 +294,7 @@ pub fn open(path: &Path, opts: &OpenOptions) -> Result<Box<dyn EventSource>> {
 /// As [`open`], with time-range seeking.
 pub fn open_seekable(path: &Path, opts: &OpenOptions) -> Result<Box<dyn SeekableSource>> {
     if is_hdf5(path) {
-        let mut s = hdf5::open(path)?;
-        if let Some(g) = opts.geometry {
-            s.set_geometry(g);
-        }
-        // HDF5 times are used as stored (README, HDF5 section); only an explicit shift applies.
-        let shift = match opts.shift() {
-            TimeShift::Fixed(s) => s,
-            TimeShift::None | TimeShift::Default => 0,
-        };
-        return Ok(Box::new(Hdf5Seekable { inner: s, shift }));
+        return Ok(checked(open_hdf5(path, opts)?, path, opts));
     }
     if path.is_dir() {
         return Err(Error::read(
@@ -300,6 +304,25 @@ pub fn open_seekable(path: &Path, opts: &OpenOptions) -> Result<Box<dyn Seekable
     }
     let f = File::open(path).map_err(|e| Error::read(path, e))?;
     open_reader(path, f, opts)
+}
+
+/// Every opened file goes through the damage checks (`validate`).
+fn checked(inner: Box<dyn SeekableSource>, path: &Path, opts: &OpenOptions) -> Box<dyn SeekableSource> {
+    Box::new(validate::Validated::new(inner, path, opts.strict, opts.shift()))
+}
+
+fn open_hdf5(path: &Path, opts: &OpenOptions) -> Result<Box<dyn SeekableSource>> {
+    let mut s = hdf5::open(path)?;
+    if let Some(g) = opts.geometry {
+        s.set_geometry(g);
+    }
+    // HDF5 times are used as stored (README, HDF5 section); only an explicit shift applies.
+    let shift = match opts.shift() {
+        TimeShift::Fixed(s) => s,
+        TimeShift::None | TimeShift::Default => 0,
+    };
+    check_geometry(path, s.geometry())?;
+    Ok(Box::new(Hdf5Seekable { inner: s, shift }))
 }
 
 /// The format of an event file, from its header (or `.dat` extension) alone.
@@ -371,13 +394,24 @@ pub fn detect(path: &Path, h: &Header) -> Result<Format> {
 }
 
 fn need_geometry(path: &Path, found: Option<Geometry>, opts: &OpenOptions) -> Result<Geometry> {
-    opts.geometry.or(found).ok_or_else(|| {
+    let g = opts.geometry.or(found).ok_or_else(|| {
         Error::header(
             path,
             "header gives no sensor geometry (no width/height, `% geometry` or known system_ID); \
              pass --geometry WxH",
         )
-    })
+    })?;
+    check_geometry(path, g)?;
+    Ok(g)
+}
+
+/// The geometry every later stage can index without overflow ([`Geometry::is_supported`]).
+fn check_geometry(path: &Path, g: Geometry) -> Result<()> {
+    if g.is_supported() {
+        Ok(())
+    } else {
+        Err(Error::unsupported(path, format!("sensor geometry {g}: {}", Geometry::LIMIT_TEXT)))
+    }
 }
 
 /// Decode from any `Read + Seek` (a file, a `Cursor`); `label` names it in errors and decides
@@ -396,7 +430,7 @@ pub fn open_reader<R: Read + Seek + Send + 'static>(
     ) -> Box<dyn SeekableSource> {
         Box::new(Reader { format, inner })
     }
-    Ok(match format {
+    let src = match format {
         Format::Evt3 => {
             let g = need_geometry(path, header::raw_geometry(&h), opts)?;
             let d = evt3::Evt3Decoder::new(g, shift);
@@ -424,7 +458,8 @@ pub fn open_reader<R: Read + Seek + Send + 'static>(
                 "HDF5 is read from a file path (formats::open), not from a byte stream",
             ))
         }
-    })
+    };
+    Ok(checked(src, path, opts))
 }
 
 /// Create an event file of `format` at `path` (buffered; call `finish` to flush).

@@ -16,15 +16,21 @@ use std::path::Path;
 pub const FRAME_PERIOD_S: f64 = 0.033333;
 /// Frame period in µs: frame k is at `t_k = 33333·k` µs exactly.
 pub const FRAME_PERIOD_US: i64 = 33_333;
+/// Latest annotation time accepted, s (≈ 11.6 days; FRED's sequences last minutes). Keeps
+/// `k` below 3·10⁷ and `33333·k` (µs) below 10¹², far from overflow in every later sum.
+pub const MAX_TIME_S: f64 = 1e6;
+/// Largest box coordinate magnitude accepted, px: boxes may extend past the sensor, but not
+/// by more than 2^20 px (64× the largest sensor side), so pixel arithmetic on them is exact.
+pub const MAX_COORD_PX: f64 = (1u32 << 20) as f64;
 
 /// Frame index of an annotation time: `k = round(t / 0.033333)`.
 pub fn frame_index(t_s: f64) -> i64 {
     (t_s / FRAME_PERIOD_S).round() as i64
 }
 
-/// Time of frame k in µs.
+/// Time of frame k in µs (saturating: parsed files keep `k` far below overflow).
 pub fn frame_time_us(k: i64) -> i64 {
-    FRAME_PERIOD_US * k
+    FRAME_PERIOD_US.saturating_mul(k)
 }
 
 /// An axis-aligned box in pixels, as annotated (floats, may extend past the sensor).
@@ -182,6 +188,9 @@ fn parse_line(line: &str) -> std::result::Result<Line, String> {
     if t < 0.0 {
         return Err(format!("negative time {t}"));
     }
+    if t > MAX_TIME_S {
+        return Err(format!("time {t} s is past the {MAX_TIME_S} s an annotation may have"));
+    }
     let fields: Vec<&str> = rest.split(',').map(str::trim).collect();
     if !(4..=6).contains(&fields.len()) {
         return Err(format!(
@@ -189,7 +198,13 @@ fn parse_line(line: &str) -> std::result::Result<Line, String> {
             fields.len()
         ));
     }
-    let c = |i: usize, name: &str| parse_number(fields[i], name);
+    let c = |i: usize, name: &str| {
+        let v = parse_number(fields[i], name)?;
+        if v.abs() > MAX_COORD_PX {
+            return Err(format!("{name} {v} is more than {MAX_COORD_PX} px from the sensor origin"));
+        }
+        Ok(v)
+    };
     let bbox = BBox {
         x1: c(0, "x1")?,
         y1: c(1, "y1")?,

@@ -1,0 +1,317 @@
+//! Signs of damaged data (issue 12), found the way OpenEB's stream validators find them, from
+//! what a decoder hands out rather than inside it: the decoded times, and the decoders' own
+//! counters of ignored words and out-of-sensor events.
+//!
+//! A clean recording is almost time-sorted (Gen4.1 EVT3 TIME_LOW steps back a few µs, never
+//! more than one TIME_HIGH period of 4 096 µs), has events inside its sensor and words of known
+//! types. Random bytes break all three: a random TIME_HIGH moves time by up to 16.7 s either
+//! way (and a backward one counts as a wrap, +16.7 s for good), many random words are of
+//! undefined types, and random addresses fall outside the sensor. So a file is *damaged* when
+//! any of these counts is non-zero:
+//!
+//! - `time_jumps`: a step forward between consecutive events longer than both
+//!   [`JUMP_MIN_US`] and [`JUMP_RATE_FACTOR`] mean inter-event gaps so far (a quiet scene
+//!   may pause for seconds; a stream does not pause for 10 000 of its own mean gaps);
+//! - `time_reversals`: a step back longer than [`BACK_TOLERANCE_US`];
+//! - `out_of_sensor`: events the decoder dropped for lying outside the geometry;
+//! - `invalid_words`: words of types the format does not define (not the OTHERS/CONTINUED
+//!   words cameras write for monitoring: the EVK4 fixture has 0.38 of those per event) beyond
+//!   [`INVALID_SLACK`] + [`INVALID_PER_EVENT`] per decoded event (5 of 16 random EVT 3.0
+//!   words are of undefined types).
+//!
+//! [`Validated`] wraps any [`SeekableSource`] and keeps a [`DamageReport`]; with `strict` the
+//! first damaged batch is an error naming the file and byte range instead.
+
+use super::{IndexSummary, SeekableSource, TimeShift};
+use crate::error::{Error, Result};
+use crate::events::{DecodeStats, EventBatch, EventSource, Geometry, Trigger};
+use std::path::{Path, PathBuf};
+
+/// Shortest forward step counted as a jump, µs: one EVT 3.0 time-base period (2^24 µs),
+/// longer than any pause in the clean fixtures (the longest, 2^23 + 1 µs, is a deliberate gap
+/// in the `b_multichunk_2M` HDF5 fixture). Random EVT 3.0 words move time by less than this,
+/// but they also step back, which [`BACK_TOLERANCE_US`] catches; random EVT 2.0/DAT/HDF5
+/// times jump by hours.
+pub const JUMP_MIN_US: i64 = 1 << 24;
+/// A jump must also exceed this many mean inter-event gaps (sparse synthetic scenes).
+pub const JUMP_RATE_FACTOR: i64 = 10_000;
+/// Longest step back that is not damage: two TIME_HIGH periods (2 × 4 096 µs) plus margin,
+/// well above Gen4.1's few-µs TIME_LOW steps.
+pub const BACK_TOLERANCE_US: i64 = 10_000;
+/// Undefined words tolerated per decoded event (1 per 100; every clean fixture has none).
+pub const INVALID_PER_EVENT: f64 = 0.01;
+/// Undefined words tolerated regardless of the event count (e.g. a short padding run).
+pub const INVALID_SLACK: u64 = 64;
+/// With a fixed time shift, a first event earlier than this after the shift means the shift
+/// is larger than the file's times (the annotations start at 0).
+pub const NEGATIVE_START_LIMIT_US: i64 = -1_000_000;
+
+/// What [`Validated`] saw in the events it handed out.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct DamageReport {
+    /// Events handed out.
+    pub events: u64,
+    pub time_jumps: u64,
+    pub time_reversals: u64,
+    pub out_of_sensor: u64,
+    /// Words of types the format does not define (`DecodeStats::invalid_words`).
+    pub invalid_words: u64,
+    /// Byte range of the first damaged block, `[start, end)` (not for HDF5, which has no word
+    /// stream: see `first_event`).
+    pub first_bytes: Option<(u64, u64)>,
+    /// Index of the first event of the first damaged block.
+    pub first_event: Option<u64>,
+}
+
+impl DamageReport {
+    /// Undefined words beyond what clean recordings show.
+    fn invalid_excess(&self) -> bool {
+        self.invalid_words > INVALID_SLACK + (self.events as f64 * INVALID_PER_EVENT) as u64
+    }
+
+    /// True when the data shows a sign of damage (module docs).
+    pub fn is_damaged(&self) -> bool {
+        self.time_jumps > 0 || self.time_reversals > 0 || self.out_of_sensor > 0 || self.invalid_excess()
+    }
+
+    /// `first damage at bytes A..B; J time jumps > 1 s, R steps back > 10 ms, …`.
+    pub fn describe(&self) -> String {
+        let at = match (self.first_bytes, self.first_event) {
+            (Some((a, b)), _) => format!("first sign in bytes {a}..{b}"),
+            (None, Some(e)) => format!("first sign at event {e}"),
+            (None, None) => "first sign at the end of the stream".into(),
+        };
+        format!(
+            "{at}; {} time jumps, {} steps back > {} µs, {} events outside the sensor, {} undefined words, in {} events",
+            self.time_jumps, self.time_reversals, BACK_TOLERANCE_US, self.out_of_sensor, self.invalid_words, self.events
+        )
+    }
+
+    /// The one `warning:` line a command prints for a damaged file.
+    pub fn warning(&self, path: &Path) -> String {
+        format!(
+            "warning: {}: data looks damaged ({}); results from it may be wrong (--strict makes this an error)",
+            path.display(),
+            self.describe()
+        )
+    }
+}
+
+/// Running state of the checks.
+#[derive(Clone, Copy, Debug, Default)]
+struct Checker {
+    report: DamageReport,
+    t_first: Option<i64>,
+    prev: Option<i64>,
+    /// Decoder counters at the last batch, for deltas.
+    last_stats: DecodeStats,
+}
+
+impl Checker {
+    /// Fold in one batch; returns whether this batch made the report damaged for the first time.
+    fn observe(&mut self, b: &EventBatch, stats: DecodeStats, bytes: Option<(u64, u64)>) -> bool {
+        let was = self.report.is_damaged();
+        let first_index = self.report.events;
+        let r = &mut self.report;
+        r.out_of_sensor += stats.out_of_sensor.saturating_sub(self.last_stats.out_of_sensor);
+        r.invalid_words += stats.invalid_words.saturating_sub(self.last_stats.invalid_words);
+        self.last_stats = stats;
+        if let Some(&t0) = b.t.first() {
+            let start = *self.t_first.get_or_insert(t0);
+            let mut prev = self.prev.unwrap_or(t0);
+            // Threshold from the mean gap over everything so far including this batch (a
+            // first batch must know its own rate); one jump among many events barely moves it.
+            let n = r.events + b.len() as u64;
+            let end = b.t[b.len() - 1].max(prev);
+            let gap = if n > 1 { (end.saturating_sub(start) / (n as i64 - 1)).max(0) } else { 0 };
+            let jump = JUMP_MIN_US.max(gap.saturating_mul(JUMP_RATE_FACTOR)).min(i64::MAX / 4);
+            // One unsigned compare per event flags a step outside [-BACK, jump] (this runs on
+            // every decoded event: ~4 instructions each); only a flagged batch is split into
+            // jumps and reversals. Wrapping differences are exact for |t| < 2^62.
+            let outside = |d: i64| d.wrapping_add(BACK_TOLERANCE_US) as u64 > (jump + BACK_TOLERANCE_US) as u64;
+            let mut flagged = outside(t0.wrapping_sub(prev)) as u64;
+            for (&a, &c) in b.t.iter().zip(&b.t[1..]) {
+                flagged += outside(c.wrapping_sub(a)) as u64;
+            }
+            if flagged > 0 {
+                for &t in &b.t {
+                    let d = t.saturating_sub(prev);
+                    r.time_jumps += (d > jump) as u64;
+                    r.time_reversals += (d < -BACK_TOLERANCE_US) as u64;
+                    prev = t;
+                }
+            }
+            self.prev = b.t.last().copied();
+            r.events += b.len() as u64;
+        }
+        let now = r.is_damaged();
+        if now && !was {
+            r.first_bytes = bytes;
+            r.first_event = Some(first_index);
+        }
+        now && !was
+    }
+
+    /// A seek or rewind: the next event does not follow the last one.
+    fn discontinuity(&mut self) {
+        self.prev = None;
+    }
+}
+
+/// A source that checks what it hands out for damage (module docs).
+pub struct Validated {
+    inner: Box<dyn SeekableSource>,
+    path: PathBuf,
+    strict: bool,
+    shift: TimeShift,
+    checker: Checker,
+    start_checked: bool,
+}
+
+impl Validated {
+    pub fn new(inner: Box<dyn SeekableSource>, path: &Path, strict: bool, shift: TimeShift) -> Self {
+        Validated {
+            inner,
+            path: path.to_path_buf(),
+            strict,
+            shift,
+            checker: Checker { last_stats: DecodeStats::default(), ..Checker::default() },
+            start_checked: false,
+        }
+    }
+
+    pub fn report(&self) -> DamageReport {
+        self.checker.report
+    }
+
+    /// A fixed shift that puts the file's first event far before 0 is a wrong shift, not data.
+    fn check_start(&mut self, b: &EventBatch) -> Result<()> {
+        let (TimeShift::Fixed(s), Some(&t)) = (self.shift, b.t.first()) else { return Ok(()) };
+        self.start_checked = true;
+        if t < NEGATIVE_START_LIMIT_US {
+            return Err(Error::Usage(format!(
+                "{}: the time shift of {s} µs (--event-time-offset-us, or the sequence's ts_shift_us) \
+                 puts the first event at {t} µs, before time 0 where annotations start: the shift is \
+                 larger than the file's times (its first event is at {} µs unshifted)",
+                self.path.display(),
+                t.saturating_add(s)
+            )));
+        }
+        Ok(())
+    }
+}
+
+impl EventSource for Validated {
+    fn geometry(&self) -> Geometry {
+        self.inner.geometry()
+    }
+
+    fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
+        let from = self.inner.byte_offset();
+        let more = self.inner.next_batch(batch, max)?;
+        if !self.start_checked {
+            self.check_start(batch)?;
+        }
+        let bytes = from.zip(self.inner.byte_offset());
+        let newly = self.checker.observe(batch, self.inner.stats(), bytes);
+        if newly && self.strict {
+            let r = self.checker.report;
+            return Err(Error::corrupt(
+                &self.path,
+                r.first_bytes.map_or(0, |(a, _)| a),
+                format!("data looks damaged (--strict): {}", r.describe()),
+            ));
+        }
+        Ok(more)
+    }
+
+    fn take_triggers(&mut self) -> Vec<Trigger> {
+        self.inner.take_triggers()
+    }
+
+    fn stats(&self) -> DecodeStats {
+        self.inner.stats()
+    }
+
+    fn byte_offset(&self) -> Option<u64> {
+        self.inner.byte_offset()
+    }
+
+    fn damage(&self) -> Option<DamageReport> {
+        Some(self.checker.report)
+    }
+}
+
+impl SeekableSource for Validated {
+    fn format(&self) -> super::Format {
+        self.inner.format()
+    }
+    fn seek_range(&mut self, t0: i64, t1: i64) -> Result<()> {
+        self.checker.discontinuity();
+        self.inner.seek_range(t0, t1)
+    }
+    fn rewind(&mut self) -> Result<()> {
+        self.checker.discontinuity();
+        self.inner.rewind()
+    }
+    fn index_summary(&mut self) -> Result<IndexSummary> {
+        self.inner.index_summary()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn batch(ts: &[i64]) -> EventBatch {
+        ts.iter().map(|&t| crate::events::Event { t, x: 0, y: 0, p: 0 }).collect()
+    }
+
+    #[test]
+    fn sorted_times_with_small_steps_back_are_clean() {
+        let mut c = Checker::default();
+        let ts: Vec<i64> = (0..10_000).map(|i| i * 10 - if i % 7 == 0 { 4_000 } else { 0 }).collect();
+        assert!(!c.observe(&batch(&ts), DecodeStats::default(), Some((0, 10))));
+        assert!(!c.report.is_damaged(), "{:?}", c.report);
+    }
+
+    #[test]
+    fn a_jump_a_reversal_and_out_of_sensor_events_are_each_damage() {
+        let mut c = Checker::default();
+        assert!(!c.observe(&batch(&[0, 10, 20]), DecodeStats::default(), Some((0, 6))));
+        assert!(c.observe(&batch(&[20_000_000, 30]), DecodeStats::default(), Some((6, 10))));
+        assert_eq!((c.report.time_jumps, c.report.time_reversals), (1, 1));
+        assert_eq!(c.report.first_bytes, Some((6, 10)));
+        assert_eq!(c.report.first_event, Some(3));
+        let mut c = Checker::default();
+        let s = DecodeStats { out_of_sensor: 1, ..DecodeStats::default() };
+        assert!(c.observe(&batch(&[0]), s, None));
+        assert!(c.report.describe().contains("first sign at event 0"));
+    }
+
+    #[test]
+    fn sparse_streams_raise_the_jump_threshold() {
+        let mut c = Checker::default();
+        // One event every 20 s: a 30 s gap is that stream's rate, not a jump.
+        let ts: Vec<i64> = (0..50).map(|i| i * 20_000_000).collect();
+        c.observe(&batch(&ts), DecodeStats::default(), None);
+        c.observe(&batch(&[1_010_000_000]), DecodeStats::default(), None);
+        assert!(!c.report.is_damaged(), "{:?}", c.report);
+        // A dense stream may still pause 8.4 s (as the b_multichunk_2M fixture does).
+        let mut c = Checker::default();
+        let ts: Vec<i64> = (0..10_000).chain([10_000 + (1 << 23)]).collect();
+        c.observe(&batch(&ts), DecodeStats::default(), None);
+        assert!(!c.report.is_damaged(), "{:?}", c.report);
+    }
+
+    #[test]
+    fn a_few_undefined_words_are_tolerated_many_are_not() {
+        let mut c = Checker::default();
+        let ts: Vec<i64> = (0..10_000).collect();
+        let s = DecodeStats { unknown_words: 5_000, invalid_words: 100, ..DecodeStats::default() };
+        c.observe(&batch(&ts), s, None);
+        assert!(!c.report.is_damaged());
+        let s = DecodeStats { invalid_words: 1_000, ..DecodeStats::default() };
+        assert!(c.observe(&batch(&[10_000]), s, None));
+    }
+}

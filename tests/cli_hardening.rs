@@ -1,0 +1,194 @@
+//! Issue 12 through the real binary: bounded options (exit 2 naming the option), damaged data
+//! reported with one `warning:` line (an error with `--strict`), honest `refined` help, and
+//! `synth` bounded by what a camera produces, leaving no partial folder.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn rotorcast(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_rotorcast")).args(args).output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// The vendored street recording with 64 KiB of seeded random bytes written into its middle.
+fn damaged_copy(dir: &Path) -> PathBuf {
+    let mut bytes = std::fs::read(common::vendored("gen41_street_evt3.raw")).unwrap();
+    let mut x = 12u64;
+    for b in &mut bytes[300_000..300_000 + (1 << 16)] {
+        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        *b = (x >> 56) as u8;
+    }
+    let p = dir.join("damaged.raw");
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+#[test]
+fn damaged_evt3_warns_once_naming_file_offset_and_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = damaged_copy(dir.path());
+    let (code, out, err) = rotorcast(&["info", s(&p)]);
+    assert_eq!(code, 0, "{err}");
+    let warnings: Vec<&str> = err.lines().filter(|l| l.starts_with("warning:")).collect();
+    assert_eq!(warnings.len(), 1, "{err}");
+    let w = warnings[0];
+    assert!(w.contains("damaged.raw") && w.contains("first sign in bytes"), "{w}");
+    assert!(w.contains("undefined words") && w.contains("outside the sensor"), "{w}");
+    assert!(out.contains("damage          first sign in bytes"), "{out}");
+    let (code, out, _) = rotorcast(&["info", "--json", s(&p)]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["damaged"], true);
+    assert!(v["damage"]["invalid_words"].as_u64().unwrap() > 1000, "{v}");
+    // The first damaged block starts at or before the damage (offset 300 000).
+    let first = v["damage"]["first_bytes"][0].as_u64().unwrap();
+    assert!(first <= 300_000 && v["damage"]["first_bytes"][1].as_u64().unwrap() > 300_000, "{v}");
+    let (code, out, err) = rotorcast(&["decode", s(&p)]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.len() > 1000);
+    assert_eq!(err.lines().filter(|l| l.starts_with("warning:")).count(), 1, "{err}");
+}
+
+#[test]
+fn strict_makes_damage_an_error_on_every_command_that_reads_events() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = damaged_copy(dir.path());
+    let boxes = dir.path().join("coordinates.txt");
+    std::fs::write(&boxes, "0.0: 600, 300, 700, 400, 1\r\n0.033333: 600, 300, 700, 400, 1\r\n").unwrap();
+    for args in [
+        vec!["info", "--strict", s(&p)],
+        vec!["decode", "--strict", s(&p)],
+        vec!["rpm", "--strict", "--events", s(&p), "--boxes", s(&boxes)],
+    ] {
+        let (code, _, err) = rotorcast(&args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains("damaged.raw: corrupt data at byte offset") && err.contains("--strict"), "{args:?}: {err}");
+    }
+    // Clean data passes --strict.
+    let clean = common::vendored("gen41_street_evt3.raw");
+    let (code, _, err) = rotorcast(&["info", "--strict", s(&clean)]);
+    assert_eq!(code, 0, "{err}");
+}
+
+#[test]
+fn clean_real_fixtures_give_no_warning() {
+    let mut files = vec![common::vendored("gen41_street_evt3.raw"), common::vendored("hdf5/a_small_50k/events.hdf5")];
+    for f in [
+        "events/evk4_evt3.raw",
+        "events/evk4_same_as_evt3.dat",
+        "events/gen3_sparklers_evt2.raw",
+        "events/gen3_spinner_evt2.raw",
+        "events/gen41_street_evt3.raw",
+        "hdf5/a_small_50k/events.hdf5",
+        "hdf5/b_multichunk_2M/events.hdf5",
+        "hdf5/c_empty/events.hdf5",
+        "hdf5/d_deep_btree_chunk16/events.hdf5",
+    ] {
+        // Shared fixtures where present (the vendored ones always).
+        if cfg!(shared_fixtures) {
+            files.push(common::shared_fixture(f));
+        }
+    }
+    for f in &files {
+        let (code, out, err) = rotorcast(&["info", "--strict", "--json", s(f)]);
+        assert_eq!(code, 0, "{}: {err}", f.display());
+        assert!(!err.contains("warning:"), "{}: {err}", f.display());
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["damaged"], false, "{}: {v}", f.display());
+    }
+}
+
+#[test]
+fn clean_synthetic_recordings_give_no_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("set");
+    let (code, _, err) = rotorcast(&[
+        "--quiet", "synth", "--out", s(&out), "--sequences", "2", "--duration", "1.5", "--drones", "1-3", "--seed", "5",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    for id in ["0", "1"] {
+        let ev = out.join(id).join("Event/events.raw");
+        let (code, _, err) = rotorcast(&["info", "--strict", s(&ev)]);
+        assert_eq!(code, 0, "{err}");
+        assert!(!err.contains("warning:"), "{err}");
+    }
+}
+
+#[test]
+fn out_of_range_options_exit_2_naming_the_option() {
+    let v = common::vendored("gen41_street_evt3.raw");
+    // 2·w·h must stay below 2^31 (pixel indices): a 65535² sensor asked for a 17 GB map.
+    for g in ["65535x65535", "16385x16", "8192x8192"] {
+        let (code, _, err) = rotorcast(&["info", "--geometry", g, s(&v)]);
+        assert_eq!(code, 2, "{g}: {err}");
+        assert!(err.contains("--geometry") && err.contains("2^31"), "{err}");
+    }
+    let (code, _, err) = rotorcast(&["info", "--event-time-offset-us", "2000000000000", s(&v)]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--event-time-offset-us"), "{err}");
+    // In range but larger than the file's times: refused, not negative times with exit 0.
+    for cmd in [vec!["info"], vec!["decode", "--limit", "3"]] {
+        let mut args = cmd.clone();
+        args.extend(["--event-time-offset-us", "99999999999", s(&v)]);
+        let (code, out, err) = rotorcast(&args);
+        assert_eq!(code, 2, "{args:?}: {out} {err}");
+        assert!(err.contains("--event-time-offset-us") && err.contains("before time 0"), "{err}");
+    }
+    // A sane offset still works.
+    let (code, out, err) = rotorcast(&["info", "--json", "--event-time-offset-us", "11000000", s(&v)]);
+    assert_eq!(code, 0, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(j["t_min_us"], 718_656);
+}
+
+#[test]
+fn rpm_exits_2_naming_the_line_of_an_out_of_range_annotation_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let boxes = dir.path().join("coordinates.txt");
+    std::fs::write(&boxes, "0.0: 600, 300, 700, 400, 1\n1e13: 600, 300, 700, 400, 1\n").unwrap();
+    let v = common::vendored("gen41_street_evt3.raw");
+    let (code, out, err) = rotorcast(&["--quiet", "rpm", "--events", s(&v), "--boxes", s(&boxes)]);
+    assert_eq!(code, 2, "{out} {err}");
+    assert!(err.contains("coordinates.txt:2: time"), "{err}");
+}
+
+#[test]
+fn refined_help_describes_the_fixed_25_ms_line_fit() {
+    let (code, out, _) = rotorcast(&["rpm", "--help"]);
+    assert_eq!(code, 0);
+    assert!(!out.contains("period-adaptive"), "{out}");
+    assert!(out.contains("fixed 25 ms"), "{out}");
+}
+
+#[test]
+fn synth_refuses_more_than_a_camera_produces_and_leaves_no_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("set");
+    for (opt, v, says) in [("--drones", "1000", "camera"), ("--hot-pixels", "1000000000", "hot pixels"), ("--sequences", "1000000", "sequences")] {
+        let (code, _, err) = rotorcast(&["--quiet", "synth", "--out", s(&out), opt, v, "--duration", "1"]);
+        assert_eq!(code, 2, "{opt} {v}: {err}");
+        assert!(err.contains(says), "{opt} {v}: {err}");
+        assert!(!out.exists(), "{opt} {v} left {}", out.display());
+    }
+    // A run that fails while writing leaves nothing either: the out folder's parent is a file.
+    let blocker = dir.path().join("file");
+    std::fs::write(&blocker, "x").unwrap();
+    let (code, _, err) = rotorcast(&["--quiet", "synth", "--out", s(&blocker.join("set")), "--sequences", "1", "--duration", "0.2"]);
+    assert_ne!(code, 0, "{err}");
+    // A successful run renames its temporary folder: only the dataset is left.
+    let (code, _, err) = rotorcast(&["--quiet", "synth", "--out", s(&out), "--sequences", "1", "--duration", "0.3", "--drones", "1"]);
+    assert_eq!(code, 0, "{err}");
+    let names: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert!(names.iter().all(|n| !n.starts_with(".rotorcast-synth-")), "{names:?}");
+    assert!(out.join("0/Event/events.raw").exists() && out.join("train_split.txt").exists());
+}
