@@ -38,6 +38,8 @@ pub const JUMP_RATE_FACTOR: i64 = 10_000;
 /// Longest step back that is not damage: two TIME_HIGH periods (2 × 4 096 µs) plus margin,
 /// well above Gen4.1's few-µs TIME_LOW steps.
 pub const BACK_TOLERANCE_US: i64 = 10_000;
+// The per-event filter in `Checker::observe` relies on both.
+const _: () = assert!(JUMP_MIN_US >= 1 << 24 && BACK_TOLERANCE_US < 1 << 23);
 /// Undefined words tolerated per decoded event (1 per 100; every clean fixture has none).
 pub const INVALID_PER_EVENT: f64 = 0.01;
 /// Undefined words tolerated regardless of the event count (e.g. a short padding run).
@@ -125,15 +127,16 @@ impl Checker {
             let end = b.t[b.len() - 1].max(prev);
             let gap = if n > 1 { (end.saturating_sub(start) / (n as i64 - 1)).max(0) } else { 0 };
             let jump = JUMP_MIN_US.max(gap.saturating_mul(JUMP_RATE_FACTOR)).min(i64::MAX / 4);
-            // One unsigned compare per event flags a step outside [-BACK, jump] (this runs on
-            // every decoded event: ~4 instructions each); only a flagged batch is split into
-            // jumps and reversals. Wrapping differences are exact for |t| < 2^62.
-            let outside = |d: i64| d.wrapping_add(BACK_TOLERANCE_US) as u64 > (jump + BACK_TOLERANCE_US) as u64;
-            let mut flagged = outside(t0.wrapping_sub(prev)) as u64;
+            // This runs on every decoded event, so first a filter that vectorises (sub, add,
+            // or): `d + BACK` as u64 has a bit ≥ 24 set iff d < −BACK or d ≥ 2^24 − BACK, a
+            // superset of the steps counted below (jump ≥ 2^24). Only a batch it flags is
+            // counted exactly. Wrapping differences are exact for |t| < 2^62.
+            let key = |d: i64| d.wrapping_add(BACK_TOLERANCE_US) as u64;
+            let mut acc = key(t0.wrapping_sub(prev));
             for (&a, &c) in b.t.iter().zip(&b.t[1..]) {
-                flagged += outside(c.wrapping_sub(a)) as u64;
+                acc |= key(c.wrapping_sub(a));
             }
-            if flagged > 0 {
+            if acc >> 24 != 0 {
                 for &t in &b.t {
                     let d = t.saturating_sub(prev);
                     r.time_jumps += (d > jump) as u64;
