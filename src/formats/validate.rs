@@ -61,8 +61,12 @@ pub struct DamageReport {
     /// Byte range of the first damaged block, `[start, end)` (not for HDF5, which has no word
     /// stream: see `first_event`).
     pub first_bytes: Option<(u64, u64)>,
-    /// Index of the first event of the first damaged block.
+    /// Index of the first event of the first damaged block, or of the first event out of
+    /// time order when a time sign came first.
     pub first_event: Option<u64>,
+    /// For a time sign in a word stream: its byte offset estimated from the event's position
+    /// in the block (bytes per event are nearly constant within a block).
+    pub first_byte_near: Option<u64>,
 }
 
 impl DamageReport {
@@ -79,6 +83,10 @@ impl DamageReport {
     /// `first damage at bytes A..B; J time jumps > 1 s, R steps back > 10 ms, …`.
     pub fn describe(&self) -> String {
         let at = match (self.first_bytes, self.first_event) {
+            (Some((a, b)), Some(e)) if self.first_byte_near.is_some() => format!(
+                "first sign in bytes {a}..{b} (near byte {}, event {e})",
+                self.first_byte_near.unwrap_or(a)
+            ),
             (Some((a, b)), _) => format!("first sign in bytes {a}..{b}"),
             (None, Some(e)) => format!("first sign at event {e}"),
             (None, None) => "first sign at the end of the stream".into(),
@@ -114,6 +122,8 @@ impl Checker {
     fn observe(&mut self, b: &EventBatch, stats: DecodeStats, bytes: Option<(u64, u64)>) -> bool {
         let was = self.report.is_damaged();
         let first_index = self.report.events;
+        let mut first_bad = None;
+        let n_batch = b.len() as u64;
         let r = &mut self.report;
         r.out_of_sensor += stats.out_of_sensor.saturating_sub(self.last_stats.out_of_sensor);
         r.invalid_words += stats.invalid_words.saturating_sub(self.last_stats.invalid_words);
@@ -137,10 +147,14 @@ impl Checker {
                 acc |= key(c.wrapping_sub(a));
             }
             if acc >> 24 != 0 {
-                for &t in &b.t {
+                for (i, &t) in b.t.iter().enumerate() {
                     let d = t.saturating_sub(prev);
-                    r.time_jumps += (d > jump) as u64;
-                    r.time_reversals += (d < -BACK_TOLERANCE_US) as u64;
+                    let (j, back) = (d > jump, d < -BACK_TOLERANCE_US);
+                    if (j || back) && first_bad.is_none() {
+                        first_bad = Some(i);
+                    }
+                    r.time_jumps += j as u64;
+                    r.time_reversals += back as u64;
                     prev = t;
                 }
             }
@@ -151,6 +165,10 @@ impl Checker {
         if now && !was {
             r.first_bytes = bytes;
             r.first_event = Some(first_index);
+            if let Some(i) = first_bad {
+                r.first_event = Some(first_index + i as u64);
+                r.first_byte_near = bytes.map(|(a, e)| a + (e.saturating_sub(a) as u128 * i as u128 / n_batch.max(1) as u128) as u64);
+            }
         }
         now && !was
     }
@@ -286,6 +304,8 @@ mod tests {
         assert_eq!((c.report.time_jumps, c.report.time_reversals), (1, 1));
         assert_eq!(c.report.first_bytes, Some((6, 10)));
         assert_eq!(c.report.first_event, Some(3));
+        assert_eq!(c.report.first_byte_near, Some(6));
+        assert!(c.report.describe().starts_with("first sign in bytes 6..10 (near byte 6, event 3)"), "{}", c.report.describe());
         let mut c = Checker::default();
         let s = DecodeStats { out_of_sensor: 1, ..DecodeStats::default() };
         assert!(c.observe(&batch(&[0]), s, None));
