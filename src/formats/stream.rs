@@ -548,6 +548,31 @@ mod columns_tests {
         assert_eq!(b.p, [1, 0, 1]);
     }
 
+    /// Every decoder writes through `Columns` (EVT 3.0 through `push_unchecked`); small enough
+    /// to run under Miri.
+    #[test]
+    fn every_format_round_trips_through_columns() {
+        use crate::events::{Event, Geometry};
+        use crate::formats::{encode_to_vec, open_bytes, Format, OpenOptions};
+        let events: EventBatch = (0..300u16)
+            .map(|i| Event { t: 10 + i as i64 * 7, x: (i * 13) % 640, y: (i * 7) % 480, p: (i % 2) as u8 })
+            .collect();
+        for format in [Format::Evt3, Format::Evt2, Format::Evt21, Format::Evt21Legacy, Format::Dat] {
+            let bytes = encode_to_vec(format, Geometry::GEN3, &events, &[]).unwrap();
+            let name = if format == Format::Dat { "t.dat" } else { "t.raw" };
+            let opts = OpenOptions { time_shift: false, ..OpenOptions::default() };
+            let mut src = open_bytes(std::path::Path::new(name), bytes, &opts).unwrap();
+            let mut got = EventBatch::default();
+            let mut b = EventBatch::default();
+            // Small batches: the limit check runs on many calls.
+            while src.next_batch(&mut b, 64).unwrap() {
+                got.extend_from(&b);
+            }
+            assert_eq!(got, events, "{format}");
+            assert!(!src.damage().unwrap().is_damaged(), "{format}");
+        }
+    }
+
     #[test]
     fn unequal_columns_are_cut_to_the_shortest_before_writing() {
         let mut b = EventBatch::default();
