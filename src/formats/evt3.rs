@@ -26,6 +26,9 @@ const VECT_8: u16 = 0x5;
 const TIME_LOW: u16 = 0x6;
 const TIME_HIGH: u16 = 0x8;
 const EXT_TRIGGER: u16 = 0xA;
+const CONTINUED_4: u16 = 0x7;
+const OTHERS: u16 = 0xE;
+const CONTINUED_12: u16 = 0xF;
 
 /// A TIME_HIGH that goes back by at least this much (in 4096 µs steps) is a wrap.
 const WRAP_THRESHOLD: u32 = 2048;
@@ -122,14 +125,12 @@ impl WordDecoder for Evt3Decoder {
         }
         let data = &data[used..];
         let mut cols = Columns::new(out, limit);
-        // The hot loop keeps all state in locals and writes through raw column pointers
-        // (stores through raw pointers would otherwise force the compiler to reload `self`
-        // and the column pointers after every event).
-        let (tp, xp, yp, pp, mut n, cap) = cols.raw_parts();
-        if cap < n + Self::MAX_PER_WORD {
+        // The hot loop keeps all state in locals (stores through the column pointers would
+        // otherwise force the compiler to reload `self` after every event) and checks room
+        // once per word: a word emits at most MAX_PER_WORD events.
+        if !cols.room(Self::MAX_PER_WORD) {
             return used;
         }
-        let stop = cap - Self::MAX_PER_WORD;
         let (width, height) = (self.width, self.height);
         let mut t = self.t;
         let (mut base, mut high, mut loops, shift) = (self.base, self.high, self.loops, self.shift);
@@ -139,22 +140,17 @@ impl WordDecoder for Evt3Decoder {
         let mut vbase = self.vbase;
         let mut vp = self.vp;
         let mut unknown = 0u64;
+        let mut invalid = 0u64;
         let mut dropped = 0u64;
         let mut k = 0usize;
         let words = data.len() / 2;
         macro_rules! emit {
             ($x:expr, $p:expr) => {{
-                // SAFETY: n <= stop + 12 <= cap, the reserved capacity of every column.
-                unsafe {
-                    *tp.add(n) = t;
-                    *xp.add(n) = $x;
-                    *yp.add(n) = y;
-                    *pp.add(n) = $p;
-                }
-                n += 1;
+                // SAFETY: room(MAX_PER_WORD) held before this word, which emits at most that.
+                unsafe { cols.push_unchecked(t, $x, y, $p) }
             }};
         }
-        while k < words && n <= stop {
+        while k < words && cols.room(Self::MAX_PER_WORD) {
             let w = u16::from_le_bytes([data[2 * k], data[2 * k + 1]]);
             k += 1;
             let ty = w >> 12;
@@ -213,11 +209,13 @@ impl WordDecoder for Evt3Decoder {
                     value: (w & 1) as u8,
                 });
             } else {
-                // OTHERS, CONTINUED_4, CONTINUED_12 and unknown types (e.g. 0x9999 padding).
+                // OTHERS, CONTINUED_4, CONTINUED_12 and unknown types (e.g. 0x9999 padding);
+                // only the latter are out of protocol.
                 unknown += 1;
+                invalid += (ty != OTHERS && ty != CONTINUED_4 && ty != CONTINUED_12) as u64;
             }
         }
-        cols.set_len(n);
+        drop(cols);
         self.t = t;
         self.base = base;
         self.high = high;
@@ -228,6 +226,7 @@ impl WordDecoder for Evt3Decoder {
         self.vbase = vbase;
         self.vp = vp;
         stats.unknown_words += unknown;
+        stats.invalid_words += invalid;
         stats.out_of_sensor += dropped;
         used + 2 * k
     }
