@@ -52,7 +52,7 @@ pub fn read_preamble<R: Read + Seek>(r: &mut R, path: &Path, header_len: u64) ->
 }
 
 /// DAT decoder state.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct DatDecoder {
     width: u32,
     height: u32,
@@ -68,6 +68,47 @@ impl DatDecoder {
             TimeShift::None | TimeShift::Default => 0,
         };
         DatDecoder { width: geometry.width, height: geometry.height, shift, last: 0, loops: 0 }
+    }
+}
+
+/// What a run of DAT records does to the decoder (for [`super::parallel`]): first and last
+/// 32-bit time, and the wraps between consecutive records.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct DatSummary {
+    first: Option<u32>,
+    last: u32,
+    wraps: i64,
+}
+
+impl super::parallel::SplitDecoder for DatDecoder {
+    type Summary = DatSummary;
+
+    fn summarize(data: &[u8]) -> DatSummary {
+        let mut s = DatSummary::default();
+        for r in data.chunks_exact(8) {
+            let t = u32::from_le_bytes([r[0], r[1], r[2], r[3]]);
+            if s.first.is_none() {
+                s.first = Some(t);
+            } else if t < s.last && s.last - t > 1 << 31 {
+                s.wraps += 1;
+            }
+            s.last = t;
+        }
+        s
+    }
+
+    fn can_advance(&self) -> bool {
+        true
+    }
+
+    fn advance(&mut self, s: &DatSummary) {
+        if let Some(first) = s.first {
+            self.loops += s.wraps << 32;
+            if first < self.last && self.last - first > 1 << 31 {
+                self.loops += 1 << 32;
+            }
+            self.last = s.last;
+        }
     }
 }
 

@@ -22,7 +22,7 @@ pub(crate) const EXT_TRIGGER: u32 = 0xA;
 pub(crate) const HIGH_BITS: u32 = 28;
 
 /// The TIME_HIGH bookkeeping EVT 2.0 and 2.1 share.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub(crate) struct TimeHigh {
     mode: TimeShift,
     pub started: bool,
@@ -56,8 +56,67 @@ impl TimeHigh {
     }
 }
 
+/// What a run of TIME_HIGH words does to a [`TimeHigh`] (for [`super::parallel`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TimeHighSummary {
+    first: Option<u32>,
+    last: u32,
+    /// Wraps between consecutive TIME_HIGHs of the run.
+    wraps: i64,
+}
+
+impl TimeHighSummary {
+    #[inline]
+    pub(crate) fn add(&mut self, high: u32) {
+        if self.first.is_none() {
+            self.first = Some(high);
+        } else if high < self.last && self.last - high >= 1 << (HIGH_BITS - 1) {
+            self.wraps += 1;
+        }
+        self.last = high;
+    }
+}
+
+impl TimeHigh {
+    /// The state after the summarised TIME_HIGHs (exact once started).
+    pub(crate) fn advance(&mut self, s: &TimeHighSummary) {
+        if let Some(first) = s.first {
+            let mut loops = self.loops + (s.wraps << (HIGH_BITS + 6));
+            if first < self.high && self.high - first >= 1 << (HIGH_BITS - 1) {
+                loops += 1 << (HIGH_BITS + 6);
+            }
+            self.loops = loops;
+            self.high = s.last;
+            self.base = self.loops + ((self.high as i64) << 6) - self.shift;
+        }
+    }
+}
+
+impl super::parallel::SplitDecoder for Evt2Decoder {
+    type Summary = TimeHighSummary;
+
+    fn summarize(data: &[u8]) -> TimeHighSummary {
+        let mut s = TimeHighSummary::default();
+        for w in data.chunks_exact(4) {
+            let w = u32::from_le_bytes([w[0], w[1], w[2], w[3]]);
+            if w >> 28 == TIME_HIGH {
+                s.add(w & 0x0FFF_FFFF);
+            }
+        }
+        s
+    }
+
+    fn can_advance(&self) -> bool {
+        self.time.started
+    }
+
+    fn advance(&mut self, s: &TimeHighSummary) {
+        self.time.advance(s);
+    }
+}
+
 /// EVT 2.0 decoder state.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Evt2Decoder {
     width: u32,
     height: u32,

@@ -16,7 +16,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// EVT 2.1 decoder state.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Evt21Decoder {
     width: u32,
     height: u32,
@@ -27,6 +27,34 @@ pub struct Evt21Decoder {
 impl Evt21Decoder {
     pub fn new(geometry: Geometry, shift: TimeShift, legacy: bool) -> Self {
         Evt21Decoder { width: geometry.width, height: geometry.height, legacy, time: TimeHigh::new(shift) }
+    }
+}
+
+impl super::parallel::SplitDecoder for Evt21Decoder {
+    type Summary = (super::evt2::TimeHighSummary, super::evt2::TimeHighSummary);
+
+    /// Both layouts' summaries: which applies is the decoder's (`legacy`) to say.
+    fn summarize(data: &[u8]) -> Self::Summary {
+        let mut s = Self::Summary::default();
+        for w in data.chunks_exact(8) {
+            let v = u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
+            let (info, legacy) = (halves(v, false).0, halves(v, true).0);
+            if info >> 28 == TIME_HIGH {
+                s.0.add(info & 0x0FFF_FFFF);
+            }
+            if legacy >> 28 == TIME_HIGH {
+                s.1.add(legacy & 0x0FFF_FFFF);
+            }
+        }
+        s
+    }
+
+    fn can_advance(&self) -> bool {
+        self.time.started
+    }
+
+    fn advance(&mut self, s: &Self::Summary) {
+        self.time.advance(if self.legacy { &s.1 } else { &s.0 });
     }
 }
 

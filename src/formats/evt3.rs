@@ -31,7 +31,7 @@ const EXT_TRIGGER: u16 = 0xA;
 const WRAP_THRESHOLD: u32 = 2048;
 
 /// EVT 3.0 decoder state (clonable: a clone at a word boundary is a seek checkpoint).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Evt3Decoder {
     width: u32,
     height: u32,
@@ -230,6 +230,88 @@ impl WordDecoder for Evt3Decoder {
         stats.unknown_words += unknown;
         stats.out_of_sensor += dropped;
         used + 2 * k
+    }
+}
+
+/// What a run of EVT 3.0 words does to the decoder state (for [`super::parallel`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Evt3Summary {
+    /// First and last TIME_HIGH payloads, and the wraps between consecutive ones.
+    first_high: Option<u32>,
+    last_high: u32,
+    wraps: i64,
+    /// Last TIME_LOW after the last TIME_HIGH (or anywhere, without a TIME_HIGH).
+    low: Option<u16>,
+    /// Last ADDR_Y.
+    y: Option<u16>,
+    /// Last VECT_BASE_X (base, polarity), and the vector bits after it (after the start
+    /// without one).
+    vect_base: Option<(u32, u8)>,
+    vect_bits: u32,
+}
+
+impl super::parallel::SplitDecoder for Evt3Decoder {
+    type Summary = Evt3Summary;
+
+    fn summarize(data: &[u8]) -> Evt3Summary {
+        let mut s = Evt3Summary::default();
+        for w in data.chunks_exact(2) {
+            let w = u16::from_le_bytes([w[0], w[1]]);
+            match w >> 12 {
+                ADDR_Y => s.y = Some(w & 0x7FF),
+                TIME_LOW => s.low = Some(w & 0xFFF),
+                TIME_HIGH => {
+                    let h = (w & 0xFFF) as u32;
+                    match s.first_high {
+                        None => s.first_high = Some(h),
+                        Some(_) => {
+                            if h < s.last_high && s.last_high - h >= WRAP_THRESHOLD {
+                                s.wraps += 1;
+                            }
+                        }
+                    }
+                    s.last_high = h;
+                    s.low = None;
+                }
+                VECT_12 => s.vect_bits = s.vect_bits.wrapping_add(12),
+                VECT_8 => s.vect_bits = s.vect_bits.wrapping_add(8),
+                VECT_BASE_X => {
+                    s.vect_base = Some(((w & 0x7FF) as u32, ((w >> 11) & 1) as u8));
+                    s.vect_bits = 0;
+                }
+                _ => {}
+            }
+        }
+        s
+    }
+
+    fn can_advance(&self) -> bool {
+        self.started
+    }
+
+    fn advance(&mut self, s: &Evt3Summary) {
+        if let Some(first) = s.first_high {
+            let mut loops = self.loops + (s.wraps << 24);
+            if first < self.high && self.high - first >= WRAP_THRESHOLD {
+                loops += 1 << 24;
+            }
+            self.loops = loops;
+            self.high = s.last_high;
+            self.base = self.loops + ((self.high as i64) << 12) - self.shift;
+            self.t = self.base;
+        }
+        if let Some(low) = s.low {
+            self.t = self.base + low as i64;
+        }
+        if let Some(y) = s.y {
+            self.y = y;
+            self.y_valid = (y as u32) < self.height;
+        }
+        if let Some((b, p)) = s.vect_base {
+            self.vbase = b;
+            self.vp = p;
+        }
+        self.vbase = self.vbase.wrapping_add(s.vect_bits);
     }
 }
 

@@ -43,6 +43,7 @@ pub mod evt3;
 pub mod hdf5;
 pub mod header;
 pub mod index;
+pub mod parallel;
 pub mod stream;
 mod timebase;
 
@@ -273,9 +274,69 @@ impl EventSource for Plain {
 }
 
 /// Open an event file, detecting its format from the header (`% format …`, `% evt …`) or, for
-/// DAT, the `.dat` extension.
+/// DAT, the `.dat` extension. Word formats decode on all rayon threads
+/// ([`parallel::ParallelReader`]: the sequential reader's events, counters and errors).
 pub fn open(path: &Path, opts: &OpenOptions) -> Result<Box<dyn EventSource>> {
+    if is_hdf5(path) || path.is_dir() {
+        return Ok(Box::new(Plain(open_seekable(path, opts)?)));
+    }
+    let f = File::open(path).map_err(|e| Error::read(path, e))?;
+    open_parallel(path, f, opts, parallel::CHUNK_BYTES, 0)
+}
+
+/// The sequential reader behind [`open`] as it was before parallel decoding (benches, tests).
+pub fn open_sequential(path: &Path, opts: &OpenOptions) -> Result<Box<dyn EventSource>> {
     Ok(Box::new(Plain(open_seekable(path, opts)?)))
+}
+
+/// A parallel reader of a word-format stream over any `Read + Seek`: rounds of `chunks`
+/// chunks of `chunk_bytes` (0 chunks: chosen from the thread count).
+pub fn open_parallel<R: Read + Seek + Send + 'static>(
+    path: &Path,
+    mut r: R,
+    opts: &OpenOptions,
+    chunk_bytes: usize,
+    chunks: usize,
+) -> Result<Box<dyn EventSource>> {
+    let h = header::read_header(&mut r, path)?;
+    let format = detect(path, &h)?;
+    let shift = opts.shift();
+    fn boxed<D: parallel::SplitDecoder, R: Read + Seek + Send + 'static>(
+        path: &Path,
+        mut r: R,
+        start: u64,
+        g: Geometry,
+        d: D,
+        chunk_bytes: usize,
+        chunks: usize,
+    ) -> Result<Box<dyn EventSource>> {
+        r.seek(std::io::SeekFrom::Start(start)).map_err(|e| Error::read(path, e))?;
+        Ok(Box::new(parallel::ParallelReader::new(path, r, start, g, d, chunk_bytes, chunks)))
+    }
+    match format {
+        Format::Evt3 => {
+            let g = need_geometry(path, header::raw_geometry(&h), opts)?;
+            boxed(path, r, h.len, g, evt3::Evt3Decoder::new(g, shift), chunk_bytes, chunks)
+        }
+        Format::Evt2 => {
+            let g = need_geometry(path, header::raw_geometry(&h), opts)?;
+            boxed(path, r, h.len, g, evt2::Evt2Decoder::new(g, shift), chunk_bytes, chunks)
+        }
+        Format::Evt21 | Format::Evt21Legacy => {
+            let g = need_geometry(path, header::raw_geometry(&h), opts)?;
+            let d = evt21::Evt21Decoder::new(g, shift, format == Format::Evt21Legacy);
+            boxed(path, r, h.len, g, d, chunk_bytes, chunks)
+        }
+        Format::Dat => {
+            let g = need_geometry(path, header::dat_geometry(&h), opts)?;
+            let start = dat::read_preamble(&mut r, path, h.len)?;
+            boxed(path, r, start, g, dat::DatDecoder::new(g, shift), chunk_bytes, chunks)
+        }
+        Format::Hdf5 => Err(Error::unsupported(
+            path,
+            "HDF5 is read from a file path (formats::open), not from a byte stream",
+        )),
+    }
 }
 
 /// As [`open`], with time-range seeking.

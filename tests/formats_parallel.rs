@@ -1,0 +1,281 @@
+//! The parallel word-format reader (`formats::open_parallel`) against the sequential one
+//! (`formats::open_bytes`): exactly the same events, order, times, triggers, counters and
+//! errors for every chunk size, chunks per round and thread count — on random word streams
+//! (wraps, vectors, equal times, small backward steps, unknown words, out-of-sensor pixels,
+//! a truncated last word), on the real fixtures, and on damaged copies of them.
+
+mod common;
+
+use proptest::prelude::*;
+use rotorcast::events::{DecodeStats, EventBatch, EventSource, Geometry, Trigger};
+use rotorcast::formats::{self, Format, OpenOptions};
+use std::io::Cursor;
+use std::path::Path;
+
+/// Everything a reader hands out: events, triggers, final counters, and the error it ended
+/// with (as displayed: file and byte offset).
+#[derive(Debug, PartialEq)]
+struct Outcome {
+    events: EventBatch,
+    triggers: Vec<Trigger>,
+    stats: DecodeStats,
+    error: Option<String>,
+}
+
+fn drain(src: &mut dyn EventSource, max: usize) -> Outcome {
+    let mut events = EventBatch::default();
+    let mut triggers = Vec::new();
+    let mut b = EventBatch::default();
+    let mut error = None;
+    // Bounded: a reader that never ends fails the test instead of hanging it.
+    for _ in 0..10_000_000 {
+        match src.next_batch(&mut b, max) {
+            Ok(true) => {
+                events.extend_from(&b);
+                triggers.extend(src.take_triggers());
+            }
+            Ok(false) => break,
+            Err(e) => {
+                error = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    triggers.extend(src.take_triggers());
+    Outcome { events, triggers, stats: src.stats(), error }
+}
+
+fn sequential(label: &Path, bytes: &[u8], opts: &OpenOptions) -> Outcome {
+    match formats::open_bytes(label, bytes.to_vec(), opts) {
+        Ok(mut s) => drain(s.as_mut(), 4096),
+        Err(e) => Outcome { events: Default::default(), triggers: vec![], stats: Default::default(), error: Some(e.to_string()) },
+    }
+}
+
+fn parallel(label: &Path, bytes: &[u8], opts: &OpenOptions, chunk: usize, chunks: usize, threads: usize, max: usize) -> Outcome {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| match formats::open_parallel(label, Cursor::new(bytes.to_vec()), opts, chunk, chunks) {
+        Ok(mut s) => drain(s.as_mut(), max),
+        Err(e) => Outcome { events: Default::default(), triggers: vec![], stats: Default::default(), error: Some(e.to_string()) },
+    })
+}
+
+/// A file of `format` with the writer's header and `payload` as its words.
+fn with_header(format: Format, payload: &[u8]) -> Vec<u8> {
+    let mut bytes = formats::encode_to_vec(format, Geometry::GEN3, &EventBatch::default(), &[]).unwrap();
+    bytes.extend_from_slice(payload);
+    bytes
+}
+
+fn label(format: Format) -> &'static Path {
+    Path::new(if format == Format::Dat { "random.dat" } else { "random.raw" })
+}
+
+/// EVT 3.0 words: every type, TIME_HIGH both stepping forward (small steps, equal times) and
+/// jumping anywhere (wraps, backward steps), x and y beyond the 640×480 sensor.
+fn evt3_payload() -> impl Strategy<Value = Vec<u8>> {
+    let word = prop_oneof![
+        6 => (0u16..0x800).prop_map(|y| y),                       // ADDR_Y
+        10 => (0u16..0x1000).prop_map(|v| 0x2000 | v),            // ADDR_X
+        3 => (0u16..0x1000).prop_map(|v| 0x3000 | v),             // VECT_BASE_X
+        3 => (0u16..0x1000).prop_map(|v| 0x4000 | v),             // VECT_12
+        3 => (0u16..0x1000).prop_map(|v| 0x5000 | v),             // VECT_8
+        6 => (0u16..0x1000).prop_map(|v| 0x6000 | v),             // TIME_LOW
+        2 => (0u16..0x1000).prop_map(|v| 0x8000 | v),             // TIME_HIGH anywhere
+        4 => (0u16..3).prop_map(|d| 0xF000 | d),                  // marker: TIME_HIGH + d
+        1 => (0u16..0x1000).prop_map(|v| 0xA000 | v),             // EXT_TRIGGER
+        1 => prop_oneof![Just(0x1u16), Just(0x7), Just(0x9), Just(0xB), Just(0xC), Just(0xE)]
+            .prop_map(|t| t << 12),                               // OTHERS, CONTINUED, unknown
+    ];
+    prop::collection::vec(word, 0..3000).prop_map(|words| {
+        let mut high = 0u16;
+        let mut out = Vec::with_capacity(2 * words.len());
+        for w in words {
+            let w = if w >> 12 == 0xF {
+                high = (high + (w & 3)) & 0xFFF;
+                0x8000 | high
+            } else {
+                if w >> 12 == 0x8 {
+                    high = w & 0xFFF;
+                }
+                w
+            };
+            out.extend_from_slice(&w.to_le_bytes());
+        }
+        out
+    })
+}
+
+/// 32-bit EVT 2.0 words (also the info halves of EVT 2.1): CD, TIME_HIGH (stepping and
+/// jumping by more than half the 28-bit range), triggers, unknown types.
+fn evt2_words() -> impl Strategy<Value = Vec<u32>> {
+    let word = prop_oneof![
+        8 => (0u32..2, any::<u32>()).prop_map(|(ty, v)| (ty << 28) | (v & 0x0FFF_FFFF)),
+        2 => (0u32..4).prop_map(|d| 0xF000_0000 | d),             // marker: TIME_HIGH + d
+        1 => any::<u32>().prop_map(|v| 0x8000_0000 | (v & 0x0FFF_FFFF)),
+        1 => any::<u32>().prop_map(|v| 0xA000_0000 | (v & 0x0FFF_FFFF)),
+        1 => (2u32..8).prop_map(|t| t << 28),
+    ];
+    prop::collection::vec(word, 0..1500).prop_map(|words| {
+        let mut high = 0u32;
+        words
+            .into_iter()
+            .map(|w| {
+                if w >> 28 == 0xF {
+                    high = (high + (w & 3)) & 0x0FFF_FFFF;
+                    0x8000_0000 | high
+                } else {
+                    if w >> 28 == 0x8 {
+                        high = w & 0x0FFF_FFFF;
+                    }
+                    w
+                }
+            })
+            .collect()
+    })
+}
+
+fn settings() -> impl Strategy<Value = (usize, usize, usize, usize)> {
+    // chunk bytes (rounded down to whole words), chunks per round, threads, batch size
+    (1usize..700, 1usize..6, 1usize..4, prop_oneof![Just(1usize), 1usize..100, Just(4096)])
+}
+
+fn check(format: Format, bytes: &[u8], opts: &OpenOptions, (chunk, chunks, threads, max): (usize, usize, usize, usize)) {
+    let l = label(format);
+    let want = sequential(l, bytes, opts);
+    let got = parallel(l, bytes, opts, chunk, chunks, threads, max);
+    assert_eq!(got, want, "{format:?}, chunk {chunk}, {chunks} chunks, {threads} threads, batch {max}");
+}
+
+fn opts_strategy() -> impl Strategy<Value = OpenOptions> {
+    prop_oneof![
+        Just(OpenOptions::default()),
+        Just(OpenOptions { time_shift: false, ..OpenOptions::default() }),
+        Just(OpenOptions { ts_shift_us: Some(12_345), ..OpenOptions::default() }),
+        Just(OpenOptions { geometry: Some(Geometry { width: 100, height: 50 }), ..OpenOptions::default() }),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    #[test]
+    fn evt3_random_words_decode_identically(payload in evt3_payload(), s in settings(), opts in opts_strategy(), stray in any::<bool>()) {
+        let mut bytes = with_header(Format::Evt3, &payload);
+        if stray {
+            bytes.push(0x21);
+        }
+        check(Format::Evt3, &bytes, &opts, s);
+    }
+
+    #[test]
+    fn evt2_random_words_decode_identically(words in evt2_words(), s in settings(), opts in opts_strategy(), stray in 0usize..4) {
+        let mut payload: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+        payload.extend(std::iter::repeat_n(7u8, stray));
+        check(Format::Evt2, &with_header(Format::Evt2, &payload), &opts, s);
+    }
+
+    #[test]
+    fn evt21_random_words_decode_identically(
+        words in evt2_words(), masks in prop::collection::vec(any::<u32>(), 1500),
+        legacy in any::<bool>(), s in settings(), opts in opts_strategy(), stray in 0usize..8,
+    ) {
+        let format = if legacy { Format::Evt21Legacy } else { Format::Evt21 };
+        let mut payload = Vec::new();
+        for (info, mask) in words.iter().zip(&masks) {
+            let v = if legacy { ((*mask as u64) << 32) | *info as u64 } else { ((*info as u64) << 32) | *mask as u64 };
+            payload.extend_from_slice(&v.to_le_bytes());
+        }
+        payload.extend(std::iter::repeat_n(7u8, stray));
+        check(format, &with_header(format, &payload), &opts, s);
+    }
+
+    #[test]
+    fn dat_random_records_decode_identically(
+        times in prop::collection::vec(prop_oneof![
+            8 => 0u32..1000,                                   // small steps, equal times
+            1 => Just(u32::MAX),                               // marker: jump near the top
+            1 => any::<u32>(),                                 // anywhere: wraps, steps back
+        ], 0..1500),
+        words in prop::collection::vec(any::<u32>(), 1500),
+        s in settings(), opts in opts_strategy(), stray in 0usize..8,
+    ) {
+        let mut t = 0u32;
+        let mut payload = Vec::new();
+        for (step, w) in times.iter().zip(&words) {
+            t = if *step == u32::MAX { u32::MAX - 5 } else if *step < 1000 { t.wrapping_add(*step) } else { *step };
+            // x, y mostly on a 640×480 sensor; polarity 0, 1 or an unknown value.
+            let w = (w % 700) | (((w >> 10) % 520) << 14) | (((w >> 20) % 3) << 28);
+            payload.extend_from_slice(&t.to_le_bytes());
+            payload.extend_from_slice(&w.to_le_bytes());
+        }
+        payload.extend(std::iter::repeat_n(7u8, stray));
+        check(Format::Dat, &with_header(Format::Dat, &payload), &opts, s);
+    }
+}
+
+const FIXTURES: [&str; 5] = [
+    "events/evk4_evt3.raw",
+    "events/evk4_same_as_evt3.dat",
+    "events/gen3_sparklers_evt2.raw",
+    "events/gen3_spinner_evt2.raw",
+    "events/gen41_street_evt3.raw",
+];
+
+/// Real files, every chunk size from one word up to several rounds' worth.
+#[test]
+fn real_fixtures_decode_identically_for_every_chunk_size_and_thread_count() {
+    for rel in FIXTURES {
+        let Some(path) = common::shared_fixture(rel) else { continue };
+        let bytes = std::fs::read(&path).unwrap();
+        let opts = OpenOptions::default();
+        let want = sequential(&path, &bytes, &opts);
+        assert!(want.error.is_none() && want.events.len() > 100_000, "{rel}");
+        for (chunk, chunks, threads) in [(8, 3, 2), (1000, 2, 1), (4096, 4, 3), (65536, 8, 2), (128 << 10, 0, 4), (3 << 20, 2, 2)] {
+            let got = parallel(&path, &bytes, &opts, chunk, chunks, threads, 50_000);
+            assert!(got == want, "{rel}: chunk {chunk}, {chunks} chunks, {threads} threads differ");
+        }
+    }
+}
+
+/// Damaged real files: a truncated last word, and random bytes written over the payload
+/// (out-of-protocol words, wild time jumps). Same events and the same error.
+#[test]
+fn damaged_fixtures_decode_identically() {
+    for rel in FIXTURES {
+        let Some(path) = common::shared_fixture(rel) else { continue };
+        let clean = std::fs::read(&path).unwrap();
+        let mut cases = vec![clean[..clean.len() - 1].to_vec(), clean[..clean.len() / 2 + 3].to_vec()];
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        for _ in 0..3 {
+            let mut b = clean.clone();
+            for _ in 0..2000 {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                let at = 4096 + (state as usize) % (b.len() - 4096);
+                b[at] = (state >> 40) as u8;
+            }
+            cases.push(b);
+        }
+        for (i, bytes) in cases.iter().enumerate() {
+            let want = sequential(&path, bytes, &OpenOptions::default());
+            for (chunk, threads) in [(6, 2), (4096, 3), (100_000, 2)] {
+                let got = parallel(&path, bytes, &OpenOptions::default(), chunk, 3, threads, 10_000);
+                assert!(got == want, "{rel} damage case {i}: chunk {chunk}, {threads} threads differ ({:?} vs {:?})", got.error, want.error);
+            }
+        }
+    }
+}
+
+/// `open` (parallel) gives what `open_sequential` gives on a file, --geometry included.
+#[test]
+fn open_uses_the_parallel_reader_with_the_sequential_results() {
+    let Some(path) = common::shared_fixture("events/evk4_evt3.raw") else { return };
+    for opts in [OpenOptions::default(), OpenOptions { geometry: Some(Geometry { width: 700, height: 400 }), ..OpenOptions::default() }] {
+        let want = drain(formats::open_sequential(&path, &opts).unwrap().as_mut(), 1 << 17);
+        let got = drain(formats::open(&path, &opts).unwrap().as_mut(), 1 << 17);
+        assert!(got == want);
+        assert!(want.stats.time_wraps == 1 && want.events.len() > 100_000);
+    }
+}
