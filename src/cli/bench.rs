@@ -21,8 +21,10 @@ pub struct BenchArgs {
     /// Timed runs per setting; the best is reported.
     #[arg(long, default_value_t = 3)]
     pub repeats: usize,
-    /// Only these stages (comma-separated: decode, rpm).
-    #[arg(long, default_value = "decode,rpm")]
+    /// Only these stages (comma-separated: decode, rpm, host). `host`: decode + job building
+    /// alone beside the whole paper stage, from EVT 3.0 (sequential and parallel reader) and
+    /// HDF5 files of the RPM bench's scene.
+    #[arg(long, default_value = "decode,rpm,host")]
     pub only: String,
     /// Also write the figures as JSON.
     #[arg(long)]
@@ -31,8 +33,8 @@ pub struct BenchArgs {
 
 pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
     let stages: Vec<&str> = args.only.split(',').map(str::trim).collect();
-    if let Some(bad) = stages.iter().find(|s| !["decode", "rpm"].contains(s)) {
-        return Err(Error::Usage(format!("--only: unknown stage {bad:?} (decode, rpm)")));
+    if let Some(bad) = stages.iter().find(|s| !["decode", "rpm", "host"].contains(s)) {
+        return Err(Error::Usage(format!("--only: unknown stage {bad:?} (decode, rpm, host)")));
     }
     if !(args.decode_millions > 0.0 && args.rpm_seconds > 0.0) {
         return Err(Error::Usage("--decode-millions and --rpm-seconds must be positive".into()));
@@ -68,6 +70,28 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
                 events: f.events,
                 seconds: f.seconds,
                 baseline: f.method == RpmMethod::Paper && f.threads == 1,
+            });
+        }
+    }
+    if stages.contains(&"host") {
+        let mut t = vec![1];
+        if threads > 1 {
+            t.push(threads);
+        }
+        let o = BenchOptions { seconds: args.rpm_seconds, threads: t, repeats: args.repeats, ..BenchOptions::default() };
+        for f in crate::rpm::bench::run_host(&o)? {
+            use crate::rpm::bench::Reader;
+            let reader = match f.reader {
+                Reader::Evt3Sequential => "evt3 sequential reader, read then build (before)",
+                Reader::Evt3Parallel => "evt3 parallel reader, overlapped",
+                Reader::Hdf5 => "hdf5 reader, overlapped",
+            };
+            figs.push(Figure {
+                stage: if f.stages { "rpm paper from file".into() } else { "host side (decode+jobs)".into() },
+                variant: format!("{reader} ({} thread{})", f.threads, if f.threads == 1 { "" } else { "s" }),
+                events: f.events,
+                seconds: f.seconds,
+                baseline: f.reader == Reader::Evt3Sequential && f.threads == 1,
             });
         }
     }

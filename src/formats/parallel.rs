@@ -48,12 +48,12 @@ struct Decoded {
     stats: DecodeStats,
 }
 
-/// Decode all of `data` (whole words) from `d`, as the sequential reader would.
-fn decode_chunk<D: WordDecoder>(d: &mut D, data: &[u8]) -> Decoded {
-    let mut out = Decoded {
-        events: EventBatch::with_capacity(data.len() / D::WORD + D::MAX_PER_WORD),
-        ..Decoded::default()
-    };
+/// Decode all of `data` (whole words) from `d` into `out` (a recycled chunk: its buffers are
+/// reused, so a round does not page-fault fresh memory), as the sequential reader would.
+fn decode_chunk<D: WordDecoder>(d: &mut D, data: &[u8], mut out: Decoded) -> Decoded {
+    out.events.clear();
+    out.triggers.clear();
+    out.stats = DecodeStats::default();
     let mut rest = data;
     while !rest.is_empty() {
         // Room for at least a quarter of the remaining words' events; Vec growth is amortised.
@@ -77,6 +77,8 @@ pub struct ParallelReader<D: SplitDecoder, R: Read + Send> {
     chunks: usize,
     buf: Vec<u8>,
     ready: VecDeque<Decoded>,
+    /// Handed-out chunks whose buffers the next round reuses.
+    spare: Vec<Decoded>,
     /// The chunk being handed out and the position in it.
     cur: Decoded,
     pos: usize,
@@ -112,6 +114,7 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
             chunks,
             buf: Vec::new(),
             ready: VecDeque::new(),
+            spare: Vec::new(),
             cur: Decoded::default(),
             pos: 0,
             triggers: Vec::new(),
@@ -157,9 +160,11 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
         self.offset += whole as u64;
         let chunks: Vec<&[u8]> = self.buf[..whole].chunks(self.chunk_bytes).collect();
         let mut first = 0;
-        // Not started yet: a summary cannot carry the state, decode serially until it has.
-        while first < chunks.len() && !self.decoder.can_advance() {
-            let out = decode_chunk(&mut self.decoder, chunks[first]);
+        // Not started yet (a summary cannot carry the state), or one thread (the summary pass
+        // would only add work): decode serially.
+        let serial = rayon::current_num_threads() == 1;
+        while first < chunks.len() && (serial || !self.decoder.can_advance()) {
+            let out = decode_chunk(&mut self.decoder, chunks[first], self.spare.pop().unwrap_or_default());
             self.ready.push_back(out);
             first += 1;
         }
@@ -175,11 +180,13 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
             d.advance(s);
         }
         starts.push(d);
+        let bufs: Vec<Decoded> = (0..rest.len()).map(|_| self.spare.pop().unwrap_or_default()).collect();
         let decoded: Vec<(Decoded, D)> = rest
             .par_iter()
             .zip(starts)
+            .zip(bufs)
             .with_max_len(1)
-            .map(|(c, mut d)| (decode_chunk(&mut d, c), d))
+            .map(|((c, mut d), buf)| (decode_chunk(&mut d, c, buf), d))
             .collect();
         for (out, d) in decoded {
             self.ready.push_back(out);
@@ -196,7 +203,8 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
                 self.stats.out_of_sensor += c.stats.out_of_sensor;
                 self.stats.time_wraps += c.stats.time_wraps;
                 self.triggers.extend_from_slice(&c.triggers);
-                self.cur = c;
+                let done = std::mem::replace(&mut self.cur, c);
+                self.spare.push(done);
                 self.pos = 0;
                 return true;
             }

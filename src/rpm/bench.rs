@@ -119,3 +119,162 @@ pub fn run(o: &BenchOptions) -> Result<Vec<BenchFigure>> {
     }
     Ok(out)
 }
+
+/// Which reader a host-side or whole-stage run decodes the bench input with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Reader {
+    /// The sequential EVT 3.0 reader with reading and job building in turn: the code before
+    /// parallel decoding (kept callable to compare in one run).
+    Evt3Sequential,
+    /// The parallel EVT 3.0 reader (`formats::open`), decoding overlapped with job building.
+    Evt3Parallel,
+    /// The HDF5 (ECF) reader, chunks decompressed in parallel.
+    Hdf5,
+}
+
+/// The bench input encoded as files: EVT 3.0 bytes in memory and an HDF5 file on disk.
+pub struct EncodedInput {
+    pub evt3: Vec<u8>,
+    _dir: tempfile::TempDir,
+    pub hdf5: std::path::PathBuf,
+}
+
+impl EncodedInput {
+    pub fn new(input: &BenchInput) -> Result<EncodedInput> {
+        use crate::formats::{self, Format};
+        let g = input.scene.config.geometry;
+        let evt3 = formats::encode_to_vec(Format::Evt3, g, &input.events, &[])?;
+        let dir = tempfile::tempdir().map_err(|e| Error::write(std::env::temp_dir(), e))?;
+        let hdf5 = dir.path().join("bench.hdf5");
+        let mut sink = formats::hdf5::create(&hdf5, g)?;
+        crate::events::EventSink::write_batch(&mut sink, &input.events)?;
+        crate::events::EventSink::finish(Box::new(sink))?;
+        Ok(EncodedInput { evt3, _dir: dir, hdf5 })
+    }
+
+    pub fn open(&self, reader: Reader) -> Result<Box<dyn crate::events::EventSource>> {
+        use crate::formats::{self, OpenOptions};
+        let label = std::path::Path::new("<bench>.raw");
+        let opts = OpenOptions::default();
+        Ok(match reader {
+            Reader::Evt3Sequential => Box::new(SeqPlain(formats::open_bytes(label, self.evt3.clone(), &opts)?)),
+            Reader::Evt3Parallel => formats::open_parallel(
+                label,
+                std::io::Cursor::new(self.evt3.clone()),
+                &opts,
+                formats::parallel::CHUNK_BYTES,
+                0,
+            )?,
+            Reader::Hdf5 => formats::open(&self.hdf5, &opts)?,
+        })
+    }
+}
+
+/// A seekable source as a plain one.
+struct SeqPlain(Box<dyn crate::formats::SeekableSource>);
+
+impl crate::events::EventSource for SeqPlain {
+    fn geometry(&self) -> crate::events::Geometry {
+        self.0.geometry()
+    }
+    fn next_batch(&mut self, b: &mut EventBatch, max: usize) -> Result<bool> {
+        self.0.next_batch(b, max)
+    }
+    fn take_triggers(&mut self) -> Vec<crate::events::Trigger> {
+        self.0.take_triggers()
+    }
+    fn stats(&self) -> crate::events::DecodeStats {
+        self.0.stats()
+    }
+}
+
+/// The host side alone: decode and build every job batch, no stages. `overlap` decodes the next
+/// batch while the builder takes the current one (as [`estimate_sequence_with`] does); without
+/// it the two run in turn (the loop before parallel decoding). Returns the build counters.
+pub fn host_side(
+    source: &mut dyn crate::events::EventSource,
+    annotations: &Annotations,
+    cfg: &RpmConfig,
+    overlap: bool,
+) -> Result<super::BuildStats> {
+    use crate::events::DEFAULT_BATCH;
+    let plan = super::jobs::plan_jobs(annotations, source.geometry(), cfg);
+    let mut builder = super::JobBuilder::new(plan, cfg);
+    let mut cur = EventBatch::with_capacity(DEFAULT_BATCH);
+    let mut next = EventBatch::with_capacity(DEFAULT_BATCH);
+    let mut more = source.next_batch(&mut cur, DEFAULT_BATCH)?;
+    while more {
+        if overlap {
+            let (m, ()) = rayon::join(|| source.next_batch(&mut next, DEFAULT_BATCH), || builder.push(&cur));
+            more = m?;
+        } else {
+            builder.push(&cur);
+            more = source.next_batch(&mut next, DEFAULT_BATCH)?;
+        }
+        drop(source.take_triggers());
+        std::mem::swap(&mut cur, &mut next);
+        while let Some(b) = builder.take_batch(false) {
+            std::hint::black_box(&b);
+            builder.recycle(b);
+        }
+    }
+    builder.finish();
+    while let Some(b) = builder.take_batch(true) {
+        std::hint::black_box(&b);
+        builder.recycle(b);
+    }
+    Ok(builder.stats())
+}
+
+/// One host-side or whole-stage figure.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct HostFigure {
+    pub reader: Reader,
+    /// false: decode + job building only; true: the whole RPM stage (paper method).
+    pub stages: bool,
+    pub threads: usize,
+    pub events: u64,
+    /// Best wall time of the repeats.
+    pub seconds: f64,
+}
+
+/// Host side (decode + job building) and the whole paper-method stage from encoded files, for
+/// each reader and thread count, best of `o.repeats`.
+pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
+    let input = BenchInput::generate(o);
+    let enc = EncodedInput::new(&input)?;
+    let n = input.events.len() as u64;
+    let mut out = Vec::new();
+    for stages in [false, true] {
+        for reader in [Reader::Evt3Sequential, Reader::Evt3Parallel, Reader::Hdf5] {
+            for &threads in &o.threads {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads.max(1))
+                    .build()
+                    .map_err(|e| Error::Runtime(format!("bench: thread pool: {e}")))?;
+                let mut best = f64::INFINITY;
+                for _ in 0..o.repeats.max(1) {
+                    let dt = pool.install(|| -> Result<f64> {
+                        let mut src = enc.open(reader)?;
+                        let t0 = Instant::now();
+                        let seen = if stages {
+                            let (rows, s) = estimate_sequence_with(src.as_mut(), &input.annotations, &input.config, RpmMethod::Paper, &mut |_| {})?;
+                            std::hint::black_box(rows);
+                            s.events_seen
+                        } else {
+                            host_side(src.as_mut(), &input.annotations, &input.config, reader != Reader::Evt3Sequential)?.events_seen
+                        };
+                        let dt = t0.elapsed().as_secs_f64();
+                        if seen != n {
+                            return Err(Error::Runtime(format!("bench: {reader:?} read {seen} of {n} events")));
+                        }
+                        Ok(dt)
+                    })?;
+                    best = best.min(dt);
+                }
+                out.push(HostFigure { reader, stages, threads, events: n, seconds: best });
+            }
+        }
+    }
+    Ok(out)
+}

@@ -1,7 +1,10 @@
-//! Parameters of RPM estimation, with the paper's defaults (DESIGN.md §4).
+//! Parameters of RPM estimation, with the paper's defaults (DESIGN.md §4): [`RpmConfig`], the
+//! per-batch [`StageParams`] derived from it and the refined estimator's [`RefinedParams`].
+//! They live here, importing nothing else of `rpm`, so that the stage modules depend on this one
+//! and not on each other.
 
-use super::refined::RefinedParams;
 use crate::error::{Error, Result};
+use bytemuck::{Pod, Zeroable};
 
 /// All parameters of the RPM stage. `Default` gives the paper's values.
 #[derive(Clone, Debug, PartialEq)]
@@ -105,5 +108,75 @@ impl RpmConfig {
             return bad("reorder slack must not be negative".into());
         }
         Ok(())
+    }
+}
+
+/// The per-batch constants every stage reads (a GPU uniform).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct StageParams {
+    /// Job-relative time of the window start: an event is in `W` when `t > window_start`.
+    pub window_start: u32,
+    /// Job-relative time of `t_k` (the last time in the job).
+    pub span: u32,
+    pub bins: u32,
+    pub bin_us: u32,
+    pub percentile: u32,
+    pub min_samples: u32,
+    pub _pad: [u32; 2],
+}
+
+impl StageParams {
+    pub fn new(cfg: &RpmConfig) -> Self {
+        StageParams {
+            window_start: cfg.lookback_us as u32,
+            span: (cfg.lookback_us + cfg.window_us) as u32,
+            bins: cfg.bins,
+            bin_us: cfg.bin_us,
+            percentile: cfg.percentile,
+            min_samples: cfg.min_samples,
+            _pad: [0; 2],
+        }
+    }
+
+    /// Histogram range in µs.
+    pub fn range_us(&self) -> u32 {
+        self.bins * self.bin_us
+    }
+}
+
+/// Tuning of the refined estimator (defaults chosen on synthetic scenes, seeds 101–104,
+/// independent of the test seeds).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RefinedParams {
+    /// Half-width of the band around the mode, relative.
+    pub band: f64,
+    /// Residual band of the trimming pass around the fitted line, relative.
+    pub trim: f64,
+    /// The half period wins when its band holds this share of the mode band's count.
+    pub half_ratio: f64,
+    /// Only intervals ending in the last `fit_window_us` before `t_k` are used (when there are
+    /// at least `min_intervals` of them; else the whole window).
+    pub fit_window_us: f64,
+    /// Fewest intervals for an estimate (per rotor, or for the whole box).
+    pub min_intervals: usize,
+    /// Fit a line Δ(t) and read it at `t_k` (else: the band median).
+    pub fit_line: bool,
+    /// Percentile of the active pixels' counts that selects this method's propeller pixels:
+    /// lower than the paper's 70, because slower rotors fire less and would drop out.
+    pub percentile: u32,
+}
+
+impl Default for RefinedParams {
+    fn default() -> Self {
+        RefinedParams {
+            band: 0.08,
+            trim: 0.03,
+            half_ratio: 0.5,
+            fit_window_us: 25_000.0,
+            min_intervals: 16,
+            fit_line: true,
+            percentile: 20,
+        }
     }
 }

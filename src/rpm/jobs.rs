@@ -18,6 +18,8 @@
 //! [`BuildStats::late_events`] (events more than the slack behind the newest time).
 
 use super::config::RpmConfig;
+// Parameters live in config.rs (no import circle); re-exported here for existing paths.
+pub use super::config::StageParams;
 use crate::events::{EventBatch, Geometry};
 use crate::fred::annotations::{frame_time_us, Annotations, BBox};
 use bytemuck::{Pod, Zeroable};
@@ -64,40 +66,6 @@ impl JobEvent {
     #[inline]
     pub fn is_on(self) -> bool {
         self.pixel & 1 == 1
-    }
-}
-
-/// The per-batch constants every stage reads (a GPU uniform).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
-pub struct StageParams {
-    /// Job-relative time of the window start: an event is in `W` when `t > window_start`.
-    pub window_start: u32,
-    /// Job-relative time of `t_k` (the last time in the job).
-    pub span: u32,
-    pub bins: u32,
-    pub bin_us: u32,
-    pub percentile: u32,
-    pub min_samples: u32,
-    pub _pad: [u32; 2],
-}
-
-impl StageParams {
-    pub fn new(cfg: &RpmConfig) -> Self {
-        StageParams {
-            window_start: cfg.lookback_us as u32,
-            span: (cfg.lookback_us + cfg.window_us) as u32,
-            bins: cfg.bins,
-            bin_us: cfg.bin_us,
-            percentile: cfg.percentile,
-            min_samples: cfg.min_samples,
-            _pad: [0; 2],
-        }
-    }
-
-    /// Histogram range in µs.
-    pub fn range_us(&self) -> u32 {
-        self.bins * self.bin_us
     }
 }
 
@@ -200,6 +168,12 @@ pub struct BuildStats {
     pub jobs: u64,
     /// Most jobs collecting events at once.
     pub max_live_jobs: usize,
+    /// Most event slots held by the track buffers at once (kept events and candidate room,
+    /// all tracks): the builder's memory besides the batches is 16 bytes per slot.
+    pub max_track_slots: usize,
+    /// Jobs whose box has more than [`MAX_JOB_PIXELS`] pixels, built as empty (see
+    /// [`check_plan`], which rejects such plans up front).
+    pub oversized_jobs: u64,
 }
 
 /// An event kept for a track: what a job of that track may take.
@@ -225,8 +199,18 @@ struct TrackBuf {
 }
 
 impl TrackBuf {
-    /// Keep the events inside `rect` (events in file order).
+    /// Keep the events inside `rect` (events in file order), [`KEEP_STEP`] candidates at a
+    /// time: the room for candidates beyond the kept events stays `KEEP_STEP` slots whatever the
+    /// source's batch size (with one candidate slot per batch event, 100 tracks × a 128 k-event
+    /// batch × 16 bytes touched 200 MB).
     fn keep_inside(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
+        for a in (0..t.len()).step_by(KEEP_STEP) {
+            let b = (a + KEEP_STEP).min(t.len());
+            self.keep_step(&t[a..b], &x[a..b], &y[a..b], &p[a..b]);
+        }
+    }
+
+    fn keep_step(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
         let n = t.len();
         if self.events.len() < self.fill + n {
             self.events.resize(self.fill + n, Kept::default());
@@ -275,6 +259,8 @@ pub struct JobBuilder {
     track_index: std::collections::HashMap<u32, usize>,
     /// Finished jobs, appended as they retire.
     building: Option<JobBatch>,
+    /// Full batches (u32 offsets would overflow) waiting to be taken, before `building`.
+    sealed: std::collections::VecDeque<JobBatch>,
     max_t: i64,
     next_change: i64,
     stats: BuildStats,
@@ -283,6 +269,34 @@ pub struct JobBuilder {
 
 /// Jobs per batch at most, so that small-box batches still come out regularly.
 const BATCH_JOBS: usize = 512;
+
+/// Event × track tests in a segment above which tracks take their events in parallel.
+const PAR_KEEP_WORK: usize = 1 << 15;
+
+/// Candidate events a track buffer takes at a time.
+const KEEP_STEP: usize = 4096;
+
+/// Most pixels a job box may have: its local index `<< 1 | polarity` must fit a `u32`.
+pub const MAX_JOB_PIXELS: u64 = 1 << 31;
+
+/// Reject a plan whose job boxes cannot be indexed in a [`JobEvent::pixel`] (a sensor of more
+/// than 2³¹ pixels, e.g. `--geometry 65535x65535`, with a box over most of it).
+pub fn check_plan(plan: &[JobSpec]) -> crate::error::Result<()> {
+    for j in plan {
+        let pixels = (j.x1 - j.x0) as u64 * (j.y1 - j.y0) as u64;
+        if pixels > MAX_JOB_PIXELS {
+            return Err(crate::error::Error::Usage(format!(
+                "track {} frame {}: box of {}x{} pixels is over the {} pixels a job can index",
+                j.meta.track_id,
+                j.meta.k,
+                j.x1 - j.x0,
+                j.y1 - j.y0,
+                MAX_JOB_PIXELS
+            )));
+        }
+    }
+    Ok(())
+}
 
 impl JobBuilder {
     pub fn new(plan: Vec<JobSpec>, cfg: &RpmConfig) -> Self {
@@ -308,6 +322,7 @@ impl JobBuilder {
             tracks,
             track_index,
             building: None,
+            sealed: Default::default(),
             max_t: i64::MIN,
             next_change: i64::MIN,
             stats: BuildStats::default(),
@@ -346,9 +361,23 @@ impl JobBuilder {
             }
             self.max_t = max_t;
             self.stats.late_events += late;
-            for tb in self.tracks.iter_mut().filter(|tb| tb.rect.2 > 0) {
-                tb.keep_inside(&t[i..end], &x[i..end], &y[i..end], &p[i..end]);
+            // Tracks are independent: on a long segment they take their events in parallel
+            // (the same events per track whatever the thread count).
+            let (seg_t, seg_x, seg_y, seg_p) = (&t[i..end], &x[i..end], &y[i..end], &p[i..end]);
+            let active = self.tracks.iter().filter(|tb| tb.rect.2 > 0).count();
+            if active >= 2 && (end - i) * active >= PAR_KEEP_WORK {
+                use rayon::prelude::*;
+                self.tracks
+                    .par_iter_mut()
+                    .filter(|tb| tb.rect.2 > 0)
+                    .for_each(|tb| tb.keep_inside(seg_t, seg_x, seg_y, seg_p));
+            } else {
+                for tb in self.tracks.iter_mut().filter(|tb| tb.rect.2 > 0) {
+                    tb.keep_inside(seg_t, seg_x, seg_y, seg_p);
+                }
             }
+            let slots = self.tracks.iter().map(|tb| tb.events.len()).sum();
+            self.stats.max_track_slots = self.stats.max_track_slots.max(slots);
             if end < n {
                 // `next_change > max_t`, so this event is the newest: it moves the live set.
                 self.max_t = t[end];
@@ -365,9 +394,8 @@ impl JobBuilder {
             let job = self.new_live(spec);
             self.live.push(job);
         }
-        for job in std::mem::take(&mut self.live) {
-            self.retire(job);
-        }
+        let all = std::mem::take(&mut self.live);
+        self.retire_all(all);
         for tb in &mut self.tracks {
             tb.rect = (0, 0, 0, 0);
             tb.events = Vec::new();
@@ -378,6 +406,9 @@ impl JobBuilder {
 
     /// A batch of finished jobs when enough have gathered (or any, with `force`).
     pub fn take_batch(&mut self, force: bool) -> Option<JobBatch> {
+        if let Some(b) = self.sealed.pop_front() {
+            return Some(b);
+        }
         let b = self.building.as_ref()?;
         if b.is_empty() || !(force || b.events.len() >= self.batch_events || b.len() >= BATCH_JOBS) {
             return None;
@@ -401,10 +432,35 @@ impl JobBuilder {
         }
     }
 
+    /// The box a job indexes: its clipped box, or empty (counted) when it has more pixels than
+    /// a [`JobEvent::pixel`] can index.
+    fn job_box(&mut self, s: &JobSpec) -> (u32, u32) {
+        let (width, height) = (s.x1 - s.x0, s.y1 - s.y0);
+        if width as u64 * height as u64 > MAX_JOB_PIXELS {
+            self.stats.oversized_jobs += 1;
+            return (0, 0);
+        }
+        (width, height)
+    }
+
     /// Take a finished job's events from its track buffer (box and span test), sort them by
     /// time (stable: equal times keep file order) and append the job to the batch being built.
-    fn retire(&mut self, job: LiveJob) {
+    /// `taken`: the job's events already taken by [`take_events`] (parallel retiring).
+    fn retire(&mut self, job: LiveJob, (width, height): (u32, u32), taken: Option<&[JobEvent]>) {
         let params = self.params;
+        let s = &job.spec;
+        let tb = &self.tracks[job.track];
+        let from = job.start.saturating_sub(tb.base).min(tb.fill);
+        let n_cand = (tb.fill - from) as u64;
+        // The job's offsets into the batch's events and maps are u32: a batch that cannot take
+        // this job whole is sealed and a new one started.
+        if let Some(b) = &self.building {
+            let events_end = b.events.len() as u64 + n_cand;
+            let map_end = b.map_len as u64 + width as u64 * height as u64;
+            if !b.is_empty() && (events_end > u32::MAX as u64 || map_end > u32::MAX as u64) {
+                self.sealed.extend(self.building.take());
+            }
+        }
         let batch = self.building.get_or_insert_with(|| {
             let mut b = self.spare_batch.take().unwrap_or_default();
             b.params = params;
@@ -414,34 +470,12 @@ impl JobBuilder {
             b.map_len = 0;
             b
         });
-        let s = &job.spec;
-        let (width, height) = (s.x1 - s.x0, s.y1 - s.y0);
         let offset = batch.events.len();
-        let tb = &self.tracks[job.track];
-        let from = job.start.saturating_sub(tb.base).min(tb.fill);
-        let cand = &tb.events[from..tb.fill];
-        if width > 0 && height > 0 {
-            batch.events.resize(offset + cand.len(), JobEvent::default());
-            let out = &mut batch.events[offset..];
-            let span = (s.meta.t_k - job.t_lo) as u64;
-            let mut fill = 0;
-            for e in cand {
-                let (lx, ly) = ((e.x as u32).wrapping_sub(s.x0), (e.y as u32).wrapping_sub(s.y0));
-                let rel = e.t.wrapping_sub(job.t_lo) as u64;
-                let inside = (lx < width) & (ly < height) & (rel.wrapping_sub(1) < span);
-                out[fill] = JobEvent {
-                    t: rel as u32,
-                    pixel: (ly.wrapping_mul(width).wrapping_add(lx) << 1) | e.on,
-                };
-                fill += inside as usize;
-            }
-            batch.events.truncate(offset + fill);
+        match taken {
+            Some(ev) => batch.events.extend_from_slice(ev),
+            None => take_events(&job, width, height, tb, &mut batch.events),
         }
-        let mine = &mut batch.events[offset..];
-        if !mine.is_sorted_by_key(|e| e.t) {
-            mine.sort_by_key(|e| e.t);
-        }
-        let count = mine.len();
+        let count = batch.events.len() - offset;
         batch.jobs.push(JobDesc {
             x0: s.x0,
             y0: s.y0,
@@ -456,6 +490,32 @@ impl JobBuilder {
         batch.meta.push(job.spec.meta);
         self.stats.jobs += 1;
         self.stats.events_assigned += count as u64;
+    }
+
+    /// Retire finished jobs in plan order; several at once take their events in parallel
+    /// (read-only over the track buffers), then are appended in order: the same batches.
+    fn retire_all(&mut self, jobs: Vec<LiveJob>) {
+        let boxes: Vec<(u32, u32)> = jobs.iter().map(|j| self.job_box(&j.spec)).collect();
+        if jobs.len() < 2 {
+            for (job, b) in jobs.into_iter().zip(boxes) {
+                self.retire(job, b, None);
+            }
+            return;
+        }
+        use rayon::prelude::*;
+        let tracks = &self.tracks;
+        let taken: Vec<Vec<JobEvent>> = jobs
+            .par_iter()
+            .zip(&boxes)
+            .map(|(j, &(w, h))| {
+                let mut v = Vec::new();
+                take_events(j, w, h, &tracks[j.track], &mut v);
+                v
+            })
+            .collect();
+        for ((job, b), ev) in jobs.into_iter().zip(boxes).zip(taken) {
+            self.retire(job, b, Some(&ev));
+        }
     }
 
     /// The stream's newest time passed a job start or a job finish: update the live set, the
@@ -477,9 +537,8 @@ impl JobBuilder {
             .iter()
             .take_while(|j| self.max_t > j.spec.meta.t_k + self.slack)
             .count();
-        for job in self.live.drain(..done).collect::<Vec<_>>() {
-            self.retire(job);
-        }
+        let finished: Vec<LiveJob> = self.live.drain(..done).collect();
+        self.retire_all(finished);
         self.stats.max_live_jobs = self.stats.max_live_jobs.max(self.live.len());
         for (k, tb) in self.tracks.iter_mut().enumerate() {
             let mut u = (u32::MAX, u32::MAX, 0, 0);
@@ -516,5 +575,38 @@ impl JobBuilder {
             .map(|j| j.spec.meta.t_k + self.slack + 1)
             .unwrap_or(i64::MAX);
         start.min(end)
+    }
+}
+
+/// Append a job's events to `out`: the candidates of its track buffer inside its box
+/// (`width × height` at the spec's origin) and span, job-relative, stably sorted by time.
+fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, out: &mut Vec<JobEvent>) {
+    let s = &job.spec;
+    let offset = out.len();
+    let from = job.start.saturating_sub(tb.base).min(tb.fill);
+    let cand = &tb.events[from..tb.fill];
+    if width > 0 && height > 0 {
+        out.resize(offset + cand.len(), JobEvent::default());
+        let dst = &mut out[offset..];
+        let span = (s.meta.t_k - job.t_lo) as u64;
+        let mut fill = 0;
+        // Every candidate is written and `fill` advances only when it belongs: no branch to
+        // mispredict. lx < width and ly < height with width·height ≤ 2³¹ (job_box) keep the
+        // index `<< 1` inside u32.
+        for e in cand {
+            let (lx, ly) = ((e.x as u32).wrapping_sub(s.x0), (e.y as u32).wrapping_sub(s.y0));
+            let rel = e.t.wrapping_sub(job.t_lo) as u64;
+            let inside = (lx < width) & (ly < height) & (rel.wrapping_sub(1) < span);
+            dst[fill] = JobEvent {
+                t: rel as u32,
+                pixel: (ly.wrapping_mul(width).wrapping_add(lx) << 1) | e.on,
+            };
+            fill += inside as usize;
+        }
+        out.truncate(offset + fill);
+    }
+    let mine = &mut out[offset..];
+    if !mine.is_sorted_by_key(|e| e.t) {
+        mine.sort_by_key(|e| e.t);
     }
 }

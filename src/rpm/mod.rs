@@ -255,20 +255,26 @@ pub fn estimate_sequence_with(
 ) -> Result<(Vec<RpmEstimate>, BuildStats)> {
     cfg.validate()?;
     let plan = jobs::plan_jobs(annotations, source.geometry(), cfg);
+    jobs::check_plan(&plan)?;
     let jobs_total = plan.len() as u64;
     let mut builder = JobBuilder::new(plan, cfg);
-    let mut events = EventBatch::with_capacity(DEFAULT_BATCH);
+    // Double buffer: the source decodes `next` while the builder takes `cur`.
+    let mut cur = EventBatch::with_capacity(DEFAULT_BATCH);
+    let mut next = EventBatch::with_capacity(DEFAULT_BATCH);
+    let mut have_cur = read_batch(source, &mut cur)?;
     let mut out: Vec<RpmEstimate> = Vec::with_capacity(jobs_total as usize);
     let mut pending: Option<JobBatch> = None;
     let mut exhausted = false;
     while !exhausted || pending.is_some() {
         let work = pending.take();
-        let (done, next) = rayon::join(
+        let (done, next_batch) = rayon::join(
             || work.map(|b| (process_batch(&b, cfg, method), b)),
             || -> Result<Option<JobBatch>> {
                 while !exhausted {
-                    if source.next_batch(&mut events, DEFAULT_BATCH)? {
-                        builder.push(&events);
+                    if have_cur {
+                        let (more, ()) = rayon::join(|| read_batch(source, &mut next), || builder.push(&cur));
+                        std::mem::swap(&mut cur, &mut next);
+                        have_cur = more?;
                     } else {
                         builder.finish();
                         exhausted = true;
@@ -289,7 +295,15 @@ pub fn estimate_sequence_with(
                 jobs_total,
             });
         }
-        pending = next?;
+        pending = next_batch?;
     }
     Ok((out, builder.stats()))
+}
+
+/// The source's next batch; triggers are drained and dropped (RPM does not use them), so a
+/// file of triggers holds one batch's worth, not all of them.
+fn read_batch(source: &mut dyn EventSource, batch: &mut EventBatch) -> Result<bool> {
+    let more = source.next_batch(batch, DEFAULT_BATCH)?;
+    drop(source.take_triggers());
+    Ok(more)
 }

@@ -1,6 +1,6 @@
 //! Step 4, the paper's estimator: histogram peak → period → RPM (DESIGN.md §4).
 
-use super::jobs::StageParams;
+use super::config::StageParams;
 
 /// The histogram's peak bin (lowest bin on ties) and the total count `ΣH`.
 /// `None` for the bin when the histogram is all zero.

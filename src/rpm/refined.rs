@@ -22,7 +22,10 @@
 //! same jobs.
 
 use super::cpu::WalkState;
-use super::jobs::{JobEvent, StageParams};
+use super::config::StageParams;
+use super::jobs::JobEvent;
+// Parameters live in config.rs (no import circle); re-exported here for existing paths.
+pub use super::config::RefinedParams;
 use super::peak::rpm_from_period_us;
 
 /// One interval between burst centres: centre time of the later burst (job-relative µs), Δ.
@@ -31,42 +34,6 @@ pub struct Interval {
     pub t: f64,
     pub delta: f64,
     pub pixel: u32,
-}
-
-/// Tuning of the refined estimator (defaults chosen on synthetic scenes, seeds 101–104,
-/// independent of the test seeds).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RefinedParams {
-    /// Half-width of the band around the mode, relative.
-    pub band: f64,
-    /// Residual band of the trimming pass around the fitted line, relative.
-    pub trim: f64,
-    /// The half period wins when its band holds this share of the mode band's count.
-    pub half_ratio: f64,
-    /// Only intervals ending in the last `fit_window_us` before `t_k` are used (when there are
-    /// at least `min_intervals` of them; else the whole window).
-    pub fit_window_us: f64,
-    /// Fewest intervals for an estimate (per rotor, or for the whole box).
-    pub min_intervals: usize,
-    /// Fit a line Δ(t) and read it at `t_k` (else: the band median).
-    pub fit_line: bool,
-    /// Percentile of the active pixels' counts that selects this method's propeller pixels:
-    /// lower than the paper's 70, because slower rotors fire less and would drop out.
-    pub percentile: u32,
-}
-
-impl Default for RefinedParams {
-    fn default() -> Self {
-        RefinedParams {
-            band: 0.08,
-            trim: 0.03,
-            half_ratio: 0.5,
-            fit_window_us: 25_000.0,
-            min_intervals: 16,
-            fit_line: true,
-            percentile: 20,
-        }
-    }
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

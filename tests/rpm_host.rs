@@ -1,0 +1,166 @@
+//! The RPM host side (job building and the streaming loop): bounded memory on trigger-heavy
+//! files and many drones, no u32 wrap in job offsets or pixel indices, parameters in
+//! `rpm::config`, and RPM rows byte-identical for any thread count.
+
+use rotorcast::error::Result;
+use rotorcast::events::{Event, EventBatch, EventSource, Geometry, Trigger, VecSource};
+use rotorcast::fred::annotations::{Annotations, BBox, Frame, Track};
+use rotorcast::rpm::{estimate_sequence, jobs, JobBuilder, RpmConfig, RpmMethod};
+use std::process::Command;
+
+fn annotations(boxes: &[(u32, BBox)], frames: std::ops::Range<i64>) -> Annotations {
+    let tracks = boxes
+        .iter()
+        .map(|&(id, bbox)| Track { id, class: None, frames: frames.clone().map(|k| Frame { k, bbox }).collect() })
+        .collect();
+    Annotations { tracks, replaced: 0, skipped: vec![], lines: 0 }
+}
+
+/// A source of a few events and many triggers per batch that records how many triggers wait
+/// undrained at most.
+struct TriggerFlood {
+    batches: usize,
+    t: i64,
+    pending: Vec<Trigger>,
+    max_pending: usize,
+}
+
+impl EventSource for TriggerFlood {
+    fn geometry(&self) -> Geometry {
+        Geometry::GEN41
+    }
+    fn next_batch(&mut self, batch: &mut EventBatch, _max: usize) -> Result<bool> {
+        batch.clear();
+        if self.batches == 0 {
+            return Ok(false);
+        }
+        self.batches -= 1;
+        for _ in 0..1000 {
+            self.t += 10;
+            self.pending.push(Trigger { t: self.t, id: 0, value: 1 });
+        }
+        batch.push(Event { t: self.t, x: 10, y: 10, p: 1 });
+        self.max_pending = self.max_pending.max(self.pending.len());
+        Ok(true)
+    }
+    fn take_triggers(&mut self) -> Vec<Trigger> {
+        std::mem::take(&mut self.pending)
+    }
+    fn stats(&self) -> rotorcast::events::DecodeStats {
+        Default::default()
+    }
+}
+
+/// Issue 12: the RPM loop drained no triggers, so a file of triggers grew without bound.
+#[test]
+fn rpm_drains_triggers_every_batch() {
+    let mut src = TriggerFlood { batches: 300, t: 0, pending: vec![], max_pending: 0 };
+    let ann = annotations(&[(1, BBox { x1: 0.0, y1: 0.0, x2: 20.0, y2: 20.0 })], 0..3);
+    let rows = estimate_sequence(&mut src, &ann, &RpmConfig::default(), RpmMethod::Paper).unwrap();
+    assert_eq!(rows.len(), 3);
+    // One batch's triggers at most wait (300 000 without draining).
+    assert_eq!(src.max_pending, 1000);
+}
+
+/// Issue 12: every track buffer took one candidate slot (16 bytes, touched) per event of the
+/// source's batch: 100 tracks × 128 k events ≈ 200 MB. Now a fixed step per track.
+#[test]
+fn track_buffers_do_not_grow_with_the_source_batch() {
+    let g = Geometry::GEN41;
+    let boxes: Vec<(u32, BBox)> = (0..100u32)
+        .map(|i| {
+            let (x, y) = ((i % 10) as f64 * 120.0, (i / 10) as f64 * 70.0);
+            (i + 1, BBox { x1: x, y1: y, x2: x + 30.0, y2: y + 30.0 })
+        })
+        .collect();
+    let ann = annotations(&boxes, 0..6);
+    let cfg = RpmConfig::default();
+    let mut b = JobBuilder::new(jobs::plan_jobs(&ann, g, &cfg), &cfg);
+    // 200 ms of sparse events, handed over in one 131 072-event batch: few land in any box.
+    let mut ev = EventBatch::default();
+    for i in 0..131_072i64 {
+        ev.push(Event { t: i * 200_000 / 131_072, x: (i * 7 % 1280) as u16, y: (i * 13 % 720) as u16, p: (i & 1) as u8 });
+    }
+    b.push(&ev);
+    b.finish();
+    let s = b.stats();
+    assert_eq!(s.jobs, 600);
+    // 4096 candidate slots per track plus what the boxes kept (a few hundred events each).
+    assert!(s.max_track_slots <= 100 * (4096 + 2000), "{} slots", s.max_track_slots);
+}
+
+/// Issue 12: map offsets (u32) of a batch wrapped past 2³² cells; batches now split first.
+#[test]
+fn job_batches_split_before_u32_map_offsets_wrap() {
+    let g = Geometry { width: 65535, height: 65535 };
+    // Four 46 000² boxes (2.1 G cells each, under the 2³¹ a job may have) in one frame.
+    let boxes: Vec<(u32, BBox)> = (1..=4).map(|i| (i, BBox { x1: 0.0, y1: 0.0, x2: 46_000.0, y2: 46_000.0 })).collect();
+    let ann = annotations(&boxes, 0..1);
+    let cfg = RpmConfig::default();
+    let plan = jobs::plan_jobs(&ann, g, &cfg);
+    jobs::check_plan(&plan).unwrap();
+    let mut b = JobBuilder::new(plan, &cfg);
+    b.push(&EventBatch::default());
+    b.finish();
+    let mut jobs_seen = 0;
+    while let Some(batch) = b.take_batch(true) {
+        let mut cells = 0u64;
+        for j in &batch.jobs {
+            assert_eq!(j.map_offset as u64, cells, "map offset wrapped");
+            cells += j.width as u64 * j.height as u64;
+            jobs_seen += 1;
+        }
+        assert_eq!(batch.map_len as u64, cells);
+        assert!(cells <= u32::MAX as u64);
+    }
+    assert_eq!(jobs_seen, 4);
+}
+
+/// Issue 12: a box of more than 2³¹ pixels made `(ly·width+lx) << 1` wrap (and asked for a
+/// 17 GB map); the plan is refused with a usage error naming the track and frame.
+#[test]
+fn a_box_too_large_to_index_is_refused() {
+    let g = Geometry { width: 65535, height: 65535 };
+    let ann = annotations(&[(7, BBox { x1: 0.0, y1: 0.0, x2: 65535.0, y2: 65535.0 })], 3..4);
+    let mut ev = EventBatch::default();
+    ev.push(Event { t: 100_000, x: 65534, y: 65534, p: 1 });
+    let mut src = VecSource::new(g, ev, vec![]);
+    let err = estimate_sequence(&mut src, &ann, &RpmConfig::default(), RpmMethod::Paper).unwrap_err();
+    assert!(matches!(err, rotorcast::error::Error::Usage(_)), "{err}");
+    assert!(err.to_string().contains("track 7 frame 3"), "{err}");
+}
+
+/// Issue 12: the parameter structs live in `rpm::config` (the old paths still name them).
+#[test]
+fn parameter_structs_live_in_config() {
+    let cfg = RpmConfig::default();
+    let p: rotorcast::rpm::config::StageParams = rotorcast::rpm::jobs::StageParams::new(&cfg);
+    assert_eq!((p.window_start, p.span, p.bins, p.bin_us), (25_600, 125_600, 256, 100));
+    let r: rotorcast::rpm::config::RefinedParams = rotorcast::rpm::refined::RefinedParams::default();
+    assert_eq!(r, cfg.refined);
+}
+
+/// `rotorcast rpm` on an EVT 3.0 sequence: byte-identical CSV for --threads 1, 2 and 3.
+#[test]
+fn rpm_rows_are_byte_identical_for_any_thread_count() {
+    use rotorcast::synth::{dataset::write_sequence, Scene, SceneConfig};
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Scene::new(SceneConfig { duration_s: 1.5, drones: 2, ..SceneConfig::default() }, 5);
+    write_sequence(dir.path(), 1, &scene, &mut |_| {}).unwrap();
+    let seq = dir.path().join("1");
+    let run = |threads: &str, method: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_rotorcast"))
+            .args(["--quiet", "--threads", threads, "rpm", "--rpm-method", method, "--sequence"])
+            .arg(&seq)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        out.stdout
+    };
+    for method in ["paper", "refined"] {
+        let one = run("1", method);
+        assert!(one.len() > 1000);
+        assert_eq!(one, run("2", method), "{method}");
+        assert_eq!(one, run("3", method), "{method}");
+    }
+}
