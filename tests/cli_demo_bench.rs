@@ -70,7 +70,7 @@ fn bench_prints_each_stage_beside_its_baseline() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
-    for row in ["evt3 crate 0.4", "rotorcast reader", "rotorcast ECF reader", "paper (1 thread)", "refined"] {
+    for row in ["evt3 crate 0.4", "rotorcast reader", "rotorcast ECF reader", "paper (1 thread)", "refined", "evt3 parallel reader", "host side"] {
         assert!(stdout.contains(row), "missing {row}: {stdout}");
     }
     let figs: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
