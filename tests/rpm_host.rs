@@ -83,8 +83,12 @@ fn track_buffers_do_not_grow_with_the_source_batch() {
     }
     b.push(&ev);
     b.finish();
+    let mut jobs = 0;
+    while let Some(batch) = b.take_batch(true) {
+        jobs += batch.len();
+    }
     let s = b.stats();
-    assert_eq!(s.jobs, 600);
+    assert_eq!((jobs, s.jobs), (600, 600));
     // 4096 candidate slots per track plus what the boxes kept (a few hundred events each).
     assert!(s.max_track_slots <= 100 * (4096 + 2000), "{} slots", s.max_track_slots);
 }

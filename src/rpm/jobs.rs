@@ -230,6 +230,14 @@ impl TrackBuf {
     }
 }
 
+impl LiveJob {
+    /// The job's candidates as indices into its track buffer's `events`.
+    fn range_in(&self, tb: &TrackBuf) -> (usize, usize) {
+        let to = self.end.saturating_sub(tb.base).min(tb.fill);
+        (self.start.saturating_sub(tb.base).min(to), to)
+    }
+}
+
 struct LiveJob {
     spec: JobSpec,
     /// Exclusive start of the job's span (`t_k − window − look-back`).
@@ -239,6 +247,9 @@ struct LiveJob {
     /// Stream position in its track buffer when the job started: no earlier kept event can
     /// belong to it (each had `t ≤` the newest time then, which was `≤ t_lo`).
     start: usize,
+    /// Stream position when the job finished (`usize::MAX` while live): it takes the events
+    /// kept before this, however late it is retired.
+    end: usize,
 }
 
 /// Streams events once and hands out batches of finished jobs, in plan order.
@@ -257,6 +268,10 @@ pub struct JobBuilder {
     tracks: Vec<TrackBuf>,
     /// Track id → index into `tracks`.
     track_index: std::collections::HashMap<u32, usize>,
+    /// Jobs past their end, in plan order, not yet retired: they retire when a batch is
+    /// taken, a batch's worth at a time, so that jobs finishing together (one per drone) do
+    /// not all hold copies of their events at once.
+    finished: std::collections::VecDeque<LiveJob>,
     /// Finished jobs, appended as they retire.
     building: Option<JobBatch>,
     /// Full batches (u32 offsets would overflow) waiting to be taken, before `building`.
@@ -322,6 +337,7 @@ impl JobBuilder {
             tracks,
             track_index,
             building: None,
+            finished: Default::default(),
             sealed: Default::default(),
             max_t: i64::MIN,
             next_change: i64::MIN,
@@ -395,25 +411,54 @@ impl JobBuilder {
             self.live.push(job);
         }
         let all = std::mem::take(&mut self.live);
-        self.retire_all(all);
+        self.mark_finished(all);
         for tb in &mut self.tracks {
             tb.rect = (0, 0, 0, 0);
-            tb.events = Vec::new();
-            tb.fill = 0;
         }
         self.next_change = i64::MAX;
     }
 
-    /// A batch of finished jobs when enough have gathered (or any, with `force`).
+    /// A batch of finished jobs when enough have gathered (or any, with `force`). Finished
+    /// jobs retire here, until the batch is full.
     pub fn take_batch(&mut self, force: bool) -> Option<JobBatch> {
-        if let Some(b) = self.sealed.pop_front() {
-            return Some(b);
+        loop {
+            if let Some(b) = self.sealed.pop_front() {
+                return Some(b);
+            }
+            let (events, jobs) = self.building.as_ref().map_or((0, 0), |b| (b.events.len(), b.len()));
+            if jobs > 0 && (events >= self.batch_events || jobs >= BATCH_JOBS) {
+                return self.building.take();
+            }
+            if self.finished.is_empty() {
+                break;
+            }
+            // The next jobs whose candidates fit the batch's room (at least one).
+            let room = self.batch_events - events;
+            let (mut n, mut cand) = (0, 0);
+            for j in self.finished.iter().take(BATCH_JOBS - jobs) {
+                let tb = &self.tracks[j.track];
+                let c = j.end.saturating_sub(j.start.max(tb.base));
+                if n > 0 && cand + c > room {
+                    break;
+                }
+                (n, cand) = (n + 1, cand + c);
+            }
+            let group: Vec<LiveJob> = self.finished.drain(..n).collect();
+            self.retire_all(group);
         }
-        let b = self.building.as_ref()?;
-        if b.is_empty() || !(force || b.events.len() >= self.batch_events || b.len() >= BATCH_JOBS) {
-            return None;
+        match &self.building {
+            Some(b) if force && !b.is_empty() => self.building.take(),
+            _ => None,
         }
-        self.building.take()
+    }
+
+    /// Jobs past their end: they take the events kept until now when they retire.
+    fn mark_finished(&mut self, jobs: Vec<LiveJob>) {
+        for mut j in jobs {
+            let tb = &self.tracks[j.track];
+            j.end = tb.base + tb.fill;
+            self.finished.push_back(j);
+        }
     }
 
     /// Hand back a processed batch so its buffers serve the next one.
@@ -427,6 +472,7 @@ impl JobBuilder {
         LiveJob {
             t_lo: spec.meta.t_k - self.window_us - self.lookback_us,
             start: tb.base + tb.fill,
+            end: usize::MAX,
             track,
             spec,
         }
@@ -450,8 +496,8 @@ impl JobBuilder {
         let params = self.params;
         let s = &job.spec;
         let tb = &self.tracks[job.track];
-        let from = job.start.saturating_sub(tb.base).min(tb.fill);
-        let n_cand = (tb.fill - from) as u64;
+        let (from, to) = job.range_in(tb);
+        let n_cand = (to - from) as u64;
         // The job's offsets into the batch's events and maps are u32: a batch that cannot take
         // this job whole is sealed and a new one started.
         if let Some(b) = &self.building {
@@ -538,11 +584,15 @@ impl JobBuilder {
             .take_while(|j| self.max_t > j.spec.meta.t_k + self.slack)
             .count();
         let finished: Vec<LiveJob> = self.live.drain(..done).collect();
-        self.retire_all(finished);
+        self.mark_finished(finished);
         self.stats.max_live_jobs = self.stats.max_live_jobs.max(self.live.len());
         for (k, tb) in self.tracks.iter_mut().enumerate() {
             let mut u = (u32::MAX, u32::MAX, 0, 0);
             let mut oldest = tb.base + tb.fill;
+            // Finished jobs not yet retired still need their events.
+            for j in self.finished.iter().filter(|j| j.track == k) {
+                oldest = oldest.min(j.start);
+            }
             for j in self.live.iter().filter(|j| j.track == k) {
                 oldest = oldest.min(j.start);
                 let s = &j.spec;
@@ -583,8 +633,8 @@ impl JobBuilder {
 fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, out: &mut Vec<JobEvent>) {
     let s = &job.spec;
     let offset = out.len();
-    let from = job.start.saturating_sub(tb.base).min(tb.fill);
-    let cand = &tb.events[from..tb.fill];
+    let (from, to) = job.range_in(tb);
+    let cand = &tb.events[from..to];
     if width > 0 && height > 0 {
         out.resize(offset + cand.len(), JobEvent::default());
         let dst = &mut out[offset..];

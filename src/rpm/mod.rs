@@ -271,6 +271,10 @@ pub fn estimate_sequence_with(
             || work.map(|b| (process_batch(&b, cfg, method), b)),
             || -> Result<Option<JobBatch>> {
                 while !exhausted {
+                    // Finished jobs beyond one batch go out before more is read.
+                    if let Some(b) = builder.take_batch(false) {
+                        return Ok(Some(b));
+                    }
                     if have_cur {
                         let (more, ()) = rayon::join(|| read_batch(source, &mut next), || builder.push(&cur));
                         std::mem::swap(&mut cur, &mut next);
