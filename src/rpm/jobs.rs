@@ -601,9 +601,11 @@ impl JobBuilder {
                 }
             }
             tb.rect = if u.2 > 0 { (u.0, u.1, u.2 - u.0, u.3 - u.1) } else { (0, 0, 0, 0) };
-            // Drop the prefix no live job needs once it is at least half the buffer.
+            // Drop the prefix no live job needs once it is a quarter of the buffer: the buffer
+            // holds at most 4/3 of what live jobs need (at half, 2× of it: 100 drones' boxes
+            // then held ~450 MB), for at most 3 copies per dropped event.
             let dead = oldest - tb.base;
-            if dead > 0 && 2 * dead >= tb.fill {
+            if dead > 0 && 4 * dead >= tb.fill {
                 tb.events.copy_within(dead..tb.fill, 0);
                 tb.fill -= dead;
                 tb.base = oldest;
