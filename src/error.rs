@@ -47,14 +47,49 @@ pub enum Error {
     /// A failure that is not the input's fault (GPU device lost, internal invariant).
     #[error("{0}")]
     Runtime(String),
+    /// A run over many sequences finished, but some of them failed (each was reported and is
+    /// listed in the outputs); the rest were scored.
+    #[error("{failed} of {total} sequences failed (listed above and in the outputs); the others were scored")]
+    SomeFailed { failed: usize, total: usize },
+    /// A run over many sequences scored none of them (each failure is in the message).
+    #[error("no sequence could be scored: {0}")]
+    NothingScored(String),
+    /// Standard output was closed by its reader (`| head`): not an error, the run ends quietly.
+    #[error("broken pipe")]
+    BrokenPipe,
 }
 
 impl Error {
-    /// Exit code per the command-line contract: 2 for bad usage or bad input, 1 for runtime failures.
+    /// Exit code per the command-line contract: 2 for bad usage or bad input, 1 for runtime
+    /// failures, 3 when some sequences of a run failed and the others were scored, 0 for a
+    /// closed standard output.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Write { .. } | Error::Runtime(_) => 1,
+            Error::SomeFailed { .. } => 3,
+            Error::BrokenPipe => 0,
             _ => 2,
+        }
+    }
+
+    /// A write to standard output: a closed pipe ends the run quietly, anything else is a
+    /// write error.
+    pub fn stdout(e: std::io::Error) -> Self {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            Error::BrokenPipe
+        } else {
+            Error::write("<stdout>", e)
+        }
+    }
+
+    /// The byte offset or line an input error points at, for listing failed sequences.
+    pub fn location(&self) -> Option<(PathBuf, String)> {
+        match self {
+            Error::Corrupt { path, offset, .. } => Some((path.clone(), format!("byte {offset}"))),
+            Error::Parse { path, line, .. } => Some((path.clone(), format!("line {line}"))),
+            Error::Header { path, .. } => Some((path.clone(), "header".into())),
+            Error::Read { path, .. } | Error::Unsupported { path, .. } => Some((path.clone(), String::new())),
+            _ => None,
         }
     }
 

@@ -1,9 +1,16 @@
-//! `rotorcast eval`: score forecasting methods on FRED sequences (DESIGN.md §6, §8).
+//! `rotorcast eval`: score forecasting methods on FRED sequences (docs/method.md). Keeps going
+//! past a failing sequence (listed, exit 3), writes each finished sequence into `--out DIR` as
+//! it finishes, resumes (`--resume`) and runs a share of the split (`--shard I/N`).
 
 use super::GlobalOpts;
 use crate::error::{Error, Result};
 use crate::eval::dataset::{self, SequenceFiles};
-use crate::eval::{report, BootstrapOptions, Evaluation, SequenceInput};
+use crate::eval::assemble::{self, Finished, Outputs};
+use crate::eval::pipeline::{self, Plan};
+use crate::eval::shard;
+use crate::eval::store::{self, Failure, Manifest, Record, Store};
+use crate::eval::{BootstrapOptions, SequenceInput};
+use super::progress::RunProgress;
 use crate::fred::splits::Half;
 use crate::track::{Method, TrackConfig};
 use clap::Args;
@@ -47,10 +54,26 @@ pub struct EvalArgs {
     /// Write per-sequence CSV here, and per-window CSV beside it as `<stem>.windows.csv`.
     #[arg(long)]
     pub csv: Option<PathBuf>,
-    /// Write SVG plots into this folder.
+    /// Write the figures (PNG and SVG) into this folder.
     #[arg(long)]
     pub plots: Option<PathBuf>,
-    /// Sequences of the split that are missing are skipped (and listed) instead of an error.
+    /// Results folder: each sequence's scores, RPM rows and inputs are written here as it
+    /// finishes (`sequences/<id>.json`, atomically), with `run.json` describing the run.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Reuse the results in --out of sequences whose inputs and configuration are unchanged;
+    /// compute the others (and those that failed).
+    #[arg(long, requires = "out")]
+    pub resume: bool,
+    /// Process only share I of N of the split (balanced by input size); needs --out. Combine
+    /// the N folders with `rotorcast merge`.
+    #[arg(long, value_name = "I/N", requires = "out")]
+    pub shard: Option<String>,
+    /// Stop at the first sequence that fails (exit 2) instead of listing it and going on.
+    #[arg(long)]
+    pub fail_fast: bool,
+    /// Sequence folders of the split that do not exist are skipped (and listed) instead of an
+    /// error before the run.
     #[arg(long)]
     pub skip_missing: bool,
     /// Bootstrap resamples.
@@ -204,87 +227,171 @@ pub fn read_config(path: Option<&Path>) -> Result<TrackConfig> {
     path.map_or_else(|| Ok(TrackConfig::default()), TrackConfig::read)
 }
 
+pub use crate::eval::assemble::windows_csv_path;
+/// The sequences of a run: `(id, folder)` in split order, and those skipped as absent.
+struct Selection {
+    split: String,
+    seqs: Vec<(String, PathBuf)>,
+    skipped: Vec<(String, String)>,
+}
+
+/// Resolve `--fred/--split` or `--sequence`. A sequence folder that does not exist is an error
+/// at once (a wrong root or a partial download), or skipped with `--skip-missing`; what is
+/// wrong inside an existing folder fails that sequence only, later.
+fn select(args: &EvalArgs, which: crate::fred::sequence::AnnotationFile) -> Result<Selection> {
+    let half: Half = args.half.into();
+    let (split, candidates) = match (&args.fred, &args.sequence) {
+        (_, Some(dir)) => {
+            let id = dir.file_name().map_or("sequence".into(), |s| s.to_string_lossy().to_string());
+            if !dir.is_dir() {
+                return Err(Error::read(dir, std::io::Error::new(std::io::ErrorKind::NotFound, "FRED sequence: no such folder")));
+            }
+            return Ok(Selection { split: "sequence".into(), seqs: vec![(id, dir.clone())], skipped: Vec::new() });
+        }
+        (Some(root), None) => {
+            let ids = dataset::resolve_split(root, &args.split, half, which)?;
+            let name = match (args.split.as_str(), half) {
+                ("canonical" | "challenging", Half::Test) => format!("{} test", args.split),
+                ("canonical" | "challenging", Half::Train) => format!("{} train", args.split),
+                _ => args.split.clone(),
+            };
+            (name, ids.into_iter().map(|id| (root.join(&id), id)).collect::<Vec<_>>())
+        }
+        (None, None) => return Err(Error::Usage("give --fred DIR or --sequence DIR".into())),
+    };
+    let mut seqs = Vec::new();
+    let mut skipped = Vec::new();
+    for (dir, id) in candidates {
+        if dir.is_dir() {
+            seqs.push((id, dir));
+        } else if args.skip_missing {
+            skipped.push((id, format!("{}: no such folder", dir.display())));
+        } else {
+            let msg = format!("no such folder (sequence {id} of split `{split}`; --skip-missing skips absent sequences)");
+            return Err(Error::read(&dir, std::io::Error::new(std::io::ErrorKind::NotFound, msg)));
+        }
+    }
+    Ok(Selection { split, seqs, skipped })
+}
+
+/// Bytes of a sequence's inputs, for balancing shards (0 for what is absent).
+fn input_bytes(dir: &Path, annotation_file: &str) -> u64 {
+    ["Event/events.hdf5", "Event/events.raw", annotation_file]
+        .iter()
+        .filter_map(|f| std::fs::metadata(dir.join(f)).ok())
+        .map(|m| m.len())
+        .sum()
+}
+
+fn event_bytes(dir: &Path) -> Option<u64> {
+    ["Event/events.hdf5", "Event/events.raw"].iter().find_map(|f| std::fs::metadata(dir.join(f)).ok()).map(|m| m.len())
+}
+
 pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     let methods = Method::parse_list(&args.methods).map_err(|e| Error::Usage(format!("--methods: {e}")))?;
     let cfg = read_config(args.config.as_deref())?;
-    let mut timings = Vec::new();
+    let outputs = Outputs { json: args.json.clone(), csv: args.csv.clone(), plots: args.plots.clone() };
+    outputs.check()?;
+    if args.resume && args.out.is_none() {
+        return Err(Error::Usage("--resume needs --out DIR (the results folder of the run to resume)".into()));
+    }
+    let shard = args.shard.as_deref().map(shard::parse).transpose()?;
+    if shard.is_some() && args.out.is_none() {
+        return Err(Error::Usage("--shard needs --out DIR (`rotorcast merge` combines the shard folders)".into()));
+    }
+    let store = args.out.as_deref().map(Store::create).transpose()?;
+    let which = dataset::annotation_kind(&args.annotations)?;
     let t0 = Instant::now();
-    let loaded = load_sequences(&LoadRequest {
-        fred: args.fred.as_deref(),
-        sequence: args.sequence.as_deref(),
-        split: &args.split,
-        half: args.half.into(),
-        annotation_file: &args.annotations,
-        rpm_csv: args.rpm_csv.as_deref(),
-        skip_missing: args.skip_missing,
-        quiet: g.quiet,
-    })?;
-    timings.push(("load".to_string(), t0.elapsed().as_secs_f64()));
-    let mut loaded = loaded;
-    if !g.quiet {
-        for (id, why) in &loaded.skipped {
+    let sel = select(&args, which)?;
+    for (id, why) in &sel.skipped {
+        if !g.quiet {
             eprintln!("rotorcast: skipped sequence {id}: {why}");
         }
     }
-    let per_rotor = methods.contains(&Method::KalmanRpmRotor);
-    if methods.contains(&Method::KalmanRpm) || per_rotor {
-        let t = Instant::now();
-        let n = estimate_missing_rpm(&mut loaded, per_rotor, &args.file.open_options(), g.quiet)?;
-        if n > 0 && !g.quiet {
-            eprintln!("rotorcast: estimated RPM from events for {n} sequence(s) (backend cpu, paper estimator)");
+    let sizes: Vec<u64> = sel.seqs.iter().map(|(_, d)| input_bytes(d, &args.annotations)).collect();
+    let mine: Vec<usize> = match shard {
+        Some((i, n)) => shard::assign(&sizes, i, n),
+        None => (0..sel.seqs.len()).collect(),
+    };
+    if let Some(st) = &store {
+        st.write_manifest(&Manifest {
+            format: store::FORMAT,
+            tool_version: env!("CARGO_PKG_VERSION").into(),
+            split: sel.split.clone(),
+            ids: sel.seqs.iter().map(|(id, _)| id.clone()).collect(),
+            shard_ids: mine.iter().map(|&i| sel.seqs[i].0.clone()).collect(),
+            shard,
+            methods: methods.iter().map(|m| m.name().to_string()).collect(),
+            config: cfg,
+            bootstrap_resamples: args.bootstrap,
+            bootstrap_seed: args.seed,
+            data_root: args.fred.clone(),
+        })?;
+    }
+    let plan = Plan { methods: &methods, config: &cfg, which, rpm_override: args.rpm_csv.as_deref(), open: args.file.open_options() };
+    let bar = RunProgress::new(mine.len() as u64, "eval", g.quiet);
+    let warn = |w: String| bar.println(&format!("rotorcast: warning: {w}"));
+    let mut records = Vec::with_capacity(mine.len());
+    let mut first_error = None;
+    let mut stages = pipeline::Stages::default();
+    for &i in &mine {
+        let (id, dir) = &sel.seqs[i];
+        bar.start(id, event_bytes(dir));
+        if let (true, Some(st)) = (args.resume, &store) {
+            let key = dataset::find_files(dir, which).and_then(|f| pipeline::input_files(&f, plan.rpm_override)).map(|inputs| pipeline::key(&plan, &inputs));
+            if let Some(r) = key.ok().and_then(|k| st.reusable(id, &k)) {
+                bar.finish("reused (--resume: same inputs and configuration)", None);
+                records.push(r);
+                continue;
+            }
         }
-        timings.push(("rpm".to_string(), t.elapsed().as_secs_f64()));
+        let record = match pipeline::run_sequence(id, dir, &plan, &mut |p| bar.rpm(p), &warn, &mut stages) {
+            Ok(r) => {
+                bar.finish("scored", r.input.events.map(|n| (n, r.input.events_per_s)));
+                r
+            }
+            Err((e, info, key)) => {
+                if args.fail_fast {
+                    bar.done();
+                    return Err(e);
+                }
+                bar.finish(&format!("FAILED: {e}"), info.events.map(|n| (n, info.events_per_s)));
+                let rec = Record::failed(key, info, Failure::new(id, &e));
+                first_error.get_or_insert(e);
+                rec
+            }
+        };
+        if let Some(st) = &store {
+            st.write_record(&record)?;
+        }
+        records.push(record);
     }
-    let t1 = Instant::now();
-    let boot = BootstrapOptions { resamples: args.bootstrap, seed: args.seed };
-    let bar = progress(loaded.inputs.len() as u64, "scoring", g.quiet);
-    let results = loaded
-        .inputs
-        .par_iter()
-        .map(|s| {
-            let r = crate::eval::score_sequence(s, &methods, &cfg);
-            bar.inc(1);
-            r
-        })
-        .collect::<Result<Vec<_>>>()?;
-    bar.finish_and_clear();
-    timings.push(("forecast+score".to_string(), t1.elapsed().as_secs_f64()));
-    let t2 = Instant::now();
-    let summary = crate::eval::summarise(&results, &methods, boot);
-    timings.push(("summary+bootstrap".to_string(), t2.elapsed().as_secs_f64()));
-    let mut ev = Evaluation { split: loaded.split, sequences: results, methods: summary, timings, config: cfg };
-    let t3 = Instant::now();
-    let replaced: usize = ev.sequences.iter().map(|s| s.replaced).sum();
-    // With `--json -` stdout carries the JSON alone; the table goes to stderr.
-    let json_to_stdout = args.json.as_deref() == Some(Path::new("-"));
-    let text = format!("{}Annotation lines replaced by a later line for the same frame: {replaced}\n", report::table(&ev));
-    if json_to_stdout {
-        eprint!("{text}");
-    } else {
-        print!("{text}");
+    bar.done();
+    let n_failed = records.iter().filter(|r| r.failure.is_some()).count();
+    if sel.seqs.len() == 1 && n_failed == 1 {
+        // One sequence: its own error, exactly as it was raised.
+        if let Some(e) = first_error {
+            return Err(e);
+        }
     }
-    if let Some(p) = &args.csv {
-        report::write_sequence_csv(&ev, p)?;
-        report::write_window_csv(&ev, &windows_csv_path(p))?;
-    }
-    if let Some(dir) = &args.plots {
-        report::write_plots(&ev, dir)?;
-    }
-    ev.timings.push(("write".to_string(), t3.elapsed().as_secs_f64()));
-    if let Some(p) = &args.json {
-        report::write_json(&ev, p)?;
-    }
-    let times: Vec<String> = ev.timings.iter().map(|(k, v)| format!("{k} {v:.3} s")).collect();
-    if json_to_stdout {
-        eprintln!("Time per stage: {}", times.join(", "));
-    } else {
-        println!("Time per stage: {}", times.join(", "));
+    let needs_rpm = methods.iter().any(|m| matches!(m, Method::KalmanRpm | Method::KalmanRpmRotor));
+    let mut timings = stages.timings(needs_rpm);
+    timings.push(("sequences".to_string(), t0.elapsed().as_secs_f64()));
+    let finished = Finished {
+        split: sel.split,
+        records,
+        methods: &methods,
+        config: cfg,
+        boot: BootstrapOptions { resamples: args.bootstrap, seed: args.seed },
+        data_root: args.fred.as_deref(),
+        timings,
+    };
+    let total = finished.records.len();
+    let mut ev = assemble::evaluation(finished)?;
+    assemble::emit(&mut ev, &outputs)?;
+    if n_failed > 0 {
+        return Err(Error::SomeFailed { failed: n_failed, total });
     }
     Ok(())
 }
 
-/// `out.csv` → `out.windows.csv`.
-pub fn windows_csv_path(p: &Path) -> PathBuf {
-    let stem = p.file_stem().map_or("eval".into(), |s| s.to_string_lossy().to_string());
-    p.with_file_name(format!("{stem}.windows.csv"))
-}

@@ -8,6 +8,8 @@ pub mod decode;
 pub mod demo;
 pub mod eval;
 pub mod info;
+pub mod merge;
+pub mod progress;
 pub mod rpm;
 pub mod synth;
 pub mod tune;
@@ -78,6 +80,8 @@ pub enum Command {
     Rpm(rpm::RpmArgs),
     /// Score forecasting methods on FRED sequences (ADE/FDE at 0.4 s and 0.8 s).
     Eval(eval::EvalArgs),
+    /// Combine the results folders of `eval --shard I/N --out DIR` into one evaluation.
+    Merge(merge::MergeArgs),
     /// Tune filter noise and RPM normalisation on a training split.
     Tune(tune::TuneArgs),
     /// Write a synthetic FRED-layout dataset with ground truth.
@@ -111,6 +115,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Decode(a) => decode::run(a, g),
         Command::Rpm(a) => rpm::run(a, g),
         Command::Eval(a) => eval::run(a, g),
+        Command::Merge(a) => merge::run(a, g),
         Command::Tune(a) => tune::run(a, g),
         Command::Synth(a) => synth::run(a, g),
         Command::Demo(a) => demo::run(a, g),

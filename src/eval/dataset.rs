@@ -18,8 +18,9 @@ use crate::rpm::{self, RpmConfig, RpmEstimate, RpmMethod};
 use crate::track::methods::{RotorRpmSeries, RpmSeries};
 use std::path::{Path, PathBuf};
 
-/// Ids to evaluate: a named split's half, `all` (every numeric folder under `root` with an
-/// annotation file, sorted), or a split file.
+/// Ids to evaluate: a named split's half, `all` (every numeric folder under `root`, sorted;
+/// one without an annotation file fails when it is scored), or a split file (non-empty, no id
+/// twice).
 pub fn resolve_split(root: &Path, split: &str, half: Half, which: AnnotationFile) -> Result<Vec<String>> {
     let annotation_file = which.file_name();
     if let Some(ids) = splits::named(split, half) {
@@ -31,8 +32,10 @@ pub fn resolve_split(root: &Path, split: &str, half: Half, which: AnnotationFile
         for entry in rd {
             let entry = entry.map_err(|e| Error::read(root, e))?;
             let name = entry.file_name().to_string_lossy().to_string();
+            // A numeric folder without its annotation file is kept: it fails (reported)
+            // rather than vanishing from the run.
             if let Ok(n) = name.parse::<u64>() {
-                if entry.path().join(annotation_file).is_file() {
+                if entry.path().is_dir() {
                     ids.push((n, name));
                 }
             }
@@ -41,13 +44,31 @@ pub fn resolve_split(root: &Path, split: &str, half: Half, which: AnnotationFile
         if ids.is_empty() {
             return Err(Error::Usage(format!("{}: no sequence folders `<id>/{annotation_file}` found", root.display())));
         }
+        if !ids.iter().any(|(_, id)| root.join(id).join(annotation_file).is_file()) {
+            return Err(Error::Usage(format!("{}: no sequence folder has a {annotation_file}", root.display())));
+        }
         return Ok(ids.into_iter().map(|(_, s)| s).collect());
     }
     let path = Path::new(split);
     if !path.is_file() {
         return Err(Error::Usage(format!("--split {split:?}: not canonical, challenging, all, or an existing file")));
     }
-    Ok(splits::read(path)?.iter().map(u32::to_string).collect())
+    let ids = splits::read(path)?;
+    check_ids(&ids, path)?;
+    Ok(ids.iter().map(u32::to_string).collect())
+}
+
+/// A split file must list at least one id and none twice (a repeated id would count its
+/// windows twice).
+fn check_ids(ids: &[u32], path: &Path) -> Result<()> {
+    if ids.is_empty() {
+        return Err(Error::Usage(format!("--split {}: the file lists no sequence ids", path.display())));
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    if let Some(dup) = ids.iter().find(|id| !seen.insert(**id)) {
+        return Err(Error::Usage(format!("--split {}: sequence id {dup} is listed more than once", path.display())));
+    }
+    Ok(())
 }
 
 /// What was found in a sequence folder: FRED's files ([`Sequence`]: event file, annotation file,
@@ -88,7 +109,7 @@ pub fn load(id: &str, files: &SequenceFiles, rpm_override: Option<&Path>) -> Res
 }
 
 /// Estimate RPM (and, with `per_rotor`, per-rotor RPM) from a sequence's event file with the
-/// paper's estimator (DESIGN.md §4), streaming, with the sequence's time shift
+/// paper's estimator (docs/method.md), streaming, with the sequence's time shift
 /// (`events.raw.tmp_index`). `None` when the sequence has no event file. Jobs without an
 /// estimate are absent from the series; rotors without an estimate are left out of that
 /// frame's list. Also returns what was read: events and their mean rate.
@@ -98,11 +119,22 @@ pub fn estimate_rpm(
     per_rotor: bool,
     open: &formats::OpenOptions,
 ) -> Result<Option<(RpmSeries, RotorRpmSeries, EventsRead)>> {
+    estimate_rpm_with(sequence, annotations, per_rotor, open, &mut |_| {})
+}
+
+/// [`estimate_rpm`] with a progress callback (after each batch of jobs).
+pub fn estimate_rpm_with(
+    sequence: &Sequence,
+    annotations: &crate::fred::annotations::Annotations,
+    per_rotor: bool,
+    open: &formats::OpenOptions,
+    progress: &mut dyn FnMut(rpm::Progress),
+) -> Result<Option<(RpmSeries, RotorRpmSeries, EventsRead)>> {
     let cfg = RpmConfig { per_rotor, ..RpmConfig::default() };
     let Some(mut source) = sequence.open_events(open)? else { return Ok(None) };
     let mut metered = crate::events::Metered::new(source.as_mut());
-    let rows = rpm::estimate_sequence(&mut metered, annotations, &cfg, RpmMethod::Paper)?;
-    let read = EventsRead { events: metered.events, rate_per_s: metered.rate_per_s() };
+    let (rows, _) = rpm::estimate_sequence_with(&mut metered, annotations, &cfg, RpmMethod::Paper, progress)?;
+    let read = EventsRead { events: metered.events, rate_per_s: metered.rate_per_s(), t_last_us: metered.t_last };
     let (rpm, rotors) = series_from_estimates(&rows);
     Ok(Some((rpm, rotors, read)))
 }
@@ -112,6 +144,8 @@ pub fn estimate_rpm(
 pub struct EventsRead {
     pub events: u64,
     pub rate_per_s: Option<f64>,
+    /// Time of the last event, µs (after the time shift).
+    pub t_last_us: Option<i64>,
 }
 
 /// RPM series from `rpm` rows.

@@ -1,13 +1,20 @@
-//! Evaluation (DESIGN.md §6): windows, ADE/FDE, aggregation over a split, the paired
-//! bootstrap against `kalman`, and the reports (table, JSON, CSV, SVG).
+//! Evaluation (docs/method.md, "Evaluation"): windows, ADE/FDE, aggregation over a split, the
+//! paired bootstrap against `kalman`, the per-sequence results folder (resume, shards, merge)
+//! and the reports (table, JSON, CSV, figures).
 
+pub mod assemble;
 pub mod bootstrap;
 pub mod dataset;
 pub mod metrics;
+pub mod output;
+pub mod pipeline;
 pub mod plots;
+pub mod provenance;
 pub mod report;
 pub mod rpm_csv;
 pub mod score;
+pub mod shard;
+pub mod store;
 pub mod summary;
 pub mod tune;
 pub mod windows;
@@ -25,6 +32,10 @@ pub struct Evaluation {
     /// Wall time per stage, in order.
     pub timings: Vec<(String, f64)>,
     pub config: crate::track::TrackConfig,
+    /// Sequences that could not be scored, with why (file and offset or line).
+    pub failed: Vec<store::Failure>,
+    /// Tool, command line, data root, configuration and inputs (JSON outputs carry it).
+    pub provenance: serde_json::Value,
 }
 
 /// Score every sequence (in parallel) and summarise; results keep the input order.

@@ -6,10 +6,18 @@ use crate::eval::report::horizon_label;
 use crate::eval::Evaluation;
 use crate::track::{DT_S, HORIZONS};
 use plotters::prelude::*;
+use crate::eval::output::Staged;
 use std::path::Path;
 
-fn plot_err(path: &Path) -> impl Fn(String) -> Error + '_ {
-    move |e| Error::write(path, std::io::Error::other(e))
+/// DejaVu Sans (Bitstream Vera licence, `assets/fonts/DejaVu-LICENSE.txt`), built in so that
+/// text renders the same on every machine, with or without system fonts.
+const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+
+/// Register the built-in font as `sans-serif` (once per process).
+pub fn register_font() -> Result<()> {
+    static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *ONCE.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
+    ok.then_some(()).ok_or_else(|| Error::Runtime("the built-in plot font could not be loaded".into()))
 }
 
 const COLOURS: [RGBColor; 7] = [
@@ -25,10 +33,19 @@ const COLOURS: [RGBColor; 7] = [
 /// Writes `boxplot.svg` and `error_vs_horizon.svg` into `dir` (created if missing).
 pub fn write_plots(ev: &Evaluation, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| Error::write(dir, e))?;
+    let mut set = Staged::default();
+    let paths = stage_plots(ev, dir, &mut set)?;
+    set.commit()?;
+    Ok(paths)
+}
+
+/// Stage the figures into `set` (renamed into place with the other outputs).
+pub fn stage_plots(ev: &Evaluation, dir: &Path, set: &mut Staged) -> Result<Vec<std::path::PathBuf>> {
+    register_font()?;
     let a = dir.join("boxplot.svg");
-    boxplot(ev, &a).map_err(plot_err(&a))?;
+    set.add_by_path(&a, |p| boxplot(ev, p))?;
     let b = dir.join("error_vs_horizon.svg");
-    error_vs_step(ev, &b).map_err(plot_err(&b))?;
+    set.add_by_path(&b, |p| error_vs_step(ev, p))?;
     Ok(vec![a, b])
 }
 

@@ -1,5 +1,6 @@
-//! Reports of an [`Evaluation`]: the paper-style table, the JSON of DESIGN.md §8, per-sequence
-//! and per-window CSV, and SVG plots ([`plots`]).
+//! Reports of an [`Evaluation`]: the paper-style table, the JSON (schema in docs/method.md),
+//! per-sequence and per-window CSV, and the figures ([`plots`]). Files are written atomically
+//! ([`crate::eval::output`]).
 
 use crate::error::{Error, Result};
 use crate::eval::summary::HorizonSummary;
@@ -7,6 +8,7 @@ use crate::eval::{Evaluation, Outcome};
 use crate::track::{Method, DT_S, HORIZONS};
 use serde_json::{json, Map, Value};
 use std::fmt::Write as _;
+use crate::eval::output::Staged;
 use std::path::Path;
 
 pub use super::plots::write_plots;
@@ -37,21 +39,31 @@ pub fn table(ev: &Evaluation) -> String {
     let mut s = String::new();
     let n_seq = ev.sequences.len();
     let _ = writeln!(s, "Forecasting on {} ({} sequence{}), pixels; mean over windows [paper, FRED test]", ev.split, n_seq, if n_seq == 1 { "" } else { "s" });
-    let _ = writeln!(s, "{:<17} {:>16} {:>16} {:>16} {:>16} {:>15}", "method", "ADE 0.4 s", "ADE 0.8 s", "FDE 0.4 s", "FDE 0.8 s", "windows 0.4/0.8");
+    let header = format!("{:<17} {:>16} {:>16} {:>16} {:>16} {:>15}", "method", "ADE 0.4 s", "ADE 0.8 s", "FDE 0.4 s", "FDE 0.8 s", "windows 0.4/0.8");
+    let _ = writeln!(s, "{header}");
+    let partial = ev.methods.iter().any(|m| m.shared.is_some());
     for m in &ev.methods {
-        let paper = paper_row(m.method);
-        let [h4, h8] = [&m.horizons[0], &m.horizons[1]];
-        let vals = [h4.ade, h8.ade, h4.fde, h8.fde];
-        let mut row = format!("{:<17}", m.method.name());
-        for (i, v) in vals.iter().enumerate() {
-            let p = paper.map_or(String::new(), |p| format!(" [{:.2}]", p[i]));
-            let _ = write!(row, " {:>16}", format!("{}{}", cell(*v), p));
+        let hs = m.shared.as_ref().unwrap_or(&m.horizons);
+        let _ = writeln!(s, "{}", row(m.method, hs, true));
+    }
+    if partial {
+        let common = ev.methods.first().and_then(|m| m.shared.as_ref()).map_or(0, |h| h[0].sequences);
+        let _ = writeln!(s, "Compared on the windows every method shares: the {common} of {n_seq} sequences where all methods ran.");
+        let _ = writeln!(s, "\nPer-method totals (each over the sequences where it ran; not comparable row to row)");
+        let _ = writeln!(s, "{header}");
+        for m in &ev.methods {
+            let mut r = row(m.method, &m.horizons, false);
+            if !m.unavailable.is_empty() {
+                let _ = write!(r, "  unavailable in {} of {}: {}", m.unavailable.len(), n_seq, m.unavailable[0].1);
+            }
+            let _ = writeln!(s, "{r}");
         }
-        let _ = write!(row, " {:>15}", format!("{}/{}", h4.windows, h8.windows));
-        if !m.unavailable.is_empty() {
-            let _ = write!(row, "  unavailable in {} of {}: {}", m.unavailable.len(), n_seq, m.unavailable[0].1);
+    }
+    if !ev.failed.is_empty() {
+        let _ = writeln!(s, "\nFailed sequences ({}), not scored:", ev.failed.len());
+        for f in &ev.failed {
+            let _ = writeln!(s, "  {}: {}", f.id, f.error);
         }
-        let _ = writeln!(s, "{row}");
     }
     let _ = writeln!(s, "\nPer-sequence means: median [q1, q3]");
     for m in &ev.methods {
@@ -85,6 +97,20 @@ pub fn table(ev: &Evaluation) -> String {
     s
 }
 
+/// One table row: the four figures (with the paper's in brackets when `paper`), window counts.
+fn row(m: Method, hs: &[HorizonSummary], paper: bool) -> String {
+    let p = if paper { paper_row(m) } else { None };
+    let [h4, h8] = [&hs[0], &hs[1]];
+    let vals = [h4.ade, h8.ade, h4.fde, h8.fde];
+    let mut row = format!("{:<17}", m.name());
+    for (i, v) in vals.iter().enumerate() {
+        let p = p.map_or(String::new(), |p| format!(" [{:.2}]", p[i]));
+        let _ = write!(row, " {:>16}", format!("{}{}", cell(*v), p));
+    }
+    let _ = write!(row, " {:>15}", format!("{}/{}", h4.windows, h8.windows));
+    row
+}
+
 fn horizon_json(h: &HorizonSummary) -> Value {
     json!({
         "ade": h.ade, "fde": h.fde, "windows": h.windows, "sequences": h.sequences,
@@ -111,6 +137,10 @@ pub fn json(ev: &Evaluation) -> Value {
             o.insert("vs_kalman".into(), Value::Object(vs));
         }
         o.insert("unavailable".into(), json!(m.unavailable.iter().map(|(id, why)| json!({"id": id, "reason": why})).collect::<Vec<_>>()));
+        if let Some(shared) = &m.shared {
+            let sh: Map<String, Value> = shared.iter().map(|h| (horizon_label(h.horizon), horizon_json(h))).collect();
+            o.insert("shared".into(), Value::Object(sh));
+        }
         if let Some(p) = paper_row(m.method) {
             o.insert("paper".into(), json!({"0.4": {"ade": p[0], "fde": p[2]}, "0.8": {"ade": p[1], "fde": p[3]}}));
         }
@@ -141,20 +171,20 @@ pub fn json(ev: &Evaluation) -> Value {
         })
         .collect();
     let timings: Map<String, Value> = ev.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect();
-    json!({"split": ev.split, "methods": methods, "sequences": sequences, "timings_s": timings, "config": ev.config})
+    let failed: Vec<Value> = ev.failed.iter().map(|f| json!({"id": f.id, "error": f.error, "file": f.file, "at": f.at})).collect();
+    json!({"split": ev.split, "methods": methods, "sequences": sequences, "failed": failed, "timings_s": timings, "config": ev.config, "provenance": ev.provenance})
+}
+
+pub fn json_bytes(ev: &Evaluation) -> Result<Vec<u8>> {
+    let mut text = serde_json::to_vec_pretty(&json(ev)).map_err(|e| Error::Runtime(format!("JSON: {e}")))?;
+    text.push(b'\n');
+    Ok(text)
 }
 
 pub fn write_json(ev: &Evaluation, path: &Path) -> Result<()> {
-    let text = serde_json::to_string_pretty(&json(ev)).map_err(|e| Error::Runtime(format!("JSON: {e}")))?;
-    write_text(path, &(text + "\n"))
-}
-
-fn write_text(path: &Path, text: &str) -> Result<()> {
-    if path == Path::new("-") {
-        print!("{text}");
-        return Ok(());
-    }
-    std::fs::write(path, text).map_err(|e| Error::write(path, e))
+    let mut set = Staged::default();
+    set.add(path, &json_bytes(ev)?)?;
+    set.commit()
 }
 
 fn csv_err(path: &Path) -> impl Fn(csv::Error) -> Error + '_ {
@@ -165,11 +195,12 @@ fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |v| format!("{v:.6}"))
 }
 
-/// `sequence,method,horizon_s,windows,ade,fde,available`; unavailable methods get a row with
-/// `available=false` and empty errors.
-pub fn write_sequence_csv(ev: &Evaluation, path: &Path) -> Result<()> {
-    let mut w = csv::Writer::from_path(path).map_err(csv_err(path))?;
-    w.write_record(["sequence", "method", "horizon_s", "windows", "ade", "fde", "available"]).map_err(csv_err(path))?;
+/// `sequence,method,horizon_s,windows,ade,fde,available,error`; unavailable methods get a row
+/// with `available=false` and empty errors; failed sequences get such rows for every method,
+/// with the error.
+pub fn sequence_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(["sequence", "method", "horizon_s", "windows", "ade", "fde", "available", "error"]).map_err(csv_err(path))?;
     for r in &ev.sequences {
         for (m, o) in &r.methods {
             for (hi, &h) in HORIZONS.iter().enumerate() {
@@ -177,20 +208,28 @@ pub fn write_sequence_csv(ev: &Evaluation, path: &Path) -> Result<()> {
                     Outcome::Scored(hs) => {
                         let s = &hs[hi];
                         let mean = s.mean();
-                        [r.id.clone(), m.name().into(), horizon_label(h), s.windows.len().to_string(), opt(mean.map(|x| x.0)), opt(mean.map(|x| x.1)), "true".into()]
+                        [r.id.clone(), m.name().into(), horizon_label(h), s.windows.len().to_string(), opt(mean.map(|x| x.0)), opt(mean.map(|x| x.1)), "true".into(), String::new()]
                     }
-                    Outcome::Unavailable(_) => [r.id.clone(), m.name().into(), horizon_label(h), "0".into(), String::new(), String::new(), "false".into()],
+                    Outcome::Unavailable(_) => [r.id.clone(), m.name().into(), horizon_label(h), "0".into(), String::new(), String::new(), "false".into(), String::new()],
                 };
                 w.write_record(&rec).map_err(csv_err(path))?;
             }
         }
     }
-    w.flush().map_err(|e| Error::write(path, e))
+    for f in &ev.failed {
+        for m in &ev.methods {
+            for &h in &HORIZONS {
+                let rec = [f.id.clone(), m.method.name().into(), horizon_label(h), "0".into(), String::new(), String::new(), "false".into(), f.error.clone()];
+                w.write_record(&rec).map_err(csv_err(path))?;
+            }
+        }
+    }
+    w.into_inner().map_err(|e| Error::write(path, e.into_error()))
 }
 
 /// `sequence,track,k,time_s,method,horizon_s,ade,fde`: one row per window, method and horizon.
-pub fn write_window_csv(ev: &Evaluation, path: &Path) -> Result<()> {
-    let mut w = csv::Writer::from_path(path).map_err(csv_err(path))?;
+pub fn window_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
     w.write_record(["sequence", "track", "k", "time_s", "method", "horizon_s", "ade", "fde"]).map_err(csv_err(path))?;
     for r in &ev.sequences {
         for (m, o) in &r.methods {
@@ -214,5 +253,11 @@ pub fn write_window_csv(ev: &Evaluation, path: &Path) -> Result<()> {
             }
         }
     }
-    w.flush().map_err(|e| Error::write(path, e))
+    w.into_inner().map_err(|e| Error::write(path, e.into_error()))
+}
+
+/// Both CSVs (`path` and its `.windows.csv`), staged into `set`.
+pub fn stage_csv(ev: &Evaluation, path: &Path, windows: &Path, set: &mut Staged) -> Result<()> {
+    set.add(path, &sequence_csv(ev, path)?)?;
+    set.add(windows, &window_csv(ev, windows)?)
 }

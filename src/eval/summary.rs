@@ -30,6 +30,10 @@ pub struct MethodSummary {
     /// Against `kalman` per horizon: (ADE, FDE) paired differences; `None` for `kalman` itself
     /// or when `kalman` was not run.
     pub vs_kalman: Vec<Option<(PairedDiff, PairedDiff)>>,
+    /// When some method is unavailable on some sequences: this method's figures over only the
+    /// sequences where every method ran (the windows all methods share), so that the headline
+    /// compares like with like. `None` when every method ran everywhere.
+    pub shared: Option<Vec<HorizonSummary>>,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -45,6 +49,9 @@ impl Default for BootstrapOptions {
 }
 
 pub fn summarise(results: &[SequenceResult], methods: &[Method], boot: BootstrapOptions) -> Vec<MethodSummary> {
+    let everywhere = |r: &&SequenceResult| methods.iter().all(|&m| matches!(r.outcome(m), Some(crate::eval::score::Outcome::Scored(_))));
+    let common: Vec<SequenceResult> = results.iter().filter(everywhere).cloned().collect();
+    let partial = common.len() < results.len();
     methods
         .iter()
         .map(|&m| {
@@ -79,7 +86,8 @@ pub fn summarise(results: &[SequenceResult], methods: &[Method], boot: Bootstrap
                     Some((paired(&pairs(false), boot.resamples, boot.seed)?, paired(&pairs(true), boot.resamples, boot.seed)?))
                 })
                 .collect();
-            MethodSummary { method: m, horizons, unavailable, vs_kalman }
+            let shared = partial.then(|| HORIZONS.iter().enumerate().map(|(hi, &h)| horizon_summary(&common, m, hi, h)).collect());
+            MethodSummary { method: m, horizons, unavailable, vs_kalman, shared }
         })
         .collect()
 }

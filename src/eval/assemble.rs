@@ -1,0 +1,114 @@
+//! From per-sequence records to the reports, the same way for `eval` and `merge`: results in
+//! split order (the order sums and the bootstrap see them), failures listed, provenance from the
+//! records, every output staged and renamed into place together.
+
+use crate::error::{Error, Result};
+use crate::eval::output::Staged;
+use crate::eval::store::Record;
+use crate::eval::{report, BootstrapOptions, Evaluation};
+use crate::track::{Method, TrackConfig};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What a finished run (or a merge of shard runs) reports.
+pub struct Finished<'a> {
+    pub split: String,
+    /// Records in split order.
+    pub records: Vec<Record>,
+    pub methods: &'a [Method],
+    pub config: TrackConfig,
+    pub boot: BootstrapOptions,
+    pub data_root: Option<&'a Path>,
+    pub timings: Vec<(String, f64)>,
+}
+
+/// Build the evaluation. No scored sequence at all is an error (exit 2), naming the failures.
+pub fn evaluation(f: Finished) -> Result<Evaluation> {
+    let mut results = Vec::new();
+    let mut failed = Vec::new();
+    let dir = PathBuf::from("<record>");
+    for r in &f.records {
+        match (&r.failure, r.result(&dir)?) {
+            (Some(why), _) => failed.push(why.clone()),
+            (None, Some(res)) => results.push(res),
+            (None, None) => {}
+        }
+    }
+    if results.is_empty() {
+        let list: Vec<String> = failed.iter().map(|x| format!("{}: {}", x.id, x.error)).collect();
+        return Err(Error::NothingScored(list.join("; ")));
+    }
+    let t = Instant::now();
+    let methods = crate::eval::summarise(&results, f.methods, f.boot);
+    let mut timings = f.timings;
+    timings.push(("summary+bootstrap".to_string(), t.elapsed().as_secs_f64()));
+    let refs: Vec<&Record> = f.records.iter().collect();
+    let provenance = crate::eval::provenance::build(f.data_root, &f.config, f.methods, &refs);
+    Ok(Evaluation { split: f.split, sequences: results, methods, timings, config: f.config, failed, provenance })
+}
+
+/// Where the reports go (`--json`, `--csv`, `--plots`).
+#[derive(Clone, Debug, Default)]
+pub struct Outputs {
+    pub json: Option<PathBuf>,
+    pub csv: Option<PathBuf>,
+    pub plots: Option<PathBuf>,
+}
+
+impl Outputs {
+    /// Check every path before any computation.
+    pub fn check(&self) -> Result<()> {
+        use crate::eval::output::{check_dir, check_file};
+        if let Some(p) = &self.json {
+            check_file(p, "--json")?;
+        }
+        if let Some(p) = &self.csv {
+            if p == Path::new("-") {
+                return Err(Error::Usage("--csv -: the CSV writes two files; give a path".into()));
+            }
+            check_file(p, "--csv")?;
+        }
+        if let Some(d) = &self.plots {
+            check_dir(d, "--plots")?;
+        }
+        Ok(())
+    }
+}
+
+/// Print the table (to stderr when the JSON goes to stdout) and write every output.
+pub fn emit(ev: &mut Evaluation, out: &Outputs) -> Result<()> {
+    let json_to_stdout = out.json.as_deref() == Some(Path::new("-"));
+    let replaced: usize = ev.sequences.iter().map(|s| s.replaced).sum();
+    let text = format!("{}Annotation lines replaced by a later line for the same frame: {replaced}\n", report::table(ev));
+    say(&text, json_to_stdout)?;
+    let t = Instant::now();
+    let mut set = Staged::default();
+    if let Some(p) = &out.csv {
+        report::stage_csv(ev, p, &windows_csv_path(p), &mut set)?;
+    }
+    if let Some(dir) = &out.plots {
+        crate::eval::plots::stage_plots(ev, dir, &mut set)?;
+    }
+    ev.timings.push(("write".to_string(), t.elapsed().as_secs_f64()));
+    if let Some(p) = &out.json {
+        set.add(p, &report::json_bytes(ev)?)?;
+    }
+    set.commit()?;
+    let times: Vec<String> = ev.timings.iter().map(|(k, v)| format!("{k} {v:.3} s")).collect();
+    say(&format!("Time per stage: {}\n", times.join(", ")), json_to_stdout)
+}
+
+fn say(text: &str, to_stderr: bool) -> Result<()> {
+    if to_stderr {
+        eprint!("{text}");
+        Ok(())
+    } else {
+        crate::eval::output::print(text)
+    }
+}
+
+/// `out.csv` → `out.windows.csv`.
+pub fn windows_csv_path(p: &Path) -> PathBuf {
+    let stem = p.file_stem().map_or("eval".into(), |s| s.to_string_lossy().to_string());
+    p.with_file_name(format!("{stem}.windows.csv"))
+}

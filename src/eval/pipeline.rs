@@ -1,0 +1,163 @@
+//! One sequence from its folder to a [`Record`]: find its files, read annotations and any RPM
+//! CSV, estimate RPM from the events when a method needs it, score every method. Errors stay
+//! with the sequence (the caller lists it as failed and goes on) unless the caller stops.
+
+use crate::error::{Error, Result};
+use crate::eval::dataset::{self, SequenceFiles};
+use crate::eval::store::{InputFile, InputInfo, Record, RpmRow};
+use crate::fred::sequence::AnnotationFile;
+use crate::rpm::Progress;
+use crate::track::{Method, TrackConfig};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+
+/// What every sequence of a run shares.
+pub struct Plan<'a> {
+    pub methods: &'a [Method],
+    pub config: &'a TrackConfig,
+    pub which: AnnotationFile,
+    pub rpm_override: Option<&'a Path>,
+    pub open: crate::formats::OpenOptions,
+}
+
+impl Plan<'_> {
+    fn needs_rpm(&self) -> bool {
+        self.methods.iter().any(|m| matches!(m, Method::KalmanRpm | Method::KalmanRpmRotor))
+    }
+    fn per_rotor(&self) -> bool {
+        self.methods.contains(&Method::KalmanRpmRotor)
+    }
+}
+
+/// Wall time of a run's stages, summed over its sequences.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Stages {
+    pub load: f64,
+    pub rpm: f64,
+    pub score: f64,
+}
+
+impl Stages {
+    pub fn timings(&self, rpm: bool) -> Vec<(String, f64)> {
+        let mut t = vec![("load".to_string(), self.load)];
+        if rpm {
+            t.push(("rpm".to_string(), self.rpm));
+        }
+        t.push(("forecast+score".to_string(), self.score));
+        t
+    }
+}
+
+/// Things worth a warning that do not stop the sequence.
+pub type Warn<'a> = &'a (dyn Fn(String) + Sync);
+
+/// The files a sequence's result depends on, with sizes and modification times.
+pub fn input_files(files: &SequenceFiles, rpm_override: Option<&Path>) -> Result<Vec<InputFile>> {
+    let s = &files.sequence;
+    let mut paths: Vec<PathBuf> = vec![s.annotations.clone()];
+    paths.extend(s.events.clone());
+    let index = s.dir.join("Event/events.raw.tmp_index");
+    if s.events.is_some() && index.is_file() {
+        paths.push(index);
+    }
+    paths.extend(rpm_override.map(Path::to_path_buf).or_else(|| files.rpm_csv.clone()));
+    paths.extend(files.truth_rpm.clone());
+    paths.iter().map(|p| InputFile::of(p)).collect()
+}
+
+/// The resume key: everything a sequence's scores depend on.
+pub fn key(plan: &Plan, inputs: &[InputFile]) -> Value {
+    json!({
+        "tool_version": env!("CARGO_PKG_VERSION"),
+        "methods": plan.methods.iter().map(|m| m.name()).collect::<Vec<_>>(),
+        "config": plan.config,
+        "annotations": plan.which.file_name(),
+        "open": format!("{:?}", plan.open),
+        "inputs": inputs,
+    })
+}
+
+/// Score one sequence folder. `Err` carries the files found so far (for the record's
+/// provenance) with the error.
+pub fn run_sequence(
+    id: &str,
+    dir: &Path,
+    plan: &Plan,
+    progress: &mut dyn FnMut(Progress),
+    warn: Warn,
+    stages: &mut Stages,
+) -> std::result::Result<Record, (Error, InputInfo, Value)> {
+    let files = dataset::find_files(dir, plan.which).map_err(|e| (e, InputInfo::default(), Value::Null))?;
+    let inputs = input_files(&files, plan.rpm_override).map_err(|e| (e, InputInfo::default(), Value::Null))?;
+    let key = key(plan, &inputs);
+    let mut info = InputInfo { files: inputs, ..InputInfo::default() };
+    match score(id, &files, plan, &mut info, progress, warn, stages) {
+        Ok((result, rpm)) => Ok(Record::scored(key, info, &result, rpm)),
+        Err(e) => Err((e, info, key)),
+    }
+}
+
+fn score(
+    id: &str,
+    files: &SequenceFiles,
+    plan: &Plan,
+    info: &mut InputInfo,
+    progress: &mut dyn FnMut(Progress),
+    warn: Warn,
+    stages: &mut Stages,
+) -> Result<(crate::eval::SequenceResult, Vec<RpmRow>)> {
+    let t = std::time::Instant::now();
+    let mut input = dataset::load(id, files, plan.rpm_override)?;
+    stages.load += t.elapsed().as_secs_f64();
+    let cached = plan.rpm_override.map(Path::to_path_buf).or_else(|| files.rpm_csv.clone());
+    info.rpm_source = "none".into();
+    if let (Some(csv), Some(rpm)) = (&cached, &input.rpm) {
+        info.rpm_source = csv.display().to_string();
+        if plan.needs_rpm() {
+            if rpm.is_empty() {
+                warn(format!("sequence {id}: {} has no RPM rows (header only): RPM methods are scored with no RPM at any frame", csv.display()));
+            } else {
+                warn(format!("sequence {id}: using cached RPM from {} (delete it to estimate from the events)", csv.display()));
+            }
+        }
+    }
+    let wants_estimate = plan.needs_rpm() && (input.rpm.is_none() || (plan.per_rotor() && input.rotor_rpm.is_none()));
+    if wants_estimate && files.sequence.events.is_some() {
+        let t = std::time::Instant::now();
+        let estimated = dataset::estimate_rpm_with(&files.sequence, &input.annotations, plan.per_rotor(), &plan.open, progress);
+        stages.rpm += t.elapsed().as_secs_f64();
+        match estimated {
+            Ok(Some((rpm, rotors, read))) => {
+                info.events = Some(read.events);
+                info.events_per_s = read.rate_per_s;
+                info.rpm_source = "events".into();
+                if let Some(t_last) = read.t_last_us {
+                    let last_ann = input.annotations.tracks.iter().flat_map(|t| t.frames.last()).map(|f| crate::fred::annotations::frame_time_us(f.k)).max();
+                    if let Some(a) = last_ann.filter(|&a| a > t_last + 1_000_000) {
+                        warn(format!(
+                            "sequence {id}: events end at {:.2} s, annotations at {:.2} s (truncated event file or wrong time shift?)",
+                            t_last as f64 * 1e-6,
+                            a as f64 * 1e-6
+                        ));
+                    }
+                }
+                if input.rpm.is_none() {
+                    input.rpm = Some(rpm);
+                }
+                if plan.per_rotor() {
+                    input.rotor_rpm = Some(rotors);
+                }
+            }
+            Ok(None) => {}
+            // An event format this build cannot read leaves the RPM methods unavailable there.
+            Err(e @ Error::Unsupported { .. }) => warn(format!("sequence {id}: {e}; RPM methods unavailable there")),
+            Err(e) => return Err(e),
+        }
+    }
+    let t = std::time::Instant::now();
+    let result = crate::eval::score_sequence(&input, plan.methods, plan.config)?;
+    stages.score += t.elapsed().as_secs_f64();
+    let mut rpm: Vec<RpmRow> = input.rpm.iter().flatten().map(|(&(track, k), &v)| RpmRow { track, k, rpm: v }).collect();
+    rpm.sort_by_key(|r| (r.k, r.track));
+    Ok((result, rpm))
+}
