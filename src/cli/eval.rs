@@ -9,6 +9,7 @@ use crate::eval::assemble::{self, Finished, Outputs};
 use crate::eval::pipeline::{self, Plan};
 use crate::eval::shard;
 use crate::eval::store::{self, Failure, Manifest, Record, Store};
+use crate::eval::plots::SequencePlots;
 use crate::eval::{BootstrapOptions, SequenceInput};
 use super::progress::RunProgress;
 use crate::fred::splits::Half;
@@ -176,30 +177,29 @@ pub fn estimate_missing_rpm(loaded: &mut Loaded, per_rotor: bool, open: &crate::
     let todo: Vec<usize> = (0..loaded.inputs.len())
         .filter(|&i| loaded.sequences[i].events.is_some() && (loaded.inputs[i].rpm.is_none() || (per_rotor && loaded.inputs[i].rotor_rpm.is_none())))
         .collect();
-    let bar = progress(todo.len() as u64, "rpm", quiet);
+    let bar = RunProgress::new(todo.len() as u64, "rpm", quiet);
     for &i in &todo {
         let s = &mut loaded.inputs[i];
-        let estimated = match dataset::estimate_rpm(&loaded.sequences[i], &s.annotations, per_rotor, open) {
+        let seq = &loaded.sequences[i];
+        bar.start(&s.id, seq.events.as_deref().and_then(|p| std::fs::metadata(p).ok()).map(|m| m.len()));
+        let estimated = match dataset::estimate_rpm_with(seq, &s.annotations, per_rotor, open, &mut |p| bar.rpm(p)) {
             Ok(e) => e,
             // An event format this build cannot read leaves the RPM methods unavailable there
             // (reported), rather than failing the whole split.
             Err(e @ Error::Unsupported { .. }) => {
-                if !quiet {
-                    eprintln!("rotorcast: sequence {}: {e}; RPM methods unavailable there", s.id);
-                }
+                bar.println(&format!("rotorcast: sequence {}: {e}; RPM methods unavailable there", s.id));
                 None
             }
-            Err(e) => return Err(e),
+            Err(e) => {
+                bar.done();
+                return Err(e);
+            }
         };
-        bar.inc(1);
-        let Some((rpm, rotors, read)) = estimated else { continue };
-        if !quiet {
-            // Rates per sequence make subsampled recordings visible (FRED issue #12).
-            let rate = read.rate_per_s.map_or("-".into(), |r| format!("{:.2} M", r / 1e6));
-            bar.suspend(|| {
-                eprintln!("rotorcast: sequence {}: {} events read, {rate} events/s", s.id, read.events)
-            });
-        }
+        let Some((rpm, rotors, read)) = estimated else {
+            bar.finish("no RPM", None);
+            continue;
+        };
+        bar.finish("RPM estimated", Some((read.events, read.rate_per_s)));
         if s.rpm.is_none() {
             s.rpm = Some(rpm);
         }
@@ -207,7 +207,7 @@ pub fn estimate_missing_rpm(loaded: &mut Loaded, per_rotor: bool, open: &crate::
             s.rotor_rpm = Some(rotors);
         }
     }
-    bar.finish_and_clear();
+    bar.done();
     Ok(todo.len())
 }
 
@@ -387,8 +387,10 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
         timings,
     };
     let total = finished.records.len();
+    let records = finished.records.clone();
     let mut ev = assemble::evaluation(finished)?;
-    assemble::emit(&mut ev, &outputs)?;
+    let sp = SequencePlots { records: &records, methods: &methods, config: &cfg, open: args.file.open_options(), windows: &[] };
+    assemble::emit(&mut ev, &outputs, Some(&sp))?;
     if n_failed > 0 {
         return Err(Error::SomeFailed { failed: n_failed, total });
     }

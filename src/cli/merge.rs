@@ -6,6 +6,7 @@ use super::GlobalOpts;
 use crate::error::{Error, Result};
 use crate::eval::assemble::{self, Finished, Outputs};
 use crate::eval::store::{Manifest, Record, Store};
+use crate::eval::plots::SequencePlots;
 use crate::eval::BootstrapOptions;
 use crate::track::Method;
 use clap::Args;
@@ -91,8 +92,10 @@ pub fn run(args: MergeArgs, _g: &GlobalOpts) -> Result<()> {
         data_root: m.data_root.as_deref(),
         timings: vec![("merge".to_string(), t.elapsed().as_secs_f64())],
     };
+    let records = finished.records.clone();
     let mut ev = assemble::evaluation(finished)?;
-    assemble::emit(&mut ev, &outputs)?;
+    let sp = SequencePlots { records: &records, methods: &methods, config: &m.config, open: Default::default(), windows: &[] };
+    assemble::emit(&mut ev, &outputs, Some(&sp))?;
     if n_failed > 0 {
         return Err(Error::SomeFailed { failed: n_failed, total });
     }

@@ -8,8 +8,7 @@ use crate::fred::sequence::{AnnotationFile, Sequence};
 use crate::rpm::output::{write_csv, Columns};
 use crate::rpm::{estimate_sequence_with, Progress, RpmConfig, RpmMethod};
 use clap::Args;
-use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
 pub struct RpmArgs {
@@ -41,6 +40,14 @@ pub struct RpmArgs {
     /// Rotors per drone for --per-rotor.
     #[arg(long, default_value_t = 4)]
     pub rotors: u32,
+    /// Write figures (PNG and SVG) of chosen jobs into this folder: frequency map, propeller
+    /// mask with rotor centres, period histogram (the paper's Figure 3).
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<PathBuf>,
+    /// Frames (indices k, comma-separated) to draw with --plots; default three spread over the
+    /// recording. Every track annotated at a chosen frame gets a figure.
+    #[arg(long, value_delimiter = ',', requires = "plots")]
+    pub frames: Vec<i64>,
     /// Percentile of active-pixel counts for the propeller threshold.
     #[arg(long, default_value_t = 70)]
     pub percentile: u32,
@@ -68,6 +75,12 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         }
     }
     cfg.validate()?;
+    if args.out != "-" {
+        crate::eval::output::check_file(Path::new(&args.out), "--out")?;
+    }
+    if let Some(d) = &args.plots {
+        crate::eval::output::check_dir(d, "--plots")?;
+    }
     let (mut source, boxes_path) = match (&args.sequence, &args.events, &args.boxes) {
         (Some(dir), _, _) => {
             let seq = Sequence::open(dir, AnnotationFile::Coordinates)?;
@@ -83,6 +96,13 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         _ => return Err(Error::Usage("give --events FILE --boxes FILE, or --sequence DIR".into())),
     };
     let annotations = annotations::read(&boxes_path, ParseOptions::default())?;
+    for (class, _) in &cfg.blades_by_class {
+        if !annotations.tracks.iter().any(|t| t.class.as_deref() == Some(class.as_str())) {
+            let known: std::collections::BTreeSet<&str> = annotations.tracks.iter().filter_map(|t| t.class.as_deref()).collect();
+            let known: Vec<&str> = known.into_iter().collect();
+            warn(g, &format!("--class-blades: class {class:?} never occurs in {} (classes there: {})", boxes_path.display(), if known.is_empty() { "none".into() } else { known.join(", ") }));
+        }
+    }
     if !g.quiet {
         eprintln!(
             "rpm: backend cpu, method {:?}, {} jobs from {}",
@@ -106,6 +126,10 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         }
     };
     let (rows, stats) = estimate_sequence_with(source.as_mut(), &annotations, &cfg, args.rpm_method, &mut on_progress)?;
+    let dropped = source.stats().out_of_sensor;
+    if dropped > stats.events_seen {
+        warn(g, &format!("{dropped} of {} events lie outside the sensor geometry {} and were dropped (wrong --geometry?)", dropped + stats.events_seen, source.geometry()));
+    }
     if let Some(b) = bar {
         b.finish_and_clear();
     }
@@ -123,16 +147,75 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         method: args.rpm_method,
         rotors: args.per_rotor.then_some(args.rotors),
     };
-    if args.out == "-" {
-        let stdout = std::io::stdout();
-        let mut lock = stdout.lock();
-        write_csv(&mut lock, &rows, &columns).map_err(|e| Error::write("<stdout>", e))
-    } else {
-        let path = PathBuf::from(&args.out);
-        let file = std::fs::File::create(&path).map_err(|e| Error::write(&path, e))?;
-        let mut w = std::io::BufWriter::new(file);
-        write_csv(&mut w, &rows, &columns).map_err(|e| Error::write(&path, e))?;
-        w.flush().map_err(|e| Error::write(&path, e))
+    let mut csv = Vec::new();
+    write_csv(&mut csv, &rows, &columns).map_err(|e| Error::write(&args.out, e))?;
+    let mut set = crate::eval::output::Staged::default();
+    set.add(Path::new(&args.out), &csv)?;
+    if let Some(dir) = &args.plots {
+        stage_heatmaps(source_for_plots(&args)?.as_mut(), &annotations, &cfg, args.rpm_method, &args.frames, dir, &mut set, g)?;
+    }
+    set.commit()
+}
+
+fn warn(g: &GlobalOpts, msg: &str) {
+    if !g.quiet {
+        eprintln!("rotorcast: warning: {msg}");
     }
 }
 
+/// The event file again, for the second pass that keeps the chosen jobs' maps.
+fn source_for_plots(args: &RpmArgs) -> Result<Box<dyn crate::events::EventSource>> {
+    match (&args.sequence, &args.events) {
+        (Some(dir), _) => Sequence::open(dir, AnnotationFile::Coordinates)?
+            .open_events(&args.file.open_options())?
+            .ok_or_else(|| Error::Usage("no event file".into())),
+        (None, Some(e)) => crate::formats::open(e, &args.file.open_options()),
+        _ => Err(Error::Usage("give --events FILE --boxes FILE, or --sequence DIR".into())),
+    }
+}
+
+/// Frames to draw when none are chosen: three spread over the annotated frames.
+pub fn default_frames(ann: &crate::fred::annotations::Annotations) -> Vec<i64> {
+    let mut ks: Vec<i64> = ann.tracks.iter().flat_map(|t| t.frames.iter().map(|f| f.k)).collect();
+    ks.sort_unstable();
+    ks.dedup();
+    if ks.is_empty() {
+        return ks;
+    }
+    [1, 2, 3].iter().map(|q| ks[(ks.len() * q / 4).min(ks.len() - 1)]).collect()
+}
+
+/// Re-run the chosen frames' jobs with their maps kept (each job is exact and independent of
+/// the others, so only these boxes need computing) and stage their figures.
+#[allow(clippy::too_many_arguments)]
+pub fn stage_heatmaps(
+    source: &mut dyn crate::events::EventSource,
+    annotations: &crate::fred::annotations::Annotations,
+    cfg: &RpmConfig,
+    method: RpmMethod,
+    frames: &[i64],
+    dir: &Path,
+    set: &mut crate::eval::output::Staged,
+    g: &GlobalOpts,
+) -> Result<Vec<PathBuf>> {
+    crate::eval::plots::register_font()?;
+    let frames = if frames.is_empty() { default_frames(annotations) } else { frames.to_vec() };
+    let mut chosen = annotations.clone();
+    for t in &mut chosen.tracks {
+        t.frames.retain(|f| frames.contains(&f.k));
+    }
+    chosen.tracks.retain(|t| !t.frames.is_empty());
+    if let Some(k) = frames.iter().find(|k| !chosen.tracks.iter().any(|t| t.frames.iter().any(|f| f.k == **k))) {
+        return Err(Error::Usage(format!("--frames: no track is annotated at frame {k}")));
+    }
+    let cfg = RpmConfig { keep_plots: true, ..cfg.clone() };
+    let rows = crate::rpm::estimate_sequence(source, &chosen, &cfg, method)?;
+    let mut paths = Vec::new();
+    for r in &rows {
+        crate::eval::plots::heatmap::stage(set, dir, r, &mut paths)?;
+    }
+    if !g.quiet {
+        eprintln!("rpm: {} job figure(s) in {}", rows.len(), dir.display());
+    }
+    Ok(paths)
+}

@@ -60,6 +60,10 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
         _ => ["canonical", "challenging"].iter().flat_map(|n| splits::named(n, Half::Test).unwrap_or_default()).collect(),
     };
     let start = super::eval::read_config(args.config.as_deref())?;
+    crate::eval::output::check_file(&args.out, "--out")?;
+    if args.out == std::path::Path::new("-") {
+        return Err(Error::Usage("--out -: the tuned config is a file; give a path".into()));
+    }
     let stages = crate::track::Method::parse_list(&args.stages).map_err(|e| Error::Usage(format!("--stages: {e}")))?;
     if let Some(m) = stages.iter().find(|m| !STAGES.contains(m)) {
         return Err(Error::Usage(format!("--stages: {} has no parameters to tune", m.name())));
@@ -88,30 +92,58 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
             eprintln!("rotorcast: skipped sequence {id}: {why}");
         }
     }
-    println!("Tuning on {} ({} sequences), objective = mean of ADE/FDE at 0.4 s and 0.8 s", loaded.split, loaded.inputs.len());
+    // A closed stdout (`| head`) stops the printing, not the tuning: the config file is the product.
+    let closed = std::cell::Cell::new(false);
+    let say = |line: String| {
+        if !closed.get() && crate::eval::output::print(&(line + "\n")).is_err() {
+            closed.set(true);
+        }
+    };
+    say(format!("Tuning on {} ({} sequences), objective = mean of ADE/FDE at 0.4 s and 0.8 s", loaded.split, loaded.inputs.len()));
     let before: Vec<_> = STAGES.iter().map(|&m| (m, objective(&loaded.inputs, m, &start))).collect();
     let quiet = g.quiet;
     let tuned = tune_stages(&loaded.inputs, start, &stages, args.rounds, args.rpm_noise, |e| match e {
-        TuneEvent::StageStart { method, objective } => println!("{:<17} start {objective:.4}", method.name()),
-        TuneEvent::StageSkipped { method } => println!("{:<17} skipped (no sequence where it can run)", method.name()),
+        TuneEvent::StageStart { method, objective } => say(format!("{:<17} start {objective:.4}", method.name())),
+        TuneEvent::StageSkipped { method } => say(format!("{:<17} skipped (no sequence where it can run)", method.name())),
         TuneEvent::Accepted { method, param, value, objective } if !quiet => {
-            println!("{:<17}   {param} = {value:.6} → {objective:.4}", method.name())
+            say(format!("{:<17}   {param} = {value:.6} → {objective:.4}", method.name()))
         }
         TuneEvent::StageDone { method, objective, evaluations } => {
-            println!("{:<17} done  {objective:.4} ({evaluations} evaluations)", method.name())
+            say(format!("{:<17} done  {objective:.4} ({evaluations} evaluations)", method.name()))
         }
         _ => {}
     });
-    println!("\nObjective before → after:");
+    say("\nObjective before → after:".into());
     for (m, b) in before {
         let a = objective(&loaded.inputs, m, &tuned);
         if let (Some(b), Some(a)) = (b, a) {
-            println!("  {:<17} {b:.4} → {a:.4}", m.name());
+            say(format!("  {:<17} {b:.4} → {a:.4}", m.name()));
         }
     }
-    tuned.write(&args.out)?;
+    // The config, and beside it where it came from (the config itself refuses unknown fields).
+    let text = serde_json::to_string_pretty(&tuned).map_err(|e| Error::Runtime(format!("JSON: {e}")))? + "\n";
+    let prov_path = provenance_path(&args.out);
+    let inputs: Vec<&std::path::Path> = args.config.iter().map(PathBuf::as_path).collect();
+    let prov = serde_json::json!({
+        "provenance": crate::eval::provenance::simple(&inputs, serde_json::to_value(start).unwrap_or_default()),
+        "data_root": args.fred,
+        "split": loaded.split,
+        "sequences": loaded.inputs.iter().map(|s| s.id.clone()).collect::<Vec<_>>(),
+        "stages": stages.iter().map(|m| m.name()).collect::<Vec<_>>(),
+        "rounds": args.rounds,
+    });
+    let mut set = crate::eval::output::Staged::default();
+    set.add(&args.out, text.as_bytes())?;
+    set.add(&prov_path, &serde_json::to_vec_pretty(&prov).unwrap_or_default())?;
+    set.commit()?;
     // The written file must read back as a valid config (what `eval --config` will do).
     TrackConfig::read(&args.out)?;
-    println!("Wrote {} (tuning took {:.2} s)", args.out.display(), t0.elapsed().as_secs_f64());
+    say(format!("Wrote {} and {} (tuning took {:.2} s)", args.out.display(), prov_path.display(), t0.elapsed().as_secs_f64()));
     Ok(())
+}
+
+/// `tuned.json` → `tuned.provenance.json`.
+pub fn provenance_path(p: &std::path::Path) -> PathBuf {
+    let stem = p.file_stem().map_or("tuned".into(), |s| s.to_string_lossy().to_string());
+    p.with_file_name(format!("{stem}.provenance.json"))
 }

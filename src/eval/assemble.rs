@@ -75,8 +75,9 @@ impl Outputs {
     }
 }
 
-/// Print the table (to stderr when the JSON goes to stdout) and write every output.
-pub fn emit(ev: &mut Evaluation, out: &Outputs) -> Result<()> {
+/// Print the table (to stderr when the JSON goes to stdout) and write every output; with
+/// `seq_plots`, the per-sequence figures too.
+pub fn emit(ev: &mut Evaluation, out: &Outputs, seq_plots: Option<&crate::eval::plots::SequencePlots>) -> Result<()> {
     let json_to_stdout = out.json.as_deref() == Some(Path::new("-"));
     let replaced: usize = ev.sequences.iter().map(|s| s.replaced).sum();
     let text = format!("{}Annotation lines replaced by a later line for the same frame: {replaced}\n", report::table(ev));
@@ -88,6 +89,9 @@ pub fn emit(ev: &mut Evaluation, out: &Outputs) -> Result<()> {
     }
     if let Some(dir) = &out.plots {
         crate::eval::plots::stage_plots(ev, dir, &mut set)?;
+        if let Some(sp) = seq_plots {
+            crate::eval::plots::stage_sequence_plots(sp, dir, &mut set)?;
+        }
     }
     ev.timings.push(("write".to_string(), t.elapsed().as_secs_f64()));
     if let Some(p) = &out.json {

@@ -134,7 +134,8 @@ pub fn estimate_rpm_with(
     let Some(mut source) = sequence.open_events(open)? else { return Ok(None) };
     let mut metered = crate::events::Metered::new(source.as_mut());
     let (rows, _) = rpm::estimate_sequence_with(&mut metered, annotations, &cfg, RpmMethod::Paper, progress)?;
-    let read = EventsRead { events: metered.events, rate_per_s: metered.rate_per_s(), t_last_us: metered.t_last };
+    let dropped = crate::events::EventSource::stats(&metered).out_of_sensor;
+    let read = EventsRead { events: metered.events, rate_per_s: metered.rate_per_s(), t_last_us: metered.t_last, out_of_sensor: dropped };
     let (rpm, rotors) = series_from_estimates(&rows);
     Ok(Some((rpm, rotors, read)))
 }
@@ -146,6 +147,8 @@ pub struct EventsRead {
     pub rate_per_s: Option<f64>,
     /// Time of the last event, µs (after the time shift).
     pub t_last_us: Option<i64>,
+    /// Events the decoder dropped as outside the sensor geometry.
+    pub out_of_sensor: u64,
 }
 
 /// RPM series from `rpm` rows.

@@ -93,11 +93,18 @@ impl Staged {
 
     fn temp_for(&self, path: &Path) -> Result<tempfile::NamedTempFile> {
         let suffix = path.extension().map_or(String::new(), |e| format!(".{}", e.to_string_lossy()));
-        tempfile::Builder::new()
+        let tmp = tempfile::Builder::new()
             .prefix(".rotorcast-")
             .suffix(&suffix)
             .tempfile_in(parent_of(path))
-            .map_err(|e| Error::write(path, e))
+            .map_err(|e| Error::write(path, e))?;
+        // Temporary files are private (0600); an output is an ordinary file.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            tmp.as_file().set_permissions(std::fs::Permissions::from_mode(0o644)).map_err(|e| Error::write(path, e))?;
+        }
+        Ok(tmp)
     }
 
     /// Rename every staged file into place, then write what goes to stdout.

@@ -131,6 +131,9 @@ fn score(
                 info.events = Some(read.events);
                 info.events_per_s = read.rate_per_s;
                 info.rpm_source = "events".into();
+                if read.out_of_sensor > read.events {
+                    warn(format!("sequence {id}: {} of {} events lie outside the sensor geometry and were dropped (wrong --geometry?)", read.out_of_sensor, read.out_of_sensor + read.events));
+                }
                 if let Some(t_last) = read.t_last_us {
                     let last_ann = input.annotations.tracks.iter().flat_map(|t| t.frames.last()).map(|f| crate::fred::annotations::frame_time_us(f.k)).max();
                     if let Some(a) = last_ann.filter(|&a| a > t_last + 1_000_000) {

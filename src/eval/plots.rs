@@ -1,13 +1,20 @@
-//! SVG plots: per-sequence boxplots of ADE/FDE per method and horizon (the paper's figure), and
-//! mean displacement error against forecast step.
+//! The figures, each as PNG and SVG (plotters, with a built-in font so text renders on any
+//! machine): per-sequence ADE/FDE boxplots, error versus horizon, trajectory overlays on the
+//! event frame, a job's frequency heatmap with its propeller mask and rotor centres, and RPM
+//! over time per track with the ground truth of synthetic data. Files are staged and renamed
+//! into place with the run's other outputs.
 
 use crate::error::{Error, Result};
-use crate::eval::report::horizon_label;
-use crate::eval::Evaluation;
-use crate::track::{DT_S, HORIZONS};
-use plotters::prelude::*;
 use crate::eval::output::Staged;
-use std::path::Path;
+use crate::eval::Evaluation;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+mod boxplot;
+pub mod heatmap;
+mod horizon;
+pub mod overlay;
+pub mod rpm_series;
 
 /// DejaVu Sans (Bitstream Vera licence, `assets/fonts/DejaVu-LICENSE.txt`), built in so that
 /// text renders the same on every machine, with or without system fonts.
@@ -20,18 +27,50 @@ pub fn register_font() -> Result<()> {
     ok.then_some(()).ok_or_else(|| Error::Runtime("the built-in plot font could not be loaded".into()))
 }
 
-const COLOURS: [RGBColor; 7] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
+/// Colour-blind-safe palette (Okabe–Ito, black replaced by brown: black is the ground truth),
+/// one per method in the order given.
+pub const COLOURS: [RGBColor; 7] = [
+    RGBColor(0, 114, 178),
+    RGBColor(230, 159, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(86, 180, 233),
+    RGBColor(213, 94, 0),
     RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
 ];
 
-/// Writes `boxplot.svg` and `error_vs_horizon.svg` into `dir` (created if missing).
-pub fn write_plots(ev: &Evaluation, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
+pub fn colour(i: usize) -> RGBColor {
+    COLOURS[i % COLOURS.len()]
+}
+
+/// Plotters' errors as text (the caller names the file).
+pub fn e2s<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+/// Stage `<stem>.svg` and `<stem>.png` drawn by the same generic function.
+macro_rules! figure {
+    ($set:expr, $dir:expr, $stem:expr, $size:expr, $paths:expr, |$root:ident| $body:expr) => {{
+        let svg = $dir.join(format!("{}.svg", $stem));
+        $set.add_by_path(&svg, |p| {
+            let $root = plotters::prelude::SVGBackend::new(p, $size).into_drawing_area();
+            $body?;
+            $root.present().map_err(crate::eval::plots::e2s)
+        })?;
+        let png = $dir.join(format!("{}.png", $stem));
+        $set.add_by_path(&png, |p| {
+            let $root = plotters::prelude::BitMapBackend::new(p, $size).into_drawing_area();
+            $body?;
+            $root.present().map_err(crate::eval::plots::e2s)
+        })?;
+        $paths.push(png);
+        $paths.push(svg);
+    }};
+}
+pub(crate) use figure;
+
+/// Writes the evaluation's figures into `dir` (created if missing).
+pub fn write_plots(ev: &Evaluation, dir: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| Error::write(dir, e))?;
     let mut set = Staged::default();
     let paths = stage_plots(ev, dir, &mut set)?;
@@ -39,112 +78,66 @@ pub fn write_plots(ev: &Evaluation, dir: &Path) -> Result<Vec<std::path::PathBuf
     Ok(paths)
 }
 
-/// Stage the figures into `set` (renamed into place with the other outputs).
-pub fn stage_plots(ev: &Evaluation, dir: &Path, set: &mut Staged) -> Result<Vec<std::path::PathBuf>> {
+/// Stage the split-level figures (boxplot, error versus horizon) into `set`.
+pub fn stage_plots(ev: &Evaluation, dir: &Path, set: &mut Staged) -> Result<Vec<PathBuf>> {
     register_font()?;
-    let a = dir.join("boxplot.svg");
-    set.add_by_path(&a, |p| boxplot(ev, p))?;
-    let b = dir.join("error_vs_horizon.svg");
-    set.add_by_path(&b, |p| error_vs_step(ev, p))?;
-    Ok(vec![a, b])
+    let mut paths = Vec::new();
+    figure!(set, dir, "boxplot", (1400, 900), paths, |root| boxplot::draw(ev, &root));
+    figure!(set, dir, "error_vs_horizon", (1000, 650), paths, |root| horizon::draw(ev, &root));
+    Ok(paths)
 }
 
-/// Four panels (ADE/FDE × 0.4/0.8 s); per method a box from q1 to q3 with the median and
-/// whiskers to min and max of the per-sequence means.
-fn boxplot(ev: &Evaluation, path: &Path) -> std::result::Result<(), String> {
-    let root = SVGBackend::new(path, (1200, 800)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let panels = root.split_evenly((2, 2));
-    let n = ev.methods.len();
-    for (pi, panel) in panels.iter().enumerate() {
-        let (fde, hi) = (pi / 2 == 1, pi % 2);
-        let qs: Vec<_> = ev
-            .methods
-            .iter()
-            .map(|m| if fde { m.horizons[hi].fde_per_sequence } else { m.horizons[hi].ade_per_sequence })
-            .collect();
-        let ymax = qs.iter().flatten().map(|q| q.max).fold(1.0, f64::max) * 1.05;
-        let title = format!("{} {} s (per-sequence means, px)", if fde { "FDE" } else { "ADE" }, horizon_label(HORIZONS[hi]));
-        let mut chart = ChartBuilder::on(panel)
-            .caption(title, ("sans-serif", 18))
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(45)
-            .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), 0f64..ymax)
-            .map_err(|e| e.to_string())?;
-        let names: Vec<&str> = ev.methods.iter().map(|m| m.method.name()).collect();
-        chart
-            .configure_mesh()
-            .disable_x_mesh()
-            .x_labels(n)
-            .x_label_formatter(&|x| names.get(x.round() as usize).map_or(String::new(), |s| s.to_string()))
-            .draw()
-            .map_err(|e| e.to_string())?;
-        for (i, q) in qs.iter().enumerate() {
-            let Some(q) = q else { continue };
-            let x = i as f64;
-            let c = COLOURS[i % COLOURS.len()];
-            chart
-                .draw_series([Rectangle::new([(x - 0.3, q.q1), (x + 0.3, q.q3)], c.mix(0.3).filled())])
-                .map_err(|e| e.to_string())?;
-            for seg in [
-                vec![(x - 0.3, q.median), (x + 0.3, q.median)],
-                vec![(x, q.min), (x, q.q1)],
-                vec![(x, q.q3), (x, q.max)],
-                vec![(x - 0.15, q.min), (x + 0.15, q.min)],
-                vec![(x - 0.15, q.max), (x + 0.15, q.max)],
-            ] {
-                chart.draw_series([PathElement::new(seg, c.stroke_width(2))]).map_err(|e| e.to_string())?;
+/// What the per-sequence figures need beyond the evaluation.
+pub struct SequencePlots<'a> {
+    pub records: &'a [crate::eval::store::Record],
+    pub methods: &'a [crate::track::Method],
+    pub config: &'a crate::track::TrackConfig,
+    pub open: crate::formats::OpenOptions,
+    /// Windows to overlay, `(sequence, track, k)`; empty: a typical window of each of the first
+    /// [`DEFAULT_SEQUENCES`] sequences.
+    pub windows: &'a [(String, u32, i64)],
+}
+
+/// Sequences that get an overlay and an RPM figure when no window is chosen.
+pub const DEFAULT_SEQUENCES: usize = 3;
+
+/// Stage trajectory overlays and RPM-over-time figures.
+pub fn stage_sequence_plots(sp: &SequencePlots, dir: &Path, set: &mut Staged) -> Result<Vec<PathBuf>> {
+    register_font()?;
+    let mut paths = Vec::new();
+    let scored: Vec<&crate::eval::store::Record> = sp.records.iter().filter(|r| r.failure.is_none()).collect();
+    let chosen: Vec<(&crate::eval::store::Record, (u32, i64))> = if sp.windows.is_empty() {
+        scored.iter().take(DEFAULT_SEQUENCES).filter_map(|r| overlay::typical_window(r, sp.methods).map(|w| (*r, w))).collect()
+    } else {
+        let mut v = Vec::new();
+        for (id, t, k) in sp.windows {
+            let r = scored.iter().find(|r| &r.id == id).ok_or_else(|| Error::Usage(format!("--window {id}:{t}:{k}: sequence {id} has no scored result")))?;
+            v.push((*r, (*t, *k)));
+        }
+        v
+    };
+    for (r, w) in chosen {
+        let which = r
+            .input
+            .files
+            .first()
+            .and_then(|f| f.path.file_name())
+            .and_then(|n| crate::eval::dataset::annotation_kind(&n.to_string_lossy()).ok())
+            .unwrap_or_default();
+        match overlay::build(r, which, sp.methods, sp.config, &sp.open, w)? {
+            Some(ov) => overlay::stage(set, dir, &ov, &mut paths)?,
+            None if !sp.windows.is_empty() => {
+                return Err(Error::Usage(format!("--window {}:{}:{}: no such window (track, frame with 4 frames before and 0.8 s after)", r.id, w.0, w.1)))
             }
+            None => {}
         }
     }
-    root.present().map_err(|e| e.to_string())
-}
-
-/// Mean error at each step h of the 0.8 s horizon, one line per method.
-fn error_vs_step(ev: &Evaluation, path: &Path) -> std::result::Result<(), String> {
-    let root = SVGBackend::new(path, (900, 600)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let hi = HORIZONS.len() - 1;
-    let h = HORIZONS[hi];
-    let ymax = ev
-        .methods
-        .iter()
-        .flat_map(|m| m.horizons[hi].step_mean.iter().copied())
-        .filter(|v| v.is_finite())
-        .fold(1.0, f64::max)
-        * 1.05;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(format!("Mean displacement error vs forecast time ({})", ev.split), ("sans-serif", 20))
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
-        .build_cartesian_2d(0f64..(h as f64 * DT_S), 0f64..ymax)
-        .map_err(|e| e.to_string())?;
-    chart.configure_mesh().x_desc("seconds ahead").y_desc("px").draw().map_err(|e| e.to_string())?;
-    for (i, m) in ev.methods.iter().enumerate() {
-        let pts: Vec<(f64, f64)> = m.horizons[hi]
-            .step_mean
-            .iter()
-            .enumerate()
-            .filter(|(_, v)| v.is_finite())
-            .map(|(s, v)| ((s + 1) as f64 * DT_S, *v))
-            .collect();
-        if pts.is_empty() {
-            continue;
-        }
-        let c = COLOURS[i % COLOURS.len()];
-        chart
-            .draw_series(LineSeries::new(pts, c.stroke_width(2)))
-            .map_err(|e| e.to_string())?
-            .label(m.method.name())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    for r in scored.iter().filter(|r| !r.rpm.is_empty()).take(DEFAULT_SEQUENCES) {
+        let truth = match r.input.files.iter().find(|f| f.path.ends_with("truth_rpm.csv")) {
+            Some(f) => Some(crate::eval::rpm_csv::read_truth(&f.path)?),
+            None => None,
+        };
+        rpm_series::stage(set, dir, &r.id, &r.rpm, truth.as_ref(), &mut paths)?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| e.to_string())?;
-    root.present().map_err(|e| e.to_string())
+    Ok(paths)
 }

@@ -1,0 +1,207 @@
+//! Trajectory overlays: for a chosen window, the past track (k−4…k), the true future and each
+//! method's forecast at 0.8 s, drawn over the event frame at `t_k` (events of the last frame
+//! period, `(t_k − 33.3 ms, t_k]`, accumulated per pixel), in sensor pixel coordinates.
+
+use crate::error::Result;
+use crate::eval::output::Staged;
+use crate::eval::store::Record;
+use crate::events::{EventBatch, DEFAULT_BATCH};
+use crate::fred::annotations::{self, frame_time_us, ParseOptions};
+use crate::fred::sequence::{AnnotationFile, Sequence};
+use crate::track::methods::centres;
+use crate::track::{forecast_track, Method, RpmInputs, TrackConfig, DT_S, HORIZONS};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+use super::{colour, e2s, figure};
+
+/// Events counted per pixel over a crop of the sensor.
+pub struct EventFrame {
+    pub x0: u32,
+    pub y0: u32,
+    pub width: u32,
+    pub height: u32,
+    pub counts: Vec<u32>,
+}
+
+pub struct Overlay {
+    pub id: String,
+    pub track: u32,
+    pub k: i64,
+    pub past: Vec<[f64; 2]>,
+    pub future: Vec<[f64; 2]>,
+    /// (method, its index in the run's method list, predicted centres h = 1…H).
+    pub forecasts: Vec<(&'static str, usize, Vec<[f64; 2]>)>,
+    pub frame: Option<EventFrame>,
+}
+
+/// The window to show for a sequence: the one with the median `kalman` FDE at 0.8 s (a typical
+/// window, neither the best nor the worst), or the first method's when kalman did not run.
+pub fn typical_window(record: &Record, methods: &[Method]) -> Option<(u32, i64)> {
+    let r = record.result(Path::new("<record>")).ok()??;
+    let m = if methods.contains(&Method::Kalman) { Method::Kalman } else { *methods.first()? };
+    let s = r.scores(m, HORIZONS.len() - 1)?;
+    let mut w: Vec<_> = s.windows.iter().collect();
+    w.sort_by(|a, b| a.fde.total_cmp(&b.fde).then((a.track, a.k).cmp(&(b.track, b.k))));
+    w.get(w.len() / 2).map(|w| (w.track, w.k))
+}
+
+/// Rebuild the window's tracks and forecasts from the record (its annotation file and RPM rows)
+/// and render the event frame from the sequence's event file. `None` when the window is gone
+/// (the annotations changed since).
+pub fn build(record: &Record, which: AnnotationFile, methods: &[Method], cfg: &TrackConfig, open: &crate::formats::OpenOptions, (tid, k): (u32, i64)) -> Result<Option<Overlay>> {
+    let Some(ann_path) = record.input.files.first().map(|f| f.path.clone()) else { return Ok(None) };
+    let ann = annotations::read(&ann_path, ParseOptions::default())?;
+    let Some(track) = ann.track(tid) else { return Ok(None) };
+    let rpm: crate::track::methods::RpmSeries = record.rpm.iter().map(|r| ((r.track, r.k), r.rpm)).collect();
+    let truth = match record.input.files.iter().find(|f| f.path.ends_with("truth_rpm.csv")) {
+        Some(f) => Some(crate::eval::rpm_csv::read_truth(&f.path)?),
+        None => None,
+    };
+    let inputs = RpmInputs { rpm: (!record.rpm.is_empty()).then_some(&rpm), rotor_rpm: None, true_rpm: truth.as_ref() };
+    let h = HORIZONS[HORIZONS.len() - 1];
+    let segs = track.segments();
+    let Some((si, i)) = segs.iter().enumerate().find_map(|(si, s)| s.iter().position(|f| f.k == k).map(|i| (si, i))) else { return Ok(None) };
+    let c = centres(segs[si]);
+    if i < 4 || i + h >= c.len() {
+        return Ok(None);
+    }
+    let mut forecasts = Vec::new();
+    for (mi, &m) in methods.iter().enumerate() {
+        let Ok(motions) = forecast_track(m, cfg, track, &inputs) else { continue };
+        if let Some(Some(motion)) = motions.get(si).and_then(|s| s.get(i)) {
+            let pts = (1..=h).map(|s| motion.at(s as f64 * DT_S)).collect();
+            forecasts.push((m.name(), mi, pts));
+        }
+    }
+    let mut ov = Overlay { id: record.id.clone(), track: tid, k, past: c[i - 4..=i].to_vec(), future: c[i + 1..=i + h].to_vec(), forecasts, frame: None };
+    let dir = ann_path.parent().unwrap_or(Path::new("."));
+    if let Ok(seq) = Sequence::open(dir, which) {
+        ov.frame = event_frame(&seq, open, &ov, frame_time_us(k))?;
+    }
+    Ok(Some(ov))
+}
+
+fn bounds(ov: &Overlay) -> (f64, f64, f64, f64) {
+    let all = ov.past.iter().chain(&ov.future).chain(ov.forecasts.iter().flat_map(|f| &f.2));
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for p in all {
+        x0 = x0.min(p[0]);
+        y0 = y0.min(p[1]);
+        x1 = x1.max(p[0]);
+        y1 = y1.max(p[1]);
+    }
+    // Room around the paths for the drone itself; at least 240 × 160 px so a hover still shows.
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let (mut w, mut hh) = ((x1 - x0 + 120.0).max(240.0), (y1 - y0 + 120.0).max(160.0));
+    // The plot area's aspect, so that a pixel is square on the figure.
+    const ASPECT: f64 = 1.4;
+    if w / hh < ASPECT {
+        w = hh * ASPECT;
+    } else {
+        hh = w / ASPECT;
+    }
+    (cx - w / 2.0, cy - hh / 2.0, cx + w / 2.0, cy + hh / 2.0)
+}
+
+fn event_frame(seq: &Sequence, open: &crate::formats::OpenOptions, ov: &Overlay, t_k: i64) -> Result<Option<EventFrame>> {
+    let Some(mut src) = seq.open_events(open)? else { return Ok(None) };
+    let g = src.geometry();
+    let (bx0, by0, bx1, by1) = bounds(ov);
+    let x0 = bx0.max(0.0) as u32;
+    let y0 = by0.max(0.0) as u32;
+    let x1 = (bx1.max(0.0) as u32).min(g.width);
+    let y1 = (by1.max(0.0) as u32).min(g.height);
+    if x1 <= x0 || y1 <= y0 {
+        return Ok(None);
+    }
+    let (width, height) = (x1 - x0, y1 - y0);
+    let mut counts = vec![0u32; (width * height) as usize];
+    let t_from = t_k - 33_333;
+    let mut batch = EventBatch::with_capacity(DEFAULT_BATCH);
+    'read: while src.next_batch(&mut batch, DEFAULT_BATCH)? {
+        for e in batch.iter() {
+            if e.t > t_k {
+                break 'read;
+            }
+            let (x, y) = (u32::from(e.x), u32::from(e.y));
+            if e.t > t_from && x >= x0 && x < x1 && y >= y0 && y < y1 {
+                counts[((y - y0) * width + (x - x0)) as usize] += 1;
+            }
+        }
+    }
+    Ok(Some(EventFrame { x0, y0, width, height, counts }))
+}
+
+pub fn stage(set: &mut Staged, dir: &Path, ov: &Overlay, paths: &mut Vec<PathBuf>) -> Result<()> {
+    let stem = format!("overlay_{}_t{}_k{}", ov.id, ov.track, ov.k);
+    figure!(set, dir, stem, (1000, 760), paths, |root| draw(ov, &root));
+    Ok(())
+}
+
+fn draw<DB: DrawingBackend>(ov: &Overlay, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    root.fill(&WHITE).map_err(e2s)?;
+    let (x0, y0, x1, y1) = match &ov.frame {
+        Some(f) => (f.x0 as f64, f.y0 as f64, (f.x0 + f.width) as f64, (f.y0 + f.height) as f64),
+        None => bounds(ov),
+    };
+    let caption = format!("Sequence {}, track {}, frame {} (t = {:.2} s): 0.8 s forecasts", ov.id, ov.track, ov.k, frame_time_us(ov.k) as f64 * 1e-6);
+    // Image coordinates: y grows downwards, so the y range runs from bottom (y1) to top (y0).
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d(x0..x1, y1..y0)
+        .map_err(e2s)?;
+    chart.configure_mesh().disable_mesh().x_desc("x (px)").y_desc("y (px)").label_style(("sans-serif", 13)).draw().map_err(e2s)?;
+    if let Some(f) = &ov.frame {
+        let max = f.counts.iter().copied().max().unwrap_or(0).max(1) as f64;
+        let cells = f.counts.iter().enumerate().filter(|(_, &c)| c > 0).map(|(i, &c)| {
+            let (px, py) = ((i as u32 % f.width + f.x0) as f64, (i as u32 / f.width + f.y0) as f64);
+            // Square-root scale: a few hot propeller pixels must not wash out the body.
+            let v = 1.0 - (c as f64 / max).sqrt() * 0.85;
+            let g = (v * 255.0) as u8;
+            Rectangle::new([(px, py), (px + 1.0, py + 1.0)], RGBColor(g, g, g).filled())
+        });
+        chart.draw_series(cells).map_err(e2s)?;
+    }
+    let to = |v: &[[f64; 2]]| v.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
+    let past = to(&ov.past);
+    chart
+        .draw_series(LineSeries::new(past.clone(), RED.stroke_width(3)))
+        .map_err(e2s)?
+        .label("past (k−4…k)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(3)));
+    chart.draw_series(past.iter().map(|p| Circle::new(*p, 4, RED.filled()))).map_err(e2s)?;
+    let mut future = vec![*past.last().unwrap_or(&(0.0, 0.0))];
+    future.extend(to(&ov.future));
+    chart
+        .draw_series(LineSeries::new(future.clone(), BLACK.stroke_width(3)))
+        .map_err(e2s)?
+        .label("true future (0.8 s)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3)));
+    chart.draw_series(future.iter().skip(1).map(|p| Circle::new(*p, 2, BLACK.filled()))).map_err(e2s)?;
+    for (name, mi, pts) in &ov.forecasts {
+        let c = colour(*mi);
+        let mut line = vec![*past.last().unwrap_or(&(0.0, 0.0))];
+        line.extend(to(pts));
+        let dash = 5 + 3 * (*mi as u32 % 4);
+        chart
+            .draw_series(DashedLineSeries::new(line.clone(), dash, 4, c.stroke_width(2)))
+            .map_err(e2s)?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        chart.draw_series(line.last().map(|p| TriangleMarker::new(*p, 6, c.filled()))).map_err(e2s)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e2s)?;
+    Ok(())
+}
