@@ -9,6 +9,7 @@ pub mod demo;
 pub mod eval;
 pub mod info;
 pub mod merge;
+pub mod plot;
 pub mod progress;
 pub mod rpm;
 pub mod synth;
@@ -82,6 +83,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Combine the results folders of `eval --shard I/N --out DIR` into one evaluation.
     Merge(merge::MergeArgs),
+    /// Draw the figures of saved results (`eval --out DIR` folders).
+    Plot(plot::PlotArgs),
     /// Tune filter noise and RPM normalisation on a training split.
     Tune(tune::TuneArgs),
     /// Write a synthetic FRED-layout dataset with ground truth.
@@ -116,6 +119,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Rpm(a) => rpm::run(a, g),
         Command::Eval(a) => eval::run(a, g),
         Command::Merge(a) => merge::run(a, g),
+        Command::Plot(a) => plot::run(a, g),
         Command::Tune(a) => tune::run(a, g),
         Command::Synth(a) => synth::run(a, g),
         Command::Demo(a) => demo::run(a, g),
