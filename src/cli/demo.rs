@@ -84,6 +84,18 @@ pub fn run(args: DemoArgs, g: &GlobalOpts) -> Result<()> {
         file: EventFileArgs::default(),
     };
     super::eval::run(eval, g)?;
+    if keep {
+        // The paper's Figure 3 for the first sequence's jobs at three frames.
+        if let Some(s) = summary.sequences.first() {
+            let boxes = annotations::read(&s.dir.join("coordinates.txt"), ParseOptions::default())?;
+            let rpm_cfg = scene_config(&cfg.scene(s.id), &RpmConfig { per_rotor: true, ..RpmConfig::default() });
+            let mut src = formats::open(&s.dir.join("Event/events.raw"), &OpenOptions::default())?;
+            let dir = root.join("plots");
+            let mut set = crate::eval::output::Staged::default();
+            super::rpm::stage_heatmaps(src.as_mut(), &boxes, &rpm_cfg, RpmMethod::Paper, &[], &dir, &mut set, g)?;
+            set.commit()?;
+        }
+    }
     let total = start.elapsed().as_secs_f64();
     println!(
         "demo: {} sequences, {} events; generation {t_gen:.1} s, RPM {t_rpm:.1} s, total {total:.1} s (backend cpu)",
