@@ -1,7 +1,7 @@
 //! rotorcast: propeller RPM from event-camera recordings of drones, and trajectory
 //! forecasting with an RPM-modulated Kalman filter, on the FRED dataset.
 //!
-//! Data flow (DESIGN.md §2): [`formats`] decode files into [`events`] batches; [`fred`] parses
+//! Data flow (docs/method.md): [`formats`] decode files into [`events`] batches; [`fred`] parses
 //! annotations and finds sequence files; [`rpm`] builds jobs (track, frame, box, window) and
 //! estimates RPM; [`track`] runs the Kalman filters and forecasts; [`eval`] scores forecasts;
 //! [`synth`] makes scenes with ground truth; [`cli`] is the command-line front end.

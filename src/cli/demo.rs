@@ -189,7 +189,7 @@ fn rpm_against_truth(summary: &DatasetSummary, cfg: &DatasetConfig, quiet: bool)
     };
     let mut t = String::from("RPM against the generator's truth (mean rotor RPM per annotated frame)\n");
     t.push_str(&format!("{:<28} {:>10} {:>10} {:>11} {:>8}\n", "method", "median", "P90", "coverage", "frames"));
-    t.push_str(&line("paper (DESIGN.md §4)", &paper));
+    t.push_str(&line("paper (docs/method.md §2)", &paper));
     t.push_str(&line("refined", &refined));
     t.push_str(&line("paper, mean of rotor RPMs", &Accuracy::from_errors(rotor_mean, frames_paper)));
     t.push_str(&line("paper, each rotor (rotors)", &Accuracy::from_errors(rotor_each, rotors_total)));

@@ -1,4 +1,4 @@
-//! Command-line front end: one file per command (DESIGN.md §8).
+//! Command-line front end: one file per command (docs/method.md §6).
 
 use crate::error::{Error, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};

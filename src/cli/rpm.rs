@@ -1,5 +1,5 @@
 //! `rotorcast rpm`: RPM per (track, annotated frame) from an event file and its boxes
-//! (DESIGN.md §8). Writes `time_s,track_id,rpm,samples`, `rpm` empty when a job has no estimate.
+//! (docs/method.md §6). Writes `time_s,track_id,rpm,samples`, `rpm` empty when a job has no estimate.
 
 use super::GlobalOpts;
 use crate::error::{Error, Result};
@@ -31,7 +31,7 @@ pub struct RpmArgs {
     /// Output CSV, `-` for stdout.
     #[arg(long, default_value = "-")]
     pub out: String,
-    /// Estimator: `paper` (DESIGN.md §4, default) or `refined` (adds a `confidence` column).
+    /// Estimator: `paper` (docs/method.md §2, default) or `refined` (adds a `confidence` column).
     #[arg(long, value_enum, default_value_t = RpmMethod::Paper)]
     pub rpm_method: RpmMethod,
     /// Also estimate each rotor's RPM (adds per-rotor columns).

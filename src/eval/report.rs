@@ -23,7 +23,7 @@ pub fn paper_row(m: Method) -> Option<[f64; 4]> {
     }
 }
 
-/// Horizon label in seconds as DESIGN.md §8 writes it ("0.4", "0.8").
+/// Horizon label in seconds as docs/method.md §6 writes it ("0.4", "0.8").
 pub fn horizon_label(h: usize) -> String {
     format!("{:.1}", h as f64 * DT_S)
 }
@@ -119,7 +119,7 @@ fn horizon_json(h: &HorizonSummary) -> Value {
     })
 }
 
-/// JSON per DESIGN.md §8, plus quartiles, the bootstrap, unavailability, timings and config.
+/// JSON per docs/method.md §6, plus quartiles, the bootstrap, unavailability, timings and config.
 pub fn json(ev: &Evaluation) -> Value {
     let mut methods = Map::new();
     for m in &ev.methods {

@@ -86,7 +86,7 @@ impl SequenceResult {
     }
 }
 
-/// Score `methods` on one sequence, on the windows of DESIGN.md §6 at both horizons.
+/// Score `methods` on one sequence, on the windows of docs/method.md §4 at both horizons.
 pub fn score_sequence(input: &SequenceInput, methods: &[Method], cfg: &TrackConfig) -> Result<SequenceResult> {
     let ann = &input.annotations;
     let inputs = input.inputs();

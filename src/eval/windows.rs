@@ -1,4 +1,4 @@
-//! Window selection (DESIGN.md §6): frame k of a segment is a window for horizon H when frames
+//! Window selection (docs/method.md §4): frame k of a segment is a window for horizon H when frames
 //! `k−4 … k` and `k+1 … k+H` are all in the segment. Every method is scored on exactly these.
 
 use crate::fred::annotations::Annotations;

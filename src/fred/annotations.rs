@@ -4,7 +4,7 @@
 //! pixels (top-left, bottom-right), an integer id that older files write as `1.0`, and a drone
 //! model string. Four fields mean one drone with id 0; five mean no class. CRLF line ends and
 //! blank lines are accepted. Two lines with the same id and frame index: the later one wins, and
-//! the replacement is counted (DESIGN.md §3). A line that does not parse is an error naming the
+//! the replacement is counted (docs/method.md §1). A line that does not parse is an error naming the
 //! file and line, unless the caller asks to skip bad lines; skipped lines are counted, never
 //! silently dropped.
 
