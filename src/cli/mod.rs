@@ -1,4 +1,4 @@
-//! Command-line front end: one file per command (docs/method.md §6).
+//! Command-line front end: one file per command (contract in docs/method.md §7).
 
 use crate::error::{Error, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -15,8 +15,11 @@ pub mod rpm;
 pub mod synth;
 pub mod tune;
 
+/// Shown under every command's help.
+pub const EXIT_CODES: &str = "Exit codes: 0 success; 1 runtime failure (an output could not be written); 2 bad usage or bad input (the message names the file and byte offset or line); 3 some sequences failed, the others were scored (eval, merge). A closed stdout (| head) ends quietly with 0.\nMethod, definitions and output schema: docs/method.md in the repository.";
+
 #[derive(Parser, Debug)]
-#[command(name = "rotorcast", version, about = "Drone propeller RPM from event cameras, and RPM-modulated Kalman forecasting on FRED")]
+#[command(name = "rotorcast", version, about = "Drone propeller RPM from event cameras, and RPM-modulated Kalman forecasting on FRED", after_help = EXIT_CODES)]
 pub struct Cli {
     #[command(flatten)]
     pub global: GlobalOpts,
@@ -27,15 +30,16 @@ pub struct Cli {
 /// Options every command takes.
 #[derive(Args, Clone, Debug)]
 pub struct GlobalOpts {
-    /// Where the RPM stages run. This version has the CPU path only: `auto` and `cpu` run there
+    /// Where the RPM stages run (rpm, eval, tune, demo, bench; other commands ignore it). This
+    /// version has the CPU path only: `auto` and `cpu` run there
     /// (and say so), `gpu` is refused.
-    #[arg(long, global = true, value_enum, default_value_t = Backend::Auto)]
+    #[arg(long, global = true, value_enum, default_value_t = Backend::Auto, help_heading = "Global options")]
     pub backend: Backend,
     /// Worker threads (default: all cores).
-    #[arg(long, global = true)]
+    #[arg(long, global = true, help_heading = "Global options")]
     pub threads: Option<usize>,
     /// No progress bars or notes on stderr.
-    #[arg(long, global = true)]
+    #[arg(long, global = true, help_heading = "Global options")]
     pub quiet: bool,
 }
 
@@ -74,24 +78,34 @@ pub enum Backend {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Format, geometry, event and trigger counts, time range and event rate of an event file.
+    #[command(after_help = EXIT_CODES)]
     Info(info::InfoArgs),
     /// Print events as `t,x,y,p` lines (t in µs after the time shift).
+    #[command(after_help = EXIT_CODES)]
     Decode(decode::DecodeArgs),
     /// RPM per (track, annotated frame) from events and boxes.
+    #[command(after_help = EXIT_CODES)]
     Rpm(rpm::RpmArgs),
     /// Score forecasting methods on FRED sequences (ADE/FDE at 0.4 s and 0.8 s).
+    #[command(after_help = EXIT_CODES)]
     Eval(eval::EvalArgs),
     /// Combine the results folders of `eval --shard I/N --out DIR` into one evaluation.
+    #[command(after_help = EXIT_CODES)]
     Merge(merge::MergeArgs),
     /// Draw the figures of saved results (`eval --out DIR` folders).
+    #[command(after_help = EXIT_CODES)]
     Plot(plot::PlotArgs),
     /// Tune filter noise and RPM normalisation on a training split.
+    #[command(after_help = EXIT_CODES)]
     Tune(tune::TuneArgs),
     /// Write a synthetic FRED-layout dataset with ground truth.
+    #[command(after_help = EXIT_CODES)]
     Synth(synth::SynthArgs),
     /// Generate a small synthetic dataset and run the full evaluation on it.
+    #[command(after_help = EXIT_CODES)]
     Demo(demo::DemoArgs),
     /// Throughput of decoding and RPM beside baselines measured in the same run.
+    #[command(after_help = EXIT_CODES)]
     Bench(bench::BenchArgs),
 }
 
