@@ -20,7 +20,7 @@ fn demo_generates_estimates_and_evaluates_every_method_on_the_same_windows() {
     assert!(stdout.contains("RPM against the generator's truth"), "{stdout}");
     let coverage: Vec<f64> = stdout
         .lines()
-        .filter(|l| l.starts_with("paper (DESIGN.md §4)") || l.starts_with("refined"))
+        .filter(|l| l.starts_with("paper (docs/method.md §2)") || l.starts_with("refined"))
         .map(|l| l.split('%').nth(2).unwrap().trim().parse().unwrap())
         .collect();
     assert_eq!(coverage.len(), 2, "{stdout}");

@@ -287,3 +287,32 @@ fn copy_dir(from: &Path, to: &Path) {
         }
     }
 }
+
+#[test]
+fn a_closed_stdout_ends_quietly_and_a_header_only_rpm_csv_leaves_rpm_methods_unavailable() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("data");
+    synth(&root, 2);
+    std::fs::write(root.join("1/rpm.csv"), "time_s,track_id,rpm,samples\n").unwrap();
+    // The reader goes away before eval prints its table (`rotorcast eval … | head -0`).
+    let mut child = bin()
+        .args(["--quiet", "eval", "--split", "all", "--methods", METHODS, "--fred"])
+        .arg(&root)
+        .arg("--json")
+        .arg(tmp.path().join("e.json"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.stderr.is_empty(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = json(&tmp.path().join("e.json"));
+    assert!(sequence(&v, "1")["unavailable"]["kalman-rpm"].is_string(), "{}", sequence(&v, "1"));
+    assert!(sequence(&v, "0")["methods"]["kalman-rpm"]["0.4"]["windows"].as_u64().unwrap() > 0);
+    // Without --quiet the header-only file is named in a warning.
+    let out = bin().args(["eval", "--split", "all", "--methods", METHODS, "--fred"]).arg(&root).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("1/rpm.csv has no RPM rows (header only)"), "{err}");
+}

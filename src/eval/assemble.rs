@@ -81,7 +81,6 @@ pub fn emit(ev: &mut Evaluation, out: &Outputs, seq_plots: Option<&crate::eval::
     let json_to_stdout = out.json.as_deref() == Some(Path::new("-"));
     let replaced: usize = ev.sequences.iter().map(|s| s.replaced).sum();
     let text = format!("{}Annotation lines replaced by a later line for the same frame: {replaced}\n", report::table(ev));
-    say(&text, json_to_stdout)?;
     let t = Instant::now();
     let mut set = Staged::default();
     if let Some(p) = &out.csv {
@@ -98,8 +97,9 @@ pub fn emit(ev: &mut Evaluation, out: &Outputs, seq_plots: Option<&crate::eval::
         set.add(p, &report::json_bytes(ev)?)?;
     }
     set.commit()?;
+    // Printed after the files are in place, so that a closed stdout (`| head`) loses nothing.
     let times: Vec<String> = ev.timings.iter().map(|(k, v)| format!("{k} {v:.3} s")).collect();
-    say(&format!("Time per stage: {}\n", times.join(", ")), json_to_stdout)
+    say(&format!("{text}Time per stage: {}\n", times.join(", ")), json_to_stdout)
 }
 
 fn say(text: &str, to_stderr: bool) -> Result<()> {

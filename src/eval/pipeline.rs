@@ -111,17 +111,24 @@ fn score(
     stages.load += t.elapsed().as_secs_f64();
     let cached = plan.rpm_override.map(Path::to_path_buf).or_else(|| files.rpm_csv.clone());
     info.rpm_source = "none".into();
+    let mut header_only = false;
     if let (Some(csv), Some(rpm)) = (&cached, &input.rpm) {
         info.rpm_source = csv.display().to_string();
+        header_only = rpm.is_empty();
         if plan.needs_rpm() {
-            if rpm.is_empty() {
-                warn(format!("sequence {id}: {} has no RPM rows (header only): RPM methods are scored with no RPM at any frame", csv.display()));
+            if header_only {
+                warn(format!("sequence {id}: {} has no RPM rows (header only): RPM methods unavailable there", csv.display()));
             } else {
                 warn(format!("sequence {id}: using cached RPM from {} (delete it to estimate from the events)", csv.display()));
             }
         }
     }
-    let wants_estimate = plan.needs_rpm() && (input.rpm.is_none() || (plan.per_rotor() && input.rotor_rpm.is_none()));
+    if header_only {
+        // No estimate at any frame would make kalman-rpm silently equal to kalman.
+        input.rpm = None;
+        input.rotor_rpm = None;
+    }
+    let wants_estimate = !header_only && plan.needs_rpm() && (input.rpm.is_none() || (plan.per_rotor() && input.rotor_rpm.is_none()));
     if wants_estimate && files.sequence.events.is_some() {
         let t = std::time::Instant::now();
         let estimated = dataset::estimate_rpm_with(&files.sequence, &input.annotations, plan.per_rotor(), &plan.open, progress);
