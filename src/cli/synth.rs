@@ -123,9 +123,12 @@ pub fn run(args: SynthArgs, g: &GlobalOpts) -> Result<()> {
         indicatif::ProgressBar::hidden()
     } else {
         let b = indicatif::ProgressBar::new(total_us / 1000);
-        if let Ok(style) = indicatif::ProgressStyle::with_template("synth {bar:40} {pos}/{len} ms simulated ({eta})") {
-            b.set_style(style);
+        let t = "synth [{bar:40}] {pos}/{len} ms simulated, {per_sec}, {elapsed} elapsed, ETA {eta}";
+        if let Ok(style) = indicatif::ProgressStyle::with_template(t) {
+            b.set_style(style.progress_chars("=> "));
         }
+        // Redrawn even between updates, so that a slow stretch never looks like a hang.
+        b.enable_steady_tick(std::time::Duration::from_millis(250));
         b
     };
     let start = Instant::now();
