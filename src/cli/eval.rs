@@ -350,7 +350,8 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
                 bar.finish("scored", r.input.events.map(|n| (n, r.input.events_per_s)));
                 r
             }
-            Err((e, info, key)) => {
+            Err(failed) => {
+                let pipeline::Failed { error: e, info, key } = *failed;
                 if args.fail_fast {
                     bar.done();
                     return Err(e);

@@ -77,8 +77,16 @@ pub fn key(plan: &Plan, inputs: &[InputFile]) -> Value {
     })
 }
 
-/// Score one sequence folder. `Err` carries the files found so far (for the record's
-/// provenance) with the error.
+/// A sequence that failed: the error, the inputs found so far (for the record's provenance)
+/// and its resume key.
+#[derive(Debug)]
+pub struct Failed {
+    pub error: Error,
+    pub info: InputInfo,
+    pub key: Value,
+}
+
+/// Score one sequence folder.
 pub fn run_sequence(
     id: &str,
     dir: &Path,
@@ -86,14 +94,15 @@ pub fn run_sequence(
     progress: &mut dyn FnMut(Progress),
     warn: Warn,
     stages: &mut Stages,
-) -> std::result::Result<Record, (Error, InputInfo, Value)> {
-    let files = dataset::find_files(dir, plan.which).map_err(|e| (e, InputInfo::default(), Value::Null))?;
-    let inputs = input_files(&files, plan.rpm_override).map_err(|e| (e, InputInfo::default(), Value::Null))?;
+) -> std::result::Result<Record, Box<Failed>> {
+    let early = |error| Box::new(Failed { error, info: InputInfo::default(), key: Value::Null });
+    let files = dataset::find_files(dir, plan.which).map_err(early)?;
+    let inputs = input_files(&files, plan.rpm_override).map_err(early)?;
     let key = key(plan, &inputs);
     let mut info = InputInfo { files: inputs, ..InputInfo::default() };
     match score(id, &files, plan, &mut info, progress, warn, stages) {
         Ok((result, rpm)) => Ok(Record::scored(key, info, &result, rpm)),
-        Err(e) => Err((e, info, key)),
+        Err(error) => Err(Box::new(Failed { error, info, key })),
     }
 }
 

@@ -9,12 +9,15 @@ use plotters::prelude::*;
 
 use super::{colour, e2s};
 
+/// A method's curve: its index in the run's list, its name, (seconds ahead, mean error).
+type Curve<'a> = (usize, &'a str, Vec<(f64, f64)>);
+
 pub fn draw<DB: DrawingBackend>(ev: &Evaluation, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
     root.fill(&WHITE).map_err(e2s)?;
     let (root, foot) = root.split_vertically(root.dim_in_pixel().1 - 30);
     let hi = HORIZONS.len() - 1;
     let h = HORIZONS[hi];
-    let curves: Vec<(usize, &str, Vec<(f64, f64)>)> = ev
+    let curves: Vec<Curve> = ev
         .methods
         .iter()
         .enumerate()
@@ -77,7 +80,7 @@ pub fn draw<DB: DrawingBackend>(ev: &Evaluation, root: &DrawingArea<DB, Shift>) 
 }
 
 /// Groups of methods whose curves agree within 0.5 % at every step.
-fn coinciding(curves: &[(usize, &str, Vec<(f64, f64)>)]) -> Vec<String> {
+fn coinciding(curves: &[Curve]) -> Vec<String> {
     let mut out = Vec::new();
     let mut used = vec![false; curves.len()];
     for a in 0..curves.len() {
