@@ -224,9 +224,10 @@ const FIXTURES: [&str; 5] = [
 
 /// Real files, every chunk size from one word up to several rounds' worth.
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn real_fixtures_decode_identically_for_every_chunk_size_and_thread_count() {
     for rel in FIXTURES {
-        let Some(path) = common::shared_fixture(rel) else { continue };
+        let path = common::shared_fixture(rel);
         let bytes = std::fs::read(&path).unwrap();
         let opts = OpenOptions::default();
         let want = sequential(&path, &bytes, &opts);
@@ -241,9 +242,10 @@ fn real_fixtures_decode_identically_for_every_chunk_size_and_thread_count() {
 /// Damaged real files: a truncated last word, and random bytes written over the payload
 /// (out-of-protocol words, wild time jumps). Same events and the same error.
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn damaged_fixtures_decode_identically() {
     for rel in FIXTURES {
-        let Some(path) = common::shared_fixture(rel) else { continue };
+        let path = common::shared_fixture(rel);
         let clean = std::fs::read(&path).unwrap();
         let mut cases = vec![clean[..clean.len() - 1].to_vec(), clean[..clean.len() / 2 + 3].to_vec()];
         let mut state = 0x2545_F491_4F6C_DD1Du64;
@@ -270,8 +272,9 @@ fn damaged_fixtures_decode_identically() {
 
 /// `open` (parallel) gives what `open_sequential` gives on a file, --geometry included.
 #[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn open_uses_the_parallel_reader_with_the_sequential_results() {
-    let Some(path) = common::shared_fixture("events/evk4_evt3.raw") else { return };
+    let path = common::shared_fixture("events/evk4_evt3.raw");
     for opts in [OpenOptions::default(), OpenOptions { geometry: Some(Geometry { width: 700, height: 400 }), ..OpenOptions::default() }] {
         let want = drain(formats::open_sequential(&path, &opts).unwrap().as_mut(), 1 << 17);
         let got = drain(formats::open(&path, &opts).unwrap().as_mut(), 1 << 17);

@@ -75,12 +75,28 @@ pub fn run(args: DemoArgs, g: &GlobalOpts) -> Result<()> {
         json: keep.then(|| root.join("eval.json")),
         csv: keep.then(|| root.join("eval.csv")),
         plots: keep.then(|| root.join("plots")),
+        out: keep.then(|| root.join("results")),
+        resume: false,
+        shard: None,
+        fail_fast: false,
         skip_missing: false,
         bootstrap: crate::eval::bootstrap::DEFAULT_RESAMPLES,
         seed: crate::eval::bootstrap::DEFAULT_SEED,
         file: EventFileArgs::default(),
     };
     super::eval::run(eval, g)?;
+    if keep {
+        // The paper's Figure 3 for the first sequence's jobs at three frames.
+        if let Some(s) = summary.sequences.first() {
+            let boxes = annotations::read(&s.dir.join("coordinates.txt"), ParseOptions::default())?;
+            let rpm_cfg = scene_config(&cfg.scene(s.id), &RpmConfig { per_rotor: true, ..RpmConfig::default() });
+            let mut src = formats::open(&s.dir.join("Event/events.raw"), &OpenOptions::default())?;
+            let dir = root.join("plots");
+            let mut set = crate::eval::output::Staged::default();
+            super::rpm::stage_heatmaps(src.as_mut(), &boxes, &rpm_cfg, RpmMethod::Paper, &[], &dir, &mut set, g)?;
+            set.commit()?;
+        }
+    }
     let total = start.elapsed().as_secs_f64();
     println!(
         "demo: {} sequences, {} events; generation {t_gen:.1} s, RPM {t_rpm:.1} s, total {total:.1} s ({})",
@@ -175,7 +191,7 @@ fn rpm_against_truth(summary: &DatasetSummary, cfg: &DatasetConfig, stages: &dyn
     };
     let mut t = String::from("RPM against the generator's truth (mean rotor RPM per annotated frame)\n");
     t.push_str(&format!("{:<28} {:>10} {:>10} {:>11} {:>8}\n", "method", "median", "P90", "coverage", "frames"));
-    t.push_str(&line("paper (DESIGN.md §4)", &paper));
+    t.push_str(&line("paper (docs/method.md §2)", &paper));
     t.push_str(&line("refined", &refined));
     t.push_str(&line("paper, mean of rotor RPMs", &Accuracy::from_errors(rotor_mean, frames_paper)));
     t.push_str(&line("paper, each rotor (rotors)", &Accuracy::from_errors(rotor_each, rotors_total)));
