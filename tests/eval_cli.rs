@@ -165,6 +165,6 @@ fn a_split_with_absent_sequences_names_the_first_or_skips_them_when_asked() {
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let ids: Vec<&str> = v["sequences"].as_array().unwrap().iter().map(|s| s["id"].as_str().unwrap()).collect();
     assert_eq!(ids, vec!["60", "230"]);
-    // Windows of the two files together: the sum of their own (DESIGN.md §6).
+    // Windows of the two files together: the sum of their own (docs/method.md §4).
     assert_eq!(v["methods"]["kalman"]["0.4"]["windows"].as_u64(), Some(3283 + 3467));
 }

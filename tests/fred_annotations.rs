@@ -11,7 +11,7 @@ fn load(name: &str) -> rotorcast::fred::annotations::Annotations {
 
 #[test]
 fn real_annotation_files_have_the_known_tracks_and_replacements() {
-    // (file, lines, tracks, replaced): line counts from `wc -l`, replacements from DESIGN.md §3.
+    // (file, lines, tracks, replaced): line counts from `wc -l`, replacements from docs/method.md §1.
     for (name, lines, tracks, replaced) in [
         ("seq0_coordinates.txt", 1790, 1, 1),
         ("seq60_coordinates.txt", 3655, 2, 0),

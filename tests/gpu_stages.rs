@@ -199,3 +199,25 @@ fn split_batches_and_cpu_fallbacks_give_the_cpu_rows() {
         assert_eq!(whole.timings().cpu_fallback_jobs, 1, "{method:?}: the long cell's job is rerun on the CPU");
     }
 }
+
+/// Counts far above 255 so that every byte of `threshold.wgsl`'s radix select matters (cells
+/// of 300, 1 000, 5 000 and 30 000 window events among small ones, blocks of equal counts), at
+/// percentiles whose rank falls inside those blocks; and a job of 70 000 events, which
+/// `pixel_scatter` places in three dispatch windows, beside small jobs.
+#[test]
+fn large_counts_and_multi_window_scatter_match_the_cpu() {
+    let Some(g) = gpu() else { return };
+    let p = params();
+    // `n` events alternating OFF/ON at one cell, spread over the window (times ≥ window start).
+    let burst = |cell: u32, n: u32, step: u32| -> Vec<JobEvent> { (0..n).map(|j| ev(p.window_start + 1 + j * step, cell, j % 2)).collect() };
+    let mut parts: Vec<Vec<JobEvent>> = vec![burst(0, 300, 300), burst(1, 300, 301), burst(2, 1000, 99), burst(3, 5000, 19), burst(4, 30_000, 3)];
+    parts.extend((5..40).map(|c| burst(c, 2 + c % 7, 2000)));
+    let counts = merged(parts);
+    // 70 000 events over 10 cells (7 000 each): three scatter windows of 32 768.
+    let big = merged((0..10).map(|c| (0..7000u32).map(|j| ev(1 + j * 17 + c, 20 + c, (j + c) % 2)).collect()).collect());
+    for percentile in [1, 50, 80, 88, 95, 100] {
+        let p = StageParams { percentile, ..params() };
+        let jobs = vec![(0, 0, 0, 0, vec![]), (10, 10, 7, 6, counts.clone()), (50, 50, 6, 6, big.clone()), (90, 90, 3, 3, wave(4, 1, 1000, 50))];
+        assert_stages_equal(g, &batch(p, jobs), percentile.min(60), 4);
+    }
+}

@@ -1,5 +1,5 @@
 //! The streaming job builder and the CPU stages against a direct transcription of
-//! DESIGN.md §4 (absolute times, per-pixel walks, full sort), on random nearly-sorted streams.
+//! docs/method.md §2 (absolute times, per-pixel walks, full sort), on random nearly-sorted streams.
 
 use proptest::prelude::*;
 use rotorcast::events::{Event, Geometry, VecSource};
@@ -8,7 +8,7 @@ use rotorcast::rpm::cpu::BinDivider;
 use rotorcast::rpm::{estimate_sequence, RpmConfig, RpmMethod};
 use std::path::Path;
 
-/// DESIGN.md §4 steps 1–3 for one job, from the whole stream.
+/// docs/method.md §2 steps 1–3 for one job, from the whole stream.
 fn reference(events: &[Event], (x0, y0, x1, y1): (u16, u16, u16, u16), t_k: i64) -> (Vec<u32>, u32, Vec<u32>) {
     let (w, h) = ((x1 - x0) as usize, (y1 - y0) as usize);
     let in_box = |e: &Event| e.x >= x0 && e.x < x1 && e.y >= y0 && e.y < y1;

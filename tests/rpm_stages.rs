@@ -1,5 +1,5 @@
 //! RPM stages on hand-built event streams whose frequency map, threshold, histogram and RPM
-//! are known by hand (DESIGN.md §4).
+//! are known by hand (docs/method.md §2).
 
 use rotorcast::events::{Event, EventBatch, Geometry, VecSource};
 use rotorcast::fred::annotations::{parse, Annotations, BBox, ParseOptions};

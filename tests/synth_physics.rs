@@ -106,7 +106,7 @@ fn trailing_edge_interval_is_the_blade_period_with_noise_jitter_and_drops() {
     let mut checked = 0;
     for &(ri, x, y) in &disc_pixels(&scene) {
         // Intervals between trailing edges: ON events that follow an OFF (the first ON of
-        // each burst). (DESIGN.md §4's estimator measures from the previous burst's *last* ON,
+        // each burst). (docs/method.md §2's estimator measures from the previous burst's *last* ON,
         // which is shorter by the burst's spread; that is the estimator's bias, not the scene's.)
         let mut prev = (0u8, None::<i64>);
         let mut deltas = Vec::new();

@@ -119,7 +119,7 @@ fn damped_motion_matches_its_closed_form_and_tends_to_the_polynomial() {
 #[test]
 fn velocity_measurement_uses_the_configured_baseline() {
     let c: Vec<[f64; 2]> = (0..10).map(|k| [k as f64 * k as f64, 0.0]).collect();
-    // One-frame difference (DESIGN.md §5) and the 4-frame one; clamped near the segment start.
+    // One-frame difference (docs/method.md §3) and the 4-frame one; clamped near the segment start.
     assert!((measurement(&c, 5, 1)[2] - (25.0 - 16.0) / DT_S).abs() < 1e-9);
     assert!((measurement(&c, 5, 4)[2] - (25.0 - 1.0) / (4.0 * DT_S)).abs() < 1e-9);
     assert!((measurement(&c, 2, 4)[2] - 4.0 / (2.0 * DT_S)).abs() < 1e-9);

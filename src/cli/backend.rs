@@ -60,9 +60,16 @@ fn looked_for() -> String {
 pub fn open_stages(g: &GlobalOpts) -> Result<Stages> {
     let stages = match g.backend {
         Backend::Cpu => Stages::Cpu(CpuStages),
-        Backend::Auto => match GpuStages::open(Need::Hardware)? {
-            Some(s) => Stages::Gpu(Box::new(s)),
-            None => Stages::Cpu(CpuStages),
+        Backend::Auto => match GpuStages::open(Need::Hardware) {
+            Ok(Some(s)) => Stages::Gpu(Box::new(s)),
+            Ok(None) => Stages::Cpu(CpuStages),
+            // `auto` promises a result: an adapter that fails to open leaves the CPU path.
+            Err(e) => {
+                if !g.quiet {
+                    eprintln!("rpm: {e}; using the CPU stages");
+                }
+                Stages::Cpu(CpuStages)
+            }
         },
         Backend::Gpu => match GpuStages::open(Need::Any)? {
             Some(s) => Stages::Gpu(Box::new(s)),

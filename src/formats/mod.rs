@@ -314,7 +314,9 @@ pub fn open_parallel<R: Read + Seek + Send + 'static>(
     let h = header::read_header(&mut r, path)?;
     let format = detect(path, &h)?;
     let shift = opts.shift();
-    fn boxed<D: parallel::SplitDecoder, R: Read + Seek + Send + 'static>(
+    let checks = (opts.strict, shift);
+    #[allow(clippy::too_many_arguments)] // the reader's parts, each passed once
+    fn boxed<D: parallel::SplitDecoder + 'static, R: Read + Seek + Send + 'static>(
         path: &Path,
         mut r: R,
         start: u64,
@@ -322,28 +324,31 @@ pub fn open_parallel<R: Read + Seek + Send + 'static>(
         d: D,
         chunk_bytes: usize,
         chunks: usize,
+        (strict, shift): (bool, TimeShift),
     ) -> Result<Box<dyn EventSource>> {
         r.seek(std::io::SeekFrom::Start(start)).map_err(|e| Error::read(path, e))?;
-        Ok(Box::new(parallel::ParallelReader::new(path, r, start, g, d, chunk_bytes, chunks)))
+        let reader = parallel::ParallelReader::new(path, r, start, g, d, chunk_bytes, chunks);
+        // The same damage checks as every other opened file.
+        Ok(Box::new(validate::Validated::new(Box::new(reader), path, strict, shift)))
     }
     match format {
         Format::Evt3 => {
             let g = need_geometry(path, header::raw_geometry(&h), opts)?;
-            boxed(path, r, h.len, g, evt3::Evt3Decoder::new(g, shift), chunk_bytes, chunks)
+            boxed(path, r, h.len, g, evt3::Evt3Decoder::new(g, shift), chunk_bytes, chunks, checks)
         }
         Format::Evt2 => {
             let g = need_geometry(path, header::raw_geometry(&h), opts)?;
-            boxed(path, r, h.len, g, evt2::Evt2Decoder::new(g, shift), chunk_bytes, chunks)
+            boxed(path, r, h.len, g, evt2::Evt2Decoder::new(g, shift), chunk_bytes, chunks, checks)
         }
         Format::Evt21 | Format::Evt21Legacy => {
             let g = need_geometry(path, header::raw_geometry(&h), opts)?;
             let d = evt21::Evt21Decoder::new(g, shift, format == Format::Evt21Legacy);
-            boxed(path, r, h.len, g, d, chunk_bytes, chunks)
+            boxed(path, r, h.len, g, d, chunk_bytes, chunks, checks)
         }
         Format::Dat => {
             let g = need_geometry(path, header::dat_geometry(&h), opts)?;
             let start = dat::read_preamble(&mut r, path, h.len)?;
-            boxed(path, r, start, g, dat::DatDecoder::new(g, shift), chunk_bytes, chunks)
+            boxed(path, r, start, g, dat::DatDecoder::new(g, shift), chunk_bytes, chunks, checks)
         }
         Format::Hdf5 => Err(Error::unsupported(
             path,

@@ -46,6 +46,8 @@ struct Decoded {
     events: EventBatch,
     triggers: Vec<Trigger>,
     stats: DecodeStats,
+    /// File byte range the chunk's words came from (for the damage checks' byte offsets).
+    bytes: (u64, u64),
 }
 
 /// Decode all of `data` (whole words) from `d` into `out` (a recycled chunk: its buffers are
@@ -157,14 +159,18 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
                 ),
             ));
         }
+        let base = self.offset;
         self.offset += whole as u64;
         let chunks: Vec<&[u8]> = self.buf[..whole].chunks(self.chunk_bytes).collect();
+        let cb = self.chunk_bytes as u64;
+        let range = |i: usize| (base + i as u64 * cb, (base + (i as u64 + 1) * cb).min(base + whole as u64));
         let mut first = 0;
         // Not started yet (a summary cannot carry the state), or one thread (the summary pass
         // would only add work): decode serially.
         let serial = rayon::current_num_threads() == 1;
         while first < chunks.len() && (serial || !self.decoder.can_advance()) {
-            let out = decode_chunk(&mut self.decoder, chunks[first], self.spare.pop().unwrap_or_default());
+            let mut out = decode_chunk(&mut self.decoder, chunks[first], self.spare.pop().unwrap_or_default());
+            out.bytes = range(first);
             self.ready.push_back(out);
             first += 1;
         }
@@ -188,7 +194,8 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
             .with_max_len(1)
             .map(|((c, mut d), buf)| (decode_chunk(&mut d, c, buf), d))
             .collect();
-        for (out, d) in decoded {
+        for (k, (mut out, d)) in decoded.into_iter().enumerate() {
+            out.bytes = range(first + k);
             self.ready.push_back(out);
             // The last chunk's end state is the next round's start (decoded, so exact).
             self.decoder = d;
@@ -200,6 +207,7 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
         loop {
             if let Some(c) = self.ready.pop_front() {
                 self.stats.unknown_words += c.stats.unknown_words;
+                self.stats.invalid_words += c.stats.invalid_words;
                 self.stats.out_of_sensor += c.stats.out_of_sensor;
                 self.stats.time_wraps += c.stats.time_wraps;
                 self.triggers.extend_from_slice(&c.triggers);
@@ -264,5 +272,12 @@ impl<D: SplitDecoder, R: Read + Send> EventSource for ParallelReader<D, R> {
 
     fn stats(&self) -> DecodeStats {
         self.stats
+    }
+
+    /// Where the hand-out stands: interpolated inside the current chunk by events handed out.
+    fn byte_offset(&self) -> Option<u64> {
+        let (a, b) = self.cur.bytes;
+        let n = self.cur.events.len().max(1) as u64;
+        Some(a + (b - a) * self.pos.min(n as usize) as u64 / n)
     }
 }

@@ -180,8 +180,8 @@ impl Checker {
 }
 
 /// A source that checks what it hands out for damage (module docs).
-pub struct Validated {
-    inner: Box<dyn SeekableSource>,
+pub struct Validated<S: ?Sized = dyn SeekableSource> {
+    inner: Box<S>,
     path: PathBuf,
     strict: bool,
     shift: TimeShift,
@@ -189,8 +189,8 @@ pub struct Validated {
     start_checked: bool,
 }
 
-impl Validated {
-    pub fn new(inner: Box<dyn SeekableSource>, path: &Path, strict: bool, shift: TimeShift) -> Self {
+impl<S: EventSource + ?Sized> Validated<S> {
+    pub fn new(inner: Box<S>, path: &Path, strict: bool, shift: TimeShift) -> Self {
         Validated {
             inner,
             path: path.to_path_buf(),
@@ -222,7 +222,7 @@ impl Validated {
     }
 }
 
-impl EventSource for Validated {
+impl<S: EventSource + ?Sized> EventSource for Validated<S> {
     fn geometry(&self) -> Geometry {
         self.inner.geometry()
     }
@@ -263,7 +263,7 @@ impl EventSource for Validated {
     }
 }
 
-impl SeekableSource for Validated {
+impl<S: SeekableSource + ?Sized> SeekableSource for Validated<S> {
     fn format(&self) -> super::Format {
         self.inner.format()
     }

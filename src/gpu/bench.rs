@@ -80,9 +80,12 @@ pub fn run(input: &BenchInput, batches: &[JobBatch], gpu: &GpuStages, method: Rp
     }
     gpu.reset_timings();
     gpu.set_profile(true);
-    let profiled = time(gpu).map(|_| gpu.timings());
+    let profiled = time(gpu);
     gpu.set_profile(false);
-    let profiled = profiled?;
+    if Some(&profiled?.1) != reference.as_ref() {
+        return Err(Error::Runtime(format!("bench: profiled GPU rows differ from CPU rows on {}", gpu.adapter())));
+    }
+    let profiled = gpu.timings();
     Ok(StageFigure {
         method,
         events: input.events.len() as u64,

@@ -43,14 +43,44 @@ fn rank(t: wgpu::DeviceType, power: Option<wgpu::PowerPreference>) -> u8 {
     }
 }
 
+/// A Vulkan instance probes Wayland for surfaces, and libwayland prints "error:
+/// XDG_RUNTIME_DIR is invalid or not set" on every run of a headless machine (CI, a cluster
+/// node) where that variable is unset. This compute-only tool presents nothing, so it points
+/// the variable at the temporary folder once, before the first instance, where it is unset.
+fn quiet_surface_probe() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+            std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+        }
+    });
+}
+
+fn instance() -> wgpu::Instance {
+    quiet_surface_probe();
+    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle().with_env())
+}
+
 /// Every adapter this build can reach (after `WGPU_BACKEND`), described.
 pub fn list_adapters() -> Vec<String> {
     let instance =
-        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle().with_env());
+        instance();
     pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
         .iter()
         .map(|a| describe(&a.get_info()))
         .collect()
+}
+
+/// Compute shaders, 256-wide workgroups, 8 storage buffers per stage (what `burst_intervals`
+/// binds) and a few KiB of workgroup memory: an adapter without them (a GL adapter without
+/// compute, say) is passed over rather than failing later.
+fn can_run_the_kernels(a: &wgpu::Adapter) -> bool {
+    let l = a.limits();
+    a.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
+        && l.max_storage_buffers_per_shader_stage >= 8
+        && l.max_compute_invocations_per_workgroup >= 256
+        && l.max_compute_workgroup_size_x >= 256
+        && l.max_compute_workgroup_storage_size >= 4096
 }
 
 impl GpuDevice {
@@ -58,7 +88,7 @@ impl GpuDevice {
     /// decides whether that is an error); `Err` when an adapter was found but would not open.
     pub fn open(need: Need) -> Result<Option<GpuDevice>> {
         let instance =
-            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle().with_env());
+            instance();
         let wanted = std::env::var("WGPU_ADAPTER_NAME")
             .ok()
             .map(|s| s.to_lowercase());
@@ -71,7 +101,7 @@ impl GpuDevice {
                     let name_ok = wanted
                         .as_ref()
                         .is_none_or(|w| info.name.to_lowercase().contains(w));
-                    name_ok && (need == Need::Any || info.device_type != wgpu::DeviceType::Cpu)
+                    name_ok && (need == Need::Any || info.device_type != wgpu::DeviceType::Cpu) && can_run_the_kernels(a)
                 })
                 .collect();
         adapters.sort_by_key(|a| rank(a.get_info().device_type, power));

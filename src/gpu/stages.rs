@@ -371,10 +371,14 @@ impl GpuStages {
             }
             let (e, c) = (events + d.event_count as u64, cells + d.pixels() as u64);
             let jobs = (end - first + 1) as u64;
+            // What one readback copies into the staging buffer: τ, H and flags per job, the
+            // map, and the refined method's thresholds, counts and intervals.
+            let staging = jobs * (16 + 4 * bins + 4) + 4 * c + if method == RpmMethod::Refined { jobs * 20 + 16 * e } else { 0 } + 6 * 256;
             let fits = e * event_bytes <= cap
                 && c * 8 <= cap
                 && jobs * bins * 4 * rotors <= cap
-                && jobs * 16 <= cap;
+                && jobs * 32 <= cap
+                && staging <= self.dev.limits.max_buffer_size;
             if !fits {
                 break;
             }
@@ -687,21 +691,24 @@ impl GpuStages {
                     .zip(&counts)
                     .map(|(d, &n)| {
                         let at = 4 * d.event_offset as usize;
-                        let mut mine: Vec<[u32; 4]> = raw[at..at + 4 * n as usize]
+                        // A job has at most one interval per event: more is a broken readback.
+                        let region = (n <= d.event_count).then(|| raw.get(at..at + 4 * n as usize)).flatten();
+                        let region = region.ok_or_else(|| Error::Runtime(format!("gpu: read back {n} intervals for a job of {} events", d.event_count)))?;
+                        let mut mine: Vec<[u32; 4]> = region
                             .chunks_exact(4)
                             .map(|c| [c[0], c[1], c[2], c[3]])
                             .collect();
                         // The closing OFF's index in the job is the CPU walk's emission order.
                         mine.sort_unstable_by_key(|iv| iv[0]);
-                        mine.iter()
+                        Ok(mine.iter()
                             .map(|iv| Interval {
                                 t: iv[1] as f64 * 0.5,
                                 delta: iv[2] as f64 * 0.5,
                                 pixel: iv[3],
                             })
-                            .collect()
+                            .collect())
                     })
-                    .collect(),
+                    .collect::<Result<Vec<_>>>()?,
             );
         }
         Ok(out)
@@ -719,7 +726,7 @@ impl GpuStages {
         labels: &[u32],
         rotor_base: &[u32],
         n_rotors: usize,
-    ) -> Result<Vec<u32>> {
+    ) -> Result<(Vec<u32>, Vec<u32>)> {
         let (device, queue) = (&self.dev.device, &self.dev.queue);
         let cap = self.binding_cap();
         let map_len = labels.len();
@@ -765,13 +772,15 @@ impl GpuStages {
         }
         queue.submit([enc.finish()]);
         let compute = self.wait_timed()?;
-        let (mut got, readback) = self.read_back(&mut pool.staging, &[(hist, hist_b)])?;
+        // The flags still hold the stage pass's, so this is their union.
+        let (mut got, readback) = self.read_back(&mut pool.staging, &[(hist, hist_b), (too_long, u32s(n_jobs))])?;
         self.add_timings(|t| {
             t.upload += upload;
             t.compute += compute;
             t.readback += readback;
         });
-        Ok(got.pop().unwrap_or_default())
+        let flags = got.pop().unwrap_or_default();
+        Ok((got.pop().unwrap_or_default(), flags))
     }
 
     /// The group `range` of `batch`, rebased to start at its first job's events and cells.
@@ -871,11 +880,15 @@ impl GpuStages {
                     total,
                 )
             })?)
-            .map(|h| (h, base))
+            .map(|(h, flags)| (h, base, flags))
         } else {
             None
         };
         drop(pool);
+        let too_long: Vec<bool> = match &rotor_hist {
+            Some((_, _, flags)) => out.too_long.iter().zip(flags).map(|(&a, &b)| a | b != 0).collect(),
+            None => out.too_long.iter().map(|&a| a != 0).collect(),
+        };
         let bins = batch.params.bins as usize;
         let empty: Vec<Interval> = Vec::new();
         let rows = splits
@@ -883,7 +896,7 @@ impl GpuStages {
             .enumerate()
             .map(|(k, split)| {
                 let d = &jobs[k];
-                if out.too_long[k] != 0 {
+                if too_long[k] {
                     // A cell too long for one invocation's walk: the CPU stages give the row.
                     return rpm::process_job(
                         batch,
@@ -896,7 +909,7 @@ impl GpuStages {
                 let rotor_hists = rotor_hist
                     .as_ref()
                     .zip(split.as_ref())
-                    .map(|((h, base), sp)| {
+                    .map(|((h, base, _), sp)| {
                         let at = base[k] as usize * bins;
                         &h[at..at + sp.centres.len() * bins]
                     });
@@ -919,7 +932,7 @@ impl GpuStages {
                 )
             })
             .collect();
-        let fallback = out.too_long.iter().filter(|&&f| f != 0).count() as u64;
+        let fallback = too_long.iter().filter(|&&f| f).count() as u64;
         self.add_timings(|t| t.cpu_fallback_jobs += fallback);
         Ok(rows)
     }
@@ -967,17 +980,13 @@ impl GpuStages {
         if let Some(splits) = rotor_labels {
             let splits: Vec<Option<RotorSplit>> = splits.iter().cloned().map(Some).collect();
             let (labels, base, total) = Self::rotor_layout(&jobs, &splits);
-            out.rotor_hist = Some(self.scoped("running the rotor histograms", || {
-                self.pass_rotors(
-                    &mut pool,
-                    jobs.len(),
-                    events.len(),
-                    &batch.params,
-                    &labels,
-                    &base,
-                    total,
-                )
-            })?);
+            let (hist, flags) = self.scoped("running the rotor histograms", || {
+                self.pass_rotors(&mut pool, jobs.len(), events.len(), &batch.params, &labels, &base, total)
+            })?;
+            out.rotor_hist = Some(hist);
+            for (a, b) in out.too_long.iter_mut().zip(flags) {
+                *a |= b;
+            }
         }
         Ok(out)
     }

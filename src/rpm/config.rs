@@ -1,4 +1,4 @@
-//! Parameters of RPM estimation, with the paper's defaults (DESIGN.md §4): [`RpmConfig`], the
+//! Parameters of RPM estimation, with the paper's defaults (docs/method.md §2): [`RpmConfig`], the
 //! per-batch [`StageParams`] derived from it and the refined estimator's [`RefinedParams`].
 //! They live here, importing nothing else of `rpm`, so that the stage modules depend on this one
 //! and not on each other.
@@ -81,6 +81,9 @@ impl RpmConfig {
         let bad = |m: String| Err(Error::Usage(m));
         if !(1..=100).contains(&self.percentile) {
             return bad(format!("percentile {} is not in 1..=100", self.percentile));
+        }
+        if !(1..=100).contains(&self.refined.percentile) {
+            return bad(format!("refined percentile {} is not in 1..=100", self.refined.percentile));
         }
         if self.window_us <= 0 || self.bins == 0 || self.bin_us == 0 {
             return bad("window, bins and bin width must be positive".into());

@@ -1,6 +1,6 @@
 //! The per-job stages on the CPU: the reference (oracle) that GPU kernels of the same names
 //! mirror. Each stage is a loop over one job's events in the layout of [`super::jobs`]; the
-//! integer outputs (`F`, `τ`, `H`) are exactly DESIGN.md §4.
+//! integer outputs (`F`, `τ`, `H`) are exactly docs/method.md §2.
 
 use super::jobs::{JobEvent, StageParams};
 

@@ -1,5 +1,5 @@
 //! Jobs and job batches: one job per (track, annotated frame k), with its box and time span,
-//! built by streaming the events once in time order (DESIGN.md §4).
+//! built by streaming the events once in time order (docs/method.md §2).
 //!
 //! A [`JobBatch`] is laid out for upload as-is to a GPU: a job table of [`JobDesc`] rows and one
 //! contiguous array of [`JobEvent`]s, each job owning the slice `event_offset..+event_count`,

@@ -1,4 +1,4 @@
-//! Propeller RPM per (track, annotated frame): DESIGN.md §4.
+//! Propeller RPM per (track, annotated frame): docs/method.md §2.
 //!
 //! Events stream once through a [`jobs::JobBuilder`], which hands out batches of finished jobs
 //! (box, window, the job's events); the per-job stages of [`cpu`] (`freq_map`, `threshold`,
@@ -30,7 +30,7 @@ use rayon::prelude::*;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RpmMethod {
-    /// The paper's: histogram peak bin centre (DESIGN.md §4). Never changes.
+    /// The paper's: histogram peak bin centre (docs/method.md §2). Never changes.
     #[default]
     Paper,
     /// Burst-centre intervals at µs resolution per rotor: a harmonic-checked mode, then a

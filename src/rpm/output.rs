@@ -1,4 +1,4 @@
-//! The `rpm` command's CSV: `time_s,track_id,rpm,samples` (DESIGN.md §8), `rpm` empty when a job
+//! The `rpm` command's CSV: `time_s,track_id,rpm,samples` (docs/method.md §6), `rpm` empty when a job
 //! has no estimate. Extra columns appear only for extra options: `confidence` with the refined
 //! method, and with per-rotor output `rotors` then `rotor{i}_x,rotor{i}_y,rotor{i}_rpm,
 //! rotor{i}_samples` for i = 1..=k (empty where a job found fewer rotors).

@@ -1,4 +1,4 @@
-//! Step 4, the paper's estimator: histogram peak → period → RPM (DESIGN.md §4).
+//! Step 4, the paper's estimator: histogram peak → period → RPM (docs/method.md §2).
 
 use super::config::StageParams;
 

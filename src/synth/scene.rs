@@ -607,7 +607,7 @@ impl Scene {
     }
 
     /// Mean over rotors and over `(t0_s, t1_s]` of drone `i`'s RPM (1 ms steps): the truth to
-    /// compare with an estimator that averages over a window, e.g. DESIGN.md's 100 ms.
+    /// compare with an estimator that averages over a window, e.g. docs/method.md's 100 ms.
     pub fn window_mean_rpm(&self, i: usize, t0_s: f64, t1_s: f64) -> f64 {
         let d = &self.drones[i];
         let n = (((t1_s - t0_s) * 1000.0).round() as usize).max(1);

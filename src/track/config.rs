@@ -27,7 +27,7 @@ pub struct TrackConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct MeasureConfig {
     /// Frames over which the velocity measurement differences the centres, `≥ 1`
-    /// (1 = DESIGN.md §5's one-frame difference).
+    /// (1 = docs/method.md §3's one-frame difference).
     pub velocity_baseline: u32,
 }
 

@@ -1,8 +1,8 @@
 //! Linear Kalman filter on nalgebra static matrices, with the constant-velocity model of
-//! DESIGN.md §5 as its main use.
+//! docs/method.md §3 as its main use.
 //!
 //! The state has `N` components; every measurement is 4-dimensional (`cx, cy, vx, vy`), as
-//! DESIGN.md's full-state measurement prescribes. The update is in Joseph form
+//! docs/method.md's full-state measurement prescribes. The update is in Joseph form
 //! `P = (I − KH) P (I − KH)ᵀ + K R Kᵀ`, which stays positive semi-definite under round-off,
 //! and `P` is re-symmetrised after every predict and update so it never drifts.
 
@@ -84,7 +84,7 @@ pub fn cv_transition(dt: f64) -> Matrix4<f64> {
     f
 }
 
-/// Noise variances of DESIGN.md §5: `Q = diag(q_p, q_p, α_v q_v, α_v q_v)`,
+/// Noise variances of docs/method.md §3: `Q = diag(q_p, q_p, α_v q_v, α_v q_v)`,
 /// `R = diag(r_p, r_p, r_v, r_v)`; positions in px², velocities in (px/s)².
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -133,7 +133,7 @@ impl Noise {
     }
 }
 
-/// The constant-velocity filter of DESIGN.md §5: 4 states, identity measurement matrix,
+/// The constant-velocity filter of docs/method.md §3: 4 states, identity measurement matrix,
 /// `Q` scaled on its velocity block by `α_v` at every step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CvKalman {
@@ -166,7 +166,7 @@ impl CvKalman {
     }
 
     /// Roll the state `steps` frames forward with the transition model and no updates
-    /// (the forecast of DESIGN.md §5).
+    /// (the forecast of docs/method.md §3).
     pub fn rollout(&self, steps: usize) -> Vector4<f64> {
         let mut x = self.filter.x;
         for _ in 0..steps {

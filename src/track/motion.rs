@@ -6,7 +6,7 @@
 /// The forecast obeys `dv/dt = a − λ v` with `a` constant, so
 /// `p(t) = p + v·g(t) + a·(t − g(t))/λ` with `g(t) = (1 − e^{−λt})/λ`. With `λ = 0` this is
 /// exactly the polynomial `p + v t + a t²/2`, i.e. the constant-velocity rollout `F^h x` of
-/// DESIGN.md §5 when `a = 0`. `λ > 0` is forecast damping: velocity is trusted less the further
+/// docs/method.md §3 when `a = 0`. `λ > 0` is forecast damping: velocity is trusted less the further
 /// ahead (drones do not fly straight for long). A mixture of models (IMM) with one λ is the
 /// probability-weighted sum of their parameters, which is again one.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

@@ -1,6 +1,6 @@
 //! The forecasting methods and how they are run over a track's segments.
 //!
-//! Every method sees one segment at a time (a gap re-initialises it, DESIGN.md §5) and returns
+//! Every method sees one segment at a time (a gap re-initialises it, docs/method.md §3) and returns
 //! one `Option<Motion>` per frame of the segment: the forecast made at that frame, or `None` where
 //! it has too little history (frame 0 for the filters, frames 0–3 for `linear`). Window
 //! selection ([`crate::eval::windows`]) only asks for frames with 4 frames of history, where every
@@ -33,7 +33,7 @@ pub type RotorRpmSeries = BTreeMap<(u32, i64), Vec<f64>>;
 /// ground truth), which makes the methods that need it unavailable there, never zero.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct RpmInputs<'a> {
-    /// Estimated RPM (the paper's estimator, DESIGN.md §4).
+    /// Estimated RPM (the paper's estimator, docs/method.md §2).
     pub rpm: Option<&'a RpmSeries>,
     /// Estimated RPM per rotor.
     pub rotor_rpm: Option<&'a RotorRpmSeries>,
@@ -162,7 +162,7 @@ pub fn centres(frames: &[Frame]) -> Vec<[f64; 2]> {
 }
 
 /// The measurement at segment frame `i ≥ 1`: the centre and the finite-difference velocity over
-/// `b = min(baseline, i)` frames, `(c_i − c_{i−b})/(bΔt)`. `baseline = 1` is DESIGN.md §5's
+/// `b = min(baseline, i)` frames, `(c_i − c_{i−b})/(bΔt)`. `baseline = 1` is docs/method.md §3's
 /// one-frame difference; on hand-drawn whole-pixel boxes its noise is `√2·σ/Δt` (σ the centre
 /// noise), which a longer baseline divides by `b` (see [`crate::track::config::MeasureConfig`]).
 pub fn measurement(c: &[[f64; 2]], i: usize, baseline: usize) -> Vector4<f64> {
