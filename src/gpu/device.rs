@@ -72,7 +72,7 @@ pub fn list_adapters() -> Vec<String> {
 }
 
 /// Compute shaders, 256-wide workgroups, 8 storage buffers per stage (what `burst_intervals`
-/// binds) and a few KiB of workgroup memory: an adapter without them (a GL adapter without
+/// binds) and 16 KiB of workgroup memory (`pixel_sort`): an adapter without them (a GL adapter without
 /// compute, say) is passed over rather than failing later.
 fn can_run_the_kernels(a: &wgpu::Adapter) -> bool {
     let l = a.limits();
@@ -80,7 +80,7 @@ fn can_run_the_kernels(a: &wgpu::Adapter) -> bool {
         && l.max_storage_buffers_per_shader_stage >= 8
         && l.max_compute_invocations_per_workgroup >= 256
         && l.max_compute_workgroup_size_x >= 256
-        && l.max_compute_workgroup_storage_size >= 4096
+        && l.max_compute_workgroup_storage_size >= 16384
 }
 
 impl GpuDevice {
