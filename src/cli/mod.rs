@@ -18,7 +18,7 @@ pub mod synth;
 pub mod tune;
 
 /// Shown under every command's help.
-pub const EXIT_CODES: &str = "Exit codes: 0 success; 1 runtime failure (an output could not be written); 2 bad usage or bad input (the message names the file and byte offset or line); 3 some sequences failed, the others were scored (eval, merge). A closed stdout (| head) ends quietly with 0.\nMethod, definitions and output schema: docs/method.md in the repository.";
+pub const EXIT_CODES: &str = "Exit codes: 0 success; 1 runtime failure (an output could not be written, a GPU failed or --backend gpu found no adapter); 2 bad usage or bad input (the message names the file and byte offset or line); 3 some sequences failed, the others were scored (eval, merge). A closed stdout (| head) ends quietly with 0.\nMethod, definitions and output schema: docs/method.md in the repository.";
 
 #[derive(Parser, Debug)]
 #[command(name = "rotorcast", version, about = "Drone propeller RPM from event cameras, and RPM-modulated Kalman forecasting on FRED", after_help = EXIT_CODES)]
@@ -124,6 +124,7 @@ pub enum Command {
     #[command(after_help = EXIT_CODES)]
     Tune(tune::TuneArgs),
     /// Held-out figures: tune on each fold's training sequences, score the held-out ones.
+    #[command(after_help = EXIT_CODES)]
     Crossval(crossval::CrossvalArgs),
     /// Write a synthetic FRED-layout dataset with ground truth.
     #[command(after_help = EXIT_CODES)]
