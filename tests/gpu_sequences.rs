@@ -5,10 +5,9 @@
 mod gpu_common;
 
 use gpu_common::{assert_stages_equal, gpu};
-use rotorcast::events::{EventBatch, EventSource, VecSource};
+use rotorcast::events::{EventBatch, VecSource};
 use rotorcast::rpm::accuracy::{scene_annotations, scene_config};
-use rotorcast::rpm::jobs::{plan_jobs, JobBuilder};
-use rotorcast::rpm::{estimate_sequence_on, BatchStages, CpuStages, RpmConfig, RpmMethod};
+use rotorcast::rpm::{estimate_sequence_on, job_batches, BatchStages, CpuStages, RpmConfig, RpmMethod};
 use rotorcast::synth::{Scene, SceneConfig};
 use std::sync::OnceLock;
 
@@ -27,26 +26,12 @@ fn every_batch_of_a_six_drone_scene_matches_stage_by_stage() {
     let Some(g) = gpu() else { return };
     let (scene, events) = scene();
     let cfg = scene_config(scene, &RpmConfig { batch_events: 200_000, ..RpmConfig::default() });
-    let plan = plan_jobs(&scene_annotations(scene), scene.config.geometry, &cfg);
-    let mut builder = JobBuilder::new(plan, &cfg);
     let mut src = VecSource::new(scene.config.geometry, events.clone(), vec![]);
-    let mut buf = EventBatch::with_capacity(1 << 16);
-    let (mut batches, mut jobs) = (0, 0);
-    loop {
-        let more = src.next_batch(&mut buf, 1 << 16).unwrap();
-        if more {
-            builder.push(&buf);
-        } else {
-            builder.finish();
-        }
-        while let Some(b) = builder.take_batch(!more) {
-            assert_stages_equal(g, &b, cfg.refined.percentile, cfg.rotors);
-            (batches, jobs) = (batches + 1, jobs + b.len());
-        }
-        if !more {
-            break;
-        }
+    let all = job_batches(&mut src, &scene_annotations(scene), &cfg).unwrap();
+    for b in &all {
+        assert_stages_equal(g, b, cfg.refined.percentile, cfg.rotors);
     }
+    let (batches, jobs) = (all.len(), all.iter().map(|b| b.len()).sum::<usize>());
     assert!(batches >= 2, "the scene should fill several batches, got {batches}");
     assert_eq!(jobs, scene_annotations(scene).frame_count());
 }

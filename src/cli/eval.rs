@@ -49,15 +49,8 @@ pub struct EvalArgs {
     /// Filter and normalisation parameters (JSON written by `rotorcast tune`).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Write the results as JSON (`-` for stdout).
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Write per-sequence CSV here, and per-window CSV beside it as `<stem>.windows.csv`.
-    #[arg(long)]
-    pub csv: Option<PathBuf>,
-    /// Write the figures (PNG and SVG) into this folder.
-    #[arg(long)]
-    pub plots: Option<PathBuf>,
+    #[command(flatten)]
+    pub outputs: Outputs,
     /// Results folder: each sequence's scores, RPM rows and inputs are written here as it
     /// finishes (`sequences/<id>.json`, atomically), with `run.json` describing the run.
     #[arg(long, value_name = "DIR")]
@@ -296,7 +289,7 @@ fn event_bytes(dir: &Path) -> Option<u64> {
 pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     let methods = Method::parse_list(&args.methods).map_err(|e| Error::Usage(format!("--methods: {e}")))?;
     let cfg = read_config(args.config.as_deref())?;
-    let outputs = Outputs { json: args.json.clone(), csv: args.csv.clone(), plots: args.plots.clone() };
+    let outputs = args.outputs.clone();
     outputs.check()?;
     if args.resume && args.out.is_none() {
         return Err(Error::Usage("--resume needs --out DIR (the results folder of the run to resume)".into()));

@@ -19,15 +19,8 @@ pub struct MergeArgs {
     /// Results folders (`eval --out DIR`), one per shard, in any order.
     #[arg(required = true, value_name = "DIR")]
     pub dirs: Vec<PathBuf>,
-    /// Write the merged results as JSON (`-` for stdout).
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Write the merged per-sequence CSV (and `<stem>.windows.csv` beside it).
-    #[arg(long)]
-    pub csv: Option<PathBuf>,
-    /// Write the figures (PNG and SVG) into this folder.
-    #[arg(long)]
-    pub plots: Option<PathBuf>,
+    #[command(flatten)]
+    pub outputs: Outputs,
 }
 
 /// The shard folders' runs must be shares of one run: same split, methods, configuration and
@@ -72,7 +65,7 @@ pub fn collect(dirs: &[PathBuf]) -> Result<(Manifest, Vec<Record>)> {
 }
 
 pub fn run(args: MergeArgs, _g: &GlobalOpts) -> Result<()> {
-    let outputs = Outputs { json: args.json.clone(), csv: args.csv.clone(), plots: args.plots.clone() };
+    let outputs = args.outputs.clone();
     outputs.check()?;
     let t = Instant::now();
     let (m, records) = collect(&args.dirs)?;

@@ -47,11 +47,17 @@ pub fn evaluation(f: Finished) -> Result<Evaluation> {
     Ok(Evaluation { split: f.split, sequences: results, methods, timings, config: f.config, failed, provenance })
 }
 
-/// Where the reports go (`--json`, `--csv`, `--plots`).
-#[derive(Clone, Debug, Default)]
+/// Where the reports go (`--json`, `--csv`, `--plots`; the same options on `eval` and `merge`).
+#[derive(Clone, Debug, Default, clap::Args)]
 pub struct Outputs {
+    /// Write the results as JSON (`-` for stdout).
+    #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Write per-sequence CSV here, and per-window CSV beside it as `<stem>.windows.csv`.
+    #[arg(long)]
     pub csv: Option<PathBuf>,
+    /// Write the figures (PNG and SVG) into this folder.
+    #[arg(long)]
     pub plots: Option<PathBuf>,
 }
 

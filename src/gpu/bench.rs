@@ -5,33 +5,15 @@
 
 use super::stages::{GpuStages, GpuTimings};
 use crate::error::{Error, Result};
-use crate::events::{EventSource, VecSource};
+use crate::events::VecSource;
 use crate::rpm::bench::BenchInput;
-use crate::rpm::jobs::{plan_jobs, JobBuilder};
 use crate::rpm::{BatchStages, CpuStages, JobBatch, RpmMethod};
 use std::time::Instant;
 
 /// Every job batch of the bench input, as the job builder hands them out.
 pub fn build_batches(input: &BenchInput) -> Result<Vec<JobBatch>> {
-    let plan = plan_jobs(&input.annotations, input.scene.config.geometry, &input.config);
-    let mut builder = JobBuilder::new(plan, &input.config);
     let mut src = VecSource::new(input.scene.config.geometry, input.events.clone(), vec![]);
-    let mut buf = crate::events::EventBatch::with_capacity(crate::events::DEFAULT_BATCH);
-    let mut out = Vec::new();
-    loop {
-        let more = src.next_batch(&mut buf, crate::events::DEFAULT_BATCH)?;
-        if more {
-            builder.push(&buf);
-        } else {
-            builder.finish();
-        }
-        while let Some(b) = builder.take_batch(!more) {
-            out.push(b);
-        }
-        if !more {
-            return Ok(out);
-        }
-    }
+    crate::rpm::job_batches(&mut src, &input.annotations, &input.config)
 }
 
 /// One measured setting of the stages alone.

@@ -31,4 +31,4 @@ pub mod shaders;
 pub mod stages;
 
 pub use device::{describe, GpuDevice, Need};
-pub use stages::{DebugOutputs, GpuStages, GpuTimings, Kernel};
+pub use stages::{GroupOutputs, GpuStages, GpuTimings, Kernel};

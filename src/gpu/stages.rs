@@ -109,7 +109,7 @@ impl GpuTimings {
 /// Everything one group's stages produce, in the group's layout (for the finishing step, and
 /// for the tests that compare each stage with its CPU mirror).
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct DebugOutputs {
+pub struct GroupOutputs {
     /// Per job `[|A|, τ, |P|, ΣF]`.
     pub thr: Vec<[u32; 4]>,
     /// Per job `bins` cells.
@@ -491,7 +491,7 @@ impl GpuStages {
         events: &[JobEvent],
         params: &StageParams,
         want: Want,
-    ) -> Result<DebugOutputs> {
+    ) -> Result<GroupOutputs> {
         let (device, queue) = (&self.dev.device, &self.dev.queue);
         let cap = self.binding_cap();
         let n_jobs = jobs.len();
@@ -669,7 +669,7 @@ impl GpuStages {
                 .map(|c| [c[0], c[1], c[2], c[3]])
                 .collect::<Vec<_>>()
         };
-        let mut out = DebugOutputs {
+        let mut out = GroupOutputs {
             thr: quads(take()),
             hist: take(),
             too_long: take(),
@@ -946,9 +946,9 @@ impl GpuStages {
         batch: &JobBatch,
         refined_percentile: Option<u32>,
         rotor_labels: Option<&[RotorSplit]>,
-    ) -> Result<DebugOutputs> {
+    ) -> Result<GroupOutputs> {
         if batch.is_empty() {
-            return Ok(DebugOutputs::default());
+            return Ok(GroupOutputs::default());
         }
         let cfg = RpmConfig {
             per_rotor: rotor_labels.is_some(),

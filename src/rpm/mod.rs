@@ -327,6 +327,31 @@ pub fn estimate_sequence_with(
     estimate_sequence_on(&CpuStages, source, annotations, cfg, method, progress)
 }
 
+/// Every job batch of a source, in the order the builder hands them out, all in memory (for
+/// benches and tests that time or compare the stages alone).
+pub fn job_batches(source: &mut dyn EventSource, annotations: &Annotations, cfg: &RpmConfig) -> Result<Vec<JobBatch>> {
+    cfg.validate()?;
+    let plan = jobs::plan_jobs(annotations, source.geometry(), cfg);
+    jobs::check_plan(&plan)?;
+    let mut builder = JobBuilder::new(plan, cfg);
+    let mut events = EventBatch::with_capacity(DEFAULT_BATCH);
+    let mut out = Vec::new();
+    loop {
+        let more = read_batch(source, &mut events)?;
+        if more {
+            builder.push(&events);
+        } else {
+            builder.finish();
+        }
+        while let Some(b) = builder.take_batch(!more) {
+            out.push(b);
+        }
+        if !more {
+            return Ok(out);
+        }
+    }
+}
+
 /// [`estimate_sequence_with`] on the given stages (CPU or GPU).
 ///
 /// Reading and job building of the next events overlap with the previous batch's stages.
