@@ -85,3 +85,45 @@ fn backend_cpu_and_auto_name_the_path_they_ran() {
         }
     }
 }
+
+#[path = "common/mod.rs"]
+mod common;
+
+/// A real recording (the EVK4 EVT 3.0 fixture, its first 1.3 s) with a whole-sensor box and a
+/// centred box at every frame (40 frames; whole-sensor jobs are slow on lavapipe): the GPU writes the CPU's CSV byte for byte for both
+/// methods, with and without rotors.
+#[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+fn gpu_and_cpu_agree_on_a_real_recording_with_a_whole_sensor_box() {
+    let events = common::shared_fixture("events/evk4_evt3.raw");
+    let Some(_) = gpu_common::gpu() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let boxes = dir.path().join("coordinates.txt");
+    let lines: String = (0..40)
+        .map(|k| {
+            let t = k as f64 * 0.033333;
+            format!("{t:.6}: 0, 0, 1280, 720, 1, full\n{t:.6}: 320, 180, 960, 540, 2, centre\n")
+        })
+        .collect();
+    std::fs::write(&boxes, lines).unwrap();
+    for method in ["paper", "refined"] {
+        for per_rotor in [false, true] {
+            let mut csv = Vec::new();
+            for backend in ["cpu", "gpu"] {
+                let out = dir.path().join(format!("{method}-{per_rotor}-{backend}.csv"));
+                let mut args = vec!["--quiet", "--backend", backend, "rpm", "--events", events.to_str().unwrap(), "--boxes", boxes.to_str().unwrap(), "--rpm-method", method, "--out", out.to_str().unwrap()];
+                if per_rotor {
+                    args.push("--per-rotor");
+                }
+                let o = rotorcast(&args, &[]);
+                assert!(o.status.success(), "{backend} {method}: {}", stderr(&o));
+                csv.push(std::fs::read_to_string(&out).unwrap());
+            }
+            let with_rpm = csv[0].lines().skip(1).filter(|l| l.split(',').nth(2).is_some_and(|v| !v.is_empty())).count();
+            assert_eq!(csv[0].lines().count(), 81, "{method}: a header and 80 rows");
+            // About half the jobs of the first 1.3 s have an estimate (40 of 80 when written).
+            assert!(with_rpm >= 30, "{method}: {with_rpm} rows with an RPM");
+            assert!(csv[0] == csv[1], "{method}, per_rotor {per_rotor}: GPU CSV differs from CPU CSV on the real recording");
+        }
+    }
+}
