@@ -89,8 +89,12 @@ fn track_buffers_do_not_grow_with_the_source_batch() {
     }
     let s = b.stats();
     assert_eq!((jobs, s.jobs), (600, 600));
-    // 4096 candidate slots per track plus what the boxes kept (a few hundred events each).
-    assert!(s.max_track_slots <= 100 * (4096 + 2000), "{} slots", s.max_track_slots);
+    // Each track holds whole chunks of 8192 events + 1024 candidate slots, here one chunk (a
+    // few hundred events each were kept), not one slot per batch event (131 072 per track).
+    assert!(s.max_track_kept < 100 * 2000, "{} kept", s.max_track_kept);
+    assert_eq!(s.max_live_tracks, 100);
+    assert_eq!(s.max_track_slots, 100 * jobs::CHUNK_SLOTS, "{} slots", s.max_track_slots);
+    assert!(s.max_track_slots <= s.max_track_kept + 3 * jobs::CHUNK_SLOTS * s.max_live_tracks);
 }
 
 /// Issue 12: map offsets (u32) of a batch wrapped past 2³² cells; batches now split first.

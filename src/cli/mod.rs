@@ -137,6 +137,34 @@ pub enum Command {
     Bench(bench::BenchArgs),
 }
 
+/// This process's peak resident memory in bytes (Linux `VmHWM`; `None` elsewhere).
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.trim_start_matches("VmHWM:").trim().trim_end_matches("kB").trim().parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// The job builder's memory figures and the process's peak RSS, for the bound in the README
+/// ("Memory bounds"): one `memory:` line on stderr.
+pub fn report_memory(command: &str, stats: &crate::rpm::BuildStats, quiet: bool) {
+    if quiet {
+        return;
+    }
+    let mb = |b: usize| b as f64 / 1e6;
+    let rss = peak_rss_bytes().map_or("unknown".to_string(), |b| format!("{:.1} MB", b as f64 / 1e6));
+    eprintln!(
+        "{command}: memory: track buffers kept at most {} events in {} slots ({:.1} MB) for at most {} live tracks; largest job {} candidates; batches up to {} slots ({:.1} MB); peak RSS {rss}",
+        stats.max_track_kept,
+        stats.max_track_slots,
+        mb(stats.max_track_slots * crate::rpm::jobs::TRACK_SLOT_BYTES),
+        stats.max_live_tracks,
+        stats.max_job_candidates,
+        stats.max_batch_slots,
+        mb(stats.max_batch_slots * std::mem::size_of::<crate::rpm::JobEvent>()),
+    );
+}
+
 pub fn run(cli: Cli) -> Result<()> {
     if let Some(n) = cli.global.threads {
         if n == 0 {

@@ -145,6 +145,7 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
             stats.late_events
         );
     }
+    super::report_memory("rpm", &stats, g.quiet);
     let columns = Columns {
         method: args.rpm_method,
         rotors: args.per_rotor.then_some(args.rotors),

@@ -168,41 +168,102 @@ pub struct BuildStats {
     pub jobs: u64,
     /// Most jobs collecting events at once.
     pub max_live_jobs: usize,
-    /// Most event slots held by the track buffers at once (kept events and candidate room,
-    /// all tracks): the builder's memory besides the batches is 16 bytes per slot.
+    /// Most events kept by the track buffers at once (all tracks): `K` of the README's bound.
+    pub max_track_kept: usize,
+    /// Most event slots allocated by the track buffers at once (whole chunks, all tracks): the
+    /// builder's memory besides the batches is [`TRACK_SLOT_BYTES`] per slot, and slots stay
+    /// within `max_track_kept + 3 × CHUNK_SLOTS × max_live_tracks` (each track: its kept
+    /// events, a partly dead first chunk, a partly filled last one and one spare).
     pub max_track_slots: usize,
+    /// Most tracks holding track-buffer memory at once (with live jobs or kept events).
+    pub max_live_tracks: usize,
+    /// Most event slots allocated by one job batch (its `events` capacity).
+    pub max_batch_slots: usize,
+    /// Most candidate events one job tested (its track's kept events over its span, ≥ the
+    /// events it took): `J` of the README's bound.
+    pub max_job_candidates: usize,
     /// Jobs whose box has more than [`MAX_JOB_PIXELS`] pixels, built as empty (see
     /// [`check_plan`], which rejects such plans up front).
     pub oversized_jobs: u64,
 }
 
-/// An event kept for a track: what a job of that track may take.
+/// An event kept for a track: what a job of that track may take. 12 bytes (the track buffers
+/// are the builder's largest memory): time and polarity share one word, `t << 1 | on`, with `t`
+/// clamped to ±[`KEPT_T_LIMIT`]; every job span lies far inside that (annotation times are at
+/// most 10¹² µs), so a clamped time is outside every span exactly as the true one was.
+#[repr(C, packed(4))]
 #[derive(Clone, Copy, Debug, Default)]
 struct Kept {
-    t: i64,
-    x: u16,
-    y: u16,
-    on: u32,
+    t_on: i64,
+    /// `x | y << 16`.
+    xy: u32,
+}
+
+/// Largest |time| a [`Kept`] stores as is, µs (2⁶¹, ≈ 73 000 years).
+const KEPT_T_LIMIT: i64 = 1 << 61;
+
+impl Kept {
+    #[inline]
+    fn new(t: i64, x: u16, y: u16, on: bool) -> Kept {
+        Kept { t_on: (t.clamp(-KEPT_T_LIMIT, KEPT_T_LIMIT) << 1) | on as i64, xy: x as u32 | (y as u32) << 16 }
+    }
+    #[inline]
+    fn t(self) -> i64 {
+        self.t_on >> 1
+    }
+    #[inline]
+    fn on(self) -> u32 {
+        (self.t_on & 1) as u32
+    }
+    #[inline]
+    fn x(self) -> u32 {
+        self.xy & 0xffff
+    }
+    #[inline]
+    fn y(self) -> u32 {
+        self.xy >> 16
+    }
 }
 
 /// Events inside the union box of one track's live jobs, in file order. Jobs of the track take
 /// their events from it when they finish, so each event is stored once per track however many
 /// of the track's (overlapping) windows contain it.
+///
+/// Storage is a queue of fixed-size chunks of [`CHUNK`] kept events (each with
+/// [`KEEP_STEP`] slots of candidate room behind it): kept events are never moved or
+/// reallocated, and the prefix no job needs goes a whole chunk at a time, so a track holds its
+/// live events plus at most two partly used chunks, whatever the stream.
 struct TrackBuf {
     /// Union box of this track's live jobs as (x0, y0, width, height); width 0 when none.
     rect: (u32, u32, u32, u32),
-    /// `events[..fill]` are kept; the rest is room for [`TrackBuf::keep_inside`]'s candidates.
-    events: Vec<Kept>,
+    /// Chunk `c` holds stream positions `base + c·CHUNK ..`; the last one is being filled.
+    chunks: std::collections::VecDeque<Box<[Kept]>>,
+    /// One emptied chunk kept for reuse (a track drops and starts a chunk about every frame).
+    spare: Option<Box<[Kept]>>,
+    /// Events kept: positions `base .. base + fill`.
     fill: usize,
-    /// Stream position of `events[0]` (positions count kept events since the start).
+    /// Stream position of the first slot of `chunks[0]` (positions count kept events).
     base: usize,
 }
 
+/// Kept events per track-buffer chunk.
+pub const CHUNK: usize = 1 << 13;
+
+/// Slots of one chunk: [`CHUNK`] events and the candidate room behind them.
+pub const CHUNK_SLOTS: usize = CHUNK + KEEP_STEP;
+
 impl TrackBuf {
+    fn new() -> TrackBuf {
+        TrackBuf { rect: (0, 0, 0, 0), chunks: Default::default(), spare: None, fill: 0, base: 0 }
+    }
+
+    /// Slots allocated (chunks and spare).
+    fn slots(&self) -> usize {
+        (self.chunks.len() + self.spare.is_some() as usize) * CHUNK_SLOTS
+    }
+
     /// Keep the events inside `rect` (events in file order), [`KEEP_STEP`] candidates at a
-    /// time: the room for candidates beyond the kept events stays `KEEP_STEP` slots whatever the
-    /// source's batch size (with one candidate slot per batch event, 100 tracks × a 128 k-event
-    /// batch × 16 bytes touched 200 MB).
+    /// time, so the room for candidates stays `KEEP_STEP` slots whatever the source's batch size.
     fn keep_inside(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
         for a in (0..t.len()).step_by(KEEP_STEP) {
             let b = (a + KEEP_STEP).min(t.len());
@@ -212,21 +273,122 @@ impl TrackBuf {
 
     fn keep_step(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
         let n = t.len();
-        if self.events.len() < self.fill + n {
-            self.events.resize(self.fill + n, Kept::default());
+        // The tail chunk always has room below CHUNK: the candidates fit in its slots.
+        let at = self.fill - self.chunks.len().saturating_sub(1) * CHUNK;
+        if self.chunks.is_empty() {
+            let c = self.new_chunk();
+            self.chunks.push_back(c);
         }
         let (x0, y0, w, h) = self.rect;
+        let tail = self.chunks.back_mut().expect("a chunk was just ensured");
+        let out = &mut tail[at..at + n];
         // Every candidate is stored and `fill` advances only when it belongs: no branch to
         // mispredict. Unsigned wrap-around makes each range test one comparison.
-        let out = &mut self.events[self.fill..self.fill + n];
         let mut fill = 0;
         for j in 0..n {
             let (xi, yi) = (x[j], y[j]);
             let inside = ((xi as u32).wrapping_sub(x0) < w) & ((yi as u32).wrapping_sub(y0) < h);
-            out[fill] = Kept { t: t[j], x: xi, y: yi, on: (p[j] != 0) as u32 };
+            out[fill] = Kept::new(t[j], xi, yi, p[j] != 0);
             fill += inside as usize;
         }
         self.fill += fill;
+        let end = at + fill;
+        if end >= CHUNK {
+            // The chunk is full: what ran past it starts the next one.
+            let mut next = self.new_chunk();
+            let tail = self.chunks.back().expect("the tail chunk");
+            next[..end - CHUNK].copy_from_slice(&tail[CHUNK..end]);
+            self.chunks.push_back(next);
+        }
+    }
+
+    fn new_chunk(&mut self) -> Box<[Kept]> {
+        self.spare.take().unwrap_or_else(|| vec![Kept::default(); CHUNK_SLOTS].into_boxed_slice())
+    }
+
+    /// Keep one event (the caller tested the box).
+    #[inline]
+    fn keep_one(&mut self, k: Kept) {
+        if self.chunks.is_empty() {
+            let c = self.new_chunk();
+            self.chunks.push_back(c);
+        }
+        let at = self.fill - (self.chunks.len() - 1) * CHUNK;
+        self.chunks.back_mut().expect("a chunk was just ensured")[at] = k;
+        self.fill += 1;
+        if at + 1 == CHUNK {
+            let c = self.new_chunk();
+            self.chunks.push_back(c);
+        }
+    }
+
+    /// The kept events at positions `from..to` (relative to `base`), chunk by chunk.
+    fn pieces(&self, from: usize, to: usize) -> impl Iterator<Item = &[Kept]> + '_ {
+        let (first, last) = (from / CHUNK, to.div_ceil(CHUNK));
+        (first..last.min(self.chunks.len())).map(move |c| {
+            let lo = from.max(c * CHUNK) - c * CHUNK;
+            let hi = to.min((c + 1) * CHUNK) - c * CHUNK;
+            &self.chunks[c][lo..hi]
+        })
+    }
+
+    /// Forget kept events before stream position `oldest`: whole chunks go (to the spare or
+    /// the allocator), nothing is copied.
+    fn drop_before(&mut self, oldest: usize) {
+        while self.chunks.len() > 1 && self.base + CHUNK <= oldest {
+            let c = self.chunks.pop_front().expect("more than one chunk");
+            self.spare.get_or_insert(c);
+            self.base += CHUNK;
+            self.fill -= CHUNK;
+        }
+        if self.rect.2 == 0 && oldest >= self.base + self.fill {
+            // No live job and nothing needed: the track holds no memory until it is back.
+            self.chunks.clear();
+            self.spare = None;
+            self.base += self.fill;
+            self.fill = 0;
+        }
+    }
+}
+
+/// Keep a segment's events (file order) in each of `tracks` whose box contains them, through
+/// a row index of the boxes: each event is tested against the boxes covering its row only, so
+/// the cost grows with the events and the boxes' rows, not with events × tracks.
+fn keep_by_rows(tracks: &mut [&mut TrackBuf], t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
+    let y_lo = tracks.iter().map(|tb| tb.rect.1).min().unwrap_or(0);
+    let y_hi = tracks.iter().map(|tb| tb.rect.1 + tb.rect.3).max().unwrap_or(0);
+    let rows = (y_hi - y_lo) as usize;
+    // Compressed rows: `index[start[r] .. start[r + 1]]` are the tracks covering row y_lo + r.
+    let mut start = vec![0u32; rows + 1];
+    for tb in tracks.iter() {
+        let r0 = (tb.rect.1 - y_lo) as usize;
+        for c in &mut start[r0 + 1..r0 + 1 + tb.rect.3 as usize] {
+            *c += 1;
+        }
+    }
+    for r in 0..rows {
+        start[r + 1] += start[r];
+    }
+    let mut cursor = start.clone();
+    let mut index = vec![0u32; start[rows] as usize];
+    for (k, tb) in tracks.iter().enumerate() {
+        let r0 = (tb.rect.1 - y_lo) as usize;
+        for c in &mut cursor[r0..r0 + tb.rect.3 as usize] {
+            index[*c as usize] = k as u32;
+            *c += 1;
+        }
+    }
+    for j in 0..t.len() {
+        let r = (y[j] as u32).wrapping_sub(y_lo) as usize;
+        if r >= rows {
+            continue;
+        }
+        for &k in &index[start[r] as usize..start[r + 1] as usize] {
+            let tb = &mut *tracks[k as usize];
+            if (x[j] as u32).wrapping_sub(tb.rect.0) < tb.rect.2 {
+                tb.keep_one(Kept::new(t[j], x[j], y[j], p[j] != 0));
+            }
+        }
     }
 }
 
@@ -288,8 +450,18 @@ const BATCH_JOBS: usize = 512;
 /// Event × track tests in a segment above which tracks take their events in parallel.
 const PAR_KEEP_WORK: usize = 1 << 15;
 
+/// Tracks with live boxes from which a segment's events are kept row by row
+/// ([`keep_by_rows`]) instead of track by track.
+const ROW_BIN_TRACKS: usize = 4;
+
+/// Candidates of a group of finishing jobs above which they take their events in parallel.
+const PAR_TAKE_WORK: usize = 1 << 14;
+
 /// Candidate events a track buffer takes at a time.
-const KEEP_STEP: usize = 4096;
+pub const KEEP_STEP: usize = 1024;
+
+/// Bytes of one track-buffer slot.
+pub const TRACK_SLOT_BYTES: usize = std::mem::size_of::<Kept>();
 
 /// Most pixels a job box may have: its local index `<< 1 | polarity` must fit a `u32`.
 pub const MAX_JOB_PIXELS: u64 = 1 << 31;
@@ -319,7 +491,7 @@ impl JobBuilder {
         let mut tracks = Vec::new();
         for j in &plan {
             track_index.entry(j.meta.track_id).or_insert_with(|| {
-                tracks.push(TrackBuf { rect: (0, 0, 0, 0), events: Vec::new(), fill: 0, base: 0 });
+                tracks.push(TrackBuf::new());
                 tracks.len() - 1
             });
         }
@@ -381,7 +553,15 @@ impl JobBuilder {
             // (the same events per track whatever the thread count).
             let (seg_t, seg_x, seg_y, seg_p) = (&t[i..end], &x[i..end], &y[i..end], &p[i..end]);
             let active = self.tracks.iter().filter(|tb| tb.rect.2 > 0).count();
-            if active >= 2 && (end - i) * active >= PAR_KEEP_WORK {
+            if active >= ROW_BIN_TRACKS {
+                // Many drones: each event meets only the boxes on its row. Groups of tracks
+                // scan the segment in parallel (each group's tracks get the same events).
+                use rayon::prelude::*;
+                let mut act: Vec<&mut TrackBuf> = self.tracks.iter_mut().filter(|tb| tb.rect.2 > 0).collect();
+                let groups = rayon::current_num_threads().clamp(1, active / ROW_BIN_TRACKS);
+                let size = active.div_ceil(groups);
+                act.par_chunks_mut(size).for_each(|g| keep_by_rows(g, seg_t, seg_x, seg_y, seg_p));
+            } else if active >= 2 && (end - i) * active >= PAR_KEEP_WORK {
                 use rayon::prelude::*;
                 self.tracks
                     .par_iter_mut()
@@ -392,8 +572,7 @@ impl JobBuilder {
                     tb.keep_inside(seg_t, seg_x, seg_y, seg_p);
                 }
             }
-            let slots = self.tracks.iter().map(|tb| tb.events.len()).sum();
-            self.stats.max_track_slots = self.stats.max_track_slots.max(slots);
+            self.note_track_memory();
             if end < n {
                 // `next_change > max_t`, so this event is the newest: it moves the live set.
                 self.max_t = t[end];
@@ -489,24 +668,38 @@ impl JobBuilder {
         (width, height)
     }
 
-    /// Take a finished job's events from its track buffer (box and span test), sort them by
-    /// time (stable: equal times keep file order) and append the job to the batch being built.
-    /// `taken`: the job's events already taken by [`take_events`] (parallel retiring).
-    fn retire(&mut self, job: LiveJob, (width, height): (u32, u32), taken: Option<&[JobEvent]>) {
-        let params = self.params;
-        let s = &job.spec;
-        let tb = &self.tracks[job.track];
-        let (from, to) = job.range_in(tb);
-        let n_cand = (to - from) as u64;
-        // The job's offsets into the batch's events and maps are u32: a batch that cannot take
-        // this job whole is sealed and a new one started.
-        if let Some(b) = &self.building {
-            let events_end = b.events.len() as u64 + n_cand;
-            let map_end = b.map_len as u64 + width as u64 * height as u64;
-            if !b.is_empty() && (events_end > u32::MAX as u64 || map_end > u32::MAX as u64) {
+    /// Retire finished jobs in plan order: each takes its events from its track buffer (box
+    /// and span test, sorted by time, stable) straight into the batch being built, in parallel
+    /// when there is enough work (disjoint slices, the same batches for any thread count).
+    fn retire_all(&mut self, jobs: Vec<LiveJob>) {
+        let mut group: Vec<(LiveJob, (u32, u32), usize)> = Vec::with_capacity(jobs.len());
+        let (mut events_end, mut map_end) = self.building.as_ref().map_or((0, 0), |b| (b.events.len() as u64, b.map_len as u64));
+        for job in jobs {
+            let dims = self.job_box(&job.spec);
+            let (from, to) = job.range_in(&self.tracks[job.track]);
+            let cand = to - from;
+            // Offsets into the batch's events and maps are u32: a batch that cannot take this
+            // job whole is sealed (after the jobs before it) and a new one started.
+            events_end += cand as u64;
+            map_end += dims.0 as u64 * dims.1 as u64;
+            let has_jobs = !group.is_empty() || self.building.as_ref().is_some_and(|b| !b.is_empty());
+            if has_jobs && (events_end > u32::MAX as u64 || map_end > u32::MAX as u64) {
+                self.append_group(std::mem::take(&mut group));
                 self.sealed.extend(self.building.take());
+                (events_end, map_end) = (cand as u64, dims.0 as u64 * dims.1 as u64);
             }
+            group.push((job, dims, cand));
         }
+        self.append_group(group);
+    }
+
+    /// Append jobs that fit the batch being built (u32 offsets checked by the caller).
+    fn append_group(&mut self, group: Vec<(LiveJob, (u32, u32), usize)>) {
+        if group.is_empty() {
+            return;
+        }
+        let params = self.params;
+        let batch_events = self.batch_events;
         let batch = self.building.get_or_insert_with(|| {
             let mut b = self.spare_batch.take().unwrap_or_default();
             b.params = params;
@@ -516,52 +709,62 @@ impl JobBuilder {
             b.map_len = 0;
             b
         });
-        let offset = batch.events.len();
-        match taken {
-            Some(ev) => batch.events.extend_from_slice(ev),
-            None => take_events(&job, width, height, tb, &mut batch.events),
+        let base = batch.events.len();
+        let total: usize = group.iter().map(|g| g.2).sum();
+        // Capacity is reserved exactly: one batch's worth up front, more only for a group that
+        // runs past it, so a batch holds at most `batch_events + J` slots (no doubling).
+        let need = base + total;
+        if batch.events.capacity() < need {
+            let want = need.max(batch_events.min(u32::MAX as usize));
+            batch.events.reserve_exact(want - batch.events.len());
         }
-        let count = batch.events.len() - offset;
-        batch.jobs.push(JobDesc {
-            x0: s.x0,
-            y0: s.y0,
-            width,
-            height,
-            event_offset: offset as u32,
-            event_count: count as u32,
-            map_offset: batch.map_len as u32,
-            _pad: 0,
-        });
-        batch.map_len += width as usize * height as usize;
-        batch.meta.push(job.spec.meta);
-        self.stats.jobs += 1;
-        self.stats.events_assigned += count as u64;
-    }
-
-    /// Retire finished jobs in plan order; several at once take their events in parallel
-    /// (read-only over the track buffers), then are appended in order: the same batches.
-    fn retire_all(&mut self, jobs: Vec<LiveJob>) {
-        let boxes: Vec<(u32, u32)> = jobs.iter().map(|j| self.job_box(&j.spec)).collect();
-        if jobs.len() < 2 {
-            for (job, b) in jobs.into_iter().zip(boxes) {
-                self.retire(job, b, None);
-            }
-            return;
+        batch.events.resize(need, JobEvent::default());
+        let mut slices: Vec<&mut [JobEvent]> = Vec::with_capacity(group.len());
+        let mut rest = &mut batch.events[base..need];
+        for g in &group {
+            let (mine, tail) = rest.split_at_mut(g.2);
+            slices.push(mine);
+            rest = tail;
         }
-        use rayon::prelude::*;
         let tracks = &self.tracks;
-        let taken: Vec<Vec<JobEvent>> = jobs
-            .par_iter()
-            .zip(&boxes)
-            .map(|(j, &(w, h))| {
-                let mut v = Vec::new();
-                take_events(j, w, h, &tracks[j.track], &mut v);
-                v
-            })
-            .collect();
-        for ((job, b), ev) in jobs.into_iter().zip(boxes).zip(taken) {
-            self.retire(job, b, Some(&ev));
+        let counts: Vec<usize> = if group.len() >= 2 && total >= PAR_TAKE_WORK {
+            use rayon::prelude::*;
+            group
+                .par_iter()
+                .zip(slices.into_par_iter())
+                .map(|((job, (w, h), _), dst)| take_events(job, *w, *h, &tracks[job.track], dst))
+                .collect()
+        } else {
+            group
+                .iter()
+                .zip(slices)
+                .map(|((job, (w, h), _), dst)| take_events(job, *w, *h, &tracks[job.track], dst))
+                .collect()
+        };
+        // Close the gaps the box and span tests left, in job order.
+        let (mut write, mut read) = (base, base);
+        for ((job, (width, height), cand), count) in group.into_iter().zip(counts) {
+            batch.events.copy_within(read..read + count, write);
+            batch.jobs.push(JobDesc {
+                x0: job.spec.x0,
+                y0: job.spec.y0,
+                width,
+                height,
+                event_offset: write as u32,
+                event_count: count as u32,
+                map_offset: batch.map_len as u32,
+                _pad: 0,
+            });
+            batch.map_len += width as usize * height as usize;
+            batch.meta.push(job.spec.meta);
+            self.stats.jobs += 1;
+            self.stats.events_assigned += count as u64;
+            self.stats.max_job_candidates = self.stats.max_job_candidates.max(cand);
+            write += count;
+            read += cand;
         }
+        batch.events.truncate(write);
+        self.stats.max_batch_slots = self.stats.max_batch_slots.max(batch.events.capacity());
     }
 
     /// The stream's newest time passed a job start or a job finish: update the live set, the
@@ -601,17 +804,20 @@ impl JobBuilder {
                 }
             }
             tb.rect = if u.2 > 0 { (u.0, u.1, u.2 - u.0, u.3 - u.1) } else { (0, 0, 0, 0) };
-            // Drop the prefix no live job needs once it is a quarter of the buffer: the buffer
-            // holds at most 4/3 of what live jobs need (at half, 2× of it: 100 drones' boxes
-            // then held ~450 MB), for at most 3 copies per dropped event.
-            let dead = oldest - tb.base;
-            if dead > 0 && 4 * dead >= tb.fill {
-                tb.events.copy_within(dead..tb.fill, 0);
-                tb.fill -= dead;
-                tb.base = oldest;
-            }
+            tb.drop_before(oldest);
         }
+        self.note_track_memory();
         self.next_change = self.compute_next_change();
+    }
+
+    /// Record the track buffers' current fill and capacity in the stats' maxima.
+    fn note_track_memory(&mut self) {
+        let (kept, slots, live) = self.tracks.iter().fold((0, 0, 0), |(k, s, n), tb| {
+            (k + tb.fill, s + tb.slots(), n + (tb.slots() > 0) as usize)
+        });
+        self.stats.max_track_kept = self.stats.max_track_kept.max(kept);
+        self.stats.max_live_tracks = self.stats.max_live_tracks.max(live);
+        self.stats.max_track_slots = self.stats.max_track_slots.max(slots);
     }
 
     /// The smallest newest-time at which the live set changes.
@@ -630,35 +836,35 @@ impl JobBuilder {
     }
 }
 
-/// Append a job's events to `out`: the candidates of its track buffer inside its box
-/// (`width × height` at the spec's origin) and span, job-relative, stably sorted by time.
-fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, out: &mut Vec<JobEvent>) {
+/// Write a job's events into `dst` (one slot per candidate) and return how many: the
+/// candidates of its track buffer inside its box (`width × height` at the spec's origin) and
+/// span, job-relative, stably sorted by time.
+fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, dst: &mut [JobEvent]) -> usize {
     let s = &job.spec;
-    let offset = out.len();
     let (from, to) = job.range_in(tb);
-    let cand = &tb.events[from..to];
+    let mut fill = 0;
     if width > 0 && height > 0 {
-        out.resize(offset + cand.len(), JobEvent::default());
-        let dst = &mut out[offset..];
         let span = (s.meta.t_k - job.t_lo) as u64;
-        let mut fill = 0;
         // Every candidate is written and `fill` advances only when it belongs: no branch to
         // mispredict. lx < width and ly < height with width·height ≤ 2³¹ (job_box) keep the
         // index `<< 1` inside u32.
-        for e in cand {
-            let (lx, ly) = ((e.x as u32).wrapping_sub(s.x0), (e.y as u32).wrapping_sub(s.y0));
-            let rel = e.t.wrapping_sub(job.t_lo) as u64;
-            let inside = (lx < width) & (ly < height) & (rel.wrapping_sub(1) < span);
-            dst[fill] = JobEvent {
-                t: rel as u32,
-                pixel: (ly.wrapping_mul(width).wrapping_add(lx) << 1) | e.on,
-            };
-            fill += inside as usize;
+        let dst = &mut dst[..to - from];
+        for piece in tb.pieces(from, to) {
+            for &e in piece {
+                let (lx, ly) = (e.x().wrapping_sub(s.x0), e.y().wrapping_sub(s.y0));
+                let rel = e.t().wrapping_sub(job.t_lo) as u64;
+                let inside = (lx < width) & (ly < height) & (rel.wrapping_sub(1) < span);
+                dst[fill] = JobEvent {
+                    t: rel as u32,
+                    pixel: (ly.wrapping_mul(width).wrapping_add(lx) << 1) | e.on(),
+                };
+                fill += inside as usize;
+            }
         }
-        out.truncate(offset + fill);
     }
-    let mine = &mut out[offset..];
+    let mine = &mut dst[..fill];
     if !mine.is_sorted_by_key(|e| e.t) {
         mine.sort_by_key(|e| e.t);
     }
+    fill
 }
