@@ -205,7 +205,13 @@ pub fn host_side(
     let mut more = source.next_batch(&mut cur, DEFAULT_BATCH)?;
     while more {
         if overlap {
-            let (m, ()) = rayon::join(|| source.next_batch(&mut next, DEFAULT_BATCH), || builder.push(&cur));
+            let (m, _) = rayon::join(
+                || source.next_batch(&mut next, DEFAULT_BATCH),
+                || {
+                    builder.push(&cur);
+                    builder.fill_batch()
+                },
+            );
             more = m?;
         } else {
             builder.push(&cur);

@@ -600,16 +600,32 @@ impl JobBuilder {
     /// A batch of finished jobs when enough have gathered (or any, with `force`). Finished
     /// jobs retire here, until the batch is full.
     pub fn take_batch(&mut self, force: bool) -> Option<JobBatch> {
+        if let Some(b) = self.sealed.pop_front() {
+            return Some(b);
+        }
+        if self.fill_batch() {
+            return self.building.take();
+        }
+        match &self.building {
+            Some(b) if force && !b.is_empty() => self.building.take(),
+            _ => None,
+        }
+    }
+
+    /// Retire finished jobs into the batch being built until it is full (true) or none are
+    /// left (false); a full batch waits for [`JobBuilder::take_batch`]. The streaming loops
+    /// call this beside the decoding of the next events, so retiring overlaps with reading.
+    pub fn fill_batch(&mut self) -> bool {
         loop {
-            if let Some(b) = self.sealed.pop_front() {
-                return Some(b);
+            if !self.sealed.is_empty() {
+                return true;
             }
             let (events, jobs) = self.building.as_ref().map_or((0, 0), |b| (b.events.len(), b.len()));
             if jobs > 0 && (events >= self.batch_events || jobs >= BATCH_JOBS) {
-                return self.building.take();
+                return true;
             }
             if self.finished.is_empty() {
-                break;
+                return false;
             }
             // The next jobs whose candidates fit the batch's room (at least one).
             let room = self.batch_events - events;
@@ -624,10 +640,6 @@ impl JobBuilder {
             }
             let group: Vec<LiveJob> = self.finished.drain(..n).collect();
             self.retire_all(group);
-        }
-        match &self.building {
-            Some(b) if force && !b.is_empty() => self.building.take(),
-            _ => None,
         }
     }
 

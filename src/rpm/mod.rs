@@ -386,7 +386,15 @@ pub fn estimate_sequence_on(
                         return Ok(Some(b));
                     }
                     if have_cur {
-                        let (more, ()) = rayon::join(|| read_batch(source, &mut next), || builder.push(&cur));
+                        // Decoding the next events overlaps with taking these and with
+                        // retiring the jobs they finish.
+                        let (more, _) = rayon::join(
+                            || read_batch(source, &mut next),
+                            || {
+                                builder.push(&cur);
+                                builder.fill_batch()
+                            },
+                        );
                         std::mem::swap(&mut cur, &mut next);
                         have_cur = more?;
                     } else {
