@@ -316,3 +316,48 @@ fn a_closed_stdout_ends_quietly_and_a_header_only_rpm_csv_leaves_rpm_methods_una
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("1/rpm.csv has no RPM rows (header only)"), "{err}");
 }
+
+/// Issue 12 (review): `tune` estimated RPM without the checks `eval` runs on what it read, so a
+/// damaged event file was used silently. Both now print the same `warning:` lines.
+#[test]
+fn tune_warns_about_damaged_events_as_eval_does() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("d");
+    synth(&root, 1);
+    // 256 KiB of random bytes in the middle of the events: time jumps, undefined words.
+    let ev = root.join("0/Event/events.raw");
+    let mut bytes = std::fs::read(&ev).unwrap();
+    let mid = bytes.len() / 2;
+    let mut x = 0x2545_F491u32;
+    for byte in &mut bytes[mid..mid + (256 << 10)] {
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        *byte = x as u8;
+    }
+    std::fs::write(&ev, &bytes).unwrap();
+    let ids = tmp.path().join("ids.txt");
+    std::fs::write(&ids, "0/\n").unwrap();
+    let warnings = |out: &Output| -> Vec<String> {
+        String::from_utf8_lossy(&out.stderr)
+            .lines()
+            .filter(|l| l.contains("warning:") && l.contains("sequence 0"))
+            .map(|l| l[l.find("sequence 0").unwrap()..].to_string())
+            .collect()
+    };
+    let tune = bin()
+        .args(["tune", "--rounds", "1", "--synthetic", "--fred"])
+        .arg(&root)
+        .arg("--split")
+        .arg(&ids)
+        .arg("--out")
+        .arg(tmp.path().join("cfg.json"))
+        .output()
+        .unwrap();
+    ok(&tune);
+    let eval = bin().args(["eval", "--methods", "kalman-rpm", "--sequence"]).arg(root.join("0")).output().unwrap();
+    ok(&eval);
+    let (wt, we) = (warnings(&tune), warnings(&eval));
+    assert!(wt.iter().any(|w| w.contains("events.raw") && w.contains("byte ")), "tune printed no damage warning: {wt:?}");
+    assert_eq!(wt, we, "tune and eval warn differently");
+}

@@ -198,6 +198,10 @@ pub fn estimate_missing_rpm(
             bar.finish("no RPM", None);
             continue;
         };
+        let path = seq.events.clone().unwrap_or_default();
+        for w in read.warnings(&s.id, &path, &s.annotations) {
+            bar.println(&format!("rotorcast: warning: {w}"));
+        }
         bar.finish("RPM estimated", Some((read.events, read.rate_per_s)));
         if s.rpm.is_none() {
             s.rpm = Some(rpm);

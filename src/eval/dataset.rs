@@ -163,6 +163,36 @@ pub struct EventsRead {
     pub damage: Option<crate::formats::validate::DamageReport>,
 }
 
+impl EventsRead {
+    /// The warnings a run prints about what was read from sequence `id`'s event file at
+    /// `path`: damaged data (`formats::validate`), events outside the sensor, and events that end
+    /// long before the annotations. `eval` and `tune` print the same ones.
+    pub fn warnings(&self, id: &str, path: &std::path::Path, annotations: &crate::fred::annotations::Annotations) -> Vec<String> {
+        let mut out = Vec::new();
+        if let Some(d) = self.damage.as_ref().filter(|d| d.is_damaged()) {
+            out.push(format!("sequence {id}: {}", d.warning(path)));
+        }
+        if self.out_of_sensor > self.events {
+            out.push(format!(
+                "sequence {id}: {} of {} events lie outside the sensor geometry and were dropped (wrong --geometry?)",
+                self.out_of_sensor,
+                self.out_of_sensor + self.events
+            ));
+        }
+        if let Some(t_last) = self.t_last_us {
+            let last_ann = annotations.tracks.iter().flat_map(|t| t.frames.last()).map(|f| crate::fred::annotations::frame_time_us(f.k)).max();
+            if let Some(a) = last_ann.filter(|&a| a > t_last + 1_000_000) {
+                out.push(format!(
+                    "sequence {id}: events end at {:.2} s, annotations at {:.2} s (truncated event file or wrong time shift?)",
+                    t_last as f64 * 1e-6,
+                    a as f64 * 1e-6
+                ));
+            }
+        }
+        out
+    }
+}
+
 /// RPM series from `rpm` rows.
 pub fn series_from_estimates(rows: &[RpmEstimate]) -> (RpmSeries, RotorRpmSeries) {
     let mut rpm = RpmSeries::new();

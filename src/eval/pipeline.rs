@@ -149,23 +149,12 @@ fn score(
                 info.events = Some(read.events);
                 info.events_per_s = read.rate_per_s;
                 info.rpm_source = "events".into();
+                let path = files.sequence.events.clone().unwrap_or_default();
+                for w in read.warnings(id, &path, &input.annotations) {
+                    warn(w);
+                }
                 if let Some(d) = read.damage.as_ref().filter(|d| d.is_damaged()) {
-                    let path = files.sequence.events.clone().unwrap_or_default();
-                    warn(format!("sequence {id}: {}", d.warning(&path)));
                     info.suspect = Some(d.describe());
-                }
-                if read.out_of_sensor > read.events {
-                    warn(format!("sequence {id}: {} of {} events lie outside the sensor geometry and were dropped (wrong --geometry?)", read.out_of_sensor, read.out_of_sensor + read.events));
-                }
-                if let Some(t_last) = read.t_last_us {
-                    let last_ann = input.annotations.tracks.iter().flat_map(|t| t.frames.last()).map(|f| crate::fred::annotations::frame_time_us(f.k)).max();
-                    if let Some(a) = last_ann.filter(|&a| a > t_last + 1_000_000) {
-                        warn(format!(
-                            "sequence {id}: events end at {:.2} s, annotations at {:.2} s (truncated event file or wrong time shift?)",
-                            t_last as f64 * 1e-6,
-                            a as f64 * 1e-6
-                        ));
-                    }
                 }
                 if input.rpm.is_none() {
                     input.rpm = Some(rpm);
