@@ -577,6 +577,7 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(miri, ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code")]
     fn fast_atan2_and_floor_match_std() {
         for i in 0..20_000 {
             let a = i as f64 * 0.000314159 * 2.0 - 3.1;
@@ -590,6 +591,7 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(miri, ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code")]
     fn body_distance_cache_changes_no_event() {
         let cfg = SceneConfig {
             geometry: Geometry { width: 320, height: 240 },
@@ -607,6 +609,7 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(miri, ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code")]
     fn events_are_time_sorted_and_inside_the_sensor() {
         let cfg = SceneConfig {
             geometry: Geometry { width: 200, height: 150 },

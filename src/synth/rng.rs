@@ -121,6 +121,7 @@ mod tests {
     use super::*;
 
     #[test]
+    #[cfg_attr(miri, ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code")]
     fn streams_are_reproducible_and_distinct() {
         let a: Vec<u64> = (0..4).map(|_| Rng::new(&[1, 2]).next_u64()).collect();
         assert!(a.windows(2).all(|w| w[0] == w[1]));
@@ -128,6 +129,7 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(miri, ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code")]
     fn poisson_and_normal_have_the_right_moments() {
         let mut r = Rng::new(&[7]);
         let n = 200_000;
