@@ -59,8 +59,11 @@ fn rpm_peak_rss_is_under_the_readme_bound_on_thirty_drones() {
     // Slots: each track's kept events in 8192-event chunks of 9216 slots, a partly filled
     // last chunk and one spare.
     assert!(slots <= 9.0 / 8.0 * kept + 2.0 * 9216.0 * drones, "{slots} slots for {kept} kept");
-    // The README's formula, in bytes, with T = 2, B = 131 072, C = 4, E ≤ 786 k (any file).
-    let (t, b, c, e, n) = (2.0, 131_072.0, 4.0, 786_432.0, 1_048_576.0);
+    // The README's formula, in bytes, with T = 2, B = 131 072, C = 4, and E the events of one
+    // 128 KiB chunk of this file (from its bytes per event, doubled for uneven chunks).
+    let file_bytes = std::fs::metadata(data.join("0/Event/events.raw")).unwrap().len() as f64;
+    let e = 2.0 * 131_072.0 / (file_bytes / events);
+    let (t, b, c, n) = (2.0, 131_072.0, 4.0, 1_048_576.0);
     let p0 = 32e6;
     let reading = c * 131_072.0 + (c + 1.0) * e * 13.0;
     let double_buffer = 2.0 * b * 13.0;
@@ -70,6 +73,7 @@ fn rpm_peak_rss_is_under_the_readme_bound_on_thirty_drones() {
     let scratch = t * 20.0 * 200.0 * 200.0;
     let rows = 300.0 * jobs;
     let bound_mb = (p0 + reading + double_buffer + tracks + batches + scratch + rows) / 1e6;
+    println!("peak RSS {rss_mb} MB, README bound {bound_mb:.1} MB (E = {e:.0})");
     assert!(rss_mb <= bound_mb, "peak RSS {rss_mb} MB over the README bound {bound_mb:.1} MB: {line}");
     // And the bound is not loose by orders of magnitude: the track buffers are resident.
     assert!(rss_mb >= 12.0 * kept / 1e6, "peak RSS {rss_mb} MB below the kept events' {} MB", 12.0 * kept / 1e6);

@@ -9,7 +9,7 @@ use proptest::prelude::*;
 use rotorcast::events::{Event, EventBatch, Geometry};
 use rotorcast::fred::annotations::{frame_time_us, Annotations, BBox, Frame, Track};
 use rotorcast::rpm::jobs::{self, pixel_box, JobEvent};
-use rotorcast::rpm::{JobBuilder, RpmConfig};
+use rotorcast::rpm::{BuildStats, JobBuilder, RpmConfig};
 use std::collections::BTreeMap;
 
 const G: Geometry = Geometry { width: 64, height: 48 };
@@ -42,11 +42,20 @@ fn reference(events: &[Event], ann: &Annotations, cfg: &RpmConfig) -> BTreeMap<(
 }
 
 fn built(events: &[Event], ann: &Annotations, cfg: &RpmConfig, push_size: usize) -> BTreeMap<(u32, i64), Vec<JobEvent>> {
+    built_with_stats(events, ann, cfg, push_size).0
+}
+
+/// The builder's jobs, checking that each comes once and all come in plan order (t_k, track).
+fn built_with_stats(events: &[Event], ann: &Annotations, cfg: &RpmConfig, push_size: usize) -> (BTreeMap<(u32, i64), Vec<JobEvent>>, BuildStats) {
     let mut b = JobBuilder::new(jobs::plan_jobs(ann, G, cfg), cfg);
     let mut out = BTreeMap::new();
+    let mut last = (i64::MIN, 0u32);
     let mut collect = |batch: rotorcast::rpm::JobBatch| {
         for i in 0..batch.len() {
-            out.insert((batch.meta[i].track_id, batch.meta[i].k), batch.job_events(i).to_vec());
+            let m = &batch.meta[i];
+            assert!((m.t_k, m.track_id) > last, "job ({}, {}) out of plan order", m.t_k, m.track_id);
+            last = (m.t_k, m.track_id);
+            assert!(out.insert((m.track_id, m.k), batch.job_events(i).to_vec()).is_none(), "job twice");
         }
     };
     for piece in events.chunks(push_size.max(1)) {
@@ -63,7 +72,7 @@ fn built(events: &[Event], ann: &Annotations, cfg: &RpmConfig, push_size: usize)
     while let Some(batch) = b.take_batch(true) {
         collect(batch);
     }
-    out
+    (out, b.stats())
 }
 
 /// Drones with boxes drifting over the small sensor (some partly or wholly off it), annotated
@@ -181,4 +190,71 @@ fn many_overlapping_drones_over_many_chunks_equal_the_definition() {
     let taken: usize = got.values().map(Vec::len).sum();
     assert!(taken > 12 * 3 * 8192, "only {taken} events in jobs: too few to cross chunks");
     assert_eq!(got, want);
+}
+
+/// Large boxes and 10–60 k events: tracks keep over 8192 events, so both keep paths (track by
+/// track below 4 live drones, by rows above) hand over chunks, idle tracks release theirs in
+/// frame gaps, and large groups retire in parallel. Also the memory invariants the README's
+/// bound rests on: track slots ≤ 9/8 × kept + 2 × 9216 × live tracks, batch slots ≤ N + J.
+#[test]
+fn dense_streams_over_many_chunks_equal_the_definition() {
+    let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig::with_cases(40));
+    let big_scene = (1usize..9, 2i64..7).prop_flat_map(|(drones, frames)| {
+        proptest::collection::vec(((-4i32..30, -4i32..20, 20i32..64, 16i32..48), proptest::collection::vec(any::<bool>(), frames as usize)), drones)
+            .prop_map(|ds| {
+                let tracks = ds
+                    .into_iter()
+                    .enumerate()
+                    .map(|(i, ((x, y, w, h), present))| Track {
+                        id: 3 * i as u32 + 1,
+                        class: None,
+                        frames: present
+                            .iter()
+                            .enumerate()
+                            .filter(|(_, &p)| p)
+                            .map(|(k, _)| {
+                                let (x1, y1) = (x as f64 + k as f64 + 0.3, y as f64 + 0.6);
+                                Frame { k: k as i64, bbox: BBox { x1, y1, x2: x1 + w as f64, y2: y1 + h as f64 } }
+                            })
+                            .collect(),
+                    })
+                    .collect();
+                Annotations { tracks, replaced: 0, skipped: vec![], lines: 0 }
+            })
+    });
+    let case = (big_scene, 10_000usize..60_000, any::<u64>(), 1usize..40_000, 1usize..70_000);
+    runner
+        .run(&case, |(ann, n, seed, push, batch_events)| {
+            let mut cfg = RpmConfig::default();
+            cfg.window_us = 40_000;
+            cfg.lookback_us = 10_000;
+            cfg.batch_events = batch_events;
+            let mut s = seed | 1;
+            let mut next = || {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                s
+            };
+            let span = frame_time_us(7) + 60_000;
+            let events: Vec<Event> = (0..n as i64)
+                .map(|i| {
+                    let r = next();
+                    let back = match r % 50 {
+                        0 => 1500,
+                        1 => 4000,
+                        _ => 0,
+                    };
+                    Event { t: -60_000 + i * span / n as i64 - back, x: (r >> 8) as u16 % 64, y: (r >> 24) as u16 % 48, p: (r >> 40) as u8 & 1 }
+                })
+                .collect();
+            let want = reference(&events, &ann, &cfg);
+            let (got, st) = built_with_stats(&events, &ann, &cfg, push);
+            prop_assert_eq!(&got, &want);
+            let slot_bound = 9.0 / 8.0 * st.max_track_kept as f64 + 2.0 * 9216.0 * st.max_live_tracks as f64;
+            prop_assert!(st.max_track_slots as f64 <= slot_bound, "{} slots > {}", st.max_track_slots, slot_bound);
+            prop_assert!(st.max_batch_slots <= batch_events + st.max_job_candidates, "{} > {} + {}", st.max_batch_slots, batch_events, st.max_job_candidates);
+            Ok(())
+        })
+        .unwrap();
 }

@@ -172,3 +172,30 @@ fn rpm_rows_are_byte_identical_for_any_thread_count() {
         assert_eq!(one, run("3", method), "{method}");
     }
 }
+
+/// Review of the chunked builder: a batch sealed while filling (u32 map offsets) holds the
+/// earlier jobs and must come out first, so rows stay in plan order.
+#[test]
+fn batches_split_for_u32_offsets_come_out_in_plan_order() {
+    let g = Geometry { width: 65535, height: 65535 };
+    let boxes: Vec<(u32, BBox)> = (1..=4).map(|i| (i, BBox { x1: 0.0, y1: 0.0, x2: 46_000.0, y2: 46_000.0 })).collect();
+    let ann = annotations(&boxes, 0..1);
+    let cfg = RpmConfig::default();
+    let mut b = JobBuilder::new(jobs::plan_jobs(&ann, g, &cfg), &cfg);
+    b.push(&EventBatch::default());
+    b.finish();
+    let mut ids = vec![];
+    while let Some(batch) = b.take_batch(true) {
+        ids.push(batch.meta.iter().map(|m| m.track_id).collect::<Vec<_>>());
+    }
+    assert_eq!(ids, vec![vec![1, 2], vec![3, 4]]);
+}
+
+/// Frame times beyond what a kept event stores unclamped are refused up front.
+#[test]
+fn a_frame_time_past_the_builder_limit_is_refused() {
+    let ann = annotations(&[(1, BBox { x1: 0.0, y1: 0.0, x2: 10.0, y2: 10.0 })], (1i64 << 40)..(1i64 << 40) + 1);
+    let plan = jobs::plan_jobs(&ann, Geometry::GEN41, &RpmConfig::default());
+    let e = jobs::check_plan(&plan).unwrap_err().to_string();
+    assert!(e.contains("frame time") && e.contains("track 1"), "{e}");
+}

@@ -230,9 +230,10 @@ impl Kept {
 /// of the track's (overlapping) windows contain it.
 ///
 /// Storage is a queue of fixed-size chunks of [`CHUNK`] kept events (each with
-/// [`KEEP_STEP`] slots of candidate room behind it): kept events are never moved or
-/// reallocated, and the prefix no job needs goes a whole chunk at a time, so a track holds its
-/// live events plus at most two partly used chunks, whatever the stream.
+/// [`KEEP_STEP`] slots of candidate room behind it): kept events are never reallocated, and
+/// only the < [`KEEP_STEP`] candidates that run past a filling chunk are copied (into the next);
+/// the prefix no job needs goes a whole chunk at a time, so a track holds its live events plus
+/// at most two partly used chunks and one spare, whatever the stream.
 struct TrackBuf {
     /// Union box of this track's live jobs as (x0, y0, width, height); width 0 when none.
     rect: (u32, u32, u32, u32),
@@ -463,6 +464,10 @@ pub const KEEP_STEP: usize = 1024;
 /// Bytes of one track-buffer slot.
 pub const TRACK_SLOT_BYTES: usize = std::mem::size_of::<Kept>();
 
+/// Largest |t_k| of a planned job, µs (2⁵⁰, ≈ 36 years): with window and look-back under 2³¹
+/// µs (`RpmConfig::validate`) every span stays inside what a [`Kept`] stores unclamped.
+pub const MAX_PLAN_TIME_US: u64 = 1 << 50;
+
 /// Most pixels a job box may have: its local index `<< 1 | polarity` must fit a `u32`.
 pub const MAX_JOB_PIXELS: u64 = 1 << 31;
 
@@ -470,6 +475,14 @@ pub const MAX_JOB_PIXELS: u64 = 1 << 31;
 /// than 2³¹ pixels, e.g. `--geometry 65535x65535`, with a box over most of it).
 pub fn check_plan(plan: &[JobSpec]) -> crate::error::Result<()> {
     for j in plan {
+        // Job spans must lie far inside the ±2⁶¹ µs a kept event stores (the annotation parser
+        // already stops at 10⁶ s; this guards annotations built in code).
+        if j.meta.t_k.unsigned_abs() > MAX_PLAN_TIME_US {
+            return Err(crate::error::Error::Usage(format!(
+                "track {} frame {}: frame time {} µs is past the {MAX_PLAN_TIME_US} µs a job may have",
+                j.meta.track_id, j.meta.k, j.meta.t_k
+            )));
+        }
         let pixels = (j.x1 - j.x0) as u64 * (j.y1 - j.y0) as u64;
         if pixels > MAX_JOB_PIXELS {
             return Err(crate::error::Error::Usage(format!(
@@ -604,7 +617,8 @@ impl JobBuilder {
             return Some(b);
         }
         if self.fill_batch() {
-            return self.building.take();
+            // A batch sealed while filling (u32 offsets) holds earlier jobs: it goes first.
+            return self.sealed.pop_front().or_else(|| self.building.take());
         }
         match &self.building {
             Some(b) if force && !b.is_empty() => self.building.take(),
