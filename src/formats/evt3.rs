@@ -254,30 +254,35 @@ impl super::parallel::SplitDecoder for Evt3Decoder {
 
     fn summarize(data: &[u8]) -> Evt3Summary {
         let mut s = Evt3Summary::default();
-        for w in data.chunks_exact(2) {
-            let w = u16::from_le_bytes([w[0], w[1]]);
+        let word = |i: usize| u16::from_le_bytes([data[2 * i], data[2 * i + 1]]);
+        let n = data.len() / 2;
+        // Forward, TIME_HIGH words only (the wraps need each of them): one predictable test
+        // per word instead of a match over every word type.
+        for w in data.chunks_exact(2).map(|w| u16::from_le_bytes([w[0], w[1]])) {
+            if w >> 12 == TIME_HIGH {
+                let h = (w & 0xFFF) as u32;
+                match s.first_high {
+                    None => s.first_high = Some(h),
+                    Some(_) if h < s.last_high && s.last_high - h >= WRAP_THRESHOLD => s.wraps += 1,
+                    Some(_) => {}
+                }
+                s.last_high = h;
+            }
+        }
+        // Backward for the last-value fields, which are usually settled within a few words of
+        // the end: the last TIME_LOW unless a TIME_HIGH comes after it, the last ADDR_Y, the
+        // last VECT_BASE_X and the vector bits after it (from the start without one).
+        let (mut low_known, mut i) = (false, n);
+        while i > 0 && !(low_known && s.y.is_some() && s.vect_base.is_some()) {
+            i -= 1;
+            let w = word(i);
             match w >> 12 {
-                ADDR_Y => s.y = Some(w & 0x7FF),
-                TIME_LOW => s.low = Some(w & 0xFFF),
-                TIME_HIGH => {
-                    let h = (w & 0xFFF) as u32;
-                    match s.first_high {
-                        None => s.first_high = Some(h),
-                        Some(_) => {
-                            if h < s.last_high && s.last_high - h >= WRAP_THRESHOLD {
-                                s.wraps += 1;
-                            }
-                        }
-                    }
-                    s.last_high = h;
-                    s.low = None;
-                }
-                VECT_12 => s.vect_bits = s.vect_bits.wrapping_add(12),
-                VECT_8 => s.vect_bits = s.vect_bits.wrapping_add(8),
-                VECT_BASE_X => {
-                    s.vect_base = Some(((w & 0x7FF) as u32, ((w >> 11) & 1) as u8));
-                    s.vect_bits = 0;
-                }
+                TIME_LOW if !low_known => (s.low, low_known) = (Some(w & 0xFFF), true),
+                TIME_HIGH => low_known = true,
+                ADDR_Y if s.y.is_none() => s.y = Some(w & 0x7FF),
+                VECT_12 if s.vect_base.is_none() => s.vect_bits = s.vect_bits.wrapping_add(12),
+                VECT_8 if s.vect_base.is_none() => s.vect_bits = s.vect_bits.wrapping_add(8),
+                VECT_BASE_X if s.vect_base.is_none() => s.vect_base = Some(((w & 0x7FF) as u32, ((w >> 11) & 1) as u8)),
                 _ => {}
             }
         }
