@@ -78,9 +78,21 @@ fn built_with_stats(events: &[Event], ann: &Annotations, cfg: &RpmConfig, push_s
 /// Drones with boxes drifting over the small sensor (some partly or wholly off it), annotated
 /// at frames 0..frames with gaps.
 fn scene() -> impl Strategy<Value = Annotations> {
-    (1usize..9, 2i64..7).prop_flat_map(|(drones, frames)| {
+    scene_with(-8..60, -8..44, 1..24, 1..20, -6..7, -6..7)
+}
+
+/// [`scene`] with the ranges of the first box (x, y, width, height) and of the drift per frame.
+fn scene_with(
+    x: std::ops::Range<i32>,
+    y: std::ops::Range<i32>,
+    w: std::ops::Range<i32>,
+    h: std::ops::Range<i32>,
+    vx: std::ops::Range<i32>,
+    vy: std::ops::Range<i32>,
+) -> impl Strategy<Value = Annotations> {
+    (1usize..9, 2i64..7).prop_flat_map(move |(drones, frames)| {
         proptest::collection::vec(
-            ((-8i32..60, -8i32..44, 1i32..24, 1i32..20, -6i32..7, -6i32..7), proptest::collection::vec(any::<bool>(), frames as usize)),
+            ((x.clone(), y.clone(), w.clone(), h.clone(), vx.clone(), vy.clone()), proptest::collection::vec(any::<bool>(), frames as usize)),
             drones,
         )
         .prop_map(|ds| {
@@ -199,29 +211,8 @@ fn many_overlapping_drones_over_many_chunks_equal_the_definition() {
 #[test]
 fn dense_streams_over_many_chunks_equal_the_definition() {
     let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig::with_cases(40));
-    let big_scene = (1usize..9, 2i64..7).prop_flat_map(|(drones, frames)| {
-        proptest::collection::vec(((-4i32..30, -4i32..20, 20i32..64, 16i32..48), proptest::collection::vec(any::<bool>(), frames as usize)), drones)
-            .prop_map(|ds| {
-                let tracks = ds
-                    .into_iter()
-                    .enumerate()
-                    .map(|(i, ((x, y, w, h), present))| Track {
-                        id: 3 * i as u32 + 1,
-                        class: None,
-                        frames: present
-                            .iter()
-                            .enumerate()
-                            .filter(|(_, &p)| p)
-                            .map(|(k, _)| {
-                                let (x1, y1) = (x as f64 + k as f64 + 0.3, y as f64 + 0.6);
-                                Frame { k: k as i64, bbox: BBox { x1, y1, x2: x1 + w as f64, y2: y1 + h as f64 } }
-                            })
-                            .collect(),
-                    })
-                    .collect();
-                Annotations { tracks, replaced: 0, skipped: vec![], lines: 0 }
-            })
-    });
+    // Large boxes drifting one pixel a frame to the right.
+    let big_scene = scene_with(-4..30, -4..20, 20..64, 16..48, 1..2, 0..1);
     let case = (big_scene, 10_000usize..60_000, any::<u64>(), 1usize..40_000, 1usize..70_000);
     runner
         .run(&case, |(ann, n, seed, push, batch_events)| {
