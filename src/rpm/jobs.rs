@@ -172,8 +172,8 @@ pub struct BuildStats {
     pub max_track_kept: usize,
     /// Most event slots allocated by the track buffers at once (whole chunks, all tracks): the
     /// builder's memory besides the batches is [`TRACK_SLOT_BYTES`] per slot, and slots stay
-    /// within `max_track_kept + 3 × CHUNK_SLOTS × max_live_tracks` (each track: its kept
-    /// events, a partly dead first chunk, a partly filled last one and one spare).
+    /// within `9/8 × max_track_kept + 2 × CHUNK_SLOTS × max_live_tracks` (each track: its kept
+    /// events in chunks of CHUNK + KEEP_STEP slots, a partly filled last chunk and one spare).
     pub max_track_slots: usize,
     /// Most tracks holding track-buffer memory at once (with live jobs or kept events).
     pub max_live_tracks: usize,
