@@ -770,7 +770,9 @@ impl JobBuilder {
         // Close the gaps the box and span tests left, in job order.
         let (mut write, mut read) = (base, base);
         for ((job, (width, height), cand), count) in group.into_iter().zip(counts) {
-            batch.events.copy_within(read..read + count, write);
+            if read != write {
+                batch.events.copy_within(read..read + count, write);
+            }
             batch.jobs.push(JobDesc {
                 x0: job.spec.x0,
                 y0: job.spec.y0,
