@@ -274,14 +274,9 @@ impl TrackBuf {
 
     fn keep_step(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
         let n = t.len();
-        // The tail chunk always has room below CHUNK: the candidates fit in its slots.
-        let at = self.fill - self.chunks.len().saturating_sub(1) * CHUNK;
-        if self.chunks.is_empty() {
-            let c = self.new_chunk();
-            self.chunks.push_back(c);
-        }
         let (x0, y0, w, h) = self.rect;
-        let tail = self.chunks.back_mut().expect("a chunk was just ensured");
+        // The tail chunk always has room below CHUNK: the candidates fit in its slots.
+        let (tail, at) = self.tail();
         let out = &mut tail[at..at + n];
         // Every candidate is stored and `fill` advances only when it belongs: no branch to
         // mispredict. Unsigned wrap-around makes each range test one comparison.
@@ -297,8 +292,7 @@ impl TrackBuf {
         if end >= CHUNK {
             // The chunk is full: what ran past it starts the next one.
             let mut next = self.new_chunk();
-            let tail = self.chunks.back().expect("the tail chunk");
-            next[..end - CHUNK].copy_from_slice(&tail[CHUNK..end]);
+            next[..end - CHUNK].copy_from_slice(&self.tail().0[CHUNK..end]);
             self.chunks.push_back(next);
         }
     }
@@ -307,15 +301,23 @@ impl TrackBuf {
         self.spare.take().unwrap_or_else(|| vec![Kept::default(); CHUNK_SLOTS].into_boxed_slice())
     }
 
-    /// Keep one event (the caller tested the box).
+    /// The chunk being filled (started when there is none) and the slot of the next event in
+    /// it: position `fill` lies in chunk `fill / CHUNK`, always the last one.
     #[inline]
-    fn keep_one(&mut self, k: Kept) {
+    fn tail(&mut self) -> (&mut [Kept], usize) {
         if self.chunks.is_empty() {
             let c = self.new_chunk();
             self.chunks.push_back(c);
         }
-        let at = self.fill - (self.chunks.len() - 1) * CHUNK;
-        self.chunks.back_mut().expect("a chunk was just ensured")[at] = k;
+        let last = self.chunks.len() - 1;
+        (&mut self.chunks[last], self.fill - last * CHUNK)
+    }
+
+    /// Keep one event (the caller tested the box).
+    #[inline]
+    fn keep_one(&mut self, k: Kept) {
+        let (tail, at) = self.tail();
+        tail[at] = k;
         self.fill += 1;
         if at + 1 == CHUNK {
             let c = self.new_chunk();
@@ -337,7 +339,7 @@ impl TrackBuf {
     /// the allocator), nothing is copied.
     fn drop_before(&mut self, oldest: usize) {
         while self.chunks.len() > 1 && self.base + CHUNK <= oldest {
-            let c = self.chunks.pop_front().expect("more than one chunk");
+            let Some(c) = self.chunks.pop_front() else { break };
             self.spare.get_or_insert(c);
             self.base += CHUNK;
             self.fill -= CHUNK;
@@ -394,10 +396,16 @@ fn keep_by_rows(tracks: &mut [&mut TrackBuf], t: &[i64], x: &[u16], y: &[u16], p
 }
 
 impl LiveJob {
-    /// The job's candidates as indices into its track buffer's `events`.
+    /// The job's candidates as positions relative to its track buffer's `base`.
     fn range_in(&self, tb: &TrackBuf) -> (usize, usize) {
         let to = self.end.saturating_sub(tb.base).min(tb.fill);
         (self.start.saturating_sub(tb.base).min(to), to)
+    }
+
+    /// How many candidates the job tests when it retires.
+    fn candidates(&self, tb: &TrackBuf) -> usize {
+        let (from, to) = self.range_in(tb);
+        to - from
     }
 }
 
@@ -645,8 +653,7 @@ impl JobBuilder {
             let room = self.batch_events - events;
             let (mut n, mut cand) = (0, 0);
             for j in self.finished.iter().take(BATCH_JOBS - jobs) {
-                let tb = &self.tracks[j.track];
-                let c = j.end.saturating_sub(j.start.max(tb.base));
+                let c = j.candidates(&self.tracks[j.track]);
                 if n > 0 && cand + c > room {
                     break;
                 }
@@ -702,8 +709,7 @@ impl JobBuilder {
         let (mut events_end, mut map_end) = self.building.as_ref().map_or((0, 0), |b| (b.events.len() as u64, b.map_len as u64));
         for job in jobs {
             let dims = self.job_box(&job.spec);
-            let (from, to) = job.range_in(&self.tracks[job.track]);
-            let cand = to - from;
+            let cand = job.candidates(&self.tracks[job.track]);
             // Offsets into the batch's events and maps are u32: a batch that cannot take this
             // job whole is sealed (after the jobs before it) and a new one started.
             events_end += cand as u64;
