@@ -140,10 +140,7 @@ pub fn run(n: usize, repeats: usize) -> Result<Vec<Figure>> {
     };
     let threads = rayon::current_num_threads();
     for (label, k) in [("1 thread", 1), ("all threads", threads)] {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(k)
-            .build()
-            .map_err(|e| Error::Runtime(format!("bench: thread pool: {e}")))?;
+        let pool = crate::bench::thread_pool(k)?;
         let (t, m) = pool.install(|| best_of(repeats, read_hdf5))?;
         if m != n as u64 {
             return Err(Error::Runtime(format!("bench: HDF5 read {m} of {n} events")));

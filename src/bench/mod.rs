@@ -21,6 +21,14 @@ impl Figure {
     }
 }
 
+/// A rayon pool of `threads` workers (at least one) for a bench setting.
+pub fn thread_pool(threads: usize) -> crate::Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()
+        .map_err(|e| crate::error::Error::Runtime(format!("bench: thread pool: {e}")))
+}
+
 /// Best wall time of `repeats` runs of `f` (which returns the events it processed).
 pub fn best_of(repeats: usize, mut f: impl FnMut() -> crate::Result<u64>) -> crate::Result<(f64, u64)> {
     let mut best = f64::INFINITY;

@@ -94,10 +94,7 @@ pub fn run(o: &BenchOptions) -> Result<Vec<BenchFigure>> {
     let mut out = Vec::new();
     for &method in &o.methods {
         for &threads in &o.threads {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads.max(1))
-                .build()
-                .map_err(|e| Error::Runtime(format!("bench: thread pool: {e}")))?;
+            let pool = crate::bench::thread_pool(threads)?;
             let mut best = f64::INFINITY;
             let mut assigned = 0;
             for _ in 0..o.repeats.max(1) {
@@ -197,39 +194,10 @@ pub fn host_side(
     cfg: &RpmConfig,
     overlap: bool,
 ) -> Result<super::BuildStats> {
-    use crate::events::DEFAULT_BATCH;
-    let plan = super::jobs::plan_jobs(annotations, source.geometry(), cfg);
-    let mut builder = super::JobBuilder::new(plan, cfg);
-    let mut cur = EventBatch::with_capacity(DEFAULT_BATCH);
-    let mut next = EventBatch::with_capacity(DEFAULT_BATCH);
-    let mut more = source.next_batch(&mut cur, DEFAULT_BATCH)?;
-    while more {
-        if overlap {
-            let (m, _) = rayon::join(
-                || source.next_batch(&mut next, DEFAULT_BATCH),
-                || {
-                    builder.push(&cur);
-                    builder.fill_batch()
-                },
-            );
-            more = m?;
-        } else {
-            builder.push(&cur);
-            more = source.next_batch(&mut next, DEFAULT_BATCH)?;
-        }
-        drop(source.take_triggers());
-        std::mem::swap(&mut cur, &mut next);
-        while let Some(b) = builder.take_batch(false) {
-            std::hint::black_box(&b);
-            builder.recycle(b);
-        }
-    }
-    builder.finish();
-    while let Some(b) = builder.take_batch(true) {
+    super::for_each_batch(source, annotations, cfg, overlap, &mut |b| {
         std::hint::black_box(&b);
-        builder.recycle(b);
-    }
-    Ok(builder.stats())
+        Some(b)
+    })
 }
 
 /// One host-side or whole-stage figure.
@@ -254,10 +222,7 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
     for stages in [false, true] {
         for reader in [Reader::Evt3Sequential, Reader::Evt3Parallel, Reader::Hdf5] {
             for &threads in &o.threads {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads.max(1))
-                    .build()
-                    .map_err(|e| Error::Runtime(format!("bench: thread pool: {e}")))?;
+                let pool = crate::bench::thread_pool(threads)?;
                 let mut best = f64::INFINITY;
                 for _ in 0..o.repeats.max(1) {
                     let dt = pool.install(|| -> Result<f64> {

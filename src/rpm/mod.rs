@@ -330,26 +330,60 @@ pub fn estimate_sequence_with(
 /// Every job batch of a source, in the order the builder hands them out, all in memory (for
 /// benches and tests that time or compare the stages alone).
 pub fn job_batches(source: &mut dyn EventSource, annotations: &Annotations, cfg: &RpmConfig) -> Result<Vec<JobBatch>> {
+    let mut out = Vec::new();
+    for_each_batch(source, annotations, cfg, false, &mut |b| {
+        out.push(b);
+        None
+    })?;
+    Ok(out)
+}
+
+/// Stream a source through a job builder and hand every batch, in order, to `each`, which
+/// may give a batch back for its buffers to be reused. With `overlap` the next events are
+/// decoded while the builder takes the current ones and retires the jobs they finish (as in
+/// [`estimate_sequence_on`]); without it the two run in turn. Returns the build counters.
+pub fn for_each_batch(
+    source: &mut dyn EventSource,
+    annotations: &Annotations,
+    cfg: &RpmConfig,
+    overlap: bool,
+    each: &mut dyn FnMut(JobBatch) -> Option<JobBatch>,
+) -> Result<BuildStats> {
     cfg.validate()?;
     let plan = jobs::plan_jobs(annotations, source.geometry(), cfg);
     jobs::check_plan(&plan)?;
     let mut builder = JobBuilder::new(plan, cfg);
-    let mut events = EventBatch::with_capacity(DEFAULT_BATCH);
-    let mut out = Vec::new();
-    loop {
-        let more = read_batch(source, &mut events)?;
-        if more {
-            builder.push(&events);
+    let mut cur = EventBatch::with_capacity(DEFAULT_BATCH);
+    let mut next = EventBatch::with_capacity(DEFAULT_BATCH);
+    let mut more = read_batch(source, &mut cur)?;
+    while more {
+        if overlap {
+            let (m, _) = rayon::join(
+                || read_batch(source, &mut next),
+                || {
+                    builder.push(&cur);
+                    builder.fill_batch()
+                },
+            );
+            more = m?;
         } else {
-            builder.finish();
+            builder.push(&cur);
+            more = read_batch(source, &mut next)?;
         }
-        while let Some(b) = builder.take_batch(!more) {
-            out.push(b);
-        }
-        if !more {
-            return Ok(out);
+        std::mem::swap(&mut cur, &mut next);
+        while let Some(b) = builder.take_batch(false) {
+            if let Some(used) = each(b) {
+                builder.recycle(used);
+            }
         }
     }
+    builder.finish();
+    while let Some(b) = builder.take_batch(true) {
+        if let Some(used) = each(b) {
+            builder.recycle(used);
+        }
+    }
+    Ok(builder.stats())
 }
 
 /// [`estimate_sequence_with`] on the given stages (CPU or GPU).
