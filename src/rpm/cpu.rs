@@ -60,9 +60,9 @@ pub struct WalkState {
     /// Per pixel: job-relative time of the last ON and the last OFF event, 0 for none (job
     /// times are ≥ 1). Interleaved so one cache line serves both.
     last: Vec<[u32; 2]>,
-    /// Histogram with a spill cell, and the packed per-pixel state (for [`period_hist`]).
-    hist: Vec<u32>,
+    /// The packed per-pixel state and the propeller pixels' events (for [`period_hist`]).
     packed: Vec<u32>,
+    members: Vec<JobEvent>,
 }
 
 /// Step 3's walk, shared by every histogram: over the pixels where `member(pixel)` is true,
@@ -138,15 +138,16 @@ impl BinDivider {
 /// `hist` must have `params.bins` cells; it is overwritten. `events` are in job order (sorted
 /// by time, as [`super::jobs::JobBuilder`] lays them out).
 ///
-/// Same walk as [`for_each_period`], written without data-dependent branches (polarities of
-/// interleaved pixels defeat branch prediction): every event updates its pixel's state by
-/// selects, and an interval that does not count lands in a spill cell past the last bin.
+/// Same walk as [`for_each_period`], in two passes. Each pixel's walk is independent of the
+/// others', so the events of non-propeller pixels are dropped first (one pass, no branch: every
+/// event is written and the cursor advances for a member), and the walk then runs over the
+/// members alone (about half of a job's events) with no membership test. The walk updates each
+/// pixel's state by selects (polarities of interleaved pixels defeat branch prediction); only
+/// the counted intervals (≈ 1 in 10 events) take a branch.
 ///
 /// The state is one `u32` per pixel, `(last_on << 1) | off_since`, half the size of
 /// `[last_on, last_off]` so that a large box's state stays in L1: because times do not
 /// decrease, `last_off > last_on` holds exactly when an OFF later than `last_on` came after it.
-/// (`(last_on << 1) | 1` cannot reach [`NOT_MEMBER`]: that needs `last_on = 2³¹ − 1`, the
-/// largest job time, after which no OFF is later.)
 pub fn period_hist(
     events: &[JobEvent],
     params: &StageParams,
@@ -156,38 +157,42 @@ pub fn period_hist(
     hist: &mut [u32],
 ) {
     let bins = params.bins as usize;
+    hist[..bins].fill(0);
+    if bins == 0 {
+        return;
+    }
+    let n = events.len();
+    // The buffer only grows: slots past the members hold stale events that are never read.
+    if state.members.len() < n {
+        state.members.resize(n, JobEvent::default());
+    }
+    let out = &mut state.members[..n];
+    let mut fill = 0;
+    for &e in events {
+        out[fill] = e;
+        fill += thr.is_propeller(map[e.index()]) as usize;
+    }
+    let members = &state.members[..fill];
     state.packed.clear();
-    state
-        .packed
-        .extend(map.iter().map(|&f| if thr.is_propeller(f) { 0 } else { NOT_MEMBER }));
-    state.hist.clear();
-    state.hist.resize(bins + 1, 0);
-    let (last, spill_hist) = (&mut state.packed[..], &mut state.hist[..bins + 1]);
+    state.packed.resize(map.len(), 0);
+    let last = &mut state.packed[..];
     let bin = BinDivider::new(params.bin_us);
     let range = params.range_us();
     let w0 = params.window_start;
-    for &e in events {
+    for &e in members {
         let i = e.index();
         let s = last[i];
-        let member = s != NOT_MEMBER;
         let (on, off_since) = (s >> 1, s & 1 == 1);
         let is_on = e.is_on();
         let delta = e.t.wrapping_sub(on);
-        let counted = member
-            & is_on
-            & (on != 0)
-            & off_since
-            & (e.t > w0)
-            & (delta.wrapping_sub(1) < range.wrapping_sub(1));
+        let counted = is_on & (on != 0) & off_since & (e.t > w0) & (delta.wrapping_sub(1) < range.wrapping_sub(1));
         if counted {
-            spill_hist[(bin.div(delta) as usize).min(bins)] += 1;
+            // delta < range = bins · bin_us, so the bin is < bins.
+            hist[(bin.div(delta) as usize).min(bins - 1)] += 1;
         }
-        // ON: last_on = t, no OFF since; OFF: note it when later than last_on. A non-member
-        // keeps its NOT_MEMBER mark.
-        let next = if is_on { e.t << 1 } else { s | (e.t > on) as u32 };
-        last[i] = if member { next } else { s };
+        // ON: last_on = t, no OFF since; OFF: note it when later than last_on.
+        last[i] = if is_on { e.t << 1 } else { s | (e.t > on) as u32 };
     }
-    hist[..bins].copy_from_slice(&spill_hist[..bins]);
 }
 
 /// The ordering step (mirror of `shaders/pixel_sort.wgsl`): a stable counting sort of one
