@@ -1,7 +1,7 @@
 // Stage 1, mirror of `rpm::cpu::freq_map`: per job cell, the events in the window `W`
 // (`t > window_start`, both polarities). It also counts every event of the cell (look-back
 // included) for `pixel_sort`, which lays each cell's events out contiguously.
-// One invocation per event; counts are integer atomics, so the result is order-free.
+// One invocation per event slot; counts are integer atomics, so the result is order-free.
 
 @group(0) @binding(2) var<storage, read> events: array<vec2<u32>>;
 @group(0) @binding(3) var<storage, read_write> freq: array<atomic<u32>>;
@@ -18,8 +18,13 @@ fn freq_map(
     if (i >= batch.n_events) {
         return;
     }
+    // Slots between jobs' events (candidates a job's box or span test rejected) belong to no job.
+    let job = jobs[job_of_event(i)];
+    if (i - job.event_offset >= job.event_count) {
+        return;
+    }
     let e = events[i];
-    let cell = jobs[job_of_event(i)].map_offset + (e.y >> 1u);
+    let cell = job.map_offset + (e.y >> 1u);
     atomicAdd(&offsets[batch.map_len + cell], 1u);
     if (e.x > batch.window_start) {
         atomicAdd(&freq[cell], 1u);

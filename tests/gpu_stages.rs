@@ -4,7 +4,7 @@
 
 mod gpu_common;
 
-use gpu_common::{assert_stages_equal, batch, gpu};
+use gpu_common::{assert_stages_equal, batch, gpu, with_gaps};
 use proptest::prelude::*;
 use rotorcast::rpm::{JobEvent, RpmConfig, StageParams};
 
@@ -153,10 +153,12 @@ proptest! {
         percentile in 1u32..=100,
         refined in 1u32..=100,
         rotors in 1u32..6,
+        gaps in prop::collection::vec(prop_oneof![Just(0usize), 1usize..40], 24),
     ) {
         let Some(g) = gpu() else { return Ok(()) };
         let p = StageParams { percentile, ..params() };
-        assert_stages_equal(g, &batch(p, jobs), refined, rotors);
+        // Gaps between jobs' events, as the builder leaves them, must not be read.
+        assert_stages_equal(g, &with_gaps(batch(p, jobs), &gaps), refined, rotors);
     }
 }
 
@@ -183,7 +185,8 @@ fn split_batches_and_cpu_fallbacks_give_the_cpu_rows() {
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
         for per_rotor in [false, true] {
             let cfg = RpmConfig { per_rotor, ..RpmConfig::default() };
-            let b = batch(p, jobs.clone());
+            // With gaps between the jobs' events: groups are sized by the slots they upload.
+            let b = with_gaps(batch(p, jobs.clone()), &[40; 13]);
             g.reset_timings();
             let (cpu, rows) = (CpuStages.process(&b, &cfg, method).unwrap(), g.process(&b, &cfg, method).unwrap());
             assert_eq!(cpu, rows, "{method:?}, per_rotor {per_rotor}");

@@ -71,7 +71,7 @@ pub fn run(input: &BenchInput, batches: &[JobBatch], gpu: &GpuStages, method: Rp
     Ok(StageFigure {
         method,
         events: input.events.len() as u64,
-        assigned: batches.iter().map(|b| b.events.len() as u64).sum(),
+        assigned: batches.iter().flat_map(|b| &b.jobs).map(|d| d.event_count as u64).sum(),
         jobs: batches.iter().map(JobBatch::len).sum(),
         batches: batches.len(),
         cpu_seconds: cpu_best,

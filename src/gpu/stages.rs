@@ -363,13 +363,16 @@ impl GpuStages {
         } else {
             1
         };
-        let (mut events, mut cells, mut end) = (0u64, 0u64, first);
+        let (mut cells, mut end) = (0u64, first);
         while end < batch.len() && end - first < max_jobs {
             let d = &batch.jobs[end];
             if d.pixels() > MAX_JOB_CELLS {
                 break;
             }
-            let (e, c) = (events + d.event_count as u64, cells + d.pixels() as u64);
+            // A group uploads its jobs' slots from the first job's to the last job's end, the
+            // gaps between jobs' events included (see `rpm::jobs`).
+            let e = (d.event_offset + d.event_count - batch.jobs[first].event_offset) as u64;
+            let c = cells + d.pixels() as u64;
             let jobs = (end - first + 1) as u64;
             // What one readback copies into the staging buffer: τ, H and flags per job, the
             // map, and the refined method's thresholds, counts and intervals.
@@ -382,7 +385,7 @@ impl GpuStages {
             if !fits {
                 break;
             }
-            (events, cells, end) = (e, c, end + 1);
+            (cells, end) = (c, end + 1);
         }
         end
     }

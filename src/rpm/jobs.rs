@@ -2,8 +2,10 @@
 //! built by streaming the events once in time order (docs/method.md §2).
 //!
 //! A [`JobBatch`] is laid out for upload as-is to a GPU: a job table of [`JobDesc`] rows and one
-//! contiguous array of [`JobEvent`]s, each job owning the slice `event_offset..+event_count`,
-//! all plain `u32` fields (`#[repr(C)]`, `bytemuck::Pod`). Times inside a job are µs after the
+//! array of [`JobEvent`]s, each job owning the slice `event_offset..+event_count`, all plain
+//! `u32` fields (`#[repr(C)]`, `bytemuck::Pod`). Slices are disjoint and in job order; the slots
+//! between them (a job's candidates that failed its box or span test) belong to no job and
+//! hold stale values, so a stage reads a job's events through its slice only. Times inside a job are µs after the
 //! job's look-back start, so they fit `u32`; pixels are indices into the job's box.
 //!
 //! Building: per track, the events inside the union box of its live jobs are kept once, in file
@@ -445,6 +447,9 @@ pub struct JobBuilder {
     finished: std::collections::VecDeque<LiveJob>,
     /// Finished jobs, appended as they retire.
     building: Option<JobBatch>,
+    /// Slots of `building.events` in use; past them its buffer holds stale events of an
+    /// earlier batch (the buffer is reused without clearing, see `append_group`).
+    building_used: usize,
     /// Full batches (u32 offsets would overflow) waiting to be taken, before `building`.
     sealed: std::collections::VecDeque<JobBatch>,
     max_t: i64,
@@ -530,6 +535,7 @@ impl JobBuilder {
             tracks,
             track_index,
             building: None,
+            building_used: 0,
             finished: Default::default(),
             sealed: Default::default(),
             max_t: i64::MIN,
@@ -626,12 +632,21 @@ impl JobBuilder {
         }
         if self.fill_batch() {
             // A batch sealed while filling (u32 offsets) holds earlier jobs: it goes first.
-            return self.sealed.pop_front().or_else(|| self.building.take());
+            return self.sealed.pop_front().or_else(|| self.take_building());
         }
         match &self.building {
-            Some(b) if force && !b.is_empty() => self.building.take(),
+            Some(b) if force && !b.is_empty() => self.take_building(),
             _ => None,
         }
+    }
+
+    /// The batch being built, its events cut after its last job's.
+    fn take_building(&mut self) -> Option<JobBatch> {
+        let mut b = self.building.take()?;
+        let end = b.jobs.last().map_or(0, |d| (d.event_offset + d.event_count) as usize);
+        b.events.truncate(end);
+        self.building_used = 0;
+        Some(b)
     }
 
     /// Retire finished jobs into the batch being built until it is full (true) or none are
@@ -642,7 +657,7 @@ impl JobBuilder {
             if !self.sealed.is_empty() {
                 return true;
             }
-            let (events, jobs) = self.building.as_ref().map_or((0, 0), |b| (b.events.len(), b.len()));
+            let (events, jobs) = self.building.as_ref().map_or((0, 0), |b| (self.building_used, b.len()));
             if jobs > 0 && (events >= self.batch_events || jobs >= BATCH_JOBS) {
                 return true;
             }
@@ -706,7 +721,7 @@ impl JobBuilder {
     /// when there is enough work (disjoint slices, the same batches for any thread count).
     fn retire_all(&mut self, jobs: Vec<LiveJob>) {
         let mut group: Vec<(LiveJob, (u32, u32), usize)> = Vec::with_capacity(jobs.len());
-        let (mut events_end, mut map_end) = self.building.as_ref().map_or((0, 0), |b| (b.events.len() as u64, b.map_len as u64));
+        let (mut events_end, mut map_end) = self.building.as_ref().map_or((0, 0), |b| (self.building_used as u64, b.map_len as u64));
         for job in jobs {
             let dims = self.job_box(&job.spec);
             let cand = job.candidates(&self.tracks[job.track]);
@@ -717,7 +732,8 @@ impl JobBuilder {
             let has_jobs = !group.is_empty() || self.building.as_ref().is_some_and(|b| !b.is_empty());
             if has_jobs && (events_end > u32::MAX as u64 || map_end > u32::MAX as u64) {
                 self.append_group(std::mem::take(&mut group));
-                self.sealed.extend(self.building.take());
+                let full = self.take_building();
+                self.sealed.extend(full);
                 (events_end, map_end) = (cand as u64, dims.0 as u64 * dims.1 as u64);
             }
             group.push((job, dims, cand));
@@ -732,25 +748,31 @@ impl JobBuilder {
         }
         let params = self.params;
         let batch_events = self.batch_events;
+        if self.building.is_none() {
+            self.building_used = 0;
+        }
         let batch = self.building.get_or_insert_with(|| {
             let mut b = self.spare_batch.take().unwrap_or_default();
             b.params = params;
             b.jobs.clear();
             b.meta.clear();
-            b.events.clear();
+            // `events` is not cleared: every slot a job owns is written before it is read, so
+            // the reused buffer is zeroed only where it grows (no memset per batch).
             b.map_len = 0;
             b
         });
-        let base = batch.events.len();
+        let base = self.building_used;
         let total: usize = group.iter().map(|g| g.2).sum();
         // Capacity is reserved exactly: one batch's worth up front, more only for a group that
         // runs past it, so a batch holds at most `batch_events + J` slots (no doubling).
         let need = base + total;
-        if batch.events.capacity() < need {
-            let want = need.max(batch_events.min(u32::MAX as usize));
-            batch.events.reserve_exact(want - batch.events.len());
+        if batch.events.len() < need {
+            if batch.events.capacity() < need {
+                let want = need.max(batch_events.min(u32::MAX as usize));
+                batch.events.reserve_exact(want - batch.events.len());
+            }
+            batch.events.resize(need, JobEvent::default());
         }
-        batch.events.resize(need, JobEvent::default());
         let mut slices: Vec<&mut [JobEvent]> = Vec::with_capacity(group.len());
         let mut rest = &mut batch.events[base..need];
         for g in &group {
@@ -773,18 +795,16 @@ impl JobBuilder {
                 .map(|((job, (w, h), _), dst)| take_events(job, *w, *h, &tracks[job.track], dst))
                 .collect()
         };
-        // Close the gaps the box and span tests left, in job order.
-        let (mut write, mut read) = (base, base);
+        // Each job keeps the slots it was given: the candidates its box and span tests rejected
+        // leave a gap after its events, so nothing is moved.
+        let mut at = base;
         for ((job, (width, height), cand), count) in group.into_iter().zip(counts) {
-            if read != write {
-                batch.events.copy_within(read..read + count, write);
-            }
             batch.jobs.push(JobDesc {
                 x0: job.spec.x0,
                 y0: job.spec.y0,
                 width,
                 height,
-                event_offset: write as u32,
+                event_offset: at as u32,
                 event_count: count as u32,
                 map_offset: batch.map_len as u32,
                 _pad: 0,
@@ -794,10 +814,9 @@ impl JobBuilder {
             self.stats.jobs += 1;
             self.stats.events_assigned += count as u64;
             self.stats.max_job_candidates = self.stats.max_job_candidates.max(cand);
-            write += count;
-            read += cand;
+            at += cand;
         }
-        batch.events.truncate(write);
+        self.building_used = need;
         self.stats.max_batch_slots = self.stats.max_batch_slots.max(batch.events.capacity());
     }
 

@@ -78,6 +78,20 @@ pub fn batch(params: StageParams, jobs: Vec<(u32, u32, u32, u32, Vec<JobEvent>)>
     b
 }
 
+/// The same batch with `gaps[i]` slots after job `i`'s events, as the job builder leaves for a
+/// job's rejected candidates. The slots hold events at cell 0 inside the window, so a stage
+/// that read past a job's slice would count them.
+pub fn with_gaps(b: JobBatch, gaps: &[usize]) -> JobBatch {
+    let junk = JobEvent { t: b.params.span, pixel: 1 };
+    let mut out = JobBatch { jobs: Vec::new(), events: Vec::new(), ..b.clone() };
+    for (i, d) in b.jobs.iter().enumerate() {
+        out.jobs.push(JobDesc { event_offset: out.events.len() as u32, ..*d });
+        out.events.extend_from_slice(b.job_events(i));
+        out.events.extend(std::iter::repeat_n(junk, gaps.get(i).copied().unwrap_or(0)));
+    }
+    out
+}
+
 /// Every stage of one job on the CPU, in the GPU's output layout.
 pub struct CpuJob {
     pub map: Vec<u32>,
