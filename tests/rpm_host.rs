@@ -5,7 +5,7 @@
 use rotorcast::error::Result;
 use rotorcast::events::{Event, EventBatch, EventSource, Geometry, Trigger, VecSource};
 use rotorcast::fred::annotations::{Annotations, BBox, Frame, Track};
-use rotorcast::rpm::{estimate_sequence, jobs, JobBuilder, RpmConfig, RpmMethod};
+use rotorcast::rpm::{estimate_sequence, jobs, JobBatch, JobBuilder, RpmConfig, RpmMethod};
 use std::process::Command;
 
 fn annotations(boxes: &[(u32, BBox)], frames: std::ops::Range<i64>) -> Annotations {
@@ -97,11 +97,10 @@ fn track_buffers_do_not_grow_with_the_source_batch() {
     assert!(s.max_track_slots <= s.max_track_kept + 3 * jobs::CHUNK_SLOTS * s.max_live_tracks);
 }
 
-/// Issue 12: map offsets (u32) of a batch wrapped past 2³² cells; batches now split first.
-#[test]
-fn job_batches_split_before_u32_map_offsets_wrap() {
+/// The batches of four 46 000² boxes (2.1 G cells each, under the 2³¹ a job may have) in one
+/// frame on a 65535² sensor, with no events: together their cells pass u32 offsets.
+fn huge_box_batches() -> Vec<JobBatch> {
     let g = Geometry { width: 65535, height: 65535 };
-    // Four 46 000² boxes (2.1 G cells each, under the 2³¹ a job may have) in one frame.
     let boxes: Vec<(u32, BBox)> = (1..=4).map(|i| (i, BBox { x1: 0.0, y1: 0.0, x2: 46_000.0, y2: 46_000.0 })).collect();
     let ann = annotations(&boxes, 0..1);
     let cfg = RpmConfig::default();
@@ -110,8 +109,14 @@ fn job_batches_split_before_u32_map_offsets_wrap() {
     let mut b = JobBuilder::new(plan, &cfg);
     b.push(&EventBatch::default());
     b.finish();
+    std::iter::from_fn(|| b.take_batch(true)).collect()
+}
+
+/// Issue 12: map offsets (u32) of a batch wrapped past 2³² cells; batches now split first.
+#[test]
+fn job_batches_split_before_u32_map_offsets_wrap() {
     let mut jobs_seen = 0;
-    while let Some(batch) = b.take_batch(true) {
+    for batch in huge_box_batches() {
         let mut cells = 0u64;
         for j in &batch.jobs {
             assert_eq!(j.map_offset as u64, cells, "map offset wrapped");
@@ -177,17 +182,7 @@ fn rpm_rows_are_byte_identical_for_any_thread_count() {
 /// earlier jobs and must come out first, so rows stay in plan order.
 #[test]
 fn batches_split_for_u32_offsets_come_out_in_plan_order() {
-    let g = Geometry { width: 65535, height: 65535 };
-    let boxes: Vec<(u32, BBox)> = (1..=4).map(|i| (i, BBox { x1: 0.0, y1: 0.0, x2: 46_000.0, y2: 46_000.0 })).collect();
-    let ann = annotations(&boxes, 0..1);
-    let cfg = RpmConfig::default();
-    let mut b = JobBuilder::new(jobs::plan_jobs(&ann, g, &cfg), &cfg);
-    b.push(&EventBatch::default());
-    b.finish();
-    let mut ids = vec![];
-    while let Some(batch) = b.take_batch(true) {
-        ids.push(batch.meta.iter().map(|m| m.track_id).collect::<Vec<_>>());
-    }
+    let ids: Vec<Vec<u32>> = huge_box_batches().iter().map(|b| b.meta.iter().map(|m| m.track_id).collect()).collect();
     assert_eq!(ids, vec![vec![1, 2], vec![3, 4]]);
 }
 

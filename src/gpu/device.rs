@@ -63,8 +63,7 @@ fn instance() -> wgpu::Instance {
 
 /// Every adapter this build can reach (after `WGPU_BACKEND`), described.
 pub fn list_adapters() -> Vec<String> {
-    let instance =
-        instance();
+    let instance = instance();
     pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
         .iter()
         .map(|a| describe(&a.get_info()))
@@ -87,8 +86,7 @@ impl GpuDevice {
     /// Open the best adapter that `need` accepts. `Ok(None)` when there is none (the caller
     /// decides whether that is an error); `Err` when an adapter was found but would not open.
     pub fn open(need: Need) -> Result<Option<GpuDevice>> {
-        let instance =
-            instance();
+        let instance = instance();
         let wanted = std::env::var("WGPU_ADAPTER_NAME")
             .ok()
             .map(|s| s.to_lowercase());

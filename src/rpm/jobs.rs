@@ -397,20 +397,7 @@ fn keep_by_rows(tracks: &mut [&mut TrackBuf], t: &[i64], x: &[u16], y: &[u16], p
     }
 }
 
-impl LiveJob {
-    /// The job's candidates as positions relative to its track buffer's `base`.
-    fn range_in(&self, tb: &TrackBuf) -> (usize, usize) {
-        let to = self.end.saturating_sub(tb.base).min(tb.fill);
-        (self.start.saturating_sub(tb.base).min(to), to)
-    }
-
-    /// How many candidates the job tests when it retires.
-    fn candidates(&self, tb: &TrackBuf) -> usize {
-        let (from, to) = self.range_in(tb);
-        to - from
-    }
-}
-
+/// A planned job from the newest time passing its span's start until it retires into a batch.
 struct LiveJob {
     spec: JobSpec,
     /// Exclusive start of the job's span (`t_k − window − look-back`).
@@ -423,6 +410,20 @@ struct LiveJob {
     /// Stream position when the job finished (`usize::MAX` while live): it takes the events
     /// kept before this, however late it is retired.
     end: usize,
+}
+
+impl LiveJob {
+    /// The job's candidates as positions relative to its track buffer's `base`.
+    fn range_in(&self, tb: &TrackBuf) -> (usize, usize) {
+        let to = self.end.saturating_sub(tb.base).min(tb.fill);
+        (self.start.saturating_sub(tb.base).min(to), to)
+    }
+
+    /// How many candidates the job tests when it retires.
+    fn candidates(&self, tb: &TrackBuf) -> usize {
+        let (from, to) = self.range_in(tb);
+        to - from
+    }
 }
 
 /// Streams events once and hands out batches of finished jobs, in plan order.

@@ -349,28 +349,19 @@ pub fn for_each_batch(
     overlap: bool,
     each: &mut dyn FnMut(JobBatch) -> Option<JobBatch>,
 ) -> Result<BuildStats> {
-    cfg.validate()?;
-    let plan = jobs::plan_jobs(annotations, source.geometry(), cfg);
-    jobs::check_plan(&plan)?;
-    let mut builder = JobBuilder::new(plan, cfg);
+    let (mut builder, _) = planned_builder(source, annotations, cfg)?;
     let mut cur = EventBatch::with_capacity(DEFAULT_BATCH);
     let mut next = EventBatch::with_capacity(DEFAULT_BATCH);
     let mut more = read_batch(source, &mut cur)?;
     while more {
-        if overlap {
-            let (m, _) = rayon::join(
-                || read_batch(source, &mut next),
-                || {
-                    builder.push(&cur);
-                    builder.fill_batch()
-                },
-            );
-            more = m?;
+        more = if overlap {
+            push_while_reading(&mut builder, source, &mut cur, &mut next)?
         } else {
             builder.push(&cur);
-            more = read_batch(source, &mut next)?;
-        }
-        std::mem::swap(&mut cur, &mut next);
+            let m = read_batch(source, &mut next)?;
+            std::mem::swap(&mut cur, &mut next);
+            m
+        };
         while let Some(b) = builder.take_batch(false) {
             if let Some(used) = each(b) {
                 builder.recycle(used);
@@ -397,11 +388,7 @@ pub fn estimate_sequence_on(
     method: RpmMethod,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(Vec<RpmEstimate>, BuildStats)> {
-    cfg.validate()?;
-    let plan = jobs::plan_jobs(annotations, source.geometry(), cfg);
-    jobs::check_plan(&plan)?;
-    let jobs_total = plan.len() as u64;
-    let mut builder = JobBuilder::new(plan, cfg);
+    let (mut builder, jobs_total) = planned_builder(source, annotations, cfg)?;
     // Double buffer: the source decodes `next` while the builder takes `cur`.
     let mut cur = EventBatch::with_capacity(DEFAULT_BATCH);
     let mut next = EventBatch::with_capacity(DEFAULT_BATCH);
@@ -420,17 +407,7 @@ pub fn estimate_sequence_on(
                         return Ok(Some(b));
                     }
                     if have_cur {
-                        // Decoding the next events overlaps with taking these and with
-                        // retiring the jobs they finish.
-                        let (more, _) = rayon::join(
-                            || read_batch(source, &mut next),
-                            || {
-                                builder.push(&cur);
-                                builder.fill_batch()
-                            },
-                        );
-                        std::mem::swap(&mut cur, &mut next);
-                        have_cur = more?;
+                        have_cur = push_while_reading(&mut builder, source, &mut cur, &mut next)?;
                     } else {
                         builder.finish();
                         exhausted = true;
@@ -455,6 +432,30 @@ pub fn estimate_sequence_on(
         pending = next_batch?;
     }
     Ok((out, builder.stats()))
+}
+
+/// A builder for the jobs planned from `annotations` on the source's sensor (configuration and
+/// plan checked), and how many jobs that plan has.
+fn planned_builder(source: &dyn EventSource, annotations: &Annotations, cfg: &RpmConfig) -> Result<(JobBuilder, u64)> {
+    cfg.validate()?;
+    let plan = jobs::plan_jobs(annotations, source.geometry(), cfg);
+    jobs::check_plan(&plan)?;
+    let total = plan.len() as u64;
+    Ok((JobBuilder::new(plan, cfg), total))
+}
+
+/// Take `cur` into the builder and retire the jobs it finishes while the source decodes its
+/// next events into `next`; then `next` becomes `cur`. Returns whether the source had more.
+fn push_while_reading(builder: &mut JobBuilder, source: &mut dyn EventSource, cur: &mut EventBatch, next: &mut EventBatch) -> Result<bool> {
+    let (more, _) = rayon::join(
+        || read_batch(source, next),
+        || {
+            builder.push(cur);
+            builder.fill_batch()
+        },
+    );
+    std::mem::swap(cur, next);
+    more
 }
 
 /// The source's next batch; triggers are drained and dropped (RPM does not use them), so a
