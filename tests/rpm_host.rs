@@ -194,3 +194,79 @@ fn a_frame_time_past_the_builder_limit_is_refused() {
     let e = jobs::check_plan(&plan).unwrap_err().to_string();
     assert!(e.contains("frame time") && e.contains("track 1"), "{e}");
 }
+
+/// A dense stream over two moving boxes: `n` events, 2 M events/s, 3/4 of them inside a box
+/// (the box of the frame nearest in time), the rest anywhere on the sensor; times step back by
+/// up to 3 µs now and then (as real EVT 3.0 streams do).
+fn dense_two_drone_stream(n: usize) -> (EventBatch, Annotations) {
+    let mut rng = rotorcast::synth::rng::Rng::new(&[11]);
+    let frames = 0..((n as i64 / 2 + 100_000) / 33_333 + 2);
+    let bbox = |id: u32, k: i64| {
+        let (x, y) = (100.0 + 3.0 * k as f64 + 300.0 * id as f64, 200.0 + 2.0 * k as f64);
+        BBox { x1: x, y1: y, x2: x + 60.0, y2: y + 40.0 }
+    };
+    let tracks = (0..2u32)
+        .map(|id| Track { id: id + 1, class: None, frames: frames.clone().map(|k| Frame { k, bbox: bbox(id, k) }).collect() })
+        .collect();
+    let mut b = EventBatch::default();
+    for i in 0..n {
+        let t = (i as i64) / 2 - (rng.next_u64() % 64 == 0) as i64 * (rng.next_u64() % 4) as i64;
+        let (x, y) = if rng.next_u64() % 4 == 0 {
+            ((rng.next_u64() % 1280) as u16, (rng.next_u64() % 720) as u16)
+        } else {
+            let bb = bbox((rng.next_u64() % 2) as u32, (t.max(0) as f64 / 33_333.0).round() as i64);
+            ((bb.x1 as u64 + rng.next_u64() % 60) as u16, (bb.y1 as u64 + rng.next_u64() % 40) as u16)
+        };
+        b.push(Event { t: t.max(0), x, y, p: (rng.next_u64() & 1) as u8 });
+    }
+    (b, Annotations { tracks, replaced: 0, skipped: vec![], lines: 0 })
+}
+
+/// Each job's box, meta and events, however the batches were cut.
+fn jobs_of(batches: &[JobBatch]) -> Vec<(rotorcast::rpm::JobMeta, (u32, u32, u32, u32), Vec<rotorcast::rpm::JobEvent>)> {
+    batches
+        .iter()
+        .flat_map(|b| (0..b.len()).map(move |i| (b.meta[i].clone(), (b.jobs[i].x0, b.jobs[i].y0, b.jobs[i].width, b.jobs[i].height), b.job_events(i).to_vec())))
+        .collect()
+}
+
+/// With more threads than live tracks, each track keeps its events in parallel parts and each
+/// finishing job takes them in parallel pieces: every job's events (and the build counters) are
+/// exactly the one-thread builder's, for one drone and for two.
+#[test]
+fn job_events_do_not_depend_on_the_thread_count() {
+    let (events, two) = dense_two_drone_stream(600_000);
+    let one = Annotations { tracks: two.tracks[..1].to_vec(), ..two.clone() };
+    for ann in [one, two] {
+        let build = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut src = VecSource::new(Geometry::GEN41, events.clone(), vec![]);
+                let (plan, cfg) = (jobs::plan_jobs(&ann, Geometry::GEN41, &RpmConfig::default()), RpmConfig::default());
+                let mut b = JobBuilder::new(plan, &cfg);
+                let mut batch = EventBatch::default();
+                let mut out = Vec::new();
+                while src.next_batch(&mut batch, 1 << 17).unwrap() {
+                    b.push(&batch);
+                    while let Some(jb) = b.take_batch(false) {
+                        out.push(jb);
+                    }
+                }
+                b.finish();
+                while let Some(jb) = b.take_batch(true) {
+                    out.push(jb);
+                }
+                (jobs_of(&out), b.stats())
+            })
+        };
+        let (jobs1, stats1) = build(1);
+        assert!(jobs1.len() > 10 * ann.tracks.len(), "{}", jobs1.len());
+        assert!(stats1.events_assigned > 1_000_000 * ann.tracks.len() as u64 / 2, "{stats1:?}");
+        assert!(stats1.late_events == 0, "{stats1:?}");
+        for threads in [2, 3, 8] {
+            let (jobs_n, stats_n) = build(threads);
+            assert!(jobs_n == jobs1, "{threads} threads, {} tracks: job events differ", ann.tracks.len());
+            assert_eq!(stats_n, stats1, "{threads} threads");
+        }
+    }
+}

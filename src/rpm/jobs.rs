@@ -274,6 +274,78 @@ impl TrackBuf {
         }
     }
 
+    /// [`Self::keep_inside`] in `parts` contiguous parts on all threads, for a track with more
+    /// threads than the other live tracks can use: the parts first count their events inside
+    /// `rect`, which fixes where each part's events go in the buffer, then write them there in
+    /// parallel. The kept events, their order and the chunks are exactly `keep_inside`'s.
+    fn keep_inside_par(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8], parts: usize) {
+        use rayon::prelude::*;
+        let n = t.len();
+        let step = n.div_ceil(parts.max(1)).max(1);
+        let (x0, y0, w, h) = self.rect;
+        let inside = move |xi: u16, yi: u16| ((xi as u32).wrapping_sub(x0) < w) & ((yi as u32).wrapping_sub(y0) < h);
+        let starts: Vec<usize> = (0..n).step_by(step).collect();
+        let counts: Vec<usize> = starts
+            .par_iter()
+            .map(|&a| {
+                let b = (a + step).min(n);
+                x[a..b].iter().zip(&y[a..b]).map(|(&xi, &yi)| inside(xi, yi) as usize).sum()
+            })
+            .collect();
+        // Part k's events go to positions bounds[k] .. bounds[k + 1] (relative to `base`).
+        let mut bounds = Vec::with_capacity(counts.len() + 1);
+        bounds.push(self.fill);
+        for c in &counts {
+            bounds.push(bounds[bounds.len() - 1] + c);
+        }
+        let end = bounds[bounds.len() - 1];
+        // As the sequential keep leaves them: position `end` lies in the last chunk.
+        while self.chunks.len() <= end / CHUNK {
+            let c = self.new_chunk();
+            self.chunks.push_back(c);
+        }
+        // Each part's positions as slices of the chunks, in order.
+        let mut regions: Vec<Vec<&mut [Kept]>> = counts.iter().map(|_| Vec::new()).collect();
+        let mut k = 0;
+        for (c, chunk) in self.chunks.iter_mut().enumerate() {
+            let (lo, hi) = (c * CHUNK, (c + 1) * CHUNK);
+            if hi <= bounds[0] {
+                continue;
+            }
+            let mut at = lo.max(bounds[0]);
+            let mut rest = &mut chunk[at - lo..CHUNK];
+            while at < hi && k < regions.len() {
+                let (mine, tail) = rest.split_at_mut(bounds[k + 1].min(hi) - at);
+                at += mine.len();
+                if !mine.is_empty() {
+                    regions[k].push(mine);
+                }
+                rest = tail;
+                if at == bounds[k + 1] {
+                    k += 1;
+                }
+            }
+        }
+        regions.into_par_iter().zip(starts).for_each(|(regions, a)| {
+            let mut regions = regions.into_iter();
+            let Some(mut out) = regions.next() else { return };
+            let mut fill = 0;
+            // Branch-free as keep_step, but a part never writes past its own positions (the
+            // next part's lie there): once its region is full, its remaining events are outside.
+            for j in a..(a + step).min(n) {
+                if fill == out.len() {
+                    match regions.next() {
+                        Some(r) => (out, fill) = (r, 0),
+                        None => break,
+                    }
+                }
+                out[fill] = Kept::new(t[j], x[j], y[j], p[j] != 0);
+                fill += inside(x[j], y[j]) as usize;
+            }
+        });
+        self.fill = end;
+    }
+
     fn keep_step(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
         let n = t.len();
         let (x0, y0, w, h) = self.rect;
@@ -465,12 +537,19 @@ const BATCH_JOBS: usize = 512;
 /// Event × track tests in a segment above which tracks take their events in parallel.
 const PAR_KEEP_WORK: usize = 1 << 15;
 
+/// Fewest events of a segment in one part of a track's parallel keep
+/// ([`TrackBuf::keep_inside_par`]).
+const KEEP_PART: usize = 1 << 13;
+
 /// Tracks with live boxes from which a segment's events are kept row by row
 /// ([`keep_by_rows`]) instead of track by track.
 const ROW_BIN_TRACKS: usize = 4;
 
 /// Candidates of a group of finishing jobs above which they take their events in parallel.
 const PAR_TAKE_WORK: usize = 1 << 14;
+
+/// Fewest candidates in a parallel piece of one job's take ([`take_in_pieces`]).
+const TAKE_PIECE: usize = 1 << 13;
 
 /// Candidate events a track buffer takes at a time.
 pub const KEEP_STEP: usize = 1024;
@@ -589,12 +668,18 @@ impl JobBuilder {
                 let groups = rayon::current_num_threads().clamp(1, active / ROW_BIN_TRACKS);
                 let size = active.div_ceil(groups);
                 act.par_chunks_mut(size).for_each(|g| keep_by_rows(g, seg_t, seg_x, seg_y, seg_p));
-            } else if active >= 2 && (end - i) * active >= PAR_KEEP_WORK {
+            } else if (end - i) * active >= PAR_KEEP_WORK && rayon::current_num_threads() > 1 {
+                // Each track on the threads it can have (a drone or two on many cores: the
+                // tracks' events cut into parts too).
                 use rayon::prelude::*;
-                self.tracks
-                    .par_iter_mut()
-                    .filter(|tb| tb.rect.2 > 0)
-                    .for_each(|tb| tb.keep_inside(seg_t, seg_x, seg_y, seg_p));
+                let parts = (rayon::current_num_threads() / active).min((end - i) / KEEP_PART);
+                self.tracks.par_iter_mut().filter(|tb| tb.rect.2 > 0).for_each(|tb| {
+                    if parts >= 2 {
+                        tb.keep_inside_par(seg_t, seg_x, seg_y, seg_p, parts);
+                    } else {
+                        tb.keep_inside(seg_t, seg_x, seg_y, seg_p);
+                    }
+                });
             } else {
                 for tb in self.tracks.iter_mut().filter(|tb| tb.rect.2 > 0) {
                     tb.keep_inside(seg_t, seg_x, seg_y, seg_p);
@@ -782,13 +867,8 @@ impl JobBuilder {
             rest = tail;
         }
         let tracks = &self.tracks;
-        let counts: Vec<usize> = if group.len() >= 2 && total >= PAR_TAKE_WORK {
-            use rayon::prelude::*;
-            group
-                .par_iter()
-                .zip(slices.into_par_iter())
-                .map(|((job, (w, h), _), dst)| take_events(job, *w, *h, &tracks[job.track], dst))
-                .collect()
+        let counts: Vec<usize> = if total >= PAR_TAKE_WORK && rayon::current_num_threads() > 1 {
+            take_in_pieces(&group, tracks, slices)
         } else {
             group
                 .iter()
@@ -894,8 +974,52 @@ impl JobBuilder {
 /// candidates of its track buffer inside its box (`width × height` at the spec's origin) and
 /// span, job-relative, stably sorted by time.
 fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, dst: &mut [JobEvent]) -> usize {
-    let s = &job.spec;
     let (from, to) = job.range_in(tb);
+    let fill = take_range(job, width, height, tb, from, to, dst);
+    sort_by_time(&mut dst[..fill]);
+    fill
+}
+
+/// [`take_events`] for a group of jobs on all threads. The jobs that finish together are few
+/// (one per drone), so each job's candidates are cut into pieces (about two per thread over the
+/// group, none under [`TAKE_PIECE`]) taken in parallel, and a thread that comes free mid-group
+/// (e.g. from decoding) shares them; then each job moves its pieces' events together (a copy of
+/// the events past its first piece) and sorts them. The job's events are exactly
+/// [`take_events`]'.
+fn take_in_pieces(group: &[(LiveJob, (u32, u32), usize)], tracks: &[TrackBuf], slices: Vec<&mut [JobEvent]>) -> Vec<usize> {
+    use rayon::prelude::*;
+    let per_job = (2 * rayon::current_num_threads()).div_ceil(group.len().max(1));
+    group
+        .par_iter()
+        .zip(slices.into_par_iter())
+        .map(|((job, (w, h), _), dst)| {
+            let tb = &tracks[job.track];
+            let (from, to) = job.range_in(tb);
+            let dst = &mut dst[..to - from];
+            let pieces = per_job.min((to - from) / TAKE_PIECE).max(1);
+            let step = (to - from).div_ceil(pieces).max(1);
+            let filled: Vec<usize> = dst
+                .par_chunks_mut(step)
+                .enumerate()
+                .map(|(p, d)| take_range(job, *w, *h, tb, from + p * step, from + p * step + d.len(), d))
+                .collect();
+            // Piece p's events start at slot p·step: close the gaps (piece 0 stays in place).
+            let mut fill = 0;
+            for (p, n) in filled.into_iter().enumerate() {
+                dst.copy_within(p * step..p * step + n, fill);
+                fill += n;
+            }
+            sort_by_time(&mut dst[..fill]);
+            fill
+        })
+        .collect()
+}
+
+/// Write the candidates at track-buffer positions `from..to` that lie inside the job's box
+/// (`width × height` at the spec's origin) and span into `dst` (one slot per candidate),
+/// job-relative and in file order; return how many.
+fn take_range(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, from: usize, to: usize, dst: &mut [JobEvent]) -> usize {
+    let s = &job.spec;
     let mut fill = 0;
     if width > 0 && height > 0 {
         let span = (s.meta.t_k - job.t_lo) as u64;
@@ -916,9 +1040,12 @@ fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, dst: &mut 
             }
         }
     }
-    let mine = &mut dst[..fill];
+    fill
+}
+
+/// A job's events stably sorted by time (they arrive nearly sorted; most jobs are already).
+fn sort_by_time(mine: &mut [JobEvent]) {
     if !mine.is_sorted_by_key(|e| e.t) {
         mine.sort_by_key(|e| e.t);
     }
-    fill
 }
