@@ -150,8 +150,28 @@ impl WordDecoder for Evt3Decoder {
                 unsafe { cols.push_unchecked(t, $x, y, $p) }
             }};
         }
+        let word = |k: usize| u16::from_le_bytes([data[2 * k], data[2 * k + 1]]);
+        // One ADDR_X event, then the TIME_LOW that may follow it, taken by a select: after an
+        // event the next word is a TIME_LOW or the next event's ADDR_Y about as often, a
+        // branch no predictor learns.
+        macro_rules! addr_x {
+            ($w:expr) => {{
+                let x = $w & 0x7FF;
+                if y_valid && (x as u32) < width {
+                    emit!(x, (($w >> 11) & 1) as u8);
+                } else {
+                    dropped += 1;
+                }
+                if k < words {
+                    let w3 = word(k);
+                    let is_low = w3 >> 12 == TIME_LOW;
+                    t = if is_low { base + (w3 & 0xFFF) as i64 } else { t };
+                    k += is_low as usize;
+                }
+            }};
+        }
         while k < words && cols.room(Self::MAX_PER_WORD) {
-            let w = u16::from_le_bytes([data[2 * k], data[2 * k + 1]]);
+            let w = word(k);
             k += 1;
             let ty = w >> 12;
             // Tested in order of frequency in real recordings (ADDR_Y, ADDR_X, TIME_LOW,
@@ -159,13 +179,17 @@ impl WordDecoder for Evt3Decoder {
             if ty == ADDR_Y {
                 y = w & 0x7FF;
                 y_valid = (y as u32) < height;
-            } else if ty == ADDR_X {
-                let x = w & 0x7FF;
-                if y_valid && (x as u32) < width {
-                    emit!(x, ((w >> 11) & 1) as u8);
-                } else {
-                    dropped += 1;
+                // An ADDR_Y is nearly always followed by its event's ADDR_X: take the pair in
+                // one step (a well-predicted test instead of a trip round the dispatch).
+                if k < words {
+                    let w2 = word(k);
+                    if w2 >> 12 == ADDR_X {
+                        k += 1;
+                        addr_x!(w2);
+                    }
                 }
+            } else if ty == ADDR_X {
+                addr_x!(w);
             } else if ty == TIME_LOW {
                 t = base + (w & 0xFFF) as i64;
             } else if ty == TIME_HIGH {
