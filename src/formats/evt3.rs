@@ -150,7 +150,9 @@ impl WordDecoder for Evt3Decoder {
                 unsafe { cols.push_unchecked(t, $x, y, $p) }
             }};
         }
-        let word = |k: usize| u16::from_le_bytes([data[2 * k], data[2 * k + 1]]);
+        // Whole words: one bounds check and one 16-bit load per word.
+        let (pairs, _) = data.as_chunks::<2>();
+        let word = |k: usize| u16::from_le_bytes(pairs[k]);
         // One ADDR_X event, then the TIME_LOW that may follow it, taken by a select: after an
         // event the next word is a TIME_LOW or the next event's ADDR_Y about as often, a
         // branch no predictor learns.
@@ -278,11 +280,12 @@ impl super::parallel::SplitDecoder for Evt3Decoder {
 
     fn summarize(data: &[u8]) -> Evt3Summary {
         let mut s = Evt3Summary::default();
-        let word = |i: usize| u16::from_le_bytes([data[2 * i], data[2 * i + 1]]);
-        let n = data.len() / 2;
+        let (pairs, _) = data.as_chunks::<2>();
+        let word = |i: usize| u16::from_le_bytes(pairs[i]);
+        let n = pairs.len();
         // Forward, TIME_HIGH words only (the wraps need each of them): one predictable test
         // per word instead of a match over every word type.
-        for w in data.chunks_exact(2).map(|w| u16::from_le_bytes([w[0], w[1]])) {
+        for w in pairs.iter().map(|&w| u16::from_le_bytes(w)) {
             if w >> 12 == TIME_HIGH {
                 let h = (w & 0xFFF) as u32;
                 match s.first_high {
