@@ -175,7 +175,9 @@ pub struct BuildStats {
     /// Most event slots allocated by the track buffers at once (whole chunks, all tracks): the
     /// builder's memory besides the batches is [`TRACK_SLOT_BYTES`] per slot, and slots stay
     /// within `9/8 × max_track_kept + 2 × CHUNK_SLOTS × max_live_tracks` (each track: its kept
-    /// events in chunks of CHUNK + KEEP_STEP slots, a partly filled last chunk and one spare).
+    /// events in chunks of CHUNK + KEEP_STEP slots and a partly filled last chunk; the emptied
+    /// chunks waiting for reuse are counted too, and never take the total past the most chunks
+    /// in use at once).
     pub max_track_slots: usize,
     /// Most tracks holding track-buffer memory at once (with live jobs or kept events).
     pub max_live_tracks: usize,
@@ -227,6 +229,30 @@ impl Kept {
     }
 }
 
+/// Emptied track-buffer chunks, shared by a builder's tracks: a chunk is allocated only when
+/// the pool is empty, so chunks in use and in the pool together never exceed the most that were
+/// in use at once (the README's bound on the builder's memory holds with the pool counted).
+#[derive(Clone, Default)]
+struct ChunkPool(std::sync::Arc<std::sync::Mutex<Vec<Box<[Kept]>>>>);
+
+impl ChunkPool {
+    fn chunks(&self) -> std::sync::MutexGuard<'_, Vec<Box<[Kept]>>> {
+        // A panic elsewhere cannot leave the list itself broken: take it as it is.
+        self.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+    fn take(&self) -> Box<[Kept]> {
+        let reused = self.chunks().pop();
+        reused.unwrap_or_else(|| vec![Kept::default(); CHUNK_SLOTS].into_boxed_slice())
+    }
+    fn give(&self, c: Box<[Kept]>) {
+        self.chunks().push(c);
+    }
+    /// Slots waiting in the pool.
+    fn slots(&self) -> usize {
+        self.chunks().len() * CHUNK_SLOTS
+    }
+}
+
 /// Events inside the union box of one track's live jobs, in file order. Jobs of the track take
 /// their events from it when they finish, so each event is stored once per track however many
 /// of the track's (overlapping) windows contain it.
@@ -235,14 +261,17 @@ impl Kept {
 /// [`KEEP_STEP`] slots of candidate room behind it): kept events are never reallocated, and
 /// only the < [`KEEP_STEP`] candidates that run past a filling chunk are copied (into the next);
 /// the prefix no job needs goes a whole chunk at a time, so a track holds its live events plus
-/// at most two partly used chunks and one spare, whatever the stream.
+/// at most two partly used chunks, whatever the stream. Emptied chunks go to a [`ChunkPool`]
+/// shared by the builder's tracks for reuse, rather than being freed and allocated (and zeroed)
+/// again.
 struct TrackBuf {
     /// Union box of this track's live jobs as (x0, y0, width, height); width 0 when none.
     rect: (u32, u32, u32, u32),
     /// Chunk `c` holds stream positions `base + c·CHUNK ..`; the last one is being filled.
     chunks: std::collections::VecDeque<Box<[Kept]>>,
-    /// One emptied chunk kept for reuse (a track drops and starts a chunk about every frame).
-    spare: Option<Box<[Kept]>>,
+    /// Where emptied chunks go and new ones come from (a track drops and starts several
+    /// chunks every frame).
+    pool: ChunkPool,
     /// Events kept: positions `base .. base + fill`.
     fill: usize,
     /// Stream position of the first slot of `chunks[0]` (positions count kept events).
@@ -256,13 +285,13 @@ pub const CHUNK: usize = 1 << 13;
 pub const CHUNK_SLOTS: usize = CHUNK + KEEP_STEP;
 
 impl TrackBuf {
-    fn new() -> TrackBuf {
-        TrackBuf { rect: (0, 0, 0, 0), chunks: Default::default(), spare: None, fill: 0, base: 0 }
+    fn new(pool: ChunkPool) -> TrackBuf {
+        TrackBuf { rect: (0, 0, 0, 0), chunks: Default::default(), pool, fill: 0, base: 0 }
     }
 
-    /// Slots allocated (chunks and spare).
+    /// Slots allocated (the pool's are counted by the builder).
     fn slots(&self) -> usize {
-        (self.chunks.len() + self.spare.is_some() as usize) * CHUNK_SLOTS
+        self.chunks.len() * CHUNK_SLOTS
     }
 
     /// Keep the events inside `rect` (events in file order), [`KEEP_STEP`] candidates at a
@@ -372,7 +401,7 @@ impl TrackBuf {
     }
 
     fn new_chunk(&mut self) -> Box<[Kept]> {
-        self.spare.take().unwrap_or_else(|| vec![Kept::default(); CHUNK_SLOTS].into_boxed_slice())
+        self.pool.take()
     }
 
     /// The chunk being filled (started when there is none) and the slot of the next event in
@@ -409,19 +438,20 @@ impl TrackBuf {
         })
     }
 
-    /// Forget kept events before stream position `oldest`: whole chunks go (to the spare or
-    /// the allocator), nothing is copied.
+    /// Forget kept events before stream position `oldest`: whole chunks go to the pool, nothing
+    /// is copied.
     fn drop_before(&mut self, oldest: usize) {
         while self.chunks.len() > 1 && self.base + CHUNK <= oldest {
             let Some(c) = self.chunks.pop_front() else { break };
-            self.spare.get_or_insert(c);
+            self.pool.give(c);
             self.base += CHUNK;
             self.fill -= CHUNK;
         }
         if self.rect.2 == 0 && oldest >= self.base + self.fill {
             // No live job and nothing needed: the track holds no memory until it is back.
-            self.chunks.clear();
-            self.spare = None;
+            for c in self.chunks.drain(..) {
+                self.pool.give(c);
+            }
             self.base += self.fill;
             self.fill = 0;
         }
@@ -512,6 +542,8 @@ pub struct JobBuilder {
     next_planned: Option<JobSpec>,
     live: Vec<LiveJob>,
     tracks: Vec<TrackBuf>,
+    /// The tracks' emptied chunks.
+    pool: ChunkPool,
     /// Track id → index into `tracks`.
     track_index: std::collections::HashMap<u32, usize>,
     /// Jobs past their end, in plan order, not yet retired: they retire when a batch is
@@ -595,9 +627,10 @@ impl JobBuilder {
     pub fn new(plan: Vec<JobSpec>, cfg: &RpmConfig) -> Self {
         let mut track_index = std::collections::HashMap::new();
         let mut tracks = Vec::new();
+        let pool = ChunkPool::default();
         for j in &plan {
             track_index.entry(j.meta.track_id).or_insert_with(|| {
-                tracks.push(TrackBuf::new());
+                tracks.push(TrackBuf::new(pool.clone()));
                 tracks.len() - 1
             });
         }
@@ -613,6 +646,7 @@ impl JobBuilder {
             next_planned,
             live: Vec::new(),
             tracks,
+            pool,
             track_index,
             building: None,
             building_used: 0,
@@ -949,6 +983,7 @@ impl JobBuilder {
         let (kept, slots, live) = self.tracks.iter().fold((0, 0, 0), |(k, s, n), tb| {
             (k + tb.fill, s + tb.slots(), n + (tb.slots() > 0) as usize)
         });
+        let slots = slots + self.pool.slots();
         self.stats.max_track_kept = self.stats.max_track_kept.max(kept);
         self.stats.max_live_tracks = self.stats.max_live_tracks.max(live);
         self.stats.max_track_slots = self.stats.max_track_slots.max(slots);
