@@ -222,8 +222,11 @@ fn dense_two_drone_stream(n: usize) -> (EventBatch, Annotations) {
     (b, Annotations { tracks, replaced: 0, skipped: vec![], lines: 0 })
 }
 
+/// One job as built: what it is, its box (x0, y0, width, height) and its events.
+type BuiltJob = (rotorcast::rpm::JobMeta, (u32, u32, u32, u32), Vec<rotorcast::rpm::JobEvent>);
+
 /// Each job's box, meta and events, however the batches were cut.
-fn jobs_of(batches: &[JobBatch]) -> Vec<(rotorcast::rpm::JobMeta, (u32, u32, u32, u32), Vec<rotorcast::rpm::JobEvent>)> {
+fn jobs_of(batches: &[JobBatch]) -> Vec<BuiltJob> {
     batches
         .iter()
         .flat_map(|b| (0..b.len()).map(move |i| (b.meta[i].clone(), (b.jobs[i].x0, b.jobs[i].y0, b.jobs[i].width, b.jobs[i].height), b.job_events(i).to_vec())))

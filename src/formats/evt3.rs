@@ -150,8 +150,9 @@ impl WordDecoder for Evt3Decoder {
                 unsafe { cols.push_unchecked(t, $x, y, $p) }
             }};
         }
-        // Whole words: one bounds check and one 16-bit load per word.
-        let (pairs, _) = data.as_chunks::<2>();
+        // Whole words: one bounds check and one 16-bit load per word. (`[u8; 2]` has alignment
+        // 1 and `words · 2` bytes are whole words, so the cast cannot fail.)
+        let pairs: &[[u8; 2]] = bytemuck::try_cast_slice(&data[..words * 2]).unwrap_or(&[]);
         let word = |k: usize| u16::from_le_bytes(pairs[k]);
         // One ADDR_X event, then the TIME_LOW that may follow it, taken by a select: after an
         // event the next word is a TIME_LOW or the next event's ADDR_Y about as often, a
@@ -164,7 +165,9 @@ impl WordDecoder for Evt3Decoder {
                 } else {
                     dropped += 1;
                 }
-                if k < words {
+                // Only with room for another word: the sequential loop would stop here, and the
+                // bytes used must be the same.
+                if k < words && cols.room(Self::MAX_PER_WORD) {
                     let w3 = word(k);
                     let is_low = w3 >> 12 == TIME_LOW;
                     t = if is_low { base + (w3 & 0xFFF) as i64 } else { t };
@@ -280,7 +283,7 @@ impl super::parallel::SplitDecoder for Evt3Decoder {
 
     fn summarize(data: &[u8]) -> Evt3Summary {
         let mut s = Evt3Summary::default();
-        let (pairs, _) = data.as_chunks::<2>();
+        let pairs: &[[u8; 2]] = bytemuck::try_cast_slice(&data[..data.len() & !1]).unwrap_or(&[]);
         let word = |i: usize| u16::from_le_bytes(pairs[i]);
         let n = pairs.len();
         // Forward, TIME_HIGH words only (the wraps need each of them): one predictable test

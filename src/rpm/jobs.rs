@@ -448,7 +448,8 @@ impl TrackBuf {
             self.fill -= CHUNK;
         }
         if self.rect.2 == 0 && oldest >= self.base + self.fill {
-            // No live job and nothing needed: the track holds no memory until it is back.
+            // No live job and nothing needed: the track gives all its chunks to the pool and
+            // holds none until it is back.
             for c in self.chunks.drain(..) {
                 self.pool.give(c);
             }
