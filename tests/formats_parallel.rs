@@ -2,7 +2,8 @@
 //! (`formats::open_bytes`): exactly the same events, order, times, triggers, counters and
 //! errors for every chunk size, chunks per round and thread count — on random word streams
 //! (wraps, vectors, equal times, small backward steps, unknown words, out-of-sensor pixels,
-//! a truncated last word), on the real fixtures, and on damaged copies of them.
+//! a truncated last word), on the real fixtures, and on damaged copies of them; and where the
+//! EVT 3.0 decoder stops at a full batch.
 
 mod common;
 
@@ -281,4 +282,26 @@ fn open_uses_the_parallel_reader_with_the_sequential_results() {
         assert!(got == want);
         assert!(want.stats.time_wraps == 1 && want.events.len() > 100_000);
     }
+}
+
+/// The EVT 3.0 decoder takes an ADDR_Y with its ADDR_X, and the TIME_LOW after an event, in
+/// one step. At a full batch it must still stop where one word per step would: right after the
+/// event that filled the batch, so the bytes used (the byte offsets of damage reports and the
+/// resume point) do not move; the TIME_LOW is then decoded with the next call.
+#[test]
+fn evt3_decoder_stops_after_the_event_that_fills_the_batch() {
+    use rotorcast::formats::{evt3::Evt3Decoder, stream::WordDecoder, TimeShift};
+    // TIME_HIGH 1, ADDR_Y 5, ADDR_X 7 (ON), TIME_LOW 3, ADDR_X 8 (OFF).
+    let words: [u16; 5] = [0x8001, 0x0005, 0x2807, 0x6003, 0x2008];
+    let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+    let mut d = Evt3Decoder::new(Geometry::GEN41, TimeShift::None);
+    let (mut out, mut trig, mut stats) = (EventBatch::default(), Vec::new(), DecodeStats::default());
+    // Room for one word's worth of events: the first event fills the batch.
+    let used = d.decode(&bytes, &mut out, Evt3Decoder::MAX_PER_WORD, &mut trig, &mut stats);
+    assert_eq!(used, 6, "TIME_HIGH, ADDR_Y and ADDR_X only");
+    assert_eq!((out.len(), out.t[0], out.x[0], out.y[0], out.p[0]), (1, 4096, 7, 5, 1));
+    let mut rest = EventBatch::default();
+    let used2 = d.decode(&bytes[used..], &mut rest, 100, &mut trig, &mut stats);
+    assert_eq!(used2, 4);
+    assert_eq!((rest.len(), rest.t[0], rest.x[0], rest.y[0], rest.p[0]), (1, 4099, 8, 5, 0));
 }
