@@ -245,21 +245,13 @@ fn job_events_do_not_depend_on_the_thread_count() {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| {
                 let mut src = VecSource::new(Geometry::GEN41, events.clone(), vec![]);
-                let (plan, cfg) = (jobs::plan_jobs(&ann, Geometry::GEN41, &RpmConfig::default()), RpmConfig::default());
-                let mut b = JobBuilder::new(plan, &cfg);
-                let mut batch = EventBatch::default();
                 let mut out = Vec::new();
-                while src.next_batch(&mut batch, 1 << 17).unwrap() {
-                    b.push(&batch);
-                    while let Some(jb) = b.take_batch(false) {
-                        out.push(jb);
-                    }
-                }
-                b.finish();
-                while let Some(jb) = b.take_batch(true) {
-                    out.push(jb);
-                }
-                (jobs_of(&out), b.stats())
+                let stats = rotorcast::rpm::for_each_batch(&mut src, &ann, &RpmConfig::default(), false, &mut |b| {
+                    out.push(b);
+                    None
+                })
+                .unwrap();
+                (jobs_of(&out), stats)
             })
         };
         let (jobs1, stats1) = build(1);

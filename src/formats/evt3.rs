@@ -33,6 +33,13 @@ const CONTINUED_12: u16 = 0xF;
 /// A TIME_HIGH that goes back by at least this much (in 4096 µs steps) is a wrap.
 const WRAP_THRESHOLD: u32 = 2048;
 
+/// The whole 2-byte words of `data` (a trailing odd byte left out), so that reading a word is
+/// one bounds check and one 16-bit load, not two byte loads and two checks. (`[u8; 2]` has
+/// alignment 1 and the length is even, so the cast cannot fail.)
+fn whole_words(data: &[u8]) -> &[[u8; 2]] {
+    bytemuck::try_cast_slice(&data[..data.len() & !1]).unwrap_or(&[])
+}
+
 /// EVT 3.0 decoder state (clonable: a clone at a word boundary is a seek checkpoint).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Evt3Decoder {
@@ -150,9 +157,7 @@ impl WordDecoder for Evt3Decoder {
                 unsafe { cols.push_unchecked(t, $x, y, $p) }
             }};
         }
-        // Whole words: one bounds check and one 16-bit load per word. (`[u8; 2]` has alignment
-        // 1 and `words · 2` bytes are whole words, so the cast cannot fail.)
-        let pairs: &[[u8; 2]] = bytemuck::try_cast_slice(&data[..words * 2]).unwrap_or(&[]);
+        let pairs = whole_words(data);
         let word = |k: usize| u16::from_le_bytes(pairs[k]);
         // One ADDR_X event, then the TIME_LOW that may follow it, taken by a select: after an
         // event the next word is a TIME_LOW or the next event's ADDR_Y about as often, a
@@ -283,7 +288,7 @@ impl super::parallel::SplitDecoder for Evt3Decoder {
 
     fn summarize(data: &[u8]) -> Evt3Summary {
         let mut s = Evt3Summary::default();
-        let pairs: &[[u8; 2]] = bytemuck::try_cast_slice(&data[..data.len() & !1]).unwrap_or(&[]);
+        let pairs = whole_words(data);
         let word = |i: usize| u16::from_le_bytes(pairs[i]);
         let n = pairs.len();
         // Forward, TIME_HIGH words only (the wraps need each of them): one predictable test

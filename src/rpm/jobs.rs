@@ -229,6 +229,13 @@ impl Kept {
     }
 }
 
+/// Whether pixel `(x, y)` lies in `rect` = (x0, y0, width, height): one comparison per axis
+/// (unsigned wrap-around), no branch.
+#[inline]
+fn in_rect((x0, y0, w, h): (u32, u32, u32, u32), x: u16, y: u16) -> bool {
+    ((x as u32).wrapping_sub(x0) < w) & ((y as u32).wrapping_sub(y0) < h)
+}
+
 /// Emptied track-buffer chunks, shared by a builder's tracks: a chunk is allocated only when
 /// the pool is empty, so chunks in use and in the pool together never exceed the most that were
 /// in use at once (the README's bound on the builder's memory holds with the pool counted).
@@ -311,8 +318,8 @@ impl TrackBuf {
         use rayon::prelude::*;
         let n = t.len();
         let step = n.div_ceil(parts.max(1)).max(1);
-        let (x0, y0, w, h) = self.rect;
-        let inside = move |xi: u16, yi: u16| ((xi as u32).wrapping_sub(x0) < w) & ((yi as u32).wrapping_sub(y0) < h);
+        let rect = self.rect;
+        let inside = move |xi: u16, yi: u16| in_rect(rect, xi, yi);
         let starts: Vec<usize> = (0..n).step_by(step).collect();
         let counts: Vec<usize> = starts
             .par_iter()
@@ -377,7 +384,7 @@ impl TrackBuf {
 
     fn keep_step(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
         let n = t.len();
-        let (x0, y0, w, h) = self.rect;
+        let rect = self.rect;
         // The tail chunk always has room below CHUNK: the candidates fit in its slots.
         let (tail, at) = self.tail();
         let out = &mut tail[at..at + n];
@@ -386,9 +393,8 @@ impl TrackBuf {
         let mut fill = 0;
         for j in 0..n {
             let (xi, yi) = (x[j], y[j]);
-            let inside = ((xi as u32).wrapping_sub(x0) < w) & ((yi as u32).wrapping_sub(y0) < h);
             out[fill] = Kept::new(t[j], xi, yi, p[j] != 0);
-            fill += inside as usize;
+            fill += in_rect(rect, xi, yi) as usize;
         }
         self.fill += fill;
         let end = at + fill;
@@ -529,6 +535,9 @@ impl LiveJob {
     }
 }
 
+/// A job on its way into a batch: the job, its box size (width, height) and its candidates.
+type Retiring = (LiveJob, (u32, u32), usize);
+
 /// Streams events once and hands out batches of finished jobs, in plan order.
 ///
 /// Memory: per track, the events inside the union box of its live jobs since the oldest live
@@ -581,7 +590,7 @@ const ROW_BIN_TRACKS: usize = 4;
 /// Candidates of a group of finishing jobs above which they take their events in parallel.
 const PAR_TAKE_WORK: usize = 1 << 14;
 
-/// Fewest candidates in a parallel piece of one job's take ([`take_in_pieces`]).
+/// Fewest candidates in a parallel piece of one job's take ([`take_events`]).
 const TAKE_PIECE: usize = 1 << 13;
 
 /// Candidate events a track buffer takes at a time.
@@ -841,7 +850,7 @@ impl JobBuilder {
     /// and span test, sorted by time, stable) straight into the batch being built, in parallel
     /// when there is enough work (disjoint slices, the same batches for any thread count).
     fn retire_all(&mut self, jobs: Vec<LiveJob>) {
-        let mut group: Vec<(LiveJob, (u32, u32), usize)> = Vec::with_capacity(jobs.len());
+        let mut group: Vec<Retiring> = Vec::with_capacity(jobs.len());
         let (mut events_end, mut map_end) = self.building.as_ref().map_or((0, 0), |b| (self.building_used as u64, b.map_len as u64));
         for job in jobs {
             let dims = self.job_box(&job.spec);
@@ -863,15 +872,12 @@ impl JobBuilder {
     }
 
     /// Append jobs that fit the batch being built (u32 offsets checked by the caller).
-    fn append_group(&mut self, group: Vec<(LiveJob, (u32, u32), usize)>) {
+    fn append_group(&mut self, group: Vec<Retiring>) {
         if group.is_empty() {
             return;
         }
         let params = self.params;
         let batch_events = self.batch_events;
-        if self.building.is_none() {
-            self.building_used = 0;
-        }
         let batch = self.building.get_or_insert_with(|| {
             let mut b = self.spare_batch.take().unwrap_or_default();
             b.params = params;
@@ -902,14 +908,20 @@ impl JobBuilder {
             rest = tail;
         }
         let tracks = &self.tracks;
-        let counts: Vec<usize> = if total >= PAR_TAKE_WORK && rayon::current_num_threads() > 1 {
-            take_in_pieces(&group, tracks, slices)
+        // The jobs that finish together are few (one per drone): on several threads each job's
+        // candidates are cut into pieces too (about two per thread over the group, none under
+        // TAKE_PIECE), so that a thread that comes free mid-group (e.g. from decoding) shares them.
+        let threads = rayon::current_num_threads();
+        let parallel = total >= PAR_TAKE_WORK && threads > 1;
+        let per_job = if parallel { (2 * threads).div_ceil(group.len()) } else { 1 };
+        let take = |((job, (w, h), cand), dst): (&Retiring, &mut [JobEvent])| {
+            take_events(job, *w, *h, &tracks[job.track], dst, per_job.min(cand / TAKE_PIECE).max(1))
+        };
+        let counts: Vec<usize> = if parallel {
+            use rayon::prelude::*;
+            group.par_iter().zip(slices.into_par_iter()).map(take).collect()
         } else {
-            group
-                .iter()
-                .zip(slices)
-                .map(|((job, (w, h), _), dst)| take_events(job, *w, *h, &tracks[job.track], dst))
-                .collect()
+            group.iter().zip(slices).map(take).collect()
         };
         // Each job keeps the slots it was given: the candidates its box and span tests rejected
         // leave a gap after its events, so nothing is moved.
@@ -1008,47 +1020,32 @@ impl JobBuilder {
 
 /// Write a job's events into `dst` (one slot per candidate) and return how many: the
 /// candidates of its track buffer inside its box (`width × height` at the spec's origin) and
-/// span, job-relative, stably sorted by time.
-fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, dst: &mut [JobEvent]) -> usize {
+/// span, job-relative, stably sorted by time. With `pieces > 1` the candidates are taken in
+/// that many parallel pieces, whose events are then moved together (a copy of those past the
+/// first piece): the same events.
+fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, dst: &mut [JobEvent], pieces: usize) -> usize {
     let (from, to) = job.range_in(tb);
-    let fill = take_range(job, width, height, tb, from, to, dst);
+    let dst = &mut dst[..to - from];
+    let fill = if pieces <= 1 {
+        take_range(job, width, height, tb, from, to, dst)
+    } else {
+        use rayon::prelude::*;
+        let step = (to - from).div_ceil(pieces).max(1);
+        let filled: Vec<usize> = dst
+            .par_chunks_mut(step)
+            .enumerate()
+            .map(|(p, d)| take_range(job, width, height, tb, from + p * step, from + p * step + d.len(), d))
+            .collect();
+        // Piece p's events start at slot p·step: close the gaps (piece 0 stays in place).
+        let mut fill = 0;
+        for (p, n) in filled.into_iter().enumerate() {
+            dst.copy_within(p * step..p * step + n, fill);
+            fill += n;
+        }
+        fill
+    };
     sort_by_time(&mut dst[..fill]);
     fill
-}
-
-/// [`take_events`] for a group of jobs on all threads. The jobs that finish together are few
-/// (one per drone), so each job's candidates are cut into pieces (about two per thread over the
-/// group, none under [`TAKE_PIECE`]) taken in parallel, and a thread that comes free mid-group
-/// (e.g. from decoding) shares them; then each job moves its pieces' events together (a copy of
-/// the events past its first piece) and sorts them. The job's events are exactly
-/// [`take_events`]'.
-fn take_in_pieces(group: &[(LiveJob, (u32, u32), usize)], tracks: &[TrackBuf], slices: Vec<&mut [JobEvent]>) -> Vec<usize> {
-    use rayon::prelude::*;
-    let per_job = (2 * rayon::current_num_threads()).div_ceil(group.len().max(1));
-    group
-        .par_iter()
-        .zip(slices.into_par_iter())
-        .map(|((job, (w, h), _), dst)| {
-            let tb = &tracks[job.track];
-            let (from, to) = job.range_in(tb);
-            let dst = &mut dst[..to - from];
-            let pieces = per_job.min((to - from) / TAKE_PIECE).max(1);
-            let step = (to - from).div_ceil(pieces).max(1);
-            let filled: Vec<usize> = dst
-                .par_chunks_mut(step)
-                .enumerate()
-                .map(|(p, d)| take_range(job, *w, *h, tb, from + p * step, from + p * step + d.len(), d))
-                .collect();
-            // Piece p's events start at slot p·step: close the gaps (piece 0 stays in place).
-            let mut fill = 0;
-            for (p, n) in filled.into_iter().enumerate() {
-                dst.copy_within(p * step..p * step + n, fill);
-                fill += n;
-            }
-            sort_by_time(&mut dst[..fill]);
-            fill
-        })
-        .collect()
 }
 
 /// Write the candidates at track-buffer positions `from..to` that lie inside the job's box
