@@ -19,6 +19,7 @@
 //! an event arriving later than that cannot reach the finished job and is counted in
 //! [`BuildStats::late_events`] (events more than the slack behind the newest time).
 
+use super::compact;
 use super::config::RpmConfig;
 // Parameters live in config.rs (no import circle); re-exported here for existing paths.
 pub use super::config::StageParams;
@@ -191,67 +192,38 @@ pub struct BuildStats {
     pub oversized_jobs: u64,
 }
 
-/// An event kept for a track: what a job of that track may take. 12 bytes (the track buffers
-/// are the builder's largest memory): time and polarity share one word, `t << 1 | on`, with `t`
-/// clamped to ±[`KEPT_T_LIMIT`]; every job span lies far inside that (annotation times are at
+/// A track-buffer chunk: the time words (`t << 1 | on`, [`compact::kept_time`]) and pixel words
+/// (`x | y << 16`) of [`CHUNK_SLOTS`] kept events, 12 bytes per event (the track buffers are the
+/// builder's largest memory), in two arrays so that the packing loops move whole vectors. A
+/// kept time is clamped to ±2⁶¹ µs; every job span lies far inside that (annotation times are at
 /// most 10¹² µs), so a clamped time is outside every span exactly as the true one was.
-#[repr(C, packed(4))]
-#[derive(Clone, Copy, Debug, Default)]
-struct Kept {
-    t_on: i64,
-    /// `x | y << 16`.
-    xy: u32,
+struct Chunk {
+    t_on: Box<[i64]>,
+    xy: Box<[u32]>,
 }
 
-/// Largest |time| a [`Kept`] stores as is, µs (2⁶¹, ≈ 73 000 years).
-const KEPT_T_LIMIT: i64 = 1 << 61;
-
-impl Kept {
-    #[inline]
-    fn new(t: i64, x: u16, y: u16, on: bool) -> Kept {
-        Kept { t_on: (t.clamp(-KEPT_T_LIMIT, KEPT_T_LIMIT) << 1) | on as i64, xy: x as u32 | (y as u32) << 16 }
+impl Chunk {
+    fn new() -> Chunk {
+        Chunk { t_on: vec![0; CHUNK_SLOTS].into_boxed_slice(), xy: vec![0; CHUNK_SLOTS].into_boxed_slice() }
     }
-    #[inline]
-    fn t(self) -> i64 {
-        self.t_on >> 1
-    }
-    #[inline]
-    fn on(self) -> u32 {
-        (self.t_on & 1) as u32
-    }
-    #[inline]
-    fn x(self) -> u32 {
-        self.xy & 0xffff
-    }
-    #[inline]
-    fn y(self) -> u32 {
-        self.xy >> 16
-    }
-}
-
-/// Whether pixel `(x, y)` lies in `rect` = (x0, y0, width, height): one comparison per axis
-/// (unsigned wrap-around), no branch.
-#[inline]
-fn in_rect((x0, y0, w, h): (u32, u32, u32, u32), x: u16, y: u16) -> bool {
-    ((x as u32).wrapping_sub(x0) < w) & ((y as u32).wrapping_sub(y0) < h)
 }
 
 /// Emptied track-buffer chunks, shared by a builder's tracks: a chunk is allocated only when
 /// the pool is empty, so chunks in use and in the pool together never exceed the most that were
 /// in use at once (the README's bound on the builder's memory holds with the pool counted).
 #[derive(Clone, Default)]
-struct ChunkPool(std::sync::Arc<std::sync::Mutex<Vec<Box<[Kept]>>>>);
+struct ChunkPool(std::sync::Arc<std::sync::Mutex<Vec<Chunk>>>);
 
 impl ChunkPool {
-    fn chunks(&self) -> std::sync::MutexGuard<'_, Vec<Box<[Kept]>>> {
+    fn chunks(&self) -> std::sync::MutexGuard<'_, Vec<Chunk>> {
         // A panic elsewhere cannot leave the list itself broken: take it as it is.
         self.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
     }
-    fn take(&self) -> Box<[Kept]> {
+    fn take(&self) -> Chunk {
         let reused = self.chunks().pop();
-        reused.unwrap_or_else(|| vec![Kept::default(); CHUNK_SLOTS].into_boxed_slice())
+        reused.unwrap_or_else(Chunk::new)
     }
-    fn give(&self, c: Box<[Kept]>) {
+    fn give(&self, c: Chunk) {
         self.chunks().push(c);
     }
     /// Slots waiting in the pool.
@@ -275,7 +247,7 @@ struct TrackBuf {
     /// Union box of this track's live jobs as (x0, y0, width, height); width 0 when none.
     rect: (u32, u32, u32, u32),
     /// Chunk `c` holds stream positions `base + c·CHUNK ..`; the last one is being filled.
-    chunks: std::collections::VecDeque<Box<[Kept]>>,
+    chunks: std::collections::VecDeque<Chunk>,
     /// Where emptied chunks go and new ones come from (a track drops and starts several
     /// chunks every frame).
     pool: ChunkPool,
@@ -319,7 +291,7 @@ impl TrackBuf {
         let n = t.len();
         let step = n.div_ceil(parts.max(1)).max(1);
         let rect = self.rect;
-        let inside = move |xi: u16, yi: u16| in_rect(rect, xi, yi);
+        let inside = move |xi: u16, yi: u16| compact::in_rect(rect, xi, yi);
         let starts: Vec<usize> = (0..n).step_by(step).collect();
         let counts: Vec<usize> = starts
             .par_iter()
@@ -341,7 +313,7 @@ impl TrackBuf {
             self.chunks.push_back(c);
         }
         // Each part's positions as slices of the chunks, in order.
-        let mut regions: Vec<Vec<&mut [Kept]>> = counts.iter().map(|_| Vec::new()).collect();
+        let mut regions: Vec<Vec<(&mut [i64], &mut [u32])>> = counts.iter().map(|_| Vec::new()).collect();
         let mut k = 0;
         for (c, chunk) in self.chunks.iter_mut().enumerate() {
             let (lo, hi) = (c * CHUNK, (c + 1) * CHUNK);
@@ -349,14 +321,16 @@ impl TrackBuf {
                 continue;
             }
             let mut at = lo.max(bounds[0]);
-            let mut rest = &mut chunk[at - lo..CHUNK];
+            let mut rest = (&mut chunk.t_on[at - lo..CHUNK], &mut chunk.xy[at - lo..CHUNK]);
             while at < hi && k < regions.len() {
-                let (mine, tail) = rest.split_at_mut(bounds[k + 1].min(hi) - at);
-                at += mine.len();
-                if !mine.is_empty() {
-                    regions[k].push(mine);
+                let len = bounds[k + 1].min(hi) - at;
+                let (mine_t, tail_t) = rest.0.split_at_mut(len);
+                let (mine_xy, tail_xy) = rest.1.split_at_mut(len);
+                at += len;
+                if len > 0 {
+                    regions[k].push((mine_t, mine_xy));
                 }
-                rest = tail;
+                rest = (tail_t, tail_xy);
                 if at == bounds[k + 1] {
                     k += 1;
                 }
@@ -369,13 +343,14 @@ impl TrackBuf {
             // Branch-free as keep_step, but a part never writes past its own positions (the
             // next part's lie there): once its region is full, its remaining events are outside.
             for j in a..(a + step).min(n) {
-                if fill == out.len() {
+                if fill == out.0.len() {
                     match regions.next() {
                         Some(r) => (out, fill) = (r, 0),
                         None => break,
                     }
                 }
-                out[fill] = Kept::new(t[j], x[j], y[j], p[j] != 0);
+                out.0[fill] = compact::kept_time(t[j], p[j] != 0);
+                out.1[fill] = compact::kept_xy(x[j], y[j]);
                 fill += inside(x[j], y[j]) as usize;
             }
         });
@@ -387,33 +362,27 @@ impl TrackBuf {
         let rect = self.rect;
         // The tail chunk always has room below CHUNK: the candidates fit in its slots.
         let (tail, at) = self.tail();
-        let out = &mut tail[at..at + n];
-        // Every candidate is stored and `fill` advances only when it belongs: no branch to
-        // mispredict. Unsigned wrap-around makes each range test one comparison.
-        let mut fill = 0;
-        for j in 0..n {
-            let (xi, yi) = (x[j], y[j]);
-            out[fill] = Kept::new(t[j], xi, yi, p[j] != 0);
-            fill += in_rect(rect, xi, yi) as usize;
-        }
+        let fill = compact::keep(rect, t, x, y, p, &mut tail.t_on[at..at + n], &mut tail.xy[at..at + n]);
         self.fill += fill;
         let end = at + fill;
         if end >= CHUNK {
             // The chunk is full: what ran past it starts the next one.
             let mut next = self.new_chunk();
-            next[..end - CHUNK].copy_from_slice(&self.tail().0[CHUNK..end]);
+            let (full, _) = self.tail();
+            next.t_on[..end - CHUNK].copy_from_slice(&full.t_on[CHUNK..end]);
+            next.xy[..end - CHUNK].copy_from_slice(&full.xy[CHUNK..end]);
             self.chunks.push_back(next);
         }
     }
 
-    fn new_chunk(&mut self) -> Box<[Kept]> {
+    fn new_chunk(&mut self) -> Chunk {
         self.pool.take()
     }
 
     /// The chunk being filled (started when there is none) and the slot of the next event in
     /// it: position `fill` lies in chunk `fill / CHUNK`, always the last one.
     #[inline]
-    fn tail(&mut self) -> (&mut [Kept], usize) {
+    fn tail(&mut self) -> (&mut Chunk, usize) {
         if self.chunks.is_empty() {
             let c = self.new_chunk();
             self.chunks.push_back(c);
@@ -422,11 +391,12 @@ impl TrackBuf {
         (&mut self.chunks[last], self.fill - last * CHUNK)
     }
 
-    /// Keep one event (the caller tested the box).
+    /// Keep one event, as its time and pixel words (the caller tested the box).
     #[inline]
-    fn keep_one(&mut self, k: Kept) {
+    fn keep_one(&mut self, t_on: i64, xy: u32) {
         let (tail, at) = self.tail();
-        tail[at] = k;
+        tail.t_on[at] = t_on;
+        tail.xy[at] = xy;
         self.fill += 1;
         if at + 1 == CHUNK {
             let c = self.new_chunk();
@@ -435,12 +405,12 @@ impl TrackBuf {
     }
 
     /// The kept events at positions `from..to` (relative to `base`), chunk by chunk.
-    fn pieces(&self, from: usize, to: usize) -> impl Iterator<Item = &[Kept]> + '_ {
+    fn pieces(&self, from: usize, to: usize) -> impl Iterator<Item = (&[i64], &[u32])> + '_ {
         let (first, last) = (from / CHUNK, to.div_ceil(CHUNK));
         (first..last.min(self.chunks.len())).map(move |c| {
             let lo = from.max(c * CHUNK) - c * CHUNK;
             let hi = to.min((c + 1) * CHUNK) - c * CHUNK;
-            &self.chunks[c][lo..hi]
+            (&self.chunks[c].t_on[lo..hi], &self.chunks[c].xy[lo..hi])
         })
     }
 
@@ -500,7 +470,7 @@ fn keep_by_rows(tracks: &mut [&mut TrackBuf], t: &[i64], x: &[u16], y: &[u16], p
         for &k in &index[start[r] as usize..start[r + 1] as usize] {
             let tb = &mut *tracks[k as usize];
             if (x[j] as u32).wrapping_sub(tb.rect.0) < tb.rect.2 {
-                tb.keep_one(Kept::new(t[j], x[j], y[j], p[j] != 0));
+                tb.keep_one(compact::kept_time(t[j], p[j] != 0), compact::kept_xy(x[j], y[j]));
             }
         }
     }
@@ -597,10 +567,10 @@ const TAKE_PIECE: usize = 1 << 13;
 pub const KEEP_STEP: usize = 1024;
 
 /// Bytes of one track-buffer slot.
-pub const TRACK_SLOT_BYTES: usize = std::mem::size_of::<Kept>();
+pub const TRACK_SLOT_BYTES: usize = std::mem::size_of::<i64>() + std::mem::size_of::<u32>();
 
 /// Largest |t_k| of a planned job, µs (2⁵⁰, ≈ 36 years): with window and look-back under 2³¹
-/// µs (`RpmConfig::validate`) every span stays inside what a [`Kept`] stores unclamped.
+/// µs (`RpmConfig::validate`) every span stays inside what a track buffer stores unclamped.
 pub const MAX_PLAN_TIME_US: u64 = 1 << 50;
 
 /// Most pixels a job box may have: its local index `<< 1 | polarity` must fit a `u32`.
@@ -1055,22 +1025,12 @@ fn take_range(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, from: usize
     let s = &job.spec;
     let mut fill = 0;
     if width > 0 && height > 0 {
-        let span = (s.meta.t_k - job.t_lo) as u64;
-        // Every candidate is written and `fill` advances only when it belongs: no branch to
-        // mispredict. lx < width and ly < height with width·height ≤ 2³¹ (job_box) keep the
-        // index `<< 1` inside u32.
+        // width·height ≤ 2³¹ (job_box), as compact::take needs.
+        let b = compact::TakeBox { x0: s.x0, y0: s.y0, width, height, t_lo: job.t_lo, span: (s.meta.t_k - job.t_lo) as u64 };
         let dst = &mut dst[..to - from];
-        for piece in tb.pieces(from, to) {
-            for &e in piece {
-                let (lx, ly) = (e.x().wrapping_sub(s.x0), e.y().wrapping_sub(s.y0));
-                let rel = e.t().wrapping_sub(job.t_lo) as u64;
-                let inside = (lx < width) & (ly < height) & (rel.wrapping_sub(1) < span);
-                dst[fill] = JobEvent {
-                    t: rel as u32,
-                    pixel: (ly.wrapping_mul(width).wrapping_add(lx) << 1) | e.on(),
-                };
-                fill += inside as usize;
-            }
+        for (t_on, xy) in tb.pieces(from, to) {
+            // What a piece takes starts at `fill`, with a slot for each of its candidates.
+            fill += compact::take(&b, t_on, xy, &mut dst[fill..fill + t_on.len()]);
         }
     }
     fill

@@ -1,0 +1,253 @@
+//! The two filter-and-pack loops of job building, where most of its time goes: a track keeps
+//! the events inside its union box ([`keep`]), a finishing job takes its own from those
+//! ([`take`]). Each has a scalar loop and, on x86-64 CPUs with AVX-512 (F and VL), an 8-lane
+//! loop that packs with compress instructions; both write the same values to the same first
+//! slots and return the same count (`tests` below compare them on random input). Slots past the
+//! count are scratch: the scalar loop leaves rejected candidates there, the vector loop whole
+//! vectors; no caller reads them.
+
+use super::jobs::JobEvent;
+
+/// Largest |time| a kept event stores as is, µs (2⁶¹, ≈ 73 000 years); further times are
+/// clamped, which keeps them outside every job span exactly as the true time was.
+pub(crate) const KEPT_T_LIMIT: i64 = 1 << 61;
+
+/// A kept event's time word: `t << 1 | on`, `t` clamped to ±[`KEPT_T_LIMIT`].
+#[inline]
+pub(crate) fn kept_time(t: i64, on: bool) -> i64 {
+    (t.clamp(-KEPT_T_LIMIT, KEPT_T_LIMIT) << 1) | on as i64
+}
+
+/// A kept event's pixel word: `x | y << 16`.
+#[inline]
+pub(crate) fn kept_xy(x: u16, y: u16) -> u32 {
+    x as u32 | (y as u32) << 16
+}
+
+/// Whether pixel `(x, y)` lies in `rect` = (x0, y0, width, height): one comparison per axis
+/// (unsigned wrap-around), no branch.
+#[inline]
+pub(crate) fn in_rect((x0, y0, w, h): (u32, u32, u32, u32), x: u16, y: u16) -> bool {
+    ((x as u32).wrapping_sub(x0) < w) & ((y as u32).wrapping_sub(y0) < h)
+}
+
+/// What a job takes: candidates inside its box (`width × height` at `x0, y0`) with time in
+/// `t_lo + 1 ..= t_lo + span`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct TakeBox {
+    pub x0: u32,
+    pub y0: u32,
+    pub width: u32,
+    pub height: u32,
+    pub t_lo: i64,
+    pub span: u64,
+}
+
+/// Whether the vector loops run on this CPU (checked once per call; `std` caches the answer).
+#[inline]
+pub(crate) fn vector_loops() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512vl")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Keep the events (file order) inside `rect`: their time and pixel words go to the first slots
+/// of `out_t` and `out_xy`, which have room for every event. Returns how many were kept.
+pub(crate) fn keep(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &[u16], p: &[u8], out_t: &mut [i64], out_xy: &mut [u32]) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if vector_loops() {
+        // SAFETY: the CPU has AVX-512 F and VL (checked just above).
+        return unsafe { keep_avx512(rect, t, x, y, p, out_t, out_xy) };
+    }
+    keep_scalar(rect, t, x, y, p, out_t, out_xy)
+}
+
+/// [`keep`], one event at a time. Every event is stored and the count advances only when it
+/// belongs: no branch to mispredict.
+pub(crate) fn keep_scalar(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &[u16], p: &[u8], out_t: &mut [i64], out_xy: &mut [u32]) -> usize {
+    let n = t.len();
+    let (x, y, p) = (&x[..n], &y[..n], &p[..n]);
+    let (out_t, out_xy) = (&mut out_t[..n], &mut out_xy[..n]);
+    let mut fill = 0;
+    for j in 0..n {
+        out_t[fill] = kept_time(t[j], p[j] != 0);
+        out_xy[fill] = kept_xy(x[j], y[j]);
+        fill += in_rect(rect, x[j], y[j]) as usize;
+    }
+    fill
+}
+
+/// Take a job's candidates (time and pixel words of kept events, file order): those in `b`,
+/// job-relative ([`JobEvent`]), go to the first slots of `dst`, which has room for every
+/// candidate. Returns how many.
+pub(crate) fn take(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent]) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if vector_loops() {
+        // SAFETY: the CPU has AVX-512 F and VL (checked just above).
+        return unsafe { take_avx512(b, t_on, xy, dst) };
+    }
+    take_scalar(b, t_on, xy, dst)
+}
+
+/// [`take`], one candidate at a time, branch-free as [`keep_scalar`]. `lx < width` and
+/// `ly < height` with `width · height ≤ 2³¹` (the builder's job box) keep the index `<< 1`
+/// inside `u32`.
+pub(crate) fn take_scalar(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent]) -> usize {
+    let n = t_on.len();
+    let (xy, dst) = (&xy[..n], &mut dst[..n]);
+    let mut fill = 0;
+    for j in 0..n {
+        let (lx, ly) = ((xy[j] & 0xffff).wrapping_sub(b.x0), (xy[j] >> 16).wrapping_sub(b.y0));
+        let rel = (t_on[j] >> 1).wrapping_sub(b.t_lo) as u64;
+        let inside = (lx < b.width) & (ly < b.height) & (rel.wrapping_sub(1) < b.span);
+        dst[fill] = JobEvent { t: rel as u32, pixel: (ly.wrapping_mul(b.width).wrapping_add(lx) << 1) | (t_on[j] & 1) as u32 };
+        fill += inside as usize;
+    }
+    fill
+}
+
+/// [`keep`] eight events at a time: the vector's kept lanes are packed to its front and the
+/// whole vector stored at the fill position (which never passes the events read, so the store
+/// stays inside the `n` slots); the last < 8 events go through [`keep_scalar`].
+///
+/// # Safety
+/// The CPU must support AVX-512 F and VL.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl")]
+unsafe fn keep_avx512(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &[u16], p: &[u8], out_t: &mut [i64], out_xy: &mut [u32]) -> usize {
+    use std::arch::x86_64::*;
+    let n = t.len();
+    let (x, y, p) = (&x[..n], &y[..n], &p[..n]);
+    let (out_t, out_xy) = (&mut out_t[..n], &mut out_xy[..n]);
+    let (x0, y0) = (_mm_set1_epi32(rect.0 as i32), _mm_set1_epi32(rect.1 as i32));
+    let (w, h) = (_mm_set1_epi32(rect.2 as i32), _mm_set1_epi32(rect.3 as i32));
+    let (lo, hi, one) = (_mm256_set1_epi64x(-KEPT_T_LIMIT), _mm256_set1_epi64x(KEPT_T_LIMIT), _mm256_set1_epi64x(1));
+    let mut fill = 0;
+    let mut j = 0;
+    while j + 4 <= n {
+        // SAFETY: lanes j .. j + 4 of each input are in bounds (j + 4 ≤ n); the stores write
+        // slots fill .. fill + 4 with fill ≤ j, so inside the n slots of each output.
+        unsafe {
+            let tv = _mm256_loadu_si256(t.as_ptr().add(j).cast());
+            let xv = _mm_cvtepu16_epi32(_mm_loadl_epi64(x.as_ptr().add(j).cast()));
+            let yv = _mm_cvtepu16_epi32(_mm_loadl_epi64(y.as_ptr().add(j).cast()));
+            let pv = _mm256_cvtepu8_epi64(_mm_cvtsi32_si128(p.as_ptr().add(j).cast::<i32>().read_unaligned()));
+            let on = _mm256_maskz_mov_epi64(_mm256_test_epi64_mask(pv, pv), one);
+            let t_on = _mm256_or_si256(_mm256_slli_epi64::<1>(_mm256_min_epi64(_mm256_max_epi64(tv, lo), hi)), on);
+            let xy = _mm_or_si128(xv, _mm_slli_epi32::<16>(yv));
+            let inside = _mm_cmplt_epu32_mask(_mm_sub_epi32(xv, x0), w) & _mm_cmplt_epu32_mask(_mm_sub_epi32(yv, y0), h);
+            _mm256_storeu_si256(out_t.as_mut_ptr().add(fill).cast(), _mm256_maskz_compress_epi64(inside, t_on));
+            _mm_storeu_si128(out_xy.as_mut_ptr().add(fill).cast(), _mm_maskz_compress_epi32(inside, xy));
+            fill += inside.count_ones() as usize;
+        }
+        j += 4;
+    }
+    fill + keep_scalar(rect, &t[j..], &x[j..], &y[j..], &p[j..], &mut out_t[fill..], &mut out_xy[fill..])
+}
+
+/// [`take`] eight candidates at a time, packed and stored as in [`keep_avx512`]; the last < 8
+/// go through [`take_scalar`].
+///
+/// # Safety
+/// The CPU must support AVX-512 F and VL.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl")]
+unsafe fn take_avx512(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent]) -> usize {
+    use std::arch::x86_64::*;
+    let n = t_on.len();
+    let (xy, dst) = (&xy[..n], &mut dst[..n]);
+    let (x0, y0) = (_mm_set1_epi32(b.x0 as i32), _mm_set1_epi32(b.y0 as i32));
+    let (w, h) = (_mm_set1_epi32(b.width as i32), _mm_set1_epi32(b.height as i32));
+    let (t_lo, span) = (_mm256_set1_epi64x(b.t_lo), _mm256_set1_epi64x(b.span as i64));
+    let (one, low16, low32) = (_mm256_set1_epi64x(1), _mm_set1_epi32(0xffff), _mm256_set1_epi64x(0xffff_ffff));
+    let mut fill = 0;
+    let mut j = 0;
+    while j + 4 <= n {
+        // SAFETY: as in keep_avx512; a JobEvent is two u32 (`t` first), so four of them are
+        // the four 64-bit lanes `t | pixel << 32` stored at slot `fill`.
+        unsafe {
+            let tv = _mm256_loadu_si256(t_on.as_ptr().add(j).cast());
+            let v = _mm_loadu_si128(xy.as_ptr().add(j).cast());
+            let lx = _mm_sub_epi32(_mm_and_si128(v, low16), x0);
+            let ly = _mm_sub_epi32(_mm_srli_epi32::<16>(v), y0);
+            let rel = _mm256_sub_epi64(_mm256_srai_epi64::<1>(tv), t_lo);
+            let inside = _mm_cmplt_epu32_mask(lx, w) & _mm_cmplt_epu32_mask(ly, h) & _mm256_cmplt_epu64_mask(_mm256_sub_epi64(rel, one), span);
+            let on = _mm256_cvtepi64_epi32(_mm256_and_si256(tv, one));
+            let pixel = _mm_or_si128(_mm_slli_epi32::<1>(_mm_add_epi32(_mm_mullo_epi32(ly, w), lx)), on);
+            let ev = _mm256_or_si256(_mm256_and_si256(rel, low32), _mm256_slli_epi64::<32>(_mm256_cvtepu32_epi64(pixel)));
+            _mm256_storeu_si256(dst.as_mut_ptr().add(fill).cast(), _mm256_maskz_compress_epi64(inside, ev));
+            fill += inside.count_ones() as usize;
+        }
+        j += 4;
+    }
+    fill + take_scalar(b, &t_on[j..], &xy[j..], &mut dst[fill..])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Events around a box, times around a span (with clamped extremes), random polarity bytes.
+    fn events() -> impl Strategy<Value = (Vec<i64>, Vec<u16>, Vec<u16>, Vec<u8>)> {
+        (0usize..70).prop_flat_map(|n| {
+            let t = prop::collection::vec(prop_oneof![8 => 900i64..1000, 1 => any::<i64>()], n);
+            let x = prop::collection::vec(prop_oneof![8 => 90u16..130, 1 => any::<u16>()], n);
+            let y = prop::collection::vec(prop_oneof![8 => 40u16..80, 1 => any::<u16>()], n);
+            let p = prop::collection::vec(prop_oneof![Just(0u8), Just(1u8), any::<u8>()], n);
+            (t, x, y, p)
+        })
+    }
+
+    proptest! {
+        // Cheap cases: enough of them that the box and span edges are met often.
+        #![proptest_config(ProptestConfig::with_cases(2048))]
+        #[test]
+        fn vector_and_scalar_loops_keep_and_take_the_same_events(
+            (t, x, y, p) in events(),
+            rect in (85u32..110, 35u32..60, 0u32..40, 0u32..40),
+            take_rect in (85u32..110, 35u32..60, 0u32..40, 0u32..40),
+            (t_lo, span) in (880i64..960, 0u64..100),
+        ) {
+            let n = t.len();
+            let (mut st, mut sxy) = (vec![0i64; n], vec![0u32; n]);
+            let kept = keep_scalar(rect, &t, &x, &y, &p, &mut st, &mut sxy);
+            let expect: Vec<(i64, u32)> = (0..n)
+                .filter(|&j| in_rect(rect, x[j], y[j]))
+                .map(|j| (kept_time(t[j], p[j] != 0), kept_xy(x[j], y[j])))
+                .collect();
+            prop_assert_eq!(st[..kept].iter().copied().zip(sxy[..kept].iter().copied()).collect::<Vec<_>>(), expect);
+            let tb = TakeBox { x0: take_rect.0, y0: take_rect.1, width: take_rect.2, height: take_rect.3, t_lo, span };
+            let mut sd = vec![JobEvent::default(); kept];
+            let taken = take_scalar(&tb, &st[..kept], &sxy[..kept], &mut sd);
+            let expect_taken: Vec<JobEvent> = (0..kept)
+                .filter_map(|j| {
+                    let (x, y, t) = ((sxy[j] & 0xffff) as i64, (sxy[j] >> 16) as i64, st[j] >> 1);
+                    let (lx, ly, rel) = (x - tb.x0 as i64, y - tb.y0 as i64, t - tb.t_lo);
+                    let inside = (0..tb.width as i64).contains(&lx) && (0..tb.height as i64).contains(&ly) && rel >= 1 && rel as u64 <= tb.span;
+                    let pixel = ((ly * tb.width as i64 + lx) as u32) << 1 | (st[j] & 1) as u32;
+                    inside.then_some(JobEvent { t: rel as u32, pixel })
+                })
+                .collect();
+            prop_assert_eq!(&sd[..taken], &expect_taken[..]);
+            if vector_loops() {
+                let (mut vt, mut vxy) = (vec![0i64; n], vec![0u32; n]);
+                // SAFETY: vector_loops() says the CPU has AVX-512 F and VL.
+                let vkept = unsafe { keep_avx512(rect, &t, &x, &y, &p, &mut vt, &mut vxy) };
+                prop_assert_eq!(vkept, kept);
+                prop_assert_eq!(&vt[..kept], &st[..kept]);
+                prop_assert_eq!(&vxy[..kept], &sxy[..kept]);
+                let mut vd = vec![JobEvent::default(); kept];
+                // SAFETY: as above.
+                let vtaken = unsafe { take_avx512(&tb, &st[..kept], &sxy[..kept], &mut vd) };
+                prop_assert_eq!(vtaken, taken);
+                prop_assert_eq!(&vd[..taken], &sd[..taken]);
+            }
+        }
+    }
+}
