@@ -73,6 +73,10 @@ fn bench_prints_each_stage_beside_its_baseline() {
     for row in ["evt3 crate 0.4", "rotorcast reader", "rotorcast ECF reader", "paper (1 thread)", "refined", "evt3 parallel reader", "host side"] {
         assert!(stdout.contains(row), "missing {row}: {stdout}");
     }
+    // Where the vector job-building loops run, the host side is also measured with the scalar
+    // ones, in the same run.
+    let vector = rotorcast::rpm::compact::vector_loops_available() && std::env::var_os("ROTORCAST_SCALAR_LOOPS").is_none();
+    assert_eq!(stdout.contains("scalar loops"), vector, "{stdout}");
     let figs: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let stages: std::collections::BTreeSet<&str> = figs.iter().map(|f| f["stage"].as_str().unwrap()).collect();
     for stage in &stages {

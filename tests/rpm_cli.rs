@@ -91,3 +91,41 @@ fn a_missing_event_file_or_bad_option_exits_with_2_naming_the_problem() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("CLASS=N"));
 }
+
+/// The AVX-512 job-building loops (where the CPU has them) and the scalar ones
+/// (`ROTORCAST_SCALAR_LOOPS=1`) give byte-identical rows, with both estimators' columns, on 1
+/// and 2 threads; stderr names the loops that ran.
+#[test]
+fn scalar_and_vector_job_building_loops_give_identical_rows() {
+    let dir = tempfile::tempdir().unwrap();
+    write_sequence(dir.path(), 3, &scene(), &mut |_| {}).unwrap();
+    let seq = dir.path().join("3");
+    let run = |scalar: bool, threads: &str| {
+        let mut cmd = bin();
+        cmd.env_remove("ROTORCAST_SCALAR_LOOPS");
+        if scalar {
+            cmd.env("ROTORCAST_SCALAR_LOOPS", "1");
+        }
+        let out = cmd
+            .args(["--backend", "cpu", "--threads", threads, "rpm", "--sequence"])
+            .arg(&seq)
+            .args(["--rpm-method", "refined", "--per-rotor", "--rotors", "2"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        (String::from_utf8(out.stdout).unwrap(), String::from_utf8(out.stderr).unwrap())
+    };
+    let (scalar_rows, scalar_err) = run(true, "1");
+    assert!(scalar_err.contains("rpm: job building on the CPU, scalar loops"), "{scalar_err}");
+    assert!(scalar_rows.lines().count() > 50, "{scalar_rows}");
+    let vector = rotorcast::rpm::compact::vector_loops_available();
+    eprintln!("vector loops on this CPU: {vector}");
+    for threads in ["1", "2"] {
+        let (rows, err) = run(false, threads);
+        let said = if vector { "AVX-512 loops" } else { "scalar loops" };
+        assert!(err.contains(&format!("rpm: job building on the CPU, {said}")), "{err}");
+        assert_eq!(rows, scalar_rows, "threads {threads}");
+        let (rows, _) = run(true, threads);
+        assert_eq!(rows, scalar_rows, "scalar, threads {threads}");
+    }
+}

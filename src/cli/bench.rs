@@ -90,7 +90,12 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
             };
             figs.push(Figure {
                 stage: if f.stages { "rpm paper from file".into() } else { "host side (decode+jobs)".into() },
-                variant: format!("{reader} ({} thread{})", f.threads, if f.threads == 1 { "" } else { "s" }),
+                variant: format!(
+                    "{reader}{} ({} thread{})",
+                    if f.scalar_loops { ", scalar loops" } else { "" },
+                    f.threads,
+                    if f.threads == 1 { "" } else { "s" }
+                ),
                 events: f.events,
                 seconds: f.seconds,
                 baseline: f.reader == Reader::Evt3Sequential && f.threads == 1,

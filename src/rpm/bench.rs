@@ -207,6 +207,9 @@ pub struct HostFigure {
     /// false: decode + job building only; true: the whole RPM stage (paper method).
     pub stages: bool,
     pub threads: usize,
+    /// Job building with the scalar loops although the CPU has the vector ones (the baseline of
+    /// `rpm::compact`'s loops, measured in the same run).
+    pub scalar_loops: bool,
     pub events: u64,
     /// Best wall time of the repeats.
     pub seconds: f64,
@@ -219,9 +222,17 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
     let enc = EncodedInput::new(&input)?;
     let n = input.events.len() as u64;
     let mut out = Vec::new();
+    let vector = super::compact::vector_loops();
     for stages in [false, true] {
         for reader in [Reader::Evt3Sequential, Reader::Evt3Parallel, Reader::Hdf5] {
-            for &threads in &o.threads {
+            // The host side of the current readers also with the scalar loops, where the
+            // vector ones run.
+            let scalar_too = vector && !stages && reader != Reader::Evt3Sequential;
+            for (&threads, scalar_loops) in o.threads.iter().flat_map(|t| [(t, false), (t, true)]) {
+                if scalar_loops && !scalar_too {
+                    continue;
+                }
+                super::compact::set_vector_loops(vector && !scalar_loops);
                 let pool = crate::bench::thread_pool(threads)?;
                 let mut best = f64::INFINITY;
                 for _ in 0..o.repeats.max(1) {
@@ -243,7 +254,8 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
                     })?;
                     best = best.min(dt);
                 }
-                out.push(HostFigure { reader, stages, threads, events: n, seconds: best });
+                super::compact::set_vector_loops(vector);
+                out.push(HostFigure { reader, stages, threads, scalar_loops, events: n, seconds: best });
             }
         }
     }

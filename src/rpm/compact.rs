@@ -4,7 +4,8 @@
 //! loop that packs with compress instructions; both write the same values to the same first
 //! slots and return the same count (`tests` below compare them on random input). Slots past the
 //! count are scratch: the scalar loop leaves rejected candidates there, the vector loop whole
-//! vectors; no caller reads them.
+//! vectors; no caller reads them. Setting `ROTORCAST_SCALAR_LOOPS=1` runs the scalar loops
+//! everywhere (to compare the two on one machine).
 
 use super::jobs::JobEvent;
 
@@ -43,9 +44,15 @@ pub(crate) struct TakeBox {
     pub span: u64,
 }
 
-/// Whether the vector loops run on this CPU (checked once per call; `std` caches the answer).
-#[inline]
-pub(crate) fn vector_loops() -> bool {
+/// Which loops run: 0 not decided yet, 1 scalar, 2 vector.
+static LOOPS: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
+/// The environment variable that makes every run use the scalar loops (any value but empty or
+/// `0`), to compare the two on one machine.
+pub const SCALAR_LOOPS_ENV: &str = "ROTORCAST_SCALAR_LOOPS";
+
+/// Whether this CPU has the vector loops' instructions (AVX-512 F and VL).
+pub fn vector_loops_available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512vl")
@@ -54,6 +61,29 @@ pub(crate) fn vector_loops() -> bool {
     {
         false
     }
+}
+
+/// Whether the vector loops run: where the CPU has them, unless [`SCALAR_LOOPS_ENV`] is set or
+/// [`set_vector_loops`] turned them off. Decided once, then one atomic load per call.
+#[inline]
+pub fn vector_loops() -> bool {
+    use std::sync::atomic::Ordering::Relaxed;
+    match LOOPS.load(Relaxed) {
+        1 => false,
+        2 => true,
+        _ => {
+            let scalar = std::env::var_os(SCALAR_LOOPS_ENV).is_some_and(|v| !v.is_empty() && v != "0");
+            let on = vector_loops_available() && !scalar;
+            LOOPS.store(1 + on as u8, Relaxed);
+            on
+        }
+    }
+}
+
+/// Turn the vector loops on (where the CPU has them) or off, for the whole process: the bench
+/// measures the scalar loops beside them in one run. Results are the same either way.
+pub fn set_vector_loops(on: bool) {
+    LOOPS.store(1 + (on && vector_loops_available()) as u8, std::sync::atomic::Ordering::Relaxed);
 }
 
 /// Keep the events (file order) inside `rect`: their time and pixel words go to the first slots
@@ -235,9 +265,9 @@ mod tests {
                 })
                 .collect();
             prop_assert_eq!(&sd[..taken], &expect_taken[..]);
-            if vector_loops() {
+            if vector_loops_available() {
                 let (mut vt, mut vxy) = (vec![0i64; n], vec![0u32; n]);
-                // SAFETY: vector_loops() says the CPU has AVX-512 F and VL.
+                // SAFETY: the CPU has AVX-512 F and VL (checked just above).
                 let vkept = unsafe { keep_avx512(rect, &t, &x, &y, &p, &mut vt, &mut vxy) };
                 prop_assert_eq!(vkept, kept);
                 prop_assert_eq!(&vt[..kept], &st[..kept]);

@@ -9,7 +9,7 @@
 
 pub mod accuracy;
 pub mod bench;
-mod compact;
+pub mod compact;
 pub mod config;
 pub mod cpu;
 pub mod jobs;
