@@ -64,6 +64,7 @@ fn bench_prints_each_stage_beside_its_baseline() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("bench.json");
     let o = rotorcast()
+        .env_remove("ROTORCAST_SCALAR_LOOPS")
         .args(["--quiet", "bench", "--decode-millions", "0.3", "--rpm-seconds", "0.6", "--repeats", "1", "--json"])
         .arg(&json)
         .output()
@@ -75,8 +76,7 @@ fn bench_prints_each_stage_beside_its_baseline() {
     }
     // Where the vector job-building loops run, the host side is also measured with the scalar
     // ones, in the same run.
-    let vector = rotorcast::rpm::compact::vector_loops_available() && std::env::var_os("ROTORCAST_SCALAR_LOOPS").is_none();
-    assert_eq!(stdout.contains("scalar loops"), vector, "{stdout}");
+    assert_eq!(stdout.contains("scalar loops"), rotorcast::rpm::compact::vector_loops_available(), "{stdout}");
     let figs: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let stages: std::collections::BTreeSet<&str> = figs.iter().map(|f| f["stage"].as_str().unwrap()).collect();
     for stage in &stages {

@@ -223,6 +223,14 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
     let n = input.events.len() as u64;
     let mut out = Vec::new();
     let vector = super::compact::vector_loops();
+    // The loops as they were, also when a run below returns early with an error.
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            super::compact::set_vector_loops(self.0);
+        }
+    }
+    let _restore = Restore(vector);
     for stages in [false, true] {
         for reader in [Reader::Evt3Sequential, Reader::Evt3Parallel, Reader::Hdf5] {
             // The host side of the current readers also with the scalar loops, where the
@@ -254,7 +262,6 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
                     })?;
                     best = best.min(dt);
                 }
-                super::compact::set_vector_loops(vector);
                 out.push(HostFigure { reader, stages, threads, scalar_loops, events: n, seconds: best });
             }
         }

@@ -1,7 +1,8 @@
 //! The two filter-and-pack loops of job building, where most of its time goes: a track keeps
-//! the events inside its union box ([`keep`]), a finishing job takes its own from those
-//! ([`take`]). Each has a scalar loop and, on x86-64 CPUs with AVX-512 (F and VL), an 8-lane
-//! loop that packs with compress instructions; both write the same values to the same first
+//! the events inside its union box (`keep`), a finishing job takes its own from those
+//! (`take`). Each has a scalar loop and, on x86-64 CPUs with AVX-512 (F and VL), a 4-lane loop
+//! (256-bit vectors: 512-bit ones lowered the clock for the decoder beside them) that packs
+//! with compress instructions; both write the same values to the same first
 //! slots and return the same count (`tests` below compare them on random input). Slots past the
 //! count are scratch: the scalar loop leaves rejected candidates there, the vector loop whole
 //! vectors; no caller reads them. Setting `ROTORCAST_SCALAR_LOOPS=1` runs the scalar loops
@@ -91,7 +92,7 @@ pub fn set_vector_loops(on: bool) {
 pub(crate) fn keep(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &[u16], p: &[u8], out_t: &mut [i64], out_xy: &mut [u32]) -> usize {
     #[cfg(target_arch = "x86_64")]
     if vector_loops() {
-        // SAFETY: the CPU has AVX-512 F and VL (checked just above).
+        // SAFETY: vector_loops() is true only where vector_loops_available() found AVX-512 F and VL.
         return unsafe { keep_avx512(rect, t, x, y, p, out_t, out_xy) };
     }
     keep_scalar(rect, t, x, y, p, out_t, out_xy)
@@ -118,7 +119,7 @@ pub(crate) fn keep_scalar(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &
 pub(crate) fn take(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent]) -> usize {
     #[cfg(target_arch = "x86_64")]
     if vector_loops() {
-        // SAFETY: the CPU has AVX-512 F and VL (checked just above).
+        // SAFETY: vector_loops() is true only where vector_loops_available() found AVX-512 F and VL.
         return unsafe { take_avx512(b, t_on, xy, dst) };
     }
     take_scalar(b, t_on, xy, dst)
@@ -141,9 +142,9 @@ pub(crate) fn take_scalar(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobE
     fill
 }
 
-/// [`keep`] eight events at a time: the vector's kept lanes are packed to its front and the
+/// [`keep`] four events at a time: the vector's kept lanes are packed to its front and the
 /// whole vector stored at the fill position (which never passes the events read, so the store
-/// stays inside the `n` slots); the last < 8 events go through [`keep_scalar`].
+/// stays inside the `n` slots); the last < 4 events go through [`keep_scalar`].
 ///
 /// # Safety
 /// The CPU must support AVX-512 F and VL.
@@ -180,7 +181,7 @@ unsafe fn keep_avx512(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &[u16
     fill + keep_scalar(rect, &t[j..], &x[j..], &y[j..], &p[j..], &mut out_t[fill..], &mut out_xy[fill..])
 }
 
-/// [`take`] eight candidates at a time, packed and stored as in [`keep_avx512`]; the last < 8
+/// [`take`] four candidates at a time, packed and stored as in [`keep_avx512`]; the last < 4
 /// go through [`take_scalar`].
 ///
 /// # Safety
@@ -223,10 +224,26 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    /// Events around a box, times around a span (with clamped extremes), random polarity bytes.
-    fn events() -> impl Strategy<Value = (Vec<i64>, Vec<u16>, Vec<u16>, Vec<u8>)> {
-        (0usize..70).prop_flat_map(|n| {
-            let t = prop::collection::vec(prop_oneof![8 => 900i64..1000, 1 => any::<i64>()], n);
+    /// Slots past the `n` an output may use: they must stay as they were.
+    const GUARD: usize = 8;
+    const SENTINEL_T: i64 = 0x5a5a_5a5a_5a5a_5a5a;
+    const SENTINEL_XY: u32 = 0xa5a5_a5a5;
+
+    /// A time base shared by the events and the span: around 0, negative, and next to the clamp
+    /// on either side (so arithmetic shifts and the clamp are met inside a span).
+    fn base() -> impl Strategy<Value = i64> {
+        prop_oneof![Just(0i64), Just(-1000), Just(KEPT_T_LIMIT - 950), Just(-KEPT_T_LIMIT - 950)]
+    }
+
+    /// Events around a box, times around a span at base `c` (with clamp edges and extremes), random
+    /// polarity bytes; `n` from 0 so that every tail length (0–3) is met.
+    fn events(c: i64) -> impl Strategy<Value = (Vec<i64>, Vec<u16>, Vec<u16>, Vec<u8>)> {
+        (0usize..70).prop_flat_map(move |n| {
+            let edges = vec![KEPT_T_LIMIT, -KEPT_T_LIMIT, KEPT_T_LIMIT + 1, -KEPT_T_LIMIT - 1, i64::MAX, i64::MIN];
+            let t = prop::collection::vec(
+                prop_oneof![16 => (900i64..1000).prop_map(move |t| t.wrapping_add(c)), 1 => prop::sample::select(edges), 1 => any::<i64>()],
+                n,
+            );
             let x = prop::collection::vec(prop_oneof![8 => 90u16..130, 1 => any::<u16>()], n);
             let y = prop::collection::vec(prop_oneof![8 => 40u16..80, 1 => any::<u16>()], n);
             let p = prop::collection::vec(prop_oneof![Just(0u8), Just(1u8), any::<u8>()], n);
@@ -234,47 +251,67 @@ mod tests {
         })
     }
 
+    /// What `take` must give, from its definition.
+    fn take_by_definition(b: &TakeBox, t_on: &[i64], xy: &[u32]) -> Vec<JobEvent> {
+        (0..t_on.len())
+            .filter_map(|j| {
+                let (x, y, t) = ((xy[j] & 0xffff) as i128, (xy[j] >> 16) as i128, (t_on[j] >> 1) as i128);
+                let (lx, ly, rel) = (x - b.x0 as i128, y - b.y0 as i128, t - b.t_lo as i128);
+                let inside = (0..b.width as i128).contains(&lx) && (0..b.height as i128).contains(&ly) && rel >= 1 && rel <= b.span as i128;
+                let pixel = ((ly * b.width as i128 + lx) as u32) << 1 | (t_on[j] & 1) as u32;
+                inside.then_some(JobEvent { t: rel as u32, pixel })
+            })
+            .collect()
+    }
+
+    /// Run `keep` through `f` into guarded outputs; the guard slots must be untouched.
+    fn guarded_keep(n: usize, f: impl FnOnce(&mut [i64], &mut [u32]) -> usize) -> (usize, Vec<i64>, Vec<u32>) {
+        let (mut t, mut xy) = (vec![SENTINEL_T; n + GUARD], vec![SENTINEL_XY; n + GUARD]);
+        let kept = f(&mut t[..n], &mut xy[..n]);
+        assert!(t[n..].iter().all(|&v| v == SENTINEL_T) && xy[n..].iter().all(|&v| v == SENTINEL_XY), "keep wrote past its slots");
+        (kept, t, xy)
+    }
+
+    /// Run `take` through `f` into a guarded output; the guard slots must be untouched.
+    fn guarded_take(n: usize, f: impl FnOnce(&mut [JobEvent]) -> usize) -> (usize, Vec<JobEvent>) {
+        let sentinel = JobEvent { t: SENTINEL_XY, pixel: SENTINEL_XY };
+        let mut d = vec![sentinel; n + GUARD];
+        let taken = f(&mut d[..n]);
+        assert!(d[n..].iter().all(|&e| e == sentinel), "take wrote past its slots");
+        (taken, d)
+    }
+
     proptest! {
         // Cheap cases: enough of them that the box and span edges are met often.
         #![proptest_config(ProptestConfig::with_cases(2048))]
         #[test]
         fn vector_and_scalar_loops_keep_and_take_the_same_events(
-            (t, x, y, p) in events(),
+            (c, (t, x, y, p)) in base().prop_flat_map(|c| (Just(c), events(c))),
             rect in (85u32..110, 35u32..60, 0u32..40, 0u32..40),
             take_rect in (85u32..110, 35u32..60, 0u32..40, 0u32..40),
-            (t_lo, span) in (880i64..960, 0u64..100),
+            // Mostly short spans ending among the events; sometimes one that starts 2³² µs
+            // before them, so that job-relative times are truncated to u32.
+            (t_lo, span) in prop_oneof![8 => (880i64..960, 0u64..100), 1 => (880i64 - (1 << 32)..960 - (1 << 32), Just(1u64 << 33))],
         ) {
             let n = t.len();
-            let (mut st, mut sxy) = (vec![0i64; n], vec![0u32; n]);
-            let kept = keep_scalar(rect, &t, &x, &y, &p, &mut st, &mut sxy);
+            let (kept, st, sxy) = guarded_keep(n, |ot, oxy| keep_scalar(rect, &t, &x, &y, &p, ot, oxy));
             let expect: Vec<(i64, u32)> = (0..n)
                 .filter(|&j| in_rect(rect, x[j], y[j]))
                 .map(|j| (kept_time(t[j], p[j] != 0), kept_xy(x[j], y[j])))
                 .collect();
             prop_assert_eq!(st[..kept].iter().copied().zip(sxy[..kept].iter().copied()).collect::<Vec<_>>(), expect);
-            let tb = TakeBox { x0: take_rect.0, y0: take_rect.1, width: take_rect.2, height: take_rect.3, t_lo, span };
-            let mut sd = vec![JobEvent::default(); kept];
-            let taken = take_scalar(&tb, &st[..kept], &sxy[..kept], &mut sd);
-            let expect_taken: Vec<JobEvent> = (0..kept)
-                .filter_map(|j| {
-                    let (x, y, t) = ((sxy[j] & 0xffff) as i64, (sxy[j] >> 16) as i64, st[j] >> 1);
-                    let (lx, ly, rel) = (x - tb.x0 as i64, y - tb.y0 as i64, t - tb.t_lo);
-                    let inside = (0..tb.width as i64).contains(&lx) && (0..tb.height as i64).contains(&ly) && rel >= 1 && rel as u64 <= tb.span;
-                    let pixel = ((ly * tb.width as i64 + lx) as u32) << 1 | (st[j] & 1) as u32;
-                    inside.then_some(JobEvent { t: rel as u32, pixel })
-                })
-                .collect();
-            prop_assert_eq!(&sd[..taken], &expect_taken[..]);
+            // Take from everything kept, with the span at the same time base as the events.
+            let tb = TakeBox { x0: take_rect.0, y0: take_rect.1, width: take_rect.2, height: take_rect.3, t_lo: t_lo.wrapping_add(c), span };
+            let (taken, sd) = guarded_take(kept, |d| take_scalar(&tb, &st[..kept], &sxy[..kept], d));
+            prop_assert_eq!(&sd[..taken], &take_by_definition(&tb, &st[..kept], &sxy[..kept])[..]);
             if vector_loops_available() {
-                let (mut vt, mut vxy) = (vec![0i64; n], vec![0u32; n]);
                 // SAFETY: the CPU has AVX-512 F and VL (checked just above).
-                let vkept = unsafe { keep_avx512(rect, &t, &x, &y, &p, &mut vt, &mut vxy) };
+                let (vkept, vt, vxy) = guarded_keep(n, |ot, oxy| unsafe { keep_avx512(rect, &t, &x, &y, &p, ot, oxy) });
                 prop_assert_eq!(vkept, kept);
                 prop_assert_eq!(&vt[..kept], &st[..kept]);
                 prop_assert_eq!(&vxy[..kept], &sxy[..kept]);
-                let mut vd = vec![JobEvent::default(); kept];
                 // SAFETY: as above.
-                let vtaken = unsafe { take_avx512(&tb, &st[..kept], &sxy[..kept], &mut vd) };
+                let (vtaken, vd) = guarded_take(kept, |d| unsafe { take_avx512(&tb, &st[..kept], &sxy[..kept], d) });
                 prop_assert_eq!(vtaken, taken);
                 prop_assert_eq!(&vd[..taken], &sd[..taken]);
             }
