@@ -1,5 +1,5 @@
 //! Reports of an [`Evaluation`]: the paper-style table, the JSON (schema in docs/method.md),
-//! per-sequence and per-window CSV, and the figures ([`plots`]). Files are written atomically
+//! per-sequence and per-window CSV, and the figures ([`super::plots`]). Files are written atomically
 //! ([`crate::eval::output`]).
 
 use crate::error::{Error, Result};
@@ -33,7 +33,7 @@ fn cell(v: Option<f64>) -> String {
 }
 
 /// The table laid out like the paper's: one row per method, ADE and FDE at 0.4 s and 0.8 s
-/// (ours, then the paper's in brackets), window counts; then per-sequence medians [quartiles]
+/// (ours, then the paper's in brackets), window counts; then per-sequence medians \[quartiles\]
 /// and the difference to `kalman` with its bootstrap interval.
 pub fn table(ev: &Evaluation) -> String {
     let mut s = String::new();

@@ -56,7 +56,7 @@ impl TimeHigh {
     }
 }
 
-/// What a run of TIME_HIGH words does to a [`TimeHigh`] (for [`super::parallel`]).
+/// What a run of TIME_HIGH words does to a `TimeHigh` (for [`super::parallel`]).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct TimeHighSummary {
     first: Option<u32>,

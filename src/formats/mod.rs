@@ -1,7 +1,7 @@
 //! Event file formats: Prophesee EVT 3.0, EVT 2.0, EVT 2.1 (both word layouts) `.raw` files
 //! and `.dat` files (FORMATS.md). Each has a streaming decoder (an
-//! [`EventSource`](crate::events::EventSource) with bounded memory) and an encoder (an
-//! [`EventSink`](crate::events::EventSink)).
+//! [`crate::events::EventSource`] with bounded memory) and an encoder (an
+//! [`crate::events::EventSink`]).
 //!
 //! - [`open`] detects the format from the header (or the `.dat` extension) and streams events
 //!   in batches; [`open_seekable`] does the same and can also restrict the stream to a time

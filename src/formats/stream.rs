@@ -1,7 +1,7 @@
 //! The streaming machinery every word-based format shares: a fixed-size read buffer over any
 //! `Read + Seek` (a file, or a `Cursor` over bytes in tests), a per-format [`WordDecoder`] that
 //! turns whole words into events, exact `max`-sized batches, and time-range seeking through a
-//! [`TimeIndex`](super::index::TimeIndex).
+//! [`super::index::TimeIndex`].
 //!
 //! Why a read buffer and not a memory map: pages of a mapped file count towards the process's
 //! resident set while they stay mapped, so a 1 GB recording read through a map shows ~1 GB RSS.
