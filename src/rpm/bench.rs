@@ -235,11 +235,8 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
         for reader in [Reader::Evt3Sequential, Reader::Evt3Parallel, Reader::Hdf5] {
             // The host side of the current readers also with the scalar loops, where the
             // vector ones run.
-            let scalar_too = vector && !stages && reader != Reader::Evt3Sequential;
-            for (&threads, scalar_loops) in o.threads.iter().flat_map(|t| [(t, false), (t, true)]) {
-                if scalar_loops && !scalar_too {
-                    continue;
-                }
+            let loops: &[bool] = if vector && !stages && reader != Reader::Evt3Sequential { &[false, true] } else { &[false] };
+            for (&threads, &scalar_loops) in o.threads.iter().flat_map(|t| loops.iter().map(move |l| (t, l))) {
                 super::compact::set_vector_loops(vector && !scalar_loops);
                 let pool = crate::bench::thread_pool(threads)?;
                 let mut best = f64::INFINITY;

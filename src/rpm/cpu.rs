@@ -167,13 +167,10 @@ pub fn period_hist(
         state.members.resize(n, JobEvent::default());
     }
     let out = &mut state.members[..n];
-    // Propeller pixels are those with count ≥ max(τ, 1) (Threshold::is_propeller): one
-    // comparison per event, and the count advances only for members (no branch).
-    let min_count = thr.tau.max(1);
     let mut fill = 0;
     for &e in events {
         out[fill] = e;
-        fill += (map[e.index()] >= min_count) as usize;
+        fill += thr.is_propeller(map[e.index()]) as usize;
     }
     let members = &state.members[..fill];
     state.packed.clear();

@@ -309,7 +309,7 @@ impl TrackBuf {
         let end = bounds[bounds.len() - 1];
         // As the sequential keep leaves them: position `end` lies in the last chunk.
         while self.chunks.len() <= end / CHUNK {
-            let c = self.new_chunk();
+            let c = self.pool.take();
             self.chunks.push_back(c);
         }
         // Each part's positions as slices of the chunks, in order.
@@ -367,7 +367,7 @@ impl TrackBuf {
         let end = at + fill;
         if end >= CHUNK {
             // The chunk is full: what ran past it starts the next one.
-            let mut next = self.new_chunk();
+            let mut next = self.pool.take();
             let (full, _) = self.tail();
             next.t_on[..end - CHUNK].copy_from_slice(&full.t_on[CHUNK..end]);
             next.xy[..end - CHUNK].copy_from_slice(&full.xy[CHUNK..end]);
@@ -375,16 +375,12 @@ impl TrackBuf {
         }
     }
 
-    fn new_chunk(&mut self) -> Chunk {
-        self.pool.take()
-    }
-
     /// The chunk being filled (started when there is none) and the slot of the next event in
     /// it: position `fill` lies in chunk `fill / CHUNK`, always the last one.
     #[inline]
     fn tail(&mut self) -> (&mut Chunk, usize) {
         if self.chunks.is_empty() {
-            let c = self.new_chunk();
+            let c = self.pool.take();
             self.chunks.push_back(c);
         }
         let last = self.chunks.len() - 1;
@@ -399,7 +395,7 @@ impl TrackBuf {
         tail.xy[at] = xy;
         self.fill += 1;
         if at + 1 == CHUNK {
-            let c = self.new_chunk();
+            let c = self.pool.take();
             self.chunks.push_back(c);
         }
     }
