@@ -113,32 +113,62 @@ pub(crate) fn keep_scalar(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &
     fill
 }
 
+/// Whether a job's candidates run in time order, carried from piece to piece of its take: a
+/// job whose candidates all do needs no sort (its events are a subsequence of them), so the
+/// check rides along with the loads `take` makes anyway instead of a second pass over the
+/// taken events (a large job's events no longer sit in cache by then).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct CandidateOrder {
+    /// Time word of the last candidate seen (`i64::MIN` before the first).
+    pub last: i64,
+    /// No candidate so far had an earlier time than the one before it.
+    pub ascending: bool,
+}
+
+impl CandidateOrder {
+    /// Before the first candidate of a job (or after the candidate whose time word is `last`).
+    pub fn after(last: i64) -> CandidateOrder {
+        CandidateOrder { last, ascending: true }
+    }
+}
+
+/// Whether time word `next` steps back in time from time word `prev`: `t_next < t_prev`, read
+/// off `t << 1 | on` without shifting (`2·t_prev > 2·t_next + on` exactly when `t_prev > t_next`).
+#[inline]
+fn steps_back(prev: i64, next: i64) -> bool {
+    (prev & !1) > next
+}
+
 /// Take a job's candidates (time and pixel words of kept events, file order): those in `b`,
 /// job-relative ([`JobEvent`]), go to the first slots of `dst`, which has room for every
-/// candidate. Returns how many.
-pub(crate) fn take(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent]) -> usize {
+/// candidate. Returns how many; `order` is carried over these candidates.
+pub(crate) fn take(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent], order: &mut CandidateOrder) -> usize {
     #[cfg(target_arch = "x86_64")]
     if vector_loops() {
         // SAFETY: vector_loops() is true only where vector_loops_available() found AVX-512 F and VL.
-        return unsafe { take_avx512(b, t_on, xy, dst) };
+        return unsafe { take_avx512(b, t_on, xy, dst, order) };
     }
-    take_scalar(b, t_on, xy, dst)
+    take_scalar(b, t_on, xy, dst, order)
 }
 
 /// [`take`], one candidate at a time, branch-free as [`keep_scalar`]. `lx < width` and
 /// `ly < height` with `width · height ≤ 2³¹` (the builder's job box) keep the index `<< 1`
 /// inside `u32`.
-pub(crate) fn take_scalar(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent]) -> usize {
+pub(crate) fn take_scalar(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent], order: &mut CandidateOrder) -> usize {
     let n = t_on.len();
     let (xy, dst) = (&xy[..n], &mut dst[..n]);
     let mut fill = 0;
+    let (mut last, mut back) = (order.last, false);
     for j in 0..n {
         let (lx, ly) = ((xy[j] & 0xffff).wrapping_sub(b.x0), (xy[j] >> 16).wrapping_sub(b.y0));
         let rel = (t_on[j] >> 1).wrapping_sub(b.t_lo) as u64;
         let inside = (lx < b.width) & (ly < b.height) & (rel.wrapping_sub(1) < b.span);
         dst[fill] = JobEvent { t: rel as u32, pixel: (ly.wrapping_mul(b.width).wrapping_add(lx) << 1) | (t_on[j] & 1) as u32 };
         fill += inside as usize;
+        back |= steps_back(last, t_on[j]);
+        last = t_on[j];
     }
+    *order = CandidateOrder { last, ascending: order.ascending & !back };
     fill
 }
 
@@ -182,13 +212,14 @@ unsafe fn keep_avx512(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &[u16
 }
 
 /// [`take`] four candidates at a time, packed and stored as in [`keep_avx512`]; the last < 4
-/// go through [`take_scalar`].
+/// go through [`take_scalar`]. The order check compares each lane with the lane before it
+/// (the previous vector's last lane for the first).
 ///
 /// # Safety
 /// The CPU must support AVX-512 F and VL.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl")]
-unsafe fn take_avx512(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent]) -> usize {
+unsafe fn take_avx512(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent], order: &mut CandidateOrder) -> usize {
     use std::arch::x86_64::*;
     let n = t_on.len();
     let (xy, dst) = (&xy[..n], &mut dst[..n]);
@@ -196,6 +227,8 @@ unsafe fn take_avx512(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent
     let (w, h) = (_mm_set1_epi32(b.width as i32), _mm_set1_epi32(b.height as i32));
     let (t_lo, span) = (_mm256_set1_epi64x(b.t_lo), _mm256_set1_epi64x(b.span as i64));
     let (one, low16, low32) = (_mm256_set1_epi64x(1), _mm_set1_epi32(0xffff), _mm256_set1_epi64x(0xffff_ffff));
+    let mut prev = _mm256_set1_epi64x(order.last);
+    let mut back: __mmask8 = 0;
     let mut fill = 0;
     let mut j = 0;
     while j + 4 <= n {
@@ -213,10 +246,17 @@ unsafe fn take_avx512(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent
             let ev = _mm256_or_si256(_mm256_and_si256(rel, low32), _mm256_slli_epi64::<32>(_mm256_cvtepu32_epi64(pixel)));
             _mm256_storeu_si256(dst.as_mut_ptr().add(fill).cast(), _mm256_maskz_compress_epi64(inside, ev));
             fill += inside.count_ones() as usize;
+            // Lane i against lane i − 1: [prev₃, tv₀, tv₁, tv₂] (steps_back, four at a time).
+            let before = _mm256_alignr_epi64::<3>(tv, prev);
+            back |= _mm256_cmpgt_epi64_mask(_mm256_andnot_si256(one, before), tv);
+            prev = tv;
         }
         j += 4;
     }
-    fill + take_scalar(b, &t_on[j..], &xy[j..], &mut dst[fill..])
+    if j > 0 {
+        *order = CandidateOrder { last: t_on[j - 1], ascending: order.ascending & (back == 0) };
+    }
+    fill + take_scalar(b, &t_on[j..], &xy[j..], &mut dst[fill..], order)
 }
 
 #[cfg(test)]
@@ -292,7 +332,16 @@ mod tests {
             // Mostly short spans ending among the events; sometimes one that starts 2³² µs
             // before them, so that job-relative times are truncated to u32.
             (t_lo, span) in prop_oneof![8 => (880i64..960, 0u64..100), 1 => (880i64 - (1 << 32)..960 - (1 << 32), Just(1u64 << 33))],
+            // The carried-in time word against the first candidate's: at, before and after
+            // it, on either polarity.
+            carry_step in -3i64..3,
+            // Times in file order as drawn, or sorted (a stream without backward steps).
+            sorted in any::<bool>(),
         ) {
+            let mut t = t;
+            if sorted {
+                t.sort();
+            }
             let n = t.len();
             let (kept, st, sxy) = guarded_keep(n, |ot, oxy| keep_scalar(rect, &t, &x, &y, &p, ot, oxy));
             let expect: Vec<(i64, u32)> = (0..n)
@@ -302,8 +351,13 @@ mod tests {
             prop_assert_eq!(st[..kept].iter().copied().zip(sxy[..kept].iter().copied()).collect::<Vec<_>>(), expect);
             // Take from everything kept, with the span at the same time base as the events.
             let tb = TakeBox { x0: take_rect.0, y0: take_rect.1, width: take_rect.2, height: take_rect.3, t_lo: t_lo.wrapping_add(c), span };
-            let (taken, sd) = guarded_take(kept, |d| take_scalar(&tb, &st[..kept], &sxy[..kept], d));
+            // The order check, also carried in from a candidate before these (`carry`).
+            let carry = st.first().map_or(i64::MIN, |&t0| t0.wrapping_add(carry_step));
+            let mut order = CandidateOrder::after(carry);
+            let (taken, sd) = guarded_take(kept, |d| take_scalar(&tb, &st[..kept], &sxy[..kept], d, &mut order));
             prop_assert_eq!(&sd[..taken], &take_by_definition(&tb, &st[..kept], &sxy[..kept])[..]);
+            let times: Vec<i64> = std::iter::once(carry >> 1).chain(st[..kept].iter().map(|&w| w >> 1)).collect();
+            prop_assert_eq!(order, CandidateOrder { last: if kept > 0 { st[kept - 1] } else { carry }, ascending: times.is_sorted() });
             if vector_loops_available() {
                 // SAFETY: the CPU has AVX-512 F and VL (checked just above).
                 let (vkept, vt, vxy) = guarded_keep(n, |ot, oxy| unsafe { keep_avx512(rect, &t, &x, &y, &p, ot, oxy) });
@@ -311,9 +365,12 @@ mod tests {
                 prop_assert_eq!(&vt[..kept], &st[..kept]);
                 prop_assert_eq!(&vxy[..kept], &sxy[..kept]);
                 // SAFETY: as above.
-                let (vtaken, vd) = guarded_take(kept, |d| unsafe { take_avx512(&tb, &st[..kept], &sxy[..kept], d) });
+                let mut vorder = CandidateOrder::after(carry);
+                // SAFETY: as above.
+                let (vtaken, vd) = guarded_take(kept, |d| unsafe { take_avx512(&tb, &st[..kept], &sxy[..kept], d, &mut vorder) });
                 prop_assert_eq!(vtaken, taken);
                 prop_assert_eq!(&vd[..taken], &sd[..taken]);
+                prop_assert_eq!(vorder, order);
             }
         }
     }

@@ -410,6 +410,11 @@ impl TrackBuf {
         })
     }
 
+    /// The time word kept at position `pos` (relative to `base`, below `fill`).
+    fn time_word(&self, pos: usize) -> i64 {
+        self.chunks[pos / CHUNK].t_on[pos % CHUNK]
+    }
+
     /// Forget kept events before stream position `oldest`: whole chunks go to the pool, nothing
     /// is copied.
     fn drop_before(&mut self, oldest: usize) {
@@ -470,6 +475,43 @@ fn keep_by_rows(tracks: &mut [&mut TrackBuf], t: &[i64], x: &[u16], y: &[u16], p
             }
         }
     }
+}
+
+/// Events per block of [`scan_segment`]'s fast path.
+const SCAN_BLOCK: usize = 64;
+
+/// How many of `t` (file order) come before the first at or past `next_change`, the newest
+/// time after them (from `max_t`, the newest before), and how many of them are late (more than
+/// `slack` behind the newest time before them). A block of [`SCAN_BLOCK`] events in time order
+/// whose first is not late and whose last is before `next_change` has no late event and ends
+/// at its last time, so it is taken whole by one vectorisable order check; other blocks go
+/// event by event.
+fn scan_segment(t: &[i64], next_change: i64, slack: i64, mut max_t: i64) -> (usize, i64, u64) {
+    let n = t.len();
+    let mut late = 0u64;
+    let mut end = 0;
+    while end < n {
+        let block_end = (end + SCAN_BLOCK).min(n);
+        let block = &t[end..block_end];
+        if slack >= 0 && block.len() == SCAN_BLOCK {
+            let (first, last) = (block[0], block[SCAN_BLOCK - 1]);
+            let ascending = block[1..].iter().zip(&block[..SCAN_BLOCK - 1]).fold(true, |ok, (b, a)| ok & (a <= b));
+            if ascending && last < next_change && first >= max_t.saturating_sub(slack) {
+                max_t = max_t.max(last);
+                end = block_end;
+                continue;
+            }
+        }
+        for &ti in block {
+            if ti >= next_change {
+                return (end, max_t, late);
+            }
+            late += (ti < max_t.saturating_sub(slack)) as u64;
+            max_t = max_t.max(ti);
+            end += 1;
+        }
+    }
+    (end, max_t, late)
 }
 
 /// A planned job from the newest time passing its span's start until it retires into a batch.
@@ -651,19 +693,8 @@ impl JobBuilder {
             // The live set only changes when the newest time reaches `next_change`, so the
             // events before that see fixed track boxes: find that segment, then keep its events
             // track by track in tight loops.
-            let (next_change, slack) = (self.next_change, self.slack);
-            let mut max_t = self.max_t;
-            let mut late = 0u64;
-            let mut end = i;
-            while end < n {
-                let ti = t[end];
-                if ti >= next_change {
-                    break;
-                }
-                late += (ti < max_t.saturating_sub(slack)) as u64;
-                max_t = max_t.max(ti);
-                end += 1;
-            }
+            let (len, max_t, late) = scan_segment(&t[i..], self.next_change, self.slack, self.max_t);
+            let end = i + len;
             self.max_t = max_t;
             self.stats.late_events += late;
             // Tracks are independent: on a long segment they take their events in parallel
@@ -992,49 +1023,141 @@ impl JobBuilder {
 fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, dst: &mut [JobEvent], pieces: usize) -> usize {
     let (from, to) = job.range_in(tb);
     let dst = &mut dst[..to - from];
-    let fill = if pieces <= 1 {
+    let (fill, ascending) = if pieces <= 1 {
         take_range(job, width, height, tb, from, to, dst)
     } else {
         use rayon::prelude::*;
         let step = (to - from).div_ceil(pieces).max(1);
-        let filled: Vec<usize> = dst
+        let filled: Vec<(usize, bool)> = dst
             .par_chunks_mut(step)
             .enumerate()
             .map(|(p, d)| take_range(job, width, height, tb, from + p * step, from + p * step + d.len(), d))
             .collect();
         // Piece p's events start at slot p·step: close the gaps (piece 0 stays in place).
-        let mut fill = 0;
-        for (p, n) in filled.into_iter().enumerate() {
+        let (mut fill, mut ascending) = (0, true);
+        for (p, (n, asc)) in filled.into_iter().enumerate() {
             dst.copy_within(p * step..p * step + n, fill);
             fill += n;
+            ascending &= asc;
         }
-        fill
+        (fill, ascending)
     };
-    sort_by_time(&mut dst[..fill]);
+    // Candidates in time order give events in time order (a subsequence, job-relative times
+    // below 2³² µs): only a job with a backward step among its candidates is checked and sorted.
+    let span = (job.spec.meta.t_k - job.t_lo) as u64;
+    if !(ascending && span <= u32::MAX as u64) {
+        sort_by_time(&mut dst[..fill]);
+    }
     fill
 }
 
 /// Write the candidates at track-buffer positions `from..to` that lie inside the job's box
 /// (`width × height` at the spec's origin) and span into `dst` (one slot per candidate),
-/// job-relative and in file order; return how many.
-fn take_range(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, from: usize, to: usize, dst: &mut [JobEvent]) -> usize {
+/// job-relative and in file order; return how many, and whether the candidates (from the one
+/// before `from` on) run in time order.
+fn take_range(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, from: usize, to: usize, dst: &mut [JobEvent]) -> (usize, bool) {
     let s = &job.spec;
     let mut fill = 0;
+    // A piece after the first starts from its predecessor's last candidate, so that the
+    // pieces together check every neighbouring pair.
+    let start = if from > job.range_in(tb).0 { tb.time_word(from - 1) } else { i64::MIN };
+    let mut order = compact::CandidateOrder::after(start);
     if width > 0 && height > 0 {
         // width·height ≤ 2³¹ (job_box), as compact::take needs.
         let b = compact::TakeBox { x0: s.x0, y0: s.y0, width, height, t_lo: job.t_lo, span: (s.meta.t_k - job.t_lo) as u64 };
         let dst = &mut dst[..to - from];
         for (t_on, xy) in tb.pieces(from, to) {
             // What a piece takes starts at `fill`, with a slot for each of its candidates.
-            fill += compact::take(&b, t_on, xy, &mut dst[fill..fill + t_on.len()]);
+            fill += compact::take(&b, t_on, xy, &mut dst[fill..fill + t_on.len()], &mut order);
         }
     }
-    fill
+    (fill, order.ascending)
 }
 
 /// A job's events stably sorted by time (they arrive nearly sorted; most jobs are already).
 fn sort_by_time(mine: &mut [JobEvent]) {
     if !mine.is_sorted_by_key(|e| e.t) {
         mine.sort_by_key(|e| e.t);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::Just;
+
+    /// A track buffer holding `t` (all at pixel (1, 1)), and a job over all of them whose box
+    /// is that pixel and whose span holds every time.
+    fn buffer_and_job(t: &[i64]) -> (TrackBuf, LiveJob) {
+        let mut tb = TrackBuf::new(ChunkPool::default());
+        tb.rect = (0, 0, 4, 4);
+        let n = t.len();
+        tb.keep_inside(t, &vec![1; n], &vec![1; n], &vec![1; n]);
+        let bbox = BBox { x1: 1.0, y1: 1.0, x2: 2.0, y2: 2.0 };
+        let spec = JobSpec { meta: JobMeta { track_id: 0, k: 0, t_k: 1 << 20, blades: 2, bbox }, x0: 1, y0: 1, x1: 2, y1: 2 };
+        let job = LiveJob { spec, t_lo: 0, track: 0, start: 0, end: n };
+        (tb, job)
+    }
+
+    /// What `scan_segment` must give, event by event.
+    fn scan_by_definition(t: &[i64], next_change: i64, slack: i64, mut max_t: i64) -> (usize, i64, u64) {
+        let mut late = 0;
+        for (j, &ti) in t.iter().enumerate() {
+            if ti >= next_change {
+                return (j, max_t, late);
+            }
+            late += (ti < max_t.saturating_sub(slack)) as u64;
+            max_t = max_t.max(ti);
+        }
+        (t.len(), max_t, late)
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_segment_scan_equals_its_definition(
+            // Runs in time order (steps 0–3 µs) with a backward step now and then, long enough
+            // for several blocks; times near i64::MIN too (saturating slack).
+            steps in proptest::collection::vec(proptest::prop_oneof![200 => 0i64..4, 1 => -40i64..0], 0..400),
+            start in proptest::prop_oneof![Just(0i64), Just(i64::MIN + 10)],
+            // Where the live set changes: anywhere, or at a block's last or first event.
+            change_at in proptest::prop_oneof![0usize..450, Just(SCAN_BLOCK - 1), Just(SCAN_BLOCK), Just(2 * SCAN_BLOCK - 1)],
+            slack in proptest::prop_oneof![Just(0i64), 0i64..30, Just(-1i64)],
+            max_before in proptest::prop_oneof![Just(i64::MIN), -50i64..50],
+        ) {
+            let t: Vec<i64> = steps.iter().scan(start, |acc, &d| { *acc = acc.saturating_add(d); Some(*acc) }).collect();
+            let next_change = t.get(change_at).copied().unwrap_or(i64::MAX);
+            let max_t = if max_before == i64::MIN { i64::MIN } else { start.saturating_add(max_before) };
+            proptest::prop_assert_eq!(scan_segment(&t, next_change, slack, max_t), scan_by_definition(&t, next_change, slack, max_t));
+        }
+    }
+
+    #[test]
+    fn a_backward_step_between_parallel_pieces_still_sorts_the_job() {
+        // Two pieces of 3 chunks' worth each, both in time order on their own; the second
+        // starts before the first ends, so only the check across the cut sees the step back.
+        let half = 3 * CHUNK;
+        let t: Vec<i64> = (0..half as i64).map(|i| 1000 + 2 * i).chain((0..half as i64).map(|i| 1001 + 2 * i)).collect();
+        let (tb, job) = buffer_and_job(&t);
+        let mut want: Vec<u32> = t.iter().map(|&ti| ti as u32).collect();
+        want.sort();
+        for pieces in [1, 2] {
+            let mut dst = vec![JobEvent::default(); t.len()];
+            let n = take_events(&job, 1, 1, &tb, &mut dst, pieces);
+            let got: Vec<u32> = dst[..n].iter().map(|e| e.t).collect();
+            assert_eq!(got, want, "{pieces} pieces");
+        }
+    }
+
+    #[test]
+    fn equal_times_across_parallel_pieces_keep_file_order() {
+        // Equal times on both sides of the cut between pieces: in order, nothing to move.
+        let t: Vec<i64> = (0..6 * CHUNK as i64).map(|i| 1000 + i / 3).collect();
+        let (tb, job) = buffer_and_job(&t);
+        for pieces in [1, 2, 3] {
+            let mut dst = vec![JobEvent::default(); t.len()];
+            let n = take_events(&job, 1, 1, &tb, &mut dst, pieces);
+            assert_eq!(n, t.len());
+            assert!(dst.iter().zip(&t).all(|(e, &ti)| e.t == ti as u32 && e.pixel == 1), "{pieces} pieces");
+        }
     }
 }
