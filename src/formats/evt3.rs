@@ -291,9 +291,12 @@ impl super::parallel::SplitDecoder for Evt3Decoder {
         let pairs = whole_words(data);
         let word = |i: usize| u16::from_le_bytes(pairs[i]);
         let n = pairs.len();
-        // Forward, TIME_HIGH words only (the wraps need each of them): one predictable test
-        // per word instead of a match over every word type.
-        for w in pairs.iter().map(|&w| u16::from_le_bytes(w)) {
+        // Forward, TIME_HIGH words only (the wraps need each of them). They are rare (one per
+        // 4096 µs), so blocks of words are first tested for one in a vectorisable pass, and
+        // only a block that has one is walked.
+        let is_high = |w: &[u8; 2]| u16::from_le_bytes(*w) >> 12 == TIME_HIGH;
+        let blocks = pairs.chunks(64).filter(|b| b.iter().fold(false, |any, w| any | is_high(w)));
+        for w in blocks.flatten().map(|&w| u16::from_le_bytes(w)) {
             if w >> 12 == TIME_HIGH {
                 let h = (w & 0xFFF) as u32;
                 match s.first_high {
