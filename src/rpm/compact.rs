@@ -2,11 +2,11 @@
 //! the events inside its union box (`keep`), a finishing job takes its own from those
 //! (`take`). Each has a scalar loop and, on x86-64 CPUs with AVX-512 (F and VL), a 4-lane loop
 //! (256-bit vectors: 512-bit ones lowered the clock for the decoder beside them) that packs
-//! with compress instructions; both write the same values to the same first
-//! slots and return the same count (`tests` below compare them on random input). Slots past the
-//! count are scratch: the scalar loop leaves rejected candidates there, the vector loop whole
-//! vectors; no caller reads them. Setting `ROTORCAST_SCALAR_LOOPS=1` runs the scalar loops
-//! everywhere (to compare the two on one machine).
+//! with compress instructions; both write the same values to the same first slots, return the
+//! same count and carry the same `CandidateOrder` (`tests` below compare them on random
+//! input). Slots past the count are scratch: the scalar loop leaves rejected candidates there,
+//! the vector loop whole vectors; no caller reads them. Setting `ROTORCAST_SCALAR_LOOPS=1` runs
+//! the scalar loops everywhere (to compare the two on one machine).
 
 use super::jobs::JobEvent;
 
@@ -335,12 +335,22 @@ mod tests {
             // The carried-in time word against the first candidate's: at, before and after
             // it, on either polarity.
             carry_step in -3i64..3,
-            // Times in file order as drawn, or sorted (a stream without backward steps).
-            sorted in any::<bool>(),
+            // Times in file order as drawn (0), sorted (1: a stream without backward steps), or
+            // sorted but for one step back at `step_at` (2: within a vector or across two).
+            order in 0u8..3,
+            step_at in prop_oneof![0usize..70, (0usize..18).prop_map(|k| 4 * k)],
         ) {
             let mut t = t;
-            if sorted {
+            if order > 0 {
                 t.sort();
+            }
+            if order == 2 && step_at > 0 && step_at < t.len() {
+                // Everything from `step_at` on moves back, before every time ahead of it (the
+                // times span 100 µs), so the candidates that take keeps step back once too.
+                let back = t[step_at].saturating_sub(t[step_at - 1]).saturating_add(1000);
+                for ti in &mut t[step_at..] {
+                    *ti = ti.saturating_sub(back);
+                }
             }
             let n = t.len();
             let (kept, st, sxy) = guarded_keep(n, |ot, oxy| keep_scalar(rect, &t, &x, &y, &p, ot, oxy));
@@ -352,7 +362,7 @@ mod tests {
             // Take from everything kept, with the span at the same time base as the events.
             let tb = TakeBox { x0: take_rect.0, y0: take_rect.1, width: take_rect.2, height: take_rect.3, t_lo: t_lo.wrapping_add(c), span };
             // The order check, also carried in from a candidate before these (`carry`).
-            let carry = st.first().map_or(i64::MIN, |&t0| t0.wrapping_add(carry_step));
+            let carry = st[..kept].first().map_or(i64::MIN, |&t0| t0.wrapping_add(carry_step));
             let mut order = CandidateOrder::after(carry);
             let (taken, sd) = guarded_take(kept, |d| take_scalar(&tb, &st[..kept], &sxy[..kept], d, &mut order));
             prop_assert_eq!(&sd[..taken], &take_by_definition(&tb, &st[..kept], &sxy[..kept])[..]);

@@ -482,10 +482,10 @@ const SCAN_BLOCK: usize = 64;
 
 /// How many of `t` (file order) come before the first at or past `next_change`, the newest
 /// time after them (from `max_t`, the newest before), and how many of them are late (more than
-/// `slack` behind the newest time before them). A block of [`SCAN_BLOCK`] events in time order
-/// whose first is not late and whose last is before `next_change` has no late event and ends
-/// at its last time, so it is taken whole by one vectorisable order check; other blocks go
-/// event by event.
+/// `slack` behind the newest time before them). With `slack ≥ 0`, a block of [`SCAN_BLOCK`]
+/// events in time order whose first is not late and whose last is before `next_change` has no
+/// late event and ends at its last time, so it is taken whole by one vectorisable order check;
+/// other blocks (and every block when `slack < 0`) go event by event.
 fn scan_segment(t: &[i64], next_change: i64, slack: i64, mut max_t: i64) -> (usize, i64, u64) {
     let n = t.len();
     let mut late = 0u64;
@@ -1043,7 +1043,8 @@ fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, dst: &mut 
         (fill, ascending)
     };
     // Candidates in time order give events in time order (a subsequence, job-relative times
-    // below 2³² µs): only a job with a backward step among its candidates is checked and sorted.
+    // below 2³² µs): only a job with a backward step among its candidates (or, never with a
+    // validated configuration, a span past 2³² µs) is checked and sorted.
     let span = (job.spec.meta.t_k - job.t_lo) as u64;
     if !(ascending && span <= u32::MAX as u64) {
         sort_by_time(&mut dst[..fill]);
@@ -1133,18 +1134,24 @@ mod tests {
 
     #[test]
     fn a_backward_step_between_parallel_pieces_still_sorts_the_job() {
-        // Two pieces of 3 chunks' worth each, both in time order on their own; the second
-        // starts before the first ends, so only the check across the cut sees the step back.
-        let half = 3 * CHUNK;
-        let t: Vec<i64> = (0..half as i64).map(|i| 1000 + 2 * i).chain((0..half as i64).map(|i| 1001 + 2 * i)).collect();
-        let (tb, job) = buffer_and_job(&t);
-        let mut want: Vec<u32> = t.iter().map(|&ti| ti as u32).collect();
-        want.sort();
-        for pieces in [1, 2] {
-            let mut dst = vec![JobEvent::default(); t.len()];
-            let n = take_events(&job, 1, 1, &tb, &mut dst, pieces);
-            let got: Vec<u32> = dst[..n].iter().map(|e| e.t).collect();
-            assert_eq!(got, want, "{pieces} pieces");
+        // The pieces are in time order on their own; the one after the cut starts before the
+        // one before it ends, so only the check across the cut sees the step back. Cuts at a
+        // chunk edge and inside a chunk (a job starting mid-chunk, pieces of odd length).
+        let n = 6 * CHUNK + 7;
+        for (start, pieces) in [(0, 2), (0, 3), (5, 2), (CHUNK + 3, 3)] {
+            let cut = start + (n - start).div_ceil(pieces);
+            let t: Vec<i64> = (0..n as i64).map(|i| if i < cut as i64 { 1000 + 2 * i } else { 997 + 2 * i }).collect();
+            assert!(t[cut] < t[cut - 1] && t.windows(2).filter(|w| w[1] < w[0]).count() == 1);
+            let (tb, mut job) = buffer_and_job(&t);
+            job.start = start;
+            let mut want: Vec<u32> = t[start..].iter().map(|&ti| ti as u32).collect();
+            want.sort();
+            for p in [1, pieces] {
+                let mut dst = vec![JobEvent::default(); n - start];
+                let got = take_events(&job, 1, 1, &tb, &mut dst, p);
+                let got: Vec<u32> = dst[..got].iter().map(|e| e.t).collect();
+                assert_eq!(got, want, "start {start}, {p} pieces");
+            }
         }
     }
 
