@@ -125,7 +125,10 @@ fn scalar_and_vector_job_building_loops_give_identical_rows() {
         let said = if vector { "AVX-512 loops" } else { "scalar loops" };
         assert!(err.contains(&format!("rpm: job building on the CPU, {said}")), "{err}");
         assert_eq!(rows, scalar_rows, "threads {threads}");
-        let (rows, _) = run(true, threads);
-        assert_eq!(rows, scalar_rows, "scalar, threads {threads}");
+        if threads != "1" {
+            // (The scalar loops on 1 thread are the reference itself.)
+            let (rows, _) = run(true, threads);
+            assert_eq!(rows, scalar_rows, "scalar, threads {threads}");
+        }
     }
 }

@@ -296,16 +296,14 @@ impl super::parallel::SplitDecoder for Evt3Decoder {
         // only a block that has one is walked.
         let is_high = |w: &[u8; 2]| u16::from_le_bytes(*w) >> 12 == TIME_HIGH;
         let blocks = pairs.chunks(64).filter(|b| b.iter().fold(false, |any, w| any | is_high(w)));
-        for w in blocks.flatten().map(|&w| u16::from_le_bytes(w)) {
-            if w >> 12 == TIME_HIGH {
-                let h = (w & 0xFFF) as u32;
-                match s.first_high {
-                    None => s.first_high = Some(h),
-                    Some(_) if h < s.last_high && s.last_high - h >= WRAP_THRESHOLD => s.wraps += 1,
-                    Some(_) => {}
-                }
-                s.last_high = h;
+        for w in blocks.flatten().filter(|w| is_high(w)) {
+            let h = (u16::from_le_bytes(*w) & 0xFFF) as u32;
+            match s.first_high {
+                None => s.first_high = Some(h),
+                Some(_) if h < s.last_high && s.last_high - h >= WRAP_THRESHOLD => s.wraps += 1,
+                Some(_) => {}
             }
+            s.last_high = h;
         }
         // Backward for the last-value fields, which are usually settled within a few words of
         // the end: the last TIME_LOW unless a TIME_HIGH comes after it, the last ADDR_Y, the
