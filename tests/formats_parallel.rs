@@ -233,7 +233,7 @@ fn real_fixtures_decode_identically_for_every_chunk_size_and_thread_count() {
         let opts = OpenOptions::default();
         let want = sequential(&path, &bytes, &opts);
         assert!(want.error.is_none() && want.events.len() > 100_000, "{rel}");
-        for (chunk, chunks, threads) in [(8, 3, 2), (1000, 2, 1), (4096, 4, 3), (65536, 8, 2), (128 << 10, 0, 4), (3 << 20, 2, 2)] {
+        for (chunk, chunks, threads) in [(8, 3, 2), (1000, 2, 1), (4096, 4, 3), (65536, 8, 2), (128 << 10, 0, 4), (formats::parallel::CHUNK_BYTES, 0, 2), (3 << 20, 2, 2)] {
             let got = parallel(&path, &bytes, &opts, chunk, chunks, threads, 50_000);
             assert!(got == want, "{rel}: chunk {chunk}, {chunks} chunks, {threads} threads differ");
         }
@@ -304,4 +304,85 @@ fn evt3_decoder_stops_after_the_event_that_fills_the_batch() {
     let used2 = d.decode(&bytes[used..], &mut rest, 100, &mut trig, &mut stats);
     assert_eq!(used2, 4);
     assert_eq!((rest.len(), rest.t[0], rest.x[0], rest.y[0], rest.p[0]), (1, 4099, 8, 5, 0));
+}
+
+/// A reader over bytes that fails with an I/O error once `fail_at` bytes are read, and is
+/// interrupted (`ErrorKind::Interrupted`, to be retried) on every third read before that.
+struct FailingReader {
+    inner: Cursor<Vec<u8>>,
+    fail_at: u64,
+    reads: u32,
+}
+
+impl std::io::Read for FailingReader {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        self.reads += 1;
+        let left = self.fail_at.saturating_sub(self.inner.position());
+        if left == 0 {
+            return Err(std::io::Error::other("disk read failed"));
+        }
+        if self.reads.is_multiple_of(3) {
+            return Err(std::io::ErrorKind::Interrupted.into());
+        }
+        let n = buf.len().min(left as usize);
+        self.inner.read(&mut buf[..n])
+    }
+}
+
+impl std::io::Seek for FailingReader {
+    fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.inner.seek(to)
+    }
+}
+
+/// A read error while later rounds are read ahead: every event of the words read before it
+/// comes out first, as from a file that ends there, then the error, naming the file; the
+/// interrupted reads before it are retried, not reported.
+#[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+fn a_read_error_comes_after_every_event_read_before_it() {
+    let path = common::shared_fixture("events/evk4_evt3.raw");
+    let bytes = std::fs::read(&path).unwrap();
+    let opts = OpenOptions::default();
+    // On a word boundary (EVT 3.0: 2 bytes after the header), past many rounds of 4 × 4 KiB.
+    let head = formats::header::read_header(&mut Cursor::new(&bytes), &path).unwrap().len;
+    let fail_at = head + (((bytes.len() as u64 - head) * 2 / 3) & !1);
+    let mut want = sequential(&path, &bytes[..fail_at as usize], &opts);
+    assert!(want.error.is_none() && want.events.len() > 50_000);
+    want.error = Some(format!("{}: disk read failed", path.display()));
+    for threads in [1, 2, 3] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let got = pool.install(|| {
+            let r = FailingReader { inner: Cursor::new(bytes.clone()), fail_at, reads: 0 };
+            let mut src = formats::open_parallel(&path, r, &opts, 4096, 4).unwrap();
+            drain(src.as_mut(), 10_000)
+        });
+        assert_eq!(got.events, want.events, "{threads} threads");
+        assert_eq!(got.error, want.error, "{threads} threads");
+    }
+}
+
+/// A consumer that stops after one batch drops the reader while chunks read ahead are still
+/// being decoded on the pool: the tasks finish on their own data (no hang, no crash when the
+/// pool goes too), and the batch it got is the sequential reader's first.
+#[test]
+#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+fn a_reader_dropped_while_chunks_decode_ahead_leaves_nothing_behind() {
+    let path = common::shared_fixture("events/evk4_evt3.raw");
+    let bytes = std::fs::read(&path).unwrap();
+    let opts = OpenOptions::default();
+    let all = sequential(&path, &bytes, &opts).events;
+    for _ in 0..20 {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
+        let got = pool.install(|| {
+            let mut src = formats::open_parallel(&path, Cursor::new(bytes.clone()), &opts, 2048, 8).unwrap();
+            let mut b = EventBatch::default();
+            assert!(src.next_batch(&mut b, 1000).unwrap());
+            b
+        });
+        drop(pool);
+        let n = got.len();
+        assert!(n > 0 && n <= 1000);
+        assert!(got.t == all.t[..n] && got.x == all.x[..n] && got.y == all.y[..n] && got.p == all.p[..n]);
+    }
 }

@@ -7,14 +7,19 @@
 //! state: last TIME_HIGH and the wraps among its TIME_HIGHs, last TIME_LOW, last ADDR_Y, vector
 //! base …), and a sequential pass over the summaries (one step per chunk) carries the state
 //! from chunk to chunk, so 24-bit (EVT3) or 28-bit (EVT2) time-base wraps across chunks resolve
-//! exactly. Then every chunk is decoded on its own thread by the same `decode` the sequential
-//! reader runs, from its exact start state; results are handed out in file order.
+//! exactly. Then every chunk is decoded by a task on the rayon pool, by the same `decode` the
+//! sequential reader runs, from its exact start state; results are handed out in file order.
+//! The next round is read and its tasks started while the current one is handed out, so
+//! decoding runs ahead of the consumer on whichever threads are free (a consumer that needs a
+//! chunk still being decoded helps with pool work meanwhile): the job builder and the decoder
+//! share the cores instead of taking turns.
 //!
 //! A stream that has not started yet (no TIME_HIGH seen: words are skipped until one comes)
 //! cannot be carried by a summary, so chunks are decoded serially until it has started.
 //!
-//! Memory: one round's bytes (`chunk_bytes × chunks`, 1 MiB by default) and its decoded events
-//! (at most `MAX_PER_WORD` per word, 13 bytes each), whatever the file size.
+//! Memory: at most two rounds' bytes (`chunk_bytes × chunks`, up to 1 MiB each by default) and
+//! their decoded events (at most `MAX_PER_WORD` per word, 13 bytes each), plus the chunk being
+//! handed out, whatever the file size.
 
 use super::stream::{WordDecoder, TRIGGER_BACKLOG};
 use crate::error::{Error, Result};
@@ -23,6 +28,7 @@ use rayon::prelude::*;
 use std::collections::VecDeque;
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 
 /// A word decoder whose state after a run of words can be computed from a state-free summary
 /// of those words.
@@ -37,12 +43,17 @@ pub trait SplitDecoder: WordDecoder {
 }
 
 /// Bytes per chunk by default: large enough that a chunk's fixed cost (a task, a summary) is
-/// small, small enough that a round on many threads stays ~1 MiB.
-pub const CHUNK_BYTES: usize = 128 << 10;
+/// small, small enough that a thread that comes free (from job building) finds a chunk to
+/// decode soon and a join waiting on it is not held long (≈ 7 k events, ≈ 0.1 ms); a round of
+/// 8 chunks per thread stays within 256 KiB – 1 MiB.
+pub const CHUNK_BYTES: usize = 32 << 10;
 
-/// One chunk's decoded output.
+/// One chunk: its words as read, then its decoded output.
 #[derive(Default)]
 struct Decoded {
+    /// The chunk's bytes (whole words), kept with the chunk so that its decoding can run on
+    /// the pool after the reader has moved on.
+    words: Vec<u8>,
     events: EventBatch,
     triggers: Vec<Trigger>,
     stats: DecodeStats,
@@ -50,20 +61,67 @@ struct Decoded {
     bytes: (u64, u64),
 }
 
-/// Decode all of `data` (whole words) from `d` into `out` (a recycled chunk: its buffers are
-/// reused, so a round does not page-fault fresh memory), as the sequential reader would.
-fn decode_chunk<D: WordDecoder>(d: &mut D, data: &[u8], mut out: Decoded) -> Decoded {
+/// Decode all of the chunk's words from `d` into its buffers (recycled: reused, so a round
+/// does not page-fault fresh memory), as the sequential reader would.
+fn decode_chunk<D: WordDecoder>(d: &mut D, mut out: Decoded) -> Decoded {
     out.events.clear();
     out.triggers.clear();
     out.stats = DecodeStats::default();
-    let mut rest = data;
+    let words = std::mem::take(&mut out.words);
+    let mut rest = &words[..];
     while !rest.is_empty() {
         // Room for at least a quarter of the remaining words' events; Vec growth is amortised.
         let limit = out.events.len() + (rest.len() / D::WORD / 4).max(4096) + D::MAX_PER_WORD;
         let used = d.decode(rest, &mut out.events, limit, &mut out.triggers, &mut out.stats);
         rest = &rest[used..];
     }
+    out.words = words;
     out
+}
+
+/// A chunk on its way to being handed out: decoded at once, or by a task on the pool that
+/// fills the slot when it is done.
+#[derive(Default)]
+struct Slot {
+    out: Mutex<Option<Decoded>>,
+    filled: Condvar,
+}
+
+impl Slot {
+    fn lock(&self) -> MutexGuard<'_, Option<Decoded>> {
+        // A decoding task does not panic while holding the lock; take what is there.
+        self.out.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn ready(d: Decoded) -> Arc<Slot> {
+        Arc::new(Slot { out: Mutex::new(Some(d)), filled: Condvar::new() })
+    }
+
+    fn fill(&self, d: Decoded) {
+        *self.lock() = Some(d);
+        self.filled.notify_all();
+    }
+
+    /// The decoded chunk, once it is. Meanwhile this thread runs pool work (this chunk's
+    /// task, another chunk's, or the job builder's) rather than sleep beside it.
+    fn wait(&self) -> Decoded {
+        loop {
+            if let Some(d) = self.lock().take() {
+                return d;
+            }
+            if rayon::yield_now() == Some(rayon::Yield::Executed) {
+                continue;
+            }
+            // Nothing to help with: the chunk is being decoded on another thread.
+            let mut out = self.lock();
+            while out.is_none() {
+                out = self.filled.wait(out).unwrap_or_else(PoisonError::into_inner);
+            }
+            if let Some(d) = out.take() {
+                return d;
+            }
+        }
+    }
 }
 
 /// A parallel reader of one word-based format over any `Read` (a file, a `Cursor`).
@@ -74,11 +132,12 @@ pub struct ParallelReader<D: SplitDecoder, R: Read + Send> {
     /// File offset of the next byte to read.
     offset: u64,
     eof: bool,
+    /// The decoder state after the last chunk read (decoded or advanced by its summary).
     decoder: D,
     chunk_bytes: usize,
     chunks: usize,
-    buf: Vec<u8>,
-    ready: VecDeque<Decoded>,
+    /// Chunks read, in file order, decoded or being decoded.
+    ready: VecDeque<Arc<Slot>>,
     /// Handed-out chunks whose buffers the next round reuses.
     spare: Vec<Decoded>,
     /// The chunk being handed out and the position in it.
@@ -93,7 +152,7 @@ pub struct ParallelReader<D: SplitDecoder, R: Read + Send> {
 impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
     /// `r` must be positioned at the first payload byte, which is at file offset
     /// `payload_start`. `chunk_bytes` is rounded to whole words; a round decodes
-    /// `chunks` chunks (0: twice the rayon threads, at most 8).
+    /// `chunks` chunks (0: eight per rayon thread, 8 to 32).
     pub fn new(
         path: &Path,
         r: R,
@@ -104,7 +163,7 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
         chunks: usize,
     ) -> Self {
         let chunk_bytes = (chunk_bytes / D::WORD).max(1) * D::WORD;
-        let chunks = if chunks == 0 { (2 * rayon::current_num_threads()).clamp(2, 8) } else { chunks };
+        let chunks = if chunks == 0 { (8 * rayon::current_num_threads()).clamp(8, 32) } else { chunks };
         ParallelReader {
             path: path.to_path_buf(),
             geometry,
@@ -114,7 +173,6 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
             decoder,
             chunk_bytes,
             chunks,
-            buf: Vec::new(),
             ready: VecDeque::new(),
             spare: Vec::new(),
             cur: Decoded::default(),
@@ -125,29 +183,38 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
         }
     }
 
-    /// Read and decode the next round into `ready`.
-    fn round(&mut self) {
-        let want = self.chunk_bytes * self.chunks;
-        self.buf.resize(want, 0);
+    /// Read the next round's bytes, a chunk at a time, into recycled chunks (whole words;
+    /// stray bytes at the end of the file and read errors are deferred as the sequential
+    /// reader reports them).
+    fn read_round(&mut self) -> Vec<Decoded> {
+        let mut round = Vec::with_capacity(self.chunks);
         let mut got = 0;
-        while got < want {
-            match self.r.read(&mut self.buf[got..]) {
-                Ok(0) => {
-                    self.eof = true;
-                    break;
-                }
-                Ok(n) => got += n,
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                Err(e) => {
-                    self.eof = true;
-                    self.deferred = Some(Error::read(&self.path, e));
-                    break;
+        while round.len() < self.chunks && !self.eof {
+            let mut c = self.spare.pop().unwrap_or_default();
+            c.words.resize(self.chunk_bytes, 0);
+            let mut fill = 0;
+            while fill < self.chunk_bytes {
+                match self.r.read(&mut c.words[fill..]) {
+                    Ok(0) => {
+                        self.eof = true;
+                        break;
+                    }
+                    Ok(n) => fill += n,
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                    Err(e) => {
+                        self.eof = true;
+                        self.deferred = Some(Error::read(&self.path, e));
+                        break;
+                    }
                 }
             }
+            c.words.truncate(fill);
+            got += fill;
+            round.push(c);
         }
         let whole = got - got % D::WORD;
         if self.deferred.is_none() && whole < got {
-            // Only at the end of the file (reads fill the buffer otherwise): the same error,
+            // Only at the end of the file (reads fill the chunks otherwise): the same error,
             // at the same offset, as the sequential reader.
             let stray = got - whole;
             self.deferred = Some(Error::corrupt(
@@ -159,53 +226,60 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
                 ),
             ));
         }
-        let base = self.offset;
-        self.offset += whole as u64;
-        let chunks: Vec<&[u8]> = self.buf[..whole].chunks(self.chunk_bytes).collect();
-        let cb = self.chunk_bytes as u64;
-        let range = |i: usize| (base + i as u64 * cb, (base + (i as u64 + 1) * cb).min(base + whole as u64));
-        let mut first = 0;
-        // Not started yet (a summary cannot carry the state), or one thread (the summary pass
-        // would only add work): decode serially.
+        // Every chunk but the last is full (whole words): the stray bytes are the last's.
+        if let Some(last) = round.last_mut() {
+            let keep = last.words.len() - (got - whole);
+            last.words.truncate(keep);
+        }
+        while round.last().is_some_and(|c| c.words.is_empty()) {
+            if let Some(c) = round.pop() {
+                self.spare.push(c);
+            }
+        }
+        for c in &mut round {
+            let len = c.words.len() as u64;
+            c.bytes = (self.offset, self.offset + len);
+            self.offset += len;
+        }
+        round
+    }
+
+    /// Read the next round and queue its chunks: decoded at once while the stream has not
+    /// started (a summary cannot carry the state) or on one thread (the summary pass would
+    /// only add work); otherwise each chunk's start state comes from the summaries of the
+    /// chunks before it and the chunk is decoded by a task on the pool, so that decoding runs
+    /// ahead of the hand-out on whichever threads are free.
+    fn round(&mut self) {
+        let round = self.read_round();
         let serial = rayon::current_num_threads() == 1;
-        while first < chunks.len() && (serial || !self.decoder.can_advance()) {
-            let mut out = decode_chunk(&mut self.decoder, chunks[first], self.spare.pop().unwrap_or_default());
-            out.bytes = range(first);
-            self.ready.push_back(out);
-            first += 1;
+        let mut rest = round.into_iter().peekable();
+        while rest.peek().is_some() && (serial || !self.decoder.can_advance()) {
+            if let Some(c) = rest.next() {
+                let out = decode_chunk(&mut self.decoder, c);
+                self.ready.push_back(Slot::ready(out));
+            }
         }
-        let rest = &chunks[first..];
-        if rest.is_empty() {
-            return;
-        }
-        let sums: Vec<D::Summary> = rest[..rest.len() - 1].par_iter().map(|c| D::summarize(c)).collect();
-        let mut starts = Vec::with_capacity(rest.len());
-        let mut d = self.decoder.clone();
-        for s in &sums {
-            starts.push(d.clone());
-            d.advance(s);
-        }
-        starts.push(d);
-        let bufs: Vec<Decoded> = (0..rest.len()).map(|_| self.spare.pop().unwrap_or_default()).collect();
-        let decoded: Vec<(Decoded, D)> = rest
-            .par_iter()
-            .zip(starts)
-            .zip(bufs)
-            .with_max_len(1)
-            .map(|((c, mut d), buf)| (decode_chunk(&mut d, c, buf), d))
-            .collect();
-        for (k, (mut out, d)) in decoded.into_iter().enumerate() {
-            out.bytes = range(first + k);
-            self.ready.push_back(out);
-            // The last chunk's end state is the next round's start (decoded, so exact).
-            self.decoder = d;
+        let rest: Vec<Decoded> = rest.collect();
+        let sums: Vec<D::Summary> = rest.par_iter().map(|c| D::summarize(&c.words)).collect();
+        for (c, s) in rest.into_iter().zip(&sums) {
+            let mut d = self.decoder.clone();
+            self.decoder.advance(s);
+            let slot = Arc::new(Slot::default());
+            self.ready.push_back(slot.clone());
+            rayon::spawn(move || slot.fill(decode_chunk(&mut d, c)));
         }
     }
 
     /// The next chunk to hand out, if any; `false` once everything is out.
     fn next_chunk(&mut self) -> bool {
         loop {
-            if let Some(c) = self.ready.pop_front() {
+            // Read ahead (when decoding runs on the pool): at most two rounds are queued.
+            let ahead = rayon::current_num_threads() > 1 && self.ready.len() < self.chunks;
+            if !self.eof && (self.ready.is_empty() || ahead) {
+                self.round();
+            }
+            if let Some(slot) = self.ready.pop_front() {
+                let c = slot.wait();
                 self.stats.unknown_words += c.stats.unknown_words;
                 self.stats.invalid_words += c.stats.invalid_words;
                 self.stats.out_of_sensor += c.stats.out_of_sensor;
@@ -219,7 +293,6 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
             if self.eof {
                 return false;
             }
-            self.round();
         }
     }
 }
