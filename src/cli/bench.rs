@@ -82,14 +82,18 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
         }
         let o = BenchOptions { seconds: args.rpm_seconds, threads: t, repeats: args.repeats, ..BenchOptions::default() };
         for f in crate::rpm::bench::run_host(&o)? {
-            use crate::rpm::bench::Reader;
+            use crate::rpm::bench::{HostWork, Reader};
             let reader = match f.reader {
                 Reader::Evt3Sequential => "evt3 sequential reader, read then build (before)",
                 Reader::Evt3Parallel => "evt3 parallel reader, overlapped",
                 Reader::Hdf5 => "hdf5 reader, overlapped",
             };
             figs.push(Figure {
-                stage: if f.stages { "rpm paper from file".into() } else { "host side (decode+jobs)".into() },
+                stage: match f.work {
+                    HostWork::Decode => "decode alone".into(),
+                    HostWork::HostSide => "host side (decode+jobs)".into(),
+                    HostWork::Stages => "rpm paper from file".into(),
+                },
                 variant: format!(
                     "{reader}{} ({} thread{})",
                     if f.scalar_loops { ", scalar loops" } else { "" },

@@ -200,12 +200,34 @@ pub fn host_side(
     })
 }
 
+/// What a host-side figure times.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum HostWork {
+    /// Decoding alone (the source drained, nothing built): the ceiling of the host side.
+    Decode,
+    /// Decode + job building, no stages.
+    HostSide,
+    /// The whole RPM stage (paper method).
+    Stages,
+}
+
+/// Drain a source in the batches job building reads (triggers dropped, as `rpm` does): the
+/// events decoded.
+pub fn decode_only(source: &mut dyn crate::events::EventSource) -> Result<u64> {
+    let mut b = EventBatch::with_capacity(crate::events::DEFAULT_BATCH);
+    let mut n = 0;
+    while source.next_batch(&mut b, crate::events::DEFAULT_BATCH)? {
+        n += std::hint::black_box(&b).len() as u64;
+        drop(source.take_triggers());
+    }
+    Ok(n)
+}
+
 /// One host-side or whole-stage figure.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct HostFigure {
     pub reader: Reader,
-    /// false: decode + job building only; true: the whole RPM stage (paper method).
-    pub stages: bool,
+    pub work: HostWork,
     pub threads: usize,
     /// Job building with the scalar loops although the CPU has the vector ones (the baseline of
     /// `rpm::compact`'s loops, measured in the same run).
@@ -215,8 +237,8 @@ pub struct HostFigure {
     pub seconds: f64,
 }
 
-/// Host side (decode + job building) and the whole paper-method stage from encoded files, for
-/// each reader and thread count, best of `o.repeats`.
+/// Decoding alone, the host side (decode + job building) and the whole paper-method stage
+/// from encoded files, for each reader and thread count, best of `o.repeats`.
 pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
     let input = BenchInput::generate(o);
     let enc = EncodedInput::new(&input)?;
@@ -231,11 +253,11 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
         }
     }
     let _restore = Restore(vector);
-    for stages in [false, true] {
+    for work in [HostWork::Decode, HostWork::HostSide, HostWork::Stages] {
         for reader in [Reader::Evt3Sequential, Reader::Evt3Parallel, Reader::Hdf5] {
             // The host side of the current readers also with the scalar loops, where the
             // vector ones run.
-            let loops: &[bool] = if vector && !stages && reader != Reader::Evt3Sequential { &[false, true] } else { &[false] };
+            let loops: &[bool] = if vector && work == HostWork::HostSide && reader != Reader::Evt3Sequential { &[false, true] } else { &[false] };
             for (&threads, &scalar_loops) in o.threads.iter().flat_map(|t| loops.iter().map(move |l| (t, l))) {
                 super::compact::set_vector_loops(vector && !scalar_loops);
                 let pool = crate::bench::thread_pool(threads)?;
@@ -244,12 +266,14 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
                     let dt = pool.install(|| -> Result<f64> {
                         let mut src = enc.open(reader)?;
                         let t0 = Instant::now();
-                        let seen = if stages {
-                            let (rows, s) = estimate_sequence_with(src.as_mut(), &input.annotations, &input.config, RpmMethod::Paper, &mut |_| {})?;
-                            std::hint::black_box(rows);
-                            s.events_seen
-                        } else {
-                            host_side(src.as_mut(), &input.annotations, &input.config, reader != Reader::Evt3Sequential)?.events_seen
+                        let seen = match work {
+                            HostWork::Decode => decode_only(src.as_mut())?,
+                            HostWork::HostSide => host_side(src.as_mut(), &input.annotations, &input.config, reader != Reader::Evt3Sequential)?.events_seen,
+                            HostWork::Stages => {
+                                let (rows, s) = estimate_sequence_with(src.as_mut(), &input.annotations, &input.config, RpmMethod::Paper, &mut |_| {})?;
+                                std::hint::black_box(rows);
+                                s.events_seen
+                            }
                         };
                         let dt = t0.elapsed().as_secs_f64();
                         if seen != n {
@@ -259,7 +283,7 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
                     })?;
                     best = best.min(dt);
                 }
-                out.push(HostFigure { reader, stages, threads, scalar_loops, events: n, seconds: best });
+                out.push(HostFigure { reader, work, threads, scalar_loops, events: n, seconds: best });
             }
         }
     }
