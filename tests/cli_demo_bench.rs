@@ -71,7 +71,7 @@ fn bench_prints_each_stage_beside_its_baseline() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
-    for row in ["evt3 crate 0.4", "rotorcast reader", "rotorcast ECF reader", "paper (1 thread)", "refined", "evt3 parallel reader", "decode alone", "host side"] {
+    for row in ["evt3 crate 0.4", "rotorcast reader", "rotorcast ECF reader", "paper (1 thread)", "refined", "evt3 parallel reader", "decode alone", "host side", "machine check"] {
         assert!(stdout.contains(row), "missing {row}: {stdout}");
     }
     // Where the vector job-building loops run, the host side is also measured with the scalar

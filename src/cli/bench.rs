@@ -93,16 +93,22 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
                     HostWork::Decode => "decode alone".into(),
                     HostWork::HostSide => "host side (decode+jobs)".into(),
                     HostWork::Stages => "rpm paper from file".into(),
+                    HostWork::Copies => "machine check".into(),
                 },
-                variant: format!(
-                    "{reader}{} ({} thread{})",
-                    if f.scalar_loops { ", scalar loops" } else { "" },
-                    f.threads,
-                    if f.threads == 1 { "" } else { "s" }
-                ),
+                variant: if f.work == HostWork::Copies {
+                    // Its ratio to the baseline is the cores the other rows really had.
+                    format!("evt3 decoding on 1 thread, {} at once (the cores this machine gives now)", f.threads)
+                } else {
+                    format!(
+                        "{reader}{} ({} thread{})",
+                        if f.scalar_loops { ", scalar loops" } else { "" },
+                        f.threads,
+                        if f.threads == 1 { "" } else { "s" }
+                    )
+                },
                 events: f.events,
                 seconds: f.seconds,
-                baseline: f.reader == Reader::Evt3Sequential && f.threads == 1,
+                baseline: f.threads == 1 && (f.reader == Reader::Evt3Sequential || f.work == HostWork::Copies),
             });
         }
     }

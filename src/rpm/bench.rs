@@ -209,6 +209,48 @@ pub enum HostWork {
     HostSide,
     /// The whole RPM stage (paper method).
     Stages,
+    /// The machine check: `threads` independent copies of 1-thread decoding at once (each on
+    /// its own 1-thread pool), against one alone. On a shared or virtual machine the cores
+    /// that are really there vary; the ratio of this row to its baseline is how many the
+    /// other rows had, and bounds what more threads can show.
+    Copies,
+}
+
+/// Wall time of `copies` independent 1-thread decodings of the EVT 3.0 input at once, each on
+/// its own thread and 1-thread pool (each must see all `n` events); opening them is not timed:
+/// all start together after a barrier, and the slowest sets the time.
+fn decode_copies(enc: &EncodedInput, copies: usize, n: u64) -> Result<f64> {
+    let start = std::sync::Barrier::new(copies);
+    let runs: Vec<Result<(f64, u64)>> = std::thread::scope(|s| {
+        let runs: Vec<_> = (0..copies)
+            .map(|_| {
+                s.spawn(|| -> Result<(f64, u64)> {
+                    let pool = crate::bench::thread_pool(1)?;
+                    pool.install(|| {
+                        let src = enc.open(Reader::Evt3Parallel);
+                        // Every copy passes the barrier, also one that failed to open.
+                        start.wait();
+                        let mut src = src?;
+                        let t0 = Instant::now();
+                        let got = decode_only(src.as_mut())?;
+                        Ok((t0.elapsed().as_secs_f64(), got))
+                    })
+                })
+            })
+            .collect();
+        runs.into_iter()
+            .map(|r| r.join().unwrap_or_else(|_| Err(Error::Runtime("bench: a decoding copy panicked".into()))))
+            .collect()
+    });
+    let mut slowest: f64 = 0.0;
+    for r in runs {
+        let (dt, got) = r?;
+        if got != n {
+            return Err(Error::Runtime(format!("bench: a decoding copy read {got} of {n} events")));
+        }
+        slowest = slowest.max(dt);
+    }
+    Ok(slowest)
 }
 
 /// Drain a source in the batches job building reads (triggers dropped, as `rpm` does): the
@@ -253,6 +295,14 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
         }
     }
     let _restore = Restore(vector);
+    let most = o.threads.iter().copied().max().unwrap_or(1);
+    for copies in [1, most].into_iter().take(if most > 1 { 2 } else { 1 }) {
+        let mut best = f64::INFINITY;
+        for _ in 0..o.repeats.max(1) {
+            best = best.min(decode_copies(&enc, copies, n)?);
+        }
+        out.push(HostFigure { reader: Reader::Evt3Parallel, work: HostWork::Copies, threads: copies, scalar_loops: false, events: n * copies as u64, seconds: best });
+    }
     for work in [HostWork::Decode, HostWork::HostSide, HostWork::Stages] {
         for reader in [Reader::Evt3Sequential, Reader::Evt3Parallel, Reader::Hdf5] {
             // The host side of the current readers also with the scalar loops, where the
@@ -267,7 +317,7 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
                         let mut src = enc.open(reader)?;
                         let t0 = Instant::now();
                         let seen = match work {
-                            HostWork::Decode => decode_only(src.as_mut())?,
+                            HostWork::Decode | HostWork::Copies => decode_only(src.as_mut())?,
                             HostWork::HostSide => host_side(src.as_mut(), &input.annotations, &input.config, reader != Reader::Evt3Sequential)?.events_seen,
                             HostWork::Stages => {
                                 let (rows, s) = estimate_sequence_with(src.as_mut(), &input.annotations, &input.config, RpmMethod::Paper, &mut |_| {})?;
