@@ -386,3 +386,56 @@ fn a_reader_dropped_while_chunks_decode_ahead_leaves_nothing_behind() {
         assert!(got.t == all.t[..n] && got.x == all.x[..n] && got.y == all.y[..n] && got.p == all.p[..n]);
     }
 }
+
+/// A toy word decoder (2-byte words, one event per word at `t` = the word) that panics on the
+/// word 0xDEAD, standing in for a decoder bug.
+#[derive(Clone)]
+struct PanickyDecoder;
+
+impl rotorcast::formats::stream::WordDecoder for PanickyDecoder {
+    const WORD: usize = 2;
+    const MAX_PER_WORD: usize = 1;
+    fn decode(&mut self, data: &[u8], out: &mut EventBatch, limit: usize, _: &mut Vec<Trigger>, _: &mut DecodeStats) -> usize {
+        let mut used = 0;
+        for w in data.chunks_exact(2) {
+            if out.len() + 1 > limit {
+                break;
+            }
+            let w = u16::from_le_bytes([w[0], w[1]]);
+            assert!(w != 0xDEAD, "toy decoder: poisoned word");
+            out.push(rotorcast::events::Event { t: w as i64, x: 0, y: 0, p: 1 });
+            used += 2;
+        }
+        used
+    }
+}
+
+impl rotorcast::formats::parallel::SplitDecoder for PanickyDecoder {
+    type Summary = ();
+    fn summarize(_: &[u8]) {}
+    fn can_advance(&self) -> bool {
+        true
+    }
+    fn advance(&mut self, _: &()) {}
+}
+
+/// A decoder that panics inside a pool task (a bug) ends the stream with an error naming the
+/// file and the chunk's bytes, after every event before that chunk: not a process abort, and
+/// no event after it.
+#[test]
+fn a_decoder_panic_on_the_pool_is_an_error_after_the_events_before_it() {
+    use rotorcast::formats::parallel::ParallelReader;
+    let words: Vec<u16> = (1..=4000u16).map(|i| if i == 3000 { 0xDEAD } else { i }).collect();
+    let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let path = Path::new("toy.raw");
+    // 100 words a chunk: the poisoned word (index 2999) is in chunk 29, bytes 5800..6000.
+    let got = pool.install(|| {
+        let r = ParallelReader::new(path, Cursor::new(bytes), 0, Geometry::GEN3, PanickyDecoder, 200, 4);
+        drain(&mut { r }, 64)
+    });
+    let want: Vec<i64> = (1..=2900).collect();
+    assert_eq!(got.events.t, want);
+    let err = got.error.expect("an error");
+    assert!(err.contains("toy.raw") && err.contains("bytes 5800..6000") && err.contains("a bug"), "{err}");
+}

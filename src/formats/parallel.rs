@@ -11,8 +11,8 @@
 //! sequential reader runs, from its exact start state; results are handed out in file order.
 //! The next round is read and its tasks started while the current one is handed out, so
 //! decoding runs ahead of the consumer on whichever threads are free (a consumer that needs a
-//! chunk still being decoded helps with pool work meanwhile): the job builder and the decoder
-//! share the cores instead of taking turns.
+//! chunk no task has started decodes it itself, and waits only for one being decoded): the
+//! job builder and the decoder share the cores instead of taking turns.
 //!
 //! A stream that has not started yet (no TIME_HIGH seen: words are skipped until one comes)
 //! cannot be carried by a summary, so chunks are decoded serially until it has started.
@@ -79,46 +79,78 @@ fn decode_chunk<D: WordDecoder>(d: &mut D, mut out: Decoded) -> Decoded {
     out
 }
 
-/// A chunk on its way to being handed out: decoded at once, or by a task on the pool that
-/// fills the slot when it is done.
-#[derive(Default)]
-struct Slot {
-    out: Mutex<Option<Decoded>>,
+/// A decoded chunk, or the file byte range of a chunk whose decoding panicked (a bug, handed
+/// out as an error instead of taking the process down from a pool task).
+type SlotOut = std::result::Result<Decoded, (u64, u64)>;
+
+/// Where a chunk read ahead stands.
+enum SlotState<D> {
+    /// Not started: its start state and words, for whichever thread claims it first (a pool
+    /// task, or the reader when it needs the chunk before any task has started it).
+    Waiting(D, Decoded),
+    /// Being decoded by a pool task.
+    Claimed,
+    Done(SlotOut),
+}
+
+/// A chunk on its way to being handed out.
+struct Slot<D> {
+    state: Mutex<SlotState<D>>,
     filled: Condvar,
 }
 
-impl Slot {
-    fn lock(&self) -> MutexGuard<'_, Option<Decoded>> {
-        // A decoding task does not panic while holding the lock; take what is there.
-        self.out.lock().unwrap_or_else(PoisonError::into_inner)
+impl<D: WordDecoder> Slot<D> {
+    fn new(state: SlotState<D>) -> Arc<Slot<D>> {
+        Arc::new(Slot { state: Mutex::new(state), filled: Condvar::new() })
     }
 
-    fn ready(d: Decoded) -> Arc<Slot> {
-        Arc::new(Slot { out: Mutex::new(Some(d)), filled: Condvar::new() })
+    fn lock(&self) -> MutexGuard<'_, SlotState<D>> {
+        // Nothing panics while holding the lock; take the state as it is.
+        self.state.lock().unwrap_or_else(PoisonError::into_inner)
     }
 
-    fn fill(&self, d: Decoded) {
-        *self.lock() = Some(d);
-        self.filled.notify_all();
+    /// The chunk to decode, if no thread has claimed it yet.
+    fn claim(&self) -> Option<(D, Decoded)> {
+        let mut state = self.lock();
+        match std::mem::replace(&mut *state, SlotState::Claimed) {
+            SlotState::Waiting(d, c) => Some((d, c)),
+            other => {
+                *state = other;
+                None
+            }
+        }
     }
 
-    /// The decoded chunk, once it is. Meanwhile this thread runs pool work (this chunk's
-    /// task, another chunk's, or the job builder's) rather than sleep beside it.
-    fn wait(&self) -> Decoded {
+    /// Decode the claimed chunk, catching a panic.
+    fn decode(mut d: D, c: Decoded) -> SlotOut {
+        let bytes = c.bytes;
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| decode_chunk(&mut d, c))).map_err(|_| bytes)
+    }
+
+    /// A pool task's body: decode the chunk unless the reader already took it.
+    fn run(&self) {
+        if let Some((d, c)) = self.claim() {
+            let out = Self::decode(d, c);
+            *self.lock() = SlotState::Done(out);
+            self.filled.notify_all();
+        }
+    }
+
+    /// The decoded chunk: decoded on this thread if no task has started it (so the reader
+    /// never waits behind chunks queued after the one it needs), else waited for (the task
+    /// that claimed it is running, so this ends).
+    fn wait(&self) -> SlotOut {
+        if let Some((d, c)) = self.claim() {
+            return Self::decode(d, c);
+        }
+        let mut state = self.lock();
         loop {
-            if let Some(d) = self.lock().take() {
-                return d;
-            }
-            if rayon::yield_now() == Some(rayon::Yield::Executed) {
-                continue;
-            }
-            // Nothing to help with: the chunk is being decoded on another thread.
-            let mut out = self.lock();
-            while out.is_none() {
-                out = self.filled.wait(out).unwrap_or_else(PoisonError::into_inner);
-            }
-            if let Some(d) = out.take() {
-                return d;
+            match std::mem::replace(&mut *state, SlotState::Claimed) {
+                SlotState::Done(out) => return out,
+                other => {
+                    *state = other;
+                    state = self.filled.wait(state).unwrap_or_else(PoisonError::into_inner);
+                }
             }
         }
     }
@@ -137,7 +169,7 @@ pub struct ParallelReader<D: SplitDecoder, R: Read + Send> {
     chunk_bytes: usize,
     chunks: usize,
     /// Chunks read, in file order, decoded or being decoded.
-    ready: VecDeque<Arc<Slot>>,
+    ready: VecDeque<Arc<Slot<D>>>,
     /// Handed-out chunks whose buffers the next round reuses.
     spare: Vec<Decoded>,
     /// The chunk being handed out and the position in it.
@@ -256,17 +288,18 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
         while rest.peek().is_some() && (serial || !self.decoder.can_advance()) {
             if let Some(c) = rest.next() {
                 let out = decode_chunk(&mut self.decoder, c);
-                self.ready.push_back(Slot::ready(out));
+                self.ready.push_back(Slot::new(SlotState::Done(Ok(out))));
             }
         }
         let rest: Vec<Decoded> = rest.collect();
         let sums: Vec<D::Summary> = rest.par_iter().map(|c| D::summarize(&c.words)).collect();
         for (c, s) in rest.into_iter().zip(&sums) {
-            let mut d = self.decoder.clone();
+            let d = self.decoder.clone();
             self.decoder.advance(s);
-            let slot = Arc::new(Slot::default());
+            let slot = Slot::new(SlotState::Waiting(d, c));
             self.ready.push_back(slot.clone());
-            rayon::spawn(move || slot.fill(decode_chunk(&mut d, c)));
+            // FIFO: free threads take the chunks in file order, the next one needed first.
+            rayon::spawn_fifo(move || slot.run());
         }
     }
 
@@ -279,7 +312,19 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
                 self.round();
             }
             if let Some(slot) = self.ready.pop_front() {
-                let c = slot.wait();
+                let c = match slot.wait() {
+                    Ok(c) => c,
+                    Err((from, to)) => {
+                        // Everything before this chunk is out; nothing after it is handed out.
+                        self.eof = true;
+                        self.ready.clear();
+                        self.deferred = Some(Error::Runtime(format!(
+                            "{}: decoding bytes {from}..{to} failed inside the decoder (a bug in rotorcast; please report it with this file)",
+                            self.path.display()
+                        )));
+                        return false;
+                    }
+                };
                 self.stats.unknown_words += c.stats.unknown_words;
                 self.stats.invalid_words += c.stats.invalid_words;
                 self.stats.out_of_sensor += c.stats.out_of_sensor;
@@ -352,5 +397,58 @@ impl<D: SplitDecoder, R: Read + Send> EventSource for ParallelReader<D, R> {
         let (a, b) = self.cur.bytes;
         let n = self.cur.events.len().max(1) as u64;
         Some(a + (b - a) * self.pos.min(n as usize) as u64 / n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::events::Event;
+    use crate::formats::{evt3::Evt3Decoder, Format, TimeShift};
+    use std::io::Cursor;
+
+    /// An EVT 3.0 file of `n` events (rising times, pixels all over a Gen3 sensor) as the
+    /// writer encodes it, and where its payload starts.
+    fn evt3_file(n: usize) -> (Vec<u8>, u64) {
+        let mut b = EventBatch::default();
+        for i in 0..n {
+            b.push(Event { t: i as i64 * 3, x: (i * 7 % 640) as u16, y: (i * 13 % 480) as u16, p: (i % 2) as u8 });
+        }
+        let bytes = crate::formats::encode_to_vec(Format::Evt3, Geometry::GEN3, &b, &[]).unwrap();
+        let start = super::super::header::read_header(&mut Cursor::new(&bytes), Path::new("t.raw")).unwrap().len;
+        (bytes, start)
+    }
+
+    /// On several threads the reader has the next round queued after its first batch (it reads
+    /// ahead), never queues more than two rounds nor holds more than `2 × chunks` chunk buffers
+    /// (the README's bound), and its byte offset only moves forward, ending at the file's end.
+    #[test]
+    fn the_reader_reads_ahead_within_two_rounds_and_its_offset_ends_at_the_file_end() {
+        let (bytes, start) = evt3_file(300_000);
+        let chunks = 4;
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        pool.install(|| {
+            let mut file = Cursor::new(bytes.clone());
+            file.set_position(start);
+            let d = Evt3Decoder::new(Geometry::GEN3, TimeShift::None);
+            let mut r = ParallelReader::new(Path::new("t.raw"), file, start, Geometry::GEN3, d, 4096, chunks);
+            let mut b = EventBatch::default();
+            let (mut n, mut batches, mut last) = (0, 0, 0);
+            while r.next_batch(&mut b, 5000).unwrap() {
+                if batches == 0 {
+                    assert!(r.ready.len() >= chunks, "no round read ahead: {} queued", r.ready.len());
+                }
+                assert!(r.ready.len() < 2 * chunks, "{} chunks queued", r.ready.len());
+                let held = r.ready.len() + r.spare.len() + 1;
+                assert!(held <= 2 * chunks + 1, "{held} chunk buffers");
+                let off = r.byte_offset().unwrap();
+                assert!(off >= last && off <= bytes.len() as u64, "offset {off} after {last}");
+                last = off;
+                n += b.len();
+                batches += 1;
+            }
+            assert_eq!(n, 300_000);
+            assert_eq!(r.byte_offset(), Some(bytes.len() as u64));
+        });
     }
 }
