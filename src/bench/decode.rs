@@ -74,13 +74,7 @@ impl FredLikeStream {
 /// Stream a whole in-memory EVT 3.0 file through rotorcast's reader; returns the event count.
 pub fn read_evt3(bytes: &[u8]) -> Result<u64> {
     let mut src = formats::open_bytes(Path::new("<bench>"), bytes.to_vec(), &OpenOptions::default())?;
-    let mut b = EventBatch::with_capacity(DEFAULT_BATCH);
-    let mut n = 0u64;
-    while src.next_batch(&mut b, DEFAULT_BATCH)? {
-        n += b.len() as u64;
-        std::hint::black_box(&b);
-    }
-    Ok(n)
+    super::drain(src.as_mut())
 }
 
 /// The `evt3` crate on the payload (after the header), fed 1 MiB slices into a columnar sink

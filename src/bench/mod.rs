@@ -21,6 +21,18 @@ impl Figure {
     }
 }
 
+/// Drain a source in the batches job building reads (triggers dropped, as `rpm` does): the
+/// events decoded.
+pub fn drain(source: &mut dyn crate::events::EventSource) -> crate::Result<u64> {
+    let mut b = crate::events::EventBatch::with_capacity(crate::events::DEFAULT_BATCH);
+    let mut n = 0;
+    while source.next_batch(&mut b, crate::events::DEFAULT_BATCH)? {
+        n += std::hint::black_box(&b).len() as u64;
+        drop(source.take_triggers());
+    }
+    Ok(n)
+}
+
 /// A rayon pool of `threads` workers (at least one) for a bench setting.
 pub fn thread_pool(threads: usize) -> crate::Result<rayon::ThreadPool> {
     rayon::ThreadPoolBuilder::new()

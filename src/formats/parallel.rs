@@ -223,25 +223,17 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
         let mut got = 0;
         while round.len() < self.chunks && !self.eof {
             let mut c = self.spare.pop().unwrap_or_default();
-            c.words.resize(self.chunk_bytes, 0);
-            let mut fill = 0;
-            while fill < self.chunk_bytes {
-                match self.r.read(&mut c.words[fill..]) {
-                    Ok(0) => {
-                        self.eof = true;
-                        break;
-                    }
-                    Ok(n) => fill += n,
-                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                    Err(e) => {
-                        self.eof = true;
-                        self.deferred = Some(Error::read(&self.path, e));
-                        break;
-                    }
+            c.words.clear();
+            // Up to a chunk's bytes (interrupted reads retried); on an error the bytes read
+            // before it are kept, and decoded before the error is handed out.
+            match (&mut self.r).take(self.chunk_bytes as u64).read_to_end(&mut c.words) {
+                Ok(n) => self.eof = n < self.chunk_bytes,
+                Err(e) => {
+                    self.eof = true;
+                    self.deferred = Some(Error::read(&self.path, e));
                 }
             }
-            c.words.truncate(fill);
-            got += fill;
+            got += c.words.len();
             round.push(c);
         }
         let whole = got - got % D::WORD;
@@ -284,14 +276,16 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
     fn round(&mut self) {
         let round = self.read_round();
         let serial = rayon::current_num_threads() == 1;
-        let mut rest = round.into_iter().peekable();
-        while rest.peek().is_some() && (serial || !self.decoder.can_advance()) {
-            if let Some(c) = rest.next() {
+        let mut rest = Vec::with_capacity(round.len());
+        for c in round {
+            // Once started, a stream stays started: the chunks left go to the pool.
+            if rest.is_empty() && (serial || !self.decoder.can_advance()) {
                 let out = decode_chunk(&mut self.decoder, c);
                 self.ready.push_back(Slot::new(SlotState::Done(Ok(out))));
+            } else {
+                rest.push(c);
             }
         }
-        let rest: Vec<Decoded> = rest.collect();
         let sums: Vec<D::Summary> = rest.par_iter().map(|c| D::summarize(&c.words)).collect();
         for (c, s) in rest.into_iter().zip(&sums) {
             let d = self.decoder.clone();

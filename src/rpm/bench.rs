@@ -232,7 +232,7 @@ fn decode_copies(enc: &EncodedInput, copies: usize, n: u64) -> Result<f64> {
                         start.wait();
                         let mut src = src?;
                         let t0 = Instant::now();
-                        let got = decode_only(src.as_mut())?;
+                        let got = crate::bench::drain(src.as_mut())?;
                         Ok((t0.elapsed().as_secs_f64(), got))
                     })
                 })
@@ -251,18 +251,6 @@ fn decode_copies(enc: &EncodedInput, copies: usize, n: u64) -> Result<f64> {
         slowest = slowest.max(dt);
     }
     Ok(slowest)
-}
-
-/// Drain a source in the batches job building reads (triggers dropped, as `rpm` does): the
-/// events decoded.
-pub fn decode_only(source: &mut dyn crate::events::EventSource) -> Result<u64> {
-    let mut b = EventBatch::with_capacity(crate::events::DEFAULT_BATCH);
-    let mut n = 0;
-    while source.next_batch(&mut b, crate::events::DEFAULT_BATCH)? {
-        n += std::hint::black_box(&b).len() as u64;
-        drop(source.take_triggers());
-    }
-    Ok(n)
 }
 
 /// One host-side or whole-stage figure.
@@ -295,8 +283,9 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
         }
     }
     let _restore = Restore(vector);
+    // One copy alone (the baseline), then one per thread of the largest setting.
     let most = o.threads.iter().copied().max().unwrap_or(1);
-    for copies in [1, most].into_iter().take(if most > 1 { 2 } else { 1 }) {
+    for copies in std::iter::once(1).chain((most > 1).then_some(most)) {
         let mut best = f64::INFINITY;
         for _ in 0..o.repeats.max(1) {
             best = best.min(decode_copies(&enc, copies, n)?);
@@ -317,7 +306,8 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
                         let mut src = enc.open(reader)?;
                         let t0 = Instant::now();
                         let seen = match work {
-                            HostWork::Decode | HostWork::Copies => decode_only(src.as_mut())?,
+                            // (A machine-check copy is this decoding too, run by decode_copies.)
+                            HostWork::Decode | HostWork::Copies => crate::bench::drain(src.as_mut())?,
                             HostWork::HostSide => host_side(src.as_mut(), &input.annotations, &input.config, reader != Reader::Evt3Sequential)?.events_seen,
                             HostWork::Stages => {
                                 let (rows, s) = estimate_sequence_with(src.as_mut(), &input.annotations, &input.config, RpmMethod::Paper, &mut |_| {})?;
