@@ -439,3 +439,91 @@ fn a_decoder_panic_on_the_pool_is_an_error_after_the_events_before_it() {
     let err = got.error.expect("an error");
     assert!(err.contains("toy.raw") && err.contains("bytes 5800..6000") && err.contains("a bug"), "{err}");
 }
+
+/// A toy decoder for the test below: word 0xC0DE sleeps (so that a pool task gets ahead of the
+/// reader), word 0x6A7E waits for word 0x1A7E to have been decoded, unless the reader thread
+/// itself decodes it.
+#[derive(Clone)]
+struct GatedDecoder;
+
+static GATE_READER: std::sync::Mutex<Option<std::thread::ThreadId>> = std::sync::Mutex::new(None);
+static GATE_LATER_DONE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+static GATE_ON_TASK: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+impl rotorcast::formats::stream::WordDecoder for GatedDecoder {
+    const WORD: usize = 2;
+    const MAX_PER_WORD: usize = 1;
+    fn decode(&mut self, data: &[u8], out: &mut EventBatch, limit: usize, _: &mut Vec<Trigger>, _: &mut DecodeStats) -> usize {
+        use std::sync::atomic::Ordering::SeqCst;
+        let mut used = 0;
+        for w in data.chunks_exact(2) {
+            if out.len() + 1 > limit {
+                break;
+            }
+            let w = u16::from_le_bytes([w[0], w[1]]);
+            match w {
+                0xC0DE => std::thread::sleep(std::time::Duration::from_millis(20)),
+                0x1A7E => GATE_LATER_DONE.store(true, SeqCst),
+                0x6A7E if Some(std::thread::current().id()) != *GATE_READER.lock().unwrap() => {
+                    GATE_ON_TASK.fetch_add(1, SeqCst);
+                    let start = std::time::Instant::now();
+                    while !GATE_LATER_DONE.load(SeqCst) {
+                        assert!(start.elapsed().as_secs() < 3, "toy decoder: the later chunk was never decoded");
+                        std::thread::sleep(std::time::Duration::from_millis(1));
+                    }
+                }
+                _ => {}
+            }
+            out.push(rotorcast::events::Event { t: w as i64, x: 0, y: 0, p: 1 });
+            used += 2;
+        }
+        used
+    }
+}
+
+impl rotorcast::formats::parallel::SplitDecoder for GatedDecoder {
+    type Summary = ();
+    fn summarize(_: &[u8]) {}
+    fn can_advance(&self) -> bool {
+        true
+    }
+    fn advance(&mut self, _: &()) {}
+}
+
+/// On two threads, while a pool task decodes the chunk the reader needs next, the reader
+/// decodes a later chunk instead of sleeping: here the task cannot finish until a later chunk
+/// is decoded, so a reader that only waits would leave it stuck (the toy decoder gives up
+/// after 3 s, which ends the stream with an error). Repeated until the task, not the reader,
+/// took the gated chunk at least once.
+#[test]
+fn the_reader_decodes_a_later_chunk_while_a_task_decodes_the_one_it_needs() {
+    use rotorcast::formats::parallel::ParallelReader;
+    use std::sync::atomic::Ordering::SeqCst;
+    // 10 words a chunk, 4 chunks a round: chunk 0 sleeps, chunk 1 is gated, chunk 2 opens it.
+    let words: Vec<u16> = (0..80u16)
+        .map(|i| match i {
+            0 => 0xC0DE,
+            10 => 0x6A7E,
+            20 => 0x1A7E,
+            _ => i,
+        })
+        .collect();
+    let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    GATE_ON_TASK.store(0, SeqCst);
+    for _ in 0..10 {
+        GATE_LATER_DONE.store(false, SeqCst);
+        let got = pool.install(|| {
+            *GATE_READER.lock().unwrap() = Some(std::thread::current().id());
+            let r = ParallelReader::new(Path::new("gate.raw"), Cursor::new(bytes.clone()), 0, Geometry::GEN3, GatedDecoder, 20, 4);
+            drain(&mut { r }, 7)
+        });
+        assert_eq!(got.error, None);
+        let t: Vec<i64> = words.iter().map(|&w| w as i64).collect();
+        assert_eq!(got.events.t, t);
+        if GATE_ON_TASK.load(SeqCst) >= 2 {
+            return;
+        }
+    }
+    panic!("the gated chunk went to a pool task only {} times in 10 runs", GATE_ON_TASK.load(SeqCst));
+}

@@ -11,8 +11,9 @@
 //! sequential reader runs, from its exact start state; results are handed out in file order.
 //! The next round is read and its tasks started while the current one is handed out, so
 //! decoding runs ahead of the consumer on whichever threads are free (a consumer that needs a
-//! chunk no task has started decodes it itself, and waits only for one being decoded): the
-//! job builder and the decoder share the cores instead of taking turns.
+//! chunk no task has started decodes it itself; while a task decodes the chunk it needs, it
+//! decodes a later one, and sleeps only when none is left): the job builder and the decoder
+//! share the cores instead of taking turns.
 //!
 //! A stream that has not started yet (no TIME_HIGH seen: words are skipped until one comes)
 //! cannot be carried by a summary, so chunks are decoded serially until it has started.
@@ -127,21 +128,36 @@ impl<D: WordDecoder> Slot<D> {
         std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| decode_chunk(&mut d, c))).map_err(|_| bytes)
     }
 
-    /// A pool task's body: decode the chunk unless the reader already took it.
-    fn run(&self) {
-        if let Some((d, c)) = self.claim() {
-            let out = Self::decode(d, c);
-            *self.lock() = SlotState::Done(out);
-            self.filled.notify_all();
+    /// Decode the chunk unless another thread already took it (a pool task's body, and what
+    /// the reader does with a later chunk while the one it needs is being decoded).
+    fn run(&self) -> bool {
+        let Some((d, c)) = self.claim() else { return false };
+        let out = Self::decode(d, c);
+        *self.lock() = SlotState::Done(out);
+        self.filled.notify_all();
+        true
+    }
+
+    /// The decoded chunk if it is ready, decoded on this thread if no task has started it
+    /// (so the reader never waits behind chunks queued after the one it needs); `None` while
+    /// a task is decoding it.
+    fn poll(&self) -> Option<SlotOut> {
+        let mut state = self.lock();
+        match std::mem::replace(&mut *state, SlotState::Claimed) {
+            SlotState::Waiting(d, c) => {
+                drop(state);
+                Some(Self::decode(d, c))
+            }
+            SlotState::Done(out) => Some(out),
+            SlotState::Claimed => None,
         }
     }
 
-    /// The decoded chunk: decoded on this thread if no task has started it (so the reader
-    /// never waits behind chunks queued after the one it needs), else waited for (the task
-    /// that claimed it is running, so this ends).
+    /// The decoded chunk, waited for if a task is decoding it (that task is running, so this
+    /// ends).
     fn wait(&self) -> SlotOut {
-        if let Some((d, c)) = self.claim() {
-            return Self::decode(d, c);
+        if let Some(out) = self.poll() {
+            return out;
         }
         let mut state = self.lock();
         loop {
@@ -293,7 +309,9 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
             let slot = Slot::new(SlotState::Waiting(d, c));
             self.ready.push_back(slot.clone());
             // FIFO: free threads take the chunks in file order, the next one needed first.
-            rayon::spawn_fifo(move || slot.run());
+            rayon::spawn_fifo(move || {
+                slot.run();
+            });
         }
     }
 
@@ -306,7 +324,17 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
                 self.round();
             }
             if let Some(slot) = self.ready.pop_front() {
-                let c = match slot.wait() {
+                // While a task decodes the chunk needed next, decode a later one rather than
+                // sleep (else on two threads the reader and that task take turns).
+                let out = loop {
+                    if let Some(out) = slot.poll() {
+                        break out;
+                    }
+                    if !self.ready.iter().any(|later| later.run()) {
+                        break slot.wait();
+                    }
+                };
+                let c = match out {
                     Ok(c) => c,
                     Err((from, to)) => {
                         // Everything before this chunk is out; nothing after it is handed out.
