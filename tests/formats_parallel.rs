@@ -387,12 +387,13 @@ fn a_reader_dropped_while_chunks_decode_ahead_leaves_nothing_behind() {
     }
 }
 
-/// A toy word decoder (2-byte words, one event per word at `t` = the word) that panics on the
-/// word 0xDEAD, standing in for a decoder bug.
+/// A toy word decoder: 2-byte words, one event per word at `t` = the word, after `on_word` has
+/// seen the word (a panic or a wait there stands in for the decoder's work). Its state is
+/// empty, so any chunk can start anywhere.
 #[derive(Clone)]
-struct PanickyDecoder;
+struct ToyDecoder(fn(u16));
 
-impl rotorcast::formats::stream::WordDecoder for PanickyDecoder {
+impl rotorcast::formats::stream::WordDecoder for ToyDecoder {
     const WORD: usize = 2;
     const MAX_PER_WORD: usize = 1;
     fn decode(&mut self, data: &[u8], out: &mut EventBatch, limit: usize, _: &mut Vec<Trigger>, _: &mut DecodeStats) -> usize {
@@ -402,7 +403,7 @@ impl rotorcast::formats::stream::WordDecoder for PanickyDecoder {
                 break;
             }
             let w = u16::from_le_bytes([w[0], w[1]]);
-            assert!(w != 0xDEAD, "toy decoder: poisoned word");
+            (self.0)(w);
             out.push(rotorcast::events::Event { t: w as i64, x: 0, y: 0, p: 1 });
             used += 2;
         }
@@ -410,13 +411,18 @@ impl rotorcast::formats::stream::WordDecoder for PanickyDecoder {
     }
 }
 
-impl rotorcast::formats::parallel::SplitDecoder for PanickyDecoder {
+impl rotorcast::formats::parallel::SplitDecoder for ToyDecoder {
     type Summary = ();
     fn summarize(_: &[u8]) {}
     fn can_advance(&self) -> bool {
         true
     }
     fn advance(&mut self, _: &()) {}
+}
+
+/// The toy decoder with a bug: it panics on the word 0xDEAD.
+fn panicky(w: u16) {
+    assert!(w != 0xDEAD, "toy decoder: poisoned word");
 }
 
 /// A decoder that panics inside a pool task (a bug) ends the stream with an error naming the
@@ -431,7 +437,7 @@ fn a_decoder_panic_on_the_pool_is_an_error_after_the_events_before_it() {
     let path = Path::new("toy.raw");
     // 100 words a chunk: the poisoned word (index 2999) is in chunk 29, bytes 5800..6000.
     let got = pool.install(|| {
-        let r = ParallelReader::new(path, Cursor::new(bytes), 0, Geometry::GEN3, PanickyDecoder, 200, 4);
+        let r = ParallelReader::new(path, Cursor::new(bytes), 0, Geometry::GEN3, ToyDecoder(panicky), 200, 4);
         drain(&mut { r }, 64)
     });
     let want: Vec<i64> = (1..=2900).collect();
@@ -440,54 +446,28 @@ fn a_decoder_panic_on_the_pool_is_an_error_after_the_events_before_it() {
     assert!(err.contains("toy.raw") && err.contains("bytes 5800..6000") && err.contains("a bug"), "{err}");
 }
 
-/// A toy decoder for the test below: word 0xC0DE sleeps (so that a pool task gets ahead of the
-/// reader), word 0x6A7E waits for word 0x1A7E to have been decoded, unless the reader thread
-/// itself decodes it.
-#[derive(Clone)]
-struct GatedDecoder;
-
 static GATE_READER: std::sync::Mutex<Option<std::thread::ThreadId>> = std::sync::Mutex::new(None);
 static GATE_LATER_DONE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 static GATE_ON_TASK: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
-impl rotorcast::formats::stream::WordDecoder for GatedDecoder {
-    const WORD: usize = 2;
-    const MAX_PER_WORD: usize = 1;
-    fn decode(&mut self, data: &[u8], out: &mut EventBatch, limit: usize, _: &mut Vec<Trigger>, _: &mut DecodeStats) -> usize {
-        use std::sync::atomic::Ordering::SeqCst;
-        let mut used = 0;
-        for w in data.chunks_exact(2) {
-            if out.len() + 1 > limit {
-                break;
+/// The toy decoder for the test below: word 0xC0DE sleeps (so that a pool task gets ahead of
+/// the reader), word 0x6A7E waits for word 0x1A7E to have been decoded, unless the reader
+/// thread itself decodes it.
+fn gated(w: u16) {
+    use std::sync::atomic::Ordering::SeqCst;
+    match w {
+        0xC0DE => std::thread::sleep(std::time::Duration::from_millis(20)),
+        0x1A7E => GATE_LATER_DONE.store(true, SeqCst),
+        0x6A7E if Some(std::thread::current().id()) != *GATE_READER.lock().unwrap() => {
+            GATE_ON_TASK.fetch_add(1, SeqCst);
+            let start = std::time::Instant::now();
+            while !GATE_LATER_DONE.load(SeqCst) {
+                assert!(start.elapsed().as_secs() < 3, "toy decoder: the later chunk was never decoded");
+                std::thread::sleep(std::time::Duration::from_millis(1));
             }
-            let w = u16::from_le_bytes([w[0], w[1]]);
-            match w {
-                0xC0DE => std::thread::sleep(std::time::Duration::from_millis(20)),
-                0x1A7E => GATE_LATER_DONE.store(true, SeqCst),
-                0x6A7E if Some(std::thread::current().id()) != *GATE_READER.lock().unwrap() => {
-                    GATE_ON_TASK.fetch_add(1, SeqCst);
-                    let start = std::time::Instant::now();
-                    while !GATE_LATER_DONE.load(SeqCst) {
-                        assert!(start.elapsed().as_secs() < 3, "toy decoder: the later chunk was never decoded");
-                        std::thread::sleep(std::time::Duration::from_millis(1));
-                    }
-                }
-                _ => {}
-            }
-            out.push(rotorcast::events::Event { t: w as i64, x: 0, y: 0, p: 1 });
-            used += 2;
         }
-        used
+        _ => {}
     }
-}
-
-impl rotorcast::formats::parallel::SplitDecoder for GatedDecoder {
-    type Summary = ();
-    fn summarize(_: &[u8]) {}
-    fn can_advance(&self) -> bool {
-        true
-    }
-    fn advance(&mut self, _: &()) {}
 }
 
 /// On two threads, while a pool task decodes the chunk the reader needs next, the reader
@@ -515,7 +495,7 @@ fn the_reader_decodes_a_later_chunk_while_a_task_decodes_the_one_it_needs() {
         GATE_LATER_DONE.store(false, SeqCst);
         let got = pool.install(|| {
             *GATE_READER.lock().unwrap() = Some(std::thread::current().id());
-            let r = ParallelReader::new(Path::new("gate.raw"), Cursor::new(bytes.clone()), 0, Geometry::GEN3, GatedDecoder, 20, 4);
+            let r = ParallelReader::new(Path::new("gate.raw"), Cursor::new(bytes.clone()), 0, Geometry::GEN3, ToyDecoder(gated), 20, 4);
             drain(&mut { r }, 7)
         });
         assert_eq!(got.error, None);
