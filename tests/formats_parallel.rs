@@ -474,7 +474,7 @@ fn gated(w: u16) {
 /// decodes a later chunk instead of sleeping: here the task cannot finish until a later chunk
 /// is decoded, so a reader that only waits would leave it stuck (the toy decoder gives up
 /// after 3 s, which ends the stream with an error). Repeated until the task, not the reader,
-/// took the gated chunk at least once.
+/// took the gated chunk at least twice.
 #[test]
 fn the_reader_decodes_a_later_chunk_while_a_task_decodes_the_one_it_needs() {
     use rotorcast::formats::parallel::ParallelReader;

@@ -87,9 +87,10 @@ type SlotOut = std::result::Result<Decoded, (u64, u64)>;
 /// Where a chunk read ahead stands.
 enum SlotState<D> {
     /// Not started: its start state and words, for whichever thread claims it first (a pool
-    /// task, or the reader when it needs the chunk before any task has started it).
+    /// task; the reader when it needs the chunk before any task has started it, or decoding
+    /// it ahead while a task decodes the chunk it needs).
     Waiting(D, Decoded),
-    /// Being decoded by a pool task.
+    /// Taken by a thread (a pool task or the reader) that is decoding it or has handed it out.
     Claimed,
     Done(SlotOut),
 }
