@@ -46,6 +46,18 @@ fn drain(src: &mut dyn EventSource, max: usize) -> Outcome {
     Outcome { events, triggers, stats: src.stats(), error }
 }
 
+/// A fixture from `../shared/fixtures` and its bytes.
+fn fixture(rel: &str) -> (std::path::PathBuf, Vec<u8>) {
+    let path = common::shared_fixture(rel);
+    let bytes = std::fs::read(&path).unwrap();
+    (path, bytes)
+}
+
+/// 16-bit words as the little-endian bytes of a word-format payload.
+fn le_bytes(words: &[u16]) -> Vec<u8> {
+    words.iter().flat_map(|w| w.to_le_bytes()).collect()
+}
+
 fn sequential(label: &Path, bytes: &[u8], opts: &OpenOptions) -> Outcome {
     match formats::open_bytes(label, bytes.to_vec(), opts) {
         Ok(mut s) => drain(s.as_mut(), 4096),
@@ -228,8 +240,7 @@ const FIXTURES: [&str; 5] = [
 #[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn real_fixtures_decode_identically_for_every_chunk_size_and_thread_count() {
     for rel in FIXTURES {
-        let path = common::shared_fixture(rel);
-        let bytes = std::fs::read(&path).unwrap();
+        let (path, bytes) = fixture(rel);
         let opts = OpenOptions::default();
         let want = sequential(&path, &bytes, &opts);
         assert!(want.error.is_none() && want.events.len() > 100_000, "{rel}");
@@ -246,8 +257,7 @@ fn real_fixtures_decode_identically_for_every_chunk_size_and_thread_count() {
 #[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn damaged_fixtures_decode_identically() {
     for rel in FIXTURES {
-        let path = common::shared_fixture(rel);
-        let clean = std::fs::read(&path).unwrap();
+        let (path, clean) = fixture(rel);
         let mut cases = vec![clean[..clean.len() - 1].to_vec(), clean[..clean.len() / 2 + 3].to_vec()];
         let mut state = 0x2545_F491_4F6C_DD1Du64;
         for _ in 0..3 {
@@ -293,7 +303,7 @@ fn evt3_decoder_stops_after_the_event_that_fills_the_batch() {
     use rotorcast::formats::{evt3::Evt3Decoder, stream::WordDecoder, TimeShift};
     // TIME_HIGH 1, ADDR_Y 5, ADDR_X 7 (ON), TIME_LOW 3, ADDR_X 8 (OFF).
     let words: [u16; 5] = [0x8001, 0x0005, 0x2807, 0x6003, 0x2008];
-    let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+    let bytes = le_bytes(&words);
     let mut d = Evt3Decoder::new(Geometry::GEN41, TimeShift::None);
     let (mut out, mut trig, mut stats) = (EventBatch::default(), Vec::new(), DecodeStats::default());
     // Room for one word's worth of events: the first event fills the batch.
@@ -341,8 +351,7 @@ impl std::io::Seek for FailingReader {
 #[test]
 #[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn a_read_error_comes_after_every_event_read_before_it() {
-    let path = common::shared_fixture("events/evk4_evt3.raw");
-    let bytes = std::fs::read(&path).unwrap();
+    let (path, bytes) = fixture("events/evk4_evt3.raw");
     let opts = OpenOptions::default();
     // On a word boundary (EVT 3.0: 2 bytes after the header), past many rounds of 4 × 4 KiB.
     let head = formats::header::read_header(&mut Cursor::new(&bytes), &path).unwrap().len;
@@ -368,8 +377,7 @@ fn a_read_error_comes_after_every_event_read_before_it() {
 #[test]
 #[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn a_reader_dropped_while_chunks_decode_ahead_leaves_nothing_behind() {
-    let path = common::shared_fixture("events/evk4_evt3.raw");
-    let bytes = std::fs::read(&path).unwrap();
+    let (path, bytes) = fixture("events/evk4_evt3.raw");
     let opts = OpenOptions::default();
     let all = sequential(&path, &bytes, &opts).events;
     for _ in 0..20 {
@@ -432,7 +440,7 @@ fn panicky(w: u16) {
 fn a_decoder_panic_on_the_pool_is_an_error_after_the_events_before_it() {
     use rotorcast::formats::parallel::ParallelReader;
     let words: Vec<u16> = (1..=4000u16).map(|i| if i == 3000 { 0xDEAD } else { i }).collect();
-    let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+    let bytes = le_bytes(&words);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     let path = Path::new("toy.raw");
     // 100 words a chunk: the poisoned word (index 2999) is in chunk 29, bytes 5800..6000.
@@ -488,7 +496,8 @@ fn the_reader_decodes_a_later_chunk_while_a_task_decodes_the_one_it_needs() {
             _ => i,
         })
         .collect();
-    let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+    let bytes = le_bytes(&words);
+    let want: Vec<i64> = words.iter().map(|&w| w as i64).collect();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     GATE_ON_TASK.store(0, SeqCst);
     for _ in 0..10 {
@@ -499,8 +508,7 @@ fn the_reader_decodes_a_later_chunk_while_a_task_decodes_the_one_it_needs() {
             drain(&mut { r }, 7)
         });
         assert_eq!(got.error, None);
-        let t: Vec<i64> = words.iter().map(|&w| w as i64).collect();
-        assert_eq!(got.events.t, t);
+        assert_eq!(got.events.t, want);
         if GATE_ON_TASK.load(SeqCst) >= 2 {
             return;
         }

@@ -60,12 +60,14 @@ fn rpm_peak_rss_is_under_the_readme_bound_on_thirty_drones() {
     // last chunk and one spare.
     assert!(slots <= 9.0 / 8.0 * kept + 2.0 * 9216.0 * drones, "{slots} slots for {kept} kept");
     // The README's formula, in bytes, with T = 2, B = 131 072, C = 16, and E the events of one
-    // 32 KiB chunk of this file (from its bytes per event, doubled for uneven chunks).
+    // chunk (`CHUNK_BYTES`, 32 KiB) of this file (from its bytes per event, doubled for uneven
+    // chunks).
     let file_bytes = std::fs::metadata(data.join("0/Event/events.raw")).unwrap().len() as f64;
-    let e = 2.0 * 32_768.0 / (file_bytes / events);
+    let chunk = rotorcast::formats::parallel::CHUNK_BYTES as f64;
+    let e = 2.0 * chunk / (file_bytes / events);
     let (t, b, c, n) = (2.0, 131_072.0, 16.0, 1_048_576.0);
     let p0 = 32e6;
-    let reading = 2.0 * c * (32_768.0 + e * 13.0);
+    let reading = 2.0 * c * (chunk + e * 13.0);
     let double_buffer = 2.0 * b * 13.0;
     let tracks = 12.0 * (9.0 / 8.0 * kept + 2.0 * 9216.0 * drones);
     let batches = 2.0 * 8.0 * (n + largest_job);

@@ -139,36 +139,36 @@ impl<D: WordDecoder> Slot<D> {
         true
     }
 
+    /// The result, if the chunk is done (the slot is left claimed: it has been handed out).
+    fn take_done(state: &mut SlotState<D>) -> Option<SlotOut> {
+        match std::mem::replace(state, SlotState::Claimed) {
+            SlotState::Done(out) => Some(out),
+            other => {
+                *state = other;
+                None
+            }
+        }
+    }
+
     /// The decoded chunk if it is ready, decoded on this thread if no task has started it
     /// (so the reader never waits behind chunks queued after the one it needs); `None` while
     /// a task is decoding it.
     fn poll(&self) -> Option<SlotOut> {
-        let mut state = self.lock();
-        match std::mem::replace(&mut *state, SlotState::Claimed) {
-            SlotState::Waiting(d, c) => {
-                drop(state);
-                Some(Self::decode(d, c))
-            }
-            SlotState::Done(out) => Some(out),
-            SlotState::Claimed => None,
+        if let Some((d, c)) = self.claim() {
+            return Some(Self::decode(d, c));
         }
+        Self::take_done(&mut self.lock())
     }
 
-    /// The decoded chunk, waited for if a task is decoding it (that task is running, so this
-    /// ends).
+    /// The decoded chunk of a slot a task has claimed, waited for (that task is running, so
+    /// this ends).
     fn wait(&self) -> SlotOut {
-        if let Some(out) = self.poll() {
-            return out;
-        }
         let mut state = self.lock();
         loop {
-            match std::mem::replace(&mut *state, SlotState::Claimed) {
-                SlotState::Done(out) => return out,
-                other => {
-                    *state = other;
-                    state = self.filled.wait(state).unwrap_or_else(PoisonError::into_inner);
-                }
+            if let Some(out) = Self::take_done(&mut state) {
+                return out;
             }
+            state = self.filled.wait(state).unwrap_or_else(PoisonError::into_inner);
         }
     }
 }
@@ -272,10 +272,8 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
             let keep = last.words.len() - (got - whole);
             last.words.truncate(keep);
         }
-        while round.last().is_some_and(|c| c.words.is_empty()) {
-            if let Some(c) = round.pop() {
-                self.spare.push(c);
-            }
+        while let Some(c) = round.pop_if(|c| c.words.is_empty()) {
+            self.spare.push(c);
         }
         for c in &mut round {
             let len = c.words.len() as u64;
