@@ -7,15 +7,8 @@
 // d2, local cell)`, and the host orders a job's intervals by that index, which is the CPU
 // walk's order.
 
-@group(0) @binding(3) var<storage, read> freq: array<u32>;
-@group(0) @binding(5) var<storage, read> offsets: array<u32>;
-@group(0) @binding(6) var<storage, read> sorted: array<vec2<u32>>;
-@group(0) @binding(7) var<storage, read> thr: array<vec4<u32>>;
-@group(0) @binding(11) var<storage, read_write> interval_count: array<atomic<u32>>;
-@group(0) @binding(12) var<storage, read_write> intervals: array<vec4<u32>>;
-@group(0) @binding(13) var<storage, read_write> too_long: array<atomic<u32>>;
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn burst_intervals(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(num_workgroups) nwg: vec3<u32>,
@@ -41,7 +34,7 @@ fn burst_intervals(
     var last = 0u;
     var prev2 = 0u;
     for (var q = offsets[c]; q < offsets[batch.map_len + c]; q++) {
-        let e = sorted[job.event_offset + q];
+        let e = sorted[q];
         if ((e.y & 1u) == 1u) {
             if (first == 0u) {
                 first = e.x;

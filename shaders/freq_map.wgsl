@@ -1,14 +1,10 @@
 // Stage 1, mirror of `rpm::cpu::freq_map`: per job cell, the events in the window `W`
 // (`t > window_start`, both polarities). It also counts every event of the cell (look-back
-// included) for `pixel_sort`, which lays each cell's events out contiguously.
+// included) for the scan that lays each cell's events out, and writes each slot's sort key:
+// its global cell, or `map_len` for a slot between jobs' events (it sorts after every event).
 // One invocation per event slot; counts are integer atomics, so the result is order-free.
 
-@group(0) @binding(2) var<storage, read> events: array<vec2<u32>>;
-@group(0) @binding(3) var<storage, read_write> freq: array<atomic<u32>>;
-// [start | count]: this stage adds to the second half; `pixel_offsets` turns it into offsets.
-@group(0) @binding(5) var<storage, read_write> offsets: array<atomic<u32>>;
-
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn freq_map(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(num_workgroups) nwg: vec3<u32>,
@@ -20,13 +16,15 @@ fn freq_map(
     }
     // Slots between jobs' events (candidates a job's box or span test rejected) belong to no job.
     let job = jobs[job_of_event(i)];
-    if (i - job.event_offset >= job.event_count) {
-        return;
+    var key = batch.map_len;
+    if (i - job.event_offset < job.event_count) {
+        let e = events[i];
+        let cell = job.map_offset + (e.y >> 1u);
+        key = cell;
+        atomicAdd(&offsets[batch.map_len + cell], 1u);
+        if (e.x > batch.window_start) {
+            atomicAdd(&freq[cell], 1u);
+        }
     }
-    let e = events[i];
-    let cell = job.map_offset + (e.y >> 1u);
-    atomicAdd(&offsets[batch.map_len + cell], 1u);
-    if (e.x > batch.window_start) {
-        atomicAdd(&freq[cell], 1u);
-    }
+    pairs_out[i] = vec2<u32>(key, i);
 }

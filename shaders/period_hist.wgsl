@@ -1,23 +1,13 @@
 // Stage 3, mirror of `rpm::cpu::period_hist` (entry `period_hist`) and of `rpm::cpu::rotor_hist`
 // (entry `rotor_hist`): the ON-to-ON-across-OFF interval histogram. One invocation per map
-// cell walks that cell's events (laid out by `pixel_sort`, in time and file order) with the
-// CPU's state: the last ON, and whether an OFF later than it came since. An ON at `t > w0`
-// with a previous ON, an OFF since, and `0 < Δ < bins·bin_us` adds 1 to bin `⌊Δ / bin_us⌋`.
+// cell walks that cell's events (laid out in time and file order by `pixel_sort`, from
+// `offsets[c]` to `offsets[map_len + c]` of `sorted`) with the CPU's state: the last ON, and
+// whether an OFF later than it came since. An ON at `t > w0` with a previous ON, an OFF since,
+// and `0 < Δ < bins·bin_us` adds 1 to bin `⌊Δ / bin_us⌋`.
 // `period_hist` walks the propeller cells (`F > 0`, `F ≥ τ`) into one histogram per job;
 // `rotor_hist` walks the cells with a rotor label into one histogram per (job, rotor).
 
-@group(0) @binding(3) var<storage, read> freq: array<u32>;
-@group(0) @binding(5) var<storage, read> offsets: array<u32>;
-@group(0) @binding(6) var<storage, read> sorted: array<vec2<u32>>;
-@group(0) @binding(7) var<storage, read> thr: array<vec4<u32>>;
-@group(0) @binding(8) var<storage, read_write> hist: array<atomic<u32>>;
-// Rotor label per cell (255: none) and each job's first rotor histogram.
-@group(0) @binding(9) var<storage, read> labels: array<u32>;
-@group(0) @binding(10) var<storage, read> rotor_base: array<u32>;
-// Per job: 1 when a cell had more than `WALK_LIMIT` events (the host reruns the job on the CPU).
-@group(0) @binding(13) var<storage, read_write> too_long: array<atomic<u32>>;
-
-fn walk(c: u32, j: u32, event_offset: u32, hist_base: u32) {
+fn walk(c: u32, j: u32, hist_base: u32) {
     if (offsets[batch.map_len + c] - offsets[c] > WALK_LIMIT) {
         atomicOr(&too_long[j], 1u);
         return;
@@ -26,7 +16,7 @@ fn walk(c: u32, j: u32, event_offset: u32, hist_base: u32) {
     var on = 0u;
     var off_since = false;
     for (var q = offsets[c]; q < offsets[batch.map_len + c]; q++) {
-        let e = sorted[event_offset + q];
+        let e = sorted[q];
         let t = e.x;
         if ((e.y & 1u) == 1u) {
             if (on != 0u && off_since && t > batch.window_start) {
@@ -43,7 +33,7 @@ fn walk(c: u32, j: u32, event_offset: u32, hist_base: u32) {
     }
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn period_hist(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(num_workgroups) nwg: vec3<u32>,
@@ -58,10 +48,10 @@ fn period_hist(
     if (f == 0u || f < thr[j].y) {
         return;
     }
-    walk(c, j, jobs[j].event_offset, j * batch.bins);
+    walk(c, j, j * batch.bins);
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn rotor_hist(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(num_workgroups) nwg: vec3<u32>,
@@ -72,9 +62,9 @@ fn rotor_hist(
         return;
     }
     let label = labels[c];
-    if (label == 255u) {
+    if (label == NO_ROTOR) {
         return;
     }
     let j = job_of_cell(c);
-    walk(c, j, jobs[j].event_offset, (rotor_base[j] + label) * batch.bins);
+    walk(c, j, (rotor_base[j] + label) * batch.bins);
 }

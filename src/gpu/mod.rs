@@ -25,10 +25,15 @@
 //! [`refined::burst_intervals`]: crate::rpm::refined::burst_intervals
 
 pub mod bench;
-mod buffers;
+mod bindings;
 pub mod device;
+pub mod interface;
+pub mod kernels;
+mod pool;
+mod readback;
 pub mod shaders;
 pub mod stages;
 
 pub use device::{describe, GpuDevice, Need};
-pub use stages::{GroupOutputs, GpuStages, GpuTimings, Kernel};
+pub use kernels::{Kernel, KernelWork};
+pub use stages::{GroupOutputs, GpuStages, GpuTimings};

@@ -1,42 +1,117 @@
 //! The WGSL sources, compiled into the binary so it runs from any folder. Each stage's source is
-//! `shaders/common.wgsl` (batch constants, job table, job lookups) followed by the stage file.
+//! the prelude generated from [`super::interface`] (constants, structs, the stage's bindings),
+//! then `shaders/common.wgsl` (shared helpers), then the stage file.
 
-/// Shared declarations, prepended to every stage.
+use super::interface::{self as i, Access::*, EntryPoint};
+
+/// Shared helpers (invocation ids, job lookups, the workgroup scan), after the prelude.
 pub const COMMON: &str = include_str!("../../shaders/common.wgsl");
 
-/// One compute stage: its file name and its source (without [`COMMON`]).
+/// One compute stage: its file, its source (without prelude and [`COMMON`]) and its entry points.
 #[derive(Clone, Copy, Debug)]
 pub struct Stage {
     pub file: &'static str,
     pub source: &'static str,
-    /// Entry points defined in the file.
-    pub entry_points: &'static [&'static str],
+    pub entry_points: &'static [EntryPoint],
 }
 
 macro_rules! stage {
-    ($file:literal, [$($entry:literal),+]) => {
+    ($file:literal, [$($entry:expr),+ $(,)?]) => {
         Stage { file: $file, source: include_str!(concat!("../../shaders/", $file)), entry_points: &[$($entry),+] }
     };
 }
 
-pub const FREQ_MAP: Stage = stage!("freq_map.wgsl", ["freq_map"]);
-pub const PIXEL_SORT: Stage = stage!("pixel_sort.wgsl", ["pixel_offsets", "pixel_scatter"]);
-pub const THRESHOLD: Stage = stage!("threshold.wgsl", ["threshold"]);
-pub const PERIOD_HIST: Stage = stage!("period_hist.wgsl", ["period_hist", "rotor_hist"]);
-pub const BURST_INTERVALS: Stage = stage!("burst_intervals.wgsl", ["burst_intervals"]);
+pub const FREQ_MAP: Stage = stage!("freq_map.wgsl", [EntryPoint {
+    name: "freq_map",
+    uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::EVENTS, Read), (i::FREQ, Atomic), (i::OFFSETS, Atomic), (i::PAIRS_OUT, ReadWrite)],
+}]);
+
+const SCAN_USES: i::Uses = &[(i::PASS, Uniform), (i::SCAN_DATA, ReadWrite), (i::BLOCK_SUMS, ReadWrite)];
+pub const SCAN: Stage = stage!("scan.wgsl", [
+    EntryPoint { name: "scan_reduce", uses: SCAN_USES },
+    EntryPoint { name: "scan_top", uses: &[(i::PASS, Uniform), (i::BLOCK_SUMS, ReadWrite)] },
+    EntryPoint { name: "scan_down", uses: SCAN_USES },
+]);
+
+pub const PIXEL_SORT: Stage = stage!("pixel_sort.wgsl", [
+    EntryPoint {
+        name: "sort_count",
+        uses: &[(i::BATCH, Uniform), (i::PASS, Uniform), (i::PAIRS_IN, Read), (i::TILE_COUNTS, ReadWrite)],
+    },
+    EntryPoint {
+        name: "sort_scatter",
+        uses: &[
+            (i::BATCH, Uniform),
+            (i::JOBS, Read),
+            (i::PASS, Uniform),
+            (i::EVENTS, Read),
+            (i::PAIRS_IN, Read),
+            (i::PAIRS_OUT, ReadWrite),
+            (i::TILE_COUNTS, ReadWrite),
+            (i::SORTED, ReadWrite),
+        ],
+    },
+]);
+
+pub const THRESHOLD: Stage = stage!("threshold.wgsl", [
+    EntryPoint {
+        name: "threshold_stats",
+        uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::FREQ, Read), (i::CELL_TILES, Read), (i::SELECT_STATE, Atomic)],
+    },
+    EntryPoint {
+        name: "threshold_hist",
+        uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::PASS, Uniform), (i::FREQ, Read), (i::CELL_TILES, Read), (i::SELECT_STATE, Atomic), (i::SELECT_HIST, Atomic)],
+    },
+    EntryPoint {
+        name: "threshold_select",
+        uses: &[
+            (i::BATCH, Uniform),
+            (i::PASS, Uniform),
+            (i::SELECT_STATE, Atomic),
+            (i::SELECT_HIST, Atomic),
+            (i::THR, ReadWrite),
+            (i::THR_REFINED, ReadWrite),
+        ],
+    },
+]);
+
+pub const PERIOD_HIST: Stage = stage!("period_hist.wgsl", [
+    EntryPoint {
+        name: "period_hist",
+        uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::FREQ, Read), (i::OFFSETS, Read), (i::SORTED, Read), (i::THR, Read), (i::HIST, Atomic), (i::TOO_LONG, Atomic)],
+    },
+    EntryPoint {
+        name: "rotor_hist",
+        uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::OFFSETS, Read), (i::SORTED, Read), (i::HIST, Atomic), (i::LABELS, Read), (i::ROTOR_BASE, Read), (i::TOO_LONG, Atomic)],
+    },
+]);
+
+pub const BURST_INTERVALS: Stage = stage!("burst_intervals.wgsl", [EntryPoint {
+    name: "burst_intervals",
+    uses: &[
+        (i::BATCH, Uniform),
+        (i::JOBS, Read),
+        (i::FREQ, Read),
+        (i::OFFSETS, Read),
+        (i::SORTED, Read),
+        (i::THR, Read),
+        (i::INTERVAL_COUNT, Atomic),
+        (i::INTERVALS, ReadWrite),
+        (i::TOO_LONG, Atomic),
+    ],
+}]);
 
 /// Every stage, in dispatch order.
-pub const STAGES: [Stage; 5] = [
-    FREQ_MAP,
-    PIXEL_SORT,
-    THRESHOLD,
-    PERIOD_HIST,
-    BURST_INTERVALS,
-];
+pub const STAGES: [Stage; 6] = [FREQ_MAP, SCAN, PIXEL_SORT, THRESHOLD, PERIOD_HIST, BURST_INTERVALS];
 
 impl Stage {
     /// The full source handed to the shader compiler.
     pub fn full_source(&self) -> String {
-        format!("{COMMON}\n{}", self.source)
+        format!("{}\n{COMMON}\n{}", i::prelude(self.entry_points), self.source)
+    }
+
+    /// The entry point called `name`.
+    pub fn entry(&self, name: &str) -> Option<&'static EntryPoint> {
+        self.entry_points.iter().find(|e| e.name == name)
     }
 }

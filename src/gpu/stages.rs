@@ -2,60 +2,41 @@
 //! of the batch, read back the integer results, and finish each job on the CPU with the same
 //! code as the CPU path ([`rpm::finish_job`]).
 //!
-//! Batches larger than the device's limits (largest storage binding: 128 MiB on lavapipe;
-//! 65 535 workgroups per dimension) are split into groups of whole jobs. A single job that
-//! alone exceeds a limit (a full-sensor box with tens of millions of events in its window) is
-//! run by the CPU stages, which give the same row; [`GpuTimings::cpu_fallback_jobs`] counts them.
+//! Batches larger than the device's limits (largest storage binding: 128 MiB on lavapipe) are
+//! split into groups of whole jobs. A single job that alone exceeds a limit (a full-sensor box
+//! with hundreds of millions of events in its span) is run by the CPU stages, which give the
+//! same row; [`GpuTimings::cpu_fallback_jobs`] counts them.
 //!
-//! Per group: one submission uploads the job table and the events, one runs the stages
-//! (`freq_map`, `pixel_offsets`, `pixel_scatter`, `threshold`, `period_hist`, and for the
-//! refined method a second `threshold` and `burst_intervals`), one copies the results into a
-//! staging buffer that is mapped and read. With `--per-rotor` the rotor labels (k-means on the
-//! CPU, from the read-back map) go up and `rotor_hist` runs in a second round. The host clock
-//! around each wait gives the upload / compute / readback split of [`GpuTimings`].
+//! Per group, one submission records every dispatch; each works over the whole group, so the
+//! GPU stays busy whatever the number and size of jobs:
+//!
+//! | step | kernels | workgroups |
+//! |------|---------|------------|
+//! | counts | `freq_map` | one invocation per event slot |
+//! | cell offsets | `scan_reduce`, `scan_top`, `scan_down` | one per [`TILE`] cells |
+//! | sort by cell | per 8 bits of the cell: `sort_count`, the scan, `sort_scatter` | one per [`TILE`] slots |
+//! | threshold | `threshold_stats`, then 4 × (`threshold_hist`, `threshold_select`) | one per [`TILE`] cells of a job; one per job |
+//! | histograms | `period_hist` (`rotor_hist` in a second round), `burst_intervals` | one invocation per cell |
+//!
+//! One copy then moves the results into a staging buffer that is mapped and read. With
+//! `--per-rotor` the rotor labels (k-means on the CPU, from the read-back map) go up and
+//! `rotor_hist` runs in a second round. The host clock around each wait gives the upload /
+//! compute / readback split of [`GpuTimings`].
 
-use super::buffers::{padded, Slot};
+use super::bindings::Table;
 use super::device::{describe, GpuDevice, Need};
-use super::shaders::{self, Stage};
+use super::interface::{self as iface, Batch, Pass, NO_OUTPUT, SELECT_HIST_WORDS, SELECT_ROUNDS, SELECT_STATE_WORDS, TILE, WG};
+use super::kernels::{Kernel, KernelWork, Pipelines};
+use super::pool::{padded, Pool, UNIFORM_STRIDE};
+use super::readback::{read_back, Part, Readback};
 use crate::error::{Error, Result};
 use crate::rpm::cpu::Threshold;
 use crate::rpm::refined::Interval;
 use crate::rpm::rotors::{RotorSplit, NONE};
-use crate::rpm::{
-    self, BatchStages, JobBatch, JobDesc, JobEvent, JobScratch, RpmConfig, RpmEstimate, RpmMethod,
-    StageOutputs, StageParams,
-};
-use bytemuck::{Pod, Zeroable};
+use crate::rpm::{self, BatchStages, JobBatch, JobDesc, JobEvent, JobScratch, RpmConfig, RpmEstimate, RpmMethod, StageOutputs, StageParams};
 use rayon::prelude::*;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
-
-/// `shaders/common.wgsl`'s `Batch`: the stage parameters plus this dispatch's sizes.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
-struct BatchUniform {
-    window_start: u32,
-    span: u32,
-    bins: u32,
-    bin_us: u32,
-    percentile: u32,
-    min_samples: u32,
-    n_jobs: u32,
-    n_events: u32,
-    map_len: u32,
-    chunk_base: u32,
-    _pad: [u32; 2],
-}
-
-/// `shaders/common.wgsl`'s bounds on one invocation's loops (see there).
-const SCATTER_CHUNKS: u32 = 128;
-/// Jobs with more cells run on the CPU: `threshold` and `pixel_offsets` loop over a job's
-/// cells 256 at a time, which stays far inside a software adapter's loop bound up to here
-/// (a whole 1280 × 800 sensor is 1 024 000 cells).
-pub const MAX_JOB_CELLS: usize = 1 << 20;
-/// Bytes between the per-dispatch uniforms of `pixel_scatter` (the largest uniform-offset
-/// alignment a device may ask for).
-const UNIFORM_STRIDE: u64 = 256;
 
 /// Host time spent per phase, summed over groups, and what ran.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -67,37 +48,15 @@ pub struct GpuTimings {
     pub groups: u64,
     pub jobs: u64,
     pub events: u64,
-    /// Jobs too large for the device, run by the CPU stages instead.
+    /// Jobs too large for the device, or with a cell too long for one invocation's walk, run
+    /// by the CPU stages instead.
     pub cpu_fallback_jobs: u64,
+    /// Bytes uploaded (uniforms, job table, events, work lists, labels).
+    pub upload_bytes: u64,
     /// Per kernel ([`Kernel`] order), only with [`GpuStages::set_profile`].
     pub kernels: [Duration; Kernel::ALL.len()],
-}
-
-/// The kernels, for the per-kernel split of [`GpuTimings::kernels`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Kernel {
-    FreqMap,
-    PixelOffsets,
-    PixelScatter,
-    Threshold,
-    PeriodHist,
-    BurstIntervals,
-}
-
-impl Kernel {
-    pub const ALL: [Kernel; 6] = [Kernel::FreqMap, Kernel::PixelOffsets, Kernel::PixelScatter, Kernel::Threshold, Kernel::PeriodHist, Kernel::BurstIntervals];
-
-    /// The entry point's name in `shaders/`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Kernel::FreqMap => "freq_map",
-            Kernel::PixelOffsets => "pixel_offsets",
-            Kernel::PixelScatter => "pixel_scatter",
-            Kernel::Threshold => "threshold",
-            Kernel::PeriodHist => "period_hist",
-            Kernel::BurstIntervals => "burst_intervals",
-        }
-    }
+    /// Per kernel: dispatches, workgroups, items and the longest serial chain.
+    pub work: [KernelWork; Kernel::ALL.len()],
 }
 
 impl GpuTimings {
@@ -116,7 +75,9 @@ pub struct GroupOutputs {
     pub hist: Vec<u32>,
     /// `F` over the group's map cells, when read back.
     pub map: Option<Vec<u32>>,
-    /// Cell offsets `[start | end]` (2 × map cells) and the sorted events, when read back.
+    /// Cell offsets `[start | end]` (2 × map cells, each job's from 0) and the sorted events
+    /// (each job's in its own slots, as [`crate::rpm::cpu::pixel_sort`] lays them out), when
+    /// read back.
     pub offsets: Option<Vec<u32>>,
     pub sorted: Option<Vec<[u32; 2]>>,
     /// The refined threshold and each job's burst intervals (in the CPU walk's order).
@@ -138,65 +99,6 @@ struct Want {
     refined: Option<u32>,
 }
 
-struct Pipelines {
-    freq_map: wgpu::ComputePipeline,
-    pixel_offsets: wgpu::ComputePipeline,
-    pixel_scatter: wgpu::ComputePipeline,
-    threshold: wgpu::ComputePipeline,
-    period_hist: wgpu::ComputePipeline,
-    rotor_hist: wgpu::ComputePipeline,
-    burst_intervals: wgpu::ComputePipeline,
-}
-
-struct Pool {
-    uniform_a: Slot,
-    uniform_b: Slot,
-    uniform_scatter: Slot,
-    too_long: Slot,
-    jobs: Slot,
-    events: Slot,
-    freq: Slot,
-    offsets: Slot,
-    sorted: Slot,
-    thr_a: Slot,
-    thr_b: Slot,
-    hist: Slot,
-    icount: Slot,
-    intervals: Slot,
-    labels: Slot,
-    rotor_base: Slot,
-    rotor_hist: Slot,
-    staging: Slot,
-}
-
-impl Pool {
-    fn new() -> Self {
-        use wgpu::BufferUsages as U;
-        let input = U::STORAGE | U::COPY_DST;
-        let output = U::STORAGE | U::COPY_SRC | U::COPY_DST;
-        Pool {
-            uniform_a: Slot::new("batch (paper)", U::UNIFORM | U::COPY_DST),
-            uniform_b: Slot::new("batch (refined)", U::UNIFORM | U::COPY_DST),
-            uniform_scatter: Slot::new("batch (scatter windows)", U::UNIFORM | U::COPY_DST),
-            too_long: Slot::new("too-long flags", output),
-            jobs: Slot::new("jobs", input),
-            events: Slot::new("events", input),
-            freq: Slot::new("freq", output),
-            offsets: Slot::new("offsets", output),
-            sorted: Slot::new("sorted", output),
-            thr_a: Slot::new("thr (paper)", output),
-            thr_b: Slot::new("thr (refined)", output),
-            hist: Slot::new("hist", output),
-            icount: Slot::new("interval counts", output),
-            intervals: Slot::new("intervals", output),
-            labels: Slot::new("rotor labels", input),
-            rotor_base: Slot::new("rotor base", input),
-            rotor_hist: Slot::new("rotor hist", output),
-            staging: Slot::new("staging", U::MAP_READ | U::COPY_DST),
-        }
-    }
-}
-
 /// The GPU stages on one device; shared across threads (buffers behind a lock).
 pub struct GpuStages {
     dev: GpuDevice,
@@ -209,45 +111,21 @@ pub struct GpuStages {
     profile: std::sync::atomic::AtomicBool,
 }
 
-fn pipeline(
-    device: &wgpu::Device,
-    stage: &Stage,
-    module: &wgpu::ShaderModule,
-    entry: &str,
-) -> wgpu::ComputePipeline {
-    let label = format!("{} ({entry})", stage.file);
-    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some(&label),
-        layout: None,
-        module,
-        entry_point: Some(entry),
-        compilation_options: Default::default(),
-        cache: None,
-    })
-}
-
-/// A group's buffers by binding number: every shader in `shaders/` uses one numbering
-/// (0 batch, 1 jobs, 2 events, 3 freq, 5 offsets, 6 sorted, 7 thr, 8 hist, 9 labels,
-/// 10 rotor base, 11 interval counts, 12 intervals, 13 too-long flags), so each pipeline's bind
-/// group is that table restricted to the numbers it uses.
-#[derive(Clone, Copy, Default)]
-struct Table<'a>([Option<(&'a wgpu::Buffer, u64, u64)>; 14]);
-
-impl<'a> Table<'a> {
-    /// Binding `n`: the first `bytes` of `buffer`.
-    fn with(self, n: usize, buffer: &'a wgpu::Buffer, bytes: u64) -> Self {
-        self.at(n, buffer, 0, bytes)
-    }
-
-    /// Binding `n`: `bytes` of `buffer` from `offset`.
-    fn at(mut self, n: usize, buffer: &'a wgpu::Buffer, offset: u64, bytes: u64) -> Self {
-        self.0[n] = Some((buffer, offset, bytes));
-        self
-    }
-}
-
 fn u32s(n: usize) -> u64 {
     4 * n as u64
+}
+
+/// One recorded dispatch: its kernel, bind group, workgroup grid and what it covers.
+struct Step {
+    kernel: Kernel,
+    group: wgpu::BindGroup,
+    grid: (u32, u32),
+    work: KernelWork,
+}
+
+/// Bit length of `n` (0 for 0).
+fn bits(n: u32) -> u32 {
+    32 - n.leading_zeros()
 }
 
 impl GpuStages {
@@ -261,37 +139,7 @@ impl GpuStages {
 
     /// Build the pipelines on an open device.
     pub fn on(dev: GpuDevice) -> Result<GpuStages> {
-        let scope = dev.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = |s: &Stage| {
-            dev.device
-                .create_shader_module(wgpu::ShaderModuleDescriptor {
-                    label: Some(s.file),
-                    source: wgpu::ShaderSource::Wgsl(s.full_source().into()),
-                })
-        };
-        let (fm, ps, th, ph, bi) = (
-            module(&shaders::FREQ_MAP),
-            module(&shaders::PIXEL_SORT),
-            module(&shaders::THRESHOLD),
-            module(&shaders::PERIOD_HIST),
-            module(&shaders::BURST_INTERVALS),
-        );
-        let d = &dev.device;
-        let pipes = Pipelines {
-            freq_map: pipeline(d, &shaders::FREQ_MAP, &fm, "freq_map"),
-            pixel_offsets: pipeline(d, &shaders::PIXEL_SORT, &ps, "pixel_offsets"),
-            pixel_scatter: pipeline(d, &shaders::PIXEL_SORT, &ps, "pixel_scatter"),
-            threshold: pipeline(d, &shaders::THRESHOLD, &th, "threshold"),
-            period_hist: pipeline(d, &shaders::PERIOD_HIST, &ph, "period_hist"),
-            rotor_hist: pipeline(d, &shaders::PERIOD_HIST, &ph, "rotor_hist"),
-            burst_intervals: pipeline(d, &shaders::BURST_INTERVALS, &bi, "burst_intervals"),
-        };
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Runtime(format!(
-                "gpu: building the pipelines on {}: {e}",
-                describe(&dev.info)
-            )));
-        }
+        let pipes = Pipelines::build(&dev)?;
         Ok(GpuStages {
             dev,
             pipes,
@@ -311,6 +159,10 @@ impl GpuStages {
         &self.dev.info
     }
 
+    pub fn limits(&self) -> &wgpu::Limits {
+        &self.dev.limits
+    }
+
     /// Phase times and counts since the last [`GpuStages::reset_timings`].
     pub fn timings(&self) -> GpuTimings {
         self.timings.lock().map(|t| *t).unwrap_or_default()
@@ -328,14 +180,20 @@ impl GpuStages {
         }
     }
 
-    fn binding_cap(&self) -> u64 {
+    /// The largest storage binding a group may use.
+    pub fn binding_cap(&self) -> u64 {
         let device = self.dev.limits.max_storage_buffer_binding_size.min(self.dev.limits.max_buffer_size);
         self.binding_limit.map_or(device, |l| l.min(device))
     }
 
-    /// Time every kernel apart (one submission and wait each) into [`GpuTimings::kernels`].
+    /// Time every kernel apart (one submission and wait each) into [`GpuTimings::kernels`],
+    /// and measure the cell walks' longest chain.
     pub fn set_profile(&self, on: bool) {
         self.profile.store(on, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    fn profiling(&self) -> bool {
+        self.profile.load(std::sync::atomic::Ordering::Relaxed)
     }
 
     /// Split batches as if the device's largest storage binding were `bytes` (at most the
@@ -347,28 +205,19 @@ impl GpuStages {
 
     /// The end of the largest group of whole jobs from `first` that fits the device's limits
     /// (`first` itself when job `first` alone does not fit).
-    fn group_end(
-        &self,
-        batch: &JobBatch,
-        first: usize,
-        cfg: &RpmConfig,
-        method: RpmMethod,
-    ) -> usize {
+    fn group_end(&self, batch: &JobBatch, first: usize, cfg: &RpmConfig, method: RpmMethod) -> usize {
         let cap = self.binding_cap();
-        let max_jobs = self.dev.limits.max_compute_workgroups_per_dimension as usize;
-        let event_bytes: u64 = if method == RpmMethod::Refined { 16 } else { 8 };
+        // Per event slot: the events, both sort buffers and `sorted` (8 bytes each), and the
+        // refined method's intervals (16).
+        let slot_bytes: u64 = if method == RpmMethod::Refined { 16 } else { 8 };
         let bins = batch.params.bins as u64;
-        let rotors = if cfg.per_rotor {
-            cfg.rotors.clamp(1, 254) as u64
-        } else {
-            1
-        };
+        let rotors = if cfg.per_rotor { cfg.rotors.clamp(1, 254) as u64 } else { 1 };
+        // The scan's top level holds TILE block sums: at most TILE² cells, and TILE² sort
+        // counts (WG digits per TILE slots).
+        let (max_cells, max_slots) = ((TILE as u64).pow(2), (TILE as u64).pow(3) / WG as u64);
         let (mut cells, mut end) = (0u64, first);
-        while end < batch.len() && end - first < max_jobs {
+        while end < batch.len() {
             let d = &batch.jobs[end];
-            if d.pixels() > MAX_JOB_CELLS {
-                break;
-            }
             // A group uploads its jobs' slots from the first job's to the last job's end, the
             // gaps between jobs' events included (see `rpm::jobs`).
             let e = (d.event_offset + d.event_count - batch.jobs[first].event_offset) as u64;
@@ -377,10 +226,12 @@ impl GpuStages {
             // What one readback copies into the staging buffer: τ, H and flags per job, the
             // map, and the refined method's thresholds, counts and intervals.
             let staging = jobs * (16 + 4 * bins + 4) + 4 * c + if method == RpmMethod::Refined { jobs * 20 + 16 * e } else { 0 } + 6 * 256;
-            let fits = e * event_bytes <= cap
+            let fits = e * slot_bytes <= cap
+                && e <= max_slots
                 && c * 8 <= cap
+                && c <= max_cells
                 && jobs * bins * 4 * rotors <= cap
-                && jobs * 32 <= cap
+                && jobs * 4 * SELECT_HIST_WORDS as u64 <= cap
                 && staging <= self.dev.limits.max_buffer_size;
             if !fits {
                 break;
@@ -390,41 +241,15 @@ impl GpuStages {
         end
     }
 
-    /// A bind group of `pipe` with the bindings `numbers` taken from `table`. A number the
-    /// table lacks is left out, and wgpu's validation (inside the batch's error scope) reports it.
-    fn bind(&self, pipe: &wgpu::ComputePipeline, table: &Table, numbers: &[u32]) -> wgpu::BindGroup {
-        let entries: Vec<wgpu::BindGroupEntry> = numbers
-            .iter()
-            .filter_map(|&n| {
-                let (buffer, offset, bytes) = table.0.get(n as usize).copied().flatten()?;
-                let size = std::num::NonZeroU64::new(padded(bytes));
-                Some(wgpu::BindGroupEntry { binding: n, resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer, offset, size }) })
-            })
-            .collect();
-        self.dev.device.create_bind_group(&wgpu::BindGroupDescriptor { label: None, layout: &pipe.get_bind_group_layout(0), entries: &entries })
-    }
-
     /// Run `f` inside validation and out-of-memory error scopes; a captured error is returned
     /// as a runtime error naming the adapter, and so is a lost device.
     fn scoped<T>(&self, what: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
-        let oom = self
-            .dev
-            .device
-            .push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let validation = self
-            .dev
-            .device
-            .push_error_scope(wgpu::ErrorFilter::Validation);
+        let oom = self.dev.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = self.dev.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let out = f();
-        let errors = [
-            pollster::block_on(validation.pop()),
-            pollster::block_on(oom.pop()),
-        ];
+        let errors = [pollster::block_on(validation.pop()), pollster::block_on(oom.pop())];
         if let Some(e) = errors.into_iter().flatten().next() {
-            return Err(Error::Runtime(format!(
-                "gpu: {what} on {}: {e}",
-                describe(&self.dev.info)
-            )));
+            return Err(Error::Runtime(format!("gpu: {what} on {}: {e}", describe(&self.dev.info))));
         }
         self.dev.check_lost()?;
         out
@@ -436,300 +261,250 @@ impl GpuStages {
         Ok(t.elapsed())
     }
 
-    /// Copy `parts` (buffer, bytes) into the staging buffer, map it and return each as `u32`s.
-    fn read_back(
-        &self,
-        staging: &mut Slot,
-        parts: &[(&wgpu::Buffer, u64)],
-    ) -> Result<(Vec<Vec<u32>>, Duration)> {
-        let t = Instant::now();
-        let align = |b: u64| b.div_ceil(256) * 256;
-        let total: u64 = parts.iter().map(|&(_, b)| align(b)).sum();
-        let staging = staging.get(&self.dev.device, total, self.dev.limits.max_buffer_size);
-        let mut enc = self.dev.device.create_command_encoder(&Default::default());
-        let mut at = 0;
-        for &(buf, bytes) in parts {
-            if bytes > 0 {
-                enc.copy_buffer_to_buffer(buf, 0, staging, at, bytes);
+    fn step(&self, kernel: Kernel, table: &Table, grid_of: u64, items: u64, chain: u64) -> Result<Step> {
+        let p = self.pipes.get(kernel);
+        let group = table.bind(&self.dev.device, kernel.entry(), &p.layout)?;
+        Ok(Step { kernel, group, grid: grid(grid_of), work: KernelWork { dispatches: 1, workgroups: grid_of, items, longest_chain: chain } })
+    }
+
+    /// Record `steps` into one submission (or, profiling, one each, waited for and timed) and
+    /// return the compute time.
+    fn run_steps(&self, enc: wgpu::CommandEncoder, steps: &[Step]) -> Result<Duration> {
+        let record = |enc: &mut wgpu::CommandEncoder, steps: &[Step]| {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("rpm stages"), timestamp_writes: None });
+            for s in steps {
+                if s.grid.0 > 0 {
+                    pass.set_pipeline(&self.pipes.get(s.kernel).pipeline);
+                    pass.set_bind_group(0, &s.group, &[]);
+                    pass.dispatch_workgroups(s.grid.0, s.grid.1, 1);
+                }
             }
-            at += align(bytes);
-        }
-        self.dev.queue.submit([enc.finish()]);
-        let (tx, rx) = std::sync::mpsc::channel();
-        let slice = staging.slice(..padded(total));
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
+        };
+        let queue = &self.dev.queue;
+        self.add_timings(|t| {
+            for s in steps {
+                t.work[s.kernel as usize].add(&s.work);
+            }
         });
-        self.dev.wait()?;
-        rx.recv()
-            .map_err(|_| Error::Runtime("gpu: the read-back mapping never completed".into()))?
-            .map_err(|e| {
-                Error::Runtime(format!(
-                    "gpu: mapping the read-back buffer on {}: {e}",
-                    describe(&self.dev.info)
-                ))
-            })?;
-        let mut out = Vec::with_capacity(parts.len());
-        {
-            let view = slice
-                .get_mapped_range()
-                .map_err(|e| Error::Runtime(format!("gpu: reading the mapped buffer: {e}")))?;
-            let mut at = 0usize;
-            for &(_, bytes) in parts {
-                out.push(bytemuck::pod_collect_to_vec::<u8, u32>(
-                    &view[at..at + bytes as usize],
-                ));
-                at += align(bytes) as usize;
+        if self.profiling() {
+            queue.submit([enc.finish()]);
+            let mut total = self.wait_timed()?;
+            for s in steps {
+                let mut enc = self.dev.device.create_command_encoder(&Default::default());
+                record(&mut enc, std::slice::from_ref(s));
+                queue.submit([enc.finish()]);
+                let dt = self.wait_timed()?;
+                total += dt;
+                self.add_timings(|t| t.kernels[s.kernel as usize] += dt);
             }
+            Ok(total)
+        } else {
+            let mut enc = enc;
+            record(&mut enc, steps);
+            queue.submit([enc.finish()]);
+            self.wait_timed()
         }
-        staging.unmap();
-        Ok((out, t.elapsed()))
     }
 
     /// Upload a group, run its stages, read back what `want` asks for.
-    fn pass_stages(
-        &self,
-        pool: &mut Pool,
-        jobs: &[JobDesc],
-        events: &[JobEvent],
-        params: &StageParams,
-        want: Want,
-    ) -> Result<GroupOutputs> {
+    fn pass_stages<'b>(&self, pool: &'b mut Pool, jobs: &[JobDesc], events: &[JobEvent], params: &StageParams, want: Want) -> Result<GroupOutputs> {
         let (device, queue) = (&self.dev.device, &self.dev.queue);
         let cap = self.binding_cap();
         let n_jobs = jobs.len();
-        let map_len = jobs
-            .last()
-            .map_or(0, |d| d.map_offset as usize + d.pixels());
+        let n = events.len();
+        let map_len = jobs.last().map_or(0, |d| d.map_offset as usize + d.pixels());
         let bins = params.bins as usize;
-        let uniform = |percentile| BatchUniform {
+        let tile = TILE as usize;
+        // The threshold's work list: TILE cells of one job per workgroup.
+        let cell_tiles: Vec<[u32; 2]> = jobs
+            .iter()
+            .enumerate()
+            .flat_map(|(j, d)| (0..d.pixels().div_ceil(tile)).map(move |k| [j as u32, (k * tile) as u32]))
+            .collect();
+        let batch = Batch {
             window_start: params.window_start,
             span: params.span,
             bins: params.bins,
             bin_us: params.bin_us,
-            percentile,
+            percentile: params.percentile,
+            percentile_refined: want.refined.unwrap_or(params.percentile),
+            refined: want.refined.is_some() as u32,
             min_samples: params.min_samples,
             n_jobs: n_jobs as u32,
-            n_events: events.len() as u32,
+            n_events: n as u32,
             map_len: map_len as u32,
-            chunk_base: 0,
-            _pad: [0; 2],
+            n_cell_tiles: cell_tiles.len() as u32,
         };
-        // `pixel_scatter` places SCATTER_CHUNKS chunks of 256 events of every job per dispatch.
-        let chunks = jobs
-            .iter()
-            .map(|d| d.event_count.div_ceil(256))
-            .max()
-            .unwrap_or(0);
-        let windows = chunks.div_ceil(SCATTER_CHUNKS).max(1) as u64;
-        let (map_b, off_b, ev_b) = (u32s(map_len), u32s(2 * map_len), 8 * events.len() as u64);
+        // The sort: one pass per 8 bits of the largest key (`map_len`, the gaps' key).
+        let n_tiles = n.div_ceil(tile);
+        let sort_passes = if map_len > 0 { bits(map_len as u32).div_ceil(8) } else { 0 };
+        let cell_blocks = map_len.div_ceil(tile);
+        let count_len = WG as usize * n_tiles;
+        let count_blocks = count_len.div_ceil(tile);
+        let mut passes: Vec<Pass> = Vec::new();
+        let mut pass_of = |p: Pass| {
+            passes.push(p);
+            passes.len() as u64 - 1
+        };
+        let scan_cells = pass_of(Pass {
+            scan_len: map_len as u32,
+            scan_src: map_len as u32,
+            scan_dst: 0,
+            scan_end: map_len as u32,
+            scan_blocks: cell_blocks as u32,
+            ..Pass::default()
+        });
+        let sort: Vec<(u64, u64)> = (0..sort_passes)
+            .map(|p| {
+                let sort = pass_of(Pass { shift: 8 * p, last: (p + 1 == sort_passes) as u32, n_tiles: n_tiles as u32, ..Pass::default() });
+                let scan = pass_of(Pass { scan_len: count_len as u32, scan_end: NO_OUTPUT, scan_blocks: count_blocks as u32, ..Pass::default() });
+                (sort, scan)
+            })
+            .collect();
+        let rounds: Vec<u64> = (0..SELECT_ROUNDS).map(|round| pass_of(Pass { round, ..Pass::default() })).collect();
+
+        let (map_b, off_b, ev_b) = (u32s(map_len), u32s(2 * map_len), 8 * n as u64);
         let (thr_b, hist_b) = (16 * n_jobs as u64, u32s(n_jobs * bins));
-        let ua = pool.uniform_a.get(device, 48, cap);
-        let ub = pool.uniform_b.get(device, 48, cap);
+        let (state_b, shist_b) = (u32s(n_jobs * SELECT_STATE_WORDS as usize), u32s(n_jobs * SELECT_HIST_WORDS as usize));
+        let (counts_b, sums_b, tiles_b) = (u32s(count_len), u32s(tile), 8 * cell_tiles.len() as u64);
+        let iv_b = if want.refined.is_some() { 16 * n as u64 } else { 0 };
+        let pass_b = passes.len() as u64 * UNIFORM_STRIDE;
+        let ubatch = pool.batch.get(device, 48, cap);
+        let upass = pool.passes.get(device, pass_b, cap);
         let jobs_buf = pool.jobs.get(device, 32 * n_jobs as u64, cap);
         let ev_buf = pool.events.get(device, ev_b, cap);
         let freq = pool.freq.get(device, map_b, cap);
         let offsets = pool.offsets.get(device, off_b, cap);
+        let pairs = [pool.pairs_a.get(device, ev_b, cap), pool.pairs_b.get(device, ev_b, cap)];
+        let tile_counts = pool.tile_counts.get(device, counts_b, cap);
+        let block_sums = pool.block_sums.get(device, sums_b, cap);
         let sorted = pool.sorted.get(device, ev_b, cap);
-        let thr_a = pool.thr_a.get(device, thr_b, cap);
-        let thr_r = pool.thr_b.get(device, thr_b, cap);
+        let tiles_buf = pool.cell_tiles.get(device, tiles_b, cap);
+        let state = pool.select_state.get(device, state_b, cap);
+        let shist = pool.select_hist.get(device, shist_b, cap);
+        let thr_a = pool.thr.get(device, thr_b, cap);
+        let thr_r = pool.thr_refined.get(device, thr_b, cap);
         let hist = pool.hist.get(device, hist_b, cap);
-        let icount = pool.icount.get(device, u32s(n_jobs), cap);
-        let too_long = pool.too_long.get(device, u32s(n_jobs), cap);
-        let us = pool
-            .uniform_scatter
-            .get(device, windows * UNIFORM_STRIDE, cap);
-        let iv_b = if want.refined.is_some() {
-            16 * events.len() as u64
-        } else {
-            0
-        };
+        let icount = pool.interval_count.get(device, u32s(n_jobs), cap);
         let intervals = pool.intervals.get(device, iv_b, cap);
+        let too_long = pool.too_long.get(device, u32s(n_jobs), cap);
 
         let upload = {
-            queue.write_buffer(ua, 0, bytemuck::bytes_of(&uniform(params.percentile)));
-            queue.write_buffer(
-                ub,
-                0,
-                bytemuck::bytes_of(&uniform(want.refined.unwrap_or(params.percentile))),
-            );
-            for w in 0..windows {
-                let u = BatchUniform {
-                    chunk_base: w as u32 * SCATTER_CHUNKS,
-                    ..uniform(params.percentile)
-                };
-                queue.write_buffer(us, w * UNIFORM_STRIDE, bytemuck::bytes_of(&u));
+            queue.write_buffer(ubatch, 0, bytemuck::bytes_of(&batch));
+            for (k, p) in passes.iter().enumerate() {
+                queue.write_buffer(upass, k as u64 * UNIFORM_STRIDE, bytemuck::bytes_of(p));
             }
             queue.write_buffer(jobs_buf, 0, bytemuck::cast_slice(jobs));
             if !events.is_empty() {
                 queue.write_buffer(ev_buf, 0, bytemuck::cast_slice(events));
             }
+            if !cell_tiles.is_empty() {
+                queue.write_buffer(tiles_buf, 0, bytemuck::cast_slice(&cell_tiles));
+            }
             queue.submit([]);
+            let bytes = 48 + passes.len() as u64 * 48 + 32 * n_jobs as u64 + ev_b + tiles_b;
+            self.add_timings(|t| t.upload_bytes += bytes);
             self.wait_timed()?
         };
 
         let compute = {
-            let p = &self.pipes;
             let t = Table::default()
-                .with(0, ua, 48)
-                .with(1, jobs_buf, 32 * n_jobs as u64)
-                .with(2, ev_buf, ev_b)
-                .with(3, freq, map_b)
-                .with(5, offsets, off_b)
-                .with(6, sorted, ev_b)
-                .with(7, thr_a, thr_b)
-                .with(8, hist, hist_b)
-                .with(11, icount, u32s(n_jobs))
-                .with(12, intervals, iv_b)
-                .with(13, too_long, u32s(n_jobs));
-            // The refined method's threshold: its own percentile in, its own τ out.
-            let t_refined = t.with(0, ub, 48).with(7, thr_r, thr_b);
-            let g_freq = self.bind(&p.freq_map, &t, &[0, 1, 2, 3, 5]);
-            let g_offsets = self.bind(&p.pixel_offsets, &t, &[0, 1, 5]);
-            let g_scatter: Vec<wgpu::BindGroup> = (0..windows)
-                .map(|w| self.bind(&p.pixel_scatter, &t.at(0, us, w * UNIFORM_STRIDE, 48), &[0, 1, 2, 5, 6]))
-                .collect();
-            let g_thr_a = self.bind(&p.threshold, &t, &[0, 1, 3, 7]);
-            let g_hist = self.bind(&p.period_hist, &t, &[0, 1, 3, 5, 6, 7, 8, 13]);
-            let refined = want.refined.map(|_| {
-                (
-                    self.bind(&p.threshold, &t_refined, &[0, 1, 3, 7]),
-                    self.bind(&p.burst_intervals, &t_refined, &[0, 1, 3, 5, 6, 7, 11, 12, 13]),
-                )
-            });
-            let mut enc = device.create_command_encoder(&Default::default());
-            enc.clear_buffer(freq, 0, Some(padded(map_b)));
-            enc.clear_buffer(offsets, 0, Some(padded(off_b)));
-            enc.clear_buffer(hist, 0, Some(padded(hist_b)));
-            enc.clear_buffer(icount, 0, Some(padded(u32s(n_jobs))));
-            enc.clear_buffer(too_long, 0, Some(padded(u32s(n_jobs))));
-            let per_job = (n_jobs as u32, 1);
-            let mut steps: Vec<(Kernel, &wgpu::ComputePipeline, &wgpu::BindGroup, (u32, u32))> = vec![
-                (Kernel::FreqMap, &p.freq_map, &g_freq, grid(events.len())),
-                (Kernel::PixelOffsets, &p.pixel_offsets, &g_offsets, per_job),
-            ];
-            steps.extend(g_scatter.iter().map(|g| (Kernel::PixelScatter, &p.pixel_scatter, g, per_job)));
-            steps.push((Kernel::Threshold, &p.threshold, &g_thr_a, per_job));
-            steps.push((Kernel::PeriodHist, &p.period_hist, &g_hist, grid(map_len)));
-            if let Some((g_thr_b, g_bursts)) = &refined {
-                steps.push((Kernel::Threshold, &p.threshold, g_thr_b, per_job));
-                steps.push((Kernel::BurstIntervals, &p.burst_intervals, g_bursts, grid(map_len)));
-            }
-            let record = |enc: &mut wgpu::CommandEncoder, steps: &[(Kernel, &wgpu::ComputePipeline, &wgpu::BindGroup, (u32, u32))]| {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("rpm stages"), timestamp_writes: None });
-                for &(_, pipe, group, (x, y)) in steps {
-                    if x > 0 {
-                        pass.set_pipeline(pipe);
-                        pass.set_bind_group(0, group, &[]);
-                        pass.dispatch_workgroups(x, y, 1);
-                    }
-                }
+                .with(iface::BATCH, ubatch, 48)
+                .with(iface::JOBS, jobs_buf, 32 * n_jobs as u64)
+                .with(iface::EVENTS, ev_buf, ev_b)
+                .with(iface::FREQ, freq, map_b)
+                .with(iface::OFFSETS, offsets, off_b)
+                .with(iface::SORTED, sorted, ev_b)
+                .with(iface::THR, thr_a, thr_b)
+                .with(iface::THR_REFINED, thr_r, thr_b)
+                .with(iface::HIST, hist, hist_b)
+                .with(iface::INTERVAL_COUNT, icount, u32s(n_jobs))
+                .with(iface::INTERVALS, intervals, iv_b)
+                .with(iface::TOO_LONG, too_long, u32s(n_jobs))
+                .with(iface::CELL_TILES, tiles_buf, tiles_b)
+                .with(iface::SELECT_STATE, state, state_b)
+                .with(iface::SELECT_HIST, shist, shist_b)
+                .with(iface::TILE_COUNTS, tile_counts, counts_b)
+                .with(iface::BLOCK_SUMS, block_sums, sums_b)
+                .with(iface::PAIRS_OUT, pairs[0], ev_b);
+            let with_pass = |t: Table<'b>, k: u64| -> Table<'b> { t.at(iface::PASS, upass, k * UNIFORM_STRIDE, 48) };
+            let (nn, cells, items) = (n as u64, map_len as u64, iface::ITEMS as u64);
+            let mut steps = vec![self.step(Kernel::FreqMap, &t, nn.div_ceil(WG as u64), nn, 1)?];
+            // A scan of `len` elements over `data` with the parameters of pass `k`.
+            let scan = |steps: &mut Vec<Step>, data: &wgpu::Buffer, bytes: u64, len: u64, k: u64| -> Result<()> {
+                let t = with_pass(t, k).with(iface::SCAN_DATA, data, bytes);
+                let blocks = len.div_ceil(TILE as u64);
+                steps.push(self.step(Kernel::ScanReduce, &t, blocks, len, items)?);
+                steps.push(self.step(Kernel::ScanTop, &t, 1, blocks, items)?);
+                steps.push(self.step(Kernel::ScanDown, &t, blocks, len, items)?);
+                Ok(())
             };
-            if self.profile.load(std::sync::atomic::Ordering::Relaxed) {
-                // One submission per kernel, each waited for: slower, but says where time goes.
-                queue.submit([enc.finish()]);
-                let mut total = self.wait_timed()?;
-                for step in &steps {
-                    let mut enc = device.create_command_encoder(&Default::default());
-                    record(&mut enc, std::slice::from_ref(step));
-                    queue.submit([enc.finish()]);
-                    let dt = self.wait_timed()?;
-                    total += dt;
-                    self.add_timings(|t| t.kernels[step.0 as usize] += dt);
-                }
-                total
-            } else {
-                record(&mut enc, &steps);
-                queue.submit([enc.finish()]);
-                self.wait_timed()?
+            scan(&mut steps, offsets, off_b, cells, scan_cells)?;
+            for (p, &(sort_k, scan_k)) in sort.iter().enumerate() {
+                let (from, to) = (pairs[p % 2], pairs[(p + 1) % 2]);
+                let t = with_pass(t, sort_k).with(iface::PAIRS_IN, from, ev_b).with(iface::PAIRS_OUT, to, ev_b);
+                steps.push(self.step(Kernel::SortCount, &t, n_tiles as u64, nn, items)?);
+                scan(&mut steps, tile_counts, counts_b, count_len as u64, scan_k)?;
+                steps.push(self.step(Kernel::SortScatter, &t, n_tiles as u64, nn, items)?);
             }
+            let n_ct = cell_tiles.len() as u64;
+            steps.push(self.step(Kernel::ThresholdStats, &t, n_ct, cells, items)?);
+            for &k in &rounds {
+                let t = with_pass(t, k);
+                steps.push(self.step(Kernel::ThresholdHist, &t, n_ct, cells, items)?);
+                steps.push(self.step(Kernel::ThresholdSelect, &t, n_jobs as u64, n_jobs as u64 * WG as u64, 1)?);
+            }
+            let chain = if self.profiling() { longest_cell(jobs, events) } else { 0 };
+            steps.push(self.step(Kernel::PeriodHist, &t, cells.div_ceil(WG as u64), cells, chain)?);
+            if want.refined.is_some() {
+                // The refined method's cells are those of its own threshold.
+                let t = t.with(iface::THR, thr_r, thr_b);
+                steps.push(self.step(Kernel::BurstIntervals, &t, cells.div_ceil(WG as u64), cells, chain)?);
+            }
+            let mut enc = device.create_command_encoder(&Default::default());
+            for (buf, bytes) in [(freq, map_b), (offsets, off_b), (state, state_b), (shist, shist_b), (hist, hist_b), (icount, u32s(n_jobs)), (too_long, u32s(n_jobs))] {
+                enc.clear_buffer(buf, 0, Some(padded(bytes)));
+            }
+            self.run_steps(enc, &steps)?
         };
 
-        let mut parts: Vec<(&wgpu::Buffer, u64)> =
-            vec![(thr_a, thr_b), (hist, hist_b), (too_long, u32s(n_jobs))];
+        let mut parts: Vec<(Part, &wgpu::Buffer, u64)> = vec![(Part::Thr, thr_a, thr_b), (Part::Hist, hist, hist_b), (Part::TooLong, too_long, u32s(n_jobs))];
         if want.map {
-            parts.push((freq, map_b));
+            parts.push((Part::Map, freq, map_b));
         }
         if want.sorted {
-            parts.extend([(offsets, off_b), (sorted, ev_b)]);
+            parts.extend([(Part::Offsets, offsets, off_b), (Part::Sorted, sorted, ev_b)]);
         }
         if want.refined.is_some() {
-            parts.extend([(thr_r, thr_b), (icount, u32s(n_jobs)), (intervals, iv_b)]);
+            parts.extend([(Part::ThrRefined, thr_r, thr_b), (Part::IntervalCount, icount, u32s(n_jobs)), (Part::Intervals, intervals, iv_b)]);
         }
-        let (mut got, readback) = self.read_back(&mut pool.staging, &parts)?;
+        let (mut got, readback) = read_back(&self.dev, &mut pool.staging, &parts)?;
         self.add_timings(|t| {
             t.upload += upload;
             t.compute += compute;
             t.readback += readback;
             t.groups += 1;
             t.jobs += n_jobs as u64;
-            t.events += events.len() as u64;
+            t.events += n as u64;
         });
-        let mut next = got.drain(..);
-        let mut take = || next.next().unwrap_or_default();
-        let quads = |v: Vec<u32>| {
-            v.chunks_exact(4)
-                .map(|c| [c[0], c[1], c[2], c[3]])
-                .collect::<Vec<_>>()
-        };
-        let mut out = GroupOutputs {
-            thr: quads(take()),
-            hist: take(),
-            too_long: take(),
-            ..Default::default()
-        };
+        let mut out = GroupOutputs { thr: got.take_quads(Part::Thr)?, hist: got.take(Part::Hist)?, too_long: got.take(Part::TooLong)?, ..Default::default() };
         if want.map {
-            out.map = Some(take());
+            out.map = Some(got.take(Part::Map)?);
         }
         if want.sorted {
-            out.offsets = Some(take());
-            out.sorted = Some(take().chunks_exact(2).map(|c| [c[0], c[1]]).collect());
+            let (offsets, sorted) = job_local_order(jobs, map_len, n, got.take(Part::Offsets)?, got.take(Part::Sorted)?);
+            (out.offsets, out.sorted) = (Some(offsets), Some(sorted));
         }
         if want.refined.is_some() {
-            out.thr_refined = Some(quads(take()));
-            let counts = take();
-            let raw = take();
-            out.intervals = Some(
-                jobs.iter()
-                    .zip(&counts)
-                    .map(|(d, &n)| {
-                        let at = 4 * d.event_offset as usize;
-                        // A job has at most one interval per event: more is a broken readback.
-                        let region = (n <= d.event_count).then(|| raw.get(at..at + 4 * n as usize)).flatten();
-                        let region = region.ok_or_else(|| Error::Runtime(format!("gpu: read back {n} intervals for a job of {} events", d.event_count)))?;
-                        let mut mine: Vec<[u32; 4]> = region
-                            .chunks_exact(4)
-                            .map(|c| [c[0], c[1], c[2], c[3]])
-                            .collect();
-                        // The closing OFF's index in the job is the CPU walk's emission order.
-                        mine.sort_unstable_by_key(|iv| iv[0]);
-                        Ok(mine.iter()
-                            .map(|iv| Interval {
-                                t: iv[1] as f64 * 0.5,
-                                delta: iv[2] as f64 * 0.5,
-                                pixel: iv[3],
-                            })
-                            .collect())
-                    })
-                    .collect::<Result<Vec<_>>>()?,
-            );
+            out.thr_refined = Some(got.take_quads(Part::ThrRefined)?);
+            out.intervals = Some(job_intervals(jobs, &mut got)?);
         }
         Ok(out)
     }
 
     /// Per (job, rotor) histograms of a group whose stages just ran (its sorted events and
-    /// offsets are still on the device). `labels` covers the group's map cells (255: none).
-    #[allow(clippy::too_many_arguments)] // the group's sizes and its rotor layout
-    fn pass_rotors(
-        &self,
-        pool: &mut Pool,
-        n_jobs: usize,
-        n_events: usize,
-        params: &StageParams,
-        labels: &[u32],
-        rotor_base: &[u32],
-        n_rotors: usize,
-    ) -> Result<(Vec<u32>, Vec<u32>)> {
+    /// offsets are still on the device). `labels` covers the group's map cells ([`NONE`]: none).
+    fn pass_rotors(&self, pool: &mut Pool, n_jobs: usize, n_events: usize, params: &StageParams, labels: &[u32], rotor_base: &[u32], n_rotors: usize) -> Result<(Vec<u32>, Vec<u32>)> {
         let (device, queue) = (&self.dev.device, &self.dev.queue);
         let cap = self.binding_cap();
         let map_len = labels.len();
@@ -743,47 +518,35 @@ impl GpuStages {
         queue.write_buffer(base, 0, bytemuck::cast_slice(rotor_base));
         queue.submit([]);
         self.dev.wait()?;
+        self.add_timings(|t| t.upload_bytes += u32s(map_len) + u32s(n_jobs));
         let upload = t.elapsed();
-        let ua = pool.uniform_a.get(device, 48, cap);
+        let ubatch = pool.batch.get(device, 48, cap);
         let jobs_buf = pool.jobs.get(device, 32 * n_jobs as u64, cap);
         let offsets = pool.offsets.get(device, u32s(2 * map_len), cap);
         let ev_b = 8 * n_events as u64;
         let sorted = pool.sorted.get(device, ev_b, cap);
         let table = Table::default()
-            .with(0, ua, 48)
-            .with(1, jobs_buf, 32 * n_jobs as u64)
-            .with(5, offsets, u32s(2 * map_len))
-            .with(6, sorted, ev_b)
-            .with(8, hist, hist_b)
-            .with(9, lab, u32s(map_len))
-            .with(10, base, u32s(n_jobs))
-            .with(13, too_long, u32s(n_jobs));
-        let group = self.bind(&self.pipes.rotor_hist, &table, &[0, 1, 5, 6, 8, 9, 10, 13]);
+            .with(iface::BATCH, ubatch, 48)
+            .with(iface::JOBS, jobs_buf, 32 * n_jobs as u64)
+            .with(iface::OFFSETS, offsets, u32s(2 * map_len))
+            .with(iface::SORTED, sorted, ev_b)
+            .with(iface::HIST, hist, hist_b)
+            .with(iface::LABELS, lab, u32s(map_len))
+            .with(iface::ROTOR_BASE, base, u32s(n_jobs))
+            .with(iface::TOO_LONG, too_long, u32s(n_jobs));
+        let cells = map_len as u64;
+        let steps = [self.step(Kernel::RotorHist, &table, cells.div_ceil(WG as u64), cells, 0)?];
         let mut enc = device.create_command_encoder(&Default::default());
         enc.clear_buffer(hist, 0, Some(padded(hist_b)));
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("rotor hist"),
-                timestamp_writes: None,
-            });
-            let (x, y) = grid(map_len);
-            if x > 0 {
-                pass.set_pipeline(&self.pipes.rotor_hist);
-                pass.set_bind_group(0, &group, &[]);
-                pass.dispatch_workgroups(x, y, 1);
-            }
-        }
-        queue.submit([enc.finish()]);
-        let compute = self.wait_timed()?;
+        let compute = self.run_steps(enc, &steps)?;
         // The flags still hold the stage pass's, so this is their union.
-        let (mut got, readback) = self.read_back(&mut pool.staging, &[(hist, hist_b), (too_long, u32s(n_jobs))])?;
+        let (mut got, readback) = read_back(&self.dev, &mut pool.staging, &[(Part::RotorHist, hist, hist_b), (Part::TooLong, too_long, u32s(n_jobs))])?;
         self.add_timings(|t| {
             t.upload += upload;
             t.compute += compute;
             t.readback += readback;
         });
-        let flags = got.pop().unwrap_or_default();
-        Ok((got.pop().unwrap_or_default(), flags))
+        Ok((got.take(Part::RotorHist)?, got.take(Part::TooLong)?))
     }
 
     /// The group `range` of `batch`, rebased to start at its first job's events and cells.
@@ -995,9 +758,68 @@ impl GpuStages {
     }
 }
 
-/// Workgroups for one invocation per item: `(x, y)` with `x ≤ 65 535`.
-fn grid(items: usize) -> (u32, u32) {
-    let groups = items.div_ceil(256) as u32;
+
+/// The GPU's batch-wide order (cells in job order, each job's sorted events from its first
+/// cell's start) in the layout of the CPU mirror: each job's offsets from 0, its sorted events
+/// in its own slots.
+fn job_local_order(jobs: &[JobDesc], map_len: usize, n: usize, offsets: Vec<u32>, sorted: Vec<u32>) -> (Vec<u32>, Vec<[u32; 2]>) {
+    let mut local = offsets.clone();
+    let mut out = vec![[0u32; 2]; n];
+    for d in jobs {
+        let cells = d.map_offset as usize..d.map_offset as usize + d.pixels();
+        let Some(&base) = offsets.get(cells.start).filter(|_| !cells.is_empty()) else {
+            continue;
+        };
+        for c in cells {
+            local[c] -= base;
+            local[map_len + c] -= base;
+        }
+        for q in 0..d.event_count as usize {
+            let g = 2 * (base as usize + q);
+            out[d.event_offset as usize + q] = [sorted[g], sorted[g + 1]];
+        }
+    }
+    (local, out)
+}
+
+/// Each job's burst intervals from its region of the read-back intervals, in the CPU walk's order.
+fn job_intervals(jobs: &[JobDesc], got: &mut Readback) -> Result<Vec<Vec<Interval>>> {
+    let counts = got.take(Part::IntervalCount)?;
+    let raw = got.take(Part::Intervals)?;
+    jobs.iter()
+        .zip(&counts)
+        .map(|(d, &n)| {
+            let at = 4 * d.event_offset as usize;
+            // A job has at most one interval per event: more is a broken readback.
+            let region = (n <= d.event_count).then(|| raw.get(at..at + 4 * n as usize)).flatten();
+            let region = region.ok_or_else(|| Error::Runtime(format!("gpu: read back {n} intervals for a job of {} events", d.event_count)))?;
+            let mut mine: Vec<[u32; 4]> = region.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
+            // The closing OFF's index in the job is the CPU walk's emission order.
+            mine.sort_unstable_by_key(|iv| iv[0]);
+            Ok(mine.iter().map(|iv| Interval { t: iv[1] as f64 * 0.5, delta: iv[2] as f64 * 0.5, pixel: iv[3] }).collect())
+        })
+        .collect()
+}
+
+/// The most events of one cell in any job: the cell walks' longest serial chain.
+fn longest_cell(jobs: &[JobDesc], events: &[JobEvent]) -> u64 {
+    let (mut counts, mut best) = (Vec::new(), 0u32);
+    for d in jobs {
+        counts.clear();
+        counts.resize(d.pixels(), 0u32);
+        for e in &events[d.event_offset as usize..(d.event_offset + d.event_count) as usize] {
+            let c = &mut counts[e.index()];
+            *c += 1;
+            best = best.max(*c);
+        }
+    }
+    best as u64
+}
+
+/// `groups` workgroups as a grid `(x, y)` with `x ≤ 65 535` (the kernels index them as
+/// `y · x + x`, and those past `groups` do nothing).
+fn grid(groups: u64) -> (u32, u32) {
+    let groups = groups as u32;
     if groups == 0 {
         return (0, 0);
     }

@@ -1,0 +1,76 @@
+//! Reading results back: the parts a group asks for are copied into one staging buffer, mapped
+//! once, and handed out by name; asking for a part that was not read back is an error.
+
+use super::device::{describe, GpuDevice};
+use super::pool::{padded, Slot};
+use crate::error::{Error, Result};
+use std::time::{Duration, Instant};
+
+/// What a group can read back.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Part {
+    Thr,
+    Hist,
+    TooLong,
+    Map,
+    Offsets,
+    Sorted,
+    ThrRefined,
+    IntervalCount,
+    Intervals,
+    RotorHist,
+}
+
+/// The parts read back, as `u32`s.
+#[derive(Debug, Default)]
+pub struct Readback(Vec<(Part, Vec<u32>)>);
+
+impl Readback {
+    /// Part `p`, once.
+    pub fn take(&mut self, p: Part) -> Result<Vec<u32>> {
+        let at = self.0.iter().position(|(q, _)| *q == p).ok_or_else(|| Error::Runtime(format!("gpu: the read-back has no {p:?} part")))?;
+        Ok(self.0.swap_remove(at).1)
+    }
+
+    /// Part `p` as rows of four.
+    pub fn take_quads(&mut self, p: Part) -> Result<Vec<[u32; 4]>> {
+        Ok(self.take(p)?.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect())
+    }
+}
+
+/// Copy `parts` (what, buffer, bytes) into the staging buffer, map it, and return them.
+pub fn read_back(dev: &GpuDevice, staging: &mut Slot, parts: &[(Part, &wgpu::Buffer, u64)]) -> Result<(Readback, Duration)> {
+    let t = Instant::now();
+    let align = |b: u64| b.div_ceil(256) * 256;
+    let total: u64 = parts.iter().map(|&(_, _, b)| align(b)).sum();
+    let staging = staging.get(&dev.device, total, dev.limits.max_buffer_size);
+    let mut enc = dev.device.create_command_encoder(&Default::default());
+    let mut at = 0;
+    for &(_, buf, bytes) in parts {
+        if bytes > 0 {
+            enc.copy_buffer_to_buffer(buf, 0, staging, at, bytes);
+        }
+        at += align(bytes);
+    }
+    dev.queue.submit([enc.finish()]);
+    let (tx, rx) = std::sync::mpsc::channel();
+    let slice = staging.slice(..padded(total));
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    dev.wait()?;
+    rx.recv()
+        .map_err(|_| Error::Runtime("gpu: the read-back mapping never completed".into()))?
+        .map_err(|e| Error::Runtime(format!("gpu: mapping the read-back buffer on {}: {e}", describe(&dev.info))))?;
+    let mut out = Readback::default();
+    {
+        let view = slice.get_mapped_range().map_err(|e| Error::Runtime(format!("gpu: reading the mapped buffer: {e}")))?;
+        let mut at = 0usize;
+        for &(p, _, bytes) in parts {
+            out.0.push((p, bytemuck::pod_collect_to_vec::<u8, u32>(&view[at..at + bytes as usize])));
+            at += align(bytes) as usize;
+        }
+    }
+    staging.unmap();
+    Ok((out, t.elapsed()))
+}
