@@ -1,7 +1,6 @@
 // Stage 1, mirror of `rpm::cpu::freq_map`: per job cell, the events in the window `W`
 // (`t > window_start`, both polarities). It also counts every event of the cell (look-back
-// included) for the scan that lays each cell's events out, and writes each slot's sort key:
-// its global cell, or `map_len` for a slot between jobs' events (it sorts after every event).
+// included) for the scan that lays each cell's events out in `sorted`.
 // One invocation per event slot; counts are integer atomics, so the result is order-free.
 
 @compute @workgroup_size(WG)
@@ -16,15 +15,13 @@ fn freq_map(
     }
     // Slots between jobs' events (candidates a job's box or span test rejected) belong to no job.
     let job = jobs[job_of_event(i)];
-    var key = batch.map_len;
-    if (i - job.event_offset < job.event_count) {
-        let e = events[i];
-        let cell = job.map_offset + (e.y >> 1u);
-        key = cell;
-        atomicAdd(&offsets[batch.map_len + cell], 1u);
-        if (e.x > batch.window_start) {
-            atomicAdd(&freq[cell], 1u);
-        }
+    if (i - job.event_offset >= job.event_count) {
+        return;
     }
-    pairs_out[i] = vec2<u32>(key, i);
+    let e = events[i];
+    let cell = job.map_offset + (e.y >> 1u);
+    atomicAdd(&offsets[batch.map_len + cell], 1u);
+    if (e.x > batch.window_start) {
+        atomicAdd(&freq[cell], 1u);
+    }
 }

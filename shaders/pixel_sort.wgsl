@@ -1,19 +1,21 @@
-// The ordering step, mirror of `rpm::cpu::pixel_sort`: a stable LSD radix sort of the group's
-// event slots keyed on the global cell (`map_offset + cell`), 8 bits a pass, as many passes
-// as `map_len` has bits. The slots arrive in (job, time, file) order, so a stable sort leaves
-// them in (job, cell, time, file) order: `period_hist` and `burst_intervals` walk one cell's
-// events in order with one invocation, wherever the cell's job is.
+// The ordering step, mirror of `rpm::cpu::pixel_sort`: a stable LSD radix sort of each job's
+// events keyed on their cell in the job, 8 bits a pass, as many passes as the largest box's
+// cell index has bits. A job's events arrive in (time, file) order, so the stable sort leaves
+// them in (cell, time, file) order: `period_hist` and `burst_intervals` walk one cell's events
+// in order with one invocation. Jobs stay apart and in order: the sort's tiles never span two
+// jobs, and every job's counts precede the next job's in the scan.
 //
-// Each pass is reduce-then-scan: `sort_count` counts the digits of each tile of TILE slots
-// (one workgroup a tile), the scan turns the digit-major counts into each (digit, tile)'s first
-// output position, and `sort_scatter` re-reads its tile in slot order, WG slots at a time, and
-// places each slot at its position plus its rank among the tile's earlier slots of the same
-// digit (lane masks and popcounts). No workgroup waits on another, whatever the number of jobs.
+// Each pass is reduce-then-scan: `sort_count` counts the digits of each tile of TILE events
+// (one workgroup a tile, from the `sort_tiles` work list), the scan turns the counts (per job
+// digit-major) into each (job, digit, tile)'s first output position, and `sort_scatter`
+// re-reads its tile in event order, WG events at a time, and places each event at its
+// position plus its rank among the tile's earlier events of the same digit (lane masks and
+// popcounts). No workgroup waits on another, whatever the number of jobs.
 //
-// The last pass writes `sorted` instead of the next pass's pairs: `vec2(t, (index in job << 1)
-// | polarity)`, the index ordering the refined method's intervals as the CPU walk emits them.
-// Slots between jobs' events carry the key `map_len` and sort after every event; they are
-// not written.
+// The first pass reads the events (with the gaps between jobs, which no tile covers); every
+// later one reads the previous pass's pairs, compacted job after job. The last pass writes
+// `sorted`: `vec2(t, (index in job << 1) | polarity)`, the index ordering the refined
+// method's intervals as the CPU walk emits them.
 
 var<workgroup> digit_count: array<atomic<u32>, WG>;
 // Per digit, 8 words of lane bits (WG / 32).
@@ -24,6 +26,30 @@ fn digit_of(key: u32) -> u32 {
     return (key >> pass_params.shift) & (WG - 1u);
 }
 
+// The tile's `k`-th event as (cell in job, slot in `events`), or `valid` false past the job's end.
+struct Item {
+    pair: vec2<u32>,
+    valid: bool,
+}
+
+fn item(t: SortTile, k: u32) -> Item {
+    let job = jobs[t.job];
+    let i = t.first + k;
+    if (i >= job.event_count) {
+        return Item(vec2<u32>(0u, 0u), false);
+    }
+    if (pass_params.first != 0u) {
+        let slot = job.event_offset + i;
+        return Item(vec2<u32>(events[slot].y >> 1u, slot), true);
+    }
+    return Item(pairs_in[t.compact_base + i], true);
+}
+
+// Where the tile's count of `digit` lives in `tile_counts`.
+fn count_index(t: SortTile, tile: u32, digit: u32) -> u32 {
+    return WG * t.job_first_tile + digit * t.job_tiles + (tile - t.job_first_tile);
+}
+
 @compute @workgroup_size(WG)
 fn sort_count(
     @builtin(workgroup_id) wid: vec3<u32>,
@@ -31,31 +57,32 @@ fn sort_count(
     @builtin(local_invocation_index) lid: u32,
 ) {
     let tile = group_index(wid, nwg);
+    let live = tile < pass_params.n_tiles;
     atomicStore(&digit_count[lid], 0u);
     workgroupBarrier();
+    var t = SortTile();
+    if (live) {
+        t = sort_tiles[tile];
+    }
     for (var k = 0u; k < ITEMS; k++) {
-        let i = tile * TILE + k * WG + lid;
-        if (i < batch.n_events) {
-            atomicAdd(&digit_count[digit_of(pairs_in[i].x)], 1u);
+        let it = item(t, k * WG + lid);
+        if (live && it.valid) {
+            atomicAdd(&digit_count[digit_of(it.pair.x)], 1u);
         }
     }
     workgroupBarrier();
-    if (tile < pass_params.n_tiles) {
-        tile_counts[lid * pass_params.n_tiles + tile] = atomicLoad(&digit_count[lid]);
+    if (live) {
+        tile_counts[count_index(t, tile, lid)] = atomicLoad(&digit_count[lid]);
     }
 }
 
-fn emit(p: vec2<u32>, pos: u32) {
+fn emit(t: SortTile, p: vec2<u32>, pos: u32) {
     if (pass_params.last == 0u) {
         pairs_out[pos] = p;
         return;
     }
-    if (p.x >= batch.map_len) {
-        return;
-    }
-    let job = jobs[job_of_cell(p.x)];
     let e = events[p.y];
-    sorted[pos] = vec2<u32>(e.x, ((p.y - job.event_offset) << 1u) | (e.y & 1u));
+    sorted[pos] = vec2<u32>(e.x, ((p.y - jobs[t.job].event_offset) << 1u) | (e.y & 1u));
 }
 
 @compute @workgroup_size(WG)
@@ -65,8 +92,11 @@ fn sort_scatter(
     @builtin(local_invocation_index) lid: u32,
 ) {
     let tile = group_index(wid, nwg);
-    if (tile < pass_params.n_tiles) {
-        digit_base[lid] = tile_counts[lid * pass_params.n_tiles + tile];
+    let live = tile < pass_params.n_tiles;
+    var t = SortTile();
+    if (live) {
+        t = sort_tiles[tile];
+        digit_base[lid] = tile_counts[count_index(t, tile, lid)];
     }
     for (var w = 0u; w < 8u; w++) {
         atomicStore(&lane_masks[lid * 8u + w], 0u);
@@ -75,13 +105,10 @@ fn sort_scatter(
     let word = lid >> 5u;
     let bit = 1u << (lid & 31u);
     for (var k = 0u; k < ITEMS; k++) {
-        let i = tile * TILE + k * WG + lid;
-        let valid = i < batch.n_events;
-        var p = vec2<u32>(0u, 0u);
-        var d = 0u;
+        let it = item(t, k * WG + lid);
+        let valid = live && it.valid;
+        let d = digit_of(it.pair.x);
         if (valid) {
-            p = pairs_in[i];
-            d = digit_of(p.x);
             atomicOr(&lane_masks[d * 8u + word], bit);
         }
         workgroupBarrier();
@@ -90,10 +117,10 @@ fn sort_scatter(
             for (var w = 0u; w < word; w++) {
                 rank += countOneBits(atomicLoad(&lane_masks[d * 8u + w]));
             }
-            emit(p, digit_base[d] + rank);
+            emit(t, it.pair, digit_base[d] + rank);
         }
         workgroupBarrier();
-        // Lane `lid` owns digit `lid`: it moves the digit's base past this round's slots and
+        // Lane `lid` owns digit `lid`: it moves the digit's base past this round's events and
         // clears the digit's masks for the next round.
         var placed = 0u;
         for (var w = 0u; w < 8u; w++) {

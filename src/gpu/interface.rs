@@ -47,8 +47,9 @@ pub const CONSTANTS: [(&str, u32); 9] = [
     ("SELECT_ROUNDS", SELECT_ROUNDS),
 ];
 
-/// A uniform block of `u32` fields: the Rust struct and its WGSL text from one definition.
-macro_rules! uniform_block {
+/// A struct of `u32` fields the kernels read: the Rust struct and its field list (from which the
+/// prelude writes the WGSL struct) from one definition.
+macro_rules! gpu_struct {
     ($(#[$m:meta])* pub struct $name:ident { $($(#[$fm:meta])* pub $field:ident: u32,)* }) => {
         $(#[$m])*
         #[repr(C)]
@@ -62,7 +63,7 @@ macro_rules! uniform_block {
     };
 }
 
-uniform_block! {
+gpu_struct! {
     /// The stage parameters and this group's sizes (binding `batch`).
     pub struct Batch {
         pub window_start: u32,
@@ -84,11 +85,13 @@ uniform_block! {
     }
 }
 
-uniform_block! {
+gpu_struct! {
     /// What one dispatch of a multi-dispatch step needs (binding `pass`).
     pub struct Pass {
-        /// Sort: the digit's shift, whether this is the last pass (it writes `sorted`), tiles.
+        /// Sort: the digit's shift, whether this is the first pass (it reads the events) and
+        /// the last (it writes `sorted`), and the tiles.
         pub shift: u32,
+        pub first: u32,
         pub last: u32,
         pub n_tiles: u32,
         /// Scan: elements, where they are read and written in `scan_data`, where `start +
@@ -100,6 +103,24 @@ uniform_block! {
         pub scan_blocks: u32,
         /// Select: the radix round.
         pub round: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+    }
+}
+
+gpu_struct! {
+    /// One workgroup's share of the sort: TILE slots of one job (tiles never span jobs).
+    pub struct SortTile {
+        pub job: u32,
+        /// The tile's first event, counted from the job's first.
+        pub first: u32,
+        /// The job's first tile and its number of tiles: the job's region of `tile_counts` is
+        /// digit-major over its own tiles.
+        pub job_first_tile: u32,
+        pub job_tiles: u32,
+        /// Where the job's events start in the compacted order (`sorted`, and the pairs of
+        /// every pass after the first): the events of the jobs before it.
+        pub compact_base: u32,
         pub _pad0: u32,
         pub _pad1: u32,
         pub _pad2: u32,
@@ -128,7 +149,7 @@ const _: () = {
         i += 1;
     }
     assert!(size_of::<JobEvent>() == 8 && offset_of!(JobEvent, t) == 0 && offset_of!(JobEvent, pixel) == 4);
-    assert!(size_of::<Batch>() % 16 == 0 && size_of::<Pass>() % 16 == 0);
+    assert!(size_of::<Batch>() % 16 == 0 && size_of::<Pass>() % 16 == 0 && size_of::<SortTile>() % 16 == 0);
     // One lane per digit in the sort and the select, 32 lanes per mask word.
     assert!(WG == 256 && WG % 32 == 0);
 };
@@ -185,11 +206,12 @@ bindings! {
     INTERVALS = 12 "intervals" "vec4<u32>";
     /// Per job: 1 when a cell had more than [`WALK_LIMIT`] events.
     TOO_LONG = 13 "too_long" "u32";
-    /// The sort's (key, slot) pairs: the pass reads one buffer and writes the other.
+    /// The sort's (local cell, slot) pairs: a pass reads one buffer and writes the other.
     PAIRS_IN = 14 "pairs_in" "vec2<u32>";
     PAIRS_OUT = 15 "pairs_out" "vec2<u32>";
-    /// Per (digit, tile) counts of one sort pass, digit-major; scanned in place.
+    /// Per (job, digit, tile) counts of one sort pass, digit-major in each job; scanned in place.
     TILE_COUNTS = 16 "tile_counts" "u32";
+    SORT_TILES = 23 "sort_tiles" "SortTile";
     /// The array a scan dispatch reads and writes, and its per-block sums.
     SCAN_DATA = 17 "scan_data" "u32";
     BLOCK_SUMS = 18 "block_sums" "u32";
@@ -232,6 +254,7 @@ pub fn prelude(entries: &[EntryPoint]) -> String {
     s.push_str(&block("Batch", Batch::FIELDS));
     s.push_str(&block("Pass", Pass::FIELDS));
     s.push_str(&block("Job", &JOB_FIELDS));
+    s.push_str(&block("SortTile", SortTile::FIELDS));
     for (b, access) in union_of(&entries) {
         let decl = match access {
             Access::Uniform => format!("var<uniform> {}: {}", b.name, b.element),
@@ -275,7 +298,7 @@ mod tests {
 
     #[test]
     fn uniform_blocks_are_packed_u32_runs() {
-        for fields in [Batch::FIELDS, Pass::FIELDS] {
+        for fields in [Batch::FIELDS, Pass::FIELDS, SortTile::FIELDS] {
             for (i, (_, off)) in fields.iter().enumerate() {
                 assert_eq!(*off, 4 * i);
             }

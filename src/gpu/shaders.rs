@@ -23,7 +23,7 @@ macro_rules! stage {
 
 pub const FREQ_MAP: Stage = stage!("freq_map.wgsl", [EntryPoint {
     name: "freq_map",
-    uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::EVENTS, Read), (i::FREQ, Atomic), (i::OFFSETS, Atomic), (i::PAIRS_OUT, ReadWrite)],
+    uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::EVENTS, Read), (i::FREQ, Atomic), (i::OFFSETS, Atomic)],
 }]);
 
 const SCAN_USES: i::Uses = &[(i::PASS, Uniform), (i::SCAN_DATA, ReadWrite), (i::BLOCK_SUMS, ReadWrite)];
@@ -36,12 +36,11 @@ pub const SCAN: Stage = stage!("scan.wgsl", [
 pub const PIXEL_SORT: Stage = stage!("pixel_sort.wgsl", [
     EntryPoint {
         name: "sort_count",
-        uses: &[(i::BATCH, Uniform), (i::PASS, Uniform), (i::PAIRS_IN, Read), (i::TILE_COUNTS, ReadWrite)],
+        uses: &[(i::JOBS, Read), (i::PASS, Uniform), (i::EVENTS, Read), (i::PAIRS_IN, Read), (i::TILE_COUNTS, ReadWrite), (i::SORT_TILES, Read)],
     },
     EntryPoint {
         name: "sort_scatter",
         uses: &[
-            (i::BATCH, Uniform),
             (i::JOBS, Read),
             (i::PASS, Uniform),
             (i::EVENTS, Read),
@@ -49,6 +48,7 @@ pub const PIXEL_SORT: Stage = stage!("pixel_sort.wgsl", [
             (i::PAIRS_OUT, ReadWrite),
             (i::TILE_COUNTS, ReadWrite),
             (i::SORTED, ReadWrite),
+            (i::SORT_TILES, Read),
         ],
     },
 ]);

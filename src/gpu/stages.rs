@@ -25,7 +25,7 @@
 
 use super::bindings::Table;
 use super::device::{describe, GpuDevice, Need};
-use super::interface::{self as iface, Batch, Pass, NO_OUTPUT, SELECT_HIST_WORDS, SELECT_ROUNDS, SELECT_STATE_WORDS, TILE, WG};
+use super::interface::{self as iface, Batch, Pass, SortTile, NO_OUTPUT, SELECT_HIST_WORDS, SELECT_ROUNDS, SELECT_STATE_WORDS, TILE, WG};
 use super::kernels::{Kernel, KernelWork, Pipelines};
 use super::pool::{padded, Pool, UNIFORM_STRIDE};
 use super::readback::{read_back, Part, Readback};
@@ -213,21 +213,22 @@ impl GpuStages {
         let bins = batch.params.bins as u64;
         let rotors = if cfg.per_rotor { cfg.rotors.clamp(1, 254) as u64 } else { 1 };
         // The scan's top level holds TILE block sums: at most TILE² cells, and TILE² sort
-        // counts (WG digits per TILE slots).
-        let (max_cells, max_slots) = ((TILE as u64).pow(2), (TILE as u64).pow(3) / WG as u64);
-        let (mut cells, mut end) = (0u64, first);
+        // counts (WG digits per sort tile).
+        let (max_cells, max_tiles) = ((TILE as u64).pow(2), (TILE as u64).pow(2) / WG as u64);
+        let (mut cells, mut tiles, mut end) = (0u64, 0u64, first);
         while end < batch.len() {
             let d = &batch.jobs[end];
             // A group uploads its jobs' slots from the first job's to the last job's end, the
             // gaps between jobs' events included (see `rpm::jobs`).
             let e = (d.event_offset + d.event_count - batch.jobs[first].event_offset) as u64;
             let c = cells + d.pixels() as u64;
+            let t = tiles + d.event_count.div_ceil(TILE) as u64;
             let jobs = (end - first + 1) as u64;
             // What one readback copies into the staging buffer: τ, H and flags per job, the
             // map, and the refined method's thresholds, counts and intervals.
             let staging = jobs * (16 + 4 * bins + 4) + 4 * c + if method == RpmMethod::Refined { jobs * 20 + 16 * e } else { 0 } + 6 * 256;
             let fits = e * slot_bytes <= cap
-                && e <= max_slots
+                && t <= max_tiles
                 && c * 8 <= cap
                 && c <= max_cells
                 && jobs * bins * 4 * rotors <= cap
@@ -236,7 +237,7 @@ impl GpuStages {
             if !fits {
                 break;
             }
-            (cells, end) = (c, end + 1);
+            (cells, tiles, end) = (c, t, end + 1);
         }
         end
     }
@@ -335,9 +336,12 @@ impl GpuStages {
             map_len: map_len as u32,
             n_cell_tiles: cell_tiles.len() as u32,
         };
-        // The sort: one pass per 8 bits of the largest key (`map_len`, the gaps' key).
-        let n_tiles = n.div_ceil(tile);
-        let sort_passes = if map_len > 0 { bits(map_len as u32).div_ceil(8) } else { 0 };
+        // The sort: TILE events of one job per workgroup, one pass per 8 bits of the largest
+        // cell index of a box.
+        let sort_tiles = sort_tiles(jobs);
+        let n_tiles = sort_tiles.len();
+        let largest_cell = jobs.iter().filter(|d| d.event_count > 0).map(|d| d.pixels() as u32 - 1).max();
+        let sort_passes = largest_cell.map_or(0, |c| bits(c).div_ceil(8).max(1));
         let cell_blocks = map_len.div_ceil(tile);
         let count_len = WG as usize * n_tiles;
         let count_blocks = count_len.div_ceil(tile);
@@ -356,7 +360,7 @@ impl GpuStages {
         });
         let sort: Vec<(u64, u64)> = (0..sort_passes)
             .map(|p| {
-                let sort = pass_of(Pass { shift: 8 * p, last: (p + 1 == sort_passes) as u32, n_tiles: n_tiles as u32, ..Pass::default() });
+                let sort = pass_of(Pass { shift: 8 * p, first: (p == 0) as u32, last: (p + 1 == sort_passes) as u32, n_tiles: n_tiles as u32, ..Pass::default() });
                 let scan = pass_of(Pass { scan_len: count_len as u32, scan_end: NO_OUTPUT, scan_blocks: count_blocks as u32, ..Pass::default() });
                 (sort, scan)
             })
@@ -367,6 +371,7 @@ impl GpuStages {
         let (thr_b, hist_b) = (16 * n_jobs as u64, u32s(n_jobs * bins));
         let (state_b, shist_b) = (u32s(n_jobs * SELECT_STATE_WORDS as usize), u32s(n_jobs * SELECT_HIST_WORDS as usize));
         let (counts_b, sums_b, tiles_b) = (u32s(count_len), u32s(tile), 8 * cell_tiles.len() as u64);
+        let sort_tiles_b = std::mem::size_of_val(sort_tiles.as_slice()) as u64;
         let iv_b = if want.refined.is_some() { 16 * n as u64 } else { 0 };
         let pass_b = passes.len() as u64 * UNIFORM_STRIDE;
         let ubatch = pool.batch.get(device, 48, cap);
@@ -380,6 +385,7 @@ impl GpuStages {
         let block_sums = pool.block_sums.get(device, sums_b, cap);
         let sorted = pool.sorted.get(device, ev_b, cap);
         let tiles_buf = pool.cell_tiles.get(device, tiles_b, cap);
+        let sort_tiles_buf = pool.sort_tiles.get(device, sort_tiles_b, cap);
         let state = pool.select_state.get(device, state_b, cap);
         let shist = pool.select_hist.get(device, shist_b, cap);
         let thr_a = pool.thr.get(device, thr_b, cap);
@@ -401,8 +407,11 @@ impl GpuStages {
             if !cell_tiles.is_empty() {
                 queue.write_buffer(tiles_buf, 0, bytemuck::cast_slice(&cell_tiles));
             }
+            if !sort_tiles.is_empty() {
+                queue.write_buffer(sort_tiles_buf, 0, bytemuck::cast_slice(&sort_tiles));
+            }
             queue.submit([]);
-            let bytes = 48 + passes.len() as u64 * 48 + 32 * n_jobs as u64 + ev_b + tiles_b;
+            let bytes = 48 + passes.len() as u64 * 48 + 32 * n_jobs as u64 + ev_b + tiles_b + sort_tiles_b;
             self.add_timings(|t| t.upload_bytes += bytes);
             self.wait_timed()?
         };
@@ -426,7 +435,7 @@ impl GpuStages {
                 .with(iface::SELECT_HIST, shist, shist_b)
                 .with(iface::TILE_COUNTS, tile_counts, counts_b)
                 .with(iface::BLOCK_SUMS, block_sums, sums_b)
-                .with(iface::PAIRS_OUT, pairs[0], ev_b);
+                .with(iface::SORT_TILES, sort_tiles_buf, sort_tiles_b);
             let with_pass = |t: Table<'b>, k: u64| -> Table<'b> { t.at(iface::PASS, upass, k * UNIFORM_STRIDE, 48) };
             let (nn, cells, items) = (n as u64, map_len as u64, iface::ITEMS as u64);
             let mut steps = vec![self.step(Kernel::FreqMap, &t, nn.div_ceil(WG as u64), nn, 1)?];
@@ -441,7 +450,8 @@ impl GpuStages {
             };
             scan(&mut steps, offsets, off_b, cells, scan_cells)?;
             for (p, &(sort_k, scan_k)) in sort.iter().enumerate() {
-                let (from, to) = (pairs[p % 2], pairs[(p + 1) % 2]);
+                // Pass p reads the pairs pass p - 1 wrote (the first reads only the events).
+                let (from, to) = (pairs[(p + 1) % 2], pairs[p % 2]);
                 let t = with_pass(t, sort_k).with(iface::PAIRS_IN, from, ev_b).with(iface::PAIRS_OUT, to, ev_b);
                 steps.push(self.step(Kernel::SortCount, &t, n_tiles as u64, nn, items)?);
                 scan(&mut steps, tile_counts, counts_b, count_len as u64, scan_k)?;
@@ -799,6 +809,18 @@ fn job_intervals(jobs: &[JobDesc], got: &mut Readback) -> Result<Vec<Vec<Interva
             Ok(mine.iter().map(|iv| Interval { t: iv[1] as f64 * 0.5, delta: iv[2] as f64 * 0.5, pixel: iv[3] }).collect())
         })
         .collect()
+}
+
+/// The sort's work list: TILE events of one job per tile, each job's tiles together.
+fn sort_tiles(jobs: &[JobDesc]) -> Vec<SortTile> {
+    let (mut out, mut compact_base) = (Vec::new(), 0u32);
+    for (j, d) in jobs.iter().enumerate() {
+        let job_tiles = d.event_count.div_ceil(TILE);
+        let job_first_tile = out.len() as u32;
+        out.extend((0..job_tiles).map(|k| SortTile { job: j as u32, first: k * TILE, job_first_tile, job_tiles, compact_base, ..SortTile::default() }));
+        compact_base += d.event_count;
+    }
+    out
 }
 
 /// The most events of one cell in any job: the cell walks' longest serial chain.
