@@ -10,7 +10,7 @@
 // digit-major) into each (job, digit, tile)'s first output position, and `sort_scatter`
 // re-reads its tile in event order, WG events at a time, and places each event at its
 // position plus its rank among the tile's earlier events of the same digit (lane masks and
-// popcounts). No workgroup waits on another, whatever the number of jobs.
+// popcounts; the digit's last event of the round advances the digit's base). No workgroup waits on another, whatever the number of jobs.
 //
 // The first pass reads the events (with the gaps between jobs, which no tile covers); every
 // later one reads the previous pass's pairs, compacted job after job. The last pass writes
@@ -112,22 +112,29 @@ fn sort_scatter(
             atomicOr(&lane_masks[d * 8u + word], bit);
         }
         workgroupBarrier();
+        var rank = 0u;
+        var last = false;
         if (valid) {
-            var rank = countOneBits(atomicLoad(&lane_masks[d * 8u + word]) & (bit - 1u));
+            let mine = atomicLoad(&lane_masks[d * 8u + word]);
+            rank = countOneBits(mine & (bit - 1u));
             for (var w = 0u; w < word; w++) {
                 rank += countOneBits(atomicLoad(&lane_masks[d * 8u + w]));
+            }
+            // The digit's last event in this round moves the digit's base past the round.
+            last = (mine & ~(bit | (bit - 1u))) == 0u;
+            for (var w = word + 1u; w < 8u && last; w++) {
+                last = atomicLoad(&lane_masks[d * 8u + w]) == 0u;
             }
             emit(t, it.pair, digit_base[d] + rank);
         }
         workgroupBarrier();
-        // Lane `lid` owns digit `lid`: it moves the digit's base past this round's events and
-        // clears the digit's masks for the next round.
-        var placed = 0u;
-        for (var w = 0u; w < 8u; w++) {
-            placed += countOneBits(atomicLoad(&lane_masks[lid * 8u + w]));
-            atomicStore(&lane_masks[lid * 8u + w], 0u);
+        if (valid) {
+            // Every lane of a word clears it: together they clear every word set this round.
+            atomicStore(&lane_masks[d * 8u + word], 0u);
+            if (last) {
+                digit_base[d] += rank + 1u;
+            }
         }
-        digit_base[lid] += placed;
         workgroupBarrier();
     }
 }
