@@ -112,6 +112,7 @@ pub fn run(n: usize, repeats: usize) -> Result<Vec<Figure>> {
         events: n as u64,
         seconds,
         baseline,
+        ..Figure::default()
     };
     let mut out = vec![
         fig("decode evt3", "evt3 crate 0.4 (1 thread)", t_crate, true),

@@ -4,7 +4,7 @@
 pub mod decode;
 
 /// One measured setting.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct Figure {
     pub stage: String,
     pub variant: String,
@@ -13,6 +13,13 @@ pub struct Figure {
     pub seconds: f64,
     /// Whether this row is the stage's baseline.
     pub baseline: bool,
+    /// A profiled GPU kernel's rows: workgroups dispatched, and the longest serial chain
+    /// (items one invocation takes one after another; for the cell walks, the longest cell's
+    /// events).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub workgroups: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub longest_chain: Option<u64>,
 }
 
 impl Figure {

@@ -24,6 +24,10 @@ impl BatchStages for Stages {
             Stages::Gpu(g) => g.process(batch, cfg, method),
         }
     }
+
+    fn batch_size(&self) -> Option<(usize, usize)> {
+        self.gpu().and_then(|g| g.batch_size())
+    }
 }
 
 impl Stages {
@@ -38,7 +42,16 @@ impl Stages {
     pub fn describe(&self) -> String {
         match self {
             Stages::Cpu(_) => format!("CPU stages, {} threads", rayon::current_num_threads()),
-            Stages::Gpu(g) => format!("GPU stages, adapter: {}", g.adapter()),
+            Stages::Gpu(g) => {
+                let l = g.limits();
+                format!(
+                    "GPU stages, adapter: {} (largest binding {} MiB, buffer {} MiB), {}",
+                    g.adapter(),
+                    l.max_storage_buffer_binding_size >> 20,
+                    l.max_buffer_size >> 20,
+                    g.describe_batches()
+                )
+            }
         }
     }
 }
@@ -58,10 +71,11 @@ fn looked_for() -> String {
 /// adapter when there is one and the CPU otherwise; `gpu` takes any adapter, software ones
 /// included, and is an error (exit 1) when there is none.
 pub fn open_stages(g: &GlobalOpts) -> Result<Stages> {
+    let sized = |s: GpuStages| Box::new(match g.batch_events { Some(n) => s.with_batch_events(n), None => s });
     let stages = match g.backend {
         Backend::Cpu => Stages::Cpu(CpuStages),
         Backend::Auto => match GpuStages::open(Need::Hardware) {
-            Ok(Some(s)) => Stages::Gpu(Box::new(s)),
+            Ok(Some(s)) => Stages::Gpu(sized(s)),
             Ok(None) => Stages::Cpu(CpuStages),
             // `auto` promises a result: an adapter that fails to open leaves the CPU path.
             Err(e) => {
@@ -72,7 +86,7 @@ pub fn open_stages(g: &GlobalOpts) -> Result<Stages> {
             }
         },
         Backend::Gpu => match GpuStages::open(Need::Any)? {
-            Some(s) => Stages::Gpu(Box::new(s)),
+            Some(s) => Stages::Gpu(sized(s)),
             None => {
                 return Err(Error::Runtime(format!(
                     "--backend gpu: no GPU adapter found (looked for {}); install a Vulkan driver \

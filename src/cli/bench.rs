@@ -72,6 +72,7 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
                 events: f.events,
                 seconds: f.seconds,
                 baseline: f.method == RpmMethod::Paper && f.threads == 1,
+                ..Figure::default()
             });
         }
     }
@@ -109,13 +110,18 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
                 events: f.events,
                 seconds: f.seconds,
                 baseline: f.threads == 1 && (f.reader == Reader::Evt3Sequential || f.work == HostWork::Copies),
+                ..Figure::default()
             });
         }
     }
+    let mut work = String::new();
     if stages.contains(&"gpu") {
-        figs.extend(gpu_figures(&args, g)?);
+        let (f, w) = gpu_figures(&args, g)?;
+        figs.extend(f);
+        work = w;
     }
     print!("{}", bench::format_table(&figs));
+    print!("{work}");
     if let Some(p) = &args.json {
         let text = serde_json::to_string_pretty(&figs).map_err(|e| Error::Runtime(format!("bench JSON: {e}")))?;
         std::fs::write(p, text).map_err(|e| Error::write(p, e))?;
@@ -126,14 +132,14 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
 /// The RPM stages alone over the same prebuilt batches: CPU (all threads, the baseline) and
 /// GPU, with the GPU's upload, compute and readback shown as their own rows (events/s over
 /// each phase's time alone).
-fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<Vec<Figure>> {
+fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)> {
     // `gpu` without an adapter is an error here too; `auto` without a hardware one skips.
     let stages = super::backend::open_stages(&GlobalOpts { quiet: true, ..g.clone() })?;
     let Some(gpu) = stages.gpu() else {
         if !g.quiet {
             eprintln!("bench: gpu rows skipped ({}; --backend gpu also benches software adapters)", stages.describe());
         }
-        return Ok(Vec::new());
+        return Ok((Vec::new(), String::new()));
     };
     if !g.quiet {
         eprintln!("bench: gpu rows on adapter: {}", gpu.adapter());
@@ -142,11 +148,15 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<Vec<Figure>> {
     let input = crate::rpm::bench::BenchInput::generate(&o);
     let batches = crate::gpu::bench::build_batches(&input)?;
     let mut figs = Vec::new();
+    let mut work = format!(
+        "\n{:<8} {:<17} {:>10} {:>12} {:>14} {:>14} {:>14}\n",
+        "method", "gpu kernel", "dispatches", "workgroups", "items", "items/group", "longest chain"
+    );
     let threads = rayon::current_num_threads();
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
         let f = crate::gpu::bench::run(&input, &batches, gpu, method, args.repeats)?;
         let m = format!("{method:?}").to_lowercase();
-        let row = |variant: String, seconds: f64, baseline: bool| Figure { stage: format!("{m} stages"), variant, events: f.events, seconds, baseline };
+        let row = |variant: String, seconds: f64, baseline: bool| Figure { stage: format!("{m} stages"), variant, events: f.events, seconds, baseline, ..Figure::default() };
         figs.push(row(format!("{m}, cpu ({threads} threads)"), f.cpu_seconds, true));
         figs.push(row(format!("{m}, gpu total"), f.gpu_seconds, false));
         figs.push(row(format!("{m}, gpu upload"), f.gpu.upload.as_secs_f64(), false));
@@ -154,10 +164,35 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<Vec<Figure>> {
         figs.push(row(format!("{m}, gpu readback"), f.gpu.readback.as_secs_f64(), false));
         for k in crate::gpu::Kernel::ALL {
             let dt = f.profiled.kernels[k as usize].as_secs_f64();
+            let w = f.profiled.work[k as usize];
             if dt > 0.0 {
-                figs.push(row(format!("{m}, gpu {} (profiled)", k.name()), dt, false));
+                figs.push(Figure {
+                    workgroups: Some(w.workgroups),
+                    longest_chain: Some(w.longest_chain),
+                    ..row(format!("{m}, gpu {} (profiled)", k.name()), dt, false)
+                });
+            }
+            if w.dispatches > 0 {
+                work.push_str(&format!(
+                    "{:<8} {:<17} {:>10} {:>12} {:>14} {:>14.1} {:>14}\n",
+                    m,
+                    k.name(),
+                    w.dispatches,
+                    w.workgroups,
+                    w.items,
+                    w.items as f64 / w.workgroups.max(1) as f64,
+                    w.longest_chain
+                ));
             }
         }
+        work.push_str(&format!(
+            "{m}: upload {:.2} bytes and {:.2} event slots per file event ({} bytes); {} groups, {} jobs on the CPU fallback\n",
+            f.gpu.upload_bytes as f64 / f.events.max(1) as f64,
+            f.gpu.events as f64 / f.events.max(1) as f64,
+            f.gpu.upload_bytes,
+            f.gpu.groups,
+            f.gpu.cpu_fallback_jobs
+        ));
         if !g.quiet {
             eprintln!(
                 "bench: {m}: {} batches, {} jobs, {} event copies; gpu {} groups, {} jobs on the CPU fallback",
@@ -165,5 +200,10 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<Vec<Figure>> {
             );
         }
     }
-    Ok(figs)
+    let slots: u64 = batches.iter().map(|b| b.events.len() as u64).sum();
+    work.push_str(&format!(
+        "(items: event slots for freq_map and the sort, map cells for the threshold and the cell walks, elements for the scans, bins for the select; {slots} event slots in {} batches)\n",
+        batches.len(),
+    ));
+    Ok((figs, work))
 }

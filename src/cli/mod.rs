@@ -44,6 +44,10 @@ pub struct GlobalOpts {
     /// No progress bars or notes on stderr.
     #[arg(long, global = true, help_heading = "Global options")]
     pub quiet: bool,
+    /// Event slots per job batch on the GPU (default: sized by the device; a software adapter
+    /// keeps 1 048 576). Rows do not depend on it.
+    #[arg(long, global = true, value_name = "N", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1 << 30), help_heading = "Global options")]
+    pub batch_events: Option<usize>,
 }
 
 /// How event files are opened; shared by every command that reads events.

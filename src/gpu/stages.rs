@@ -109,7 +109,16 @@ pub struct GpuStages {
     binding_limit: Option<u64>,
     /// Wait after every kernel and time it (bench).
     profile: std::sync::atomic::AtomicBool,
+    /// `(events, jobs)` per batch, from the device (see [`GpuStages::batch_size_for`]) or `--batch-events`.
+    batch: Option<(usize, usize)>,
 }
+
+/// Jobs per batch on a hardware adapter: enough that a batch of small boxes still fills the
+/// device (each job is at least one workgroup of the sort and of the select).
+pub const HARDWARE_BATCH_JOBS: usize = 1 << 16;
+/// The most event slots per batch on a hardware adapter: 16 M slots are 128 MiB of job events
+/// on the host and about 1 GiB on the device, which every data-centre GPU holds.
+pub const HARDWARE_BATCH_EVENTS: usize = 1 << 24;
 
 fn u32s(n: usize) -> u64 {
     4 * n as u64
@@ -140,6 +149,7 @@ impl GpuStages {
     /// Build the pipelines on an open device.
     pub fn on(dev: GpuDevice) -> Result<GpuStages> {
         let pipes = Pipelines::build(&dev)?;
+        let batch = Self::batch_size_for(&dev.info, &dev.limits);
         Ok(GpuStages {
             dev,
             pipes,
@@ -147,7 +157,39 @@ impl GpuStages {
             timings: Mutex::new(GpuTimings::default()),
             binding_limit: None,
             profile: std::sync::atomic::AtomicBool::new(false),
+            batch,
         })
+    }
+
+    /// The batch size for an adapter: a software adapter keeps the configuration's (small
+    /// batches: it runs on the CPU's cores), a hardware one takes as many event slots as its
+    /// largest binding holds at 16 bytes a slot (the refined method's intervals), up to
+    /// [`HARDWARE_BATCH_EVENTS`], and [`HARDWARE_BATCH_JOBS`] jobs.
+    pub fn batch_size_for(info: &wgpu::AdapterInfo, limits: &wgpu::Limits) -> Option<(usize, usize)> {
+        if info.device_type == wgpu::DeviceType::Cpu {
+            return None;
+        }
+        let cap = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        let events = (cap / 16).min(HARDWARE_BATCH_EVENTS as u64) as usize;
+        Some((events.max(1 << 16), HARDWARE_BATCH_JOBS))
+    }
+
+    /// Batches of `events` event slots (`--batch-events`), whatever the adapter.
+    pub fn with_batch_events(mut self, events: usize) -> Self {
+        let jobs = self.batch.map_or(crate::rpm::RpmConfig::default().batch_jobs, |(_, j)| j);
+        self.batch = Some((events, jobs));
+        self
+    }
+
+    /// `N event slots, M jobs per batch`, or what the configuration gives.
+    pub fn describe_batches(&self) -> String {
+        match self.batch {
+            Some((e, j)) => format!("batches of {e} event slots, {j} jobs"),
+            None => {
+                let c = crate::rpm::RpmConfig::default();
+                format!("batches as configured (default {} event slots, {} jobs)", c.batch_events, c.batch_jobs)
+            }
+        }
     }
 
     /// `NAME (BACKEND, DEVICE TYPE)` of the adapter.
@@ -850,6 +892,10 @@ fn grid(groups: u64) -> (u32, u32) {
 }
 
 impl BatchStages for GpuStages {
+    fn batch_size(&self) -> Option<(usize, usize)> {
+        self.batch
+    }
+
     fn process(
         &self,
         batch: &JobBatch,

@@ -35,8 +35,9 @@ pub struct RpmConfig {
     /// How far (µs) the stream may step back in time; a job is finished only once the stream
     /// is this far past `t_k`. Events later than this behind the newest seen are counted as late.
     pub reorder_slack_us: i64,
-    /// Events per job batch before it is processed (bounds memory).
+    /// Events per job batch before it is processed (bounds memory), and jobs per batch.
     pub batch_events: usize,
+    pub batch_jobs: usize,
     /// Tuning of the refined estimator.
     pub refined: RefinedParams,
 }
@@ -57,6 +58,7 @@ impl Default for RpmConfig {
             keep_plots: false,
             reorder_slack_us: 2_000,
             batch_events: 1 << 20,
+            batch_jobs: 512,
             refined: RefinedParams::default(),
         }
     }

@@ -556,6 +556,7 @@ pub struct JobBuilder {
     lookback_us: i64,
     slack: i64,
     batch_events: usize,
+    batch_jobs: usize,
     plan: std::vec::IntoIter<JobSpec>,
     next_planned: Option<JobSpec>,
     live: Vec<LiveJob>,
@@ -582,7 +583,6 @@ pub struct JobBuilder {
 }
 
 /// Jobs per batch at most, so that small-box batches still come out regularly.
-const BATCH_JOBS: usize = 512;
 
 /// Event × track tests in a segment above which tracks take their events in parallel.
 const PAR_KEEP_WORK: usize = 1 << 15;
@@ -660,6 +660,7 @@ impl JobBuilder {
             lookback_us: cfg.lookback_us,
             slack: cfg.reorder_slack_us,
             batch_events: cfg.batch_events.max(1),
+            batch_jobs: cfg.batch_jobs.max(1),
             plan,
             next_planned,
             live: Vec::new(),
@@ -785,7 +786,7 @@ impl JobBuilder {
                 return true;
             }
             let (events, jobs) = self.building.as_ref().map_or((0, 0), |b| (self.building_used, b.len()));
-            if jobs > 0 && (events >= self.batch_events || jobs >= BATCH_JOBS) {
+            if jobs > 0 && (events >= self.batch_events || jobs >= self.batch_jobs) {
                 return true;
             }
             if self.finished.is_empty() {
@@ -794,7 +795,7 @@ impl JobBuilder {
             // The next jobs whose candidates fit the batch's room (at least one).
             let room = self.batch_events - events;
             let (mut n, mut cand) = (0, 0);
-            for j in self.finished.iter().take(BATCH_JOBS - jobs) {
+            for j in self.finished.iter().take(self.batch_jobs - jobs) {
                 let c = j.candidates(&self.tracks[j.track]);
                 if n > 0 && cand + c > room {
                     break;

@@ -305,6 +305,12 @@ pub fn estimate_sequence(
 pub trait BatchStages: Sync {
     /// Every job of the batch, results in job order.
     fn process(&self, batch: &JobBatch, cfg: &RpmConfig, method: RpmMethod) -> Result<Vec<RpmEstimate>>;
+
+    /// The batch size these stages want, `(events, jobs)`, instead of the configuration's
+    /// (a GPU sized by its memory); `None` keeps the configuration's.
+    fn batch_size(&self) -> Option<(usize, usize)> {
+        None
+    }
 }
 
 /// The CPU stages, jobs in parallel on the rayon pool.
@@ -389,6 +395,14 @@ pub fn estimate_sequence_on(
     method: RpmMethod,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(Vec<RpmEstimate>, BuildStats)> {
+    let sized;
+    let cfg = match stages.batch_size() {
+        Some((batch_events, batch_jobs)) => {
+            sized = RpmConfig { batch_events, batch_jobs, ..cfg.clone() };
+            &sized
+        }
+        None => cfg,
+    };
     let (mut builder, jobs_total) = planned_builder(source, annotations, cfg)?;
     // Double buffer: the source decodes `next` while the builder takes `cur`.
     let mut cur = EventBatch::with_capacity(DEFAULT_BATCH);
