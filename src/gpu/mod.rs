@@ -1,12 +1,17 @@
 //! The GPU path: the RPM stages as WGSL compute kernels (wgpu), many jobs of many drones and
 //! frames per dispatch, bit-exact with the CPU stages of [`crate::rpm::cpu`].
 //!
-//! One WGSL file per stage under `shaders/`, named like its CPU mirror:
+//! One WGSL file per stage under `shaders/`, named like its CPU mirror; the host side is split
+//! by responsibility: [`interface`] (the contract with the kernels, defined once), [`kernels`]
+//! (pipelines and what each dispatch does in parallel), `bindings` (layouts and bind groups from
+//! the contract), `pool` (buffers reused across groups), `readback` (named result parts) and
+//! [`stages`] (a batch's groups: upload, record, read back, finish on the CPU).
 //!
 //! | kernel (`shaders/`)        | CPU mirror                          | computes                                |
 //! |----------------------------|-------------------------------------|-----------------------------------------|
 //! | `freq_map.wgsl`            | [`cpu::freq_map`]                   | `F` per cell; all events per cell        |
-//! | `pixel_sort.wgsl`          | [`cpu::pixel_sort`]                 | cell offsets, stable sort by cell        |
+//! | `scan.wgsl`                | (prefix sums)                       | cell offsets; the sort's positions       |
+//! | `pixel_sort.wgsl`          | [`cpu::pixel_sort`]                 | stable radix sort by cell, per job       |
 //! | `threshold.wgsl`           | [`cpu::threshold`]                  | `|A|`, `τ`, `|P|`, `ΣF` per job          |
 //! | `period_hist.wgsl`         | [`cpu::period_hist`], [`cpu::rotor_hist`] | `H` per job, per (job, rotor)      |
 //! | `burst_intervals.wgsl`     | [`refined::burst_intervals`]        | the refined method's intervals (×2, exact) |
