@@ -2,11 +2,10 @@
 // `F > 0` and `F ≥ τ` (the refined threshold), ON bursts closed by an OFF; an interval is the
 // time between consecutive burst centres. Kept in integers, doubled, so they are exact:
 // `c2 = first + last` (twice the centre), `d2 = c2 − previous c2`; counted when the centre is
-// in `W` (`c2 > 2·w0`) and `0 < d2 < 2·range`. One invocation per cell; each interval goes to
-// its job's region (`event_offset + slot`) as `vec4(index of the closing OFF in the job, c2,
-// d2, local cell)`, and the host orders a job's intervals by that index, which is the CPU
-// walk's order.
-
+// in `W` (`c2 > 2·w0`) and `0 < d2 < 2·range`. Each invocation walks one piece of one cell
+// (`cell_walk.wgsl`); each interval goes to its job's region (`event_offset + slot`) as
+// `vec4(index of the closing OFF in the job, c2, d2, local cell)`, and the host orders a job's
+// intervals by that index, which is the CPU walk's order.
 
 @compute @workgroup_size(WG)
 fn burst_intervals(
@@ -14,26 +13,28 @@ fn burst_intervals(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let c = linear_id(wid, nwg, lid);
-    if (c >= batch.map_len) {
+    let p = piece_of(linear_id(wid, nwg, lid));
+    if (!p.valid) {
         return;
     }
+    let c = p.cell;
     let j = job_of_cell(c);
     let f = freq[c];
     if (f == 0u || f < thr[j].y) {
         return;
     }
-    if (offsets[batch.map_len + c] - offsets[c] > WALK_LIMIT) {
+    let s = burst_state(c, p.q0);
+    if (!s.ok) {
         atomicOr(&too_long[j], 1u);
         return;
     }
     let job = jobs[j];
     let range2 = 2u * batch.bins * batch.bin_us;
     let w0_2 = 2u * batch.window_start;
-    var first = 0u;
-    var last = 0u;
-    var prev2 = 0u;
-    for (var q = offsets[c]; q < offsets[batch.map_len + c]; q++) {
+    var first = s.first;
+    var last = s.last;
+    var prev2 = s.prev2;
+    for (var q = p.q0; q < p.q1; q++) {
         let e = sorted[q];
         if ((e.y & 1u) == 1u) {
             if (first == 0u) {

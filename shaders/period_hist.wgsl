@@ -1,21 +1,21 @@
 // Stage 3, mirror of `rpm::cpu::period_hist` (entry `period_hist`) and of `rpm::cpu::rotor_hist`
-// (entry `rotor_hist`): the ON-to-ON-across-OFF interval histogram. One invocation per map
-// cell walks that cell's events (laid out in time and file order by `pixel_sort`, from
-// `offsets[c]` to `offsets[map_len + c]` of `sorted`) with the CPU's state: the last ON, and
+// (entry `rotor_hist`): the ON-to-ON-across-OFF interval histogram. Each invocation walks one
+// piece of one map cell's events (`cell_walk.wgsl`) with the CPU's state: the last ON, and
 // whether an OFF later than it came since. An ON at `t > w0` with a previous ON, an OFF since,
-// and `0 < Δ < bins·bin_us` adds 1 to bin `⌊Δ / bin_us⌋`.
-// `period_hist` walks the propeller cells (`F > 0`, `F ≥ τ`) into one histogram per job;
-// `rotor_hist` walks the cells with a rotor label into one histogram per (job, rotor).
+// and `0 < Δ < bins·bin_us` adds 1 to bin `⌊Δ / bin_us⌋`. `period_hist` walks the propeller
+// cells (`F > 0`, `F ≥ τ`) into one histogram per job; `rotor_hist` walks the cells with a
+// rotor label into one histogram per (job, rotor). Counts are integer atomics: order-free.
 
-fn walk(c: u32, j: u32, hist_base: u32) {
-    if (offsets[batch.map_len + c] - offsets[c] > WALK_LIMIT) {
+fn walk(p: Piece, j: u32, hist_base: u32) {
+    let s = period_state(p.cell, p.q0);
+    if (!s.ok) {
         atomicOr(&too_long[j], 1u);
         return;
     }
     let range = batch.bins * batch.bin_us;
-    var on = 0u;
-    var off_since = false;
-    for (var q = offsets[c]; q < offsets[batch.map_len + c]; q++) {
+    var on = s.on;
+    var off_since = s.off_since;
+    for (var q = p.q0; q < p.q1; q++) {
         let e = sorted[q];
         let t = e.x;
         if ((e.y & 1u) == 1u) {
@@ -39,16 +39,16 @@ fn period_hist(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let c = linear_id(wid, nwg, lid);
-    if (c >= batch.map_len) {
+    let p = piece_of(linear_id(wid, nwg, lid));
+    if (!p.valid) {
         return;
     }
-    let j = job_of_cell(c);
-    let f = freq[c];
+    let j = job_of_cell(p.cell);
+    let f = freq[p.cell];
     if (f == 0u || f < thr[j].y) {
         return;
     }
-    walk(c, j, j * batch.bins);
+    walk(p, j, j * batch.bins);
 }
 
 @compute @workgroup_size(WG)
@@ -57,14 +57,14 @@ fn rotor_hist(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let c = linear_id(wid, nwg, lid);
-    if (c >= batch.map_len) {
+    let p = piece_of(linear_id(wid, nwg, lid));
+    if (!p.valid) {
         return;
     }
-    let label = labels[c];
+    let label = labels[p.cell];
     if (label == NO_ROTOR) {
         return;
     }
-    let j = job_of_cell(c);
-    walk(c, j, (rotor_base[j] + label) * batch.bins);
+    let j = job_of_cell(p.cell);
+    walk(p, j, (rotor_base[j] + label) * batch.bins);
 }

@@ -7,7 +7,7 @@
 
 use naga::{AddressSpace, StorageAccess, TypeInner};
 use rotorcast::gpu::interface::{self as iface, Access, Batch, Pass, SortTile, ALL_BINDINGS, CONSTANTS, JOB_FIELDS};
-use rotorcast::gpu::shaders::{Stage, COMMON, STAGES};
+use rotorcast::gpu::shaders::{Stage, SHARED, STAGES};
 
 fn validate(name: &str, source: &str) -> (naga::Module, naga::valid::ModuleInfo) {
     let module = naga::front::wgsl::parse_str(source).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));
@@ -123,7 +123,7 @@ fn own_declarations(source: &str) -> Vec<String> {
 
 #[test]
 fn no_shader_file_declares_what_the_interface_defines() {
-    for (file, source) in STAGES.iter().map(|s| (s.file, s.source)).chain([("common.wgsl", COMMON)]) {
+    for (file, source) in STAGES.iter().map(|s| (s.file, s.source)).chain(SHARED) {
         assert_eq!(own_declarations(source), Vec::<String>::new(), "{file}: declared outside gpu::interface");
     }
     // The check itself catches each kind.
@@ -138,10 +138,10 @@ fn every_shader_file_is_a_listed_stage() {
     let mut files: Vec<String> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| n.ends_with(".wgsl") && n != "common.wgsl")
+        .filter(|n| n.ends_with(".wgsl"))
         .collect();
     files.sort();
-    let mut listed: Vec<&str> = STAGES.iter().map(|s| s.file).collect();
+    let mut listed: Vec<&str> = STAGES.iter().map(|s| s.file).chain(SHARED.iter().map(|s| s.0)).collect();
     listed.sort();
-    assert_eq!(files, listed, "shaders/ and gpu::shaders::STAGES must list the same files");
+    assert_eq!(files, listed, "shaders/ and gpu::shaders must list the same files (STAGES and SHARED)");
 }

@@ -162,9 +162,9 @@ proptest! {
     }
 }
 
-/// A batch split into many groups by a small binding limit, a job too large for any group
-/// (run by the CPU stages), and a job with a cell too long for one invocation's walk (flagged
-/// by the kernel, rerun on the CPU): the rows equal the CPU's and the fallbacks are counted.
+/// A batch split into many groups by a small binding limit and a job too large for any group
+/// (run by the CPU stages), and a cell longer than the old one-invocation walk limit (walked
+/// in pieces on the GPU): the rows equal the CPU's and only the too-large job falls back.
 #[test]
 fn split_batches_and_cpu_fallbacks_give_the_cpu_rows() {
     if gpu().is_none() {
@@ -179,8 +179,8 @@ fn split_batches_and_cpu_fallbacks_give_the_cpu_rows() {
     let mut jobs: Vec<_> = (0..12u32).map(|k| (10 * k, 20, 6, 5, merged(vec![wave(k % 30, 1 + k, 900 + 50 * k, 60), wave(29 - k % 30, 3, 1100, 50)]))).collect();
     // 1200 events: more than one binding holds.
     jobs.insert(5, (300, 300, 10, 10, merged((0..6).map(|c| wave(c * 13, 1 + c, 1000, 100)).collect())));
-    // One cell with 40 000 events, past WALK_LIMIT (32 768): only fits one group with a
-    // large binding, so this part runs unlimited.
+    // One cell with 40 000 events, past the 32 768 one invocation could walk: walked in
+    // pieces of WALK_SEGMENT events (only fits one group with a large binding).
     let long = (0..40_000u32).map(|j| ev(1 + j * 3, 0, j % 2)).collect::<Vec<_>>();
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
         for per_rotor in [false, true] {
@@ -199,7 +199,7 @@ fn split_batches_and_cpu_fallbacks_give_the_cpu_rows() {
         let cfg = RpmConfig::default();
         whole.reset_timings();
         assert_eq!(CpuStages.process(&b, &cfg, method).unwrap(), whole.process(&b, &cfg, method).unwrap(), "{method:?}: long cell");
-        assert_eq!(whole.timings().cpu_fallback_jobs, 1, "{method:?}: the long cell's job is rerun on the CPU");
+        assert_eq!(whole.timings().cpu_fallback_jobs, 0, "{method:?}: the long cell stays on the GPU");
     }
 }
 
@@ -222,5 +222,53 @@ fn large_counts_and_multi_window_scatter_match_the_cpu() {
         let p = StageParams { percentile, ..params() };
         let jobs = vec![(0, 0, 0, 0, vec![]), (10, 10, 7, 6, counts.clone()), (50, 50, 6, 6, big.clone()), (90, 90, 3, 3, wave(4, 1, 1000, 50))];
         assert_stages_equal(g, &batch(p, jobs), percentile.min(60), 4);
+    }
+}
+
+/// Cells far longer than one walk piece (WALK_SEGMENT events), with states that cross the cuts
+/// of `sorted`: alternating ON/OFF, bursts of thousands of ONs, OFF runs of thousands, equal
+/// times at a cut; every stage (the refined intervals and the rotor histograms included)
+/// equals the CPU's, with no job flagged. A cell whose walk back to a piece's start passes
+/// WALK_LIMIT (an OFF run of 40 000 events between ONs) is flagged, and its job's row still
+/// equals the CPU's.
+#[test]
+fn long_cells_are_walked_in_pieces_and_match_the_cpu() {
+    use rotorcast::gpu::interface::{WALK_LIMIT, WALK_SEGMENT};
+    use rotorcast::rpm::{BatchStages, CpuStages, RpmMethod};
+    let Some(g) = gpu() else { return };
+    let p = params();
+    let seg = WALK_SEGMENT;
+    // Inside the window, so that every cell is a propeller cell at a low percentile.
+    let t0 = p.window_start + 1;
+    // Bursts of `on` ONs closed by `off` OFFs, `step` µs apart.
+    let bursts = |cell: u32, on: u32, off: u32, n: u32, step: u32| -> Vec<JobEvent> {
+        (0..n).map(|j| ev(t0 + j * step, cell, ((j % (on + off)) < on) as u32)).collect()
+    };
+    let alternating: Vec<JobEvent> = (0..3 * seg + 17).map(|j| ev(t0 + j * 3, 1, j % 2)).collect();
+    let long_bursts = bursts(2, 5000, 3, 3 * seg, 1);
+    let long_offs = bursts(3, 7, 6000, 4 * seg, 2);
+    // Equal times in pairs, so a cut falls between two events of one time.
+    let equal_times: Vec<JobEvent> = (0..2 * seg + 9).map(|j| ev(t0 + (j / 2) * 5, 4, (j / 3) % 2)).collect();
+    let cells = merged(vec![alternating, long_bursts, long_offs, equal_times, wave(5, 1, 900, 200)]);
+    for percentile in [1, 50, 90] {
+        let p = StageParams { percentile, ..p };
+        let b = batch(p, vec![(0, 0, 3, 2, cells.clone()), (40, 40, 4, 4, wave(6, 3, 1100, 300))]);
+        assert_stages_equal(g, &b, percentile.min(60), 2);
+        let out = g.debug_outputs(&b, Some(50), None).expect("gpu stages");
+        assert_eq!(out.too_long, vec![0, 0], "percentile {percentile}: no walk back passes WALK_LIMIT");
+    }
+    // An OFF run longer than WALK_LIMIT between two ONs, crossing cuts.
+    let run = WALK_LIMIT + 8000;
+    let mut flagged: Vec<JobEvent> = vec![ev(t0, 0, 1)];
+    flagged.extend((0..run).map(|j| ev(t0 + 1 + j, 0, 0)));
+    flagged.extend((0..100).map(|j| ev(t0 + run + 10 + 7 * j, 0, (j + 1) % 2)));
+    let b = batch(p, vec![(0, 0, 1, 1, flagged), (5, 5, 3, 3, wave(4, 1, 1000, 100))]);
+    let out = g.debug_outputs(&b, Some(50), None).expect("gpu stages");
+    assert_eq!(out.too_long, vec![1, 0], "the 40 000-OFF run is flagged");
+    for method in [RpmMethod::Paper, RpmMethod::Refined] {
+        let cfg = RpmConfig::default();
+        g.reset_timings();
+        assert_eq!(CpuStages.process(&b, &cfg, method).unwrap(), g.process(&b, &cfg, method).unwrap(), "{method:?}: flagged job");
+        assert_eq!(g.timings().cpu_fallback_jobs, 1, "{method:?}: the flagged job is rerun on the CPU");
     }
 }

@@ -18,9 +18,13 @@ pub const ITEMS: u32 = 16;
 /// Items one workgroup takes in the tiled kernels: event slots of the sort, elements of the
 /// scan, map cells of the threshold.
 pub const TILE: u32 = WG * ITEMS;
+/// The cell walks cut `sorted` every this many events: no invocation walks more forward, so a
+/// long cell is walked by many invocations at once.
+pub const WALK_SEGMENT: u32 = 4096;
 /// Software adapters bound the loop iterations of one invocation (llvmpipe stops loops after
-/// 65 535 iterations in all), so the per-cell walks stop at this many events and flag the job,
-/// which the host then runs on the CPU.
+/// 65 535 iterations in all), so a walk back to rebuild a piece's start state stops at this
+/// many events and flags the job, which the host then runs on the CPU (a cell with more than
+/// this many OFF events in a row, or bursts as long).
 pub const WALK_LIMIT: u32 = 32_768;
 /// "No rotor" in the rotor labels (the host's [`crate::rpm::rotors::NONE`]).
 pub const NO_ROTOR: u32 = crate::rpm::rotors::NONE as u32;
@@ -35,10 +39,11 @@ pub const SELECT_HIST_WORDS: u32 = 2 * WG;
 pub const SELECT_ROUNDS: u32 = 4;
 
 /// The constants the prelude declares, in its order.
-pub const CONSTANTS: [(&str, u32); 9] = [
+pub const CONSTANTS: [(&str, u32); 10] = [
     ("WG", WG),
     ("ITEMS", ITEMS),
     ("TILE", TILE),
+    ("WALK_SEGMENT", WALK_SEGMENT),
     ("WALK_LIMIT", WALK_LIMIT),
     ("NO_ROTOR", NO_ROTOR),
     ("NO_OUTPUT", NO_OUTPUT),
@@ -103,8 +108,9 @@ gpu_struct! {
         pub scan_blocks: u32,
         /// Select: the radix round.
         pub round: u32,
+        /// Cell walks: 0 walks each cell's first piece, 1 the pieces that start at a cut.
+        pub walk_cuts: u32,
         pub _pad0: u32,
-        pub _pad1: u32,
     }
 }
 
@@ -204,7 +210,7 @@ bindings! {
     /// The refined method's intervals, in the job's event region, `vec4(index of the closing
     /// OFF, c2, d2, local cell)`.
     INTERVALS = 12 "intervals" "vec4<u32>";
-    /// Per job: 1 when a cell had more than [`WALK_LIMIT`] events.
+    /// Per job: 1 when a walk back went past [`WALK_LIMIT`] events.
     TOO_LONG = 13 "too_long" "u32";
     /// The sort's (local cell, slot) pairs: a pass reads one buffer and writes the other.
     PAIRS_IN = 14 "pairs_in" "vec2<u32>";

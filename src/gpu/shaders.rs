@@ -6,18 +6,28 @@ use super::interface::{self as i, Access::*, EntryPoint};
 
 /// Shared helpers (invocation ids, job lookups, the workgroup scan), after the prelude.
 pub const COMMON: &str = include_str!("../../shaders/common.wgsl");
+/// The cell walks' pieces and start states, after [`COMMON`] in the stages that walk cells.
+pub const CELL_WALK: &str = include_str!("../../shaders/cell_walk.wgsl");
+
+/// The shared files, by name.
+pub const SHARED: [(&str, &str); 2] = [("common.wgsl", COMMON), ("cell_walk.wgsl", CELL_WALK)];
 
 /// One compute stage: its file, its source (without prelude and [`COMMON`]) and its entry points.
 #[derive(Clone, Copy, Debug)]
 pub struct Stage {
     pub file: &'static str,
     pub source: &'static str,
+    /// Shared files placed between [`COMMON`] and the stage.
+    pub includes: &'static [&'static str],
     pub entry_points: &'static [EntryPoint],
 }
 
 macro_rules! stage {
     ($file:literal, [$($entry:expr),+ $(,)?]) => {
-        Stage { file: $file, source: include_str!(concat!("../../shaders/", $file)), entry_points: &[$($entry),+] }
+        stage!($file, includes [], [$($entry),+])
+    };
+    ($file:literal, includes [$($inc:expr),*], [$($entry:expr),+ $(,)?]) => {
+        Stage { file: $file, source: include_str!(concat!("../../shaders/", $file)), includes: &[$($inc),*], entry_points: &[$($entry),+] }
     };
 }
 
@@ -75,22 +85,23 @@ pub const THRESHOLD: Stage = stage!("threshold.wgsl", [
     },
 ]);
 
-pub const PERIOD_HIST: Stage = stage!("period_hist.wgsl", [
+pub const PERIOD_HIST: Stage = stage!("period_hist.wgsl", includes [CELL_WALK], [
     EntryPoint {
         name: "period_hist",
-        uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::FREQ, Read), (i::OFFSETS, Read), (i::SORTED, Read), (i::THR, Read), (i::HIST, Atomic), (i::TOO_LONG, Atomic)],
+        uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::PASS, Uniform), (i::FREQ, Read), (i::OFFSETS, Read), (i::SORTED, Read), (i::THR, Read), (i::HIST, Atomic), (i::TOO_LONG, Atomic)],
     },
     EntryPoint {
         name: "rotor_hist",
-        uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::OFFSETS, Read), (i::SORTED, Read), (i::HIST, Atomic), (i::LABELS, Read), (i::ROTOR_BASE, Read), (i::TOO_LONG, Atomic)],
+        uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::PASS, Uniform), (i::OFFSETS, Read), (i::SORTED, Read), (i::HIST, Atomic), (i::LABELS, Read), (i::ROTOR_BASE, Read), (i::TOO_LONG, Atomic)],
     },
 ]);
 
-pub const BURST_INTERVALS: Stage = stage!("burst_intervals.wgsl", [EntryPoint {
+pub const BURST_INTERVALS: Stage = stage!("burst_intervals.wgsl", includes [CELL_WALK], [EntryPoint {
     name: "burst_intervals",
     uses: &[
         (i::BATCH, Uniform),
         (i::JOBS, Read),
+        (i::PASS, Uniform),
         (i::FREQ, Read),
         (i::OFFSETS, Read),
         (i::SORTED, Read),
@@ -107,7 +118,13 @@ pub const STAGES: [Stage; 6] = [FREQ_MAP, SCAN, PIXEL_SORT, THRESHOLD, PERIOD_HI
 impl Stage {
     /// The full source handed to the shader compiler.
     pub fn full_source(&self) -> String {
-        format!("{}\n{COMMON}\n{}", i::prelude(self.entry_points), self.source)
+        let mut s = format!("{}\n{COMMON}\n", i::prelude(self.entry_points));
+        for inc in self.includes {
+            s.push_str(inc);
+            s.push('\n');
+        }
+        s.push_str(self.source);
+        s
     }
 
     /// The entry point called `name`.

@@ -25,7 +25,7 @@
 
 use super::bindings::Table;
 use super::device::{describe, GpuDevice, Need};
-use super::interface::{self as iface, Batch, Pass, SortTile, NO_OUTPUT, SELECT_HIST_WORDS, SELECT_ROUNDS, SELECT_STATE_WORDS, TILE, WG};
+use super::interface::{self as iface, Batch, Pass, SortTile, NO_OUTPUT, WALK_SEGMENT, SELECT_HIST_WORDS, SELECT_ROUNDS, SELECT_STATE_WORDS, TILE, WG};
 use super::kernels::{Kernel, KernelWork, Pipelines};
 use super::pool::{padded, Pool, UNIFORM_STRIDE};
 use super::readback::{read_back, Part, Readback};
@@ -310,6 +310,16 @@ impl GpuStages {
         Ok(Step { kernel, group, grid: grid(grid_of), work: KernelWork { dispatches: 1, workgroups: grid_of, items, longest_chain: chain } })
     }
 
+    /// A cell walk's two dispatches: one invocation per cell for each cell's first piece
+    /// (`cells`), one per cut of `sorted` for the pieces that start inside a cell (`cuts`).
+    fn walk_steps(&self, kernel: Kernel, cells: &Table, cuts: &Table, n_cells: u64, n_events: u64, chain: u64) -> Result<[Step; 2]> {
+        let n_cuts = n_events.saturating_sub(1) / WALK_SEGMENT as u64;
+        Ok([
+            self.step(kernel, cells, n_cells.div_ceil(WG as u64), n_cells, chain)?,
+            self.step(kernel, cuts, n_cuts.div_ceil(WG as u64), n_cuts, chain)?,
+        ])
+    }
+
     /// Record `steps` into one submission (or, profiling, one each, waited for and timed) and
     /// return the compute time.
     fn run_steps(&self, enc: wgpu::CommandEncoder, steps: &[Step]) -> Result<Duration> {
@@ -408,6 +418,8 @@ impl GpuStages {
             })
             .collect();
         let rounds: Vec<u64> = (0..SELECT_ROUNDS).map(|round| pass_of(Pass { round, ..Pass::default() })).collect();
+        let walks = [pass_of(Pass::default()), pass_of(Pass { walk_cuts: 1, ..Pass::default() })];
+        let total_events = valid_events(jobs);
 
         let (map_b, off_b, ev_b) = (u32s(map_len), u32s(2 * map_len), 8 * n as u64);
         let (thr_b, hist_b) = (16 * n_jobs as u64, u32s(n_jobs * bins));
@@ -506,12 +518,11 @@ impl GpuStages {
                 steps.push(self.step(Kernel::ThresholdHist, &t, n_ct, cells, items)?);
                 steps.push(self.step(Kernel::ThresholdSelect, &t, n_jobs as u64, n_jobs as u64 * WG as u64, 1)?);
             }
-            let chain = if self.profiling() { longest_cell(jobs, events) } else { 0 };
-            steps.push(self.step(Kernel::PeriodHist, &t, cells.div_ceil(WG as u64), cells, chain)?);
-            if want.refined.is_some() {
+            let chain = if self.profiling() { longest_piece(jobs, events) } else { 0 };
+            let t_refined = t.with(iface::THR, thr_r, thr_b);
+            for (kernel, t) in std::iter::once((Kernel::PeriodHist, t)).chain(want.refined.map(|_| (Kernel::BurstIntervals, t_refined))) {
                 // The refined method's cells are those of its own threshold.
-                let t = t.with(iface::THR, thr_r, thr_b);
-                steps.push(self.step(Kernel::BurstIntervals, &t, cells.div_ceil(WG as u64), cells, chain)?);
+                steps.extend(self.walk_steps(kernel, &with_pass(t, walks[0]), &with_pass(t, walks[1]), cells, total_events, chain)?);
             }
             let mut enc = device.create_command_encoder(&Default::default());
             for (buf, bytes) in [(freq, map_b), (offsets, off_b), (state, state_b), (shist, shist_b), (hist, hist_b), (icount, u32s(n_jobs)), (too_long, u32s(n_jobs))] {
@@ -556,7 +567,8 @@ impl GpuStages {
 
     /// Per (job, rotor) histograms of a group whose stages just ran (its sorted events and
     /// offsets are still on the device). `labels` covers the group's map cells ([`NONE`]: none).
-    fn pass_rotors(&self, pool: &mut Pool, n_jobs: usize, n_events: usize, params: &StageParams, labels: &[u32], rotor_base: &[u32], n_rotors: usize) -> Result<(Vec<u32>, Vec<u32>)> {
+    #[allow(clippy::too_many_arguments)] // the group's sizes and its rotor layout
+    fn pass_rotors(&self, pool: &mut Pool, n_jobs: usize, n_events: usize, n_events_valid: u64, params: &StageParams, labels: &[u32], rotor_base: &[u32], n_rotors: usize) -> Result<(Vec<u32>, Vec<u32>)> {
         let (device, queue) = (&self.dev.device, &self.dev.queue);
         let cap = self.binding_cap();
         let map_len = labels.len();
@@ -586,8 +598,14 @@ impl GpuStages {
             .with(iface::LABELS, lab, u32s(map_len))
             .with(iface::ROTOR_BASE, base, u32s(n_jobs))
             .with(iface::TOO_LONG, too_long, u32s(n_jobs));
-        let cells = map_len as u64;
-        let steps = [self.step(Kernel::RotorHist, &table, cells.div_ceil(WG as u64), cells, 0)?];
+        // This pass's own walk parameters, over the stage pass's (which has finished).
+        let upass = pool.passes.get(device, 2 * UNIFORM_STRIDE, cap);
+        for (k, walk_cuts) in [0u32, 1].into_iter().enumerate() {
+            queue.write_buffer(upass, k as u64 * UNIFORM_STRIDE, bytemuck::bytes_of(&Pass { walk_cuts, ..Pass::default() }));
+        }
+        let table = table.with(iface::BATCH, ubatch, 48);
+        let on_pass = |k: u64| table.at(iface::PASS, upass, k * UNIFORM_STRIDE, 48);
+        let steps = self.walk_steps(Kernel::RotorHist, &on_pass(0), &on_pass(1), map_len as u64, n_events_valid, 0)?;
         let mut enc = device.create_command_encoder(&Default::default());
         enc.clear_buffer(hist, 0, Some(padded(hist_b)));
         let compute = self.run_steps(enc, &steps)?;
@@ -692,6 +710,7 @@ impl GpuStages {
                     &mut pool,
                     jobs.len(),
                     events.len(),
+                    valid_events(&jobs),
                     &batch.params,
                     &labels,
                     &base,
@@ -799,7 +818,7 @@ impl GpuStages {
             let splits: Vec<Option<RotorSplit>> = splits.iter().cloned().map(Some).collect();
             let (labels, base, total) = Self::rotor_layout(&jobs, &splits);
             let (hist, flags) = self.scoped("running the rotor histograms", || {
-                self.pass_rotors(&mut pool, jobs.len(), events.len(), &batch.params, &labels, &base, total)
+                self.pass_rotors(&mut pool, jobs.len(), events.len(), valid_events(&jobs), &batch.params, &labels, &base, total)
             })?;
             out.rotor_hist = Some(hist);
             for (a, b) in out.too_long.iter_mut().zip(flags) {
@@ -853,6 +872,11 @@ fn job_intervals(jobs: &[JobDesc], got: &mut Readback) -> Result<Vec<Vec<Interva
         .collect()
 }
 
+/// The events of a group's jobs (the slots between them left out).
+fn valid_events(jobs: &[JobDesc]) -> u64 {
+    jobs.iter().map(|d| d.event_count as u64).sum()
+}
+
 /// The sort's work list: TILE events of one job per tile, each job's tiles together.
 fn sort_tiles(jobs: &[JobDesc]) -> Vec<SortTile> {
     let (mut out, mut compact_base) = (Vec::new(), 0u32);
@@ -865,8 +889,9 @@ fn sort_tiles(jobs: &[JobDesc]) -> Vec<SortTile> {
     out
 }
 
-/// The most events of one cell in any job: the cell walks' longest serial chain.
-fn longest_cell(jobs: &[JobDesc], events: &[JobEvent]) -> u64 {
+/// The cell walks' longest serial chain: the most events of one cell in any job, cut at
+/// [`WALK_SEGMENT`] (the walk back to a piece's start state comes on top, a few events).
+fn longest_piece(jobs: &[JobDesc], events: &[JobEvent]) -> u64 {
     let (mut counts, mut best) = (Vec::new(), 0u32);
     for d in jobs {
         counts.clear();
@@ -877,7 +902,7 @@ fn longest_cell(jobs: &[JobDesc], events: &[JobEvent]) -> u64 {
             best = best.max(*c);
         }
     }
-    best as u64
+    best.min(WALK_SEGMENT) as u64
 }
 
 /// `groups` workgroups as a grid `(x, y)` with `x ≤ 65 535` (the kernels index them as

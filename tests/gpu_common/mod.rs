@@ -221,6 +221,6 @@ pub fn assert_stages_equal(gpu: &GpuStages, b: &JobBatch, refined_percentile: u3
         );
         rotor_at += n;
         let longest = (0..d.pixels()).map(|k| c.end[k] - c.start[k]).max().unwrap_or(0);
-        assert!(g.too_long[i] == 0 || longest > 32_768, "spurious too-long flag, {what} (longest cell {longest} events)");
+        assert!(g.too_long[i] == 0 || longest > rotorcast::gpu::interface::WALK_LIMIT, "spurious too-long flag, {what} (longest cell {longest} events)");
     }
 }

@@ -1,0 +1,140 @@
+// Shared by the cell walks (`period_hist.wgsl`, `burst_intervals.wgsl`), after `common.wgsl`:
+// which piece of which cell an invocation walks, and the walk states the events before a piece
+// leave. A cell's events lie at `offsets[c] .. offsets[map_len + c]` of `sorted`, in time and
+// file order. `sorted` is cut every WALK_SEGMENT events: the invocation of cell `c` walks the
+// cell's first piece (up to the first cut after its start), and the invocation of cut `k`
+// (a second dispatch, `walk_cuts` set) walks the piece that starts at cut `k` inside a cell.
+// So no invocation walks more than WALK_SEGMENT events forward, however long a cell is. The
+// state at a piece's start is rebuilt by walking back to the events that set it (the last ON,
+// the last bursts): a few events in a real cell; a cell whose events walk back more than
+// WALK_LIMIT flags its job, which the host then runs on the CPU.
+
+struct Piece {
+    cell: u32,
+    q0: u32,
+    q1: u32,
+    valid: bool,
+}
+
+// The last cell whose events start at or before sorted position `q` (the cell holding `q`).
+fn cell_at(q: u32) -> u32 {
+    var lo = 0u;
+    var hi = batch.map_len;
+    while (hi - lo > 1u) {
+        let mid = (lo + hi) / 2u;
+        if (offsets[mid] <= q) { lo = mid; } else { hi = mid; }
+    }
+    return lo;
+}
+
+fn piece_of(i: u32) -> Piece {
+    if (pass_params.walk_cuts == 0u) {
+        if (i >= batch.map_len) {
+            return Piece(0u, 0u, 0u, false);
+        }
+        let start = offsets[i];
+        let end = offsets[batch.map_len + i];
+        return Piece(i, start, min(end, (start / WALK_SEGMENT + 1u) * WALK_SEGMENT), start < end);
+    }
+    if (batch.map_len == 0u) {
+        return Piece(0u, 0u, 0u, false);
+    }
+    let total = offsets[2u * batch.map_len - 1u];
+    let cut = (i + 1u) * WALK_SEGMENT;
+    if (cut >= total) {
+        return Piece(0u, 0u, 0u, false);
+    }
+    let c = cell_at(cut);
+    // A cut at a cell's start is that cell's first piece.
+    let end = offsets[batch.map_len + c];
+    return Piece(c, cut, min(end, cut + WALK_SEGMENT), offsets[c] < cut);
+}
+
+// The period walk's state before `q0` in cell `c`: the last ON's time (0: none), whether an
+// OFF later than it came since, and whether the walk back stayed within WALK_LIMIT.
+struct PeriodState {
+    on: u32,
+    off_since: bool,
+    ok: bool,
+}
+
+fn period_state(c: u32, q0: u32) -> PeriodState {
+    let start = offsets[c];
+    var latest_off = 0u;
+    var seen_off = false;
+    var q = q0;
+    var steps = 0u;
+    while (q > start) {
+        if (steps == WALK_LIMIT) {
+            return PeriodState(0u, false, false);
+        }
+        q -= 1u;
+        steps += 1u;
+        let e = sorted[q];
+        if ((e.y & 1u) == 1u) {
+            return PeriodState(e.x, seen_off && latest_off > e.x, true);
+        }
+        latest_off = max(latest_off, e.x);
+        seen_off = true;
+    }
+    return PeriodState(0u, false, true);
+}
+
+// The burst walk's state before `q0` in cell `c`: the open burst's first and last ON (first 0:
+// none open), twice the centre of the last closed burst (0: none), and whether the walk back
+// stayed within WALK_LIMIT. A burst is a run of ONs; the OFF after it closes it.
+struct BurstState {
+    first: u32,
+    last: u32,
+    prev2: u32,
+    ok: bool,
+}
+
+fn burst_state(c: u32, q0: u32) -> BurstState {
+    let start = offsets[c];
+    var s = BurstState(0u, 0u, 0u, true);
+    var q = q0;
+    var steps = 0u;
+    // The ONs right before q0 are the open burst.
+    while (q > start) {
+        if (steps == WALK_LIMIT) {
+            s.ok = false;
+            return s;
+        }
+        let e = sorted[q - 1u];
+        if ((e.y & 1u) == 0u) {
+            break;
+        }
+        if (s.last == 0u) {
+            s.last = e.x;
+        }
+        s.first = e.x;
+        q -= 1u;
+        steps += 1u;
+    }
+    // Before them: OFFs (only the first after a burst closed it), then the last closed burst.
+    var closed_last = 0u;
+    var closed_first = 0u;
+    while (q > start) {
+        if (steps == WALK_LIMIT) {
+            s.ok = false;
+            return s;
+        }
+        let e = sorted[q - 1u];
+        let on = (e.y & 1u) == 1u;
+        if (on) {
+            if (closed_last == 0u) {
+                closed_last = e.x;
+            }
+            closed_first = e.x;
+        } else if (closed_last != 0u) {
+            break;
+        }
+        q -= 1u;
+        steps += 1u;
+    }
+    if (closed_last != 0u) {
+        s.prev2 = closed_first + closed_last;
+    }
+    return s;
+}
