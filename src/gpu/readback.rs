@@ -38,13 +38,22 @@ impl Readback {
     }
 }
 
-/// Copy `parts` (what, buffer, bytes) into the staging buffer, map it, and return them.
-pub fn read_back(dev: &GpuDevice, staging: &mut Slot, parts: &[(Part, &wgpu::Buffer, u64)]) -> Result<(Readback, Duration)> {
+/// How long a read-back waited for the device (the work recorded before it included) and how
+/// long it took to copy the mapped results out.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ReadbackTimes {
+    pub wait: Duration,
+    pub copy_out: Duration,
+}
+
+/// Append copies of `parts` (what, buffer, bytes) into the staging buffer to `enc` (which may
+/// hold the group's dispatches: one submission and one wait for both), submit, map, and
+/// return them.
+pub fn read_back(dev: &GpuDevice, staging: &mut Slot, mut enc: wgpu::CommandEncoder, parts: &[(Part, &wgpu::Buffer, u64)]) -> Result<(Readback, ReadbackTimes)> {
     let t = Instant::now();
     let align = |b: u64| b.div_ceil(256) * 256;
     let total: u64 = parts.iter().map(|&(_, _, b)| align(b)).sum();
     let staging = staging.get(&dev.device, total, dev.limits.max_buffer_size);
-    let mut enc = dev.device.create_command_encoder(&Default::default());
     let mut at = 0;
     for &(_, buf, bytes) in parts {
         if bytes > 0 {
@@ -62,6 +71,8 @@ pub fn read_back(dev: &GpuDevice, staging: &mut Slot, parts: &[(Part, &wgpu::Buf
     rx.recv()
         .map_err(|_| Error::Runtime("gpu: the read-back mapping never completed".into()))?
         .map_err(|e| Error::Runtime(format!("gpu: mapping the read-back buffer on {}: {e}", describe(&dev.info))))?;
+    let wait = t.elapsed();
+    let t = Instant::now();
     let mut out = Readback::default();
     {
         let view = slice.get_mapped_range().map_err(|e| Error::Runtime(format!("gpu: reading the mapped buffer: {e}")))?;
@@ -72,5 +83,5 @@ pub fn read_back(dev: &GpuDevice, staging: &mut Slot, parts: &[(Part, &wgpu::Buf
         }
     }
     staging.unmap();
-    Ok((out, t.elapsed()))
+    Ok((out, ReadbackTimes { wait, copy_out: t.elapsed() }))
 }

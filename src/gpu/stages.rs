@@ -18,10 +18,12 @@
 //! | threshold | `threshold_stats`, then 4 × (`threshold_hist`, `threshold_select`) | one per [`TILE`] cells of a job; one per job |
 //! | histograms | `period_hist` (`rotor_hist` in a second round), `burst_intervals` | one invocation per cell |
 //!
-//! One copy then moves the results into a staging buffer that is mapped and read. With
+//! The copies of the results into a staging buffer go in the same submission, which the host
+//! waits for once (profiling waits for each kernel instead, to time it). With
 //! `--per-rotor` the rotor labels (k-means on the CPU, from the read-back map) go up and
-//! `rotor_hist` runs in a second round. The host clock around each wait gives the upload /
-//! compute / readback split of [`GpuTimings`].
+//! `rotor_hist` runs in a second round. [`GpuTimings`] splits the host's time into upload
+//! (queueing the writes), compute (the wait for the dispatches and copies) and readback
+//! (copying the mapped results out).
 
 use super::bindings::Table;
 use super::device::{describe, GpuDevice, Need};
@@ -320,9 +322,20 @@ impl GpuStages {
         ])
     }
 
-    /// Record `steps` into one submission (or, profiling, one each, waited for and timed) and
-    /// return the compute time.
-    fn run_steps(&self, enc: wgpu::CommandEncoder, steps: &[Step]) -> Result<Duration> {
+    /// The host time of a group's uploads since `t`. Uploads are queued with the group's work
+    /// and need no wait of their own; profiling waits for them, to time them apart.
+    fn upload_time(&self, t: Instant) -> Result<Duration> {
+        if self.profiling() {
+            self.dev.queue.submit([]);
+            self.dev.wait()?;
+        }
+        Ok(t.elapsed())
+    }
+
+    /// Record `steps` into `enc`, which the read-back submits with its copies (one wait for
+    /// both); profiling, submit each step alone, wait for it and time it, and hand back a fresh
+    /// encoder and the compute time.
+    fn run_steps(&self, enc: wgpu::CommandEncoder, steps: &[Step]) -> Result<(wgpu::CommandEncoder, Duration)> {
         let record = |enc: &mut wgpu::CommandEncoder, steps: &[Step]| {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("rpm stages"), timestamp_writes: None });
             for s in steps {
@@ -350,12 +363,11 @@ impl GpuStages {
                 total += dt;
                 self.add_timings(|t| t.kernels[s.kernel as usize] += dt);
             }
-            Ok(total)
+            Ok((self.dev.device.create_command_encoder(&Default::default()), total))
         } else {
             let mut enc = enc;
             record(&mut enc, steps);
-            queue.submit([enc.finish()]);
-            self.wait_timed()
+            Ok((enc, Duration::ZERO))
         }
     }
 
@@ -449,6 +461,7 @@ impl GpuStages {
         let intervals = pool.intervals.get(device, iv_b, cap);
         let too_long = pool.too_long.get(device, u32s(n_jobs), cap);
 
+        let t_upload = Instant::now();
         let upload = {
             queue.write_buffer(ubatch, 0, bytemuck::bytes_of(&batch));
             for (k, p) in passes.iter().enumerate() {
@@ -464,10 +477,9 @@ impl GpuStages {
             if !sort_tiles.is_empty() {
                 queue.write_buffer(sort_tiles_buf, 0, bytemuck::cast_slice(&sort_tiles));
             }
-            queue.submit([]);
             let bytes = 48 + passes.len() as u64 * 48 + 32 * n_jobs as u64 + ev_b + tiles_b + sort_tiles_b;
             self.add_timings(|t| t.upload_bytes += bytes);
-            self.wait_timed()?
+            self.upload_time(t_upload)?
         };
 
         let compute = {
@@ -530,6 +542,7 @@ impl GpuStages {
             }
             self.run_steps(enc, &steps)?
         };
+        let (enc, compute) = compute;
 
         let mut parts: Vec<(Part, &wgpu::Buffer, u64)> = vec![(Part::Thr, thr_a, thr_b), (Part::Hist, hist, hist_b), (Part::TooLong, too_long, u32s(n_jobs))];
         if want.map {
@@ -541,11 +554,11 @@ impl GpuStages {
         if want.refined.is_some() {
             parts.extend([(Part::ThrRefined, thr_r, thr_b), (Part::IntervalCount, icount, u32s(n_jobs)), (Part::Intervals, intervals, iv_b)]);
         }
-        let (mut got, readback) = read_back(&self.dev, &mut pool.staging, &parts)?;
+        let (mut got, times) = read_back(&self.dev, &mut pool.staging, enc, &parts)?;
         self.add_timings(|t| {
             t.upload += upload;
-            t.compute += compute;
-            t.readback += readback;
+            t.compute += compute + times.wait;
+            t.readback += times.copy_out;
             t.groups += 1;
             t.jobs += n_jobs as u64;
             t.events += n as u64;
@@ -580,10 +593,8 @@ impl GpuStages {
         let too_long = pool.too_long.get(device, u32s(n_jobs), cap);
         queue.write_buffer(lab, 0, bytemuck::cast_slice(labels));
         queue.write_buffer(base, 0, bytemuck::cast_slice(rotor_base));
-        queue.submit([]);
-        self.dev.wait()?;
         self.add_timings(|t| t.upload_bytes += u32s(map_len) + u32s(n_jobs));
-        let upload = t.elapsed();
+        let upload = self.upload_time(t)?;
         let ubatch = pool.batch.get(device, 48, cap);
         let jobs_buf = pool.jobs.get(device, 32 * n_jobs as u64, cap);
         let offsets = pool.offsets.get(device, u32s(2 * map_len), cap);
@@ -608,13 +619,13 @@ impl GpuStages {
         let steps = self.walk_steps(Kernel::RotorHist, &on_pass(0), &on_pass(1), map_len as u64, n_events_valid, 0)?;
         let mut enc = device.create_command_encoder(&Default::default());
         enc.clear_buffer(hist, 0, Some(padded(hist_b)));
-        let compute = self.run_steps(enc, &steps)?;
+        let (enc, compute) = self.run_steps(enc, &steps)?;
         // The flags still hold the stage pass's, so this is their union.
-        let (mut got, readback) = read_back(&self.dev, &mut pool.staging, &[(Part::RotorHist, hist, hist_b), (Part::TooLong, too_long, u32s(n_jobs))])?;
+        let (mut got, times) = read_back(&self.dev, &mut pool.staging, enc, &[(Part::RotorHist, hist, hist_b), (Part::TooLong, too_long, u32s(n_jobs))])?;
         self.add_timings(|t| {
             t.upload += upload;
-            t.compute += compute;
-            t.readback += readback;
+            t.compute += compute + times.wait;
+            t.readback += times.copy_out;
         });
         Ok((got.take(Part::RotorHist)?, got.take(Part::TooLong)?))
     }
