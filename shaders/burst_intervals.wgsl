@@ -5,7 +5,9 @@
 // in `W` (`c2 > 2·w0`) and `0 < d2 < 2·range`. Each invocation walks one piece of one cell
 // (`cell_walk.wgsl`); each interval goes to its job's region (`event_offset + slot`) as
 // `vec4(index of the closing OFF in the job, c2, d2, local cell)`, and the host orders a job's
-// intervals by that index, which is the CPU walk's order.
+// intervals by that index, which is the CPU walk's order. `compact_intervals` then moves each
+// job's intervals to its start in `intervals_compact` (from a scan of the counts), so the host
+// reads back only the intervals, not every slot.
 
 @compute @workgroup_size(WG)
 fn burst_intervals(
@@ -53,5 +55,23 @@ fn burst_intervals(
             prev2 = c2;
             first = 0u;
         }
+    }
+}
+
+@compute @workgroup_size(WG)
+fn compact_intervals(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let i = linear_id(wid, nwg, lid);
+    if (i >= batch.n_events) {
+        return;
+    }
+    let j = job_of_event(i);
+    let job = jobs[j];
+    let k = i - job.event_offset;
+    if (k < job.event_count && k < atomicLoad(&interval_count[j])) {
+        intervals_compact[atomicLoad(&interval_count[batch.n_jobs + j]) + k] = intervals[i];
     }
 }

@@ -206,6 +206,8 @@ bindings! {
     /// Rotor label per map cell ([`NO_ROTOR`] for none) and each job's first rotor histogram.
     LABELS = 9 "labels" "u32";
     ROTOR_BASE = 10 "rotor_base" "u32";
+    /// Per job the refined intervals' count, then (after a scan) where the job's intervals
+    /// start in `intervals_compact`.
     INTERVAL_COUNT = 11 "interval_count" "u32";
     /// The refined method's intervals, in the job's event region, `vec4(index of the closing
     /// OFF, c2, d2, local cell)`.
@@ -227,6 +229,8 @@ bindings! {
     SELECT_HIST = 21 "select_hist" "u32";
     /// Per job `[|A|, τ, |P|, ΣF]` of the refined percentile, written by the select.
     THR_REFINED = 22 "thr_refined" "vec4<u32>";
+    /// The refined intervals job after job, without the unused slots: what is read back.
+    INTERVALS_COMPACT = 24 "intervals_compact" "vec4<u32>";
 }
 
 /// The bindings an entry point uses, and how.

@@ -22,10 +22,11 @@ pub enum Kernel {
     PeriodHist,
     RotorHist,
     BurstIntervals,
+    CompactIntervals,
 }
 
 impl Kernel {
-    pub const ALL: [Kernel; 12] = [
+    pub const ALL: [Kernel; 13] = [
         Kernel::FreqMap,
         Kernel::ScanReduce,
         Kernel::ScanTop,
@@ -38,6 +39,7 @@ impl Kernel {
         Kernel::PeriodHist,
         Kernel::RotorHist,
         Kernel::BurstIntervals,
+        Kernel::CompactIntervals,
     ];
 
     /// Its stage file and entry point.
@@ -56,6 +58,7 @@ impl Kernel {
             PeriodHist => (shaders::PERIOD_HIST, "period_hist"),
             RotorHist => (shaders::PERIOD_HIST, "rotor_hist"),
             BurstIntervals => (shaders::BURST_INTERVALS, "burst_intervals"),
+            CompactIntervals => (shaders::BURST_INTERVALS, "compact_intervals"),
         }
     }
 

@@ -17,7 +17,7 @@ pub enum Part {
     Sorted,
     ThrRefined,
     IntervalCount,
-    Intervals,
+    IntervalsCompact,
     RotorHist,
 }
 

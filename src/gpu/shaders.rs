@@ -110,6 +110,9 @@ pub const BURST_INTERVALS: Stage = stage!("burst_intervals.wgsl", includes [CELL
         (i::INTERVALS, ReadWrite),
         (i::TOO_LONG, Atomic),
     ],
+}, EntryPoint {
+    name: "compact_intervals",
+    uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::INTERVAL_COUNT, Atomic), (i::INTERVALS, ReadWrite), (i::INTERVALS_COMPACT, ReadWrite)],
 }]);
 
 /// Every stage, in dispatch order.

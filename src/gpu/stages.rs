@@ -30,7 +30,7 @@ use super::device::{describe, GpuDevice, Need};
 use super::interface::{self as iface, Batch, Pass, SortTile, NO_OUTPUT, WALK_SEGMENT, SELECT_HIST_WORDS, SELECT_ROUNDS, SELECT_STATE_WORDS, TILE, WG};
 use super::kernels::{Kernel, KernelWork, Pipelines};
 use super::pool::{padded, Pool, UNIFORM_STRIDE};
-use super::readback::{read_back, Part, Readback};
+use super::readback::{read_back, Part};
 use crate::error::{Error, Result};
 use crate::rpm::cpu::Threshold;
 use crate::rpm::refined::Interval;
@@ -431,6 +431,13 @@ impl GpuStages {
             .collect();
         let rounds: Vec<u64> = (0..SELECT_ROUNDS).map(|round| pass_of(Pass { round, ..Pass::default() })).collect();
         let walks = [pass_of(Pass::default()), pass_of(Pass { walk_cuts: 1, ..Pass::default() })];
+        let scan_intervals = pass_of(Pass {
+            scan_len: n_jobs as u32,
+            scan_dst: n_jobs as u32,
+            scan_end: NO_OUTPUT,
+            scan_blocks: n_jobs.div_ceil(tile) as u32,
+            ..Pass::default()
+        });
         let total_events = valid_events(jobs);
 
         let (map_b, off_b, ev_b) = (u32s(map_len), u32s(2 * map_len), 8 * n as u64);
@@ -457,7 +464,8 @@ impl GpuStages {
         let thr_a = pool.thr.get(device, thr_b, cap);
         let thr_r = pool.thr_refined.get(device, thr_b, cap);
         let hist = pool.hist.get(device, hist_b, cap);
-        let icount = pool.interval_count.get(device, u32s(n_jobs), cap);
+        let icount = pool.interval_count.get(device, u32s(2 * n_jobs), cap);
+        let compact = pool.intervals_compact.get(device, iv_b, cap);
         let intervals = pool.intervals.get(device, iv_b, cap);
         let too_long = pool.too_long.get(device, u32s(n_jobs), cap);
 
@@ -493,7 +501,8 @@ impl GpuStages {
                 .with(iface::THR, thr_a, thr_b)
                 .with(iface::THR_REFINED, thr_r, thr_b)
                 .with(iface::HIST, hist, hist_b)
-                .with(iface::INTERVAL_COUNT, icount, u32s(n_jobs))
+                .with(iface::INTERVAL_COUNT, icount, u32s(2 * n_jobs))
+                .with(iface::INTERVALS_COMPACT, compact, iv_b)
                 .with(iface::INTERVALS, intervals, iv_b)
                 .with(iface::TOO_LONG, too_long, u32s(n_jobs))
                 .with(iface::CELL_TILES, tiles_buf, tiles_b)
@@ -536,8 +545,13 @@ impl GpuStages {
                 // The refined method's cells are those of its own threshold.
                 steps.extend(self.walk_steps(kernel, &with_pass(t, walks[0]), &with_pass(t, walks[1]), cells, total_events, chain)?);
             }
+            if want.refined.is_some() {
+                // Each job's intervals from its start in the compacted buffer: a scan of the counts.
+                scan(&mut steps, icount, u32s(2 * n_jobs), n_jobs as u64, scan_intervals)?;
+                steps.push(self.step(Kernel::CompactIntervals, &t, nn.div_ceil(WG as u64), nn, 1)?);
+            }
             let mut enc = device.create_command_encoder(&Default::default());
-            for (buf, bytes) in [(freq, map_b), (offsets, off_b), (state, state_b), (shist, shist_b), (hist, hist_b), (icount, u32s(n_jobs)), (too_long, u32s(n_jobs))] {
+            for (buf, bytes) in [(freq, map_b), (offsets, off_b), (state, state_b), (shist, shist_b), (hist, hist_b), (icount, u32s(2 * n_jobs)), (too_long, u32s(n_jobs))] {
                 enc.clear_buffer(buf, 0, Some(padded(bytes)));
             }
             self.run_steps(enc, &steps)?
@@ -552,7 +566,7 @@ impl GpuStages {
             parts.extend([(Part::Offsets, offsets, off_b), (Part::Sorted, sorted, ev_b)]);
         }
         if want.refined.is_some() {
-            parts.extend([(Part::ThrRefined, thr_r, thr_b), (Part::IntervalCount, icount, u32s(n_jobs)), (Part::Intervals, intervals, iv_b)]);
+            parts.extend([(Part::ThrRefined, thr_r, thr_b), (Part::IntervalCount, icount, u32s(2 * n_jobs))]);
         }
         let (mut got, times) = read_back(&self.dev, &mut pool.staging, enc, &parts)?;
         self.add_timings(|t| {
@@ -573,7 +587,16 @@ impl GpuStages {
         }
         if want.refined.is_some() {
             out.thr_refined = Some(got.take_quads(Part::ThrRefined)?);
-            out.intervals = Some(job_intervals(jobs, &mut got)?);
+            // Only now is the intervals' total known: a second read-back of just those.
+            let counts = got.take(Part::IntervalCount)?;
+            let total = counts.last().map_or(0, |&base| base as u64 + counts[n_jobs - 1] as u64);
+            let enc = device.create_command_encoder(&Default::default());
+            let (mut more, times) = read_back(&self.dev, &mut pool.staging, enc, &[(Part::IntervalsCompact, compact, 16 * total)])?;
+            self.add_timings(|t| {
+                t.compute += times.wait;
+                t.readback += times.copy_out;
+            });
+            out.intervals = Some(job_intervals(jobs, &counts, &more.take(Part::IntervalsCompact)?)?);
         }
         Ok(out)
     }
@@ -864,17 +887,17 @@ fn job_local_order(jobs: &[JobDesc], map_len: usize, n: usize, offsets: Vec<u32>
     (local, out)
 }
 
-/// Each job's burst intervals from its region of the read-back intervals, in the CPU walk's order.
-fn job_intervals(jobs: &[JobDesc], got: &mut Readback) -> Result<Vec<Vec<Interval>>> {
-    let counts = got.take(Part::IntervalCount)?;
-    let raw = got.take(Part::Intervals)?;
+/// Each job's burst intervals, in the CPU walk's order, from the compacted read-back: `counts`
+/// holds each job's count, then its start.
+fn job_intervals(jobs: &[JobDesc], counts: &[u32], raw: &[u32]) -> Result<Vec<Vec<Interval>>> {
+    let n = jobs.len();
     jobs.iter()
-        .zip(&counts)
-        .map(|(d, &n)| {
-            let at = 4 * d.event_offset as usize;
+        .enumerate()
+        .map(|(k, d)| {
+            let (count, base) = (counts[k] as usize, counts[n + k] as usize);
             // A job has at most one interval per event: more is a broken readback.
-            let region = (n <= d.event_count).then(|| raw.get(at..at + 4 * n as usize)).flatten();
-            let region = region.ok_or_else(|| Error::Runtime(format!("gpu: read back {n} intervals for a job of {} events", d.event_count)))?;
+            let region = (count <= d.event_count as usize).then(|| raw.get(4 * base..4 * (base + count))).flatten();
+            let region = region.ok_or_else(|| Error::Runtime(format!("gpu: read back {count} intervals at {base} for a job of {} events", d.event_count)))?;
             let mut mine: Vec<[u32; 4]> = region.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
             // The closing OFF's index in the job is the CPU walk's emission order.
             mine.sort_unstable_by_key(|iv| iv[0]);
