@@ -58,20 +58,28 @@ fn burst_intervals(
     }
 }
 
+// One workgroup per sort tile (TILE events of one job): the tile's share of its job's intervals.
 @compute @workgroup_size(WG)
 fn compact_intervals(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let i = linear_id(wid, nwg, lid);
-    if (i >= batch.n_events) {
+    let w = group_index(wid, nwg);
+    if (w >= batch.n_sort_tiles) {
         return;
     }
-    let j = job_of_event(i);
-    let job = jobs[j];
-    let k = i - job.event_offset;
-    if (k < job.event_count && k < atomicLoad(&interval_count[j])) {
-        intervals_compact[atomicLoad(&interval_count[batch.n_jobs + j]) + k] = intervals[i];
+    let tile = sort_tiles[w];
+    let count = atomicLoad(&interval_count[tile.job]);
+    if (tile.first >= count) {
+        return;
+    }
+    let base = atomicLoad(&interval_count[batch.n_jobs + tile.job]);
+    let region = jobs[tile.job].event_offset;
+    for (var k = 0u; k < ITEMS; k++) {
+        let i = tile.first + k * WG + lid;
+        if (i < count) {
+            intervals_compact[base + i] = intervals[region + i];
+        }
     }
 }

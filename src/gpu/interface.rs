@@ -85,8 +85,12 @@ gpu_struct! {
         pub n_events: u32,
         /// Map cells of the group (Σ width·height).
         pub map_len: u32,
-        /// Entries of `cell_tiles`.
+        /// Entries of `cell_tiles` and of `sort_tiles`.
         pub n_cell_tiles: u32,
+        pub n_sort_tiles: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+        pub _pad2: u32,
     }
 }
 

@@ -112,7 +112,7 @@ pub const BURST_INTERVALS: Stage = stage!("burst_intervals.wgsl", includes [CELL
     ],
 }, EntryPoint {
     name: "compact_intervals",
-    uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::INTERVAL_COUNT, Atomic), (i::INTERVALS, ReadWrite), (i::INTERVALS_COMPACT, ReadWrite)],
+    uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::INTERVAL_COUNT, Atomic), (i::INTERVALS, ReadWrite), (i::INTERVALS_COMPACT, ReadWrite), (i::SORT_TILES, Read)],
 }]);
 
 /// Every stage, in dispatch order.

@@ -122,6 +122,9 @@ pub const HARDWARE_BATCH_JOBS: usize = 1 << 16;
 /// on the host and about 1 GiB on the device, which every data-centre GPU holds.
 pub const HARDWARE_BATCH_EVENTS: usize = 1 << 24;
 
+const BATCH_BYTES: u64 = std::mem::size_of::<Batch>() as u64;
+const PASS_BYTES: u64 = std::mem::size_of::<Pass>() as u64;
+
 fn u32s(n: usize) -> u64 {
     4 * n as u64
 }
@@ -399,11 +402,14 @@ impl GpuStages {
             n_events: n as u32,
             map_len: map_len as u32,
             n_cell_tiles: cell_tiles.len() as u32,
+            n_sort_tiles: 0,
+            ..Batch::default()
         };
         // The sort: TILE events of one job per workgroup, one pass per 8 bits of the largest
         // cell index of a box.
         let sort_tiles = sort_tiles(jobs);
         let n_tiles = sort_tiles.len();
+        let batch = Batch { n_sort_tiles: n_tiles as u32, ..batch };
         let largest_cell = jobs.iter().filter(|d| d.event_count > 0).map(|d| d.pixels() as u32 - 1).max();
         let sort_passes = largest_cell.map_or(0, |c| bits(c).div_ceil(8).max(1));
         let cell_blocks = map_len.div_ceil(tile);
@@ -447,7 +453,7 @@ impl GpuStages {
         let sort_tiles_b = std::mem::size_of_val(sort_tiles.as_slice()) as u64;
         let iv_b = if want.refined.is_some() { 16 * n as u64 } else { 0 };
         let pass_b = passes.len() as u64 * UNIFORM_STRIDE;
-        let ubatch = pool.batch.get(device, 48, cap);
+        let ubatch = pool.batch.get(device, BATCH_BYTES, cap);
         let upass = pool.passes.get(device, pass_b, cap);
         let jobs_buf = pool.jobs.get(device, 32 * n_jobs as u64, cap);
         let ev_buf = pool.events.get(device, ev_b, cap);
@@ -485,14 +491,14 @@ impl GpuStages {
             if !sort_tiles.is_empty() {
                 queue.write_buffer(sort_tiles_buf, 0, bytemuck::cast_slice(&sort_tiles));
             }
-            let bytes = 48 + passes.len() as u64 * 48 + 32 * n_jobs as u64 + ev_b + tiles_b + sort_tiles_b;
+            let bytes = BATCH_BYTES + passes.len() as u64 * PASS_BYTES + 32 * n_jobs as u64 + ev_b + tiles_b + sort_tiles_b;
             self.add_timings(|t| t.upload_bytes += bytes);
             self.upload_time(t_upload)?
         };
 
         let compute = {
             let t = Table::default()
-                .with(iface::BATCH, ubatch, 48)
+                .with(iface::BATCH, ubatch, BATCH_BYTES)
                 .with(iface::JOBS, jobs_buf, 32 * n_jobs as u64)
                 .with(iface::EVENTS, ev_buf, ev_b)
                 .with(iface::FREQ, freq, map_b)
@@ -511,7 +517,7 @@ impl GpuStages {
                 .with(iface::TILE_COUNTS, tile_counts, counts_b)
                 .with(iface::BLOCK_SUMS, block_sums, sums_b)
                 .with(iface::SORT_TILES, sort_tiles_buf, sort_tiles_b);
-            let with_pass = |t: Table<'b>, k: u64| -> Table<'b> { t.at(iface::PASS, upass, k * UNIFORM_STRIDE, 48) };
+            let with_pass = |t: Table<'b>, k: u64| -> Table<'b> { t.at(iface::PASS, upass, k * UNIFORM_STRIDE, PASS_BYTES) };
             let (nn, cells, items) = (n as u64, map_len as u64, iface::ITEMS as u64);
             let mut steps = vec![self.step(Kernel::FreqMap, &t, nn.div_ceil(WG as u64), nn, 1)?];
             // A scan of `len` elements over `data` with the parameters of pass `k`.
@@ -548,7 +554,7 @@ impl GpuStages {
             if want.refined.is_some() {
                 // Each job's intervals from its start in the compacted buffer: a scan of the counts.
                 scan(&mut steps, icount, u32s(2 * n_jobs), n_jobs as u64, scan_intervals)?;
-                steps.push(self.step(Kernel::CompactIntervals, &t, nn.div_ceil(WG as u64), nn, 1)?);
+                steps.push(self.step(Kernel::CompactIntervals, &t, n_tiles as u64, total_events, items)?);
             }
             let mut enc = device.create_command_encoder(&Default::default());
             for (buf, bytes) in [(freq, map_b), (offsets, off_b), (state, state_b), (shist, shist_b), (hist, hist_b), (icount, u32s(2 * n_jobs)), (too_long, u32s(n_jobs))] {
@@ -618,13 +624,13 @@ impl GpuStages {
         queue.write_buffer(base, 0, bytemuck::cast_slice(rotor_base));
         self.add_timings(|t| t.upload_bytes += u32s(map_len) + u32s(n_jobs));
         let upload = self.upload_time(t)?;
-        let ubatch = pool.batch.get(device, 48, cap);
+        let ubatch = pool.batch.get(device, BATCH_BYTES, cap);
         let jobs_buf = pool.jobs.get(device, 32 * n_jobs as u64, cap);
         let offsets = pool.offsets.get(device, u32s(2 * map_len), cap);
         let ev_b = 8 * n_events as u64;
         let sorted = pool.sorted.get(device, ev_b, cap);
         let table = Table::default()
-            .with(iface::BATCH, ubatch, 48)
+            .with(iface::BATCH, ubatch, BATCH_BYTES)
             .with(iface::JOBS, jobs_buf, 32 * n_jobs as u64)
             .with(iface::OFFSETS, offsets, u32s(2 * map_len))
             .with(iface::SORTED, sorted, ev_b)
@@ -637,8 +643,7 @@ impl GpuStages {
         for (k, walk_cuts) in [0u32, 1].into_iter().enumerate() {
             queue.write_buffer(upass, k as u64 * UNIFORM_STRIDE, bytemuck::bytes_of(&Pass { walk_cuts, ..Pass::default() }));
         }
-        let table = table.with(iface::BATCH, ubatch, 48);
-        let on_pass = |k: u64| table.at(iface::PASS, upass, k * UNIFORM_STRIDE, 48);
+        let on_pass = |k: u64| table.at(iface::PASS, upass, k * UNIFORM_STRIDE, PASS_BYTES);
         let steps = self.walk_steps(Kernel::RotorHist, &on_pass(0), &on_pass(1), map_len as u64, n_events_valid, 0)?;
         let mut enc = device.create_command_encoder(&Default::default());
         enc.clear_buffer(hist, 0, Some(padded(hist_b)));
