@@ -1,0 +1,89 @@
+//! The layout both sides read: a job's row in the job table, its events, and a batch of
+//! finished jobs, laid out for upload as-is to a GPU (`#[repr(C)]`, `bytemuck::Pod`, plain
+//! `u32` fields; `src/gpu/interface.rs` checks the kernels' view of them).
+
+use super::StageParams;
+use crate::fred::annotations::BBox;
+use bytemuck::{Pod, Zeroable};
+
+/// One row of the job table.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct JobDesc {
+    /// Box origin on the sensor (pixels).
+    pub x0: u32,
+    pub y0: u32,
+    /// Box size after rounding outward and clipping; 0 when the box is empty.
+    pub width: u32,
+    pub height: u32,
+    /// This job's events are `events[event_offset .. event_offset + event_count]`.
+    pub event_offset: u32,
+    pub event_count: u32,
+    /// This job's maps (width × height cells) start here in a batch-wide map buffer.
+    pub map_offset: u32,
+    pub _pad: u32,
+}
+
+impl JobDesc {
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+/// One event inside a job.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct JobEvent {
+    /// µs after the job's look-back start `t_k − window − look-back` (so ≥ 1).
+    pub t: u32,
+    /// `(local pixel index << 1) | polarity`, local index `(y − y0) · width + (x − x0)`, ON = 1.
+    pub pixel: u32,
+}
+
+impl JobEvent {
+    #[inline]
+    pub fn index(self) -> usize {
+        (self.pixel >> 1) as usize
+    }
+    #[inline]
+    pub fn is_on(self) -> bool {
+        self.pixel & 1 == 1
+    }
+}
+
+/// What a job is, besides its GPU row.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JobMeta {
+    pub track_id: u32,
+    pub k: i64,
+    /// Frame time `33333·k` µs.
+    pub t_k: i64,
+    /// Blades per propeller for this track's class.
+    pub blades: u32,
+    /// The box as annotated.
+    pub bbox: BBox,
+}
+
+/// A batch of finished jobs, ready for the per-job stages.
+#[derive(Clone, Debug, Default)]
+pub struct JobBatch {
+    pub params: StageParams,
+    pub jobs: Vec<JobDesc>,
+    pub meta: Vec<JobMeta>,
+    pub events: Vec<JobEvent>,
+    /// Cells of the batch-wide map buffer (Σ width·height).
+    pub map_len: usize,
+}
+
+impl JobBatch {
+    pub fn len(&self) -> usize {
+        self.jobs.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.jobs.is_empty()
+    }
+    pub fn job_events(&self, i: usize) -> &[JobEvent] {
+        let j = &self.jobs[i];
+        &self.events[j.event_offset as usize..(j.event_offset + j.event_count) as usize]
+    }
+}
