@@ -272,3 +272,39 @@ fn long_cells_are_walked_in_pieces_and_match_the_cpu() {
         assert_eq!(g.timings().cpu_fallback_jobs, 1, "{method:?}: the flagged job is rerun on the CPU");
     }
 }
+
+/// A batch of 2 100 jobs in one group (boxes from 1×1 to 40×30, empty jobs and empty boxes
+/// among them, gaps between their events): every stage of every job equals the CPU's, and so
+/// do the rows of both methods, with and without rotors.
+#[test]
+fn a_batch_of_more_than_2000_jobs_matches_the_cpu() {
+    use rotorcast::rpm::{BatchStages, CpuStages, RpmMethod};
+    let Some(g) = gpu() else { return };
+    let p = params();
+    let jobs: Vec<_> = (0..2100u32)
+        .map(|k| {
+            let (w, h) = (1 + k % 40, 1 + (k / 7) % 30);
+            let cells = w * h;
+            let events = match k % 11 {
+                0 => vec![],
+                _ => merged((0..1 + k % 5).map(|r| wave((k * 13 + r * 7) % cells, 1 + k % 97 + r, 700 + 37 * ((k + r) % 20), 40 + k % 60)).collect()),
+            };
+            let (w, h) = if k % 29 == 0 { (0, 0) } else { (w, h) };
+            let events = if w == 0 { vec![] } else { events };
+            (k % 1200, (k * 3) % 700, w, h, events)
+        })
+        .collect();
+    let gaps: Vec<usize> = (0..jobs.len()).map(|k| k % 3).collect();
+    let b = with_gaps(batch(p, jobs), &gaps);
+    assert!(b.len() > 2000);
+    assert_stages_equal(g, &b, 60, 3);
+    for method in [RpmMethod::Paper, RpmMethod::Refined] {
+        for per_rotor in [false, true] {
+            let cfg = RpmConfig { per_rotor, ..RpmConfig::default() };
+            g.reset_timings();
+            assert_eq!(CpuStages.process(&b, &cfg, method).unwrap(), g.process(&b, &cfg, method).unwrap(), "{method:?}, per_rotor {per_rotor}");
+            let t = g.timings();
+            assert_eq!((t.groups, t.cpu_fallback_jobs), (1, 0), "{method:?}: one group, all on the GPU");
+        }
+    }
+}
