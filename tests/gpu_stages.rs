@@ -4,7 +4,7 @@
 
 mod gpu_common;
 
-use gpu_common::{assert_stages_equal, batch, gpu, with_gaps};
+use gpu_common::{assert_stages_equal, batch, gpu, own_gpu, with_gaps};
 use proptest::prelude::*;
 use rotorcast::rpm::{JobEvent, RpmConfig, StageParams};
 
@@ -194,7 +194,7 @@ fn split_batches_and_cpu_fallbacks_give_the_cpu_rows() {
             assert!(t.groups >= 3, "{method:?}: {} groups", t.groups);
             assert_eq!(t.cpu_fallback_jobs, 1, "{method:?}: the 1200-event job runs on the CPU");
         }
-        let whole = gpu().unwrap();
+        let whole = own_gpu().unwrap();
         let b = batch(p, vec![(0, 0, 2, 2, long.clone()), (5, 5, 3, 3, wave(4, 1, 1000, 100))]);
         let cfg = RpmConfig::default();
         whole.reset_timings();
@@ -265,6 +265,7 @@ fn long_cells_are_walked_in_pieces_and_match_the_cpu() {
     let b = batch(p, vec![(0, 0, 1, 1, flagged), (5, 5, 3, 3, wave(4, 1, 1000, 100))]);
     let out = g.debug_outputs(&b, Some(50), None).expect("gpu stages");
     assert_eq!(out.too_long, vec![1, 0], "the 40 000-OFF run is flagged");
+    let g = own_gpu().unwrap();
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
         let cfg = RpmConfig::default();
         g.reset_timings();
@@ -298,6 +299,7 @@ fn a_batch_of_more_than_2000_jobs_matches_the_cpu() {
     let b = with_gaps(batch(p, jobs), &gaps);
     assert!(b.len() > 2000);
     assert_stages_equal(g, &b, 60, 3);
+    let g = own_gpu().unwrap();
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
         for per_rotor in [false, true] {
             let cfg = RpmConfig { per_rotor, ..RpmConfig::default() };

@@ -43,6 +43,13 @@ pub fn gpu() -> Option<&'static GpuStages> {
     g.as_ref()
 }
 
+/// Stages of this test's own (on the adapter [`gpu`] found), for tests that read the timings
+/// and counters, which the shared instance sums over every test running at once.
+pub fn own_gpu() -> Option<GpuStages> {
+    gpu()?;
+    Some(GpuStages::open(Need::Any).expect("the adapter opened before").expect("the adapter is still there"))
+}
+
 /// A batch from hand-made jobs: `(x0, y0, width, height, events in time order)`.
 pub fn batch(params: StageParams, jobs: Vec<(u32, u32, u32, u32, Vec<JobEvent>)>) -> JobBatch {
     let mut b = JobBatch {

@@ -1,0 +1,132 @@
+//! A group's layout on the host: the jobs rebased to the group, the rotor labels, the work
+//! lists the kernels take, and the read-back results put back into each job's own layout.
+
+use super::GpuStages;
+use crate::error::{Error, Result};
+use crate::gpu::interface::{SortTile, TILE, WALK_SEGMENT};
+use crate::rpm::refined::Interval;
+use crate::rpm::rotors::{RotorSplit, NONE};
+use crate::rpm::{JobBatch, JobDesc, JobEvent};
+
+impl GpuStages {
+    /// The group `range` of `batch`, rebased to start at its first job's events and cells.
+    pub(super) fn group_layout(
+        batch: &JobBatch,
+        range: std::ops::Range<usize>,
+    ) -> (Vec<JobDesc>, &[JobEvent]) {
+        let first = &batch.jobs[range.start];
+        let (e0, m0) = (first.event_offset, first.map_offset);
+        let jobs: Vec<JobDesc> = batch.jobs[range.clone()]
+            .iter()
+            .map(|d| JobDesc {
+                event_offset: d.event_offset - e0,
+                map_offset: d.map_offset - m0,
+                ..*d
+            })
+            .collect();
+        let e_end = jobs
+            .last()
+            .map_or(0, |d| (d.event_offset + d.event_count) as usize);
+        (jobs, &batch.events[e0 as usize..e0 as usize + e_end])
+    }
+
+    /// Labels of every cell of a group (255 where none) and each job's first rotor index.
+    pub(super) fn rotor_layout(
+        jobs: &[JobDesc],
+        splits: &[Option<RotorSplit>],
+    ) -> (Vec<u32>, Vec<u32>, usize) {
+        let map_len = jobs
+            .last()
+            .map_or(0, |d| d.map_offset as usize + d.pixels());
+        let mut labels = vec![NONE as u32; map_len];
+        let mut base = Vec::with_capacity(jobs.len());
+        let mut total = 0usize;
+        for (d, split) in jobs.iter().zip(splits) {
+            base.push(total as u32);
+            if let Some(sp) = split {
+                let cells = &mut labels[d.map_offset as usize..d.map_offset as usize + d.pixels()];
+                for (c, &l) in cells.iter_mut().zip(&sp.labels) {
+                    *c = l as u32;
+                }
+                total += sp.centres.len();
+            }
+        }
+        (labels, base, total)
+    }
+
+}
+
+/// The GPU's batch-wide order (cells in job order, each job's sorted events from its first
+/// cell's start) in the layout of the CPU mirror: each job's offsets from 0, its sorted events
+/// in its own slots.
+pub(super) fn job_local_order(jobs: &[JobDesc], map_len: usize, n: usize, offsets: Vec<u32>, sorted: Vec<u32>) -> (Vec<u32>, Vec<[u32; 2]>) {
+    let mut local = offsets.clone();
+    let mut out = vec![[0u32; 2]; n];
+    for d in jobs {
+        let cells = d.map_offset as usize..d.map_offset as usize + d.pixels();
+        let Some(&base) = offsets.get(cells.start).filter(|_| !cells.is_empty()) else {
+            continue;
+        };
+        for c in cells {
+            local[c] -= base;
+            local[map_len + c] -= base;
+        }
+        for q in 0..d.event_count as usize {
+            let g = 2 * (base as usize + q);
+            out[d.event_offset as usize + q] = [sorted[g], sorted[g + 1]];
+        }
+    }
+    (local, out)
+}
+
+/// Each job's burst intervals, in the CPU walk's order, from the compacted read-back: `counts`
+/// holds each job's count, then its start.
+pub(super) fn job_intervals(jobs: &[JobDesc], counts: &[u32], raw: &[u32]) -> Result<Vec<Vec<Interval>>> {
+    let n = jobs.len();
+    jobs.iter()
+        .enumerate()
+        .map(|(k, d)| {
+            let (count, base) = (counts[k] as usize, counts[n + k] as usize);
+            // A job has at most one interval per event: more is a broken readback.
+            let region = (count <= d.event_count as usize).then(|| raw.get(4 * base..4 * (base + count))).flatten();
+            let region = region.ok_or_else(|| Error::Runtime(format!("gpu: read back {count} intervals at {base} for a job of {} events", d.event_count)))?;
+            let mut mine: Vec<[u32; 4]> = region.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
+            // The closing OFF's index in the job is the CPU walk's emission order.
+            mine.sort_unstable_by_key(|iv| iv[0]);
+            Ok(mine.iter().map(|iv| Interval { t: iv[1] as f64 * 0.5, delta: iv[2] as f64 * 0.5, pixel: iv[3] }).collect())
+        })
+        .collect()
+}
+
+/// The events of a group's jobs (the slots between them left out).
+pub(super) fn valid_events(jobs: &[JobDesc]) -> u64 {
+    jobs.iter().map(|d| d.event_count as u64).sum()
+}
+
+/// The sort's work list: TILE events of one job per tile, each job's tiles together.
+pub(super) fn sort_tiles(jobs: &[JobDesc]) -> Vec<SortTile> {
+    let (mut out, mut compact_base) = (Vec::new(), 0u32);
+    for (j, d) in jobs.iter().enumerate() {
+        let job_tiles = d.event_count.div_ceil(TILE);
+        let job_first_tile = out.len() as u32;
+        out.extend((0..job_tiles).map(|k| SortTile { job: j as u32, first: k * TILE, job_first_tile, job_tiles, compact_base, ..SortTile::default() }));
+        compact_base += d.event_count;
+    }
+    out
+}
+
+/// The cell walks' longest serial chain: the most events of one cell in any job, cut at
+/// [`WALK_SEGMENT`] (the walk back to a piece's start state comes on top, a few events).
+pub(super) fn longest_piece(jobs: &[JobDesc], events: &[JobEvent]) -> u64 {
+    let (mut counts, mut best) = (Vec::new(), 0u32);
+    for d in jobs {
+        counts.clear();
+        counts.resize(d.pixels(), 0u32);
+        for e in &events[d.event_offset as usize..(d.event_offset + d.event_count) as usize] {
+            let c = &mut counts[e.index()];
+            *c += 1;
+            best = best.max(*c);
+        }
+    }
+    best.min(WALK_SEGMENT) as u64
+}
