@@ -159,9 +159,9 @@ const _: () = {
         i += 1;
     }
     assert!(size_of::<JobEvent>() == 8 && offset_of!(JobEvent, t) == 0 && offset_of!(JobEvent, pixel) == 4);
-    assert!(size_of::<Batch>() % 16 == 0 && size_of::<Pass>() % 16 == 0 && size_of::<SortTile>() % 16 == 0);
+    assert!(size_of::<Batch>().is_multiple_of(16) && size_of::<Pass>().is_multiple_of(16) && size_of::<SortTile>().is_multiple_of(16));
     // One lane per digit in the sort and the select, 32 lanes per mask word.
-    assert!(WG == 256 && WG % 32 == 0);
+    assert!(WG == 256 && WG.is_multiple_of(32));
 };
 
 /// How a kernel accesses a binding.

@@ -74,8 +74,6 @@ pub struct JobBuilder {
     pub(super) spare_batch: Option<JobBatch>,
 }
 
-/// Jobs per batch at most, so that small-box batches still come out regularly.
-
 /// Event × track tests in a segment above which tracks take their events in parallel.
 pub(super) const PAR_KEEP_WORK: usize = 1 << 15;
 
