@@ -6,8 +6,9 @@
 // (a second dispatch, `walk_cuts` set) walks the piece that starts at cut `k` inside a cell.
 // So no invocation walks more than WALK_SEGMENT events forward, however long a cell is. The
 // state at a piece's start is rebuilt by walking back to the events that set it (the last ON,
-// the last bursts): a few events in a real cell; a cell whose events walk back more than
-// WALK_LIMIT flags its job, which the host then runs on the CPU.
+// the last bursts): a few events in a real cell. On a software adapter, whose loops are
+// bounded, a walk back of more than `batch.walk_limit` (WALK_LIMIT) events flags its job,
+// which the host then runs on the CPU.
 
 struct Piece {
     cell: u32,
@@ -51,7 +52,7 @@ fn piece_of(i: u32) -> Piece {
 }
 
 // The period walk's state before `q0` in cell `c`: the last ON's time (0: none), whether an
-// OFF later than it came since, and whether the walk back stayed within WALK_LIMIT.
+// OFF later than it came since, and whether the walk back stayed within the limit.
 struct PeriodState {
     on: u32,
     off_since: bool,
@@ -65,7 +66,7 @@ fn period_state(c: u32, q0: u32) -> PeriodState {
     var q = q0;
     var steps = 0u;
     while (q > start) {
-        if (steps == WALK_LIMIT) {
+        if (steps == batch.walk_limit) {
             return PeriodState(0u, false, false);
         }
         q -= 1u;
@@ -82,7 +83,7 @@ fn period_state(c: u32, q0: u32) -> PeriodState {
 
 // The burst walk's state before `q0` in cell `c`: the open burst's first and last ON (first 0:
 // none open), twice the centre of the last closed burst (0: none), and whether the walk back
-// stayed within WALK_LIMIT. A burst is a run of ONs; the OFF after it closes it.
+// stayed within the limit. A burst is a run of ONs; the OFF after it closes it.
 struct BurstState {
     first: u32,
     last: u32,
@@ -97,7 +98,7 @@ fn burst_state(c: u32, q0: u32) -> BurstState {
     var steps = 0u;
     // The ONs right before q0 are the open burst.
     while (q > start) {
-        if (steps == WALK_LIMIT) {
+        if (steps == batch.walk_limit) {
             s.ok = false;
             return s;
         }
@@ -116,7 +117,7 @@ fn burst_state(c: u32, q0: u32) -> BurstState {
     var closed_last = 0u;
     var closed_first = 0u;
     while (q > start) {
-        if (steps == WALK_LIMIT) {
+        if (steps == batch.walk_limit) {
             s.ok = false;
             return s;
         }

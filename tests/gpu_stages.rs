@@ -230,7 +230,7 @@ fn large_counts_and_multi_window_scatter_match_the_cpu() {
 /// times at a cut; every stage (the refined intervals and the rotor histograms included)
 /// equals the CPU's, with no job flagged. A cell whose walk back to a piece's start passes
 /// WALK_LIMIT (an OFF run of 40 000 events between ONs) is flagged, and its job's row still
-/// equals the CPU's.
+/// equals the CPU's; without the limit (as on a hardware adapter) it stays on the GPU.
 #[test]
 fn long_cells_are_walked_in_pieces_and_match_the_cpu() {
     use rotorcast::gpu::interface::{WALK_LIMIT, WALK_SEGMENT};
@@ -271,6 +271,14 @@ fn long_cells_are_walked_in_pieces_and_match_the_cpu() {
         g.reset_timings();
         assert_eq!(CpuStages.process(&b, &cfg, method).unwrap(), g.process(&b, &cfg, method).unwrap(), "{method:?}: flagged job");
         assert_eq!(g.timings().cpu_fallback_jobs, 1, "{method:?}: the flagged job is rerun on the CPU");
+    }
+    // A hardware adapter walks back without a limit: the same job stays on the GPU.
+    let unlimited = own_gpu().unwrap().with_walk_limit(u32::MAX);
+    assert_stages_equal(&unlimited, &b, 50, 2);
+    for method in [RpmMethod::Paper, RpmMethod::Refined] {
+        let cfg = RpmConfig::default();
+        assert_eq!(CpuStages.process(&b, &cfg, method).unwrap(), unlimited.process(&b, &cfg, method).unwrap(), "{method:?}: unlimited walk back");
+        assert_eq!(unlimited.timings().cpu_fallback_jobs, 0, "{method:?}: no fallback without the limit");
     }
 }
 

@@ -22,9 +22,10 @@ pub const TILE: u32 = WG * ITEMS;
 /// long cell is walked by many invocations at once.
 pub const WALK_SEGMENT: u32 = 4096;
 /// Software adapters bound the loop iterations of one invocation (llvmpipe stops loops after
-/// 65 535 iterations in all), so a walk back to rebuild a piece's start state stops at this
-/// many events and flags the job, which the host then runs on the CPU (a cell with more than
-/// this many OFF events in a row, or bursts as long).
+/// 65 535 iterations in all), so on them a walk back to rebuild a piece's start state stops at
+/// this many events and flags the job, which the host then runs on the CPU (a cell with more
+/// than this many OFF events in a row, or bursts as long). Hardware adapters walk back as far
+/// as it takes (`Batch::walk_limit` is `u32::MAX` there).
 pub const WALK_LIMIT: u32 = 32_768;
 /// "No rotor" in the rotor labels (the host's [`crate::rpm::rotors::NONE`]).
 pub const NO_ROTOR: u32 = crate::rpm::rotors::NONE as u32;
@@ -88,7 +89,9 @@ gpu_struct! {
         /// Entries of `cell_tiles` and of `sort_tiles`.
         pub n_cell_tiles: u32,
         pub n_sort_tiles: u32,
-        pub _pad0: u32,
+        /// Events a walk back may take before it flags its job ([`WALK_LIMIT`] on software
+        /// adapters, `u32::MAX` on hardware).
+        pub walk_limit: u32,
         pub _pad1: u32,
         pub _pad2: u32,
     }
@@ -216,7 +219,7 @@ bindings! {
     /// The refined method's intervals, in the job's event region, `vec4(index of the closing
     /// OFF, c2, d2, local cell)`.
     INTERVALS = 12 "intervals" "vec4<u32>";
-    /// Per job: 1 when a walk back went past [`WALK_LIMIT`] events.
+    /// Per job: 1 when a walk back went past `Batch::walk_limit` events.
     TOO_LONG = 13 "too_long" "u32";
     /// The sort's (local cell, slot) pairs: a pass reads one buffer and writes the other.
     PAIRS_IN = 14 "pairs_in" "vec2<u32>";

@@ -43,6 +43,7 @@ impl GpuStages {
             map_len: map_len as u32,
             n_cell_tiles: cell_tiles.len() as u32,
             n_sort_tiles: 0,
+            walk_limit: self.walk_limit,
             ..Batch::default()
         };
         // The sort: TILE events of one job per workgroup, one pass per 8 bits of the largest

@@ -4,8 +4,9 @@
 //!
 //! Batches larger than the device's limits (largest storage binding: 128 MiB on lavapipe) are
 //! split into groups of whole jobs. A single job that alone exceeds a limit (a full-sensor box
-//! with hundreds of millions of events in its span) is run by the CPU stages, which give the
-//! same row; [`GpuTimings::cpu_fallback_jobs`] counts them.
+//! with hundreds of millions of events in its span), or on a software adapter a cell walk that
+//! would pass its loop bound, is run by the CPU stages, which give the same row;
+//! [`GpuTimings::cpu_fallback_jobs`] counts them.
 //!
 //! Per group, one submission records every dispatch; each works over the whole group, so the
 //! GPU stays busy whatever the number and size of jobs:
@@ -31,7 +32,7 @@
 //! `layout` (the group's jobs, work lists and read-back results in each job's layout).
 
 use super::device::{describe, GpuDevice, Need};
-use super::interface::{Batch, Pass, SELECT_HIST_WORDS, TILE, WG};
+use super::interface::{Batch, Pass, SELECT_HIST_WORDS, TILE, WALK_LIMIT, WG};
 use super::kernels::{Kernel, KernelWork, Pipelines};
 use super::pool::Pool;
 use crate::error::{Error, Result};
@@ -123,6 +124,8 @@ pub struct GpuStages {
     profile: std::sync::atomic::AtomicBool,
     /// `(events, jobs)` per batch, from the device (see [`GpuStages::batch_size_for`]) or `--batch-events`.
     batch: Option<(usize, usize)>,
+    /// How far a cell walk may walk back ([`WALK_LIMIT`] on software adapters).
+    walk_limit: u32,
 }
 
 /// Jobs per batch on a hardware adapter: enough that a batch of small boxes still fills the
@@ -154,6 +157,7 @@ impl GpuStages {
     pub fn on(dev: GpuDevice) -> Result<GpuStages> {
         let pipes = Pipelines::build(&dev)?;
         let batch = Self::batch_size_for(&dev.info, &dev.limits);
+        let walk_limit = if dev.info.device_type == wgpu::DeviceType::Cpu { WALK_LIMIT } else { u32::MAX };
         Ok(GpuStages {
             dev,
             pipes,
@@ -162,6 +166,7 @@ impl GpuStages {
             binding_limit: None,
             profile: std::sync::atomic::AtomicBool::new(false),
             batch,
+            walk_limit,
         })
     }
 
@@ -176,6 +181,13 @@ impl GpuStages {
         let cap = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
         let events = (cap / 16).min(HARDWARE_BATCH_EVENTS as u64) as usize;
         Some((events.max(1 << 16), HARDWARE_BATCH_JOBS))
+    }
+
+    /// Walks back of at most `events` events before a job is flagged (tests: a hardware
+    /// adapter's unlimited walk on lavapipe).
+    pub fn with_walk_limit(mut self, events: u32) -> Self {
+        self.walk_limit = events;
+        self
     }
 
     /// Batches of `events` event slots (`--batch-events`), whatever the adapter.
