@@ -8,8 +8,13 @@ use rotorcast::rpm::{BatchStages, CpuStages, RpmMethod};
 
 fn stages(c: &mut Criterion) {
     let input = BenchInput::generate(&BenchOptions { seconds: 1.0, ..BenchOptions::default() });
-    let batches = rotorcast::gpu::bench::build_batches(&input).expect("batches");
     let gpu = GpuStages::open(Need::Any).expect("adapter opens");
+    // The batches the GPU asks for (device-sized on a hardware adapter); the CPU runs the same.
+    let sizing: &dyn BatchStages = match &gpu {
+        Some(g) => g,
+        None => &CpuStages,
+    };
+    let batches = rotorcast::gpu::bench::build_batches(&input, sizing).expect("batches");
     match &gpu {
         Some(g) => eprintln!("gpu bench: adapter: {}", g.adapter()),
         None => eprintln!("gpu bench: no adapter; CPU rows only"),

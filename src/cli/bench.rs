@@ -143,10 +143,11 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
     };
     if !g.quiet {
         eprintln!("bench: gpu rows on adapter: {}", gpu.adapter());
+        eprintln!("bench: {}", stages.describe());
     }
     let o = BenchOptions { seconds: args.rpm_seconds, ..BenchOptions::default() };
     let input = crate::rpm::bench::BenchInput::generate(&o);
-    let batches = crate::gpu::bench::build_batches(&input)?;
+    let batches = crate::gpu::bench::build_batches(&input, gpu)?;
     let mut figs = Vec::new();
     let mut work = format!(
         "\n{:<8} {:<17} {:>10} {:>12} {:>14} {:>14} {:>14}\n",

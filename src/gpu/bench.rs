@@ -10,10 +10,15 @@ use crate::rpm::bench::BenchInput;
 use crate::rpm::{BatchStages, CpuStages, JobBatch, RpmMethod};
 use std::time::Instant;
 
-/// Every job batch of the bench input, as the job builder hands them out.
-pub fn build_batches(input: &BenchInput) -> Result<Vec<JobBatch>> {
+/// Every job batch of the bench input, as the job builder hands them out to `stages` (at the
+/// batch size they ask for, the configuration's otherwise).
+pub fn build_batches(input: &BenchInput, stages: &dyn BatchStages) -> Result<Vec<JobBatch>> {
     let mut src = VecSource::new(input.scene.config.geometry, input.events.clone(), vec![]);
-    crate::rpm::job_batches(&mut src, &input.annotations, &input.config)
+    let cfg = match stages.batch_size() {
+        Some((batch_events, batch_jobs)) => crate::rpm::RpmConfig { batch_events, batch_jobs, ..input.config.clone() },
+        None => input.config.clone(),
+    };
+    crate::rpm::job_batches(&mut src, &input.annotations, &cfg)
 }
 
 /// One measured setting of the stages alone.
