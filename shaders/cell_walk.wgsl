@@ -2,11 +2,12 @@
 // which piece of which cell an invocation walks, and the walk states the events before a piece
 // leave. A cell's events lie at `offsets[c] .. offsets[map_len + c]` of `sorted`, in time and
 // file order. `sorted` is cut every WALK_SEGMENT events: the invocation of cell `c` walks the
-// cell's first piece (up to the first cut after its start), and the invocation of cut `k`
-// (a second dispatch, `walk_cuts` set) walks the piece that starts at cut `k` inside a cell.
+// cell's first piece (up to the first cut after its start), and invocation `i` of a second
+// dispatch (`walk_cuts` set) walks the piece that starts at cut `i + 1` inside a cell.
 // So no invocation walks more than WALK_SEGMENT events forward, however long a cell is. The
 // state at a piece's start is rebuilt by walking back to the events that set it (the last ON,
-// the last bursts): a few events in a real cell. On a software adapter, whose loops are
+// the last bursts): a few events in a real cell (a cell of millions of OFFs without an ON
+// would make every cut walk back over them: exact, but long). On a software adapter, whose loops are
 // bounded, a walk back of more than `batch.walk_limit` (WALK_LIMIT) events flags its job,
 // which the host then runs on the CPU.
 

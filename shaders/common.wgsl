@@ -11,8 +11,8 @@ fn linear_id(wid: vec3<u32>, nwg: vec3<u32>, lid: u32) -> u32 {
     return group_index(wid, nwg) * WG + lid;
 }
 
-// The job holding batch event `i`: the last job whose events start at or before `i`. Jobs
-// without events share their successor's offset, so the last one is the job that owns `i`.
+// The job holding batch event `i`: the last job whose events start at or before `i` (a job's
+// slots run to the next job's start; those past its `event_count` are gaps that no stage reads).
 fn job_of_event(i: u32) -> u32 {
     var lo = 0u;
     var hi = batch.n_jobs;

@@ -1,6 +1,6 @@
 // The ordering step, mirror of `rpm::cpu::pixel_sort`: a stable LSD radix sort of each job's
-// events keyed on their cell in the job, 8 bits a pass, as many passes as the largest box's
-// cell index has bits. A job's events arrive in (time, file) order, so the stable sort leaves
+// events keyed on their cell in the job, 8 bits a pass: ⌈bits / 8⌉ passes (at least one) for
+// the bits of the largest cell index of a box with events. A job's events arrive in (time, file) order, so the stable sort leaves
 // them in (cell, time, file) order: `period_hist` and `burst_intervals` walk one cell's events
 // in order with one invocation. Jobs stay apart and in order: the sort's tiles never span two
 // jobs, and every job's counts precede the next job's in the scan.
@@ -65,8 +65,11 @@ fn sort_count(
         t = sort_tiles[tile];
     }
     for (var k = 0u; k < ITEMS; k++) {
-        let it = item(t, k * WG + lid);
-        if (live && it.valid) {
+        var it = Item(vec2<u32>(0u, 0u), false);
+        if (live) {
+            it = item(t, k * WG + lid);
+        }
+        if (it.valid) {
             atomicAdd(&digit_count[digit_of(it.pair.x)], 1u);
         }
     }
@@ -105,8 +108,11 @@ fn sort_scatter(
     let word = lid >> 5u;
     let bit = 1u << (lid & 31u);
     for (var k = 0u; k < ITEMS; k++) {
-        let it = item(t, k * WG + lid);
-        let valid = live && it.valid;
+        var it = Item(vec2<u32>(0u, 0u), false);
+        if (live) {
+            it = item(t, k * WG + lid);
+        }
+        let valid = it.valid;
         let d = digit_of(it.pair.x);
         if (valid) {
             atomicOr(&lane_masks[d * 8u + word], bit);

@@ -86,8 +86,9 @@ gpu_struct! {
         pub n_events: u32,
         /// Map cells of the group (Σ width·height).
         pub map_len: u32,
-        /// Entries of `cell_tiles` and of `sort_tiles`.
+        /// Entries of `cell_tiles`.
         pub n_cell_tiles: u32,
+        /// Entries of `sort_tiles`.
         pub n_sort_tiles: u32,
         /// Events a walk back may take before it flags its job ([`WALK_LIMIT`] on software
         /// adapters, `u32::MAX` on hardware).

@@ -61,8 +61,8 @@ pub struct GpuTimings {
     pub groups: u64,
     pub jobs: u64,
     pub events: u64,
-    /// Jobs too large for the device, or with a cell too long for one invocation's walk, run
-    /// by the CPU stages instead.
+    /// Jobs too large for the device, or (on a software adapter) with a cell walk that would
+    /// walk back past its loop bound, run by the CPU stages instead.
     pub cpu_fallback_jobs: u64,
     /// Bytes uploaded (uniforms, job table, events, work lists, labels).
     pub upload_bytes: u64,
@@ -98,8 +98,9 @@ pub struct GroupOutputs {
     pub intervals: Option<Vec<Vec<Interval>>>,
     /// Per (job, rotor) histograms, rotors of job `k` from `rotor_base[k]`, when labels were given.
     pub rotor_hist: Option<Vec<u32>>,
-    /// Per job: non-zero when a cell had more events than one invocation may walk; such a
-    /// job's outputs are incomplete and the host runs it on the CPU.
+    /// Per job: non-zero when a cell walk would have walked back past `Batch::walk_limit`
+    /// (software adapters only); such a job's outputs are incomplete and the host runs it on
+    /// the CPU.
     pub too_long: Vec<u32>,
 }
 
@@ -282,11 +283,15 @@ impl GpuStages {
             let c = cells + d.pixels() as u64;
             let t = tiles + d.event_count.div_ceil(TILE) as u64;
             let jobs = (end - first + 1) as u64;
-            // What one readback copies into the staging buffer: τ, H and flags per job, the
-            // map, and the refined method's thresholds, counts and intervals.
-            let staging = jobs * (16 + 4 * bins + 4) + 4 * c + if method == RpmMethod::Refined { jobs * 20 + 16 * e } else { 0 } + 6 * 256;
+            // The staging buffer holds the larger read-back: τ, H and flags per job, the map,
+            // and the refined method's thresholds and counts (with alignment); then, alone,
+            // the refined intervals (at most one per event).
+            let refined = method == RpmMethod::Refined;
+            let first = jobs * (16 + 4 * bins + 4) + 4 * c + if refined { jobs * 24 } else { 0 } + 6 * 256;
+            let staging = first.max(if refined { 16 * e } else { 0 });
             let fits = e * slot_bytes <= cap
                 && t <= max_tiles
+                && t * 4 * WG as u64 <= cap
                 && c * 8 <= cap
                 && c <= max_cells
                 && jobs * bins * 4 * rotors <= cap
@@ -393,7 +398,7 @@ impl GpuStages {
             .map(|(k, split)| {
                 let d = &jobs[k];
                 if too_long[k] {
-                    // A cell too long for one invocation's walk: the CPU stages give the row.
+                    // A walk back past the software adapter's bound: the CPU stages give the row.
                     return rpm::process_job(
                         batch,
                         range.start + k,

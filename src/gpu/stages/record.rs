@@ -84,13 +84,30 @@ impl GpuStages {
 
 }
 
-/// `groups` workgroups as a grid `(x, y)` with `x ≤ 65 535` (the kernels index them as
-/// `y · x + x`, and those past `groups` do nothing).
+/// `groups` workgroups as a grid `(x, y)` with `x ≤ 65 535` and as few spare workgroups as it
+/// takes (the kernels index them as `wid.y · nwg.x + wid.x`, and those past `groups` do nothing).
 pub(super) fn grid(groups: u64) -> (u32, u32) {
-    let groups = groups as u32;
     if groups == 0 {
         return (0, 0);
     }
-    let x = groups.min(65_535);
-    (x, groups.div_ceil(x))
+    let y = groups.div_ceil(65_535);
+    (groups.div_ceil(y) as u32, y as u32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::grid;
+
+    #[test]
+    fn grids_cover_the_workgroups_with_fewer_spare_than_rows() {
+        assert_eq!(grid(0), (0, 0));
+        assert_eq!(grid(1), (1, 1));
+        assert_eq!(grid(65_535), (65_535, 1));
+        assert_eq!(grid(65_536), (32_768, 2));
+        for g in [2u64, 4_095, 65_537, 131_071, 200_000, 1 << 24, (1 << 24) + 3] {
+            let (x, y) = grid(g);
+            let covered = x as u64 * y as u64;
+            assert!(x <= 65_535 && covered >= g && covered - g < y as u64, "{g}: {x} x {y}");
+        }
+    }
 }
