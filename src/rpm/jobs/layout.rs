@@ -2,7 +2,7 @@
 //! finished jobs, laid out for upload as-is to a GPU (`#[repr(C)]`, `bytemuck::Pod`, plain
 //! `u32` fields; `src/gpu/interface.rs` checks the kernels' view of them).
 
-use super::StageParams;
+use crate::rpm::config::StageParams;
 use crate::fred::annotations::BBox;
 use bytemuck::{Pod, Zeroable};
 

@@ -21,14 +21,13 @@
 
 mod builder;
 mod layout;
+mod live_job;
 mod plan;
 mod take;
 mod track_buffer;
 #[cfg(test)]
 mod tests;
 
-use super::compact;
-use super::config::RpmConfig;
 // Parameters live in config.rs (no import circle); re-exported here for existing paths.
 pub use super::config::StageParams;
 pub use builder::JobBuilder;

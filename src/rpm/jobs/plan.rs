@@ -1,6 +1,7 @@
 //! The job plan: one job per (track, annotated frame), its pixel box and time, checked up front.
 
-use super::{JobMeta, RpmConfig};
+use super::layout::JobMeta;
+use crate::rpm::config::RpmConfig;
 use crate::events::Geometry;
 use crate::fred::annotations::{frame_time_us, Annotations, BBox};
 

@@ -1,10 +1,10 @@
 //! Taking a finishing job's events from its track buffer: the box and span test over its
 //! candidates, in parallel pieces for a large job, then a sort by time where one stepped back.
 
-use super::builder::LiveJob;
-use super::compact;
+use super::layout::JobEvent;
+use super::live_job::LiveJob;
 use super::track_buffer::*;
-use super::JobEvent;
+use crate::rpm::compact;
 
 /// Write a job's events into `dst` (one slot per candidate) and return how many: the
 /// candidates of its track buffer inside its box (`width × height` at the spec's origin) and

@@ -1,6 +1,6 @@
 //! Unit tests of the track buffers, the segment scan and the take.
 
-use super::builder::*;
+use super::live_job::LiveJob;
 use super::take::*;
 use super::track_buffer::*;
 use super::*;

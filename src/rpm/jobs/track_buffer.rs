@@ -2,7 +2,7 @@
 //! in file order in chunks that a shared pool recycles, and the segment scan that finds where
 //! the stream passes a job's start or end.
 
-use super::compact;
+use crate::rpm::compact;
 
 /// A track-buffer chunk: the time words (`t << 1 | on`, [`compact::kept_time`]) and pixel words
 /// (`x | y << 16`) of [`CHUNK_SLOTS`] kept events, 12 bytes per event (the track buffers are the
