@@ -14,11 +14,7 @@ use std::time::Instant;
 /// batch size they ask for, the configuration's otherwise).
 pub fn build_batches(input: &BenchInput, stages: &dyn BatchStages) -> Result<Vec<JobBatch>> {
     let mut src = VecSource::new(input.scene.config.geometry, input.events.clone(), vec![]);
-    let cfg = match stages.batch_size() {
-        Some((batch_events, batch_jobs)) => crate::rpm::RpmConfig { batch_events, batch_jobs, ..input.config.clone() },
-        None => input.config.clone(),
-    };
-    crate::rpm::job_batches(&mut src, &input.annotations, &cfg)
+    crate::rpm::job_batches(&mut src, &input.annotations, &crate::rpm::sized_config(stages, &input.config))
 }
 
 /// One measured setting of the stages alone.

@@ -334,6 +334,15 @@ pub fn estimate_sequence_with(
     estimate_sequence_on(&CpuStages, source, annotations, cfg, method, progress)
 }
 
+/// The configuration batches for `stages` are built with: their batch size where they ask for
+/// one ([`BatchStages::batch_size`]), `cfg` otherwise.
+pub fn sized_config<'a>(stages: &dyn BatchStages, cfg: &'a RpmConfig) -> std::borrow::Cow<'a, RpmConfig> {
+    match stages.batch_size() {
+        Some((batch_events, batch_jobs)) => std::borrow::Cow::Owned(RpmConfig { batch_events, batch_jobs, ..cfg.clone() }),
+        None => std::borrow::Cow::Borrowed(cfg),
+    }
+}
+
 /// Every job batch of a source, in the order the builder hands them out, all in memory (for
 /// benches and tests that time or compare the stages alone).
 pub fn job_batches(source: &mut dyn EventSource, annotations: &Annotations, cfg: &RpmConfig) -> Result<Vec<JobBatch>> {
@@ -395,14 +404,7 @@ pub fn estimate_sequence_on(
     method: RpmMethod,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(Vec<RpmEstimate>, BuildStats)> {
-    let sized;
-    let cfg = match stages.batch_size() {
-        Some((batch_events, batch_jobs)) => {
-            sized = RpmConfig { batch_events, batch_jobs, ..cfg.clone() };
-            &sized
-        }
-        None => cfg,
-    };
+    let cfg = &*sized_config(stages, cfg);
     let (mut builder, jobs_total) = planned_builder(source, annotations, cfg)?;
     // Double buffer: the source decodes `next` while the builder takes `cur`.
     let mut cur = EventBatch::with_capacity(DEFAULT_BATCH);

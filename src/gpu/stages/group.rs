@@ -1,9 +1,9 @@
 //! One group on the device: upload its jobs, events and work lists, record every stage,
 //! and read back what the finishing step needs; the rotor histograms' second round.
 
-use super::layout::{job_intervals, job_local_order, longest_piece, sort_tiles, valid_events};
+use super::layout::{cell_tiles, job_intervals, job_local_order, longest_piece, sort_tiles, valid_events};
 use super::record::Step;
-use super::{u32s, GpuStages, GroupOutputs, Want, BATCH_BYTES, PASS_BYTES};
+use super::{u32s, GpuStages, GroupOutputs, Want, BATCH_BYTES, JOB_BYTES, PASS_BYTES};
 use crate::error::Result;
 use crate::gpu::bindings::Table;
 use crate::gpu::interface::{self as iface, Batch, Pass, NO_OUTPUT, SELECT_HIST_WORDS, SELECT_ROUNDS, SELECT_STATE_WORDS, TILE, WG};
@@ -23,12 +23,11 @@ impl GpuStages {
         let map_len = jobs.last().map_or(0, |d| d.map_offset as usize + d.pixels());
         let bins = params.bins as usize;
         let tile = TILE as usize;
-        // The threshold's work list: TILE cells of one job per workgroup.
-        let cell_tiles: Vec<[u32; 2]> = jobs
-            .iter()
-            .enumerate()
-            .flat_map(|(j, d)| (0..d.pixels().div_ceil(tile)).map(move |k| [j as u32, (k * tile) as u32]))
-            .collect();
+        let cell_tiles = cell_tiles(jobs);
+        // The sort: TILE events of one job per workgroup, one pass per 8 bits of the largest
+        // cell index of a box with events.
+        let sort_tiles = sort_tiles(jobs);
+        let n_tiles = sort_tiles.len();
         let batch = Batch {
             window_start: params.window_start,
             span: params.span,
@@ -42,49 +41,30 @@ impl GpuStages {
             n_events: n as u32,
             map_len: map_len as u32,
             n_cell_tiles: cell_tiles.len() as u32,
-            n_sort_tiles: 0,
+            n_sort_tiles: n_tiles as u32,
             walk_limit: self.walk_limit,
             ..Batch::default()
         };
-        // The sort: TILE events of one job per workgroup, one pass per 8 bits of the largest
-        // cell index of a box.
-        let sort_tiles = sort_tiles(jobs);
-        let n_tiles = sort_tiles.len();
-        let batch = Batch { n_sort_tiles: n_tiles as u32, ..batch };
         let largest_cell = jobs.iter().filter(|d| d.event_count > 0).map(|d| d.pixels() as u32 - 1).max();
-        let sort_passes = largest_cell.map_or(0, |c| bits(c).div_ceil(8).max(1));
-        let cell_blocks = map_len.div_ceil(tile);
+        let sort_passes = largest_cell.map_or(0, |c| (u32::BITS - c.leading_zeros()).div_ceil(8).max(1));
         let count_len = WG as usize * n_tiles;
-        let count_blocks = count_len.div_ceil(tile);
         let mut passes: Vec<Pass> = Vec::new();
         let mut pass_of = |p: Pass| {
             passes.push(p);
             passes.len() as u64 - 1
         };
-        let scan_cells = pass_of(Pass {
-            scan_len: map_len as u32,
-            scan_src: map_len as u32,
-            scan_dst: 0,
-            scan_end: map_len as u32,
-            scan_blocks: cell_blocks as u32,
-            ..Pass::default()
-        });
+        // The counts in the second half become the starts (first half) and ends (second half).
+        let scan_cells = pass_of(scan_pass(map_len, map_len, 0, map_len as u32));
         let sort: Vec<(u64, u64)> = (0..sort_passes)
             .map(|p| {
                 let sort = pass_of(Pass { shift: 8 * p, first: (p == 0) as u32, last: (p + 1 == sort_passes) as u32, n_tiles: n_tiles as u32, ..Pass::default() });
-                let scan = pass_of(Pass { scan_len: count_len as u32, scan_end: NO_OUTPUT, scan_blocks: count_blocks as u32, ..Pass::default() });
+                let scan = pass_of(scan_pass(count_len, 0, 0, NO_OUTPUT));
                 (sort, scan)
             })
             .collect();
         let rounds: Vec<u64> = (0..SELECT_ROUNDS).map(|round| pass_of(Pass { round, ..Pass::default() })).collect();
         let walks = [pass_of(Pass::default()), pass_of(Pass { walk_cuts: 1, ..Pass::default() })];
-        let scan_intervals = pass_of(Pass {
-            scan_len: n_jobs as u32,
-            scan_dst: n_jobs as u32,
-            scan_end: NO_OUTPUT,
-            scan_blocks: n_jobs.div_ceil(tile) as u32,
-            ..Pass::default()
-        });
+        let scan_intervals = pass_of(scan_pass(n_jobs, 0, n_jobs, NO_OUTPUT));
         let total_events = valid_events(jobs);
 
         let (map_b, off_b, ev_b) = (u32s(map_len), u32s(2 * map_len), 8 * n as u64);
@@ -96,7 +76,8 @@ impl GpuStages {
         let pass_b = passes.len() as u64 * UNIFORM_STRIDE;
         let ubatch = pool.batch.get(device, BATCH_BYTES, cap);
         let upass = pool.passes.get(device, pass_b, cap);
-        let jobs_buf = pool.jobs.get(device, 32 * n_jobs as u64, cap);
+        let jobs_b = JOB_BYTES * n_jobs as u64;
+        let jobs_buf = pool.jobs.get(device, jobs_b, cap);
         let ev_buf = pool.events.get(device, ev_b, cap);
         let freq = pool.freq.get(device, map_b, cap);
         let offsets = pool.offsets.get(device, off_b, cap);
@@ -132,15 +113,15 @@ impl GpuStages {
             if !sort_tiles.is_empty() {
                 queue.write_buffer(sort_tiles_buf, 0, bytemuck::cast_slice(&sort_tiles));
             }
-            let bytes = BATCH_BYTES + passes.len() as u64 * PASS_BYTES + 32 * n_jobs as u64 + ev_b + tiles_b + sort_tiles_b;
+            let bytes = BATCH_BYTES + passes.len() as u64 * PASS_BYTES + jobs_b + ev_b + tiles_b + sort_tiles_b;
             self.add_timings(|t| t.upload_bytes += bytes);
             self.upload_time(t_upload)?
         };
 
-        let compute = {
+        let (enc, compute) = {
             let t = Table::default()
                 .with(iface::BATCH, ubatch, BATCH_BYTES)
-                .with(iface::JOBS, jobs_buf, 32 * n_jobs as u64)
+                .with(iface::JOBS, jobs_buf, jobs_b)
                 .with(iface::EVENTS, ev_buf, ev_b)
                 .with(iface::FREQ, freq, map_b)
                 .with(iface::OFFSETS, offsets, off_b)
@@ -203,7 +184,6 @@ impl GpuStages {
             }
             self.run_steps(enc, &steps)?
         };
-        let (enc, compute) = compute;
 
         let mut parts: Vec<(Part, &wgpu::Buffer, u64)> = vec![(Part::Thr, thr_a, thr_b), (Part::Hist, hist, hist_b), (Part::TooLong, too_long, u32s(n_jobs))];
         if want.map {
@@ -266,13 +246,13 @@ impl GpuStages {
         self.add_timings(|t| t.upload_bytes += u32s(map_len) + u32s(n_jobs));
         let upload = self.upload_time(t)?;
         let ubatch = pool.batch.get(device, BATCH_BYTES, cap);
-        let jobs_buf = pool.jobs.get(device, 32 * n_jobs as u64, cap);
+        let jobs_buf = pool.jobs.get(device, JOB_BYTES * n_jobs as u64, cap);
         let offsets = pool.offsets.get(device, u32s(2 * map_len), cap);
         let ev_b = 8 * n_events as u64;
         let sorted = pool.sorted.get(device, ev_b, cap);
         let table = Table::default()
             .with(iface::BATCH, ubatch, BATCH_BYTES)
-            .with(iface::JOBS, jobs_buf, 32 * n_jobs as u64)
+            .with(iface::JOBS, jobs_buf, JOB_BYTES * n_jobs as u64)
             .with(iface::OFFSETS, offsets, u32s(2 * map_len))
             .with(iface::SORTED, sorted, ev_b)
             .with(iface::HIST, hist, hist_b)
@@ -298,10 +278,16 @@ impl GpuStages {
         });
         Ok((got.take(Part::RotorHist)?, got.take(Part::TooLong)?))
     }
-
 }
-
-/// Bit length of `n` (0 for 0).
-fn bits(n: u32) -> u32 {
-    32 - n.leading_zeros()
+/// The parameters of a scan of `len` elements of `scan_data` from `src` into `dst` (and
+/// `start + element` into `end`, unless [`NO_OUTPUT`]).
+fn scan_pass(len: usize, src: usize, dst: usize, end: u32) -> Pass {
+    Pass {
+        scan_len: len as u32,
+        scan_src: src as u32,
+        scan_dst: dst as u32,
+        scan_end: end,
+        scan_blocks: len.div_ceil(TILE as usize) as u32,
+        ..Pass::default()
+    }
 }

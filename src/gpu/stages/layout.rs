@@ -53,7 +53,6 @@ impl GpuStages {
         }
         (labels, base, total)
     }
-
 }
 
 /// The GPU's batch-wide order (cells in job order, each job's sorted events from its first
@@ -101,6 +100,15 @@ pub(super) fn job_intervals(jobs: &[JobDesc], counts: &[u32], raw: &[u32]) -> Re
 /// The events of a group's jobs (the slots between them left out).
 pub(super) fn valid_events(jobs: &[JobDesc]) -> u64 {
     jobs.iter().map(|d| d.event_count as u64).sum()
+}
+
+/// The threshold's work list: `[job, first cell]` for each TILE cells of one job.
+pub(super) fn cell_tiles(jobs: &[JobDesc]) -> Vec<[u32; 2]> {
+    let tile = TILE as usize;
+    jobs.iter()
+        .enumerate()
+        .flat_map(|(j, d)| (0..d.pixels().div_ceil(tile)).map(move |k| [j as u32, (k * tile) as u32]))
+        .collect()
 }
 
 /// The sort's work list: TILE events of one job per tile, each job's tiles together.

@@ -138,6 +138,7 @@ pub const HARDWARE_BATCH_EVENTS: usize = 1 << 24;
 
 const BATCH_BYTES: u64 = std::mem::size_of::<Batch>() as u64;
 const PASS_BYTES: u64 = std::mem::size_of::<Pass>() as u64;
+const JOB_BYTES: u64 = std::mem::size_of::<JobDesc>() as u64;
 
 fn u32s(n: usize) -> u64 {
     4 * n as u64
@@ -325,9 +326,6 @@ impl GpuStages {
         Ok(t.elapsed())
     }
 
-}
-
-impl GpuStages {
     fn process_group(
         &self,
         batch: &JobBatch,
