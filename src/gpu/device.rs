@@ -2,6 +2,7 @@
 //! (through `InstanceDescriptor::with_env`), `WGPU_ADAPTER_NAME` (a case-insensitive part of
 //! the adapter's name) and `WGPU_POWER_PREF` (which of two hardware adapters comes first).
 
+use super::interface::{MAX_STORAGE_BINDINGS, WG};
 use crate::error::{Error, Result};
 use std::sync::{Arc, Mutex};
 
@@ -70,15 +71,15 @@ pub fn list_adapters() -> Vec<String> {
         .collect()
 }
 
-/// Compute shaders, 256-wide workgroups, 8 storage buffers per stage (what `burst_intervals`
-/// binds) and 16 KiB of workgroup memory (`pixel_sort`): an adapter without them (a GL adapter without
-/// compute, say) is passed over rather than failing later.
+/// Compute shaders, WG-wide workgroups, the storage buffers the widest kernel binds and 16 KiB of
+/// workgroup memory (`pixel_sort`): an adapter without them (a GL adapter without compute, say)
+/// is passed over rather than failing later.
 fn can_run_the_kernels(a: &wgpu::Adapter) -> bool {
     let l = a.limits();
     a.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
-        && l.max_storage_buffers_per_shader_stage >= 8
-        && l.max_compute_invocations_per_workgroup >= 256
-        && l.max_compute_workgroup_size_x >= 256
+        && l.max_storage_buffers_per_shader_stage >= MAX_STORAGE_BINDINGS
+        && l.max_compute_invocations_per_workgroup >= WG
+        && l.max_compute_workgroup_size_x >= WG
         && l.max_compute_workgroup_storage_size >= 16384
 }
 

@@ -39,6 +39,9 @@ pub const SELECT_HIST_WORDS: u32 = 2 * WG;
 /// Radix rounds of the select (8 bits each, most significant first).
 pub const SELECT_ROUNDS: u32 = 4;
 
+/// The most storage buffers one kernel binds: the adapter must allow as many per stage.
+pub const MAX_STORAGE_BINDINGS: u32 = 8;
+
 /// The constants the prelude declares, in its order.
 pub const CONSTANTS: [(&str, u32); 10] = [
     ("WG", WG),
@@ -166,6 +169,12 @@ const _: () = {
     assert!(size_of::<Batch>().is_multiple_of(16) && size_of::<Pass>().is_multiple_of(16) && size_of::<SortTile>().is_multiple_of(16));
     // One lane per digit in the sort and the select, 32 lanes per mask word.
     assert!(WG == 256 && WG.is_multiple_of(32));
+    // `bindings::Table` is indexed by binding number.
+    let mut k = 0;
+    while k < ALL_BINDINGS.len() {
+        assert!((ALL_BINDINGS[k].number as usize) < ALL_BINDINGS.len());
+        k += 1;
+    }
 };
 
 /// How a kernel accesses a binding.

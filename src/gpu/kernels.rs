@@ -148,11 +148,16 @@ impl Pipelines {
     }
 }
 
-/// The most storage buffers any kernel binds (the adapter must allow as many per stage).
-pub fn max_storage_bindings() -> u32 {
-    Kernel::ALL
-        .iter()
-        .map(|k| k.entry().uses.iter().filter(|(_, a)| *a != super::interface::Access::Uniform).count() as u32)
-        .max()
-        .unwrap_or(0)
+#[cfg(test)]
+mod tests {
+    use super::Kernel;
+    use crate::gpu::interface::{Access, MAX_STORAGE_BINDINGS};
+
+    #[test]
+    fn no_kernel_binds_more_storage_buffers_than_the_adapter_check_asks_for() {
+        for k in Kernel::ALL {
+            let storage = k.entry().uses.iter().filter(|(_, a)| *a != Access::Uniform).count() as u32;
+            assert!(storage <= MAX_STORAGE_BINDINGS, "{}: {storage} storage buffers", k.name());
+        }
+    }
 }
