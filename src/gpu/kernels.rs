@@ -42,40 +42,40 @@ impl Kernel {
         Kernel::CompactIntervals,
     ];
 
-    /// Its stage file and entry point.
-    pub fn stage(self) -> (Stage, &'static str) {
-        use Kernel::*;
-        match self {
-            FreqMap => (shaders::FREQ_MAP, "freq_map"),
-            ScanReduce => (shaders::SCAN, "scan_reduce"),
-            ScanTop => (shaders::SCAN, "scan_top"),
-            ScanDown => (shaders::SCAN, "scan_down"),
-            SortCount => (shaders::PIXEL_SORT, "sort_count"),
-            SortScatter => (shaders::PIXEL_SORT, "sort_scatter"),
-            ThresholdStats => (shaders::THRESHOLD, "threshold_stats"),
-            ThresholdHist => (shaders::THRESHOLD, "threshold_hist"),
-            ThresholdSelect => (shaders::THRESHOLD, "threshold_select"),
-            PeriodHist => (shaders::PERIOD_HIST, "period_hist"),
-            RotorHist => (shaders::PERIOD_HIST, "rotor_hist"),
-            BurstIntervals => (shaders::BURST_INTERVALS, "burst_intervals"),
-            CompactIntervals => (shaders::BURST_INTERVALS, "compact_intervals"),
-        }
+    /// Each kernel's stage and entry point, in [`Kernel::ALL`] order (the entry points are
+    /// indexed when compiling, so a wrong index does not build).
+    const TABLE: [(Stage, &'static EntryPoint); 13] = {
+        use shaders::*;
+        [
+            (FREQ_MAP, &FREQ_MAP.entry_points[0]),
+            (SCAN, &SCAN.entry_points[0]),
+            (SCAN, &SCAN.entry_points[1]),
+            (SCAN, &SCAN.entry_points[2]),
+            (PIXEL_SORT, &PIXEL_SORT.entry_points[0]),
+            (PIXEL_SORT, &PIXEL_SORT.entry_points[1]),
+            (THRESHOLD, &THRESHOLD.entry_points[0]),
+            (THRESHOLD, &THRESHOLD.entry_points[1]),
+            (THRESHOLD, &THRESHOLD.entry_points[2]),
+            (PERIOD_HIST, &PERIOD_HIST.entry_points[0]),
+            (PERIOD_HIST, &PERIOD_HIST.entry_points[1]),
+            (BURST_INTERVALS, &BURST_INTERVALS.entry_points[0]),
+            (BURST_INTERVALS, &BURST_INTERVALS.entry_points[1]),
+        ]
+    };
+
+    /// Its stage file.
+    pub fn stage(self) -> Stage {
+        Self::TABLE[self as usize].0
+    }
+
+    /// Its entry point: name in `shaders/` and binding list.
+    pub fn entry(self) -> &'static EntryPoint {
+        Self::TABLE[self as usize].1
     }
 
     /// The entry point's name in `shaders/`.
     pub fn name(self) -> &'static str {
-        self.stage().1
-    }
-
-    /// Its binding list.
-    pub fn entry(self) -> &'static EntryPoint {
-        let (stage, name) = self.stage();
-        stage.entry(name).expect("every kernel names an entry point of its stage")
-    }
-
-    /// Whether one invocation walks a whole map cell (its chain is the cell's events).
-    pub fn walks_cells(self) -> bool {
-        matches!(self, Kernel::PeriodHist | Kernel::RotorHist | Kernel::BurstIntervals)
+        self.entry().name
     }
 }
 
@@ -115,21 +115,21 @@ impl Pipelines {
     pub fn build(dev: &GpuDevice) -> Result<Pipelines> {
         let d = &dev.device;
         let scope = d.push_error_scope(wgpu::ErrorFilter::Validation);
-        let modules: Vec<(&str, wgpu::ShaderModule)> = shaders::STAGES
-            .iter()
-            .map(|s| (s.file, d.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(s.file), source: wgpu::ShaderSource::Wgsl(s.full_source().into()) })))
-            .collect();
+        // Each stage compiled once, when its first kernel needs it.
+        let mut modules: std::collections::HashMap<&str, wgpu::ShaderModule> = std::collections::HashMap::new();
         let pipes = Kernel::ALL
             .iter()
             .map(|&kernel| {
-                let (stage, entry) = kernel.stage();
-                let module = &modules.iter().find(|(f, _)| *f == stage.file).expect("every stage is compiled").1;
+                let (stage, entry) = (kernel.stage(), kernel.name());
+                let module = modules.entry(stage.file).or_insert_with(|| {
+                    d.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(stage.file), source: wgpu::ShaderSource::Wgsl(stage.full_source().into()) })
+                });
                 let layout = bindings::layout(d, kernel.entry());
                 let pl = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(entry), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
                 let pipeline = d.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                     label: Some(entry),
                     layout: Some(&pl),
-                    module,
+                    module: &*module,
                     entry_point: Some(entry),
                     compilation_options: Default::default(),
                     cache: None,
@@ -152,6 +152,15 @@ impl Pipelines {
 mod tests {
     use super::Kernel;
     use crate::gpu::interface::{Access, MAX_STORAGE_BINDINGS};
+
+    #[test]
+    fn every_kernel_is_a_distinct_entry_point_of_its_stage() {
+        for (i, k) in Kernel::ALL.iter().enumerate() {
+            assert_eq!(*k as usize, i, "Kernel::ALL order");
+            assert_eq!(k.stage().entry(k.name()).map(|e| e.uses), Some(k.entry().uses), "{}", k.name());
+            assert!(Kernel::ALL[..i].iter().all(|o| o.name() != k.name()), "{} twice", k.name());
+        }
+    }
 
     #[test]
     fn no_kernel_binds_more_storage_buffers_than_the_adapter_check_asks_for() {
