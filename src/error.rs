@@ -57,6 +57,9 @@ pub enum Error {
     /// Standard output was closed by its reader (`| head`): not an error, the run ends quietly.
     #[error("broken pipe")]
     BrokenPipe,
+    /// The embedding host asked the run to stop ([`crate::cancel`]; Ctrl-C in Python).
+    #[error("cancelled")]
+    Cancelled,
 }
 
 impl Error {
@@ -68,6 +71,8 @@ impl Error {
             Error::Write { .. } | Error::Runtime(_) => 1,
             Error::SomeFailed { .. } => 3,
             Error::BrokenPipe => 0,
+            // 128 + SIGINT, as a shell reports an interrupted command.
+            Error::Cancelled => 130,
             _ => 2,
         }
     }

@@ -7,6 +7,7 @@
 //! [`synth`] makes scenes with ground truth; [`cli`] is the command-line front end.
 
 pub mod bench;
+pub mod cancel;
 pub mod cli;
 pub mod error;
 pub mod eval;

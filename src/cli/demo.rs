@@ -76,6 +76,7 @@ pub fn run(args: DemoArgs, g: &GlobalOpts) -> Result<()> {
             json: keep.then(|| root.join("eval.json")),
             csv: keep.then(|| root.join("eval.csv")),
             plots: keep.then(|| root.join("plots")),
+            no_table: false,
         },
         out: keep.then(|| root.join("results")),
         resume: false,

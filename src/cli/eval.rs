@@ -357,7 +357,8 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
             }
             Err(failed) => {
                 let pipeline::Failed { error: e, info, key } = *failed;
-                if args.fail_fast {
+                // A cancelled run stops here: the sequences after it would only fail the same way.
+                if args.fail_fast || matches!(e, Error::Cancelled) {
                     bar.done();
                     return Err(e);
                 }

@@ -55,7 +55,22 @@ pub struct RpmArgs {
     pub file: super::EventFileArgs,
 }
 
-pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
+/// What [`estimate`] found: the rows, their CSV columns, the line naming where the stages ran,
+/// the warning lines about the input (damage, dropped events, unknown classes) as the command
+/// prints them, and the configuration and boxes the rows came from.
+pub struct Estimated {
+    pub rows: Vec<crate::rpm::RpmEstimate>,
+    pub columns: Columns,
+    pub stages: String,
+    pub warnings: Vec<String>,
+    pub config: RpmConfig,
+    pub annotations: crate::fred::annotations::Annotations,
+}
+
+/// The `rpm` command without its outputs: configuration from the options, the event file and
+/// boxes opened, RPM estimated on the chosen stages. Progress and notes go to stderr unless
+/// `--quiet`; warnings are returned, not printed.
+pub fn estimate(args: &RpmArgs, g: &GlobalOpts) -> Result<Estimated> {
     let mut cfg = RpmConfig {
         percentile: args.percentile,
         per_rotor: args.per_rotor,
@@ -75,32 +90,14 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         }
     }
     cfg.validate()?;
-    if args.out != "-" {
-        crate::eval::output::check_file(Path::new(&args.out), "--out")?;
-    }
-    if let Some(d) = &args.plots {
-        crate::eval::output::check_dir(d, "--plots")?;
-    }
-    let (mut source, boxes_path, events_path) = match (&args.sequence, &args.events, &args.boxes) {
-        (Some(dir), _, _) => {
-            let seq = Sequence::open(dir, AnnotationFile::Coordinates)?;
-            let source = seq.open_events(&args.file.open_options())?.ok_or_else(|| {
-                Error::read(
-                    dir.join("Event"),
-                    std::io::Error::new(std::io::ErrorKind::NotFound, "no events.hdf5 or events.raw: no RPM without events"),
-                )
-            })?;
-            (source, seq.annotations.clone(), seq.events.clone().unwrap_or_default())
-        }
-        (None, Some(e), Some(b)) => (crate::formats::open(e, &args.file.open_options())?, b.clone(), e.clone()),
-        _ => return Err(Error::Usage("give --events FILE --boxes FILE, or --sequence DIR".into())),
-    };
+    let (mut source, boxes_path, events_path) = open_inputs(args)?;
     let annotations = annotations::read(&boxes_path, ParseOptions::default())?;
+    let mut warnings = Vec::new();
     for (class, _) in &cfg.blades_by_class {
         if !annotations.tracks.iter().any(|t| t.class.as_deref() == Some(class.as_str())) {
             let known: std::collections::BTreeSet<&str> = annotations.tracks.iter().filter_map(|t| t.class.as_deref()).collect();
             let known: Vec<&str> = known.into_iter().collect();
-            warn(g, &format!("--class-blades: class {class:?} never occurs in {} (classes there: {})", boxes_path.display(), if known.is_empty() { "none".into() } else { known.join(", ") }));
+            warnings.push(format!("rotorcast: warning: --class-blades: class {class:?} never occurs in {} (classes there: {})", boxes_path.display(), if known.is_empty() { "none".into() } else { known.join(", ") }));
         }
     }
     let stages = super::backend::open_stages(g)?;
@@ -129,12 +126,14 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
     let (rows, stats) = estimate_sequence_on(&stages, source.as_mut(), &annotations, &cfg, args.rpm_method, &mut on_progress)?;
     let dropped = source.stats().out_of_sensor;
     if dropped > stats.events_seen {
-        warn(g, &format!("{dropped} of {} events lie outside the sensor geometry {} and were dropped (wrong --geometry?)", dropped + stats.events_seen, source.geometry()));
+        warnings.push(format!("rotorcast: warning: {dropped} of {} events lie outside the sensor geometry {} and were dropped (wrong --geometry?)", dropped + stats.events_seen, source.geometry()));
     }
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    super::warn_if_damaged(source.as_ref(), &events_path, g.quiet);
+    if let Some(r) = source.damage().filter(|r| r.is_damaged()) {
+        warnings.push(r.warning(&events_path));
+    }
     if !g.quiet {
         let with = rows.iter().filter(|r| r.rpm.is_some()).count();
         eprintln!(
@@ -150,31 +149,49 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         method: args.rpm_method,
         rotors: args.per_rotor.then_some(args.rotors),
     };
+    Ok(Estimated { rows, columns, stages: stages.describe(), warnings, config: cfg, annotations })
+}
+
+/// The event source, the boxes file and the event file's path of `--sequence` or
+/// `--events`/`--boxes`.
+fn open_inputs(args: &RpmArgs) -> Result<(Box<dyn crate::events::EventSource>, PathBuf, PathBuf)> {
+    match (&args.sequence, &args.events, &args.boxes) {
+        (Some(dir), _, _) => {
+            let seq = Sequence::open(dir, AnnotationFile::Coordinates)?;
+            let source = seq.open_events(&args.file.open_options())?.ok_or_else(|| {
+                Error::read(
+                    dir.join("Event"),
+                    std::io::Error::new(std::io::ErrorKind::NotFound, "no events.hdf5 or events.raw: no RPM without events"),
+                )
+            })?;
+            Ok((source, seq.annotations.clone(), seq.events.clone().unwrap_or_default()))
+        }
+        (None, Some(e), Some(b)) => Ok((crate::formats::open(e, &args.file.open_options())?, b.clone(), e.clone())),
+        _ => Err(Error::Usage("give --events FILE --boxes FILE, or --sequence DIR".into())),
+    }
+}
+
+pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
+    if args.out != "-" {
+        crate::eval::output::check_file(Path::new(&args.out), "--out")?;
+    }
+    if let Some(d) = &args.plots {
+        crate::eval::output::check_dir(d, "--plots")?;
+    }
+    let est = estimate(&args, g)?;
+    if !g.quiet {
+        for w in &est.warnings {
+            eprintln!("{w}");
+        }
+    }
     let mut csv = Vec::new();
-    write_csv(&mut csv, &rows, &columns).map_err(|e| Error::write(&args.out, e))?;
+    write_csv(&mut csv, &est.rows, &est.columns).map_err(|e| Error::write(&args.out, e))?;
     let mut set = crate::eval::output::Staged::default();
     set.add(Path::new(&args.out), &csv)?;
     if let Some(dir) = &args.plots {
-        stage_heatmaps(source_for_plots(&args)?.as_mut(), &annotations, &cfg, args.rpm_method, &args.frames, dir, &mut set, g)?;
+        stage_heatmaps(open_inputs(&args)?.0.as_mut(), &est.annotations, &est.config, args.rpm_method, &args.frames, dir, &mut set, g)?;
     }
     set.commit()
-}
-
-fn warn(g: &GlobalOpts, msg: &str) {
-    if !g.quiet {
-        eprintln!("rotorcast: warning: {msg}");
-    }
-}
-
-/// The event file again, for the second pass that keeps the chosen jobs' maps.
-fn source_for_plots(args: &RpmArgs) -> Result<Box<dyn crate::events::EventSource>> {
-    match (&args.sequence, &args.events) {
-        (Some(dir), _) => Sequence::open(dir, AnnotationFile::Coordinates)?
-            .open_events(&args.file.open_options())?
-            .ok_or_else(|| Error::Usage("no event file".into())),
-        (None, Some(e)) => crate::formats::open(e, &args.file.open_options()),
-        _ => Err(Error::Usage("give --events FILE --boxes FILE, or --sequence DIR".into())),
-    }
 }
 
 /// Frames to draw when none are chosen: three spread over the annotated frames.

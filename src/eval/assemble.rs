@@ -59,6 +59,9 @@ pub struct Outputs {
     /// Write the figures (PNG and SVG) into this folder.
     #[arg(long)]
     pub plots: Option<PathBuf>,
+    /// Not an option: a host that reads the JSON (the Python module) prints no table.
+    #[arg(skip)]
+    pub no_table: bool,
 }
 
 impl Outputs {
@@ -104,6 +107,9 @@ pub fn emit(ev: &mut Evaluation, out: &Outputs, seq_plots: Option<&crate::eval::
     }
     set.commit()?;
     // Printed after the files are in place, so that a closed stdout (`| head`) loses nothing.
+    if out.no_table {
+        return Ok(());
+    }
     let times: Vec<String> = ev.timings.iter().map(|(k, v)| format!("{k} {v:.3} s")).collect();
     say(&format!("{text}Time per stage: {}\n", times.join(", ")), json_to_stdout)
 }

@@ -478,6 +478,7 @@ fn push_while_reading(builder: &mut JobBuilder, source: &mut dyn EventSource, cu
 /// The source's next batch; triggers are drained and dropped (RPM does not use them), so a
 /// file of triggers holds one batch's worth, not all of them.
 fn read_batch(source: &mut dyn EventSource, batch: &mut EventBatch) -> Result<bool> {
+    crate::cancel::check()?;
     let more = source.next_batch(batch, DEFAULT_BATCH)?;
     drop(source.take_triggers());
     Ok(more)

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The Python module's tests: install it into a virtual environment (the README's install line,
+# `pip install ./python`) with pytest, then run them. The tests compare with the command-line
+# tool, built here if it is not. ROTORCAST_VENV picks the environment (default target/python-venv).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv="${ROTORCAST_VENV:-target/python-venv}"
+python="${PYTHON:-python3}"
+[ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
+"$venv/bin/python" -m pip install -q --upgrade pip
+"$venv/bin/python" -m pip install -q "numpy>=1.21" "pytest>=7"
+"$venv/bin/python" -m pip install -q ./python
+cargo build --release --bin rotorcast
+cd python/tests
+"../../$venv/bin/python" -m pytest -q -p no:cacheprovider -r s .
