@@ -7,8 +7,8 @@ cd "$(dirname "$0")/.."
 venv="${ROTORCAST_VENV:-target/python-venv}"
 python="${PYTHON:-python3}"
 [ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
-"$venv/bin/python" -m pip install -q --upgrade pip
-"$venv/bin/python" -m pip install -q "numpy>=1.21" "pytest>=7"
+# matplotlib: the README's example, which a test runs as written.
+"$venv/bin/python" -m pip install -q "numpy>=1.21" "pytest>=7" matplotlib
 "$venv/bin/python" -m pip install -q ./python
 cargo build --release --bin rotorcast
 cd python/tests

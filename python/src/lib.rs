@@ -106,34 +106,48 @@ fn open_options(geometry: Option<&str>, time_shift: bool, event_time_offset_us: 
 /// Append the events of `b` with `t0 <= t < t1` to `out` as packed records. A time below 0
 /// cannot be stored in the unsigned `t` column: an error naming the file, not a wrapped value.
 fn pack(b: &EventBatch, t0: i64, t1: i64, out: &mut Vec<u8>, path: &Path) -> rotorcast::Result<()> {
+    let negative = |t: i64| {
+        Error::Usage(format!(
+            "{}: an event has time {t} µs after the time shift; the array's `t` is unsigned (faery's dtype): \
+             pass time_shift=False or a smaller event_time_offset_us",
+            path.display()
+        ))
+    };
     let start = out.len();
-    out.resize(start + b.len() * EVENT_BYTES, 0);
-    let mut kept = 0;
-    {
-        let mut records = out[start..].chunks_exact_mut(EVENT_BYTES);
-        for i in 0..b.len() {
-            let t = b.t[i];
-            if t < t0 || t >= t1 {
-                continue;
-            }
-            if t < 0 {
-                return Err(Error::Usage(format!(
-                    "{}: an event has time {t} µs after the time shift; the array's `t` is unsigned (faery's dtype): \
-                     pass time_shift=False or a smaller event_time_offset_us",
-                    path.display()
-                )));
-            }
-            // `kept <= i`, so a record is always there.
-            let Some(r) = records.next() else { break };
-            r[0..8].copy_from_slice(&(t as u64).to_le_bytes());
-            r[8..10].copy_from_slice(&b.x[i].to_le_bytes());
-            r[10..12].copy_from_slice(&b.y[i].to_le_bytes());
-            r[12] = b.p[i];
-            kept += 1;
+    let (lo, hi) = b.t.iter().fold((i64::MAX, i64::MIN), |(lo, hi), &t| (lo.min(t), hi.max(t)));
+    if lo >= t0 && hi < t1 {
+        // Every event is kept (the common case): one branch-free pass.
+        if lo < 0 {
+            return Err(negative(lo));
         }
+        out.resize(start + b.len() * EVENT_BYTES, 0);
+        let records = out[start..].chunks_exact_mut(EVENT_BYTES);
+        for ((((r, &t), &x), &y), &p) in records.zip(&b.t).zip(&b.x).zip(&b.y).zip(&b.p) {
+            write_record(r, t, x, y, p);
+        }
+        return Ok(());
     }
-    out.truncate(start + kept * EVENT_BYTES);
+    for i in 0..b.len() {
+        let t = b.t[i];
+        if t < t0 || t >= t1 {
+            continue;
+        }
+        if t < 0 {
+            return Err(negative(t));
+        }
+        let at = out.len();
+        out.resize(at + EVENT_BYTES, 0);
+        write_record(&mut out[at..], t, b.x[i], b.y[i], b.p[i]);
+    }
     Ok(())
+}
+
+#[inline(always)]
+fn write_record(r: &mut [u8], t: i64, x: u16, y: u16, p: u8) {
+    r[0..8].copy_from_slice(&(t as u64).to_le_bytes());
+    r[8..10].copy_from_slice(&x.to_le_bytes());
+    r[10..12].copy_from_slice(&y.to_le_bytes());
+    r[12] = p;
 }
 
 /// The one damage line of a source whose data looked damaged.

@@ -181,3 +181,19 @@ def test_ctrl_c_stops_a_long_call_with_keyboard_interrupt(tmp_path):
     assert float(lines[1]) < 0.5 + whole / 2, f"stopped after {lines[1]} s of a {whole:.2f} s call"
     assert int(lines[2]) > 0
     assert proc.returncode == 0
+
+
+def test_the_readme_example_runs_as_written(tmp_path):
+    """The README's Python example, copied from the README and run in an empty folder."""
+    from conftest import REPO
+
+    readme = (REPO / "README.md").read_text()
+    section = readme[readme.index("## Python (`import rotorcast`)"):]
+    code = section[section.index("```python\n") + len("```python\n"):]
+    code = code[:code.index("```")]
+    assert "rotorcast.rpm(" in code and "savefig" in code
+    out = subprocess.run([sys.executable, "-c", "import matplotlib; matplotlib.use('Agg')\n" + code],
+                         cwd=tmp_path, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert " events, dtype " in out.stdout
+    assert (tmp_path / "rpm.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
