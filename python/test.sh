@@ -10,6 +10,9 @@ python="${PYTHON:-python3}"
 # matplotlib: the README's example, which a test runs as written.
 "$venv/bin/python" -m pip install -q "numpy>=1.21" "pytest>=7" matplotlib
 "$venv/bin/python" -m pip install -q ./python
-cargo build --release --bin rotorcast
+echo "python/test.sh: module installed in ${SECONDS} s"
+# `cargo test --release` has just built the tool; a build here would compile it again with other
+# features (no dev-dependencies), so only a missing binary is built.
+[ -x target/release/rotorcast ] || cargo build --release --bin rotorcast
 cd python/tests
 "../../$venv/bin/python" -m pytest -q -p no:cacheprovider -r s .

@@ -152,3 +152,40 @@ fn long_recordings_unwrap_in_every_format() {
         assert_eq!(src.stats().time_wraps as i64, wraps, "{f}");
     }
 }
+
+/// Every EVT 3.0 vector the writer emits after an ADDR_X names its base again with a
+/// VECT_BASE_X, as cameras do: decoders that take an ADDR_X as the vectors' base (faery) then
+/// read the same events as those that keep the two apart (OpenEB, this crate).
+#[test]
+fn evt3_vectors_after_a_single_event_restate_their_base() {
+    let g = Geometry::GEN41;
+    let mut b = EventBatch::default();
+    // A vector at base 400 (OFF), leaving the base at 408; a single ON event elsewhere; then an
+    // OFF event at x 408, which the old base could have reached without a VECT_BASE_X.
+    for e in [(0, 400, 1, 0), (0, 401, 1, 0), (0, 500, 2, 1), (0, 408, 3, 0), (0, 409, 3, 0), (5, 20, 4, 1), (5, 300, 5, 0)] {
+        b.push(Event { t: e.0, x: e.1, y: e.2, p: e.3 });
+    }
+    let mut tricky = tricky_stream(g);
+    let end = tricky.t.last().copied().unwrap_or(0);
+    for e in b.iter() {
+        tricky.push(Event { t: end + e.t, ..e });
+    }
+    for batch in [b, tricky] {
+        let bytes = formats::encode_to_vec(Format::Evt3, g, &batch, &[]).unwrap();
+        let body = &bytes[bytes.windows(6).position(|w| w == b"% end\n").map_or(0, |i| i + 6)..];
+        let (mut after_addr_x, mut vectors) = (false, 0);
+        for w in body.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])) {
+            match w >> 12 {
+                0x2 => after_addr_x = true,
+                0x3 => after_addr_x = false,
+                0x4 | 0x5 => {
+                    vectors += 1;
+                    assert!(!after_addr_x, "a vector word {w:#06x} follows an ADDR_X with no VECT_BASE_X between");
+                }
+                _ => {}
+            }
+        }
+        assert!(vectors > 0);
+        assert_eq!(decode(Format::Evt3, bytes).0, batch);
+    }
+}

@@ -506,6 +506,10 @@ impl<W: Write> Evt3Writer<W> {
                     i = k;
                 } else {
                     self.word(ADDR_X, ((p as u16) << 11) | x as u16);
+                    // Cameras write a VECT_BASE_X before every vector that follows an ADDR_X,
+                    // and some decoders (faery) take an ADDR_X as the vectors' new base: so
+                    // the next vector names its base again.
+                    self.vbase = None;
                     i += 1;
                 }
             }
