@@ -147,5 +147,5 @@ fn bootstrap_blocks_are_cut_at_track_changes_gaps_and_block_length() {
     assert_eq!(k.method, Method::Kalman);
     let rel = k.vs_linear.unwrap()[0];
     let expect = k.figures[0].estimate / f.methods[0].figures[0].estimate - 1.0;
-    assert!((rel.estimate - expect).abs() < 1e-12 && rel.lo <= rel.estimate && rel.estimate <= rel.hi, "{rel:?}");
+    assert!((rel.estimate - expect).abs() < 1e-12 && rel.lo.unwrap() <= rel.estimate && rel.estimate <= rel.hi.unwrap(), "{rel:?}");
 }

@@ -108,6 +108,25 @@ fn a_split_file_over_a_fred_root_gives_csv_plots_and_a_bootstrap_against_kalman(
     let (lo, est, hi) = (b["window_mean"]["lo"].as_f64().unwrap(), b["window_mean"]["estimate"].as_f64().unwrap(), b["window_mean"]["hi"].as_f64().unwrap());
     assert!(lo <= est && est <= hi, "{lo} {est} {hi}");
     assert_eq!(v["methods"]["kalman-rpm"]["vs_kalman"]["0.4"]["ade"]["sequences"], 1);
+    // kalman-rpm ran on one sequence: resampling it gives itself, so there is no interval (JSON
+    // null, table n/a) rather than a zero-width one that looks measured.
+    let k = &v["methods"]["kalman-rpm"]["vs_kalman"]["0.4"]["ade"]["window_mean"];
+    assert!(k["estimate"].is_f64() && k["lo"].is_null() && k["hi"].is_null(), "{k}");
+    let table = String::from_utf8_lossy(&out.stdout).to_string();
+    let diff_line = |t: &str, m: &str| t.lines().skip_while(|l| !l.starts_with("Difference to kalman")).find(|l| l.starts_with(&format!("{m} "))).unwrap_or_else(|| panic!("no {m} line: {t}")).to_string();
+    let kr = diff_line(&table, "kalman-rpm");
+    assert!(kr.contains("ADE 0.4: ") && kr.contains(" [n/a]") && !kr.contains("n/a,"), "{kr}");
+    assert!(kr.ends_with("(1 sequence)"), "{kr}");
+    let imm = diff_line(&table, "imm");
+    assert!(!imm.contains("n/a") && imm.ends_with("(2 sequences)"), "{imm}");
+    // --bootstrap 0: no resample, so no interval for any method.
+    let out = bin().args(["--quiet", "eval", "--bootstrap", "0", "--methods", "linear,kalman,imm", "--json", "-", "--fred"]).arg(tmp.path()).arg("--split").arg(&split).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let w = &v["methods"]["imm"]["vs_kalman"]["0.8"]["fde"]["window_mean"];
+    assert!(w["estimate"].is_f64() && w["lo"].is_null() && w["hi"].is_null(), "{w}");
+    let table = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(diff_line(&table, "imm").matches("[n/a]").count(), 4, "{table}");
 }
 
 #[test]

@@ -86,13 +86,31 @@ fn paired_bootstrap_point_estimates_and_determinism() {
     assert_eq!((d.sequences, d.windows), (2, 3));
     assert_eq!((d.window_mean.estimate, d.sequence_mean.estimate), (2.0, 1.5));
     // Resamples can only be {A,A}, {A,B}, {B,B}: per-sequence means 3, 1.5, 0.
-    assert!(d.sequence_mean.lo >= 0.0 && d.sequence_mean.hi <= 3.0 && d.sequence_mean.lo < d.sequence_mean.hi);
+    let (lo, hi) = (d.sequence_mean.lo.unwrap(), d.sequence_mean.hi.unwrap());
+    assert!(lo >= 0.0 && hi <= 3.0 && lo < hi);
     assert_eq!(paired(&items, 500, 1), Some(d), "same seed, same interval");
     // All sequences with the same difference: a degenerate interval at it.
     let same = [Paired { sum: 5.0, sum_ref: 4.0, windows: 1 }; 5];
     let d = paired(&same, 200, 9).unwrap();
-    assert_eq!((d.window_mean.lo, d.window_mean.hi), (1.0, 1.0));
+    assert_eq!((d.window_mean.lo, d.window_mean.hi), (Some(1.0), Some(1.0)));
     assert_eq!(paired(&[], 10, 1), None);
+}
+
+#[test]
+fn one_sequence_or_no_resamples_give_no_interval() {
+    // One sequence resampled is always itself, and 0 resamples measure nothing: the estimate
+    // stands, the bounds are absent (`n/a`, JSON null) rather than a zero-width interval.
+    let one = [Paired { sum: 10.0, sum_ref: 4.0, windows: 2 }];
+    let d = paired(&one, 500, 1).unwrap();
+    assert_eq!(d.window_mean.estimate, 3.0);
+    assert_eq!((d.window_mean.lo, d.window_mean.hi, d.sequence_mean.lo, d.sequence_mean.hi), (None, None, None, None));
+    assert_eq!(d.window_mean.bounds(|v| format!("{v:+.2}")), "[n/a]");
+    let two = [Paired { sum: 10.0, sum_ref: 4.0, windows: 2 }, Paired { sum: 3.0, sum_ref: 3.0, windows: 1 }];
+    let d = paired(&two, 0, 1).unwrap();
+    assert_eq!((d.window_mean.estimate, d.window_mean.lo, d.window_mean.hi), (2.0, None, None));
+    // Windows without any sequence weight do not count as units.
+    let d = paired(&[one[0], Paired { sum: 0.0, sum_ref: 0.0, windows: 0 }], 100, 1).unwrap();
+    assert_eq!(d.window_mean.lo, None);
 }
 
 #[test]

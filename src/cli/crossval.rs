@@ -62,6 +62,9 @@ pub fn run(args: CrossvalArgs, g: &GlobalOpts) -> Result<()> {
     if args.block == 0 || args.bootstrap == 0 {
         return Err(Error::Usage("--block and --bootstrap must be at least 1".into()));
     }
+    if let Some(p) = &args.json {
+        crate::eval::output::check_file(p, "--json")?;
+    }
     let start = super::eval::read_config(args.config.as_deref())?;
     let which = dataset::annotation_kind(&args.annotations)?;
     let folds: Vec<Fold> = if args.folds == "loo" {
@@ -105,23 +108,19 @@ pub fn run(args: CrossvalArgs, g: &GlobalOpts) -> Result<()> {
             }
         }
     })?;
-    print!("{}", table(&cv, &start, opts));
+    crate::eval::output::print(&table(&cv, &start, opts))?;
     if let Some(out) = &args.json {
         let text = serde_json::to_string_pretty(&to_json(&cv, opts)).unwrap_or_default() + "\n";
-        if out.as_os_str() == "-" {
-            print!("{text}");
-        } else {
-            std::fs::write(out, text).map_err(|e| Error::write(out, e))?;
-        }
+        crate::eval::output::write_file(out, text.as_bytes())?;
     }
     Ok(())
 }
 
 fn ci(i: &Interval, pct: bool) -> String {
     if pct {
-        format!("{:+.1}% [{:+.1}, {:+.1}]", 100.0 * i.estimate, 100.0 * i.lo, 100.0 * i.hi)
+        format!("{:+.1}% {}", 100.0 * i.estimate, i.bounds(|v| format!("{:+.1}", 100.0 * v)))
     } else {
-        format!("{:.2} [{:.2}, {:.2}]", i.estimate, i.lo, i.hi)
+        format!("{:.2} {}", i.estimate, i.bounds(|v| format!("{v:.2}")))
     }
 }
 
@@ -135,7 +134,7 @@ fn figures_table(s: &mut String, f: &Figures) {
             let _ = writeln!(s, "{:<15} {}", "  vs linear", cells.join(" "));
         }
         if let Some((c, v)) = &m.vs_counterpart {
-            let cells: Vec<String> = v.iter().map(|i| format!("{:>22}", format!("{:+.2} [{:+.2}, {:+.2}]", i.estimate, i.lo, i.hi))).collect();
+            let cells: Vec<String> = v.iter().map(|i| format!("{:>22}", format!("{:+.2} {}", i.estimate, i.bounds(|v| format!("{v:+.2}"))))).collect();
             let _ = writeln!(s, "{:<15} {}", format!("  vs {}", c.name()), cells.join(" "));
         }
     }

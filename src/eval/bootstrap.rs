@@ -15,11 +15,34 @@ pub struct Paired {
     pub windows: usize,
 }
 
+/// An estimate with its 2.5–97.5 % percentile interval. The bounds are `None` (table `n/a`,
+/// JSON `null`) when the interval would be degenerate rather than a measured uncertainty:
+/// fewer than two resampling units (one sequence resampled is always itself) or no resamples
+/// (`--bootstrap 0`).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Interval {
     pub estimate: f64,
-    pub lo: f64,
-    pub hi: f64,
+    pub lo: Option<f64>,
+    pub hi: Option<f64>,
+}
+
+impl Interval {
+    /// From the resampled values `sorted` (ascending) over `units` resampling units.
+    pub fn from_draws(estimate: f64, sorted: &[f64], units: usize) -> Interval {
+        let q = |p| crate::track::rpm_norm::percentile(sorted, p);
+        if units < 2 || sorted.is_empty() {
+            return Interval { estimate, lo: None, hi: None };
+        }
+        Interval { estimate, lo: q(2.5), hi: q(97.5) }
+    }
+
+    /// `[lo, hi]` with each bound formatted by `fmt`, or `[n/a]`.
+    pub fn bounds(&self, fmt: impl Fn(f64) -> String) -> String {
+        match (self.lo, self.hi) {
+            (Some(lo), Some(hi)) => format!("[{}, {}]", fmt(lo), fmt(hi)),
+            _ => "[n/a]".into(),
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -87,8 +110,7 @@ pub fn paired(per_seq: &[Paired], resamples: usize, seed: u64) -> Option<PairedD
     }
     let interval = |est: f64, mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
-        let q = |p| crate::track::rpm_norm::percentile(&v, p).unwrap_or(est);
-        Interval { estimate: est, lo: q(2.5), hi: q(97.5) }
+        Interval::from_draws(est, &v, items.len())
     };
     Some(PairedDiff {
         sequences: items.len(),

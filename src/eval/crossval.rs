@@ -17,7 +17,6 @@ use crate::error::{Error, Result};
 use crate::eval::bootstrap::{Interval, SplitMix64};
 use crate::eval::score::{score_sequence, SequenceInput, SequenceResult};
 use crate::eval::tune::{tune_stages_with, Objective, TuneEvent, STAGES};
-use crate::track::rpm_norm::percentile;
 use crate::track::{Method, TrackConfig, HORIZONS};
 use std::path::Path;
 
@@ -282,8 +281,7 @@ pub fn block_bootstrap(results: &[SequenceResult], methods: &[Method], opts: Opt
         let h = f % 2;
         let mut v: Vec<f64> = draws[h].iter().map(|d| stat(d)).filter(|x| x.is_finite()).collect();
         v.sort_by(f64::total_cmp);
-        let e = stat(&est[h]);
-        Interval { estimate: e, lo: percentile(&v, 2.5).unwrap_or(e), hi: percentile(&v, 97.5).unwrap_or(e) }
+        Interval::from_draws(stat(&est[h]), &v, per_h[h].windows.len())
     };
     let pos = |m: Method| scored.iter().position(|x| *x == m);
     let lin = pos(Method::Linear);

@@ -28,6 +28,11 @@ pub fn horizon_label(h: usize) -> String {
     format!("{:.1}", h as f64 * DT_S)
 }
 
+/// `1 sequence`, `2 sequences`.
+fn plural(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
 fn cell(v: Option<f64>) -> String {
     v.map_or("—".into(), |v| format!("{v:.2}"))
 }
@@ -38,7 +43,7 @@ fn cell(v: Option<f64>) -> String {
 pub fn table(ev: &Evaluation) -> String {
     let mut s = String::new();
     let n_seq = ev.sequences.len();
-    let _ = writeln!(s, "Forecasting on {} ({} sequence{}), pixels; mean over windows [paper, FRED test]", ev.split, n_seq, if n_seq == 1 { "" } else { "s" });
+    let _ = writeln!(s, "Forecasting on {} ({}), pixels; mean over windows [paper, FRED test]", ev.split, plural(n_seq, "sequence", "sequences"));
     if matches!(ev.config.rpm_norm.range, crate::track::rpm_norm::RangeMode::Track { .. }) {
         let _ = writeln!(s, "note: rpm_norm.range = track (whole-track percentiles, look-ahead): RPM figures are OFFLINE, not forecasts");
     }
@@ -75,7 +80,7 @@ pub fn table(ev: &Evaluation) -> String {
             q.map_or("—".into(), |q| format!("{:.2} [{:.2}, {:.2}]", q.median, q.q1, q.q3))
         };
         let [h4, h8] = [&m.horizons[0], &m.horizons[1]];
-        let _ = writeln!(s, "{:<17} ADE {} / {}   FDE {} / {}   ({} sequences)", m.method.name(), q(h4, false), q(h8, false), q(h4, true), q(h8, true), h4.sequences);
+        let _ = writeln!(s, "{:<17} ADE {} / {}   FDE {} / {}   ({})", m.method.name(), q(h4, false), q(h8, false), q(h4, true), q(h8, true), plural(h4.sequences, "sequence", "sequences"));
     }
     if ev.methods.iter().any(|m| m.vs_kalman.iter().any(Option::is_some)) {
         let _ = writeln!(s, "\nDifference to kalman (window mean, negative = better), 95% paired bootstrap interval over sequences");
@@ -87,13 +92,13 @@ pub fn table(ev: &Evaluation) -> String {
                     if let Some((a, f)) = d {
                         let (name, x) = if fde { ("FDE", f) } else { ("ADE", a) };
                         let l = horizon_label(HORIZONS[hi]);
-                        parts.push(format!("{name} {l}: {:+.2} [{:+.2}, {:+.2}]", x.window_mean.estimate, x.window_mean.lo, x.window_mean.hi));
+                        parts.push(format!("{name} {l}: {:+.2} {}", x.window_mean.estimate, x.window_mean.bounds(|v| format!("{v:+.2}"))));
                     }
                 }
             }
             if !parts.is_empty() {
                 let n = m.vs_kalman.iter().flatten().next().map_or(0, |d| d.0.sequences);
-                let _ = writeln!(s, "{:<17} {}  ({} seq)", m.method.name(), parts.join("  "), n);
+                let _ = writeln!(s, "{:<17} {}  ({})", m.method.name(), parts.join("  "), plural(n, "sequence", "sequences"));
             }
         }
     }
