@@ -192,3 +192,104 @@ fn synth_refuses_more_than_a_camera_produces_and_leaves_no_folder() {
     assert!(names.iter().all(|n| !n.starts_with(".rotorcast-synth-")), "{names:?}");
     assert!(out.join("0/Event/events.raw").exists() && out.join("train_split.txt").exists());
 }
+
+/// A folder with one annotation-only FRED sequence `seq/` (linear and kalman score on it) and
+/// boxes for `rpm` on the vendored street recording.
+fn outputs_fixture(dir: &Path) -> (PathBuf, PathBuf) {
+    let seq = dir.join("seq");
+    std::fs::create_dir_all(&seq).unwrap();
+    std::fs::copy(common::vendored("seq60_coordinates.txt"), seq.join("coordinates.txt")).unwrap();
+    let boxes = dir.join("boxes.txt");
+    std::fs::write(&boxes, "0.0: 600, 300, 700, 400, 1\r\n0.033333: 600, 300, 700, 400, 1\r\n").unwrap();
+    (seq, boxes)
+}
+
+/// Outputs are written through what their path names: a symlink's target (the link stays),
+/// a FIFO or device in place (`/dev/full` is a write error, exit 1); only regular files are
+/// replaced by a renamed temporary, created beside the resolved target.
+#[test]
+fn outputs_are_written_through_symlinks_fifos_and_devices() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = tempfile::tempdir().unwrap();
+    let (seq, boxes) = outputs_fixture(dir.path());
+    let street = common::vendored("gen41_street_evt3.raw");
+    let elsewhere = dir.path().join("elsewhere");
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    let temporaries = |d: &Path| std::fs::read_dir(d).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with(".rotorcast-")).count();
+    // A symlink to an existing file and one to a file not yet there, for each command.
+    for (name, args) in [
+        ("decode.csv", vec!["decode", "--limit", "10", s(&street), "--csv"]),
+        ("rpm.csv", vec!["rpm", "--events", s(&street), "--boxes", s(&boxes), "--out"]),
+        ("eval.json", vec!["eval", "--methods", "linear,kalman", "--sequence", s(&seq), "--json"]),
+    ] {
+        for existing in [true, false] {
+            let target = elsewhere.join(format!("{existing}-{name}"));
+            if existing {
+                std::fs::write(&target, "old").unwrap();
+            }
+            let link = dir.path().join(format!("link-{existing}-{name}"));
+            std::os::unix::fs::symlink(&target, &link).unwrap();
+            let mut a = args.clone();
+            a.push(s(&link));
+            let (code, _, err) = rotorcast(&[&["--quiet"], &a[..]].concat());
+            assert_eq!(code, 0, "{a:?}: {err}");
+            assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink(), "{a:?}: the link was replaced");
+            assert_eq!(std::fs::read_link(&link).unwrap(), target);
+            let text = std::fs::read_to_string(&target).unwrap();
+            assert!(text.starts_with(if name.ends_with(".json") { "{" } else if name == "rpm.csv" { "time_s," } else { "t,x,y,p\n" }), "{a:?}: {text}");
+        }
+    }
+    assert_eq!((temporaries(dir.path()), temporaries(&elsewhere)), (0, 0));
+    // A device: written in place, so /dev/full's "no space" is a write error (exit 1) and the
+    // device node is untouched.
+    for args in [
+        vec!["decode", s(&street), "--csv", "/dev/full"],
+        vec!["rpm", "--events", s(&street), "--boxes", s(&boxes), "--out", "/dev/full"],
+        vec!["eval", "--methods", "linear,kalman", "--sequence", s(&seq), "--json", "/dev/full"],
+    ] {
+        let (code, _, err) = rotorcast(&[&["--quiet"], &args[..]].concat());
+        assert_eq!(code, 1, "{args:?}: {err}");
+        assert!(err.contains("/dev/full: cannot write: No space left on device"), "{args:?}: {err}");
+        assert!(std::fs::metadata("/dev/full").unwrap().file_type().is_char_device());
+    }
+    // A FIFO: its reader gets the bytes; the FIFO stays a FIFO.
+    let fifo = dir.path().join("out.fifo");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
+    };
+    let (code, _, err) = rotorcast(&["decode", "--limit", "2", "--no-time-shift", s(&street), "--csv", s(&fifo)]);
+    assert_eq!(code, 0, "{err}");
+    let got = reader.join().unwrap();
+    assert_eq!(got.lines().count(), 3, "{got}");
+    assert!(got.starts_with("t,x,y,p\n"), "{got}");
+    assert!(std::fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());
+}
+
+/// An output that cannot be written is exit 1 on every command, checked before any work.
+#[test]
+fn an_output_that_cannot_be_written_exits_1_on_every_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let (seq, boxes) = outputs_fixture(dir.path());
+    let street = common::vendored("gen41_street_evt3.raw");
+    let missing = dir.path().join("no/such/out.csv");
+    let folder = dir.path().join("elsewhere");
+    std::fs::create_dir_all(&folder).unwrap();
+    for out in [&missing, &folder] {
+        for args in [
+            vec!["decode", s(&street), "--csv", s(out)],
+            vec!["rpm", "--events", s(&street), "--boxes", s(&boxes), "--out", s(out)],
+            vec!["eval", "--methods", "linear,kalman", "--sequence", s(&seq), "--json", s(out)],
+            vec!["eval", "--methods", "linear,kalman", "--sequence", s(&seq), "--csv", s(out)],
+            vec!["tune", "--fred", s(dir.path()), "--split", "all", "--synthetic", "--out", s(out)],
+            vec!["crossval", "--fred", s(dir.path()), "--json", s(out)],
+        ] {
+            let (code, _, err) = rotorcast(&[&["--quiet"], &args[..]].concat());
+            assert_eq!(code, 1, "{args:?}: {err}");
+            assert!(err.contains(&format!("{}: cannot write: ", out.display())), "{args:?}: {err}");
+        }
+    }
+    let (code, _, err) = rotorcast(&["eval", "--sequence", s(&seq), "--plots", s(&dir.path().join("no/such/plots"))]);
+    assert_eq!(code, 1, "{err}");
+}

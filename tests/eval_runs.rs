@@ -148,9 +148,9 @@ fn split_files_that_repeat_an_id_or_list_none_are_refused() {
         assert_eq!(out.status.code(), Some(2));
         assert!(String::from_utf8_lossy(&out.stderr).contains(want), "{}", String::from_utf8_lossy(&out.stderr));
     }
-    // Output paths are checked before any work.
+    // Output paths are checked before any work; one that cannot be written is exit 1.
     let out = bin().args(["--quiet", "eval", "--fred"]).arg(tmp.path()).arg("--json").arg(tmp.path().join("no/such/dir/e.json")).output().unwrap();
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("does not exist"));
 }
 

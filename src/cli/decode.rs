@@ -11,6 +11,7 @@ use clap::Args;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+
 #[derive(Args, Debug)]
 pub struct DecodeArgs {
     /// Event file (.raw EVT 3.0/2.0/2.1, .dat).
@@ -60,20 +61,18 @@ pub fn format_lines(b: &EventBatch, range: std::ops::Range<usize>, out: &mut Vec
     }
 }
 
-pub fn run(args: DecodeArgs, g: &GlobalOpts) -> Result<()> {
+pub fn run(args: DecodeArgs, _g: &GlobalOpts) -> Result<()> {
     let opts = args.file.open_options();
     let mut src = formats::open(&args.events, &opts)?;
-    let (mut w, label): (Box<dyn Write>, PathBuf) = match &args.csv {
-        Some(p) if p.as_os_str() != "-" => {
-            let f = std::fs::File::create(p).map_err(|e| Error::write(p, e))?;
-            (Box::new(f), p.clone())
-        }
-        _ => (Box::new(std::io::stdout().lock()), PathBuf::from("<stdout>")),
-    };
-    let result = write_all(&mut *src, &mut w, args.limit, &label);
-    super::warn_if_damaged(&*src, &args.events, g.quiet);
+    // The shared output helper: through symlinks, in place for FIFOs and devices, atomically
+    // for regular files (a failed decode leaves no half CSV behind).
+    let mut w = crate::eval::output::create(args.csv.as_deref().unwrap_or(Path::new("-")))?;
+    let label = w.path().to_path_buf();
+    let result = write_all(&mut *src, &mut w, args.limit, &label).and_then(|()| w.finish());
+    super::warn_if_damaged(&*src, &args.events, _g.quiet);
     match result {
         Err(Error::Write { source, .. }) if source.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(Error::BrokenPipe) => Ok(()),
         other => other,
     }
 }
