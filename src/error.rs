@@ -31,6 +31,19 @@ pub enum Error {
         offset: u64,
         msg: String,
     },
+    /// The file ends inside a word, record or chunk (a truncated file). Readers hand out every
+    /// event before it first; files opened through `formats` report it as damage
+    /// (`formats::validate`), an error only with `--strict`.
+    #[error("{}: corrupt data at byte offset {offset}: file ends inside {unit} ({stray} stray byte{}; truncated file?)", path.display(), if *stray == 1 { "" } else { "s" })]
+    Truncated {
+        path: PathBuf,
+        /// Offset of the first byte of the incomplete word, record or chunk.
+        offset: u64,
+        /// What is incomplete: `a 2-byte word`, `an 8-byte record`, `an ECF chunk`.
+        unit: &'static str,
+        /// Bytes of it present.
+        stray: u64,
+    },
     /// A text line that does not parse (annotations, split files, config).
     #[error("{}:{line}: {msg}", path.display())]
     Parse {
@@ -85,7 +98,7 @@ impl Error {
     /// The byte offset or line an input error points at, for listing failed sequences.
     pub fn location(&self) -> Option<(PathBuf, String)> {
         match self {
-            Error::Corrupt { path, offset, .. } => Some((path.clone(), format!("byte {offset}"))),
+            Error::Corrupt { path, offset, .. } | Error::Truncated { path, offset, .. } => Some((path.clone(), format!("byte {offset}"))),
             Error::Parse { path, line, .. } => Some((path.clone(), format!("line {line}"))),
             Error::Header { path, .. } => Some((path.clone(), "header".into())),
             Error::Read { path, .. } | Error::Unsupported { path, .. } => Some((path.clone(), String::new())),

@@ -48,7 +48,7 @@ fn decode_csv_file_holds_every_event_and_the_sums() {
 }
 
 #[test]
-fn decode_of_a_truncated_dat_exits_2_with_the_offset() {
+fn decode_of_a_truncated_dat_warns_with_the_offset_and_strict_exits_2() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("cut.dat");
     let mut b = b"% Version 2\n% Width 640\n% Height 480\n\x0c\x08".to_vec();
@@ -56,6 +56,15 @@ fn decode_of_a_truncated_dat_exits_2_with_the_offset() {
     b.extend_from_slice(&[1, 0, 0, 0, 5, 0, 0, 0, 2, 0, 0]); // one record and 3 stray bytes
     std::fs::write(&p, &b).unwrap();
     let (code, out, err) = rotorcast(&["decode", p.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(out, "t,x,y,p\n1,5,0,0\n");
+    let w: Vec<&str> = err.lines().filter(|l| l.contains("warning:")).collect();
+    assert_eq!(w.len(), 1, "{err}");
+    assert!(w[0].starts_with("rotorcast: warning: ") && w[0].contains("cut.dat") && w[0].contains(&format!("an 8-byte record at byte {} (3 stray bytes", records + 8)), "{err}");
+    // --quiet hides progress, not what is wrong with the data.
+    let (_, _, quiet) = rotorcast(&["--quiet", "decode", p.to_str().unwrap()]);
+    assert_eq!(quiet, err);
+    let (code, out, err) = rotorcast(&["decode", "--strict", p.to_str().unwrap()]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("cut.dat") && err.contains(&format!("byte offset {}", records + 8)), "{err}");
     // The event before the damage was still printed.

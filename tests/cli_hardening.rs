@@ -1,5 +1,5 @@
 //! Issue 12 through the real binary: bounded options (exit 2 naming the option), damaged data
-//! reported with one `warning:` line (an error with `--strict`), honest `refined` help, and
+//! reported with one `rotorcast: warning:` line (an error with `--strict`), honest `refined` help, and
 //! `synth` bounded by what a camera produces, leaving no partial folder.
 
 mod common;
@@ -39,7 +39,7 @@ fn damaged_evt3_warns_once_naming_file_offset_and_counts() {
     let p = damaged_copy(dir.path());
     let (code, out, err) = rotorcast(&["info", s(&p)]);
     assert_eq!(code, 0, "{err}");
-    let warnings: Vec<&str> = err.lines().filter(|l| l.starts_with("warning:")).collect();
+    let warnings: Vec<&str> = err.lines().filter(|l| l.starts_with("rotorcast: warning:")).collect();
     assert_eq!(warnings.len(), 1, "{err}");
     let w = warnings[0];
     assert!(w.contains("damaged.raw") && w.contains("first sign in bytes"), "{w}");
@@ -56,7 +56,11 @@ fn damaged_evt3_warns_once_naming_file_offset_and_counts() {
     let (code, out, err) = rotorcast(&["decode", s(&p)]);
     assert_eq!(code, 0, "{err}");
     assert!(out.len() > 1000);
-    assert_eq!(err.lines().filter(|l| l.starts_with("warning:")).count(), 1, "{err}");
+    assert_eq!(err.lines().filter(|l| l.starts_with("rotorcast: warning:")).count(), 1, "{err}");
+    // --quiet hides progress and notes, never a warning about the data.
+    let (code, _, quiet) = rotorcast(&["--quiet", "info", s(&p)]);
+    assert_eq!(code, 0);
+    assert_eq!(quiet.lines().filter(|l| l.starts_with("rotorcast: warning:") && l.contains("data looks damaged")).count(), 1, "{quiet}");
 }
 
 #[test]

@@ -66,15 +66,59 @@ fn info_text_names_format_and_counts() {
     assert!(out.contains("539481 (367855 ON, 171626 OFF)"), "{out}");
 }
 
+/// A file cut inside its last word or record: every event before the cut is counted, and the
+/// cut is damage at the offset of the incomplete word (text and JSON, exit 0 with a warning),
+/// an error naming that offset with `--strict` (exit 2). The same for each word size.
 #[test]
-fn truncated_file_exits_2_naming_file_and_offset() {
+fn a_file_cut_inside_a_word_or_record_is_damage_at_its_offset() {
+    use rotorcast::events::{Event, EventBatch, Geometry};
+    use rotorcast::formats::{encode_to_vec, Format};
+    let events: EventBatch = (0..5000i64).map(|i| Event { t: 1000 + 7 * i, x: (i % 600) as u16, y: (i % 400) as u16, p: (i % 2) as u8 }).collect();
+    let dir = tempfile::tempdir().unwrap();
+    for (format, name, word) in [(Format::Evt3, "cut3.raw", 2u64), (Format::Evt2, "cut2.raw", 4), (Format::Evt21, "cut21.raw", 8), (Format::Dat, "cut.dat", 8)] {
+        let bytes = encode_to_vec(format, Geometry::GEN3, &events, &[]).unwrap();
+        let whole = dir.path().join(format!("whole-{name}"));
+        std::fs::write(&whole, &bytes).unwrap();
+        let full = json(&["info", "--json", whole.to_str().unwrap()]);
+        assert_eq!((full["events"].as_u64(), full["damaged"].as_bool()), (Some(5000), Some(false)), "{name}: {full}");
+        assert!(full["damage"]["truncated"].is_null(), "{name}: {full}");
+        // Drop the last byte: the last word (record) is cut, it starts `word` bytes before the end.
+        let p = dir.path().join(name);
+        std::fs::write(&p, &bytes[..bytes.len() - 1]).unwrap();
+        let at = bytes.len() as u64 - word;
+        let (code, out, err) = rotorcast(&["info", p.to_str().unwrap()]);
+        assert_eq!(code, 0, "{name}: {err}");
+        let unit = match format {
+            Format::Dat => "an 8-byte record".to_string(),
+            Format::Evt21 => "an 8-byte word".to_string(),
+            _ => format!("a {word}-byte word"),
+        };
+        let stray = if word == 2 { "1 stray byte;".to_string() } else { format!("{} stray bytes;", word - 1) };
+        let said = format!("file ends inside {unit} at byte {at} ({stray} truncated file?)");
+        assert!(out.lines().any(|l| l.starts_with("damage          ") && l.contains(&said)), "{name}: {out}");
+        assert_eq!(err.lines().filter(|l| l.starts_with("rotorcast: warning: ") && l.contains(&said)).count(), 1, "{name}: {err}");
+        let v = json(&["info", "--json", p.to_str().unwrap()]);
+        assert_eq!(v["damaged"], true, "{name}: {v}");
+        assert_eq!(v["damage"]["truncated"]["offset"].as_u64(), Some(at), "{name}: {v}");
+        assert_eq!(v["damage"]["truncated"]["stray_bytes"].as_u64(), Some(word - 1), "{name}: {v}");
+        let n = v["events"].as_u64().unwrap();
+        assert!((4985..5000).contains(&n), "{name}: the events before the cut are all counted: {n}");
+        let (code, _, err) = rotorcast(&["info", "--strict", p.to_str().unwrap()]);
+        assert_eq!(code, 2, "{name}: {err}");
+        assert!(err.contains(&format!("{name}: corrupt data at byte offset {at}: data looks damaged (--strict): {said}")), "{name}: {err}");
+    }
+}
+
+/// A file cut on a word boundary ends like a complete one: nothing in a word stream says it
+/// was cut, so it is not damage (`eval` compares the last event with the annotations).
+#[test]
+fn a_file_cut_between_words_is_not_damage() {
     let bytes = std::fs::read(common::vendored("gen41_street_evt3.raw")).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("cut.raw");
-    std::fs::write(&p, &bytes[..bytes.len() - 1]).unwrap();
-    let (code, _, err) = rotorcast(&["info", p.to_str().unwrap()]);
-    assert_eq!(code, 2, "{err}");
-    assert!(err.contains("cut.raw") && err.contains(&format!("byte offset {}", bytes.len() - 2)), "{err}");
+    let p = dir.path().join("even.raw");
+    std::fs::write(&p, &bytes[..bytes.len() - 2]).unwrap();
+    let v = json(&["info", "--strict", "--json", p.to_str().unwrap()]);
+    assert_eq!(v["damaged"], false, "{v}");
 }
 
 #[test]

@@ -70,10 +70,14 @@ fn damaged_sequences_are_listed_and_the_others_scored_as_in_a_clean_run() {
 
     let bad = tmp.path().join("bad");
     copy_dir(&clean, &bad);
-    // 0: truncated events (an odd length ends inside a 16-bit EVT3 word).
+    // 0: truncated events: half the file and one byte more, rounded so that the cut falls
+    // inside a 16-bit EVT3 word (the payload after the header has an odd length).
     let ev0 = bad.join("0/Event/events.raw");
     let n = std::fs::metadata(&ev0).unwrap().len();
-    std::fs::OpenOptions::new().write(true).open(&ev0).unwrap().set_len(n / 2 + 1).unwrap();
+    let header = std::fs::read(&ev0).unwrap().windows(6).position(|w| w == b"% end\n").unwrap() as u64 + 6;
+    let cut = n / 2 + 1 + (n / 2 + 1 - header + 1) % 2;
+    assert_eq!((cut - header) % 2, 1);
+    std::fs::OpenOptions::new().write(true).open(&ev0).unwrap().set_len(cut).unwrap();
     // 1: random bytes in the events file. EVT3 words carry no check, so random payload decodes
     // as events; random bytes over the header are what a reader can detect.
     let ev1 = bad.join("1/Event/events.raw");
@@ -106,27 +110,50 @@ fn damaged_sequences_are_listed_and_the_others_scored_as_in_a_clean_run() {
         assert_eq!(sequence(&v, "3")["methods"][m], sequence(&reference, "3")["methods"][m], "{m}");
     }
     assert!(sequence(&v, "3")["unavailable"]["kalman-rpm"].as_str().unwrap().contains("no RPM"));
-    let f0 = failure(&v, "0");
-    assert!(f0["file"].as_str().unwrap().ends_with("0/Event/events.raw") && f0["at"].as_str().unwrap().starts_with("byte "), "{f0}");
+    // Truncated events: damage at the cut, recorded; the event-free methods exactly as in the
+    // clean run, the RPM method marked unavailable because of the damage.
+    let s0 = sequence(&v, "0");
+    for m in ["linear", "kalman"] {
+        assert_eq!(s0["methods"][m], sequence(&reference, "0")["methods"][m], "{m}");
+    }
+    assert!(s0["methods"].get("kalman-rpm").is_none(), "{s0}");
+    assert!(s0["unavailable"]["kalman-rpm"].as_str().unwrap().contains("event file is damaged"), "{s0}");
+    let d0 = &s0["damage"];
+    let at = cut - 1;
+    assert_eq!((d0["at"].as_str(), d0["truncated"].as_bool()), (Some(format!("byte {at}").as_str()), Some(true)), "{d0}");
+    assert!(d0["file"].as_str().unwrap().ends_with("0/Event/events.raw"), "{d0}");
+    assert_eq!(d0["report"]["truncated"]["offset"].as_u64(), Some(at), "{d0}");
+    assert!(sequence(&v, "4")["damage"].is_null());
+    // One warning line per problem, each with one prefix, also under --quiet.
+    let err = String::from_utf8_lossy(&out.stderr);
+    let w0: Vec<&str> = err.lines().filter(|l| l.contains("sequence 0")).collect();
+    assert!(w0.iter().any(|l| l.contains(&format!("at byte {at} (1 stray byte; truncated file?)"))), "{err}");
+    assert!(w0.iter().all(|l| l.starts_with("rotorcast: warning: sequence 0: ") && l.matches("warning").count() == 1), "{err}");
     let f1 = failure(&v, "1");
     assert!(f1["file"].as_str().unwrap().ends_with("1/Event/events.raw") && f1["error"].as_str().unwrap().contains("header"), "{f1}");
     let f2 = failure(&v, "2");
     assert!(f2["file"].as_str().unwrap().ends_with("2/coordinates.txt") && f2["at"] == "line 11", "{f2}");
     let f5 = failure(&v, "5");
     assert!(f5["file"].as_str().unwrap().ends_with("5/coordinates.txt"), "{f5}");
-    assert_eq!(v["failed"].as_array().unwrap().len(), 4);
+    assert_eq!(v["failed"].as_array().unwrap().len(), 3);
     // The table and the CSV list them too.
     let table = String::from_utf8_lossy(&out.stdout);
-    assert!(table.contains("Failed sequences (4)") && table.contains("coordinates.txt:11:"), "{table}");
+    assert!(table.contains("Failed sequences (3)") && table.contains("coordinates.txt:11:"), "{table}");
+    assert!(table.contains("Damaged event files (1)") && table.contains(&format!("at byte {at}")), "{table}");
     let csv = std::fs::read_to_string(b.join("e.csv")).unwrap();
     assert!(csv.lines().any(|l| l.starts_with("2,kalman,0.4,0,,,false,") && l.contains("coordinates.txt:11:")), "{csv}");
-    // Only sequences 3 and 4 scored: their windows, as the clean run counted them.
+    // Only sequences 0, 3 and 4 scored: their windows, as the clean run counted them.
     let w = |v: &Value, id: &str| sequence(v, id)["methods"]["kalman"]["0.8"]["windows"].as_u64().unwrap();
-    assert_eq!(v["methods"]["kalman"]["0.8"]["windows"].as_u64().unwrap(), w(&reference, "3") + w(&reference, "4"));
+    assert_eq!(v["methods"]["kalman"]["0.8"]["windows"].as_u64().unwrap(), w(&reference, "0") + w(&reference, "3") + w(&reference, "4"));
 
     let out = eval(&bad, &["--fail-fast"], &b);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("0/Event/events.raw: corrupt data at byte offset"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("1/Event/events.raw: bad header"));
+    // --strict: the truncated file fails its sequence at the cut.
+    let out = eval(&bad, &["--strict"], &b);
+    assert_eq!(out.status.code(), Some(3));
+    let f0 = failure(&json(&b.join("e.json")), "0").clone();
+    assert!(f0["file"].as_str().unwrap().ends_with("0/Event/events.raw") && f0["at"] == format!("byte {at}"), "{f0}");
 
     // Nothing scorable at all: exit 2, not a table of dashes.
     let none = tmp.path().join("none");
@@ -307,14 +334,16 @@ fn a_closed_stdout_ends_quietly_and_a_header_only_rpm_csv_leaves_rpm_methods_una
     drop(child.stdout.take());
     let out = child.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(out.stderr.is_empty(), "{}", String::from_utf8_lossy(&out.stderr));
+    // --quiet leaves only the warning about the data: the header-only file.
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().collect::<Vec<_>>(), ["rotorcast: warning: sequence 1: ".to_string() + &root.join("1/rpm.csv").display().to_string() + " has no RPM rows (header only): RPM methods unavailable there"], "{err}");
     let v = json(&tmp.path().join("e.json"));
     assert!(sequence(&v, "1")["unavailable"]["kalman-rpm"].is_string(), "{}", sequence(&v, "1"));
     assert!(sequence(&v, "0")["methods"]["kalman-rpm"]["0.4"]["windows"].as_u64().unwrap() > 0);
-    // Without --quiet the header-only file is named in a warning.
+    // Without --quiet the header-only file is named in the same warning, beside the progress.
     let out = bin().args(["eval", "--split", "all", "--methods", METHODS, "--fred"]).arg(&root).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("1/rpm.csv has no RPM rows (header only)"), "{err}");
+    assert!(err.contains("1/rpm.csv has no RPM rows (header only)") && err.contains("[2/2] sequence 1"), "{err}");
 }
 
 /// Issue 12 (review): `tune` estimated RPM without the checks `eval` runs on what it read, so a

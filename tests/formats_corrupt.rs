@@ -8,8 +8,12 @@ use rotorcast::formats::{self, Format, OpenOptions};
 use std::path::Path;
 
 fn decode_err(label: &str, bytes: Vec<u8>) -> Error {
+    decode_with(label, bytes, &OpenOptions::default())
+}
+
+fn decode_with(label: &str, bytes: Vec<u8>, opts: &OpenOptions) -> Error {
     let p = Path::new(label);
-    match formats::open_bytes(p, bytes, &OpenOptions::default()) {
+    match formats::open_bytes(p, bytes, opts) {
         Err(e) => e,
         Ok(mut src) => read_all(&mut *src).expect_err("expected a decode error"),
     }
@@ -26,8 +30,10 @@ fn header_len(bytes: &[u8]) -> usize {
     formats::header::read_header(&mut &bytes[..], Path::new("x")).unwrap().len as usize
 }
 
+/// A file cut inside a word: the reader hands out every event before it and reports the
+/// cut as damage at the offset of the incomplete word; `strict` makes it that error.
 #[test]
-fn truncated_mid_word_names_the_offset_of_the_stray_bytes() {
+fn truncated_mid_word_is_damage_at_the_offset_of_the_stray_bytes() {
     for (format, word, label) in [
         (Format::Evt3, 2, "cut.raw"),
         (Format::Evt2, 4, "cut.raw"),
@@ -39,10 +45,20 @@ fn truncated_mid_word_names_the_offset_of_the_stray_bytes() {
         let payload = header_len(&b) + if format == Format::Dat { 2 } else { 0 };
         b.truncate(b.len() - 1);
         let expect = payload + (b.len() - payload) / word * word;
-        match decode_err(label, b) {
+        let mut src = formats::open_bytes(Path::new(label), b.clone(), &OpenOptions::default()).unwrap();
+        let (events, _) = read_all(&mut *src).unwrap();
+        assert!(events.len() >= 990, "{format}: {}", events.len());
+        let r = src.damage().unwrap();
+        assert!(r.is_damaged(), "{format}");
+        let t = r.truncated.unwrap();
+        assert_eq!((t.offset as usize, t.stray_bytes as usize), (expect, word - 1), "{format}");
+        let strict = OpenOptions { strict: true, ..OpenOptions::default() };
+        let mut src = formats::open_bytes(Path::new(label), b, &strict).unwrap();
+        match read_all(&mut *src).expect_err("strict") {
             Error::Corrupt { path, offset, msg } => {
                 assert_eq!(path, Path::new(label));
                 assert_eq!(offset as usize, expect, "{format}: {msg}");
+                assert!(msg.contains("truncated file?"), "{msg}");
             }
             e => panic!("{format}: {e}"),
         }
@@ -57,14 +73,20 @@ fn truncated_header_is_a_header_error_with_its_offset() {
 }
 
 #[test]
-fn real_fixture_truncated_at_an_odd_byte_fails_at_the_end_only() {
+fn real_fixture_truncated_at_an_odd_byte_is_damaged_at_the_end_only() {
     let p = common::vendored("gen41_street_evt3.raw");
     let mut b = std::fs::read(&p).unwrap();
     b.truncate(b.len() - 1001); // an odd cut
-    let e = decode_err("street_cut.raw", b.clone());
+    let strict = OpenOptions { strict: true, ..OpenOptions::default() };
+    let e = decode_with("street_cut.raw", b.clone(), &strict);
     let msg = e.to_string();
     assert!(msg.contains("street_cut.raw") && msg.contains(&format!("byte offset {}", b.len() - 1)), "{msg}");
     assert_eq!(e.exit_code(), 2);
+    // Without strict: the only damage is the cut (no sign in the data before it).
+    let mut src = formats::open_bytes(Path::new("street_cut.raw"), b.clone(), &OpenOptions::default()).unwrap();
+    read_all(&mut *src).unwrap();
+    let r = src.damage().unwrap();
+    assert_eq!((r.time_jumps, r.time_reversals, r.out_of_sensor, r.truncated.map(|t| t.offset)), (0, 0, 0, Some(b.len() as u64 - 1)));
 }
 
 #[test]

@@ -69,7 +69,7 @@ pub fn run(args: DecodeArgs, _g: &GlobalOpts) -> Result<()> {
     let mut w = crate::eval::output::create(args.csv.as_deref().unwrap_or(Path::new("-")))?;
     let label = w.path().to_path_buf();
     let result = write_all(&mut *src, &mut w, args.limit, &label).and_then(|()| w.finish());
-    super::warn_if_damaged(&*src, &args.events, _g.quiet);
+    super::warn_if_damaged(&*src, &args.events);
     match result {
         Err(Error::Write { source, .. }) if source.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
         Err(Error::BrokenPipe) => Ok(()),

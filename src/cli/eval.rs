@@ -186,7 +186,7 @@ pub fn estimate_missing_rpm(
             // An event format this build cannot read leaves the RPM methods unavailable there
             // (reported), rather than failing the whole split.
             Err(e @ Error::Unsupported { .. }) => {
-                bar.println(&format!("rotorcast: sequence {}: {e}; RPM methods unavailable there", s.id));
+                bar.warn(&format!("sequence {}: {e}; RPM methods unavailable there", s.id));
                 None
             }
             Err(e) => {
@@ -200,7 +200,13 @@ pub fn estimate_missing_rpm(
         };
         let path = seq.events.clone().unwrap_or_default();
         for w in read.warnings(&s.id, &path, &s.annotations) {
-            bar.println(&format!("rotorcast: warning: {w}"));
+            bar.warn(&w);
+        }
+        if read.damage.is_some_and(|d| d.is_damaged()) {
+            // As `eval` does: RPM from a damaged file is not used.
+            bar.warn(&dataset::damaged_rpm_warning(&s.id));
+            bar.finish("RPM not used (damaged event file)", Some((read.events, read.rate_per_s)));
+            continue;
         }
         bar.finish("RPM estimated", Some((read.events, read.rate_per_s)));
         if s.rpm.is_none() {
@@ -335,7 +341,10 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     let rpm_stages = if methods.iter().any(|m| m.needs_rpm()) { super::backend::open_stages(g)? } else { super::backend::Stages::Cpu(crate::rpm::CpuStages) };
     let plan = Plan { methods: &methods, config: &cfg, which, rpm_override: args.rpm_csv.as_deref(), open: args.file.open_options(), stages: &rpm_stages };
     let bar = RunProgress::new(mine.len() as u64, "eval", g.quiet);
-    let warn = |w: String| bar.println(&format!("rotorcast: warning: {w}"));
+    let warn = |n: pipeline::Notice| match n {
+        pipeline::Notice::Warning(w) => bar.warn(&w),
+        pipeline::Notice::Note(w) => bar.println(&format!("rotorcast: {w}")),
+    };
     let mut records = Vec::with_capacity(mine.len());
     let mut first_error = None;
     let mut stages = pipeline::Stages::default();

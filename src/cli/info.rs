@@ -134,13 +134,11 @@ fn opt(v: Option<i64>) -> String {
     v.map_or("-".into(), |v| v.to_string())
 }
 
-pub fn run(args: InfoArgs, g: &GlobalOpts) -> Result<()> {
+pub fn run(args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
     let opts = args.file.open_options();
     let info = gather(&args.events, &opts)?;
     if let Some(r) = info.damage.filter(|r| r.is_damaged()) {
-        if !g.quiet {
-            eprintln!("{}", r.warning(&args.events));
-        }
+        super::warn(&r.warning(&args.events));
     }
     let stdout = std::io::stdout();
     let mut out = stdout.lock();

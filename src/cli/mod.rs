@@ -41,7 +41,7 @@ pub struct GlobalOpts {
     /// Worker threads (default: all cores).
     #[arg(long, global = true, help_heading = "Global options")]
     pub threads: Option<usize>,
-    /// No progress bars or notes on stderr.
+    /// No progress bars or notes on stderr (warnings about the data are still printed).
     #[arg(long, global = true, help_heading = "Global options")]
     pub quiet: bool,
     /// Event slots per job batch on the GPU (default: sized by the device; a software adapter
@@ -87,13 +87,17 @@ impl EventFileArgs {
     }
 }
 
-/// Print the one `warning:` line for a source whose data looked damaged (unless `--quiet`;
-/// with `--strict` reading already failed).
-pub fn warn_if_damaged(src: &dyn crate::events::EventSource, path: &std::path::Path, quiet: bool) {
+/// A warning about the input data (damage, events outside the sensor, RPM methods left
+/// unavailable): printed also with `--quiet`, which hides only progress and notes.
+pub fn warn(msg: &str) {
+    eprintln!("rotorcast: warning: {msg}");
+}
+
+/// Print the one warning line for a source whose data looked damaged (with `--strict` reading
+/// already failed).
+pub fn warn_if_damaged(src: &dyn crate::events::EventSource, path: &std::path::Path) {
     if let Some(r) = src.damage().filter(|r| r.is_damaged()) {
-        if !quiet {
-            eprintln!("{}", r.warning(path));
-        }
+        warn(&r.warning(path));
     }
 }
 

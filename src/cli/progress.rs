@@ -96,11 +96,19 @@ impl RunProgress {
         self.println(&line);
     }
 
-    /// A line on stderr that does not tear the bars.
+    /// A warning about the data: printed also with `--quiet` (which hides progress and notes).
+    pub fn warn(&self, msg: &str) {
+        self.print(&format!("rotorcast: warning: {msg}"));
+    }
+
+    /// A line on stderr that does not tear the bars (not with `--quiet`).
     pub fn println(&self, line: &str) {
-        if self.quiet {
-            return;
+        if !self.quiet {
+            self.print(line);
         }
+    }
+
+    fn print(&self, line: &str) {
         if self.tty {
             self.multi.suspend(|| eprintln!("{line}"));
         } else {

@@ -134,7 +134,7 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    super::warn_if_damaged(source.as_ref(), &events_path, g.quiet);
+    super::warn_if_damaged(source.as_ref(), &events_path);
     if !g.quiet {
         let with = rows.iter().filter(|r| r.rpm.is_some()).count();
         eprintln!(
@@ -160,10 +160,9 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
     set.commit()
 }
 
-fn warn(g: &GlobalOpts, msg: &str) {
-    if !g.quiet {
-        eprintln!("rotorcast: warning: {msg}");
-    }
+/// Warnings about the data are printed also with `--quiet`.
+fn warn(_g: &GlobalOpts, msg: &str) {
+    super::warn(msg);
 }
 
 /// The event file again, for the second pass that keeps the chosen jobs' maps.

@@ -44,7 +44,14 @@ pub fn evaluation(f: Finished) -> Result<Evaluation> {
     timings.push(("summary+bootstrap".to_string(), t.elapsed().as_secs_f64()));
     let refs: Vec<&Record> = f.records.iter().collect();
     let provenance = crate::eval::provenance::build(f.data_root, &f.config, f.methods, &refs);
-    Ok(Evaluation { split: f.split, sequences: results, methods, timings, config: f.config, failed, provenance })
+    let damage = f.records.iter().filter_map(|r| Some((r.id.clone(), r.input.damage.clone()?))).collect();
+    Ok(Evaluation { split: f.split, sequences: results, methods, timings, config: f.config, failed, provenance, damage })
+}
+
+/// The error of a run that scored no sequence, naming each failure (exit 2).
+pub fn nothing_scored(ev: &Evaluation) -> Error {
+    let list: Vec<String> = ev.failed.iter().map(|x| format!("{}: {}", x.id, x.error)).collect();
+    Error::NothingScored(list.join("; "))
 }
 
 /// Where the reports go (`--json`, `--csv`, `--plots`; the same options on `eval` and `merge`).

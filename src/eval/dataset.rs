@@ -193,6 +193,12 @@ impl EventsRead {
     }
 }
 
+/// What `eval` and `tune` say when they leave a sequence's RPM unused because its event file
+/// is damaged (the methods that need no events still run).
+pub fn damaged_rpm_warning(id: &str) -> String {
+    format!("sequence {id}: RPM from the damaged event file is not used: RPM methods unavailable there")
+}
+
 /// RPM series from `rpm` rows.
 pub fn series_from_estimates(rows: &[RpmEstimate]) -> (RpmSeries, RotorRpmSeries) {
     let mut rpm = RpmSeries::new();

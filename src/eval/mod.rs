@@ -37,6 +37,8 @@ pub struct Evaluation {
     pub failed: Vec<store::Failure>,
     /// Tool, command line, data root, configuration and inputs (JSON outputs carry it).
     pub provenance: serde_json::Value,
+    /// Damaged event files by sequence id (scored sequences and failed ones).
+    pub damage: std::collections::BTreeMap<String, store::Damage>,
 }
 
 /// Score every sequence (in parallel) and summarise; results keep the input order.

@@ -50,8 +50,16 @@ impl Stages {
     }
 }
 
-/// Things worth a warning that do not stop the sequence.
-pub type Warn<'a> = &'a (dyn Fn(String) + Sync);
+/// What a sequence reports on the way without stopping.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Notice {
+    /// About the data (damage, RPM methods left unavailable): shown also with `--quiet`.
+    Warning(String),
+    /// About what the run does (cached RPM used): hidden by `--quiet`.
+    Note(String),
+}
+
+pub type Warn<'a> = &'a (dyn Fn(Notice) + Sync);
 
 /// The files a sequence's result depends on, with sizes and modification times.
 pub fn input_files(files: &SequenceFiles, rpm_override: Option<&Path>) -> Result<Vec<InputFile>> {
@@ -128,9 +136,9 @@ fn score(
         header_only = rpm.is_empty();
         if plan.needs_rpm() {
             if header_only {
-                warn(format!("sequence {id}: {} has no RPM rows (header only): RPM methods unavailable there", csv.display()));
+                warn(Notice::Warning(format!("sequence {id}: {} has no RPM rows (header only): RPM methods unavailable there", csv.display())));
             } else {
-                warn(format!("sequence {id}: using cached RPM from {} (delete it to estimate from the events)", csv.display()));
+                warn(Notice::Note(format!("sequence {id}: using cached RPM from {} (delete it to estimate from the events)", csv.display())));
             }
         }
     }
@@ -139,6 +147,7 @@ fn score(
         input.rpm = None;
         input.rotor_rpm = None;
     }
+    let mut damaged = false;
     let wants_estimate = !header_only && plan.needs_rpm() && (input.rpm.is_none() || (plan.per_rotor() && input.rotor_rpm.is_none()));
     if wants_estimate && files.sequence.events.is_some() {
         let t = std::time::Instant::now();
@@ -151,26 +160,39 @@ fn score(
                 info.rpm_source = "events".into();
                 let path = files.sequence.events.clone().unwrap_or_default();
                 for w in read.warnings(id, &path, &input.annotations) {
-                    warn(w);
+                    warn(Notice::Warning(w));
                 }
                 if let Some(d) = read.damage.as_ref().filter(|d| d.is_damaged()) {
-                    info.suspect = Some(d.describe());
+                    // The methods that need no events are scored; RPM from damaged events is
+                    // not (a truncated file has none after the cut, random bytes give wrong
+                    // periods), and the record says why.
+                    info.damage = Some(crate::eval::store::Damage::new(&path, d));
+                    damaged = true;
+                    warn(Notice::Warning(dataset::damaged_rpm_warning(id)));
                 }
-                if input.rpm.is_none() {
+                if input.rpm.is_none() && !damaged {
                     input.rpm = Some(rpm);
                 }
-                if plan.per_rotor() {
+                if plan.per_rotor() && !damaged {
                     input.rotor_rpm = Some(rotors);
                 }
             }
             Ok(None) => {}
             // An event format this build cannot read leaves the RPM methods unavailable there.
-            Err(e @ Error::Unsupported { .. }) => warn(format!("sequence {id}: {e}; RPM methods unavailable there")),
+            Err(e @ Error::Unsupported { .. }) => warn(Notice::Warning(format!("sequence {id}: {e}; RPM methods unavailable there"))),
             Err(e) => return Err(e),
         }
     }
     let t = std::time::Instant::now();
-    let result = crate::eval::score_sequence(&input, plan.methods, plan.config)?;
+    let mut result = crate::eval::score_sequence(&input, plan.methods, plan.config)?;
+    if damaged {
+        use crate::track::Unavailable;
+        for (_, o) in &mut result.methods {
+            if matches!(o, crate::eval::Outcome::Unavailable(Unavailable::NoRpm | Unavailable::NoRotorRpm)) {
+                *o = crate::eval::Outcome::Unavailable(Unavailable::DamagedEvents);
+            }
+        }
+    }
     stages.score += t.elapsed().as_secs_f64();
     let mut rpm: Vec<RpmRow> = input.rpm.iter().flatten().map(|(&(track, k), &v)| RpmRow { track, k, rpm: v }).collect();
     rpm.sort_by_key(|r| (r.k, r.track));

@@ -68,9 +68,13 @@ pub fn table(ev: &Evaluation) -> String {
         }
     }
     if !ev.failed.is_empty() {
-        let _ = writeln!(s, "\nFailed sequences ({}), not scored:", ev.failed.len());
-        for f in &ev.failed {
-            let _ = writeln!(s, "  {}: {}", f.id, f.error);
+        s.push('\n');
+        s.push_str(&failure_list(ev));
+    }
+    if !ev.damage.is_empty() {
+        let _ = writeln!(s, "\nDamaged event files ({}); RPM from them not scored:", ev.damage.len());
+        for (id, d) in &ev.damage {
+            let _ = writeln!(s, "  {id}: {}: {}", d.file.display(), d.description);
         }
     }
     let _ = writeln!(s, "\nPer-sequence means: median [q1, q3]");
@@ -101,6 +105,15 @@ pub fn table(ev: &Evaluation) -> String {
                 let _ = writeln!(s, "{:<17} {}  ({})", m.method.name(), parts.join("  "), plural(n, "sequence", "sequences"));
             }
         }
+    }
+    s
+}
+
+/// `Failed sequences (N), not scored:` and one line per failure.
+pub fn failure_list(ev: &Evaluation) -> String {
+    let mut s = format!("Failed sequences ({}), not scored:\n", ev.failed.len());
+    for f in &ev.failed {
+        let _ = writeln!(s, "  {}: {}", f.id, f.error);
     }
     s
 }
@@ -175,11 +188,11 @@ pub fn json(ev: &Evaluation) -> Value {
                     }
                 }
             }
-            json!({"id": r.id, "tracks": r.tracks, "frames": r.frames, "replaced": r.replaced, "methods": ms, "unavailable": unavailable})
+            json!({"id": r.id, "tracks": r.tracks, "frames": r.frames, "replaced": r.replaced, "methods": ms, "unavailable": unavailable, "damage": ev.damage.get(&r.id)})
         })
         .collect();
     let timings: Map<String, Value> = ev.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect();
-    let failed: Vec<Value> = ev.failed.iter().map(|f| json!({"id": f.id, "error": f.error, "file": f.file, "at": f.at})).collect();
+    let failed: Vec<Value> = ev.failed.iter().map(|f| json!({"id": f.id, "error": f.error, "file": f.file, "at": f.at, "damage": ev.damage.get(&f.id)})).collect();
     json!({"split": ev.split, "methods": methods, "sequences": sequences, "failed": failed, "timings_s": timings, "config": ev.config, "provenance": ev.provenance})
 }
 

@@ -103,9 +103,34 @@ pub struct InputInfo {
     pub events_per_s: Option<f64>,
     /// Where the RPM came from: `events`, a CSV path, or `none`.
     pub rpm_source: String,
-    /// Signs of damage in the events read (`formats::validate`): the sequence is suspect.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub suspect: Option<String>,
+    /// Signs of damage in the events read (`formats::validate`): RPM from them is not scored.
+    #[serde(default)]
+    pub damage: Option<Damage>,
+}
+
+/// A damaged event file, as the reports record it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Damage {
+    pub file: PathBuf,
+    /// `byte N`: the first damaged block, or where a truncated file is cut.
+    pub at: String,
+    /// The file ends inside a word, record or chunk.
+    pub truncated: bool,
+    pub description: String,
+    /// Every count of `formats::validate::DamageReport`.
+    pub report: Value,
+}
+
+impl Damage {
+    pub fn new(file: &Path, r: &crate::formats::validate::DamageReport) -> Damage {
+        Damage {
+            file: file.to_path_buf(),
+            at: r.first_offset().map_or(String::new(), |o| format!("byte {o}")),
+            truncated: r.truncated.is_some(),
+            description: r.describe(),
+            report: serde_json::to_value(r).unwrap_or(Value::Null),
+        }
+    }
 }
 
 /// `sequences/<id>.json`.
@@ -180,7 +205,7 @@ impl Record {
 
 /// The reason text back to its variant (the record stores what the reports print).
 fn unavailable_from(text: &str) -> Option<Unavailable> {
-    [Unavailable::NoRpm, Unavailable::NoRotorRpm, Unavailable::NoTrueRpm].into_iter().find(|u| u.to_string() == text)
+    [Unavailable::NoRpm, Unavailable::NoRotorRpm, Unavailable::NoTrueRpm, Unavailable::DamagedEvents].into_iter().find(|u| u.to_string() == text)
 }
 
 /// A results folder.

@@ -114,6 +114,7 @@ impl super::parallel::SplitDecoder for DatDecoder {
 
 impl WordDecoder for DatDecoder {
     const WORD: usize = 8;
+    const UNIT: &'static str = "an 8-byte record";
     const MAX_PER_WORD: usize = 1;
 
     fn decode(

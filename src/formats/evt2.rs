@@ -131,6 +131,7 @@ impl Evt2Decoder {
 
 impl WordDecoder for Evt2Decoder {
     const WORD: usize = 4;
+    const UNIT: &'static str = "a 4-byte word";
     const MAX_PER_WORD: usize = 1;
 
     fn decode(

@@ -79,6 +79,7 @@ fn join(info: u32, mask: u32, legacy: bool) -> u64 {
 
 impl WordDecoder for Evt21Decoder {
     const WORD: usize = 8;
+    const UNIT: &'static str = "an 8-byte word";
     const MAX_PER_WORD: usize = 32;
 
     fn decode(

@@ -106,6 +106,7 @@ impl Evt3Decoder {
 
 impl WordDecoder for Evt3Decoder {
     const WORD: usize = 2;
+    const UNIT: &'static str = "a 2-byte word";
     const MAX_PER_WORD: usize = 12;
 
     fn decode(

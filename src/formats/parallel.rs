@@ -258,14 +258,12 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
             // Only at the end of the file (reads fill the chunks otherwise): the same error,
             // at the same offset, as the sequential reader.
             let stray = got - whole;
-            self.deferred = Some(Error::corrupt(
-                &self.path,
-                self.offset + whole as u64,
-                format!(
-                    "file ends inside a {}-byte word ({stray} stray bytes; truncated file?)",
-                    D::WORD
-                ),
-            ));
+            self.deferred = Some(Error::Truncated {
+                path: self.path.clone(),
+                offset: self.offset + whole as u64,
+                unit: D::UNIT,
+                stray: stray as u64,
+            });
         }
         // Every chunk but the last is full (whole words): the stray bytes are the last's.
         if let Some(last) = round.last_mut() {

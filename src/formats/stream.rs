@@ -27,6 +27,8 @@ pub const TRIGGER_BACKLOG: usize = 1 << 16;
 pub trait WordDecoder: Clone + Send + 'static {
     /// Bytes per word.
     const WORD: usize;
+    /// What a word is called when a file ends inside one (`a 2-byte word`, `an 8-byte record`).
+    const UNIT: &'static str = "a word";
     /// Most events a single word can emit.
     const MAX_PER_WORD: usize;
 
@@ -126,14 +128,12 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
         }
         if self.eof {
             if avail > 0 {
-                return Err(Error::corrupt(
-                    &self.path,
-                    self.offset(),
-                    format!(
-                        "file ends inside a {}-byte word ({avail} stray bytes; truncated file?)",
-                        D::WORD
-                    ),
-                ));
+                return Err(Error::Truncated {
+                    path: self.path.clone(),
+                    offset: self.offset(),
+                    unit: D::UNIT,
+                    stray: avail as u64,
+                });
             }
             return Ok(0);
         }
@@ -239,7 +239,12 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
                 let offset = self.offset();
                 let decoder = self.decoder.clone();
                 batch.clear();
-                let more = self.decode_into(&mut batch, DEFAULT_BATCH)?;
+                let more = match self.decode_into(&mut batch, DEFAULT_BATCH) {
+                    // A truncated file is indexed up to its last whole word; reading the range
+                    // that reaches the cut reports it again (as damage, `formats::validate`).
+                    Err(Error::Truncated { .. }) => false,
+                    other => other?,
+                };
                 let (mut lo, mut hi) = (i64::MAX, i64::MIN);
                 for &t in &batch.t {
                     lo = lo.min(t);
@@ -254,8 +259,10 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
                     events: batch.len() as u64,
                 });
                 max_before = max_before.max(hi);
-                if let Some(e) = self.deferred.take() {
-                    return Err(e);
+                match self.deferred.take() {
+                    Some(Error::Truncated { .. }) => break,
+                    Some(e) => return Err(e),
+                    None => {}
                 }
                 if !more {
                     break;

@@ -14,6 +14,9 @@
 //!   may pause for seconds; a stream does not pause for 10 000 of its own mean gaps);
 //! - `time_reversals`: a step back longer than [`BACK_TOLERANCE_US`];
 //! - `out_of_sensor`: events the decoder dropped for lying outside the geometry;
+//! - `truncated`: the file ends inside a word, record or chunk (every event before the cut
+//!   was handed out; the reader's [`Error::Truncated`] becomes this, an error only with
+//!   `strict`);
 //! - `invalid_words`: words of types the format does not define (not the OTHERS/CONTINUED
 //!   words cameras write for monitoring: the EVK4 fixture has 0.38 of those per event) beyond
 //!   [`INVALID_SLACK`] + [`INVALID_PER_EVENT`] per decoded event (5 of 16 random EVT 3.0
@@ -48,6 +51,22 @@ pub const INVALID_SLACK: u64 = 64;
 /// is larger than the file's times (the annotations start at 0).
 pub const NEGATIVE_START_LIMIT_US: i64 = -1_000_000;
 
+/// Where a file ends inside a word, record or chunk.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct Truncation {
+    /// Byte offset of the first byte of the incomplete word, record or chunk.
+    pub offset: u64,
+    /// What is incomplete (`a 2-byte word`, `an 8-byte record`, `an ECF chunk`).
+    pub unit: &'static str,
+    /// Bytes of it present in the file.
+    pub stray_bytes: u64,
+}
+
+/// `1 stray byte`, `2 stray bytes`.
+pub fn plural(n: u64, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
 /// What [`Validated`] saw in the events it handed out.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct DamageReport {
@@ -67,6 +86,8 @@ pub struct DamageReport {
     /// For a time sign in a word stream: its byte offset estimated from the event's position
     /// in the block (bytes per event are nearly constant within a block).
     pub first_byte_near: Option<u64>,
+    /// The file ends inside a word, record or chunk (`None` when it ends cleanly).
+    pub truncated: Option<Truncation>,
 }
 
 impl DamageReport {
@@ -75,13 +96,45 @@ impl DamageReport {
         self.invalid_words > INVALID_SLACK + (self.events as f64 * INVALID_PER_EVENT) as u64
     }
 
-    /// True when the data shows a sign of damage (module docs).
-    pub fn is_damaged(&self) -> bool {
+    /// Signs in the decoded data itself (not the file's end).
+    fn has_signs(&self) -> bool {
         self.time_jumps > 0 || self.time_reversals > 0 || self.out_of_sensor > 0 || self.invalid_excess()
     }
 
-    /// `first damage at bytes A..B; J time jumps > 1 s, R steps back > 10 ms, …`.
+    /// True when the data shows a sign of damage or the file is truncated (module docs).
+    pub fn is_damaged(&self) -> bool {
+        self.has_signs() || self.truncated.is_some()
+    }
+
+    /// Byte offset of the first damage: the first damaged block, else the cut.
+    pub fn first_offset(&self) -> Option<u64> {
+        match (self.has_signs(), self.first_bytes, self.truncated) {
+            (true, Some((a, _)), _) => Some(a),
+            (_, _, Some(t)) => Some(t.offset),
+            _ => None,
+        }
+    }
+
+    /// `first sign in bytes A..B; J time jumps, …` and/or `file ends inside a 2-byte word at
+    /// byte N (1 stray byte; truncated file?)`.
     pub fn describe(&self) -> String {
+        let mut parts = Vec::new();
+        if self.has_signs() {
+            parts.push(self.describe_signs());
+        }
+        if let Some(t) = self.truncated {
+            parts.push(format!(
+                "file ends inside {} at byte {} ({}; truncated file?), after {}",
+                t.unit,
+                t.offset,
+                plural(t.stray_bytes, "stray byte", "stray bytes"),
+                plural(self.events, "event", "events")
+            ));
+        }
+        parts.join("; ")
+    }
+
+    fn describe_signs(&self) -> String {
         let at = match (self.first_bytes, self.first_event) {
             (Some((a, b)), Some(e)) if self.first_byte_near.is_some() => format!(
                 "first sign in bytes {a}..{b} (near byte {}, event {e})",
@@ -92,15 +145,21 @@ impl DamageReport {
             (None, None) => "first sign at the end of the stream".into(),
         };
         format!(
-            "{at}; {} time jumps, {} steps back > {} µs, {} events outside the sensor, {} undefined words, in {} events",
-            self.time_jumps, self.time_reversals, BACK_TOLERANCE_US, self.out_of_sensor, self.invalid_words, self.events
+            "{at}; {}, {} > {} µs, {} outside the sensor, {}, in {}",
+            plural(self.time_jumps, "time jump", "time jumps"),
+            plural(self.time_reversals, "step back", "steps back"),
+            BACK_TOLERANCE_US,
+            plural(self.out_of_sensor, "event", "events"),
+            plural(self.invalid_words, "undefined word", "undefined words"),
+            plural(self.events, "event", "events")
         )
     }
 
-    /// The one `warning:` line a command prints for a damaged file.
+    /// The text of the one warning a command prints for a damaged file (the printer adds the
+    /// `rotorcast: warning: ` prefix, once).
     pub fn warning(&self, path: &Path) -> String {
         format!(
-            "warning: {}: data looks damaged ({}); results from it may be wrong (--strict makes this an error)",
+            "{}: data looks damaged ({}); results from it may be wrong (--strict makes this an error)",
             path.display(),
             self.describe()
         )
@@ -187,6 +246,8 @@ pub struct Validated<S: ?Sized = dyn SeekableSource> {
     shift: TimeShift,
     checker: Checker,
     start_checked: bool,
+    /// The inner reader met the file's cut end: the stream is over.
+    cut: bool,
 }
 
 impl<S: EventSource + ?Sized> Validated<S> {
@@ -198,11 +259,18 @@ impl<S: EventSource + ?Sized> Validated<S> {
             shift,
             checker: Checker { last_stats: DecodeStats::default(), ..Checker::default() },
             start_checked: false,
+            cut: false,
         }
     }
 
     pub fn report(&self) -> DamageReport {
         self.checker.report
+    }
+
+    /// The `--strict` error for the damage seen so far, at its first byte offset.
+    fn strict_error(&self) -> Error {
+        let r = self.checker.report;
+        Error::corrupt(&self.path, r.first_offset().unwrap_or(0), format!("data looks damaged (--strict): {}", r.describe()))
     }
 
     /// A fixed shift that puts the file's first event far before 0 is a wrong shift, not data.
@@ -228,20 +296,33 @@ impl<S: EventSource + ?Sized> EventSource for Validated<S> {
     }
 
     fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
+        if self.cut {
+            batch.clear();
+            return Ok(false);
+        }
         let from = self.inner.byte_offset();
-        let more = self.inner.next_batch(batch, max)?;
+        let more = match self.inner.next_batch(batch, max) {
+            // The reader handed out every event before the cut: a truncated file is damage,
+            // reported like the other signs.
+            Err(Error::Truncated { offset, unit, stray, .. }) => {
+                batch.clear();
+                self.cut = true;
+                let was = self.checker.report.is_damaged();
+                self.checker.report.truncated = Some(Truncation { offset, unit, stray_bytes: stray });
+                if self.strict && !was {
+                    return Err(self.strict_error());
+                }
+                return Ok(false);
+            }
+            other => other?,
+        };
         if !self.start_checked {
             self.check_start(batch)?;
         }
         let bytes = from.zip(self.inner.byte_offset());
         let newly = self.checker.observe(batch, self.inner.stats(), bytes);
         if newly && self.strict {
-            let r = self.checker.report;
-            return Err(Error::corrupt(
-                &self.path,
-                r.first_bytes.map_or(0, |(a, _)| a),
-                format!("data looks damaged (--strict): {}", r.describe()),
-            ));
+            return Err(self.strict_error());
         }
         Ok(more)
     }
@@ -269,10 +350,12 @@ impl<S: SeekableSource + ?Sized> SeekableSource for Validated<S> {
     }
     fn seek_range(&mut self, t0: i64, t1: i64) -> Result<()> {
         self.checker.discontinuity();
+        self.cut = false;
         self.inner.seek_range(t0, t1)
     }
     fn rewind(&mut self) -> Result<()> {
         self.checker.discontinuity();
+        self.cut = false;
         self.inner.rewind()
     }
     fn index_summary(&mut self) -> Result<IndexSummary> {
@@ -305,7 +388,7 @@ mod tests {
         assert_eq!(c.report.first_bytes, Some((6, 10)));
         assert_eq!(c.report.first_event, Some(3));
         assert_eq!(c.report.first_byte_near, Some(6));
-        assert!(c.report.describe().starts_with("first sign in bytes 6..10 (near byte 6, event 3)"), "{}", c.report.describe());
+        assert!(c.report.describe().starts_with("first sign in bytes 6..10 (near byte 6, event 3); 1 time jump, 1 step back"), "{}", c.report.describe());
         let mut c = Checker::default();
         let s = DecodeStats { out_of_sensor: 1, ..DecodeStats::default() };
         assert!(c.observe(&batch(&[0]), s, None));

@@ -64,6 +64,10 @@ pub enum Unavailable {
     NoRotorRpm,
     #[error("no ground-truth RPM (not a synthetic sequence)")]
     NoTrueRpm,
+    /// RPM estimated from a damaged (e.g. truncated) event file is not scored; the sequence's
+    /// `damage` says where.
+    #[error("the event file is damaged: RPM from it not used (see the sequence's damage)")]
+    DamagedEvents,
 }
 
 impl Method {
