@@ -17,7 +17,8 @@ shift 3
 n=${SLURM_ARRAY_TASK_COUNT:?run as a job array: sbatch --array=0-7 ...}
 i=${SLURM_ARRAY_TASK_ID:?run as a job array}
 mkdir -p "$out"
-# Exit 3 (some sequences failed, the rest scored) is a finished shard: merge lists the failures.
+# Exit 3 (some or all of this shard's sequences failed, the rest scored) is a finished shard:
+# its folder records the failures, and merge lists them.
 rc=0
 rotorcast --threads "${SLURM_CPUS_PER_TASK:-1}" eval --fred "$root" --split "$split" --methods all \
   --shard "$i/$n" --out "$out/shard-$i" --resume "$@" || rc=$?

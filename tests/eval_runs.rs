@@ -163,6 +163,9 @@ fn damaged_sequences_are_listed_and_the_others_scored_as_in_a_clean_run() {
     let out = eval(&none, &[], &b);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no sequence could be scored"));
+    // ... and its JSON still lists the failures.
+    let v = json(&b.join("e.json"));
+    assert_eq!((v["sequences"].as_array().unwrap().len(), v["failed"].as_array().unwrap().len()), (0, 2), "{v}");
 }
 
 #[test]
@@ -300,6 +303,69 @@ fn three_shards_merged_equal_the_single_run() {
     let out = bin().args(["--quiet", "merge"]).args([&dirs[0], &dirs[1]]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no shard folder covers sequence"));
+}
+
+/// A shard whose sequences all fail is finished, not broken: it writes its JSON with the
+/// failures and exits 3, the sbatch script counts it as done, and `merge` combines it.
+#[test]
+fn a_shard_whose_sequences_all_fail_is_finished_and_merges() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("data");
+    synth(&root, 2);
+    // Sequence 1's line 5 no longer parses (same length, so the shards' balance is unchanged).
+    let ann = root.join("1/coordinates.txt");
+    let text = std::fs::read_to_string(&ann).unwrap();
+    let mut lines: Vec<String> = text.split("\r\n").map(String::from).collect();
+    lines[4] = lines[4].replacen(", ", ",z", 1);
+    std::fs::write(&ann, lines.join("\r\n")).unwrap();
+    let res = tmp.path().join("res");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/fred-eval.sbatch");
+    let bin_dir = Path::new(env!("CARGO_BIN_EXE_rotorcast")).parent().unwrap().to_path_buf();
+    let path = format!("{}:{}", bin_dir.display(), std::env::var("PATH").unwrap_or_default());
+    let mut shard_of_1 = None;
+    for i in 0..2 {
+        let out = Command::new("bash")
+            .arg(&script)
+            .arg(&root)
+            .arg("all")
+            .arg(&res)
+            .arg("--quiet")
+            .arg("--json")
+            .arg(tmp.path().join(format!("s{i}.json")))
+            .env("PATH", &path)
+            .env("SLURM_ARRAY_TASK_COUNT", "2")
+            .env("SLURM_ARRAY_TASK_ID", i.to_string())
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(0), "shard {i}: {}", String::from_utf8_lossy(&out.stderr));
+        let m = json(&res.join(format!("shard-{i}/run.json")));
+        if m["shard_ids"] == serde_json::json!(["1"]) {
+            shard_of_1 = Some(i);
+        }
+    }
+    let i = shard_of_1.expect("one shard holds sequence 1 alone");
+    // The failed shard's JSON lists the failure (no scores), and the run exits 3 directly.
+    let v = json(&tmp.path().join(format!("s{i}.json")));
+    assert_eq!(v["sequences"], serde_json::json!([]));
+    let f = failure(&v, "1");
+    assert!(f["file"].as_str().unwrap().ends_with("1/coordinates.txt") && f["at"] == "line 5", "{f}");
+    assert!(v["methods"]["kalman"]["0.4"]["ade"].is_null(), "{v}");
+    let out = bin()
+        .args(["--quiet", "eval", "--split", "all", "--methods", "all", "--fred"])
+        .arg(&root)
+        .args(["--shard", &format!("{i}/2"), "--resume", "--out"])
+        .arg(res.join(format!("shard-{i}")))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("Failed sequences (1), not scored:"));
+    // merge combines it with the other shard: sequence 0 scored, sequence 1 listed.
+    let merged = tmp.path().join("merged.json");
+    let out = bin().args(["--quiet", "merge"]).arg(res.join("shard-0")).arg(res.join("shard-1")).arg("--json").arg(&merged).output().unwrap();
+    assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = json(&merged);
+    assert!(sequence(&v, "0")["methods"]["kalman"]["0.4"]["windows"].as_u64().unwrap() > 0);
+    assert_eq!(failure(&v, "1")["at"], "line 5");
 }
 
 fn copy_dir(from: &Path, to: &Path) {

@@ -406,6 +406,12 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     let mut ev = assemble::evaluation(finished)?;
     let sp = SequencePlots { records: &records, methods: &methods, config: &cfg, open: args.file.open_options(), windows: &[] };
     assemble::emit(&mut ev, &outputs, Some(&sp))?;
+    // A shard whose sequences all failed is a finished share of the run (its records and
+    // outputs list the failures; `merge` combines it): exit 3 like any partial failure. A
+    // whole run that scored nothing is exit 2.
+    if ev.sequences.is_empty() && shard.is_none() {
+        return Err(assemble::nothing_scored(&ev));
+    }
     if n_failed > 0 {
         return Err(Error::SomeFailed { failed: n_failed, total });
     }

@@ -89,6 +89,9 @@ pub fn run(args: MergeArgs, _g: &GlobalOpts) -> Result<()> {
     let mut ev = assemble::evaluation(finished)?;
     let sp = SequencePlots { records: &records, methods: &methods, config: &m.config, open: Default::default(), windows: &[] };
     assemble::emit(&mut ev, &outputs, Some(&sp))?;
+    if ev.sequences.is_empty() {
+        return Err(assemble::nothing_scored(&ev));
+    }
     if n_failed > 0 {
         return Err(Error::SomeFailed { failed: n_failed, total });
     }

@@ -52,6 +52,9 @@ pub fn run(args: PlotArgs, g: &GlobalOpts) -> Result<()> {
         timings: Vec::new(),
     };
     let ev = assemble::evaluation(finished)?;
+    if ev.sequences.is_empty() {
+        return Err(assemble::nothing_scored(&ev));
+    }
     let mut set = Staged::default();
     let mut paths = plots::stage_plots(&ev, &args.out, &mut set)?;
     let sp = SequencePlots { records: &records, methods: &methods, config: &m.config, open: Default::default(), windows: &args.windows };

@@ -22,7 +22,8 @@ pub struct Finished<'a> {
     pub timings: Vec<(String, f64)>,
 }
 
-/// Build the evaluation. No scored sequence at all is an error (exit 2), naming the failures.
+/// Build the evaluation, also when no sequence was scored (its reports then list the
+/// failures; [`nothing_scored`] is the error the caller ends with).
 pub fn evaluation(f: Finished) -> Result<Evaluation> {
     let mut results = Vec::new();
     let mut failed = Vec::new();
@@ -33,10 +34,6 @@ pub fn evaluation(f: Finished) -> Result<Evaluation> {
             (None, Some(res)) => results.push(res),
             (None, None) => {}
         }
-    }
-    if results.is_empty() {
-        let list: Vec<String> = failed.iter().map(|x| format!("{}: {}", x.id, x.error)).collect();
-        return Err(Error::NothingScored(list.join("; ")));
     }
     let t = Instant::now();
     let methods = crate::eval::summarise(&results, f.methods, f.boot);
@@ -89,17 +86,24 @@ impl Outputs {
 }
 
 /// Print the table (to stderr when the JSON goes to stdout) and write every output; with
-/// `seq_plots`, the per-sequence figures too.
+/// `seq_plots`, the per-sequence figures too. With no scored sequence, the table is only the
+/// failure list, and the JSON and CSV still record the failures (a shard of a cluster run
+/// whose sequences all failed is finished, and `merge` reads it); there are no figures.
 pub fn emit(ev: &mut Evaluation, out: &Outputs, seq_plots: Option<&crate::eval::plots::SequencePlots>) -> Result<()> {
     let json_to_stdout = out.json.as_deref() == Some(Path::new("-"));
     let replaced: usize = ev.sequences.iter().map(|s| s.replaced).sum();
-    let text = format!("{}Annotation lines replaced by a later line for the same frame: {replaced}\n", report::table(ev));
+    let scored = !ev.sequences.is_empty();
+    let text = if scored {
+        format!("{}Annotation lines replaced by a later line for the same frame: {replaced}\n", report::table(ev))
+    } else {
+        report::failure_list(ev)
+    };
     let t = Instant::now();
     let mut set = Staged::default();
     if let Some(p) = &out.csv {
         report::stage_csv(ev, p, &windows_csv_path(p), &mut set)?;
     }
-    if let Some(dir) = &out.plots {
+    if let (Some(dir), true) = (&out.plots, scored) {
         crate::eval::plots::stage_plots(ev, dir, &mut set)?;
         if let Some(sp) = seq_plots {
             crate::eval::plots::stage_sequence_plots(sp, dir, &mut set)?;
