@@ -34,7 +34,7 @@ pub enum Error {
     /// The file ends inside a word, record or chunk (a truncated file). Readers hand out every
     /// event before it first; files opened through `formats` report it as damage
     /// (`formats::validate`), an error only with `--strict`.
-    #[error("{}: corrupt data at byte offset {offset}: file ends inside {unit} ({stray} stray byte{}; truncated file?)", path.display(), if *stray == 1 { "" } else { "s" })]
+    #[error("{}: corrupt data at byte offset {offset}: file ends {} {unit} ({}truncated file?)", path.display(), if *stray == 0 { "before" } else { "inside" }, match stray { 0 => String::new(), 1 => "1 stray byte; ".into(), n => format!("{n} stray bytes; ") })]
     Truncated {
         path: PathBuf,
         /// Offset of the first byte of the incomplete word, record or chunk.

@@ -109,6 +109,32 @@ fn a_file_cut_inside_a_word_or_record_is_damage_at_its_offset() {
     }
 }
 
+/// An HDF5 file cut inside an event chunk: the events of the chunks before it are read, and
+/// the cut is damage at that chunk's address (exit 0 with a warning; `--strict` exit 2).
+#[test]
+fn an_hdf5_file_cut_inside_a_chunk_is_damage_at_the_chunk() {
+    let src = common::vendored("hdf5/a_small_50k/events.hdf5");
+    let c = rotorcast::formats::hdf5::Container::open(&src).unwrap();
+    // The first chunk (in event order) whose bytes end past those of every chunk before it.
+    let (i, chunk) = c.chunks.iter().enumerate().skip(1).find(|(i, ch)| c.chunks[..*i].iter().all(|b| b.address + (b.stored_size as u64) <= ch.address)).unwrap();
+    let bytes = std::fs::read(&src).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("cut.hdf5");
+    std::fs::write(&p, &bytes[..chunk.address as usize + 10]).unwrap();
+    let v = json(&["info", "--json", p.to_str().unwrap()]);
+    let before: u64 = c.chunks[..i].iter().map(|ch| ch.events as u64).sum();
+    assert_eq!(v["events"].as_u64(), Some(before), "{v}");
+    assert_eq!(v["damage"]["truncated"]["offset"].as_u64(), Some(chunk.address), "{v}");
+    assert_eq!(v["damage"]["truncated"]["stray_bytes"].as_u64(), Some(10), "{v}");
+    let (code, out, err) = rotorcast(&["info", p.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let said = format!("file ends inside an event chunk of /CD/events at byte {} (10 stray bytes; truncated file?)", chunk.address);
+    assert!(out.contains(&said) && err.contains(&said), "{out}{err}");
+    let (code, _, err) = rotorcast(&["info", "--strict", p.to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains(&format!("cut.hdf5: corrupt data at byte offset {}", chunk.address)), "{err}");
+}
+
 /// A file cut on a word boundary ends like a complete one: nothing in a word stream says it
 /// was cut, so it is not damage (`eval` compares the last event with the annotations).
 #[test]

@@ -123,13 +123,12 @@ impl DamageReport {
             parts.push(self.describe_signs());
         }
         if let Some(t) = self.truncated {
-            parts.push(format!(
-                "file ends inside {} at byte {} ({}; truncated file?), after {}",
-                t.unit,
-                t.offset,
-                plural(t.stray_bytes, "stray byte", "stray bytes"),
-                plural(self.events, "event", "events")
-            ));
+            let cut = match t.stray_bytes {
+                // An HDF5 chunk may lie wholly past the end.
+                0 => format!("file ends before {} at byte {} (truncated file?)", t.unit, t.offset),
+                n => format!("file ends inside {} at byte {} ({}; truncated file?)", t.unit, t.offset, plural(n, "stray byte", "stray bytes")),
+            };
+            parts.push(format!("{cut}, after {}", plural(self.events, "event", "events")));
         }
         parts.join("; ")
     }

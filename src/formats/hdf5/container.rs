@@ -76,6 +76,20 @@ pub struct Container {
     pub geometry: Geometry,
     /// False when the geometry is [`DEFAULT_GEOMETRY`] because the file names none.
     pub geometry_from_file: bool,
+    /// The file ends inside (or before) an event chunk: `len` and `chunks` stop at the chunks
+    /// wholly in the file, and the stream reports the cut at its end.
+    pub cut: Option<Cut>,
+}
+
+/// Where a truncated file loses its first event chunk.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Cut {
+    /// Chunk index (in event order) of the first chunk not wholly in the file.
+    pub chunk: usize,
+    /// Its address, or the file's length when it lies wholly beyond the end.
+    pub offset: u64,
+    /// Bytes of it present in the file.
+    pub stray: u64,
 }
 
 fn h5err(path: &Path, what: &str, e: impl std::fmt::Display) -> Error {
@@ -108,6 +122,7 @@ impl Container {
             triggers: meta.triggers,
             geometry: meta.geometry.unwrap_or(DEFAULT_GEOMETRY),
             geometry_from_file: meta.geometry.is_some(),
+            cut: meta.cut,
         })
     }
 
@@ -262,6 +277,7 @@ struct Metadata {
     index: Option<TimeIndex>,
     triggers: Vec<Trigger>,
     geometry: Option<Geometry>,
+    cut: Option<Cut>,
 }
 
 /// One integer member of a compound record: (byte offset, size, signed).
@@ -481,14 +497,20 @@ fn read_metadata(path: &Path, file: &std::fs::File, file_len: u64) -> Result<Met
             ))
         }
     };
-    let chunks = chunk_table(path, &ev, len, chunk_len, filtered, file_len)?;
-    let index = match h5.dataset("/CD/indexes") {
-        Ok(ds) => read_index(path, &ds, len, file, file_len)?,
-        Err(_) => None,
+    let (chunks, cut) = chunk_table(path, &ev, len, chunk_len, filtered, file_len)?;
+    // A truncated file streams the events of its whole chunks (the cut is reported as damage
+    // at the end); its index and triggers may reach past the cut, so they are used only
+    // when they read back whole.
+    let len = if cut.is_some() { chunks.iter().map(|c| c.events as u64).sum() } else { len };
+    let index = match (h5.dataset("/CD/indexes"), cut) {
+        (Ok(ds), None) => read_index(path, &ds, len, file, file_len)?,
+        (Ok(ds), Some(_)) => read_index(path, &ds, len, file, file_len).ok().flatten(),
+        (Err(_), _) => None,
     };
-    let triggers = match h5.dataset("/EXT_TRIGGER/events") {
-        Ok(ds) => read_triggers(path, &ds, file, file_len)?,
-        Err(_) => vec![],
+    let triggers = match (h5.dataset("/EXT_TRIGGER/events"), cut) {
+        (Ok(ds), None) => read_triggers(path, &ds, file, file_len)?,
+        (Ok(ds), Some(_)) => read_triggers(path, &ds, file, file_len).unwrap_or_default(),
+        (Err(_), _) => vec![],
     };
     let attrs = h5.root().attrs().unwrap_or_default();
     Ok(Metadata {
@@ -498,6 +520,7 @@ fn read_metadata(path: &Path, file: &std::fs::File, file_len: u64) -> Result<Met
         index,
         triggers,
         geometry: geometry_from_attrs(&attrs),
+        cut,
     })
 }
 
@@ -508,7 +531,7 @@ fn chunk_table(
     chunk_len: usize,
     filtered: bool,
     file_len: u64,
-) -> Result<Vec<ChunkInfo>> {
+) -> Result<(Vec<ChunkInfo>, Option<Cut>)> {
     let mut raw = ev
         .chunks()
         .map_err(|e| h5err(path, "/CD/events chunk index", e))?;
@@ -538,7 +561,12 @@ fn chunk_table(
         } else {
             (chunk_len * EVENT_RECORD) as u64
         };
-        if c.storage_size > limit || c.address.saturating_add(c.storage_size) > file_len {
+        if c.storage_size <= limit && c.address.saturating_add(c.storage_size) > file_len {
+            // A plausible chunk that the file ends inside or before: a truncated file.
+            let cut = Cut { chunk: chunks.len(), offset: c.address.min(file_len), stray: file_len.saturating_sub(c.address) };
+            return Ok((chunks, Some(cut)));
+        }
+        if c.storage_size > limit {
             return Err(Error::corrupt(
                 path,
                 c.address,
@@ -566,7 +594,7 @@ fn chunk_table(
             ),
         ));
     }
-    Ok(chunks)
+    Ok((chunks, None))
 }
 
 fn read_index(

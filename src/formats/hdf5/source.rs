@@ -28,6 +28,8 @@ pub struct Hdf5Source {
     outside: usize,
     next_trigger: usize,
     triggers_out: Vec<Trigger>,
+    /// The cut of a truncated file was reported at the end of this pass.
+    cut_reported: bool,
 }
 
 impl Hdf5Source {
@@ -46,6 +48,7 @@ impl Hdf5Source {
             outside: 0,
             next_trigger: 0,
             triggers_out: Vec::new(),
+            cut_reported: false,
         }
     }
 
@@ -109,6 +112,7 @@ impl Hdf5Source {
         self.pos = index.min(self.c.len);
         self.skip_before = None;
         self.done = false;
+        self.cut_reported = false;
         self.triggers_out.clear();
     }
 
@@ -347,6 +351,12 @@ impl EventSource for Hdf5Source {
         }
         batch.clear();
         self.release_triggers(i64::MAX);
+        // A truncated file: every event of its whole chunks was handed out; the missing
+        // chunk is reported once, as the word readers report a cut word.
+        if let (Some(cut), false, None) = (self.c.cut, self.cut_reported, self.end_time) {
+            self.cut_reported = true;
+            return Err(crate::error::Error::Truncated { path: self.c.path.clone(), offset: cut.offset, unit: "an event chunk of /CD/events", stray: cut.stray });
+        }
         Ok(false)
     }
 
