@@ -297,3 +297,25 @@ fn an_output_that_cannot_be_written_exits_1_on_every_command() {
     let (code, _, err) = rotorcast(&["eval", "--sequence", s(&seq), "--plots", s(&dir.path().join("no/such/plots"))]);
     assert_eq!(code, 1, "{err}");
 }
+
+/// Help names every input format and method, and documents every option.
+#[test]
+fn help_names_hdf5_every_method_and_the_seeds() {
+    for cmd in ["info", "decode"] {
+        let (code, out, _) = rotorcast(&[cmd, "--help"]);
+        assert_eq!(code, 0);
+        assert!(out.contains(".hdf5") && out.contains("HDF5"), "{cmd}: {out}");
+    }
+    let (_, out, _) = rotorcast(&["eval", "--help"]);
+    let methods = out.split("--methods").nth(1).unwrap().split("--annotations").next().unwrap().to_string();
+    for m in rotorcast::track::Method::ALL {
+        assert!(methods.contains(&format!(" {},", m.name())) || methods.contains(&format!(" {}\n", m.name())), "eval --help omits {}: {methods}", m.name());
+    }
+    for cmd in ["crossval", "synth"] {
+        let (_, out, _) = rotorcast(&[cmd, "--help"]);
+        // `--seed <SEED>  Text [default: …]`, not only `[default: …]`.
+        let line = out.lines().find(|l| l.trim_start().starts_with("--seed <SEED>")).unwrap();
+        let help = line.trim_start().trim_start_matches("--seed <SEED>").trim_start();
+        assert!(help.chars().next().is_some_and(char::is_alphabetic), "{cmd} --seed has no help: {line}");
+    }
+}

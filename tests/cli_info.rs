@@ -33,10 +33,54 @@ fn info_json_reports_the_vendored_evt3_file() {
     assert_eq!(v["t_min_us"], 11_718_656);
     assert_eq!(v["file_size_bytes"], 618_052);
     assert_eq!(v["triggers"], 0);
-    // Under one second: the busiest 1 s bin holds every event.
-    assert_eq!(v["peak_rate_per_s"], 219_596);
+    // Under one second there is no whole 1 s bin: the peak rate is the mean rate (8.8 ms of
+    // 219 596 events is ~25 M events/s, not 219 596 events/s).
+    let mean = v["mean_rate_per_s"].as_f64().unwrap();
+    assert_eq!(v["peak_rate_per_s"].as_u64(), Some(mean.round() as u64));
+    assert!(mean > 2e7, "{mean}");
+    let (_, text, _) = rotorcast(&["info", "--no-time-shift", p.to_str().unwrap()]);
+    assert!(text.contains(&format!("peak rate       {} events/s (recording shorter than 1 s: its mean rate)", mean.round() as u64)), "{text}");
+    assert!(text.contains("time shift      off (--no-time-shift)"), "{text}");
+    assert_eq!((v["time_shift"].as_bool(), v["time_shift_us"].as_i64()), (Some(false), Some(0)));
     let shifted = json(&["info", "--json", p.to_str().unwrap()]);
     assert_eq!(shifted["t_min_us"], 4_096);
+}
+
+/// `info` says how much was subtracted: OpenEB's EVT 3.0 shift is (first TIME_HIGH − 1)·4096
+/// µs; DAT and HDF5 times are kept (JSON `time_shift` false, as the text says) unless an
+/// offset is given.
+#[test]
+fn info_shows_the_time_shift_it_applied() {
+    let p = common::vendored("gen41_street_evt3.raw");
+    let bytes = std::fs::read(&p).unwrap();
+    let header = rotorcast::formats::header::read_header(&mut &bytes[..], &p).unwrap().len as usize;
+    let first_high = bytes[header..].chunks_exact(2).map(|w| u16::from_le_bytes([w[0], w[1]])).find(|w| w >> 12 == 0x8).unwrap() & 0xFFF;
+    let expect = (first_high as i64 - 1) * 4096;
+    assert_eq!(expect, 11_714_560);
+    let v = json(&["info", "--json", p.to_str().unwrap()]);
+    assert_eq!((v["time_shift"].as_bool(), v["time_shift_us"].as_i64()), (Some(true), Some(expect)), "{v}");
+    let (_, text, _) = rotorcast(&["info", p.to_str().unwrap()]);
+    assert!(text.contains(&format!("time shift      OpenEB default: {expect} µs subtracted")), "{text}");
+
+    let h5 = common::vendored("hdf5/a_small_50k/events.hdf5");
+    let v = json(&["info", "--json", h5.to_str().unwrap()]);
+    assert_eq!((v["time_shift"].as_bool(), v["time_shift_us"].as_i64()), (Some(false), Some(0)), "{v}");
+    let (_, text, _) = rotorcast(&["info", h5.to_str().unwrap()]);
+    assert!(text.contains("time shift      none (HDF5 times are used as stored"), "{text}");
+
+    use rotorcast::events::{Event, EventBatch, Geometry};
+    let events: EventBatch = (0..100i64).map(|i| Event { t: 5000 + i, x: 1, y: 2, p: 1 }).collect();
+    let dir = tempfile::tempdir().unwrap();
+    let dat = dir.path().join("e.dat");
+    std::fs::write(&dat, rotorcast::formats::encode_to_vec(rotorcast::formats::Format::Dat, Geometry::GEN3, &events, &[]).unwrap()).unwrap();
+    let v = json(&["info", "--json", dat.to_str().unwrap()]);
+    assert_eq!((v["time_shift"].as_bool(), v["time_shift_us"].as_i64(), v["t_first_us"].as_i64()), (Some(false), Some(0), Some(5000)), "{v}");
+    let (_, text, _) = rotorcast(&["info", dat.to_str().unwrap()]);
+    assert!(text.contains("time shift      none (DAT times are used as recorded)"), "{text}");
+    let v = json(&["info", "--json", "--event-time-offset-us", "1000", dat.to_str().unwrap()]);
+    assert_eq!((v["time_shift"].as_bool(), v["time_shift_us"].as_i64(), v["t_first_us"].as_i64()), (Some(true), Some(1000), Some(4000)), "{v}");
+    let (_, text, _) = rotorcast(&["info", "--event-time-offset-us", "1000", dat.to_str().unwrap()]);
+    assert!(text.contains("time shift      fixed: 1000 µs subtracted"), "{text}");
 }
 
 #[test]

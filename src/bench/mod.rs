@@ -61,16 +61,19 @@ pub fn best_of(repeats: usize, mut f: impl FnMut() -> crate::Result<u64>) -> cra
 }
 
 /// A table of figures: each row with its throughput and its ratio to its stage's baseline.
+/// The text columns are as wide as their longest entry, so every row lines up.
 pub fn format_table(figs: &[Figure]) -> String {
+    let width = |head: &str, cell: fn(&Figure) -> &str| figs.iter().map(|f| cell(f).chars().count()).chain([head.chars().count()]).max().unwrap_or(0);
+    let (ws, wv) = (width("stage", |f| &f.stage), width("variant", |f| &f.variant));
     let mut s = format!(
-        "{:<14} {:<38} {:>12} {:>10} {:>12} {:>12}\n",
+        "{:<ws$} {:<wv$} {:>12} {:>10} {:>12} {:>12}\n",
         "stage", "variant", "events", "seconds", "M events/s", "× baseline"
     );
     for f in figs {
         let base = figs.iter().find(|b| b.stage == f.stage && b.baseline);
         let ratio = base.map_or(String::from("-"), |b| format!("{:.2}", f.events_per_s() / b.events_per_s()));
         s.push_str(&format!(
-            "{:<14} {:<38} {:>12} {:>10.4} {:>12.1} {:>12}\n",
+            "{:<ws$} {:<wv$} {:>12} {:>10.4} {:>12.1} {:>12}\n",
             f.stage,
             f.variant,
             f.events,
@@ -80,4 +83,29 @@ pub fn format_table(figs: &[Figure]) -> String {
         ));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_columns_line_up_with_long_variants() {
+        let fig = |stage: &str, variant: &str, baseline| Figure { stage: stage.into(), variant: variant.into(), events: 1000, seconds: 0.5, baseline, ..Figure::default() };
+        let figs = [
+            fig("decode", "evt3 decoding on 1 thread, 2 at once (the cores this machine gives now)", true),
+            fig("refined stages", "refined, gpu burst_intervals (profiled)", false),
+            fig("decode", "short", false),
+        ];
+        let t = format_table(&figs);
+        // The `events` column ends at the same character on every line.
+        let ends: Vec<usize> = t
+            .lines()
+            .map(|l| {
+                let cell = if l.starts_with("stage") { "events" } else { "1000" };
+                l[..l.find(cell).unwrap()].chars().count() + cell.len()
+            })
+            .collect();
+        assert!(ends.windows(2).all(|w| w[0] == w[1]), "{t}");
+    }
 }

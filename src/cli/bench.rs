@@ -149,8 +149,10 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
     let input = crate::rpm::bench::BenchInput::generate(&o);
     let batches = crate::gpu::bench::build_batches(&input, gpu)?;
     let mut figs = Vec::new();
+    // The kernel column is as wide as the longest kernel name, so the rows line up.
+    let wk = crate::gpu::Kernel::ALL.iter().map(|k| k.name().len()).max().unwrap_or(0).max("gpu kernel".len());
     let mut work = format!(
-        "\n{:<8} {:<17} {:>10} {:>12} {:>14} {:>14} {:>14}\n",
+        "\n{:<8} {:<wk$} {:>10} {:>12} {:>14} {:>14} {:>14}\n",
         "method", "gpu kernel", "dispatches", "workgroups", "items", "items/group", "longest chain"
     );
     let threads = rayon::current_num_threads();
@@ -175,7 +177,7 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
             }
             if w.dispatches > 0 {
                 work.push_str(&format!(
-                    "{:<8} {:<17} {:>10} {:>12} {:>14} {:>14.1} {:>14}\n",
+                    "{:<8} {:<wk$} {:>10} {:>12} {:>14} {:>14.1} {:>14}\n",
                     m,
                     k.name(),
                     w.dispatches,

@@ -45,6 +45,7 @@ pub struct CrossvalArgs {
     /// Bootstrap resamples.
     #[arg(long, default_value_t = DEFAULT_RESAMPLES)]
     pub bootstrap: usize,
+    /// Bootstrap seed (the same seed gives the same intervals).
     #[arg(long, default_value_t = DEFAULT_SEED)]
     pub seed: u64,
     /// Annotation file name inside each sequence folder.

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
 pub struct DecodeArgs {
-    /// Event file (.raw EVT 3.0/2.0/2.1, .dat).
+    /// Event file (.raw EVT 3.0/2.0/2.1, .dat, .hdf5/.h5 Prophesee HDF5 with ECF).
     pub events: PathBuf,
     /// Stop after N events.
     #[arg(long)]

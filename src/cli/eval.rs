@@ -36,7 +36,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub sequence: Option<PathBuf>,
     /// Methods, comma-separated: linear, kalman, kalman-rpm, imm, adaptive, kalman-rpm-rotor,
-    /// oracle-rpm, or `all` / `paper`.
+    /// oracle-rpm, kalman-damped, imm-ct, imm-rpm, or `all` / `paper`.
     #[arg(long, default_value = "linear,kalman,kalman-rpm")]
     pub methods: String,
     /// Annotation file name inside each sequence folder.

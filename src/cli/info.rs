@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
 pub struct InfoArgs {
-    /// Event file (.raw EVT 3.0/2.0/2.1, .dat).
+    /// Event file (.raw EVT 3.0/2.0/2.1, .dat, .hdf5/.h5 Prophesee HDF5 with ECF).
     pub events: PathBuf,
     /// Print one JSON object instead of text.
     #[arg(long)]
@@ -35,7 +35,12 @@ pub struct Info {
     pub format: String,
     pub geometry: Geometry,
     pub file_size_bytes: u64,
+    /// Whether times were shifted (OpenEB's default for EVT files, or a fixed offset; DAT and
+    /// HDF5 times are kept as stored unless an offset is given).
     pub time_shift: bool,
+    /// µs subtracted from every time as read (0 when none; `None` for a file without events,
+    /// where the default shift is not known).
+    pub time_shift_us: Option<i64>,
     /// A fixed shift subtracted instead of the default (`--event-time-offset-us`).
     pub time_offset_us: Option<i64>,
     pub events: u64,
@@ -55,7 +60,8 @@ pub struct Info {
     pub duration_s: f64,
     /// Events per second over the whole span (`None` for a span of 0).
     pub mean_rate_per_s: Option<f64>,
-    /// Most events in one 1 s bin (bins start at the first event's time).
+    /// Most events in one 1 s bin (bins start at the first event's time); for a recording
+    /// shorter than 1 s, which has no whole bin, its mean rate.
     pub peak_rate_per_s: u64,
     /// Signs of damage (`formats::validate`); `damaged` summarises them.
     pub damage: Option<DamageReport>,
@@ -103,12 +109,32 @@ pub fn gather(path: &Path, opts: &OpenOptions) -> Result<Info> {
     let stats = src.stats();
     let span_us = if n > 0 { hi - lo } else { 0 };
     let duration_s = span_us as f64 / 1e6;
+    let mean_rate_per_s = (span_us > 0).then(|| n as f64 / duration_s);
+    // A recording under 1 s has no whole bin: its busiest "1 s bin" would be all of it, below
+    // the rate it ran at.
+    let busiest = bins.values().copied().max().unwrap_or(0);
+    let peak_rate_per_s = match mean_rate_per_s {
+        Some(mean) if span_us < 1_000_000 => mean.round() as u64,
+        _ => busiest,
+    };
+    let shifted = match (opts.shift(), format) {
+        (formats::TimeShift::Fixed(_), _) => true,
+        (formats::TimeShift::Default, formats::Format::Dat | formats::Format::Hdf5) => false,
+        (formats::TimeShift::Default, _) => true,
+        (formats::TimeShift::None, _) => false,
+    };
+    let time_shift_us = match (shifted, t_first) {
+        (false, _) => Some(0),
+        (true, None) => None,
+        (true, Some(t)) => first_unshifted(path, opts)?.map(|raw| raw - t),
+    };
     Ok(Info {
         file: path.display().to_string(),
         format: format.name().to_string(),
         geometry: src.geometry(),
         file_size_bytes,
-        time_shift: opts.time_shift,
+        time_shift: shifted,
+        time_shift_us,
         time_offset_us: opts.ts_shift_us.filter(|_| opts.time_shift),
         events: n,
         events_on: on,
@@ -123,11 +149,25 @@ pub fn gather(path: &Path, opts: &OpenOptions) -> Result<Info> {
         t_min_us: (n > 0).then_some(lo),
         t_max_us: (n > 0).then_some(hi),
         duration_s,
-        mean_rate_per_s: (span_us > 0).then(|| n as f64 / duration_s),
-        peak_rate_per_s: bins.values().copied().max().unwrap_or(0),
+        mean_rate_per_s,
+        peak_rate_per_s,
         damage: src.damage(),
         damaged: src.damage().is_some_and(|r| r.is_damaged()),
     })
+}
+
+/// The first event's time as encoded (no shift): the shift applied is its difference to the
+/// shifted first time. Reads only up to the first event.
+fn first_unshifted(path: &Path, opts: &OpenOptions) -> Result<Option<i64>> {
+    let raw = OpenOptions { time_shift: false, ts_shift_us: None, strict: false, ..*opts };
+    let mut src = formats::open(path, &raw)?;
+    let mut b = EventBatch::with_capacity(4096);
+    while src.next_batch(&mut b, 4096)? {
+        if let Some(&t) = b.t.first() {
+            return Ok(Some(t));
+        }
+    }
+    Ok(None)
 }
 
 fn opt(v: Option<i64>) -> String {
@@ -162,17 +202,26 @@ pub fn run(args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
              first/last t    {} / {} µs\n\
              time range      {} .. {} µs ({:.6} s)\n\
              mean rate       {}\n\
-             peak rate       {} events in the busiest 1 s bin\n\
+             peak rate       {}\n\
              damage          {}\n",
             info.file,
             info.format,
             info.geometry,
             info.file_size_bytes,
-            match (info.time_offset_us, info.format == formats::Format::Hdf5.name(), info.time_shift) {
-                (Some(us), _, _) => format!("fixed: {us} µs subtracted"),
-                (None, true, _) => "none (HDF5 times are used as stored; compare first/last t with the annotations)".into(),
-                (None, false, true) => "on (OpenEB default)".into(),
-                (None, false, false) => "off".into(),
+            {
+                let us = info.time_shift_us.map_or("? µs (no events)".into(), |us| format!("{us} µs"));
+                let is = |f: formats::Format| info.format == f.name();
+                if info.time_offset_us.is_some() {
+                    format!("fixed: {us} subtracted")
+                } else if !opts.time_shift {
+                    "off (--no-time-shift)".into()
+                } else if is(formats::Format::Hdf5) {
+                    "none (HDF5 times are used as stored; compare first/last t with the annotations)".into()
+                } else if is(formats::Format::Dat) {
+                    "none (DAT times are used as recorded)".into()
+                } else {
+                    format!("OpenEB default: {us} subtracted")
+                }
             },
             info.events,
             info.events_on,
@@ -188,7 +237,11 @@ pub fn run(args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
             opt(info.t_max_us),
             info.duration_s,
             info.mean_rate_per_s.map_or("-".into(), |r| format!("{r:.0} events/s")),
-            info.peak_rate_per_s,
+            if info.duration_s < 1.0 && info.mean_rate_per_s.is_some() {
+                format!("{} events/s (recording shorter than 1 s: its mean rate)", info.peak_rate_per_s)
+            } else {
+                format!("{} events in the busiest 1 s bin", info.peak_rate_per_s)
+            },
             match info.damage {
                 Some(r) if r.is_damaged() => r.describe(),
                 Some(_) => "none seen".into(),

@@ -16,6 +16,7 @@ pub struct SynthArgs {
     /// Number of sequences.
     #[arg(long, default_value_t = 4)]
     pub sequences: usize,
+    /// Seed of the scenes: the same seed and options give byte-identical files.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Seconds per sequence.
