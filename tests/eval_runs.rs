@@ -70,10 +70,14 @@ fn damaged_sequences_are_listed_and_the_others_scored_as_in_a_clean_run() {
 
     let bad = tmp.path().join("bad");
     copy_dir(&clean, &bad);
-    // 0: truncated events (an odd length ends inside a 16-bit EVT3 word).
+    // 0: truncated events: half the file and one byte more, rounded so that the cut falls
+    // inside a 16-bit EVT3 word (the payload after the header has an odd length).
     let ev0 = bad.join("0/Event/events.raw");
     let n = std::fs::metadata(&ev0).unwrap().len();
-    std::fs::OpenOptions::new().write(true).open(&ev0).unwrap().set_len(n / 2 + 1).unwrap();
+    let header = std::fs::read(&ev0).unwrap().windows(6).position(|w| w == b"% end\n").unwrap() as u64 + 6;
+    let cut = n / 2 + 1 + (n / 2 + 1 - header + 1) % 2;
+    assert_eq!((cut - header) % 2, 1);
+    std::fs::OpenOptions::new().write(true).open(&ev0).unwrap().set_len(cut).unwrap();
     // 1: random bytes in the events file. EVT3 words carry no check, so random payload decodes
     // as events; random bytes over the header are what a reader can detect.
     let ev1 = bad.join("1/Event/events.raw");
@@ -106,27 +110,50 @@ fn damaged_sequences_are_listed_and_the_others_scored_as_in_a_clean_run() {
         assert_eq!(sequence(&v, "3")["methods"][m], sequence(&reference, "3")["methods"][m], "{m}");
     }
     assert!(sequence(&v, "3")["unavailable"]["kalman-rpm"].as_str().unwrap().contains("no RPM"));
-    let f0 = failure(&v, "0");
-    assert!(f0["file"].as_str().unwrap().ends_with("0/Event/events.raw") && f0["at"].as_str().unwrap().starts_with("byte "), "{f0}");
+    // Truncated events: damage at the cut, recorded; the event-free methods exactly as in the
+    // clean run, the RPM method marked unavailable because of the damage.
+    let s0 = sequence(&v, "0");
+    for m in ["linear", "kalman"] {
+        assert_eq!(s0["methods"][m], sequence(&reference, "0")["methods"][m], "{m}");
+    }
+    assert!(s0["methods"].get("kalman-rpm").is_none(), "{s0}");
+    assert!(s0["unavailable"]["kalman-rpm"].as_str().unwrap().contains("event file is damaged"), "{s0}");
+    let d0 = &s0["damage"];
+    let at = cut - 1;
+    assert_eq!((d0["at"].as_str(), d0["truncated"].as_bool()), (Some(format!("byte {at}").as_str()), Some(true)), "{d0}");
+    assert!(d0["file"].as_str().unwrap().ends_with("0/Event/events.raw"), "{d0}");
+    assert_eq!(d0["report"]["truncated"]["offset"].as_u64(), Some(at), "{d0}");
+    assert!(sequence(&v, "4")["damage"].is_null());
+    // One warning line per problem, each with one prefix, also under --quiet.
+    let err = String::from_utf8_lossy(&out.stderr);
+    let w0: Vec<&str> = err.lines().filter(|l| l.contains("sequence 0")).collect();
+    assert!(w0.iter().any(|l| l.contains(&format!("at byte {at} (1 stray byte; truncated file?)"))), "{err}");
+    assert!(w0.iter().all(|l| l.starts_with("rotorcast: warning: sequence 0: ") && l.matches("warning").count() == 1), "{err}");
     let f1 = failure(&v, "1");
     assert!(f1["file"].as_str().unwrap().ends_with("1/Event/events.raw") && f1["error"].as_str().unwrap().contains("header"), "{f1}");
     let f2 = failure(&v, "2");
     assert!(f2["file"].as_str().unwrap().ends_with("2/coordinates.txt") && f2["at"] == "line 11", "{f2}");
     let f5 = failure(&v, "5");
     assert!(f5["file"].as_str().unwrap().ends_with("5/coordinates.txt"), "{f5}");
-    assert_eq!(v["failed"].as_array().unwrap().len(), 4);
+    assert_eq!(v["failed"].as_array().unwrap().len(), 3);
     // The table and the CSV list them too.
     let table = String::from_utf8_lossy(&out.stdout);
-    assert!(table.contains("Failed sequences (4)") && table.contains("coordinates.txt:11:"), "{table}");
+    assert!(table.contains("Failed sequences (3)") && table.contains("coordinates.txt:11:"), "{table}");
+    assert!(table.contains("Damaged event files (1)") && table.contains(&format!("at byte {at}")), "{table}");
     let csv = std::fs::read_to_string(b.join("e.csv")).unwrap();
     assert!(csv.lines().any(|l| l.starts_with("2,kalman,0.4,0,,,false,") && l.contains("coordinates.txt:11:")), "{csv}");
-    // Only sequences 3 and 4 scored: their windows, as the clean run counted them.
+    // Only sequences 0, 3 and 4 scored: their windows, as the clean run counted them.
     let w = |v: &Value, id: &str| sequence(v, id)["methods"]["kalman"]["0.8"]["windows"].as_u64().unwrap();
-    assert_eq!(v["methods"]["kalman"]["0.8"]["windows"].as_u64().unwrap(), w(&reference, "3") + w(&reference, "4"));
+    assert_eq!(v["methods"]["kalman"]["0.8"]["windows"].as_u64().unwrap(), w(&reference, "0") + w(&reference, "3") + w(&reference, "4"));
 
     let out = eval(&bad, &["--fail-fast"], &b);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("0/Event/events.raw: corrupt data at byte offset"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("1/Event/events.raw: bad header"));
+    // --strict: the truncated file fails its sequence at the cut.
+    let out = eval(&bad, &["--strict"], &b);
+    assert_eq!(out.status.code(), Some(3));
+    let f0 = failure(&json(&b.join("e.json")), "0").clone();
+    assert!(f0["file"].as_str().unwrap().ends_with("0/Event/events.raw") && f0["at"] == format!("byte {at}"), "{f0}");
 
     // Nothing scorable at all: exit 2, not a table of dashes.
     let none = tmp.path().join("none");
@@ -136,6 +163,9 @@ fn damaged_sequences_are_listed_and_the_others_scored_as_in_a_clean_run() {
     let out = eval(&none, &[], &b);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no sequence could be scored"));
+    // ... and its JSON still lists the failures.
+    let v = json(&b.join("e.json"));
+    assert_eq!((v["sequences"].as_array().unwrap().len(), v["failed"].as_array().unwrap().len()), (0, 2), "{v}");
 }
 
 #[test]
@@ -148,9 +178,9 @@ fn split_files_that_repeat_an_id_or_list_none_are_refused() {
         assert_eq!(out.status.code(), Some(2));
         assert!(String::from_utf8_lossy(&out.stderr).contains(want), "{}", String::from_utf8_lossy(&out.stderr));
     }
-    // Output paths are checked before any work.
+    // Output paths are checked before any work; one that cannot be written is exit 1.
     let out = bin().args(["--quiet", "eval", "--fred"]).arg(tmp.path()).arg("--json").arg(tmp.path().join("no/such/dir/e.json")).output().unwrap();
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("does not exist"));
 }
 
@@ -275,6 +305,69 @@ fn three_shards_merged_equal_the_single_run() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("no shard folder covers sequence"));
 }
 
+/// A shard whose sequences all fail is finished, not broken: it writes its JSON with the
+/// failures and exits 3, the sbatch script counts it as done, and `merge` combines it.
+#[test]
+fn a_shard_whose_sequences_all_fail_is_finished_and_merges() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("data");
+    synth(&root, 2);
+    // Sequence 1's line 5 no longer parses (same length, so the shards' balance is unchanged).
+    let ann = root.join("1/coordinates.txt");
+    let text = std::fs::read_to_string(&ann).unwrap();
+    let mut lines: Vec<String> = text.split("\r\n").map(String::from).collect();
+    lines[4] = lines[4].replacen(", ", ",z", 1);
+    std::fs::write(&ann, lines.join("\r\n")).unwrap();
+    let res = tmp.path().join("res");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/fred-eval.sbatch");
+    let bin_dir = Path::new(env!("CARGO_BIN_EXE_rotorcast")).parent().unwrap().to_path_buf();
+    let path = format!("{}:{}", bin_dir.display(), std::env::var("PATH").unwrap_or_default());
+    let mut shard_of_1 = None;
+    for i in 0..2 {
+        let out = Command::new("bash")
+            .arg(&script)
+            .arg(&root)
+            .arg("all")
+            .arg(&res)
+            .arg("--quiet")
+            .arg("--json")
+            .arg(tmp.path().join(format!("s{i}.json")))
+            .env("PATH", &path)
+            .env("SLURM_ARRAY_TASK_COUNT", "2")
+            .env("SLURM_ARRAY_TASK_ID", i.to_string())
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(0), "shard {i}: {}", String::from_utf8_lossy(&out.stderr));
+        let m = json(&res.join(format!("shard-{i}/run.json")));
+        if m["shard_ids"] == serde_json::json!(["1"]) {
+            shard_of_1 = Some(i);
+        }
+    }
+    let i = shard_of_1.expect("one shard holds sequence 1 alone");
+    // The failed shard's JSON lists the failure (no scores), and the run exits 3 directly.
+    let v = json(&tmp.path().join(format!("s{i}.json")));
+    assert_eq!(v["sequences"], serde_json::json!([]));
+    let f = failure(&v, "1");
+    assert!(f["file"].as_str().unwrap().ends_with("1/coordinates.txt") && f["at"] == "line 5", "{f}");
+    assert!(v["methods"]["kalman"]["0.4"]["ade"].is_null(), "{v}");
+    let out = bin()
+        .args(["--quiet", "eval", "--split", "all", "--methods", "all", "--fred"])
+        .arg(&root)
+        .args(["--shard", &format!("{i}/2"), "--resume", "--out"])
+        .arg(res.join(format!("shard-{i}")))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("Failed sequences (1), not scored:"));
+    // merge combines it with the other shard: sequence 0 scored, sequence 1 listed.
+    let merged = tmp.path().join("merged.json");
+    let out = bin().args(["--quiet", "merge"]).arg(res.join("shard-0")).arg(res.join("shard-1")).arg("--json").arg(&merged).output().unwrap();
+    assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = json(&merged);
+    assert!(sequence(&v, "0")["methods"]["kalman"]["0.4"]["windows"].as_u64().unwrap() > 0);
+    assert_eq!(failure(&v, "1")["at"], "line 5");
+}
+
 fn copy_dir(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
     for e in std::fs::read_dir(from).unwrap() {
@@ -307,14 +400,16 @@ fn a_closed_stdout_ends_quietly_and_a_header_only_rpm_csv_leaves_rpm_methods_una
     drop(child.stdout.take());
     let out = child.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(out.stderr.is_empty(), "{}", String::from_utf8_lossy(&out.stderr));
+    // --quiet leaves only the warning about the data: the header-only file.
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().collect::<Vec<_>>(), ["rotorcast: warning: sequence 1: ".to_string() + &root.join("1/rpm.csv").display().to_string() + " has no RPM rows (header only): RPM methods unavailable there"], "{err}");
     let v = json(&tmp.path().join("e.json"));
     assert!(sequence(&v, "1")["unavailable"]["kalman-rpm"].is_string(), "{}", sequence(&v, "1"));
     assert!(sequence(&v, "0")["methods"]["kalman-rpm"]["0.4"]["windows"].as_u64().unwrap() > 0);
-    // Without --quiet the header-only file is named in a warning.
+    // Without --quiet the header-only file is named in the same warning, beside the progress.
     let out = bin().args(["eval", "--split", "all", "--methods", METHODS, "--fred"]).arg(&root).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("1/rpm.csv has no RPM rows (header only)"), "{err}");
+    assert!(err.contains("1/rpm.csv has no RPM rows (header only)") && err.contains("[2/2] sequence 1"), "{err}");
 }
 
 /// Issue 12 (review): `tune` estimated RPM without the checks `eval` runs on what it read, so a

@@ -36,7 +36,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub sequence: Option<PathBuf>,
     /// Methods, comma-separated: linear, kalman, kalman-rpm, imm, adaptive, kalman-rpm-rotor,
-    /// oracle-rpm, or `all` / `paper`.
+    /// oracle-rpm, kalman-damped, imm-ct, imm-rpm, or `all` / `paper`.
     #[arg(long, default_value = "linear,kalman,kalman-rpm")]
     pub methods: String,
     /// Annotation file name inside each sequence folder.
@@ -186,7 +186,7 @@ pub fn estimate_missing_rpm(
             // An event format this build cannot read leaves the RPM methods unavailable there
             // (reported), rather than failing the whole split.
             Err(e @ Error::Unsupported { .. }) => {
-                bar.println(&format!("rotorcast: sequence {}: {e}; RPM methods unavailable there", s.id));
+                bar.warn(&format!("sequence {}: {e}; RPM methods unavailable there", s.id));
                 None
             }
             Err(e) => {
@@ -200,7 +200,13 @@ pub fn estimate_missing_rpm(
         };
         let path = seq.events.clone().unwrap_or_default();
         for w in read.warnings(&s.id, &path, &s.annotations) {
-            bar.println(&format!("rotorcast: warning: {w}"));
+            bar.warn(&w);
+        }
+        if read.damage.is_some_and(|d| d.is_damaged()) {
+            // As `eval` does: RPM from a damaged file is not used.
+            bar.warn(&dataset::damaged_rpm_warning(&s.id));
+            bar.finish("RPM not used (damaged event file)", Some((read.events, read.rate_per_s)));
+            continue;
         }
         bar.finish("RPM estimated", Some((read.events, read.rate_per_s)));
         if s.rpm.is_none() {
@@ -335,7 +341,10 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     let rpm_stages = if methods.iter().any(|m| m.needs_rpm()) { super::backend::open_stages(g)? } else { super::backend::Stages::Cpu(crate::rpm::CpuStages) };
     let plan = Plan { methods: &methods, config: &cfg, which, rpm_override: args.rpm_csv.as_deref(), open: args.file.open_options(), stages: &rpm_stages };
     let bar = RunProgress::new(mine.len() as u64, "eval", g.quiet);
-    let warn = |w: String| bar.println(&format!("rotorcast: warning: {w}"));
+    let warn = |n: pipeline::Notice| match n {
+        pipeline::Notice::Warning(w) => bar.warn(&w),
+        pipeline::Notice::Note(w) => bar.println(&format!("rotorcast: {w}")),
+    };
     let mut records = Vec::with_capacity(mine.len());
     let mut first_error = None;
     let mut stages = pipeline::Stages::default();
@@ -398,6 +407,12 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     let mut ev = assemble::evaluation(finished)?;
     let sp = SequencePlots { records: &records, methods: &methods, config: &cfg, open: args.file.open_options(), windows: &[] };
     assemble::emit(&mut ev, &outputs, Some(&sp))?;
+    // A shard whose sequences all failed is a finished share of the run (its records and
+    // outputs list the failures; `merge` combines it): exit 3 like any partial failure. A
+    // whole run that scored nothing is exit 2.
+    if ev.sequences.is_empty() && shard.is_none() {
+        return Err(assemble::nothing_scored(&ev));
+    }
     if n_failed > 0 {
         return Err(Error::SomeFailed { failed: n_failed, total });
     }

@@ -56,8 +56,8 @@ pub struct RpmArgs {
 }
 
 /// What [`estimate`] found: the rows, their CSV columns, the line naming where the stages ran,
-/// the warning lines about the input (damage, dropped events, unknown classes) as the command
-/// prints them, and the configuration and boxes the rows came from.
+/// the warnings about the input (damage, dropped events, unknown classes; `run` prints each
+/// after `rotorcast: warning: `), and the configuration and boxes the rows came from.
 pub struct Estimated {
     pub rows: Vec<crate::rpm::RpmEstimate>,
     pub columns: Columns,
@@ -97,7 +97,7 @@ pub fn estimate(args: &RpmArgs, g: &GlobalOpts) -> Result<Estimated> {
         if !annotations.tracks.iter().any(|t| t.class.as_deref() == Some(class.as_str())) {
             let known: std::collections::BTreeSet<&str> = annotations.tracks.iter().filter_map(|t| t.class.as_deref()).collect();
             let known: Vec<&str> = known.into_iter().collect();
-            warnings.push(format!("rotorcast: warning: --class-blades: class {class:?} never occurs in {} (classes there: {})", boxes_path.display(), if known.is_empty() { "none".into() } else { known.join(", ") }));
+            warnings.push(format!("--class-blades: class {class:?} never occurs in {} (classes there: {})", boxes_path.display(), if known.is_empty() { "none".into() } else { known.join(", ") }));
         }
     }
     let stages = super::backend::open_stages(g)?;
@@ -126,7 +126,7 @@ pub fn estimate(args: &RpmArgs, g: &GlobalOpts) -> Result<Estimated> {
     let (rows, stats) = estimate_sequence_on(&stages, source.as_mut(), &annotations, &cfg, args.rpm_method, &mut on_progress)?;
     let dropped = source.stats().out_of_sensor;
     if dropped > stats.events_seen {
-        warnings.push(format!("rotorcast: warning: {dropped} of {} events lie outside the sensor geometry {} and were dropped (wrong --geometry?)", dropped + stats.events_seen, source.geometry()));
+        warnings.push(format!("{dropped} of {} events lie outside the sensor geometry {} and were dropped (wrong --geometry?)", dropped + stats.events_seen, source.geometry()));
     }
     if let Some(b) = bar {
         b.finish_and_clear();
@@ -179,10 +179,9 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         crate::eval::output::check_dir(d, "--plots")?;
     }
     let est = estimate(&args, g)?;
-    if !g.quiet {
-        for w in &est.warnings {
-            eprintln!("{w}");
-        }
+    // Warnings about the data are printed also with `--quiet`.
+    for w in &est.warnings {
+        super::warn(w);
     }
     let mut csv = Vec::new();
     write_csv(&mut csv, &est.rows, &est.columns).map_err(|e| Error::write(&args.out, e))?;
