@@ -113,19 +113,25 @@ def test_geometry_override_and_time_offset_follow_the_command_line():
     assert np.array_equal(offset["t"], raw["t"] - 11_000_000)
 
 
-def test_truncated_file_raises_input_error_naming_the_byte_offset(tmp_path):
+def test_truncated_file_is_damage_at_its_byte_offset_and_strict_makes_it_an_error(tmp_path):
     data = (VENDORED / "gen41_street_evt3.raw").read_bytes()
     cut = tmp_path / "cut.raw"
     cut.write_bytes(data[:-1001])  # an odd cut: the last 16-bit word is half there
+    offset = len(data) - 1002
+    with pytest.warns(rotorcast.DamageWarning, match=f"file ends inside a 2-byte word at byte {offset}"):
+        ev = rotorcast.read(cut)
+    # The events before the cut are kept, as `decode` keeps them.
+    assert 200_000 < len(ev) < 219_596
+    np.testing.assert_array_equal(as_columns(ev), decode_csv(cut))
     with pytest.raises(rotorcast.InputError) as err:
-        rotorcast.read(cut)
+        rotorcast.read(cut, strict=True)
     assert isinstance(err.value, ValueError) and err.value.exit_code == 2
-    assert str(cut) in str(err.value) and f"byte offset {len(data) - 1002}" in str(err.value)
-    assert err.value.path == str(cut) and err.value.location == f"byte {len(data) - 1002}"
-    cli_err = cli("decode", cut, check=False)
+    assert str(cut) in str(err.value) and f"byte offset {offset}" in str(err.value)
+    assert err.value.path == str(cut) and err.value.location == f"byte {offset}"
+    cli_err = cli("decode", cut, "--strict", check=False)
     assert cli_err.returncode == 2 and str(err.value) in cli_err.stderr.decode()
     with pytest.raises(rotorcast.InputError, match="byte offset"):
-        for _ in rotorcast.stream(cut, chunk_events=50_000):
+        for _ in rotorcast.stream(cut, chunk_events=50_000, strict=True):
             pass
 
 
