@@ -152,6 +152,12 @@ proptest! {
 }
 
 fn decode_ignoring_errors(label: &Path, bytes: Vec<u8>) -> Option<u64> {
+    decode_outcome(label, bytes).map(|(n, _)| n)
+}
+
+/// Events decoded and whether the source reported the file cut inside a word or record (damage,
+/// not an error); `None` for a typed error.
+fn decode_outcome(label: &Path, bytes: Vec<u8>) -> Option<(u64, bool)> {
     let mut src = formats::open_bytes(label, bytes, &OpenOptions::default()).ok()?;
     let mut b = EventBatch::default();
     let mut n = 0u64;
@@ -161,7 +167,7 @@ fn decode_ignoring_errors(label: &Path, bytes: Vec<u8>) -> Option<u64> {
                 n += b.len() as u64;
                 let _ = src.take_triggers();
             }
-            Ok(false) => return Some(n),
+            Ok(false) => return Some((n, src.damage().is_some_and(|d| d.truncated.is_some()))),
             Err(e) => {
                 // Errors name the file.
                 assert!(e.to_string().contains(label.to_str().unwrap()), "{e}");
@@ -229,8 +235,9 @@ proptest! {
     }
 }
 
-/// The mutation fuzzing above is not vacuous: mutated inputs both decode (with events) and
-/// fail with typed errors, for every format in the corpus.
+/// The mutation fuzzing above is not vacuous: mutated inputs both decode to the end (with
+/// events) and stop at what is broken (a typed error, or a cut word reported as damage), for
+/// every format in the corpus.
 #[test]
 fn mutations_reach_both_decoding_and_errors() {
     let corpus = corpus();
@@ -251,12 +258,12 @@ fn mutations_reach_both_decoding_and_errors() {
                 let k = rnd() as usize % b.len();
                 b.truncate(k);
             }
-            match decode_ignoring_errors(label(*f), b) {
-                Some(n) if n > 0 => ok_with_events += 1,
-                Some(_) => {}
-                None => errors += 1,
+            match decode_outcome(label(*f), b) {
+                Some((n, false)) if n > 0 => ok_with_events += 1,
+                Some((_, false)) => {}
+                Some((_, true)) | None => errors += 1,
             }
         }
-        assert!(ok_with_events > 20 && errors > 20, "{f}: {ok_with_events} ok, {errors} errors");
+        assert!(ok_with_events > 20 && errors > 20, "{f}: {ok_with_events} decoded, {errors} errors or cut");
     }
 }
