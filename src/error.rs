@@ -51,6 +51,9 @@ pub enum Error {
         line: usize,
         msg: String,
     },
+    /// An event file whose times do not meet its annotations' (another clock).
+    #[error("{}: {msg}", path.display())]
+    Misaligned { path: PathBuf, msg: String },
     /// A well-formed input this version cannot handle.
     #[error("{}: {msg}", path.display())]
     Unsupported { path: PathBuf, msg: String },
@@ -106,7 +109,7 @@ impl Error {
             Error::Corrupt { path, offset, .. } | Error::Truncated { path, offset, .. } => Some((path.clone(), format!("byte {offset}"))),
             Error::Parse { path, line, .. } => Some((path.clone(), format!("line {line}"))),
             Error::Header { path, .. } => Some((path.clone(), "header".into())),
-            Error::Read { path, .. } | Error::Unsupported { path, .. } => Some((path.clone(), String::new())),
+            Error::Read { path, .. } | Error::Unsupported { path, .. } | Error::Misaligned { path, .. } => Some((path.clone(), String::new())),
             _ => None,
         }
     }

@@ -199,8 +199,16 @@ pub fn estimate_missing_rpm(
             continue;
         };
         let path = seq.events.clone().unwrap_or_default();
-        for w in read.warnings(&s.id, &path, &s.annotations) {
+        for w in read.warnings(&s.id, &path) {
             bar.warn(&w);
+        }
+        match read.overlap(&path, &s.annotations, open.ts_shift_us.is_some()) {
+            Ok(Some(w)) => bar.warn(&format!("sequence {}: {w}", s.id)),
+            Ok(None) => {}
+            Err(e) => {
+                bar.done();
+                return Err(e);
+            }
         }
         if read.damage.is_some_and(|d| d.is_damaged()) {
             // As `eval` does: RPM from a damaged file is not used.

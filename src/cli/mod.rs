@@ -3,6 +3,7 @@
 use crate::error::{Error, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
+pub mod align;
 pub mod backend;
 pub mod bench;
 pub mod crossval;
@@ -116,6 +117,9 @@ pub enum Command {
     /// Print events as `t,x,y,p` lines (t in µs after the time shift).
     #[command(after_help = EXIT_CODES)]
     Decode(decode::DecodeArgs),
+    /// The --event-time-offset-us that puts an event file on its annotations' clock, from the data.
+    #[command(after_help = EXIT_CODES)]
+    Align(align::AlignArgs),
     /// RPM per (track, annotated frame) from events and boxes.
     #[command(after_help = EXIT_CODES)]
     Rpm(rpm::RpmArgs),
@@ -185,6 +189,7 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Info(a) => info::run(a, g),
         Command::Decode(a) => decode::run(a, g),
+        Command::Align(a) => align::run(a, g),
         Command::Rpm(a) => rpm::run(a, g),
         Command::Eval(a) => eval::run(a, g),
         Command::Merge(a) => merge::run(a, g),

@@ -123,7 +123,12 @@ pub fn estimate(args: &RpmArgs, g: &GlobalOpts) -> Result<Estimated> {
             b.set_message(format!("{:.1} M events", p.events_read as f64 / 1e6));
         }
     };
-    let (rows, stats) = estimate_sequence_on(&stages, source.as_mut(), &annotations, &cfg, args.rpm_method, &mut on_progress)?;
+    let mut metered = crate::events::Metered::new(source.as_mut());
+    let (rows, stats) = estimate_sequence_on(&stages, &mut metered, &annotations, &cfg, args.rpm_method, &mut on_progress)?;
+    let times = metered.t_first.zip(metered.t_last);
+    if let Some(w) = times.map(|t| crate::fred::align::check_overlap(t, &annotations, &events_path, args.file.event_time_offset_us.is_some())).transpose()?.flatten() {
+        warnings.push(w);
+    }
     let dropped = source.stats().out_of_sensor;
     if dropped > stats.events_seen {
         warnings.push(format!("{dropped} of {} events lie outside the sensor geometry {} and were dropped (wrong --geometry?)", dropped + stats.events_seen, source.geometry()));

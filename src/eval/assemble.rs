@@ -42,7 +42,8 @@ pub fn evaluation(f: Finished) -> Result<Evaluation> {
     let refs: Vec<&Record> = f.records.iter().collect();
     let provenance = crate::eval::provenance::build(f.data_root, &f.config, f.methods, &refs);
     let damage = f.records.iter().filter_map(|r| Some((r.id.clone(), r.input.damage.clone()?))).collect();
-    Ok(Evaluation { split: f.split, sequences: results, methods, timings, config: f.config, failed, provenance, damage })
+    let coverage = f.records.iter().filter_map(|r| Some((r.id.clone(), r.input.rpm_coverage.clone()?))).collect();
+    Ok(Evaluation { split: f.split, sequences: results, methods, timings, config: f.config, failed, provenance, damage, coverage })
 }
 
 /// The error of a run that scored no sequence, naming each failure (exit 2).

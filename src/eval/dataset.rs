@@ -141,6 +141,7 @@ pub fn estimate_rpm_with(
     let read = EventsRead {
         events: metered.events,
         rate_per_s: metered.rate_per_s(),
+        t_first_us: metered.t_first,
         t_last_us: metered.t_last,
         out_of_sensor: dropped,
         damage: metered.damage(),
@@ -154,7 +155,8 @@ pub fn estimate_rpm_with(
 pub struct EventsRead {
     pub events: u64,
     pub rate_per_s: Option<f64>,
-    /// Time of the last event, µs (after the time shift).
+    /// Times of the first and last event, µs (after the time shift).
+    pub t_first_us: Option<i64>,
     pub t_last_us: Option<i64>,
     /// Events the decoder dropped as outside the sensor geometry.
     pub out_of_sensor: u64,
@@ -165,9 +167,9 @@ pub struct EventsRead {
 
 impl EventsRead {
     /// The warnings a run prints about what was read from sequence `id`'s event file at
-    /// `path`: damaged data (`formats::validate`), events outside the sensor, and events that end
-    /// long before the annotations. `eval` and `tune` print the same ones.
-    pub fn warnings(&self, id: &str, path: &std::path::Path, annotations: &crate::fred::annotations::Annotations) -> Vec<String> {
+    /// `path`: damaged data (`formats::validate`) and events outside the sensor (times that miss
+    /// the annotations: [`EventsRead::overlap`]). `eval` and `tune` print the same ones.
+    pub fn warnings(&self, id: &str, path: &std::path::Path) -> Vec<String> {
         let mut out = Vec::new();
         if let Some(d) = self.damage.as_ref().filter(|d| d.is_damaged()) {
             out.push(format!("sequence {id}: {}", d.warning(path)));
@@ -179,16 +181,6 @@ impl EventsRead {
                 self.out_of_sensor + self.events
             ));
         }
-        if let Some(t_last) = self.t_last_us {
-            let last_ann = annotations.tracks.iter().flat_map(|t| t.frames.last()).map(|f| crate::fred::annotations::frame_time_us(f.k)).max();
-            if let Some(a) = last_ann.filter(|&a| a > t_last + 1_000_000) {
-                out.push(format!(
-                    "sequence {id}: events end at {:.2} s, annotations at {:.2} s (truncated event file or wrong time shift?)",
-                    t_last as f64 * 1e-6,
-                    a as f64 * 1e-6
-                ));
-            }
-        }
         out
     }
 }
@@ -197,6 +189,17 @@ impl EventsRead {
 /// is damaged (the methods that need no events still run).
 pub fn damaged_rpm_warning(id: &str) -> String {
     format!("sequence {id}: RPM from the damaged event file is not used: RPM methods unavailable there")
+}
+
+impl EventsRead {
+    /// How the events' times meet the annotations ([`crate::fred::align::check_overlap`]): an
+    /// error when they do not overlap (unless `offset_given`), a warning when they partly do.
+    pub fn overlap(&self, path: &std::path::Path, annotations: &crate::fred::annotations::Annotations, offset_given: bool) -> Result<Option<String>> {
+        match (self.t_first_us, self.t_last_us) {
+            (Some(a), Some(b)) => crate::fred::align::check_overlap((a, b), annotations, path, offset_given),
+            _ => Ok(None),
+        }
+    }
 }
 
 /// RPM series from `rpm` rows.

@@ -39,6 +39,8 @@ pub struct Evaluation {
     pub provenance: serde_json::Value,
     /// Damaged event files by sequence id (scored sequences and failed ones).
     pub damage: std::collections::BTreeMap<String, store::Damage>,
+    /// RPM coverage of the sequences whose methods needed RPM.
+    pub coverage: std::collections::BTreeMap<String, store::Coverage>,
 }
 
 /// Score every sequence (in parallel) and summarise; results keep the input order.

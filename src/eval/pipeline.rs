@@ -159,8 +159,11 @@ fn score(
                 info.events_per_s = read.rate_per_s;
                 info.rpm_source = "events".into();
                 let path = files.sequence.events.clone().unwrap_or_default();
-                for w in read.warnings(id, &path, &input.annotations) {
+                for w in read.warnings(id, &path) {
                     warn(Notice::Warning(w));
+                }
+                if let Some(w) = read.overlap(&path, &input.annotations, plan.open.ts_shift_us.is_some())? {
+                    warn(Notice::Warning(format!("sequence {id}: {w}")));
                 }
                 if let Some(d) = read.damage.as_ref().filter(|d| d.is_damaged()) {
                     // The methods that need no events are scored; RPM from damaged events is
@@ -182,6 +185,16 @@ fn score(
             Err(e @ Error::Unsupported { .. }) => warn(Notice::Warning(format!("sequence {id}: {e}; RPM methods unavailable there"))),
             Err(e) => return Err(e),
         }
+    }
+    if plan.needs_rpm() {
+        let coverage = crate::eval::store::Coverage::of(&input.annotations, input.rpm.as_ref());
+        if coverage.with_rpm == 0 && input.rpm.is_some() {
+            // RPM that covers no frame would make kalman-rpm silently equal to kalman.
+            warn(Notice::Warning(format!("sequence {id}: no annotated frame has an RPM: RPM methods unavailable there")));
+            input.rpm = None;
+            input.rotor_rpm = None;
+        }
+        info.rpm_coverage = Some(coverage);
     }
     let t = std::time::Instant::now();
     let mut result = crate::eval::score_sequence(&input, plan.methods, plan.config)?;

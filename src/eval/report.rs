@@ -77,6 +77,13 @@ pub fn table(ev: &Evaluation) -> String {
             let _ = writeln!(s, "  {id}: {}: {}", d.file.display(), d.description);
         }
     }
+    if !ev.coverage.is_empty() {
+        let _ = writeln!(s, "\nRPM coverage (annotated frames with an RPM):");
+        for (id, c) in &ev.coverage {
+            let tracks: Vec<String> = c.tracks.iter().map(|(t, (w, n))| format!("track {t} {w}/{n}")).collect();
+            let _ = writeln!(s, "  {id}: {}; {}", c.describe(), tracks.join(", "));
+        }
+    }
     let _ = writeln!(s, "\nPer-sequence means: median [q1, q3]");
     for m in &ev.methods {
         let q = |h: &HorizonSummary, fde: bool| {
@@ -188,7 +195,7 @@ pub fn json(ev: &Evaluation) -> Value {
                     }
                 }
             }
-            json!({"id": r.id, "tracks": r.tracks, "frames": r.frames, "replaced": r.replaced, "methods": ms, "unavailable": unavailable, "damage": ev.damage.get(&r.id)})
+            json!({"id": r.id, "tracks": r.tracks, "frames": r.frames, "replaced": r.replaced, "methods": ms, "unavailable": unavailable, "damage": ev.damage.get(&r.id), "rpm_coverage": ev.coverage.get(&r.id)})
         })
         .collect();
     let timings: Map<String, Value> = ev.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect();
@@ -216,22 +223,25 @@ fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |v| format!("{v:.6}"))
 }
 
-/// `sequence,method,horizon_s,windows,ade,fde,available,error`; unavailable methods get a row
+/// `sequence,method,horizon_s,windows,ade,fde,available,error,rpm_frames,annotated_frames`; unavailable methods get a row
 /// with `available=false` and empty errors; failed sequences get such rows for every method,
-/// with the error.
+/// with the error. `rpm_frames`/`annotated_frames`: the sequence's RPM coverage when the run
+/// needed RPM (empty otherwise).
 pub fn sequence_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(["sequence", "method", "horizon_s", "windows", "ade", "fde", "available", "error"]).map_err(csv_err(path))?;
+    w.write_record(["sequence", "method", "horizon_s", "windows", "ade", "fde", "available", "error", "rpm_frames", "annotated_frames"]).map_err(csv_err(path))?;
     for r in &ev.sequences {
+        let cov = ev.coverage.get(&r.id);
+        let coverage = [cov.map_or(String::new(), |c| c.with_rpm.to_string()), cov.map_or(String::new(), |c| c.frames.to_string())];
         for (m, o) in &r.methods {
             for (hi, &h) in HORIZONS.iter().enumerate() {
                 let rec = match o {
                     Outcome::Scored(hs) => {
                         let s = &hs[hi];
                         let mean = s.mean();
-                        [r.id.clone(), m.name().into(), horizon_label(h), s.windows.len().to_string(), opt(mean.map(|x| x.0)), opt(mean.map(|x| x.1)), "true".into(), String::new()]
+                        [r.id.clone(), m.name().into(), horizon_label(h), s.windows.len().to_string(), opt(mean.map(|x| x.0)), opt(mean.map(|x| x.1)), "true".into(), String::new(), coverage[0].clone(), coverage[1].clone()]
                     }
-                    Outcome::Unavailable(_) => [r.id.clone(), m.name().into(), horizon_label(h), "0".into(), String::new(), String::new(), "false".into(), String::new()],
+                    Outcome::Unavailable(_) => [r.id.clone(), m.name().into(), horizon_label(h), "0".into(), String::new(), String::new(), "false".into(), String::new(), coverage[0].clone(), coverage[1].clone()],
                 };
                 w.write_record(&rec).map_err(csv_err(path))?;
             }
@@ -240,7 +250,7 @@ pub fn sequence_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
     for f in &ev.failed {
         for m in &ev.methods {
             for &h in &HORIZONS {
-                let rec = [f.id.clone(), m.method.name().into(), horizon_label(h), "0".into(), String::new(), String::new(), "false".into(), f.error.clone()];
+                let rec = [f.id.clone(), m.method.name().into(), horizon_label(h), "0".into(), String::new(), String::new(), "false".into(), f.error.clone(), String::new(), String::new()];
                 w.write_record(&rec).map_err(csv_err(path))?;
             }
         }

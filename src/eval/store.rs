@@ -106,6 +106,37 @@ pub struct InputInfo {
     /// Signs of damage in the events read (`formats::validate`): RPM from them is not scored.
     #[serde(default)]
     pub damage: Option<Damage>,
+    /// Annotated frames with an RPM, when the run needed RPM.
+    #[serde(default)]
+    pub rpm_coverage: Option<Coverage>,
+}
+
+/// RPM coverage: annotated frames with an RPM value, per sequence and per track.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Coverage {
+    pub frames: usize,
+    pub with_rpm: usize,
+    /// Track id → (frames with an RPM, annotated frames).
+    pub tracks: std::collections::BTreeMap<u32, (usize, usize)>,
+}
+
+impl Coverage {
+    pub fn of(annotations: &crate::fred::annotations::Annotations, rpm: Option<&crate::track::methods::RpmSeries>) -> Coverage {
+        let mut c = Coverage::default();
+        for t in &annotations.tracks {
+            let with = rpm.map_or(0, |r| t.frames.iter().filter(|f| r.contains_key(&(t.id, f.k))).count());
+            c.tracks.insert(t.id, (with, t.frames.len()));
+            c.frames += t.frames.len();
+            c.with_rpm += with;
+        }
+        c
+    }
+
+    /// `with_rpm/frames (p %)`.
+    pub fn describe(&self) -> String {
+        let pct = if self.frames > 0 { 100.0 * self.with_rpm as f64 / self.frames as f64 } else { 0.0 };
+        format!("{}/{} frames ({pct:.1} %)", self.with_rpm, self.frames)
+    }
 }
 
 /// A damaged event file, as the reports record it.

@@ -1,5 +1,6 @@
 //! The FRED dataset: annotation files, split files and the sequence folder layout.
 
+pub mod align;
 pub mod annotations;
 pub mod splits;
 pub mod sequence;
