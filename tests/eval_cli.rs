@@ -187,3 +187,21 @@ fn a_split_with_absent_sequences_names_the_first_or_skips_them_when_asked() {
     // Windows of the two files together: the sum of their own (docs/method.md §4).
     assert_eq!(v["methods"]["kalman"]["0.4"]["windows"].as_u64(), Some(3283 + 3467));
 }
+
+#[test]
+fn methods_that_ran_nowhere_leave_the_headline_table_its_rows() {
+    let dir = tempfile::tempdir().unwrap();
+    layout(dir.path(), &[0, 60]);
+    let out = bin().args(["--quiet", "eval", "--split", "all", "--methods", "all", "--fred"]).arg(dir.path()).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let headline: Vec<&str> = text.lines().skip(2).take_while(|l| !l.is_empty()).collect();
+    for m in ["linear", "kalman", "imm", "adaptive", "kalman-damped", "imm-ct"] {
+        let row = headline.iter().find(|l| l.split_whitespace().next() == Some(m)).unwrap_or_else(|| panic!("{m} not in\n{text}"));
+        assert!(!row.contains('—') && row.ends_with("4714/4311"), "{row}");
+    }
+    for m in ["kalman-rpm", "kalman-rpm-rotor", "oracle-rpm", "imm-rpm"] {
+        assert!(headline.iter().any(|l| l.starts_with(m) && l.contains("ran on no sequence") && l.contains("left out of the comparison")), "{m}:\n{text}");
+    }
+    assert!(!text.contains("the 0 of 2 sequences"), "{text}");
+}

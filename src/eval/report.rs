@@ -50,13 +50,18 @@ pub fn table(ev: &Evaluation) -> String {
     let header = format!("{:<17} {:>16} {:>16} {:>16} {:>16} {:>15}", "method", "ADE 0.4 s", "ADE 0.8 s", "FDE 0.4 s", "FDE 0.8 s", "windows 0.4/0.8");
     let _ = writeln!(s, "{header}");
     let partial = ev.methods.iter().any(|m| m.shared.is_some());
-    for m in &ev.methods {
+    let nowhere: Vec<&crate::eval::MethodSummary> = ev.methods.iter().filter(|m| n_seq > 0 && m.unavailable.len() == n_seq).collect();
+    for m in ev.methods.iter().filter(|m| !nowhere.iter().any(|x| x.method == m.method)) {
         let hs = m.shared.as_ref().unwrap_or(&m.horizons);
         let _ = writeln!(s, "{}", row(m.method, hs, true));
     }
+    for m in &nowhere {
+        let _ = writeln!(s, "{:<17} ran on no sequence ({}), left out of the comparison", m.method.name(), m.unavailable[0].1);
+    }
     if partial {
-        let common = ev.methods.first().and_then(|m| m.shared.as_ref()).map_or(0, |h| h[0].sequences);
-        let _ = writeln!(s, "Compared on the windows every method shares: the {common} of {n_seq} sequences where all methods ran.");
+        let common = ev.methods.iter().find_map(|m| m.shared.as_ref()).map_or(0, |h| h[0].sequences);
+        let others = if nowhere.is_empty() { "all methods" } else { "all the other methods" };
+        let _ = writeln!(s, "Compared on the windows every method shares: the {common} of {n_seq} sequences where {others} ran.");
         let _ = writeln!(s, "\nPer-method totals (each over the sequences where it ran; not comparable row to row)");
         let _ = writeln!(s, "{header}");
         for m in &ev.methods {

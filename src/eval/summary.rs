@@ -49,7 +49,11 @@ impl Default for BootstrapOptions {
 }
 
 pub fn summarise(results: &[SequenceResult], methods: &[Method], boot: BootstrapOptions) -> Vec<MethodSummary> {
-    let everywhere = |r: &&SequenceResult| methods.iter().all(|&m| matches!(r.outcome(m), Some(crate::eval::score::Outcome::Scored(_))));
+    let scored = |r: &SequenceResult, m: Method| matches!(r.outcome(m), Some(crate::eval::score::Outcome::Scored(_)));
+    // A method that ran on no sequence (no RPM anywhere, no ground truth for oracle-rpm) is left
+    // out of the shared windows, so that the others still have a comparison.
+    let ran: Vec<Method> = methods.iter().copied().filter(|&m| results.iter().any(|r| scored(r, m))).collect();
+    let everywhere = |r: &&SequenceResult| ran.iter().all(|&m| scored(r, m));
     let common: Vec<SequenceResult> = results.iter().filter(everywhere).cloned().collect();
     let partial = common.len() < results.len();
     methods
@@ -86,7 +90,7 @@ pub fn summarise(results: &[SequenceResult], methods: &[Method], boot: Bootstrap
                     Some((paired(&pairs(false), boot.resamples, boot.seed)?, paired(&pairs(true), boot.resamples, boot.seed)?))
                 })
                 .collect();
-            let shared = partial.then(|| HORIZONS.iter().enumerate().map(|(hi, &h)| horizon_summary(&common, m, hi, h)).collect());
+            let shared = (partial && ran.contains(&m)).then(|| HORIZONS.iter().enumerate().map(|(hi, &h)| horizon_summary(&common, m, hi, h)).collect());
             MethodSummary { method: m, horizons, unavailable, vs_kalman, shared }
         })
         .collect()
