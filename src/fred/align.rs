@@ -282,15 +282,21 @@ pub fn estimate_offset(source: &mut dyn EventSource, annotations: &Annotations, 
     })
 }
 
-/// How an event file's time range meets its annotations: an error when no annotated frame lies
-/// inside the events' times (they are on another clock) unless the user gave an offset (then a
+/// The default RPM window's length (`RpmConfig::window_us`): a frame up to this long after the
+/// last event still sees events.
+const WINDOW_REACH_US: i64 = 100_000;
+
+/// How an event file's time range meets its annotations: an error when no annotated frame's
+/// RPM window can hold an event (they are on another clock) unless the user gave an offset (then a
 /// warning), a warning when more than a second of annotated frames lies outside, else nothing.
 /// `events_us` are the first and last event times after the shift in use.
 pub fn check_overlap(events_us: (i64, i64), annotations: &Annotations, path: &std::path::Path, offset_given: bool) -> Result<Option<String>> {
     let times: Vec<i64> = annotations.tracks.iter().flat_map(|t| t.frames.iter().map(|f| frame_time_us(f.k))).collect();
     let (Some(&a0), Some(&a1)) = (times.iter().min(), times.iter().max()) else { return Ok(None) };
     let (e0, e1) = (events_us.0.min(events_us.1), events_us.0.max(events_us.1));
-    let inside = times.iter().filter(|&&t| t >= e0 && t <= e1).count();
+    // A frame counts when its RPM window `(t_k − 100 ms, t_k]` (docs/method.md §2, the default
+    // window) can hold events, with one frame period of slack before the first event.
+    let inside = times.iter().filter(|&&t| t >= e0 - FRAME_PERIOD_US && t <= e1 + WINDOW_REACH_US).count();
     let s = |us: i64| format!("{:.3}", us as f64 * 1e-6);
     let ranges = format!("events {} .. {} s, annotations {} .. {} s", s(e0), s(e1), s(a0), s(a1));
     if inside == 0 {
