@@ -67,11 +67,11 @@ impl RunProgress {
         let Ok(mut s) = self.state.lock() else { return };
         let secs = s.started.elapsed().as_secs_f64().max(1e-3);
         let rate = p.events_read as f64 / secs;
-        self.current.set_message(format!("sequence {}: {:.1} M events read, {:.2} M events/s", s.id, p.events_read as f64 / 1e6, rate / 1e6));
+        self.current.set_message(format!("sequence {}: {:.1} M events read, processed at {:.2} M events/s", s.id, p.events_read as f64 / 1e6, rate / 1e6));
         if !self.tty && !self.quiet && s.last_line.elapsed() >= LOG_EVERY {
             s.last_line = Instant::now();
             eprintln!(
-                "rotorcast: sequence {}: {}/{} RPM jobs, {:.1} M events ({:.2} M events/s), {:.0} s",
+                "rotorcast: sequence {}: {}/{} RPM jobs, {:.1} M events (processed at {:.2} M events/s), {:.0} s",
                 s.id,
                 p.jobs_done,
                 p.jobs_total,
@@ -90,8 +90,8 @@ impl RunProgress {
             return;
         }
         let (id, secs) = self.state.lock().map_or((String::new(), 0.0), |s| (s.id.clone(), s.started.elapsed().as_secs_f64()));
-        // Rates per sequence make subsampled recordings visible (FRED issue #12).
-        let ev = events.map_or(String::new(), |(n, rate)| format!("{n} events read, {} events/s, ", rate.map_or("-".into(), |r| format!("{:.2} M", r / 1e6))));
+        // The recording's own rate makes subsampled recordings visible.
+        let ev = events.map_or(String::new(), |(n, rate)| format!("{n} events read (recorded at {} events/s), ", rate.map_or("-".into(), |r| format!("{:.2} M", r / 1e6))));
         let line = format!("rotorcast: [{}/{}] sequence {id}: {ev}{outcome} in {secs:.1} s", self.overall.position(), self.overall.length().unwrap_or(0));
         self.println(&line);
     }
