@@ -1,8 +1,9 @@
 //! The figures, each as PNG and SVG (plotters, with a built-in font so text renders on any
 //! machine): per-sequence ADE/FDE boxplots, error versus horizon, trajectory overlays on the
-//! event frame, a job's frequency heatmap with its propeller mask and rotor centres, and RPM
-//! over time per track with the ground truth of synthetic data. Files are staged and renamed
-//! into place with the run's other outputs.
+//! event frame, a job's frequency heatmap with its propeller mask (and rotor centres when they
+//! were estimated), and RPM over time per track with the ground truth of synthetic data. Every
+//! method has one style (colour, marker, dash: [`style`]) in all of them. Files are staged and
+//! renamed into place with the run's other outputs.
 
 use crate::error::{Error, Result};
 use crate::eval::output::Staged;
@@ -15,6 +16,7 @@ pub mod heatmap;
 mod horizon;
 pub mod overlay;
 pub mod rpm_series;
+pub mod style;
 
 /// DejaVu Sans (Bitstream Vera licence, `assets/fonts/DejaVu-LICENSE.txt`), built in so that
 /// text renders the same on every machine, with or without system fonts.
@@ -25,22 +27,6 @@ pub fn register_font() -> Result<()> {
     static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *ONCE.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
     ok.then_some(()).ok_or_else(|| Error::Runtime("the built-in plot font could not be loaded".into()))
-}
-
-/// Colour-blind-safe palette (Okabe–Ito, black replaced by brown: black is the ground truth),
-/// one per method in the order given.
-pub const COLOURS: [RGBColor; 7] = [
-    RGBColor(0, 114, 178),
-    RGBColor(230, 159, 0),
-    RGBColor(0, 158, 115),
-    RGBColor(204, 121, 167),
-    RGBColor(86, 180, 233),
-    RGBColor(213, 94, 0),
-    RGBColor(140, 86, 75),
-];
-
-pub fn colour(i: usize) -> RGBColor {
-    COLOURS[i % COLOURS.len()]
 }
 
 /// Plotters' errors as text (the caller names the file).
@@ -82,8 +68,8 @@ pub fn write_plots(ev: &Evaluation, dir: &Path) -> Result<Vec<PathBuf>> {
 pub fn stage_plots(ev: &Evaluation, dir: &Path, set: &mut Staged) -> Result<Vec<PathBuf>> {
     register_font()?;
     let mut paths = Vec::new();
-    figure!(set, dir, "boxplot", (1400, 900), paths, |root| boxplot::draw(ev, &root));
-    figure!(set, dir, "error_vs_horizon", (1000, 650), paths, |root| horizon::draw(ev, &root));
+    figure!(set, dir, "boxplot", (1600, 1000), paths, |root| boxplot::draw(ev, &root));
+    figure!(set, dir, "error_vs_horizon", (1200, 680), paths, |root| horizon::draw(ev, &root));
     Ok(paths)
 }
 

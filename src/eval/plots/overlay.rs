@@ -1,6 +1,8 @@
 //! Trajectory overlays: for a chosen window, the past track (k−4…k), the true future and each
 //! method's forecast at 0.8 s, drawn over the event frame at `t_k` (events of the last frame
-//! period, `(t_k − 33.3 ms, t_k]`, accumulated per pixel), in sensor pixel coordinates.
+//! period, `(t_k − 33.3 ms, t_k]`, accumulated per pixel, with its colour bar), in sensor pixel
+//! coordinates with square pixels. Every method of the run is in the legend, beside the image;
+//! one without a forecast at the window says why.
 
 use crate::error::Result;
 use crate::eval::output::Staged;
@@ -14,7 +16,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
-use super::{colour, e2s, figure};
+use super::style::{colour_bar, legend, line, method_style, square_margins, tick, Dash, Entry, Mark, Shape, Style};
+use super::{e2s, figure};
 
 /// Events counted per pixel over a crop of the sensor.
 pub struct EventFrame {
@@ -31,8 +34,9 @@ pub struct Overlay {
     pub k: i64,
     pub past: Vec<[f64; 2]>,
     pub future: Vec<[f64; 2]>,
-    /// (method, its index in the run's method list, predicted centres h = 1…H).
-    pub forecasts: Vec<(&'static str, usize, Vec<[f64; 2]>)>,
+    /// Every method of the run, in its order, with its predicted centres h = 1…H or why it has
+    /// none at this window.
+    pub forecasts: Vec<(Method, std::result::Result<Vec<[f64; 2]>, String>)>,
     pub frame: Option<EventFrame>,
 }
 
@@ -59,7 +63,13 @@ pub fn build(record: &Record, which: AnnotationFile, methods: &[Method], cfg: &T
         Some(f) => Some(crate::eval::rpm_csv::read_truth(&f.path)?),
         None => None,
     };
-    let inputs = RpmInputs { rpm: (!record.rpm.is_empty()).then_some(&rpm), rotor_rpm: None, true_rpm: truth.as_ref() };
+    // Per-rotor RPM is not kept in the record, only in the CSV it was read from (when it was).
+    let rpm_csv = Path::new(&record.input.rpm_source);
+    let rotor_rpm = match rpm_csv.is_file() {
+        true => crate::eval::rpm_csv::read_with_rotors(rpm_csv)?.1,
+        false => None,
+    };
+    let inputs = RpmInputs { rpm: (!record.rpm.is_empty()).then_some(&rpm), rotor_rpm: rotor_rpm.as_ref(), true_rpm: truth.as_ref() };
     let h = HORIZONS[HORIZONS.len() - 1];
     let segs = track.segments();
     let Some((si, i)) = segs.iter().enumerate().find_map(|(si, s)| s.iter().position(|f| f.k == k).map(|i| (si, i))) else { return Ok(None) };
@@ -68,12 +78,15 @@ pub fn build(record: &Record, which: AnnotationFile, methods: &[Method], cfg: &T
         return Ok(None);
     }
     let mut forecasts = Vec::new();
-    for (mi, &m) in methods.iter().enumerate() {
-        let Ok(motions) = forecast_track(m, cfg, track, &inputs) else { continue };
-        if let Some(Some(motion)) = motions.get(si).and_then(|s| s.get(i)) {
-            let pts = (1..=h).map(|s| motion.at(s as f64 * DT_S)).collect();
-            forecasts.push((m.name(), mi, pts));
-        }
+    for &m in methods {
+        let path = match forecast_track(m, cfg, track, &inputs) {
+            Err(e) => Err(e.to_string()),
+            Ok(motions) => match motions.get(si).and_then(|s| s.get(i)) {
+                Some(Some(motion)) => Ok((1..=h).map(|s| motion.at(s as f64 * DT_S)).collect()),
+                _ => Err("no forecast at this frame".to_string()),
+            },
+        };
+        forecasts.push((m, path));
     }
     let mut ov = Overlay { id: record.id.clone(), track: tid, k, past: c[i - 4..=i].to_vec(), future: c[i + 1..=i + h].to_vec(), forecasts, frame: None };
     let dir = ann_path.parent().unwrap_or(Path::new("."));
@@ -84,7 +97,7 @@ pub fn build(record: &Record, which: AnnotationFile, methods: &[Method], cfg: &T
 }
 
 fn bounds(ov: &Overlay) -> (f64, f64, f64, f64) {
-    let all = ov.past.iter().chain(&ov.future).chain(ov.forecasts.iter().flat_map(|f| &f.2));
+    let all = ov.past.iter().chain(&ov.future).chain(ov.forecasts.iter().filter_map(|f| f.1.as_ref().ok()).flatten());
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for p in all {
         x0 = x0.min(p[0]);
@@ -95,8 +108,9 @@ fn bounds(ov: &Overlay) -> (f64, f64, f64, f64) {
     // Room around the paths for the drone itself; at least 240 × 160 px so a hover still shows.
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
     let (mut w, mut hh) = ((x1 - x0 + 120.0).max(240.0), (y1 - y0 + 120.0).max(160.0));
-    // The plot area's aspect, so that a pixel is square on the figure.
-    const ASPECT: f64 = 1.4;
+    // About the plot area's aspect in [`draw`]'s layout, so that little of it is left empty
+    // (the pixels are square whatever the aspect).
+    const ASPECT: f64 = 1.33;
     if w / hh < ASPECT {
         w = hh * ASPECT;
     } else {
@@ -136,8 +150,19 @@ fn event_frame(seq: &Sequence, open: &crate::formats::OpenOptions, ov: &Overlay,
 
 pub fn stage(set: &mut Staged, dir: &Path, ov: &Overlay, paths: &mut Vec<PathBuf>) -> Result<()> {
     let stem = format!("overlay_{}_t{}_k{}", ov.id, ov.track, ov.k);
-    figure!(set, dir, stem, (1000, 760), paths, |root| draw(ov, &root));
+    figure!(set, dir, stem, (1300, 820), paths, |root| draw(ov, &root));
     Ok(())
+}
+
+/// Width of the column right of the image: legend, then the image's colour bar.
+const SIDE_W: u32 = 280;
+const PAST: RGBColor = RGBColor(220, 0, 0);
+
+/// Grey of an event-frame pixel with `v = count / max`: a square-root scale, so that a few hot
+/// propeller pixels do not wash out the body.
+fn frame_grey(v: f64) -> RGBColor {
+    let g = ((1.0 - v.clamp(0.0, 1.0).sqrt() * 0.85) * 255.0) as u8;
+    RGBColor(g, g, g)
 }
 
 fn draw<DB: DrawingBackend>(ov: &Overlay, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
@@ -147,61 +172,79 @@ fn draw<DB: DrawingBackend>(ov: &Overlay, root: &DrawingArea<DB, Shift>) -> Resu
         None => bounds(ov),
     };
     let caption = format!("Sequence {}, track {}, frame {} (t = {:.2} s): 0.8 s forecasts", ov.id, ov.track, ov.k, frame_time_us(ov.k) as f64 * 1e-6);
+    let root = root.titled(&caption, ("sans-serif", 22)).map_err(e2s)?;
+    let (plot, side) = root.split_horizontally(root.dim_in_pixel().0 - SIDE_W);
+    let (ylab, xlab) = (65, 50);
+    let (ml, mr, mt, mb) = square_margins(plot.dim_in_pixel(), ylab, xlab, (x1 - x0, y1 - y0), 12);
     // Image coordinates: y grows downwards, so the y range runs from bottom (y1) to top (y0).
-    let mut chart = ChartBuilder::on(root)
-        .caption(caption, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(55)
+    let mut chart = ChartBuilder::on(&plot)
+        .margin_left(ml)
+        .margin_right(mr)
+        .margin_top(mt)
+        .margin_bottom(mb)
+        .x_label_area_size(xlab)
+        .y_label_area_size(ylab)
         .build_cartesian_2d(x0..x1, y1..y0)
         .map_err(e2s)?;
-    chart.configure_mesh().disable_mesh().x_desc("x (px)").y_desc("y (px)").label_style(("sans-serif", 13)).draw().map_err(e2s)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .x_desc("x (px)")
+        .y_desc("y (px)")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 15))
+        .draw()
+        .map_err(e2s)?;
+    let mut frame_max = None;
     if let Some(f) = &ov.frame {
         let max = f.counts.iter().copied().max().unwrap_or(0).max(1) as f64;
+        frame_max = Some(max);
         let cells = f.counts.iter().enumerate().filter(|(_, &c)| c > 0).map(|(i, &c)| {
             let (px, py) = ((i as u32 % f.width + f.x0) as f64, (i as u32 / f.width + f.y0) as f64);
-            // Square-root scale: a few hot propeller pixels must not wash out the body.
-            let v = 1.0 - (c as f64 / max).sqrt() * 0.85;
-            let g = (v * 255.0) as u8;
-            Rectangle::new([(px, py), (px + 1.0, py + 1.0)], RGBColor(g, g, g).filled())
+            Rectangle::new([(px, py), (px + 1.0, py + 1.0)], frame_grey(c as f64 / max).filled())
         });
         chart.draw_series(cells).map_err(e2s)?;
     }
     let to = |v: &[[f64; 2]]| v.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
     let past = to(&ov.past);
-    chart
-        .draw_series(LineSeries::new(past.clone(), RED.stroke_width(3)))
-        .map_err(e2s)?
-        .label("past (k−4…k)")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(3)));
-    chart.draw_series(past.iter().map(|p| Circle::new(*p, 4, RED.filled()))).map_err(e2s)?;
-    let mut future = vec![*past.last().unwrap_or(&(0.0, 0.0))];
-    future.extend(to(&ov.future));
-    chart
-        .draw_series(LineSeries::new(future.clone(), BLACK.stroke_width(3)))
-        .map_err(e2s)?
-        .label("true future (0.8 s)")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3)));
-    chart.draw_series(future.iter().skip(1).map(|p| Circle::new(*p, 2, BLACK.filled()))).map_err(e2s)?;
-    for (name, mi, pts) in &ov.forecasts {
-        let c = colour(*mi);
-        let mut line = vec![*past.last().unwrap_or(&(0.0, 0.0))];
-        line.extend(to(pts));
-        let dash = 5 + 3 * (*mi as u32 % 4);
-        chart
-            .draw_series(DashedLineSeries::new(line.clone(), dash, 4, c.stroke_width(2)))
-            .map_err(e2s)?
-            .label(*name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-        chart.draw_series(line.last().map(|p| TriangleMarker::new(*p, 6, c.filled()))).map_err(e2s)?;
+    let now = *past.last().unwrap_or(&(0.0, 0.0));
+    let mut keys = Vec::new();
+    let dot = |c: RGBColor| Style { colour: c, shape: Shape::Circle, dash: Dash::Solid };
+    keys.push(Entry::new(Mark::key((0, 0), dot(PAST), 4, 3), "past (k−4…k)"));
+    keys.push(Entry::new(Mark::key((0, 0), dot(BLACK), 3, 3), "true future (0.8 s)"));
+    for (m, path) in &ov.forecasts {
+        let st = method_style(*m);
+        let mut key = Entry::new(Mark::key((0, 0), st, 6, 2), m.name());
+        match path {
+            Ok(pts) => {
+                let mut l = vec![now];
+                l.extend(to(pts));
+                line(&mut chart, &l, st.colour, st.dash, 2)?;
+                // Marker at 0.8 s and a smaller one at 0.4 s.
+                let mid = HORIZONS[0].min(pts.len()).saturating_sub(1);
+                chart.draw_series(pts.get(mid).map(|p| Mark::new((p[0], p[1]), st, 4))).map_err(e2s)?;
+                chart.draw_series(l.last().map(|p| Mark::new(*p, st, 7))).map_err(e2s)?;
+            }
+            Err(why) => key.note = Some(format!("no forecast: {why}")),
+        }
+        keys.push(key);
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font(("sans-serif", 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(e2s)?;
+    // The track itself last, on top of the forecasts that start from it.
+    let mut future = vec![now];
+    future.extend(to(&ov.future));
+    line(&mut chart, &future, BLACK, Dash::Solid, 3)?;
+    chart.draw_series(future.iter().skip(1).map(|p| Mark::new(*p, dot(BLACK), 3))).map_err(e2s)?;
+    line(&mut chart, &past, PAST, Dash::Solid, 3)?;
+    chart.draw_series(past.iter().map(|p| Mark::new(*p, dot(PAST), 4))).map_err(e2s)?;
+    let used = legend(&side, Some("markers: 0.4 s (small), 0.8 s"), keys, 15)?;
+    if let Some(max) = frame_max {
+        let (_, below) = side.split_vertically((used + 20) as u32);
+        let h = below.dim_in_pixel().1.min(300);
+        let (bar, _) = below.split_vertically(h);
+        let (bar, _) = bar.split_horizontally(130);
+        colour_bar(&bar, max, "events per pixel in 33 ms", frame_grey, 13)?;
+    }
     Ok(())
 }

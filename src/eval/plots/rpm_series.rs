@@ -1,5 +1,5 @@
-//! RPM over time per track: the estimates used by the RPM methods (points) and, on synthetic
-//! data, the true mean rotor RPM (line) in the same colour.
+//! RPM over time per track: the estimates used by the RPM methods (markers) and, on synthetic
+//! data, the true mean rotor RPM (line) in the same colour, the legend beside the data.
 
 use crate::error::Result;
 use crate::eval::output::Staged;
@@ -11,11 +11,12 @@ use plotters::prelude::*;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use super::{colour, e2s, figure};
+use super::style::{legend, line, style, tick, Entry, Mark};
+use super::{e2s, figure};
 
 pub fn stage(set: &mut Staged, dir: &Path, id: &str, est: &[RpmRow], truth: Option<&RpmSeries>, paths: &mut Vec<PathBuf>) -> Result<()> {
     let stem = format!("rpm_{id}");
-    figure!(set, dir, stem, (1100, 600), paths, |root| draw(id, est, truth, &root));
+    figure!(set, dir, stem, (1250, 600), paths, |root| draw(id, est, truth, &root));
     Ok(())
 }
 
@@ -29,39 +30,42 @@ fn draw<DB: DrawingBackend>(id: &str, est: &[RpmRow], truth: Option<&RpmSeries>,
     let vals = est.iter().map(|r| r.rpm).chain(truth.iter().flat_map(|s| s.values().copied()));
     let (lo, hi) = vals.fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)));
     let (lo, hi) = if lo < hi { (lo * 0.9, hi * 1.08) } else { (0.0, 1.0) };
-    let what = if truth.is_some() { "estimated (points) and true (line)" } else { "estimated" };
-    let mut chart = ChartBuilder::on(root)
+    let what = if truth.is_some() { "estimated (markers) and true (line)" } else { "estimated" };
+    // The legend gets its own column right of the data, so that it never covers a point.
+    let (plot, side) = root.split_horizontally(root.dim_in_pixel().0 - LEGEND_W);
+    let mut chart = ChartBuilder::on(&plot)
         .caption(format!("Sequence {id}: RPM per track, {what}"), ("sans-serif", 20))
         .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
         .build_cartesian_2d(tmin..tmax, lo..hi)
         .map_err(e2s)?;
-    chart.configure_mesh().x_desc("time (s)").y_desc("RPM").label_style(("sans-serif", 13)).draw().map_err(e2s)?;
-    for (i, &tid) in tracks.iter().enumerate() {
-        let c = colour(i);
-        let pts: Vec<(f64, f64)> = est.iter().filter(|r| r.track == tid).map(|r| (t(r.k), r.rpm)).collect();
-        chart
-            .draw_series(pts.iter().map(|p| Circle::new(*p, 2, c.filled())))
-            .map_err(e2s)?
-            .label(format!("track {tid} estimate"))
-            .legend(move |(x, y)| Circle::new((x + 10, y), 3, c.filled()));
-        if let Some(s) = truth {
-            let line: Vec<(f64, f64)> = s.range((tid, i64::MIN)..=(tid, i64::MAX)).map(|(k, v)| (t(k.1), *v)).collect();
-            chart
-                .draw_series(LineSeries::new(line, c.stroke_width(2)))
-                .map_err(e2s)?
-                .label(format!("track {tid} truth"))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-        }
-    }
     chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .label_font(("sans-serif", 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
+        .configure_mesh()
+        .light_line_style(TRANSPARENT)
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .x_desc("time (s)")
+        .y_desc("rotor speed (RPM)")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 15))
         .draw()
         .map_err(e2s)?;
+    let mut keys = Vec::new();
+    for (i, &tid) in tracks.iter().enumerate() {
+        let st = style(i);
+        let pts: Vec<(f64, f64)> = est.iter().filter(|r| r.track == tid).map(|r| (t(r.k), r.rpm)).collect();
+        chart.draw_series(pts.iter().map(|p| Mark::new(*p, st, 3))).map_err(e2s)?;
+        keys.push(Entry::new(Mark::shape((0, 0), st.colour, st.shape, 4), format!("track {tid} estimate")));
+        if let Some(s) = truth {
+            let line_pts: Vec<(f64, f64)> = s.range((tid, i64::MIN)..=(tid, i64::MAX)).map(|(k, v)| (t(k.1), *v)).collect();
+            line(&mut chart, &line_pts, st.colour, st.dash, 2)?;
+            keys.push(Entry::new(Mark::line((0, 0), st.colour, st.dash, 2), format!("track {tid} truth")));
+        }
+    }
+    legend(&side, None, keys, 14)?;
     Ok(())
 }
+
+/// Width of the legend column.
+const LEGEND_W: u32 = 190;
