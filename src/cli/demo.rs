@@ -96,7 +96,7 @@ pub fn run(args: DemoArgs, g: &GlobalOpts) -> Result<()> {
             let mut src = formats::open(&s.dir.join("Event/events.raw"), &OpenOptions::default())?;
             let dir = root.join("plots");
             let mut set = crate::eval::output::Staged::default();
-            super::rpm::stage_heatmaps(src.as_mut(), &boxes, &rpm_cfg, RpmMethod::Paper, &[], &dir, &mut set, g)?;
+            super::rpm::stage_heatmaps(src.as_mut(), &s.id.to_string(), &boxes, &rpm_cfg, RpmMethod::Paper, &[], &dir, &mut set, g)?;
             set.commit()?;
         }
     }

@@ -188,7 +188,7 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
     let mut set = crate::eval::output::Staged::default();
     set.add(Path::new(&args.out), &csv)?;
     if let Some(dir) = &args.plots {
-        stage_heatmaps(open_inputs(&args)?.0.as_mut(), &est.annotations, &est.config, args.rpm_method, &args.frames, dir, &mut set, g)?;
+        stage_heatmaps(open_inputs(&args)?.0.as_mut(), &sequence_id(&args), &est.annotations, &est.config, args.rpm_method, &args.frames, dir, &mut set, g)?;
     }
     set.commit()
 }
@@ -204,11 +204,23 @@ pub fn default_frames(ann: &crate::fred::annotations::Annotations) -> Vec<i64> {
     [1, 2, 3].iter().map(|q| ks[(ks.len() * q / 4).min(ks.len() - 1)]).collect()
 }
 
+/// The sequence's name in figure titles and file names: its folder (FRED's sequence id), that
+/// is `--sequence`, or the folder holding `--boxes`.
+fn sequence_id(args: &RpmArgs) -> String {
+    let dir = match (&args.sequence, &args.boxes) {
+        (Some(d), _) => d.canonicalize().unwrap_or_else(|_| d.clone()),
+        (None, Some(b)) => b.canonicalize().unwrap_or_else(|_| b.clone()).parent().map(Path::to_path_buf).unwrap_or_default(),
+        _ => PathBuf::new(),
+    };
+    dir.file_name().map_or_else(|| "sequence".to_string(), |n| n.to_string_lossy().into_owned())
+}
+
 /// Re-run the chosen frames' jobs with their maps kept (each job is exact and independent of
 /// the others, so only these boxes need computing) and stage their figures.
 #[allow(clippy::too_many_arguments)]
 pub fn stage_heatmaps(
     source: &mut dyn crate::events::EventSource,
+    id: &str,
     annotations: &crate::fred::annotations::Annotations,
     cfg: &RpmConfig,
     method: RpmMethod,
@@ -231,7 +243,7 @@ pub fn stage_heatmaps(
     let rows = crate::rpm::estimate_sequence(source, &chosen, &cfg, method)?;
     let mut paths = Vec::new();
     for r in &rows {
-        crate::eval::plots::heatmap::stage(set, dir, r, &mut paths)?;
+        crate::eval::plots::heatmap::stage(set, dir, id, r, &mut paths)?;
     }
     if !g.quiet {
         eprintln!("rpm: {} job figure(s) in {}", rows.len(), dir.display());

@@ -1,5 +1,7 @@
-//! One RPM job as the paper's Figure 3: the frequency map `F` over the box, the propeller mask
-//! (`F ≥ τ`) with the rotor centres, and the period histogram `H` with its peak and the RPM.
+//! One RPM job as the paper's Figure 3: the frequency map `F` over the box with its colour bar,
+//! the propeller mask (`F ≥ τ`, its colours explained under it) with the rotor centres when they
+//! were estimated, and the period histogram `H` with its peak and the RPM. Images have square
+//! pixels; sequence, track and frame are in the title and the file name.
 
 use crate::error::Result;
 use crate::eval::output::Staged;
@@ -8,15 +10,18 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
+use super::style::{colour_bar, square_margins, tick, Chart, Mark, Shape};
 use super::{e2s, figure};
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 /// Stage the figure of a job that was run with `keep_plots` (others have nothing to draw).
-pub fn stage(set: &mut Staged, dir: &Path, job: &RpmEstimate, paths: &mut Vec<PathBuf>) -> Result<bool> {
+/// `id` names the sequence (its folder).
+pub fn stage(set: &mut Staged, dir: &Path, id: &str, job: &RpmEstimate, paths: &mut Vec<PathBuf>) -> Result<bool> {
     if job.plot.is_none() {
         return Ok(false);
     }
-    let stem = format!("heatmap_t{}_k{}", job.track_id, job.k);
-    figure!(set, dir, stem, (1500, 520), paths, |root| draw(job, &root));
+    let stem = format!("heatmap_{id}_t{}_k{}", job.track_id, job.k);
+    figure!(set, dir, stem, (1750, 620), paths, |root| draw(id, job, &root));
     Ok(true)
 }
 
@@ -29,67 +34,133 @@ fn heat(v: f64) -> RGBColor {
     RGBColor((r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8)
 }
 
-fn draw<DB: DrawingBackend>(job: &RpmEstimate, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+/// Mask colours: propeller (`F ≥ τ`), active below τ, no event.
+const PROPELLER: RGBColor = RGBColor(30, 30, 30);
+const BELOW: RGBColor = RGBColor(200, 200, 200);
+const CENTRE: RGBColor = RGBColor(0, 200, 120);
+
+/// A chart over the box `[x0, x1) × [y0, y1)` with square pixels in `area`.
+fn image_chart<'a, DB: DrawingBackend>(area: &'a DrawingArea<DB, Shift>, (x0, y0, x1, y1): (f64, f64, f64, f64)) -> Result<Chart<'a, DB>, String> {
+    let (ylab, xlab) = (55, 45);
+    let (ml, mr, mt, mb) = square_margins(area.dim_in_pixel(), ylab, xlab, (x1 - x0, y1 - y0), 8);
+    // Image coordinates: y grows downwards.
+    let mut chart = ChartBuilder::on(area)
+        .margin_left(ml)
+        .margin_right(mr)
+        .margin_top(mt)
+        .margin_bottom(mb)
+        .x_label_area_size(xlab)
+        .y_label_area_size(ylab)
+        .build_cartesian_2d(x0..x1, y1..y0)
+        .map_err(e2s)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .x_desc("x (px)")
+        .y_desc("y (px)")
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .draw()
+        .map_err(e2s)?;
+    Ok(chart)
+}
+
+/// One row of swatches with their meaning, left to right.
+fn swatches<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, items: &[(Option<RGBColor>, String)]) -> Result<(), String> {
+    let font = TextStyle::from(("sans-serif", 14).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
+    let (mut x, y) = (10, 14);
+    for (c, label) in items {
+        match c {
+            Some(c) => {
+                area.draw(&Rectangle::new([(x, y - 7), (x + 14, y + 7)], c.filled())).map_err(e2s)?;
+                area.draw(&Rectangle::new([(x, y - 7), (x + 14, y + 7)], BLACK.stroke_width(1))).map_err(e2s)?;
+            }
+            None => area.draw(&Mark::shape((x + 7, y), CENTRE, Shape::Cross, 8)).map_err(e2s)?,
+        }
+        area.draw_text(label, &font, (x + 20, y)).map_err(e2s)?;
+        x += 20 + area.estimate_text_size(label, &font).map_err(e2s)?.0 as i32 + 16;
+    }
+    Ok(())
+}
+
+fn draw<DB: DrawingBackend>(id: &str, job: &RpmEstimate, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
     let Some(p) = &job.plot else { return Ok(()) };
     root.fill(&WHITE).map_err(e2s)?;
     let rpm = job.rpm.map_or("no estimate".to_string(), |r| format!("{r:.0} RPM"));
-    let title = format!("Track {}, frame {} (t = {:.3} s): {rpm}, {} samples, {} blades", job.track_id, job.k, job.time_s, job.samples, job.blades);
+    let title = format!("Sequence {id}, track {}, frame {} (t = {:.3} s): {rpm}, {} samples, {} blades", job.track_id, job.k, job.time_s, job.samples, job.blades);
     let root = root.titled(&title, ("sans-serif", 22)).map_err(e2s)?;
-    let panels = root.split_evenly((1, 3));
+    let w = root.dim_in_pixel().0;
+    let (map_panel, rest) = root.split_horizontally(w * 36 / 100);
+    let (mask_panel, hist_panel) = rest.split_horizontally(w * 32 / 100);
     let (x0, y0) = (p.x0 as f64, p.y0 as f64);
     let (x1, y1) = (x0 + p.width as f64, y0 + p.height as f64);
     let max = p.freq_map.iter().copied().max().unwrap_or(0).max(1) as f64;
     let tau = job.threshold.tau;
-    for (pi, panel) in panels.iter().take(2).enumerate() {
-        let caption = if pi == 0 {
-            format!("Frequency map F: events per pixel in 100 ms (black 0, white {max:.0})")
-        } else {
-            format!("Propeller mask F ≥ τ = {tau} ({} of {} active px), rotor centres", job.threshold.propeller, job.threshold.active)
-        };
-        let mut chart = ChartBuilder::on(panel)
-            .caption(caption, ("sans-serif", 15))
-            .margin(8)
-            .x_label_area_size(30)
-            .y_label_area_size(45)
-            .build_cartesian_2d(x0..x1, y1..y0)
-            .map_err(e2s)?;
-        chart.configure_mesh().disable_mesh().label_style(("sans-serif", 12)).draw().map_err(e2s)?;
-        let cells = p.freq_map.iter().enumerate().map(|(i, &f)| {
-            let (px, py) = (x0 + (i as u32 % p.width) as f64, y0 + (i as u32 / p.width) as f64);
-            let c = if pi == 0 {
-                heat(f as f64 / max)
-            } else if f > 0 && job.threshold.is_propeller(f) {
-                RGBColor(30, 30, 30)
-            } else if f > 0 {
-                RGBColor(200, 200, 200)
-            } else {
-                WHITE
-            };
+    let cell = |i: usize| (x0 + (i as u32 % p.width) as f64, y0 + (i as u32 / p.width) as f64);
+
+    let map_panel = map_panel.titled("Frequency map F (events per pixel in the 100 ms window)", ("sans-serif", 15)).map_err(e2s)?;
+    let (image, bar) = map_panel.split_horizontally(map_panel.dim_in_pixel().0 - 110);
+    let mut chart = image_chart(&image, (x0, y0, x1, y1))?;
+    chart
+        .draw_series(p.freq_map.iter().enumerate().map(|(i, &f)| {
+            let (px, py) = cell(i);
+            Rectangle::new([(px, py), (px + 1.0, py + 1.0)], heat(f as f64 / max).filled())
+        }))
+        .map_err(e2s)?;
+    let (bar, _) = bar.split_vertically(bar.dim_in_pixel().1 - 45);
+    colour_bar(&bar, max, "F (events / px)", heat, 13)?;
+
+    let with_rotors = !job.rotors.is_empty();
+    let caption = format!("Propeller mask F ≥ τ = {tau}: {} of {} active px{}", job.threshold.propeller, job.threshold.active, if with_rotors { ", rotor centres" } else { "" });
+    let mask_panel = mask_panel.titled(&caption, ("sans-serif", 15)).map_err(e2s)?;
+    // Room on the left between the colour bar's axis name and this panel's.
+    let (image, key) = mask_panel.margin(0, 0, 30, 0).split_vertically(mask_panel.dim_in_pixel().1 - 30);
+    let mut chart = image_chart(&image, (x0, y0, x1, y1))?;
+    chart
+        .draw_series(p.freq_map.iter().enumerate().filter(|(_, &f)| f > 0).map(|(i, &f)| {
+            let (px, py) = cell(i);
+            let c = if job.threshold.is_propeller(f) { PROPELLER } else { BELOW };
             Rectangle::new([(px, py), (px + 1.0, py + 1.0)], c.filled())
-        });
-        chart.draw_series(cells).map_err(e2s)?;
-        if pi == 1 {
-            for (ri, r) in job.rotors.iter().enumerate() {
-                chart.draw_series([Cross::new((r.cx, r.cy), 9, RGBColor(0, 200, 120).stroke_width(4))]).map_err(e2s)?;
-                chart
-                    .draw_series([Text::new(format!("R{}", ri + 1), (r.cx + 1.5, r.cy - 1.5), ("sans-serif", 16).into_font().color(&RGBColor(230, 0, 0)))])
-                    .map_err(e2s)?;
-            }
-        }
+        }))
+        .map_err(e2s)?;
+    for (ri, r) in job.rotors.iter().enumerate() {
+        chart.draw_series([Mark::shape((r.cx, r.cy), CENTRE, Shape::Cross, 9)]).map_err(e2s)?;
+        chart
+            .draw_series([Text::new(format!("R{}", ri + 1), (r.cx + 1.5, r.cy - 1.5), ("sans-serif", 16).into_font().color(&RGBColor(230, 0, 0)))])
+            .map_err(e2s)?;
     }
+    let mut items = vec![(Some(PROPELLER), format!("propeller (F ≥ {tau})")), (Some(BELOW), format!("active, F < {tau}")), (Some(WHITE), "no event".to_string())];
+    if with_rotors {
+        items.push((None, "rotor centre".to_string()));
+    }
+    swatches(&key, &items)?;
+
     let hist = &p.hist;
     let hmax = hist.iter().copied().max().unwrap_or(0).max(1) as f64;
     // Up to the last bin holding 1 % of the peak's count (and past the peak): the rest is empty.
     let last = hist.iter().rposition(|&c| c as f64 >= 0.01 * hmax).unwrap_or(hist.len() - 1).max(job.peak_bin.unwrap_or(0) as usize);
     let xmax = ((last + 1) as f64 * 0.1 * 1.5).min(hist.len() as f64 * 0.1);
-    let mut chart = ChartBuilder::on(&panels[2])
+    let mut chart = ChartBuilder::on(&hist_panel)
         .caption("Histogram H of ON→ON intervals (100 µs bins)", ("sans-serif", 15))
         .margin(8)
-        .x_label_area_size(35)
-        .y_label_area_size(60)
+        .margin_bottom(38)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
         .build_cartesian_2d(0f64..xmax, 0f64..hmax * 1.1)
         .map_err(e2s)?;
-    chart.configure_mesh().x_desc("interval (ms)").y_desc("count").label_style(("sans-serif", 12)).draw().map_err(e2s)?;
+    chart
+        .configure_mesh()
+        .light_line_style(TRANSPARENT)
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .x_desc("ON→ON interval (ms)")
+        .y_desc("intervals per bin")
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .draw()
+        .map_err(e2s)?;
     chart
         .draw_series(hist.iter().enumerate().filter(|(_, &c)| c > 0).map(|(b, &c)| Rectangle::new([(b as f64 * 0.1, 0.0), ((b + 1) as f64 * 0.1, c as f64)], RGBColor(0, 114, 178).filled())))
         .map_err(e2s)?;
