@@ -32,5 +32,5 @@ fn every_method_runs_on_a_synthetic_sequence_on_the_same_windows() {
     let n = rotorcast::events::read_all(&mut *src).unwrap().0.len();
     let out = Command::new(bin).args(["eval", "--methods", "kalman-rpm", "--fred"]).arg(&root).args(["--split", "all"]).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains(&format!("sequence 0: {n} events read, ")) && err.contains(" M events/s"), "{err}");
+    assert!(err.contains(&format!("sequence 0: {n} events read (recorded at ")) && err.contains(" M events/s)"), "{err}");
 }
