@@ -132,3 +132,22 @@ fn scalar_and_vector_job_building_loops_give_identical_rows() {
         }
     }
 }
+
+#[test]
+fn frames_that_are_not_annotated_fail_before_the_rpm_pass() {
+    let dir = tempfile::tempdir().unwrap();
+    write_sequence(dir.path(), 5, &scene(), &mut |_| {}).unwrap();
+    let out = bin()
+        .args(["--backend", "cpu", "rpm", "--sequence"])
+        .arg(dir.path().join("5"))
+        .arg("--plots")
+        .arg(dir.path().join("plots"))
+        .args(["--frames", "3,99999"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--frames: no track is annotated at frame 99999"), "{err}");
+    // Nothing was estimated: the stages never opened and no job line was printed.
+    assert!(!err.contains("CPU stages") && !err.contains("jobs from"), "{err}");
+}

@@ -183,6 +183,9 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
     if let Some(d) = &args.plots {
         crate::eval::output::check_dir(d, "--plots")?;
     }
+    if !args.frames.is_empty() {
+        check_frames(&annotations::read(&open_inputs(&args)?.1, ParseOptions::default())?, &args.frames)?;
+    }
     let est = estimate(&args, g)?;
     // Warnings about the data are printed also with `--quiet`.
     for w in &est.warnings {
@@ -196,6 +199,14 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         stage_heatmaps(open_inputs(&args)?.0.as_mut(), &sequence_id(&args), &est.annotations, &est.config, args.rpm_method, &args.frames, dir, &mut set, g)?;
     }
     set.commit()
+}
+
+/// `--frames` must name annotated frames (checked before the RPM pass, and again for the plots).
+fn check_frames(annotations: &crate::fred::annotations::Annotations, frames: &[i64]) -> Result<()> {
+    match frames.iter().find(|k| !annotations.tracks.iter().any(|t| t.frames.iter().any(|f| f.k == **k))) {
+        Some(k) => Err(Error::Usage(format!("--frames: no track is annotated at frame {k}"))),
+        None => Ok(()),
+    }
 }
 
 /// Frames to draw when none are chosen: three spread over the annotated frames.
@@ -241,9 +252,7 @@ pub fn stage_heatmaps(
         t.frames.retain(|f| frames.contains(&f.k));
     }
     chosen.tracks.retain(|t| !t.frames.is_empty());
-    if let Some(k) = frames.iter().find(|k| !chosen.tracks.iter().any(|t| t.frames.iter().any(|f| f.k == **k))) {
-        return Err(Error::Usage(format!("--frames: no track is annotated at frame {k}")));
-    }
+    check_frames(annotations, &frames)?;
     let cfg = RpmConfig { keep_plots: true, ..cfg.clone() };
     let rows = crate::rpm::estimate_sequence(source, &chosen, &cfg, method)?;
     let mut paths = Vec::new();
