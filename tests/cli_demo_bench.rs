@@ -110,3 +110,13 @@ fn backend_gpu_without_an_adapter_fails_with_exit_1_for_every_rpm_command_and_in
     let o = rotorcast().args(["--backend", "gpu", "info", data]).output().unwrap();
     assert!(o.status.success());
 }
+
+#[test]
+fn demo_does_not_warn_about_the_rpm_it_wrote_itself() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = rotorcast().args(["--backend", "cpu", "demo", "--sequences", "1", "--duration", "1.0", "--seed", "2", "--out"]).arg(dir.path().join("d")).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("demo: eval forecasts with the RPM estimated above"), "{err}");
+    assert!(!err.contains("using cached RPM"), "{err}");
+}

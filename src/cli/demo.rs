@@ -59,6 +59,9 @@ pub fn run(args: DemoArgs, g: &GlobalOpts) -> Result<()> {
     let t_gen = start.elapsed().as_secs_f64();
     let stages = super::backend::open_stages(g)?;
     let rpm_table = rpm_against_truth(&summary, &cfg, &stages, g.quiet)?;
+    if !g.quiet {
+        eprintln!("demo: eval forecasts with the RPM estimated above (each sequence's rpm.csv)");
+    }
     let t_rpm = start.elapsed().as_secs_f64() - t_gen;
     println!("{rpm_table}");
 
@@ -86,6 +89,7 @@ pub fn run(args: DemoArgs, g: &GlobalOpts) -> Result<()> {
         bootstrap: crate::eval::bootstrap::DEFAULT_RESAMPLES,
         seed: crate::eval::bootstrap::DEFAULT_SEED,
         file: EventFileArgs::default(),
+        own_rpm_cache: true,
     };
     super::eval::run(eval, g)?;
     if keep {

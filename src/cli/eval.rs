@@ -78,6 +78,10 @@ pub struct EvalArgs {
     pub seed: u64,
     #[command(flatten)]
     pub file: super::EventFileArgs,
+    /// Not an option: the caller wrote every `rpm.csv` itself just before (`demo`), so the
+    /// notes that a cached RPM is used would only repeat it.
+    #[arg(skip)]
+    pub own_rpm_cache: bool,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -351,7 +355,8 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     let bar = RunProgress::new(mine.len() as u64, "eval", g.quiet);
     let warn = |n: pipeline::Notice| match n {
         pipeline::Notice::Warning(w) => bar.warn(&w),
-        pipeline::Notice::Note(w) => bar.println(&format!("rotorcast: {w}")),
+        pipeline::Notice::Note(w) if !args.own_rpm_cache => bar.println(&format!("rotorcast: {w}")),
+        pipeline::Notice::Note(_) => {}
     };
     let mut records = Vec::with_capacity(mine.len());
     let mut first_error = None;
