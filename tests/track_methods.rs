@@ -182,6 +182,8 @@ fn adaptive_raises_q_after_a_manoeuvre_and_equals_kalman_when_it_cannot_adapt() 
     let track = &ann.tracks[0];
     let mut cfg = TrackConfig::default();
     cfg.adaptive.ema = 0.5;
+    // Both measure velocity alike (adaptive, a further filter, ships with a 4-frame baseline).
+    cfg.measure.extended_velocity_baseline = cfg.measure.velocity_baseline;
     let kalman = forecast_track(Method::Kalman, &cfg, track, &RpmInputs::default()).unwrap();
     let adaptive = forecast_track(Method::Adaptive, &cfg, track, &RpmInputs::default()).unwrap();
     assert_eq!(kalman[0][..52], adaptive[0][..52], "NIS is small on the straight part: α_v stays at its floor 1");

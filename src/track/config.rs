@@ -26,9 +26,13 @@ pub struct TrackConfig {
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MeasureConfig {
-    /// Frames over which the velocity measurement differences the centres, `≥ 1`
-    /// (1 = docs/method.md §3's one-frame difference).
+    /// Frames over which the velocity measurement of the paper's filters (`kalman`,
+    /// `kalman-rpm` and its variants `kalman-rpm-rotor`, `oracle-rpm`) differences the centres,
+    /// `≥ 1`; 1 is the paper's one-frame difference (docs/method.md §3).
     pub velocity_baseline: u32,
+    /// The same for rotorcast's further filters (`kalman-damped`, `imm`, `imm-ct`, `imm-rpm`,
+    /// `adaptive`), whose shipped parameters were tuned with it.
+    pub extended_velocity_baseline: u32,
 }
 
 /// `kalman-damped`: the `kalman` filter, forecast with velocity decaying at `decay_per_s`
@@ -149,11 +153,12 @@ impl Default for AdaptiveConfig {
     }
 }
 
-/// Velocity over 4 frames, the baseline `linear` uses (BENCHMARKS.md: chosen on FRED canonical
-/// train sequences 0 and 132).
+/// The paper's filters measure velocity as the paper does (one frame); the further filters over
+/// 4 frames, the baseline `linear` uses (BENCHMARKS.md: chosen on FRED canonical train
+/// sequences 0 and 132, with which their parameters were tuned).
 impl Default for MeasureConfig {
     fn default() -> Self {
-        Self { velocity_baseline: 4 }
+        Self { velocity_baseline: 1, extended_velocity_baseline: 4 }
     }
 }
 
@@ -233,8 +238,10 @@ impl TrackConfig {
         if !(a.ema > 0.0 && a.ema <= 1.0 && a.baseline_ema > 0.0 && a.baseline_ema <= a.ema && pos(a.min) && a.min <= a.max && a.max.is_finite()) {
             return Err(format!("adaptive needs 0 < baseline_ema ≤ ema ≤ 1 and 0 < min ≤ max, got {a:?}"));
         }
-        if !(1..=30).contains(&self.measure.velocity_baseline) {
-            return Err(format!("measure.velocity_baseline must be 1…30 frames, got {}", self.measure.velocity_baseline));
+        for (name, b) in [("velocity_baseline", self.measure.velocity_baseline), ("extended_velocity_baseline", self.measure.extended_velocity_baseline)] {
+            if !(1..=30).contains(&b) {
+                return Err(format!("measure.{name} must be 1…30 frames, got {b}"));
+            }
         }
         let nonneg = |v: f64| v.is_finite() && v >= 0.0;
         if !nonneg(self.damped.decay_per_s) {

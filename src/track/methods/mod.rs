@@ -222,7 +222,11 @@ pub fn forecast_track(
     let mut offset = 0;
     for seg in track.segments() {
         let c = centres(seg);
-        let b = cfg.measure.velocity_baseline as usize;
+        // The paper's filters measure velocity as the paper does; the further ones as tuned.
+        let b = match method {
+            Method::Kalman | Method::KalmanRpm | Method::KalmanRpmRotor | Method::OracleRpm => cfg.measure.velocity_baseline,
+            _ => cfg.measure.extended_velocity_baseline,
+        } as usize;
         let a = alphas.as_deref().unwrap_or(&[]);
         let motions = match method {
             Method::Linear => run_linear(&c),
