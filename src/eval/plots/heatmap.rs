@@ -10,7 +10,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
-use super::style::{colour_bar, square_margins, tick, Chart, Mark, Shape};
+use super::style::{colour_bar, image_chart, tick, ImageAxes, Mark, Shape};
 use super::{e2s, figure};
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
@@ -34,38 +34,13 @@ fn heat(v: f64) -> RGBColor {
     RGBColor((r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8)
 }
 
+/// The heatmap panels' axes: label areas, margin and fonts.
+const HEATMAP_AXES: ImageAxes = ImageAxes { y_label: 55, x_label: 45, pad: 8, tick_font: 13, desc_font: 14 };
+
 /// Mask colours: propeller (`F ≥ τ`), active below τ, no event.
 const PROPELLER: RGBColor = RGBColor(30, 30, 30);
 const BELOW: RGBColor = RGBColor(200, 200, 200);
 const CENTRE: RGBColor = RGBColor(0, 200, 120);
-
-/// A chart over the box `[x0, x1) × [y0, y1)` with square pixels in `area`.
-fn image_chart<'a, DB: DrawingBackend>(area: &'a DrawingArea<DB, Shift>, (x0, y0, x1, y1): (f64, f64, f64, f64)) -> Result<Chart<'a, DB>, String> {
-    let (ylab, xlab) = (55, 45);
-    let (ml, mr, mt, mb) = square_margins(area.dim_in_pixel(), ylab, xlab, (x1 - x0, y1 - y0), 8);
-    // Image coordinates: y grows downwards.
-    let mut chart = ChartBuilder::on(area)
-        .margin_left(ml)
-        .margin_right(mr)
-        .margin_top(mt)
-        .margin_bottom(mb)
-        .x_label_area_size(xlab)
-        .y_label_area_size(ylab)
-        .build_cartesian_2d(x0..x1, y1..y0)
-        .map_err(e2s)?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .x_desc("x (px)")
-        .y_desc("y (px)")
-        .label_style(("sans-serif", 13))
-        .axis_desc_style(("sans-serif", 14))
-        .draw()
-        .map_err(e2s)?;
-    Ok(chart)
-}
 
 /// One row of swatches with their meaning, left to right.
 fn swatches<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, items: &[(Option<RGBColor>, String)]) -> Result<(), String> {
@@ -102,7 +77,7 @@ fn draw<DB: DrawingBackend>(id: &str, job: &RpmEstimate, root: &DrawingArea<DB, 
 
     let map_panel = map_panel.titled("Frequency map F (events per pixel in the 100 ms window)", ("sans-serif", 15)).map_err(e2s)?;
     let (image, bar) = map_panel.split_horizontally(map_panel.dim_in_pixel().0 - 110);
-    let mut chart = image_chart(&image, (x0, y0, x1, y1))?;
+    let mut chart = image_chart(&image, (x0, y0, x1, y1), &HEATMAP_AXES)?;
     chart
         .draw_series(p.freq_map.iter().enumerate().map(|(i, &f)| {
             let (px, py) = cell(i);
@@ -117,7 +92,7 @@ fn draw<DB: DrawingBackend>(id: &str, job: &RpmEstimate, root: &DrawingArea<DB, 
     let mask_panel = mask_panel.titled(&caption, ("sans-serif", 15)).map_err(e2s)?;
     // Room on the left between the colour bar's axis name and this panel's.
     let (image, key) = mask_panel.margin(0, 0, 30, 0).split_vertically(mask_panel.dim_in_pixel().1 - 30);
-    let mut chart = image_chart(&image, (x0, y0, x1, y1))?;
+    let mut chart = image_chart(&image, (x0, y0, x1, y1), &HEATMAP_AXES)?;
     chart
         .draw_series(p.freq_map.iter().enumerate().filter(|(_, &f)| f > 0).map(|(i, &f)| {
             let (px, py) = cell(i);

@@ -16,7 +16,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
-use super::style::{colour_bar, legend, line, method_style, square_margins, tick, Dash, Entry, Mark, Shape, Style};
+use super::style::{colour_bar, image_chart, legend, line, method_style, Dash, Entry, ImageAxes, Mark, Shape, Style};
 use super::{e2s, figure};
 
 /// Events counted per pixel over a crop of the sensor.
@@ -165,6 +165,9 @@ fn frame_grey(v: f64) -> RGBColor {
     RGBColor(g, g, g)
 }
 
+/// The overlay's axes: label areas, margin and fonts.
+const OVERLAY_AXES: ImageAxes = ImageAxes { y_label: 65, x_label: 50, pad: 12, tick_font: 14, desc_font: 15 };
+
 fn draw<DB: DrawingBackend>(ov: &Overlay, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
     root.fill(&WHITE).map_err(e2s)?;
     let (x0, y0, x1, y1) = match &ov.frame {
@@ -174,29 +177,7 @@ fn draw<DB: DrawingBackend>(ov: &Overlay, root: &DrawingArea<DB, Shift>) -> Resu
     let caption = format!("Sequence {}, track {}, frame {} (t = {:.2} s): 0.8 s forecasts", ov.id, ov.track, ov.k, frame_time_us(ov.k) as f64 * 1e-6);
     let root = root.titled(&caption, ("sans-serif", 22)).map_err(e2s)?;
     let (plot, side) = root.split_horizontally(root.dim_in_pixel().0 - SIDE_W);
-    let (ylab, xlab) = (65, 50);
-    let (ml, mr, mt, mb) = square_margins(plot.dim_in_pixel(), ylab, xlab, (x1 - x0, y1 - y0), 12);
-    // Image coordinates: y grows downwards, so the y range runs from bottom (y1) to top (y0).
-    let mut chart = ChartBuilder::on(&plot)
-        .margin_left(ml)
-        .margin_right(mr)
-        .margin_top(mt)
-        .margin_bottom(mb)
-        .x_label_area_size(xlab)
-        .y_label_area_size(ylab)
-        .build_cartesian_2d(x0..x1, y1..y0)
-        .map_err(e2s)?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .x_desc("x (px)")
-        .y_desc("y (px)")
-        .label_style(("sans-serif", 14))
-        .axis_desc_style(("sans-serif", 15))
-        .draw()
-        .map_err(e2s)?;
+    let mut chart = image_chart(&plot, (x0, y0, x1, y1), &OVERLAY_AXES)?;
     let mut frame_max = None;
     if let Some(f) = &ov.frame {
         let max = f.counts.iter().copied().max().unwrap_or(0).max(1) as f64;

@@ -310,3 +310,40 @@ pub fn colour_bar<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, max: f64, l
     chart.draw_series([Rectangle::new([(0.0, 0.0), (1.0, max)], BLACK.stroke_width(1))]).map_err(e2s)?;
     Ok(())
 }
+
+/// Sizes of an image chart's axes: label areas (px), margin around the plot (px), tick and
+/// axis-title font sizes.
+pub struct ImageAxes {
+    pub y_label: u32,
+    pub x_label: u32,
+    pub pad: u32,
+    pub tick_font: u32,
+    pub desc_font: u32,
+}
+
+/// A chart over the pixel box `[x0, x1) × [y0, y1)` in `area`, with square pixels, y growing
+/// downwards as in images, and axes in px.
+pub fn image_chart<'a, DB: DrawingBackend>(area: &'a DrawingArea<DB, Shift>, (x0, y0, x1, y1): (f64, f64, f64, f64), a: &ImageAxes) -> Result<Chart<'a, DB>, String> {
+    let (ml, mr, mt, mb) = square_margins(area.dim_in_pixel(), a.y_label, a.x_label, (x1 - x0, y1 - y0), a.pad);
+    let mut chart = ChartBuilder::on(area)
+        .margin_left(ml)
+        .margin_right(mr)
+        .margin_top(mt)
+        .margin_bottom(mb)
+        .x_label_area_size(a.x_label)
+        .y_label_area_size(a.y_label)
+        .build_cartesian_2d(x0..x1, y1..y0)
+        .map_err(e2s)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .x_desc("x (px)")
+        .y_desc("y (px)")
+        .label_style(("sans-serif", a.tick_font))
+        .axis_desc_style(("sans-serif", a.desc_font))
+        .draw()
+        .map_err(e2s)?;
+    Ok(chart)
+}
