@@ -39,7 +39,9 @@ fn ade(m: Method, cfg: &TrackConfig, t: &Track, inputs: &RpmInputs) -> f64 {
 fn adaptive_differs_from_kalman_with_the_shipped_config_on_a_manoeuvring_track() {
     // Fails with the absolute rule EMA(NIS/4): the shipped R makes NIS ≪ 4, α_v stays 1 and
     // every forecast equals kalman's.
-    let cfg = TrackConfig::default();
+    let mut cfg = TrackConfig::default();
+    // Both measure velocity over the further filters' 4 frames (kalman's default is the paper's 1).
+    cfg.measure.velocity_baseline = cfg.measure.extended_velocity_baseline;
     let t = reversal();
     let k = forecast_track(Method::Kalman, &cfg, &t, &RpmInputs::default()).unwrap();
     let a = forecast_track(Method::Adaptive, &cfg, &t, &RpmInputs::default()).unwrap();
