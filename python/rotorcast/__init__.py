@@ -90,9 +90,7 @@ def _call(fn, *args):
 
 
 def _warn_lines(lines: Sequence[str]) -> None:
-    for line in lines:
-        text = line.removeprefix("rotorcast: ") if hasattr(line, "removeprefix") else line
-        text = text[len("warning: "):] if text.startswith("warning: ") else text
+    for text in lines:
         category = DamageWarning if "looks damaged" in text else UserWarning
         warnings.warn(text, category, stacklevel=3)
 

@@ -157,6 +157,15 @@ pub fn estimate(args: &RpmArgs, g: &GlobalOpts) -> Result<Estimated> {
     Ok(Estimated { rows, columns, stages: stages.describe(), warnings, config: cfg, annotations })
 }
 
+/// The boxes file of `--sequence` or `--boxes`, without opening the event file.
+fn boxes_path(args: &RpmArgs) -> Result<PathBuf> {
+    match (&args.sequence, &args.boxes) {
+        (Some(dir), _) => Ok(Sequence::open(dir, AnnotationFile::Coordinates)?.annotations),
+        (None, Some(b)) => Ok(b.clone()),
+        _ => Err(Error::Usage("give --events FILE --boxes FILE, or --sequence DIR".into())),
+    }
+}
+
 /// The event source, the boxes file and the event file's path of `--sequence` or
 /// `--events`/`--boxes`.
 fn open_inputs(args: &RpmArgs) -> Result<(Box<dyn crate::events::EventSource>, PathBuf, PathBuf)> {
@@ -184,7 +193,7 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         crate::eval::output::check_dir(d, "--plots")?;
     }
     if !args.frames.is_empty() {
-        check_frames(&annotations::read(&open_inputs(&args)?.1, ParseOptions::default())?, &args.frames)?;
+        check_frames(&annotations::read(&boxes_path(&args)?, ParseOptions::default())?, &args.frames)?;
     }
     let est = estimate(&args, g)?;
     // Warnings about the data are printed also with `--quiet`.

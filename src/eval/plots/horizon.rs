@@ -55,11 +55,13 @@ pub fn draw<DB: DrawingBackend>(ev: &Evaluation, root: &DrawingArea<DB, Shift>) 
     let mut keys = Vec::new();
     for (i, name, pts) in &curves {
         let st = method_style(ev.methods[*i].method);
-        keys.push(Entry::new(Mark::key((0, 0), st, 5, 2), *name));
+        let mut key = Entry::new(Mark::key((0, 0), st, 5, 2), *name);
         if pts.is_empty() {
-            keys.last_mut().unwrap().note = Some("no windows".into());
+            key.note = Some("no windows".into());
+            keys.push(key);
             continue;
         }
+        keys.push(key);
         line(&mut chart, pts, st.colour, st.dash, 2)?;
         // Markers on every third step, offset per method so that coinciding curves still show
         // each method's marker.
