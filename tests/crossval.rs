@@ -4,7 +4,7 @@
 mod common;
 
 use rotorcast::eval::crossval::{loo, parse_folds};
-use rotorcast::eval::tune::{objective, tune_stages, STAGES};
+use rotorcast::eval::tune::{self, objective_of, Objective, Settings};
 use rotorcast::eval::SequenceInput;
 use rotorcast::fred::annotations::{read, ParseOptions};
 use rotorcast::track::{Method, TrackConfig};
@@ -115,12 +115,14 @@ fn tuning_never_raises_any_tuned_methods_objective() {
     // the IMM shared. The IMMs now own a pinned copy.
     let inputs = [input(0), input(132)];
     let start = TrackConfig::default();
-    let tuned = tune_stages(&inputs, start, &STAGES, 2, false, |_| {});
-    for m in [Method::Kalman, Method::Imm, Method::ImmCt, Method::KalmanDamped] {
-        let (b, a) = (objective(&inputs, m, &start).unwrap(), objective(&inputs, m, &tuned).unwrap());
-        assert!(a <= b, "{}: {b} → {a}", m.name());
+    for goal in [Objective::Windows, Objective::RelativeToLinear] {
+        let tuned = tune::run(&inputs, start, &Settings { rounds: 2, objective: goal, ..Settings::default() }, |_| {}).config;
+        for m in [Method::Kalman, Method::Imm, Method::ImmCt, Method::KalmanDamped] {
+            let (b, a) = (objective_of(&inputs, m, &start, goal).unwrap(), objective_of(&inputs, m, &tuned, goal).unwrap());
+            assert!(a <= b, "{goal:?} {}: {b} → {a}", m.name());
+        }
+        assert!(tuned.imm.noise.is_some() && tuned.imm_ct.noise.is_some());
     }
-    assert!(tuned.imm.noise.is_some() && tuned.imm_ct.noise.is_some());
 }
 
 #[test]
@@ -128,7 +130,6 @@ fn bootstrap_blocks_are_cut_at_track_changes_gaps_and_block_length() {
     use rotorcast::eval::bootstrap::DEFAULT_SEED;
     use rotorcast::eval::crossval::{block_bootstrap, Options};
     use rotorcast::eval::score::score_sequence;
-    use rotorcast::eval::tune::Objective;
     use rotorcast::fred::annotations::parse;
     // Track 1: 60 frames; track 2: 30 frames, a gap, 40 frames. Windows per segment: len − 4 − H.
     let line = |id: u32, k: i64| {
@@ -138,8 +139,8 @@ fn bootstrap_blocks_are_cut_at_track_changes_gaps_and_block_length() {
     let text: String = (0..60).map(|k| line(1, k)).chain((0..30).chain(40..80).map(|k| line(2, k))).collect();
     let ann = parse(&text, Path::new("b.txt"), ParseOptions::default()).unwrap();
     let r = score_sequence(&SequenceInput { id: "b".into(), annotations: ann, ..Default::default() }, &[Method::Linear, Method::Kalman], &TrackConfig::default()).unwrap();
-    let opts = Options { rounds: 0, block: 10, resamples: 200, seed: DEFAULT_SEED, objective: Objective::RelativeToLinear };
-    let f = block_bootstrap(&[r], &[Method::Linear, Method::Kalman], opts).unwrap();
+    let opts = Options { tuning: Settings::default(), block: 10, resamples: 200, seed: DEFAULT_SEED };
+    let f = block_bootstrap(&[r], &[Method::Linear, Method::Kalman], &opts).unwrap();
     // H = 12: 44 → 5 blocks, 14 → 2, 24 → 3. H = 24: 32 → 4, 2 → 1, 12 → 2.
     assert_eq!(f.blocks, [10, 7]);
     assert_eq!(f.methods[0].windows, [44 + 14 + 24, 32 + 2 + 12]);

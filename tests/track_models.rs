@@ -48,8 +48,11 @@ fn adaptive_differs_from_kalman_with_the_shipped_config_on_a_manoeuvring_track()
     let changed = k[0].iter().zip(&a[0]).filter(|(x, y)| x != y).count();
     // (the old rule changed none; the relative one changes those after the reversal, 34 of 120)
     assert!(changed >= 20, "only {changed} of {} forecasts differ", k[0].len());
-    // Allowed to raise Q, the reversal's large innovations let adaptive follow faster than kalman.
+    // Allowed to raise Q, the reversal's large innovations let adaptive follow faster than kalman
+    // (with a velocity measurement that counts: r_v = 32 000 (px/s)², not the shipped ≈ ∞).
     let mut up = cfg;
+    up.noise.q_p = 1e-4;
+    up.noise.r_v = 32000.0;
     up.adaptive.max = 8.0;
     up.adaptive.ema = 0.3;
     assert!(ade(Method::Adaptive, &up, &t, &RpmInputs::default()) < ade(Method::Kalman, &up, &t, &RpmInputs::default()));

@@ -7,7 +7,7 @@ use crate::error::{Error, Result};
 use crate::eval::bootstrap::{Interval, DEFAULT_RESAMPLES, DEFAULT_SEED};
 use crate::eval::crossval::{self, Crossval, Figures, Fold, Options};
 use crate::eval::dataset;
-use crate::eval::tune::{Objective, TuneEvent};
+use crate::eval::tune::TuneEvent;
 use crate::fred::splits::Half;
 use crate::track::rpm_norm::RangeMode;
 use crate::track::{Method, TrackConfig};
@@ -31,14 +31,9 @@ pub struct CrossvalArgs {
     /// Start every fold's tuning from this config instead of the shipped defaults.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Rounds of coordinate search per stage.
-    #[arg(long, default_value_t = 8)]
-    pub rounds: usize,
-    /// Tuning objective: `relative` (each training sequence's four figures divided by linear's,
-    /// averaged: every sequence weighs the same) or `windows` (window means over all training
-    /// sequences, what `tune` uses; the sequence with the largest errors dominates).
-    #[arg(long, default_value = "relative", value_parser = ["relative", "windows"])]
-    pub objective: String,
+    /// Each fold is tuned as `rotorcast tune` tunes, with the same options and defaults.
+    #[command(flatten)]
+    pub search: super::tune::SearchArgs,
     /// Windows per bootstrap block (consecutive windows of one track segment).
     #[arg(long, default_value_t = 48)]
     pub block: usize,
@@ -99,19 +94,20 @@ pub fn run(args: CrossvalArgs, g: &GlobalOpts) -> Result<()> {
         }
         inputs.push(input);
     }
-    let objective = if args.objective == "windows" { Objective::Windows } else { Objective::RelativeToLinear };
-    let opts = Options { rounds: args.rounds, block: args.block, resamples: args.bootstrap, seed: args.seed, objective };
+    let opts = Options { tuning: args.search.settings()?, block: args.block, resamples: args.bootstrap, seed: args.seed };
     let quiet = g.quiet;
-    let cv = crossval::run(&inputs, &folds, &methods, start, opts, |fold, e| {
-        if let TuneEvent::StageDone { method, objective, evaluations } = e {
-            if !quiet {
+    let cv = crossval::run(&inputs, &folds, &methods, start, &opts, |fold, e| {
+        match e {
+            TuneEvent::StageDone { method, objective, evaluations } if !quiet => {
                 eprintln!("rotorcast: [{fold}] tuned {} → {objective:.4} ({evaluations} evaluations)", method.name());
             }
+            TuneEvent::OnBound(hit) => eprintln!("rotorcast: warning: [{fold}] {hit}"),
+            _ => {}
         }
     })?;
-    crate::eval::output::print(&table(&cv, &start, opts))?;
+    crate::eval::output::print(&table(&cv, &start, &opts))?;
     if let Some(out) = &args.json {
-        let text = serde_json::to_string_pretty(&to_json(&cv, opts)).unwrap_or_default() + "\n";
+        let text = serde_json::to_string_pretty(&to_json(&cv, &opts)).unwrap_or_default() + "\n";
         crate::eval::output::write_file(out, text.as_bytes())?;
     }
     Ok(())
@@ -145,12 +141,21 @@ fn figures_table(s: &mut String, f: &Figures) {
 }
 
 /// The report: per fold, then pooled. Every figure is held-out.
-pub fn table(cv: &Crossval, start: &TrackConfig, opts: Options) -> String {
+pub fn table(cv: &Crossval, start: &TrackConfig, opts: &Options) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
         "Held-out figures (px): mean over windows [95% block-bootstrap interval, blocks of ≤ {} windows of one track, {} resamples]; vs linear = (m − linear)/linear",
         opts.block, opts.resamples
+    );
+    let t = &opts.tuning;
+    let stages = if t.stages == crate::eval::tune::STAGES { "all stages".to_string() } else { t.stages.iter().map(|m| m.name()).collect::<Vec<_>>().join(",") };
+    let _ = writeln!(
+        s,
+        "Each fold tuned as `rotorcast tune` does: objective {}, {} rounds, {stages}{}",
+        super::tune::objective_name(t.objective),
+        t.rounds,
+        if t.rpm_noise { ", --rpm-noise" } else { "" }
     );
     if matches!(start.rpm_norm.range, RangeMode::Track { .. }) {
         let _ = writeln!(s, "note: rpm_norm.range = track uses whole-track percentiles (look-ahead): OFFLINE figures, not forecasts");
@@ -165,6 +170,9 @@ pub fn table(cv: &Crossval, start: &TrackConfig, opts: Options) -> String {
             f.figures.blocks[0],
             f.figures.blocks[1]
         );
+        for hit in &f.tuned.on_bound {
+            let _ = writeln!(s, "warning: {hit}");
+        }
         figures_table(&mut s, &f.figures);
     }
     let _ = writeln!(s, "\nPooled over the folds' held-out windows ({}/{} blocks)", cv.pooled.blocks[0], cv.pooled.blocks[1]);
@@ -193,16 +201,19 @@ fn figures_json(f: &Figures) -> Value {
     json!({"methods": methods, "unavailable": unavailable, "blocks": {"0.4": f.blocks[0], "0.8": f.blocks[1]}})
 }
 
-pub fn to_json(cv: &Crossval, opts: Options) -> Value {
+pub fn to_json(cv: &Crossval, opts: &Options) -> Value {
     let folds: Vec<Value> = cv
         .folds
         .iter()
         .map(|f| {
             json!({"name": f.fold.name, "train": f.fold.train, "test": f.fold.test,
-                   "tuned_config": serde_json::to_value(f.tuned).unwrap_or(Value::Null),
+                   "tuned_config": serde_json::to_value(f.tuned.config).unwrap_or(Value::Null),
+                   "on_bound": f.tuned.on_bound.iter().map(|h| h.to_json()).collect::<Vec<_>>(),
                    "held_out": figures_json(&f.figures)})
         })
         .collect();
-    json!({"held_out": true, "objective": format!("{:?}", opts.objective), "block_windows": opts.block, "resamples": opts.resamples, "seed": opts.seed,
+    let t = &opts.tuning;
+    json!({"held_out": true, "objective": super::tune::objective_name(t.objective), "rounds": t.rounds,
+           "stages": t.stages.iter().map(|m| m.name()).collect::<Vec<_>>(), "rpm_noise": t.rpm_noise, "block_windows": opts.block, "resamples": opts.resamples, "seed": opts.seed,
            "folds": folds, "pooled": figures_json(&cv.pooled)})
 }

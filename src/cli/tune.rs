@@ -4,7 +4,7 @@
 use super::eval::{load_sequences, LoadRequest};
 use super::GlobalOpts;
 use crate::error::{Error, Result};
-use crate::eval::tune::{objective, tune_stages, TuneEvent, STAGES};
+use crate::eval::tune::{self, Objective, Settings, TuneEvent, STAGES};
 use crate::fred::splits::{self, Half};
 use crate::track::TrackConfig;
 use clap::Args;
@@ -32,12 +32,23 @@ pub struct TuneArgs {
     /// Annotation file name inside each sequence folder.
     #[arg(long, default_value = "coordinates.txt")]
     pub annotations: String,
-    /// Rounds of coordinate search per stage.
-    #[arg(long, default_value_t = 6)]
-    pub rounds: usize,
     /// Sequences of the split that are missing are skipped (and listed) instead of an error.
     #[arg(long)]
     pub skip_missing: bool,
+    #[command(flatten)]
+    pub search: SearchArgs,
+    #[command(flatten)]
+    pub file: super::EventFileArgs,
+}
+
+/// How the coordinate search runs; `tune` and `crossval` take the same options with the same
+/// defaults, so `crossval` reports `tune`'s own configuration held out.
+#[derive(Args, Debug, Clone)]
+#[command(next_help_heading = "Search")]
+pub struct SearchArgs {
+    /// Rounds of coordinate search per stage.
+    #[arg(long, default_value_t = tune::DEFAULT_ROUNDS)]
+    pub rounds: usize,
     /// Stages to run, by method: kalman (noise Q, R), kalman-rpm (RPM normalisation), imm,
     /// adaptive, kalman-rpm-rotor, kalman-damped, imm-ct, imm-rpm; default all. The others keep
     /// the starting config's values.
@@ -46,9 +57,33 @@ pub struct TuneArgs {
     /// The kalman-rpm stage also tunes the noise (Q, R) for kalman-rpm's own objective.
     #[arg(long)]
     pub rpm_noise: bool,
-    #[command(flatten)]
-    pub file: super::EventFileArgs,
+    /// What each stage minimises: `relative` (each training sequence's four figures divided by
+    /// linear's, averaged: every sequence weighs the same), `worst` (the largest of those
+    /// per-sequence terms: for a few diverse training sequences) or `windows` (window means
+    /// pooled over the training sequences: the sequence with the largest errors dominates).
+    #[arg(long, value_enum, default_value_t = Objective::RelativeToLinear, hide_possible_values = true)]
+    pub objective: Objective,
 }
+
+impl SearchArgs {
+    pub fn settings(&self) -> Result<Settings> {
+        let stages = crate::track::Method::parse_list(&self.stages).map_err(|e| Error::Usage(format!("--stages: {e}")))?;
+        if let Some(m) = stages.iter().find(|m| !STAGES.contains(m)) {
+            return Err(Error::Usage(format!("--stages: {} has no parameters to tune", m.name())));
+        }
+        Ok(Settings { stages, rounds: self.rounds, rpm_noise: self.rpm_noise, objective: self.objective })
+    }
+}
+
+/// The objective's name in logs and JSON.
+pub fn objective_name(o: Objective) -> &'static str {
+    match o {
+        Objective::RelativeToLinear => "relative",
+        Objective::Windows => "windows",
+        Objective::WorstSequence => "worst",
+    }
+}
+
 
 pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
     let split = if args.split == "train" { "canonical" } else { args.split.as_str() };
@@ -65,10 +100,7 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
     if args.out == std::path::Path::new("-") {
         return Err(Error::Usage("--out -: the tuned config is a file; give a path".into()));
     }
-    let stages = crate::track::Method::parse_list(&args.stages).map_err(|e| Error::Usage(format!("--stages: {e}")))?;
-    if let Some(m) = stages.iter().find(|m| !STAGES.contains(m)) {
-        return Err(Error::Usage(format!("--stages: {} has no parameters to tune", m.name())));
-    }
+    let settings = args.search.settings()?;
     let t0 = Instant::now();
     let mut loaded = load_sequences(&LoadRequest {
         fred: Some(&args.fred),
@@ -101,10 +133,15 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
             closed.set(true);
         }
     };
-    say(format!("Tuning on {} ({} sequences), objective = mean of ADE/FDE at 0.4 s and 0.8 s", loaded.split, loaded.inputs.len()));
-    let before: Vec<_> = STAGES.iter().map(|&m| (m, objective(&loaded.inputs, m, &start))).collect();
+    let what = match settings.objective {
+        Objective::RelativeToLinear => "each sequence's ADE/FDE at 0.4 s and 0.8 s divided by linear's, averaged",
+        Objective::Windows => "mean of ADE/FDE at 0.4 s and 0.8 s over all windows",
+        Objective::WorstSequence => "the largest, over sequences, of the ADE/FDE at 0.4 s and 0.8 s divided by linear's, averaged over the four",
+    };
+    say(format!("Tuning on {} ({} sequences), objective {} = {what}", loaded.split, loaded.inputs.len(), objective_name(settings.objective)));
+    let before: Vec<_> = STAGES.iter().map(|&m| (m, tune::objective_of(&loaded.inputs, m, &start, settings.objective))).collect();
     let quiet = g.quiet;
-    let tuned = tune_stages(&loaded.inputs, start, &stages, args.rounds, args.rpm_noise, |e| match e {
+    let result = tune::run(&loaded.inputs, start, &settings, |e| match e {
         TuneEvent::StageStart { method, objective } => say(format!("{:<17} start {objective:.4}", method.name())),
         TuneEvent::StageSkipped { method } => say(format!("{:<17} skipped (no sequence where it can run)", method.name())),
         TuneEvent::Accepted { method, param, value, objective } if !quiet => {
@@ -113,11 +150,14 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
         TuneEvent::StageDone { method, objective, evaluations } => {
             say(format!("{:<17} done  {objective:.4} ({evaluations} evaluations)", method.name()))
         }
+        // A data warning: printed even with --quiet.
+        TuneEvent::OnBound(hit) => eprintln!("rotorcast: warning: {hit}"),
         _ => {}
     });
+    let tuned = result.config;
     say("\nObjective before → after:".into());
     for (m, b) in before {
-        let a = objective(&loaded.inputs, m, &tuned);
+        let a = tune::objective_of(&loaded.inputs, m, &tuned, settings.objective);
         if let (Some(b), Some(a)) = (b, a) {
             say(format!("  {:<17} {b:.4} → {a:.4}", m.name()));
         }
@@ -131,8 +171,11 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
         "data_root": args.fred,
         "split": loaded.split,
         "sequences": loaded.inputs.iter().map(|s| s.id.clone()).collect::<Vec<_>>(),
-        "stages": stages.iter().map(|m| m.name()).collect::<Vec<_>>(),
-        "rounds": args.rounds,
+        "stages": settings.stages.iter().map(|m| m.name()).collect::<Vec<_>>(),
+        "rounds": settings.rounds,
+        "rpm_noise": settings.rpm_noise,
+        "objective": objective_name(settings.objective),
+        "on_bound": result.on_bound.iter().map(|h| h.to_json()).collect::<Vec<_>>(),
     });
     let mut set = crate::eval::output::Staged::default();
     set.add(&args.out, text.as_bytes())?;

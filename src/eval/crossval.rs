@@ -16,7 +16,7 @@
 use crate::error::{Error, Result};
 use crate::eval::bootstrap::{Interval, SplitMix64};
 use crate::eval::score::{score_sequence, SequenceInput, SequenceResult};
-use crate::eval::tune::{tune_stages_with, Objective, TuneEvent, STAGES};
+use crate::eval::tune::{self, TuneEvent};
 use crate::track::{Method, TrackConfig, HORIZONS};
 use std::path::Path;
 
@@ -85,14 +85,15 @@ pub fn read_folds(path: &Path) -> Result<Vec<Fold>> {
 }
 
 /// How to tune and resample.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct Options {
-    pub rounds: usize,
+    /// Each fold is tuned exactly as `rotorcast tune` tunes (the same stages, rounds and
+    /// objective by default), so the held-out figures are those of tune's own configuration.
+    pub tuning: tune::Settings,
     /// Windows per bootstrap block.
     pub block: usize,
     pub resamples: usize,
     pub seed: u64,
-    pub objective: Objective,
 }
 
 /// One method's held-out figures, in the order ADE 0.4, ADE 0.8, FDE 0.4, FDE 0.8.
@@ -119,7 +120,7 @@ pub struct Figures {
 #[derive(Clone, Debug)]
 pub struct FoldResult {
     pub fold: Fold,
-    pub tuned: TrackConfig,
+    pub tuned: tune::Tuned,
     pub figures: Figures,
 }
 
@@ -129,19 +130,10 @@ pub struct Crossval {
     pub pooled: Figures,
 }
 
-/// The tuning stages `methods` need: `kalman`'s (the shared noise) always, `imm-ct`'s with
-/// `imm-rpm`.
-pub fn stages_for(methods: &[Method]) -> Vec<Method> {
-    STAGES
-        .into_iter()
-        .filter(|s| *s == Method::Kalman || methods.contains(s) || (*s == Method::ImmCt && methods.contains(&Method::ImmRpm)))
-        .collect()
-}
-
 /// Tune on one fold's training inputs only. Kept separate so that what tuning sees is exactly
 /// its argument.
-pub fn tune_fold(train: &[SequenceInput], start: TrackConfig, methods: &[Method], rounds: usize, goal: Objective, log: impl FnMut(&TuneEvent)) -> TrackConfig {
-    tune_stages_with(train, start, &stages_for(methods), rounds, false, goal, log)
+pub fn tune_fold(train: &[SequenceInput], start: TrackConfig, settings: &tune::Settings, log: impl FnMut(&TuneEvent)) -> tune::Tuned {
+    tune::run(train, start, settings, log)
 }
 
 /// Run every fold. `inputs` must hold every sequence the folds name.
@@ -150,7 +142,7 @@ pub fn run(
     folds: &[Fold],
     methods: &[Method],
     start: TrackConfig,
-    opts: Options,
+    opts: &Options,
     mut log: impl FnMut(&str, &TuneEvent),
 ) -> Result<Crossval> {
     let find = |id: &String| {
@@ -161,11 +153,11 @@ pub fn run(
     let mut pooled: Vec<SequenceResult> = Vec::new();
     for fold in folds {
         let train: Vec<SequenceInput> = fold.train.iter().map(|id| find(id).cloned()).collect::<Result<_>>()?;
-        let tuned = tune_fold(&train, start, &methods, opts.rounds, opts.objective, |e| log(&fold.name, e));
+        let tuned = tune_fold(&train, start, &opts.tuning, |e| log(&fold.name, e));
         let results: Vec<SequenceResult> = fold
             .test
             .iter()
-            .map(|id| score_sequence(find(id)?, &methods, &tuned))
+            .map(|id| score_sequence(find(id)?, &methods, &tuned.config))
             .collect::<Result<_>>()?;
         let figures = block_bootstrap(&results, &methods, opts)?;
         pooled.extend(results);
@@ -238,7 +230,7 @@ fn means(b: &Blocks, idx: impl Iterator<Item = usize> + Clone) -> Vec<(f64, f64)
 
 /// The figures of `methods` over `results` (methods unavailable on any of them are listed, not
 /// scored) with paired block-bootstrap intervals.
-pub fn block_bootstrap(results: &[SequenceResult], methods: &[Method], opts: Options) -> Result<Figures> {
+pub fn block_bootstrap(results: &[SequenceResult], methods: &[Method], opts: &Options) -> Result<Figures> {
     let mut unavailable = Vec::new();
     let scored: Vec<Method> = methods
         .iter()

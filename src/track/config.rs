@@ -119,11 +119,11 @@ pub struct RotorConfig {
     pub spread_gain: f64,
 }
 
-/// The tuned defaults of `imm`, `imm-ct` and `kalman-damped` come from one run: `rotorcast
-/// crossval` (relative objective, 8 rounds) on FRED canonical-train sequences 0 and 132 only
-/// (BENCHMARKS.md, "Held-out forecasting").
+/// The tuned defaults of `kalman`, `imm`, `imm-ct`, `adaptive` and `kalman-damped` are what
+/// `rotorcast tune` writes on FRED canonical-train sequences 0 and 132 (the real training
+/// annotations at hand; `scripts/retune-defaults.sh`), a fixed point of its search.
 const IMM_NOISE: Noise = Noise { q_p: 0.113137, q_v: 565.685, r_p: 2.0, r_v: 4000.0 };
-const IMM_CT_NOISE: Noise = Noise { q_p: 0.16, q_v: 800.0, r_p: 2.0, r_v: 5656.85 };
+const IMM_CT_NOISE: Noise = Noise { q_p: 0.22627416997969524, q_v: 565.685424949238, r_p: 2.0, r_v: 5656.85 };
 
 impl Default for ImmConfig {
     fn default() -> Self {
@@ -132,22 +132,22 @@ impl Default for ImmConfig {
             manoeuvre_scale: 32.0,
             q_a: 5000.0,
             a_var0: 1.0e5,
-            p_stay: 0.965,
+            p_stay: 0.9525,
             ca_forecast_gain: 0.75,
             noise: Some(IMM_NOISE),
         }
     }
 }
 
-/// Adaptive defaults, tuned with the others (crossval on FRED canonical train 0 + 132): the
-/// search kept `α_v ≤ 1`, i.e. on hand-drawn boxes adaptation helps by *lowering* Q on quiet
+/// Adaptive defaults, tuned with the others (tune on FRED canonical train 0 + 132): the
+/// search keeps `α_v ≤ 1`, i.e. on hand-drawn boxes adaptation helps by *lowering* Q on quiet
 /// stretches (recent NIS below the track's usual), not by raising it after manoeuvres.
 impl Default for AdaptiveConfig {
     fn default() -> Self {
         Self {
-            ema: 0.106066,
+            ema: 0.212132,
             baseline_ema: 0.01,
-            min: 0.015625,
+            min: 0.02209708691207961,
             max: 1.0,
         }
     }

@@ -96,17 +96,18 @@ pub struct Noise {
 }
 
 impl Default for Noise {
-    /// The shipped defaults: tuned (`rotorcast crossval`'s relative objective, 8 rounds) on FRED's
-    /// canonical-train annotations of sequences 0 and 132 with the 4-frame velocity baseline
-    /// (BENCHMARKS.md, "Held-out forecasting"). Velocity measured over 4 frames has noise
-    /// `√2·σ/(4Δt)`; r_v = 32 000 (px/s)² still weighs it well below the positions, which are
-    /// hand-drawn whole-pixel boxes.
+    /// The shipped defaults: what `rotorcast tune` (its default search) writes on FRED's
+    /// canonical-train annotations of sequences 0 and 132 (`scripts/retune-defaults.sh`; a test
+    /// checks that tune changes nothing from here). With the paper's one-frame velocity
+    /// measurement the search drives q_p toward 0 and r_v up until the measured velocity, noisy
+    /// on hand-drawn whole-pixel boxes, barely counts: the filter then smooths positions with
+    /// q_v / r_p setting how fast it follows a change of velocity.
     fn default() -> Self {
         Self {
-            q_p: 1.0e-4,
+            q_p: 2.44140625e-8,
             q_v: 400.0,
             r_p: 1.0,
-            r_v: 32000.0,
+            r_v: 4.096e10,
         }
     }
 }
