@@ -131,9 +131,13 @@ fn clean_synthetic_recordings_give_no_warning() {
 #[test]
 fn out_of_range_options_exit_2_naming_the_option() {
     let v = common::vendored("gen41_street_evt3.raw");
-    // 2·w·h must stay below 2^31 (pixel indices): a 65535² sensor asked for a 17 GB map.
+    // 2·w·h must stay below 2^31 (pixel indices): a 65535² sensor asked for a 17 GB map. The
+    // file's header gives no geometry, so --geometry is taken and checked.
+    let dir = tempfile::tempdir().unwrap();
+    let nogeo = dir.path().join("nogeo.raw");
+    std::fs::write(&nogeo, b"% evt 3.0\n\x00\x80\x03\x00\x05\x20").unwrap();
     for g in ["65535x65535", "16385x16", "8192x8192"] {
-        let (code, _, err) = rotorcast(&["info", "--geometry", g, s(&v)]);
+        let (code, _, err) = rotorcast(&["info", "--geometry", g, s(&nogeo)]);
         assert_eq!(code, 2, "{g}: {err}");
         assert!(err.contains("--geometry") && err.contains("2^31"), "{err}");
     }

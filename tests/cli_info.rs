@@ -225,3 +225,21 @@ fn random_bytes_and_bad_geometry_exit_2() {
     assert_eq!(code, 2);
     assert!(err.contains("/nonexistent/file.raw"), "{err}");
 }
+
+#[test]
+fn a_geometry_that_contradicts_the_header_is_a_usage_error_not_damage() {
+    // Taken silently, 640x480 on a 1280x720 file made every event beyond it damage of the file.
+    let v = common::vendored("gen41_street_evt3.raw");
+    for cmd in [&["info"][..], &["decode", "--limit", "1"][..]] {
+        let mut args: Vec<&str> = cmd.to_vec();
+        args.extend(["--geometry", "640x480", v.to_str().unwrap()]);
+        let (code, _, err) = rotorcast(&args);
+        assert_eq!(code, 2, "{cmd:?}: {err}");
+        assert!(err.contains("--geometry 640x480 contradicts") && err.contains("gen41_street_evt3.raw, whose header gives 1280x720"), "{err}");
+        assert!(!err.contains("damage"), "{err}");
+    }
+    // The header's own geometry, restated, is accepted.
+    let (code, out, err) = rotorcast(&["info", "--geometry", "1280x720", v.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("1280x720"), "{out}");
+}

@@ -205,12 +205,15 @@ fn ts_shift_us_replaces_the_default_shift() {
 }
 
 #[test]
-fn geometry_override_replaces_the_header() {
+fn a_geometry_option_must_agree_with_the_header() {
     let p = common::vendored("gen41_street_evt3.raw");
     let g = Geometry { width: 640, height: 480 };
-    let mut src = formats::open(&p, &OpenOptions { geometry: Some(g), ..raw() }).unwrap();
-    assert_eq!(src.geometry(), g);
+    match formats::open(&p, &OpenOptions { geometry: Some(g), ..raw() }) {
+        Err(rotorcast::Error::Usage(m)) => assert!(m.contains("640x480") && m.contains("1280x720"), "{m}"),
+        Err(e) => panic!("{e}"),
+        Ok(_) => panic!("a contradicting geometry was taken"),
+    }
+    let mut src = formats::open(&p, &OpenOptions { geometry: Some(Geometry::GEN41), ..raw() }).unwrap();
     let (ev, _) = read_all(&mut *src).unwrap();
-    assert!(ev.x.iter().all(|&x| x < 640) && ev.y.iter().all(|&y| y < 480));
-    assert_eq!(ev.len() as u64 + src.stats().out_of_sensor, 219_596);
+    assert_eq!(ev.len(), 219_596);
 }

@@ -165,7 +165,7 @@ fn opts_strategy() -> impl Strategy<Value = OpenOptions> {
         Just(OpenOptions::default()),
         Just(OpenOptions { time_shift: false, ..OpenOptions::default() }),
         Just(OpenOptions { ts_shift_us: Some(12_345), ..OpenOptions::default() }),
-        Just(OpenOptions { geometry: Some(Geometry { width: 100, height: 50 }), ..OpenOptions::default() }),
+        Just(OpenOptions { geometry: Some(Geometry::GEN3), ..OpenOptions::default() }), // the header's own, restated
     ]
 }
 
@@ -281,12 +281,13 @@ fn damaged_fixtures_decode_identically() {
     }
 }
 
-/// `open` (parallel) gives what `open_sequential` gives on a file, --geometry included.
+/// `open` (parallel) gives what `open_sequential` gives on a file, --geometry (the header's own,
+/// restated) included.
 #[test]
 #[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
 fn open_uses_the_parallel_reader_with_the_sequential_results() {
     let path = common::shared_fixture("events/evk4_evt3.raw");
-    for opts in [OpenOptions::default(), OpenOptions { geometry: Some(Geometry { width: 700, height: 400 }), ..OpenOptions::default() }] {
+    for opts in [OpenOptions::default(), OpenOptions { geometry: Some(Geometry::GEN41), ..OpenOptions::default() }] {
         let want = drain(formats::open_sequential(&path, &opts).unwrap().as_mut(), 1 << 17);
         let got = drain(formats::open(&path, &opts).unwrap().as_mut(), 1 << 17);
         assert!(got == want);

@@ -26,7 +26,7 @@ fn rpm_on_a_sequence_folder_prints_one_row_per_box_matching_the_library() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
     let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines[0], "time_s,track_id,rpm,samples");
+    assert_eq!(lines[0], "k,time_s,track_id,rpm,samples");
     assert_eq!(lines.len() - 1, summary.boxes);
     // The library on the in-memory events and the parsed boxes gives the same numbers.
     let ann = read(&seq.join("coordinates.txt"), ParseOptions::default()).unwrap();
@@ -35,7 +35,9 @@ fn rpm_on_a_sequence_folder_prints_one_row_per_box_matching_the_library() {
     assert_eq!(rows.len(), summary.boxes);
     for (line, r) in lines[1..].iter().zip(&rows) {
         let rpm = r.rpm.map(|v| format!("{v:.3}")).unwrap_or_default();
-        assert_eq!(*line, format!("{:.6},{},{},{}", r.time_s, r.track_id, rpm, r.samples));
+        assert_eq!(*line, format!("{},{:.6},{},{},{}", r.k, r.time_s, r.track_id, rpm, r.samples));
+        // The frame index is the annotation time's (t_k = k × 33 333 µs).
+        assert_eq!(r.k, rotorcast::fred::annotations::frame_index(r.time_s));
     }
     let with = rows.iter().filter(|r| r.rpm.is_some()).count();
     assert!(with * 10 >= rows.len() * 9, "{with} of {}", rows.len());
@@ -61,12 +63,14 @@ fn refined_and_per_rotor_add_their_columns_and_write_to_a_file() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "time_s,track_id,rpm,samples,confidence,rotors,rotor1_x,rotor1_y,rotor1_rpm,rotor1_samples,rotor2_x,rotor2_y,rotor2_rpm,rotor2_samples"
+        "k,time_s,track_id,rpm,samples,confidence,rotors,rotor1_x,rotor1_y,rotor1_rpm,rotor1_samples,rotor2_x,rotor2_y,rotor2_rpm,rotor2_samples"
     );
     let row: Vec<&str> = lines.nth(10).unwrap().split(',').collect();
-    assert_eq!(row.len(), 14);
-    assert_eq!(row[5], "2");
-    let c: f64 = row[4].parse().unwrap();
+    assert_eq!(row.len(), 15);
+    assert_eq!(row[0].parse::<i64>().unwrap(), rotorcast::fred::annotations::frame_index(row[1].parse().unwrap()));
+    assert!(row[0] != "0");
+    assert_eq!(row[6], "2");
+    let c: f64 = row[5].parse().unwrap();
     assert!((0.0..=1.0).contains(&c));
 }
 

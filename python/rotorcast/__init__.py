@@ -132,7 +132,8 @@ def read(path: PathLike, t0: Optional[int] = None, t1: Optional[int] = None, geo
 
     The same events, in the same order, as ``rotorcast decode``. Formats: EVT 3.0, 2.0, 2.1
     ``.raw``, ``.dat`` and Prophesee ``.hdf5``. ``geometry`` (``"1280x720"`` or ``(1280, 720)``)
-    overrides the header's; ``time_shift=False`` keeps times as encoded.
+    is for files whose header gives none (one that contradicts the header is an
+    :class:`InputError`); ``time_shift=False`` keeps times as encoded.
     """
     raw, warning = _call(_native.read, os.fspath(path), _time(t0, "t0"), _time(t1, "t1"),
                          *_file_args(geometry, time_shift, event_time_offset_us, strict))

@@ -296,6 +296,7 @@ fn columns<'py>(py: Python<'py>, est: &rotorcast::cli::rpm::Estimated) -> PyResu
     let f64s = |v: Vec<f64>| PyArray1::from_vec(py, v).into_any();
     let u32s = |v: Vec<u32>| PyArray1::from_vec(py, v).into_any();
     let nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
+    list.append(("k", PyArray1::from_vec(py, rows.iter().map(|r| r.k).collect::<Vec<i64>>()).into_any()))?;
     list.append(("time_s", f64s(rows.iter().map(|r| r.time_s).collect())))?;
     list.append(("track_id", u32s(rows.iter().map(|r| r.track_id).collect())))?;
     list.append(("rpm", f64s(rows.iter().map(|r| nan(r.rpm)).collect())))?;

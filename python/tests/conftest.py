@@ -28,6 +28,15 @@ def shared(relative: str) -> Path:
     return path
 
 
+def headerless_geometry(tmp_path: Path) -> Path:
+    """The vendored Gen4.1 street recording without its `% system_ID` line: a file whose header
+    gives no geometry, where `geometry=` is required and taken as given."""
+    data = (VENDORED / "gen41_street_evt3.raw").read_bytes()
+    path = tmp_path / "no_geometry.raw"
+    path.write_bytes(data.replace(b"% system_ID 48\n", b"", 1))
+    return path
+
+
 def cli_binary() -> Path:
     path = Path(os.environ.get("ROTORCAST_BIN", REPO / "target" / "release" / "rotorcast"))
     if not path.exists():

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import rotorcast
-from conftest import VENDORED, cli, shared
+from conftest import VENDORED, cli, headerless_geometry, shared
 
 
 def decode_csv(path, *flags) -> np.ndarray:
@@ -98,14 +98,20 @@ def test_stream_yields_bounded_chunks_that_join_into_read():
     assert np.array_equal(ranged, rotorcast.read(path, t0, t1))
 
 
-def test_geometry_override_and_time_offset_follow_the_command_line():
-    path = VENDORED / "gen41_street_evt3.raw"
+def test_geometry_and_time_offset_follow_the_command_line(tmp_path):
+    # A geometry that contradicts the header is an error, as `--geometry` is.
+    with pytest.raises(rotorcast.InputError, match="contradicts") as err:
+        rotorcast.read(VENDORED / "gen41_street_evt3.raw", geometry=(640, 480))
+    assert err.value.exit_code == cli("info", "--geometry", "640x480", VENDORED / "gen41_street_evt3.raw", check=False).returncode == 2
+    # Where the header gives none, it is taken: a 1280x720 recording read as 640x480.
+    path = headerless_geometry(tmp_path)
     with pytest.warns(rotorcast.DamageWarning, match="events outside the sensor"):
         small = rotorcast.read(path, geometry=(640, 480))
     with pytest.warns(rotorcast.DamageWarning):
         dropped = rotorcast.info(path, geometry="640x480")["out_of_sensor"]
     assert len(small) == 219_596 - dropped and dropped > 0
     assert small["x"].max() < 640 and small["y"].max() < 480
+    path = VENDORED / "gen41_street_evt3.raw"
     shifted = rotorcast.read(path, time_shift=False, event_time_offset_us=11_000_000)
     raw = rotorcast.read(path, time_shift=False)
     assert np.array_equal(shifted["t"], raw["t"])  # time_shift=False wins, as --no-time-shift does
@@ -148,7 +154,7 @@ def test_bad_arguments_and_missing_files_are_input_errors(tmp_path):
 
 def test_damaged_data_warns_and_strict_makes_it_an_error(tmp_path):
     # Events outside the sensor are a sign of damage: a 1280x720 recording read as 640x480.
-    path = VENDORED / "gen41_street_evt3.raw"
+    path = headerless_geometry(tmp_path)
     with warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("always")
         rotorcast.read(path, geometry=(640, 480))

@@ -29,7 +29,7 @@ def csv_lines(table: rotorcast.RpmTable) -> list:
     lines = [",".join(names)]  # the columns are the CSV's, in its order
     k = sum(1 for n in names if n.startswith("rotor") and n.endswith("_samples"))
     for r in table:
-        cells = [f"{r['time_s']:.6f}", str(r["track_id"]), fmt(r["rpm"], 3), str(r["samples"])]
+        cells = [str(r["k"]), f"{r['time_s']:.6f}", str(r["track_id"]), fmt(r["rpm"], 3), str(r["samples"])]
         if "confidence" in names:
             cells.append(fmt(r["confidence"], 4))
         if k:

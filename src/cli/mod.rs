@@ -54,7 +54,8 @@ pub struct GlobalOpts {
 /// How event files are opened; shared by every command that reads events.
 #[derive(Args, Clone, Debug, Default)]
 pub struct EventFileArgs {
-    /// Sensor geometry WxH, for files whose header does not say (overrides the header).
+    /// Sensor geometry WxH, for files whose header gives none (one that contradicts the header
+    /// is an error, exit 2).
     #[arg(long, value_name = "WxH", value_parser = info::geometry_arg)]
     pub geometry: Option<crate::events::Geometry>,
     /// Keep times as encoded (no OpenEB time shift, no `ts_shift_us`).

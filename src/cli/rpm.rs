@@ -1,5 +1,5 @@
 //! `rotorcast rpm`: RPM per (track, annotated frame) from an event file and its boxes
-//! (docs/method.md §6). Writes `time_s,track_id,rpm,samples`, `rpm` empty when a job has no estimate.
+//! (docs/method.md §6). Writes `k,time_s,track_id,rpm,samples`, `rpm` empty when a job has no estimate.
 
 use super::GlobalOpts;
 use crate::error::{Error, Result};

@@ -1,4 +1,4 @@
-//! Reading RPM series from CSV: the output of `rotorcast rpm` (`time_s,track_id,rpm,samples`,
+//! Reading RPM series from CSV: the output of `rotorcast rpm` (`k,time_s,track_id,rpm,samples`,
 //! rpm empty when there is no estimate), so `eval` can score `kalman-rpm` from RPM computed
 //! earlier or elsewhere. Columns are found by header name; extra columns are ignored.
 

@@ -109,8 +109,8 @@ pub enum TimeShift {
 pub struct OpenOptions {
     /// Apply a time shift (default true): `ts_shift_us` when given, else OpenEB's default.
     pub time_shift: bool,
-    /// Geometry to use instead of the header's (`--geometry WxH`); required when the header
-    /// does not say.
+    /// Sensor geometry (`--geometry WxH`): required when the header gives none; one that
+    /// contradicts the header's is [`Error::Usage`].
     pub geometry: Option<Geometry>,
     /// Shift from `events.raw.tmp_index`, used instead of the default shift.
     pub ts_shift_us: Option<i64>,
@@ -380,6 +380,7 @@ fn checked(inner: Box<dyn SeekableSource>, path: &Path, opts: &OpenOptions) -> B
 fn open_hdf5(path: &Path, opts: &OpenOptions) -> Result<Box<dyn SeekableSource>> {
     let mut s = hdf5::open(path)?;
     if let Some(g) = opts.geometry {
+        agree_geometry(path, g, s.container().geometry_from_file.then(|| s.geometry()))?;
         s.set_geometry(g);
     }
     // HDF5 times are used as stored (README, HDF5 section); only an explicit shift applies.
@@ -460,6 +461,9 @@ pub fn detect(path: &Path, h: &Header) -> Result<Format> {
 }
 
 fn need_geometry(path: &Path, found: Option<Geometry>, opts: &OpenOptions) -> Result<Geometry> {
+    if let Some(g) = opts.geometry {
+        agree_geometry(path, g, found)?;
+    }
     let g = opts.geometry.or(found).ok_or_else(|| {
         Error::header(
             path,
@@ -469,6 +473,18 @@ fn need_geometry(path: &Path, found: Option<Geometry>, opts: &OpenOptions) -> Re
     })?;
     check_geometry(path, g)?;
     Ok(g)
+}
+
+/// `--geometry` is for files whose header gives none: one that contradicts the header would
+/// make every event beyond it look like damage of the file, so it is a usage error instead.
+fn agree_geometry(path: &Path, given: Geometry, found: Option<Geometry>) -> Result<()> {
+    match found {
+        Some(h) if h != given => Err(Error::Usage(format!(
+            "--geometry {given} contradicts {}, whose header gives {h}; --geometry is only for files whose header gives no geometry",
+            path.display()
+        ))),
+        _ => Ok(()),
+    }
 }
 
 /// The geometry every later stage can index without overflow ([`Geometry::is_supported`]).

@@ -1,4 +1,5 @@
-//! The `rpm` command's CSV: `time_s,track_id,rpm,samples` (docs/method.md §6), `rpm` empty when a job
+//! The `rpm` command's CSV: `k,time_s,track_id,rpm,samples` (docs/method.md §6; `k` the frame
+//! index, `t_k = k × 33 333 µs`), `rpm` empty when a job
 //! has no estimate. Extra columns appear only for extra options: `confidence` with the refined
 //! method, and with per-rotor output `rotors` then `rotor{i}_x,rotor{i}_y,rotor{i}_rpm,
 //! rotor{i}_samples` for i = 1..=k (empty where a job found fewer rotors).
@@ -15,7 +16,7 @@ pub struct Columns {
 }
 
 pub fn header(c: &Columns) -> String {
-    let mut h = String::from("time_s,track_id,rpm,samples");
+    let mut h = String::from("k,time_s,track_id,rpm,samples");
     if c.method == RpmMethod::Refined {
         h.push_str(",confidence");
     }
@@ -33,7 +34,7 @@ fn opt(v: Option<f64>, decimals: usize) -> String {
 }
 
 pub fn row(r: &RpmEstimate, c: &Columns) -> String {
-    let mut s = format!("{:.6},{},{},{}", r.time_s, r.track_id, opt(r.rpm, 3), r.samples);
+    let mut s = format!("{},{:.6},{},{},{}", r.k, r.time_s, r.track_id, opt(r.rpm, 3), r.samples);
     if c.method == RpmMethod::Refined {
         s.push(',');
         s.push_str(&opt(r.confidence, 4));
