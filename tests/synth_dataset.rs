@@ -14,6 +14,7 @@ fn small(seed: u64) -> DatasetConfig {
         drones: (1, 2),
         scene: SceneConfig { duration_s: 0.4, ..SceneConfig::default() },
         test_fraction: 0.34,
+        ..DatasetConfig::default()
     }
 }
 

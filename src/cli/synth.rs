@@ -3,6 +3,7 @@
 use super::GlobalOpts;
 use crate::error::{Error, Result};
 use crate::events::Geometry;
+use crate::synth::distract::{MAX_LAMPS, MAX_MOVERS};
 use crate::synth::{write_dataset_with_progress, DatasetConfig, DroneClass, MotionKind};
 use clap::Args;
 use std::path::PathBuf;
@@ -50,6 +51,21 @@ pub struct SynthArgs {
     /// Hot pixels on the sensor.
     #[arg(long, default_value_t = 16)]
     pub hot_pixels: usize,
+    /// Rate of each hot pixel, events/s: `R` or a range `A-B` drawn per pixel.
+    #[arg(long, default_value = "100-1000")]
+    pub hot_rate: String,
+    /// Flickering lamps per sequence (100 or 120 Hz mains flicker, discs of 3–40 px radius,
+    /// placed clear of the drones): `N` or a range `A-B`. Truth in `distractors.csv`.
+    #[arg(long, default_value = "0")]
+    pub lamps: String,
+    /// Moving objects with no rotor per sequence (gliding birds, swinging branches): `N` or
+    /// `A-B`. Truth in `distractors.csv`.
+    #[arg(long, default_value = "0")]
+    pub movers: String,
+    /// Some drones start beyond the sensor's edge and fly in, or fly out and stay out (the
+    /// first drone always does); annotations and truth then skip the frames it is out of view.
+    #[arg(long)]
+    pub enter_leave: bool,
     /// Probability that an event is lost.
     #[arg(long, default_value_t = 0.05)]
     pub drop: f64,
@@ -86,6 +102,20 @@ fn parse_range<T: std::str::FromStr + Copy>(s: &str, what: &str) -> Result<(T, T
 pub fn config(a: &SynthArgs) -> Result<DatasetConfig> {
     let mut cfg = DatasetConfig { sequences: a.sequences, seed: a.seed, ..DatasetConfig::default() };
     cfg.drones = parse_range(&a.drones, "drones")?;
+    cfg.lamps = parse_range(&a.lamps, "lamps")?;
+    cfg.movers = parse_range(&a.movers, "movers")?;
+    for (flag, (lo, hi), max) in [("lamps", cfg.lamps, MAX_LAMPS), ("movers", cfg.movers, MAX_MOVERS)] {
+        if lo > hi || hi > max {
+            return Err(Error::Usage(format!("--{flag} {lo}-{hi}: need min ≤ max ≤ {max}")));
+        }
+    }
+    let hot_rate = parse_range::<f64>(&a.hot_rate, "hot-rate")?;
+    if !(hot_rate.0 >= 0.0 && hot_rate.0 <= hot_rate.1 && hot_rate.1.is_finite()) {
+        return Err(Error::Usage(format!("--hot-rate {:?}: need 0 ≤ min ≤ max events/s", a.hot_rate)));
+    }
+    if a.enter_leave && a.steady {
+        return Err(Error::Usage("--enter-leave and --steady: drones that enter or leave the view cannot hover in place".into()));
+    }
     cfg.test_fraction = a.test_fraction;
     let s = &mut cfg.scene;
     let (w, h) = a
@@ -108,6 +138,8 @@ pub fn config(a: &SynthArgs) -> Result<DatasetConfig> {
     se.noise_rate = a.noise_rate;
     se.max_rate = a.max_rate;
     se.hot_pixels = a.hot_pixels;
+    se.hot_rate = hot_rate;
+    s.enter_leave = a.enter_leave;
     se.drop_prob = a.drop;
     se.jitter_us = a.jitter_us;
     se.refractory_us = a.refractory_us;
@@ -138,8 +170,13 @@ pub fn run(args: SynthArgs, g: &GlobalOpts) -> Result<()> {
     let secs = start.elapsed().as_secs_f64();
     if !g.quiet {
         for s in &summary.sequences {
+            let distractors = if s.lamps + s.movers > 0 {
+                format!(", {} lamp(s), {} mover(s)", s.lamps, s.movers)
+            } else {
+                String::new()
+            };
             eprintln!(
-                "sequence {}: {} drone(s) ({}), {:.1} s, {} events ({:.2} M ev/s), {} boxes",
+                "sequence {}: {} drone(s) ({}){distractors}, {:.1} s, {} events ({:.2} M ev/s), {} boxes",
                 s.id, s.drones, s.classes.join(", "), s.duration_s, s.stats.events, s.rate / 1e6, s.boxes
             );
         }

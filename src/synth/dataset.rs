@@ -6,16 +6,19 @@
 //! <out>/<id>/truth_rpm.csv        k,time_s,track_id,rotor,blades,rpm,mean_rpm
 //! <out>/<id>/truth_track.csv      k,time_s,track_id,cx,cy
 //! <out>/<id>/scene.json           the drawn scene (drones, paths, RPM models, sensor) and seed
+//! <out>/<id>/distractors.csv      kind,id,k,time_s,frequency_hz,x1,y1,x2,y2  (only with lamps or movers)
 //! <out>/train_split.txt, test_split.txt   ids written `N/`
 //! ```
 //! Sequences run in parallel (rayon), each from its own seed `hash(dataset seed, id)`, so the
 //! files are the same for any thread count.
 
+use super::distract::{MAX_LAMPS, MAX_MOVERS};
 use super::render::{GenStats, MAX_DRONES};
 use super::rng::hash;
 use super::scene::{Scene, SceneConfig};
 use crate::error::{Error, Result};
 use crate::events::DEFAULT_BATCH;
+use crate::fred::annotations::FRAME_PERIOD_US;
 use crate::formats::{self, Format};
 use rayon::prelude::*;
 use std::fmt::Write as _;
@@ -33,6 +36,16 @@ pub struct DatasetConfig {
     pub scene: SceneConfig,
     /// Fraction of sequences in the test split (at least one when there are sequences).
     pub test_fraction: f64,
+    /// Lamps and movers per sequence, each drawn uniformly from its inclusive range (the
+    /// template's counts are replaced per sequence).
+    #[serde(skip_serializing_if = "is_none")]
+    pub lamps: (usize, usize),
+    #[serde(skip_serializing_if = "is_none")]
+    pub movers: (usize, usize),
+}
+
+fn is_none(r: &(usize, usize)) -> bool {
+    *r == (0, 0)
 }
 
 impl Default for DatasetConfig {
@@ -43,6 +56,8 @@ impl Default for DatasetConfig {
             drones: (1, 2),
             scene: SceneConfig::default(),
             test_fraction: 0.25,
+            lamps: (0, 0),
+            movers: (0, 0),
         }
     }
 }
@@ -52,6 +67,11 @@ pub const MAX_SEQUENCES: usize = 10_000;
 /// Upper estimate of one drone's event rate at the default spans (measured 1.1–1.3 M ev/s
 /// per drone over 10 and 100 drones, 1 s, no noise).
 pub const PER_DRONE_RATE: f64 = 2e6;
+/// Upper estimate of one lamp's event rate: the largest disc (≈ 5 200 pixels) at 120 Hz,
+/// ≈ 5 events per rise and per fall at the default threshold.
+pub const PER_LAMP_RATE: f64 = 6e6;
+/// Upper estimate of one mover's event rate (a long branch's outline).
+pub const PER_MOVER_RATE: f64 = 2e5;
 /// Most events per second a dataset's scenes may produce: Prophesee's IMX636 reads out about
 /// 1 G ev/s at most; more is not a camera.
 pub const MAX_CAMERA_RATE: f64 = 1e9;
@@ -63,7 +83,11 @@ impl DatasetConfig {
     /// drones at [`PER_DRONE_RATE`], capped by the event-rate controller when one is set.
     pub fn peak_rate(&self) -> f64 {
         let se = &self.scene.sensor;
-        let r = se.noise_rate + se.hot_pixels as f64 * se.hot_rate.1 + self.drones.1 as f64 * PER_DRONE_RATE;
+        let r = se.noise_rate
+            + se.hot_pixels as f64 * se.hot_rate.1
+            + self.drones.1 as f64 * PER_DRONE_RATE
+            + self.lamps.1 as f64 * PER_LAMP_RATE
+            + self.movers.1 as f64 * PER_MOVER_RATE;
         se.max_rate.map_or(r, |m| r.min(m))
     }
 
@@ -79,7 +103,7 @@ impl DatasetConfig {
             span_px: Some((24.0, 40.0)),
             ..SceneConfig::default()
         };
-        DatasetConfig { sequences: 4, seed, drones: (1, 2), scene, test_fraction: 0.25 }
+        DatasetConfig { sequences: 4, seed, drones: (1, 2), scene, test_fraction: 0.25, ..DatasetConfig::default() }
     }
 
     /// Check the scene template (see [`SceneConfig::validate`]), drone range and split.
@@ -87,6 +111,16 @@ impl DatasetConfig {
         self.scene.validate()?;
         if self.drones.0 > self.drones.1 || self.drones.1 > MAX_DRONES {
             return Err(Error::Usage(format!("drones {}-{}: need min ≤ max ≤ {MAX_DRONES}", self.drones.0, self.drones.1)));
+        }
+        if self.lamps.0 > self.lamps.1 || self.lamps.1 > MAX_LAMPS {
+            return Err(Error::Usage(format!("lamps {}-{}: need min ≤ max ≤ {MAX_LAMPS}", self.lamps.0, self.lamps.1)));
+        }
+        if self.movers.0 > self.movers.1 || self.movers.1 > MAX_MOVERS {
+            return Err(Error::Usage(format!("movers {}-{}: need min ≤ max ≤ {MAX_MOVERS}", self.movers.0, self.movers.1)));
+        }
+        if self.scene.sensor.hot_rate.0 > self.scene.sensor.hot_rate.1 {
+            let (lo, hi) = self.scene.sensor.hot_rate;
+            return Err(Error::Usage(format!("hot-pixel rate {lo}-{hi}: need min ≤ max")));
         }
         if self.sequences > MAX_SEQUENCES {
             return Err(Error::Usage(format!("{} sequences: at most {MAX_SEQUENCES}", self.sequences)));
@@ -133,7 +167,9 @@ impl DatasetConfig {
         let seed = hash(&[self.seed, 0xDA7A, id as u64]);
         let (lo, hi) = self.drones;
         let drones = lo + (hash(&[seed, 0xD2]) % (hi - lo + 1) as u64) as usize;
-        Scene::new(SceneConfig { drones, ..self.scene.clone() }, seed)
+        let count = |(lo, hi): (usize, usize), key: u64| lo + (hash(&[seed, key]) % (hi - lo + 1) as u64) as usize;
+        let (lamps, movers) = (count(self.lamps, 0x1A), count(self.movers, 0x30));
+        Scene::new(SceneConfig { drones, lamps, movers, ..self.scene.clone() }, seed)
     }
 
     /// Test ids are the last `max(1, round(n·fraction))` ids; the rest train.
@@ -156,6 +192,8 @@ pub struct SequenceSummary {
     pub classes: Vec<String>,
     pub frames: i64,
     pub boxes: usize,
+    pub lamps: usize,
+    pub movers: usize,
     pub stats: GenStats,
     /// Events per second over the sequence.
     pub rate: f64,
@@ -197,8 +235,9 @@ fn write_text(path: &Path, text: &str) -> Result<()> {
     std::fs::write(path, text).map_err(|e| Error::write(path, e))
 }
 
-/// `coordinates.txt`, `truth_rpm.csv` and `truth_track.csv` of a scene. Returns the number of
-/// annotated boxes (drones out of view have no line, as in FRED).
+/// `coordinates.txt`, `truth_rpm.csv` and `truth_track.csv` of a scene, and `distractors.csv`
+/// when it has lamps or movers. Returns the number of annotated boxes: a drone out of view
+/// at a frame has no line in any of the files (as in FRED's annotations).
 pub fn write_truth(dir: &Path, scene: &Scene) -> Result<usize> {
     let mut coords = String::new();
     let mut rpm = String::from("k,time_s,track_id,rotor,blades,rpm,mean_rpm\n");
@@ -207,19 +246,18 @@ pub fn write_truth(dir: &Path, scene: &Scene) -> Result<usize> {
     for k in 0..scene.frames() {
         let time = fred_time(k);
         for d in scene.truth_at(k) {
-            if let Some(b) = d.bbox {
-                boxes += 1;
-                let _ = write!(
-                    coords,
-                    "{time}: {}, {}, {}, {}, {}, {}\r\n",
-                    fred_float(b.x1),
-                    fred_float(b.y1),
-                    fred_float(b.x2),
-                    fred_float(b.y2),
-                    fred_float(d.track_id as f64),
-                    d.class.name()
-                );
-            }
+            let Some(b) = d.bbox else { continue };
+            boxes += 1;
+            let _ = write!(
+                coords,
+                "{time}: {}, {}, {}, {}, {}, {}\r\n",
+                fred_float(b.x1),
+                fred_float(b.y1),
+                fred_float(b.x2),
+                fred_float(b.y2),
+                fred_float(d.track_id as f64),
+                d.class.name()
+            );
             let mean = d.mean_rpm();
             for (r, v) in d.rotor_rpm.iter().enumerate() {
                 let _ = writeln!(rpm, "{k},{time},{},{r},{},{v:.3},{mean:.3}", d.track_id, d.blades);
@@ -230,7 +268,36 @@ pub fn write_truth(dir: &Path, scene: &Scene) -> Result<usize> {
     write_text(&dir.join("coordinates.txt"), &coords)?;
     write_text(&dir.join("truth_rpm.csv"), &rpm)?;
     write_text(&dir.join("truth_track.csv"), &track)?;
+    if !scene.lamps.is_empty() || !scene.movers.is_empty() {
+        write_text(&dir.join("distractors.csv"), &distractors_csv(scene))?;
+    }
     Ok(boxes)
+}
+
+/// `distractors.csv`: one row per lamp (static: `k` and `time_s` empty, `frequency_hz` its
+/// flicker frequency), one row per mover per frame where it is in view (`frequency_hz`
+/// empty). Boxes are whole pixels `[x1, x2) × [y1, y2)`, clipped to the sensor, covering every
+/// pixel the distractor can fire.
+pub fn distractors_csv(scene: &Scene) -> String {
+    let g = scene.config.geometry;
+    let mut out = String::from("kind,id,k,time_s,frequency_hz,x1,y1,x2,y2\n");
+    let row = |out: &mut String, head: String, b: crate::fred::annotations::BBox| {
+        let _ = writeln!(out, "{head},{},{},{},{}", fred_float(b.x1), fred_float(b.y1), fred_float(b.x2), fred_float(b.y2));
+    };
+    for l in &scene.lamps {
+        if let Some(b) = l.bbox(g) {
+            row(&mut out, format!("lamp,{},,,{}", l.id, l.flicker_hz()), b);
+        }
+    }
+    for k in 0..scene.frames() {
+        let t = (k * FRAME_PERIOD_US) as f64 * 1e-6;
+        for m in &scene.movers {
+            if let Some(b) = m.bbox(t, g) {
+                row(&mut out, format!("{},{},{k},{},", m.kind(), m.id, fred_time(k)), b);
+            }
+        }
+    }
+    out
 }
 
 /// Write one sequence folder `<root>/<id>/`; `progress` gets simulated µs as they are done.
@@ -254,6 +321,8 @@ pub fn write_sequence(root: &Path, id: u32, scene: &Scene, progress: &mut dyn Fn
         classes: scene.drones.iter().map(|d| d.class.name().to_string()).collect(),
         frames: scene.frames(),
         boxes,
+        lamps: scene.lamps.len(),
+        movers: scene.movers.len(),
         stats,
         rate: stats.events as f64 / duration_s,
     })

@@ -2,11 +2,13 @@
 //!
 //! [`scene`] draws drones (class, body, rotors, flight path, RPM profiles) from a
 //! [`SceneConfig`] and a seed; [`render`] turns a scene into time-ordered events, streaming, slice
-//! by slice; [`dataset`] writes whole sequences in FRED's layout with ground-truth CSVs, which
-//! [`truth`] reads back.
+//! by slice; [`distract`] adds optional non-drone sources (flickering lamps, movers);
+//! [`dataset`] writes whole sequences in FRED's layout with ground-truth CSVs, which [`truth`]
+//! reads back.
 //! Everything is deterministic for a seed, independent of the thread count.
 
 pub mod dataset;
+pub mod distract;
 pub mod motion;
 pub mod render;
 pub mod rng;
@@ -15,4 +17,5 @@ pub mod truth;
 
 pub use render::{GenStats, Generator, Origin};
 pub use scene::{DroneClass, DroneTruth, MotionKind, Scene, SceneConfig, SensorConfig};
+pub use distract::{Lamp, Mover, MoverMotion};
 pub use dataset::{write_dataset, write_dataset_with_progress, DatasetConfig, DatasetSummary, SequenceSummary};

@@ -63,6 +63,22 @@ impl Bounds {
         let (x, y) = self.clamp_center(rng.range(0.0, self.width), rng.range(0.0, self.height), s);
         [x, y, s]
     }
+
+    /// The point beyond the sensor side nearest to `at` (same scale) whose box is wholly
+    /// outside, 10 px clear: where a drone entering or leaving the view flies from or to.
+    pub fn outside_near(&self, at: [f64; 3]) -> [f64; 3] {
+        let [x, y, s] = at;
+        let mx = self.half_extent.0 * s + 10.0;
+        let my = self.half_extent.1 * s + 10.0;
+        let gaps = [x, self.width - x, y, self.height - y];
+        let side = (0..4).min_by(|&a, &b| gaps[a].total_cmp(&gaps[b])).unwrap_or(0);
+        match side {
+            0 => [-mx, y, s],
+            1 => [self.width + mx, y, s],
+            2 => [x, -my, s],
+            _ => [x, self.height + my, s],
+        }
+    }
 }
 
 /// Minimum-jerk blend s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ and its first two derivatives.
@@ -108,6 +124,33 @@ impl Path {
         let wob = |rng: &mut Rng| (rng.range(0.5, 2.0), rng.range(0.3, 1.2), rng.range(0.0, TAU));
         let wobble = [wob(rng), wob(rng)];
         Path { moves, wobble }
+    }
+
+    /// Start at `from` instead: a minimum-jerk flight (peak acceleration `accel` px/s²) to the
+    /// planned start, with the rest of the plan delayed by its duration.
+    pub fn enter_from(&mut self, from: [f64; 3], accel: f64) {
+        let at = self.moves[0].from;
+        let dur = (5.7735 * (at[0] - from[0]).hypot(at[1] - from[1]) / accel).sqrt().max(0.6);
+        for m in &mut self.moves {
+            m.t0 += dur;
+            m.t1 += dur;
+        }
+        self.moves.insert(0, Move { t0: 0.0, t1: dur, from, to: at });
+    }
+
+    /// Fly out of view at `t_exit`, past the sensor side nearest to where the drone is, and
+    /// stay there. The move under way then becomes a hover at its start until `t_exit` (moves
+    /// start and end at rest, so the path stays smooth).
+    pub fn leave_after(&mut self, t_exit: f64, bounds: &Bounds, accel: f64) {
+        let i = self.moves.partition_point(|m| m.t1 < t_exit).min(self.moves.len() - 1);
+        self.moves.truncate(i + 1);
+        let m = &mut self.moves[i];
+        let t_exit = t_exit.max(m.t0);
+        (m.t1, m.to) = (t_exit, m.from);
+        let (start, at) = (m.t1, m.to);
+        let to = bounds.outside_near(at);
+        let dur = (5.7735 * (to[0] - at[0]).hypot(to[1] - at[1]) / accel).sqrt().max(0.6);
+        self.moves.push(Move { t0: start, t1: start + dur, from: at, to });
     }
 
     pub fn state(&self, t: f64) -> PathState {

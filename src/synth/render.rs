@@ -12,6 +12,15 @@
 //!   in its neighbourhood keeps a log-intensity reference and fires an event every time its
 //!   anti-aliased log intensity moves one threshold away from it (an ideal DVS pixel).
 //! - **Noise** uniform over the sensor (Poisson), and **hot pixels** firing at their own rates.
+//! - **Lamps** (distractors): every lamp pixel sees `base + amp·|sin θ(t)|`. An ideal pixel
+//!   in that steady flicker fires at the same levels of its reference lattice every half
+//!   period, so the crossing phases (ON while rising, OFF while falling) are computed once per
+//!   pixel, sorted by phase per lamp, and each slice emits the entries its phase range holds.
+//!   The lamps flickered before the recording began: each pixel's lattice offset is drawn
+//!   from a per-pixel hash, and no start-up transient is modelled.
+//! - **Movers** (distractors): dark capsules, rendered with the same ideal pixel as the body
+//!   outline, over the capsule's neighbourhood row by row, with a pixel state of their own
+//!   (no occlusion with drones or lamps is modelled).
 //!
 //! Then every event gets nearly Gaussian timestamp jitter (bounded at ±3.46σ). Events are sorted within a
 //! pending buffer and emitted once no later slice can produce an earlier one; on emission the
@@ -19,11 +28,12 @@
 //! order. Randomness comes from per-slice streams keyed by (seed, slice), so the output depends
 //! only on the scene and its seed. Memory: a few per-pixel arrays plus one slice of events.
 
+use super::distract::{capsule_row, MAX_LAMPS, MAX_MOVERS};
 use super::rng::{hash, splitmix64, unit, Rng};
 use super::scene::{Drone, Pose, Scene};
 use crate::events::{EventBatch, EventSink};
 use crate::error::Result;
-use std::f64::consts::TAU;
+use std::f64::consts::{PI, TAU};
 
 /// What produced an event (for tests and diagnostics; not written to files).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -34,7 +44,16 @@ pub enum Origin {
     Body(usize),
     /// Blade edges of drone index `i`.
     Rotor(usize),
+    /// Flicker of lamp index `i` (0-based position in `Scene::lamps`).
+    Lamp(usize),
+    /// Edges of mover index `i` (in `Scene::movers`).
+    Mover(usize),
 }
+
+/// First origin codes of lamps and movers: above every drone's.
+const LAMP_CODE: u64 = 2 + 2 * MAX_DRONES as u64;
+const MOVER_CODE: u64 = LAMP_CODE + MAX_LAMPS as u64;
+const _: () = assert!(MOVER_CODE + MAX_MOVERS as u64 <= 1 << 11, "origin codes must fit the key's 11 bits");
 
 impl Origin {
     fn code(self) -> u64 {
@@ -43,6 +62,8 @@ impl Origin {
             Origin::HotPixel => 1,
             Origin::Body(i) => 2 + 2 * i as u64,
             Origin::Rotor(i) => 3 + 2 * i as u64,
+            Origin::Lamp(i) => LAMP_CODE + i as u64,
+            Origin::Mover(i) => MOVER_CODE + i as u64,
         }
     }
 
@@ -50,6 +71,8 @@ impl Origin {
         match c {
             0 => Origin::Noise,
             1 => Origin::HotPixel,
+            c if c >= MOVER_CODE => Origin::Mover((c - MOVER_CODE) as usize),
+            c if c >= LAMP_CODE => Origin::Lamp((c - LAMP_CODE) as usize),
             c if c % 2 == 0 => Origin::Body((c as usize - 2) / 2),
             c => Origin::Rotor((c as usize - 3) / 2),
         }
@@ -152,6 +175,23 @@ pub struct Generator<'a> {
     travel: Vec<f64>,
     /// Off only in the test that proves the cache changes nothing.
     use_sdf_cache: bool,
+    /// Per lamp: its events of one half period, sorted by phase (see the module notes).
+    lamp_tables: Vec<LampTable>,
+    /// Movers' per-pixel log intensity and reference, and the slice that last updated each
+    /// pixel (so that overlapping movers update it once); empty without movers.
+    mover_lum: Vec<f32>,
+    mover_ref: Vec<f32>,
+    mover_stamp: Vec<u32>,
+    mover_passes: u32,
+}
+
+/// One lamp's events over a half period `θ mod π ∈ [0, π)`, sorted by phase.
+#[derive(Default)]
+struct LampTable {
+    phase: Vec<f64>,
+    x: Vec<u16>,
+    y: Vec<u16>,
+    p: Vec<u8>,
 }
 
 const NEVER: i32 = i32::MIN / 2;
@@ -179,7 +219,20 @@ impl<'a> Generator<'a> {
             sdf_owner: vec![0; n],
             travel: vec![0.0; scene.drones.len()],
             use_sdf_cache: true,
+            lamp_tables: Vec::new(),
+            mover_lum: Vec::new(),
+            mover_ref: Vec::new(),
+            mover_stamp: Vec::new(),
+            mover_passes: 0,
         };
+        gen.lamp_tables = (0..scene.lamps.len()).map(|i| gen.lamp_table(i)).collect();
+        if !scene.movers.is_empty() {
+            gen.mover_lum = vec![0.0; n];
+            gen.mover_ref = vec![0.0; n];
+            gen.mover_stamp = vec![0; n];
+            // As the bodies: each mover starts in place.
+            gen.mover_pass(0, 0, None);
+        }
         // Start with each body already in place, so t = 0 has no spurious burst.
         for d in &scene.drones {
             let pose = d.pose(0.0);
@@ -222,6 +275,12 @@ impl<'a> Generator<'a> {
             self.body_events(i, d, t0, t1, &mut rng);
         }
         self.noise_events(t0, t1, &mut rng);
+        if !self.scene.lamps.is_empty() || !self.scene.movers.is_empty() {
+            // Their own stream: the other sources draw the same numbers with or without them.
+            let mut drng = Rng::new(&[self.scene.seed, 4, self.slice as u64]);
+            self.lamp_events(t0, t1, &mut drng);
+            self.mover_pass(t0, t1, Some(&mut drng));
+        }
         self.pending.append(&mut self.fresh);
         self.pending.sort_unstable();
         self.slice += 1;
@@ -460,19 +519,178 @@ impl<'a> Generator<'a> {
                 let l_new = self.log_of_sdf(sd);
                 let l_old = self.lum[idx];
                 self.lum[idx] = l_new;
-                let c = self.threshold(x, y) as f32;
-                let mut r = self.lref[idx];
-                if (l_new - r).abs() < c {
+                let r = self.lref[idx];
+                self.lref[idx] = self.ideal_pixel(r, l_old, l_new, t0, dt, x, y, Origin::Body(di), rng);
+            }
+        }
+    }
+
+    /// An ideal DVS pixel whose log intensity went from `l_old` to `l_new` linearly over
+    /// `[t0, t0 + dt]` with reference `r`: one event per threshold crossed, at the
+    /// interpolated time. Returns the new reference.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn ideal_pixel(&mut self, mut r: f32, l_old: f32, l_new: f32, t0: i64, dt: f64, x: u32, y: u32, origin: Origin, rng: &mut Rng) -> f32 {
+        let c = self.threshold(x, y) as f32;
+        if (l_new - r).abs() < c {
+            return r;
+        }
+        let span = l_new - l_old;
+        while l_new - r >= c || r - l_new >= c {
+            let (p, level) = if l_new > r { (1u8, r + c) } else { (0u8, r - c) };
+            let frac = if span != 0.0 { ((level - l_old) / span).clamp(0.0, 1.0) } else { 1.0 };
+            self.push(t0 as f64 + frac as f64 * dt, x, y, p, origin, rng);
+            r = level;
+        }
+        r
+    }
+
+    /// The steady-flicker events of lamp `li` over one half period (see the module notes).
+    fn lamp_table(&self, li: usize) -> LampTable {
+        let lamp = &self.scene.lamps[li];
+        let g = self.scene.config.geometry;
+        let mut rows: Vec<(f64, u16, u16, u8)> = Vec::new();
+        let Some(b) = lamp.bbox(g) else { return LampTable::default() };
+        let salt = hash(&[self.scene.seed, 5, li as u64]);
+        for y in b.y1 as u32..b.y2 as u32 {
+            for x in b.x1 as u32..b.x2 as u32 {
+                let cov = lamp.coverage(x, y);
+                if cov <= 0.0 {
                     continue;
                 }
-                let span = l_new - l_old;
-                while l_new - r >= c || r - l_new >= c {
-                    let (p, level) = if l_new > r { (1u8, r + c) } else { (0u8, r - c) };
-                    let frac = if span != 0.0 { ((level - l_old) / span).clamp(0.0, 1.0) } else { 1.0 };
-                    self.push(t0 as f64 + frac as f64 * dt, x, y, p, Origin::Body(di), rng);
-                    r = level;
+                let (base, amp) = lamp.levels(cov);
+                let (lmin, lmax) = (base.ln(), (base + amp).ln());
+                let c = self.threshold(x, y);
+                let mut st = salt ^ ((x as u64) << 32 | y as u64);
+                let off = unit(splitmix64(&mut st)) * c;
+                // Reference levels off + j·c inside [lmin, lmax]: falling, the pixel fires OFF
+                // down to the lowest, rising ON up to the highest.
+                let (j_lo, j_hi) = (((lmin - off) / c).ceil() as i64, ((lmax - off) / c).floor() as i64);
+                let phase_of = |j: i64| (((off + j as f64 * c).exp() - base) / amp).clamp(0.0, 1.0).asin();
+                for j in j_lo..j_hi {
+                    rows.push((phase_of(j + 1), x as u16, y as u16, 1));
+                    rows.push((PI - phase_of(j), x as u16, y as u16, 0));
                 }
-                self.lref[idx] = r;
+            }
+        }
+        rows.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then((a.2, a.1, a.3).cmp(&(b.2, b.1, b.3))));
+        LampTable {
+            phase: rows.iter().map(|r| r.0).collect(),
+            x: rows.iter().map(|r| r.1).collect(),
+            y: rows.iter().map(|r| r.2).collect(),
+            p: rows.iter().map(|r| r.3).collect(),
+        }
+    }
+
+    fn lamp_events(&mut self, t0: i64, t1: i64, rng: &mut Rng) {
+        let tables = std::mem::take(&mut self.lamp_tables);
+        let scene = self.scene;
+        for (li, tab) in tables.iter().enumerate() {
+            let lamp = &scene.lamps[li];
+            let w = TAU * lamp.mains_hz * 1e-6; // rad per µs
+            let (th0, th1) = (w * t0 as f64 + lamp.phase, w * t1 as f64 + lamp.phase);
+            // Each half period k covers θ ∈ [kπ, (k + 1)π); this slice covers [th0, th1).
+            let mut k = floor(th0 / PI);
+            while k * PI < th1 {
+                let base = k * PI;
+                let (lo, hi) = ((th0 - base).max(0.0), (th1 - base).min(PI));
+                let a = tab.phase.partition_point(|&v| v < lo);
+                let b = tab.phase.partition_point(|&v| v < hi);
+                for e in a..b {
+                    let t = (base + tab.phase[e] - lamp.phase) / w;
+                    self.push(t, tab.x[e] as u32, tab.y[e] as u32, tab.p[e], Origin::Lamp(li), rng);
+                }
+                k += 1.0;
+            }
+        }
+        self.lamp_tables = tables;
+    }
+
+    /// Update every pixel near a mover to its intensity at `t1` (movers' coverage multiplies
+    /// the sky's brightness), firing events when `rng` is given; without it (t = 0) only set
+    /// the state. Only a pixel within half a pixel of the capsule's edge at `t0` or `t1` can
+    /// change its coverage (motion per slice is well below the radius), so each row visits the
+    /// hull of the capsules grown by half a pixel, less the part inside both shrunk by half a
+    /// pixel.
+    fn mover_pass(&mut self, t0: i64, t1: i64, mut rng: Option<&mut Rng>) {
+        let g = self.scene.config.geometry;
+        let w = g.width as usize;
+        self.mover_passes += 1;
+        let stamp = self.mover_passes;
+        let (ts0, ts1) = (t0 as f64 * 1e-6, t1 as f64 * 1e-6);
+        let scene = self.scene;
+        let movers = &scene.movers;
+        let segs: Vec<([f64; 4], [f64; 4])> = movers.iter().map(|m| (m.segment(ts0), m.segment(ts1))).collect();
+        // Per mover: its box at t1 (pixels outside it have no coverage) and its log brightness.
+        let boxes: Vec<[f64; 4]> = movers
+            .iter()
+            .zip(&segs)
+            .map(|(m, (_, s))| {
+                let r = m.radius + 0.5;
+                [s[0].min(s[2]) - r, s[1].min(s[3]) - r, s[0].max(s[2]) + r, s[1].max(s[3]) + r]
+            })
+            .collect();
+        let ln_b: Vec<f64> = movers.iter().map(|m| m.brightness.ln()).collect();
+        let dt = (t1 - t0) as f64;
+        for mi in 0..movers.len() {
+            let (s0, s1) = &segs[mi];
+            let (r, inner) = (movers[mi].radius + 0.51, movers[mi].radius - 0.51);
+            let ylo = (s0[1].min(s0[3]).min(s1[1]).min(s1[3]) - r).floor().max(0.0) as u32;
+            let yhi = ((s0[1].max(s0[3]).max(s1[1]).max(s1[3]) + r).ceil().max(0.0) as u32).min(g.height);
+            for y in ylo..yhi {
+                let yc = y as f64 + 0.5;
+                let (a, b) = (capsule_row(s0, r, yc), capsule_row(s1, r, yc));
+                let Some((lo, hi)) = (match (a, b) {
+                    (Some(a), Some(b)) => Some((a.0.min(b.0), a.1.max(b.1))),
+                    (a, b) => a.or(b),
+                }) else {
+                    continue;
+                };
+                // Pixel centres x + 0.5 in [lo, hi] and not in [ilo, ihi].
+                let xa = (lo - 0.5).ceil().max(0.0);
+                let xb = (hi - 0.5).floor().min(g.width as f64 - 1.0);
+                if xb < xa {
+                    continue;
+                }
+                let (ilo, ihi) = match (inner > 0.0).then(|| (capsule_row(s0, inner, yc), capsule_row(s1, inner, yc))) {
+                    Some((Some(a), Some(b))) => (a.0.max(b.0), a.1.min(b.1)),
+                    _ => (f64::INFINITY, f64::NEG_INFINITY),
+                };
+                for x in xa as u32..=xb as u32 {
+                    let xc = x as f64 + 0.5;
+                    if xc > ilo && xc < ihi {
+                        continue;
+                    }
+                    let idx = y as usize * w + x as usize;
+                    if self.mover_stamp[idx] == stamp {
+                        continue;
+                    }
+                    self.mover_stamp[idx] = stamp;
+                    let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+                    let mut l = 0.0;
+                    for (j, o) in movers.iter().enumerate() {
+                        let bx = &boxes[j];
+                        if px < bx[0] || px > bx[2] || py < bx[1] || py > bx[3] {
+                            continue;
+                        }
+                        let cov = o.coverage(&segs[j].1, x, y);
+                        if cov >= 1.0 {
+                            l += ln_b[j];
+                        } else if cov > 0.0 {
+                            l += (1.0 + (o.brightness - 1.0) * cov).ln();
+                        }
+                    }
+                    let l_new = l as f32;
+                    let l_old = self.mover_lum[idx];
+                    self.mover_lum[idx] = l_new;
+                    match rng.as_deref_mut() {
+                        Some(rng) => {
+                            let r = self.mover_ref[idx];
+                            self.mover_ref[idx] = self.ideal_pixel(r, l_old, l_new, t0, dt, x, y, Origin::Mover(mi), rng);
+                        }
+                        None => self.mover_ref[idx] = l_new,
+                    }
+                }
             }
         }
     }

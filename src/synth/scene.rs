@@ -8,6 +8,7 @@
 //! `centre + px_per_unit · scale · (X, foreshortening · Y)`: discs appear as ellipses when the
 //! drone is seen at an angle.
 
+use super::distract::{self, Lamp, Mover, MAX_LAMPS, MAX_MOVERS};
 use super::motion::{Bounds, Path, PathState, RotorRpm, RpmProfile};
 use super::render::{MAX_DRONES, MAX_DURATION_US, MAX_SIDE};
 use super::rng::Rng;
@@ -208,6 +209,19 @@ pub struct SceneConfig {
     pub sensor: SensorConfig,
     /// Generation slice length, µs: events are sorted and written per slice.
     pub slice_us: i64,
+    /// Flickering lamps and moving non-rotating objects (see [`distract`]); none by default.
+    /// Left out of `scene.json` when off, so that scenes without them keep their files.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub lamps: usize,
+    #[serde(skip_serializing_if = "is_zero")]
+    pub movers: usize,
+    /// Drones may start beyond the sensor's edge and fly in, or fly out and stay out.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub enter_leave: bool,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 impl Default for SceneConfig {
@@ -223,6 +237,9 @@ impl Default for SceneConfig {
             motion: MotionKind::Manoeuvre,
             sensor: SensorConfig::default(),
             slice_us: 1000,
+            lamps: 0,
+            movers: 0,
+            enter_leave: false,
         }
     }
 }
@@ -241,6 +258,12 @@ impl SceneConfig {
         }
         if s.drones > MAX_DRONES {
             return usage(format!("{} drones: at most {MAX_DRONES}", s.drones));
+        }
+        if s.lamps > MAX_LAMPS || s.movers > MAX_MOVERS {
+            return usage(format!("{} lamps, {} movers: at most {MAX_LAMPS} and {MAX_MOVERS}", s.lamps, s.movers));
+        }
+        if s.enter_leave && s.motion == MotionKind::Steady {
+            return usage("drones that enter and leave the view cannot also be steady".into());
         }
         if s.blades == Some(0) || s.rotors == 0 {
             return usage("blades and rotors must be at least 1".into());
@@ -521,6 +544,20 @@ impl Drone {
         } else {
             Path::plan(rng, &bounds, cfg.duration_s, prof.accel)
         };
+        if cfg.enter_leave {
+            // The first drone always enters or leaves (or both), the others half the time.
+            let mode = if track_id == 1 { 1 + rng.below(3) } else { rng.below(6).saturating_sub(2) };
+            // Entries and exits are brisk: the class's hardest acceleration.
+            let a = prof.accel.1;
+            if mode & 1 != 0 {
+                let from = bounds.outside_near(drone.path.moves[0].from);
+                drone.path.enter_from(from, a);
+            }
+            if mode & 2 != 0 {
+                let t_exit = rng.range(0.2, 0.6) * cfg.duration_s;
+                drone.path.leave_after(t_exit, &bounds, a);
+            }
+        }
         let hover = prof.rpm_hover * rng.range(0.9, 1.1);
         let rotor_rpm = (0..n_rot)
             .map(|i| {
@@ -555,6 +592,11 @@ pub struct Scene {
     pub drones: Vec<Drone>,
     /// Hot pixels: (x, y, rate Hz).
     pub hot_pixels: Vec<(u16, u16, f64)>,
+    /// Distractors (none unless the configuration asks for them).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub lamps: Vec<Lamp>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub movers: Vec<Mover>,
 }
 
 impl Scene {
@@ -584,7 +626,22 @@ impl Scene {
                 (x, y, rng.range(lo, hi.max(lo)))
             })
             .collect();
-        Scene { config, seed, drones, hot_pixels }
+        // Distractors come from their own stream, so that the drones and hot pixels are those
+        // of the same seed without them.
+        let mut drng = Rng::new(&[seed, 0xD157]);
+        let avoid: Vec<(f64, f64, f64, f64)> = if config.lamps == 0 {
+            Vec::new()
+        } else {
+            (0..frames)
+                .flat_map(|k| {
+                    let t = (k * FRAME_PERIOD_US) as f64 * 1e-6;
+                    drones.iter().map(move |d| d.extent(&d.pose(t)))
+                })
+                .collect()
+        };
+        let lamps = distract::draw_lamps(&config, &mut drng, &avoid, 1);
+        let movers = distract::draw_movers(&config, &mut drng, 1 + lamps.len() as u32);
+        Scene { config, seed, drones, hot_pixels, lamps, movers }
     }
 
     fn boxes_meet(a: &Drone, b: &Drone, frames: i64) -> bool {

@@ -1,7 +1,8 @@
 //! Reading the ground truth a synthetic sequence was written with (`truth_rpm.csv`,
-//! `truth_track.csv`), for tools that compare estimates against it without the scene in memory.
+//! `truth_track.csv`, `distractors.csv`), for tools that compare estimates against it without the scene in memory.
 
 use crate::error::{Error, Result};
+use crate::fred::annotations::BBox;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -72,6 +73,42 @@ pub fn read_track(path: &Path) -> Result<BTreeMap<(u32, i64), (f64, f64)>> {
         let cx: f64 = f[3].parse().map_err(|_| bad("bad cx"))?;
         let cy: f64 = f[4].parse().map_err(|_| bad("bad cy"))?;
         out.insert((track, k), (cx, cy));
+        Ok(())
+    })?;
+    Ok(out)
+}
+
+/// One row of `distractors.csv`: a lamp (static, `k` None, `frequency_hz` its flicker) or a
+/// mover (`bird`, `branch`) at frame `k`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DistractorBox {
+    pub kind: String,
+    pub id: u32,
+    pub k: Option<i64>,
+    pub time_s: Option<f64>,
+    pub frequency_hz: Option<f64>,
+    pub bbox: BBox,
+}
+
+/// `distractors.csv`, in file order. Errors name the file and line.
+pub fn read_distractors(path: &Path) -> Result<Vec<DistractorBox>> {
+    let mut out = Vec::new();
+    for_each_row(path, "kind,id,k,time_s,frequency_hz,x1,y1,x2,y2", |f, bad| {
+        fn opt<T: std::str::FromStr>(v: &str, bad: &dyn Fn(&str) -> Error, what: &str) -> Result<Option<T>> {
+            if v.is_empty() {
+                return Ok(None);
+            }
+            v.parse().map(Some).map_err(|_| bad(&format!("bad {what}")))
+        }
+        let c = |i: usize| f[i].parse::<f64>().map_err(|_| bad("bad box coordinate"));
+        out.push(DistractorBox {
+            kind: f[0].to_string(),
+            id: f[1].parse().map_err(|_| bad("bad id"))?,
+            k: opt(f[2], bad, "frame index")?,
+            time_s: opt(f[3], bad, "time")?,
+            frequency_hz: opt(f[4], bad, "frequency")?,
+            bbox: BBox { x1: c(5)?, y1: c(6)?, x2: c(7)?, y2: c(8)? },
+        });
         Ok(())
     })?;
     Ok(out)
