@@ -185,3 +185,196 @@ fn cli_writes_a_dataset_and_rejects_bad_options() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("not empty"));
     assert_eq!(std::fs::read(out.join("1/coordinates.txt")).unwrap(), before);
 }
+
+/// FNV-1a over every file's relative path, a zero byte and its bytes, in path order.
+fn digest(files: &[(String, Vec<u8>)]) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for (name, bytes) in files {
+        for &b in name.as_bytes().iter().chain([0u8].iter()).chain(bytes) {
+            h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    h
+}
+
+fn synth_cli(out: &Path, args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_rotorcast"))
+        .args(["--quiet", "synth", "--out"])
+        .arg(out)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn default_options_write_the_same_bytes_as_before_distractors_existed() {
+    // The digest of this command's output as written before lamps, movers, --enter-leave and
+    // --hot-rate existed: all off by default (or at the old fixed rates), they change no byte.
+    const BEFORE: u64 = 0x6545_1f6d_d616_efeb;
+    let dir = tempfile::tempdir().unwrap();
+    let base = ["--sequences", "2", "--duration", "0.3", "--seed", "11"];
+    for (name, extra) in [("plain", &[][..]), ("explicit", &["--lamps", "0", "--movers", "0-0", "--hot-rate", "100-1000"][..])] {
+        let out = dir.path().join(name);
+        let o = synth_cli(&out, &[&base[..], extra].concat());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let f = files(&out);
+        assert_eq!(f.len(), 2 * 5 + 2, "{name}: {:?}", f.iter().map(|x| &x.0).collect::<Vec<_>>());
+        assert_eq!(digest(&f), BEFORE, "{name}: the default output changed");
+    }
+}
+
+fn with_distractors(seed: u64) -> DatasetConfig {
+    DatasetConfig {
+        sequences: 2,
+        seed,
+        drones: (1, 2),
+        lamps: (1, 3),
+        movers: (1, 2),
+        scene: SceneConfig {
+            geometry: rotorcast::events::Geometry { width: 640, height: 360 },
+            duration_s: 0.4,
+            enter_leave: true,
+            ..SceneConfig::default()
+        },
+        test_fraction: 0.5,
+    }
+}
+
+#[test]
+fn distractor_truth_matches_the_scene_and_the_files_are_a_function_of_the_seed() {
+    let run = |cfg: &DatasetConfig, threads: usize| {
+        let dir = tempfile::tempdir().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| write_dataset(dir.path(), cfg).unwrap());
+        (files(dir.path()), dir)
+    };
+    let cfg = with_distractors(3);
+    let (a, dir) = run(&cfg, 1);
+    let (b, _) = run(&cfg, 2);
+    assert_eq!(a.len(), 2 * 6 + 2);
+    assert!(a == b, "same seed, different files");
+    let plain = DatasetConfig { lamps: (0, 0), movers: (0, 0), ..with_distractors(3) };
+    let (c, _) = run(&plain, 2);
+    let raw = |f: &[(String, Vec<u8>)]| f.iter().find(|(n, _)| n.ends_with("events.raw")).unwrap().1.clone();
+    assert_ne!(raw(&a), raw(&c), "the distractors add events");
+    for id in 0..2u32 {
+        let scene = cfg.scene(id);
+        let g = scene.config.geometry;
+        assert!(!scene.lamps.is_empty() && !scene.movers.is_empty());
+        let seq = dir.path().join(id.to_string());
+        let rows = truth::read_distractors(&seq.join("distractors.csv")).unwrap();
+        let lamps: Vec<_> = rows.iter().filter(|r| r.kind == "lamp").collect();
+        assert_eq!(lamps.len(), scene.lamps.len());
+        for (row, lamp) in lamps.iter().zip(&scene.lamps) {
+            assert_eq!((row.id, row.k, row.time_s), (lamp.id, None, None));
+            assert_eq!(row.frequency_hz, Some(lamp.flicker_hz()));
+            assert!(lamp.flicker_hz() == 100.0 || lamp.flicker_hz() == 120.0);
+            assert_eq!(Some(row.bbox), lamp.bbox(g));
+            // Clear of every drone's box at every frame (this scene leaves room for that).
+            let ann = annotations::read(&seq.join("coordinates.txt"), ParseOptions::default()).unwrap();
+            for f in ann.tracks.iter().flat_map(|t| &t.frames) {
+                let (p, q) = (row.bbox, f.bbox);
+                assert!(p.x2 <= q.x1 || q.x2 <= p.x1 || p.y2 <= q.y1 || q.y2 <= p.y1, "lamp {p:?} meets drone box {q:?} at k {}", f.k);
+            }
+        }
+        let mut movers = 0;
+        for row in rows.iter().filter(|r| r.kind != "lamp") {
+            let m = scene.movers.iter().find(|m| m.id == row.id).expect("a mover of the scene");
+            assert_eq!(row.kind, m.kind());
+            let k = row.k.expect("movers have a row per frame");
+            assert!((row.time_s.unwrap() - k as f64 * 0.033333).abs() < 1e-6);
+            assert_eq!(Some(row.bbox), m.bbox((k * 33_333) as f64 * 1e-6, g), "mover {} k {k}", m.id);
+            movers += 1;
+        }
+        let in_view: usize = scene.movers.iter().map(|m| (0..scene.frames()).filter(|&k| m.bbox((k * 33_333) as f64 * 1e-6, g).is_some()).count()).sum();
+        assert_eq!(movers, in_view);
+        let json = std::fs::read_to_string(seq.join("scene.json")).unwrap();
+        assert!(json.contains("\"lamps\"") && json.contains("\"movers\"") && json.contains("\"enter_leave\": true"));
+    }
+}
+
+#[test]
+fn drones_entering_and_leaving_are_annotated_only_in_view_with_clipped_boxes() {
+    let cfg = DatasetConfig {
+        sequences: 6,
+        drones: (1, 3),
+        scene: SceneConfig {
+            geometry: rotorcast::events::Geometry { width: 640, height: 360 },
+            duration_s: 5.0,
+            enter_leave: true,
+            ..SceneConfig::default()
+        },
+        ..DatasetConfig::default()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (mut clipped, mut out_of_view) = (0, 0);
+    for id in 0..cfg.sequences as u32 {
+        let scene = cfg.scene(id);
+        let (w, h) = (scene.config.geometry.width as f64, scene.config.geometry.height as f64);
+        let seq = dir.path().join(id.to_string());
+        std::fs::create_dir_all(&seq).unwrap();
+        let boxes = rotorcast::synth::dataset::write_truth(&seq, &scene).unwrap();
+        let ann = annotations::read(&seq.join("coordinates.txt"), ParseOptions::default()).unwrap();
+        assert_eq!(ann.tracks.iter().map(|t| t.frames.len()).sum::<usize>(), boxes);
+        let rpm = truth::read_rpm(&seq.join("truth_rpm.csv")).unwrap();
+        let centres = truth::read_track(&seq.join("truth_track.csv")).unwrap();
+        let mut annotated = std::collections::BTreeSet::new();
+        for t in &ann.tracks {
+            let i = t.id as usize - 1;
+            let drone = &scene.drones[i];
+            for f in &t.frames {
+                let b = f.bbox;
+                assert!(b.x1 >= 0.0 && b.y1 >= 0.0 && b.x2 <= w && b.y2 <= h && b.x2 > b.x1 && b.y2 > b.y1, "{b:?}");
+                assert_eq!(Some(b), scene.truth_at(f.k)[i].bbox);
+                let (x1, y1, x2, y2) = drone.extent(&drone.pose((f.k * 33_333) as f64 * 1e-6));
+                if x1 < 0.0 || y1 < 0.0 || x2 > w || y2 > h {
+                    // Partly out of view: clipped at the sensor's edge, as FRED's x2 at 1280.
+                    assert!(b.x1 == 0.0 || b.y1 == 0.0 || b.x2 == w || b.y2 == h, "{b:?}");
+                    clipped += 1;
+                }
+                annotated.insert((t.id, f.k));
+            }
+        }
+        // Every frame a drone is in view is annotated, and only those have truth rows.
+        for k in 0..scene.frames() {
+            for t in scene.truth_at(k) {
+                assert_eq!(t.bbox.is_some(), annotated.contains(&(t.track_id, k)), "track {} k {k}", t.track_id);
+                out_of_view += t.bbox.is_none() as usize;
+            }
+        }
+        assert!(rpm.keys().copied().eq(annotated.iter().copied()) && centres.keys().copied().eq(annotated.iter().copied()));
+        // The first drone always starts or ends out of view.
+        let first = &ann.tracks.iter().find(|t| t.id == 1).expect("drone 1 is in view at some frame").frames;
+        assert!(first[0].k > 0 || first[first.len() - 1].k < scene.frames() - 1, "sequence {id}: drone 1 never leaves the view");
+    }
+    assert!(clipped > 20 && out_of_view > 50, "{clipped} clipped boxes, {out_of_view} drone-frames out of view");
+}
+
+#[test]
+fn cli_distractor_options_and_their_usage_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ds");
+    let args = ["--sequences", "1", "--duration", "0.3", "--geometry", "320x240", "--lamps", "2", "--movers", "1", "--hot-pixels", "5"];
+    let o = synth_cli(&out, &[&args[..], &["--hot-rate", "5000", "--enter-leave", "--seed", "3"]].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = truth::read_distractors(&out.join("0/distractors.csv")).unwrap();
+    assert_eq!(rows.iter().filter(|r| r.kind == "lamp").count(), 2);
+    assert!(rows.iter().any(|r| r.kind == "bird" || r.kind == "branch"));
+    let scene: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("0/scene.json")).unwrap()).unwrap();
+    let hot = scene["hot_pixels"].as_array().unwrap();
+    assert_eq!(hot.len(), 5);
+    assert!(hot.iter().all(|h| h[2].as_f64() == Some(5000.0)), "{hot:?}");
+    for (bad, flag) in [
+        (&["--lamps", "21"][..], "--lamps"),
+        (&["--lamps", "3-1"], "--lamps"),
+        (&["--movers", "many"], "--movers"),
+        (&["--hot-rate", "900-100"], "--hot-rate"),
+        (&["--hot-rate=-5"], "--hot-rate"),
+        (&["--enter-leave", "--steady"], "--enter-leave"),
+    ] {
+        let o = synth_cli(&dir.path().join(format!("bad{}", bad.join(""))), bad);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}: {err}");
+        assert!(err.contains(flag), "{bad:?}: {err}");
+    }
+}

@@ -263,3 +263,176 @@ fn rpm_rises_before_the_acceleration_it_produces() {
         assert!(lo >= 4000.0 && hi <= 12000.0 && hi - lo > 1000.0, "seed {seed}: RPM {lo}..{hi}");
     }
 }
+
+/// A scene of lamps only (no drone, no noise; the usual jitter, drops and refractory period).
+fn lamps_only(duration_s: f64) -> Scene {
+    let cfg = SceneConfig {
+        geometry: Geometry { width: 200, height: 150 },
+        duration_s,
+        drones: 0,
+        lamps: 2,
+        sensor: SensorConfig { noise_rate: 0.0, hot_pixels: 0, ..SensorConfig::default() },
+        ..SceneConfig::default()
+    };
+    let mut scene = Scene::new(cfg, 17);
+    // Both mains frequencies, a large and a small disc.
+    for (l, (cx, cy, r, mains)) in scene.lamps.iter_mut().zip([(60.0, 70.0, 22.0, 50.0), (155.0, 60.0, 9.0, 60.0)]) {
+        (l.cx, l.cy, l.radius, l.mains_hz) = (cx, cy, r, mains);
+    }
+    scene
+}
+
+/// Circular mean of `angles` (rad).
+fn circular_mean(angles: impl Iterator<Item = f64>) -> f64 {
+    let (s, c) = angles.fold((0.0, 0.0), |(s, c), a| (s + a.sin(), c + a.cos()));
+    s.atan2(c)
+}
+
+#[test]
+fn lamps_flicker_at_twice_the_mains_with_every_pixel_in_phase() {
+    let scene = lamps_only(0.3);
+    let (ev, origin) = scene.labelled_events(0, scene.duration_us());
+    let g = scene.config.geometry;
+    for (li, lamp) in scene.lamps.iter().enumerate() {
+        let period_us = 1e6 / lamp.flicker_hz();
+        let mine: Vec<usize> = (0..ev.len()).filter(|&j| origin[j] == Origin::Lamp(li)).collect();
+        assert!(mine.len() > 5000, "lamp {li}: {} events", mine.len());
+        let b = lamp.bbox(g).unwrap();
+        for &j in &mine {
+            let (x, y) = (ev.x[j] as f64, ev.y[j] as f64);
+            assert!(x >= b.x1 && x < b.x2 && y >= b.y1 && y < b.y2, "lamp {li}: event at ({x},{y}) outside {b:?}");
+            assert!(lamp.coverage(ev.x[j] as u32, ev.y[j] as u32) > 0.0);
+        }
+        // The lamp's event count per 0.25 ms repeats with the flicker period: the best lag of
+        // its autocorrelation over 2–30 ms.
+        let bins = (scene.duration_us() / 250) as usize;
+        let mut count = vec![0.0f64; bins];
+        for &j in &mine {
+            count[(ev.t[j] / 250) as usize] += 1.0;
+        }
+        let mean = count.iter().sum::<f64>() / bins as f64;
+        let ac = |lag: usize| (0..bins - lag).map(|i| (count[i] - mean) * (count[i + lag] - mean)).sum::<f64>();
+        let best = (8..120).max_by(|&a, &b| ac(a).total_cmp(&ac(b))).unwrap() as f64 * 250.0;
+        assert!((best / period_us - 1.0).abs() < 0.05, "lamp {li}: count period {best} µs, want {period_us:.0}");
+        // Per pixel, the intervals between the first ONs of successive rises (ON events that
+        // follow an OFF) peak at the flicker period too, in 100 µs bins: a lamp looks like a
+        // 100 or 120 Hz blade passage.
+        let mut hist = vec![0u32; 300];
+        // Per pixel: the last rise's first ON, and whether the last event was an OFF.
+        let mut state: std::collections::HashMap<(u16, u16), (Option<i64>, bool)> = Default::default();
+        for &j in &mine {
+            let s = state.entry((ev.x[j], ev.y[j])).or_insert((None, false));
+            if ev.p[j] == 0 {
+                s.1 = true;
+            } else if s.1 {
+                if let Some(t) = s.0 {
+                    let bin = ((ev.t[j] - t) / 100) as usize;
+                    if bin < hist.len() {
+                        hist[bin] += 1;
+                    }
+                }
+                *s = (Some(ev.t[j]), false);
+            }
+        }
+        let peak = (0..hist.len()).max_by_key(|&i| (hist[i], std::cmp::Reverse(i))).unwrap();
+        let t_peak = (peak as f64 + 0.5) * 100.0;
+        assert!((t_peak / period_us - 1.0).abs() < 0.05, "lamp {li}: interval peak {t_peak} µs, want {period_us:.0}");
+        // ON while the brightness rises (θ mod π in [0, π/2)), OFF while it falls.
+        let rising = |j: usize| lamp.theta(ev.t[j] as f64 * 1e-6).rem_euclid(std::f64::consts::PI) < std::f64::consts::FRAC_PI_2;
+        let (on, on_rising) = mine.iter().filter(|&&j| ev.p[j] == 1).fold((0, 0), |(n, r), &j| (n + 1, r + rising(j) as usize));
+        let (off, off_rising) = mine.iter().filter(|&&j| ev.p[j] == 0).fold((0, 0), |(n, r), &j| (n + 1, r + rising(j) as usize));
+        assert!(on_rising as f64 > 0.97 * on as f64 && (off_rising as f64) < 0.03 * off as f64, "lamp {li}: {on_rising}/{on} ON, {off_rising}/{off} OFF rising");
+        // In phase over the whole disc: the mean event time within the period (circular
+        // mean) at the centre, at the last fully covered ring and at the anti-aliased rim.
+        let dist = |j: usize| (ev.x[j] as f64 + 0.5 - lamp.cx).hypot(ev.y[j] as f64 + 0.5 - lamp.cy);
+        let r = lamp.radius;
+        let groups: [(&str, f64, f64); 3] = [("centre", 0.0, r / 3.0), ("edge", r - 2.5, r - 0.5), ("rim", r - 0.5, r + 0.5)];
+        let mut means = Vec::new();
+        for (name, lo, hi) in groups {
+            let sel: Vec<usize> = mine.iter().copied().filter(|&j| (lo..hi).contains(&dist(j))).collect();
+            assert!(sel.len() > 200, "lamp {li} {name}: {} events", sel.len());
+            let m = circular_mean(sel.iter().map(|&j| 2.0 * lamp.theta(ev.t[j] as f64 * 1e-6)));
+            means.push((name, m / std::f64::consts::TAU * period_us));
+        }
+        for &(name, m) in &means {
+            // Just after the dimmest instant (θ ≡ 0 mod π): ON and OFF fire at mirrored levels
+            // around it, except that a rise ends with an ON at the pixel's highest level and a
+            // fall with an OFF at its lowest, which tips the mean to the rising side.
+            assert!(m > 0.0 && m < period_us / 4.0, "lamp {li} {name}: mean {m:.0} µs from the trough");
+            assert!((m - means[0].1).abs() < 500.0, "lamp {li}: {name} {m:.0} µs vs centre {:.0} µs", means[0].1);
+        }
+    }
+}
+
+#[test]
+fn movers_fire_along_their_path_inside_their_truth_boxes_with_no_periodic_signal() {
+    use rotorcast::synth::MoverMotion;
+    let cfg = SceneConfig {
+        geometry: Geometry { width: 320, height: 240 },
+        duration_s: 1.0,
+        drones: 0,
+        movers: 2,
+        sensor: SensorConfig { noise_rate: 0.0, hot_pixels: 0, ..SensorConfig::default() },
+        ..SceneConfig::default()
+    };
+    let mut scene = Scene::new(cfg, 23);
+    // A bird gliding right and a little down, and a branch swinging in from the left edge.
+    scene.movers[0].motion = MoverMotion::Glide { mid: (160.0, 120.0), velocity: (150.0, 40.0), t_mid: 0.5, half_length: 8.0 };
+    scene.movers[1].motion = MoverMotion::Swing { pivot: (-3.0, 200.0), length: 150.0, angle: -0.3, swing: 0.15, hz: 0.8, phase: 0.0 };
+    for m in &mut scene.movers {
+        m.radius = 3.0;
+    }
+    let g = scene.config.geometry;
+    let (ev, origin) = scene.labelled_events(0, scene.duration_us());
+    for (mi, m) in scene.movers.iter().enumerate() {
+        let mine: Vec<usize> = (0..ev.len()).filter(|&j| origin[j] == Origin::Mover(mi)).collect();
+        assert!(mine.len() > 1000, "mover {mi}: {} events", mine.len());
+        // Events within 1 ms of a frame lie in that frame's box.
+        let (mut near, mut inside) = (0, 0);
+        for &j in &mine {
+            let k = (ev.t[j] + FRAME_PERIOD_US / 2) / FRAME_PERIOD_US;
+            if (ev.t[j] - k * FRAME_PERIOD_US).abs() > 1000 {
+                continue;
+            }
+            near += 1;
+            let b = m.bbox((k * FRAME_PERIOD_US) as f64 * 1e-6, g).expect("in view");
+            let (x, y) = (ev.x[j] as f64, ev.y[j] as f64);
+            inside += (x >= b.x1 && x < b.x2 && y >= b.y1 && y < b.y2) as usize;
+        }
+        assert!(near > 100 && inside as f64 >= 0.98 * near as f64, "mover {mi}: {inside} of {near} events in their box");
+        // Events follow the motion: the event centroid moves with the mover's.
+        let centroid = |t0: i64, t1: i64| {
+            let sel: Vec<usize> = mine.iter().copied().filter(|&j| ev.t[j] >= t0 && ev.t[j] < t1).collect();
+            let n = sel.len() as f64;
+            (sel.iter().map(|&j| ev.x[j] as f64).sum::<f64>() / n, sel.iter().map(|&j| ev.y[j] as f64).sum::<f64>() / n)
+        };
+        let (a, b) = (centroid(100_000, 150_000), centroid(850_000, 900_000));
+        let (sa, sb) = (m.segment(0.125), m.segment(0.875));
+        let want = ((sb[0] + sb[2] - sa[0] - sa[2]) / 2.0, (sb[1] + sb[3] - sa[1] - sa[3]) / 2.0);
+        if mi == 0 {
+            assert!(((b.0 - a.0) - want.0).abs() < 5.0 && ((b.1 - a.1) - want.1).abs() < 5.0, "bird moved {a:?} → {b:?}, want {want:?}");
+        }
+        // No pixel fires like a rotor: a few events per edge passage, never hundreds.
+        let mut per_pixel: std::collections::HashMap<(u16, u16), u32> = Default::default();
+        for &j in &mine {
+            *per_pixel.entry((ev.x[j], ev.y[j])).or_default() += 1;
+        }
+        let most = per_pixel.values().copied().max().unwrap();
+        assert!(most <= 16, "mover {mi}: a pixel fired {most} times in 1 s");
+        assert!(per_pixel.len() > 500, "mover {mi}: {} pixels fired", per_pixel.len());
+    }
+}
+
+#[test]
+fn hot_pixels_fire_at_the_configured_dense_rate() {
+    let mut cfg = only_sensor(0.0, 10, 0.0);
+    cfg.duration_s = 0.2;
+    cfg.sensor.hot_rate = (20_000.0, 20_000.0);
+    let scene = Scene::new(cfg, 2);
+    assert!(scene.hot_pixels.iter().all(|h| h.2 == 20_000.0));
+    let n = scene.events(0, scene.duration_us()).len() as f64;
+    // 10 × 20 000 /s × 0.2 s, less what the 5 µs refractory period takes at 20 kHz: a dead
+    // time τ keeps 1/(1 + λτ) of a Poisson stream.
+    let want = 40_000.0 / (1.0 + 20_000.0 * 5e-6);
+    assert!((n / want - 1.0).abs() < 0.03, "{n} hot-pixel events, want ≈ {want:.0}");
+}
