@@ -1,4 +1,4 @@
-//! Issue 12 through the real binary: bounded options (exit 2 naming the option), damaged data
+//! Hardening through the real binary: bounded options (exit 2 naming the option), damaged data
 //! reported with one `rotorcast: warning:` line (an error with `--strict`), honest `refined` help, and
 //! `synth` bounded by what a camera produces, leaving no partial folder.
 

@@ -111,7 +111,7 @@ fn input(s: u32) -> SequenceInput {
 
 #[test]
 fn tuning_never_raises_any_tuned_methods_objective() {
-    // Issue 13: imm's objective rose 39.2721 → 39.2806 because the kalman stage moved the noise
+    // imm's objective once rose 39.2721 → 39.2806 because the kalman stage moved the noise
     // the IMM shared. The IMMs now own a pinned copy.
     let inputs = [input(0), input(132)];
     let start = TrackConfig::default();

@@ -412,7 +412,7 @@ fn a_closed_stdout_ends_quietly_and_a_header_only_rpm_csv_leaves_rpm_methods_una
     assert!(err.contains("1/rpm.csv has no RPM rows (header only)") && err.contains("[2/2] sequence 1"), "{err}");
 }
 
-/// Issue 12 (review): `tune` estimated RPM without the checks `eval` runs on what it read, so a
+/// `tune` once estimated RPM without the checks `eval` runs on what it read, so a
 /// damaged event file was used silently. Both now print the same `warning:` lines.
 #[test]
 fn tune_warns_about_damaged_events_as_eval_does() {

@@ -51,7 +51,7 @@ impl EventSource for TriggerFlood {
     }
 }
 
-/// Issue 12: the RPM loop drained no triggers, so a file of triggers grew without bound.
+/// The RPM loop once drained no triggers, so a file of triggers grew without bound.
 #[test]
 fn rpm_drains_triggers_every_batch() {
     let mut src = TriggerFlood { batches: 300, t: 0, pending: vec![], max_pending: 0 };
@@ -62,7 +62,7 @@ fn rpm_drains_triggers_every_batch() {
     assert_eq!(src.max_pending, 1000);
 }
 
-/// Issue 12: every track buffer took one candidate slot (16 bytes, touched) per event of the
+/// Every track buffer once took one candidate slot (16 bytes, touched) per event of the
 /// source's batch: 100 tracks × 128 k events ≈ 200 MB. Now a fixed step per track.
 #[test]
 fn track_buffers_do_not_grow_with_the_source_batch() {
@@ -112,7 +112,7 @@ fn huge_box_batches() -> Vec<JobBatch> {
     std::iter::from_fn(|| b.take_batch(true)).collect()
 }
 
-/// Issue 12: map offsets (u32) of a batch wrapped past 2³² cells; batches now split first.
+/// Map offsets (u32) of a batch once wrapped past 2³² cells; batches now split first.
 #[test]
 fn job_batches_split_before_u32_map_offsets_wrap() {
     let mut jobs_seen = 0;
@@ -129,7 +129,7 @@ fn job_batches_split_before_u32_map_offsets_wrap() {
     assert_eq!(jobs_seen, 4);
 }
 
-/// Issue 12: a box of more than 2³¹ pixels made `(ly·width+lx) << 1` wrap (and asked for a
+/// A box of more than 2³¹ pixels once made `(ly·width+lx) << 1` wrap (and asked for a
 /// 17 GB map); the plan is refused with a usage error naming the track and frame.
 #[test]
 fn a_box_too_large_to_index_is_refused() {
@@ -143,7 +143,7 @@ fn a_box_too_large_to_index_is_refused() {
     assert!(err.to_string().contains("track 7 frame 3"), "{err}");
 }
 
-/// Issue 12: the parameter structs live in `rpm::config` (the old paths still name them).
+/// The parameter structs live in `rpm::config` (the old paths still name them).
 #[test]
 fn parameter_structs_live_in_config() {
     let cfg = RpmConfig::default();

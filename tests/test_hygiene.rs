@@ -1,4 +1,4 @@
-//! The test suite itself (issue 12): no test may pass without checking anything. A test that
+//! The test suite itself: no test may pass without checking anything. A test that
 //! needs `../shared/fixtures` is ignored, visibly, where they are absent, and runs (failing if
 //! they are missing) where they are present or `CI` is set.
 

@@ -1,4 +1,4 @@
-//! Issue 12 / 13 forecasting items: relative NIS adaptation, causal RPM normalisation by
+//! Forecasting model details: relative NIS adaptation, causal RPM normalisation by
 //! default, one quantile rule, forecast damping, longer-baseline velocity, the coordinated-turn
 //! and RPM-informed IMMs.
 

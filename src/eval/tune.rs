@@ -343,7 +343,7 @@ pub fn run(inputs: &[SequenceInput], start: TrackConfig, settings: &Settings, mu
     let mut on_bound = Vec::new();
     let mut cfg = start;
     // The IMMs keep their own copy of Q and R: pinned to the starting noise here, the `kalman`
-    // stage's changes to the shared noise cannot raise their objectives (issue 13: imm's rose
+    // stage's changes to the shared noise cannot raise their objectives (imm's once rose
     // 39.2721 → 39.2806 when it shared them), and their own stages tune the copy.
     if stages.contains(&Method::Imm) {
         cfg.imm.noise.get_or_insert(start.noise);

@@ -1,4 +1,4 @@
-//! Signs of damaged data (issue 12), found the way OpenEB's stream validators find them, from
+//! Signs of damaged data, found the way OpenEB's stream validators find them, from
 //! what a decoder hands out rather than inside it: the decoded times, and the decoders' own
 //! counters of ignored words and out-of-sensor events.
 //!

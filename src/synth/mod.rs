@@ -1,4 +1,4 @@
-//! Synthetic FRED-like scenes with ground truth (issue 3).
+//! Synthetic FRED-like scenes with ground truth.
 //!
 //! [`scene`] draws drones (class, body, rotors, flight path, RPM profiles) from a
 //! [`SceneConfig`] and a seed; [`render`] turns a scene into time-ordered events, streaming, slice

@@ -53,7 +53,7 @@ impl Default for RpmNorm {
     /// --duration 30`) with the default noise fixed (BENCHMARKS.md).
     fn default() -> Self {
         Self {
-            // Causal: a forecast at frame k sees only RPM up to k (issue 12). `track` stays an
+            // Causal: a forecast at frame k sees only RPM up to k. `track` stays an
             // explicit, offline option.
             range: RangeMode::Causal,
             smoothing: 0.2,
