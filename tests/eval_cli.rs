@@ -205,3 +205,48 @@ fn methods_that_ran_nowhere_leave_the_headline_table_its_rows() {
     }
     assert!(!text.contains("the 0 of 2 sequences"), "{text}");
 }
+
+#[test]
+fn eval_boxes_forecasts_from_other_boxes_and_scores_against_the_annotations() {
+    // Sequence 60's two drones (float ids 1.0, 2.0) written as 5-field lines with ids 11, 12:
+    // the same boxes, so the same figures as the annotations' own.
+    let tmp = tempfile::tempdir().unwrap();
+    layout(tmp.path(), &[60]);
+    let d = tmp.path().join("60");
+    let ann = read(&d.join("coordinates.txt"), ParseOptions::default()).unwrap();
+    let mut text = String::new();
+    for t in &ann.tracks {
+        for f in &t.frames {
+            text.push_str(&format!("{:.6}: {}, {}, {}, {}, {}\n", f.k as f64 * 0.033333, f.bbox.x1, f.bbox.y1, f.bbox.x2, f.bbox.y2, t.id + 10));
+        }
+    }
+    std::fs::write(d.join("detections.txt"), text).unwrap();
+    let run = |extra: &[&str], json: &str| {
+        let out = bin().args(["--quiet", "eval", "--methods", "linear,kalman,imm-ct", "--json", json, "--sequence"]).arg(&d).args(extra).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(json).unwrap()).unwrap();
+        v
+    };
+    let a = run(&[], tmp.path().join("a.json").to_str().unwrap());
+    let b = run(&["--boxes", "detections.txt"], tmp.path().join("b.json").to_str().unwrap());
+    for m in ["linear", "kalman", "imm-ct"] {
+        for h in ["0.4", "0.8"] {
+            assert_eq!(a["methods"][m][h]["ade"], b["methods"][m][h]["ade"], "{m} {h}");
+            assert_eq!(a["methods"][m][h]["fde"], b["methods"][m][h]["fde"], "{m} {h}");
+        }
+    }
+    assert!(a["methods"]["linear"]["0.4"]["ade"].as_f64().unwrap() > 1.0);
+    // Boxes 40 px off every drone overlap none: no window is scored.
+    let shifted: String = std::fs::read_to_string(d.join("detections.txt")).unwrap().lines().map(|l| {
+        let (t, rest) = l.split_once(": ").unwrap();
+        let v: Vec<f64> = rest.split(", ").map(|x| x.parse().unwrap()).collect();
+        format!("{t}: {}, {}, {}, {}, {}\n", v[0] + 40.0, v[1] + 40.0, v[2] + 40.0, v[3] + 40.0, v[4])
+    }).collect();
+    std::fs::write(d.join("far.txt"), shifted).unwrap();
+    let c = run(&["--boxes", "far.txt"], tmp.path().join("c.json").to_str().unwrap());
+    assert_eq!(c["methods"]["linear"]["0.4"]["windows"], 0, "{}", c["methods"]["linear"]);
+    // A missing file names itself, exit 2.
+    let out = bin().args(["--quiet", "eval", "--boxes", "absent.txt", "--sequence"]).arg(&d).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("absent.txt"), "{}", String::from_utf8_lossy(&out.stderr));
+}

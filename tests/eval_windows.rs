@@ -121,3 +121,46 @@ fn quartiles_interpolate_between_order_statistics() {
     assert_eq!((q.q1, q.median, q.q3), (1.25, 1.5, 1.75));
     assert!(Quartiles::of(&[]).is_none());
 }
+
+/// Other boxes (e.g. detections) scored against the annotations: windows follow the boxes'
+/// tracks, errors the annotated drone each box overlaps at the forecast's frame.
+#[test]
+fn forecasts_from_other_boxes_are_scored_against_the_matched_annotated_track() {
+    use rotorcast::eval::score::truth_future;
+    let truth = parse(&crafted(), Path::new("crafted.txt"), ParseOptions::default()).unwrap();
+    let methods = [Method::Linear, Method::Kalman, Method::ImmCt];
+    let cfg = TrackConfig::default();
+    let plain = score_sequence(&SequenceInput { id: "c".into(), annotations: truth.clone(), ..Default::default() }, &methods, &cfg).unwrap();
+    // The same boxes under other ids: the same windows and errors, under the boxes' ids.
+    let relabelled = crafted().replace(", 1\n", ", 7\n").replace(", 2\n", ", 9\n");
+    let boxes = parse(&relabelled, Path::new("boxes.txt"), ParseOptions::default()).unwrap();
+    let r = score_sequence(&SequenceInput { id: "c".into(), annotations: boxes, truth: Some(truth.clone()), ..Default::default() }, &methods, &cfg).unwrap();
+    for m in methods {
+        for hi in 0..2 {
+            let (a, b) = (plain.scores(m, hi).unwrap(), r.scores(m, hi).unwrap());
+            assert_eq!(a.windows.len(), b.windows.len(), "{m:?}");
+            for (x, y) in a.windows.iter().zip(&b.windows) {
+                assert_eq!((x.k, x.ade, x.fde), (y.k, y.ade, y.fde));
+                assert_eq!(y.track, if x.track == 1 { 7 } else { 9 });
+            }
+        }
+    }
+    // Boxes 6 px to the right of track 1's (4 px wide, 10 high: IoU 0) match nothing: no window.
+    let far = crafted().lines().map(|l| {
+        let (t, rest) = l.split_once(": ").unwrap();
+        let v: Vec<f64> = rest.split(", ").take(4).map(|x| x.parse().unwrap()).collect();
+        format!("{t}: {}, {}, {}, {}, 3\n", v[0] + 6.0, v[1], v[2] + 6.0, v[3])
+    }).collect::<String>();
+    let far = parse(&far, Path::new("far.txt"), ParseOptions::default()).unwrap();
+    let r = score_sequence(&SequenceInput { id: "c".into(), annotations: far.clone(), truth: Some(truth.clone()), ..Default::default() }, &[Method::Linear], &cfg).unwrap();
+    assert_eq!(r.scores(Method::Linear, 0).unwrap().windows.len(), 0);
+    // 1 px to the right (IoU 3/5 = 0.6 ≥ 0.5): matched, and the future is the annotated one.
+    let b = far.tracks[0].frames[10].bbox;
+    let near = rotorcast::fred::annotations::BBox { x1: b.x1 - 5.0, x2: b.x2 - 5.0, ..b };
+    assert!((near.iou(&truth.tracks[0].frames[10].bbox) - 0.6).abs() < 1e-12);
+    let f = truth_future(&truth, 10, &near, 3).unwrap();
+    assert_eq!(f, vec![[13.0, 15.0], [14.0, 15.0], [15.0, 15.0]]);
+    // A future frame the annotated track misses (the gap after frame 30): no window.
+    let at28 = truth.tracks[0].frames[28].bbox;
+    assert!(truth_future(&truth, 28, &at28, 2).is_some() && truth_future(&truth, 28, &at28, 3).is_none());
+}

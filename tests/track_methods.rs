@@ -31,7 +31,7 @@ fn with_rpm(ann: rotorcast::fred::annotations::Annotations) -> SequenceInput {
             rotors.insert((t.id, f.k), vec![v, v * 1.2, v * 0.9, v]);
         }
     }
-    SequenceInput { id: "cv".into(), annotations: ann, true_rpm: Some(rpm.clone()), rpm: Some(rpm), rotor_rpm: Some(rotors) }
+    SequenceInput { id: "cv".into(), annotations: ann, true_rpm: Some(rpm.clone()), rpm: Some(rpm), rotor_rpm: Some(rotors), truth: None }
 }
 
 #[test]

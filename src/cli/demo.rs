@@ -74,6 +74,7 @@ pub fn run(args: DemoArgs, g: &GlobalOpts) -> Result<()> {
         methods: "all".into(),
         annotations: "coordinates.txt".into(),
         rpm_csv: None,
+        boxes: None,
         config: None,
         outputs: crate::eval::assemble::Outputs {
             json: keep.then(|| root.join("eval.json")),

@@ -46,6 +46,12 @@ pub struct EvalArgs {
     /// estimating from the events.
     #[arg(long, requires = "sequence")]
     pub rpm_csv: Option<PathBuf>,
+    /// Forecast from the tracks of `<sequence>/NAME` (e.g. `detections.txt` from `rotorcast
+    /// detect`) instead of the annotations, and score each forecast against the annotated
+    /// drone its box overlaps at the forecast's frame (IoU ≥ 0.5). RPM comes from the events on
+    /// these boxes (a sequence's rpm.csv belongs to the annotated boxes and is not read).
+    #[arg(long, value_name = "NAME")]
+    pub boxes: Option<String>,
     /// Filter and normalisation parameters (JSON written by `rotorcast tune`).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -351,7 +357,7 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     }
     // The RPM stages open once (announcing CPU or GPU), and only when a method needs RPM.
     let rpm_stages = if methods.iter().any(|m| m.needs_rpm()) { super::backend::open_stages(g)? } else { super::backend::Stages::Cpu(crate::rpm::CpuStages) };
-    let plan = Plan { methods: &methods, config: &cfg, which, rpm_override: args.rpm_csv.as_deref(), open: args.file.open_options(), stages: &rpm_stages };
+    let plan = Plan { methods: &methods, config: &cfg, which, rpm_override: args.rpm_csv.as_deref(), boxes: args.boxes.as_deref(), open: args.file.open_options(), stages: &rpm_stages };
     let bar = RunProgress::new(mine.len() as u64, "eval", g.quiet);
     let warn = |n: pipeline::Notice| match n {
         pipeline::Notice::Warning(w) => bar.warn(&w),
@@ -365,7 +371,10 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
         let (id, dir) = &sel.seqs[i];
         bar.start(id, event_bytes(dir));
         if let (true, Some(st)) = (args.resume, &store) {
-            let key = dataset::find_files(dir, which).and_then(|f| pipeline::input_files(&f, plan.rpm_override)).map(|inputs| pipeline::key(&plan, &inputs));
+            let key = dataset::find_files(dir, which)
+                .and_then(|f| f.with_boxes(plan.boxes))
+                .and_then(|f| pipeline::input_files(&f, plan.rpm_override))
+                .map(|inputs| pipeline::key(&plan, &inputs));
             if let Some(r) = key.ok().and_then(|k| st.reusable(id, &k)) {
                 bar.finish("reused (--resume: same inputs and configuration)", None);
                 records.push(r);

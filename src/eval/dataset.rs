@@ -78,6 +78,25 @@ pub struct SequenceFiles {
     pub sequence: Sequence,
     pub rpm_csv: Option<PathBuf>,
     pub truth_rpm: Option<PathBuf>,
+    /// Boxes to forecast from instead of the annotations (`eval --boxes NAME`), which then
+    /// only score the forecasts.
+    pub boxes: Option<PathBuf>,
+}
+
+impl SequenceFiles {
+    /// Forecast from `<sequence>/NAME` (e.g. `rotorcast detect`'s `detections.txt`): the file
+    /// must exist; the sequence's `rpm.csv`, which belongs to the annotated boxes, is not used.
+    pub fn with_boxes(mut self, name: Option<&str>) -> Result<Self> {
+        if let Some(name) = name {
+            let path = self.sequence.dir.join(name);
+            if !path.is_file() {
+                return Err(Error::read(&path, std::io::Error::new(std::io::ErrorKind::NotFound, "--boxes: no such file in the sequence folder")));
+            }
+            self.boxes = Some(path);
+            self.rpm_csv = None;
+        }
+        Ok(self)
+    }
 }
 
 /// The annotation file kind for a file name (`coordinates.txt`, `coordinates_rgb.txt`,
@@ -93,19 +112,23 @@ pub fn find_files(dir: &Path, which: AnnotationFile) -> Result<SequenceFiles> {
     let sequence = Sequence::open(dir, which)?;
     let rpm_csv = Some(dir.join("rpm.csv")).filter(|p| p.is_file());
     let truth_rpm = Some(dir.join("truth_rpm.csv")).filter(|p| p.is_file());
-    Ok(SequenceFiles { sequence, rpm_csv, truth_rpm })
+    Ok(SequenceFiles { sequence, rpm_csv, truth_rpm, boxes: None })
 }
 
 /// Load annotations and any precomputed RPM of a sequence folder.
 pub fn load(id: &str, files: &SequenceFiles, rpm_override: Option<&Path>) -> Result<SequenceInput> {
-    let annotations = files.sequence.read_annotations(ParseOptions::default())?;
+    let annotated = files.sequence.read_annotations(ParseOptions::default())?;
+    let (annotations, truth) = match &files.boxes {
+        Some(p) => (crate::fred::annotations::read(p, ParseOptions::default())?, Some(annotated)),
+        None => (annotated, None),
+    };
     let rpm_path = rpm_override.or(files.rpm_csv.as_deref());
     let (rpm, rotor_rpm) = match rpm_path.map(rpm_csv::read_with_rotors).transpose()? {
         Some((r, rot)) => (Some(r), rot),
         None => (None, None),
     };
     let true_rpm = files.truth_rpm.as_deref().map(rpm_csv::read_truth).transpose()?;
-    Ok(SequenceInput { id: id.to_string(), annotations, rpm, rotor_rpm, true_rpm })
+    Ok(SequenceInput { id: id.to_string(), annotations, truth, rpm, rotor_rpm, true_rpm })
 }
 
 /// Estimate RPM (and, with `per_rotor`, per-rotor RPM) from a sequence's event file with the

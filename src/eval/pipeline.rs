@@ -17,6 +17,8 @@ pub struct Plan<'a> {
     pub config: &'a TrackConfig,
     pub which: AnnotationFile,
     pub rpm_override: Option<&'a Path>,
+    /// `--boxes NAME`: forecast from `<sequence>/NAME`, score against the annotations.
+    pub boxes: Option<&'a str>,
     pub open: crate::formats::OpenOptions,
     /// Where the RPM stages run (CPU or GPU; same rows).
     pub stages: &'a dyn crate::rpm::BatchStages,
@@ -65,6 +67,7 @@ pub type Warn<'a> = &'a (dyn Fn(Notice) + Sync);
 pub fn input_files(files: &SequenceFiles, rpm_override: Option<&Path>) -> Result<Vec<InputFile>> {
     let s = &files.sequence;
     let mut paths: Vec<PathBuf> = vec![s.annotations.clone()];
+    paths.extend(files.boxes.clone());
     paths.extend(s.events.clone());
     let index = s.dir.join("Event/events.raw.tmp_index");
     if s.events.is_some() && index.is_file() {
@@ -77,14 +80,19 @@ pub fn input_files(files: &SequenceFiles, rpm_override: Option<&Path>) -> Result
 
 /// The resume key: everything a sequence's scores depend on.
 pub fn key(plan: &Plan, inputs: &[InputFile]) -> Value {
-    json!({
+    let mut key = json!({
         "tool_version": env!("CARGO_PKG_VERSION"),
         "methods": plan.methods.iter().map(|m| m.name()).collect::<Vec<_>>(),
         "config": plan.config,
         "annotations": plan.which.file_name(),
         "open": format!("{:?}", plan.open),
         "inputs": inputs,
-    })
+    });
+    // Only when given, so that the keys of earlier results stay valid.
+    if let Some(b) = plan.boxes {
+        key["boxes"] = json!(b);
+    }
+    key
 }
 
 /// A sequence that failed: the error, the inputs found so far (for the record's provenance)
@@ -106,7 +114,7 @@ pub fn run_sequence(
     stages: &mut Stages,
 ) -> std::result::Result<Record, Box<Failed>> {
     let early = |error| Box::new(Failed { error, info: InputInfo::default(), key: Value::Null });
-    let files = dataset::find_files(dir, plan.which).map_err(early)?;
+    let files = dataset::find_files(dir, plan.which).and_then(|f| f.with_boxes(plan.boxes)).map_err(early)?;
     let inputs = input_files(&files, plan.rpm_override).map_err(early)?;
     let key = key(plan, &inputs);
     let mut info = InputInfo { files: inputs, ..InputInfo::default() };

@@ -12,7 +12,11 @@ use crate::track::{forecast_track, Method, RpmInputs, TrackConfig, Unavailable, 
 #[derive(Clone, Debug, Default)]
 pub struct SequenceInput {
     pub id: String,
+    /// The tracks the methods forecast from (and, without `truth`, are scored against).
     pub annotations: Annotations,
+    /// With other boxes (e.g. `rotorcast detect`'s) as `annotations`: the annotated boxes the
+    /// forecasts are scored against ([`truth_future`]).
+    pub truth: Option<Annotations>,
     pub rpm: Option<RpmSeries>,
     pub rotor_rpm: Option<RotorRpmSeries>,
     pub true_rpm: Option<RpmSeries>,
@@ -86,7 +90,36 @@ impl SequenceResult {
     }
 }
 
-/// Score `methods` on one sequence, on the windows of docs/method.md §4 at both horizons.
+/// The smallest IoU at which a forecast track's box stands for an annotated one.
+pub const MATCH_IOU: f64 = 0.5;
+
+/// The annotated centres at frames `k+1 … k+h` of the annotated track whose box at frame `k`
+/// overlaps `bbox` most (IoU ≥ [`MATCH_IOU`], ties to the lower track id); `None` without such
+/// a track or when it misses one of those frames. Windows on tracks that are not annotated
+/// boxes are scored against the drone they stand for at the frame of the forecast.
+pub fn truth_future(truth: &Annotations, k: i64, bbox: &crate::fred::annotations::BBox, h: usize) -> Option<Vec<[f64; 2]>> {
+    let frame_at = |t: &crate::fred::annotations::Track, k: i64| t.frames.binary_search_by_key(&k, |f| f.k).ok().map(|i| t.frames[i]);
+    let mut best: Option<(&crate::fred::annotations::Track, f64)> = None;
+    for t in &truth.tracks {
+        if let Some(f) = frame_at(t, k) {
+            let iou = f.bbox.iou(bbox);
+            if iou >= MATCH_IOU && best.is_none_or(|(_, b)| iou > b) {
+                best = Some((t, iou));
+            }
+        }
+    }
+    let (t, _) = best?;
+    (1..=h as i64)
+        .map(|s| frame_at(t, k + s).map(|f| {
+            let (x, y) = f.bbox.center();
+            [x, y]
+        }))
+        .collect()
+}
+
+/// Score `methods` on one sequence, on the windows of docs/method.md §4 at both horizons. With
+/// `input.truth`, a window also needs the matched annotated track at all its future frames
+/// ([`truth_future`]), and its errors are against that track's centres.
 pub fn score_sequence(input: &SequenceInput, methods: &[Method], cfg: &TrackConfig) -> Result<SequenceResult> {
     let ann = &input.annotations;
     let inputs = input.inputs();
@@ -111,6 +144,17 @@ pub fn score_sequence(input: &SequenceInput, methods: &[Method], cfg: &TrackConf
                     let scores = &mut per_h[hi];
                     let mut steps = vec![0.0; h];
                     for i in window_range(seg.len(), h) {
+                        let matched;
+                        let future: &[[f64; 2]] = match &input.truth {
+                            None => &c[i + 1..=i + h],
+                            Some(truth) => match truth_future(truth, seg[i].k, &seg[i].bbox, h) {
+                                Some(f) => {
+                                    matched = f;
+                                    &matched
+                                }
+                                None => continue,
+                            },
+                        };
                         let motion = seg_motions[i].ok_or_else(|| {
                             Error::Runtime(format!(
                                 "internal: {} has no forecast at window frame {} of track {}",
@@ -119,7 +163,7 @@ pub fn score_sequence(input: &SequenceInput, methods: &[Method], cfg: &TrackConf
                                 track.id
                             ))
                         })?;
-                        let (ade, fde) = displacement_errors(&motion, &c[i + 1..=i + h], &mut steps);
+                        let (ade, fde) = displacement_errors(&motion, future, &mut steps);
                         for (s, e) in scores.step_error_sum.iter_mut().zip(&steps) {
                             *s += e;
                         }

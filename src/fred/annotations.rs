@@ -46,6 +46,20 @@ impl BBox {
     pub fn center(&self) -> (f64, f64) {
         ((self.x1 + self.x2) / 2.0, (self.y1 + self.y2) / 2.0)
     }
+
+    /// Intersection over union; 0 for boxes that do not overlap or have no area.
+    pub fn iou(&self, o: &BBox) -> f64 {
+        let w = (self.x2.min(o.x2) - self.x1.max(o.x1)).max(0.0);
+        let h = (self.y2.min(o.y2) - self.y1.max(o.y1)).max(0.0);
+        let inter = w * h;
+        let area = |b: &BBox| (b.x2 - b.x1).max(0.0) * (b.y2 - b.y1).max(0.0);
+        let union = area(self) + area(o) - inter;
+        if union > 0.0 {
+            inter / union
+        } else {
+            0.0
+        }
+    }
 }
 
 /// One annotated frame of one track.
