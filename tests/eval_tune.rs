@@ -146,17 +146,22 @@ fn a_parameter_left_on_a_search_bound_is_warned_about_in_the_log_and_the_provena
     let ids = tmp.path().join("ids.txt");
     std::fs::write(&ids, "0/\n132/\n").unwrap();
     let out_cfg = tmp.path().join("tuned.json");
-    let out = Command::new(env!("CARGO_BIN_EXE_rotorcast"))
-        .args(["--quiet", "tune", "--rounds", "2", "--stages", "kalman", "--fred"])
-        .arg(tmp.path())
-        .args(["--split"])
-        .arg(&ids)
-        .arg("--config")
-        .arg(&start)
-        .arg("--out")
-        .arg(&out_cfg)
-        .output()
-        .unwrap();
+    let tune = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_rotorcast"))
+            .args(["--quiet", "tune"])
+            .args(args)
+            .arg("--fred")
+            .arg(tmp.path())
+            .arg("--split")
+            .arg(&ids)
+            .arg("--config")
+            .arg(&start)
+            .arg("--out")
+            .arg(&out_cfg)
+            .output()
+            .unwrap()
+    };
+    let out = tune(&["--rounds", "2", "--stages", "kalman"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("rotorcast: warning: noise.q_p (kalman) ended on the lower bound of its search range [0.00000001, 10000]"), "{err}");
@@ -166,17 +171,7 @@ fn a_parameter_left_on_a_search_bound_is_warned_about_in_the_log_and_the_provena
     assert_eq!(prov["objective"], "relative");
     // A parameter at an end of its domain (no damping) is no search limit: no warning.
     std::fs::write(&start, r#"{"damped": {"decay_per_s": 0.0}}"#).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_rotorcast"))
-        .args(["--quiet", "tune", "--rounds", "1", "--stages", "kalman-damped", "--objective", "worst", "--fred"])
-        .arg(tmp.path())
-        .args(["--split"])
-        .arg(&ids)
-        .arg("--config")
-        .arg(&start)
-        .arg("--out")
-        .arg(&out_cfg)
-        .output()
-        .unwrap();
+    let out = tune(&["--rounds", "1", "--stages", "kalman-damped", "--objective", "worst"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(!String::from_utf8_lossy(&out.stderr).contains("warning"), "{}", String::from_utf8_lossy(&out.stderr));
 }
