@@ -1,0 +1,372 @@
+//! Stage 1, the full-sensor frequency map: per pixel, the blade-passage periods of a sliding
+//! window of frames, with a steadiness count, from events streamed once.
+//!
+//! # Per-event arithmetic (the contract a GPU kernel mirrors bit for bit)
+//!
+//! All quantities are `u32`. An event's time is `t = (t_us as i64) as u32` (the time modulo
+//! 2³²; differences are taken with wrapping subtraction). Per pixel, [`PixelState`] holds `on`
+//! (start of the last ON burst), `hit` (the burst start that ended the last counted period) and
+//! `prev_flags = (prev << 2) | flags` with `prev` the last counted period (0: none) and flags
+//! bit 0 `HAVE_ON`, bit 1 `OFF_SINCE`. Per pixel and window slot, [`Slot`] holds
+//! `counts = (periods << 16) | steady` and `sum` (Σ period, µs). With `f = prev_flags & 3`:
+//!
+//! - **OFF event:** if `f & HAVE_ON != 0`, set `OFF_SINCE`. Nothing else.
+//! - **ON event with `f == HAVE_ON`** (an ON that continues a burst: no OFF since the burst
+//!   began): nothing. Periods run from burst start to burst start, so the 1–3 events of one
+//!   blade edge count once and their spread does not blur the period.
+//! - **Any other ON event** (a burst start): `new_prev = 0`; if `f == HAVE_ON | OFF_SINCE`:
+//!   `d = t − on` (wrapping); if `min_period ≤ d ≤ max_period` (the band): `steady = prev ≠ 0
+//!   && |d − prev| · 1000 ≤ tol_permille · prev`; `periods = min(periods + 1, 65535)`,
+//!   `steady_count = min(steady_count + steady, 65535)`, `sum = min(sum + d, 2³² − 1)` (in the
+//!   current slot); `hit = t`; `new_prev = d`. Then `on = t`, `prev_flags = (new_prev << 2) |
+//!   HAVE_ON`.
+//!
+//! Products stay below 2³²: `d, prev ≤ max_period < 2¹⁶` and `tol_permille ≤ 1000`.
+//! An out-of-band interval (a gap, or an extra burst inside a period) resets `prev`, so the
+//! pair around a break is never called steady.
+//!
+//! # Edge behaviour
+//!
+//! - Times step back a few µs in real files: a burst start earlier than `on` gives a wrapped
+//!   `d ≥ 2³¹`, out of band: no period, `prev` reset.
+//! - A pixel silent for a multiple of 2³² µs (71.6 min) within `max_period` could count one
+//!   wrapped period; one period never makes a candidate (`min_periods ≥ 1` of them must also
+//!   be steady and recent), so this is harmless.
+//! - Counts saturate at 65 535 per slot (a slot of 33 ms holds at most 67 in-band periods of
+//!   valid data, so only corrupt time stamps reach it); `sum` saturates at 2³² − 1.
+//!
+//! # Window
+//!
+//! The window is a ring of `window_frames` slots, one per frame block `(t_{k−1}, t_k]`. At a
+//! frame boundary the oldest slot is cleared and becomes the current one; the per-pixel state
+//! (`on`, `hit`, `prev`) carries over, so a period that spans a boundary counts in the block
+//! where it ends. Clearing visits only the tiles where the slot recorded a period (marked on the
+//! first record per tile and slot), so a frame's cost follows the active area, not the sensor.
+//! Memory: 12 bytes per pixel of state, 8 per pixel per slot (1280×720, 3 slots: 33 MB).
+
+use super::config::DetectConfig;
+use crate::events::Geometry;
+
+pub const HAVE_ON: u32 = 1;
+pub const OFF_SINCE: u32 = 2;
+
+/// Per-pixel walk state (see the module doc).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[repr(C)]
+pub struct PixelState {
+    pub on: u32,
+    pub hit: u32,
+    pub prev_flags: u32,
+}
+
+/// Per-pixel statistics of one frame block.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[repr(C)]
+pub struct Slot {
+    /// `(periods << 16) | steady`.
+    pub counts: u32,
+    /// Σ period, µs.
+    pub sum: u32,
+}
+
+impl Slot {
+    pub fn periods(&self) -> u32 {
+        self.counts >> 16
+    }
+    pub fn steady(&self) -> u32 {
+        self.counts & 0xFFFF
+    }
+}
+
+/// The integer parameters of the per-event step, derived from a [`DetectConfig`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StepParams {
+    /// `⌈10⁶ / max_hz⌉` µs.
+    pub min_period: u32,
+    /// `⌊10⁶ / min_hz⌋` µs (< 2¹⁶ by the configuration's bounds).
+    pub max_period: u32,
+    /// `round(steady_tolerance · 1000)`.
+    pub tol_permille: u32,
+}
+
+impl StepParams {
+    pub fn new(cfg: &DetectConfig) -> Self {
+        StepParams {
+            min_period: (1e6 / cfg.max_hz).ceil() as u32,
+            max_period: ((1e6 / cfg.min_hz).floor() as u32).min(0xFFFF),
+            tol_permille: (cfg.steady_tolerance * 1000.0).round().clamp(0.0, 1000.0) as u32,
+        }
+    }
+}
+
+/// The per-event step (module doc). Returns true when a period was recorded in `slot`.
+#[inline(always)]
+pub fn step(st: &mut PixelState, slot: &mut Slot, t: u32, on: bool, p: &StepParams) -> bool {
+    let f = st.prev_flags & 3;
+    if !on {
+        if f & HAVE_ON != 0 {
+            st.prev_flags |= OFF_SINCE;
+        }
+        return false;
+    }
+    if f == HAVE_ON {
+        return false;
+    }
+    let mut new_prev = 0;
+    let mut recorded = false;
+    if f == HAVE_ON | OFF_SINCE {
+        let d = t.wrapping_sub(st.on);
+        if d >= p.min_period && d <= p.max_period {
+            let prev = st.prev_flags >> 2;
+            let steady = prev != 0 && d.abs_diff(prev) * 1000 <= p.tol_permille * prev;
+            let n = ((slot.counts >> 16) + 1).min(0xFFFF);
+            let s = ((slot.counts & 0xFFFF) + steady as u32).min(0xFFFF);
+            slot.counts = (n << 16) | s;
+            slot.sum = slot.sum.saturating_add(d);
+            st.hit = t;
+            new_prev = d;
+            recorded = true;
+        }
+    }
+    st.on = t;
+    st.prev_flags = (new_prev << 2) | HAVE_ON;
+    recorded
+}
+
+/// The window's statistics of one pixel: the slots summed (each sum saturating as in a slot:
+/// periods and steady at 65 535, `sum` at 2³² − 1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct WindowStats {
+    pub periods: u32,
+    pub steady: u32,
+    pub sum: u32,
+}
+
+/// Per-pixel state, the ring of window slots and the activity tiles.
+pub struct FrequencyMap {
+    geometry: Geometry,
+    params: StepParams,
+    state: Vec<PixelState>,
+    /// `window` slots of `pixels` cells each, slot-major.
+    slots: Vec<Slot>,
+    window: usize,
+    cur: usize,
+    tile_px: u32,
+    tiles_w: u32,
+    tiles_h: u32,
+    /// Per slot and tile: whether the slot recorded a period there.
+    marked: Vec<bool>,
+    /// Per slot: the marked tiles, in order of marking.
+    touched: Vec<Vec<u32>>,
+    /// Periods recorded over the whole stream.
+    pub periods_recorded: u64,
+}
+
+impl FrequencyMap {
+    pub fn new(geometry: Geometry, cfg: &DetectConfig) -> Self {
+        let pixels = geometry.width as usize * geometry.height as usize;
+        let window = cfg.window_frames.max(1) as usize;
+        let tile_px = cfg.tile_px.max(1);
+        let tiles_w = geometry.width.div_ceil(tile_px);
+        let tiles_h = geometry.height.div_ceil(tile_px);
+        let tiles = tiles_w as usize * tiles_h as usize;
+        FrequencyMap {
+            geometry,
+            params: StepParams::new(cfg),
+            state: vec![PixelState::default(); pixels],
+            slots: vec![Slot::default(); pixels * window],
+            window,
+            cur: 0,
+            tile_px,
+            tiles_w,
+            tiles_h,
+            marked: vec![false; tiles * window],
+            touched: vec![Vec::new(); window],
+            periods_recorded: 0,
+        }
+    }
+
+    pub fn geometry(&self) -> Geometry {
+        self.geometry
+    }
+
+    pub fn params(&self) -> &StepParams {
+        &self.params
+    }
+
+    /// Feed events (columns of an [`crate::events::EventBatch`], in file order) into the
+    /// current slot. Events outside the sensor are skipped (decoders already drop them).
+    pub fn accumulate(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
+        let n = t.len().min(x.len()).min(y.len()).min(p.len());
+        let (w, h) = (self.geometry.width, self.geometry.height);
+        let pixels = self.state.len();
+        let base = self.cur * pixels;
+        let slots = &mut self.slots[base..base + pixels];
+        let tiles = self.tiles_w as usize * self.tiles_h as usize;
+        let marked = &mut self.marked[self.cur * tiles..(self.cur + 1) * tiles];
+        let touched = &mut self.touched[self.cur];
+        let params = self.params;
+        let mut recorded = 0u64;
+        for i in 0..n {
+            let (xi, yi) = (x[i] as u32, y[i] as u32);
+            if xi >= w || yi >= h {
+                continue;
+            }
+            let idx = (yi * w + xi) as usize;
+            if step(&mut self.state[idx], &mut slots[idx], t[i] as u32, p[i] != 0, &params) {
+                recorded += 1;
+                let tile = ((yi / self.tile_px) * self.tiles_w + xi / self.tile_px) as usize;
+                if !marked[tile] {
+                    marked[tile] = true;
+                    touched.push(tile as u32);
+                }
+            }
+        }
+        self.periods_recorded += recorded;
+    }
+
+    /// Tiles where any slot of the window recorded a period, ascending.
+    pub fn active_tiles(&self) -> Vec<u32> {
+        let mut all: Vec<u32> = self.touched.iter().flatten().copied().collect();
+        all.sort_unstable();
+        all.dedup();
+        all
+    }
+
+    /// The pixel rectangle `[x0, x1) × [y0, y1)` of a tile.
+    pub fn tile_rect(&self, tile: u32) -> (u32, u32, u32, u32) {
+        let (tx, ty) = (tile % self.tiles_w, tile / self.tiles_w);
+        let x0 = tx * self.tile_px;
+        let y0 = ty * self.tile_px;
+        (x0, y0, (x0 + self.tile_px).min(self.geometry.width), (y0 + self.tile_px).min(self.geometry.height))
+    }
+
+    /// The window statistics of pixel `idx`.
+    #[inline]
+    pub fn window_stats(&self, idx: usize) -> WindowStats {
+        let pixels = self.state.len();
+        let mut w = WindowStats::default();
+        for s in 0..self.window {
+            let c = self.slots[s * pixels + idx];
+            w.periods = (w.periods + c.periods()).min(0xFFFF);
+            w.steady = (w.steady + c.steady()).min(0xFFFF);
+            w.sum = w.sum.saturating_add(c.sum);
+        }
+        w
+    }
+
+    #[inline]
+    pub fn pixel(&self, idx: usize) -> &PixelState {
+        &self.state[idx]
+    }
+
+    /// Close the current frame block: the oldest slot is cleared and becomes current.
+    pub fn advance(&mut self) {
+        self.cur = (self.cur + 1) % self.window;
+        let pixels = self.state.len();
+        let tiles = self.tiles_w as usize * self.tiles_h as usize;
+        let touched = std::mem::take(&mut self.touched[self.cur]);
+        for &tile in &touched {
+            let (x0, y0, x1, y1) = self.tile_rect(tile);
+            for yy in y0..y1 {
+                let row = self.cur * pixels + (yy * self.geometry.width) as usize;
+                self.slots[row + x0 as usize..row + x1 as usize].fill(Slot::default());
+            }
+            self.marked[self.cur * tiles + tile as usize] = false;
+        }
+        let mut touched = touched;
+        touched.clear();
+        self.touched[self.cur] = touched;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> StepParams {
+        StepParams::new(&DetectConfig::default())
+    }
+
+    /// Feed (t, on) pairs to one pixel; returns the slot and state.
+    fn run(events: &[(u32, bool)]) -> (Slot, PixelState) {
+        let (mut st, mut sl) = (PixelState::default(), Slot::default());
+        for &(t, on) in events {
+            step(&mut st, &mut sl, t, on, &params());
+        }
+        (sl, st)
+    }
+
+    #[test]
+    fn band_limits_come_from_the_frequencies() {
+        let p = params();
+        assert_eq!((p.min_period, p.max_period, p.tol_permille), (500, 16666, 150));
+    }
+
+    #[test]
+    fn periods_run_from_burst_start_to_burst_start_across_an_off() {
+        // Bursts of ON at 1000 (+30, +60), OFF between, next burst at 3000, 5000, 7100.
+        let ev = [
+            (1000, true), (1030, true), (1060, true), (2000, false), (2010, false),
+            (3000, true), (3050, true), (4000, false), (5000, true), (6000, false), (7100, true),
+        ];
+        let (sl, st) = run(&ev);
+        // Periods 2000, 2000, 2100: three counted; the 2nd is steady (0 %), the 3rd too (5 %).
+        assert_eq!((sl.periods(), sl.steady(), sl.sum), (3, 2, 6100));
+        assert_eq!((st.on, st.hit, st.prev_flags >> 2, st.prev_flags & 3), (7100, 7100, 2100, HAVE_ON));
+    }
+
+    #[test]
+    fn out_of_band_intervals_reset_the_steady_reference() {
+        // 2000, then a 20 ms gap (out of band: > 16 666), then 2000 again: the last one has no
+        // reference and is not steady; an ON burst without an OFF between never counts.
+        let ev = [(0, true), (500, false), (2000, true), (2500, false), (22000, true), (22500, false), (24000, true), (24100, true)];
+        let (sl, st) = run(&ev);
+        assert_eq!((sl.periods(), sl.steady(), sl.sum), (2, 0, 4000));
+        assert_eq!(st.hit, 24000);
+        // Too fast for the band (< 500 µs), and a step back in time (wraps to ≥ 2³¹).
+        let (sl, _) = run(&[(1000, true), (1100, false), (1300, true), (1400, false), (1200, true)]);
+        assert_eq!(sl.periods(), 0);
+    }
+
+    #[test]
+    fn steadiness_uses_the_tolerance_of_the_earlier_period() {
+        // 2000 then 2300 (15 %: steady), then 2700 (17.4 % of 2300: not steady).
+        let ev = [(0, true), (1, false), (2000, true), (2001, false), (4300, true), (4301, false), (7000, true)];
+        let (sl, _) = run(&ev);
+        assert_eq!((sl.periods(), sl.steady()), (3, 1));
+    }
+
+    #[test]
+    fn time_wraps_modulo_2_pow_32() {
+        let t0 = u32::MAX - 999;
+        let ev = [(t0, true), (t0.wrapping_add(100), false), (t0.wrapping_add(2000), true)];
+        let (sl, _) = run(&ev);
+        assert_eq!((sl.periods(), sl.sum), (1, 2000));
+    }
+
+    #[test]
+    fn the_window_slides_by_frames_and_clears_only_old_slots() {
+        let g = Geometry { width: 40, height: 20 };
+        let cfg = DetectConfig { window_frames: 2, ..DetectConfig::default() };
+        let mut m = FrequencyMap::new(g, &cfg);
+        let feed = |m: &mut FrequencyMap, ts: &[i64], ps: &[u8]| {
+            let n = ts.len();
+            m.accumulate(ts, &vec![33; n], &vec![17; n], ps);
+        };
+        let idx = 17 * 40 + 33;
+        feed(&mut m, &[0, 10, 2000, 2010, 4000], &[1, 0, 1, 0, 1]);
+        assert_eq!(m.window_stats(idx), WindowStats { periods: 2, steady: 1, sum: 4000 });
+        assert_eq!(m.active_tiles(), vec![2 * 5 + 4]);
+        m.advance();
+        feed(&mut m, &[4010, 6000], &[0, 1]);
+        assert_eq!(m.window_stats(idx), WindowStats { periods: 3, steady: 2, sum: 6000 });
+        m.advance();
+        // The first block's slot is cleared; the second's remains.
+        assert_eq!(m.window_stats(idx), WindowStats { periods: 1, steady: 1, sum: 2000 });
+        m.advance();
+        assert_eq!(m.window_stats(idx), WindowStats::default());
+        assert!(m.active_tiles().is_empty());
+        assert_eq!(m.periods_recorded, 3);
+    }
+}
