@@ -9,6 +9,7 @@ pub mod bench;
 pub mod crossval;
 pub mod decode;
 pub mod demo;
+pub mod detect;
 pub mod eval;
 pub mod info;
 pub mod merge;
@@ -138,6 +139,12 @@ pub enum Command {
     /// Held-out figures: tune on each fold's training sequences, score the held-out ones.
     #[command(after_help = EXIT_CODES)]
     Crossval(crossval::CrossvalArgs),
+    /// Drone boxes and track ids from the events alone (no annotations), in the coordinates.txt format.
+    #[command(after_help = EXIT_CODES)]
+    Detect(detect::DetectArgs),
+    /// Score `detect`'s boxes against annotations: precision, recall, F1, IoU, ID switches.
+    #[command(after_help = EXIT_CODES)]
+    DetectScore(detect::DetectScoreArgs),
     /// Write a synthetic FRED-layout dataset with ground truth.
     #[command(after_help = EXIT_CODES)]
     Synth(synth::SynthArgs),
@@ -196,6 +203,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Plot(a) => plot::run(a, g),
         Command::Tune(a) => tune::run(a, g),
         Command::Crossval(a) => crossval::run(a, g),
+        Command::Detect(a) => detect::run(a, g),
+        Command::DetectScore(a) => detect::run_score(a, g),
         Command::Synth(a) => synth::run(a, g),
         Command::Demo(a) => demo::run(a, g),
         Command::Bench(a) => bench::run(a, g),

@@ -80,7 +80,7 @@ pub fn find(map: &FrequencyMap, t_k: i64, p: &CandidateParams, out: &mut Vec<Can
         let (x0, y0, x1, y1) = map.tile_rect(tile);
         for y in y0..y1 {
             for x in x0..x1 {
-                let idx = (y * g.width + x) as usize;
+                let idx = map.index(x, y);
                 let w = map.window_stats(idx);
                 if w.periods == 0 {
                     continue;
@@ -97,7 +97,7 @@ pub fn find(map: &FrequencyMap, t_k: i64, p: &CandidateParams, out: &mut Vec<Can
                         if (dx, dy) == (0, 0) || nx < 0 || ny < 0 || nx >= g.width as i32 || ny >= g.height as i32 {
                             continue;
                         }
-                        nbr += map.window_stats((ny as u32 * g.width + nx as u32) as usize).periods;
+                        nbr += map.window_stats(map.index(nx as u32, ny as u32)).periods;
                     }
                 }
                 if nbr * 1000 < p.share_permille * w.periods {

@@ -159,15 +159,14 @@ impl Clusterer {
             }
             n_discs += 1;
         }
-        let mut discs: Vec<Disc> = Vec::with_capacity(n_discs as usize);
+        // Every label has at least one candidate, so no box stays empty.
+        let empty = PixelBox { x1: u32::MAX, y1: u32::MAX, x2: 0, y2: 0 };
+        let mut discs = vec![Disc { bbox: empty, pixels: 0, periods: 0, period_sum: 0, coherence: 0.0 }; n_discs as usize];
         of.clear();
         for c in cands {
             let d = self.label[((c.y / self.cell_px) * self.cells_w + c.x / self.cell_px) as usize];
             of.push(d);
             let b = PixelBox::point(c.x, c.y);
-            while discs.len() <= d as usize {
-                discs.push(Disc { bbox: b, pixels: 0, periods: 0, period_sum: 0, coherence: 0.0 });
-            }
             let disc = &mut discs[d as usize];
             disc.bbox.include(&b);
             disc.pixels += 1;
@@ -295,6 +294,17 @@ mod tests {
         let mut c = square(8, 10, 8, 5000);
         c.extend(square(21, 10, 8, 5000));
         assert_eq!(run(&c).1.len(), 2);
+    }
+
+    #[test]
+    fn discs_do_not_depend_on_the_order_of_the_candidates() {
+        // Candidates arrive in tile order, which need not be the cells' label order.
+        let mut c = square(8, 10, 12, 5000);
+        c.extend(square(100, 50, 12, 5000));
+        let forward = run(&c).0;
+        c.reverse();
+        assert_eq!(run(&c).0.iter().map(|d| (d.bbox, d.pixels)).collect::<Vec<_>>(), forward.iter().map(|d| (d.bbox, d.pixels)).collect::<Vec<_>>());
+        assert_eq!(forward[0].bbox, PixelBox { x1: 8, y1: 10, x2: 20, y2: 22 });
     }
 
     #[test]

@@ -37,8 +37,8 @@ pub struct DetectConfig {
     /// least this share of its own period count. A rotor pixel's neighbours are rotor pixels
     /// with similar counts; a hot pixel's neighbours are quiet.
     pub hot_neighbour_share: f64,
-    /// Side of the activity tiles, px: per window slot, the tiles where a period was recorded,
-    /// so that a frame's evaluation visits only the active part of the sensor.
+    /// Side of the activity tiles, px, a power of two: per window slot, the tiles where a period
+    /// was recorded, so that a frame's evaluation visits only the active part of the sensor.
     pub tile_px: u32,
     /// Side of the clustering cells, px: candidate pixels are joined into discs by 8-connected
     /// components of the cells that hold one. 4 bridges the holes of a disc (hub, the arm's
@@ -154,8 +154,8 @@ impl DetectConfig {
         if !(self.hot_neighbour_share >= 0.0 && self.hot_neighbour_share <= 8.0) {
             return Err(format!("hot_neighbour_share must be in [0, 8], got {}", self.hot_neighbour_share));
         }
-        if !(1..=256).contains(&self.tile_px) || !(1..=64).contains(&self.cell_px) {
-            return Err(format!("tile_px must be 1…256 and cell_px 1…64, got {} and {}", self.tile_px, self.cell_px));
+        if !(self.tile_px.is_power_of_two() && self.tile_px <= 256) || !(1..=64).contains(&self.cell_px) {
+            return Err(format!("tile_px must be a power of two ≤ 256 and cell_px 1…64, got {} and {}", self.tile_px, self.cell_px));
         }
         if !(self.group_gap >= 0.0 && self.group_gap <= 10.0) {
             return Err(format!("group_gap must be in [0, 10], got {}", self.group_gap));

@@ -40,9 +40,14 @@
 //! The window is a ring of `window_frames` slots, one per frame block `(t_{k−1}, t_k]`. At a
 //! frame boundary the oldest slot is cleared and becomes the current one; the per-pixel state
 //! (`on`, `hit`, `prev`) carries over, so a period that spans a boundary counts in the block
-//! where it ends. Clearing visits only the tiles where the slot recorded a period (marked on the
-//! first record per tile and slot), so a frame's cost follows the active area, not the sensor.
+//! where it ends. Each slot keeps one flag per tile (`tile_px` a power of two) that a recorded
+//! period sets (`flag |= counted`, stored for every event: no branch); clearing a slot and a
+//! frame's evaluation visit only the flagged tiles, so their cost follows the active area.
 //! Memory: 12 bytes per pixel of state, 8 per pixel per slot (1280×720, 3 slots: 33 MB).
+//!
+//! Cells are stored tile by tile ([`FrequencyMap::index`]): a drone's events, interleaved in
+//! time over its whole box, then touch a few contiguous runs of memory instead of one run per
+//! image row (fewer cache lines and pages per event), and a tile clears with one fill.
 
 use super::config::DetectConfig;
 use crate::events::Geometry;
@@ -100,37 +105,54 @@ impl StepParams {
 }
 
 /// The per-event step (module doc). Returns true when a period was recorded in `slot`.
+///
+/// Written with selects instead of branches (the polarity of interleaved pixels' events defeats
+/// branch prediction); the result is exactly the module doc's rule: every case leaves the state
+/// and slot as described there.
 #[inline(always)]
 pub fn step(st: &mut PixelState, slot: &mut Slot, t: u32, on: bool, p: &StepParams) -> bool {
-    let f = st.prev_flags & 3;
-    if !on {
-        if f & HAVE_ON != 0 {
-            st.prev_flags |= OFF_SINCE;
-        }
-        return false;
+    let pf = st.prev_flags;
+    let f = pf & 3;
+    let prev = pf >> 2;
+    let d = t.wrapping_sub(st.on);
+    // A burst start: an ON that does not continue a burst.
+    let start = on & (f != HAVE_ON);
+    let counted = start & (f == HAVE_ON | OFF_SINCE) & (d >= p.min_period) & (d <= p.max_period);
+    // `d ≤ max_period < 2¹⁶` when counted; otherwise the product is not used (wrapping).
+    let steady = counted & (prev != 0) & (d.abs_diff(prev).wrapping_mul(1000) <= p.tol_permille.wrapping_mul(prev));
+    let c = slot.counts;
+    let n = ((c >> 16) + counted as u32).min(0xFFFF);
+    let sc = ((c & 0xFFFF) + steady as u32).min(0xFFFF);
+    slot.counts = (n << 16) | sc;
+    slot.sum = slot.sum.saturating_add(if counted { d } else { 0 });
+    st.hit = if counted { t } else { st.hit };
+    st.on = if start { t } else { st.on };
+    st.prev_flags = if start {
+        (if counted { d << 2 } else { 0 }) | HAVE_ON
+    } else if on {
+        pf
+    } else {
+        // OFF: note it once an ON was seen.
+        pf | ((f & HAVE_ON) << 1)
+    };
+    counted
+}
+
+/// Events between a prefetch and the event that uses it (a cache miss takes about as long as
+/// this many events' updates).
+const PREFETCH_AHEAD: usize = 16;
+
+/// A hint to load `p`'s cache line; no effect on results (and none off x86-64).
+#[inline(always)]
+fn prefetch<T>(p: *const T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch never faults, whatever the address (it may be past the array: the
+    // pixel ahead can be outside the sensor, then it is skipped when processed).
+    unsafe {
+        core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(p as *const i8);
     }
-    if f == HAVE_ON {
-        return false;
-    }
-    let mut new_prev = 0;
-    let mut recorded = false;
-    if f == HAVE_ON | OFF_SINCE {
-        let d = t.wrapping_sub(st.on);
-        if d >= p.min_period && d <= p.max_period {
-            let prev = st.prev_flags >> 2;
-            let steady = prev != 0 && d.abs_diff(prev) * 1000 <= p.tol_permille * prev;
-            let n = ((slot.counts >> 16) + 1).min(0xFFFF);
-            let s = ((slot.counts & 0xFFFF) + steady as u32).min(0xFFFF);
-            slot.counts = (n << 16) | s;
-            slot.sum = slot.sum.saturating_add(d);
-            st.hit = t;
-            new_prev = d;
-            recorded = true;
-        }
-    }
-    st.on = t;
-    st.prev_flags = (new_prev << 2) | HAVE_ON;
-    recorded
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
 }
 
 /// The window's statistics of one pixel: the slots summed (each sum saturating as in a slot:
@@ -152,24 +174,26 @@ pub struct FrequencyMap {
     window: usize,
     cur: usize,
     tile_px: u32,
+    tile_shift: u32,
     tiles_w: u32,
     tiles_h: u32,
-    /// Per slot and tile: whether the slot recorded a period there.
-    marked: Vec<bool>,
-    /// Per slot: the marked tiles, in order of marking.
-    touched: Vec<Vec<u32>>,
+    /// Per slot and tile: 1 when the slot recorded a period there.
+    marked: Vec<u8>,
     /// Periods recorded over the whole stream.
     pub periods_recorded: u64,
 }
 
 impl FrequencyMap {
     pub fn new(geometry: Geometry, cfg: &DetectConfig) -> Self {
-        let pixels = geometry.width as usize * geometry.height as usize;
         let window = cfg.window_frames.max(1) as usize;
-        let tile_px = cfg.tile_px.max(1);
+        // A power of two (the configuration checks it), so the tile of a pixel is two shifts.
+        let tile_shift = cfg.tile_px.max(1).ilog2();
+        let tile_px = 1 << tile_shift;
         let tiles_w = geometry.width.div_ceil(tile_px);
         let tiles_h = geometry.height.div_ceil(tile_px);
         let tiles = tiles_w as usize * tiles_h as usize;
+        // Whole tiles: the sensor's last row and column of tiles may be partly outside it.
+        let pixels = tiles << (2 * tile_shift);
         FrequencyMap {
             geometry,
             params: StepParams::new(cfg),
@@ -178,10 +202,10 @@ impl FrequencyMap {
             window,
             cur: 0,
             tile_px,
+            tile_shift,
             tiles_w,
             tiles_h,
-            marked: vec![false; tiles * window],
-            touched: vec![Vec::new(); window],
+            marked: vec![0; tiles * window],
             periods_recorded: 0,
         }
     }
@@ -204,33 +228,40 @@ impl FrequencyMap {
         let slots = &mut self.slots[base..base + pixels];
         let tiles = self.tiles_w as usize * self.tiles_h as usize;
         let marked = &mut self.marked[self.cur * tiles..(self.cur + 1) * tiles];
-        let touched = &mut self.touched[self.cur];
+        let (shift, tiles_w) = (self.tile_shift, self.tiles_w);
+        let mask = (1u32 << shift) - 1;
         let params = self.params;
         let mut recorded = 0u64;
+        let cell = |i: usize| {
+            let (xi, yi) = (x[i] as u32, y[i] as u32);
+            let tile = (yi >> shift) * tiles_w + (xi >> shift);
+            ((tile << (2 * shift)) | ((yi & mask) << shift) | (xi & mask)) as usize
+        };
         for i in 0..n {
+            // Noise lands anywhere on the sensor, so its cells miss the cache: ask for the cells
+            // of an event a little ahead while this one is processed.
+            if i + PREFETCH_AHEAD < n {
+                let ahead = cell(i + PREFETCH_AHEAD);
+                prefetch(self.state.as_ptr().wrapping_add(ahead));
+                prefetch(slots.as_ptr().wrapping_add(ahead));
+            }
             let (xi, yi) = (x[i] as u32, y[i] as u32);
             if xi >= w || yi >= h {
                 continue;
             }
-            let idx = (yi * w + xi) as usize;
-            if step(&mut self.state[idx], &mut slots[idx], t[i] as u32, p[i] != 0, &params) {
-                recorded += 1;
-                let tile = ((yi / self.tile_px) * self.tiles_w + xi / self.tile_px) as usize;
-                if !marked[tile] {
-                    marked[tile] = true;
-                    touched.push(tile as u32);
-                }
-            }
+            let tile = (yi >> shift) * tiles_w + (xi >> shift);
+            let idx = ((tile << (2 * shift)) | ((yi & mask) << shift) | (xi & mask)) as usize;
+            let counted = step(&mut self.state[idx], &mut slots[idx], t[i] as u32, p[i] != 0, &params);
+            recorded += counted as u64;
+            marked[tile as usize] |= counted as u8;
         }
         self.periods_recorded += recorded;
     }
 
     /// Tiles where any slot of the window recorded a period, ascending.
     pub fn active_tiles(&self) -> Vec<u32> {
-        let mut all: Vec<u32> = self.touched.iter().flatten().copied().collect();
-        all.sort_unstable();
-        all.dedup();
-        all
+        let tiles = self.tiles_w as usize * self.tiles_h as usize;
+        (0..tiles).filter(|&i| (0..self.window).any(|s| self.marked[s * tiles + i] != 0)).map(|i| i as u32).collect()
     }
 
     /// The pixel rectangle `[x0, x1) × [y0, y1)` of a tile.
@@ -241,7 +272,16 @@ impl FrequencyMap {
         (x0, y0, (x0 + self.tile_px).min(self.geometry.width), (y0 + self.tile_px).min(self.geometry.height))
     }
 
-    /// The window statistics of pixel `idx`.
+    /// The cell of pixel (x, y) (inside the sensor): tile by tile, row-major inside a tile.
+    #[inline]
+    pub fn index(&self, x: u32, y: u32) -> usize {
+        let s = self.tile_shift;
+        let m = (1u32 << s) - 1;
+        let tile = (y >> s) * self.tiles_w + (x >> s);
+        ((tile << (2 * s)) | ((y & m) << s) | (x & m)) as usize
+    }
+
+    /// The window statistics of cell `idx` ([`FrequencyMap::index`]).
     #[inline]
     pub fn window_stats(&self, idx: usize) -> WindowStats {
         let pixels = self.state.len();
@@ -265,18 +305,15 @@ impl FrequencyMap {
         self.cur = (self.cur + 1) % self.window;
         let pixels = self.state.len();
         let tiles = self.tiles_w as usize * self.tiles_h as usize;
-        let touched = std::mem::take(&mut self.touched[self.cur]);
-        for &tile in &touched {
-            let (x0, y0, x1, y1) = self.tile_rect(tile);
-            for yy in y0..y1 {
-                let row = self.cur * pixels + (yy * self.geometry.width) as usize;
-                self.slots[row + x0 as usize..row + x1 as usize].fill(Slot::default());
+        let flags = self.cur * tiles..(self.cur + 1) * tiles;
+        let per_tile = 1usize << (2 * self.tile_shift);
+        for tile in 0..tiles {
+            if self.marked[flags.start + tile] != 0 {
+                let at = self.cur * pixels + tile * per_tile;
+                self.slots[at..at + per_tile].fill(Slot::default());
             }
-            self.marked[self.cur * tiles + tile as usize] = false;
         }
-        let mut touched = touched;
-        touched.clear();
-        self.touched[self.cur] = touched;
+        self.marked[flags].fill(0);
     }
 }
 
@@ -354,7 +391,7 @@ mod tests {
             let n = ts.len();
             m.accumulate(ts, &vec![33; n], &vec![17; n], ps);
         };
-        let idx = 17 * 40 + 33;
+        let idx = m.index(33, 17);
         feed(&mut m, &[0, 10, 2000, 2010, 4000], &[1, 0, 1, 0, 1]);
         assert_eq!(m.window_stats(idx), WindowStats { periods: 2, steady: 1, sum: 4000 });
         assert_eq!(m.active_tiles(), vec![2 * 5 + 4]);

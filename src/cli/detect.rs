@@ -1,0 +1,357 @@
+//! `rotorcast detect`: drone boxes and track ids from the events alone (docs/method.md,
+//! "Event-only detection"), written at the frame times `t_k` in the `coordinates.txt` format.
+//! `rotorcast detect-score`: those boxes scored against a sequence's annotations.
+
+use super::GlobalOpts;
+use crate::detect::score::{self, Score, THRESHOLDS};
+use crate::detect::{self, DetectConfig, DetectStats};
+use crate::error::{Error, Result};
+use crate::fred::annotations::{self, ParseOptions, FRAME_PERIOD_US};
+use crate::fred::sequence::{read_ts_shift, AnnotationFile};
+use crate::fred::splits::Half;
+use clap::Args;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The file name `detect --sequence` writes by default and `detect-score` reads.
+pub const DEFAULT_DETECTIONS: &str = "detections.txt";
+
+#[derive(Args, Debug)]
+pub struct DetectArgs {
+    /// A FRED sequence folder (its `Event/events.hdf5` or `Event/events.raw`; annotations are
+    /// not read).
+    #[arg(long, conflicts_with_all = ["events", "fred"])]
+    pub sequence: Option<PathBuf>,
+    /// An event file (EVT 3.0 / 2.0 / 2.1 .raw, .dat, Prophesee .hdf5).
+    #[arg(long, conflicts_with = "fred")]
+    pub events: Option<PathBuf>,
+    /// A FRED root: detect on every sequence of --split, keeping going past failures.
+    #[arg(long)]
+    pub fred: Option<PathBuf>,
+    /// With --fred: canonical | challenging (their --half), all, or a file of ids.
+    #[arg(long, default_value = "all", requires = "fred")]
+    pub split: String,
+    /// Which half of a named split.
+    #[arg(long, value_enum, default_value_t = super::eval::HalfArg::Test)]
+    pub half: super::eval::HalfArg,
+    /// Output: a file (`-` for stdout; default `<sequence>/detections.txt` with --sequence,
+    /// stdout with --events), or with --fred a folder that gets `<id>/detections.txt` (default:
+    /// each sequence's own folder).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Detection parameters (JSON; missing fields take the defaults of docs/method.md).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub file: super::EventFileArgs,
+}
+
+/// The event file of a sequence folder and its index's time shift (annotations not needed).
+pub fn sequence_events(dir: &Path) -> Result<(PathBuf, Option<i64>)> {
+    if !dir.is_dir() {
+        let why = if dir.exists() { "is not a folder" } else { "no such folder" };
+        return Err(Error::read(dir, std::io::Error::new(std::io::ErrorKind::NotFound, format!("FRED sequence: {why}"))));
+    }
+    let hdf5 = dir.join("Event/events.hdf5");
+    if hdf5.is_file() {
+        return Ok((hdf5, None));
+    }
+    let raw = dir.join("Event/events.raw");
+    if raw.is_file() {
+        return Ok((raw, read_ts_shift(&dir.join("Event/events.raw.tmp_index"))?));
+    }
+    Err(Error::read(dir.join("Event"), std::io::Error::new(std::io::ErrorKind::NotFound, "no events.hdf5 or events.raw: nothing to detect from")))
+}
+
+/// What one detection run found, with its timing.
+pub struct DetectRun {
+    pub boxes: Vec<detect::track::TrackedBox>,
+    pub stats: DetectStats,
+    pub seconds: f64,
+}
+
+impl DetectRun {
+    /// The one-line summary `detect` prints: throughput and what was found.
+    pub fn summary(&self, label: &str) -> String {
+        let s = &self.stats;
+        let span_s = match (s.first_t, s.last_t) {
+            (Some(a), Some(b)) if b > a => (b - a) as f64 / 1e6,
+            _ => 0.0,
+        };
+        let secs = self.seconds.max(1e-9);
+        format!(
+            "detect: {label}: {} events over {span_s:.2} s in {:.2} s: {:.1} M events/s, {:.1}× real time, {:.2} ms per frame ({} frames); {} boxes, {} tracks; rejected {} hot pixels, {} flicker discs",
+            s.events,
+            self.seconds,
+            s.events as f64 / secs / 1e6,
+            span_s / secs,
+            1e3 * self.seconds / s.frames.max(1) as f64,
+            s.frames,
+            self.boxes.len(),
+            s.tracks,
+            s.hot_pixels_rejected,
+            s.flicker_discs_rejected,
+        )
+    }
+}
+
+/// Detect on one event file (streamed), with a progress bar unless `quiet`.
+pub fn run_file(path: &Path, ts_shift: Option<i64>, file: &super::EventFileArgs, cfg: &DetectConfig, quiet: bool) -> Result<DetectRun> {
+    let mut opts = file.open_options();
+    if opts.ts_shift_us.is_none() {
+        opts.ts_shift_us = ts_shift;
+    }
+    let mut source = crate::formats::open(path, &opts)?;
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new_spinner();
+        b.set_style(indicatif::ProgressStyle::with_template("detect {spinner} {msg} ({elapsed})").unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()));
+        b.enable_steady_tick(std::time::Duration::from_millis(250));
+        b
+    };
+    let start = Instant::now();
+    let (boxes, stats) = detect::detect_source(source.as_mut(), cfg, &mut |n, t| {
+        bar.set_message(format!("{:.1} M events, at {:.2} s of the recording", n as f64 / 1e6, t as f64 / 1e6));
+    })?;
+    let seconds = start.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    super::warn_if_damaged(source.as_ref(), path);
+    Ok(DetectRun { boxes, stats, seconds })
+}
+
+pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
+    let cfg = match &args.config {
+        Some(p) => DetectConfig::read(p)?,
+        None => DetectConfig::default(),
+    };
+    if let Some(root) = &args.fred {
+        return run_split(&args, root, &cfg, g);
+    }
+    let (path, shift, default_out) = match (&args.sequence, &args.events) {
+        (Some(dir), _) => {
+            let (p, s) = sequence_events(dir)?;
+            (p, s, dir.join(DEFAULT_DETECTIONS))
+        }
+        (None, Some(e)) => (e.clone(), None, PathBuf::from("-")),
+        (None, None) => return Err(Error::Usage("give --sequence DIR, --events FILE or --fred ROOT".into())),
+    };
+    let out = args.out.clone().unwrap_or(default_out);
+    crate::eval::output::check_file(&out, "--out")?;
+    let r = run_file(&path, shift, &args.file, &cfg, g.quiet)?;
+    if !g.quiet {
+        eprintln!("{}", r.summary(&path.display().to_string()));
+    }
+    crate::eval::output::write_file(&out, detect::output::coordinates_text(&r.boxes).as_bytes())
+}
+
+/// `detect --fred ROOT --split S`: every sequence, failures listed and skipped (exit 3).
+fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts) -> Result<()> {
+    let ids = crate::eval::dataset::resolve_split(root, &args.split, Half::from(args.half), AnnotationFile::Coordinates)?;
+    if let Some(d) = &args.out {
+        crate::eval::output::check_dir(d, "--out")?;
+    }
+    let mut failed = Vec::new();
+    for (i, id) in ids.iter().enumerate() {
+        let dir = root.join(id);
+        let out_dir = args.out.as_ref().map_or_else(|| dir.clone(), |d| d.join(id));
+        let one = || -> Result<DetectRun> {
+            let (path, shift) = sequence_events(&dir)?;
+            std::fs::create_dir_all(&out_dir).map_err(|e| Error::write(&out_dir, e))?;
+            let r = run_file(&path, shift, &args.file, cfg, g.quiet)?;
+            crate::eval::output::write_file(&out_dir.join(DEFAULT_DETECTIONS), detect::output::coordinates_text(&r.boxes).as_bytes())?;
+            Ok(r)
+        };
+        match one() {
+            Ok(r) => {
+                if !g.quiet {
+                    eprintln!("rotorcast: [{}/{}] {}", i + 1, ids.len(), r.summary(&format!("sequence {id}")));
+                }
+            }
+            Err(e @ Error::Cancelled) => return Err(e),
+            Err(e) => {
+                super::warn(&format!("sequence {id}: {e}"));
+                failed.push(id.clone());
+            }
+        }
+    }
+    match failed.len() {
+        0 => Ok(()),
+        n if n == ids.len() => Err(Error::NothingScored(format!("every sequence failed: {}", failed.join(", ")))),
+        n => Err(Error::SomeFailed { failed: n, total: ids.len() }),
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct DetectScoreArgs {
+    /// A sequence folder holding the annotations and the detections.
+    #[arg(long, conflicts_with = "fred", required_unless_present = "fred")]
+    pub sequence: Option<PathBuf>,
+    /// A FRED root: score every sequence of --split.
+    #[arg(long)]
+    pub fred: Option<PathBuf>,
+    /// With --fred: canonical | challenging (their --half), all, or a file of ids.
+    #[arg(long, default_value = "all", requires = "fred")]
+    pub split: String,
+    #[arg(long, value_enum, default_value_t = super::eval::HalfArg::Test)]
+    pub half: super::eval::HalfArg,
+    /// The detections' file name inside each sequence folder, or with --sequence a path.
+    #[arg(long, default_value = DEFAULT_DETECTIONS)]
+    pub detections: PathBuf,
+    /// With --fred: the folder `detect --fred … --out DIR` wrote (`DIR/<id>/<detections>`),
+    /// instead of the sequence folders.
+    #[arg(long, requires = "fred")]
+    pub detections_root: Option<PathBuf>,
+    /// The ground truth's file name inside each sequence folder.
+    #[arg(long, default_value = "coordinates.txt")]
+    pub annotations: String,
+    /// Score only frames at or after this time, s (e.g. 0.1: after the first window).
+    #[arg(long, default_value_t = 0.0)]
+    pub from_s: f64,
+    /// Write the scores as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write one row per sequence and threshold (and the pooled rows) as CSV.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+}
+
+#[derive(serde::Serialize)]
+struct ScoreReport {
+    detections: String,
+    annotations: String,
+    from_s: f64,
+    from_frame: i64,
+    sequences: Vec<SequenceScore>,
+    pooled: Score,
+    failed: Vec<FailedSequence>,
+}
+
+#[derive(serde::Serialize)]
+struct SequenceScore {
+    id: String,
+    #[serde(flatten)]
+    score: Score,
+}
+
+#[derive(serde::Serialize)]
+struct FailedSequence {
+    id: String,
+    error: String,
+}
+
+pub fn run_score(args: DetectScoreArgs, g: &GlobalOpts) -> Result<()> {
+    if !(args.from_s.is_finite() && args.from_s >= 0.0 && args.from_s <= annotations::MAX_TIME_S) {
+        return Err(Error::Usage(format!("--from-s {}: expected a time in [0, {}] s", args.from_s, annotations::MAX_TIME_S)));
+    }
+    let which = crate::eval::dataset::annotation_kind(&args.annotations)?;
+    for p in [&args.json, &args.csv].into_iter().flatten() {
+        crate::eval::output::check_file(p, if Some(p) == args.json.as_ref() { "--json" } else { "--csv" })?;
+    }
+    // The first frame at or after `from_s`.
+    let from_k = -((-(args.from_s * 1e6).round() as i64).div_euclid(FRAME_PERIOD_US));
+    let jobs: Vec<(String, PathBuf, PathBuf)> = match (&args.sequence, &args.fred) {
+        (Some(dir), _) => {
+            let id = dir.file_name().map_or("sequence".into(), |s| s.to_string_lossy().into_owned());
+            let det = if args.detections.components().count() > 1 { args.detections.clone() } else { dir.join(&args.detections) };
+            vec![(id, dir.join(which.file_name()), det)]
+        }
+        (None, Some(root)) => crate::eval::dataset::resolve_split(root, &args.split, Half::from(args.half), which)?
+            .into_iter()
+            .map(|id| {
+                let det_dir = args.detections_root.as_ref().map_or_else(|| root.join(&id), |d| d.join(&id));
+                (id.clone(), root.join(&id).join(which.file_name()), det_dir.join(&args.detections))
+            })
+            .collect(),
+        (None, None) => return Err(Error::Usage("give --sequence DIR or --fred ROOT".into())),
+    };
+    let single = args.sequence.is_some();
+    let mut sequences = Vec::new();
+    let mut failed = Vec::new();
+    for (id, truth, det) in &jobs {
+        let one = || -> Result<Score> {
+            let t = annotations::read(truth, ParseOptions::default())?;
+            let d = annotations::read(det, ParseOptions::default())?;
+            Ok(score::score(&t, &d, from_k))
+        };
+        match one() {
+            Ok(s) => sequences.push(SequenceScore { id: id.clone(), score: s }),
+            // One sequence: its error is the command's (exit 2, naming the file).
+            Err(e) if single => return Err(e),
+            Err(e) => {
+                super::warn(&format!("sequence {id}: {e}"));
+                failed.push(FailedSequence { id: id.clone(), error: e.to_string() });
+            }
+        }
+    }
+    let pooled = Score::pool(sequences.iter().map(|s| &s.score));
+    let report = ScoreReport {
+        detections: args.detections.display().to_string(),
+        annotations: args.annotations.clone(),
+        from_s: args.from_s,
+        from_frame: from_k,
+        sequences,
+        pooled,
+        failed,
+    };
+    let mut set = crate::eval::output::Staged::default();
+    if let Some(p) = &args.json {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Runtime(format!("scores JSON: {e}")))?;
+        set.add(p, (text + "\n").as_bytes())?;
+    }
+    if let Some(p) = &args.csv {
+        set.add(p, score_csv(&report).as_bytes())?;
+    }
+    set.add(Path::new("-"), score_table(&report).as_bytes())?;
+    set.commit()?;
+    if !g.quiet && !report.failed.is_empty() {
+        eprintln!("detect-score: {} of {} sequences failed (listed above)", report.failed.len(), jobs.len());
+    }
+    match report.failed.len() {
+        0 => Ok(()),
+        n if n == jobs.len() => Err(Error::NothingScored(report.failed.iter().map(|f| format!("{}: {}", f.id, f.error)).collect::<Vec<_>>().join("; "))),
+        n => Err(Error::SomeFailed { failed: n, total: jobs.len() }),
+    }
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{v:.3}"))
+}
+
+fn score_table(r: &ScoreReport) -> String {
+    let mut s = format!("detections {} against {}, frames from {} (t ≥ {} s)\n", r.detections, r.annotations, r.from_frame, r.from_s);
+    s += &format!("{:<12} {:>6} {:>6} {:>6}", "sequence", "frames", "gt", "det");
+    for t in THRESHOLDS {
+        s += &format!(" | IoU≥{t:<3} {:>6} {:>6} {:>6} {:>6} {:>5}", "P", "R", "F1", "mIoU", "IDsw");
+    }
+    s += "\n";
+    let row = |s: &mut String, id: &str, sc: &Score| {
+        *s += &format!("{id:<12} {:>6} {:>6} {:>6}", sc.frames, sc.gt_boxes, sc.detected_boxes);
+        for t in &sc.thresholds {
+            *s += &format!(" | {:8} {:>6} {:>6} {:>6} {:>6} {:>5}", "", opt(t.precision), opt(t.recall), opt(t.f1), opt(t.mean_iou), t.id_switches);
+        }
+        *s += "\n";
+    };
+    for q in &r.sequences {
+        row(&mut s, &q.id, &q.score);
+    }
+    if r.sequences.len() > 1 {
+        row(&mut s, "pooled", &r.pooled);
+    }
+    s
+}
+
+fn score_csv(r: &ScoreReport) -> String {
+    let mut s = String::from("sequence,iou,frames,gt_boxes,detected_boxes,tp,fp,fn,precision,recall,f1,mean_iou,id_switches,max_id_switches_per_track\n");
+    let o = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+    let rows = r.sequences.iter().map(|q| (q.id.as_str(), &q.score)).chain(std::iter::once(("pooled", &r.pooled)));
+    for (id, sc) in rows {
+        for t in &sc.thresholds {
+            s += &format!(
+                "{id},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                t.iou, sc.frames, sc.gt_boxes, sc.detected_boxes, t.tp, t.fp, t.fn_, o(t.precision), o(t.recall), o(t.f1), o(t.mean_iou), t.id_switches, t.max_id_switches_per_track
+            );
+        }
+    }
+    s
+}
