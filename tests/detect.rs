@@ -1,0 +1,203 @@
+//! `rotorcast detect` and `detect-score` end to end: drones found from the events alone on
+//! synthetic scenes, scored against the scenes' ground truth; lamps rejected by their phase;
+//! the output readable by the annotation reader and by `eval`; bad input refused with exit 2.
+
+use rotorcast::events::{Event, EventBatch, Geometry};
+use rotorcast::formats::{self, Format};
+use rotorcast::fred::annotations::{self, ParseOptions};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_rotorcast")
+}
+
+fn run(args: &[&str], paths: &[&Path]) -> Output {
+    let mut c = Command::new(bin());
+    c.args(args);
+    for p in paths {
+        c.arg(p);
+    }
+    c.output().unwrap()
+}
+
+fn ok(out: &Output) {
+    assert!(out.status.success(), "exit {:?}\n{}", out.status.code(), String::from_utf8_lossy(&out.stderr));
+}
+
+/// `rotorcast synth` of one sequence; returns the sequence folder.
+fn synth(root: &Path, drones: &str, seed: &str, extra: &[&str]) -> PathBuf {
+    let mut args = vec!["--quiet", "synth", "--sequences", "1", "--duration", "3", "--drones", drones, "--seed", seed];
+    args.extend_from_slice(extra);
+    args.push("--out");
+    ok(&run(&args, &[root]));
+    root.join("0")
+}
+
+/// `detect-score --json` of a sequence from 0.1 s (after the first window).
+fn score(seq: &Path, dir: &Path) -> serde_json::Value {
+    let json = dir.join("score.json");
+    ok(&run(&["--quiet", "detect-score", "--from-s", "0.1", "--sequence"], &[seq, Path::new("--json"), &json]));
+    serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap()
+}
+
+fn at<'a>(v: &'a serde_json::Value, iou: f64) -> &'a serde_json::Value {
+    v["pooled"]["thresholds"].as_array().unwrap().iter().find(|t| t["iou"].as_f64() == Some(iou)).unwrap()
+}
+
+#[test]
+fn one_drone_is_found_tracked_and_the_file_reads_back_everywhere() {
+    let tmp = tempfile::tempdir().unwrap();
+    let seq = synth(&tmp.path().join("syn"), "1", "5", &[]);
+    let out = run(&["detect", "--sequence"], &[&seq]);
+    ok(&out);
+    // Progress and the throughput line go to stderr.
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("M events/s") && err.contains("× real time") && err.contains("ms per frame"), "{err}");
+    let det = annotations::read(&seq.join("detections.txt"), ParseOptions::default()).unwrap();
+    let truth = annotations::read(&seq.join("coordinates.txt"), ParseOptions::default()).unwrap();
+    assert_eq!(det.tracks.len(), 1, "{det:?}");
+    // Boxes only at frames of the recording (0..=90 for 3 s).
+    assert!(det.tracks[0].frames.iter().all(|f| (0..=90).contains(&f.k)));
+    let v = score(&seq, tmp.path());
+    let s = at(&v, 0.5);
+    assert!(s["f1"].as_f64().unwrap() >= 0.95, "{v}");
+    assert!(s["mean_iou"].as_f64().unwrap() >= 0.7, "{v}");
+    assert!(s["max_id_switches_per_track"].as_u64().unwrap() <= 1, "{v}");
+    assert_eq!(v["pooled"]["gt_boxes"].as_u64(), Some(truth.tracks[0].frames.iter().filter(|f| f.k >= 4).count() as u64));
+    // `eval` reads the detections as a sequence's annotations (without events: linear, kalman).
+    let as_seq = tmp.path().join("as_annotations");
+    std::fs::create_dir(&as_seq).unwrap();
+    std::fs::copy(seq.join("detections.txt"), as_seq.join("coordinates.txt")).unwrap();
+    let json = tmp.path().join("eval.json");
+    ok(&run(&["--quiet", "eval", "--methods", "linear,kalman", "--bootstrap", "0", "--sequence"], &[&as_seq, Path::new("--json"), &json]));
+    let e: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert!(e["methods"]["kalman"]["0.4"]["windows"].as_u64().unwrap() > 40, "{e}");
+    // `--events FILE --out -` prints the same lines.
+    let out = run(&["--quiet", "detect", "--out", "-", "--events"], &[&seq.join("Event/events.raw")]);
+    ok(&out);
+    assert_eq!(out.stdout, std::fs::read(seq.join("detections.txt")).unwrap());
+    assert!(out.stderr.is_empty(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn two_drones_get_two_tracks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let seq = synth(&tmp.path().join("syn"), "2", "1", &[]);
+    ok(&run(&["--quiet", "detect", "--sequence"], &[&seq]));
+    let v = score(&seq, tmp.path());
+    let s = at(&v, 0.5);
+    assert!(s["f1"].as_f64().unwrap() >= 0.95, "{v}");
+    assert!(s["max_id_switches_per_track"].as_u64().unwrap() <= 1, "{v}");
+    assert_eq!(v["pooled"]["detected_tracks"].as_u64(), Some(2), "{v}");
+}
+
+#[test]
+fn noise_and_hot_pixels_alone_give_no_drone() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Ten times the default hot pixels and noise, no drone.
+    let seq = synth(&tmp.path().join("syn"), "0", "3", &["--hot-pixels", "160", "--noise-rate", "500000"]);
+    let out = run(&["detect", "--out", "-", "--sequence"], &[&seq]);
+    ok(&out);
+    assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
+    let err = String::from_utf8_lossy(&out.stderr);
+    // The hot pixels were seen as steady pixels and rejected, not missed.
+    let hot: u64 = err.split("rejected ").nth(1).and_then(|s| s.split(' ').next()).and_then(|s| s.parse().ok()).unwrap();
+    assert!(hot > 0, "{err}");
+}
+
+/// Write a 1 s EVT 3.0 file of one 32×32 patch switching at 100 Hz: ON at `offset(x, y) +
+/// m·10 ms`, OFF 5 ms later, with a little noise elsewhere.
+fn patch_file(path: &Path, offset: impl Fn(f64, f64) -> f64) {
+    let mut ev = Vec::new();
+    for y in 0..32 {
+        for x in 0..32 {
+            let o = offset(x as f64 - 15.5, y as f64 - 15.5).rem_euclid(10_000.0) as i64;
+            let mut t = o;
+            while t < 1_000_000 {
+                ev.push(Event { t, x: 300 + x, y: 200 + y, p: 1 });
+                ev.push(Event { t: t + 5000, x: 300 + x, y: 200 + y, p: 0 });
+                t += 10_000;
+            }
+        }
+    }
+    ev.sort_by_key(|e| (e.t, e.y, e.x));
+    let batch: EventBatch = ev.into_iter().filter(|e| e.t < 1_000_000).collect();
+    let mut sink = formats::create(path, Format::Evt3, Geometry::GEN41).unwrap();
+    sink.write_batch(&batch).unwrap();
+    sink.finish().unwrap();
+}
+
+#[test]
+fn a_flickering_lamp_is_rejected_and_the_same_patch_turning_like_a_rotor_is_found() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A lamp: every pixel in phase (a few µs of skew across the patch).
+    let lamp = tmp.path().join("lamp.raw");
+    patch_file(&lamp, |x, y| 2.0 * (x + y));
+    let out = run(&["detect", "--out", "-", "--events"], &[&lamp]);
+    ok(&out);
+    assert!(out.stdout.is_empty(), "a lamp was reported: {}", String::from_utf8_lossy(&out.stdout));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains(" 0 flicker discs"), "{err}");
+    // A 2-blade rotor at 3000 RPM: the phase turns twice around the circle per turn.
+    let rotor = tmp.path().join("rotor.raw");
+    patch_file(&rotor, |x, y| y.atan2(x).rem_euclid(std::f64::consts::PI) / std::f64::consts::PI * 10_000.0);
+    let out = run(&["--quiet", "detect", "--out", "-", "--events"], &[&rotor]);
+    ok(&out);
+    let det = annotations::parse(&String::from_utf8_lossy(&out.stdout), Path::new("-"), ParseOptions::default()).unwrap();
+    assert_eq!(det.tracks.len(), 1);
+    // Found in most frames once the window has filled, with the patch's box.
+    let frames = &det.tracks[0].frames;
+    assert!(frames.len() >= 25, "{}", frames.len());
+    let b = frames[frames.len() / 2].bbox;
+    assert_eq!((b.x1, b.y1, b.x2, b.y2), (300.0, 200.0, 332.0, 232.0));
+}
+
+#[test]
+fn bad_input_is_refused_with_exit_2_naming_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let missing = tmp.path().join("nope");
+    let out = run(&["--quiet", "detect", "--sequence"], &[&missing]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nope"));
+    // A sequence folder without an event file.
+    std::fs::create_dir(&missing).unwrap();
+    let out = run(&["--quiet", "detect", "--sequence"], &[&missing]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("events.hdf5 or events.raw"));
+    // A configuration with a typo.
+    let cfg = tmp.path().join("c.json");
+    std::fs::write(&cfg, r#"{"min_hz_typo": 80}"#).unwrap();
+    let out = run(&["--quiet", "detect", "--events", "x.raw", "--config"], &[&cfg]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("c.json"));
+    // Scoring without detections.
+    std::fs::write(missing.join("coordinates.txt"), "0.0: 1, 1, 5, 5, 1\n").unwrap();
+    let out = run(&["--quiet", "detect-score", "--sequence"], &[&missing]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("detections.txt"));
+}
+
+#[test]
+fn a_whole_split_keeps_going_past_a_failing_sequence() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("syn");
+    ok(&run(&["--quiet", "synth", "--sequences", "2", "--duration", "1", "--drones", "1", "--seed", "9", "--out"], &[&root]));
+    // Sequence 1 loses its event file.
+    std::fs::remove_file(root.join("1/Event/events.raw")).unwrap();
+    let out_dir = tmp.path().join("det");
+    let out = run(&["--quiet", "detect", "--split", "all", "--fred"], &[&root, Path::new("--out"), &out_dir]);
+    assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("sequence 1"));
+    assert!(out_dir.join("0/detections.txt").is_file() && !out_dir.join("1/detections.txt").exists());
+    // Scoring the split: sequence 1 has no detections (listed, exit 3); the CSV has the rest.
+    let csv = tmp.path().join("s.csv");
+    let out = run(&["--quiet", "detect-score", "--fred"], &[&root, Path::new("--detections-root"), &out_dir, Path::new("--csv"), &csv]);
+    assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<&str> = text.lines().collect();
+    assert!(rows[0].starts_with("sequence,iou,frames,"));
+    assert_eq!(rows.iter().filter(|r| r.starts_with("0,")).count(), 2);
+    assert_eq!(rows.iter().filter(|r| r.starts_with("pooled,")).count(), 2);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("IoU≥0.5"));
+}
