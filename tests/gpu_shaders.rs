@@ -6,7 +6,7 @@
 //! file may declare a binding, a shared constant or a shared struct of its own.
 
 use naga::{AddressSpace, StorageAccess, TypeInner};
-use rotorcast::gpu::interface::{self as iface, Access, Batch, Pass, SortTile, ALL_BINDINGS, CONSTANTS, JOB_FIELDS};
+use rotorcast::gpu::interface::{self as iface, Access, Batch, DetectParams, Pass, SortTile, ALL_BINDINGS, CONSTANTS, JOB_FIELDS, PIXEL_STATE_FIELDS};
 use rotorcast::gpu::shaders::{Stage, SHARED, STAGES};
 
 fn validate(name: &str, source: &str) -> (naga::Module, naga::valid::ModuleInfo) {
@@ -84,7 +84,7 @@ fn every_stage_validates_and_matches_the_interface() {
             assert_eq!(used, listed, "{file}: {}: bindings used by the kernel vs its list in gpu::shaders", ep.name);
         }
         // The shared structs, field for field, at the Rust offsets.
-        for (name, fields, size) in [("Batch", Batch::FIELDS.to_vec(), size_of::<Batch>()), ("Pass", Pass::FIELDS.to_vec(), size_of::<Pass>()), ("Job", JOB_FIELDS.to_vec(), size_of::<rotorcast::rpm::JobDesc>()), ("SortTile", SortTile::FIELDS.to_vec(), size_of::<SortTile>())] {
+        for (name, fields, size) in [("Batch", Batch::FIELDS.to_vec(), size_of::<Batch>()), ("Pass", Pass::FIELDS.to_vec(), size_of::<Pass>()), ("Job", JOB_FIELDS.to_vec(), size_of::<rotorcast::rpm::JobDesc>()), ("SortTile", SortTile::FIELDS.to_vec(), size_of::<SortTile>()), ("DetectParams", DetectParams::FIELDS.to_vec(), size_of::<DetectParams>()), ("PixelState", PIXEL_STATE_FIELDS.to_vec(), size_of::<rotorcast::detect::freq_map::PixelState>())] {
             let (_, t) = module.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).unwrap_or_else(|| panic!("{file}: no struct {name}"));
             let TypeInner::Struct { members, span } = &t.inner else { panic!("{file}: {name} is not a struct") };
             let got: Vec<(String, usize)> = members.iter().map(|m| (m.name.clone().unwrap_or_default(), m.offset as usize)).collect();
@@ -112,7 +112,7 @@ fn own_declarations(source: &str) -> Vec<String> {
                 bad.push(line.to_string());
             }
         }
-        for name in ["Batch", "Pass", "Job", "SortTile"] {
+        for name in ["Batch", "Pass", "Job", "SortTile", "DetectParams", "PixelState"] {
             if line.starts_with(&format!("struct {name} ")) || line.starts_with(&format!("struct {name}{{")) {
                 bad.push(line.to_string());
             }

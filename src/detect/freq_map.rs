@@ -218,6 +218,26 @@ impl FrequencyMap {
         &self.params
     }
 
+    /// Every cell's walk state, in [`FrequencyMap::index`] order (what the GPU mirror compares).
+    pub fn states(&self) -> &[PixelState] {
+        &self.state
+    }
+
+    /// Every window slot's cells, slot-major.
+    pub fn slots(&self) -> &[Slot] {
+        &self.slots
+    }
+
+    /// Per slot and tile, 1 where the slot recorded a period; slot-major.
+    pub fn tile_flags(&self) -> &[u8] {
+        &self.marked
+    }
+
+    /// The slot the next events go into.
+    pub fn current_slot(&self) -> usize {
+        self.cur
+    }
+
     /// Feed events (columns of an [`crate::events::EventBatch`], in file order) into the
     /// current slot. Events outside the sensor are skipped (decoders already drop them).
     pub fn accumulate(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {

@@ -144,6 +144,36 @@ gpu_struct! {
     }
 }
 
+gpu_struct! {
+    /// The event-only detector's frequency-map step (binding `detect`): the step's band and
+    /// tolerance ([`crate::detect::freq_map::StepParams`]) and where this frame block's slot
+    /// and tile flags start.
+    pub struct DetectParams {
+        pub min_period: u32,
+        pub max_period: u32,
+        pub tol_permille: u32,
+        /// Map cells (whole tiles, tile-major as in [`crate::detect::freq_map::FrequencyMap::index`]).
+        pub cells: u32,
+        /// The current slot's first cell in `px_slots` (`slot · cells`) and first flag in
+        /// `tile_flags` (`slot · tiles`).
+        pub slot_base: u32,
+        pub flag_base: u32,
+        /// `2 · log2(tile_px)`: a cell's tile is `cell >> tile_cell_shift`.
+        pub tile_cell_shift: u32,
+        /// Events one invocation may walk ([`WALK_LIMIT`] on software adapters); past it the
+        /// walk stops and flags `too_long`.
+        pub walk_limit: u32,
+    }
+}
+
+/// The detector's per-pixel state row: [`PixelState`](crate::detect::freq_map::PixelState),
+/// field for field.
+pub const PIXEL_STATE_FIELDS: [(&str, usize); 3] = [
+    ("on", offset_of!(crate::detect::freq_map::PixelState, on)),
+    ("hit", offset_of!(crate::detect::freq_map::PixelState, hit)),
+    ("prev_flags", offset_of!(crate::detect::freq_map::PixelState, prev_flags)),
+];
+
 /// The job row the kernels read: [`JobDesc`], field for field.
 pub const JOB_FIELDS: [(&str, usize); 8] = [
     ("x0", offset_of!(JobDesc, x0)),
@@ -165,6 +195,11 @@ const _: () = {
         assert!(JOB_FIELDS[i].1 == 4 * i);
         i += 1;
     }
+    assert!(size_of::<crate::detect::freq_map::PixelState>() == 4 * PIXEL_STATE_FIELDS.len());
+    assert!(PIXEL_STATE_FIELDS[0].1 == 0 && PIXEL_STATE_FIELDS[1].1 == 4 && PIXEL_STATE_FIELDS[2].1 == 8);
+    // A slot is `vec2(counts, sum)`.
+    assert!(size_of::<crate::detect::freq_map::Slot>() == 8 && offset_of!(crate::detect::freq_map::Slot, sum) == 4);
+    assert!(size_of::<DetectParams>().is_multiple_of(16));
     assert!(size_of::<JobEvent>() == 8 && offset_of!(JobEvent, t) == 0 && offset_of!(JobEvent, pixel) == 4);
     assert!(size_of::<Batch>().is_multiple_of(16) && size_of::<Pass>().is_multiple_of(16) && size_of::<SortTile>().is_multiple_of(16));
     // One lane per digit in the sort and the select, 32 lanes per mask word.
@@ -248,6 +283,14 @@ bindings! {
     THR_REFINED = 22 "thr_refined" "vec4<u32>";
     /// The refined intervals job after job, without the unused slots: what is read back.
     INTERVALS_COMPACT = 24 "intervals_compact" "vec4<u32>";
+    /// The detector's frequency map: its step parameters, the per-pixel walk state, the ring
+    /// of window slots `vec2(counts, sum)` (slot-major), per (slot, tile) a flag set by a
+    /// recorded period, and the periods recorded as a 64-bit count `[low, high]`.
+    DETECT = 25 "detect" "DetectParams";
+    PX_STATE = 26 "px_state" "PixelState";
+    PX_SLOTS = 27 "px_slots" "vec2<u32>";
+    TILE_FLAGS = 28 "tile_flags" "u32";
+    DETECT_PERIODS = 29 "detect_periods" "u32";
 }
 
 /// The bindings an entry point uses, and how.
@@ -282,6 +325,8 @@ pub fn prelude(entries: &[EntryPoint]) -> String {
     s.push_str(&block("Pass", Pass::FIELDS));
     s.push_str(&block("Job", &JOB_FIELDS));
     s.push_str(&block("SortTile", SortTile::FIELDS));
+    s.push_str(&block("DetectParams", DetectParams::FIELDS));
+    s.push_str(&block("PixelState", &PIXEL_STATE_FIELDS));
     for (b, access) in union_of(&entries) {
         let decl = match access {
             Access::Uniform => format!("var<uniform> {}: {}", b.name, b.element),
@@ -325,7 +370,7 @@ mod tests {
 
     #[test]
     fn uniform_blocks_are_packed_u32_runs() {
-        for fields in [Batch::FIELDS, Pass::FIELDS, SortTile::FIELDS] {
+        for fields in [Batch::FIELDS, Pass::FIELDS, SortTile::FIELDS, DetectParams::FIELDS] {
             for (i, (_, off)) in fields.iter().enumerate() {
                 assert_eq!(*off, 4 * i);
             }

@@ -23,10 +23,11 @@ pub enum Kernel {
     RotorHist,
     BurstIntervals,
     CompactIntervals,
+    DetectWalk,
 }
 
 impl Kernel {
-    pub const ALL: [Kernel; 13] = [
+    pub const ALL: [Kernel; 14] = [
         Kernel::FreqMap,
         Kernel::ScanReduce,
         Kernel::ScanTop,
@@ -40,11 +41,12 @@ impl Kernel {
         Kernel::RotorHist,
         Kernel::BurstIntervals,
         Kernel::CompactIntervals,
+        Kernel::DetectWalk,
     ];
 
     /// Each kernel's stage and entry point, in [`Kernel::ALL`] order (the entry points are
     /// indexed when compiling, so a wrong index does not build).
-    const TABLE: [(Stage, &'static EntryPoint); 13] = {
+    const TABLE: [(Stage, &'static EntryPoint); 14] = {
         use shaders::*;
         [
             (FREQ_MAP, &FREQ_MAP.entry_points[0]),
@@ -60,6 +62,7 @@ impl Kernel {
             (PERIOD_HIST, &PERIOD_HIST.entry_points[1]),
             (BURST_INTERVALS, &BURST_INTERVALS.entry_points[0]),
             (BURST_INTERVALS, &BURST_INTERVALS.entry_points[1]),
+            (DETECT_FREQ_MAP, &DETECT_FREQ_MAP.entry_points[0]),
         ]
     };
 

@@ -15,6 +15,7 @@
 //! | `threshold.wgsl`           | [`cpu::threshold`]                  | `|A|`, `τ`, `|P|`, `ΣF` per job          |
 //! | `period_hist.wgsl`         | [`cpu::period_hist`], [`cpu::rotor_hist`] | `H` per job, per (job, rotor)      |
 //! | `burst_intervals.wgsl`     | [`refined::burst_intervals`]        | the refined method's intervals (×2, exact) |
+//! | `detect_freq_map.wgsl`     | [`detect::freq_map::step`]          | the detector's per-pixel state and window slots ([`GpuFrequencyMap`]) |
 //!
 //! What stays on the CPU: job building ([`crate::rpm::jobs`]), the paper's peak pick
 //! ([`crate::rpm::peak`]), the refined fit ([`crate::rpm::refined`]), the k-means rotor split
@@ -28,6 +29,7 @@
 //! [`cpu::period_hist`]: crate::rpm::cpu::period_hist
 //! [`cpu::rotor_hist`]: crate::rpm::cpu::rotor_hist
 //! [`refined::burst_intervals`]: crate::rpm::refined::burst_intervals
+//! [`detect::freq_map::step`]: crate::detect::freq_map::step
 
 pub mod bench;
 mod bindings;
@@ -41,4 +43,5 @@ pub mod stages;
 
 pub use device::{describe, GpuDevice, Need};
 pub use kernels::{Kernel, KernelWork};
+pub use stages::detect::{GpuFrequencyMap, GpuMapSnapshot};
 pub use stages::{GroupOutputs, GpuStages, GpuTimings};

@@ -19,6 +19,11 @@ pub enum Part {
     IntervalCount,
     IntervalsCompact,
     RotorHist,
+    /// The detector's frequency map.
+    DetectState,
+    DetectSlots,
+    DetectFlags,
+    DetectPeriods,
 }
 
 /// The parts read back, as `u32`s.

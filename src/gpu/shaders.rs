@@ -115,8 +115,24 @@ pub const BURST_INTERVALS: Stage = stage!("burst_intervals.wgsl", includes [CELL
     uses: &[(i::BATCH, Uniform), (i::JOBS, Read), (i::INTERVAL_COUNT, Atomic), (i::INTERVALS, ReadWrite), (i::INTERVALS_COMPACT, ReadWrite), (i::SORT_TILES, Read)],
 }]);
 
+/// The event-only detector's frequency-map step, after `freq_map`, the scan and the sort have
+/// grouped a frame block's events by cell.
+pub const DETECT_FREQ_MAP: Stage = stage!("detect_freq_map.wgsl", [EntryPoint {
+    name: "detect_walk",
+    uses: &[
+        (i::OFFSETS, Read),
+        (i::SORTED, Read),
+        (i::TOO_LONG, Atomic),
+        (i::DETECT, Uniform),
+        (i::PX_STATE, ReadWrite),
+        (i::PX_SLOTS, ReadWrite),
+        (i::TILE_FLAGS, Atomic),
+        (i::DETECT_PERIODS, Atomic),
+    ],
+}]);
+
 /// Every stage, in dispatch order.
-pub const STAGES: [Stage; 6] = [FREQ_MAP, SCAN, PIXEL_SORT, THRESHOLD, PERIOD_HIST, BURST_INTERVALS];
+pub const STAGES: [Stage; 7] = [FREQ_MAP, SCAN, PIXEL_SORT, THRESHOLD, PERIOD_HIST, BURST_INTERVALS, DETECT_FREQ_MAP];
 
 impl Stage {
     /// The full source handed to the shader compiler.

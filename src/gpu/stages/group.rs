@@ -281,7 +281,7 @@ impl GpuStages {
 }
 /// The parameters of a scan of `len` elements of `scan_data` from `src` into `dst` (and
 /// `start + element` into `end`, unless [`NO_OUTPUT`]).
-fn scan_pass(len: usize, src: usize, dst: usize, end: u32) -> Pass {
+pub(super) fn scan_pass(len: usize, src: usize, dst: usize, end: u32) -> Pass {
     Pass {
         scan_len: len as u32,
         scan_src: src as u32,

@@ -42,6 +42,7 @@ use crate::rpm::rotors::RotorSplit;
 use crate::rpm::{self, BatchStages, JobBatch, JobDesc, JobScratch, RpmConfig, RpmEstimate, RpmMethod, StageOutputs};
 use rayon::prelude::*;
 
+pub mod detect;
 mod group;
 mod layout;
 mod record;
