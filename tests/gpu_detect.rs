@@ -226,3 +226,55 @@ proptest! {
         m.assert_equal("at the end");
     }
 }
+
+/// Events per second of the GPU map and of the CPU map on the same events of a full-sensor
+/// scene (one drone), in the same run: `cargo test --release --test gpu_detect -- --ignored
+/// --nocapture`. The GPU time includes building the events' cells on the host, the uploads
+/// and the wait for the last block's read-back.
+#[test]
+#[ignore]
+fn measure_events_per_second() {
+    let Some(g) = gpu() else { return };
+    use rotorcast::synth::{Scene, SceneConfig};
+    use std::time::Instant;
+    let scene = Scene::new(SceneConfig { duration_s: 0.5, drones: 1, ..SceneConfig::default() }, 3);
+    let geometry = scene.config.geometry;
+    let events = scene.events(0, scene.duration_us() + 1);
+    let cfg = DetectConfig::default();
+    // Frame blocks as the detector cuts them.
+    let mut blocks = Vec::new();
+    let (mut i, n) = (0, events.len());
+    let mut k = frame_of(events.t[0]);
+    while i < n {
+        let j = i + events.t[i..].iter().position(|&t| t > k * FRAME_PERIOD_US).unwrap_or(n - i);
+        blocks.push(i..j);
+        k += 1;
+        i = j;
+    }
+    let mut cpu = FrequencyMap::new(geometry, &cfg);
+    let t = Instant::now();
+    for r in &blocks {
+        cpu.accumulate(&events.t[r.clone()], &events.x[r.clone()], &events.y[r.clone()], &events.p[r.clone()]);
+        cpu.advance();
+    }
+    let cpu_s = t.elapsed().as_secs_f64();
+    let mut gm = GpuFrequencyMap::new(g, geometry, &cfg).expect("gpu map");
+    // One warm-up block (first dispatches allocate the pool's buffers).
+    gm.accumulate(&events.t[..1], &events.x[..1], &events.y[..1], &events.p[..1]).expect("warm-up");
+    gm.read().expect("warm-up read");
+    let mut gm = GpuFrequencyMap::new(g, geometry, &cfg).expect("gpu map");
+    let t = Instant::now();
+    for r in &blocks {
+        gm.accumulate(&events.t[r.clone()], &events.x[r.clone()], &events.y[r.clone()], &events.p[r.clone()]).expect("gpu accumulate");
+        gm.advance();
+    }
+    let snap = gm.read().expect("gpu read-back");
+    let gpu_s = t.elapsed().as_secs_f64();
+    assert_eq!(snap.states, cpu.states());
+    assert_eq!(snap.slots, cpu.slots());
+    eprintln!(
+        "{}x{}, {} events in {} frame blocks on {}: cpu FrequencyMap {:.1} M events/s ({:.3} s), gpu {:.1} M events/s ({:.3} s)",
+        geometry.width, geometry.height, n, blocks.len(), g.adapter(),
+        n as f64 / cpu_s / 1e6, cpu_s, n as f64 / gpu_s / 1e6, gpu_s
+    );
+}
