@@ -138,9 +138,64 @@ pub fn step(st: &mut PixelState, slot: &mut Slot, t: u32, on: bool, p: &StepPara
     counted
 }
 
+/// Batches of at least this many events are split into bands over the worker threads.
+const PARALLEL_MIN_EVENTS: usize = 1 << 15;
+/// Most bands (each reads the whole batch, so more bands than cores only add reading).
+const MAX_BANDS: usize = 8;
+
+/// What one band's worker needs: the sensor's layout and the step's parameters.
+#[derive(Clone, Copy)]
+struct Band {
+    geometry: Geometry,
+    shift: u32,
+    tiles_w: u32,
+    params: StepParams,
+}
+
+impl Band {
+    /// Update the pixels of tile rows `[ty0, ty1)` from every event of the batch that falls
+    /// there; `state`, `slots`, `marked` are those rows' cells and tiles. Returns the periods
+    /// recorded.
+    #[allow(clippy::too_many_arguments)]
+    fn run(&self, t: &[i64], x: &[u16], y: &[u16], p: &[u8], ty0: u32, ty1: u32, state: &mut [PixelState], slots: &mut [Slot], marked: &mut [u8]) -> u64 {
+        let (w, h) = (self.geometry.width, self.geometry.height);
+        let (shift, tiles_w) = (self.shift, self.tiles_w);
+        let mask = (1u32 << shift) - 1;
+        let (y0, y1) = ((ty0 << shift).min(h), (ty1 << shift).min(h));
+        // Cells before this band (the slices start there).
+        let first = ((ty0 * tiles_w) << (2 * shift)) as usize;
+        let n = t.len();
+        let cell = |i: usize| {
+            let (xi, yi) = (x[i] as u32, y[i] as u32);
+            let tile = (yi >> shift) * tiles_w + (xi >> shift);
+            (((tile << (2 * shift)) | ((yi & mask) << shift) | (xi & mask)) as usize).wrapping_sub(first)
+        };
+        let mut recorded = 0u64;
+        for i in 0..n {
+            // Noise lands anywhere on the sensor, so its cells miss the cache: ask for the cells
+            // of an event a little ahead while this one is processed.
+            if i + PREFETCH_AHEAD < n {
+                let ahead = cell(i + PREFETCH_AHEAD);
+                prefetch(state.as_ptr().wrapping_add(ahead));
+                prefetch(slots.as_ptr().wrapping_add(ahead));
+            }
+            let (xi, yi) = (x[i] as u32, y[i] as u32);
+            if xi >= w || yi < y0 || yi >= y1 {
+                continue;
+            }
+            let tile = (yi >> shift) * tiles_w + (xi >> shift);
+            let idx = cell(i);
+            let counted = step(&mut state[idx], &mut slots[idx], t[i] as u32, p[i] != 0, &self.params);
+            recorded += counted as u64;
+            marked[(tile - ty0 * tiles_w) as usize] |= counted as u8;
+        }
+        recorded
+    }
+}
+
 /// Events between a prefetch and the event that uses it (a cache miss takes about as long as
 /// this many events' updates).
-const PREFETCH_AHEAD: usize = 16;
+const PREFETCH_AHEAD: usize = 32;
 
 /// A hint to load `p`'s cache line; no effect on results (and none off x86-64).
 #[inline(always)]
@@ -220,48 +275,59 @@ impl FrequencyMap {
 
     /// Feed events (columns of an [`crate::events::EventBatch`], in file order) into the
     /// current slot. Events outside the sensor are skipped (decoders already drop them).
+    ///
+    /// Pixels are independent, so a large batch is split into horizontal bands of tile rows
+    /// (contiguous in the tile-major layout), one per worker thread: each worker reads every
+    /// event and updates those of its band, in file order. The result does not depend on the
+    /// number of bands.
     pub fn accumulate(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
         let n = t.len().min(x.len()).min(y.len()).min(p.len());
-        let (w, h) = (self.geometry.width, self.geometry.height);
+        let (t, x, y, p) = (&t[..n], &x[..n], &y[..n], &p[..n]);
         let pixels = self.state.len();
-        let base = self.cur * pixels;
-        let slots = &mut self.slots[base..base + pixels];
         let tiles = self.tiles_w as usize * self.tiles_h as usize;
-        let marked = &mut self.marked[self.cur * tiles..(self.cur + 1) * tiles];
-        let (shift, tiles_w) = (self.tile_shift, self.tiles_w);
-        let mask = (1u32 << shift) - 1;
-        let params = self.params;
-        let mut recorded = 0u64;
-        let cell = |i: usize| {
-            let (xi, yi) = (x[i] as u32, y[i] as u32);
-            let tile = (yi >> shift) * tiles_w + (xi >> shift);
-            ((tile << (2 * shift)) | ((yi & mask) << shift) | (xi & mask)) as usize
+        let base = self.cur * pixels;
+        let band = Band {
+            geometry: self.geometry,
+            shift: self.tile_shift,
+            tiles_w: self.tiles_w,
+            params: self.params,
         };
-        for i in 0..n {
-            // Noise lands anywhere on the sensor, so its cells miss the cache: ask for the cells
-            // of an event a little ahead while this one is processed.
-            if i + PREFETCH_AHEAD < n {
-                let ahead = cell(i + PREFETCH_AHEAD);
-                prefetch(self.state.as_ptr().wrapping_add(ahead));
-                prefetch(slots.as_ptr().wrapping_add(ahead));
-            }
-            let (xi, yi) = (x[i] as u32, y[i] as u32);
-            if xi >= w || yi >= h {
-                continue;
-            }
-            let tile = (yi >> shift) * tiles_w + (xi >> shift);
-            let idx = ((tile << (2 * shift)) | ((yi & mask) << shift) | (xi & mask)) as usize;
-            let counted = step(&mut self.state[idx], &mut slots[idx], t[i] as u32, p[i] != 0, &params);
-            recorded += counted as u64;
-            marked[tile as usize] |= counted as u8;
+        let bands = if n >= PARALLEL_MIN_EVENTS { rayon::current_num_threads().clamp(1, MAX_BANDS).min(self.tiles_h as usize) } else { 1 };
+        let per_tile = 1usize << (2 * self.tile_shift);
+        let mut state: &mut [PixelState] = &mut self.state;
+        let mut slots: &mut [Slot] = &mut self.slots[base..base + pixels];
+        let mut marked: &mut [u8] = &mut self.marked[self.cur * tiles..(self.cur + 1) * tiles];
+        let mut work = Vec::with_capacity(bands);
+        let mut ty0 = 0u32;
+        for b in 0..bands {
+            let ty1 = (self.tiles_h as usize * (b + 1) / bands) as u32;
+            let rows_tiles = (ty1 - ty0) as usize * self.tiles_w as usize;
+            let (s, rest_s) = std::mem::take(&mut state).split_at_mut(rows_tiles * per_tile);
+            let (l, rest_l) = std::mem::take(&mut slots).split_at_mut(rows_tiles * per_tile);
+            let (m, rest_m) = std::mem::take(&mut marked).split_at_mut(rows_tiles);
+            (state, slots, marked) = (rest_s, rest_l, rest_m);
+            work.push((ty0, ty1, s, l, m));
+            ty0 = ty1;
         }
+        let recorded: u64 = if bands == 1 {
+            work.into_iter().map(|(a, b, s, l, m)| band.run(t, x, y, p, a, b, s, l, m)).sum()
+        } else {
+            use rayon::prelude::*;
+            work.into_par_iter().map(|(a, b, s, l, m)| band.run(t, x, y, p, a, b, s, l, m)).sum()
+        };
         self.periods_recorded += recorded;
     }
 
     /// Tiles where any slot of the window recorded a period, ascending.
     pub fn active_tiles(&self) -> Vec<u32> {
         let tiles = self.tiles_w as usize * self.tiles_h as usize;
-        (0..tiles).filter(|&i| (0..self.window).any(|s| self.marked[s * tiles + i] != 0)).map(|i| i as u32).collect()
+        let mut any = self.marked[..tiles].to_vec();
+        for s in 1..self.window {
+            for (a, &m) in any.iter_mut().zip(&self.marked[s * tiles..(s + 1) * tiles]) {
+                *a |= m;
+            }
+        }
+        any.iter().enumerate().filter(|(_, &a)| a != 0).map(|(i, _)| i as u32).collect()
     }
 
     /// The pixel rectangle `[x0, x1) × [y0, y1)` of a tile.
@@ -380,6 +446,43 @@ mod tests {
         let ev = [(t0, true), (t0.wrapping_add(100), false), (t0.wrapping_add(2000), true)];
         let (sl, _) = run(&ev);
         assert_eq!((sl.periods(), sl.sum), (1, 2000));
+    }
+
+    #[test]
+    fn bands_over_threads_give_the_state_of_one_sequential_pass() {
+        // A batch large enough to be split into bands, events spread over the whole sensor
+        // (a 9×7 sensor of 4-px tiles has partial tiles at its edges).
+        let g = Geometry { width: 9 * 4 + 3, height: 7 * 4 + 1 };
+        let cfg = DetectConfig { tile_px: 4, ..DetectConfig::default() };
+        let n = 3 * PARALLEL_MIN_EVENTS;
+        let mut r = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            r ^= r << 13;
+            r ^= r >> 7;
+            r ^= r << 17;
+            r
+        };
+        let (mut t, mut x, mut y, mut p) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut now = 0i64;
+        for _ in 0..n {
+            now += (next() % 4) as i64;
+            t.push(now);
+            // A few events outside the sensor too (skipped).
+            x.push((next() % (g.width as u64 + 2)) as u16);
+            y.push((next() % (g.height as u64 + 2)) as u16);
+            p.push((next() % 2) as u8);
+        }
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
+        let mut banded = FrequencyMap::new(g, &cfg);
+        pool.install(|| banded.accumulate(&t, &x, &y, &p));
+        let mut single = FrequencyMap::new(g, &cfg);
+        for c in (0..n).step_by(1000) {
+            let e = (c + 1000).min(n);
+            single.accumulate(&t[c..e], &x[c..e], &y[c..e], &p[c..e]);
+        }
+        assert!(single.periods_recorded > 1000);
+        assert_eq!(banded.periods_recorded, single.periods_recorded);
+        assert!(banded.state == single.state && banded.slots == single.slots && banded.marked == single.marked);
     }
 
     #[test]
