@@ -201,3 +201,86 @@ fn a_whole_split_keeps_going_past_a_failing_sequence() {
     assert_eq!(rows.iter().filter(|r| r.starts_with("pooled,")).count(), 2);
     assert!(String::from_utf8_lossy(&out.stdout).contains("IoU≥0.5"));
 }
+
+/// Detect on a synthetic sequence with distractors; returns the score JSON and `detect`'s
+/// stderr (its summary line).
+fn detect_with(extra: &[&str], seed: &str) -> (tempfile::TempDir, PathBuf, serde_json::Value, String) {
+    let tmp = tempfile::tempdir().unwrap();
+    let seq = synth(&tmp.path().join("syn"), "1-2", seed, extra);
+    let out = run(&["detect", "--sequence"], &[&seq]);
+    ok(&out);
+    let v = score(&seq, tmp.path());
+    (tmp, seq, v, String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+/// The number in `rejected N hot pixels, M flicker discs` of the summary line.
+fn rejected(err: &str, what: &str) -> u64 {
+    let line = err.lines().find(|l| l.contains("rejected ")).unwrap();
+    let tail = line.split("rejected ").nth(1).unwrap();
+    let part = tail.split(", ").find(|p| p.ends_with(what)).unwrap();
+    part.split(' ').next().unwrap().parse().unwrap()
+}
+
+/// Every detected box with the largest IoU it has with a distractor box of `kind` (lamps are
+/// static: their rows have no frame and apply to every frame).
+fn overlap_with(seq: &Path, kind: &str) -> (usize, f64) {
+    let ds = rotorcast::synth::truth::read_distractors(&seq.join("distractors.csv")).unwrap();
+    let ds: Vec<_> = ds.into_iter().filter(|d| d.kind == kind).collect();
+    let det = annotations::read(&seq.join("detections.txt"), ParseOptions::default()).unwrap();
+    let mut worst = 0.0f64;
+    for t in &det.tracks {
+        for f in &t.frames {
+            for d in ds.iter().filter(|d| d.k.is_none_or(|k| k == f.k)) {
+                worst = worst.max(rotorcast::detect::score::iou(&d.bbox, &f.bbox));
+            }
+        }
+    }
+    (ds.len(), worst)
+}
+
+#[test]
+fn flickering_lamps_are_never_reported_as_drones() {
+    let (_tmp, seq, v, err) = detect_with(&["--lamps", "3"], "21");
+    let (lamps, worst) = overlap_with(&seq, "lamp");
+    assert_eq!(lamps, 3);
+    assert_eq!(worst, 0.0, "a detection overlaps a lamp");
+    // The lamps were seen as steady discs and rejected by their phase, not missed.
+    assert!(rejected(&err, "flicker discs") > 0, "{err}");
+    assert!(at(&v, 0.5)["f1"].as_f64().unwrap() >= 0.95, "{v}");
+    assert!(at(&v, 0.5)["max_id_switches_per_track"].as_u64().unwrap() <= 1, "{v}");
+}
+
+#[test]
+fn movers_without_rotors_are_not_drones() {
+    let (_tmp, seq, v, _) = detect_with(&["--movers", "3"], "22");
+    let ds = rotorcast::synth::truth::read_distractors(&seq.join("distractors.csv")).unwrap();
+    assert!(!ds.is_empty());
+    let det = annotations::read(&seq.join("detections.txt"), ParseOptions::default()).unwrap();
+    // No detection is a mover: none matches a mover's box at its frame (IoU ≥ 0.3).
+    for t in &det.tracks {
+        for f in &t.frames {
+            for d in ds.iter().filter(|d| d.k == Some(f.k)) {
+                assert!(rotorcast::detect::score::iou(&d.bbox, &f.bbox) < 0.3, "frame {}: {d:?} against {:?}", f.k, f.bbox);
+            }
+        }
+    }
+    assert!(at(&v, 0.5)["f1"].as_f64().unwrap() >= 0.95, "{v}");
+    assert!(at(&v, 0.5)["max_id_switches_per_track"].as_u64().unwrap() <= 1, "{v}");
+}
+
+#[test]
+fn dense_fast_hot_pixels_are_rejected() {
+    // 200 hot pixels at 2–20 kHz (random polarity: their periods are neither steady nor mostly
+    // in band; the neighbour test catches the ones that look steady).
+    let (_tmp, _seq, v, _) = detect_with(&["--hot-pixels", "200", "--hot-rate", "2000-20000"], "23");
+    assert_eq!(v["pooled"]["detected_tracks"], v["pooled"]["gt_tracks"], "{v}");
+    assert!(at(&v, 0.5)["f1"].as_f64().unwrap() >= 0.95, "{v}");
+    assert!(at(&v, 0.5)["max_id_switches_per_track"].as_u64().unwrap() <= 1, "{v}");
+}
+
+#[test]
+fn drones_entering_and_leaving_the_view_are_found_while_in_view() {
+    let (_tmp, _seq, v, _) = detect_with(&["--enter-leave"], "24");
+    assert!(at(&v, 0.5)["f1"].as_f64().unwrap() >= 0.95, "{v}");
+    assert!(at(&v, 0.5)["max_id_switches_per_track"].as_u64().unwrap() <= 1, "{v}");
+}

@@ -123,14 +123,15 @@ mod tests {
     #[test]
     fn each_test_rejects_what_it_should() {
         let p = p();
-        assert_eq!((p.min_periods, p.steady_permille, p.recent_permille, p.share_permille), (3, 500, 3000, 500));
+        assert_eq!((p.min_periods, p.steady_permille, p.recent_permille, p.share_permille), (2, 500, 3000, 500));
         let w = WindowStats { periods: 4, steady: 2, sum: 8000 };
         assert!(is_steady_and_recent(&w, 6000, &p));
         // Too old: more than 3 mean periods (2000 µs) ago.
         assert!(!is_steady_and_recent(&w, 6001, &p));
         // Too few steady pairs, too few periods.
         assert!(!is_steady_and_recent(&WindowStats { steady: 1, ..w }, 0, &p));
-        assert!(!is_steady_and_recent(&WindowStats { periods: 2, steady: 2, sum: 4000 }, 0, &p));
+        assert!(!is_steady_and_recent(&WindowStats { periods: 1, steady: 1, sum: 2000 }, 0, &p));
+        assert!(is_steady_and_recent(&WindowStats { periods: 2, steady: 1, sum: 4000 }, 0, &p));
     }
 
     /// A steady pixel of 2 ms period at (x, y), events from `t0`.

@@ -5,18 +5,24 @@
 //! order (breadth first), so the labels do not depend on anything but the mask. A disc keeps its
 //! candidate pixels' count, period sums, pixel bounding box and phase coherence (stage 3). A disc
 //! with fewer than `min_disc_pixels` pixels is dropped (speckle, hot pixels that came in pairs),
-//! and one with coherence ≥ `coherence_max` is a lamp and dropped.
+//! and one of at least `coherence_min_pixels` with coherence ≥ `coherence_max` is a lamp and
+//! dropped. Smaller discs are judged with their drone: a few pixels of a rotor (a fast drone's
+//! disc is only partly steady yet) can have phases close together by chance, since `R` of `N`
+//! random phases is about `1/√N`.
 //!
 //! **Drones.** Two discs belong to the same drone when the gap between their boxes (the larger
 //! of the horizontal and vertical gaps, 0 when they overlap) is at most `group_gap` times the
 //! longer side of the larger disc and their mean frequencies differ by at most
 //! `group_freq_tolerance` of the higher one; drones are the transitive closure (union-find).
-//! A drone's box is the union of its discs' boxes, kept when it has `min_drone_pixels` pixels.
+//! A drone's box is the union of its discs' boxes, kept when it has `min_drone_pixels` pixels
+//! and the coherence over all its discs' pixels is below `coherence_max` (each pixel's phase
+//! at its own disc's period).
 //! Drones are listed by their box's (x1, y1).
 
 use super::candidates::Candidate;
 use super::config::DetectConfig;
 use super::flicker::PhaseSum;
+
 use crate::events::Geometry;
 
 /// A box in whole pixels, `[x1, x2) × [y1, y2)`.
@@ -59,6 +65,9 @@ pub struct Disc {
     pub period_sum: u64,
     /// Phase coherence `R` (stage 3).
     pub coherence: f64,
+    /// The phase sums behind `coherence`.
+    #[serde(skip)]
+    pub phase: PhaseSum,
 }
 
 impl Disc {
@@ -161,7 +170,7 @@ impl Clusterer {
         }
         // Every label has at least one candidate, so no box stays empty.
         let empty = PixelBox { x1: u32::MAX, y1: u32::MAX, x2: 0, y2: 0 };
-        let mut discs = vec![Disc { bbox: empty, pixels: 0, periods: 0, period_sum: 0, coherence: 0.0 }; n_discs as usize];
+        let mut discs = vec![Disc { bbox: empty, pixels: 0, periods: 0, period_sum: 0, coherence: 0.0, phase: PhaseSum::default() }; n_discs as usize];
         of.clear();
         for c in cands {
             let d = self.label[((c.y / self.cell_px) * self.cells_w + c.x / self.cell_px) as usize];
@@ -181,6 +190,7 @@ impl Clusterer {
         }
         for (disc, p) in discs.iter_mut().zip(&phase) {
             disc.coherence = p.resultant();
+            disc.phase = *p;
         }
         discs
     }
@@ -193,7 +203,7 @@ pub fn drones(discs: &[Disc], cfg: &DetectConfig) -> (Vec<Drone>, ClusterCounts)
     for d in discs {
         if d.pixels < cfg.min_disc_pixels {
             counts.small_discs += 1;
-        } else if d.coherence >= cfg.coherence_max {
+        } else if d.pixels >= cfg.coherence_min_pixels && d.coherence >= cfg.coherence_max {
             counts.flicker_discs += 1;
         } else {
             kept.push(d);
@@ -219,24 +229,31 @@ pub fn drones(discs: &[Disc], cfg: &DetectConfig) -> (Vec<Drone>, ClusterCounts)
             }
         }
     }
-    let mut out: Vec<(usize, Drone, u64, u64)> = Vec::new();
+    let mut out: Vec<(usize, Drone, u64, u64, PhaseSum)> = Vec::new();
     for (i, d) in kept.iter().enumerate() {
         let r = root(&mut parent, i);
         match out.iter_mut().find(|(g, ..)| *g == r) {
-            Some((_, drone, n, s)) => {
+            Some((_, drone, n, s, ph)) => {
                 drone.bbox.include(&d.bbox);
                 drone.pixels += d.pixels;
                 drone.discs += 1;
                 *n += d.periods;
                 *s += d.period_sum;
+                ph.cos += d.phase.cos;
+                ph.sin += d.phase.sin;
+                ph.n += d.phase.n;
             }
-            None => out.push((r, Drone { bbox: d.bbox, pixels: d.pixels, discs: 1, frequency_hz: 0.0 }, d.periods, d.period_sum)),
+            None => out.push((r, Drone { bbox: d.bbox, pixels: d.pixels, discs: 1, frequency_hz: 0.0 }, d.periods, d.period_sum, d.phase)),
         }
     }
     let mut drones: Vec<Drone> = Vec::new();
-    for (_, mut d, n, s) in out {
+    for (_, mut d, n, s, ph) in out {
         if d.pixels < cfg.min_drone_pixels {
             counts.small_drones += 1;
+            continue;
+        }
+        if ph.resultant() >= cfg.coherence_max {
+            counts.flicker_discs += d.discs as usize;
             continue;
         }
         d.frequency_hz = if s == 0 { 0.0 } else { n as f64 * 1e6 / s as f64 };
@@ -321,6 +338,21 @@ mod tests {
         assert!(discs[1].coherence > 0.999);
         assert!(drones.is_empty());
         assert_eq!((counts.small_discs, counts.flicker_discs), (1, 1));
+    }
+
+    #[test]
+    fn small_discs_are_judged_for_flicker_with_their_drone() {
+        // A coherent 5×5 patch (25 px: over min_disc_pixels, under coherence_min_pixels)
+        // passes the disc test and is rejected as a drone; the same patch with spread phases
+        // is a drone.
+        let lamp: Vec<Candidate> = (0..25).map(|i| cand(60 + i % 5, 60 + i / 5, 10_000, 77)).collect();
+        let (discs, drones, counts) = run(&lamp);
+        assert_eq!((discs.len(), discs[0].pixels), (1, 25));
+        assert!(discs[0].coherence > 0.999);
+        assert!(drones.is_empty());
+        assert_eq!((counts.small_discs, counts.flicker_discs), (0, 1));
+        let (_, drones, _) = run(&square(60, 60, 5, 10_000));
+        assert_eq!(drones.len(), 1);
     }
 
     #[test]

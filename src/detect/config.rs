@@ -22,9 +22,11 @@ pub struct DetectConfig {
     /// fraction of the earlier one. 0.15: a rotor's speed changes far less from one blade to the
     /// next; burst-start jitter of ±τ/6 (τ ≤ 200 µs the edge crossing time) is < 7 % at 1.5 kHz.
     pub steady_tolerance: f64,
-    /// A candidate pixel has at least this many in-band periods in the window. 3 keeps pixels
-    /// that a fast drone's disc reached only ~15 ms ago (a 190 Hz rotor, 500 px/s), so the
-    /// box's leading edge lags by a few pixels only.
+    /// A candidate pixel has at least this many in-band periods in the window. 2 (three blade
+    /// passages, of which the second period must agree with the first to be steady) keeps
+    /// pixels that a fast drone's disc reached only ~10 ms ago (a 190 Hz rotor, 300 px/s), so
+    /// the box's leading edge lags by about 3 px; random events rarely give two agreeing
+    /// periods at one pixel, and hot pixels that do are rejected by their neighbours.
     pub min_periods: u32,
     /// ... and at least this fraction of them steady. Random events (noise, hot pixels, moving
     /// edges) give steady pairs at a rate of about 2·tolerance; blade passages nearly always.
@@ -51,6 +53,11 @@ pub struct DetectConfig {
     /// phases at its mean period, 0…1) is at least this is a lamp, not a rotor. A lamp's pixels
     /// switch together (≈ 0.9–1); a rotor's phase turns with the angle around its hub (≈ 0–0.3).
     pub coherence_max: f64,
+    /// The disc-level flicker test needs this many pixels; smaller discs are tested with their
+    /// drone. 40: `N` random phases have `R ≈ 1/√N`, which is 0.16 at 40 but can reach 0.6 at
+    /// 8–15 pixels (a fast drone's partly steady disc), while the smallest lamp worth a
+    /// detection covers a disc of 3–4 px radius (~40 px).
+    pub coherence_min_pixels: u32,
     /// Discs are grouped into one drone when the gap between their boxes is at most this many
     /// times the longer side of the larger disc (a drone's rotors sit less than half a disc
     /// apart; separate drones are usually much further) ...
@@ -94,7 +101,7 @@ impl Default for DetectConfig {
             min_hz: 60.0,
             max_hz: 2000.0,
             steady_tolerance: 0.15,
-            min_periods: 3,
+            min_periods: 2,
             min_steady_fraction: 0.5,
             recent_periods: 3.0,
             hot_neighbour_share: 0.5,
@@ -102,6 +109,7 @@ impl Default for DetectConfig {
             cell_px: 4,
             min_disc_pixels: 12,
             coherence_max: 0.6,
+            coherence_min_pixels: 40,
             group_gap: 0.5,
             group_freq_tolerance: 0.3,
             min_drone_pixels: 24,

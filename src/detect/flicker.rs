@@ -12,7 +12,7 @@
 //! Computed in `f64` on the CPU: it runs once per disc, not per event.
 
 /// Running sums of `exp(iθ)` for one disc.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct PhaseSum {
     pub cos: f64,
     pub sin: f64,
