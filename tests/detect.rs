@@ -41,7 +41,7 @@ fn score(seq: &Path, dir: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap()
 }
 
-fn at<'a>(v: &'a serde_json::Value, iou: f64) -> &'a serde_json::Value {
+fn at(v: &serde_json::Value, iou: f64) -> &serde_json::Value {
     v["pooled"]["thresholds"].as_array().unwrap().iter().find(|t| t["iou"].as_f64() == Some(iou)).unwrap()
 }
 

@@ -162,14 +162,14 @@ impl DetectConfig {
         if !(self.hot_neighbour_share >= 0.0 && self.hot_neighbour_share <= 8.0) {
             return Err(format!("hot_neighbour_share must be in [0, 8], got {}", self.hot_neighbour_share));
         }
-        if !(self.tile_px.is_power_of_two() && self.tile_px <= 256) || !(1..=64).contains(&self.cell_px) {
+        if !(self.tile_px.is_power_of_two() && self.tile_px <= 256 && (1..=64).contains(&self.cell_px)) {
             return Err(format!("tile_px must be a power of two ≤ 256 and cell_px 1…64, got {} and {}", self.tile_px, self.cell_px));
         }
         if !(self.group_gap >= 0.0 && self.group_gap <= 10.0) {
             return Err(format!("group_gap must be in [0, 10], got {}", self.group_gap));
         }
         let t = &self.track;
-        if !unit(t.iou_gate) || !(t.centre_gate >= 0.0 && t.centre_gate <= 10.0) || !unit(t.velocity_gain) {
+        if !(unit(t.iou_gate) && (0.0..=10.0).contains(&t.centre_gate) && unit(t.velocity_gain)) {
             return Err("track.iou_gate and track.velocity_gain must be in [0, 1], track.centre_gate in [0, 10]".into());
         }
         if !(1..=100).contains(&t.birth_hits) || !(1..=1000).contains(&t.death_misses) {
