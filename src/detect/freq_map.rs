@@ -176,8 +176,11 @@ impl Band {
             // of an event a little ahead while this one is processed.
             if i + PREFETCH_AHEAD < n {
                 let ahead = cell(i + PREFETCH_AHEAD);
-                prefetch(state.as_ptr().wrapping_add(ahead));
-                prefetch(slots.as_ptr().wrapping_add(ahead));
+                // Only cells of this band (another band's worker fetches its own).
+                if ahead < state.len() {
+                    prefetch(state.as_ptr().wrapping_add(ahead));
+                    prefetch(slots.as_ptr().wrapping_add(ahead));
+                }
             }
             let (xi, yi) = (x[i] as u32, y[i] as u32);
             if xi >= w || yi < y0 || yi >= y1 {
@@ -277,7 +280,7 @@ impl FrequencyMap {
     /// current slot. Events outside the sensor are skipped (decoders already drop them).
     ///
     /// Pixels are independent, so a large batch is split into horizontal bands of tile rows
-    /// (contiguous in the tile-major layout), one per worker thread: each worker reads every
+    /// (contiguous in the tile-major layout), one per two worker threads: each worker reads every
     /// event and updates those of its band, in file order. The result does not depend on the
     /// number of bands.
     pub fn accumulate(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
@@ -292,7 +295,9 @@ impl FrequencyMap {
             tiles_w: self.tiles_w,
             params: self.params,
         };
-        let bands = if n >= PARALLEL_MIN_EVENTS { rayon::current_num_threads().clamp(1, MAX_BANDS).min(self.tiles_h as usize) } else { 1 };
+        // Half the pool: the parallel decoder feeding this map runs on the same threads, and
+        // every band reads the whole batch (on 2 cores one band is fastest, measured).
+        let bands = if n >= PARALLEL_MIN_EVENTS { (rayon::current_num_threads() / 2).clamp(1, MAX_BANDS).min(self.tiles_h as usize) } else { 1 };
         let per_tile = 1usize << (2 * self.tile_shift);
         let mut state: &mut [PixelState] = &mut self.state;
         let mut slots: &mut [Slot] = &mut self.slots[base..base + pixels];
@@ -472,7 +477,8 @@ mod tests {
             y.push((next() % (g.height as u64 + 2)) as u16);
             p.push((next() % 2) as u8);
         }
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
+        // Six threads: three bands.
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(6).build().unwrap();
         let mut banded = FrequencyMap::new(g, &cfg);
         pool.install(|| banded.accumulate(&t, &x, &y, &p));
         let mut single = FrequencyMap::new(g, &cfg);
