@@ -244,7 +244,7 @@ fn outputs_are_written_through_symlinks_fifos_and_devices() {
             assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink(), "{a:?}: the link was replaced");
             assert_eq!(std::fs::read_link(&link).unwrap(), target);
             let text = std::fs::read_to_string(&target).unwrap();
-            assert!(text.starts_with(if name.ends_with(".json") { "{" } else if name == "rpm.csv" { "time_s," } else { "t,x,y,p\n" }), "{a:?}: {text}");
+            assert!(text.starts_with(if name.ends_with(".json") { "{" } else if name == "rpm.csv" { "k,time_s," } else { "t,x,y,p\n" }), "{a:?}: {text}");
         }
     }
     assert_eq!((temporaries(dir.path()), temporaries(&elsewhere)), (0, 0));
