@@ -202,6 +202,58 @@ fn a_whole_split_keeps_going_past_a_failing_sequence() {
     assert!(String::from_utf8_lossy(&out.stdout).contains("IoU≥0.5"));
 }
 
+#[test]
+fn shards_cover_the_split_once_and_resume_keeps_only_matching_detections() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("syn");
+    ok(&run(&["--quiet", "synth", "--sequences", "3", "--duration", "0.5", "--drones", "1", "--seed", "4", "--out"], &[&root]));
+    let det = tmp.path().join("det");
+    let mut covered = Vec::new();
+    for shard in ["0/2", "1/2"] {
+        let out = run(&["detect", "--split", "all", "--shard", shard, "--fred"], &[&root, Path::new("--out"), &det]);
+        ok(&out);
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        assert!(err.contains(&format!("(shard {shard} of 3 sequences)")), "{err}");
+        for id in ["0", "1", "2"] {
+            if err.contains(&format!("sequence {id}: ")) {
+                covered.push(id.to_string());
+            }
+        }
+    }
+    covered.sort();
+    assert_eq!(covered, ["0", "1", "2"], "each sequence in exactly one shard");
+    let whole = tmp.path().join("whole");
+    ok(&run(&["--quiet", "detect", "--split", "all", "--fred"], &[&root, Path::new("--out"), &whole]));
+    for id in ["0", "1", "2"] {
+        let a = std::fs::read(det.join(id).join("detections.txt")).unwrap();
+        assert_eq!(a, std::fs::read(whole.join(id).join("detections.txt")).unwrap(), "sequence {id}: shards == one run");
+        let prov: serde_json::Value = serde_json::from_slice(&std::fs::read(det.join(id).join("detections.provenance.json")).unwrap()).unwrap();
+        assert_eq!(prov["events"]["bytes"].as_u64(), Some(std::fs::metadata(root.join(id).join("Event/events.raw")).unwrap().len()));
+    }
+    // Resume: all three kept; a changed configuration, a changed event file or a missing
+    // provenance file makes that sequence run again.
+    let resume = |extra: &[&str]| {
+        let mut a = vec!["detect", "--resume", "--split", "all"];
+        a.extend_from_slice(extra);
+        a.push("--fred");
+        let out = run(&a, &[&root, Path::new("--out"), &det]);
+        ok(&out);
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    assert!(resume(&[]).contains("0 detected, 3 reused"));
+    let cfg = tmp.path().join("cfg.json");
+    std::fs::write(&cfg, r#"{"min_disc_pixels": 7}"#).unwrap();
+    let cfg_arg = cfg.to_str().unwrap();
+    assert!(resume(&["--config", cfg_arg]).contains("3 detected, 0 reused"));
+    assert!(resume(&["--config", cfg_arg]).contains("0 detected, 3 reused"));
+    std::fs::remove_file(det.join("1/detections.provenance.json")).unwrap();
+    let mut raw = std::fs::read(root.join("2/Event/events.raw")).unwrap();
+    raw.truncate(raw.len() - 64);
+    std::fs::write(root.join("2/Event/events.raw"), raw).unwrap();
+    let err = resume(&["--config", cfg_arg]);
+    assert!(err.contains("2 detected, 1 reused") && err.contains("sequence 0: reused"), "{err}");
+}
+
 /// Detect on a synthetic sequence with distractors; returns the score JSON and `detect`'s
 /// stderr (its summary line).
 fn detect_with(extra: &[&str], seed: &str) -> (tempfile::TempDir, PathBuf, serde_json::Value, String) {

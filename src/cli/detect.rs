@@ -42,8 +42,54 @@ pub struct DetectArgs {
     /// Detection parameters (JSON; missing fields take the defaults of docs/method.md).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// With --fred: keep a sequence's detections when its provenance file (beside them) shows
+    /// the same event file, options, configuration and version; detect the others.
+    #[arg(long, requires = "fred")]
+    pub resume: bool,
+    /// With --fred: detect on share I of N (0-based) of the split, balanced by event-file size,
+    /// so N jobs of an array cover the split once between them.
+    #[arg(long, value_name = "I/N", requires = "fred")]
+    pub shard: Option<String>,
     #[command(flatten)]
     pub file: super::EventFileArgs,
+}
+
+/// The provenance file written beside each sequence's detections by `detect --fred`: what
+/// `--resume` compares.
+pub const PROVENANCE: &str = "detections.provenance.json";
+
+/// What made one sequence's detections: the key `--resume` compares.
+#[derive(Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+struct Provenance {
+    tool_version: String,
+    events: crate::eval::store::InputFile,
+    ts_shift_us: Option<i64>,
+    time_shift: bool,
+    event_time_offset_us: Option<i64>,
+    geometry: Option<String>,
+    strict: bool,
+    config: DetectConfig,
+}
+
+impl Provenance {
+    fn new(events: &Path, ts_shift: Option<i64>, file: &super::EventFileArgs, cfg: &DetectConfig) -> Result<Provenance> {
+        Ok(Provenance {
+            tool_version: env!("CARGO_PKG_VERSION").into(),
+            events: crate::eval::store::InputFile::of(events)?,
+            ts_shift_us: ts_shift,
+            time_shift: !file.no_time_shift,
+            event_time_offset_us: file.event_time_offset_us,
+            geometry: file.geometry.map(|g| format!("{}x{}", g.width, g.height)),
+            strict: file.strict,
+            config: cfg.clone(),
+        })
+    }
+
+    /// The provenance recorded in `dir`, when it is there and readable (anything else means
+    /// "detect again").
+    fn recorded(dir: &Path) -> Option<Provenance> {
+        serde_json::from_slice(&std::fs::read(dir.join(PROVENANCE)).ok()?).ok()
+    }
 }
 
 /// The event file of a sequence folder and its index's time shift (annotations not needed).
@@ -145,40 +191,68 @@ pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
     crate::eval::output::write_file(&out, detect::output::coordinates_text(&r.boxes).as_bytes())
 }
 
-/// `detect --fred ROOT --split S`: every sequence, failures listed and skipped (exit 3).
+/// `detect --fred ROOT --split S`: every sequence of the split (or of its shard), failures
+/// listed and skipped (exit 3), finished sequences kept with `--resume`.
 fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts) -> Result<()> {
+    let shard = args.shard.as_deref().map(crate::eval::shard::parse).transpose()?;
     let ids = crate::eval::dataset::resolve_split(root, &args.split, Half::from(args.half), AnnotationFile::Coordinates)?;
     if let Some(d) = &args.out {
         crate::eval::output::check_dir(d, "--out")?;
     }
+    let mine: Vec<&String> = match shard {
+        Some((i, n)) => {
+            let sizes: Vec<u64> = ids.iter().map(|id| sequence_events(&root.join(id)).ok().and_then(|(p, _)| std::fs::metadata(p).ok()).map_or(0, |m| m.len())).collect();
+            crate::eval::shard::assign(&sizes, i, n).into_iter().map(|i| &ids[i]).collect()
+        }
+        None => ids.iter().collect(),
+    };
     let mut failed = Vec::new();
-    for (i, id) in ids.iter().enumerate() {
+    let mut reused = 0;
+    for (i, id) in mine.iter().enumerate() {
         let dir = root.join(id);
         let out_dir = args.out.as_ref().map_or_else(|| dir.clone(), |d| d.join(id));
-        let one = || -> Result<DetectRun> {
+        let counter = format!("[{}/{}]", i + 1, mine.len());
+        let one = || -> Result<Option<DetectRun>> {
             let (path, shift) = sequence_events(&dir)?;
+            let provenance = Provenance::new(&path, shift, &args.file, cfg)?;
+            if args.resume && out_dir.join(DEFAULT_DETECTIONS).is_file() && Provenance::recorded(&out_dir).as_ref() == Some(&provenance) {
+                return Ok(None);
+            }
             std::fs::create_dir_all(&out_dir).map_err(|e| Error::write(&out_dir, e))?;
             let r = run_file(&path, shift, &args.file, cfg, g.quiet)?;
             crate::eval::output::write_file(&out_dir.join(DEFAULT_DETECTIONS), detect::output::coordinates_text(&r.boxes).as_bytes())?;
-            Ok(r)
+            // After the detections: a provenance file vouches only for finished output.
+            let text = serde_json::to_string_pretty(&provenance).map_err(|e| Error::Runtime(format!("provenance JSON: {e}")))?;
+            crate::eval::output::write_file(&out_dir.join(PROVENANCE), (text + "\n").as_bytes())?;
+            Ok(Some(r))
         };
         match one() {
-            Ok(r) => {
+            Ok(Some(r)) => {
                 if !g.quiet {
-                    eprintln!("rotorcast: [{}/{}] {}", i + 1, ids.len(), r.summary(&format!("sequence {id}")));
+                    eprintln!("rotorcast: {counter} {}", r.summary(&format!("sequence {id}")));
+                }
+            }
+            Ok(None) => {
+                reused += 1;
+                if !g.quiet {
+                    eprintln!("rotorcast: {counter} sequence {id}: reused (--resume: same event file, options and configuration)");
                 }
             }
             Err(e @ Error::Cancelled) => return Err(e),
             Err(e) => {
                 super::warn(&format!("sequence {id}: {e}"));
-                failed.push(id.clone());
+                failed.push(id.to_string());
             }
         }
     }
+    if !g.quiet {
+        let share = shard.map_or(String::new(), |(i, n)| format!(" (shard {i}/{n} of {} sequences)", ids.len()));
+        eprintln!("detect: {} sequences{share}: {} detected, {reused} reused, {} failed", mine.len(), mine.len() - reused - failed.len(), failed.len());
+    }
     match failed.len() {
         0 => Ok(()),
-        n if n == ids.len() => Err(Error::NothingScored(format!("every sequence failed: {}", failed.join(", ")))),
-        n => Err(Error::SomeFailed { failed: n, total: ids.len() }),
+        n if n == mine.len() => Err(Error::NothingScored(format!("every sequence failed: {}", failed.join(", ")))),
+        n => Err(Error::SomeFailed { failed: n, total: mine.len() }),
     }
 }
 
