@@ -336,3 +336,33 @@ fn drones_entering_and_leaving_the_view_are_found_while_in_view() {
     assert!(at(&v, 0.5)["f1"].as_f64().unwrap() >= 0.95, "{v}");
     assert!(at(&v, 0.5)["max_id_switches_per_track"].as_u64().unwrap() <= 1, "{v}");
 }
+
+/// The two measuring scripts run end to end on tiny datasets and print their tables (they need
+/// `python3`, as the Python module's tests do).
+#[test]
+fn the_measuring_scripts_print_their_tables() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("syn");
+    ok(&run(&["--quiet", "synth", "--sequences", "1", "--duration", "2", "--drones", "1", "--lamps", "1", "--seed", "2", "--out"], &[&root]));
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts");
+    let py = |args: &[&std::ffi::OsStr]| {
+        let out = Command::new("python3").args(args).output().expect("python3 is needed to run scripts/*.py");
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let bin = std::ffi::OsStr::new(bin());
+    let table = py(&[script.join("detect-vs-annotated.py").as_os_str(), root.as_os_str(), "--bin".as_ref(), bin]);
+    assert!(table.starts_with("1 sequences of "), "{table}");
+    for boxes in ["annotated", "detected"] {
+        for m in ["linear", "kalman", "kalman-rpm", "imm-ct"] {
+            let row = table.lines().find(|l| l.starts_with(&format!("| {boxes} |")) && l.contains(&format!("| {m} |"))).unwrap_or_else(|| panic!("{boxes} {m}: {table}"));
+            let frames: usize = row.split('|').nth(2).unwrap().trim().parse().unwrap();
+            assert!(frames > 30, "{row}");
+        }
+    }
+    let work = tmp.path().join("sweep");
+    let sweep = py(&[script.join("detect-sweep.py").as_os_str(), "--bin".as_ref(), bin, "--work".as_ref(), work.as_os_str(), "--sequences".as_ref(), "1".as_ref(), "--duration".as_ref(), "1".as_ref()]);
+    let rows: Vec<&str> = sweep.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| distractors")).collect();
+    assert_eq!(rows.len(), 6, "{sweep}");
+    assert!(rows[1].starts_with("| lamps 1-3 |") && rows[1].split('|').nth(9).unwrap().trim() == "0", "no box on a lamp: {sweep}");
+}
