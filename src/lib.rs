@@ -21,3 +21,8 @@ pub mod synth;
 pub mod track;
 
 pub use error::{Error, Result};
+
+// docs/library.md's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../docs/library.md")]
+pub struct LibraryGuide;

@@ -1,4 +1,4 @@
-//! The README's `rpm` memory bound ("Memory bounds") holds on a dense many-drone scene: the
+//! docs/host.md's `rpm` memory bound ("Memory bounds") holds on a dense many-drone scene: the
 //! peak RSS that `rpm` reports is under the formula evaluated at the data-dependent terms it
 //! reports (K, D, J), and the track buffers' slots are within `9/8 × K + 2 × 9216 × D`.
 #![cfg(target_os = "linux")]
@@ -59,7 +59,7 @@ fn rpm_peak_rss_is_under_the_readme_bound_on_thirty_drones() {
     // Slots: each track's kept events in 8192-event chunks of 9216 slots, a partly filled
     // last chunk and one spare.
     assert!(slots <= 9.0 / 8.0 * kept + 2.0 * 9216.0 * drones, "{slots} slots for {kept} kept");
-    // The README's formula, in bytes, with T = 2, B = 131 072, C = 16, and E the events of one
+    // docs/host.md's formula, in bytes, with T = 2, B = 131 072, C = 16, and E the events of one
     // chunk (`CHUNK_BYTES`, 32 KiB) of this file (from its bytes per event, doubled for uneven
     // chunks).
     let file_bytes = std::fs::metadata(data.join("0/Event/events.raw")).unwrap().len() as f64;
@@ -75,8 +75,8 @@ fn rpm_peak_rss_is_under_the_readme_bound_on_thirty_drones() {
     let scratch = t * 20.0 * 200.0 * 200.0;
     let rows = 300.0 * jobs;
     let bound_mb = (p0 + reading + double_buffer + tracks + batches + scratch + rows) / 1e6;
-    println!("peak RSS {rss_mb} MB, README bound {bound_mb:.1} MB (E = {e:.0})");
-    assert!(rss_mb <= bound_mb, "peak RSS {rss_mb} MB over the README bound {bound_mb:.1} MB: {line}");
+    println!("peak RSS {rss_mb} MB, docs/host.md bound {bound_mb:.1} MB (E = {e:.0})");
+    assert!(rss_mb <= bound_mb, "peak RSS {rss_mb} MB over the docs/host.md bound {bound_mb:.1} MB: {line}");
     // And the bound is not loose by orders of magnitude: the track buffers are resident.
     assert!(rss_mb >= 12.0 * kept / 1e6, "peak RSS {rss_mb} MB below the kept events' {} MB", 12.0 * kept / 1e6);
 }

@@ -206,7 +206,7 @@ fn many_overlapping_drones_over_many_chunks_equal_the_definition() {
 
 /// Large boxes and 10–60 k events: tracks keep over 8192 events, so both keep paths (track by
 /// track below 4 live drones, by rows above) hand over chunks, idle tracks release theirs in
-/// frame gaps, and large groups retire in parallel. Also the memory invariants the README's
+/// frame gaps, and large groups retire in parallel. Also the memory invariants docs/host.md's
 /// bound rests on: track slots ≤ 9/8 × kept + 2 × 9216 × live tracks, batch slots ≤ N + J.
 #[test]
 fn dense_streams_over_many_chunks_equal_the_definition() {

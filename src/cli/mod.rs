@@ -165,7 +165,7 @@ pub fn peak_rss_bytes() -> Option<u64> {
     Some(kb * 1024)
 }
 
-/// The job builder's memory figures and the process's peak RSS, for the bound in the README
+/// The job builder's memory figures and the process's peak RSS, for the bound in docs/host.md
 /// ("Memory bounds"): one `memory:` line on stderr.
 pub fn report_memory(command: &str, stats: &crate::rpm::BuildStats, quiet: bool) {
     if quiet {

@@ -383,7 +383,7 @@ fn open_hdf5(path: &Path, opts: &OpenOptions) -> Result<Box<dyn SeekableSource>>
         agree_geometry(path, g, s.container().geometry_from_file.then(|| s.geometry()))?;
         s.set_geometry(g);
     }
-    // HDF5 times are used as stored (README, HDF5 section); only an explicit shift applies.
+    // HDF5 times are used as stored (docs/formats.md, "Prophesee HDF5"); only an explicit shift applies.
     let shift = match opts.shift() {
         TimeShift::Fixed(s) => s,
         TimeShift::None | TimeShift::Default => 0,

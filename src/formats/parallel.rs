@@ -440,7 +440,7 @@ mod tests {
 
     /// On several threads the reader has the next round queued after its first batch (it reads
     /// ahead), never queues more than two rounds nor holds more than `2 × chunks` chunk buffers
-    /// (the README's bound), and its byte offset only moves forward, ending at the file's end.
+    /// (the bound in docs/host.md), and its byte offset only moves forward, ending at the file's end.
     #[test]
     fn the_reader_reads_ahead_within_two_rounds_and_its_offset_ends_at_the_file_end() {
         let (bytes, start) = evt3_file(300_000);

@@ -1,5 +1,5 @@
 //! RPM normalisation for the RPM-modulated filter: from a track's RPM series to `r ∈ [0,1]`
-//! and `ṙ ∈ [−1,1]` per frame (docs/method.md §3 leaves this to us; README, Forecasting section, states it).
+//! and `ṙ ∈ [−1,1]` per frame (docs/method.md §3 leaves this to us; docs/evaluation.md states it).
 //!
 //! Per track, in frame order:
 //! 1. **Smoothing.** An exponential moving average `s ← s + β (rpm − s)` over the frames that

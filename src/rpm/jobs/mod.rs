@@ -48,7 +48,7 @@ pub struct BuildStats {
     pub jobs: u64,
     /// Most jobs collecting events at once.
     pub max_live_jobs: usize,
-    /// Most events kept by the track buffers at once (all tracks): `K` of the README's bound.
+    /// Most events kept by the track buffers at once (all tracks): `K` of docs/host.md's bound.
     pub max_track_kept: usize,
     /// Most event slots allocated by the track buffers at once (whole chunks, all tracks): the
     /// builder's memory besides the batches is [`TRACK_SLOT_BYTES`] per slot, and slots stay
@@ -62,7 +62,7 @@ pub struct BuildStats {
     /// Most event slots allocated by one job batch (its `events` capacity).
     pub max_batch_slots: usize,
     /// Most candidate events one job tested (its track's kept events over its span, ≥ the
-    /// events it took): `J` of the README's bound.
+    /// events it took): `J` of docs/host.md's bound.
     pub max_job_candidates: usize,
     /// Jobs whose box has more than [`MAX_JOB_PIXELS`] pixels, built as empty (see
     /// [`check_plan`], which rejects such plans up front).

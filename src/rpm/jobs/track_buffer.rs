@@ -22,7 +22,7 @@ impl Chunk {
 
 /// Emptied track-buffer chunks, shared by a builder's tracks: a chunk is allocated only when
 /// the pool is empty, so chunks in use and in the pool together never exceed the most that were
-/// in use at once (the README's bound on the builder's memory holds with the pool counted).
+/// in use at once (docs/host.md's bound on the builder's memory holds with the pool counted).
 #[derive(Clone, Default)]
 pub(super) struct ChunkPool(std::sync::Arc<std::sync::Mutex<Vec<Chunk>>>);
 
