@@ -3,7 +3,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rotorcast::gpu::{GpuStages, Need};
-use rotorcast::rpm::bench::{BenchInput, BenchOptions};
+use rotorcast::bench::rpm::{BenchInput, BenchOptions};
 use rotorcast::rpm::{BatchStages, CpuStages, RpmMethod};
 
 fn stages(c: &mut Criterion) {
@@ -14,7 +14,7 @@ fn stages(c: &mut Criterion) {
         Some(g) => g,
         None => &CpuStages,
     };
-    let batches = rotorcast::gpu::bench::build_batches(&input, sizing).expect("batches");
+    let batches = rotorcast::bench::gpu::build_batches(&input, sizing).expect("batches");
     match &gpu {
         Some(g) => eprintln!("gpu bench: adapter: {}", g.adapter()),
         None => eprintln!("gpu bench: no adapter; CPU rows only"),

@@ -3,7 +3,7 @@
 //! Throughput is in input events. `cargo bench --bench rpm`.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use rotorcast::rpm::bench::{BenchInput, BenchOptions};
+use rotorcast::bench::rpm::{BenchInput, BenchOptions};
 use rotorcast::rpm::RpmMethod;
 use std::time::Duration;
 

@@ -6,7 +6,10 @@
 //! and 0 for OFF. A source yields events in file order; real files are almost but not exactly
 //! time-sorted (EVT3 TIME_LOW may step back a few µs), so consumers must not assume strict order.
 
+pub mod damage;
+
 use crate::error::Result;
+pub use damage::DamageReport;
 use serde::Serialize;
 
 /// Sensor size in pixels. Valid pixels are `0..width` × `0..height`.
@@ -205,7 +208,7 @@ pub trait EventSource: Send {
 
     /// Signs of damage seen so far, when the source checks for them (files opened through
     /// [`crate::formats`] do; see [`crate::formats::validate`]).
-    fn damage(&self) -> Option<crate::formats::validate::DamageReport> {
+    fn damage(&self) -> Option<DamageReport> {
         None
     }
 }
@@ -307,7 +310,7 @@ impl EventSource for Metered<'_> {
     fn byte_offset(&self) -> Option<u64> {
         self.inner.byte_offset()
     }
-    fn damage(&self) -> Option<crate::formats::validate::DamageReport> {
+    fn damage(&self) -> Option<DamageReport> {
         self.inner.damage()
     }
 }

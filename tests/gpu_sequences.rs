@@ -6,7 +6,7 @@ mod gpu_common;
 
 use gpu_common::{assert_stages_equal, gpu};
 use rotorcast::events::{EventBatch, VecSource};
-use rotorcast::rpm::accuracy::{scene_annotations, scene_config};
+use rotorcast::bench::accuracy::{scene_annotations, scene_config};
 use rotorcast::rpm::{estimate_sequence_on, job_batches, BatchStages, CpuStages, RpmConfig, RpmMethod};
 use rotorcast::synth::{Scene, SceneConfig};
 use std::sync::OnceLock;

@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 use rotorcast::events::{EventBatch, VecSource};
-use rotorcast::rpm::accuracy::{mean_rpm_errors, per_rotor_error_lists, scene_annotations, scene_config, Accuracy};
+use rotorcast::bench::accuracy::{mean_rpm_errors, per_rotor_error_lists, scene_annotations, scene_config, Accuracy};
 use rotorcast::rpm::{estimate_sequence, RpmConfig, RpmEstimate, RpmMethod};
 use rotorcast::synth::{Scene, SceneConfig};
 use std::sync::OnceLock;

@@ -94,14 +94,14 @@ fn default_rpm_normalisation_is_causal_so_future_rpm_cannot_change_a_forecast() 
 
 #[test]
 fn one_quantile_rule_for_rpm_accuracy_and_rpm_normalisation() {
-    // Nearest rank (the old rpm::accuracy rule) gives 2 and 4 here; interpolation 2.5 and 3.7.
+    // Nearest rank (the old accuracy rule) gives 2 and 4 here; interpolation 2.5 and 3.7.
     let v = [1.0, 2.0, 3.0, 4.0];
-    assert_eq!(rotorcast::rpm::accuracy::quantile(&v, 0.5), 2.5);
-    assert!((rotorcast::rpm::accuracy::quantile(&v, 0.9) - 3.7).abs() < 1e-12);
+    assert_eq!(rotorcast::bench::accuracy::quantile(&v, 0.5), 2.5);
+    assert!((rotorcast::bench::accuracy::quantile(&v, 0.9) - 3.7).abs() < 1e-12);
     for q in [0.0, 0.1, 0.25, 0.5, 0.77, 1.0] {
-        assert_eq!(rotorcast::rpm::accuracy::quantile(&v, q), percentile(&v, 100.0 * q).unwrap());
+        assert_eq!(rotorcast::bench::accuracy::quantile(&v, q), percentile(&v, 100.0 * q).unwrap());
     }
-    assert!(rotorcast::rpm::accuracy::quantile(&[], 0.5).is_nan());
+    assert!(rotorcast::bench::accuracy::quantile(&[], 0.5).is_nan());
 }
 
 #[test]

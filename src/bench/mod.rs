@@ -1,7 +1,11 @@
-//! Throughput measurements for `rotorcast bench` and the criterion benches: each stage against a
-//! baseline measured in the same run, on inputs generated here (no dataset needed).
+//! Measuring harnesses, above what they measure: throughput for `rotorcast bench` and the
+//! criterion benches (each stage against a baseline measured in the same run, on inputs
+//! generated here: no dataset needed), and RPM accuracy against a synthetic scene's truth.
 
+pub mod accuracy;
 pub mod decode;
+pub mod gpu;
+pub mod rpm;
 
 /// One measured setting.
 #[derive(Clone, Debug, Default, serde::Serialize)]

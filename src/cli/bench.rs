@@ -5,7 +5,7 @@
 use super::GlobalOpts;
 use crate::bench::{self, Figure};
 use crate::error::{Error, Result};
-use crate::rpm::bench::BenchOptions;
+use crate::bench::rpm::BenchOptions;
 use crate::rpm::RpmMethod;
 use clap::Args;
 use std::path::PathBuf;
@@ -64,7 +64,7 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
             repeats: args.repeats,
             ..BenchOptions::default()
         };
-        for f in crate::rpm::bench::run(&o)? {
+        for f in crate::bench::rpm::run(&o)? {
             let method = format!("{:?}", f.method).to_lowercase();
             figs.push(Figure {
                 stage: "rpm".into(),
@@ -82,8 +82,8 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
             t.push(threads);
         }
         let o = BenchOptions { seconds: args.rpm_seconds, threads: t, repeats: args.repeats, ..BenchOptions::default() };
-        for f in crate::rpm::bench::run_host(&o)? {
-            use crate::rpm::bench::{HostWork, Reader};
+        for f in crate::bench::rpm::run_host(&o)? {
+            use crate::bench::rpm::{HostWork, Reader};
             let reader = match f.reader {
                 Reader::Evt3Sequential => "evt3 sequential reader, read then build (before)",
                 Reader::Evt3Parallel => "evt3 parallel reader, overlapped",
@@ -146,8 +146,8 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
         eprintln!("bench: {}", stages.describe());
     }
     let o = BenchOptions { seconds: args.rpm_seconds, ..BenchOptions::default() };
-    let input = crate::rpm::bench::BenchInput::generate(&o);
-    let batches = crate::gpu::bench::build_batches(&input, gpu)?;
+    let input = crate::bench::rpm::BenchInput::generate(&o);
+    let batches = crate::bench::gpu::build_batches(&input, gpu)?;
     let mut figs = Vec::new();
     // The kernel column is as wide as the longest kernel name, so the rows line up.
     let wk = crate::gpu::Kernel::ALL.iter().map(|k| k.name().len()).max().unwrap_or(0).max("gpu kernel".len());
@@ -157,7 +157,7 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
     );
     let threads = rayon::current_num_threads();
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
-        let f = crate::gpu::bench::run(&input, &batches, gpu, method, args.repeats)?;
+        let f = crate::bench::gpu::run(&input, &batches, gpu, method, args.repeats)?;
         let m = format!("{method:?}").to_lowercase();
         let row = |variant: String, seconds: f64, baseline: bool| Figure { stage: format!("{m} stages"), variant, events: f.events, seconds, baseline, ..Figure::default() };
         figs.push(row(format!("{m}, cpu ({threads} threads)"), f.cpu_seconds, true));

@@ -8,7 +8,7 @@ use super::{EventFileArgs, GlobalOpts};
 use crate::error::{Error, Result};
 use crate::formats::{self, OpenOptions};
 use crate::fred::annotations::{self, ParseOptions};
-use crate::rpm::accuracy::{mean_rpm_errors, per_rotor_error_lists, scene_config, Accuracy};
+use crate::bench::accuracy::{mean_rpm_errors, per_rotor_error_lists, scene_config, Accuracy};
 use crate::rpm::output::{write_csv, Columns};
 use crate::rpm::{estimate_sequence_on, BatchStages, RpmConfig, RpmMethod};
 use crate::synth::{write_dataset_with_progress, DatasetConfig, DatasetSummary};

@@ -4,19 +4,18 @@
 
 use super::GlobalOpts;
 use crate::error::{Error, Result};
-use crate::eval::dataset::{self, SequenceFiles};
+use crate::eval::dataset;
 use crate::eval::assemble::{self, Finished, Outputs};
 use crate::eval::pipeline::{self, Plan};
 use crate::eval::shard;
 use crate::eval::store::{self, Failure, Manifest, Record, Store};
 use crate::eval::plots::SequencePlots;
-use crate::eval::{BootstrapOptions, SequenceInput};
+use crate::eval::BootstrapOptions;
 use super::progress::RunProgress;
 use crate::fred::splits::Half;
 use crate::track::{Method, TrackConfig};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -103,139 +102,6 @@ impl From<HalfArg> for Half {
             HalfArg::Test => Half::Test,
         }
     }
-}
-
-/// Sequences of a `--fred`/`--split` or `--sequence` choice, loaded with a progress bar.
-pub struct Loaded {
-    pub split: String,
-    pub inputs: Vec<SequenceInput>,
-    pub skipped: Vec<(String, String)>,
-    /// The sequence folder of each input (its event file, if any, and time shift).
-    pub sequences: Vec<crate::fred::sequence::Sequence>,
-}
-
-/// Which sequences to load and how.
-pub struct LoadRequest<'a> {
-    pub fred: Option<&'a Path>,
-    pub sequence: Option<&'a Path>,
-    pub split: &'a str,
-    pub half: Half,
-    pub annotation_file: &'a str,
-    pub rpm_csv: Option<&'a Path>,
-    pub skip_missing: bool,
-    pub quiet: bool,
-}
-
-pub fn load_sequences(req: &LoadRequest) -> Result<Loaded> {
-    let LoadRequest { fred, sequence, split, half, annotation_file, rpm_csv, skip_missing, quiet } = *req;
-    let which = dataset::annotation_kind(annotation_file)?;
-    let (split_name, jobs): (String, Vec<(String, Result<SequenceFiles>)>) = match (fred, sequence) {
-        (_, Some(dir)) => {
-            let id = dir.file_name().map_or("sequence".into(), |s| s.to_string_lossy().to_string());
-            ("sequence".into(), vec![(id, dataset::find_files(dir, which))])
-        }
-        (Some(root), None) => {
-            let ids = dataset::resolve_split(root, split, half, which)?;
-            let name = match (split, half) {
-                ("canonical" | "challenging", Half::Test) => format!("{split} test"),
-                ("canonical" | "challenging", Half::Train) => format!("{split} train"),
-                _ => split.to_string(),
-            };
-            (name, ids.into_iter().map(|id| { let f = dataset::find_files(&root.join(&id), which); (id, f) }).collect())
-        }
-        (None, None) => return Err(Error::Usage("give --fred DIR or --sequence DIR".into())),
-    };
-    let mut found = Vec::new();
-    let mut skipped = Vec::new();
-    for (id, files) in jobs {
-        match files {
-            Ok(f) => found.push((id, f)),
-            Err(e) if skip_missing => skipped.push((id, e.to_string())),
-            Err(Error::Read { path, source }) if split_name != "sequence" => {
-                // Name the split and the way out: a partial download is common.
-                let msg = format!("{source} (sequence {id} of split `{split_name}`; --skip-missing skips absent sequences)");
-                return Err(Error::Read { path, source: std::io::Error::new(source.kind(), msg) });
-            }
-            Err(e) => return Err(e),
-        }
-    }
-    let bar = progress(found.len() as u64, "loading", quiet);
-    let inputs = found
-        .par_iter()
-        .map(|(id, f)| {
-            let s = dataset::load(id, f, rpm_csv);
-            bar.inc(1);
-            s
-        })
-        .collect::<Result<Vec<_>>>()?;
-    bar.finish_and_clear();
-    let sequences = found.into_iter().map(|(_, f)| f.sequence).collect();
-    Ok(Loaded { split: split_name, inputs, skipped, sequences })
-}
-
-/// Estimate RPM from the events of every sequence that has an event file but no RPM yet
-/// (one sequence at a time: each estimation is parallel inside and streams its file).
-/// Returns the number of sequences estimated.
-pub fn estimate_missing_rpm(
-    loaded: &mut Loaded,
-    per_rotor: bool,
-    open: &crate::formats::OpenOptions,
-    stages: &dyn crate::rpm::BatchStages,
-    quiet: bool,
-) -> Result<usize> {
-    let todo: Vec<usize> = (0..loaded.inputs.len())
-        .filter(|&i| loaded.sequences[i].events.is_some() && (loaded.inputs[i].rpm.is_none() || (per_rotor && loaded.inputs[i].rotor_rpm.is_none())))
-        .collect();
-    let bar = RunProgress::new(todo.len() as u64, "rpm", quiet);
-    for &i in &todo {
-        let s = &mut loaded.inputs[i];
-        let seq = &loaded.sequences[i];
-        bar.start(&s.id, seq.events.as_deref().and_then(|p| std::fs::metadata(p).ok()).map(|m| m.len()));
-        let estimated = match dataset::estimate_rpm_with(seq, &s.annotations, per_rotor, open, stages, &mut |p| bar.rpm(p)) {
-            Ok(e) => e,
-            // An event format this build cannot read leaves the RPM methods unavailable there
-            // (reported), rather than failing the whole split.
-            Err(e @ Error::Unsupported { .. }) => {
-                bar.warn(&format!("sequence {}: {e}; RPM methods unavailable there", s.id));
-                None
-            }
-            Err(e) => {
-                bar.done();
-                return Err(e);
-            }
-        };
-        let Some((rpm, rotors, read)) = estimated else {
-            bar.finish("no RPM", None);
-            continue;
-        };
-        let path = seq.events.clone().unwrap_or_default();
-        for w in read.warnings(&s.id, &path) {
-            bar.warn(&w);
-        }
-        match read.overlap(&path, &s.annotations, open.ts_shift_us.is_some()) {
-            Ok(Some(w)) => bar.warn(&format!("sequence {}: {w}", s.id)),
-            Ok(None) => {}
-            Err(e) => {
-                bar.done();
-                return Err(e);
-            }
-        }
-        if read.damage.is_some_and(|d| d.is_damaged()) {
-            // As `eval` does: RPM from a damaged file is not used.
-            bar.warn(&dataset::damaged_rpm_warning(&s.id));
-            bar.finish("RPM not used (damaged event file)", Some((read.events, read.rate_per_s)));
-            continue;
-        }
-        bar.finish("RPM estimated", Some((read.events, read.rate_per_s)));
-        if s.rpm.is_none() {
-            s.rpm = Some(rpm);
-        }
-        if per_rotor {
-            s.rotor_rpm = Some(rotors);
-        }
-    }
-    bar.done();
-    Ok(todo.len())
 }
 
 pub fn progress(n: u64, what: &'static str, quiet: bool) -> ProgressBar {

@@ -3,7 +3,7 @@
 use super::GlobalOpts;
 use crate::error::{Error, Result};
 use crate::events::Geometry;
-use crate::synth::distract::{MAX_LAMPS, MAX_MOVERS};
+use crate::synth::limits::{MAX_LAMPS, MAX_MOVERS};
 use crate::synth::{write_dataset_with_progress, DatasetConfig, DroneClass, MotionKind};
 use clap::Args;
 use std::path::PathBuf;

@@ -1,7 +1,7 @@
 //! `rotorcast tune`: coordinate search of the forecasting parameters on a training split
 //! (never a test split), writing a config that `rotorcast eval --config` reads.
 
-use super::eval::{load_sequences, LoadRequest};
+use crate::eval::load::{self, LoadRequest, Loaded, RpmFill};
 use super::GlobalOpts;
 use crate::error::{Error, Result};
 use crate::eval::tune::{self, Objective, Settings, TuneEvent, STAGES};
@@ -102,7 +102,7 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
     }
     let settings = args.search.settings()?;
     let t0 = Instant::now();
-    let mut loaded = load_sequences(&LoadRequest {
+    let request = LoadRequest {
         fred: Some(&args.fred),
         sequence: None,
         split,
@@ -110,11 +110,16 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
         annotation_file: &args.annotations,
         rpm_csv: None,
         skip_missing: args.skip_missing,
-        quiet: g.quiet,
+    };
+    let bar = super::eval::progress(0, "loading", g.quiet);
+    let mut loaded = load::load_sequences(&request, &|done, total| {
+        bar.set_length(total);
+        bar.set_position(done);
     })?;
+    bar.finish_and_clear();
     // RPM (and per-rotor RPM) from events where a sequence has them and no rpm.csv.
     let rpm_stages = super::backend::open_stages(g)?;
-    super::eval::estimate_missing_rpm(&mut loaded, true, &args.file.open_options(), &rpm_stages, g.quiet)?;
+    estimate_missing_rpm(&mut loaded, &args.file.open_options(), &rpm_stages, g.quiet)?;
     if let Some(bad) = loaded.inputs.iter().find(|s| s.id.parse::<u32>().is_ok_and(|id| guard.contains(&id))) {
         return Err(Error::Usage(format!("sequence {} is in a FRED test split; tune only on training data (or pass --synthetic for a synthetic dataset)", bad.id)));
     }
@@ -191,4 +196,26 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
 pub fn provenance_path(p: &std::path::Path) -> PathBuf {
     let stem = p.file_stem().map_or("tuned".into(), |s| s.to_string_lossy().to_string());
     p.with_file_name(format!("{stem}.provenance.json"))
+}
+
+/// RPM and per-rotor RPM from the events of every sequence that has an event file but no RPM
+/// yet, one sequence at a time (each estimation is parallel inside), with a progress bar.
+fn estimate_missing_rpm(loaded: &mut Loaded, open: &crate::formats::OpenOptions, stages: &dyn crate::rpm::BatchStages, quiet: bool) -> Result<()> {
+    let todo = load::missing_rpm(loaded, true);
+    let bar = super::progress::RunProgress::new(todo.len() as u64, "rpm", quiet);
+    for i in todo {
+        let seq = &loaded.sequences[i];
+        bar.start(&loaded.inputs[i].id, seq.events.as_deref().and_then(|p| std::fs::metadata(p).ok()).map(|m| m.len()));
+        match load::estimate_rpm_of(loaded, i, true, open, stages, &|w| bar.warn(w), &mut |p| bar.rpm(p)) {
+            Ok(RpmFill::Estimated { events, rate_per_s }) => bar.finish("RPM estimated", Some((events, rate_per_s))),
+            Ok(RpmFill::Damaged { events, rate_per_s }) => bar.finish("RPM not used (damaged event file)", Some((events, rate_per_s))),
+            Ok(RpmFill::Nothing) => bar.finish("no RPM", None),
+            Err(e) => {
+                bar.done();
+                return Err(e);
+            }
+        }
+    }
+    bar.done();
+    Ok(())
 }

@@ -6,6 +6,7 @@ pub mod assemble;
 pub mod bootstrap;
 pub mod crossval;
 pub mod dataset;
+pub mod load;
 pub mod metrics;
 pub mod output;
 pub mod pipeline;

@@ -31,7 +31,6 @@
 //! [`refined::burst_intervals`]: crate::rpm::refined::burst_intervals
 //! [`detect::freq_map::step`]: crate::detect::freq_map::step
 
-pub mod bench;
 mod bindings;
 pub mod device;
 pub mod interface;

@@ -7,8 +7,6 @@
 //! independent, so results do not depend on the thread count.
 
 
-pub mod accuracy;
-pub mod bench;
 pub mod compact;
 pub mod config;
 pub mod cpu;

@@ -12,8 +12,8 @@
 //! Sequences run in parallel (rayon), each from its own seed `hash(dataset seed, id)`, so the
 //! files are the same for any thread count.
 
-use super::distract::{MAX_LAMPS, MAX_MOVERS};
-use super::render::{GenStats, MAX_DRONES};
+use super::limits::{MAX_DRONES, MAX_LAMPS, MAX_MOVERS};
+use super::render::GenStats;
 use super::rng::hash;
 use super::scene::{Scene, SceneConfig};
 use crate::error::{Error, Result};

@@ -12,14 +12,10 @@
 //! Lamps are placed clear of every drone's box at every frame where the sensor leaves room.
 
 use super::rng::Rng;
-use super::scene::SceneConfig;
 use crate::events::Geometry;
 use crate::fred::annotations::BBox;
 use std::f64::consts::{PI, TAU};
 
-/// Most lamps and movers a scene may hold (the event sort key has room for this many labels).
-pub const MAX_LAMPS: usize = 20;
-pub const MAX_MOVERS: usize = 20;
 
 /// A flickering lamp.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -194,10 +190,10 @@ pub fn capsule_row(s: &[f64; 4], r: f64, y: f64) -> Option<(f64, f64)> {
 /// Draw the scene's lamps, clear of `avoid` (drone boxes `(x1, y1, x2, y2)` over all frames)
 /// and of each other by 4 px where possible: a lamp is redrawn up to 50 times and the draw
 /// that meets the fewest boxes is kept.
-pub fn draw_lamps(cfg: &SceneConfig, rng: &mut Rng, avoid: &[(f64, f64, f64, f64)], first_id: u32) -> Vec<Lamp> {
-    let (w, h) = (cfg.geometry.width as f64, cfg.geometry.height as f64);
-    let mut lamps: Vec<Lamp> = Vec::with_capacity(cfg.lamps);
-    for i in 0..cfg.lamps {
+pub fn draw_lamps(count: usize, geometry: Geometry, rng: &mut Rng, avoid: &[(f64, f64, f64, f64)], first_id: u32) -> Vec<Lamp> {
+    let (w, h) = (geometry.width as f64, geometry.height as f64);
+    let mut lamps: Vec<Lamp> = Vec::with_capacity(count);
+    for i in 0..count {
         let mut best: Option<(usize, Lamp)> = None;
         for _ in 0..50 {
             // Log-uniform radius: small lamps are the common case, and a 40 px lamp alone
@@ -236,10 +232,10 @@ pub fn draw_lamps(cfg: &SceneConfig, rng: &mut Rng, avoid: &[(f64, f64, f64, f64
 }
 
 /// Draw the scene's movers: about half birds, half branches.
-pub fn draw_movers(cfg: &SceneConfig, rng: &mut Rng, first_id: u32) -> Vec<Mover> {
-    let (w, h) = (cfg.geometry.width as f64, cfg.geometry.height as f64);
-    let dur = cfg.duration_s;
-    (0..cfg.movers)
+pub fn draw_movers(count: usize, geometry: Geometry, duration_s: f64, rng: &mut Rng, first_id: u32) -> Vec<Mover> {
+    let (w, h) = (geometry.width as f64, geometry.height as f64);
+    let dur = duration_s;
+    (0..count)
         .map(|i| {
             let radius = rng.range(1.5, 4.0);
             let brightness = rng.range(0.1, 0.4);

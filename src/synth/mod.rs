@@ -9,6 +9,7 @@
 
 pub mod dataset;
 pub mod distract;
+pub mod limits;
 pub mod motion;
 pub mod render;
 pub mod rng;

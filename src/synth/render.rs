@@ -28,7 +28,8 @@
 //! order. Randomness comes from per-slice streams keyed by (seed, slice), so the output depends
 //! only on the scene and its seed. Memory: a few per-pixel arrays plus one slice of events.
 
-use super::distract::{capsule_row, MAX_LAMPS, MAX_MOVERS};
+use super::distract::capsule_row;
+use super::limits::{MAX_DRONES, MAX_DURATION_US, MAX_LAMPS, MAX_MOVERS, MAX_SIDE};
 use super::rng::{hash, splitmix64, unit, Rng};
 use super::scene::{Drone, Pose, Scene};
 use crate::events::{EventBatch, EventSink};
@@ -90,12 +91,8 @@ impl Origin {
 // Sort key: t (30 bits, µs) | y (11) | x (11) | p (1) | origin (11). Sorting keys sorts by time
 // first and breaks ties by content, so the order never depends on generation order.
 const T_SHIFT: u32 = 34;
-/// Longest sequence the key can hold (µs).
-pub const MAX_DURATION_US: i64 = (1 << 30) - 1;
-/// Largest sensor side the key can hold.
-pub const MAX_SIDE: u32 = 2048;
-/// Most drones a scene can label.
-pub const MAX_DRONES: usize = 1000;
+// The scene limits fit the key's fields.
+const _: () = assert!(MAX_DURATION_US < 1 << 30 && MAX_SIDE <= 1 << 11);
 
 #[inline]
 fn key(t: i64, x: u32, y: u32, p: u8, origin: u64) -> u64 {

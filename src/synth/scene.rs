@@ -8,9 +8,9 @@
 //! `centre + px_per_unit · scale · (X, foreshortening · Y)`: discs appear as ellipses when the
 //! drone is seen at an angle.
 
-use super::distract::{self, Lamp, Mover, MAX_LAMPS, MAX_MOVERS};
+use super::distract::{self, Lamp, Mover};
+use super::limits::{MAX_DRONES, MAX_DURATION_US, MAX_LAMPS, MAX_MOVERS, MAX_SIDE};
 use super::motion::{Bounds, Path, PathState, RotorRpm, RpmProfile};
-use super::render::{MAX_DRONES, MAX_DURATION_US, MAX_SIDE};
 use super::rng::Rng;
 use crate::error::{Error, Result};
 use crate::events::Geometry;
@@ -639,8 +639,8 @@ impl Scene {
                 })
                 .collect()
         };
-        let lamps = distract::draw_lamps(&config, &mut drng, &avoid, 1);
-        let movers = distract::draw_movers(&config, &mut drng, 1 + lamps.len() as u32);
+        let lamps = distract::draw_lamps(config.lamps, config.geometry, &mut drng, &avoid, 1);
+        let movers = distract::draw_movers(config.movers, config.geometry, config.duration_s, &mut drng, 1 + lamps.len() as u32);
         Scene { config, seed, drones, hot_pixels, lamps, movers }
     }
 

@@ -170,7 +170,7 @@ impl RpmNorm {
 }
 
 /// Percentile `pct ∈ [0, 100]` with linear interpolation between order statistics (`sorted`
-/// ascending; numpy's default). The crate's one quantile rule: `rpm::accuracy::quantile`,
+/// ascending; numpy's default). The crate's one quantile rule: `bench::accuracy::quantile`,
 /// `eval::metrics::Quartiles` and the bootstrap intervals all call it.
 pub fn percentile(sorted: &[f64], pct: f64) -> Option<f64> {
     if sorted.is_empty() {

@@ -5,7 +5,7 @@
 //! [`VecSource`] (batch copies, as a decoder would hand out) into [`estimate_sequence_with`].
 
 use super::accuracy::{scene_annotations, scene_config};
-use super::{estimate_sequence_with, RpmConfig, RpmMethod};
+use crate::rpm::{estimate_sequence_with, RpmConfig, RpmMethod};
 use crate::error::{Error, Result};
 use crate::events::{EventBatch, VecSource};
 use crate::fred::annotations::Annotations;
@@ -193,8 +193,8 @@ pub fn host_side(
     annotations: &Annotations,
     cfg: &RpmConfig,
     overlap: bool,
-) -> Result<super::BuildStats> {
-    super::for_each_batch(source, annotations, cfg, overlap, &mut |b| {
+) -> Result<crate::rpm::BuildStats> {
+    crate::rpm::for_each_batch(source, annotations, cfg, overlap, &mut |b| {
         std::hint::black_box(&b);
         Some(b)
     })
@@ -274,12 +274,12 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
     let enc = EncodedInput::new(&input)?;
     let n = input.events.len() as u64;
     let mut out = Vec::new();
-    let vector = super::compact::vector_loops();
+    let vector = crate::rpm::compact::vector_loops();
     // The loops as they were, also when a run below returns early with an error.
     struct Restore(bool);
     impl Drop for Restore {
         fn drop(&mut self) {
-            super::compact::set_vector_loops(self.0);
+            crate::rpm::compact::set_vector_loops(self.0);
         }
     }
     let _restore = Restore(vector);
@@ -298,7 +298,7 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
             // vector ones run.
             let loops: &[bool] = if vector && work == HostWork::HostSide && reader != Reader::Evt3Sequential { &[false, true] } else { &[false] };
             for (&threads, &scalar_loops) in o.threads.iter().flat_map(|t| loops.iter().map(move |l| (t, l))) {
-                super::compact::set_vector_loops(vector && !scalar_loops);
+                crate::rpm::compact::set_vector_loops(vector && !scalar_loops);
                 let pool = crate::bench::thread_pool(threads)?;
                 let mut best = f64::INFINITY;
                 for _ in 0..o.repeats.max(1) {

@@ -1,7 +1,7 @@
 //! Scoring RPM estimates against a synthetic scene's ground truth, and the glue that turns a
 //! scene into annotations and a config (boxes from the truth, blades from each drone).
 
-use super::{RpmConfig, RpmEstimate};
+use crate::rpm::{RpmConfig, RpmEstimate};
 use crate::fred::annotations::{Annotations, Frame, Track};
 use crate::synth::Scene;
 

@@ -3,10 +3,10 @@
 //! time is split into upload, compute and readback (host clock around each wait); the rows of
 //! both paths are compared, so a bench run is also a bit-exactness check.
 
-use super::stages::{GpuStages, GpuTimings};
+use crate::gpu::stages::{GpuStages, GpuTimings};
 use crate::error::{Error, Result};
 use crate::events::VecSource;
-use crate::rpm::bench::BenchInput;
+use super::rpm::BenchInput;
 use crate::rpm::{BatchStages, CpuStages, JobBatch, RpmMethod};
 use std::time::Instant;
 
