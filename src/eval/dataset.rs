@@ -185,7 +185,7 @@ pub struct EventsRead {
     pub out_of_sensor: u64,
     /// Signs of damage in the events read (`formats::validate`): a sequence whose report
     /// `is_damaged()` is suspect.
-    pub damage: Option<crate::formats::validate::DamageReport>,
+    pub damage: Option<crate::events::DamageReport>,
 }
 
 impl EventsRead {

@@ -148,12 +148,12 @@ pub struct Damage {
     /// The file ends inside a word, record or chunk.
     pub truncated: bool,
     pub description: String,
-    /// Every count of `formats::validate::DamageReport`.
+    /// Every count of `events::DamageReport`.
     pub report: Value,
 }
 
 impl Damage {
-    pub fn new(file: &Path, r: &crate::formats::validate::DamageReport) -> Damage {
+    pub fn new(file: &Path, r: &crate::events::DamageReport) -> Damage {
         Damage {
             file: file.to_path_buf(),
             at: r.first_offset().map_or(String::new(), |o| format!("byte {o}")),
