@@ -1,5 +1,5 @@
 //! Prophesee DAT: `% key value` header, two bytes (event type 0x0C, event size 8), then 8-byte
-//! little-endian CD records `t: u32` µs, `x:14 y:14 p:4` (FORMATS.md).
+//! little-endian CD records `t: u32` µs, `x:14 y:14 p:4` (Prophesee's specification: https://docs.prophesee.ai/stable/data/file_formats/dat.html).
 //!
 //! The 32-bit time is unwrapped by adding 2³² whenever it drops by more than 2³¹. Records with
 //! a polarity other than 0 or 1 are ignored and counted (`unknown_words`); events outside the

@@ -1,4 +1,4 @@
-//! Prophesee EVT 2.0: 32-bit little-endian words (FORMATS.md).
+//! Prophesee EVT 2.0: 32-bit little-endian words (Prophesee's specification: https://docs.prophesee.ai/stable/data/encoding_formats/evt2.html).
 //!
 //! `t = (time_high << 6) | t_low`, 34 bits; the time base wraps when TIME_HIGH goes back by at
 //! least half its range. Words before the first TIME_HIGH are skipped. OTHERS, CONTINUED and

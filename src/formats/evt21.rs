@@ -1,4 +1,4 @@
-//! Prophesee EVT 2.1: 64-bit words, up to 32 events per word (FORMATS.md).
+//! Prophesee EVT 2.1: 64-bit words, up to 32 events per word (Prophesee's specification: https://docs.prophesee.ai/stable/data/encoding_formats/evt21.html).
 //!
 //! Each word is a 32-bit info half (`type:4 t_low:6 x:11 y:11`, type in the top bits, as EVT
 //! 2.0) and a 32-bit valid mask: one event at `(x + i, y)` per set bit i. The GenX320 layout

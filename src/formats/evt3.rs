@@ -1,4 +1,4 @@
-//! Prophesee EVT 3.0: 16-bit little-endian words, stateful (FORMATS.md).
+//! Prophesee EVT 3.0: 16-bit little-endian words, stateful (Prophesee's specification: https://docs.prophesee.ai/stable/data/encoding_formats/evt3.html).
 //!
 //! Decoder behaviour, as OpenEB's HAL decoder: everything before the first TIME_HIGH is
 //! skipped; every TIME_HIGH sets the time to `high << 12` (low part 0) until the next TIME_LOW;

@@ -1,4 +1,4 @@
-//! The ASCII `% key value` header shared by Prophesee `.raw` and `.dat` files (FORMATS.md).
+//! The ASCII `% key value` header shared by Prophesee `.raw` and `.dat` files (Prophesee's specification: https://docs.prophesee.ai/stable/data/file_formats/raw.html).
 //!
 //! The header ends at a `% end` line or at the first line that does not begin with `% `.
 //! Everything after it is binary payload. Header bytes that are not UTF-8 are read lossily.

@@ -1,5 +1,5 @@
 //! Event file formats: Prophesee EVT 3.0, EVT 2.0, EVT 2.1 (both word layouts) `.raw` files
-//! and `.dat` files (FORMATS.md). Each has a streaming decoder (an
+//! and `.dat` files (docs/formats.md). Each has a streaming decoder (an
 //! [`crate::events::EventSource`] with bounded memory) and an encoder (an
 //! [`crate::events::EventSink`]).
 //!

@@ -1,6 +1,6 @@
 //! FRED `coordinates.txt` parser.
 //!
-//! A line is `time: x1, y1, x2, y2[, id[, class]]` (FORMATS.md): time in seconds, corners in
+//! A line is `time: x1, y1, x2, y2[, id[, class]]`: time in seconds, corners in
 //! pixels (top-left, bottom-right), an integer id that older files write as `1.0`, and a drone
 //! model string. Four fields mean one drone with id 0; five mean no class. CRLF line ends and
 //! blank lines are accepted. Two lines with the same id and frame index: the later one wins, and

@@ -1,4 +1,4 @@
-//! A FRED sequence folder `<id>/` (FORMATS.md): its event file, annotation file and the
+//! A FRED sequence folder `<id>/`: its event file, annotation file and the
 //! Metavision index's time shift.
 //!
 //! Layout: `<id>/Event/events.hdf5` (current release) or `<id>/Event/events.raw` (older

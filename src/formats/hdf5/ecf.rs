@@ -1,5 +1,6 @@
 //! ECF, Prophesee's event codec (HDF5 filter 36559): one stored chunk is one ECF stream of at
-//! most 65 535 CD events. Layout and semantics: `ECF.md` in the workplace's shared folder.
+//! most 65 535 CD events. Layout and semantics: Prophesee's
+//! reference codec (https://github.com/prophesee-ai/hdf5_ecf), with which the vendored HDF5 test files were written.
 //!
 //! The decoder checks every read and every run length against `n` and the stream's length:
 //! a malformed stream is an [`EcfError`] with the byte offset inside the stream, never a panic,
