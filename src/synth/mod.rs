@@ -10,7 +10,7 @@
 pub mod dataset;
 pub mod distract;
 pub mod limits;
-pub mod motion;
+pub mod flight;
 pub mod render;
 pub mod rng;
 pub mod scene;

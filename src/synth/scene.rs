@@ -10,7 +10,7 @@
 
 use super::distract::{self, Lamp, Mover};
 use super::limits::{MAX_DRONES, MAX_DURATION_US, MAX_LAMPS, MAX_MOVERS, MAX_SIDE};
-use super::motion::{Bounds, Path, PathState, RotorRpm, RpmProfile};
+use super::flight::{Bounds, Path, PathState, RotorRpm, RpmProfile};
 use super::rng::Rng;
 use crate::error::{Error, Result};
 use crate::events::Geometry;
