@@ -3,6 +3,7 @@
 //! (vectors along rows, as cameras write them) and the EVK4 fixture when `../shared` exists.
 //! Both decoders stream: ours hands out `DEFAULT_BATCH`-event batches, the `evt3` crate gets
 //! 1 MiB byte chunks into a columnar sink that is cleared after each chunk.
+//! `cargo bench --features bench-baselines --bench decode_evt3` (the `evt3` crate is behind it).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rotorcast::events::{EventBatch, Geometry, DEFAULT_BATCH};

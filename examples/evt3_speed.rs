@@ -1,6 +1,7 @@
 //! Decode speed of rotorcast's EVT 3.0 reader against the `evt3` crate, timed in on-CPU
 //! thread time (`/proc/thread-self/schedstat`), so that other processes on a shared machine
-//! do not count: `cargo run --release --example evt3_speed [syn|evk4[_crate]]`.
+//! do not count:
+//! `cargo run --release --features bench-baselines --example evt3_speed [syn|evk4[_crate]]`.
 
 use rotorcast::events::{EventBatch, Geometry};
 use rotorcast::formats::{self, header, Format};

@@ -71,7 +71,9 @@ fn bench_prints_each_stage_beside_its_baseline() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
-    for row in ["evt3 crate 0.4", "rotorcast reader", "rotorcast ECF reader", "paper (1 thread)", "refined", "evt3 parallel reader", "decode alone", "host side", "machine check"] {
+    // The evt3 crate's row (the EVT 3.0 baseline) is in builds with `--features bench-baselines`.
+    let crate_row = cfg!(feature = "bench-baselines").then_some("evt3 crate 0.4");
+    for row in crate_row.into_iter().chain(["rotorcast reader", "rotorcast ECF reader", "paper (1 thread)", "refined", "evt3 parallel reader", "decode alone", "host side", "machine check"]) {
         assert!(stdout.contains(row), "missing {row}: {stdout}");
     }
     // Where the vector job-building loops run, the host side is also measured with the scalar
@@ -81,11 +83,22 @@ fn bench_prints_each_stage_beside_its_baseline() {
     let stages: std::collections::BTreeSet<&str> = figs.iter().map(|f| f["stage"].as_str().unwrap()).collect();
     for stage in &stages {
         let baselines = figs.iter().filter(|f| f["stage"] == *stage && f["baseline"] == true).count();
-        assert_eq!(baselines, 1, "stage {stage} has one baseline");
+        let want = usize::from(*stage != "decode evt3" || crate_row.is_some());
+        assert_eq!(baselines, want, "stage {stage} has one baseline (decode evt3: the crate's row)");
     }
     assert!(figs.iter().all(|f| f["events"].as_u64().unwrap() > 0 && f["seconds"].as_f64().unwrap() > 0.0));
     let o = rotorcast().args(["bench", "--only", "gpus"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn bench_without_the_baselines_feature_says_the_crate_row_is_left_out() {
+    let o = rotorcast().args(["bench", "--only", "decode", "--decode-millions", "0.05", "--repeats", "1"]).output().unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{stdout}{stderr}");
+    let built_with = cfg!(feature = "bench-baselines");
+    assert_eq!(stdout.contains("evt3 crate"), built_with, "{stdout}");
+    assert_eq!(stderr.contains("left out") && stderr.contains("--features bench-baselines"), !built_with, "{stderr}");
 }
 
 #[test]

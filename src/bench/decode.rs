@@ -1,10 +1,11 @@
-//! EVT 3.0 decoding: rotorcast's streaming reader against the `evt3` crate on the same bytes,
-//! and the HDF5 (ECF) reader on the same events, with a FRED-like synthetic stream.
+//! EVT 3.0 decoding: rotorcast's streaming reader against the `evt3` crate on the same bytes
+//! (with the `bench-baselines` feature), and the HDF5 (ECF) reader on the same events, with a
+//! FRED-like synthetic stream.
 
 use super::{best_of, Figure};
 use crate::error::{Error, Result};
 use crate::events::{Event, EventBatch, EventSource, Geometry, DEFAULT_BATCH};
-use crate::formats::{self, header, Format, OpenOptions};
+use crate::formats::{self, Format, OpenOptions};
 use std::path::Path;
 
 /// A FRED-like stream: three drones whose propeller edges fire short runs of pixels along rows
@@ -77,8 +78,13 @@ pub fn read_evt3(bytes: &[u8]) -> Result<u64> {
     super::drain(src.as_mut())
 }
 
+/// Whether this build has the third-party baselines (the `bench-baselines` feature): without
+/// it the `evt3` crate's row is left out of [`run`]'s figures.
+pub const BASELINES: bool = cfg!(feature = "bench-baselines");
+
 /// The `evt3` crate on the payload (after the header), fed 1 MiB slices into a columnar sink
 /// cleared after each slice: the same streaming shape as ours.
+#[cfg(feature = "bench-baselines")]
 pub fn evt3_crate(payload: &[u8]) -> u64 {
     let mut dec = evt3::Evt3Decoder::new();
     let mut sink = evt3::ColumnarEventSink::with_cd_capacity(1 << 20);
@@ -92,16 +98,23 @@ pub fn evt3_crate(payload: &[u8]) -> u64 {
     n
 }
 
-/// Decode figures for `n` events: EVT 3.0 (ours vs the `evt3` crate, the baseline) and the
-/// HDF5/ECF reader on the same events written to a temporary file (1 thread vs all threads).
+/// Decode figures for `n` events: EVT 3.0 (ours vs the `evt3` crate, the baseline, when
+/// [`BASELINES`]) and the HDF5/ECF reader on the same events written to a temporary file
+/// (1 thread vs all threads).
 pub fn run(n: usize, repeats: usize) -> Result<Vec<Figure>> {
     let events = FredLikeStream::take(n);
     let bytes = formats::encode_to_vec(Format::Evt3, Geometry::GEN41, &events, &[])?;
-    let h = header::read_header(&mut &bytes[..], Path::new("<bench>"))?;
-    let payload = &bytes[h.len as usize..];
-    let (t_crate, n_crate) = best_of(repeats, || Ok(evt3_crate(payload)))?;
+    #[cfg(feature = "bench-baselines")]
+    let (t_crate, n_crate) = {
+        let h = formats::header::read_header(&mut &bytes[..], Path::new("<bench>"))?;
+        best_of(repeats, || Ok(evt3_crate(&bytes[h.len as usize..])))?
+    };
     let (t_ours, n_ours) = best_of(repeats, || read_evt3(&bytes))?;
-    if n_ours != n_crate || n_ours != n as u64 {
+    if n_ours != n as u64 {
+        return Err(Error::Runtime(format!("bench: rotorcast decoded {n_ours} of {n} encoded events")));
+    }
+    #[cfg(feature = "bench-baselines")]
+    if n_crate != n_ours {
         return Err(Error::Runtime(format!(
             "bench: decoders disagree: rotorcast {n_ours}, evt3 crate {n_crate}, encoded {n}"
         )));
@@ -114,10 +127,9 @@ pub fn run(n: usize, repeats: usize) -> Result<Vec<Figure>> {
         baseline,
         ..Figure::default()
     };
-    let mut out = vec![
-        fig("decode evt3", "evt3 crate 0.4 (1 thread)", t_crate, true),
-        fig("decode evt3", "rotorcast reader (1 thread)", t_ours, false),
-    ];
+    let mut out = vec![fig("decode evt3", "rotorcast reader (1 thread)", t_ours, false)];
+    #[cfg(feature = "bench-baselines")]
+    out.insert(0, fig("decode evt3", "evt3 crate 0.4 (1 thread)", t_crate, true));
 
     let dir = tempfile::tempdir().map_err(|e| Error::write(std::env::temp_dir(), e))?;
     let path = dir.path().join("bench.hdf5");
@@ -146,8 +158,8 @@ pub fn run(n: usize, repeats: usize) -> Result<Vec<Figure>> {
     Ok(out)
 }
 
-/// rotorcast's EVT 3.0 word decoder alone on the payload, fed 1 MiB slices like
-/// [`evt3_crate`] (no reader, no copy): the decoder's own cost.
+/// rotorcast's EVT 3.0 word decoder alone on the payload, fed 1 MiB slices as the `evt3` crate
+/// is (no reader, no copy): the decoder's own cost.
 pub fn evt3_decoder_only(payload: &[u8]) -> u64 {
     use crate::formats::{evt3::Evt3Decoder, stream::WordDecoder, TimeShift};
     let mut dec = Evt3Decoder::new(Geometry::GEN41, TimeShift::Default);

@@ -1,6 +1,7 @@
 //! `rotorcast bench`: throughput (events/s) of the decoding and RPM stages on generated
 //! FRED-like inputs, each beside a baseline measured in the same run: EVT 3.0 decoding against
-//! the `evt3` crate, the HDF5 reader and the RPM stage against their own single-thread runs.
+//! the `evt3` crate (a build with `--features bench-baselines`), the HDF5 reader and the RPM
+//! stage against their own single-thread runs.
 
 use super::GlobalOpts;
 use crate::bench::{self, Figure};
@@ -50,6 +51,12 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
     }
     let mut figs: Vec<Figure> = Vec::new();
     if stages.contains(&"decode") {
+        if !bench::decode::BASELINES && !g.quiet {
+            eprintln!(
+                "bench: the evt3 crate's baseline row is left out: this binary was built without \
+                 `--features bench-baselines`"
+            );
+        }
         figs.extend(bench::decode::run((args.decode_millions * 1e6) as usize, args.repeats)?);
     }
     if stages.contains(&"rpm") {
