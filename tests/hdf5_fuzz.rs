@@ -38,16 +38,24 @@ fn note(size: usize) {
     }
 }
 
+// SAFETY: every method hands its arguments unchanged to `System` and returns what it returns,
+// so `System`'s implementation of the contract holds; `note` only reads the requested size
+// (its own allocations re-enter `alloc`, where `REPORTING` stops the recursion).
 unsafe impl GlobalAlloc for Tracking {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
         note(l.size());
+        // SAFETY: the caller's guarantees for `alloc` (non-zero size) are `System.alloc`'s.
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        // SAFETY: `p` came from this allocator with layout `l`, that is from `System` (every
+        // allocation is `System`'s), as `System.dealloc` requires.
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, new: usize) -> *mut u8 {
         note(new);
+        // SAFETY: as in `dealloc`, `p` is `System`'s block of layout `l`; `new` meets the
+        // caller's guarantees for `realloc` (non-zero, no overflow when rounded to `l`'s align).
         unsafe { System.realloc(p, l, new) }
     }
 }

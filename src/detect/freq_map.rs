@@ -204,8 +204,9 @@ const PREFETCH_AHEAD: usize = 32;
 #[inline(always)]
 fn prefetch<T>(p: *const T) {
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch never faults, whatever the address (it may be past the array: the
-    // pixel ahead can be outside the sensor, then it is skipped when processed).
+    // SAFETY: SSE (the intrinsic's feature) is in every x86-64 CPU, and a prefetch never faults,
+    // whatever the address (it may be past the array: the pixel ahead can be outside the
+    // sensor, then it is skipped when processed; callers form it with `wrapping_add`).
     unsafe {
         core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(p as *const i8);
     }

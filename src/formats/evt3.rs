@@ -154,7 +154,9 @@ impl WordDecoder for Evt3Decoder {
         let words = data.len() / 2;
         macro_rules! emit {
             ($x:expr, $p:expr) => {{
-                // SAFETY: room(MAX_PER_WORD) held before this word, which emits at most that.
+                // SAFETY: the loop checked room(MAX_PER_WORD) before this step (one word, or an
+                // ADDR_Y, its ADDR_X and a TIME_LOW), which emits at most that many events (a
+                // VECT_12 12, an ADDR_X one): len < limit here, as push_unchecked requires.
                 unsafe { cols.push_unchecked(t, $x, y, $p) }
             }};
         }

@@ -486,11 +486,12 @@ impl<'a> Columns<'a> {
     #[inline(always)]
     pub unsafe fn push_unchecked(&mut self, t: i64, x: u16, y: u16, p: u8) {
         debug_assert!(self.n < self.limit);
-        // SAFETY: forwarded from the caller.
+        // SAFETY: the caller guarantees `n < limit`, which is all `write` requires.
         unsafe { self.write(t, x, y, p) }
     }
 
-    /// SAFETY: `self.n < self.limit`.
+    /// # Safety
+    /// `self.n < self.limit`.
     #[inline(always)]
     unsafe fn write(&mut self, t: i64, x: u16, y: u16, p: u8) {
         // SAFETY: n < limit <= capacity of every column, so each slot is inside its
@@ -515,8 +516,9 @@ impl<'a> Columns<'a> {
 
 impl Drop for Columns<'_> {
     fn drop(&mut self) {
-        // SAFETY: n <= capacity, and every slot below n existed before `new` or was written by
-        // `write` before n counted it.
+        // SAFETY: n <= limit <= capacity of every column (nothing reallocated them: `out` stays
+        // borrowed), and every slot below n was initialised before `new` (which cut the columns
+        // to their common length) or written by `write` before n counted it.
         unsafe {
             self.out.t.set_len(self.n);
             self.out.x.set_len(self.n);

@@ -232,8 +232,10 @@ unsafe fn take_avx512(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent
     let mut fill = 0;
     let mut j = 0;
     while j + 4 <= n {
-        // SAFETY: as in keep_avx512; a JobEvent is two u32 (`t` first), so four of them are
-        // the four 64-bit lanes `t | pixel << 32` stored at slot `fill`.
+        // SAFETY: as in keep_avx512 (the loads read lanes j .. j + 4 < n of `t_on` and `xy`;
+        // the store writes slots fill .. fill + 4 with fill ≤ j of the n in `dst`); a JobEvent
+        // is `#[repr(C)]` two u32 (`t` first, 8 bytes, no padding), so on little-endian x86-64
+        // four of them are exactly the four 64-bit lanes `t | pixel << 32` stored at `fill`.
         unsafe {
             let tv = _mm256_loadu_si256(t_on.as_ptr().add(j).cast());
             let v = _mm_loadu_si128(xy.as_ptr().add(j).cast());
@@ -374,7 +376,6 @@ mod tests {
                 prop_assert_eq!(vkept, kept);
                 prop_assert_eq!(&vt[..kept], &st[..kept]);
                 prop_assert_eq!(&vxy[..kept], &sxy[..kept]);
-                // SAFETY: as above.
                 let mut vorder = CandidateOrder::after(carry);
                 // SAFETY: as above.
                 let (vtaken, vd) = guarded_take(kept, |d| unsafe { take_avx512(&tb, &st[..kept], &sxy[..kept], d, &mut vorder) });
