@@ -27,7 +27,7 @@ fn tricky_stream(g: Geometry) -> EventBatch {
         // A run of 20 pixels along a row ending at the right edge.
         let y = (step as u16 * 37) % h;
         for x in (w - 20)..w {
-            if (x + step as u16) % 3 != 0 {
+            if !(x + step as u16).is_multiple_of(3) {
                 b.push(Event { t, x, y, p: (step % 2) as u8 });
             }
         }

@@ -82,9 +82,12 @@ fn columns(ev: &[(i64, u16, u16, u8)]) -> (Vec<i64>, Vec<u16>, Vec<u16>, Vec<u8>
     (ev.iter().map(|e| e.0).collect(), ev.iter().map(|e| e.1).collect(), ev.iter().map(|e| e.2).collect(), ev.iter().map(|e| e.3).collect())
 }
 
+/// A pixel `(x, y)` and its events `(t, on)`.
+type PixelEvents = ((u16, u16), Vec<(i64, bool)>);
+
 /// Per pixel a sequence of `(t, on)`; interleaved over pixels by position (so every pixel's
 /// events are scattered through the batch), each pixel keeping its own order.
-fn interleave(pixels: &[((u16, u16), Vec<(i64, bool)>)]) -> Vec<(i64, u16, u16, u8)> {
+fn interleave(pixels: &[PixelEvents]) -> Vec<(i64, u16, u16, u8)> {
     let longest = pixels.iter().map(|p| p.1.len()).max().unwrap_or(0);
     let mut out = Vec::new();
     for k in 0..longest {

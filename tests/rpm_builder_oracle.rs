@@ -147,11 +147,8 @@ proptest! {
         push_size in 1usize..700,
         batch_events in 1usize..5000,
     ) {
-        let mut cfg = RpmConfig::default();
         // Short windows so that events span several frames' jobs.
-        cfg.window_us = 40_000;
-        cfg.lookback_us = 10_000;
-        cfg.batch_events = batch_events;
+        let cfg = RpmConfig { window_us: 40_000, lookback_us: 10_000, batch_events, ..RpmConfig::default() };
         let want = reference(&events, &ann, &cfg);
         let got = built(&events, &ann, &cfg, push_size);
         prop_assert_eq!(got.len(), want.len());
@@ -179,8 +176,7 @@ fn many_overlapping_drones_over_many_chunks_equal_the_definition() {
         })
         .collect();
     let ann = Annotations { tracks, replaced: 0, skipped: vec![], lines: 0 };
-    let mut cfg = RpmConfig::default();
-    cfg.batch_events = 50_000;
+    let cfg = RpmConfig { batch_events: 50_000, ..RpmConfig::default() };
     let mut seed = 0x9e37_79b9_7f4a_7c15u64;
     let mut next = || {
         seed ^= seed << 13;
@@ -216,10 +212,7 @@ fn dense_streams_over_many_chunks_equal_the_definition() {
     let case = (big_scene, 10_000usize..60_000, any::<u64>(), 1usize..40_000, 1usize..70_000);
     runner
         .run(&case, |(ann, n, seed, push, batch_events)| {
-            let mut cfg = RpmConfig::default();
-            cfg.window_us = 40_000;
-            cfg.lookback_us = 10_000;
-            cfg.batch_events = batch_events;
+            let cfg = RpmConfig { window_us: 40_000, lookback_us: 10_000, batch_events, ..RpmConfig::default() };
             let mut s = seed | 1;
             let mut next = || {
                 s ^= s << 13;

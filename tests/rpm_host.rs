@@ -210,8 +210,8 @@ fn dense_two_drone_stream(n: usize) -> (EventBatch, Annotations) {
         .collect();
     let mut b = EventBatch::default();
     for i in 0..n {
-        let t = (i as i64) / 2 - (rng.next_u64() % 64 == 0) as i64 * (rng.next_u64() % 4) as i64;
-        let (x, y) = if rng.next_u64() % 4 == 0 {
+        let t = (i as i64) / 2 - rng.next_u64().is_multiple_of(64) as i64 * (rng.next_u64() % 4) as i64;
+        let (x, y) = if rng.next_u64().is_multiple_of(4) {
             ((rng.next_u64() % 1280) as u16, (rng.next_u64() % 720) as u16)
         } else {
             let bb = bbox((rng.next_u64() % 2) as u32, (t.max(0) as f64 / 33_333.0).round() as i64);

@@ -96,11 +96,11 @@ fn refined_meets_a_fifth_of_a_percent_median_and_half_a_percent_p90() {
 fn per_rotor_estimates_find_four_rotors_and_match_each_rotors_truth() {
     let base = RpmConfig { per_rotor: true, ..RpmConfig::default() };
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
-        let per_case: Vec<(Vec<usize>, (Vec<f64>, usize))> = cases()
+        let per_case: Vec<_> = cases()
             .par_iter()
             .map(|c| {
                 let rows = run(c, &base, method);
-                let counts = rows.iter().filter(|r| r.rpm.is_some()).map(|r| r.rotors.len()).collect();
+                let counts: Vec<usize> = rows.iter().filter(|r| r.rpm.is_some()).map(|r| r.rotors.len()).collect();
                 (counts, per_rotor_error_lists(&c.scene, &rows).1)
             })
             .collect();

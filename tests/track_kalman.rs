@@ -94,7 +94,7 @@ fn papers_kalman_scores(centres: &[Vec<[f64; 2]>], n: &Noise, horizon: usize) ->
         let mut p = [[n.r_p, 0.0, n.r_v]; 2];
         let mut state_at = vec![None; c.len()];
         state_at[1] = Some(x);
-        for i in 2..c.len() {
+        for (i, state) in state_at.iter_mut().enumerate().skip(2) {
             for ax in 0..2 {
                 let [a, b, d] = p[ax];
                 // Predict: F = [[1, dt], [0, 1]].
@@ -127,7 +127,7 @@ fn papers_kalman_scores(centres: &[Vec<[f64; 2]>], n: &Noise, horizon: usize) ->
                 let sym = 0.5 * (out[0][1] + out[1][0]);
                 p[ax] = [out[0][0], sym, out[1][1]];
             }
-            state_at[i] = Some(x);
+            *state = Some(x);
         }
         for k in 4..c.len().saturating_sub(horizon) {
             let s = state_at[k].unwrap();

@@ -243,7 +243,7 @@ fn parse_line(line: &str) -> std::result::Result<Line, String> {
     };
     let class = match fields.get(5) {
         None => None,
-        Some(s) if s.is_empty() => return Err("empty class field".into()),
+        Some(&"") => return Err("empty class field".into()),
         Some(s) => Some(s.to_string()),
     };
     Ok(Line { t, bbox, id, class })

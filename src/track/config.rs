@@ -223,10 +223,13 @@ impl TrackConfig {
         self.rpm_norm.validate()?;
         let i = &self.imm;
         let pos = |v: f64| v.is_finite() && v > 0.0;
+        // A switching probability in the open interval (0, 1), a gain in [0, 1].
+        let prob = |v: f64| v > 0.0 && v < 1.0;
+        let gain = |v: f64| (0.0..=1.0).contains(&v);
         if !(pos(i.quiet_scale) && pos(i.manoeuvre_scale) && pos(i.q_a) && pos(i.a_var0)) {
             return Err(format!("imm scales and variances must be finite and > 0, got {i:?}"));
         }
-        if !(i.p_stay > 0.0 && i.p_stay < 1.0) || !(0.0..=1.0).contains(&i.ca_forecast_gain) {
+        if !(prob(i.p_stay) && gain(i.ca_forecast_gain)) {
             return Err(format!("imm.p_stay must be in (0,1) and ca_forecast_gain in [0,1], got {i:?}"));
         }
         for n in [self.imm.noise, self.imm_ct.noise].into_iter().flatten() {
@@ -251,7 +254,7 @@ impl TrackConfig {
         if !(pos(t.quiet_scale) && pos(t.q_a) && pos(t.a_var0) && pos(t.ct_scale) && nonneg(t.turn_rate) && nonneg(t.decay_per_s)) {
             return Err(format!("imm_ct scales and variances must be finite and > 0 (turn_rate, decay_per_s ≥ 0), got {t:?}"));
         }
-        if !(t.p_stay > 0.0 && t.p_stay < 1.0) || !(0.0..=1.0).contains(&t.ca_forecast_gain) {
+        if !(prob(t.p_stay) && gain(t.ca_forecast_gain)) {
             return Err(format!("imm_ct.p_stay must be in (0,1) and ca_forecast_gain in [0,1], got {t:?}"));
         }
         let g = &self.imm_rpm;

@@ -28,6 +28,9 @@ pub struct EventFrame {
     pub counts: Vec<u32>,
 }
 
+/// A method's predicted centres h = 1…H at a window, or why it has none there.
+pub type ForecastPath = std::result::Result<Vec<[f64; 2]>, String>;
+
 pub struct Overlay {
     pub id: String,
     pub track: u32,
@@ -36,7 +39,7 @@ pub struct Overlay {
     pub future: Vec<[f64; 2]>,
     /// Every method of the run, in its order, with its predicted centres h = 1…H or why it has
     /// none at this window.
-    pub forecasts: Vec<(Method, std::result::Result<Vec<[f64; 2]>, String>)>,
+    pub forecasts: Vec<(Method, ForecastPath)>,
     pub frame: Option<EventFrame>,
 }
 

@@ -214,7 +214,7 @@ pub fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: Option<&
         area.draw_text(&e.label, &left, (12 + 2 * KEY_HALF, mid)).map_err(e2s)?;
         y += row;
         if let Some(note) = e.note {
-            let small = TextStyle::from(("sans-serif", font - 3).into_font().color(&RGBColor(80, 80, 80))).pos(Pos::new(HPos::Left, VPos::Center));
+            let small = ("sans-serif", font - 3).into_font().color(&RGBColor(80, 80, 80)).pos(Pos::new(HPos::Left, VPos::Center));
             for l in wrap(&note, 30) {
                 area.draw_text(&l, &small, (12 + 2 * KEY_HALF, y + row / 3)).map_err(e2s)?;
                 y += row * 3 / 4;

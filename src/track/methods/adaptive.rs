@@ -22,7 +22,7 @@ pub fn run_adaptive(c: &[[f64; 2]], noise: &Noise, baseline: usize, cfg: &Adapti
     let mut kf = CvKalman::start(measurement(c, 1, baseline), *noise, DT_S);
     out[1] = Some(motion(&kf.state()));
     let mut stats: Option<(f64, f64)> = None; // (fast, slow) NIS averages
-    for i in 2..c.len() {
+    for (i, slot) in out.iter_mut().enumerate().skip(2) {
         let alpha = match stats {
             Some((f, b)) if b > 0.0 => (f / b).clamp(cfg.min, cfg.max),
             _ => 1.0_f64.clamp(cfg.min, cfg.max),
@@ -33,7 +33,7 @@ pub fn run_adaptive(c: &[[f64; 2]], noise: &Noise, baseline: usize, cfg: &Adapti
                 Some((f, b)) => (f + cfg.ema * (inn.nis - f), b + cfg.baseline_ema * (inn.nis - b)),
             });
         }
-        out[i] = Some(motion(&kf.state()));
+        *slot = Some(motion(&kf.state()));
     }
     out
 }

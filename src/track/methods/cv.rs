@@ -16,9 +16,9 @@ pub fn run_cv(c: &[[f64; 2]], noise: &Noise, baseline: usize, mut alpha: impl Fn
     }
     let mut kf = CvKalman::start(measurement(c, 1, baseline), *noise, DT_S);
     out[1] = Some(motion(&kf.state()));
-    for i in 2..c.len() {
+    for (i, slot) in out.iter_mut().enumerate().skip(2) {
         kf.step(&measurement(c, i, baseline), alpha(i));
-        out[i] = Some(motion(&kf.state()));
+        *slot = Some(motion(&kf.state()));
     }
     out
 }

@@ -149,7 +149,7 @@ pub(super) fn run_bank(
     out[1] = Some(mixture(&filters, ms, &mu, decay));
     let mut mixed = filters.clone();
     let mut log_l = vec![0.0; n];
-    for i in 2..c.len() {
+    for (i, slot) in out.iter_mut().enumerate().skip(2) {
         // Mixing.
         let cbar: Vec<f64> = (0..n).map(|j| (0..n).map(|i| pi(i, j) * mu[i]).sum()).collect();
         for j in 0..n {
@@ -184,7 +184,7 @@ pub(super) fn run_bank(
                 }
             }
         }
-        out[i] = Some(mixture(&filters, ms, &mu, decay));
+        *slot = Some(mixture(&filters, ms, &mu, decay));
     }
     out
 }
