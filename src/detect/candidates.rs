@@ -51,12 +51,16 @@ impl CandidateParams {
     }
 }
 
+/// Tests 1–2 for one pixel: enough periods, enough of them steady.
+#[inline]
+pub fn is_steady(w: &WindowStats, p: &CandidateParams) -> bool {
+    w.periods >= p.min_periods.max(1) && w.steady * 1000 >= p.steady_permille * w.periods
+}
+
 /// Tests 1–3 for one pixel (test 4 needs the neighbours).
 #[inline]
 pub fn is_steady_and_recent(w: &WindowStats, age: u32, p: &CandidateParams) -> bool {
-    w.periods >= p.min_periods.max(1)
-        && w.steady * 1000 >= p.steady_permille * w.periods
-        && age <= (w.sum / w.periods) * p.recent_permille / 1000
+    is_steady(w, p) && age <= (w.sum / w.periods) * p.recent_permille / 1000
 }
 
 /// Counters of one frame's candidate search.

@@ -196,17 +196,37 @@ impl Clusterer {
     }
 }
 
+/// What the disc filters decide about one disc.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DiscVerdict {
+    /// Grouped into drones (which may still be dropped as a whole).
+    Kept,
+    /// Fewer than `min_disc_pixels` pixels.
+    Small,
+    /// At least `coherence_min_pixels` pixels in phase (coherence ≥ `coherence_max`): a lamp.
+    Flicker,
+}
+
+/// The size and flicker filters of one disc.
+pub fn disc_verdict(d: &Disc, cfg: &DetectConfig) -> DiscVerdict {
+    if d.pixels < cfg.min_disc_pixels {
+        DiscVerdict::Small
+    } else if d.pixels >= cfg.coherence_min_pixels && d.coherence >= cfg.coherence_max {
+        DiscVerdict::Flicker
+    } else {
+        DiscVerdict::Kept
+    }
+}
+
 /// Stage 4 after the discs: the size and flicker filters, then grouping into drones.
 pub fn drones(discs: &[Disc], cfg: &DetectConfig) -> (Vec<Drone>, ClusterCounts) {
     let mut counts = ClusterCounts { discs: discs.len(), ..ClusterCounts::default() };
     let mut kept: Vec<&Disc> = Vec::new();
     for d in discs {
-        if d.pixels < cfg.min_disc_pixels {
-            counts.small_discs += 1;
-        } else if d.pixels >= cfg.coherence_min_pixels && d.coherence >= cfg.coherence_max {
-            counts.flicker_discs += 1;
-        } else {
-            kept.push(d);
+        match disc_verdict(d, cfg) {
+            DiscVerdict::Small => counts.small_discs += 1,
+            DiscVerdict::Flicker => counts.flicker_discs += 1,
+            DiscVerdict::Kept => kept.push(d),
         }
     }
     let mut parent: Vec<usize> = (0..kept.len()).collect();

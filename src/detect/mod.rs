@@ -9,6 +9,8 @@
 //! 4. [`cluster`]: candidates into rotor discs, discs into drones;
 //! 5. [`track`]: drone boxes across frames, with ids.
 //!
+//! [`snapshot`] keeps one frame's stages for the figure of `detect --plots`, only when asked.
+//!
 //! [`Detector`] streams events through them and evaluates every frame time `t_k = 33 333·k` µs
 //! (docs/method.md §1) whose block `(t_{k−1}, t_k]` the events reach; [`output`] writes the
 //! boxes in the `coordinates.txt` format and [`score`] scores them against annotations.
@@ -20,6 +22,7 @@ pub mod flicker;
 pub mod freq_map;
 pub mod output;
 pub mod score;
+pub mod snapshot;
 pub mod track;
 
 pub use config::{DetectConfig, TrackerConfig};
@@ -30,6 +33,7 @@ use crate::fred::annotations::FRAME_PERIOD_US;
 use candidates::{Candidate, CandidateParams};
 use cluster::Clusterer;
 use freq_map::FrequencyMap;
+use snapshot::{Snapshot, Snapshotter};
 use track::{Detection, TrackedBox, Tracker};
 
 /// Counters over a whole run.
@@ -75,6 +79,8 @@ pub struct Detector {
     stats: DetectStats,
     keep_frames: bool,
     frames: Vec<FrameResult>,
+    /// With [`Detector::with_snapshot`]: the figure's frame.
+    snap: Option<Box<Snapshotter>>,
 }
 
 /// Frame whose block `(t_{k−1}, t_k]` holds time `t`: `k = ⌈t / 33 333⌉`.
@@ -97,7 +103,21 @@ impl Detector {
             stats: DetectStats::default(),
             keep_frames: false,
             frames: Vec::new(),
+            snap: None,
         }
+    }
+
+    /// Keep one frame's stages for a figure ([`snapshot`]: the frame with the most reported
+    /// boxes): a counter per pixel for the current block and a copy of a frame when it may
+    /// become the chosen one. Off, nothing of it runs.
+    pub fn with_snapshot(mut self, on: bool) -> Self {
+        self.snap = on.then(|| Box::new(Snapshotter::new(self.map.geometry(), &self.cfg)));
+        self
+    }
+
+    /// Frames copied for the snapshot so far (0 without [`Detector::with_snapshot`]).
+    pub fn snapshot_copies(&self) -> u64 {
+        self.snap.as_ref().map_or(0, |s| s.copies)
     }
 
     /// Keep every frame's drones and discs (for tests and diagnostics; memory grows with the
@@ -123,6 +143,9 @@ impl Detector {
             let t_k = k.saturating_mul(FRAME_PERIOD_US);
             let j = i + b.t[i..].iter().position(|&t| t > t_k).unwrap_or(n - i);
             self.map.accumulate(&b.t[i..j], &b.x[i..j], &b.y[i..j], &b.p[i..j]);
+            if let Some(s) = &mut self.snap {
+                s.count(&b.x[i..j], &b.y[i..j]);
+            }
             if j == n {
                 break;
             }
@@ -149,7 +172,11 @@ impl Detector {
         self.stats.small_discs_dropped += cc.small_discs as u64;
         self.stats.drones += drones.len() as u64;
         let dets: Vec<Detection> = drones.iter().map(|d| Detection { bbox: d.bbox, frequency_hz: d.frequency_hz }).collect();
+        let reported = self.boxes.len();
         self.tracker.update(k, &dets, &mut self.boxes);
+        if let Some(s) = &mut self.snap {
+            s.close(k, &self.map, &self.cands, &discs, &drones, &self.boxes[reported..], &self.tracker);
+        }
         if self.keep_frames {
             self.frames.push(FrameResult { k, drones, discs });
         }
@@ -160,7 +187,14 @@ impl Detector {
     /// not after that event (a block the events do not reach to its end is not a frame of the
     /// recording). Returns the reported boxes sorted by (frame, id), the counters and, with
     /// [`Detector::keep_frames`], every frame's result.
-    pub fn finish(mut self) -> (Vec<TrackedBox>, DetectStats, Vec<FrameResult>) {
+    pub fn finish(self) -> (Vec<TrackedBox>, DetectStats, Vec<FrameResult>) {
+        let (boxes, stats, frames, _) = self.finish_with_snapshot();
+        (boxes, stats, frames)
+    }
+
+    /// [`Detector::finish`], with the figure's frame when [`Detector::with_snapshot`] was on
+    /// and a frame was evaluated.
+    pub fn finish_with_snapshot(mut self) -> (Vec<TrackedBox>, DetectStats, Vec<FrameResult>, Option<Snapshot>) {
         if let (Some(k), Some(last)) = (self.k, self.stats.last_t) {
             if k.saturating_mul(FRAME_PERIOD_US) <= last {
                 self.close_frame(k);
@@ -170,7 +204,8 @@ impl Detector {
         self.stats.tracks = self.tracker.confirmed;
         let mut boxes = self.boxes;
         boxes.sort_by_key(|b| (b.k, b.id));
-        (boxes, self.stats, self.frames)
+        let snap = self.snap.and_then(|s| s.finish(&boxes));
+        (boxes, self.stats, self.frames, snap)
     }
 }
 
@@ -181,7 +216,18 @@ pub fn detect_source(
     cfg: &DetectConfig,
     progress: &mut dyn FnMut(u64, i64),
 ) -> Result<(Vec<TrackedBox>, DetectStats)> {
-    let mut det = Detector::new(source.geometry(), cfg);
+    let (boxes, stats, _) = detect_source_with_snapshot(source, cfg, false, progress)?;
+    Ok((boxes, stats))
+}
+
+/// [`detect_source`], with the figure's frame when `snapshot` is on ([`Detector::with_snapshot`]).
+pub fn detect_source_with_snapshot(
+    source: &mut dyn EventSource,
+    cfg: &DetectConfig,
+    snapshot: bool,
+    progress: &mut dyn FnMut(u64, i64),
+) -> Result<(Vec<TrackedBox>, DetectStats, Option<Snapshot>)> {
+    let mut det = Detector::new(source.geometry(), cfg).with_snapshot(snapshot);
     let mut batch = EventBatch::with_capacity(DEFAULT_BATCH);
     while source.next_batch(&mut batch, DEFAULT_BATCH)? {
         det.push(&batch);
@@ -190,8 +236,8 @@ pub fn detect_source(
             progress(det.stats.events, t);
         }
     }
-    let (boxes, stats, _) = det.finish();
-    Ok((boxes, stats))
+    let (boxes, stats, _, snap) = det.finish_with_snapshot();
+    Ok((boxes, stats, snap))
 }
 
 #[cfg(test)]

@@ -85,6 +85,12 @@ impl Tracker {
         Tracker { cfg: cfg.clone(), tracks: Vec::new(), next_id: 1, confirmed: 0 }
     }
 
+    /// Tentative tracks (no id yet) matched at frame `k`: boxes of frame `k` that a later
+    /// confirmation may still report.
+    pub fn tentatives_at(&self, k: i64) -> u32 {
+        self.tracks.iter().filter(|t| t.id.is_none() && t.pending.iter().any(|(pk, _)| *pk == k)).count() as u32
+    }
+
     /// Associate frame `k`'s detections; appends the boxes reported at this step to `out`
     /// (a confirmation also reports the track's earlier tentative frames).
     pub fn update(&mut self, k: i64, dets: &[Detection], out: &mut Vec<TrackedBox>) {
