@@ -1,7 +1,8 @@
 //! The figures, each as PNG and SVG (plotters, with a built-in font so text renders on any
 //! machine): per-sequence ADE/FDE boxplots, error versus horizon, trajectory overlays on the
 //! event frame, a job's frequency heatmap with its propeller mask (and rotor centres when they
-//! were estimated), and RPM over time per track with the ground truth of synthetic data. Every
+//! were estimated), RPM over time per track with the ground truth of synthetic data, and the
+//! frame of event-only detection (`detect --plots`). Every
 //! method has one style (colour, marker, dash: [`style`]) in all of them. Files are staged and
 //! renamed into place with the run's other outputs.
 
@@ -12,6 +13,7 @@ use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
 mod boxplot;
+pub mod detections;
 pub mod heatmap;
 mod horizon;
 pub mod overlay;

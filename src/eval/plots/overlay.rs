@@ -160,7 +160,7 @@ const PAST: RGBColor = RGBColor(220, 0, 0);
 
 /// Grey of an event-frame pixel with `v = count / max`: a square-root scale, so that a few hot
 /// propeller pixels do not wash out the body.
-fn frame_grey(v: f64) -> RGBColor {
+pub(super) fn frame_grey(v: f64) -> RGBColor {
     let g = ((1.0 - v.clamp(0.0, 1.0).sqrt() * 0.85) * 255.0) as u8;
     RGBColor(g, g, g)
 }

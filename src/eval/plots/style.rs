@@ -280,6 +280,12 @@ pub fn square_margins(area: (u32, u32), y_labels: u32, x_labels: u32, units: (f6
 
 /// A vertical colour bar over `0..=max` in `area`, its axis named `label` (with units).
 pub fn colour_bar<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, max: f64, label: &str, colour: impl Fn(f64) -> RGBColor, font: u32) -> Result<(), String> {
+    colour_bar_range(area, (0.0, max), label, colour, font)
+}
+
+/// A vertical colour bar over `lo..=hi` in `area` (`colour` takes the position in it, 0…1), its
+/// axis named `label` (with units).
+pub fn colour_bar_range<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, (lo, hi): (f64, f64), label: &str, colour: impl Fn(f64) -> RGBColor, font: u32) -> Result<(), String> {
     // Ticks on the right, the bar short of the axis: the bitmap backend draws tick labels a few
     // pixels left of where the SVG one does, which the gap keeps off the bar.
     let mut chart = ChartBuilder::on(area)
@@ -287,7 +293,7 @@ pub fn colour_bar<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, max: f64, l
         .margin_bottom(10)
         .margin_left(4)
         .set_label_area_size(LabelAreaPosition::Right, font * 3 + 18)
-        .build_cartesian_2d(0f64..1.35f64, 0f64..max)
+        .build_cartesian_2d(0f64..1.35f64, lo..hi)
         .map_err(e2s)?;
     chart
         .configure_mesh()
@@ -304,10 +310,10 @@ pub fn colour_bar<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, max: f64, l
     chart
         .draw_series((0..STEPS).map(|i| {
             let (a, b) = (i as f64 / STEPS as f64, (i + 1) as f64 / STEPS as f64);
-            Rectangle::new([(0.0, a * max), (1.0, b * max)], colour((a + b) / 2.0).filled())
+            Rectangle::new([(0.0, lo + a * (hi - lo)), (1.0, lo + b * (hi - lo))], colour((a + b) / 2.0).filled())
         }))
         .map_err(e2s)?;
-    chart.draw_series([Rectangle::new([(0.0, 0.0), (1.0, max)], BLACK.stroke_width(1))]).map_err(e2s)?;
+    chart.draw_series([Rectangle::new([(0.0, lo), (1.0, hi)], BLACK.stroke_width(1))]).map_err(e2s)?;
     Ok(())
 }
 
