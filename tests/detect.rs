@@ -109,6 +109,14 @@ fn noise_and_hot_pixels_alone_give_no_drone() {
 /// Write a 1 s EVT 3.0 file of one 32×32 patch switching at 100 Hz: ON at `offset(x, y) +
 /// m·10 ms`, OFF 5 ms later, with a little noise elsewhere.
 fn patch_file(path: &Path, offset: impl Fn(f64, f64) -> f64) {
+    let batch = patch_events(offset);
+    let mut sink = formats::create(path, Format::Evt3, Geometry::GEN41).unwrap();
+    sink.write_batch(&batch).unwrap();
+    sink.finish().unwrap();
+}
+
+/// The events of [`patch_file`], in time order.
+fn patch_events(offset: impl Fn(f64, f64) -> f64) -> EventBatch {
     let mut ev = Vec::new();
     for y in 0..32 {
         for x in 0..32 {
@@ -122,10 +130,7 @@ fn patch_file(path: &Path, offset: impl Fn(f64, f64) -> f64) {
         }
     }
     ev.sort_by_key(|e| (e.t, e.y, e.x));
-    let batch: EventBatch = ev.into_iter().filter(|e| e.t < 1_000_000).collect();
-    let mut sink = formats::create(path, Format::Evt3, Geometry::GEN41).unwrap();
-    sink.write_batch(&batch).unwrap();
-    sink.finish().unwrap();
+    ev.into_iter().filter(|e| e.t < 1_000_000).collect()
 }
 
 #[test]
@@ -283,4 +288,145 @@ fn drones_entering_and_leaving_the_view_are_found_while_in_view() {
     let (_tmp, _seq, v, _) = detect_with(&["--enter-leave"], "24");
     assert!(at(&v, 0.5)["f1"].as_f64().unwrap() >= 0.95, "{v}");
     assert!(at(&v, 0.5)["max_id_switches_per_track"].as_u64().unwrap() <= 1, "{v}");
+}
+
+/// Frame → ids of the boxes of an annotation file at that frame.
+fn boxes_per_frame(path: &Path) -> std::collections::BTreeMap<i64, Vec<u32>> {
+    let mut per_k = std::collections::BTreeMap::<i64, Vec<u32>>::new();
+    for t in annotations::read(path, ParseOptions::default()).unwrap().tracks {
+        for f in &t.frames {
+            per_k.entry(f.k).or_default().push(t.id);
+        }
+    }
+    per_k
+}
+
+/// The frame with the most boxes at or after `from`, ties to the earliest, with its ids.
+fn most_boxes(per_k: &std::collections::BTreeMap<i64, Vec<u32>>, from: i64) -> (i64, Vec<u32>) {
+    let mut best = (i64::MIN, Vec::new());
+    for (&k, ids) in per_k.range(from..) {
+        if best.0 == i64::MIN || ids.len() > best.1.len() {
+            best = (k, ids.clone());
+        }
+    }
+    best
+}
+
+/// `<polyline>` elements of an SVG drawn in `colour`.
+fn polylines_in(svg: &str, colour: plotters::style::RGBColor) -> usize {
+    let stroke = format!("stroke=\"#{:02X}{:02X}{:02X}\"", colour.0, colour.1, colour.2);
+    svg.split("<polyline").skip(1).filter(|e| e[..e.find('>').unwrap_or(e.len())].contains(&stroke)).count()
+}
+
+#[test]
+fn the_figure_shows_the_frame_with_the_most_boxes_and_its_ground_truth() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("syn");
+    ok(&run(&["--quiet", "synth", "--sequences", "1", "--duration", "1", "--drones", "2", "--seed", "1", "--out"], &[&root]));
+    let seq = root.join("0");
+    // A folder that does not exist yet is created.
+    let plots = tmp.path().join("plots");
+    let out = run(&["detect", "--sequence"], &[&seq, Path::new("--plots"), &plots]);
+    ok(&out);
+    // After the first window: 3 frames after the one that holds the first event.
+    let events = seq.join("Event/events.raw");
+    let mut src = formats::open(&events, &formats::OpenOptions::default()).unwrap();
+    let mut batch = EventBatch::default();
+    assert!(src.next_batch(&mut batch, 1).unwrap());
+    let from = rotorcast::detect::frame_of(batch.t[0]) + 3;
+    let (k, ids) = most_boxes(&boxes_per_frame(&seq.join("detections.txt")), from);
+    assert_eq!(ids.len(), 2, "frame {k}: {ids:?}");
+    let svg_path = plots.join(format!("detect_0_k{k}.svg"));
+    assert!(svg_path.is_file() && plots.join(format!("detect_0_k{k}.png")).is_file(), "{:?}", std::fs::read_dir(&plots).unwrap().collect::<Vec<_>>());
+    assert!(String::from_utf8_lossy(&out.stderr).contains(&format!("figure {}", svg_path.display())));
+    let svg = std::fs::read_to_string(&svg_path).unwrap();
+    let truth_at_k = boxes_per_frame(&seq.join("coordinates.txt")).get(&k).map_or(0, |v| v.len());
+    assert!(truth_at_k > 0);
+    let title = format!("Sequence 0, frame {k} (t = {:.3} s): 2 detected boxes, {truth_at_k} ground-truth box", (k * 33_333) as f64 * 1e-6);
+    assert!(svg.contains(&title), "no title {title:?}");
+    // One outline per reported box, in its track's colour.
+    let drawn: usize = ids.iter().map(|&id| polylines_in(&svg, rotorcast::eval::plots::detections::track_colour(id))).sum();
+    assert_eq!(drawn, ids.len());
+    for id in &ids {
+        assert!(svg.contains(&format!("track {id}: ")), "no legend entry for track {id}");
+    }
+    assert!(svg.contains("ground truth") && svg.contains("coordinates.txt"));
+    assert!(svg.contains("blade-pass frequency (Hz)"));
+    // The two maps are embedded images (typed for SVG readers), not one element per pixel.
+    assert_eq!(svg.matches("<image").count(), 2);
+    assert_eq!(svg.matches("href=\"data:image/png;base64,").count(), 2);
+    assert!(svg.len() < 2_000_000, "{} bytes", svg.len());
+
+    // The event file alone, its ground truth given: the same frame, named after the sequence
+    // folder; the detections on stdout as without --plots.
+    let plots2 = tmp.path().join("plots2");
+    let out = run(&["--quiet", "detect", "--out", "-", "--events"], &[&events, Path::new("--truth"), &seq.join("coordinates.txt"), Path::new("--plots"), &plots2]);
+    ok(&out);
+    assert_eq!(out.stdout, std::fs::read(seq.join("detections.txt")).unwrap());
+    assert!(out.stderr.is_empty(), "{}", String::from_utf8_lossy(&out.stderr));
+    let svg2 = std::fs::read_to_string(plots2.join(format!("detect_0_k{k}.svg"))).unwrap();
+    assert!(svg2.contains(&title));
+}
+
+#[test]
+fn plots_options_are_checked_before_detecting() {
+    let tmp = tempfile::tempdir().unwrap();
+    let not_a_dir = tmp.path().join("file");
+    std::fs::write(&not_a_dir, "x").unwrap();
+    // --truth needs --plots, and a --fred run reads each sequence's own.
+    let out = run(&["--quiet", "detect", "--events", "x.raw", "--truth", "t.txt"], &[]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = run(&["--quiet", "detect", "--fred", "r", "--truth", "t.txt", "--plots"], &[tmp.path()]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    // A --plots that is not a folder fails, naming it, before anything is read or written.
+    let seq = tmp.path().join("seq");
+    std::fs::create_dir_all(seq.join("Event")).unwrap();
+    std::fs::write(seq.join("Event/events.raw"), "").unwrap();
+    let out = run(&["--quiet", "detect", "--sequence"], &[&seq, Path::new("--plots"), &not_a_dir]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--plots"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(!seq.join("detections.txt").exists());
+    // An explicit ground truth that does not read is an input error (exit 2, naming it).
+    let out = run(&["--quiet", "detect", "--sequence"], &[&seq, Path::new("--plots"), &tmp.path().join("p"), Path::new("--truth"), &tmp.path().join("missing.txt")]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("missing.txt"));
+}
+
+#[test]
+fn the_snapshot_changes_no_result_and_picks_the_frame_with_the_most_boxes() {
+    use rotorcast::detect::{snapshot::ChosenBy, DetectConfig, Detector};
+    // The rotor patch of the lamp test, fed in batches that split frames.
+    let ev = patch_events(|x, y| y.atan2(x).rem_euclid(std::f64::consts::PI) / std::f64::consts::PI * 10_000.0);
+    let feed = |snapshot: bool| {
+        let mut d = Detector::new(Geometry::GEN41, &DetectConfig::default()).with_snapshot(snapshot);
+        for c in (0..ev.len()).step_by(7_777) {
+            let part: EventBatch = ev.iter().skip(c).take(7_777).collect();
+            d.push(&part);
+        }
+        let copies = d.snapshot_copies();
+        let (boxes, stats, _, snap) = d.finish_with_snapshot();
+        (boxes, stats, snap, copies)
+    };
+    let (boxes, stats, none, no_copies) = feed(false);
+    assert!(none.is_none() && no_copies == 0);
+    let (boxes_s, stats_s, snap, copies) = feed(true);
+    assert_eq!((boxes_s, stats_s), (boxes.clone(), stats));
+    let snap = snap.unwrap();
+    let mut per_k = std::collections::BTreeMap::<i64, Vec<u32>>::new();
+    for b in &boxes {
+        per_k.entry(b.k).or_default().push(b.id);
+    }
+    let from = rotorcast::detect::frame_of(stats.first_t.unwrap()) + 3;
+    let (k, ids) = most_boxes(&per_k, from);
+    assert_eq!((snap.k, snap.chosen_by, snap.boxes.len()), (k, ChosenBy::Boxes, ids.len()));
+    // The frame's drone is the patch, its discs and candidates inside it, its events those of
+    // its block.
+    assert_eq!(snap.drones.len(), 1);
+    assert!(snap.candidates.iter().all(|&(x, y)| (300..332).contains(&x) && (200..232).contains(&y)));
+    let t_k = snap.k * 33_333;
+    let in_block = ev.iter().filter(|e| e.t > t_k - 33_333 && e.t <= t_k).count() as u64;
+    assert_eq!(snap.block_events, in_block);
+    assert!(snap.frequency_hz(316, 216).is_some_and(|f| (f - 100.0).abs() < 5.0), "{:?}", snap.frequency_hz(316, 216));
+    // Copies are rare: a few among the 30 frames.
+    assert!(copies <= 4, "{copies} copies");
 }

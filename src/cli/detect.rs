@@ -42,6 +42,15 @@ pub struct DetectArgs {
     /// Detection parameters (JSON; missing fields take the defaults of docs/method.md).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Write the figure of the frame with the most reported boxes into this folder (created if
+    /// missing), `detect_<id>_k<k>.svg` and `.png`, one per sequence: the frame's events with
+    /// the detected and ground-truth boxes, and the frequency map with the candidates and discs.
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
+    /// With --plots: the ground truth to draw (`coordinates.txt` format; default: the sequence
+    /// folder's `coordinates.txt`, when it has one).
+    #[arg(long, requires = "plots", conflicts_with = "fred")]
+    pub truth: Option<PathBuf>,
     #[command(flatten)]
     pub file: super::EventFileArgs,
 }
@@ -68,6 +77,8 @@ pub struct DetectRun {
     pub boxes: Vec<detect::track::TrackedBox>,
     pub stats: DetectStats,
     pub seconds: f64,
+    /// The figure's frame, when asked for.
+    pub snapshot: Option<detect::snapshot::Snapshot>,
 }
 
 impl DetectRun {
@@ -95,8 +106,9 @@ impl DetectRun {
     }
 }
 
-/// Detect on one event file (streamed), with a progress bar unless `quiet`.
-pub fn run_file(path: &Path, ts_shift: Option<i64>, file: &super::EventFileArgs, cfg: &DetectConfig, quiet: bool) -> Result<DetectRun> {
+/// Detect on one event file (streamed), with a progress bar unless `quiet`; with `snapshot`,
+/// keep the figure's frame.
+pub fn run_file(path: &Path, ts_shift: Option<i64>, file: &super::EventFileArgs, cfg: &DetectConfig, quiet: bool, snapshot: bool) -> Result<DetectRun> {
     let mut opts = file.open_options();
     if opts.ts_shift_us.is_none() {
         opts.ts_shift_us = ts_shift;
@@ -111,13 +123,62 @@ pub fn run_file(path: &Path, ts_shift: Option<i64>, file: &super::EventFileArgs,
         b
     };
     let start = Instant::now();
-    let (boxes, stats) = detect::detect_source(source.as_mut(), cfg, &mut |n, t| {
+    let (boxes, stats, snapshot) = detect::detect_source_with_snapshot(source.as_mut(), cfg, snapshot, &mut |n, t| {
         bar.set_message(format!("{:.1} M events, at {:.2} s of the recording", n as f64 / 1e6, t as f64 / 1e6));
     })?;
     let seconds = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
     super::warn_if_damaged(source.as_ref(), path);
-    Ok(DetectRun { boxes, stats, seconds })
+    Ok(DetectRun { boxes, stats, seconds, snapshot })
+}
+
+/// The ground truth a figure draws: `explicit` (an error when it does not read), else
+/// `<dir>/coordinates.txt` when there is one (a warning when it does not read).
+fn read_truth(explicit: Option<&Path>, dir: Option<&Path>) -> Result<Option<(String, annotations::Annotations)>> {
+    let name = |p: &Path| p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned());
+    if let Some(p) = explicit {
+        return Ok(Some((name(p), annotations::read(p, ParseOptions::default())?)));
+    }
+    let Some(p) = dir.map(|d| d.join(AnnotationFile::Coordinates.file_name())).filter(|p| p.is_file()) else { return Ok(None) };
+    match annotations::read(&p, ParseOptions::default()) {
+        Ok(a) => Ok(Some((name(&p), a))),
+        Err(e) => {
+            super::warn(&format!("the figure has no ground truth: {e}"));
+            Ok(None)
+        }
+    }
+}
+
+/// The name of the sequence an event file belongs to: its stem, or the sequence folder's name
+/// for FRED's `<id>/Event/events.*`.
+fn file_id(path: &Path) -> String {
+    let stem = path.file_stem().map_or("events".into(), |s| s.to_string_lossy().into_owned());
+    let parent = path.parent();
+    let seq = parent.filter(|p| p.file_name().is_some_and(|n| n == "Event")).and_then(|p| p.parent()).and_then(|p| p.file_name());
+    match seq {
+        Some(s) if stem == "events" => s.to_string_lossy().into_owned(),
+        _ => stem,
+    }
+}
+
+/// Stage the figure of a run into `dir` (nothing when no frame was evaluated); returns its SVG.
+fn stage_figure(set: &mut crate::eval::output::Staged, dir: &Path, id: &str, r: &DetectRun, truth: Option<&(String, annotations::Annotations)>, cfg: &DetectConfig) -> Result<Option<PathBuf>> {
+    use crate::eval::plots::detections::{self, DetectFigure, Truth};
+    let Some(snap) = &r.snapshot else { return Ok(None) };
+    let fig = DetectFigure { id, snapshot: snap, truth: truth.map(|(f, a)| Truth::at(f.clone(), a, snap.k)), cfg };
+    let mut paths = Vec::new();
+    detections::stage(set, dir, &fig, &mut paths)?;
+    Ok(paths.into_iter().find(|p| p.extension().is_some_and(|e| e == "svg")))
+}
+
+fn say_figure(svg: Option<&Path>, r: &DetectRun, quiet: bool) {
+    if quiet {
+        return;
+    }
+    match (svg, &r.snapshot) {
+        (Some(p), Some(s)) => eprintln!("detect: figure {} (frame {}, {} box{})", p.display(), s.k, s.boxes.len(), if s.boxes.len() == 1 { "" } else { "es" }),
+        _ => eprintln!("detect: no frame was evaluated: no figure"),
+    }
 }
 
 pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
@@ -127,6 +188,9 @@ pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
     };
     if let Some(root) = &args.fred {
         return run_split(&args, root, &cfg, g);
+    }
+    if let Some(d) = &args.plots {
+        crate::eval::output::check_dir(d, "--plots")?;
     }
     let (path, shift, default_out) = match (&args.sequence, &args.events) {
         (Some(dir), _) => {
@@ -138,11 +202,30 @@ pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
     };
     let out = args.out.clone().unwrap_or(default_out);
     crate::eval::output::check_file(&out, "--out")?;
-    let r = run_file(&path, shift, &args.file, &cfg, g.quiet)?;
+    let truth = match &args.plots {
+        Some(_) => read_truth(args.truth.as_deref(), args.sequence.as_deref())?,
+        None => None,
+    };
+    let r = run_file(&path, shift, &args.file, &cfg, g.quiet, args.plots.is_some())?;
     if !g.quiet {
         eprintln!("{}", r.summary(&path.display().to_string()));
     }
-    crate::eval::output::write_file(&out, detect::output::coordinates_text(&r.boxes).as_bytes())
+    let mut set = crate::eval::output::Staged::default();
+    set.add(&out, detect::output::coordinates_text(&r.boxes).as_bytes())?;
+    let mut svg = None;
+    if let Some(d) = &args.plots {
+        let id = match &args.sequence {
+            // The folder's own name, also for `.` or `..`.
+            Some(dir) => std::fs::canonicalize(dir).ok().as_deref().unwrap_or(dir).file_name().map_or("sequence".into(), |s| s.to_string_lossy().into_owned()),
+            None => file_id(&path),
+        };
+        svg = stage_figure(&mut set, d, &id, &r, truth.as_ref(), &cfg)?;
+    }
+    set.commit()?;
+    if args.plots.is_some() {
+        say_figure(svg.as_deref(), &r, g.quiet);
+    }
+    Ok(())
 }
 
 /// `detect --fred ROOT --split S`: every sequence, failures listed and skipped (exit 3).
@@ -151,21 +234,37 @@ fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts)
     if let Some(d) = &args.out {
         crate::eval::output::check_dir(d, "--out")?;
     }
+    if let Some(d) = &args.plots {
+        crate::eval::output::check_dir(d, "--plots")?;
+    }
     let mut failed = Vec::new();
     for (i, id) in ids.iter().enumerate() {
         let dir = root.join(id);
         let out_dir = args.out.as_ref().map_or_else(|| dir.clone(), |d| d.join(id));
-        let one = || -> Result<DetectRun> {
+        let one = || -> Result<(DetectRun, Option<PathBuf>)> {
             let (path, shift) = sequence_events(&dir)?;
             std::fs::create_dir_all(&out_dir).map_err(|e| Error::write(&out_dir, e))?;
-            let r = run_file(&path, shift, &args.file, cfg, g.quiet)?;
-            crate::eval::output::write_file(&out_dir.join(DEFAULT_DETECTIONS), detect::output::coordinates_text(&r.boxes).as_bytes())?;
-            Ok(r)
+            let truth = match &args.plots {
+                Some(_) => read_truth(None, Some(&dir))?,
+                None => None,
+            };
+            let r = run_file(&path, shift, &args.file, cfg, g.quiet, args.plots.is_some())?;
+            let mut set = crate::eval::output::Staged::default();
+            set.add(&out_dir.join(DEFAULT_DETECTIONS), detect::output::coordinates_text(&r.boxes).as_bytes())?;
+            let svg = match &args.plots {
+                Some(d) => stage_figure(&mut set, d, id, &r, truth.as_ref(), cfg)?,
+                None => None,
+            };
+            set.commit()?;
+            Ok((r, svg))
         };
         match one() {
-            Ok(r) => {
+            Ok((r, svg)) => {
                 if !g.quiet {
                     eprintln!("rotorcast: [{}/{}] {}", i + 1, ids.len(), r.summary(&format!("sequence {id}")));
+                }
+                if args.plots.is_some() {
+                    say_figure(svg.as_deref(), &r, g.quiet);
                 }
             }
             Err(e @ Error::Cancelled) => return Err(e),
