@@ -21,7 +21,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for _ in 0..iters {
         let mut src = rotorcast::formats::open(&file, &Default::default())?;
         let t0 = Instant::now();
-        let stats = rotorcast::rpm::bench::host_side(src.as_mut(), &ann, &cfg, true)?;
+        let stats = rotorcast::bench::rpm::host_side(src.as_mut(), &ann, &cfg, true)?;
         let dt = t0.elapsed().as_secs_f64();
         println!(
             "threads {} events {} jobs {} wall {dt:.3} s -> {:.1} M events/s",

@@ -17,7 +17,7 @@ mod decode;
 mod encode;
 
 pub use decode::{append_with, decode, decode_into, OutColumns};
-pub use encode::{choose_coords, encode, EventSlice};
+pub use encode::{choose_coords, encode, EncodeError, EventSlice};
 
 /// Most events one ECF stream can hold (the header's 30-bit `n` is capped by the codec).
 pub const MAX_EVENTS: usize = 65_535;
@@ -126,6 +126,7 @@ pub fn header(stream: &[u8]) -> Result<Header, EcfError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::events::EventBatch;
 
     fn batch(rows: &[(i64, u16, u16, u8)]) -> EventBatch {
         rows.iter()
