@@ -17,17 +17,29 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Once;
 
-/// Records the largest single allocation request.
+/// Records the largest single allocation request made on a fuzzing thread. Other tests may
+/// share this process, its allocator and its panic hook: only the threads that run fuzz cases
+/// (the test's own, while it holds [`exclusive`], and those of its [`pool`]) are counted, so
+/// their allocations and panics are never the fuzzer's.
 struct Tracking;
 static LARGEST: AtomicUsize = AtomicUsize::new(0);
 static PANICS: AtomicUsize = AtomicUsize::new(0);
 
 thread_local! {
     static REPORTING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    static FUZZING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Whether this thread runs fuzz cases (false while its thread-locals are being torn down).
+fn fuzzing() -> bool {
+    FUZZING.try_with(|f| f.get()).unwrap_or(false)
 }
 
 /// Note a request; print where a huge one comes from (once per request, not recursively).
 fn note(size: usize) {
+    if !fuzzing() {
+        return;
+    }
     LARGEST.fetch_max(size, Ordering::Relaxed);
     if size >= ALLOC_LIMIT && !REPORTING.with(|r| r.replace(true)) {
         eprintln!(
@@ -55,23 +67,48 @@ unsafe impl GlobalAlloc for Tracking {
 #[global_allocator]
 static ALLOC: Tracking = Tracking;
 
-/// Fuzz tests run one at a time (the counters are global); returns the guard.
-fn exclusive() -> std::sync::MutexGuard<'static, ()> {
+/// A fuzz test's hold on the counters: fuzz tests run one at a time (the counters are
+/// global), and the holder's thread is counted until the hold is dropped.
+struct Exclusive {
+    _lock: std::sync::MutexGuard<'static, ()>,
+}
+
+impl Drop for Exclusive {
+    fn drop(&mut self) {
+        FUZZING.with(|f| f.set(false));
+    }
+}
+
+/// Take the counters for this test (waiting for another fuzz test to finish) and zero them.
+fn exclusive() -> Exclusive {
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     let g = LOCK.lock().unwrap_or_else(|e| e.into_inner());
     count_panics();
     PANICS.store(0, Ordering::SeqCst);
     LARGEST.store(0, Ordering::SeqCst);
-    g
+    FUZZING.with(|f| f.set(true));
+    Exclusive { _lock: g }
 }
 
-/// Count every panic, including ones caught inside the library.
+/// A rayon pool of the global pool's size whose threads are counted: the container reader
+/// decodes chunks in parallel, and the global pool's threads also run other tests' work.
+fn pool() -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(rayon::current_num_threads())
+        .start_handler(|_| FUZZING.with(|f| f.set(true)))
+        .build()
+        .unwrap()
+}
+
+/// Count every panic on a fuzzing thread, including ones caught inside the library.
 fn count_panics() {
     static HOOK: Once = Once::new();
     HOOK.call_once(|| {
         let prev = std::panic::take_hook();
         std::panic::set_hook(Box::new(move |info| {
-            PANICS.fetch_add(1, Ordering::SeqCst);
+            if fuzzing() {
+                PANICS.fetch_add(1, Ordering::SeqCst);
+            }
             prev(info);
         }));
     });
@@ -265,6 +302,7 @@ fn fuzz_container(fixture: &str, default_cases: u32) {
     // Metadata (superblock, object headers, B-tree, heaps) sits before the first chunk at
     // ~10.8 KB in these files: bias mutations there.
     let mut runner = TestRunner::new(config(default_cases));
+    let pool = pool();
     let (ok, err) = (std::cell::Cell::new(0u32), std::cell::Cell::new(0u32));
     let kinds = std::cell::RefCell::new(std::collections::BTreeMap::<String, u32>::new());
     runner
@@ -273,7 +311,7 @@ fn fuzz_container(fixture: &str, default_cases: u32) {
             apply(&mut data, &muts);
             std::fs::write(&path, &data).unwrap();
             LARGEST.store(0, Ordering::SeqCst);
-            let outcome = read_container(&path);
+            let outcome = pool.install(|| read_container(&path));
             let largest = LARGEST.load(Ordering::SeqCst);
             prop_assert!(largest < ALLOC_LIMIT, "allocation of {} bytes", largest);
             match outcome {
