@@ -455,40 +455,104 @@ fn a_decoder_panic_on_the_pool_is_an_error_after_the_events_before_it() {
     assert!(err.contains("toy.raw") && err.contains("bytes 5800..6000") && err.contains("a bug"), "{err}");
 }
 
-static GATE_READER: std::sync::Mutex<Option<std::thread::ThreadId>> = std::sync::Mutex::new(None);
-static GATE_LATER_DONE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-static GATE_ON_TASK: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+/// Who decoded the gated toy decoder's marked words, for the test below (the only user).
+struct Gate {
+    /// The thread the reader runs on.
+    reader: Option<std::thread::ThreadId>,
+    /// The pool's other thread is held (by a job waiting for `first_started`).
+    held: bool,
+    /// The reader has begun chunk 0 (word 0xC0DE).
+    first_started: bool,
+    /// Chunk 1 (word 0x6A7E) was taken by a pool task, or by the reader.
+    gated_on_task: bool,
+    gated_on_reader: bool,
+    /// Chunk 2 (word 0x1A7E) is decoded, and whether the reader decoded it.
+    later_done: bool,
+    later_on_reader: bool,
+}
 
-/// The toy decoder for the test below: word 0xC0DE sleeps (so that a pool task gets ahead of
-/// the reader), word 0x6A7E waits for word 0x1A7E to have been decoded, unless the reader
-/// thread itself decodes it.
+impl Gate {
+    const NEW: Gate = Gate {
+        reader: None,
+        held: false,
+        first_started: false,
+        gated_on_task: false,
+        gated_on_reader: false,
+        later_done: false,
+        later_on_reader: false,
+    };
+}
+
+static GATE: std::sync::Mutex<Gate> = std::sync::Mutex::new(Gate::NEW);
+static GATE_CHANGED: std::sync::Condvar = std::sync::Condvar::new();
+
+fn gate() -> std::sync::MutexGuard<'static, Gate> {
+    GATE.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Update the gate and wake whoever waits on it.
+fn gate_set(f: impl FnOnce(&mut Gate)) {
+    f(&mut gate());
+    GATE_CHANGED.notify_all();
+}
+
+/// Wait until `ready` holds. Nothing here waits on time: the limit only turns a deadlock (a
+/// reader that waits for the gated chunk instead of decoding a later one) into a panic,
+/// which the reader hands out as an error, instead of a hung test.
+fn gate_wait(what: &str, ready: impl Fn(&Gate) -> bool) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let mut g = gate();
+    while !ready(&g) {
+        let Some(left) = deadline.checked_duration_since(std::time::Instant::now()) else {
+            drop(g);
+            panic!("toy decoder: waited a minute for {what}: deadlocked");
+        };
+        g = GATE_CHANGED.wait_timeout(g, left).unwrap_or_else(std::sync::PoisonError::into_inner).0;
+    }
+}
+
+/// The toy decoder for the test below: word 0xC0DE (chunk 0) waits until chunk 1 has been
+/// taken, word 0x6A7E (chunk 1) on a pool task waits for word 0x1A7E (chunk 2) to have been
+/// decoded; each notes the thread it ran on.
 fn gated(w: u16) {
-    use std::sync::atomic::Ordering::SeqCst;
+    let on_reader = |g: &Gate| g.reader == Some(std::thread::current().id());
     match w {
-        0xC0DE => std::thread::sleep(std::time::Duration::from_millis(20)),
-        0x1A7E => GATE_LATER_DONE.store(true, SeqCst),
-        0x6A7E if Some(std::thread::current().id()) != *GATE_READER.lock().unwrap() => {
-            GATE_ON_TASK.fetch_add(1, SeqCst);
-            let start = std::time::Instant::now();
-            while !GATE_LATER_DONE.load(SeqCst) {
-                assert!(start.elapsed().as_secs() < 3, "toy decoder: the later chunk was never decoded");
-                std::thread::sleep(std::time::Duration::from_millis(1));
+        0xC0DE => {
+            gate_set(|g| g.first_started = true);
+            gate_wait("a thread to take chunk 1", |g| g.gated_on_task || g.gated_on_reader);
+        }
+        0x6A7E => {
+            let mut task = false;
+            gate_set(|g| {
+                task = !on_reader(g);
+                if task {
+                    g.gated_on_task = true;
+                } else {
+                    g.gated_on_reader = true;
+                }
+            });
+            if task {
+                gate_wait("chunk 2 to be decoded", |g| g.later_done);
             }
         }
+        0x1A7E => gate_set(|g| {
+            g.later_done = true;
+            g.later_on_reader = on_reader(g);
+        }),
         _ => {}
     }
 }
 
 /// On two threads, while a pool task decodes the chunk the reader needs next, the reader
-/// decodes a later chunk instead of sleeping: here the task cannot finish until a later chunk
-/// is decoded, so a reader that only waits would leave it stuck (the toy decoder gives up
-/// after 3 s, which ends the stream with an error). Repeated until the task, not the reader,
-/// took the gated chunk at least twice.
+/// decodes a later chunk instead of waiting: here the task cannot finish until a later chunk
+/// is decoded, so a reader that only waits would deadlock (the toy decoder gives up after a
+/// minute, which ends the stream with an error). The order is fixed, not left to timing: the
+/// pool's other thread is held until the reader has begun chunk 0, and chunk 0 waits until
+/// that thread, now free, has taken chunk 1 (the tasks run in file order).
 #[test]
 fn the_reader_decodes_a_later_chunk_while_a_task_decodes_the_one_it_needs() {
     use rotorcast::formats::parallel::ParallelReader;
-    use std::sync::atomic::Ordering::SeqCst;
-    // 10 words a chunk, 4 chunks a round: chunk 0 sleeps, chunk 1 is gated, chunk 2 opens it.
+    // 10 words a chunk, 4 chunks a round: chunk 0 waits, chunk 1 is gated, chunk 2 opens it.
     let words: Vec<u16> = (0..80u16)
         .map(|i| match i {
             0 => 0xC0DE,
@@ -500,19 +564,22 @@ fn the_reader_decodes_a_later_chunk_while_a_task_decodes_the_one_it_needs() {
     let bytes = le_bytes(&words);
     let want: Vec<i64> = words.iter().map(|&w| w as i64).collect();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-    GATE_ON_TASK.store(0, SeqCst);
-    for _ in 0..10 {
-        GATE_LATER_DONE.store(false, SeqCst);
+    for run in 0..3 {
+        *gate() = Gate::NEW;
+        pool.spawn(|| {
+            gate_set(|g| g.held = true);
+            gate_wait("the reader to begin chunk 0", |g| g.first_started);
+        });
+        gate_wait("the pool's other thread to be held", |g| g.held);
         let got = pool.install(|| {
-            *GATE_READER.lock().unwrap() = Some(std::thread::current().id());
+            gate_set(|g| g.reader = Some(std::thread::current().id()));
             let r = ParallelReader::new(Path::new("gate.raw"), Cursor::new(bytes.clone()), 0, Geometry::GEN3, ToyDecoder(gated), 20, 4);
             drain(&mut { r }, 7)
         });
-        assert_eq!(got.error, None);
-        assert_eq!(got.events.t, want);
-        if GATE_ON_TASK.load(SeqCst) >= 2 {
-            return;
-        }
+        assert_eq!(got.error, None, "run {run}");
+        assert_eq!(got.events.t, want, "run {run}");
+        let g = gate();
+        assert!(g.gated_on_task && !g.gated_on_reader, "run {run}: the gated chunk did not go to a pool task");
+        assert!(g.later_on_reader, "run {run}: the reader did not decode the later chunk");
     }
-    panic!("the gated chunk went to a pool task only {} times in 10 runs", GATE_ON_TASK.load(SeqCst));
 }
