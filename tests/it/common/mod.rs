@@ -1,5 +1,4 @@
 //! Shared test helpers.
-#![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
 

@@ -2,7 +2,7 @@
 //! junk, deleted and duplicated lines, truncation. Every outcome is Ok or a parse error naming
 //! the file and a line inside it; never a panic. With `skip_bad_lines` every bad line is counted.
 
-mod common;
+use crate::common;
 
 use proptest::prelude::*;
 use rotorcast::error::Error;

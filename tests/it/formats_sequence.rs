@@ -1,6 +1,6 @@
 //! FRED sequence folders: file discovery, ts_shift_us, and clear errors.
 
-mod common;
+use crate::common;
 
 use rotorcast::events::read_all;
 use rotorcast::formats::OpenOptions;

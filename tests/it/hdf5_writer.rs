@@ -1,8 +1,8 @@
 //! The HDF5 writer's files read back exactly through the reader: events, triggers, geometry,
 //! index seeking; empty files; chunk boundaries; a deep chunk B-tree.
 
-mod common;
-mod hdf5_support;
+use crate::common;
+use crate::hdf5_support;
 
 use hdf5_support::{assert_same_events, read_truth};
 use rotorcast::events::{read_all, Event, EventBatch, EventSink, EventSource, Geometry, Trigger};

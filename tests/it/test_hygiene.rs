@@ -1,20 +1,27 @@
 //! The test suite itself: no test may pass without checking anything. A test that
 //! needs `../shared/fixtures` is ignored, visibly, where they are absent, and runs (failing if
-//! they are missing) where they are present or `CI` is set.
+//! they are missing) where they are present or `CI` is set. And every test is in the one test
+//! binary, `tests/it`.
 
 use std::path::Path;
 
+fn tests_dir() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests")
+}
+
 fn test_sources() -> Vec<(String, String)> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests");
+    let dir = tests_dir().join("it");
     let mut out = Vec::new();
     for e in std::fs::read_dir(&dir).unwrap() {
         let p = e.unwrap().path();
-        if p.extension().is_some_and(|x| x == "rs") && p.file_name().is_some_and(|n| n != "test_hygiene.rs") {
+        if p.extension().is_some_and(|x| x == "rs") && p.file_name().is_some_and(|n| n != "test_hygiene.rs" && n != "main.rs") {
             out.push((p.display().to_string(), std::fs::read_to_string(&p).unwrap()));
         }
     }
-    let common = dir.join("common/mod.rs");
-    out.push((common.display().to_string(), std::fs::read_to_string(&common).unwrap()));
+    for helper in ["common/mod.rs", "gpu_common/mod.rs", "hdf5_support/mod.rs"] {
+        let p = dir.join(helper);
+        out.push((p.display().to_string(), std::fs::read_to_string(&p).unwrap()));
+    }
     assert!(out.len() > 20, "found the test files");
     out
 }
@@ -25,6 +32,28 @@ fn build_script_enables_shared_fixture_tests_exactly_when_they_can_run() {
     let ci = std::env::var_os("CI").is_some();
     // `build.rs` decides at build time; a stale build (fixtures added since) also fails here.
     assert_eq!(cfg!(shared_fixtures), present || ci, "present {present}, CI {ci}");
+}
+
+#[test]
+fn every_test_file_is_a_module_of_the_one_test_binary() {
+    let dir = tests_dir();
+    // A file directly in tests/ would not be built at all (Cargo.toml: `autotests = false`).
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        assert!(p.extension().is_none_or(|x| x != "rs"), "{}: tests go in tests/it/ (with a `mod` line in tests/it/main.rs)", p.display());
+    }
+    let main = std::fs::read_to_string(dir.join("it/main.rs")).unwrap();
+    for e in std::fs::read_dir(dir.join("it")).unwrap() {
+        let p = e.unwrap().path();
+        // proptest reads a module's saved failures from tests/proptest-regressions/NAME.txt
+        // (its default: beside the folder of main.rs), not from beside the module.
+        assert!(p.extension().is_none_or(|x| x != "proptest-regressions"), "{}: proptest never reads it here (tests/proptest-regressions/NAME.txt)", p.display());
+        let name = p.file_stem().unwrap().to_string_lossy().into_owned();
+        let module = if p.is_dir() { p.join("mod.rs").is_file() } else { p.extension().is_some_and(|x| x == "rs") && name != "main" };
+        if module {
+            assert!(main.lines().any(|l| l.trim_start().starts_with(&format!("mod {name};"))), "tests/it/main.rs lacks `mod {name};`: {} is never compiled", p.display());
+        }
+    }
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! `rotorcast crossval`: folds, held-out isolation (a held-out file altered after tuning changes
 //! nothing in the tuned config), block-bootstrap intervals, errors naming file and line.
 
-mod common;
+use crate::common;
 
 use rotorcast::eval::crossval::{loo, parse_folds};
 use rotorcast::eval::tune::{self, objective_of, Objective, Settings};

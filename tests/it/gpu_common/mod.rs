@@ -2,7 +2,6 @@
 //!
 //! With `CI` set a missing adapter fails the test (CI installs lavapipe); elsewhere the test
 //! prints why it was skipped and returns. The adapter used is printed once per test binary.
-#![allow(dead_code)]
 
 use rotorcast::fred::annotations::BBox;
 use rotorcast::gpu::{GpuStages, Need};

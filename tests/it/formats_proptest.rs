@@ -2,7 +2,7 @@
 //! pixels at the sensor edges, vector runs, triggers) round-trip exactly through every
 //! encoder/decoder pair, and mutated real files never panic the decoders.
 
-mod common;
+use crate::common;
 
 use proptest::prelude::*;
 use rotorcast::events::{read_all, Event, EventBatch, Geometry, Trigger};

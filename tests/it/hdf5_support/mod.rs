@@ -1,5 +1,4 @@
 //! Helpers shared by the hdf5_* tests: ground-truth `events.bin` parsing and fixture lists.
-#![allow(dead_code)]
 
 use rotorcast::events::{Event, EventBatch};
 use std::path::Path;

@@ -5,7 +5,7 @@
 //! (proptest), and a synthetic scene with one drone. Runs on whatever adapter wgpu finds
 //! (lavapipe on CI; with `CI` set a missing adapter fails).
 
-mod gpu_common;
+use crate::gpu_common;
 
 use gpu_common::gpu;
 use proptest::prelude::*;

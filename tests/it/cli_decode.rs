@@ -1,6 +1,6 @@
 //! `rotorcast decode` through the real binary.
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 

@@ -2,7 +2,7 @@
 //! for each estimator, with and without `--per-rotor`, on a synthetic multi-drone sequence;
 //! every run names its path on stderr; `--backend gpu` without a usable adapter exits 1.
 
-mod gpu_common;
+use crate::gpu_common;
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -86,8 +86,7 @@ fn backend_cpu_and_auto_name_the_path_they_ran() {
     }
 }
 
-#[path = "common/mod.rs"]
-mod common;
+use crate::common;
 
 /// A real recording (the EVK4 EVT 3.0 fixture, its first 1.3 s) with a whole-sensor box and a
 /// centred box at every frame (40 frames; whole-sensor jobs are slow on lavapipe): the GPU writes the CPU's CSV byte for byte for both

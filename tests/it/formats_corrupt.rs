@@ -1,6 +1,6 @@
 //! Corrupt input gives a typed error naming the file and the byte offset, never a panic.
 
-mod common;
+use crate::common;
 
 use rotorcast::error::Error;
 use rotorcast::events::{read_all, Event, EventBatch, Geometry};

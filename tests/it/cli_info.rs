@@ -1,7 +1,7 @@
 //! `rotorcast info` through the real binary: facts of real files, and exit code 2 with the
 //! file and byte offset for bad input.
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 

@@ -2,7 +2,7 @@
 //! reported with one `rotorcast: warning:` line (an error with `--strict`), honest `refined` help, and
 //! `synth` bounded by what a camera produces, leaving no partial folder.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

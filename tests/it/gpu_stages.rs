@@ -2,7 +2,7 @@
 //! histograms, refined burst intervals and per-rotor histograms, on hand-built jobs and on
 //! random batches (proptest). Runs on whatever adapter wgpu finds (lavapipe on CI).
 
-mod gpu_common;
+use crate::gpu_common;
 
 use gpu_common::{assert_stages_equal, batch, gpu, own_gpu, with_gaps};
 use proptest::prelude::*;

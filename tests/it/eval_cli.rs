@@ -2,7 +2,7 @@
 //! sequence folders with annotations only: linear and kalman are scored, kalman-rpm is marked
 //! unavailable; with an rpm.csv it is scored; bad input exits with code 2 naming the file.
 
-mod common;
+use crate::common;
 
 use rotorcast::eval::windows::count;
 use rotorcast::fred::annotations::{read, ParseOptions};

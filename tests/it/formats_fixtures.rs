@@ -1,7 +1,7 @@
 //! Every real fixture decodes to the counts, ranges, first/last events and sums in
 //! `fixtures/README.md` (times without the time shift unless stated).
 
-mod common;
+use crate::common;
 
 use rotorcast::events::{read_all, Event, EventBatch, Geometry, DEFAULT_BATCH};
 use rotorcast::formats::{self, OpenOptions};

@@ -1,8 +1,8 @@
 //! The ECF chunk codec against the reference vectors (Prophesee's encoder output) and by
 //! round-trip property tests of our encoder through our decoder.
 
-mod common;
-mod hdf5_support;
+use crate::common;
+use crate::hdf5_support;
 
 use hdf5_support::{assert_same_events, read_truth, VECTORS};
 use proptest::prelude::*;

@@ -2,7 +2,7 @@
 //! builder hands out, stage by stage, and the final rows of every estimator with and without
 //! rotors, over small and large batches.
 
-mod gpu_common;
+use crate::gpu_common;
 
 use gpu_common::{assert_stages_equal, gpu};
 use rotorcast::events::{EventBatch, VecSource};

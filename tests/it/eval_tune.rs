@@ -4,7 +4,7 @@
 //! about, `crossval` tunes exactly as `tune` does, the config reads back into `eval --config`,
 //! and test-split ids are refused.
 
-mod common;
+use crate::common;
 
 use rotorcast::eval::score::score_sequence;
 use rotorcast::eval::tune::{self, objective_of, tune, Objective, Settings, TuneEvent};

@@ -1,8 +1,8 @@
 //! Every Prophesee HDF5 fixture decodes to exactly its ground truth, through the streaming
 //! source, with triggers, seeking and time ranges.
 
-mod common;
-mod hdf5_support;
+use crate::common;
+use crate::hdf5_support;
 
 use hdf5_support::{assert_same_events, read_truth};
 use rotorcast::events::{read_all, EventBatch, EventSource, Geometry};

@@ -5,9 +5,9 @@
 //!
 //! `HDF5_FUZZ_CASES=N` runs N cases per property (default: a quick CI-sized run).
 
-mod hdf5_support;
+use crate::hdf5_support;
 
-mod common;
+use crate::common;
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};

@@ -1,6 +1,6 @@
 //! Time-range seeking through the coarse index gives exactly the events a full filter gives.
 
-mod common;
+use crate::common;
 
 use rotorcast::events::{read_all, Event, EventBatch, Geometry};
 use rotorcast::formats::{self, Format, OpenOptions, SeekableSource};

@@ -5,7 +5,7 @@
 //! a truncated last word), on the real fixtures, and on damaged copies of them; and where the
 //! EVT 3.0 decoder stops at a full batch.
 
-mod common;
+use crate::common;
 
 use proptest::prelude::*;
 use rotorcast::events::{DecodeStats, EventBatch, EventSource, Geometry, Trigger};
