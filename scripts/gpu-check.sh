@@ -93,7 +93,7 @@ rm -f "$OUT/bench-gpu.json" "$OUT"/rpm-cpu.csv "$OUT"/rpm-gpu-*.csv
 
 if [[ $QUICK -eq 1 ]]; then
     # Smaller still than a 1 s bench and a 4 s sequence: the quick run is what the test suite
-    # runs on lavapipe (tests/gpu_check_script.rs), on a 2-core machine, in about a minute.
+    # runs on lavapipe (tests/it/gpu_check_script.rs), on a 2-core machine, in about a minute.
     MODE=quick
     ADAPTER_SECONDS=0.5
     BENCH_SECONDS=0.5
