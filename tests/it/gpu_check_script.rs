@@ -12,20 +12,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::Instant;
 
-/// The adapter `--backend gpu` takes, described as the binary names it. Where there is none the
-/// test is skipped (`SKIPPED:` on stderr), and fails with `CI` set, as in `tests/gpu_common`.
-fn adapter() -> Option<String> {
+/// The adapter `--backend gpu` takes, described as the binary names it. The test that needs
+/// it is ignored where `build.rs` expects no adapter, and fails without one, as in
+/// `gpu_common`.
+fn adapter() -> String {
     let dev = GpuDevice::open(Need::Any).expect("an adapter was found but failed to open");
-    match dev {
-        Some(d) => Some(describe(&d.info)),
-        None => {
-            if std::env::var_os("CI").is_some() {
-                panic!("CI is set but no GPU adapter was found: .ci/run installs lavapipe (mesa-vulkan-drivers)");
-            }
-            eprintln!("SKIPPED: scripts/gpu-check.sh was not run: no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)");
-            None
-        }
-    }
+    describe(&dev.unwrap_or_else(|| panic!("{}", crate::gpu_common::NO_ADAPTER)).info)
 }
 
 /// A folder of stand-in test binaries: `name` → shell body. Beside them a `.d` file and a
@@ -66,8 +58,9 @@ fn log_of(out: &Path) -> String {
 }
 
 #[test]
+#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn quick_gpu_check_passes_names_the_adapter_and_finds_gpu_csvs_equal_to_cpu_csv() {
-    let Some(adapter) = adapter() else { return };
+    let adapter = adapter();
     let tests = test_dir(&[("gpu_fake-0000", "echo fake gpu test: ok; exit 0")]);
     let out = tempfile::tempdir().unwrap();
     let t0 = Instant::now();

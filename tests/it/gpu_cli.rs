@@ -29,8 +29,9 @@ fn sequence(dir: &Path) -> String {
 }
 
 #[test]
+#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn gpu_and_cpu_write_identical_csv_for_every_method() {
-    let Some(_) = gpu_common::gpu() else { return };
+    gpu_common::gpu();
     let dir = tempfile::tempdir().unwrap();
     let seq = sequence(dir.path());
     for method in ["paper", "refined"] {
@@ -79,7 +80,7 @@ fn backend_cpu_and_auto_name_the_path_they_ran() {
     assert!(o.status.success());
     let err = stderr(&o);
     assert!(err.contains("rpm: CPU stages, ") && err.contains("(no hardware GPU adapter)") || err.contains("rpm: GPU stages, adapter: "), "{err}");
-    if let Some(g) = gpu_common::gpu() {
+    if let Some(g) = gpu_common::found() {
         if g.info().device_type == wgpu::DeviceType::Cpu {
             assert!(err.contains("(no hardware GPU adapter)"), "auto must not take {}: {err}", g.adapter());
         }
@@ -93,9 +94,10 @@ use crate::common;
 /// methods, with and without rotors.
 #[test]
 #[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(all(shared_fixtures, not(gpu_adapter)), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn gpu_and_cpu_agree_on_a_real_recording_with_a_whole_sensor_box() {
     let events = common::shared_fixture("events/evk4_evt3.raw");
-    let Some(_) = gpu_common::gpu() else { return };
+    gpu_common::gpu();
     let dir = tempfile::tempdir().unwrap();
     let boxes = dir.path().join("coordinates.txt");
     let lines: String = (0..40)

@@ -98,8 +98,9 @@ fn interleave(pixels: &[((u16, u16), Vec<(i64, bool)>)]) -> Vec<(i64, u16, u16, 
 }
 
 #[test]
+#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn every_case_of_the_per_event_contract_matches_the_cpu() {
-    let Some(g) = gpu() else { return };
+    let g = gpu();
     let cfg = DetectConfig::default();
     // 40 × 20 at 8 px tiles: 960 cells, so the cell sort takes two 8-bit passes.
     let geometry = Geometry { width: 40, height: 20 };
@@ -163,8 +164,9 @@ fn every_case_of_the_per_event_contract_matches_the_cpu() {
 }
 
 #[test]
+#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn a_synthetic_scene_with_one_drone_matches_the_cpu_frame_by_frame() {
-    let Some(g) = gpu() else { return };
+    let g = gpu();
     use rotorcast::synth::{Scene, SceneConfig};
     let geometry = Geometry { width: 320, height: 240 };
     let scene = Scene::new(SceneConfig { geometry, duration_s: 0.25, drones: 1, span_px: Some((60.0, 90.0)), ..SceneConfig::default() }, 3);
@@ -201,8 +203,9 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
 
     #[test]
+    #[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
     fn random_events_over_several_frames_match_the_cpu(ev in random_events(), tile in 0u32..3, window in 1u32..4) {
-        let Some(g) = gpu() else { return Ok(()) };
+        let g = gpu();
         let cfg = DetectConfig { tile_px: 1 << tile, window_frames: window, ..DetectConfig::default() };
         let geometry = Geometry { width: 12, height: 9 };
         let mut m = Pair::new(g, geometry, &cfg);

@@ -22,8 +22,9 @@ fn scene() -> &'static (Scene, EventBatch) {
 }
 
 #[test]
+#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn every_batch_of_a_six_drone_scene_matches_stage_by_stage() {
-    let Some(g) = gpu() else { return };
+    let g = gpu();
     let (scene, events) = scene();
     let cfg = scene_config(scene, &RpmConfig { batch_events: 200_000, ..RpmConfig::default() });
     let mut src = VecSource::new(scene.config.geometry, events.clone(), vec![]);
@@ -37,8 +38,9 @@ fn every_batch_of_a_six_drone_scene_matches_stage_by_stage() {
 }
 
 #[test]
+#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn six_drone_rows_are_identical_for_every_method_with_and_without_rotors() {
-    let Some(g) = gpu() else { return };
+    let g = gpu();
     let (scene, events) = scene();
     let ann = scene_annotations(scene);
     // Each estimator with and without rotors, over small (many per sequence) and large batches.

@@ -41,8 +41,9 @@ fn merged(mut parts: Vec<Vec<JobEvent>>) -> Vec<JobEvent> {
 }
 
 #[test]
+#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn hand_built_jobs_match_the_cpu() {
-    let Some(g) = gpu() else { return };
+    let g = gpu();
     let p = params();
     let span = p.span;
     let jobs = vec![
@@ -98,8 +99,9 @@ fn hand_built_jobs_match_the_cpu() {
 }
 
 #[test]
+#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn a_job_over_the_whole_sensor_matches_the_cpu() {
-    let Some(g) = gpu() else { return };
+    let g = gpu();
     let p = params();
     // 1280 × 720 cells (larger than any workgroup memory), events spread over the sensor.
     let cells = 1280 * 720;
@@ -148,6 +150,7 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
 
     #[test]
+    #[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
     fn random_batches_match_the_cpu(
         jobs in prop::collection::vec(random_job(params()), 1..24),
         percentile in 1u32..=100,
@@ -155,7 +158,7 @@ proptest! {
         rotors in 1u32..6,
         gaps in prop::collection::vec(prop_oneof![Just(0usize), 1usize..40], 24),
     ) {
-        let Some(g) = gpu() else { return Ok(()) };
+        let g = gpu();
         let p = StageParams { percentile, ..params() };
         // Gaps between jobs' events, as the builder leaves them, must not be read.
         assert_stages_equal(g, &with_gaps(batch(p, jobs), &gaps), refined, rotors);
@@ -166,10 +169,9 @@ proptest! {
 /// (run by the CPU stages), and a cell longer than the old one-invocation walk limit (walked
 /// in pieces on the GPU): the rows equal the CPU's and only the too-large job falls back.
 #[test]
+#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn split_batches_and_cpu_fallbacks_give_the_cpu_rows() {
-    if gpu().is_none() {
-        return;
-    }
+    gpu();
     use rotorcast::gpu::{GpuStages, Need};
     use rotorcast::rpm::{BatchStages, CpuStages, RpmMethod};
     // 4 KiB bindings: at most 512 events (8 bytes each, 256 with the refined method's
@@ -194,7 +196,7 @@ fn split_batches_and_cpu_fallbacks_give_the_cpu_rows() {
             assert!(t.groups >= 3, "{method:?}: {} groups", t.groups);
             assert_eq!(t.cpu_fallback_jobs, 1, "{method:?}: the 1200-event job runs on the CPU");
         }
-        let whole = own_gpu().unwrap();
+        let whole = own_gpu();
         let b = batch(p, vec![(0, 0, 2, 2, long.clone()), (5, 5, 3, 3, wave(4, 1, 1000, 100))]);
         let cfg = RpmConfig::default();
         whole.reset_timings();
@@ -208,8 +210,9 @@ fn split_batches_and_cpu_fallbacks_give_the_cpu_rows() {
 /// percentiles whose rank falls inside those blocks; and a job of 70 000 events, which
 /// `pixel_scatter` places in three dispatch windows, beside small jobs.
 #[test]
+#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn large_counts_and_multi_window_scatter_match_the_cpu() {
-    let Some(g) = gpu() else { return };
+    let g = gpu();
     let p = params();
     // `n` events alternating OFF/ON at one cell, spread over the window (times ≥ window start).
     let burst = |cell: u32, n: u32, step: u32| -> Vec<JobEvent> { (0..n).map(|j| ev(p.window_start + 1 + j * step, cell, j % 2)).collect() };
@@ -232,10 +235,11 @@ fn large_counts_and_multi_window_scatter_match_the_cpu() {
 /// WALK_LIMIT (an OFF run of 40 000 events between ONs) is flagged, and its job's row still
 /// equals the CPU's; without the limit (as on a hardware adapter) it stays on the GPU.
 #[test]
+#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn long_cells_are_walked_in_pieces_and_match_the_cpu() {
     use rotorcast::gpu::interface::{WALK_LIMIT, WALK_SEGMENT};
     use rotorcast::rpm::{BatchStages, CpuStages, RpmMethod};
-    let Some(g) = gpu() else { return };
+    let g = gpu();
     let p = params();
     let seg = WALK_SEGMENT;
     // Inside the window, so that every cell is a propeller cell at a low percentile.
@@ -265,7 +269,7 @@ fn long_cells_are_walked_in_pieces_and_match_the_cpu() {
     let b = batch(p, vec![(0, 0, 1, 1, flagged), (5, 5, 3, 3, wave(4, 1, 1000, 100))]);
     let out = g.debug_outputs(&b, Some(50), None).expect("gpu stages");
     assert_eq!(out.too_long, vec![1, 0], "the 40 000-OFF run is flagged");
-    let g = own_gpu().unwrap();
+    let g = own_gpu();
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
         let cfg = RpmConfig::default();
         g.reset_timings();
@@ -273,7 +277,7 @@ fn long_cells_are_walked_in_pieces_and_match_the_cpu() {
         assert_eq!(g.timings().cpu_fallback_jobs, 1, "{method:?}: the flagged job is rerun on the CPU");
     }
     // A hardware adapter walks back without a limit: the same job stays on the GPU.
-    let unlimited = own_gpu().unwrap().with_walk_limit(u32::MAX);
+    let unlimited = own_gpu().with_walk_limit(u32::MAX);
     assert_stages_equal(&unlimited, &b, 50, 2);
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
         let cfg = RpmConfig::default();
@@ -286,9 +290,10 @@ fn long_cells_are_walked_in_pieces_and_match_the_cpu() {
 /// among them, gaps between their events): every stage of every job equals the CPU's, and so
 /// do the rows of both methods, with and without rotors.
 #[test]
+#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn a_batch_of_more_than_2000_jobs_matches_the_cpu() {
     use rotorcast::rpm::{BatchStages, CpuStages, RpmMethod};
-    let Some(g) = gpu() else { return };
+    let g = gpu();
     let p = params();
     let jobs: Vec<_> = (0..2100u32)
         .map(|k| {
@@ -307,7 +312,7 @@ fn a_batch_of_more_than_2000_jobs_matches_the_cpu() {
     let b = with_gaps(batch(p, jobs), &gaps);
     assert!(b.len() > 2000);
     assert_stages_equal(g, &b, 60, 3);
-    let g = own_gpu().unwrap();
+    let g = own_gpu();
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
         for per_rotor in [false, true] {
             let cfg = RpmConfig { per_rotor, ..RpmConfig::default() };

@@ -1,9 +1,15 @@
 //! The test suite itself: no test may pass without checking anything. A test that
 //! needs `../shared/fixtures` is ignored, visibly, where they are absent, and runs (failing if
-//! they are missing) where they are present or `CI` is set. And every test is in the one test
-//! binary, `tests/it`.
+//! they are missing) where they are present or `CI` is set; a test that needs a GPU adapter is
+//! ignored where `build.rs` expects none, and runs (failing without one) where it expects one.
+//! And every test is in the one test binary, `tests/it`.
 
 use std::path::Path;
+
+/// The marker of a test that needs a GPU adapter:
+/// `#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine …")]`, or, for one that
+/// also needs the fixtures, `all(shared_fixtures, not(gpu_adapter))` (never two `ignore`s).
+const GPU_MARKER: [&str; 2] = ["not(gpu_adapter)", "ignore = \"no GPU adapter on this machine"];
 
 fn tests_dir() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests")
@@ -34,6 +40,25 @@ fn build_script_enables_shared_fixture_tests_exactly_when_they_can_run() {
     assert_eq!(cfg!(shared_fixtures), present || ci, "present {present}, CI {ci}");
 }
 
+/// Where `build.rs` expected no adapter, none opens now: GPU tests ignored on a machine whose
+/// adapter build.rs missed (a driver installed since the build, or one outside the folders it
+/// reads) would skip checks that could run. Where it expected one, the GPU tests themselves
+/// fail without it.
+#[test]
+fn gpu_tests_are_ignored_only_where_no_adapter_opens() {
+    if cfg!(gpu_adapter) {
+        return;
+    }
+    let dev = rotorcast::gpu::GpuDevice::open(rotorcast::gpu::Need::Any).expect("an adapter was found but failed to open");
+    if let Some(d) = dev {
+        panic!(
+            "the GPU tests were built ignored (no cfg(gpu_adapter): no Vulkan driver manifest found at build time, CI unset), \
+             but {} opens: `touch build.rs` after installing a driver, or set VK_DRIVER_FILES (or CI) when building",
+            rotorcast::gpu::describe(&d.info)
+        );
+    }
+}
+
 #[test]
 fn every_test_file_is_a_module_of_the_one_test_binary() {
     let dir = tests_dir();
@@ -60,12 +85,13 @@ fn every_test_file_is_a_module_of_the_one_test_binary() {
 fn no_test_returns_early_or_prints_a_skip_instead_of_being_ignored() {
     for (path, text) in test_sources() {
         assert!(!text.contains("eprintln!(\"skipping") && !text.contains("println!(\"skipping"), "{path}: prints a skip instead of #[ignore]");
+        assert!(!text.contains("SKIPPED"), "{path}: prints a skip instead of #[ignore]");
         for bad in ["else { return", "else {\n        return", "else { continue"] {
             for (i, _) in text.match_indices(bad) {
                 let before = &text[text[..i].rfind('\n').map_or(0, |k| k + 1)..i];
                 assert!(
-                    !before.contains("shared_fixture") && !before.contains("folder("),
-                    "{path}: a fixture lookup returns early: {before}"
+                    !before.contains("shared_fixture") && !before.contains("folder(") && !before.contains("gpu"),
+                    "{path}: a fixture or adapter lookup returns early: {before}"
                 );
             }
         }
@@ -89,4 +115,23 @@ fn every_test_reading_shared_fixtures_is_marked_ignorable() {
             }
         }
     }
+}
+
+#[test]
+fn every_test_needing_a_gpu_adapter_is_marked_ignorable() {
+    let mut marked = 0;
+    for (path, text) in test_sources() {
+        let parts: Vec<&str> = text.split("#[test]").collect();
+        for part in &parts[1..] {
+            let body = part.split("\n}\n").next().unwrap_or(part);
+            // `gpu_common::found()` is for tests that check either way; these need an adapter.
+            let uses = ["gpu()", "own_gpu()", "= adapter()", "GpuStages::open(", "GpuDevice::open("].iter().any(|c| body.contains(c));
+            if uses {
+                let attrs: String = part.lines().take(3).collect::<Vec<_>>().join("\n");
+                assert!(GPU_MARKER.iter().all(|m| attrs.contains(m)), "{path}: a test needs a GPU adapter without #[cfg_attr(not(gpu_adapter), ignore = …)]: {attrs}");
+                marked += 1;
+            }
+        }
+    }
+    assert!(marked >= 10, "found the GPU tests ({marked})");
 }

@@ -1,7 +1,11 @@
 //! The GPU the GPU tests run on, and the CPU oracle they compare it with.
 //!
-//! With `CI` set a missing adapter fails the test (CI installs lavapipe); elsewhere the test
-//! prints why it was skipped and returns. The adapter used is printed once per test binary.
+//! Every test that needs an adapter carries
+//! `#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine …")]`: `build.rs`
+//! sets `gpu_adapter` where wgpu should find one (`CI` set, a Vulkan driver manifest, macOS,
+//! Windows), so elsewhere those tests show as *ignored* instead of passing without checking
+//! anything, and where one should be, a missing adapter fails them ([`gpu`] panics). The
+//! adapter used is printed once per test run.
 
 use rotorcast::fred::annotations::BBox;
 use rotorcast::gpu::{GpuStages, Need};
@@ -11,9 +15,10 @@ use rotorcast::rpm::rotors::{split_rotors, RotorSplit};
 use rotorcast::rpm::{JobBatch, JobDesc, JobEvent, JobMeta, StageParams};
 use std::sync::OnceLock;
 
-pub fn gpu() -> Option<&'static GpuStages> {
+/// The shared stages on the adapter wgpu finds, if any (opened once per test run).
+pub fn found() -> Option<&'static GpuStages> {
     static GPU: OnceLock<Option<GpuStages>> = OnceLock::new();
-    let g = GPU.get_or_init(|| {
+    GPU.get_or_init(|| {
         let g = GpuStages::open(Need::Any).expect("an adapter was found but failed to open");
         match &g {
             Some(s) => eprintln!("gpu tests: adapter: {}", s.adapter()),
@@ -23,30 +28,26 @@ pub fn gpu() -> Option<&'static GpuStages> {
             ),
         }
         g
-    });
-    if g.is_none() {
-        if std::env::var_os("CI").is_some() {
-            panic!("CI is set but no GPU adapter was found: .ci/run installs lavapipe (mesa-vulkan-drivers)");
-        }
-        // Written to the process's stderr, not the test's captured output, so that
-        // `cargo test` shows it (once per test binary: its GPU tests check nothing here).
-        static SAID: std::sync::Once = std::sync::Once::new();
-        SAID.call_once(|| {
-            use std::io::Write;
-            let _ = writeln!(
-                std::io::stderr(),
-                "SKIPPED: the GPU tests of this binary ran no GPU check: no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
-            );
-        });
-    }
-    g.as_ref()
+    })
+    .as_ref()
+}
+
+/// What a GPU test says when it runs without an adapter.
+pub const NO_ADAPTER: &str = "no GPU adapter found, yet this GPU test runs: build.rs set cfg(gpu_adapter) \
+     (CI is set, a Vulkan driver manifest was found, or the platform has Metal or DX12) or the \
+     test was run with --ignored. .ci/run installs lavapipe (mesa-vulkan-drivers); `touch \
+     build.rs` after removing a driver";
+
+/// The shared stages; panics without an adapter (a GPU test only runs where one should be).
+pub fn gpu() -> &'static GpuStages {
+    found().unwrap_or_else(|| panic!("{NO_ADAPTER}"))
 }
 
 /// Stages of this test's own (on the adapter [`gpu`] found), for tests that read the timings
 /// and counters, which the shared instance sums over every test running at once.
-pub fn own_gpu() -> Option<GpuStages> {
-    gpu()?;
-    Some(GpuStages::open(Need::Any).expect("the adapter opened before").expect("the adapter is still there"))
+pub fn own_gpu() -> GpuStages {
+    gpu();
+    GpuStages::open(Need::Any).expect("the adapter opened before").expect("the adapter is still there")
 }
 
 /// A batch from hand-made jobs: `(x0, y0, width, height, events in time order)`.
