@@ -1,18 +1,19 @@
 #!/usr/bin/env bash
 # scripts/gpu-check.sh: the prepared check of the GPU path on a machine with a data-centre GPU
 # (an NVIDIA H100, say) that has no Rust toolchain and no network. It is handed a prebuilt
-# release binary and prebuilt test binaries, and in under 7 minutes (every step under
-# `timeout`, all of them under one overall budget):
+# release binary and the prebuilt test binary (`it`, built with CI=1), and in under 7 minutes
+# (every step under `timeout`, all of them under one overall budget):
 #   1. the machine: cores, kernel, nvidia-smi, vulkaninfo, the Vulkan loader (installs a
 #      libvulkan1_*.deb carried beside the script or in the current folder when it is missing);
 #   2. the adapter line: a short `bench --only gpu` names the adapter wgpu took;
-#   3. every `gpu_*` test binary, with CI=1 (a missing adapter fails them), pass/fail each;
+#   3. the GPU tests: each `gpu_*` module of the test binary (`it`), with CI=1 (a missing
+#      adapter fails them; an ignored test is a failure too), pass/fail each;
 #   4. `bench --only gpu` (JSON in OUT/bench-gpu.json);
 #   5. whole `rpm` runs on a synthetic sequence at three `--batch-events` sizes beside one CPU
 #      run, timed, each GPU CSV compared byte for byte with the CPU CSV.
 # Then a summary; the exit status is 0 only if every step passed (2: bad arguments).
 #
-# Usage: scripts/gpu-check.sh [--bin PATH_TO_rotorcast] [--tests DIR_WITH_TEST_BINARIES]
+# Usage: scripts/gpu-check.sh [--bin PATH_TO_rotorcast] [--tests DIR_WITH_THE_TEST_BINARY]
 #                             [--out DIR] [--quick] [--work DIR] [--budget SECONDS]
 # OUT receives at most six files (gpu-check.log, bench-gpu.json, rpm-cpu.csv, rpm-gpu-*.csv),
 # small enough to come back from a device machine; the synthetic sequence (over 100 MB for
@@ -22,11 +23,11 @@ set -euo pipefail
 
 usage() {
     cat <<'EOF'
-Usage: scripts/gpu-check.sh [--bin PATH_TO_rotorcast] [--tests DIR_WITH_TEST_BINARIES]
+Usage: scripts/gpu-check.sh [--bin PATH_TO_rotorcast] [--tests DIR_WITH_THE_TEST_BINARY]
                             [--out DIR] [--quick] [--work DIR] [--budget SECONDS]
   --bin PATH      the release binary (default target/release/rotorcast)
-  --tests DIR     folder of prebuilt test binaries; runs its gpu_* executables
-                  (default target/release/deps)
+  --tests DIR     folder holding the prebuilt test binary it-* (the newest is run; its
+                  gpu_* modules, one at a time) (default target/release/deps)
   --out DIR       log, bench JSON and RPM CSVs (default gpu-check-out)
   --quick         small sizes (a 2 s sequence, 0.5 s benches, batches 262144 1048576 4194304)
   --work DIR      scratch folder for the synthetic sequence (default: a temporary one, removed)
@@ -93,7 +94,7 @@ rm -f "$OUT/bench-gpu.json" "$OUT"/rpm-cpu.csv "$OUT"/rpm-gpu-*.csv
 
 if [[ $QUICK -eq 1 ]]; then
     # Smaller still than a 1 s bench and a 4 s sequence: the quick run is what the test suite
-    # runs on lavapipe (tests/gpu_check_script.rs), on a 2-core machine, in about a minute.
+    # runs on lavapipe (tests/it/gpu_check_script.rs), on a 2-core machine, in about a minute.
     MODE=quick
     ADAPTER_SECONDS=0.5
     BENCH_SECONDS=0.5
@@ -271,58 +272,78 @@ elif [[ $rc -eq 0 ]]; then
 fi
 
 # ---------------------------------------------------------------------------------------------
-step 3 "GPU test binaries (gpu_* in $TESTS, CI=1)"
+step 3 "GPU tests (the gpu_* modules of the it test binary in $TESTS, CI=1)"
 TESTS_PASSED=()
 TESTS_FAILED=()
-declare -A newest=()
+IT=
 if [[ -d $TESTS ]]; then
     shopt -s nullglob
-    for f in "$TESTS"/gpu_*; do
+    for f in "$TESTS"/it-*; do
         if [[ $f == *.d || -d $f || ! -f $f || ! -x $f ]]; then continue; fi
-        name=$(basename "$f")
-        base=${name%-*}
-        # Several builds of one test leave several hashes: the newest is the one to run.
-        if [[ -z ${newest[$base]:-} || $f -nt ${newest[$base]} ]]; then
-            if [[ -n ${newest[$base]:-} ]]; then echo "note: skipping older build $(basename "${newest[$base]}")"; fi
-            newest[$base]=$f
+        # Several builds of the test binary leave several hashes: the newest is the one to run.
+        if [[ -z $IT || $f -nt $IT ]]; then
+            if [[ -n $IT ]]; then echo "note: skipping older build $(basename "$IT")"; fi
+            IT=$f
         else
-            echo "note: skipping older build $name"
+            echo "note: skipping older build $(basename "$f")"
         fi
     done
     shopt -u nullglob
 else
     echo "note: --tests $TESTS is not a folder"
 fi
-mapfile -t test_bins < <(printf '%s\n' "${newest[@]}" | sed '/^$/d' | sort)
-if [[ ${#test_bins[@]} -eq 0 ]]; then
-    fail "step 3: no executable gpu_* test binaries in $TESTS"
-fi
-reserve=$((QUICK == 1 ? 60 : 150))
-for f in "${test_bins[@]}"; do
-    name=$(basename "$f")
+modules=()
+if [[ -z $IT ]]; then
+    fail "step 3: no executable it-* test binary in $TESTS"
+else
+    name=$(basename "$IT")
     # Tests read paths fixed when they were built (the rotorcast binary, shaders/): say so
     # when that folder is absent here.
-    if [[ -f $f.d ]]; then
-        built=$(sed -n 's/^# env-dep:CARGO_MANIFEST_DIR=//p' "$f.d" | head -1)
+    if [[ -f $IT.d ]]; then
+        built=$(sed -n 's/^# env-dep:CARGO_MANIFEST_DIR=//p' "$IT.d" | head -1)
         if [[ -n $built && ! -d $built ]]; then
             echo "note: $name was built in $built, which is absent here: tests that run the binary or read shaders/ from there fail (link it: ln -s $REPO_ROOT $built)"
         fi
     fi
-    echo "--- $name"
+    # The GPU tests are the test binary's gpu_* modules, one step each; gpu_check_script runs
+    # this script (on stand-in binaries), not a GPU test of its own.
+    rc=0
+    list=$(cd "$REPO_ROOT" && timeout 60 "$IT" --list --format terse 2>&1) || rc=$?
+    if [[ $rc -ne 0 ]]; then
+        printf '%s\n' "$list" | tail -n 20
+        fail "step 3: $name --list exited $rc"
+    else
+        mapfile -t modules < <(printf '%s\n' "$list" | sed -n 's/^\(gpu_[A-Za-z0-9_]*\)::.*: test$/\1/p' | sort -u | grep -vx gpu_check_script || true)
+        echo "test binary: $name; GPU test modules: ${modules[*]:-none}"
+        if [[ ${#modules[@]} -eq 0 ]]; then
+            fail "step 3: $name has no gpu_* test modules"
+        fi
+    fi
+fi
+reserve=$((QUICK == 1 ? 60 : 150))
+for m in "${modules[@]}"; do
+    echo "--- $m"
     t0=$(date +%s.%N)
     rc=0
-    (cd "$REPO_ROOT" && export CI=1 && guarded 240 "$reserve" "$name" "$f") || rc=$?
+    (cd "$REPO_ROOT" && export CI=1 && guarded 240 "$reserve" "$m" "$IT" "$m::") 2>&1 | tee "$WORK/test-$m.out" || rc=$?
     t1=$(date +%s.%N)
-    if [[ $rc -eq 0 ]]; then
-        TESTS_PASSED+=("$name")
-        echo "--- $name: PASS ($(secs_between "$t0" "$t1") s)"
+    # An ignored test checked nothing: a binary built without CI=1 compiles the GPU tests (or
+    # those that read ../shared/fixtures) as ignored where its build machine had no adapter.
+    ignored=$(sed -n 's/^test result: .*; \([0-9][0-9]*\) ignored;.*/\1/p' "$WORK/test-$m.out" | tail -n 1)
+    if [[ $rc -eq 0 && ${ignored:-0} -gt 0 ]]; then
+        TESTS_FAILED+=("$m")
+        echo "--- $m: FAIL, $ignored ignored ($(secs_between "$t0" "$t1") s)"
+        fail "step 3: $m: $ignored tests ignored, so not checked (build the test binary with CI=1)"
+    elif [[ $rc -eq 0 ]]; then
+        TESTS_PASSED+=("$m")
+        echo "--- $m: PASS ($(secs_between "$t0" "$t1") s)"
     else
-        TESTS_FAILED+=("$name")
-        echo "--- $name: FAIL, exit $rc ($(secs_between "$t0" "$t1") s)"
-        fail "step 3: $name exited $rc"
+        TESTS_FAILED+=("$m")
+        echo "--- $m: FAIL, exit $rc ($(secs_between "$t0" "$t1") s)"
+        fail "step 3: $m exited $rc"
     fi
 done
-echo "gpu test binaries: ${#TESTS_PASSED[@]} passed, ${#TESTS_FAILED[@]} failed"
+echo "gpu test modules: ${#TESTS_PASSED[@]} passed, ${#TESTS_FAILED[@]} failed"
 
 # ---------------------------------------------------------------------------------------------
 step 4 "bench --only gpu (--rpm-seconds $BENCH_SECONDS --repeats $BENCH_REPEATS)"

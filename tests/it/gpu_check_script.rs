@@ -1,10 +1,11 @@
 //! `scripts/gpu-check.sh`, the prepared check for a machine with a data-centre GPU, run here as
 //! it is run there, in its quick mode, against the adapter this machine has (lavapipe in CI):
 //! it must pass, name the adapter, print the bench's `gpu total` rows and find the GPU's `rpm`
-//! CSVs byte-identical to the CPU's. Its step 3 gets a folder holding one fake `gpu_*` test
-//! binary, so that it does not run the real GPU tests again. A second test (no GPU needed)
-//! checks that failures (no adapter, a failing test binary, a GPU CSV unlike the CPU's) are
-//! counted, exit 1, without stopping the later steps, and that bad arguments exit 2.
+//! CSVs byte-identical to the CPU's. Its step 3 gets a folder holding a stand-in `it` test
+//! binary with one fake `gpu_*` module, so that it does not run the real GPU tests again. A
+//! second test (no GPU needed) checks that failures (no adapter, a failing or an ignored GPU
+//! test module, a GPU CSV unlike the CPU's) are counted, exit 1, without stopping the later
+//! steps, and that bad arguments exit 2.
 
 use rotorcast::gpu::{describe, GpuDevice, Need};
 use std::os::unix::fs::PermissionsExt;
@@ -20,20 +21,34 @@ fn adapter() -> String {
     describe(&dev.unwrap_or_else(|| panic!("{}", crate::gpu_common::NO_ADAPTER)).info)
 }
 
-/// A folder of stand-in test binaries: `name` → shell body. Beside them a `.d` file and a
-/// `gpu_*` file that is not executable, both of which step 3 must pass over.
-fn test_dir(bins: &[(&str, &str)]) -> tempfile::TempDir {
+/// A folder holding a stand-in test binary `it-0000`: it lists `modules` (name → shell body
+/// run for the filter `name::`) beside a `gpu_check_script` module and a non-GPU one, which
+/// step 3 must not run. Beside it a `.d` file and an `it-*` file that is not executable, both
+/// of which step 3 must pass over.
+fn test_dir(modules: &[(&str, &str)]) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
-    for (name, body) in bins {
-        let p = dir.path().join(name);
-        std::fs::write(&p, format!("#!/bin/sh\n{body}\n")).unwrap();
-        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).unwrap();
-        std::fs::write(dir.path().join(format!("{name}.d")), "a dependency file, not a test\n").unwrap();
+    let mut list = String::new();
+    let mut cases = String::new();
+    for (name, body) in modules {
+        list.push_str(&format!("{name}::a_test: test\n"));
+        cases.push_str(&format!("  {name}::) {body} ;;\n"));
     }
-    let p = dir.path().join("gpu_not_executable-1111");
+    let script = format!(
+        "#!/bin/sh\nif [ \"$1\" = --list ]; then\n  printf '%s' '{list}gpu_check_script::a_test: test\ndetect::a_test: test\n'\n  exit 0\nfi\ncase $1 in\n{cases}  *) echo \"stand-in test binary: unexpected arguments: $*\"; exit 9 ;;\nesac\n"
+    );
+    let p = dir.path().join("it-0000");
+    std::fs::write(&p, script).unwrap();
+    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).unwrap();
+    std::fs::write(dir.path().join("it-0000.d"), "a dependency file, not a test\n").unwrap();
+    let p = dir.path().join("it-1111");
     std::fs::write(&p, "#!/bin/sh\nexit 1\n").unwrap();
     std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o644)).unwrap();
     dir
+}
+
+/// A module's `test result` line.
+fn result(outcome: &str, passed: u32, failed: u32, ignored: u32) -> String {
+    format!("echo 'test result: {outcome}. {passed} passed; {failed} failed; {ignored} ignored; 0 measured; 3 filtered out; finished in 0.00s'")
 }
 
 fn script() -> PathBuf {
@@ -61,7 +76,8 @@ fn log_of(out: &Path) -> String {
 #[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
 fn quick_gpu_check_passes_names_the_adapter_and_finds_gpu_csvs_equal_to_cpu_csv() {
     let adapter = adapter();
-    let tests = test_dir(&[("gpu_fake-0000", "echo fake gpu test: ok; exit 0")]);
+    let ok = format!("[ \"$CI\" = 1 ] || exit 8; echo fake gpu test: ok; {}; exit 0", result("ok", 1, 0, 0));
+    let tests = test_dir(&[("gpu_fake", &ok)]);
     let out = tempfile::tempdir().unwrap();
     let t0 = Instant::now();
     let o = gpu_check(tests.path(), out.path());
@@ -77,8 +93,9 @@ fn quick_gpu_check_passes_names_the_adapter_and_finds_gpu_csvs_equal_to_cpu_csv(
     assert!(log.contains(&format!("bench: gpu rows on adapter: {adapter}")), "no adapter line for {adapter}:\n{log}");
     assert!(log.contains(&format!("adapter:   {adapter}")), "the summary does not name {adapter}:\n{log}");
     assert!(log.lines().any(|l| l.starts_with("paper stages") && l.contains("paper, gpu total")), "no bench row `gpu total`:\n{log}");
-    assert!(log.contains("--- gpu_fake-0000: PASS") && log.contains("fake gpu test: ok"), "step 3 did not run the fake test:\n{log}");
-    assert!(!log.contains("gpu_not_executable") && !log.contains("gpu_fake-0000.d"), "step 3 ran a file that is no test binary:\n{log}");
+    assert!(log.contains("--- gpu_fake: PASS") && log.contains("fake gpu test: ok"), "step 3 did not run the fake test module:\n{log}");
+    assert!(!log.contains("it-1111") && !log.contains("it-0000.d"), "step 3 ran a file that is no test binary:\n{log}");
+    assert!(!log.contains("--- gpu_check_script") && !log.contains("--- detect") && !log.contains("unexpected arguments"), "step 3 ran a module that is no GPU test:\n{log}");
     assert!(log.contains("tests:     1 passed, 0 failed"), "{log}");
     assert!(log.contains("the GPU rows equal the CPU rows: all "), "no CSV comparison line:\n{log}");
     assert!(log.contains("result:    PASS") && !log.contains("FAIL:"), "{log}");
@@ -108,7 +125,10 @@ fn quick_gpu_check_passes_names_the_adapter_and_finds_gpu_csvs_equal_to_cpu_csv(
 fn gpu_check_counts_failures_runs_every_step_and_exits_1() {
     // No adapter matches this name, so the benches fail; `--bin` is a wrapper that runs the GPU
     // `rpm` rows on the CPU and adds a row to their CSV, which step 5 must call a mismatch.
-    let tests = test_dir(&[("gpu_fails-0000", "echo failing on purpose; exit 3"), ("gpu_passes-0000", "exit 0")]);
+    let fails = format!("echo failing on purpose; {}; exit 101", result("FAILED", 0, 1, 0));
+    let passes = format!("{}; exit 0", result("ok", 1, 0, 0));
+    let ignores = format!("{}; exit 0", result("ok", 0, 0, 2));
+    let tests = test_dir(&[("gpu_fails", &fails), ("gpu_passes", &passes), ("gpu_ignores", &ignores)]);
     let wrapper = tests.path().join("rotorcast-wrapper");
     std::fs::write(
         &wrapper,
@@ -151,8 +171,9 @@ exec "{real}" "${{args[@]}}"
     let log = log_of(out.path());
     assert_eq!(o.status.code(), Some(1), "{log}");
     assert!(log.contains("no GPU adapter found") && log.contains("FAIL: step 2: "), "step 2 shows the binary's error:\n{log}");
-    assert!(log.contains("--- gpu_fails-0000: FAIL, exit 3") && log.contains("--- gpu_passes-0000: PASS"), "{log}");
-    assert!(log.contains("tests:     1 passed, 1 failed (gpu_fails-0000)"), "{log}");
+    assert!(log.contains("--- gpu_fails: FAIL, exit 101") && log.contains("--- gpu_passes: PASS"), "{log}");
+    assert!(log.contains("--- gpu_ignores: FAIL, 2 ignored") && log.contains("FAIL: step 3: gpu_ignores: 2 tests ignored"), "an ignored GPU test passed step 3:\n{log}");
+    assert!(log.contains("tests:     1 passed, 2 failed (gpu_fails gpu_ignores)"), "{log}");
     assert!(log.contains("FAIL: step 4: bench exited 1"), "{log}");
     assert!(log.contains("DIFFERS from rpm-cpu.csv") && log.contains("MISMATCH: "), "step 5 let a differing CSV pass:\n{log}");
     assert!(log.contains("result:    FAIL"), "{log}");
