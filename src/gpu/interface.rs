@@ -2,7 +2,7 @@
 //! uniform blocks and the job row, and every binding (number, name, element type). The prelude
 //! each stage's source starts with is generated from these definitions, and the bind group
 //! layouts and bind groups are built from the same lists, so no binding number, field or
-//! constant is written twice. `tests/gpu_shaders.rs` reflects the compiled modules with naga
+//! constant is written twice. `tests/it/gpu_shaders.rs` reflects the compiled modules with naga
 //! and checks them against this file (numbers, types, struct offsets) and that no shader file
 //! declares a binding or a shared constant of its own.
 
