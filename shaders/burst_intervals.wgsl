@@ -16,15 +16,11 @@ fn burst_intervals(
     @builtin(local_invocation_index) lid: u32,
 ) {
     let p = piece_of(linear_id(wid, nwg, lid));
-    if (!p.valid) {
+    if (!p.valid || !is_propeller_cell(p.cell, p.job)) {
         return;
     }
     let c = p.cell;
-    let j = job_of_cell(c);
-    let f = freq[c];
-    if (f == 0u || f < thr[j].y) {
-        return;
-    }
+    let j = p.job;
     let s = burst_state(c, p.q0);
     if (!s.ok) {
         atomicOr(&too_long[j], 1u);

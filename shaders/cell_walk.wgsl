@@ -13,6 +13,8 @@
 
 struct Piece {
     cell: u32,
+    // The job that owns `cell` (0 for an invalid piece).
+    job: u32,
     q0: u32,
     q1: u32,
     valid: bool,
@@ -29,27 +31,42 @@ fn cell_at(q: u32) -> u32 {
     return lo;
 }
 
+// The piece that invocation `i` of the walk's dispatch walks (`valid` false: none).
 fn piece_of(i: u32) -> Piece {
+    let none = Piece(0u, 0u, 0u, 0u, false);
     if (pass_params.walk_cuts == 0u) {
         if (i >= batch.map_len) {
-            return Piece(0u, 0u, 0u, false);
+            return none;
         }
         let start = offsets[i];
         let end = offsets[batch.map_len + i];
-        return Piece(i, start, min(end, (start / WALK_SEGMENT + 1u) * WALK_SEGMENT), start < end);
+        if (start >= end) {
+            return none;
+        }
+        return Piece(i, job_of_cell(i), start, min(end, (start / WALK_SEGMENT + 1u) * WALK_SEGMENT), true);
     }
     if (batch.map_len == 0u) {
-        return Piece(0u, 0u, 0u, false);
+        return none;
     }
     let total = offsets[2u * batch.map_len - 1u];
     let cut = (i + 1u) * WALK_SEGMENT;
     if (cut >= total) {
-        return Piece(0u, 0u, 0u, false);
+        return none;
     }
     let c = cell_at(cut);
     // A cut at a cell's start is that cell's first piece.
+    if (offsets[c] >= cut) {
+        return none;
+    }
     let end = offsets[batch.map_len + c];
-    return Piece(c, cut, min(end, cut + WALK_SEGMENT), offsets[c] < cut);
+    return Piece(c, job_of_cell(c), cut, min(end, cut + WALK_SEGMENT), true);
+}
+
+// Whether cell `c` of job `j` is a propeller cell: counted (`F > 0`) and at or above the
+// job's threshold τ in `thr` (the cells that `period_hist` and `burst_intervals` walk).
+fn is_propeller_cell(c: u32, j: u32) -> bool {
+    let f = freq[c];
+    return f != 0u && f >= thr[j].y;
 }
 
 // The period walk's state before `q0` in cell `c`: the last ON's time (0: none), whether an

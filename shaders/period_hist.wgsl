@@ -6,10 +6,10 @@
 // cells (`F > 0`, `F ≥ τ`) into one histogram per job; `rotor_hist` walks the cells with a
 // rotor label into one histogram per (job, rotor). Counts are integer atomics: order-free.
 
-fn walk(p: Piece, j: u32, hist_base: u32) {
+fn walk(p: Piece, hist_base: u32) {
     let s = period_state(p.cell, p.q0);
     if (!s.ok) {
-        atomicOr(&too_long[j], 1u);
+        atomicOr(&too_long[p.job], 1u);
         return;
     }
     let range = batch.bins * batch.bin_us;
@@ -40,15 +40,9 @@ fn period_hist(
     @builtin(local_invocation_index) lid: u32,
 ) {
     let p = piece_of(linear_id(wid, nwg, lid));
-    if (!p.valid) {
-        return;
+    if (p.valid && is_propeller_cell(p.cell, p.job)) {
+        walk(p, p.job * batch.bins);
     }
-    let j = job_of_cell(p.cell);
-    let f = freq[p.cell];
-    if (f == 0u || f < thr[j].y) {
-        return;
-    }
-    walk(p, j, j * batch.bins);
 }
 
 @compute @workgroup_size(WG)
@@ -58,13 +52,7 @@ fn rotor_hist(
     @builtin(local_invocation_index) lid: u32,
 ) {
     let p = piece_of(linear_id(wid, nwg, lid));
-    if (!p.valid) {
-        return;
+    if (p.valid && labels[p.cell] != NO_ROTOR) {
+        walk(p, (rotor_base[p.job] + labels[p.cell]) * batch.bins);
     }
-    let label = labels[p.cell];
-    if (label == NO_ROTOR) {
-        return;
-    }
-    let j = job_of_cell(p.cell);
-    walk(p, j, (rotor_base[j] + label) * batch.bins);
 }
