@@ -31,15 +31,15 @@ pub fn layout(device: &wgpu::Device, entry: &EntryPoint) -> wgpu::BindGroupLayou
 
 /// A group's buffers by binding number; each dispatch's bind group takes what its kernel uses.
 #[derive(Clone, Copy)]
-pub struct Table<'a>([Option<(&'a wgpu::Buffer, u64, u64)>; ALL_BINDINGS.len()]);
+pub struct BindingTable<'a>([Option<(&'a wgpu::Buffer, u64, u64)>; ALL_BINDINGS.len()]);
 
-impl Default for Table<'_> {
+impl Default for BindingTable<'_> {
     fn default() -> Self {
-        Table([None; ALL_BINDINGS.len()])
+        BindingTable([None; ALL_BINDINGS.len()])
     }
 }
 
-impl<'a> Table<'a> {
+impl<'a> BindingTable<'a> {
     /// Binding `b`: the first `bytes` of `buffer`.
     pub fn with(self, b: Binding, buffer: &'a wgpu::Buffer, bytes: u64) -> Self {
         self.at(b, buffer, 0, bytes)

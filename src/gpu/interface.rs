@@ -204,7 +204,7 @@ const _: () = {
     assert!(size_of::<Batch>().is_multiple_of(16) && size_of::<Pass>().is_multiple_of(16) && size_of::<SortTile>().is_multiple_of(16));
     // One lane per digit in the sort and the select, 32 lanes per mask word.
     assert!(WG == 256 && WG.is_multiple_of(32));
-    // `bindings::Table` is indexed by binding number.
+    // `bindings::BindingTable` is indexed by binding number.
     let mut k = 0;
     while k < ALL_BINDINGS.len() {
         assert!((ALL_BINDINGS[k].number as usize) < ALL_BINDINGS.len());

@@ -44,8 +44,8 @@ impl Slot {
     }
 }
 
-/// Every buffer a group uses, each grown as needed and reused by the next group.
-pub struct Pool {
+/// The buffers of the cell sort (`super::stages::cell_sort`), every group's inputs among them.
+pub struct SortSlots {
     pub batch: Slot,
     /// One [`super::interface::Pass`] per dispatch that needs its own, [`UNIFORM_STRIDE`] apart.
     pub passes: Slot,
@@ -58,8 +58,41 @@ pub struct Pool {
     pub tile_counts: Slot,
     pub block_sums: Slot,
     pub sorted: Slot,
-    pub cell_tiles: Slot,
     pub sort_tiles: Slot,
+}
+
+impl SortSlots {
+    pub fn new() -> Self {
+        use wgpu::BufferUsages as U;
+        let input = U::STORAGE | U::COPY_DST;
+        let output = U::STORAGE | U::COPY_SRC | U::COPY_DST;
+        SortSlots {
+            batch: Slot::new("batch", U::UNIFORM | U::COPY_DST),
+            passes: Slot::new("passes", U::UNIFORM | U::COPY_DST),
+            jobs: Slot::new("jobs", input),
+            events: Slot::new("events", input),
+            freq: Slot::new("freq", output),
+            offsets: Slot::new("offsets", output),
+            pairs_a: Slot::new("sort pairs a", output),
+            pairs_b: Slot::new("sort pairs b", output),
+            tile_counts: Slot::new("sort tile counts", output),
+            block_sums: Slot::new("scan block sums", output),
+            sorted: Slot::new("sorted", output),
+            sort_tiles: Slot::new("sort tiles", input),
+        }
+    }
+}
+
+impl Default for SortSlots {
+    fn default() -> Self {
+        SortSlots::new()
+    }
+}
+
+/// Every buffer a group uses, each grown as needed and reused by the next group.
+pub struct BufferPool {
+    pub sort: SortSlots,
+    pub cell_tiles: Slot,
     pub select_state: Slot,
     pub select_hist: Slot,
     pub thr: Slot,
@@ -78,25 +111,14 @@ pub struct Pool {
 /// Bytes between per-dispatch uniforms (the largest uniform-offset alignment a device may ask for).
 pub const UNIFORM_STRIDE: u64 = 256;
 
-impl Pool {
+impl BufferPool {
     pub fn new() -> Self {
         use wgpu::BufferUsages as U;
         let input = U::STORAGE | U::COPY_DST;
         let output = U::STORAGE | U::COPY_SRC | U::COPY_DST;
-        Pool {
-            batch: Slot::new("batch", U::UNIFORM | U::COPY_DST),
-            passes: Slot::new("passes", U::UNIFORM | U::COPY_DST),
-            jobs: Slot::new("jobs", input),
-            events: Slot::new("events", input),
-            freq: Slot::new("freq", output),
-            offsets: Slot::new("offsets", output),
-            pairs_a: Slot::new("sort pairs a", output),
-            pairs_b: Slot::new("sort pairs b", output),
-            tile_counts: Slot::new("sort tile counts", output),
-            block_sums: Slot::new("scan block sums", output),
-            sorted: Slot::new("sorted", output),
+        BufferPool {
+            sort: SortSlots::new(),
             cell_tiles: Slot::new("cell tiles", input),
-            sort_tiles: Slot::new("sort tiles", input),
             select_state: Slot::new("select state", output),
             select_hist: Slot::new("select histograms", output),
             thr: Slot::new("thr (paper)", output),
@@ -114,8 +136,8 @@ impl Pool {
     }
 }
 
-impl Default for Pool {
+impl Default for BufferPool {
     fn default() -> Self {
-        Pool::new()
+        BufferPool::new()
     }
 }

@@ -11,18 +11,16 @@
 //! tiles are zero already (only a recorded period writes a slot), so this equals the CPU's
 //! clearing of flagged tiles only.
 
+use super::cell_sort::{SortBuffers, SortPasses};
 use super::layout::sort_tiles;
-use super::record::Step;
-use super::{u32s, GpuStages, BATCH_BYTES, JOB_BYTES, PASS_BYTES};
-use super::group::scan_pass;
+use super::{u32s, GpuStages};
 use crate::detect::freq_map::{PixelState, Slot, StepParams};
 use crate::detect::DetectConfig;
 use crate::error::{Error, Result};
 use crate::events::Geometry;
-use crate::gpu::bindings::Table;
-use crate::gpu::interface::{self as iface, Batch, DetectParams, Pass, ITEMS, NO_OUTPUT, WG};
+use crate::gpu::interface::{self as iface, Batch, DetectParams, WG};
 use crate::gpu::kernels::Kernel;
-use crate::gpu::pool::{padded, UNIFORM_STRIDE};
+use crate::gpu::pool::padded;
 use crate::gpu::readback::{read_back, Part};
 use crate::rpm::{JobDesc, JobEvent};
 
@@ -161,85 +159,30 @@ impl<'g> GpuFrequencyMap<'g> {
             tile_cell_shift: 2 * self.tile_shift,
             walk_limit: gpu.walk_limit,
         };
-        let largest = (cells as u32).saturating_sub(1);
-        let sort_passes = (u32::BITS - largest.leading_zeros()).div_ceil(8).max(1);
-        let count_len = WG as usize * n_tiles;
-        let mut passes = vec![scan_pass(cells, cells, 0, cells as u32)];
-        for p in 0..sort_passes {
-            passes.push(Pass { shift: 8 * p, first: (p == 0) as u32, last: (p + 1 == sort_passes) as u32, n_tiles: n_tiles as u32, ..Pass::default() });
-            passes.push(scan_pass(count_len, 0, 0, NO_OUTPUT));
-        }
+        let mut passes = Vec::new();
+        let plan = SortPasses::push(&mut passes, cells, Some((cells as u32).saturating_sub(1)), tiles.len());
 
         let mut pool = gpu.pool.lock().map_err(|_| Error::Runtime("gpu: the buffer pool's lock is poisoned".into()))?;
-        let pool = &mut *pool;
-        let (map_b, off_b, ev_b) = (u32s(cells), u32s(2 * cells), 8 * n as u64);
-        let (counts_b, sums_b) = (u32s(count_len), u32s(iface::TILE as usize));
-        let tiles_b = std::mem::size_of_val(tiles.as_slice()) as u64;
-        let pass_b = passes.len() as u64 * UNIFORM_STRIDE;
-        let ubatch = pool.batch.get(device, BATCH_BYTES, cap);
-        let upass = pool.passes.get(device, pass_b, cap);
-        let jobs_buf = pool.jobs.get(device, JOB_BYTES, cap);
-        let ev_buf = pool.events.get(device, ev_b, cap);
-        let freq = pool.freq.get(device, map_b, cap);
-        let offsets = pool.offsets.get(device, off_b, cap);
-        let pairs = [pool.pairs_a.get(device, ev_b, cap), pool.pairs_b.get(device, ev_b, cap)];
-        let tile_counts = pool.tile_counts.get(device, counts_b, cap);
-        let block_sums = pool.block_sums.get(device, sums_b, cap);
-        let sorted = pool.sorted.get(device, ev_b, cap);
-        let tiles_buf = pool.sort_tiles.get(device, tiles_b, cap);
-
-        queue.write_buffer(ubatch, 0, bytemuck::bytes_of(&batch));
-        for (k, p) in passes.iter().enumerate() {
-            queue.write_buffer(upass, k as u64 * UNIFORM_STRIDE, bytemuck::bytes_of(p));
-        }
-        queue.write_buffer(jobs_buf, 0, bytemuck::cast_slice(&jobs));
-        queue.write_buffer(ev_buf, 0, bytemuck::cast_slice(events));
-        queue.write_buffer(tiles_buf, 0, bytemuck::cast_slice(&tiles));
+        let bufs = SortBuffers::get(&mut pool.sort, device, cap, jobs.len(), n, cells, passes.len(), &plan);
+        let mut bytes = bufs.upload(queue, &batch, &passes, &jobs, events, &tiles);
         queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&detect));
-        let bytes = BATCH_BYTES + passes.len() as u64 * PASS_BYTES + JOB_BYTES + ev_b + tiles_b + DETECT_BYTES;
+        bytes += DETECT_BYTES;
 
-        let t = Table::default()
-            .with(iface::BATCH, ubatch, BATCH_BYTES)
-            .with(iface::JOBS, jobs_buf, JOB_BYTES)
-            .with(iface::EVENTS, ev_buf, ev_b)
-            .with(iface::FREQ, freq, map_b)
-            .with(iface::OFFSETS, offsets, off_b)
-            .with(iface::SORTED, sorted, ev_b)
-            .with(iface::TILE_COUNTS, tile_counts, counts_b)
-            .with(iface::BLOCK_SUMS, block_sums, sums_b)
-            .with(iface::SORT_TILES, tiles_buf, tiles_b)
+        let t = bufs
+            .table()
             .with(iface::TOO_LONG, &self.too_long, 4)
             .with(iface::DETECT, &self.uniform, DETECT_BYTES)
             .with(iface::PX_STATE, &self.state, 12 * cells as u64)
             .with(iface::PX_SLOTS, &self.slots, 8 * (cells * self.window) as u64)
             .with(iface::TILE_FLAGS, &self.flags, u32s(self.tiles * self.window))
             .with(iface::DETECT_PERIODS, &self.periods, 8);
-        fn with_pass<'a>(t: Table<'a>, upass: &'a wgpu::Buffer, k: usize) -> Table<'a> {
-            t.at(iface::PASS, upass, k as u64 * UNIFORM_STRIDE, PASS_BYTES)
-        }
-        let (nn, items) = (n as u64, ITEMS as u64);
-        let mut steps = vec![gpu.step(Kernel::FreqMap, &t, nn.div_ceil(WG as u64), nn, 1)?];
-        let scan = |steps: &mut Vec<Step>, data: &wgpu::Buffer, bytes: u64, len: u64, k: usize| -> Result<()> {
-            let t = with_pass(t, upass, k).with(iface::SCAN_DATA, data, bytes);
-            let blocks = len.div_ceil(iface::TILE as u64);
-            steps.push(gpu.step(Kernel::ScanReduce, &t, blocks, len, items)?);
-            steps.push(gpu.step(Kernel::ScanTop, &t, 1, blocks, items)?);
-            steps.push(gpu.step(Kernel::ScanDown, &t, blocks, len, items)?);
-            Ok(())
-        };
-        scan(&mut steps, offsets, off_b, cells as u64, 0)?;
-        for p in 0..sort_passes as usize {
-            let (from, to) = (pairs[(p + 1) % 2], pairs[p % 2]);
-            let t = with_pass(t, upass, 1 + 2 * p).with(iface::PAIRS_IN, from, ev_b).with(iface::PAIRS_OUT, to, ev_b);
-            steps.push(gpu.step(Kernel::SortCount, &t, n_tiles as u64, nn, items)?);
-            scan(&mut steps, tile_counts, counts_b, count_len as u64, 2 + 2 * p)?;
-            steps.push(gpu.step(Kernel::SortScatter, &t, n_tiles as u64, nn, items)?);
-        }
+        let nn = n as u64;
+        let mut steps = gpu.cell_sort_steps(&bufs, t, &plan, cells as u64)?;
         // The longest chain is one pixel's events in the block: counted only when profiling.
         let chain = if gpu.profiling() { longest_cell(events, cells) } else { 0 };
         steps.push(gpu.step(Kernel::DetectWalk, &t, (cells as u64).div_ceil(WG as u64), cells as u64, chain)?);
         let mut enc = device.create_command_encoder(&Default::default());
-        enc.clear_buffer(offsets, 0, Some(padded(off_b)));
+        enc.clear_buffer(bufs.offsets, 0, Some(padded(bufs.off_b)));
         let (enc, compute) = gpu.run_steps(enc, &steps)?;
         queue.submit([enc.finish()]);
         gpu.add_timings(|tm| {

@@ -1,28 +1,27 @@
 //! One group on the device: upload its jobs, events and work lists, record every stage,
 //! and read back what the finishing step needs; the rotor histograms' second round.
 
+use super::cell_sort::{scan_pass, SortBuffers, SortPasses};
 use super::layout::{cell_tiles, job_intervals, job_local_order, longest_piece, sort_tiles, valid_events};
-use super::record::Step;
-use super::{u32s, GpuStages, GroupOutputs, Want, BATCH_BYTES, JOB_BYTES, PASS_BYTES};
+use super::{u32s, GpuStages, GroupOutputs, WantedOutputs, BATCH_BYTES, JOB_BYTES, PASS_BYTES};
 use crate::error::Result;
-use crate::gpu::bindings::Table;
-use crate::gpu::interface::{self as iface, Batch, Pass, NO_OUTPUT, SELECT_HIST_WORDS, SELECT_ROUNDS, SELECT_STATE_WORDS, TILE, WG};
+use crate::gpu::bindings::BindingTable;
+use crate::gpu::interface::{self as iface, Batch, Pass, NO_OUTPUT, SELECT_HIST_WORDS, SELECT_ROUNDS, SELECT_STATE_WORDS, WG};
 use crate::gpu::kernels::Kernel;
-use crate::gpu::pool::{padded, Pool, UNIFORM_STRIDE};
+use crate::gpu::pool::{padded, BufferPool, UNIFORM_STRIDE};
 use crate::gpu::readback::{read_back, Part};
 use crate::rpm::{JobDesc, JobEvent, StageParams};
 use std::time::Instant;
 
 impl GpuStages {
     /// Upload a group, run its stages, read back what `want` asks for.
-    pub(super) fn pass_stages<'b>(&self, pool: &'b mut Pool, jobs: &[JobDesc], events: &[JobEvent], params: &StageParams, want: Want) -> Result<GroupOutputs> {
+    pub(super) fn pass_stages<'b>(&self, pool: &'b mut BufferPool, jobs: &[JobDesc], events: &[JobEvent], params: &StageParams, want: WantedOutputs) -> Result<GroupOutputs> {
         let (device, queue) = (&self.dev.device, &self.dev.queue);
         let cap = self.binding_cap();
         let n_jobs = jobs.len();
         let n = events.len();
         let map_len = jobs.last().map_or(0, |d| d.map_offset as usize + d.pixels());
         let bins = params.bins as usize;
-        let tile = TILE as usize;
         let cell_tiles = cell_tiles(jobs);
         // The sort: TILE events of one job per workgroup, one pass per 8 bits of the largest
         // cell index of a box with events.
@@ -46,51 +45,28 @@ impl GpuStages {
             ..Batch::default()
         };
         let largest_cell = jobs.iter().filter(|d| d.event_count > 0).map(|d| d.pixels() as u32 - 1).max();
-        let sort_passes = largest_cell.map_or(0, |c| (u32::BITS - c.leading_zeros()).div_ceil(8).max(1));
-        let count_len = WG as usize * n_tiles;
         let mut passes: Vec<Pass> = Vec::new();
+        let plan = SortPasses::push(&mut passes, map_len, largest_cell, n_tiles);
         let mut pass_of = |p: Pass| {
             passes.push(p);
             passes.len() as u64 - 1
         };
-        // The counts in the second half become the starts (first half) and ends (second half).
-        let scan_cells = pass_of(scan_pass(map_len, map_len, 0, map_len as u32));
-        let sort: Vec<(u64, u64)> = (0..sort_passes)
-            .map(|p| {
-                let sort = pass_of(Pass { shift: 8 * p, first: (p == 0) as u32, last: (p + 1 == sort_passes) as u32, n_tiles: n_tiles as u32, ..Pass::default() });
-                let scan = pass_of(scan_pass(count_len, 0, 0, NO_OUTPUT));
-                (sort, scan)
-            })
-            .collect();
         let rounds: Vec<u64> = (0..SELECT_ROUNDS).map(|round| pass_of(Pass { round, ..Pass::default() })).collect();
         let walks = [pass_of(Pass::default()), pass_of(Pass { walk_cuts: 1, ..Pass::default() })];
         let scan_intervals = pass_of(scan_pass(n_jobs, 0, n_jobs, NO_OUTPUT));
         let total_events = valid_events(jobs);
 
-        let (map_b, off_b, ev_b) = (u32s(map_len), u32s(2 * map_len), 8 * n as u64);
-        let (thr_b, hist_b) = (16 * n_jobs as u64, u32s(n_jobs * bins));
+        let (thr_bytes, hist_b) = (16 * n_jobs as u64, u32s(n_jobs * bins));
         let (state_b, shist_b) = (u32s(n_jobs * SELECT_STATE_WORDS as usize), u32s(n_jobs * SELECT_HIST_WORDS as usize));
-        let (counts_b, sums_b, tiles_b) = (u32s(count_len), u32s(tile), 8 * cell_tiles.len() as u64);
-        let sort_tiles_b = std::mem::size_of_val(sort_tiles.as_slice()) as u64;
+        let tiles_b = 8 * cell_tiles.len() as u64;
         let iv_b = if want.refined.is_some() { 16 * n as u64 } else { 0 };
-        let pass_b = passes.len() as u64 * UNIFORM_STRIDE;
-        let ubatch = pool.batch.get(device, BATCH_BYTES, cap);
-        let upass = pool.passes.get(device, pass_b, cap);
-        let jobs_b = JOB_BYTES * n_jobs as u64;
-        let jobs_buf = pool.jobs.get(device, jobs_b, cap);
-        let ev_buf = pool.events.get(device, ev_b, cap);
-        let freq = pool.freq.get(device, map_b, cap);
-        let offsets = pool.offsets.get(device, off_b, cap);
-        let pairs = [pool.pairs_a.get(device, ev_b, cap), pool.pairs_b.get(device, ev_b, cap)];
-        let tile_counts = pool.tile_counts.get(device, counts_b, cap);
-        let block_sums = pool.block_sums.get(device, sums_b, cap);
-        let sorted = pool.sorted.get(device, ev_b, cap);
+        let bufs = SortBuffers::get(&mut pool.sort, device, cap, n_jobs, n, map_len, passes.len(), &plan);
+        let (map_b, off_b, ev_b) = (bufs.map_b, bufs.off_b, bufs.ev_b);
         let tiles_buf = pool.cell_tiles.get(device, tiles_b, cap);
-        let sort_tiles_buf = pool.sort_tiles.get(device, sort_tiles_b, cap);
         let state = pool.select_state.get(device, state_b, cap);
         let shist = pool.select_hist.get(device, shist_b, cap);
-        let thr_a = pool.thr.get(device, thr_b, cap);
-        let thr_r = pool.thr_refined.get(device, thr_b, cap);
+        let thr_paper = pool.thr.get(device, thr_bytes, cap);
+        let thr_refined = pool.thr_refined.get(device, thr_bytes, cap);
         let hist = pool.hist.get(device, hist_b, cap);
         let icount = pool.interval_count.get(device, u32s(2 * n_jobs), cap);
         let compact = pool.intervals_compact.get(device, iv_b, cap);
@@ -99,35 +75,20 @@ impl GpuStages {
 
         let t_upload = Instant::now();
         let upload = {
-            queue.write_buffer(ubatch, 0, bytemuck::bytes_of(&batch));
-            for (k, p) in passes.iter().enumerate() {
-                queue.write_buffer(upass, k as u64 * UNIFORM_STRIDE, bytemuck::bytes_of(p));
-            }
-            queue.write_buffer(jobs_buf, 0, bytemuck::cast_slice(jobs));
-            if !events.is_empty() {
-                queue.write_buffer(ev_buf, 0, bytemuck::cast_slice(events));
-            }
+            let mut bytes = bufs.upload(queue, &batch, &passes, jobs, events, &sort_tiles);
             if !cell_tiles.is_empty() {
                 queue.write_buffer(tiles_buf, 0, bytemuck::cast_slice(&cell_tiles));
+                bytes += tiles_b;
             }
-            if !sort_tiles.is_empty() {
-                queue.write_buffer(sort_tiles_buf, 0, bytemuck::cast_slice(&sort_tiles));
-            }
-            let bytes = BATCH_BYTES + passes.len() as u64 * PASS_BYTES + jobs_b + ev_b + tiles_b + sort_tiles_b;
             self.add_timings(|t| t.upload_bytes += bytes);
             self.upload_time(t_upload)?
         };
 
         let (enc, compute) = {
-            let t = Table::default()
-                .with(iface::BATCH, ubatch, BATCH_BYTES)
-                .with(iface::JOBS, jobs_buf, jobs_b)
-                .with(iface::EVENTS, ev_buf, ev_b)
-                .with(iface::FREQ, freq, map_b)
-                .with(iface::OFFSETS, offsets, off_b)
-                .with(iface::SORTED, sorted, ev_b)
-                .with(iface::THR, thr_a, thr_b)
-                .with(iface::THR_REFINED, thr_r, thr_b)
+            let t = bufs
+                .table()
+                .with(iface::THR, thr_paper, thr_bytes)
+                .with(iface::THR_REFINED, thr_refined, thr_bytes)
                 .with(iface::HIST, hist, hist_b)
                 .with(iface::INTERVAL_COUNT, icount, u32s(2 * n_jobs))
                 .with(iface::INTERVALS_COMPACT, compact, iv_b)
@@ -135,31 +96,10 @@ impl GpuStages {
                 .with(iface::TOO_LONG, too_long, u32s(n_jobs))
                 .with(iface::CELL_TILES, tiles_buf, tiles_b)
                 .with(iface::SELECT_STATE, state, state_b)
-                .with(iface::SELECT_HIST, shist, shist_b)
-                .with(iface::TILE_COUNTS, tile_counts, counts_b)
-                .with(iface::BLOCK_SUMS, block_sums, sums_b)
-                .with(iface::SORT_TILES, sort_tiles_buf, sort_tiles_b);
-            let with_pass = |t: Table<'b>, k: u64| -> Table<'b> { t.at(iface::PASS, upass, k * UNIFORM_STRIDE, PASS_BYTES) };
-            let (nn, cells, items) = (n as u64, map_len as u64, iface::ITEMS as u64);
-            let mut steps = vec![self.step(Kernel::FreqMap, &t, nn.div_ceil(WG as u64), nn, 1)?];
-            // A scan of `len` elements over `data` with the parameters of pass `k`.
-            let scan = |steps: &mut Vec<Step>, data: &wgpu::Buffer, bytes: u64, len: u64, k: u64| -> Result<()> {
-                let t = with_pass(t, k).with(iface::SCAN_DATA, data, bytes);
-                let blocks = len.div_ceil(TILE as u64);
-                steps.push(self.step(Kernel::ScanReduce, &t, blocks, len, items)?);
-                steps.push(self.step(Kernel::ScanTop, &t, 1, blocks, items)?);
-                steps.push(self.step(Kernel::ScanDown, &t, blocks, len, items)?);
-                Ok(())
-            };
-            scan(&mut steps, offsets, off_b, cells, scan_cells)?;
-            for (p, &(sort_k, scan_k)) in sort.iter().enumerate() {
-                // Pass p reads the pairs pass p - 1 wrote (the first reads only the events).
-                let (from, to) = (pairs[(p + 1) % 2], pairs[p % 2]);
-                let t = with_pass(t, sort_k).with(iface::PAIRS_IN, from, ev_b).with(iface::PAIRS_OUT, to, ev_b);
-                steps.push(self.step(Kernel::SortCount, &t, n_tiles as u64, nn, items)?);
-                scan(&mut steps, tile_counts, counts_b, count_len as u64, scan_k)?;
-                steps.push(self.step(Kernel::SortScatter, &t, n_tiles as u64, nn, items)?);
-            }
+                .with(iface::SELECT_HIST, shist, shist_b);
+            let with_pass = |t: BindingTable<'b>, k: u64| bufs.on_pass(t, k);
+            let (cells, items) = (map_len as u64, iface::ITEMS as u64);
+            let mut steps = self.cell_sort_steps(&bufs, t, &plan, cells)?;
             let n_ct = cell_tiles.len() as u64;
             steps.push(self.step(Kernel::ThresholdStats, &t, n_ct, cells, items)?);
             for &k in &rounds {
@@ -168,32 +108,32 @@ impl GpuStages {
                 steps.push(self.step(Kernel::ThresholdSelect, &t, n_jobs as u64, n_jobs as u64 * WG as u64, 1)?);
             }
             let chain = if self.profiling() { longest_piece(jobs, events) } else { 0 };
-            let t_refined = t.with(iface::THR, thr_r, thr_b);
+            let t_refined = t.with(iface::THR, thr_refined, thr_bytes);
             for (kernel, t) in std::iter::once((Kernel::PeriodHist, t)).chain(want.refined.map(|_| (Kernel::BurstIntervals, t_refined))) {
                 // The refined method's cells are those of its own threshold.
                 steps.extend(self.walk_steps(kernel, &with_pass(t, walks[0]), &with_pass(t, walks[1]), cells, total_events, chain)?);
             }
             if want.refined.is_some() {
                 // Each job's intervals from its start in the compacted buffer: a scan of the counts.
-                scan(&mut steps, icount, u32s(2 * n_jobs), n_jobs as u64, scan_intervals)?;
+                self.scan_steps(&mut steps, &bufs, t, icount, u32s(2 * n_jobs), n_jobs as u64, scan_intervals)?;
                 steps.push(self.step(Kernel::CompactIntervals, &t, n_tiles as u64, total_events, items)?);
             }
             let mut enc = device.create_command_encoder(&Default::default());
-            for (buf, bytes) in [(freq, map_b), (offsets, off_b), (state, state_b), (shist, shist_b), (hist, hist_b), (icount, u32s(2 * n_jobs)), (too_long, u32s(n_jobs))] {
+            for (buf, bytes) in [(bufs.freq, map_b), (bufs.offsets, off_b), (state, state_b), (shist, shist_b), (hist, hist_b), (icount, u32s(2 * n_jobs)), (too_long, u32s(n_jobs))] {
                 enc.clear_buffer(buf, 0, Some(padded(bytes)));
             }
             self.run_steps(enc, &steps)?
         };
 
-        let mut parts: Vec<(Part, &wgpu::Buffer, u64)> = vec![(Part::Thr, thr_a, thr_b), (Part::Hist, hist, hist_b), (Part::TooLong, too_long, u32s(n_jobs))];
+        let mut parts: Vec<(Part, &wgpu::Buffer, u64)> = vec![(Part::Thr, thr_paper, thr_bytes), (Part::Hist, hist, hist_b), (Part::TooLong, too_long, u32s(n_jobs))];
         if want.map {
-            parts.push((Part::Map, freq, map_b));
+            parts.push((Part::Map, bufs.freq, map_b));
         }
         if want.sorted {
-            parts.extend([(Part::Offsets, offsets, off_b), (Part::Sorted, sorted, ev_b)]);
+            parts.extend([(Part::Offsets, bufs.offsets, off_b), (Part::Sorted, bufs.sorted, ev_b)]);
         }
         if want.refined.is_some() {
-            parts.extend([(Part::ThrRefined, thr_r, thr_b), (Part::IntervalCount, icount, u32s(2 * n_jobs))]);
+            parts.extend([(Part::ThrRefined, thr_refined, thr_bytes), (Part::IntervalCount, icount, u32s(2 * n_jobs))]);
         }
         let (mut got, times) = read_back(&self.dev, &mut pool.staging, enc, &parts)?;
         self.add_timings(|t| {
@@ -231,7 +171,7 @@ impl GpuStages {
     /// Per (job, rotor) histograms of a group whose stages just ran (its sorted events and
     /// offsets are still on the device). `labels` covers the group's map cells ([`NONE`]: none).
     #[allow(clippy::too_many_arguments)] // the group's sizes and its rotor layout
-    pub(super) fn pass_rotors(&self, pool: &mut Pool, n_jobs: usize, n_events: usize, n_events_valid: u64, params: &StageParams, labels: &[u32], rotor_base: &[u32], n_rotors: usize) -> Result<(Vec<u32>, Vec<u32>)> {
+    pub(super) fn pass_rotors(&self, pool: &mut BufferPool, n_jobs: usize, n_events: usize, n_events_valid: u64, params: &StageParams, labels: &[u32], rotor_base: &[u32], n_rotors: usize) -> Result<(Vec<u32>, Vec<u32>)> {
         let (device, queue) = (&self.dev.device, &self.dev.queue);
         let cap = self.binding_cap();
         let map_len = labels.len();
@@ -245,12 +185,12 @@ impl GpuStages {
         queue.write_buffer(base, 0, bytemuck::cast_slice(rotor_base));
         self.add_timings(|t| t.upload_bytes += u32s(map_len) + u32s(n_jobs));
         let upload = self.upload_time(t)?;
-        let ubatch = pool.batch.get(device, BATCH_BYTES, cap);
-        let jobs_buf = pool.jobs.get(device, JOB_BYTES * n_jobs as u64, cap);
-        let offsets = pool.offsets.get(device, u32s(2 * map_len), cap);
+        let ubatch = pool.sort.batch.get(device, BATCH_BYTES, cap);
+        let jobs_buf = pool.sort.jobs.get(device, JOB_BYTES * n_jobs as u64, cap);
+        let offsets = pool.sort.offsets.get(device, u32s(2 * map_len), cap);
         let ev_b = 8 * n_events as u64;
-        let sorted = pool.sorted.get(device, ev_b, cap);
-        let table = Table::default()
+        let sorted = pool.sort.sorted.get(device, ev_b, cap);
+        let table = BindingTable::default()
             .with(iface::BATCH, ubatch, BATCH_BYTES)
             .with(iface::JOBS, jobs_buf, JOB_BYTES * n_jobs as u64)
             .with(iface::OFFSETS, offsets, u32s(2 * map_len))
@@ -260,7 +200,7 @@ impl GpuStages {
             .with(iface::ROTOR_BASE, base, u32s(n_jobs))
             .with(iface::TOO_LONG, too_long, u32s(n_jobs));
         // This pass's own walk parameters, over the stage pass's (which has finished).
-        let upass = pool.passes.get(device, 2 * UNIFORM_STRIDE, cap);
+        let upass = pool.sort.passes.get(device, 2 * UNIFORM_STRIDE, cap);
         for (k, walk_cuts) in [0u32, 1].into_iter().enumerate() {
             queue.write_buffer(upass, k as u64 * UNIFORM_STRIDE, bytemuck::bytes_of(&Pass { walk_cuts, ..Pass::default() }));
         }
@@ -277,17 +217,5 @@ impl GpuStages {
             t.readback += times.copy_out;
         });
         Ok((got.take(Part::RotorHist)?, got.take(Part::TooLong)?))
-    }
-}
-/// The parameters of a scan of `len` elements of `scan_data` from `src` into `dst` (and
-/// `start + element` into `end`, unless [`NO_OUTPUT`]).
-pub(super) fn scan_pass(len: usize, src: usize, dst: usize, end: u32) -> Pass {
-    Pass {
-        scan_len: len as u32,
-        scan_src: src as u32,
-        scan_dst: dst as u32,
-        scan_end: end,
-        scan_blocks: len.div_ceil(TILE as usize) as u32,
-        ..Pass::default()
     }
 }

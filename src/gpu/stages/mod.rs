@@ -28,13 +28,14 @@
 //! (copying the mapped results out).
 //!
 //! Files: this one (the stages, batch sizing, groups, finishing the rows), `group` (one group
-//! on the device: upload, record, read back), `record` (dispatch steps and the submission),
+//! on the device: upload, record, read back), `cell_sort` (the counts, offsets and sort by
+//! cell, which the detector's map records too), `record` (dispatch steps and the submission),
 //! `layout` (the group's jobs, work lists and read-back results in each job's layout).
 
 use super::device::{describe, GpuDevice, Need};
 use super::interface::{Batch, Pass, SELECT_HIST_WORDS, TILE, WALK_LIMIT, WG};
 use super::kernels::{Kernel, KernelWork, Pipelines};
-use super::pool::Pool;
+use super::pool::BufferPool;
 use crate::error::{Error, Result};
 use crate::rpm::cpu::Threshold;
 use crate::rpm::refined::Interval;
@@ -43,6 +44,7 @@ use crate::rpm::{self, BatchStages, JobBatch, JobDesc, JobScratch, RpmConfig, Rp
 use rayon::prelude::*;
 
 pub mod detect;
+mod cell_sort;
 mod group;
 mod layout;
 mod record;
@@ -107,7 +109,7 @@ pub struct GroupOutputs {
 
 /// What a group reads back besides `τ` and `H`.
 #[derive(Clone, Copy, Debug, Default)]
-struct Want {
+struct WantedOutputs {
     map: bool,
     sorted: bool,
     /// The refined method's percentile: a second threshold and the burst intervals.
@@ -118,7 +120,7 @@ struct Want {
 pub struct GpuStages {
     dev: GpuDevice,
     pipes: Pipelines,
-    pool: Mutex<Pool>,
+    pool: Mutex<BufferPool>,
     timings: Mutex<GpuTimings>,
     /// A smaller largest-binding size than the device's (tests of batch splitting).
     binding_limit: Option<u64>,
@@ -164,7 +166,7 @@ impl GpuStages {
         Ok(GpuStages {
             dev,
             pipes,
-            pool: Mutex::new(Pool::new()),
+            pool: Mutex::new(BufferPool::new()),
             timings: Mutex::new(GpuTimings::default()),
             binding_limit: None,
             profile: std::sync::atomic::AtomicBool::new(false),
@@ -335,7 +337,7 @@ impl GpuStages {
         method: RpmMethod,
     ) -> Result<Vec<RpmEstimate>> {
         let (jobs, events) = Self::group_layout(batch, range.clone());
-        let want = Want {
+        let want = WantedOutputs {
             map: rpm::needs_split(cfg, method) || cfg.keep_plots,
             sorted: false,
             refined: (method == RpmMethod::Refined).then_some(cfg.refined.percentile),
@@ -465,7 +467,7 @@ impl GpuStages {
             ));
         }
         let (jobs, events) = Self::group_layout(batch, 0..batch.len());
-        let want = Want {
+        let want = WantedOutputs {
             map: true,
             sorted: true,
             refined: refined_percentile,

@@ -3,7 +3,7 @@
 
 use super::GpuStages;
 use crate::error::Result;
-use crate::gpu::bindings::Table;
+use crate::gpu::bindings::BindingTable;
 use crate::gpu::interface::{WALK_SEGMENT, WG};
 use crate::gpu::kernels::{Kernel, KernelWork};
 use std::time::{Duration, Instant};
@@ -17,7 +17,7 @@ pub(super) struct Step {
 }
 
 impl GpuStages {
-    pub(super) fn step(&self, kernel: Kernel, table: &Table, grid_of: u64, items: u64, chain: u64) -> Result<Step> {
+    pub(super) fn step(&self, kernel: Kernel, table: &BindingTable, grid_of: u64, items: u64, chain: u64) -> Result<Step> {
         let p = self.pipes.get(kernel);
         let group = table.bind(&self.dev.device, kernel.entry(), &p.layout)?;
         Ok(Step { kernel, group, grid: grid(grid_of), work: KernelWork { dispatches: 1, workgroups: grid_of, items, longest_chain: chain } })
@@ -25,7 +25,7 @@ impl GpuStages {
 
     /// A cell walk's two dispatches: one invocation per cell for each cell's first piece
     /// (`cells`), one per cut of `sorted` for the pieces that start inside a cell (`cuts`).
-    pub(super) fn walk_steps(&self, kernel: Kernel, cells: &Table, cuts: &Table, n_cells: u64, n_events: u64, chain: u64) -> Result<[Step; 2]> {
+    pub(super) fn walk_steps(&self, kernel: Kernel, cells: &BindingTable, cuts: &BindingTable, n_cells: u64, n_events: u64, chain: u64) -> Result<[Step; 2]> {
         let n_cuts = n_events.saturating_sub(1) / WALK_SEGMENT as u64;
         Ok([
             self.step(kernel, cells, n_cells.div_ceil(WG as u64), n_cells, chain)?,
