@@ -27,6 +27,7 @@ mod cli_hardening;
 mod cli_info;
 mod crossval;
 mod detect;
+mod docs_links;
 mod eval_cli;
 mod eval_runs;
 mod eval_synthetic;
