@@ -260,7 +260,7 @@ pub struct HostFigure {
     pub work: HostWork,
     pub threads: usize,
     /// Job building with the scalar loops although the CPU has the vector ones (the baseline of
-    /// `rpm::compact`'s loops, measured in the same run).
+    /// `rpm::jobs::box_filter`'s loops, measured in the same run).
     pub scalar_loops: bool,
     pub events: u64,
     /// Best wall time of the repeats.
@@ -274,12 +274,12 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
     let enc = EncodedInput::new(&input)?;
     let n = input.events.len() as u64;
     let mut out = Vec::new();
-    let vector = crate::rpm::compact::vector_loops();
+    let vector = crate::rpm::jobs::box_filter::vector_loops();
     // The loops as they were, also when a run below returns early with an error.
     struct Restore(bool);
     impl Drop for Restore {
         fn drop(&mut self) {
-            crate::rpm::compact::set_vector_loops(self.0);
+            crate::rpm::jobs::box_filter::set_vector_loops(self.0);
         }
     }
     let _restore = Restore(vector);
@@ -298,7 +298,7 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
             // vector ones run.
             let loops: &[bool] = if vector && work == HostWork::HostSide && reader != Reader::Evt3Sequential { &[false, true] } else { &[false] };
             for (&threads, &scalar_loops) in o.threads.iter().flat_map(|t| loops.iter().map(move |l| (t, l))) {
-                crate::rpm::compact::set_vector_loops(vector && !scalar_loops);
+                crate::rpm::jobs::box_filter::set_vector_loops(vector && !scalar_loops);
                 let pool = crate::bench::thread_pool(threads)?;
                 let mut best = f64::INFINITY;
                 for _ in 0..o.repeats.max(1) {

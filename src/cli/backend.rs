@@ -103,7 +103,7 @@ pub fn open_stages(g: &GlobalOpts) -> Result<Stages> {
             ""
         };
         eprintln!("rpm: {}{why}", stages.describe());
-        let loops = if crate::rpm::compact::vector_loops() { "AVX-512 loops" } else { "scalar loops" };
+        let loops = if crate::rpm::jobs::box_filter::vector_loops() { "AVX-512 loops" } else { "scalar loops" };
         eprintln!("rpm: job building on the CPU, {loops}");
     }
     Ok(stages)

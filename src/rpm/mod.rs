@@ -7,7 +7,6 @@
 //! independent, so results do not depend on the thread count.
 
 
-pub mod compact;
 pub mod config;
 pub mod cpu;
 pub mod jobs;

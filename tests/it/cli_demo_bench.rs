@@ -78,7 +78,7 @@ fn bench_prints_each_stage_beside_its_baseline() {
     }
     // Where the vector job-building loops run, the host side is also measured with the scalar
     // ones, in the same run.
-    assert_eq!(stdout.contains("scalar loops"), rotorcast::rpm::compact::vector_loops_available(), "{stdout}");
+    assert_eq!(stdout.contains("scalar loops"), rotorcast::rpm::jobs::box_filter::vector_loops_available(), "{stdout}");
     let figs: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let stages: std::collections::BTreeSet<&str> = figs.iter().map(|f| f["stage"].as_str().unwrap()).collect();
     for stage in &stages {

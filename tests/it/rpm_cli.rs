@@ -122,7 +122,7 @@ fn scalar_and_vector_job_building_loops_give_identical_rows() {
     let (scalar_rows, scalar_err) = run(true, "1");
     assert!(scalar_err.contains("rpm: job building on the CPU, scalar loops"), "{scalar_err}");
     assert!(scalar_rows.lines().count() > 50, "{scalar_rows}");
-    let vector = rotorcast::rpm::compact::vector_loops_available();
+    let vector = rotorcast::rpm::jobs::box_filter::vector_loops_available();
     eprintln!("vector loops on this CPU: {vector}");
     for threads in ["1", "2"] {
         let (rows, err) = run(false, threads);

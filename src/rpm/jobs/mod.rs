@@ -19,6 +19,7 @@
 //! an event arriving later than that cannot reach the finished job and is counted in
 //! [`BuildStats::late_events`] (events more than the slack behind the newest time).
 
+pub mod box_filter;
 mod builder;
 mod layout;
 mod live_job;

@@ -4,7 +4,7 @@
 use super::layout::JobEvent;
 use super::live_job::LiveJob;
 use super::track_buffer::*;
-use crate::rpm::compact;
+use super::box_filter;
 
 /// Write a job's events into `dst` (one slot per candidate) and return how many: the
 /// candidates of its track buffer inside its box (`width × height` at the spec's origin) and
@@ -16,8 +16,8 @@ pub(super) fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf,
         return 0;
     }
     let s = &job.spec;
-    // width·height ≤ 2³¹ (job_box), as compact::take needs.
-    let b = compact::TakeBox { x0: s.x0, y0: s.y0, width, height, t_lo: job.t_lo, span: (s.meta.t_k - job.t_lo) as u64 };
+    // width·height ≤ 2³¹ (job_box), as box_filter::take needs.
+    let b = box_filter::TakeBox { x0: s.x0, y0: s.y0, width, height, t_lo: job.t_lo, span: (s.meta.t_k - job.t_lo) as u64 };
     let (from, to) = job.range_in(tb);
     let dst = &mut dst[..to - from];
     let (fill, ascending) = if pieces <= 1 {
@@ -57,13 +57,13 @@ pub(super) fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf,
 /// Write the candidates at track-buffer positions `from..to` that lie inside `b` into `dst`
 /// (one slot per candidate), job-relative and in file order; return how many, and whether the
 /// candidates (after the time word `before`, `i64::MIN` for none) run in time order.
-pub(super) fn take_range(b: &compact::TakeBox, tb: &TrackBuf, from: usize, to: usize, before: i64, dst: &mut [JobEvent]) -> (usize, bool) {
+pub(super) fn take_range(b: &box_filter::TakeBox, tb: &TrackBuf, from: usize, to: usize, before: i64, dst: &mut [JobEvent]) -> (usize, bool) {
     let mut fill = 0;
-    let mut order = compact::CandidateOrder::after(before);
+    let mut order = box_filter::CandidateOrder::after(before);
     let dst = &mut dst[..to - from];
     for (t_on, xy) in tb.pieces(from, to) {
         // What a piece takes starts at `fill`, with a slot for each of its candidates.
-        fill += compact::take(b, t_on, xy, &mut dst[fill..fill + t_on.len()], &mut order);
+        fill += box_filter::take(b, t_on, xy, &mut dst[fill..fill + t_on.len()], &mut order);
     }
     (fill, order.ascending)
 }

@@ -2,9 +2,9 @@
 //! in file order in chunks that a shared pool recycles, and the segment scan that finds where
 //! the stream passes a job's start or end.
 
-use crate::rpm::compact;
+use super::box_filter;
 
-/// A track-buffer chunk: the time words (`t << 1 | on`, [`compact::kept_time`]) and pixel words
+/// A track-buffer chunk: the time words (`t << 1 | on`, [`box_filter::kept_time`]) and pixel words
 /// (`x | y << 16`) of [`CHUNK_SLOTS`] kept events, 12 bytes per event (the track buffers are the
 /// builder's largest memory), in two arrays so that the packing loops move whole vectors. A
 /// kept time is clamped to ±2⁶¹ µs; every job span lies far inside that (annotation times are at
@@ -103,7 +103,7 @@ impl TrackBuf {
         let n = t.len();
         let step = n.div_ceil(parts.max(1)).max(1);
         let rect = self.rect;
-        let inside = move |xi: u16, yi: u16| compact::in_rect(rect, xi, yi);
+        let inside = move |xi: u16, yi: u16| box_filter::in_rect(rect, xi, yi);
         let starts: Vec<usize> = (0..n).step_by(step).collect();
         let counts: Vec<usize> = starts
             .par_iter()
@@ -161,8 +161,8 @@ impl TrackBuf {
                         None => break,
                     }
                 }
-                out.0[fill] = compact::kept_time(t[j], p[j] != 0);
-                out.1[fill] = compact::kept_xy(x[j], y[j]);
+                out.0[fill] = box_filter::kept_time(t[j], p[j] != 0);
+                out.1[fill] = box_filter::kept_xy(x[j], y[j]);
                 fill += inside(x[j], y[j]) as usize;
             }
         });
@@ -174,7 +174,7 @@ impl TrackBuf {
         let rect = self.rect;
         // The tail chunk always has room below CHUNK: the candidates fit in its slots.
         let (tail, at) = self.tail();
-        let fill = compact::keep(rect, t, x, y, p, &mut tail.t_on[at..at + n], &mut tail.xy[at..at + n]);
+        let fill = box_filter::keep(rect, t, x, y, p, &mut tail.t_on[at..at + n], &mut tail.xy[at..at + n]);
         self.fill += fill;
         let end = at + fill;
         if end >= CHUNK {
@@ -283,7 +283,7 @@ pub(super) fn keep_by_rows(tracks: &mut [&mut TrackBuf], t: &[i64], x: &[u16], y
         for &k in &index[start[r] as usize..start[r + 1] as usize] {
             let tb = &mut *tracks[k as usize];
             if (x[j] as u32).wrapping_sub(tb.rect.0) < tb.rect.2 {
-                tb.keep_one(compact::kept_time(t[j], p[j] != 0), compact::kept_xy(x[j], y[j]));
+                tb.keep_one(box_filter::kept_time(t[j], p[j] != 0), box_filter::kept_xy(x[j], y[j]));
             }
         }
     }

@@ -8,7 +8,7 @@
 //! the vector loop whole vectors; no caller reads them. Setting `ROTORCAST_SCALAR_LOOPS=1` runs
 //! the scalar loops everywhere (to compare the two on one machine).
 
-use super::jobs::JobEvent;
+use super::layout::JobEvent;
 
 /// Largest |time| a kept event stores as is, µs (2⁶¹, ≈ 73 000 years); further times are
 /// clamped, which keeps them outside every job span exactly as the true time was.
