@@ -21,6 +21,8 @@ pub(super) struct SortPasses {
     pub n_tiles: usize,
     /// Elements of the tile counts' scan (a digit count per tile and bin).
     pub count_len: usize,
+    /// Cells of the map.
+    pub map_len: usize,
 }
 
 impl SortPasses {
@@ -42,7 +44,7 @@ impl SortPasses {
                 (sort, scan)
             })
             .collect();
-        SortPasses { scan_cells, sort, n_tiles, count_len }
+        SortPasses { scan_cells, sort, n_tiles, count_len, map_len }
     }
 }
 
@@ -83,9 +85,10 @@ pub(super) struct SortBuffers<'b> {
 }
 
 impl<'b> SortBuffers<'b> {
-    /// The buffers for `n_jobs` jobs, `n_events` event slots, a map of `map_len` cells,
-    /// `n_passes` uniform passes and the sort's `plan`, from `slots` (grown as needed).
-    pub(super) fn get(slots: &'b mut SortSlots, device: &wgpu::Device, cap: u64, n_jobs: usize, n_events: usize, map_len: usize, n_passes: usize, plan: &SortPasses) -> Self {
+    /// The buffers for `n_jobs` jobs, `n_events` event slots, `n_passes` uniform passes and
+    /// the sort's `plan` (its map's cells among them), from `slots` (grown as needed).
+    pub(super) fn get(slots: &'b mut SortSlots, device: &wgpu::Device, cap: u64, n_jobs: usize, n_events: usize, n_passes: usize, plan: &SortPasses) -> Self {
+        let map_len = plan.map_len;
         let (map_b, off_b, ev_b) = (u32s(map_len), u32s(2 * map_len), 8 * n_events as u64);
         let jobs_b = std::mem::size_of::<JobDesc>() as u64 * n_jobs as u64;
         let (counts_b, tiles_b) = (u32s(plan.count_len), std::mem::size_of::<SortTile>() as u64 * plan.n_tiles as u64);
@@ -147,9 +150,10 @@ impl<'b> SortBuffers<'b> {
 }
 
 impl GpuStages {
-    /// A scan of `len` elements of `data` (`bytes` bound) with the parameters of pass `k`.
-    pub(super) fn scan_steps<'b>(&self, steps: &mut Vec<Step>, bufs: &SortBuffers<'b>, t: BindingTable<'b>, data: &'b wgpu::Buffer, bytes: u64, len: u64, k: u64) -> Result<()> {
-        let t = bufs.on_pass(t, k).with(iface::SCAN_DATA, data, bytes);
+    /// A scan of `len` elements of `data` (a buffer and the bytes bound) with the parameters
+    /// of pass `k`.
+    pub(super) fn scan_steps<'b>(&self, steps: &mut Vec<Step>, bufs: &SortBuffers<'b>, t: BindingTable<'b>, data: (&'b wgpu::Buffer, u64), len: u64, k: u64) -> Result<()> {
+        let t = bufs.on_pass(t, k).with(iface::SCAN_DATA, data.0, data.1);
         let blocks = len.div_ceil(TILE as u64);
         let items = ITEMS as u64;
         steps.push(self.step(Kernel::ScanReduce, &t, blocks, len, items)?);
@@ -165,12 +169,12 @@ impl GpuStages {
     pub(super) fn cell_sort_steps<'b>(&self, bufs: &SortBuffers<'b>, t: BindingTable<'b>, plan: &SortPasses, cells: u64) -> Result<Vec<Step>> {
         let (n, items) = (bufs.n_events as u64, ITEMS as u64);
         let mut steps = vec![self.step(Kernel::FreqMap, &t, n.div_ceil(WG as u64), n, 1)?];
-        self.scan_steps(&mut steps, bufs, t, bufs.offsets, bufs.off_b, cells, plan.scan_cells)?;
+        self.scan_steps(&mut steps, bufs, t, (bufs.offsets, bufs.off_b), cells, plan.scan_cells)?;
         for (p, &(sort_k, scan_k)) in plan.sort.iter().enumerate() {
             let (from, to) = (bufs.pairs[(p + 1) % 2], bufs.pairs[p % 2]);
             let t = bufs.on_pass(t, sort_k).with(iface::PAIRS_IN, from, bufs.ev_b).with(iface::PAIRS_OUT, to, bufs.ev_b);
             steps.push(self.step(Kernel::SortCount, &t, plan.n_tiles as u64, n, items)?);
-            self.scan_steps(&mut steps, bufs, t, bufs.tile_counts, bufs.counts_b, plan.count_len as u64, scan_k)?;
+            self.scan_steps(&mut steps, bufs, t, (bufs.tile_counts, bufs.counts_b), plan.count_len as u64, scan_k)?;
             steps.push(self.step(Kernel::SortScatter, &t, plan.n_tiles as u64, n, items)?);
         }
         Ok(steps)

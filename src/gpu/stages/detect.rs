@@ -163,7 +163,7 @@ impl<'g> GpuFrequencyMap<'g> {
         let plan = SortPasses::push(&mut passes, cells, Some((cells as u32).saturating_sub(1)), tiles.len());
 
         let mut pool = gpu.pool.lock().map_err(|_| Error::Runtime("gpu: the buffer pool's lock is poisoned".into()))?;
-        let bufs = SortBuffers::get(&mut pool.sort, device, cap, jobs.len(), n, cells, passes.len(), &plan);
+        let bufs = SortBuffers::get(&mut pool.sort, device, cap, jobs.len(), n, passes.len(), &plan);
         let mut bytes = bufs.upload(queue, &batch, &passes, &jobs, events, &tiles);
         queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&detect));
         bytes += DETECT_BYTES;

@@ -60,7 +60,7 @@ impl GpuStages {
         let (state_b, shist_b) = (u32s(n_jobs * SELECT_STATE_WORDS as usize), u32s(n_jobs * SELECT_HIST_WORDS as usize));
         let tiles_b = 8 * cell_tiles.len() as u64;
         let iv_b = if want.refined.is_some() { 16 * n as u64 } else { 0 };
-        let bufs = SortBuffers::get(&mut pool.sort, device, cap, n_jobs, n, map_len, passes.len(), &plan);
+        let bufs = SortBuffers::get(&mut pool.sort, device, cap, n_jobs, n, passes.len(), &plan);
         let (map_b, off_b, ev_b) = (bufs.map_b, bufs.off_b, bufs.ev_b);
         let tiles_buf = pool.cell_tiles.get(device, tiles_b, cap);
         let state = pool.select_state.get(device, state_b, cap);
@@ -115,7 +115,7 @@ impl GpuStages {
             }
             if want.refined.is_some() {
                 // Each job's intervals from its start in the compacted buffer: a scan of the counts.
-                self.scan_steps(&mut steps, &bufs, t, icount, u32s(2 * n_jobs), n_jobs as u64, scan_intervals)?;
+                self.scan_steps(&mut steps, &bufs, t, (icount, u32s(2 * n_jobs)), n_jobs as u64, scan_intervals)?;
                 steps.push(self.step(Kernel::CompactIntervals, &t, n_tiles as u64, total_events, items)?);
             }
             let mut enc = device.create_command_encoder(&Default::default());
