@@ -10,7 +10,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
-use super::style::{colour_bar, image_chart, tick, ImageAxes, Mark, Shape};
+use super::style::{axes, colour_bar, image_chart, ImageAxes, Mark, Shape};
 use super::{e2s, figure};
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
@@ -125,17 +125,7 @@ fn draw<DB: DrawingBackend>(id: &str, job: &RpmEstimate, root: &DrawingArea<DB, 
         .y_label_area_size(70)
         .build_cartesian_2d(0f64..xmax, 0f64..hmax * 1.1)
         .map_err(e2s)?;
-    chart
-        .configure_mesh()
-        .light_line_style(TRANSPARENT)
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .x_desc("ON→ON interval (ms)")
-        .y_desc("intervals per bin")
-        .label_style(("sans-serif", 13))
-        .axis_desc_style(("sans-serif", 14))
-        .draw()
-        .map_err(e2s)?;
+    axes(&mut chart, "ON→ON interval (ms)", "intervals per bin", 13)?;
     chart
         .draw_series(hist.iter().enumerate().filter(|(_, &c)| c > 0).map(|(b, &c)| Rectangle::new([(b as f64 * 0.1, 0.0), ((b + 1) as f64 * 0.1, c as f64)], RGBColor(0, 114, 178).filled())))
         .map_err(e2s)?;

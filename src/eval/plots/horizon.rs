@@ -8,7 +8,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::e2s;
-use super::style::{legend, line, method_style, tick, Entry, Mark};
+use super::style::{axes, legend, line, method_style, Entry, Mark};
 
 /// A method's curve: its index in the run's list, its name, (seconds ahead, mean error).
 type Curve<'a> = (usize, &'a str, Vec<(f64, f64)>);
@@ -41,17 +41,7 @@ pub fn draw<DB: DrawingBackend>(ev: &Evaluation, root: &DrawingArea<DB, Shift>) 
         .y_label_area_size(65)
         .build_cartesian_2d(0f64..(h as f64 * DT_S * 1.02), 0f64..ymax)
         .map_err(e2s)?;
-    chart
-        .configure_mesh()
-        .light_line_style(TRANSPARENT)
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .x_desc("time ahead (s)")
-        .y_desc("mean displacement error (px)")
-        .label_style(("sans-serif", 15))
-        .axis_desc_style(("sans-serif", 16))
-        .draw()
-        .map_err(e2s)?;
+    axes(&mut chart, "time ahead (s)", "mean displacement error (px)", 15)?;
     let mut keys = Vec::new();
     for (i, name, pts) in &curves {
         let st = method_style(ev.methods[*i].method);

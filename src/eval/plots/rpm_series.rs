@@ -11,7 +11,7 @@ use plotters::prelude::*;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use super::style::{legend, line, style, tick, Entry, Mark};
+use super::style::{axes, legend, line, style, Entry, Mark};
 use super::{e2s, figure};
 
 pub fn stage(set: &mut Staged, dir: &Path, id: &str, est: &[RpmRow], truth: Option<&RpmSeries>, paths: &mut Vec<PathBuf>) -> Result<()> {
@@ -40,17 +40,7 @@ fn draw<DB: DrawingBackend>(id: &str, est: &[RpmRow], truth: Option<&RpmSeries>,
         .y_label_area_size(80)
         .build_cartesian_2d(tmin..tmax, lo..hi)
         .map_err(e2s)?;
-    chart
-        .configure_mesh()
-        .light_line_style(TRANSPARENT)
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .x_desc("time (s)")
-        .y_desc("rotor speed (RPM)")
-        .label_style(("sans-serif", 14))
-        .axis_desc_style(("sans-serif", 15))
-        .draw()
-        .map_err(e2s)?;
+    axes(&mut chart, "time (s)", "rotor speed (RPM)", 14)?;
     let mut keys = Vec::new();
     for (i, &tid) in tracks.iter().enumerate() {
         let st = style(i);

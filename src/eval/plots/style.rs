@@ -327,6 +327,23 @@ pub struct ImageAxes {
     pub desc_font: u32,
 }
 
+/// The axes of a data chart in the figures' style: no light grid lines, ticks through
+/// [`tick`], the axis descriptions `x_desc` and `y_desc`, tick labels at `font` px and the
+/// descriptions one px larger.
+pub fn axes<DB: DrawingBackend>(chart: &mut Chart<DB>, x_desc: &str, y_desc: &str, font: u32) -> Result<(), String> {
+    chart
+        .configure_mesh()
+        .light_line_style(TRANSPARENT)
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style(("sans-serif", font))
+        .axis_desc_style(("sans-serif", font + 1))
+        .draw()
+        .map_err(e2s)
+}
+
 /// A chart over the pixel box `[x0, x1) × [y0, y1)` in `area`, with square pixels, y growing
 /// downwards as in images, and axes in px.
 pub fn image_chart<'a, DB: DrawingBackend>(area: &'a DrawingArea<DB, Shift>, (x0, y0, x1, y1): (f64, f64, f64, f64), a: &ImageAxes) -> Result<Chart<'a, DB>, String> {
