@@ -7,10 +7,10 @@
 //! given explicitly is still subtracted).
 
 use super::evt2::{check_pixel, flush};
-use super::stream::{Columns, WordDecoder};
+use super::stream::Out;
 use super::TimeShift;
 use crate::error::{Error, Result};
-use crate::events::{DecodeStats, EventBatch, EventSink, Geometry, Trigger};
+use crate::events::{EventBatch, EventSink, Geometry, Trigger};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
@@ -112,48 +112,32 @@ impl super::parallel::SplitDecoder for DatDecoder {
     }
 }
 
-impl WordDecoder for DatDecoder {
-    const WORD: usize = 8;
-    const UNIT: &'static str = "an 8-byte record";
-    const MAX_PER_WORD: usize = 1;
-
-    fn decode(
-        &mut self,
-        data: &[u8],
-        out: &mut EventBatch,
-        limit: usize,
-        _triggers: &mut Vec<Trigger>,
-        stats: &mut DecodeStats,
-    ) -> usize {
-        let mut used = 0;
-        let mut cols = Columns::new(out, limit);
-        for r in data.chunks_exact(8) {
-            if !cols.room(1) {
-                break;
-            }
-            used += 8;
-            let t = u32::from_le_bytes([r[0], r[1], r[2], r[3]]);
-            let w = u32::from_le_bytes([r[4], r[5], r[6], r[7]]);
-            if t < self.last && self.last - t > 1 << 31 {
-                self.loops += 1 << 32;
-                stats.time_wraps += 1;
-            }
-            self.last = t;
-            let x = w & 0x3FFF;
-            let y = (w >> 14) & 0x3FFF;
-            let p = w >> 28;
-            if p > 1 {
-                stats.unknown_words += 1;
-                stats.invalid_words += 1;
-            } else if x < self.width && y < self.height {
-                cols.push(self.loops + t as i64 - self.shift, x as u16, y as u16, p as u8);
-            } else {
-                stats.out_of_sensor += 1;
-            }
+impl DatDecoder {
+    /// One CD record.
+    #[inline(always)]
+    fn word(&mut self, r: [u8; 8], out: &mut Out<'_>) {
+        let t = u32::from_le_bytes([r[0], r[1], r[2], r[3]]);
+        let w = u32::from_le_bytes([r[4], r[5], r[6], r[7]]);
+        if t < self.last && self.last - t > 1 << 31 {
+            self.loops += 1 << 32;
+            out.stats.time_wraps += 1;
         }
-        used
+        self.last = t;
+        let x = w & 0x3FFF;
+        let y = (w >> 14) & 0x3FFF;
+        let p = w >> 28;
+        if p > 1 {
+            out.stats.unknown_words += 1;
+            out.stats.invalid_words += 1;
+        } else if x < self.width && y < self.height {
+            out.events.push(self.loops + t as i64 - self.shift, x as u16, y as u16, p as u8);
+        } else {
+            out.stats.out_of_sensor += 1;
+        }
     }
 }
+
+super::stream::word_at_a_time!(DatDecoder, 8, "an 8-byte record", 1);
 
 /// Writes DAT v2 CD files (`% Version 2`, `% Width`, `% Height`). DAT has no trigger records:
 /// `write_triggers` with any trigger is an error. Times must be ≥ 0, the first below 2³², and

@@ -5,7 +5,7 @@
 //! unknown types are ignored and counted; events outside the geometry are dropped and counted.
 //! The default time shift subtracts `first_TIME_HIGH << 6`.
 
-use super::stream::{Columns, WordDecoder};
+use super::stream::Out;
 use super::timebase::TimeEncoder;
 use super::TimeShift;
 use crate::error::{Error, Result};
@@ -36,6 +36,41 @@ pub(crate) struct TimeHigh {
 impl TimeHigh {
     pub fn new(mode: TimeShift) -> Self {
         TimeHigh { mode, started: false, shift: 0, high: 0, loops: 0, base: 0 }
+    }
+
+    /// The time of an info word: the base and its 6-bit `t_low`.
+    #[inline(always)]
+    pub fn at(&self, info: u32) -> i64 {
+        self.base + ((info >> 22) & 0x3F) as i64
+    }
+
+    /// All an EVT 2.x info word does but its CD events: a word before the first TIME_HIGH is
+    /// skipped, a TIME_HIGH or EXT_TRIGGER is taken, other types are ignored and counted.
+    /// Returns the polarity of a CD word, whose events are the caller's to decode.
+    #[inline(always)]
+    pub fn cd_word(&mut self, info: u32, out: &mut Out<'_>) -> Option<u8> {
+        let ty = info >> 28;
+        if !self.started {
+            if ty == TIME_HIGH {
+                self.set(info & 0x0FFF_FFFF, out.stats);
+            }
+            return None;
+        }
+        match ty {
+            CD_OFF | CD_ON => return Some(ty as u8),
+            TIME_HIGH => self.set(info & 0x0FFF_FFFF, out.stats),
+            EXT_TRIGGER => out.triggers.push(Trigger {
+                t: self.at(info),
+                id: ((info >> 8) & 0x1F) as u8,
+                value: (info & 1) as u8,
+            }),
+            ty => {
+                out.stats.unknown_words += 1;
+                // OTHERS (0xE) and CONTINUED (0xF) are defined and written by cameras.
+                out.stats.invalid_words += (ty != 0xE && ty != 0xF) as u64;
+            }
+        }
+        None
     }
 
     #[inline]
@@ -97,8 +132,8 @@ impl super::parallel::SplitDecoder for Evt2Decoder {
 
     fn summarize(data: &[u8]) -> TimeHighSummary {
         let mut s = TimeHighSummary::default();
-        for w in data.chunks_exact(4) {
-            let w = u32::from_le_bytes([w[0], w[1], w[2], w[3]]);
+        for &w in data.as_chunks::<4>().0 {
+            let w = u32::from_le_bytes(w);
             if w >> 28 == TIME_HIGH {
                 s.add(w & 0x0FFF_FFFF);
             }
@@ -127,63 +162,24 @@ impl Evt2Decoder {
     pub fn new(geometry: Geometry, shift: TimeShift) -> Self {
         Evt2Decoder { width: geometry.width, height: geometry.height, time: TimeHigh::new(shift) }
     }
-}
 
-impl WordDecoder for Evt2Decoder {
-    const WORD: usize = 4;
-    const UNIT: &'static str = "a 4-byte word";
-    const MAX_PER_WORD: usize = 1;
-
-    fn decode(
-        &mut self,
-        data: &[u8],
-        out: &mut EventBatch,
-        limit: usize,
-        triggers: &mut Vec<Trigger>,
-        stats: &mut DecodeStats,
-    ) -> usize {
-        let mut used = 0;
-        let mut cols = Columns::new(out, limit);
-        for w in data.chunks_exact(4) {
-            if !cols.room(1) {
-                break;
-            }
-            used += 4;
-            let w = u32::from_le_bytes([w[0], w[1], w[2], w[3]]);
-            let ty = w >> 28;
-            if !self.time.started {
-                if ty == TIME_HIGH {
-                    self.time.set(w & 0x0FFF_FFFF, stats);
-                }
-                continue;
-            }
-            match ty {
-                CD_OFF | CD_ON => {
-                    let y = w & 0x7FF;
-                    let x = (w >> 11) & 0x7FF;
-                    if x < self.width && y < self.height {
-                        let t = self.time.base + ((w >> 22) & 0x3F) as i64;
-                        cols.push(t, x as u16, y as u16, ty as u8);
-                    } else {
-                        stats.out_of_sensor += 1;
-                    }
-                }
-                TIME_HIGH => self.time.set(w & 0x0FFF_FFFF, stats),
-                EXT_TRIGGER => triggers.push(Trigger {
-                    t: self.time.base + ((w >> 22) & 0x3F) as i64,
-                    id: ((w >> 8) & 0x1F) as u8,
-                    value: (w & 1) as u8,
-                }),
-                ty => {
-                    stats.unknown_words += 1;
-                    // OTHERS (0xE) and CONTINUED (0xF) are defined and written by cameras.
-                    stats.invalid_words += (ty != 0xE && ty != 0xF) as u64;
-                }
+    /// One word: a CD event, or whatever else [`TimeHigh::cd_word`] makes of it.
+    #[inline(always)]
+    fn word(&mut self, w: [u8; 4], out: &mut Out<'_>) {
+        let w = u32::from_le_bytes(w);
+        if let Some(p) = self.time.cd_word(w, out) {
+            let y = w & 0x7FF;
+            let x = (w >> 11) & 0x7FF;
+            if x < self.width && y < self.height {
+                out.events.push(self.time.at(w), x as u16, y as u16, p);
+            } else {
+                out.stats.out_of_sensor += 1;
             }
         }
-        used
     }
 }
+
+super::stream::word_at_a_time!(Evt2Decoder, 4, "a 4-byte word", 1);
 
 /// Writes EVT 2.0 with a `% evt 2.0`, `% format EVT2;height=H;width=W`, `% geometry`, `% end`
 /// header. Times must be ≥ 0; backward steps must stay within one 2³⁴ µs time-base loop.

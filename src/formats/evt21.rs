@@ -6,12 +6,12 @@
 //! layout stores the info half first, then the mask. Time base, wraps, shift, triggers and
 //! unknown words as EVT 2.0.
 
-use super::evt2::{check_geometry, flush, TimeHigh, CD_OFF, CD_ON, EXT_TRIGGER, HIGH_BITS, TIME_HIGH};
-use super::stream::{Columns, WordDecoder};
+use super::evt2::{check_geometry, flush, TimeHigh, EXT_TRIGGER, HIGH_BITS, TIME_HIGH};
+use super::stream::Out;
 use super::timebase::TimeEncoder;
 use super::TimeShift;
 use crate::error::{Error, Result};
-use crate::events::{DecodeStats, EventBatch, Geometry, Trigger};
+use crate::events::{EventBatch, Geometry, Trigger};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -36,8 +36,8 @@ impl super::parallel::SplitDecoder for Evt21Decoder {
     /// Both layouts' summaries: which applies is the decoder's (`legacy`) to say.
     fn summarize(data: &[u8]) -> Self::Summary {
         let mut s = Self::Summary::default();
-        for w in data.chunks_exact(8) {
-            let v = u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
+        for &w in data.as_chunks::<8>().0 {
+            let v = u64::from_le_bytes(w);
             let (info, legacy) = (halves(v, false).0, halves(v, true).0);
             if info >> 28 == TIME_HIGH {
                 s.0.add(info & 0x0FFF_FFFF);
@@ -77,69 +77,32 @@ fn join(info: u32, mask: u32, legacy: bool) -> u64 {
     }
 }
 
-impl WordDecoder for Evt21Decoder {
-    const WORD: usize = 8;
-    const UNIT: &'static str = "an 8-byte word";
-    const MAX_PER_WORD: usize = 32;
-
-    fn decode(
-        &mut self,
-        data: &[u8],
-        out: &mut EventBatch,
-        limit: usize,
-        triggers: &mut Vec<Trigger>,
-        stats: &mut DecodeStats,
-    ) -> usize {
-        let mut used = 0;
-        let mut cols = Columns::new(out, limit);
-        for w in data.chunks_exact(8) {
-            if !cols.room(32) {
-                break;
-            }
-            used += 8;
-            let v = u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
-            let (info, mask) = halves(v, self.legacy);
-            let ty = info >> 28;
-            if !self.time.started {
-                if ty == TIME_HIGH {
-                    self.time.set(info & 0x0FFF_FFFF, stats);
+impl Evt21Decoder {
+    /// One word: the CD events of its mask, or whatever else [`TimeHigh::cd_word`] makes of it.
+    #[inline(always)]
+    fn word(&mut self, w: [u8; 8], out: &mut Out<'_>) {
+        let (info, mask) = halves(u64::from_le_bytes(w), self.legacy);
+        if let Some(p) = self.time.cd_word(info, out) {
+            let y = info & 0x7FF;
+            let x = (info >> 11) & 0x7FF;
+            let t = self.time.at(info);
+            let y_ok = y < self.height;
+            let mut m = mask;
+            while m != 0 {
+                let i = m.trailing_zeros();
+                let xi = x + i;
+                if y_ok && xi < self.width {
+                    out.events.push(t, xi as u16, y as u16, p);
+                } else {
+                    out.stats.out_of_sensor += 1;
                 }
-                continue;
-            }
-            match ty {
-                CD_OFF | CD_ON => {
-                    let y = info & 0x7FF;
-                    let x = (info >> 11) & 0x7FF;
-                    let t = self.time.base + ((info >> 22) & 0x3F) as i64;
-                    let y_ok = y < self.height;
-                    let mut m = mask;
-                    while m != 0 {
-                        let i = m.trailing_zeros();
-                        let xi = x + i;
-                        if y_ok && xi < self.width {
-                            cols.push(t, xi as u16, y as u16, ty as u8);
-                        } else {
-                            stats.out_of_sensor += 1;
-                        }
-                        m &= m - 1;
-                    }
-                }
-                TIME_HIGH => self.time.set(info & 0x0FFF_FFFF, stats),
-                EXT_TRIGGER => triggers.push(Trigger {
-                    t: self.time.base + ((info >> 22) & 0x3F) as i64,
-                    id: ((info >> 8) & 0x1F) as u8,
-                    value: (info & 1) as u8,
-                }),
-                ty => {
-                    stats.unknown_words += 1;
-                    // OTHERS (0xE) and CONTINUED (0xF) are defined and written by cameras.
-                    stats.invalid_words += (ty != 0xE && ty != 0xF) as u64;
-                }
+                m &= m - 1;
             }
         }
-        used
     }
 }
+
+super::stream::word_at_a_time!(Evt21Decoder, 8, "an 8-byte word", 32);
 
 /// Writes EVT 2.1 (`legacy` selects the IMX636 layout and says so in the header with
 /// `endianness=legacy`). Events sharing time, row and polarity with increasing x within 32

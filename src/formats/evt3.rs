@@ -10,7 +10,7 @@
 //! (`unknown_words`). The default time shift subtracts `(first_TIME_HIGH − 1) << 12`, or
 //! nothing when the first TIME_HIGH is 0.
 
-use super::stream::{Columns, WordDecoder};
+use super::stream::{Out, WordDecoder};
 use super::timebase::TimeEncoder;
 use super::TimeShift;
 use crate::error::{Error, Result};
@@ -109,30 +109,20 @@ impl WordDecoder for Evt3Decoder {
     const UNIT: &'static str = "a 2-byte word";
     const MAX_PER_WORD: usize = 12;
 
-    fn decode(
-        &mut self,
-        data: &[u8],
-        out: &mut EventBatch,
-        limit: usize,
-        triggers: &mut Vec<Trigger>,
-        stats: &mut DecodeStats,
-    ) -> usize {
-        let mut used = 0usize;
-        if !self.started {
-            for w in data.chunks_exact(2) {
-                used += 2;
-                let w = u16::from_le_bytes([w[0], w[1]]);
-                if w >> 12 == TIME_HIGH {
-                    self.time_high((w & 0xFFF) as u32, stats);
-                    break;
-                }
-            }
-            if !self.started {
-                return used;
-            }
-        }
+    fn decode_words(&mut self, data: &[u8], out: Out<'_>) -> usize {
+        let Out { events: mut cols, triggers, stats } = out;
+        // Words before the first TIME_HIGH are skipped, up to and with it.
+        let used = if self.started {
+            0
+        } else {
+            let words = whole_words(data);
+            let Some(i) = words.iter().position(|w| u16::from_le_bytes(*w) >> 12 == TIME_HIGH) else {
+                return 2 * words.len();
+            };
+            self.time_high((u16::from_le_bytes(words[i]) & 0xFFF) as u32, stats);
+            2 * (i + 1)
+        };
         let data = &data[used..];
-        let mut cols = Columns::new(out, limit);
         // The hot loop keeps all state in locals (stores through the column pointers would
         // otherwise force the compiler to reload `self` after every event) and checks room
         // once per word: a word emits at most MAX_PER_WORD events.

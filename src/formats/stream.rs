@@ -34,6 +34,7 @@ pub trait WordDecoder: Clone + Send + 'static {
 
     /// Decode whole words from `data` (its length is a multiple of `WORD`), appending events to
     /// `out` while `out.len() + MAX_PER_WORD <= limit`. Returns the bytes consumed.
+    #[inline]
     fn decode(
         &mut self,
         data: &[u8],
@@ -41,7 +42,63 @@ pub trait WordDecoder: Clone + Send + 'static {
         limit: usize,
         triggers: &mut Vec<Trigger>,
         stats: &mut DecodeStats,
-    ) -> usize;
+    ) -> usize {
+        self.decode_words(data, Out { events: Columns::new(out, limit), triggers, stats })
+    }
+
+    /// The format's part of [`WordDecoder::decode`], with the event columns reserved up to the
+    /// limit: the same contract (stop before a word whose events might not fit).
+    fn decode_words(&mut self, data: &[u8], out: Out<'_>) -> usize;
+}
+
+/// The [`WordDecoder`] of a decoder that takes one `$bytes`-byte word at a time (DAT, EVT 2.0,
+/// EVT 2.1) through its inherent `fn word(&mut self, w: [u8; $bytes], out: &mut Out<'_>)`,
+/// which may emit up to `$max_per_word` events.
+macro_rules! word_at_a_time {
+    ($decoder:ty, $bytes:literal, $unit:literal, $max_per_word:literal) => {
+        impl crate::formats::stream::WordDecoder for $decoder {
+            const WORD: usize = $bytes;
+            const UNIT: &'static str = $unit;
+            const MAX_PER_WORD: usize = $max_per_word;
+
+            fn decode_words(&mut self, data: &[u8], out: crate::formats::stream::Out<'_>) -> usize {
+                out.each_word::<$bytes>(data, $max_per_word, |out, w| self.word(w, out))
+            }
+        }
+    };
+}
+pub(crate) use word_at_a_time;
+
+/// Where a decoder's words go: the event columns (room reserved up to the caller's limit), the
+/// triggers, the counters.
+pub struct Out<'a> {
+    pub events: Columns<'a>,
+    pub triggers: &'a mut Vec<Trigger>,
+    pub stats: &'a mut DecodeStats,
+}
+
+impl Out<'_> {
+    /// The loop of the decoders that take one word at a time (DAT, EVT 2.0, EVT 2.1): hand
+    /// each whole `N`-byte word of `data` to `word`, in order, while `max_per_word` more events
+    /// fit. Returns the bytes consumed.
+    #[inline(always)]
+    pub fn each_word<const N: usize>(
+        mut self,
+        data: &[u8],
+        max_per_word: usize,
+        mut word: impl FnMut(&mut Self, [u8; N]),
+    ) -> usize {
+        let (words, _) = data.as_chunks::<N>();
+        let mut used = 0;
+        for &w in words {
+            if !self.events.room(max_per_word) {
+                break;
+            }
+            used += N;
+            word(&mut self, w);
+        }
+        used
+    }
 }
 
 /// A reader of one word-based format over `R`.

@@ -405,18 +405,12 @@ struct ToyDecoder(fn(u16));
 impl rotorcast::formats::stream::WordDecoder for ToyDecoder {
     const WORD: usize = 2;
     const MAX_PER_WORD: usize = 1;
-    fn decode(&mut self, data: &[u8], out: &mut EventBatch, limit: usize, _: &mut Vec<Trigger>, _: &mut DecodeStats) -> usize {
-        let mut used = 0;
-        for w in data.chunks_exact(2) {
-            if out.len() + 1 > limit {
-                break;
-            }
-            let w = u16::from_le_bytes([w[0], w[1]]);
+    fn decode_words(&mut self, data: &[u8], out: rotorcast::formats::stream::Out<'_>) -> usize {
+        out.each_word(data, 1, |out, w: [u8; 2]| {
+            let w = u16::from_le_bytes(w);
             (self.0)(w);
-            out.push(rotorcast::events::Event { t: w as i64, x: 0, y: 0, p: 1 });
-            used += 2;
-        }
-        used
+            out.events.push(w as i64, 0, 0, 1);
+        })
     }
 }
 
