@@ -185,13 +185,7 @@ super::stream::word_at_a_time!(Evt2Decoder, 4, "a 4-byte word", 1);
 /// header. Times must be ≥ 0; backward steps must stay within one 2³⁴ µs time-base loop.
 /// Triggers given to `write_triggers` go before the first event at or after their time.
 pub struct Evt2Writer<W: Write> {
-    w: W,
-    path: PathBuf,
-    geometry: Geometry,
-    buf: Vec<u8>,
-    time: TimeEncoder,
-    highs: Vec<u64>,
-    pending: Vec<Trigger>,
+    words: Evt2Words<W>,
 }
 
 impl<W: Write> Evt2Writer<W> {
@@ -200,25 +194,70 @@ impl<W: Write> Evt2Writer<W> {
     }
 
     pub fn with_path(w: W, geometry: Geometry, path: &Path) -> Result<Self> {
-        check_geometry(geometry, path, "EVT2")?;
-        let header = format!(
-            "% evt 2.0\n% format EVT2;height={h};width={w}\n% geometry {w}x{h}\n% end\n",
-            w = geometry.width,
-            h = geometry.height
-        );
-        Ok(Evt2Writer {
+        Ok(Evt2Writer { words: Evt2Words::new(w, geometry, path, None)? })
+    }
+
+    pub fn write(&mut self, b: &EventBatch) -> Result<()> {
+        let s = &mut self.words;
+        for i in 0..b.len() {
+            let (t, x, y, p) = (b.t[i], b.x[i], b.y[i], b.p[i] & 1);
+            let low = s.event_time(t, x, y)?;
+            s.word(((p as u32) << 28) | (low << 22) | ((x as u32) << 11) | y as u32, 0);
+            s.flush_full()?;
+        }
+        Ok(())
+    }
+
+    pub fn finish_into(self) -> Result<W> {
+        self.words.finish_into()
+    }
+}
+
+/// What an EVT 2.0 and an EVT 2.1 writer share: the header, TIME_HIGH words, queued triggers,
+/// the output buffer and the errors naming the file.
+pub(crate) struct Evt2Words<W: Write> {
+    w: W,
+    pub path: PathBuf,
+    pub geometry: Geometry,
+    /// `None`: EVT 2.0's 32-bit words; `Some(legacy)`: EVT 2.1's 64-bit words in that layout.
+    evt21: Option<bool>,
+    buf: Vec<u8>,
+    time: TimeEncoder,
+    highs: Vec<u64>,
+    pub pending: Vec<Trigger>,
+}
+
+impl<W: Write> Evt2Words<W> {
+    pub fn new(w: W, geometry: Geometry, path: &Path, evt21: Option<bool>) -> Result<Self> {
+        let name = if evt21.is_some() { "EVT2.1" } else { "EVT2" };
+        check_geometry(geometry, path, name)?;
+        let (wd, h) = (geometry.width, geometry.height);
+        let header = match evt21 {
+            None => format!("% evt 2.0\n% format EVT2;height={h};width={wd}\n% geometry {wd}x{h}\n% end\n"),
+            Some(legacy) => {
+                let endian = if legacy { "endianness=legacy;" } else { "" };
+                format!("% evt 2.1\n% format EVT21;{endian}height={h};width={wd}\n% geometry {wd}x{h}\n% end\n")
+            }
+        };
+        Ok(Evt2Words {
             w,
             path: path.to_path_buf(),
             geometry,
+            evt21,
             buf: header.into_bytes(),
-            time: TimeEncoder::new(HIGH_BITS, 6, "EVT2"),
+            time: TimeEncoder::new(HIGH_BITS, 6, name),
             highs: Vec::new(),
             pending: Vec::new(),
         })
     }
 
-    fn word(&mut self, w: u32) {
-        self.buf.extend_from_slice(&w.to_le_bytes());
+    /// One word: an EVT 2.0 word is `info` alone (`mask` unused), an EVT 2.1 word both halves.
+    #[inline]
+    pub fn word(&mut self, info: u32, mask: u32) {
+        match self.evt21 {
+            None => self.buf.extend_from_slice(&info.to_le_bytes()),
+            Some(legacy) => self.buf.extend_from_slice(&super::evt21::join(info, mask, legacy).to_le_bytes()),
+        }
     }
 
     fn time_words(&mut self, t: i64) -> Result<u32> {
@@ -226,7 +265,7 @@ impl<W: Write> Evt2Writer<W> {
         highs.clear();
         let low = self.time.set(t, &mut highs, &self.path)?;
         for &h in &highs {
-            self.word((TIME_HIGH << 28) | h as u32);
+            self.word((TIME_HIGH << 28) | h as u32, 0);
         }
         self.highs = highs;
         Ok(low as u32)
@@ -237,23 +276,26 @@ impl<W: Write> Evt2Writer<W> {
         let due: Vec<Trigger> = self.pending.drain(..n).collect();
         for tr in due {
             let low = self.time_words(tr.t)?;
-            self.word((EXT_TRIGGER << 28) | (low << 22) | (((tr.id & 0x1F) as u32) << 8) | (tr.value & 1) as u32);
+            self.word((EXT_TRIGGER << 28) | (low << 22) | (((tr.id & 0x1F) as u32) << 8) | (tr.value & 1) as u32, 0);
         }
         Ok(())
     }
 
-    pub fn write(&mut self, b: &EventBatch) -> Result<()> {
-        for i in 0..b.len() {
-            let (t, x, y, p) = (b.t[i], b.x[i], b.y[i], b.p[i] & 1);
-            check_pixel(self.geometry, x, y, &self.path)?;
-            if !self.pending.is_empty() {
-                self.flush_triggers_until(t)?;
-            }
-            let low = self.time_words(t)?;
-            self.word(((p as u32) << 28) | (low << 22) | ((x as u32) << 11) | y as u32);
-            if self.buf.len() >= 1 << 16 {
-                flush(&mut self.w, &mut self.buf, &self.path)?;
-            }
+    /// Before the word of an event at `t` and `(x, y)`: check the pixel, write the triggers due
+    /// by `t` and the TIME_HIGH words up to it. Returns `t`'s low 6 bits.
+    pub fn event_time(&mut self, t: i64, x: u16, y: u16) -> Result<u32> {
+        check_pixel(self.geometry, x, y, &self.path)?;
+        if !self.pending.is_empty() {
+            self.flush_triggers_until(t)?;
+        }
+        self.time_words(t)
+    }
+
+    /// Write out the buffer once it holds 64 KiB.
+    #[inline]
+    pub fn flush_full(&mut self) -> Result<()> {
+        if self.buf.len() >= 1 << 16 {
+            flush(&mut self.w, &mut self.buf, &self.path)?;
         }
         Ok(())
     }
@@ -266,7 +308,7 @@ impl<W: Write> Evt2Writer<W> {
     }
 }
 
-super::raw_event_sink!(Evt2Writer);
+super::raw_event_sink!(Evt2Writer, words.pending);
 
 pub(crate) fn check_geometry(g: Geometry, path: &Path, name: &str) -> Result<()> {
     if g.width == 0 || g.height == 0 || g.width > 2048 || g.height > 2048 {

@@ -6,14 +6,13 @@
 //! layout stores the info half first, then the mask. Time base, wraps, shift, triggers and
 //! unknown words as EVT 2.0.
 
-use super::evt2::{check_geometry, flush, TimeHigh, EXT_TRIGGER, HIGH_BITS, TIME_HIGH};
+use super::evt2::{check_pixel, Evt2Words, TimeHigh, TIME_HIGH};
 use super::stream::Out;
-use super::timebase::TimeEncoder;
 use super::TimeShift;
-use crate::error::{Error, Result};
-use crate::events::{EventBatch, Geometry, Trigger};
+use crate::error::Result;
+use crate::events::{EventBatch, Geometry};
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// EVT 2.1 decoder state.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -69,7 +68,7 @@ fn halves(v: u64, legacy: bool) -> (u32, u32) {
 }
 
 #[inline(always)]
-fn join(info: u32, mask: u32, legacy: bool) -> u64 {
+pub(super) fn join(info: u32, mask: u32, legacy: bool) -> u64 {
     if legacy {
         ((mask as u64) << 32) | info as u64
     } else {
@@ -108,14 +107,7 @@ super::stream::word_at_a_time!(Evt21Decoder, 8, "an 8-byte word", 32);
 /// `endianness=legacy`). Events sharing time, row and polarity with increasing x within 32
 /// pixels share one word. Time rules and triggers as [`Evt2Writer`](super::evt2::Evt2Writer).
 pub struct Evt21Writer<W: Write> {
-    w: W,
-    path: PathBuf,
-    geometry: Geometry,
-    legacy: bool,
-    buf: Vec<u8>,
-    time: TimeEncoder,
-    highs: Vec<u64>,
-    pending: Vec<Trigger>,
+    words: Evt2Words<W>,
 }
 
 impl<W: Write> Evt21Writer<W> {
@@ -124,61 +116,16 @@ impl<W: Write> Evt21Writer<W> {
     }
 
     pub fn with_path(w: W, geometry: Geometry, legacy: bool, path: &Path) -> Result<Self> {
-        check_geometry(geometry, path, "EVT2.1")?;
-        let endian = if legacy { "endianness=legacy;" } else { "" };
-        let header = format!(
-            "% evt 2.1\n% format EVT21;{endian}height={h};width={w}\n% geometry {w}x{h}\n% end\n",
-            w = geometry.width,
-            h = geometry.height
-        );
-        Ok(Evt21Writer {
-            w,
-            path: path.to_path_buf(),
-            geometry,
-            legacy,
-            buf: header.into_bytes(),
-            time: TimeEncoder::new(HIGH_BITS, 6, "EVT2.1"),
-            highs: Vec::new(),
-            pending: Vec::new(),
-        })
-    }
-
-    fn word(&mut self, info: u32, mask: u32) {
-        self.buf.extend_from_slice(&join(info, mask, self.legacy).to_le_bytes());
-    }
-
-    fn time_words(&mut self, t: i64) -> Result<u32> {
-        let mut highs = std::mem::take(&mut self.highs);
-        highs.clear();
-        let low = self.time.set(t, &mut highs, &self.path)?;
-        for &h in &highs {
-            self.word((TIME_HIGH << 28) | h as u32, 0);
-        }
-        self.highs = highs;
-        Ok(low as u32)
-    }
-
-    fn flush_triggers_until(&mut self, t: i64) -> Result<()> {
-        let n = self.pending.partition_point(|tr| tr.t <= t);
-        let due: Vec<Trigger> = self.pending.drain(..n).collect();
-        for tr in due {
-            let low = self.time_words(tr.t)?;
-            let info = (EXT_TRIGGER << 28) | (low << 22) | (((tr.id & 0x1F) as u32) << 8) | (tr.value & 1) as u32;
-            self.word(info, 0);
-        }
-        Ok(())
+        Ok(Evt21Writer { words: Evt2Words::new(w, geometry, path, Some(legacy))? })
     }
 
     pub fn write(&mut self, b: &EventBatch) -> Result<()> {
+        let s = &mut self.words;
         let n = b.len();
         let mut i = 0;
         while i < n {
             let (t, x, y, p) = (b.t[i], b.x[i] as u32, b.y[i], b.p[i] & 1);
-            super::evt2::check_pixel(self.geometry, b.x[i], y, &self.path)?;
-            if !self.pending.is_empty() {
-                self.flush_triggers_until(t)?;
-            }
-            let low = self.time_words(t)?;
+            let low = s.event_time(t, b.x[i], y)?;
             let mut mask = 1u32;
             let mut j = i + 1;
             while j < n
@@ -188,25 +135,20 @@ impl<W: Write> Evt21Writer<W> {
                 && b.x[j] > b.x[j - 1]
                 && (b.x[j] as u32) < x + 32
             {
-                super::evt2::check_pixel(self.geometry, b.x[j], y, &self.path)?;
+                check_pixel(s.geometry, b.x[j], y, &s.path)?;
                 mask |= 1 << (b.x[j] as u32 - x);
                 j += 1;
             }
-            self.word(((p as u32) << 28) | (low << 22) | (x << 11) | y as u32, mask);
+            s.word(((p as u32) << 28) | (low << 22) | (x << 11) | y as u32, mask);
             i = j;
-            if self.buf.len() >= 1 << 16 {
-                flush(&mut self.w, &mut self.buf, &self.path)?;
-            }
+            s.flush_full()?;
         }
         Ok(())
     }
 
-    pub fn finish_into(mut self) -> Result<W> {
-        self.flush_triggers_until(i64::MAX)?;
-        flush(&mut self.w, &mut self.buf, &self.path)?;
-        self.w.flush().map_err(|e| Error::write(&self.path, e))?;
-        Ok(self.w)
+    pub fn finish_into(self) -> Result<W> {
+        self.words.finish_into()
     }
 }
 
-super::raw_event_sink!(Evt21Writer);
+super::raw_event_sink!(Evt21Writer, words.pending);

@@ -522,4 +522,4 @@ impl<W: Write> Evt3Writer<W> {
     }
 }
 
-super::raw_event_sink!(Evt3Writer);
+super::raw_event_sink!(Evt3Writer, pending);

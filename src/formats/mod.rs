@@ -16,16 +16,17 @@
 //! none with `time_shift: false`.
 
 /// The [`EventSink`] of a `.raw` writer: batches go to its `write`, triggers are queued in time
-/// order (its `write` interleaves them with the events), `finish` flushes through `finish_into`.
+/// order in the field named second (its `write` interleaves them with the events), `finish`
+/// flushes through `finish_into`.
 macro_rules! raw_event_sink {
-    ($writer:ident) => {
+    ($writer:ident, $($pending:ident).+) => {
         impl<W: std::io::Write> crate::events::EventSink for $writer<W> {
             fn write_batch(&mut self, batch: &crate::events::EventBatch) -> crate::error::Result<()> {
                 self.write(batch)
             }
             fn write_triggers(&mut self, triggers: &[crate::events::Trigger]) -> crate::error::Result<()> {
-                self.pending.extend_from_slice(triggers);
-                self.pending.sort_by_key(|t| t.t);
+                self.$($pending).+.extend_from_slice(triggers);
+                self.$($pending).+.sort_by_key(|t| t.t);
                 Ok(())
             }
             fn finish(self: Box<Self>) -> crate::error::Result<()> {
