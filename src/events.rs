@@ -213,6 +213,45 @@ pub trait EventSource: Send {
     }
 }
 
+/// Inside an `impl EventSource`: the named methods, each passed on to the source in field
+/// `$inner` (a wrapper writes only what it changes): `forward_source!(inner: geometry, stats);`.
+macro_rules! forward_source {
+    ($inner:tt: $($method:ident),+ $(,)?) => {
+        $(crate::events::forward_source!(@ $inner $method);)+
+    };
+    (@ $inner:tt geometry) => {
+        fn geometry(&self) -> crate::events::Geometry {
+            self.$inner.geometry()
+        }
+    };
+    (@ $inner:tt next_batch) => {
+        fn next_batch(&mut self, batch: &mut crate::events::EventBatch, max: usize) -> crate::error::Result<bool> {
+            self.$inner.next_batch(batch, max)
+        }
+    };
+    (@ $inner:tt take_triggers) => {
+        fn take_triggers(&mut self) -> Vec<crate::events::Trigger> {
+            self.$inner.take_triggers()
+        }
+    };
+    (@ $inner:tt stats) => {
+        fn stats(&self) -> crate::events::DecodeStats {
+            self.$inner.stats()
+        }
+    };
+    (@ $inner:tt byte_offset) => {
+        fn byte_offset(&self) -> Option<u64> {
+            self.$inner.byte_offset()
+        }
+    };
+    (@ $inner:tt damage) => {
+        fn damage(&self) -> Option<crate::events::DamageReport> {
+            self.$inner.damage()
+        }
+    };
+}
+pub(crate) use forward_source;
+
 /// Where encoders write. `finish` flushes and reports I/O errors that a drop would hide.
 pub trait EventSink {
     fn write_batch(&mut self, batch: &EventBatch) -> Result<()>;
@@ -289,9 +328,8 @@ impl<'a> Metered<'a> {
 }
 
 impl EventSource for Metered<'_> {
-    fn geometry(&self) -> Geometry {
-        self.inner.geometry()
-    }
+    forward_source!(inner: geometry, take_triggers, stats, byte_offset, damage);
+
     fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
         let more = self.inner.next_batch(batch, max)?;
         if let (Some(&a), Some(&b)) = (batch.t.first(), batch.t.last()) {
@@ -300,18 +338,6 @@ impl EventSource for Metered<'_> {
             self.events += batch.len() as u64;
         }
         Ok(more)
-    }
-    fn take_triggers(&mut self) -> Vec<Trigger> {
-        self.inner.take_triggers()
-    }
-    fn stats(&self) -> DecodeStats {
-        self.inner.stats()
-    }
-    fn byte_offset(&self) -> Option<u64> {
-        self.inner.byte_offset()
-    }
-    fn damage(&self) -> Option<DamageReport> {
-        self.inner.damage()
     }
 }
 

@@ -50,7 +50,7 @@ mod timebase;
 pub mod validate;
 
 use crate::error::{Error, Result};
-use crate::events::{DecodeStats, EventBatch, EventSink, EventSource, Geometry, Trigger};
+use crate::events::{EventBatch, EventSink, EventSource, Geometry, Trigger};
 use header::Header;
 use std::fs::File;
 use std::io::{BufWriter, Cursor, Read, Seek};
@@ -172,18 +172,7 @@ struct Reader<D: WordDecoder, R: Read + Seek + Send> {
 }
 
 impl<D: WordDecoder, R: Read + Seek + Send> EventSource for Reader<D, R> {
-    fn geometry(&self) -> Geometry {
-        self.inner.geometry()
-    }
-    fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
-        self.inner.next_batch(batch, max)
-    }
-    fn take_triggers(&mut self) -> Vec<Trigger> {
-        self.inner.take_triggers()
-    }
-    fn stats(&self) -> DecodeStats {
-        self.inner.stats()
-    }
+    crate::events::forward_source!(inner: geometry, next_batch, take_triggers, stats);
     fn byte_offset(&self) -> Option<u64> {
         Some(self.inner.offset())
     }
@@ -217,9 +206,7 @@ struct Hdf5Seekable {
 }
 
 impl EventSource for Hdf5Seekable {
-    fn geometry(&self) -> Geometry {
-        self.inner.geometry()
-    }
+    crate::events::forward_source!(inner: geometry, stats);
     fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
         let more = self.inner.next_batch(batch, max)?;
         if self.shift != 0 {
@@ -231,9 +218,6 @@ impl EventSource for Hdf5Seekable {
         let mut tr = self.inner.take_triggers();
         tr.iter_mut().for_each(|x| x.t = x.t.saturating_sub(self.shift));
         tr
-    }
-    fn stats(&self) -> DecodeStats {
-        self.inner.stats()
     }
 }
 
@@ -263,36 +247,12 @@ impl SeekableSource for Hdf5Seekable {
     }
 }
 
-/// Adapts a seekable source to the plain trait object `open` returns.
-struct Plain(Box<dyn SeekableSource>);
-
-impl EventSource for Plain {
-    fn geometry(&self) -> Geometry {
-        self.0.geometry()
-    }
-    fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
-        self.0.next_batch(batch, max)
-    }
-    fn take_triggers(&mut self) -> Vec<Trigger> {
-        self.0.take_triggers()
-    }
-    fn stats(&self) -> DecodeStats {
-        self.0.stats()
-    }
-    fn byte_offset(&self) -> Option<u64> {
-        self.0.byte_offset()
-    }
-    fn damage(&self) -> Option<validate::DamageReport> {
-        self.0.damage()
-    }
-}
-
 /// Open an event file, detecting its format from the header (`% format …`, `% evt …`) or, for
 /// DAT, the `.dat` extension. Word formats decode on all rayon threads
 /// ([`parallel::ParallelReader`]: the sequential reader's events, counters and errors).
 pub fn open(path: &Path, opts: &OpenOptions) -> Result<Box<dyn EventSource>> {
     if is_hdf5(path) || path.is_dir() {
-        return Ok(Box::new(Plain(open_seekable(path, opts)?)));
+        return Ok(open_seekable(path, opts)?);
     }
     let f = File::open(path).map_err(|e| Error::read(path, e))?;
     open_parallel(path, f, opts, parallel::CHUNK_BYTES, 0)
@@ -300,7 +260,7 @@ pub fn open(path: &Path, opts: &OpenOptions) -> Result<Box<dyn EventSource>> {
 
 /// The sequential reader behind [`open`] as it was before parallel decoding (benches, tests).
 pub fn open_sequential(path: &Path, opts: &OpenOptions) -> Result<Box<dyn EventSource>> {
-    Ok(Box::new(Plain(open_seekable(path, opts)?)))
+    Ok(open_seekable(path, opts)?)
 }
 
 /// A parallel reader of a word-format stream over any `Read + Seek`: rounds of `chunks`

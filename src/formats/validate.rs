@@ -27,7 +27,7 @@
 
 use super::{IndexSummary, SeekableSource, TimeShift};
 use crate::error::{Error, Result};
-use crate::events::{DecodeStats, EventBatch, EventSource, Geometry, Trigger};
+use crate::events::{DecodeStats, EventBatch, EventSource};
 pub use crate::events::damage::{plural, DamageReport, Truncation, BACK_TOLERANCE_US, INVALID_PER_EVENT, INVALID_SLACK};
 use std::path::{Path, PathBuf};
 
@@ -170,9 +170,7 @@ impl<S: EventSource + ?Sized> Validated<S> {
 }
 
 impl<S: EventSource + ?Sized> EventSource for Validated<S> {
-    fn geometry(&self) -> Geometry {
-        self.inner.geometry()
-    }
+    crate::events::forward_source!(inner: geometry, take_triggers, stats, byte_offset);
 
     fn next_batch(&mut self, batch: &mut EventBatch, max: usize) -> Result<bool> {
         if self.cut {
@@ -204,18 +202,6 @@ impl<S: EventSource + ?Sized> EventSource for Validated<S> {
             return Err(self.strict_error());
         }
         Ok(more)
-    }
-
-    fn take_triggers(&mut self) -> Vec<Trigger> {
-        self.inner.take_triggers()
-    }
-
-    fn stats(&self) -> DecodeStats {
-        self.inner.stats()
-    }
-
-    fn byte_offset(&self) -> Option<u64> {
-        self.inner.byte_offset()
     }
 
     fn damage(&self) -> Option<DamageReport> {
