@@ -281,41 +281,59 @@ fn decode_p12(s: &[u8], pos: usize, x: &mut [u16], p: &mut [u8]) -> Result<usize
 }
 
 /// Section Y: u16 words `y << 5 | count`, count 31 meaning "next u16".
-fn decode_y_runs(s: &[u8], mut pos: usize, y: &mut [u16]) -> Result<usize, EcfError> {
-    let n = y.len();
+fn decode_y_runs(s: &[u8], pos: usize, y: &mut [u16]) -> Result<usize, EcfError> {
+    decode_runs::<u16, 2, 32>(s, pos, y, |w| w >> 5, ["y runs", "y run length", "y run"])
+}
+
+/// Section R: bytes `p << 7 | count`, count 127 meaning "next u16".
+fn decode_p_runs(s: &[u8], pos: usize, p: &mut [u8]) -> Result<usize, EcfError> {
+    decode_runs::<u8, 1, 128>(s, pos, p, |b| (b >> 7) as u8, ["polarity runs", "polarity run length", "polarity run"])
+}
+
+/// A run-length section (Y, R): `W`-byte words `value << log2(FAST) | count`, count `FAST − 1`
+/// meaning "next u16". `names`: the runs, a run length and a run, in errors.
+#[inline(always)]
+fn decode_runs<T: Copy, const W: usize, const FAST: usize>(
+    s: &[u8],
+    mut pos: usize,
+    out: &mut [T],
+    value: impl Fn(u16) -> T,
+    names: [&str; 3],
+) -> Result<usize, EcfError> {
+    let n = out.len();
     let mut k = 0;
-    // Fast path for runs < 31 away from the end: a fixed 32-slot store, then advance by count.
-    while k + 32 <= n {
-        let Some(w) = s.get(pos..pos + 2) else { break };
-        let w = u16::from_le_bytes([w[0], w[1]]);
-        let count = (w & 31) as usize;
-        if count == 31 {
+    // Fast path for runs < FAST − 1 away from the end: a fixed FAST-slot store, then advance
+    // by count.
+    while k + FAST <= n {
+        let Some(w) = s.get(pos..pos + W) else { break };
+        let w = if W == 2 { u16::from_le_bytes([w[0], w[1]]) } else { w[0] as u16 };
+        let count = w as usize & (FAST - 1);
+        if count == FAST - 1 {
             break;
         }
-        y[k..k + 32].copy_from_slice(&[w >> 5; 32]);
+        out[k..k + FAST].copy_from_slice(&[value(w); FAST]);
         k += count;
-        pos += 2;
+        pos += W;
     }
     while k < n {
         let run_at = pos;
-        let w = u16_at(s, pos, "y runs")?;
-        pos += 2;
-        let value = w >> 5;
-        let count = match w & 31 {
-            31 => {
-                let c = u16_at(s, pos, "y run length")? as usize;
+        let w = if W == 2 { u16_at(s, pos, names[0])? } else { byte_at(s, pos, names[0])? as u16 };
+        pos += W;
+        let count = match w as usize & (FAST - 1) {
+            c if c == FAST - 1 => {
+                let c = u16_at(s, pos, names[1])? as usize;
                 pos += 2;
                 c
             }
-            c => c as usize,
+            c => c,
         };
         if count > n - k {
             return err(
                 run_at,
-                format!("y run of {count} passes the stream's {n} events (at event {k})"),
+                format!("{} of {count} passes the stream's {n} events (at event {k})", names[2]),
             );
         }
-        y[k..k + count].fill(value);
+        out[k..k + count].fill(value(w));
         k += count;
     }
     Ok(pos)
@@ -372,46 +390,6 @@ fn decode_x_masks(s: &[u8], mut pos: usize, x: &mut [u16]) -> Result<usize, EcfE
                 k += 1;
             }
         }
-    }
-    Ok(pos)
-}
-
-/// Section R: bytes `p << 7 | count`, count 127 meaning "next u16".
-fn decode_p_runs(s: &[u8], mut pos: usize, p: &mut [u8]) -> Result<usize, EcfError> {
-    let n = p.len();
-    let mut k = 0;
-    // Fast path for runs < 127 away from the end: a fixed 128-slot store.
-    while k + 128 <= n {
-        let Some(&b) = s.get(pos) else { break };
-        let count = (b & 127) as usize;
-        if count == 127 {
-            break;
-        }
-        p[k..k + 128].copy_from_slice(&[b >> 7; 128]);
-        k += count;
-        pos += 1;
-    }
-    while k < n {
-        let run_at = pos;
-        let b = byte_at(s, pos, "polarity runs")?;
-        pos += 1;
-        let value = b >> 7;
-        let count = match b & 127 {
-            127 => {
-                let c = u16_at(s, pos, "polarity run length")? as usize;
-                pos += 2;
-                c
-            }
-            c => c as usize,
-        };
-        if count > n - k {
-            return err(
-                run_at,
-                format!("polarity run of {count} passes the stream's {n} events (at event {k})"),
-            );
-        }
-        p[k..k + count].fill(value);
-        k += count;
     }
     Ok(pos)
 }
