@@ -37,6 +37,7 @@ macro_rules! raw_event_sink {
 }
 pub(crate) use raw_event_sink;
 
+mod columns;
 pub mod dat;
 pub mod evt2;
 pub mod evt21;
