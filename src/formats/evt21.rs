@@ -6,14 +6,13 @@
 //! layout stores the info half first, then the mask. Time base, wraps, shift, triggers and
 //! unknown words as EVT 2.0.
 
-use super::evt2::{check_geometry, flush, TimeHigh, CD_OFF, CD_ON, EXT_TRIGGER, HIGH_BITS, TIME_HIGH};
-use super::stream::{Columns, WordDecoder};
-use super::timebase::TimeEncoder;
+use super::evt2::{check_pixel, Evt2Words, TimeHigh, TIME_HIGH};
+use super::stream::Out;
 use super::TimeShift;
-use crate::error::{Error, Result};
-use crate::events::{DecodeStats, EventBatch, Geometry, Trigger};
+use crate::error::Result;
+use crate::events::{EventBatch, Geometry};
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// EVT 2.1 decoder state.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -36,8 +35,8 @@ impl super::parallel::SplitDecoder for Evt21Decoder {
     /// Both layouts' summaries: which applies is the decoder's (`legacy`) to say.
     fn summarize(data: &[u8]) -> Self::Summary {
         let mut s = Self::Summary::default();
-        for w in data.chunks_exact(8) {
-            let v = u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
+        for &w in data.as_chunks::<8>().0 {
+            let v = u64::from_le_bytes(w);
             let (info, legacy) = (halves(v, false).0, halves(v, true).0);
             if info >> 28 == TIME_HIGH {
                 s.0.add(info & 0x0FFF_FFFF);
@@ -69,7 +68,7 @@ fn halves(v: u64, legacy: bool) -> (u32, u32) {
 }
 
 #[inline(always)]
-fn join(info: u32, mask: u32, legacy: bool) -> u64 {
+pub(super) fn join(info: u32, mask: u32, legacy: bool) -> u64 {
     if legacy {
         ((mask as u64) << 32) | info as u64
     } else {
@@ -77,82 +76,38 @@ fn join(info: u32, mask: u32, legacy: bool) -> u64 {
     }
 }
 
-impl WordDecoder for Evt21Decoder {
-    const WORD: usize = 8;
-    const UNIT: &'static str = "an 8-byte word";
-    const MAX_PER_WORD: usize = 32;
-
-    fn decode(
-        &mut self,
-        data: &[u8],
-        out: &mut EventBatch,
-        limit: usize,
-        triggers: &mut Vec<Trigger>,
-        stats: &mut DecodeStats,
-    ) -> usize {
-        let mut used = 0;
-        let mut cols = Columns::new(out, limit);
-        for w in data.chunks_exact(8) {
-            if !cols.room(32) {
-                break;
-            }
-            used += 8;
-            let v = u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
-            let (info, mask) = halves(v, self.legacy);
-            let ty = info >> 28;
-            if !self.time.started {
-                if ty == TIME_HIGH {
-                    self.time.set(info & 0x0FFF_FFFF, stats);
+impl Evt21Decoder {
+    /// One word: the CD events of its mask, or whatever else [`TimeHigh::cd_word`] makes of it.
+    #[inline(always)]
+    fn word(&mut self, w: [u8; 8], out: &mut Out<'_>) {
+        let (info, mask) = halves(u64::from_le_bytes(w), self.legacy);
+        if let Some(p) = self.time.cd_word(info, out) {
+            let y = info & 0x7FF;
+            let x = (info >> 11) & 0x7FF;
+            let t = self.time.at(info);
+            let y_ok = y < self.height;
+            let mut m = mask;
+            while m != 0 {
+                let i = m.trailing_zeros();
+                let xi = x + i;
+                if y_ok && xi < self.width {
+                    out.events.push(t, xi as u16, y as u16, p);
+                } else {
+                    out.stats.out_of_sensor += 1;
                 }
-                continue;
-            }
-            match ty {
-                CD_OFF | CD_ON => {
-                    let y = info & 0x7FF;
-                    let x = (info >> 11) & 0x7FF;
-                    let t = self.time.base + ((info >> 22) & 0x3F) as i64;
-                    let y_ok = y < self.height;
-                    let mut m = mask;
-                    while m != 0 {
-                        let i = m.trailing_zeros();
-                        let xi = x + i;
-                        if y_ok && xi < self.width {
-                            cols.push(t, xi as u16, y as u16, ty as u8);
-                        } else {
-                            stats.out_of_sensor += 1;
-                        }
-                        m &= m - 1;
-                    }
-                }
-                TIME_HIGH => self.time.set(info & 0x0FFF_FFFF, stats),
-                EXT_TRIGGER => triggers.push(Trigger {
-                    t: self.time.base + ((info >> 22) & 0x3F) as i64,
-                    id: ((info >> 8) & 0x1F) as u8,
-                    value: (info & 1) as u8,
-                }),
-                ty => {
-                    stats.unknown_words += 1;
-                    // OTHERS (0xE) and CONTINUED (0xF) are defined and written by cameras.
-                    stats.invalid_words += (ty != 0xE && ty != 0xF) as u64;
-                }
+                m &= m - 1;
             }
         }
-        used
     }
 }
+
+super::stream::word_at_a_time!(Evt21Decoder, 8, "an 8-byte word", 32);
 
 /// Writes EVT 2.1 (`legacy` selects the IMX636 layout and says so in the header with
 /// `endianness=legacy`). Events sharing time, row and polarity with increasing x within 32
 /// pixels share one word. Time rules and triggers as [`Evt2Writer`](super::evt2::Evt2Writer).
 pub struct Evt21Writer<W: Write> {
-    w: W,
-    path: PathBuf,
-    geometry: Geometry,
-    legacy: bool,
-    buf: Vec<u8>,
-    time: TimeEncoder,
-    highs: Vec<u64>,
-    pending: Vec<Trigger>,
+    words: Evt2Words<W>,
 }
 
 impl<W: Write> Evt21Writer<W> {
@@ -161,61 +116,16 @@ impl<W: Write> Evt21Writer<W> {
     }
 
     pub fn with_path(w: W, geometry: Geometry, legacy: bool, path: &Path) -> Result<Self> {
-        check_geometry(geometry, path, "EVT2.1")?;
-        let endian = if legacy { "endianness=legacy;" } else { "" };
-        let header = format!(
-            "% evt 2.1\n% format EVT21;{endian}height={h};width={w}\n% geometry {w}x{h}\n% end\n",
-            w = geometry.width,
-            h = geometry.height
-        );
-        Ok(Evt21Writer {
-            w,
-            path: path.to_path_buf(),
-            geometry,
-            legacy,
-            buf: header.into_bytes(),
-            time: TimeEncoder::new(HIGH_BITS, 6, "EVT2.1"),
-            highs: Vec::new(),
-            pending: Vec::new(),
-        })
-    }
-
-    fn word(&mut self, info: u32, mask: u32) {
-        self.buf.extend_from_slice(&join(info, mask, self.legacy).to_le_bytes());
-    }
-
-    fn time_words(&mut self, t: i64) -> Result<u32> {
-        let mut highs = std::mem::take(&mut self.highs);
-        highs.clear();
-        let low = self.time.set(t, &mut highs, &self.path)?;
-        for &h in &highs {
-            self.word((TIME_HIGH << 28) | h as u32, 0);
-        }
-        self.highs = highs;
-        Ok(low as u32)
-    }
-
-    fn flush_triggers_until(&mut self, t: i64) -> Result<()> {
-        let n = self.pending.partition_point(|tr| tr.t <= t);
-        let due: Vec<Trigger> = self.pending.drain(..n).collect();
-        for tr in due {
-            let low = self.time_words(tr.t)?;
-            let info = (EXT_TRIGGER << 28) | (low << 22) | (((tr.id & 0x1F) as u32) << 8) | (tr.value & 1) as u32;
-            self.word(info, 0);
-        }
-        Ok(())
+        Ok(Evt21Writer { words: Evt2Words::new(w, geometry, path, Some(legacy))? })
     }
 
     pub fn write(&mut self, b: &EventBatch) -> Result<()> {
+        let s = &mut self.words;
         let n = b.len();
         let mut i = 0;
         while i < n {
             let (t, x, y, p) = (b.t[i], b.x[i] as u32, b.y[i], b.p[i] & 1);
-            super::evt2::check_pixel(self.geometry, b.x[i], y, &self.path)?;
-            if !self.pending.is_empty() {
-                self.flush_triggers_until(t)?;
-            }
-            let low = self.time_words(t)?;
+            let low = s.event_time(t, b.x[i], y)?;
             let mut mask = 1u32;
             let mut j = i + 1;
             while j < n
@@ -225,25 +135,20 @@ impl<W: Write> Evt21Writer<W> {
                 && b.x[j] > b.x[j - 1]
                 && (b.x[j] as u32) < x + 32
             {
-                super::evt2::check_pixel(self.geometry, b.x[j], y, &self.path)?;
+                check_pixel(s.geometry, b.x[j], y, &s.path)?;
                 mask |= 1 << (b.x[j] as u32 - x);
                 j += 1;
             }
-            self.word(((p as u32) << 28) | (low << 22) | (x << 11) | y as u32, mask);
+            s.word(((p as u32) << 28) | (low << 22) | (x << 11) | y as u32, mask);
             i = j;
-            if self.buf.len() >= 1 << 16 {
-                flush(&mut self.w, &mut self.buf, &self.path)?;
-            }
+            s.flush_full()?;
         }
         Ok(())
     }
 
-    pub fn finish_into(mut self) -> Result<W> {
-        self.flush_triggers_until(i64::MAX)?;
-        flush(&mut self.w, &mut self.buf, &self.path)?;
-        self.w.flush().map_err(|e| Error::write(&self.path, e))?;
-        Ok(self.w)
+    pub fn finish_into(self) -> Result<W> {
+        self.words.finish_into()
     }
 }
 
-super::raw_event_sink!(Evt21Writer);
+super::raw_event_sink!(Evt21Writer, words.pending);
