@@ -9,6 +9,7 @@
 pub mod bench;
 pub mod cancel;
 pub mod cli;
+pub mod csvio;
 pub mod detect;
 pub mod error;
 pub mod eval;

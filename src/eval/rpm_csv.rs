@@ -1,7 +1,9 @@
 //! Reading RPM series from CSV: the output of `rotorcast rpm` (`k,time_s,track_id,rpm,samples`,
 //! rpm empty when there is no estimate), so `eval` can score `kalman-rpm` from RPM computed
-//! earlier or elsewhere. Columns are found by header name; extra columns are ignored.
+//! earlier or elsewhere. Columns are found by header name; extra columns are ignored. Blank lines
+//! are skipped; fields are split at every comma (no quoting) and trimmed.
 
+use crate::csvio;
 use crate::error::{Error, Result};
 use crate::fred::annotations::frame_index;
 use crate::track::methods::{RotorRpmSeries, RpmSeries};
@@ -24,9 +26,9 @@ pub fn read_with_rotors(path: &Path) -> Result<(RpmSeries, Option<RotorRpmSeries
 
 /// The per-rotor columns of an RPM CSV, `None` when it has none.
 pub fn parse_rotors(text: &str, path: &Path) -> Result<Option<RotorRpmSeries>> {
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let Some((_, header)) = lines.next() else { return Ok(None) };
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let mut rows = csvio::records(text, path);
+    let Some(header) = rows.next().transpose()? else { return Ok(None) };
+    let cols = header.fields();
     let rotor_cols: Vec<usize> = (1..)
         .map_while(|i| cols.iter().position(|c| *c == format!("rotor{i}_rpm")))
         .collect();
@@ -36,9 +38,10 @@ pub fn parse_rotors(text: &str, path: &Path) -> Result<Option<RotorRpmSeries>> {
     let pos = |n: &str| cols.iter().position(|c| *c == n).ok_or_else(|| Error::parse(path, 1, format!("header has no `{n}` column")));
     let (ct, ci) = (pos("time_s")?, pos("track_id")?);
     let mut out = RotorRpmSeries::new();
-    for (i, line) in lines {
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        let bad = |m: String| Error::parse(path, i + 1, m);
+    for row in rows {
+        let row = row?;
+        let f = row.fields();
+        let bad = |m: String| Error::parse(path, row.line, m);
         let t: f64 = f.get(ct).and_then(|s| s.parse().ok()).ok_or_else(|| bad("bad time_s".into()))?;
         let id: u32 = f.get(ci).and_then(|s| s.parse().ok()).ok_or_else(|| bad("bad track_id".into()))?;
         let mut v = Vec::new();
@@ -66,19 +69,20 @@ pub fn read_truth(path: &Path) -> Result<RpmSeries> {
 
 /// Parse a CSV with `time_s`, `track_id` and an RPM column named `rpm_col`.
 pub fn parse_column(text: &str, path: &Path, rpm_col: &str) -> Result<RpmSeries> {
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let (_, header) = lines.next().ok_or_else(|| Error::parse(path, 1, "empty file: expected a header `time_s,track_id,rpm`"))?;
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let mut rows = csvio::records(text, path);
+    let header = rows.next().transpose()?.ok_or_else(|| Error::parse(path, 1, "empty file: expected a header `time_s,track_id,rpm`"))?;
+    let cols = header.fields();
     let col = |name: &str| {
         cols.iter()
             .position(|c| *c == name)
-            .ok_or_else(|| Error::parse(path, 1, format!("header {header:?} has no `{name}` column")))
+            .ok_or_else(|| Error::parse(path, 1, format!("header {:?} has no `{name}` column", header.text)))
     };
     let (ct, ci, cr) = (col("time_s")?, col("track_id")?, col(rpm_col)?);
     let mut out = RpmSeries::new();
-    for (i, line) in lines {
-        let line_no = i + 1;
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+    for row in rows {
+        let row = row?;
+        let line_no = row.line;
+        let f = row.fields();
         let get = |c: usize| f.get(c).copied().ok_or_else(|| Error::parse(path, line_no, format!("expected {} fields, got {}", cols.len(), f.len())));
         let t: f64 = get(ct)?.parse().map_err(|_| Error::parse(path, line_no, format!("time_s {:?} is not a number", f[ct])))?;
         let id: u32 = get(ci)?.parse().map_err(|_| Error::parse(path, line_no, format!("track_id {:?} is not an integer", f[ci])))?;

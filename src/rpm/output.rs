@@ -5,6 +5,8 @@
 //! rotor{i}_samples` for i = 1..=k (empty where a job found fewer rotors).
 
 use super::{RpmEstimate, RpmMethod};
+use crate::csvio;
+use serde::Serialize;
 use std::io::Write;
 
 /// Which columns to write.
@@ -15,47 +17,81 @@ pub struct Columns {
     pub rotors: Option<u32>,
 }
 
-pub fn header(c: &Columns) -> String {
-    let mut h = String::from("k,time_s,track_id,rpm,samples");
+/// The column names.
+pub fn header(c: &Columns) -> Vec<String> {
+    let mut h: Vec<String> = ["k", "time_s", "track_id", "rpm", "samples"].map(String::from).into();
     if c.method == RpmMethod::Refined {
-        h.push_str(",confidence");
+        h.push("confidence".into());
     }
     if let Some(k) = c.rotors {
-        h.push_str(",rotors");
+        h.push("rotors".into());
         for i in 1..=k {
-            h.push_str(&format!(",rotor{i}_x,rotor{i}_y,rotor{i}_rpm,rotor{i}_samples"));
+            h.extend(["x", "y", "rpm", "samples"].map(|f| format!("rotor{i}_{f}")));
         }
     }
     h
 }
 
-fn opt(v: Option<f64>, decimals: usize) -> String {
-    v.map(|v| format!("{v:.decimals$}")).unwrap_or_default()
+/// The cells of one row: `samples` and the first columns always, the others where `Columns`
+/// asks for them.
+#[derive(Serialize)]
+struct Row {
+    k: i64,
+    #[serde(serialize_with = "csvio::fixed::<6, _>")]
+    time_s: f64,
+    track_id: u32,
+    #[serde(serialize_with = "csvio::fixed_opt::<3, _>")]
+    rpm: Option<f64>,
+    samples: u32,
+    /// `Some(confidence)` with the refined method.
+    #[serde(skip_serializing_if = "Option::is_none", serialize_with = "confidence")]
+    confidence: Option<Option<f64>>,
+    /// With per-rotor output: the number of rotors found, then one entry per column group.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rotors: Option<(usize, Vec<RotorCells>)>,
 }
 
-pub fn row(r: &RpmEstimate, c: &Columns) -> String {
-    let mut s = format!("{},{:.6},{},{},{}", r.k, r.time_s, r.track_id, opt(r.rpm, 3), r.samples);
-    if c.method == RpmMethod::Refined {
-        s.push(',');
-        s.push_str(&opt(r.confidence, 4));
-    }
-    if let Some(k) = c.rotors {
-        s.push_str(&format!(",{}", r.rotors.len()));
-        for i in 0..k as usize {
-            match r.rotors.get(i) {
-                Some(q) => s.push_str(&format!(",{:.2},{:.2},{},{}", q.cx, q.cy, opt(q.rpm, 3), q.samples)),
-                None => s.push_str(",,,,"),
-            }
-        }
-    }
-    s
+fn confidence<S: serde::Serializer>(v: &Option<Option<f64>>, s: S) -> Result<S::Ok, S::Error> {
+    csvio::fixed_opt::<4, S>(&v.flatten(), s)
+}
+
+/// `rotor{i}_x,rotor{i}_y,rotor{i}_rpm,rotor{i}_samples`, all empty for a rotor not found.
+#[derive(Serialize, Default)]
+struct RotorCells {
+    #[serde(serialize_with = "csvio::fixed_opt::<2, _>")]
+    x: Option<f64>,
+    #[serde(serialize_with = "csvio::fixed_opt::<2, _>")]
+    y: Option<f64>,
+    /// `Some(None)`: found, without an estimate.
+    #[serde(serialize_with = "rotor_rpm")]
+    rpm: Option<Option<f64>>,
+    samples: Option<u32>,
+}
+
+fn rotor_rpm<S: serde::Serializer>(v: &Option<Option<f64>>, s: S) -> Result<S::Ok, S::Error> {
+    csvio::fixed_opt::<3, S>(&v.flatten(), s)
+}
+
+fn row(r: &RpmEstimate, c: &Columns) -> Row {
+    let rotors = c.rotors.map(|k| {
+        let cells = (0..k as usize)
+            .map(|i| match r.rotors.get(i) {
+                Some(q) => RotorCells { x: Some(q.cx), y: Some(q.cy), rpm: Some(q.rpm), samples: Some(q.samples) },
+                None => RotorCells::default(),
+            })
+            .collect();
+        (r.rotors.len(), cells)
+    });
+    let confidence = (c.method == RpmMethod::Refined).then_some(r.confidence);
+    Row { k: r.k, time_s: r.time_s, track_id: r.track_id, rpm: r.rpm, samples: r.samples, confidence, rotors }
 }
 
 /// Write the header and one line per estimate.
 pub fn write_csv(out: &mut dyn Write, rows: &[RpmEstimate], c: &Columns) -> std::io::Result<()> {
-    writeln!(out, "{}", header(c))?;
+    let mut w = csv::WriterBuilder::new().has_headers(false).from_writer(out);
+    w.write_record(header(c)).map_err(csvio::io_error)?;
     for r in rows {
-        writeln!(out, "{}", row(r, c))?;
+        w.serialize(row(r, c)).map_err(csvio::io_error)?;
     }
-    out.flush()
+    w.flush()
 }
