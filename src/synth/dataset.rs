@@ -16,6 +16,8 @@ use super::limits::{MAX_DRONES, MAX_LAMPS, MAX_MOVERS};
 use super::render::GenStats;
 use super::rng::hash;
 use super::scene::{Scene, SceneConfig};
+use super::truth;
+use crate::csvio;
 use crate::error::{Error, Result};
 use crate::events::DEFAULT_BATCH;
 use crate::fred::annotations::FRAME_PERIOD_US;
@@ -231,17 +233,46 @@ fn fred_float(v: f64) -> String {
     if s.contains('.') { s } else { format!("{s}.0") }
 }
 
-fn write_text(path: &Path, text: &str) -> Result<()> {
+fn write_text(path: &Path, text: &[u8]) -> Result<()> {
     std::fs::write(path, text).map_err(|e| Error::write(path, e))
+}
+
+/// A row of `truth_rpm.csv`: one rotor of a drone at frame `k`.
+#[derive(serde::Serialize)]
+struct RpmRow<'a> {
+    k: i64,
+    time_s: &'a str,
+    track_id: u32,
+    rotor: usize,
+    blades: u32,
+    #[serde(serialize_with = "csvio::fixed::<3, _>")]
+    rpm: f64,
+    #[serde(serialize_with = "csvio::fixed::<3, _>")]
+    mean_rpm: f64,
+}
+
+/// A row of `truth_track.csv`: a drone's centre at frame `k`.
+#[derive(serde::Serialize)]
+struct TrackRow<'a> {
+    k: i64,
+    time_s: &'a str,
+    track_id: u32,
+    #[serde(serialize_with = "csvio::fixed::<4, _>")]
+    cx: f64,
+    #[serde(serialize_with = "csvio::fixed::<4, _>")]
+    cy: f64,
 }
 
 /// `coordinates.txt`, `truth_rpm.csv` and `truth_track.csv` of a scene, and `distractors.csv`
 /// when it has lamps or movers. Returns the number of annotated boxes: a drone out of view
 /// at a frame has no line in any of the files (as in FRED's annotations).
 pub fn write_truth(dir: &Path, scene: &Scene) -> Result<usize> {
+    let (rpm_path, track_path) = (dir.join("truth_rpm.csv"), dir.join("truth_track.csv"));
     let mut coords = String::new();
-    let mut rpm = String::from("k,time_s,track_id,rotor,blades,rpm,mean_rpm\n");
-    let mut track = String::from("k,time_s,track_id,cx,cy\n");
+    let mut rpm = csvio::writer();
+    let mut track = csvio::writer();
+    rpm.write_record(truth::RPM_COLUMNS).map_err(csvio::write_err(&rpm_path))?;
+    track.write_record(truth::TRACK_COLUMNS).map_err(csvio::write_err(&track_path))?;
     let mut boxes = 0;
     for k in 0..scene.frames() {
         let time = fred_time(k);
@@ -258,46 +289,75 @@ pub fn write_truth(dir: &Path, scene: &Scene) -> Result<usize> {
                 fred_float(d.track_id as f64),
                 d.class.name()
             );
-            let mean = d.mean_rpm();
-            for (r, v) in d.rotor_rpm.iter().enumerate() {
-                let _ = writeln!(rpm, "{k},{time},{},{r},{},{v:.3},{mean:.3}", d.track_id, d.blades);
+            let mean_rpm = d.mean_rpm();
+            for (rotor, &v) in d.rotor_rpm.iter().enumerate() {
+                let row = RpmRow { k, time_s: &time, track_id: d.track_id, rotor, blades: d.blades, rpm: v, mean_rpm };
+                rpm.serialize(row).map_err(csvio::write_err(&rpm_path))?;
             }
-            let _ = writeln!(track, "{k},{time},{},{:.4},{:.4}", d.track_id, d.center.0, d.center.1);
+            let row = TrackRow { k, time_s: &time, track_id: d.track_id, cx: d.center.0, cy: d.center.1 };
+            track.serialize(row).map_err(csvio::write_err(&track_path))?;
         }
     }
-    write_text(&dir.join("coordinates.txt"), &coords)?;
-    write_text(&dir.join("truth_rpm.csv"), &rpm)?;
-    write_text(&dir.join("truth_track.csv"), &track)?;
+    write_text(&dir.join("coordinates.txt"), coords.as_bytes())?;
+    write_text(&rpm_path, &csvio::finish(rpm, &rpm_path)?)?;
+    write_text(&track_path, &csvio::finish(track, &track_path)?)?;
     if !scene.lamps.is_empty() || !scene.movers.is_empty() {
-        write_text(&dir.join("distractors.csv"), &distractors_csv(scene))?;
+        let path = dir.join("distractors.csv");
+        write_text(&path, &distractors_csv(scene, &path)?)?;
     }
     Ok(boxes)
+}
+
+/// A row of `distractors.csv`.
+#[derive(serde::Serialize)]
+struct DistractorRow<'a> {
+    kind: &'a str,
+    id: u32,
+    k: Option<i64>,
+    time_s: Option<String>,
+    #[serde(serialize_with = "csvio::display_opt")]
+    frequency_hz: Option<f64>,
+    #[serde(serialize_with = "fred_float_cell")]
+    x1: f64,
+    #[serde(serialize_with = "fred_float_cell")]
+    y1: f64,
+    #[serde(serialize_with = "fred_float_cell")]
+    x2: f64,
+    #[serde(serialize_with = "fred_float_cell")]
+    y2: f64,
+}
+
+fn fred_float_cell<S: serde::Serializer>(v: &f64, s: S) -> std::result::Result<S::Ok, S::Error> {
+    s.serialize_str(&fred_float(*v))
 }
 
 /// `distractors.csv`: one row per lamp (static: `k` and `time_s` empty, `frequency_hz` its
 /// flicker frequency), one row per mover per frame where it is in view (`frequency_hz`
 /// empty). Boxes are whole pixels `[x1, x2) × [y1, y2)`, clipped to the sensor, covering every
 /// pixel the distractor can fire.
-pub fn distractors_csv(scene: &Scene) -> String {
+/// `path` only names the file in errors.
+pub fn distractors_csv(scene: &Scene, path: &Path) -> Result<Vec<u8>> {
     let g = scene.config.geometry;
-    let mut out = String::from("kind,id,k,time_s,frequency_hz,x1,y1,x2,y2\n");
-    let row = |out: &mut String, head: String, b: crate::fred::annotations::BBox| {
-        let _ = writeln!(out, "{head},{},{},{},{}", fred_float(b.x1), fred_float(b.y1), fred_float(b.x2), fred_float(b.y2));
+    let mut w = csvio::writer();
+    w.write_record(truth::DISTRACTOR_COLUMNS).map_err(csvio::write_err(path))?;
+    let mut row = |kind: &str, id: u32, k: Option<i64>, frequency_hz: Option<f64>, b: crate::fred::annotations::BBox| {
+        let time_s = k.map(fred_time);
+        w.serialize(DistractorRow { kind, id, k, time_s, frequency_hz, x1: b.x1, y1: b.y1, x2: b.x2, y2: b.y2 }).map_err(csvio::write_err(path))
     };
     for l in &scene.lamps {
         if let Some(b) = l.bbox(g) {
-            row(&mut out, format!("lamp,{},,,{}", l.id, l.flicker_hz()), b);
+            row("lamp", l.id, None, Some(l.flicker_hz()), b)?;
         }
     }
     for k in 0..scene.frames() {
         let t = (k * FRAME_PERIOD_US) as f64 * 1e-6;
         for m in &scene.movers {
             if let Some(b) = m.bbox(t, g) {
-                row(&mut out, format!("{},{},{k},{},", m.kind(), m.id, fred_time(k)), b);
+                row(m.kind(), m.id, Some(k), None, b)?;
             }
         }
     }
-    out
+    csvio::finish(w, path)
 }
 
 /// Write one sequence folder `<root>/<id>/`; `progress` gets simulated µs as they are done.
@@ -307,7 +367,7 @@ pub fn write_sequence(root: &Path, id: u32, scene: &Scene, progress: &mut dyn Fn
     std::fs::create_dir_all(&ev_dir).map_err(|e| Error::write(&ev_dir, e))?;
     let boxes = write_truth(&dir, scene)?;
     let json = serde_json::to_string_pretty(scene).map_err(|e| Error::Runtime(format!("scene.json: {e}")))?;
-    write_text(&dir.join("scene.json"), &json)?;
+    write_text(&dir.join("scene.json"), json.as_bytes())?;
     let raw = ev_dir.join("events.raw");
     let mut sink = formats::create(&raw, Format::Evt3, scene.config.geometry)?;
     let stats = scene.write_events(&mut *sink, DEFAULT_BATCH, progress)?;

@@ -1,10 +1,18 @@
 //! Reading the ground truth a synthetic sequence was written with (`truth_rpm.csv`,
 //! `truth_track.csv`, `distractors.csv`), for tools that compare estimates against it without the scene in memory.
 
+use crate::csvio;
 use crate::error::{Error, Result};
 use crate::fred::annotations::BBox;
 use std::collections::BTreeMap;
 use std::path::Path;
+
+/// The columns of `truth_rpm.csv`.
+pub const RPM_COLUMNS: [&str; 7] = ["k", "time_s", "track_id", "rotor", "blades", "rpm", "mean_rpm"];
+/// The columns of `truth_track.csv`.
+pub const TRACK_COLUMNS: [&str; 5] = ["k", "time_s", "track_id", "cx", "cy"];
+/// The columns of `distractors.csv`.
+pub const DISTRACTOR_COLUMNS: [&str; 9] = ["kind", "id", "k", "time_s", "frequency_hz", "x1", "y1", "x2", "y2"];
 
 /// The drone's RPM truth at one frame: mean over its rotors, and each rotor's.
 #[derive(Clone, Debug, PartialEq)]
@@ -15,26 +23,26 @@ pub struct FrameRpm {
     pub rotor_rpm: Vec<f64>,
 }
 
-/// Call `row(fields, bad)` for each data line of a CSV whose first line must be `header` and
-/// whose lines have as many fields; `bad(msg)` makes an error naming the file and line.
+/// Call `row(fields, bad)` for each data line of a CSV whose first line must be the `columns`
+/// and whose lines have as many fields (blank lines skipped, fields trimmed); `bad(msg)` makes an
+/// error naming the file and line.
 fn for_each_row(
     path: &Path,
-    header: &str,
+    columns: &[&str],
     mut row: impl FnMut(&[&str], &dyn Fn(&str) -> Error) -> Result<()>,
 ) -> Result<()> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::read(path, e))?;
-    let mut lines = text.lines().enumerate();
-    match lines.next() {
-        Some((_, h)) if h.trim() == header => {}
+    let header = columns.join(",");
+    let mut rows = csvio::records(&text, path);
+    match rows.next().transpose()? {
+        Some(h) if h.line == 1 && h.text.trim() == header => {}
         _ => return Err(Error::parse(path, 1, format!("expected header {header}"))),
     }
-    let fields = header.split(',').count();
-    for (i, line) in lines {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let bad = |m: &str| Error::parse(path, i + 1, format!("{m}: {line:?}"));
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+    let fields = columns.len();
+    for r in rows {
+        let r = r?;
+        let bad = |m: &str| Error::parse(path, r.line, format!("{m}: {:?}", r.text));
+        let f = r.fields();
         if f.len() != fields {
             return Err(bad(&format!("expected {fields} fields")));
         }
@@ -46,7 +54,7 @@ fn for_each_row(
 /// `truth_rpm.csv` keyed by (track id, frame k). Errors name the file and line.
 pub fn read_rpm(path: &Path) -> Result<BTreeMap<(u32, i64), FrameRpm>> {
     let mut out: BTreeMap<(u32, i64), FrameRpm> = BTreeMap::new();
-    for_each_row(path, "k,time_s,track_id,rotor,blades,rpm,mean_rpm", |f, bad| {
+    for_each_row(path, &RPM_COLUMNS, |f, bad| {
         let k: i64 = f[0].parse().map_err(|_| bad("bad frame index"))?;
         let time_s: f64 = f[1].parse().map_err(|_| bad("bad time"))?;
         let track: u32 = f[2].parse().map_err(|_| bad("bad track id"))?;
@@ -67,7 +75,7 @@ pub fn read_rpm(path: &Path) -> Result<BTreeMap<(u32, i64), FrameRpm>> {
 /// `truth_track.csv` keyed by (track id, frame k): the true centre (x, y) in pixels.
 pub fn read_track(path: &Path) -> Result<BTreeMap<(u32, i64), (f64, f64)>> {
     let mut out = BTreeMap::new();
-    for_each_row(path, "k,time_s,track_id,cx,cy", |f, bad| {
+    for_each_row(path, &TRACK_COLUMNS, |f, bad| {
         let k: i64 = f[0].parse().map_err(|_| bad("bad frame index"))?;
         let track: u32 = f[2].parse().map_err(|_| bad("bad track id"))?;
         let cx: f64 = f[3].parse().map_err(|_| bad("bad cx"))?;
@@ -93,7 +101,7 @@ pub struct DistractorBox {
 /// `distractors.csv`, in file order. Errors name the file and line.
 pub fn read_distractors(path: &Path) -> Result<Vec<DistractorBox>> {
     let mut out = Vec::new();
-    for_each_row(path, "kind,id,k,time_s,frequency_hz,x1,y1,x2,y2", |f, bad| {
+    for_each_row(path, &DISTRACTOR_COLUMNS, |f, bad| {
         fn opt<T: std::str::FromStr>(v: &str, bad: &dyn Fn(&str) -> Error, what: &str) -> Result<Option<T>> {
             if v.is_empty() {
                 return Ok(None);
