@@ -5,6 +5,7 @@
 use super::GlobalOpts;
 use crate::detect::score::{self, Score, THRESHOLDS};
 use crate::detect::{self, DetectConfig, DetectStats};
+use crate::csvio;
 use crate::error::{Error, Result};
 use crate::fred::annotations::{self, ParseOptions, FRAME_PERIOD_US};
 use crate::fred::sequence::{read_ts_shift, AnnotationFile};
@@ -473,7 +474,7 @@ pub fn run_score(args: DetectScoreArgs, g: &GlobalOpts) -> Result<()> {
         set.add(p, (text + "\n").as_bytes())?;
     }
     if let Some(p) = &args.csv {
-        set.add(p, score_csv(&report).as_bytes())?;
+        set.add(p, &score_csv(&report, p)?)?;
     }
     set.add(Path::new("-"), score_table(&report).as_bytes())?;
     set.commit()?;
@@ -514,17 +515,58 @@ fn score_table(r: &ScoreReport) -> String {
     s
 }
 
-fn score_csv(r: &ScoreReport) -> String {
-    let mut s = String::from("sequence,iou,frames,gt_boxes,detected_boxes,tp,fp,fn,precision,recall,f1,mean_iou,id_switches,max_id_switches_per_track\n");
-    let o = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+/// A row of `detect-score --csv`: one sequence (or the pooled scores) at one IoU threshold.
+#[derive(serde::Serialize)]
+struct ScoreRow<'a> {
+    sequence: &'a str,
+    #[serde(serialize_with = "csvio::display")]
+    iou: f64,
+    frames: u64,
+    gt_boxes: u64,
+    detected_boxes: u64,
+    tp: u64,
+    fp: u64,
+    #[serde(rename = "fn")]
+    fn_: u64,
+    #[serde(serialize_with = "csvio::display_opt")]
+    precision: Option<f64>,
+    #[serde(serialize_with = "csvio::display_opt")]
+    recall: Option<f64>,
+    #[serde(serialize_with = "csvio::display_opt")]
+    f1: Option<f64>,
+    #[serde(serialize_with = "csvio::display_opt")]
+    mean_iou: Option<f64>,
+    id_switches: u64,
+    max_id_switches_per_track: u64,
+}
+
+const SCORE_COLUMNS: [&str; 14] = ["sequence", "iou", "frames", "gt_boxes", "detected_boxes", "tp", "fp", "fn", "precision", "recall", "f1", "mean_iou", "id_switches", "max_id_switches_per_track"];
+
+/// `path` only names the file in errors.
+fn score_csv(r: &ScoreReport, path: &Path) -> Result<Vec<u8>> {
+    let mut w = csvio::writer();
+    w.write_record(SCORE_COLUMNS).map_err(csvio::write_err(path))?;
     let rows = r.sequences.iter().map(|q| (q.id.as_str(), &q.score)).chain(std::iter::once(("pooled", &r.pooled)));
     for (id, sc) in rows {
         for t in &sc.thresholds {
-            s += &format!(
-                "{id},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-                t.iou, sc.frames, sc.gt_boxes, sc.detected_boxes, t.tp, t.fp, t.fn_, o(t.precision), o(t.recall), o(t.f1), o(t.mean_iou), t.id_switches, t.max_id_switches_per_track
-            );
+            let row = ScoreRow {
+                sequence: id,
+                iou: t.iou,
+                frames: sc.frames,
+                gt_boxes: sc.gt_boxes,
+                detected_boxes: sc.detected_boxes,
+                tp: t.tp,
+                fp: t.fp,
+                fn_: t.fn_,
+                precision: t.precision,
+                recall: t.recall,
+                f1: t.f1,
+                mean_iou: t.mean_iou,
+                id_switches: t.id_switches,
+                max_id_switches_per_track: t.max_id_switches_per_track,
+            };
+            w.serialize(row).map_err(csvio::write_err(path))?;
         }
     }
-    s
+    csvio::finish(w, path)
 }

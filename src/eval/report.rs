@@ -2,6 +2,7 @@
 //! per-sequence and per-window CSV, and the figures ([`super::plots`]). Files are written atomically
 //! ([`crate::eval::output`]).
 
+use crate::csvio;
 use crate::error::{Error, Result};
 use crate::eval::summary::HorizonSummary;
 use crate::eval::{Evaluation, Outcome};
@@ -220,10 +221,6 @@ pub fn write_json(ev: &Evaluation, path: &Path) -> Result<()> {
     set.commit()
 }
 
-fn csv_err(path: &Path) -> impl Fn(csv::Error) -> Error + '_ {
-    move |e| Error::write(path, std::io::Error::other(e.to_string()))
-}
-
 fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |v| format!("{v:.6}"))
 }
@@ -234,7 +231,7 @@ fn opt(v: Option<f64>) -> String {
 /// needed RPM (empty otherwise).
 pub fn sequence_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(["sequence", "method", "horizon_s", "windows", "ade", "fde", "available", "error", "rpm_frames", "annotated_frames"]).map_err(csv_err(path))?;
+    w.write_record(["sequence", "method", "horizon_s", "windows", "ade", "fde", "available", "error", "rpm_frames", "annotated_frames"]).map_err(csvio::write_err(path))?;
     for r in &ev.sequences {
         let cov = ev.coverage.get(&r.id);
         let coverage = [cov.map_or(String::new(), |c| c.with_rpm.to_string()), cov.map_or(String::new(), |c| c.frames.to_string())];
@@ -248,7 +245,7 @@ pub fn sequence_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
                     }
                     Outcome::Unavailable(_) => [r.id.clone(), m.name().into(), horizon_label(h), "0".into(), String::new(), String::new(), "false".into(), String::new(), coverage[0].clone(), coverage[1].clone()],
                 };
-                w.write_record(&rec).map_err(csv_err(path))?;
+                w.write_record(&rec).map_err(csvio::write_err(path))?;
             }
         }
     }
@@ -256,7 +253,7 @@ pub fn sequence_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
         for m in &ev.methods {
             for &h in &HORIZONS {
                 let rec = [f.id.clone(), m.method.name().into(), horizon_label(h), "0".into(), String::new(), String::new(), "false".into(), f.error.clone(), String::new(), String::new()];
-                w.write_record(&rec).map_err(csv_err(path))?;
+                w.write_record(&rec).map_err(csvio::write_err(path))?;
             }
         }
     }
@@ -266,7 +263,7 @@ pub fn sequence_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
 /// `sequence,track,k,time_s,method,horizon_s,ade,fde`: one row per window, method and horizon.
 pub fn window_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(["sequence", "track", "k", "time_s", "method", "horizon_s", "ade", "fde"]).map_err(csv_err(path))?;
+    w.write_record(["sequence", "track", "k", "time_s", "method", "horizon_s", "ade", "fde"]).map_err(csvio::write_err(path))?;
     for r in &ev.sequences {
         for (m, o) in &r.methods {
             let Outcome::Scored(hs) = o else { continue };
@@ -284,7 +281,7 @@ pub fn window_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
                         &format!("{:.6}", win.ade),
                         &format!("{:.6}", win.fde),
                     ])
-                    .map_err(csv_err(path))?;
+                    .map_err(csvio::write_err(path))?;
                 }
             }
         }
