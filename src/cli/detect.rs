@@ -17,16 +17,11 @@ use std::time::Instant;
 /// The file name `detect --sequence` writes by default and `detect-score` reads.
 pub const DEFAULT_DETECTIONS: &str = "detections.txt";
 
+/// `--fred ROOT [--split S] [--half H]`, shared by `detect` and `detect-score` (each gives
+/// `--fred` its own help).
 #[derive(Args, Debug)]
-pub struct DetectArgs {
-    /// A FRED sequence folder (its `Event/events.hdf5` or `Event/events.raw`; annotations are
-    /// not read).
-    #[arg(long, conflicts_with_all = ["events", "fred"])]
-    pub sequence: Option<PathBuf>,
-    /// An event file (EVT 3.0 / 2.0 / 2.1 .raw, .dat, Prophesee .hdf5).
-    #[arg(long, conflicts_with = "fred")]
-    pub events: Option<PathBuf>,
-    /// A FRED root: detect on every sequence of --split, keeping going past failures.
+pub struct SplitArgs {
+    /// A FRED root: every sequence of --split, keeping going past failures.
     #[arg(long)]
     pub fred: Option<PathBuf>,
     /// With --fred: canonical | challenging (their --half), all, or a file of ids.
@@ -35,6 +30,27 @@ pub struct DetectArgs {
     /// Which half of a named split.
     #[arg(long, value_enum, default_value_t = super::eval::HalfArg::Test)]
     pub half: super::eval::HalfArg,
+}
+
+impl SplitArgs {
+    /// The ids of the split under `root`.
+    fn resolve(&self, root: &Path, which: AnnotationFile) -> Result<Vec<String>> {
+        crate::eval::dataset::resolve_split(root, &self.split, Half::from(self.half), which)
+    }
+}
+
+#[derive(Args, Debug)]
+#[command(mut_arg("fred", |a| a.help("A FRED root: detect on every sequence of --split, keeping going past failures")))]
+pub struct DetectArgs {
+    /// A FRED sequence folder (its `Event/events.hdf5` or `Event/events.raw`; annotations are
+    /// not read).
+    #[arg(long, conflicts_with_all = ["events", "fred"])]
+    pub sequence: Option<PathBuf>,
+    /// An event file (EVT 3.0 / 2.0 / 2.1 .raw, .dat, Prophesee .hdf5).
+    #[arg(long, conflicts_with = "fred")]
+    pub events: Option<PathBuf>,
+    #[command(flatten)]
+    pub split: SplitArgs,
     /// Output: a file (`-` for stdout; default `<sequence>/detections.txt` with --sequence,
     /// stdout with --events), or with --fred a folder that gets `<id>/detections.txt` (default:
     /// each sequence's own folder).
@@ -233,7 +249,7 @@ pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
         Some(p) => DetectConfig::read(p)?,
         None => DetectConfig::default(),
     };
-    if let Some(root) = &args.fred {
+    if let Some(root) = &args.split.fred {
         return run_split(&args, root, &cfg, g);
     }
     if let Some(d) = &args.plots {
@@ -279,7 +295,7 @@ pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
 /// listed and skipped (exit 3), finished sequences kept with `--resume`.
 fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts) -> Result<()> {
     let shard = args.shard.as_deref().map(crate::eval::shard::parse).transpose()?;
-    let ids = crate::eval::dataset::resolve_split(root, &args.split, Half::from(args.half), AnnotationFile::Coordinates)?;
+    let ids = args.split.resolve(root, AnnotationFile::Coordinates)?;
     if let Some(d) = &args.out {
         crate::eval::output::check_dir(d, "--out")?;
     }
@@ -357,18 +373,13 @@ fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts)
 }
 
 #[derive(Args, Debug)]
+#[command(mut_arg("fred", |a| a.help("A FRED root: score every sequence of --split")))]
 pub struct DetectScoreArgs {
     /// A sequence folder holding the annotations and the detections.
     #[arg(long, conflicts_with = "fred", required_unless_present = "fred")]
     pub sequence: Option<PathBuf>,
-    /// A FRED root: score every sequence of --split.
-    #[arg(long)]
-    pub fred: Option<PathBuf>,
-    /// With --fred: canonical | challenging (their --half), all, or a file of ids.
-    #[arg(long, default_value = "all", requires = "fred")]
-    pub split: String,
-    #[arg(long, value_enum, default_value_t = super::eval::HalfArg::Test)]
-    pub half: super::eval::HalfArg,
+    #[command(flatten)]
+    pub split: SplitArgs,
     /// The detections' file name inside each sequence folder, or with --sequence a path.
     #[arg(long, default_value = DEFAULT_DETECTIONS)]
     pub detections: PathBuf,
@@ -424,13 +435,15 @@ pub fn run_score(args: DetectScoreArgs, g: &GlobalOpts) -> Result<()> {
     }
     // The first frame at or after `from_s`.
     let from_k = -((-(args.from_s * 1e6).round() as i64).div_euclid(FRAME_PERIOD_US));
-    let jobs: Vec<(String, PathBuf, PathBuf)> = match (&args.sequence, &args.fred) {
+    let jobs: Vec<(String, PathBuf, PathBuf)> = match (&args.sequence, &args.split.fred) {
         (Some(dir), _) => {
             let id = dir.file_name().map_or("sequence".into(), |s| s.to_string_lossy().into_owned());
             let det = if args.detections.components().count() > 1 { args.detections.clone() } else { dir.join(&args.detections) };
             vec![(id, dir.join(which.file_name()), det)]
         }
-        (None, Some(root)) => crate::eval::dataset::resolve_split(root, &args.split, Half::from(args.half), which)?
+        (None, Some(root)) => args
+            .split
+            .resolve(root, which)?
             .into_iter()
             .map(|id| {
                 let det_dir = args.detections_root.as_ref().map_or_else(|| root.join(&id), |d| d.join(&id));
