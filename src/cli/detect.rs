@@ -153,13 +153,17 @@ impl DetectRun {
             _ => 0.0,
         };
         let secs = self.seconds.max(1e-9);
+        // No frame: no time per frame (`-`), not the whole run's time.
+        let per_frame = match s.frames {
+            0 => "-".to_string(),
+            n => format!("{:.2}", 1e3 * self.seconds / n as f64),
+        };
         format!(
-            "detect: {label}: {} events over {span_s:.2} s in {:.2} s: {:.1} M events/s, {:.1}× real time, {:.2} ms per frame ({} frames); {} boxes, {} tracks; rejected {} hot pixels, {} flicker discs",
+            "detect: {label}: {} events over {span_s:.2} s in {:.2} s: {:.1} M events/s, {:.1}× real time, {per_frame} ms per frame ({} frames); {} boxes, {} tracks; rejected {} hot pixels, {} flicker discs",
             s.events,
             self.seconds,
             s.events as f64 / secs / 1e6,
             span_s / secs,
-            1e3 * self.seconds / s.frames.max(1) as f64,
             s.frames,
             self.boxes.len(),
             s.tracks,

@@ -159,6 +159,19 @@ fn a_flickering_lamp_is_rejected_and_the_same_patch_turning_like_a_rotor_is_foun
 }
 
 #[test]
+fn a_recording_without_frames_prints_no_time_per_frame() {
+    let tmp = tempfile::tempdir().unwrap();
+    let empty = tmp.path().join("empty.raw");
+    formats::create(&empty, Format::Evt3, Geometry::GEN41).unwrap().finish().unwrap();
+    let out = run(&["detect", "--out", "-", "--events"], &[&empty]);
+    ok(&out);
+    assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
+    let err = String::from_utf8_lossy(&out.stderr);
+    // Not the whole run's time as the time of one frame.
+    assert!(err.contains(" - ms per frame (0 frames)"), "{err}");
+}
+
+#[test]
 fn bad_input_is_refused_with_exit_2_naming_the_file() {
     let tmp = tempfile::tempdir().unwrap();
     let missing = tmp.path().join("nope");
