@@ -10,8 +10,15 @@ use super::BuildStats;
 use crate::events::EventBatch;
 use crate::rpm::config::{RpmConfig, StageParams};
 
-/// A job on its way into a batch: the job, its box size (width, height) and its candidates.
-pub(super) type Retiring = (LiveJob, (u32, u32), usize);
+/// A job on its way into a batch.
+pub(super) struct Retiring {
+    job: LiveJob,
+    /// Its box size, pixels.
+    width: u32,
+    height: u32,
+    /// The events it tests: the slots it owns in the batch.
+    candidates: usize,
+}
 
 /// Streams events once and hands out batches of finished jobs, in plan order.
 ///
@@ -289,7 +296,7 @@ impl JobBuilder {
                 self.sealed.extend(full);
                 (events_end, map_end) = (cand as u64, dims.0 as u64 * dims.1 as u64);
             }
-            group.push((job, dims, cand));
+            group.push(Retiring { job, width: dims.0, height: dims.1, candidates: cand });
         }
         self.append_group(group);
     }
@@ -312,7 +319,7 @@ impl JobBuilder {
             b
         });
         let base = self.building_used;
-        let total: usize = group.iter().map(|g| g.2).sum();
+        let total: usize = group.iter().map(|g| g.candidates).sum();
         // Capacity is reserved exactly: one batch's worth up front, more only for a group that
         // runs past it, so a batch holds at most `batch_events + J` slots (no doubling).
         let need = base + total;
@@ -326,7 +333,7 @@ impl JobBuilder {
         let mut slices: Vec<&mut [JobEvent]> = Vec::with_capacity(group.len());
         let mut rest = &mut batch.events[base..need];
         for g in &group {
-            let (mine, tail) = rest.split_at_mut(g.2);
+            let (mine, tail) = rest.split_at_mut(g.candidates);
             slices.push(mine);
             rest = tail;
         }
@@ -337,8 +344,8 @@ impl JobBuilder {
         let threads = rayon::current_num_threads();
         let parallel = total >= PAR_TAKE_WORK && threads > 1;
         let per_job = if parallel { (2 * threads).div_ceil(group.len()) } else { 1 };
-        let take = |((job, (w, h), cand), dst): (&Retiring, &mut [JobEvent])| {
-            take_events(job, *w, *h, &tracks[job.track], dst, per_job.min(cand / TAKE_PIECE).max(1))
+        let take = |(r, dst): (&Retiring, &mut [JobEvent])| {
+            take_events(&r.job, r.width, r.height, &tracks[r.job.track], dst, per_job.min(r.candidates / TAKE_PIECE).max(1))
         };
         let counts: Vec<usize> = if parallel {
             use rayon::prelude::*;
@@ -349,7 +356,7 @@ impl JobBuilder {
         // Each job keeps the slots it was given: the candidates its box and span tests rejected
         // leave a gap after its events, so nothing is moved.
         let mut at = base;
-        for ((job, (width, height), cand), count) in group.into_iter().zip(counts) {
+        for (Retiring { job, width, height, candidates: cand }, count) in group.into_iter().zip(counts) {
             batch.jobs.push(JobDesc {
                 x0: job.spec.x0,
                 y0: job.spec.y0,
