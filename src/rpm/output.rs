@@ -32,8 +32,8 @@ pub fn header(c: &Columns) -> Vec<String> {
     h
 }
 
-/// The cells of one row: `samples` and the first columns always, the others where `Columns`
-/// asks for them.
+/// The cells of one row: the first five always, `confidence` and the per-rotor cells where
+/// `Columns` asks for them.
 #[derive(Serialize)]
 struct Row {
     k: i64,
