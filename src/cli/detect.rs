@@ -5,6 +5,7 @@
 use super::GlobalOpts;
 use crate::detect::score::{self, Score, THRESHOLDS};
 use crate::detect::{self, DetectConfig, DetectStats};
+use crate::csvio;
 use crate::error::{Error, Result};
 use crate::fred::annotations::{self, ParseOptions, FRAME_PERIOD_US};
 use crate::fred::sequence::{read_ts_shift, AnnotationFile};
@@ -16,16 +17,11 @@ use std::time::Instant;
 /// The file name `detect --sequence` writes by default and `detect-score` reads.
 pub const DEFAULT_DETECTIONS: &str = "detections.txt";
 
+/// `--fred ROOT [--split S] [--half H]`, shared by `detect` and `detect-score` (each gives
+/// `--fred` its own help).
 #[derive(Args, Debug)]
-pub struct DetectArgs {
-    /// A FRED sequence folder (its `Event/events.hdf5` or `Event/events.raw`; annotations are
-    /// not read).
-    #[arg(long, conflicts_with_all = ["events", "fred"])]
-    pub sequence: Option<PathBuf>,
-    /// An event file (EVT 3.0 / 2.0 / 2.1 .raw, .dat, Prophesee .hdf5).
-    #[arg(long, conflicts_with = "fred")]
-    pub events: Option<PathBuf>,
-    /// A FRED root: detect on every sequence of --split, keeping going past failures.
+pub struct SplitArgs {
+    /// A FRED root: every sequence of --split, keeping going past failures.
     #[arg(long)]
     pub fred: Option<PathBuf>,
     /// With --fred: canonical | challenging (their --half), all, or a file of ids.
@@ -34,6 +30,27 @@ pub struct DetectArgs {
     /// Which half of a named split.
     #[arg(long, value_enum, default_value_t = super::eval::HalfArg::Test)]
     pub half: super::eval::HalfArg,
+}
+
+impl SplitArgs {
+    /// The ids of the split under `root`.
+    fn resolve(&self, root: &Path, which: AnnotationFile) -> Result<Vec<String>> {
+        crate::eval::dataset::resolve_split(root, &self.split, Half::from(self.half), which)
+    }
+}
+
+#[derive(Args, Debug)]
+#[command(mut_arg("fred", |a| a.help("A FRED root: detect on every sequence of --split, keeping going past failures")))]
+pub struct DetectArgs {
+    /// A FRED sequence folder (its `Event/events.hdf5` or `Event/events.raw`; annotations are
+    /// not read).
+    #[arg(long, conflicts_with_all = ["events", "fred"])]
+    pub sequence: Option<PathBuf>,
+    /// An event file (EVT 3.0 / 2.0 / 2.1 .raw, .dat, Prophesee .hdf5).
+    #[arg(long, conflicts_with = "fred")]
+    pub events: Option<PathBuf>,
+    #[command(flatten)]
+    pub split: SplitArgs,
     /// Output: a file (`-` for stdout; default `<sequence>/detections.txt` with --sequence,
     /// stdout with --events), or with --fred a folder that gets `<id>/detections.txt` (default:
     /// each sequence's own folder).
@@ -136,13 +153,17 @@ impl DetectRun {
             _ => 0.0,
         };
         let secs = self.seconds.max(1e-9);
+        // No frame: no time per frame (`-`), not the whole run's time.
+        let per_frame = match s.frames {
+            0 => "-".to_string(),
+            n => format!("{:.2}", 1e3 * self.seconds / n as f64),
+        };
         format!(
-            "detect: {label}: {} events over {span_s:.2} s in {:.2} s: {:.1} M events/s, {:.1}× real time, {:.2} ms per frame ({} frames); {} boxes, {} tracks; rejected {} hot pixels, {} flicker discs",
+            "detect: {label}: {} events over {span_s:.2} s in {:.2} s: {:.1} M events/s, {:.1}× real time, {per_frame} ms per frame ({} frames); {} boxes, {} tracks; rejected {} hot pixels, {} flicker discs",
             s.events,
             self.seconds,
             s.events as f64 / secs / 1e6,
             span_s / secs,
-            1e3 * self.seconds / s.frames.max(1) as f64,
             s.frames,
             self.boxes.len(),
             s.tracks,
@@ -232,7 +253,7 @@ pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
         Some(p) => DetectConfig::read(p)?,
         None => DetectConfig::default(),
     };
-    if let Some(root) = &args.fred {
+    if let Some(root) = &args.split.fred {
         return run_split(&args, root, &cfg, g);
     }
     if let Some(d) = &args.plots {
@@ -278,7 +299,7 @@ pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
 /// listed and skipped (exit 3), finished sequences kept with `--resume`.
 fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts) -> Result<()> {
     let shard = args.shard.as_deref().map(crate::eval::shard::parse).transpose()?;
-    let ids = crate::eval::dataset::resolve_split(root, &args.split, Half::from(args.half), AnnotationFile::Coordinates)?;
+    let ids = args.split.resolve(root, AnnotationFile::Coordinates)?;
     if let Some(d) = &args.out {
         crate::eval::output::check_dir(d, "--out")?;
     }
@@ -356,18 +377,13 @@ fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts)
 }
 
 #[derive(Args, Debug)]
+#[command(mut_arg("fred", |a| a.help("A FRED root: score every sequence of --split")))]
 pub struct DetectScoreArgs {
     /// A sequence folder holding the annotations and the detections.
     #[arg(long, conflicts_with = "fred", required_unless_present = "fred")]
     pub sequence: Option<PathBuf>,
-    /// A FRED root: score every sequence of --split.
-    #[arg(long)]
-    pub fred: Option<PathBuf>,
-    /// With --fred: canonical | challenging (their --half), all, or a file of ids.
-    #[arg(long, default_value = "all", requires = "fred")]
-    pub split: String,
-    #[arg(long, value_enum, default_value_t = super::eval::HalfArg::Test)]
-    pub half: super::eval::HalfArg,
+    #[command(flatten)]
+    pub split: SplitArgs,
     /// The detections' file name inside each sequence folder, or with --sequence a path.
     #[arg(long, default_value = DEFAULT_DETECTIONS)]
     pub detections: PathBuf,
@@ -423,13 +439,15 @@ pub fn run_score(args: DetectScoreArgs, g: &GlobalOpts) -> Result<()> {
     }
     // The first frame at or after `from_s`.
     let from_k = -((-(args.from_s * 1e6).round() as i64).div_euclid(FRAME_PERIOD_US));
-    let jobs: Vec<(String, PathBuf, PathBuf)> = match (&args.sequence, &args.fred) {
+    let jobs: Vec<(String, PathBuf, PathBuf)> = match (&args.sequence, &args.split.fred) {
         (Some(dir), _) => {
             let id = dir.file_name().map_or("sequence".into(), |s| s.to_string_lossy().into_owned());
             let det = if args.detections.components().count() > 1 { args.detections.clone() } else { dir.join(&args.detections) };
             vec![(id, dir.join(which.file_name()), det)]
         }
-        (None, Some(root)) => crate::eval::dataset::resolve_split(root, &args.split, Half::from(args.half), which)?
+        (None, Some(root)) => args
+            .split
+            .resolve(root, which)?
             .into_iter()
             .map(|id| {
                 let det_dir = args.detections_root.as_ref().map_or_else(|| root.join(&id), |d| d.join(&id));
@@ -473,7 +491,7 @@ pub fn run_score(args: DetectScoreArgs, g: &GlobalOpts) -> Result<()> {
         set.add(p, (text + "\n").as_bytes())?;
     }
     if let Some(p) = &args.csv {
-        set.add(p, score_csv(&report).as_bytes())?;
+        set.add(p, &score_csv(&report, p)?)?;
     }
     set.add(Path::new("-"), score_table(&report).as_bytes())?;
     set.commit()?;
@@ -514,17 +532,58 @@ fn score_table(r: &ScoreReport) -> String {
     s
 }
 
-fn score_csv(r: &ScoreReport) -> String {
-    let mut s = String::from("sequence,iou,frames,gt_boxes,detected_boxes,tp,fp,fn,precision,recall,f1,mean_iou,id_switches,max_id_switches_per_track\n");
-    let o = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+/// A row of `detect-score --csv`: one sequence (or the pooled scores) at one IoU threshold.
+#[derive(serde::Serialize)]
+struct ScoreRow<'a> {
+    sequence: &'a str,
+    #[serde(serialize_with = "csvio::display")]
+    iou: f64,
+    frames: u64,
+    gt_boxes: u64,
+    detected_boxes: u64,
+    tp: u64,
+    fp: u64,
+    #[serde(rename = "fn")]
+    fn_: u64,
+    #[serde(serialize_with = "csvio::display_opt")]
+    precision: Option<f64>,
+    #[serde(serialize_with = "csvio::display_opt")]
+    recall: Option<f64>,
+    #[serde(serialize_with = "csvio::display_opt")]
+    f1: Option<f64>,
+    #[serde(serialize_with = "csvio::display_opt")]
+    mean_iou: Option<f64>,
+    id_switches: u64,
+    max_id_switches_per_track: u64,
+}
+
+const SCORE_COLUMNS: [&str; 14] = ["sequence", "iou", "frames", "gt_boxes", "detected_boxes", "tp", "fp", "fn", "precision", "recall", "f1", "mean_iou", "id_switches", "max_id_switches_per_track"];
+
+/// `path` only names the file in errors.
+fn score_csv(r: &ScoreReport, path: &Path) -> Result<Vec<u8>> {
+    let mut w = csvio::writer();
+    w.write_record(SCORE_COLUMNS).map_err(csvio::write_err(path))?;
     let rows = r.sequences.iter().map(|q| (q.id.as_str(), &q.score)).chain(std::iter::once(("pooled", &r.pooled)));
     for (id, sc) in rows {
         for t in &sc.thresholds {
-            s += &format!(
-                "{id},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-                t.iou, sc.frames, sc.gt_boxes, sc.detected_boxes, t.tp, t.fp, t.fn_, o(t.precision), o(t.recall), o(t.f1), o(t.mean_iou), t.id_switches, t.max_id_switches_per_track
-            );
+            let row = ScoreRow {
+                sequence: id,
+                iou: t.iou,
+                frames: sc.frames,
+                gt_boxes: sc.gt_boxes,
+                detected_boxes: sc.detected_boxes,
+                tp: t.tp,
+                fp: t.fp,
+                fn_: t.fn_,
+                precision: t.precision,
+                recall: t.recall,
+                f1: t.f1,
+                mean_iou: t.mean_iou,
+                id_switches: t.id_switches,
+                max_id_switches_per_track: t.max_id_switches_per_track,
+            };
+            w.serialize(row).map_err(csvio::write_err(path))?;
         }
     }
-    s
+    csvio::finish(w, path)
 }
