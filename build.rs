@@ -21,7 +21,8 @@
 use std::path::Path;
 
 /// The Vulkan loader's system folders of driver manifests (Linux and the BSDs).
-const ICD_DIRS: [&str; 3] = ["/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d", "/usr/share/vulkan/icd.d"];
+const ICD_DIRS: [&str; 3] =
+    ["/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d", "/usr/share/vulkan/icd.d"];
 
 /// The loader's driver variables: the first two replace the search (the older name only
 /// when the newer is unset), the last adds to it.
@@ -32,7 +33,8 @@ fn has_manifest(p: &Path) -> bool {
     if p.is_file() {
         return true;
     }
-    std::fs::read_dir(p).is_ok_and(|d| d.flatten().any(|e| e.path().extension().is_some_and(|x| x == "json")))
+    std::fs::read_dir(p)
+        .is_ok_and(|d| d.flatten().any(|e| e.path().extension().is_some_and(|x| x == "json")))
 }
 
 /// The paths a loader variable names, if it is set.

@@ -57,12 +57,16 @@ fn decode(c: &mut Criterion) {
     drop(events);
     eprintln!("synthetic: 20 M events in {} bytes", bytes.len());
     bench_one(c, "synthetic_20M", &bytes);
-    let evk4 = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures/events/evk4_evt3.raw");
+    let evk4 =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures/events/evk4_evt3.raw");
     match std::fs::read(&evk4) {
         Ok(b) => bench_one(c, "evk4", &b),
         Err(_) => eprintln!("skipping the EVK4 fixture: {} not present", evk4.display()),
     }
-    let street = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/gen41_street_evt3.raw")).unwrap();
+    let street = std::fs::read(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/gen41_street_evt3.raw"),
+    )
+    .unwrap();
     bench_one(c, "gen41_street", &street);
 }
 

@@ -27,7 +27,12 @@ fn main() {
     let mut cpu = FrequencyMap::new(geometry, &cfg);
     let t = Instant::now();
     for r in &blocks {
-        cpu.accumulate(&events.t[r.clone()], &events.x[r.clone()], &events.y[r.clone()], &events.p[r.clone()]);
+        cpu.accumulate(
+            &events.t[r.clone()],
+            &events.x[r.clone()],
+            &events.y[r.clone()],
+            &events.p[r.clone()],
+        );
         cpu.advance();
     }
     let cpu_s = t.elapsed().as_secs_f64();
@@ -39,12 +44,19 @@ fn main() {
     };
     // One warm-up map (the first dispatches allocate the pool's buffers).
     let mut warm = GpuFrequencyMap::new(&g, geometry, &cfg).expect("gpu map");
-    warm.accumulate(&events.t[..1], &events.x[..1], &events.y[..1], &events.p[..1]).expect("warm-up");
+    warm.accumulate(&events.t[..1], &events.x[..1], &events.y[..1], &events.p[..1])
+        .expect("warm-up");
     warm.read().expect("warm-up read");
     let mut gm = GpuFrequencyMap::new(&g, geometry, &cfg).expect("gpu map");
     let t = Instant::now();
     for r in &blocks {
-        gm.accumulate(&events.t[r.clone()], &events.x[r.clone()], &events.y[r.clone()], &events.p[r.clone()]).expect("gpu accumulate");
+        gm.accumulate(
+            &events.t[r.clone()],
+            &events.x[r.clone()],
+            &events.y[r.clone()],
+            &events.p[r.clone()],
+        )
+        .expect("gpu accumulate");
         gm.advance();
     }
     let snap = gm.read().expect("gpu read-back");

@@ -2,8 +2,8 @@
 //! two-drone FRED-like scene. Prints why and measures only the CPU when no adapter exists.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use rotorcast::gpu::{GpuStages, Need};
 use rotorcast::bench::rpm::{BenchInput, BenchOptions};
+use rotorcast::gpu::{GpuStages, Need};
 use rotorcast::rpm::{BatchStages, CpuStages, RpmMethod};
 
 fn stages(c: &mut Criterion) {

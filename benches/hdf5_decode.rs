@@ -40,11 +40,7 @@ fn bench(c: &mut Criterion) {
         .collect();
     let mut g = c.benchmark_group(format!(
         "hdf5_decode/{}",
-        path.parent()
-            .unwrap()
-            .file_name()
-            .unwrap()
-            .to_string_lossy()
+        path.parent().unwrap().file_name().unwrap().to_string_lossy()
     ));
     g.throughput(Throughput::Elements(n));
     g.sample_size(20);
@@ -69,10 +65,7 @@ fn bench(c: &mut Criterion) {
         })
     });
 
-    let one = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap();
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     g.bench_function("container_read_1_thread", |b| {
         b.iter(|| {
             one.install(|| {

@@ -10,7 +10,12 @@ fn generate(c: &mut Criterion) {
     let mut g = c.benchmark_group("synth");
     g.sample_size(10).measurement_time(Duration::from_secs(8));
     for (name, class) in [("mini2", DroneClass::DjiMini2), ("air75", DroneClass::BetafpvAir75)] {
-        let cfg = SceneConfig { duration_s: 1.0, drones: 1, classes: vec![class], ..SceneConfig::default() };
+        let cfg = SceneConfig {
+            duration_s: 1.0,
+            drones: 1,
+            classes: vec![class],
+            ..SceneConfig::default()
+        };
         let scene = Scene::new(cfg, 3);
         let n = scene.events(0, scene.duration_us()).len() as u64;
         g.throughput(Throughput::Elements(n));

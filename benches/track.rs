@@ -26,8 +26,14 @@ fn dataset() -> (Annotations, RpmSeries) {
         for i in 0..TRACK_LEN as i64 {
             let k = i + i / 400; // one missing frame every 400
             let t = k as f64 * DT_S;
-            let (cx, cy) = (640.0 + 300.0 * (0.4 * t + id as f64).sin() + rnd(), 360.0 + 150.0 * (0.7 * t).cos() + rnd());
-            frames.push(Frame { k, bbox: BBox { x1: cx - 20.0, y1: cy - 12.0, x2: cx + 20.0, y2: cy + 12.0 } });
+            let (cx, cy) = (
+                640.0 + 300.0 * (0.4 * t + id as f64).sin() + rnd(),
+                360.0 + 150.0 * (0.7 * t).cos() + rnd(),
+            );
+            frames.push(Frame {
+                k,
+                bbox: BBox { x1: cx - 20.0, y1: cy - 12.0, x2: cx + 20.0, y2: cy + 12.0 },
+            });
             rpm.insert((id, k), 9000.0 + 3000.0 * (0.4 * t).cos() + 50.0 * rnd());
         }
         ann.tracks.push(Track { id, class: None, frames });
@@ -60,8 +66,15 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
-    let seq = SequenceInput { id: "bench".into(), annotations: ann.clone(), rpm: Some(rpm.clone()), ..Default::default() };
-    g.bench_function("score_paper_methods", |b| b.iter(|| black_box(score_sequence(&seq, &Method::PAPER, &cfg).unwrap())));
+    let seq = SequenceInput {
+        id: "bench".into(),
+        annotations: ann.clone(),
+        rpm: Some(rpm.clone()),
+        ..Default::default()
+    };
+    g.bench_function("score_paper_methods", |b| {
+        b.iter(|| black_box(score_sequence(&seq, &Method::PAPER, &cfg).unwrap()))
+    });
     g.finish();
 }
 

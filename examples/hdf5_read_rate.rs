@@ -8,15 +8,9 @@ use rotorcast::events::{EventBatch, EventSource, DEFAULT_BATCH};
 use std::time::Instant;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let path = std::path::PathBuf::from(
-        std::env::args()
-            .nth(1)
-            .ok_or("usage: hdf5_read_rate FILE.hdf5")?,
-    );
-    let iters: usize = std::env::var("ITERS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(3);
+    let path =
+        std::path::PathBuf::from(std::env::args().nth(1).ok_or("usage: hdf5_read_rate FILE.hdf5")?);
+    let iters: usize = std::env::var("ITERS").ok().and_then(|s| s.parse().ok()).unwrap_or(3);
     let mut batch = EventBatch::with_capacity(DEFAULT_BATCH);
     for _ in 0..iters {
         let start = Instant::now();

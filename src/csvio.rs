@@ -36,7 +36,10 @@ pub fn fixed<const D: usize, S: Serializer>(v: &f64, s: S) -> std::result::Resul
 }
 
 /// `serialize_with`: a number with `D` decimals, an empty field for `None`.
-pub fn fixed_opt<const D: usize, S: Serializer>(v: &Option<f64>, s: S) -> std::result::Result<S::Ok, S::Error> {
+pub fn fixed_opt<const D: usize, S: Serializer>(
+    v: &Option<f64>,
+    s: S,
+) -> std::result::Result<S::Ok, S::Error> {
     match v {
         Some(v) => fixed::<D, S>(v, s),
         None => s.serialize_none(),
@@ -96,7 +99,10 @@ pub fn records<'t>(text: &'t str, path: &'t Path) -> impl Iterator<Item = Result
                 }
                 // The position is where the reader stood: before any empty lines it skipped.
                 let pos = record.position().expect("a record read has a position");
-                let skipped = text.as_bytes()[pos.byte() as usize..].iter().take_while(|&&b| b == b'\n').count();
+                let skipped = text.as_bytes()[pos.byte() as usize..]
+                    .iter()
+                    .take_while(|&&b| b == b'\n')
+                    .count();
                 let start = pos.byte() as usize + skipped;
                 let text = text[start..].lines().next().unwrap_or("");
                 return Some(Ok(Record { line: pos.line() as usize + skipped, text, record }));
@@ -110,7 +116,12 @@ mod tests {
     use super::*;
 
     fn read(text: &str) -> Vec<(usize, String, Vec<String>)> {
-        records(text, Path::new("t.csv")).map(|r| r.unwrap()).map(|r| (r.line, r.text.to_string(), r.fields().iter().map(|f| f.to_string()).collect())).collect()
+        records(text, Path::new("t.csv"))
+            .map(|r| r.unwrap())
+            .map(|r| {
+                (r.line, r.text.to_string(), r.fields().iter().map(|f| f.to_string()).collect())
+            })
+            .collect()
     }
 
     #[test]
@@ -130,7 +141,12 @@ mod tests {
             assert_eq!(g.2, w.2);
         }
         // The same numbers as `str::lines` gives, blank lines left out.
-        let by_lines: Vec<usize> = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()).map(|(i, _)| i + 1).collect();
+        let by_lines: Vec<usize> = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty())
+            .map(|(i, _)| i + 1)
+            .collect();
         assert_eq!(got.iter().map(|g| g.0).collect::<Vec<_>>(), by_lines);
         assert!(read("").is_empty() && read("\n\n \n").is_empty());
     }

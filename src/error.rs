@@ -26,11 +26,7 @@ pub enum Error {
     Header { path: PathBuf, msg: String },
     /// Binary payload that cannot be decoded.
     #[error("{}: corrupt data at byte offset {offset}: {msg}", path.display())]
-    Corrupt {
-        path: PathBuf,
-        offset: u64,
-        msg: String,
-    },
+    Corrupt { path: PathBuf, offset: u64, msg: String },
     /// The file ends inside a word, record or chunk (a truncated file). Readers hand out every
     /// event before it first; files opened through `formats` report it as damage
     /// (`formats::validate`), an error only with `--strict`.
@@ -46,11 +42,7 @@ pub enum Error {
     },
     /// A text line that does not parse (annotations, split files, config).
     #[error("{}:{line}: {msg}", path.display())]
-    Parse {
-        path: PathBuf,
-        line: usize,
-        msg: String,
-    },
+    Parse { path: PathBuf, line: usize, msg: String },
     /// An event file whose times do not meet its annotations' (another clock).
     #[error("{}: {msg}", path.display())]
     Misaligned { path: PathBuf, msg: String },
@@ -106,55 +98,39 @@ impl Error {
     /// The byte offset or line an input error points at, for listing failed sequences.
     pub fn location(&self) -> Option<(PathBuf, String)> {
         match self {
-            Error::Corrupt { path, offset, .. } | Error::Truncated { path, offset, .. } => Some((path.clone(), format!("byte {offset}"))),
+            Error::Corrupt { path, offset, .. } | Error::Truncated { path, offset, .. } => {
+                Some((path.clone(), format!("byte {offset}")))
+            }
             Error::Parse { path, line, .. } => Some((path.clone(), format!("line {line}"))),
             Error::Header { path, .. } => Some((path.clone(), "header".into())),
-            Error::Read { path, .. } | Error::Unsupported { path, .. } | Error::Misaligned { path, .. } => Some((path.clone(), String::new())),
+            Error::Read { path, .. }
+            | Error::Unsupported { path, .. }
+            | Error::Misaligned { path, .. } => Some((path.clone(), String::new())),
             _ => None,
         }
     }
 
     pub fn read(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Read {
-            path: path.into(),
-            source,
-        }
+        Error::Read { path: path.into(), source }
     }
 
     pub fn write(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Write {
-            path: path.into(),
-            source,
-        }
+        Error::Write { path: path.into(), source }
     }
 
     pub fn corrupt(path: impl Into<PathBuf>, offset: u64, msg: impl Into<String>) -> Self {
-        Error::Corrupt {
-            path: path.into(),
-            offset,
-            msg: msg.into(),
-        }
+        Error::Corrupt { path: path.into(), offset, msg: msg.into() }
     }
 
     pub fn header(path: impl Into<PathBuf>, msg: impl Into<String>) -> Self {
-        Error::Header {
-            path: path.into(),
-            msg: msg.into(),
-        }
+        Error::Header { path: path.into(), msg: msg.into() }
     }
 
     pub fn parse(path: impl Into<PathBuf>, line: usize, msg: impl Into<String>) -> Self {
-        Error::Parse {
-            path: path.into(),
-            line,
-            msg: msg.into(),
-        }
+        Error::Parse { path: path.into(), line, msg: msg.into() }
     }
 
     pub fn unsupported(path: impl Into<PathBuf>, msg: impl Into<String>) -> Self {
-        Error::Unsupported {
-            path: path.into(),
-            msg: msg.into(),
-        }
+        Error::Unsupported { path: path.into(), msg: msg.into() }
     }
 }

@@ -20,14 +20,8 @@ pub struct Geometry {
 }
 
 impl Geometry {
-    pub const GEN3: Geometry = Geometry {
-        width: 640,
-        height: 480,
-    };
-    pub const GEN41: Geometry = Geometry {
-        width: 1280,
-        height: 720,
-    };
+    pub const GEN3: Geometry = Geometry { width: 640, height: 480 };
+    pub const GEN41: Geometry = Geometry { width: 1280, height: 720 };
 
     pub fn contains(&self, x: u32, y: u32) -> bool {
         x < self.width && y < self.height
@@ -118,12 +112,7 @@ impl EventBatch {
 
     #[inline]
     pub fn get(&self, i: usize) -> Event {
-        Event {
-            t: self.t[i],
-            x: self.x[i],
-            y: self.y[i],
-            p: self.p[i],
-        }
+        Event { t: self.t[i], x: self.x[i], y: self.y[i], p: self.p[i] }
     }
 
     pub fn iter(&self) -> impl ExactSizeIterator<Item = Event> + '_ {
@@ -269,12 +258,7 @@ pub struct VecSource {
 
 impl VecSource {
     pub fn new(geometry: Geometry, events: EventBatch, triggers: Vec<Trigger>) -> Self {
-        VecSource {
-            geometry,
-            events,
-            triggers,
-            pos: 0,
-        }
+        VecSource { geometry, events, triggers, pos: 0 }
     }
 }
 
@@ -310,12 +294,7 @@ pub struct Metered<'a> {
 
 impl<'a> Metered<'a> {
     pub fn new(inner: &'a mut dyn EventSource) -> Self {
-        Metered {
-            inner,
-            events: 0,
-            t_first: None,
-            t_last: None,
-        }
+        Metered { inner, events: 0, t_first: None, t_last: None }
     }
 
     /// Mean events per second between the first and last event (`None` below two distinct times).
@@ -361,12 +340,7 @@ mod tests {
     #[test]
     fn vec_source_yields_events_in_batches_of_the_requested_size() {
         let events: EventBatch = (0..10)
-            .map(|i| Event {
-                t: i,
-                x: i as u16,
-                y: 2 * i as u16,
-                p: (i % 2) as u8,
-            })
+            .map(|i| Event { t: i, x: i as u16, y: 2 * i as u16, p: (i % 2) as u8 })
             .collect();
         let mut src = VecSource::new(Geometry::GEN3, events.clone(), vec![]);
         let mut b = EventBatch::default();
@@ -381,7 +355,8 @@ mod tests {
 
     #[test]
     fn metered_source_counts_events_and_their_time_span() {
-        let events: EventBatch = (0..=1000).map(|i| Event { t: 1000 * i, x: 0, y: 0, p: 1 }).collect();
+        let events: EventBatch =
+            (0..=1000).map(|i| Event { t: 1000 * i, x: 0, y: 0, p: 1 }).collect();
         let mut inner = VecSource::new(Geometry::GEN3, events, vec![]);
         let mut m = Metered::new(&mut inner);
         let (all, _) = read_all(&mut m).unwrap();

@@ -21,7 +21,12 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{mpsc, Mutex};
 use std::time::Duration;
 
-pyo3::create_exception!(_rotorcast, NativeError, pyo3::exceptions::PyException, "An error of the rotorcast library: (message, exit code, path or None, location or None).");
+pyo3::create_exception!(
+    _rotorcast,
+    NativeError,
+    pyo3::exceptions::PyException,
+    "An error of the rotorcast library: (message, exit code, path or None, location or None)."
+);
 
 /// Bytes per event in the arrays: faery's packed dtype `t` u64, `x` u16, `y` u16, `on` bool.
 const EVENT_BYTES: usize = 13;
@@ -43,9 +48,20 @@ static RUNNING: AtomicUsize = AtomicUsize::new(0);
 /// Run `work` on a worker thread (in a pool of `threads` when given) without the GIL. While it
 /// runs, a signal handler that raises (Ctrl-C) requests cancellation; its exception is raised
 /// once the worker has stopped.
-fn interruptible<T: Send>(py: Python<'_>, threads: Option<usize>, work: impl FnOnce() -> rotorcast::Result<T> + Send) -> PyResult<T> {
+fn interruptible<T: Send>(
+    py: Python<'_>,
+    threads: Option<usize>,
+    work: impl FnOnce() -> rotorcast::Result<T> + Send,
+) -> PyResult<T> {
     let pool = match threads {
-        Some(0) => return Err(NativeError::new_err(("threads must be at least 1".to_string(), 2, None::<String>, None::<String>))),
+        Some(0) => {
+            return Err(NativeError::new_err((
+                "threads must be at least 1".to_string(),
+                2,
+                None::<String>,
+                None::<String>,
+            )))
+        }
         Some(n) => Some(
             rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
@@ -67,7 +83,9 @@ fn interruptible<T: Send>(py: Python<'_>, threads: Option<usize>, work: impl FnO
                 r
             });
             let mut interrupt = None;
-            while let Err(mpsc::RecvTimeoutError::Timeout) = done_rx.recv_timeout(Duration::from_millis(50)) {
+            while let Err(mpsc::RecvTimeoutError::Timeout) =
+                done_rx.recv_timeout(Duration::from_millis(50))
+            {
                 if interrupt.is_none() {
                     if let Err(e) = Python::attach(|py| py.check_signals()) {
                         rotorcast::cancel::request();
@@ -86,12 +104,19 @@ fn interruptible<T: Send>(py: Python<'_>, threads: Option<usize>, work: impl FnO
     }
     match result {
         Ok(r) => r.map_err(native_error),
-        Err(_) => Err(PyRuntimeError::new_err("rotorcast: internal error (a worker thread panicked)")),
+        Err(_) => {
+            Err(PyRuntimeError::new_err("rotorcast: internal error (a worker thread panicked)"))
+        }
     }
 }
 
 /// How files are opened, from the keyword arguments the Python functions share.
-fn open_options(geometry: Option<&str>, time_shift: bool, event_time_offset_us: Option<i64>, strict: bool) -> PyResult<OpenOptions> {
+fn open_options(
+    geometry: Option<&str>,
+    time_shift: bool,
+    event_time_offset_us: Option<i64>,
+    strict: bool,
+) -> PyResult<OpenOptions> {
     let usage = |msg: String| NativeError::new_err((msg, 2, None::<String>, None::<String>));
     let geometry = geometry
         .map(|g| rotorcast::cli::info::geometry_arg(g).map_err(|e| usage(format!("geometry: {e}"))))
@@ -162,12 +187,20 @@ fn range(t0: Option<i64>, t1: Option<i64>) -> (i64, i64) {
 /// `info --json` of one file, as a JSON string.
 #[pyfunction]
 #[pyo3(signature = (path, geometry, time_shift, event_time_offset_us, strict))]
-fn info(py: Python<'_>, path: PathBuf, geometry: Option<&str>, time_shift: bool, event_time_offset_us: Option<i64>, strict: bool) -> PyResult<(String, Option<String>)> {
+fn info(
+    py: Python<'_>,
+    path: PathBuf,
+    geometry: Option<&str>,
+    time_shift: bool,
+    event_time_offset_us: Option<i64>,
+    strict: bool,
+) -> PyResult<(String, Option<String>)> {
     let opts = open_options(geometry, time_shift, event_time_offset_us, strict)?;
     interruptible(py, None, || {
         let info = rotorcast::cli::info::gather(&path, &opts)?;
         let warning = info.damage.filter(|r| r.is_damaged()).map(|r| r.warning(&path));
-        let json = serde_json::to_string(&info).map_err(|e| Error::Runtime(format!("cannot serialise info: {e}")))?;
+        let json = serde_json::to_string(&info)
+            .map_err(|e| Error::Runtime(format!("cannot serialise info: {e}")))?;
         Ok((json, warning))
     })
 }
@@ -237,18 +270,33 @@ impl Stream {
         strict: bool,
     ) -> PyResult<Self> {
         if chunk_events == 0 {
-            return Err(NativeError::new_err(("chunk_events must be at least 1".to_string(), 2, None::<String>, None::<String>)));
+            return Err(NativeError::new_err((
+                "chunk_events must be at least 1".to_string(),
+                2,
+                None::<String>,
+                None::<String>,
+            )));
         }
         let opts = open_options(geometry, time_shift, event_time_offset_us, strict)?;
         let source = formats::open(&path, &opts).map_err(native_error)?;
         let (t0, t1) = range(t0, t1);
-        let state = StreamState { path, source, batch: EventBatch::default(), chunk: chunk_events, t0, t1, finished: false };
+        let state = StreamState {
+            path,
+            source,
+            batch: EventBatch::default(),
+            chunk: chunk_events,
+            t0,
+            t1,
+            finished: false,
+        };
         Ok(Stream { state: Mutex::new(state) })
     }
 
     /// The next chunk's packed records, or `None` at the end of the file.
     fn next_chunk<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray1<u8>>>> {
-        let mut guard = self.state.lock().map_err(|_| PyRuntimeError::new_err("stream used after a failure in another thread"))?;
+        let mut guard = self.state.lock().map_err(|_| {
+            PyRuntimeError::new_err("stream used after a failure in another thread")
+        })?;
         let st = &mut *guard;
         if st.finished {
             return Ok(None);
@@ -280,23 +328,38 @@ impl Stream {
 
     /// The damage line of what was read so far, if the data looked damaged.
     fn damage(&self) -> PyResult<Option<String>> {
-        let st = self.state.lock().map_err(|_| PyRuntimeError::new_err("stream used after a failure in another thread"))?;
+        let st = self.state.lock().map_err(|_| {
+            PyRuntimeError::new_err("stream used after a failure in another thread")
+        })?;
         Ok(damage_line(&*st.source, &st.path))
     }
 }
 
 fn parse(argv: Vec<String>) -> PyResult<Cli> {
     use clap::Parser;
-    Cli::try_parse_from(argv).map_err(|e| NativeError::new_err((e.render().to_string().trim_end().to_string(), 2, None::<String>, None::<String>)))
+    Cli::try_parse_from(argv).map_err(|e| {
+        NativeError::new_err((
+            e.render().to_string().trim_end().to_string(),
+            2,
+            None::<String>,
+            None::<String>,
+        ))
+    })
 }
 
-fn columns<'py>(py: Python<'py>, est: &rotorcast::cli::rpm::Estimated) -> PyResult<Bound<'py, PyList>> {
+fn columns<'py>(
+    py: Python<'py>,
+    est: &rotorcast::cli::rpm::Estimated,
+) -> PyResult<Bound<'py, PyList>> {
     let rows = &est.rows;
     let list = PyList::empty(py);
     let f64s = |v: Vec<f64>| PyArray1::from_vec(py, v).into_any();
     let u32s = |v: Vec<u32>| PyArray1::from_vec(py, v).into_any();
     let nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
-    list.append(("k", PyArray1::from_vec(py, rows.iter().map(|r| r.k).collect::<Vec<i64>>()).into_any()))?;
+    list.append((
+        "k",
+        PyArray1::from_vec(py, rows.iter().map(|r| r.k).collect::<Vec<i64>>()).into_any(),
+    ))?;
     list.append(("time_s", f64s(rows.iter().map(|r| r.time_s).collect())))?;
     list.append(("track_id", u32s(rows.iter().map(|r| r.track_id).collect())))?;
     list.append(("rpm", f64s(rows.iter().map(|r| nan(r.rpm)).collect())))?;
@@ -308,10 +371,22 @@ fn columns<'py>(py: Python<'py>, est: &rotorcast::cli::rpm::Estimated) -> PyResu
         list.append(("rotors", u32s(rows.iter().map(|r| r.rotors.len() as u32).collect())))?;
         for i in 0..k as usize {
             let q = |r: &rotorcast::rpm::RpmEstimate| r.rotors.get(i).cloned();
-            list.append((format!("rotor{}_x", i + 1), f64s(rows.iter().map(|r| q(r).map_or(f64::NAN, |q| q.cx)).collect())))?;
-            list.append((format!("rotor{}_y", i + 1), f64s(rows.iter().map(|r| q(r).map_or(f64::NAN, |q| q.cy)).collect())))?;
-            list.append((format!("rotor{}_rpm", i + 1), f64s(rows.iter().map(|r| q(r).and_then(|q| q.rpm).unwrap_or(f64::NAN)).collect())))?;
-            list.append((format!("rotor{}_samples", i + 1), u32s(rows.iter().map(|r| q(r).map_or(0, |q| q.samples)).collect())))?;
+            list.append((
+                format!("rotor{}_x", i + 1),
+                f64s(rows.iter().map(|r| q(r).map_or(f64::NAN, |q| q.cx)).collect()),
+            ))?;
+            list.append((
+                format!("rotor{}_y", i + 1),
+                f64s(rows.iter().map(|r| q(r).map_or(f64::NAN, |q| q.cy)).collect()),
+            ))?;
+            list.append((
+                format!("rotor{}_rpm", i + 1),
+                f64s(rows.iter().map(|r| q(r).and_then(|q| q.rpm).unwrap_or(f64::NAN)).collect()),
+            ))?;
+            list.append((
+                format!("rotor{}_samples", i + 1),
+                u32s(rows.iter().map(|r| q(r).map_or(0, |q| q.samples)).collect()),
+            ))?;
         }
     }
     Ok(list)
@@ -321,7 +396,11 @@ fn columns<'py>(py: Python<'py>, est: &rotorcast::cli::rpm::Estimated) -> PyResu
 /// columns as `(name, array)` pairs, the stages line and the warning lines.
 #[pyfunction]
 #[pyo3(signature = (argv, threads))]
-fn rpm<'py>(py: Python<'py>, argv: Vec<String>, threads: Option<usize>) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
+fn rpm<'py>(
+    py: Python<'py>,
+    argv: Vec<String>,
+    threads: Option<usize>,
+) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
     let cli = parse(argv)?;
     let Command::Rpm(args) = cli.command else {
         return Err(PyRuntimeError::new_err("internal: rpm() was given another command"));
@@ -335,13 +414,18 @@ fn rpm<'py>(py: Python<'py>, argv: Vec<String>, threads: Option<usize>) -> PyRes
 /// sequences failed (they are listed in the JSON).
 #[pyfunction]
 #[pyo3(signature = (argv, threads))]
-fn eval(py: Python<'_>, argv: Vec<String>, threads: Option<usize>) -> PyResult<(String, Option<String>)> {
+fn eval(
+    py: Python<'_>,
+    argv: Vec<String>,
+    threads: Option<usize>,
+) -> PyResult<(String, Option<String>)> {
     let cli = parse(argv)?;
     let Command::Eval(mut args) = cli.command else {
         return Err(PyRuntimeError::new_err("internal: eval() was given another command"));
     };
     let g: GlobalOpts = cli.global;
-    let dir = tempfile::tempdir().map_err(|e| PyRuntimeError::new_err(format!("cannot create a temporary folder: {e}")))?;
+    let dir = tempfile::tempdir()
+        .map_err(|e| PyRuntimeError::new_err(format!("cannot create a temporary folder: {e}")))?;
     let json_path = dir.path().join("eval.json");
     args.outputs.json = Some(json_path.clone());
     args.outputs.no_table = true;

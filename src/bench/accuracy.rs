@@ -1,8 +1,8 @@
 //! Scoring RPM estimates against a synthetic scene's ground truth, and the glue that turns a
 //! scene into annotations and a config (boxes from the truth, blades from each drone).
 
-use crate::rpm::{RpmConfig, RpmEstimate};
 use crate::fred::annotations::{Annotations, Frame, Track};
+use crate::rpm::{RpmConfig, RpmEstimate};
 use crate::synth::Scene;
 
 /// FRED-style annotations of a scene: one track per drone, a frame wherever it is in view.
@@ -24,11 +24,7 @@ pub fn scene_annotations(scene: &Scene) -> Annotations {
         }
     }
     let lines = tracks.iter().map(|t| t.frames.len()).sum();
-    Annotations {
-        tracks,
-        lines,
-        ..Annotations::default()
-    }
+    Annotations { tracks, lines, ..Annotations::default() }
 }
 
 /// `base` with the blades per class of the scene's drones.
@@ -105,7 +101,10 @@ pub fn per_rotor_errors(scene: &Scene, rows: &[RpmEstimate]) -> (Accuracy, Accur
 
 /// The relative errors behind [`per_rotor_errors`] with their denominators (scored jobs, true
 /// rotors of scored jobs), for pooling over scenes.
-pub fn per_rotor_error_lists(scene: &Scene, rows: &[RpmEstimate]) -> ((Vec<f64>, usize), (Vec<f64>, usize)) {
+pub fn per_rotor_error_lists(
+    scene: &Scene,
+    rows: &[RpmEstimate],
+) -> ((Vec<f64>, usize), (Vec<f64>, usize)) {
     let (mut mean_err, mut each_err, mut rotors_total, mut frames) = (Vec::new(), Vec::new(), 0, 0);
     for r in rows {
         let Some(truth) = truth_of(scene, r) else { continue };

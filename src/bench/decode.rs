@@ -18,10 +18,7 @@ pub struct FredLikeStream {
 
 impl Default for FredLikeStream {
     fn default() -> Self {
-        FredLikeStream {
-            state: 0x9E37_79B9_7F4A_7C15,
-            t: 0,
-        }
+        FredLikeStream { state: 0x9E37_79B9_7F4A_7C15, t: 0 }
     }
 }
 
@@ -74,7 +71,8 @@ impl FredLikeStream {
 
 /// Stream a whole in-memory EVT 3.0 file through rotorcast's reader; returns the event count.
 pub fn read_evt3(bytes: &[u8]) -> Result<u64> {
-    let mut src = formats::open_bytes(Path::new("<bench>"), bytes.to_vec(), &OpenOptions::default())?;
+    let mut src =
+        formats::open_bytes(Path::new("<bench>"), bytes.to_vec(), &OpenOptions::default())?;
     super::drain(src.as_mut())
 }
 
@@ -111,7 +109,9 @@ pub fn run(n: usize, repeats: usize) -> Result<Vec<Figure>> {
     };
     let (t_ours, n_ours) = best_of(repeats, || read_evt3(&bytes))?;
     if n_ours != n as u64 {
-        return Err(Error::Runtime(format!("bench: rotorcast decoded {n_ours} of {n} encoded events")));
+        return Err(Error::Runtime(format!(
+            "bench: rotorcast decoded {n_ours} of {n} encoded events"
+        )));
     }
     #[cfg(feature = "bench-baselines")]
     if n_crate != n_ours {

@@ -3,10 +3,10 @@
 //! time is split into upload, compute and readback (host clock around each wait); the rows of
 //! both paths are compared, so a bench run is also a bit-exactness check.
 
-use crate::gpu::stages::{GpuStages, GpuTimings};
+use super::rpm::BenchInput;
 use crate::error::{Error, Result};
 use crate::events::VecSource;
-use super::rpm::BenchInput;
+use crate::gpu::stages::{GpuStages, GpuTimings};
 use crate::rpm::{BatchStages, CpuStages, JobBatch, RpmMethod};
 use std::time::Instant;
 
@@ -14,7 +14,11 @@ use std::time::Instant;
 /// batch size they ask for, the configuration's otherwise).
 pub fn build_batches(input: &BenchInput, stages: &dyn BatchStages) -> Result<Vec<JobBatch>> {
     let mut src = VecSource::new(input.scene.config.geometry, input.events.clone(), vec![]);
-    crate::rpm::job_batches(&mut src, &input.annotations, &crate::rpm::sized_config(stages, &input.config))
+    crate::rpm::job_batches(
+        &mut src,
+        &input.annotations,
+        &crate::rpm::sized_config(stages, &input.config),
+    )
 }
 
 /// One measured setting of the stages alone.
@@ -37,7 +41,13 @@ pub struct StageFigure {
 
 /// Time the stages of every batch on the CPU and on the GPU (best of `repeats`), and check
 /// that both give the same rows.
-pub fn run(input: &BenchInput, batches: &[JobBatch], gpu: &GpuStages, method: RpmMethod, repeats: usize) -> Result<StageFigure> {
+pub fn run(
+    input: &BenchInput,
+    batches: &[JobBatch],
+    gpu: &GpuStages,
+    method: RpmMethod,
+    repeats: usize,
+) -> Result<StageFigure> {
     let time = |stages: &dyn BatchStages| -> Result<(f64, Vec<crate::rpm::RpmEstimate>)> {
         let t = Instant::now();
         let mut rows = Vec::new();
@@ -46,7 +56,8 @@ pub fn run(input: &BenchInput, batches: &[JobBatch], gpu: &GpuStages, method: Rp
         }
         Ok((t.elapsed().as_secs_f64(), rows))
     };
-    let (mut cpu_best, mut gpu_best, mut split) = (f64::INFINITY, f64::INFINITY, GpuTimings::default());
+    let (mut cpu_best, mut gpu_best, mut split) =
+        (f64::INFINITY, f64::INFINITY, GpuTimings::default());
     let mut reference = None;
     for _ in 0..repeats.max(1) {
         let (dt, rows) = time(&CpuStages)?;
@@ -55,7 +66,10 @@ pub fn run(input: &BenchInput, batches: &[JobBatch], gpu: &GpuStages, method: Rp
         gpu.reset_timings();
         let (dt, rows) = time(gpu)?;
         if Some(&rows) != reference.as_ref() {
-            return Err(Error::Runtime(format!("bench: GPU rows differ from CPU rows on {}", gpu.adapter())));
+            return Err(Error::Runtime(format!(
+                "bench: GPU rows differ from CPU rows on {}",
+                gpu.adapter()
+            )));
         }
         if dt < gpu_best {
             (gpu_best, split) = (dt, gpu.timings());
@@ -66,7 +80,10 @@ pub fn run(input: &BenchInput, batches: &[JobBatch], gpu: &GpuStages, method: Rp
     let profiled = time(gpu);
     gpu.set_profile(false);
     if Some(&profiled?.1) != reference.as_ref() {
-        return Err(Error::Runtime(format!("bench: profiled GPU rows differ from CPU rows on {}", gpu.adapter())));
+        return Err(Error::Runtime(format!(
+            "bench: profiled GPU rows differ from CPU rows on {}",
+            gpu.adapter()
+        )));
     }
     let profiled = gpu.timings();
     Ok(StageFigure {

@@ -53,7 +53,10 @@ pub fn thread_pool(threads: usize) -> crate::Result<rayon::ThreadPool> {
 }
 
 /// Best wall time of `repeats` runs of `f` (which returns the events it processed).
-pub fn best_of(repeats: usize, mut f: impl FnMut() -> crate::Result<u64>) -> crate::Result<(f64, u64)> {
+pub fn best_of(
+    repeats: usize,
+    mut f: impl FnMut() -> crate::Result<u64>,
+) -> crate::Result<(f64, u64)> {
     let mut best = f64::INFINITY;
     let mut n = 0;
     for _ in 0..repeats.max(1) {
@@ -67,7 +70,13 @@ pub fn best_of(repeats: usize, mut f: impl FnMut() -> crate::Result<u64>) -> cra
 /// A table of figures: each row with its throughput and its ratio to its stage's baseline.
 /// The text columns are as wide as their longest entry, so every row lines up.
 pub fn format_table(figs: &[Figure]) -> String {
-    let width = |head: &str, cell: fn(&Figure) -> &str| figs.iter().map(|f| cell(f).chars().count()).chain([head.chars().count()]).max().unwrap_or(0);
+    let width = |head: &str, cell: fn(&Figure) -> &str| {
+        figs.iter()
+            .map(|f| cell(f).chars().count())
+            .chain([head.chars().count()])
+            .max()
+            .unwrap_or(0)
+    };
     let (ws, wv) = (width("stage", |f| &f.stage), width("variant", |f| &f.variant));
     let mut s = format!(
         "{:<ws$} {:<wv$} {:>12} {:>10} {:>12} {:>12}\n",
@@ -75,7 +84,8 @@ pub fn format_table(figs: &[Figure]) -> String {
     );
     for f in figs {
         let base = figs.iter().find(|b| b.stage == f.stage && b.baseline);
-        let ratio = base.map_or(String::from("-"), |b| format!("{:.2}", f.events_per_s() / b.events_per_s()));
+        let ratio = base
+            .map_or(String::from("-"), |b| format!("{:.2}", f.events_per_s() / b.events_per_s()));
         s.push_str(&format!(
             "{:<ws$} {:<wv$} {:>12} {:>10.4} {:>12.1} {:>12}\n",
             f.stage,
@@ -95,9 +105,20 @@ mod tests {
 
     #[test]
     fn table_columns_line_up_with_long_variants() {
-        let fig = |stage: &str, variant: &str, baseline| Figure { stage: stage.into(), variant: variant.into(), events: 1000, seconds: 0.5, baseline, ..Figure::default() };
+        let fig = |stage: &str, variant: &str, baseline| Figure {
+            stage: stage.into(),
+            variant: variant.into(),
+            events: 1000,
+            seconds: 0.5,
+            baseline,
+            ..Figure::default()
+        };
         let figs = [
-            fig("decode", "evt3 decoding on 1 thread, 2 at once (the cores this machine gives now)", true),
+            fig(
+                "decode",
+                "evt3 decoding on 1 thread, 2 at once (the cores this machine gives now)",
+                true,
+            ),
             fig("refined stages", "refined, gpu burst_intervals (profiled)", false),
             fig("decode", "short", false),
         ];

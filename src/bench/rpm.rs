@@ -5,10 +5,10 @@
 //! [`VecSource`] (batch copies, as a decoder would hand out) into [`estimate_sequence_with`].
 
 use super::accuracy::{scene_annotations, scene_config};
-use crate::rpm::{estimate_sequence_with, RpmConfig, RpmMethod};
 use crate::error::{Error, Result};
 use crate::events::{EventBatch, VecSource};
 use crate::fred::annotations::Annotations;
+use crate::rpm::{estimate_sequence_with, RpmConfig, RpmMethod};
 use crate::synth::{Scene, SceneConfig, SensorConfig};
 use std::time::Instant;
 
@@ -53,7 +53,12 @@ pub struct BenchInput {
 impl BenchInput {
     pub fn generate(o: &BenchOptions) -> BenchInput {
         let sensor = SensorConfig { noise_rate: o.background_rate, ..SensorConfig::default() };
-        let cfg = SceneConfig { duration_s: o.seconds, drones: o.drones, sensor, ..SceneConfig::default() };
+        let cfg = SceneConfig {
+            duration_s: o.seconds,
+            drones: o.drones,
+            sensor,
+            ..SceneConfig::default()
+        };
         let scene = Scene::new(cfg, o.seed);
         let events = scene.events(0, scene.duration_us() + 1);
         let annotations = scene_annotations(&scene);
@@ -65,7 +70,8 @@ impl BenchInput {
     pub fn run_once(&self, method: RpmMethod) -> Result<(f64, u64)> {
         let mut src = VecSource::new(self.scene.config.geometry, self.events.clone(), vec![]);
         let t0 = Instant::now();
-        let (rows, stats) = estimate_sequence_with(&mut src, &self.annotations, &self.config, method, &mut |_| {})?;
+        let (rows, stats) =
+            estimate_sequence_with(&mut src, &self.annotations, &self.config, method, &mut |_| {})?;
         let dt = t0.elapsed().as_secs_f64();
         if rows.len() != self.annotations.frame_count() {
             return Err(Error::Runtime("bench: a job lost its row".into()));
@@ -154,7 +160,9 @@ impl EncodedInput {
         let label = std::path::Path::new("<bench>.raw");
         let opts = OpenOptions::default();
         Ok(match reader {
-            Reader::Evt3Sequential => Box::new(SeqPlain(formats::open_bytes(label, self.evt3.clone(), &opts)?)),
+            Reader::Evt3Sequential => {
+                Box::new(SeqPlain(formats::open_bytes(label, self.evt3.clone(), &opts)?))
+            }
             Reader::Evt3Parallel => formats::open_parallel(
                 label,
                 std::io::Cursor::new(self.evt3.clone()),
@@ -239,7 +247,11 @@ fn decode_copies(enc: &EncodedInput, copies: usize, n: u64) -> Result<f64> {
             })
             .collect();
         runs.into_iter()
-            .map(|r| r.join().unwrap_or_else(|_| Err(Error::Runtime("bench: a decoding copy panicked".into()))))
+            .map(|r| {
+                r.join().unwrap_or_else(|_| {
+                    Err(Error::Runtime("bench: a decoding copy panicked".into()))
+                })
+            })
             .collect()
     });
     let mut slowest: f64 = 0.0;
@@ -290,14 +302,28 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
         for _ in 0..o.repeats.max(1) {
             best = best.min(decode_copies(&enc, copies, n)?);
         }
-        out.push(HostFigure { reader: Reader::Evt3Parallel, work: HostWork::Copies, threads: copies, scalar_loops: false, events: n * copies as u64, seconds: best });
+        out.push(HostFigure {
+            reader: Reader::Evt3Parallel,
+            work: HostWork::Copies,
+            threads: copies,
+            scalar_loops: false,
+            events: n * copies as u64,
+            seconds: best,
+        });
     }
     for work in [HostWork::Decode, HostWork::HostSide, HostWork::Stages] {
         for reader in [Reader::Evt3Sequential, Reader::Evt3Parallel, Reader::Hdf5] {
             // The host side of the current readers also with the scalar loops, where the
             // vector ones run.
-            let loops: &[bool] = if vector && work == HostWork::HostSide && reader != Reader::Evt3Sequential { &[false, true] } else { &[false] };
-            for (&threads, &scalar_loops) in o.threads.iter().flat_map(|t| loops.iter().map(move |l| (t, l))) {
+            let loops: &[bool] =
+                if vector && work == HostWork::HostSide && reader != Reader::Evt3Sequential {
+                    &[false, true]
+                } else {
+                    &[false]
+                };
+            for (&threads, &scalar_loops) in
+                o.threads.iter().flat_map(|t| loops.iter().map(move |l| (t, l)))
+            {
                 crate::rpm::jobs::box_filter::set_vector_loops(vector && !scalar_loops);
                 let pool = crate::bench::thread_pool(threads)?;
                 let mut best = f64::INFINITY;
@@ -307,23 +333,48 @@ pub fn run_host(o: &BenchOptions) -> Result<Vec<HostFigure>> {
                         let t0 = Instant::now();
                         let seen = match work {
                             // (A machine-check copy is this decoding too, run by decode_copies.)
-                            HostWork::Decode | HostWork::Copies => crate::bench::drain(src.as_mut())?,
-                            HostWork::HostSide => host_side(src.as_mut(), &input.annotations, &input.config, reader != Reader::Evt3Sequential)?.events_seen,
+                            HostWork::Decode | HostWork::Copies => {
+                                crate::bench::drain(src.as_mut())?
+                            }
+                            HostWork::HostSide => {
+                                host_side(
+                                    src.as_mut(),
+                                    &input.annotations,
+                                    &input.config,
+                                    reader != Reader::Evt3Sequential,
+                                )?
+                                .events_seen
+                            }
                             HostWork::Stages => {
-                                let (rows, s) = estimate_sequence_with(src.as_mut(), &input.annotations, &input.config, RpmMethod::Paper, &mut |_| {})?;
+                                let (rows, s) = estimate_sequence_with(
+                                    src.as_mut(),
+                                    &input.annotations,
+                                    &input.config,
+                                    RpmMethod::Paper,
+                                    &mut |_| {},
+                                )?;
                                 std::hint::black_box(rows);
                                 s.events_seen
                             }
                         };
                         let dt = t0.elapsed().as_secs_f64();
                         if seen != n {
-                            return Err(Error::Runtime(format!("bench: {reader:?} read {seen} of {n} events")));
+                            return Err(Error::Runtime(format!(
+                                "bench: {reader:?} read {seen} of {n} events"
+                            )));
                         }
                         Ok(dt)
                     })?;
                     best = best.min(dt);
                 }
-                out.push(HostFigure { reader, work, threads, scalar_loops, events: n, seconds: best });
+                out.push(HostFigure {
+                    reader,
+                    work,
+                    threads,
+                    scalar_loops,
+                    events: n,
+                    seconds: best,
+                });
             }
         }
     }

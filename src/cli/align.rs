@@ -31,12 +31,23 @@ pub struct AlignArgs {
 
 pub fn run(args: AlignArgs, _g: &GlobalOpts) -> Result<()> {
     // The times as the file stores them: the offset found replaces every other shift.
-    let opts = crate::formats::OpenOptions { time_shift: false, geometry: args.geometry, ts_shift_us: None, strict: false };
+    let opts = crate::formats::OpenOptions {
+        time_shift: false,
+        geometry: args.geometry,
+        ts_shift_us: None,
+        strict: false,
+    };
     let (events, boxes) = match (&args.sequence, &args.events, &args.boxes) {
         (Some(dir), _, _) => {
             let seq = Sequence::open(dir, AnnotationFile::Coordinates)?;
             let events = seq.events.clone().ok_or_else(|| {
-                Error::read(dir.join("Event"), std::io::Error::new(std::io::ErrorKind::NotFound, "no events.hdf5 or events.raw to align"))
+                Error::read(
+                    dir.join("Event"),
+                    std::io::Error::new(
+                        std::io::ErrorKind::NotFound,
+                        "no events.hdf5 or events.raw to align",
+                    ),
+                )
             })?;
             (events, seq.annotations.clone())
         }
@@ -47,7 +58,9 @@ pub fn run(args: AlignArgs, _g: &GlobalOpts) -> Result<()> {
     let mut source = crate::formats::open(&events, &opts)?;
     let a = estimate_offset(source.as_mut(), &ann, &events, &AlignOptions::default())?;
     let text = if args.json {
-        serde_json::to_string_pretty(&a).map_err(|e| Error::Runtime(format!("cannot serialise the alignment: {e}")))? + "\n"
+        serde_json::to_string_pretty(&a)
+            .map_err(|e| Error::Runtime(format!("cannot serialise the alignment: {e}")))?
+            + "\n"
     } else {
         describe(&a, &events)
     };
@@ -60,7 +73,10 @@ fn s(us: i64) -> String {
 
 /// The report: both time ranges, the offset with its resolution and evidence, and the option.
 pub fn describe(a: &Alignment, events: &std::path::Path) -> String {
-    let runner_up = a.runner_up.map_or("no other candidate more than 1 s away".to_string(), |(d, c)| format!("next best {c:.3} at {}", s(d)));
+    let runner_up =
+        a.runner_up.map_or("no other candidate more than 1 s away".to_string(), |(d, c)| {
+            format!("next best {c:.3} at {}", s(d))
+        });
     format!(
         "events       {} .. {} in {} ({} events, times as stored)\n\
          annotations  {} .. {}\n\

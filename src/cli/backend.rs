@@ -71,7 +71,12 @@ fn looked_for() -> String {
 /// adapter when there is one and the CPU otherwise; `gpu` takes any adapter, software ones
 /// included, and is an error (exit 1) when there is none.
 pub fn open_stages(g: &GlobalOpts) -> Result<Stages> {
-    let sized = |s: GpuStages| Box::new(match g.batch_events { Some(n) => s.with_batch_events(n), None => s });
+    let sized = |s: GpuStages| {
+        Box::new(match g.batch_events {
+            Some(n) => s.with_batch_events(n),
+            None => s,
+        })
+    };
     let stages = match g.backend {
         Backend::Cpu => Stages::Cpu(CpuStages),
         Backend::Auto => match GpuStages::open(Need::Hardware) {
@@ -103,7 +108,11 @@ pub fn open_stages(g: &GlobalOpts) -> Result<Stages> {
             ""
         };
         eprintln!("rpm: {}{why}", stages.describe());
-        let loops = if crate::rpm::jobs::box_filter::vector_loops() { "AVX-512 loops" } else { "scalar loops" };
+        let loops = if crate::rpm::jobs::box_filter::vector_loops() {
+            "AVX-512 loops"
+        } else {
+            "scalar loops"
+        };
         eprintln!("rpm: job building on the CPU, {loops}");
     }
     Ok(stages)

@@ -4,9 +4,9 @@
 //! stage against their own single-thread runs.
 
 use super::GlobalOpts;
+use crate::bench::rpm::BenchOptions;
 use crate::bench::{self, Figure};
 use crate::error::{Error, Result};
-use crate::bench::rpm::BenchOptions;
 use crate::rpm::RpmMethod;
 use clap::Args;
 use std::path::PathBuf;
@@ -37,17 +37,16 @@ pub struct BenchArgs {
 pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
     let stages: Vec<&str> = args.only.split(',').map(str::trim).collect();
     if let Some(bad) = stages.iter().find(|s| !["decode", "rpm", "host", "gpu"].contains(s)) {
-        return Err(Error::Usage(format!("--only: unknown stage {bad:?} (decode, rpm, host, gpu)")));
+        return Err(Error::Usage(format!(
+            "--only: unknown stage {bad:?} (decode, rpm, host, gpu)"
+        )));
     }
     if !(args.decode_millions > 0.0 && args.rpm_seconds > 0.0) {
         return Err(Error::Usage("--decode-millions and --rpm-seconds must be positive".into()));
     }
     let threads = rayon::current_num_threads();
     if !g.quiet {
-        eprintln!(
-            "bench: {threads} thread(s), {} repeats (best wall time reported)",
-            args.repeats
-        );
+        eprintln!("bench: {threads} thread(s), {} repeats (best wall time reported)", args.repeats);
     }
     let mut figs: Vec<Figure> = Vec::new();
     if stages.contains(&"decode") {
@@ -75,7 +74,11 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
             let method = format!("{:?}", f.method).to_lowercase();
             figs.push(Figure {
                 stage: "rpm".into(),
-                variant: format!("{method} ({} thread{})", f.threads, if f.threads == 1 { "" } else { "s" }),
+                variant: format!(
+                    "{method} ({} thread{})",
+                    f.threads,
+                    if f.threads == 1 { "" } else { "s" }
+                ),
                 events: f.events,
                 seconds: f.seconds,
                 baseline: f.method == RpmMethod::Paper && f.threads == 1,
@@ -88,7 +91,12 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
         if threads > 1 {
             t.push(threads);
         }
-        let o = BenchOptions { seconds: args.rpm_seconds, threads: t, repeats: args.repeats, ..BenchOptions::default() };
+        let o = BenchOptions {
+            seconds: args.rpm_seconds,
+            threads: t,
+            repeats: args.repeats,
+            ..BenchOptions::default()
+        };
         for f in crate::bench::rpm::run_host(&o)? {
             use crate::bench::rpm::{HostWork, Reader};
             let reader = match f.reader {
@@ -105,7 +113,10 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
                 },
                 variant: if f.work == HostWork::Copies {
                     // Its ratio to the baseline is the cores the other rows really had.
-                    format!("evt3 decoding on 1 thread, {} at once (the cores this machine gives now)", f.threads)
+                    format!(
+                        "evt3 decoding on 1 thread, {} at once (the cores this machine gives now)",
+                        f.threads
+                    )
                 } else {
                     format!(
                         "{reader}{} ({} thread{})",
@@ -116,7 +127,8 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
                 },
                 events: f.events,
                 seconds: f.seconds,
-                baseline: f.threads == 1 && (f.reader == Reader::Evt3Sequential || f.work == HostWork::Copies),
+                baseline: f.threads == 1
+                    && (f.reader == Reader::Evt3Sequential || f.work == HostWork::Copies),
                 ..Figure::default()
             });
         }
@@ -130,7 +142,8 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
     print!("{}", bench::format_table(&figs));
     print!("{work}");
     if let Some(p) = &args.json {
-        let text = serde_json::to_string_pretty(&figs).map_err(|e| Error::Runtime(format!("bench JSON: {e}")))?;
+        let text = serde_json::to_string_pretty(&figs)
+            .map_err(|e| Error::Runtime(format!("bench JSON: {e}")))?;
         std::fs::write(p, text).map_err(|e| Error::write(p, e))?;
     }
     Ok(())
@@ -144,7 +157,10 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
     let stages = super::backend::open_stages(&GlobalOpts { quiet: true, ..g.clone() })?;
     let Some(gpu) = stages.gpu() else {
         if !g.quiet {
-            eprintln!("bench: gpu rows skipped ({}; --backend gpu also benches software adapters)", stages.describe());
+            eprintln!(
+                "bench: gpu rows skipped ({}; --backend gpu also benches software adapters)",
+                stages.describe()
+            );
         }
         return Ok((Vec::new(), String::new()));
     };
@@ -157,7 +173,12 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
     let batches = crate::bench::gpu::build_batches(&input, gpu)?;
     let mut figs = Vec::new();
     // The kernel column is as wide as the longest kernel name, so the rows line up.
-    let wk = crate::gpu::Kernel::ALL.iter().map(|k| k.name().len()).max().unwrap_or(0).max("gpu kernel".len());
+    let wk = crate::gpu::Kernel::ALL
+        .iter()
+        .map(|k| k.name().len())
+        .max()
+        .unwrap_or(0)
+        .max("gpu kernel".len());
     let mut work = format!(
         "\n{:<8} {:<wk$} {:>10} {:>12} {:>14} {:>14} {:>14}\n",
         "method", "gpu kernel", "dispatches", "workgroups", "items", "items/group", "longest chain"
@@ -166,7 +187,14 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
         let f = crate::bench::gpu::run(&input, &batches, gpu, method, args.repeats)?;
         let m = format!("{method:?}").to_lowercase();
-        let row = |variant: String, seconds: f64, baseline: bool| Figure { stage: format!("{m} stages"), variant, events: f.events, seconds, baseline, ..Figure::default() };
+        let row = |variant: String, seconds: f64, baseline: bool| Figure {
+            stage: format!("{m} stages"),
+            variant,
+            events: f.events,
+            seconds,
+            baseline,
+            ..Figure::default()
+        };
         figs.push(row(format!("{m}, cpu ({threads} threads)"), f.cpu_seconds, true));
         figs.push(row(format!("{m}, gpu total"), f.gpu_seconds, false));
         figs.push(row(format!("{m}, gpu upload"), f.gpu.upload.as_secs_f64(), false));

@@ -26,7 +26,10 @@ pub struct CrossvalArgs {
     #[arg(long, default_value = "loo")]
     pub folds: String,
     /// Methods to report (linear and each RPM-informed method's RPM-free counterpart are added).
-    #[arg(long, default_value = "linear,kalman,kalman-damped,adaptive,imm,imm-ct,kalman-rpm,imm-rpm")]
+    #[arg(
+        long,
+        default_value = "linear,kalman,kalman-damped,adaptive,imm,imm-ct,kalman-rpm,imm-rpm"
+    )]
     pub methods: String,
     /// Start every fold's tuning from this config instead of the shipped defaults.
     #[arg(long)]
@@ -54,7 +57,8 @@ pub struct CrossvalArgs {
 }
 
 pub fn run(args: CrossvalArgs, g: &GlobalOpts) -> Result<()> {
-    let methods = Method::parse_list(&args.methods).map_err(|e| Error::Usage(format!("--methods: {e}")))?;
+    let methods =
+        Method::parse_list(&args.methods).map_err(|e| Error::Usage(format!("--methods: {e}")))?;
     if args.block == 0 || args.bootstrap == 0 {
         return Err(Error::Usage("--block and --bootstrap must be at least 1".into()));
     }
@@ -68,11 +72,15 @@ pub fn run(args: CrossvalArgs, g: &GlobalOpts) -> Result<()> {
     } else {
         let path = PathBuf::from(&args.folds);
         if !path.is_file() {
-            return Err(Error::Usage(format!("--folds {:?}: not `loo` or an existing file", args.folds)));
+            return Err(Error::Usage(format!(
+                "--folds {:?}: not `loo` or an existing file",
+                args.folds
+            )));
         }
         crossval::read_folds(&path)?
     };
-    let mut ids: Vec<String> = folds.iter().flat_map(|f| f.train.iter().chain(&f.test)).cloned().collect();
+    let mut ids: Vec<String> =
+        folds.iter().flat_map(|f| f.train.iter().chain(&f.test)).cloned().collect();
     ids.sort_by_key(|s| s.parse::<u64>().unwrap_or(u64::MAX));
     ids.dedup();
     let needs_rpm = crossval::with_references(&methods).iter().any(|m| m.needs_rpm());
@@ -87,23 +95,35 @@ pub fn run(args: CrossvalArgs, g: &GlobalOpts) -> Result<()> {
                 Some(s) => s,
                 None => stages.insert(super::backend::open_stages(g)?),
             };
-            if let Some((rpm, rotors, _)) = dataset::estimate_rpm(&files.sequence, &input.annotations, true, &args.file.open_options(), stages)? {
+            if let Some((rpm, rotors, _)) = dataset::estimate_rpm(
+                &files.sequence,
+                &input.annotations,
+                true,
+                &args.file.open_options(),
+                stages,
+            )? {
                 input.rpm = Some(rpm);
                 input.rotor_rpm.get_or_insert(rotors);
             }
         }
         inputs.push(input);
     }
-    let opts = Options { tuning: args.search.settings()?, block: args.block, resamples: args.bootstrap, seed: args.seed };
+    let opts = Options {
+        tuning: args.search.settings()?,
+        block: args.block,
+        resamples: args.bootstrap,
+        seed: args.seed,
+    };
     let quiet = g.quiet;
-    let cv = crossval::run(&inputs, &folds, &methods, start, &opts, |fold, e| {
-        match e {
-            TuneEvent::StageDone { method, objective, evaluations } if !quiet => {
-                eprintln!("rotorcast: [{fold}] tuned {} → {objective:.4} ({evaluations} evaluations)", method.name());
-            }
-            TuneEvent::OnBound(hit) => eprintln!("rotorcast: warning: [{fold}] {hit}"),
-            _ => {}
+    let cv = crossval::run(&inputs, &folds, &methods, start, &opts, |fold, e| match e {
+        TuneEvent::StageDone { method, objective, evaluations } if !quiet => {
+            eprintln!(
+                "rotorcast: [{fold}] tuned {} → {objective:.4} ({evaluations} evaluations)",
+                method.name()
+            );
         }
+        TuneEvent::OnBound(hit) => eprintln!("rotorcast: warning: [{fold}] {hit}"),
+        _ => {}
     })?;
     crate::eval::output::print(&table(&cv, &start, &opts))?;
     if let Some(out) = &args.json {
@@ -122,16 +142,36 @@ fn ci(i: &Interval, pct: bool) -> String {
 }
 
 fn figures_table(s: &mut String, f: &Figures) {
-    let _ = writeln!(s, "{:<15} {:>22} {:>22} {:>22} {:>22}  windows 0.4/0.8", "method", "ADE 0.4 s", "ADE 0.8 s", "FDE 0.4 s", "FDE 0.8 s");
+    let _ = writeln!(
+        s,
+        "{:<15} {:>22} {:>22} {:>22} {:>22}  windows 0.4/0.8",
+        "method", "ADE 0.4 s", "ADE 0.8 s", "FDE 0.4 s", "FDE 0.8 s"
+    );
     for m in &f.methods {
-        let cells: Vec<String> = m.figures.iter().map(|i| format!("{:>22}", ci(i, false))).collect();
-        let _ = writeln!(s, "{:<15} {}  {}/{}", m.method.name(), cells.join(" "), m.windows[0], m.windows[1]);
+        let cells: Vec<String> =
+            m.figures.iter().map(|i| format!("{:>22}", ci(i, false))).collect();
+        let _ = writeln!(
+            s,
+            "{:<15} {}  {}/{}",
+            m.method.name(),
+            cells.join(" "),
+            m.windows[0],
+            m.windows[1]
+        );
         if let Some(v) = &m.vs_linear {
             let cells: Vec<String> = v.iter().map(|i| format!("{:>22}", ci(i, true))).collect();
             let _ = writeln!(s, "{:<15} {}", "  vs linear", cells.join(" "));
         }
         if let Some((c, v)) = &m.vs_counterpart {
-            let cells: Vec<String> = v.iter().map(|i| format!("{:>22}", format!("{:+.2} {}", i.estimate, i.bounds(|v| format!("{v:+.2}"))))).collect();
+            let cells: Vec<String> = v
+                .iter()
+                .map(|i| {
+                    format!(
+                        "{:>22}",
+                        format!("{:+.2} {}", i.estimate, i.bounds(|v| format!("{v:+.2}")))
+                    )
+                })
+                .collect();
             let _ = writeln!(s, "{:<15} {}", format!("  vs {}", c.name()), cells.join(" "));
         }
     }
@@ -149,7 +189,11 @@ pub fn table(cv: &Crossval, start: &TrackConfig, opts: &Options) -> String {
         opts.block, opts.resamples
     );
     let t = &opts.tuning;
-    let stages = if t.stages == crate::eval::tune::STAGES { "all stages".to_string() } else { t.stages.iter().map(|m| m.name()).collect::<Vec<_>>().join(",") };
+    let stages = if t.stages == crate::eval::tune::STAGES {
+        "all stages".to_string()
+    } else {
+        t.stages.iter().map(|m| m.name()).collect::<Vec<_>>().join(",")
+    };
     let _ = writeln!(
         s,
         "Each fold tuned as `rotorcast tune` does: objective {}, {} rounds, {stages}{}",
@@ -175,7 +219,11 @@ pub fn table(cv: &Crossval, start: &TrackConfig, opts: &Options) -> String {
         }
         figures_table(&mut s, &f.figures);
     }
-    let _ = writeln!(s, "\nPooled over the folds' held-out windows ({}/{} blocks)", cv.pooled.blocks[0], cv.pooled.blocks[1]);
+    let _ = writeln!(
+        s,
+        "\nPooled over the folds' held-out windows ({}/{} blocks)",
+        cv.pooled.blocks[0], cv.pooled.blocks[1]
+    );
     figures_table(&mut s, &cv.pooled);
     s
 }
@@ -197,7 +245,8 @@ fn figures_json(f: &Figures) -> Value {
             (m.method.name().to_string(), o)
         })
         .collect();
-    let unavailable: serde_json::Map<String, Value> = f.unavailable.iter().map(|(m, w)| (m.name().to_string(), json!(w))).collect();
+    let unavailable: serde_json::Map<String, Value> =
+        f.unavailable.iter().map(|(m, w)| (m.name().to_string(), json!(w))).collect();
     json!({"methods": methods, "unavailable": unavailable, "blocks": {"0.4": f.blocks[0], "0.8": f.blocks[1]}})
 }
 

@@ -11,7 +11,6 @@ use clap::Args;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-
 #[derive(Args, Debug)]
 pub struct DecodeArgs {
     /// Event file (.raw EVT 3.0/2.0/2.1, .dat, .hdf5/.h5 Prophesee HDF5 with ECF).
@@ -71,7 +70,9 @@ pub fn run(args: DecodeArgs, _g: &GlobalOpts) -> Result<()> {
     let result = write_all(&mut *src, &mut w, args.limit, &label).and_then(|()| w.finish());
     super::warn_if_damaged(&*src, &args.events);
     match result {
-        Err(Error::Write { source, .. }) if source.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(Error::Write { source, .. }) if source.kind() == std::io::ErrorKind::BrokenPipe => {
+            Ok(())
+        }
         Err(Error::BrokenPipe) => Ok(()),
         other => other,
     }

@@ -5,10 +5,10 @@
 
 use super::eval::EvalArgs;
 use super::{EventFileArgs, GlobalOpts};
+use crate::bench::accuracy::{mean_rpm_errors, per_rotor_error_lists, scene_config, Accuracy};
 use crate::error::{Error, Result};
 use crate::formats::{self, OpenOptions};
 use crate::fred::annotations::{self, ParseOptions};
-use crate::bench::accuracy::{mean_rpm_errors, per_rotor_error_lists, scene_config, Accuracy};
 use crate::rpm::output::{write_csv, Columns};
 use crate::rpm::{estimate_sequence_on, BatchStages, RpmConfig, RpmMethod};
 use crate::synth::{write_dataset_with_progress, DatasetConfig, DatasetSummary};
@@ -97,11 +97,24 @@ pub fn run(args: DemoArgs, g: &GlobalOpts) -> Result<()> {
         // The paper's Figure 3 for the first sequence's jobs at three frames.
         if let Some(s) = summary.sequences.first() {
             let boxes = annotations::read(&s.dir.join("coordinates.txt"), ParseOptions::default())?;
-            let rpm_cfg = scene_config(&cfg.scene(s.id), &RpmConfig { per_rotor: true, ..RpmConfig::default() });
+            let rpm_cfg = scene_config(
+                &cfg.scene(s.id),
+                &RpmConfig { per_rotor: true, ..RpmConfig::default() },
+            );
             let mut src = formats::open(&s.dir.join("Event/events.raw"), &OpenOptions::default())?;
             let dir = root.join("plots");
             let mut set = crate::eval::output::Staged::default();
-            super::rpm::stage_heatmaps(src.as_mut(), &s.id.to_string(), &boxes, &rpm_cfg, RpmMethod::Paper, &[], &dir, &mut set, g)?;
+            super::rpm::stage_heatmaps(
+                src.as_mut(),
+                &s.id.to_string(),
+                &boxes,
+                &rpm_cfg,
+                RpmMethod::Paper,
+                &[],
+                &dir,
+                &mut set,
+                g,
+            )?;
             set.commit()?;
         }
     }
@@ -126,7 +139,9 @@ fn generate(root: &Path, cfg: &DatasetConfig, quiet: bool) -> Result<DatasetSumm
         indicatif::ProgressBar::hidden()
     } else {
         let b = indicatif::ProgressBar::new(total_ms);
-        if let Ok(style) = indicatif::ProgressStyle::with_template("synth {bar:40} {pos}/{len} ms simulated ({eta})") {
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "synth {bar:40} {pos}/{len} ms simulated ({eta})",
+        ) {
             b.set_style(style);
         }
         b
@@ -152,7 +167,12 @@ fn generate(root: &Path, cfg: &DatasetConfig, quiet: bool) -> Result<DatasetSumm
 /// Estimate RPM from each written event file with both estimators, score them against the
 /// scene's truth, and leave the paper estimator's rows (with per-rotor columns) as
 /// `<id>/rpm.csv`, which `eval` then reads instead of estimating again.
-fn rpm_against_truth(summary: &DatasetSummary, cfg: &DatasetConfig, stages: &dyn BatchStages, quiet: bool) -> Result<String> {
+fn rpm_against_truth(
+    summary: &DatasetSummary,
+    cfg: &DatasetConfig,
+    stages: &dyn BatchStages,
+    quiet: bool,
+) -> Result<String> {
     let bar = super::eval::progress(summary.sequences.len() as u64, "rpm", quiet);
     let mut paper = Vec::new();
     let mut refined = Vec::new();
@@ -176,7 +196,9 @@ fn rpm_against_truth(summary: &DatasetSummary, cfg: &DatasetConfig, stages: &dyn
         rotor_each.extend(each);
         rotors_total += n;
         let csv = s.dir.join("rpm.csv");
-        let mut out = std::io::BufWriter::new(std::fs::File::create(&csv).map_err(|e| Error::write(&csv, e))?);
+        let mut out = std::io::BufWriter::new(
+            std::fs::File::create(&csv).map_err(|e| Error::write(&csv, e))?,
+        );
         let columns = Columns { method: RpmMethod::Paper, rotors: Some(rpm_cfg.rotors) };
         write_csv(&mut out, &rows, &columns).map_err(|e| Error::write(&csv, e))?;
         let rows = run(RpmMethod::Refined)?;
@@ -197,11 +219,21 @@ fn rpm_against_truth(summary: &DatasetSummary, cfg: &DatasetConfig, stages: &dyn
             a.frames
         )
     };
-    let mut t = String::from("RPM against the generator's truth (mean rotor RPM per annotated frame)\n");
-    t.push_str(&format!("{:<28} {:>10} {:>10} {:>11} {:>8}\n", "method", "median", "P90", "coverage", "frames"));
+    let mut t =
+        String::from("RPM against the generator's truth (mean rotor RPM per annotated frame)\n");
+    t.push_str(&format!(
+        "{:<28} {:>10} {:>10} {:>11} {:>8}\n",
+        "method", "median", "P90", "coverage", "frames"
+    ));
     t.push_str(&line("paper (docs/method.md §2)", &paper));
     t.push_str(&line("refined", &refined));
-    t.push_str(&line("paper, mean of rotor RPMs", &Accuracy::from_errors(rotor_mean, frames_paper)));
-    t.push_str(&line("paper, each rotor (rotors)", &Accuracy::from_errors(rotor_each, rotors_total)));
+    t.push_str(&line(
+        "paper, mean of rotor RPMs",
+        &Accuracy::from_errors(rotor_mean, frames_paper),
+    ));
+    t.push_str(&line(
+        "paper, each rotor (rotors)",
+        &Accuracy::from_errors(rotor_each, rotors_total),
+    ));
     Ok(t)
 }

@@ -3,9 +3,9 @@
 //! `rotorcast detect-score`: those boxes scored against a sequence's annotations.
 
 use super::GlobalOpts;
+use crate::csvio;
 use crate::detect::score::{self, Score, THRESHOLDS};
 use crate::detect::{self, DetectConfig, DetectStats};
-use crate::csvio;
 use crate::error::{Error, Result};
 use crate::fred::annotations::{self, ParseOptions, FRAME_PERIOD_US};
 use crate::fred::sequence::{read_ts_shift, AnnotationFile};
@@ -98,7 +98,12 @@ struct Provenance {
 }
 
 impl Provenance {
-    fn new(events: &Path, ts_shift: Option<i64>, file: &super::EventFileArgs, cfg: &DetectConfig) -> Result<Provenance> {
+    fn new(
+        events: &Path,
+        ts_shift: Option<i64>,
+        file: &super::EventFileArgs,
+        cfg: &DetectConfig,
+    ) -> Result<Provenance> {
         Ok(Provenance {
             tool_version: env!("CARGO_PKG_VERSION").into(),
             events: crate::eval::store::InputFile::of(events)?,
@@ -122,7 +127,10 @@ impl Provenance {
 pub fn sequence_events(dir: &Path) -> Result<(PathBuf, Option<i64>)> {
     if !dir.is_dir() {
         let why = if dir.exists() { "is not a folder" } else { "no such folder" };
-        return Err(Error::read(dir, std::io::Error::new(std::io::ErrorKind::NotFound, format!("FRED sequence: {why}"))));
+        return Err(Error::read(
+            dir,
+            std::io::Error::new(std::io::ErrorKind::NotFound, format!("FRED sequence: {why}")),
+        ));
     }
     let hdf5 = dir.join("Event/events.hdf5");
     if hdf5.is_file() {
@@ -132,7 +140,13 @@ pub fn sequence_events(dir: &Path) -> Result<(PathBuf, Option<i64>)> {
     if raw.is_file() {
         return Ok((raw, read_ts_shift(&dir.join("Event/events.raw.tmp_index"))?));
     }
-    Err(Error::read(dir.join("Event"), std::io::Error::new(std::io::ErrorKind::NotFound, "no events.hdf5 or events.raw: nothing to detect from")))
+    Err(Error::read(
+        dir.join("Event"),
+        std::io::Error::new(
+            std::io::ErrorKind::NotFound,
+            "no events.hdf5 or events.raw: nothing to detect from",
+        ),
+    ))
 }
 
 /// What one detection run found, with its timing.
@@ -175,7 +189,14 @@ impl DetectRun {
 
 /// Detect on one event file (streamed), with a progress bar unless `quiet`; with `snapshot`,
 /// keep the figure's frame.
-pub fn run_file(path: &Path, ts_shift: Option<i64>, file: &super::EventFileArgs, cfg: &DetectConfig, quiet: bool, snapshot: bool) -> Result<DetectRun> {
+pub fn run_file(
+    path: &Path,
+    ts_shift: Option<i64>,
+    file: &super::EventFileArgs,
+    cfg: &DetectConfig,
+    quiet: bool,
+    snapshot: bool,
+) -> Result<DetectRun> {
     let mut opts = file.open_options();
     if opts.ts_shift_us.is_none() {
         opts.ts_shift_us = ts_shift;
@@ -185,14 +206,22 @@ pub fn run_file(path: &Path, ts_shift: Option<i64>, file: &super::EventFileArgs,
         indicatif::ProgressBar::hidden()
     } else {
         let b = indicatif::ProgressBar::new_spinner();
-        b.set_style(indicatif::ProgressStyle::with_template("detect {spinner} {msg} ({elapsed})").unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()));
+        b.set_style(
+            indicatif::ProgressStyle::with_template("detect {spinner} {msg} ({elapsed})")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+        );
         b.enable_steady_tick(std::time::Duration::from_millis(250));
         b
     };
     let start = Instant::now();
-    let (boxes, stats, snapshot) = detect::detect_source_with_snapshot(source.as_mut(), cfg, snapshot, &mut |n, t| {
-        bar.set_message(format!("{:.1} M events, at {:.2} s of the recording", n as f64 / 1e6, t as f64 / 1e6));
-    })?;
+    let (boxes, stats, snapshot) =
+        detect::detect_source_with_snapshot(source.as_mut(), cfg, snapshot, &mut |n, t| {
+            bar.set_message(format!(
+                "{:.1} M events, at {:.2} s of the recording",
+                n as f64 / 1e6,
+                t as f64 / 1e6
+            ));
+        })?;
     let seconds = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
     super::warn_if_damaged(source.as_ref(), path);
@@ -201,12 +230,21 @@ pub fn run_file(path: &Path, ts_shift: Option<i64>, file: &super::EventFileArgs,
 
 /// The ground truth a figure draws: `explicit` (an error when it does not read), else
 /// `<dir>/coordinates.txt` when there is one (a warning when it does not read).
-fn read_truth(explicit: Option<&Path>, dir: Option<&Path>) -> Result<Option<(String, annotations::Annotations)>> {
-    let name = |p: &Path| p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned());
+fn read_truth(
+    explicit: Option<&Path>,
+    dir: Option<&Path>,
+) -> Result<Option<(String, annotations::Annotations)>> {
+    let name = |p: &Path| {
+        p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned())
+    };
     if let Some(p) = explicit {
         return Ok(Some((name(p), annotations::read(p, ParseOptions::default())?)));
     }
-    let Some(p) = dir.map(|d| d.join(AnnotationFile::Coordinates.file_name())).filter(|p| p.is_file()) else { return Ok(None) };
+    let Some(p) =
+        dir.map(|d| d.join(AnnotationFile::Coordinates.file_name())).filter(|p| p.is_file())
+    else {
+        return Ok(None);
+    };
     match annotations::read(&p, ParseOptions::default()) {
         Ok(a) => Ok(Some((name(&p), a))),
         Err(e) => {
@@ -221,7 +259,10 @@ fn read_truth(explicit: Option<&Path>, dir: Option<&Path>) -> Result<Option<(Str
 fn file_id(path: &Path) -> String {
     let stem = path.file_stem().map_or("events".into(), |s| s.to_string_lossy().into_owned());
     let parent = path.parent();
-    let seq = parent.filter(|p| p.file_name().is_some_and(|n| n == "Event")).and_then(|p| p.parent()).and_then(|p| p.file_name());
+    let seq = parent
+        .filter(|p| p.file_name().is_some_and(|n| n == "Event"))
+        .and_then(|p| p.parent())
+        .and_then(|p| p.file_name());
     match seq {
         Some(s) if stem == "events" => s.to_string_lossy().into_owned(),
         _ => stem,
@@ -229,10 +270,22 @@ fn file_id(path: &Path) -> String {
 }
 
 /// Stage the figure of a run into `dir` (nothing when no frame was evaluated); returns its SVG.
-fn stage_figure(set: &mut crate::eval::output::Staged, dir: &Path, id: &str, r: &DetectRun, truth: Option<&(String, annotations::Annotations)>, cfg: &DetectConfig) -> Result<Option<PathBuf>> {
+fn stage_figure(
+    set: &mut crate::eval::output::Staged,
+    dir: &Path,
+    id: &str,
+    r: &DetectRun,
+    truth: Option<&(String, annotations::Annotations)>,
+    cfg: &DetectConfig,
+) -> Result<Option<PathBuf>> {
     use crate::eval::plots::detections::{self, DetectFigure, Truth};
     let Some(snap) = &r.snapshot else { return Ok(None) };
-    let fig = DetectFigure { id, snapshot: snap, truth: truth.map(|(f, a)| Truth::at(f.clone(), a, snap.k)), cfg };
+    let fig = DetectFigure {
+        id,
+        snapshot: snap,
+        truth: truth.map(|(f, a)| Truth::at(f.clone(), a, snap.k)),
+        cfg,
+    };
     let mut paths = Vec::new();
     detections::stage(set, dir, &fig, &mut paths)?;
     Ok(paths.into_iter().find(|p| p.extension().is_some_and(|e| e == "svg")))
@@ -243,7 +296,13 @@ fn say_figure(svg: Option<&Path>, r: &DetectRun, quiet: bool) {
         return;
     }
     match (svg, &r.snapshot) {
-        (Some(p), Some(s)) => eprintln!("detect: figure {} (frame {}, {} box{})", p.display(), s.k, s.boxes.len(), if s.boxes.len() == 1 { "" } else { "es" }),
+        (Some(p), Some(s)) => eprintln!(
+            "detect: figure {} (frame {}, {} box{})",
+            p.display(),
+            s.k,
+            s.boxes.len(),
+            if s.boxes.len() == 1 { "" } else { "es" }
+        ),
         _ => eprintln!("detect: no frame was evaluated: no figure"),
     }
 }
@@ -265,7 +324,9 @@ pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
             (p, s, dir.join(DEFAULT_DETECTIONS))
         }
         (None, Some(e)) => (e.clone(), None, PathBuf::from("-")),
-        (None, None) => return Err(Error::Usage("give --sequence DIR, --events FILE or --fred ROOT".into())),
+        (None, None) => {
+            return Err(Error::Usage("give --sequence DIR, --events FILE or --fred ROOT".into()))
+        }
     };
     let out = args.out.clone().unwrap_or(default_out);
     crate::eval::output::check_file(&out, "--out")?;
@@ -283,7 +344,12 @@ pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
     if let Some(d) = &args.plots {
         let id = match &args.sequence {
             // The folder's own name, also for `.` or `..`.
-            Some(dir) => std::fs::canonicalize(dir).ok().as_deref().unwrap_or(dir).file_name().map_or("sequence".into(), |s| s.to_string_lossy().into_owned()),
+            Some(dir) => std::fs::canonicalize(dir)
+                .ok()
+                .as_deref()
+                .unwrap_or(dir)
+                .file_name()
+                .map_or("sequence".into(), |s| s.to_string_lossy().into_owned()),
             None => file_id(&path),
         };
         svg = stage_figure(&mut set, d, &id, &r, truth.as_ref(), &cfg)?;
@@ -305,7 +371,15 @@ fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts)
     }
     let mine: Vec<&String> = match shard {
         Some((i, n)) => {
-            let sizes: Vec<u64> = ids.iter().map(|id| sequence_events(&root.join(id)).ok().and_then(|(p, _)| std::fs::metadata(p).ok()).map_or(0, |m| m.len())).collect();
+            let sizes: Vec<u64> = ids
+                .iter()
+                .map(|id| {
+                    sequence_events(&root.join(id))
+                        .ok()
+                        .and_then(|(p, _)| std::fs::metadata(p).ok())
+                        .map_or(0, |m| m.len())
+                })
+                .collect();
             crate::eval::shard::assign(&sizes, i, n).into_iter().map(|i| &ids[i]).collect()
         }
         None => ids.iter().collect(),
@@ -322,7 +396,10 @@ fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts)
         let one = || -> Result<Option<(DetectRun, Option<PathBuf>)>> {
             let (path, shift) = sequence_events(&dir)?;
             let provenance = Provenance::new(&path, shift, &args.file, cfg)?;
-            if args.resume && out_dir.join(DEFAULT_DETECTIONS).is_file() && Provenance::recorded(&out_dir).as_ref() == Some(&provenance) {
+            if args.resume
+                && out_dir.join(DEFAULT_DETECTIONS).is_file()
+                && Provenance::recorded(&out_dir).as_ref() == Some(&provenance)
+            {
                 return Ok(None);
             }
             std::fs::create_dir_all(&out_dir).map_err(|e| Error::write(&out_dir, e))?;
@@ -332,14 +409,18 @@ fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts)
             };
             let r = run_file(&path, shift, &args.file, cfg, g.quiet, args.plots.is_some())?;
             let mut set = crate::eval::output::Staged::default();
-            set.add(&out_dir.join(DEFAULT_DETECTIONS), detect::output::coordinates_text(&r.boxes).as_bytes())?;
+            set.add(
+                &out_dir.join(DEFAULT_DETECTIONS),
+                detect::output::coordinates_text(&r.boxes).as_bytes(),
+            )?;
             let svg = match &args.plots {
                 Some(d) => stage_figure(&mut set, d, id, &r, truth.as_ref(), cfg)?,
                 None => None,
             };
             set.commit()?;
             // After the detections: a provenance file vouches only for finished output.
-            let text = serde_json::to_string_pretty(&provenance).map_err(|e| Error::Runtime(format!("provenance JSON: {e}")))?;
+            let text = serde_json::to_string_pretty(&provenance)
+                .map_err(|e| Error::Runtime(format!("provenance JSON: {e}")))?;
             crate::eval::output::write_file(&out_dir.join(PROVENANCE), (text + "\n").as_bytes())?;
             Ok(Some((r, svg)))
         };
@@ -366,12 +447,20 @@ fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts)
         }
     }
     if !g.quiet {
-        let share = shard.map_or(String::new(), |(i, n)| format!(" (shard {i}/{n} of {} sequences)", ids.len()));
-        eprintln!("detect: {} sequences{share}: {} detected, {reused} reused, {} failed", mine.len(), mine.len() - reused - failed.len(), failed.len());
+        let share = shard
+            .map_or(String::new(), |(i, n)| format!(" (shard {i}/{n} of {} sequences)", ids.len()));
+        eprintln!(
+            "detect: {} sequences{share}: {} detected, {reused} reused, {} failed",
+            mine.len(),
+            mine.len() - reused - failed.len(),
+            failed.len()
+        );
     }
     match failed.len() {
         0 => Ok(()),
-        n if n == mine.len() => Err(Error::NothingScored(format!("every sequence failed: {}", failed.join(", ")))),
+        n if n == mine.len() => {
+            Err(Error::NothingScored(format!("every sequence failed: {}", failed.join(", "))))
+        }
         n => Err(Error::SomeFailed { failed: n, total: mine.len() }),
     }
 }
@@ -431,18 +520,30 @@ struct FailedSequence {
 
 pub fn run_score(args: DetectScoreArgs, g: &GlobalOpts) -> Result<()> {
     if !(args.from_s.is_finite() && args.from_s >= 0.0 && args.from_s <= annotations::MAX_TIME_S) {
-        return Err(Error::Usage(format!("--from-s {}: expected a time in [0, {}] s", args.from_s, annotations::MAX_TIME_S)));
+        return Err(Error::Usage(format!(
+            "--from-s {}: expected a time in [0, {}] s",
+            args.from_s,
+            annotations::MAX_TIME_S
+        )));
     }
     let which = crate::eval::dataset::annotation_kind(&args.annotations)?;
     for p in [&args.json, &args.csv].into_iter().flatten() {
-        crate::eval::output::check_file(p, if Some(p) == args.json.as_ref() { "--json" } else { "--csv" })?;
+        crate::eval::output::check_file(
+            p,
+            if Some(p) == args.json.as_ref() { "--json" } else { "--csv" },
+        )?;
     }
     // The first frame at or after `from_s`.
     let from_k = -((-(args.from_s * 1e6).round() as i64).div_euclid(FRAME_PERIOD_US));
     let jobs: Vec<(String, PathBuf, PathBuf)> = match (&args.sequence, &args.split.fred) {
         (Some(dir), _) => {
-            let id = dir.file_name().map_or("sequence".into(), |s| s.to_string_lossy().into_owned());
-            let det = if args.detections.components().count() > 1 { args.detections.clone() } else { dir.join(&args.detections) };
+            let id =
+                dir.file_name().map_or("sequence".into(), |s| s.to_string_lossy().into_owned());
+            let det = if args.detections.components().count() > 1 {
+                args.detections.clone()
+            } else {
+                dir.join(&args.detections)
+            };
             vec![(id, dir.join(which.file_name()), det)]
         }
         (None, Some(root)) => args
@@ -450,7 +551,8 @@ pub fn run_score(args: DetectScoreArgs, g: &GlobalOpts) -> Result<()> {
             .resolve(root, which)?
             .into_iter()
             .map(|id| {
-                let det_dir = args.detections_root.as_ref().map_or_else(|| root.join(&id), |d| d.join(&id));
+                let det_dir =
+                    args.detections_root.as_ref().map_or_else(|| root.join(&id), |d| d.join(&id));
                 (id.clone(), root.join(&id).join(which.file_name()), det_dir.join(&args.detections))
             })
             .collect(),
@@ -487,7 +589,8 @@ pub fn run_score(args: DetectScoreArgs, g: &GlobalOpts) -> Result<()> {
     };
     let mut set = crate::eval::output::Staged::default();
     if let Some(p) = &args.json {
-        let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Runtime(format!("scores JSON: {e}")))?;
+        let text = serde_json::to_string_pretty(&report)
+            .map_err(|e| Error::Runtime(format!("scores JSON: {e}")))?;
         set.add(p, (text + "\n").as_bytes())?;
     }
     if let Some(p) = &args.csv {
@@ -496,11 +599,22 @@ pub fn run_score(args: DetectScoreArgs, g: &GlobalOpts) -> Result<()> {
     set.add(Path::new("-"), score_table(&report).as_bytes())?;
     set.commit()?;
     if !g.quiet && !report.failed.is_empty() {
-        eprintln!("detect-score: {} of {} sequences failed (listed above)", report.failed.len(), jobs.len());
+        eprintln!(
+            "detect-score: {} of {} sequences failed (listed above)",
+            report.failed.len(),
+            jobs.len()
+        );
     }
     match report.failed.len() {
         0 => Ok(()),
-        n if n == jobs.len() => Err(Error::NothingScored(report.failed.iter().map(|f| format!("{}: {}", f.id, f.error)).collect::<Vec<_>>().join("; "))),
+        n if n == jobs.len() => Err(Error::NothingScored(
+            report
+                .failed
+                .iter()
+                .map(|f| format!("{}: {}", f.id, f.error))
+                .collect::<Vec<_>>()
+                .join("; "),
+        )),
         n => Err(Error::SomeFailed { failed: n, total: jobs.len() }),
     }
 }
@@ -510,16 +624,28 @@ fn opt(v: Option<f64>) -> String {
 }
 
 fn score_table(r: &ScoreReport) -> String {
-    let mut s = format!("detections {} against {}, frames from {} (t ≥ {} s)\n", r.detections, r.annotations, r.from_frame, r.from_s);
+    let mut s = format!(
+        "detections {} against {}, frames from {} (t ≥ {} s)\n",
+        r.detections, r.annotations, r.from_frame, r.from_s
+    );
     s += &format!("{:<12} {:>6} {:>6} {:>6}", "sequence", "frames", "gt", "det");
     for t in THRESHOLDS {
-        s += &format!(" | IoU≥{t:<3} {:>6} {:>6} {:>6} {:>6} {:>5}", "P", "R", "F1", "mIoU", "IDsw");
+        s +=
+            &format!(" | IoU≥{t:<3} {:>6} {:>6} {:>6} {:>6} {:>5}", "P", "R", "F1", "mIoU", "IDsw");
     }
     s += "\n";
     let row = |s: &mut String, id: &str, sc: &Score| {
         *s += &format!("{id:<12} {:>6} {:>6} {:>6}", sc.frames, sc.gt_boxes, sc.detected_boxes);
         for t in &sc.thresholds {
-            *s += &format!(" | {:8} {:>6} {:>6} {:>6} {:>6} {:>5}", "", opt(t.precision), opt(t.recall), opt(t.f1), opt(t.mean_iou), t.id_switches);
+            *s += &format!(
+                " | {:8} {:>6} {:>6} {:>6} {:>6} {:>5}",
+                "",
+                opt(t.precision),
+                opt(t.recall),
+                opt(t.f1),
+                opt(t.mean_iou),
+                t.id_switches
+            );
         }
         *s += "\n";
     };
@@ -557,13 +683,32 @@ struct ScoreRow<'a> {
     max_id_switches_per_track: u64,
 }
 
-const SCORE_COLUMNS: [&str; 14] = ["sequence", "iou", "frames", "gt_boxes", "detected_boxes", "tp", "fp", "fn", "precision", "recall", "f1", "mean_iou", "id_switches", "max_id_switches_per_track"];
+const SCORE_COLUMNS: [&str; 14] = [
+    "sequence",
+    "iou",
+    "frames",
+    "gt_boxes",
+    "detected_boxes",
+    "tp",
+    "fp",
+    "fn",
+    "precision",
+    "recall",
+    "f1",
+    "mean_iou",
+    "id_switches",
+    "max_id_switches_per_track",
+];
 
 /// `path` only names the file in errors.
 fn score_csv(r: &ScoreReport, path: &Path) -> Result<Vec<u8>> {
     let mut w = csvio::writer();
     w.write_record(SCORE_COLUMNS).map_err(csvio::write_err(path))?;
-    let rows = r.sequences.iter().map(|q| (q.id.as_str(), &q.score)).chain(std::iter::once(("pooled", &r.pooled)));
+    let rows = r
+        .sequences
+        .iter()
+        .map(|q| (q.id.as_str(), &q.score))
+        .chain(std::iter::once(("pooled", &r.pooled)));
     for (id, sc) in rows {
         for t in &sc.thresholds {
             let row = ScoreRow {

@@ -2,16 +2,16 @@
 //! past a failing sequence (listed, exit 3), writes each finished sequence into `--out DIR` as
 //! it finishes, resumes (`--resume`) and runs a share of the split (`--shard I/N`).
 
+use super::progress::RunProgress;
 use super::GlobalOpts;
 use crate::error::{Error, Result};
-use crate::eval::dataset;
 use crate::eval::assemble::{self, Finished, Outputs};
+use crate::eval::dataset;
 use crate::eval::pipeline::{self, Plan};
+use crate::eval::plots::SequencePlots;
 use crate::eval::shard;
 use crate::eval::store::{self, Failure, Manifest, Record, Store};
-use crate::eval::plots::SequencePlots;
 use crate::eval::BootstrapOptions;
-use super::progress::RunProgress;
 use crate::fred::splits::Half;
 use crate::track::{Method, TrackConfig};
 use clap::Args;
@@ -109,7 +109,9 @@ pub fn progress(n: u64, what: &'static str, quiet: bool) -> ProgressBar {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::new(n);
-    if let Ok(style) = ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} sequences ({elapsed})") {
+    if let Ok(style) =
+        ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} sequences ({elapsed})")
+    {
         bar.set_style(style.progress_chars("=> "));
     }
     bar.set_message(what);
@@ -137,9 +139,19 @@ fn select(args: &EvalArgs, which: crate::fred::sequence::AnnotationFile) -> Resu
         (_, Some(dir)) => {
             let id = dir.file_name().map_or("sequence".into(), |s| s.to_string_lossy().to_string());
             if !dir.is_dir() {
-                return Err(Error::read(dir, std::io::Error::new(std::io::ErrorKind::NotFound, "FRED sequence: no such folder")));
+                return Err(Error::read(
+                    dir,
+                    std::io::Error::new(
+                        std::io::ErrorKind::NotFound,
+                        "FRED sequence: no such folder",
+                    ),
+                ));
             }
-            return Ok(Selection { split: "sequence".into(), seqs: vec![(id, dir.clone())], skipped: Vec::new() });
+            return Ok(Selection {
+                split: "sequence".into(),
+                seqs: vec![(id, dir.clone())],
+                skipped: Vec::new(),
+            });
         }
         (Some(root), None) => {
             let ids = dataset::resolve_split(root, &args.split, half, which)?;
@@ -177,20 +189,28 @@ fn input_bytes(dir: &Path, annotation_file: &str) -> u64 {
 }
 
 fn event_bytes(dir: &Path) -> Option<u64> {
-    ["Event/events.hdf5", "Event/events.raw"].iter().find_map(|f| std::fs::metadata(dir.join(f)).ok()).map(|m| m.len())
+    ["Event/events.hdf5", "Event/events.raw"]
+        .iter()
+        .find_map(|f| std::fs::metadata(dir.join(f)).ok())
+        .map(|m| m.len())
 }
 
 pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
-    let methods = Method::parse_list(&args.methods).map_err(|e| Error::Usage(format!("--methods: {e}")))?;
+    let methods =
+        Method::parse_list(&args.methods).map_err(|e| Error::Usage(format!("--methods: {e}")))?;
     let cfg = read_config(args.config.as_deref())?;
     let outputs = args.outputs.clone();
     outputs.check()?;
     if args.resume && args.out.is_none() {
-        return Err(Error::Usage("--resume needs --out DIR (the results folder of the run to resume)".into()));
+        return Err(Error::Usage(
+            "--resume needs --out DIR (the results folder of the run to resume)".into(),
+        ));
     }
     let shard = args.shard.as_deref().map(shard::parse).transpose()?;
     if shard.is_some() && args.out.is_none() {
-        return Err(Error::Usage("--shard needs --out DIR (`rotorcast merge` combines the shard folders)".into()));
+        return Err(Error::Usage(
+            "--shard needs --out DIR (`rotorcast merge` combines the shard folders)".into(),
+        ));
     }
     let store = args.out.as_deref().map(Store::create).transpose()?;
     let which = dataset::annotation_kind(&args.annotations)?;
@@ -222,8 +242,20 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
         })?;
     }
     // The RPM stages open once (announcing CPU or GPU), and only when a method needs RPM.
-    let rpm_stages = if methods.iter().any(|m| m.needs_rpm()) { super::backend::open_stages(g)? } else { super::backend::Stages::Cpu(crate::rpm::CpuStages) };
-    let plan = Plan { methods: &methods, config: &cfg, which, rpm_override: args.rpm_csv.as_deref(), boxes: args.boxes.as_deref(), open: args.file.open_options(), stages: &rpm_stages };
+    let rpm_stages = if methods.iter().any(|m| m.needs_rpm()) {
+        super::backend::open_stages(g)?
+    } else {
+        super::backend::Stages::Cpu(crate::rpm::CpuStages)
+    };
+    let plan = Plan {
+        methods: &methods,
+        config: &cfg,
+        which,
+        rpm_override: args.rpm_csv.as_deref(),
+        boxes: args.boxes.as_deref(),
+        open: args.file.open_options(),
+        stages: &rpm_stages,
+    };
     let bar = RunProgress::new(mine.len() as u64, "eval", g.quiet);
     let warn = |n: pipeline::Notice| match n {
         pipeline::Notice::Warning(w) => bar.warn(&w),
@@ -247,24 +279,28 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
                 continue;
             }
         }
-        let record = match pipeline::run_sequence(id, dir, &plan, &mut |p| bar.rpm(p), &warn, &mut stages) {
-            Ok(r) => {
-                bar.finish("scored", r.input.events.map(|n| (n, r.input.events_per_s)));
-                r
-            }
-            Err(failed) => {
-                let pipeline::Failed { error: e, info, key } = *failed;
-                // A cancelled run stops here: the sequences after it would only fail the same way.
-                if args.fail_fast || matches!(e, Error::Cancelled) {
-                    bar.done();
-                    return Err(e);
+        let record =
+            match pipeline::run_sequence(id, dir, &plan, &mut |p| bar.rpm(p), &warn, &mut stages) {
+                Ok(r) => {
+                    bar.finish("scored", r.input.events.map(|n| (n, r.input.events_per_s)));
+                    r
                 }
-                bar.finish(&format!("FAILED: {e}"), info.events.map(|n| (n, info.events_per_s)));
-                let rec = Record::failed(key, info, Failure::new(id, &e));
-                first_error.get_or_insert(e);
-                rec
-            }
-        };
+                Err(failed) => {
+                    let pipeline::Failed { error: e, info, key } = *failed;
+                    // A cancelled run stops here: the sequences after it would only fail the same way.
+                    if args.fail_fast || matches!(e, Error::Cancelled) {
+                        bar.done();
+                        return Err(e);
+                    }
+                    bar.finish(
+                        &format!("FAILED: {e}"),
+                        info.events.map(|n| (n, info.events_per_s)),
+                    );
+                    let rec = Record::failed(key, info, Failure::new(id, &e));
+                    first_error.get_or_insert(e);
+                    rec
+                }
+            };
         if let Some(st) = &store {
             st.write_record(&record)?;
         }
@@ -293,7 +329,13 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     let total = finished.records.len();
     let records = finished.records.clone();
     let mut ev = assemble::evaluation(finished)?;
-    let sp = SequencePlots { records: &records, methods: &methods, config: &cfg, open: args.file.open_options(), windows: &[] };
+    let sp = SequencePlots {
+        records: &records,
+        methods: &methods,
+        config: &cfg,
+        open: args.file.open_options(),
+        windows: &[],
+    };
     assemble::emit(&mut ev, &outputs, Some(&sp))?;
     // A shard whose sequences all failed is a finished share of the run (its records and
     // outputs list the failures; `merge` combines it): exit 3 like any partial failure. A
@@ -306,4 +348,3 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     }
     Ok(())
 }
-

@@ -25,7 +25,9 @@ pub struct InfoArgs {
 
 /// clap parser for `--geometry WxH`.
 pub fn geometry_arg(s: &str) -> std::result::Result<Geometry, String> {
-    parse_geometry(s).ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT (e.g. 1280x720) where {}", Geometry::LIMIT_TEXT))
+    parse_geometry(s).ok_or_else(|| {
+        format!("`{s}` is not WIDTHxHEIGHT (e.g. 1280x720) where {}", Geometry::LIMIT_TEXT)
+    })
 }
 
 /// What `info` reports.
@@ -209,7 +211,8 @@ pub fn run(args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
             info.geometry,
             info.file_size_bytes,
             {
-                let us = info.time_shift_us.map_or("? µs (no events)".into(), |us| format!("{us} µs"));
+                let us =
+                    info.time_shift_us.map_or("? µs (no events)".into(), |us| format!("{us} µs"));
                 let is = |f: formats::Format| info.format == f.name();
                 if info.time_offset_us.is_some() {
                     format!("fixed: {us} subtracted")
@@ -238,7 +241,10 @@ pub fn run(args: InfoArgs, _g: &GlobalOpts) -> Result<()> {
             info.duration_s,
             info.mean_rate_per_s.map_or("-".into(), |r| format!("{r:.0} events/s")),
             if info.duration_s < 1.0 && info.mean_rate_per_s.is_some() {
-                format!("{} events/s (recording shorter than 1 s: its mean rate)", info.peak_rate_per_s)
+                format!(
+                    "{} events/s (recording shorter than 1 s: its mean rate)",
+                    info.peak_rate_per_s
+                )
             } else {
                 format!("{} events in the busiest 1 s bin", info.peak_rate_per_s)
             },

@@ -5,8 +5,8 @@
 use super::GlobalOpts;
 use crate::error::{Error, Result};
 use crate::eval::assemble::{self, Finished, Outputs};
-use crate::eval::store::{Manifest, Record, Store};
 use crate::eval::plots::SequencePlots;
+use crate::eval::store::{Manifest, Record, Store};
 use crate::eval::BootstrapOptions;
 use crate::track::Method;
 use clap::Args;
@@ -32,7 +32,12 @@ pub fn collect(dirs: &[PathBuf]) -> Result<(Manifest, Vec<Record>)> {
         let store = Store::open(dir)?;
         let m = store.manifest()?;
         if let Some((d0, m0)) = &first {
-            let same = m.ids == m0.ids && m.methods == m0.methods && m.config == m0.config && m.bootstrap_resamples == m0.bootstrap_resamples && m.bootstrap_seed == m0.bootstrap_seed && m.split == m0.split;
+            let same = m.ids == m0.ids
+                && m.methods == m0.methods
+                && m.config == m0.config
+                && m.bootstrap_resamples == m0.bootstrap_resamples
+                && m.bootstrap_seed == m0.bootstrap_seed
+                && m.split == m0.split;
             if !same {
                 return Err(Error::Usage(format!(
                     "{} and {} are not shards of the same run (split, methods, configuration or bootstrap differ)",
@@ -47,7 +52,11 @@ pub fn collect(dirs: &[PathBuf]) -> Result<(Manifest, Vec<Record>)> {
                 Error::read(&path, std::io::Error::new(std::io::ErrorKind::NotFound, format!("sequence {id} of this shard has no result (run unfinished? `eval --resume` completes it)")))
             })?;
             if let Some((other, _)) = found.get(id) {
-                return Err(Error::Usage(format!("sequence {id} is in two shard folders: {} and {}", other.display(), dir.display())));
+                return Err(Error::Usage(format!(
+                    "sequence {id} is in two shard folders: {} and {}",
+                    other.display(),
+                    dir.display()
+                )));
             }
             found.insert(id.clone(), (dir.clone(), rec));
         }
@@ -56,9 +65,14 @@ pub fn collect(dirs: &[PathBuf]) -> Result<(Manifest, Vec<Record>)> {
         }
     }
     let (_, m) = first.ok_or_else(|| Error::Usage("give at least one results folder".into()))?;
-    let missing: Vec<&str> = m.ids.iter().filter(|id| !found.contains_key(*id)).map(String::as_str).collect();
+    let missing: Vec<&str> =
+        m.ids.iter().filter(|id| !found.contains_key(*id)).map(String::as_str).collect();
     if !missing.is_empty() {
-        return Err(Error::Usage(format!("no shard folder covers sequence(s) {} of split `{}`", missing.join(", "), m.split)));
+        return Err(Error::Usage(format!(
+            "no shard folder covers sequence(s) {} of split `{}`",
+            missing.join(", "),
+            m.split
+        )));
     }
     let records = m.ids.iter().filter_map(|id| found.remove(id).map(|(_, r)| r)).collect();
     Ok((m, records))
@@ -72,7 +86,11 @@ pub fn run(args: MergeArgs, _g: &GlobalOpts) -> Result<()> {
     let methods = m
         .methods
         .iter()
-        .map(|n| Method::parse(n).ok_or_else(|| Error::parse(args.dirs[0].join("run.json"), 1, format!("unknown method {n:?}"))))
+        .map(|n| {
+            Method::parse(n).ok_or_else(|| {
+                Error::parse(args.dirs[0].join("run.json"), 1, format!("unknown method {n:?}"))
+            })
+        })
         .collect::<Result<Vec<_>>>()?;
     let n_failed = records.iter().filter(|r| r.failure.is_some()).count();
     let total = records.len();
@@ -87,7 +105,13 @@ pub fn run(args: MergeArgs, _g: &GlobalOpts) -> Result<()> {
     };
     let records = finished.records.clone();
     let mut ev = assemble::evaluation(finished)?;
-    let sp = SequencePlots { records: &records, methods: &methods, config: &m.config, open: Default::default(), windows: &[] };
+    let sp = SequencePlots {
+        records: &records,
+        methods: &methods,
+        config: &m.config,
+        open: Default::default(),
+        windows: &[],
+    };
     assemble::emit(&mut ev, &outputs, Some(&sp))?;
     if ev.sequences.is_empty() {
         return Err(assemble::nothing_scored(&ev));

@@ -161,7 +161,8 @@ pub enum Command {
 pub fn peak_rss_bytes() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: u64 = line.trim_start_matches("VmHWM:").trim().trim_end_matches("kB").trim().parse().ok()?;
+    let kb: u64 =
+        line.trim_start_matches("VmHWM:").trim().trim_end_matches("kB").trim().parse().ok()?;
     Some(kb * 1024)
 }
 
@@ -172,7 +173,8 @@ pub fn report_memory(command: &str, stats: &crate::rpm::BuildStats, quiet: bool)
         return;
     }
     let mb = |b: usize| b as f64 / 1e6;
-    let rss = peak_rss_bytes().map_or("unknown".to_string(), |b| format!("{:.1} MB", b as f64 / 1e6));
+    let rss =
+        peak_rss_bytes().map_or("unknown".to_string(), |b| format!("{:.1} MB", b as f64 / 1e6));
     eprintln!(
         "{command}: memory: track buffers kept at most {} events in {} slots ({:.1} MB) for at most {} live tracks; largest job {} candidates; batches up to {} slots ({:.1} MB); peak RSS {rss}",
         stats.max_track_kept,

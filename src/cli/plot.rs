@@ -29,7 +29,11 @@ pub struct PlotArgs {
 fn window_arg(s: &str) -> std::result::Result<(String, u32, i64), String> {
     let parts: Vec<&str> = s.split(':').collect();
     match parts.as_slice() {
-        [id, t, k] => Ok((id.to_string(), t.parse().map_err(|_| format!("track {t:?} is not a number"))?, k.parse().map_err(|_| format!("frame {k:?} is not a number"))?)),
+        [id, t, k] => Ok((
+            id.to_string(),
+            t.parse().map_err(|_| format!("track {t:?} is not a number"))?,
+            k.parse().map_err(|_| format!("frame {k:?} is not a number"))?,
+        )),
         _ => Err(format!("{s:?}: expected SEQUENCE:TRACK:K, e.g. 60:0:120")),
     }
 }
@@ -40,7 +44,11 @@ pub fn run(args: PlotArgs, g: &GlobalOpts) -> Result<()> {
     let methods = m
         .methods
         .iter()
-        .map(|n| Method::parse(n).ok_or_else(|| Error::parse(args.dirs[0].join("run.json"), 1, format!("unknown method {n:?}"))))
+        .map(|n| {
+            Method::parse(n).ok_or_else(|| {
+                Error::parse(args.dirs[0].join("run.json"), 1, format!("unknown method {n:?}"))
+            })
+        })
         .collect::<Result<Vec<_>>>()?;
     let finished = Finished {
         split: m.split.clone(),
@@ -57,7 +65,13 @@ pub fn run(args: PlotArgs, g: &GlobalOpts) -> Result<()> {
     }
     let mut set = Staged::default();
     let mut paths = plots::stage_plots(&ev, &args.out, &mut set)?;
-    let sp = SequencePlots { records: &records, methods: &methods, config: &m.config, open: Default::default(), windows: &args.windows };
+    let sp = SequencePlots {
+        records: &records,
+        methods: &methods,
+        config: &m.config,
+        open: Default::default(),
+        windows: &args.windows,
+    };
     paths.extend(plots::stage_sequence_plots(&sp, &args.out, &mut set)?);
     set.commit()?;
     if !g.quiet {

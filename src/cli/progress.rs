@@ -27,17 +27,22 @@ struct State {
 }
 
 fn style(t: &str) -> ProgressStyle {
-    ProgressStyle::with_template(t).unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> ")
+    ProgressStyle::with_template(t)
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ")
 }
 
 impl RunProgress {
     /// `what` names the work (`eval`, `tune`); `total` sequences.
     pub fn new(total: u64, what: &str, quiet: bool) -> RunProgress {
         let tty = !quiet && std::io::stderr().is_terminal();
-        let target = if tty { ProgressDrawTarget::stderr_with_hz(4) } else { ProgressDrawTarget::hidden() };
+        let target =
+            if tty { ProgressDrawTarget::stderr_with_hz(4) } else { ProgressDrawTarget::hidden() };
         let multi = MultiProgress::with_draw_target(target);
         let overall = multi.add(ProgressBar::new(total));
-        overall.set_style(style(&format!("{what:>6} [{{bar:30}}] {{pos}}/{{len}} sequences, {{elapsed}} elapsed, ETA {{eta}}")));
+        overall.set_style(style(&format!(
+            "{what:>6} [{{bar:30}}] {{pos}}/{{len}} sequences, {{elapsed}} elapsed, ETA {{eta}}"
+        )));
         let current = multi.add(ProgressBar::new(0));
         current.set_style(style("  {msg} [{bar:30}] {pos}/{len} RPM jobs, {elapsed}, ETA {eta}"));
         if tty {
@@ -45,7 +50,14 @@ impl RunProgress {
             current.enable_steady_tick(Duration::from_millis(250));
         }
         let now = Instant::now();
-        RunProgress { multi, overall, current, tty, quiet, state: Mutex::new(State { id: String::new(), started: now, last_line: now }) }
+        RunProgress {
+            multi,
+            overall,
+            current,
+            tty,
+            quiet,
+            state: Mutex::new(State { id: String::new(), started: now, last_line: now }),
+        }
     }
 
     /// A sequence starts; `bytes` is its event file's size, shown until events are counted.
@@ -56,7 +68,8 @@ impl RunProgress {
         }
         self.current.reset();
         self.current.set_length(0);
-        let size = bytes.map_or("no event file".to_string(), |b| format!("{:.1} MB of events", b as f64 / 1e6));
+        let size = bytes
+            .map_or("no event file".to_string(), |b| format!("{:.1} MB of events", b as f64 / 1e6));
         self.current.set_message(format!("sequence {id}: {size}"));
     }
 
@@ -67,7 +80,12 @@ impl RunProgress {
         let Ok(mut s) = self.state.lock() else { return };
         let secs = s.started.elapsed().as_secs_f64().max(1e-3);
         let rate = p.events_read as f64 / secs;
-        self.current.set_message(format!("sequence {}: {:.1} M events read, processed at {:.2} M events/s", s.id, p.events_read as f64 / 1e6, rate / 1e6));
+        self.current.set_message(format!(
+            "sequence {}: {:.1} M events read, processed at {:.2} M events/s",
+            s.id,
+            p.events_read as f64 / 1e6,
+            rate / 1e6
+        ));
         if !self.tty && !self.quiet && s.last_line.elapsed() >= LOG_EVERY {
             s.last_line = Instant::now();
             eprintln!(
@@ -89,10 +107,22 @@ impl RunProgress {
         if self.quiet {
             return;
         }
-        let (id, secs) = self.state.lock().map_or((String::new(), 0.0), |s| (s.id.clone(), s.started.elapsed().as_secs_f64()));
+        let (id, secs) = self
+            .state
+            .lock()
+            .map_or((String::new(), 0.0), |s| (s.id.clone(), s.started.elapsed().as_secs_f64()));
         // The recording's own rate makes subsampled recordings visible.
-        let ev = events.map_or(String::new(), |(n, rate)| format!("{n} events read (recorded at {} events/s), ", rate.map_or("-".into(), |r| format!("{:.2} M", r / 1e6))));
-        let line = format!("rotorcast: [{}/{}] sequence {id}: {ev}{outcome} in {secs:.1} s", self.overall.position(), self.overall.length().unwrap_or(0));
+        let ev = events.map_or(String::new(), |(n, rate)| {
+            format!(
+                "{n} events read (recorded at {} events/s), ",
+                rate.map_or("-".into(), |r| format!("{:.2} M", r / 1e6))
+            )
+        });
+        let line = format!(
+            "rotorcast: [{}/{}] sequence {id}: {ev}{outcome} in {secs:.1} s",
+            self.overall.position(),
+            self.overall.length().unwrap_or(0)
+        );
         self.println(&line);
     }
 

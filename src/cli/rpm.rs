@@ -13,7 +13,12 @@ use std::path::{Path, PathBuf};
 #[derive(Args, Debug)]
 pub struct RpmArgs {
     /// Event file (EVT 3.0 / 2.0 / 2.1 .raw, .dat, Prophesee .hdf5).
-    #[arg(long, required_unless_present = "sequence", conflicts_with = "sequence", requires = "boxes")]
+    #[arg(
+        long,
+        required_unless_present = "sequence",
+        conflicts_with = "sequence",
+        requires = "boxes"
+    )]
     pub events: Option<PathBuf>,
     /// FRED `coordinates.txt` with the boxes.
     #[arg(long)]
@@ -95,9 +100,14 @@ pub fn estimate(args: &RpmArgs, g: &GlobalOpts) -> Result<Estimated> {
     let mut warnings = Vec::new();
     for (class, _) in &cfg.blades_by_class {
         if !annotations.tracks.iter().any(|t| t.class.as_deref() == Some(class.as_str())) {
-            let known: std::collections::BTreeSet<&str> = annotations.tracks.iter().filter_map(|t| t.class.as_deref()).collect();
+            let known: std::collections::BTreeSet<&str> =
+                annotations.tracks.iter().filter_map(|t| t.class.as_deref()).collect();
             let known: Vec<&str> = known.into_iter().collect();
-            warnings.push(format!("--class-blades: class {class:?} never occurs in {} (classes there: {})", boxes_path.display(), if known.is_empty() { "none".into() } else { known.join(", ") }));
+            warnings.push(format!(
+                "--class-blades: class {class:?} never occurs in {} (classes there: {})",
+                boxes_path.display(),
+                if known.is_empty() { "none".into() } else { known.join(", ") }
+            ));
         }
     }
     let stages = super::backend::open_stages(g)?;
@@ -124,9 +134,27 @@ pub fn estimate(args: &RpmArgs, g: &GlobalOpts) -> Result<Estimated> {
         }
     };
     let mut metered = crate::events::Metered::new(source.as_mut());
-    let (rows, stats) = estimate_sequence_on(&stages, &mut metered, &annotations, &cfg, args.rpm_method, &mut on_progress)?;
+    let (rows, stats) = estimate_sequence_on(
+        &stages,
+        &mut metered,
+        &annotations,
+        &cfg,
+        args.rpm_method,
+        &mut on_progress,
+    )?;
     let times = metered.t_first.zip(metered.t_last);
-    if let Some(w) = times.map(|t| crate::fred::align::check_overlap(t, &annotations, &events_path, args.file.event_time_offset_us.is_some())).transpose()?.flatten() {
+    if let Some(w) = times
+        .map(|t| {
+            crate::fred::align::check_overlap(
+                t,
+                &annotations,
+                &events_path,
+                args.file.event_time_offset_us.is_some(),
+            )
+        })
+        .transpose()?
+        .flatten()
+    {
         warnings.push(w);
     }
     let dropped = source.stats().out_of_sensor;
@@ -150,10 +178,8 @@ pub fn estimate(args: &RpmArgs, g: &GlobalOpts) -> Result<Estimated> {
         );
     }
     super::report_memory("rpm", &stats, g.quiet);
-    let columns = Columns {
-        method: args.rpm_method,
-        rotors: args.per_rotor.then_some(args.rotors),
-    };
+    let columns =
+        Columns { method: args.rpm_method, rotors: args.per_rotor.then_some(args.rotors) };
     Ok(Estimated { rows, columns, stages: stages.describe(), warnings, config: cfg, annotations })
 }
 
@@ -175,12 +201,17 @@ fn open_inputs(args: &RpmArgs) -> Result<(Box<dyn crate::events::EventSource>, P
             let source = seq.open_events(&args.file.open_options())?.ok_or_else(|| {
                 Error::read(
                     dir.join("Event"),
-                    std::io::Error::new(std::io::ErrorKind::NotFound, "no events.hdf5 or events.raw: no RPM without events"),
+                    std::io::Error::new(
+                        std::io::ErrorKind::NotFound,
+                        "no events.hdf5 or events.raw: no RPM without events",
+                    ),
                 )
             })?;
             Ok((source, seq.annotations.clone(), seq.events.clone().unwrap_or_default()))
         }
-        (None, Some(e), Some(b)) => Ok((crate::formats::open(e, &args.file.open_options())?, b.clone(), e.clone())),
+        (None, Some(e), Some(b)) => {
+            Ok((crate::formats::open(e, &args.file.open_options())?, b.clone(), e.clone()))
+        }
         _ => Err(Error::Usage("give --events FILE --boxes FILE, or --sequence DIR".into())),
     }
 }
@@ -193,7 +224,10 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
         crate::eval::output::check_dir(d, "--plots")?;
     }
     if !args.frames.is_empty() {
-        check_frames(&annotations::read(&boxes_path(&args)?, ParseOptions::default())?, &args.frames)?;
+        check_frames(
+            &annotations::read(&boxes_path(&args)?, ParseOptions::default())?,
+            &args.frames,
+        )?;
     }
     let est = estimate(&args, g)?;
     // Warnings about the data are printed also with `--quiet`.
@@ -205,14 +239,27 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
     let mut set = crate::eval::output::Staged::default();
     set.add(Path::new(&args.out), &csv)?;
     if let Some(dir) = &args.plots {
-        stage_heatmaps(open_inputs(&args)?.0.as_mut(), &sequence_id(&args), &est.annotations, &est.config, args.rpm_method, &args.frames, dir, &mut set, g)?;
+        stage_heatmaps(
+            open_inputs(&args)?.0.as_mut(),
+            &sequence_id(&args),
+            &est.annotations,
+            &est.config,
+            args.rpm_method,
+            &args.frames,
+            dir,
+            &mut set,
+            g,
+        )?;
     }
     set.commit()
 }
 
 /// `--frames` must name annotated frames (checked before the RPM pass, and again for the plots).
 fn check_frames(annotations: &crate::fred::annotations::Annotations, frames: &[i64]) -> Result<()> {
-    match frames.iter().find(|k| !annotations.tracks.iter().any(|t| t.frames.iter().any(|f| f.k == **k))) {
+    match frames
+        .iter()
+        .find(|k| !annotations.tracks.iter().any(|t| t.frames.iter().any(|f| f.k == **k)))
+    {
         Some(k) => Err(Error::Usage(format!("--frames: no track is annotated at frame {k}"))),
         None => Ok(()),
     }
@@ -234,7 +281,12 @@ pub fn default_frames(ann: &crate::fred::annotations::Annotations) -> Vec<i64> {
 fn sequence_id(args: &RpmArgs) -> String {
     let dir = match (&args.sequence, &args.boxes) {
         (Some(d), _) => d.canonicalize().unwrap_or_else(|_| d.clone()),
-        (None, Some(b)) => b.canonicalize().unwrap_or_else(|_| b.clone()).parent().map(Path::to_path_buf).unwrap_or_default(),
+        (None, Some(b)) => b
+            .canonicalize()
+            .unwrap_or_else(|_| b.clone())
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default(),
         _ => PathBuf::new(),
     };
     dir.file_name().map_or_else(|| "sequence".to_string(), |n| n.to_string_lossy().into_owned())

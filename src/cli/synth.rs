@@ -100,21 +100,30 @@ fn parse_range<T: std::str::FromStr + Copy>(s: &str, what: &str) -> Result<(T, T
 
 /// Build the dataset configuration from the arguments (shared with `demo`-like callers).
 pub fn config(a: &SynthArgs) -> Result<DatasetConfig> {
-    let mut cfg = DatasetConfig { sequences: a.sequences, seed: a.seed, ..DatasetConfig::default() };
+    let mut cfg =
+        DatasetConfig { sequences: a.sequences, seed: a.seed, ..DatasetConfig::default() };
     cfg.drones = parse_range(&a.drones, "drones")?;
     cfg.lamps = parse_range(&a.lamps, "lamps")?;
     cfg.movers = parse_range(&a.movers, "movers")?;
-    for (flag, (lo, hi), max) in [("lamps", cfg.lamps, MAX_LAMPS), ("movers", cfg.movers, MAX_MOVERS)] {
+    for (flag, (lo, hi), max) in
+        [("lamps", cfg.lamps, MAX_LAMPS), ("movers", cfg.movers, MAX_MOVERS)]
+    {
         if lo > hi || hi > max {
             return Err(Error::Usage(format!("--{flag} {lo}-{hi}: need min ≤ max ≤ {max}")));
         }
     }
     let hot_rate = parse_range::<f64>(&a.hot_rate, "hot-rate")?;
     if !(hot_rate.0 >= 0.0 && hot_rate.0 <= hot_rate.1 && hot_rate.1.is_finite()) {
-        return Err(Error::Usage(format!("--hot-rate {:?}: need 0 ≤ min ≤ max events/s", a.hot_rate)));
+        return Err(Error::Usage(format!(
+            "--hot-rate {:?}: need 0 ≤ min ≤ max events/s",
+            a.hot_rate
+        )));
     }
     if a.enter_leave && a.steady {
-        return Err(Error::Usage("--enter-leave and --steady: drones that enter or leave the view cannot hover in place".into()));
+        return Err(Error::Usage(
+            "--enter-leave and --steady: drones that enter or leave the view cannot hover in place"
+                .into(),
+        ));
     }
     cfg.test_fraction = a.test_fraction;
     let s = &mut cfg.scene;
@@ -130,7 +139,10 @@ pub fn config(a: &SynthArgs) -> Result<DatasetConfig> {
     s.classes = a
         .classes
         .iter()
-        .map(|c| DroneClass::from_name(c).ok_or_else(|| Error::Usage(format!("--classes: unknown class {c:?}"))))
+        .map(|c| {
+            DroneClass::from_name(c)
+                .ok_or_else(|| Error::Usage(format!("--classes: unknown class {c:?}")))
+        })
         .collect::<Result<_>>()?;
     s.span_px = a.span.as_deref().map(|v| parse_range::<f64>(v, "span")).transpose()?;
     s.motion = if a.steady { MotionKind::Steady } else { MotionKind::Manoeuvre };
@@ -156,7 +168,8 @@ pub fn run(args: SynthArgs, g: &GlobalOpts) -> Result<()> {
         indicatif::ProgressBar::hidden()
     } else {
         let b = indicatif::ProgressBar::new(total_us / 1000);
-        let t = "synth [{bar:40}] {pos}/{len} ms simulated, {per_sec}, {elapsed} elapsed, ETA {eta}";
+        let t =
+            "synth [{bar:40}] {pos}/{len} ms simulated, {per_sec}, {elapsed} elapsed, ETA {eta}";
         if let Ok(style) = indicatif::ProgressStyle::with_template(t) {
             b.set_style(style.progress_chars("=> "));
         }

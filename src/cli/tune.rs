@@ -1,9 +1,9 @@
 //! `rotorcast tune`: coordinate search of the forecasting parameters on a training split
 //! (never a test split), writing a config that `rotorcast eval --config` reads.
 
-use crate::eval::load::{self, LoadRequest, Loaded, RpmFill};
 use super::GlobalOpts;
 use crate::error::{Error, Result};
+use crate::eval::load::{self, LoadRequest, Loaded, RpmFill};
 use crate::eval::tune::{self, Objective, Settings, TuneEvent, STAGES};
 use crate::fred::splits::{self, Half};
 use crate::track::TrackConfig;
@@ -52,7 +52,10 @@ pub struct SearchArgs {
     /// Stages to run, by method: kalman (noise Q, R), kalman-rpm (RPM normalisation), imm,
     /// adaptive, kalman-rpm-rotor, kalman-damped, imm-ct, imm-rpm; default all. The others keep
     /// the starting config's values.
-    #[arg(long, default_value = "kalman,kalman-rpm,imm,adaptive,kalman-rpm-rotor,kalman-damped,imm-ct,imm-rpm")]
+    #[arg(
+        long,
+        default_value = "kalman,kalman-rpm,imm,adaptive,kalman-rpm-rotor,kalman-damped,imm-ct,imm-rpm"
+    )]
     pub stages: String,
     /// The kalman-rpm stage also tunes the noise (Q, R) for kalman-rpm's own objective.
     #[arg(long)]
@@ -67,11 +70,17 @@ pub struct SearchArgs {
 
 impl SearchArgs {
     pub fn settings(&self) -> Result<Settings> {
-        let stages = crate::track::Method::parse_list(&self.stages).map_err(|e| Error::Usage(format!("--stages: {e}")))?;
+        let stages = crate::track::Method::parse_list(&self.stages)
+            .map_err(|e| Error::Usage(format!("--stages: {e}")))?;
         if let Some(m) = stages.iter().find(|m| !STAGES.contains(m)) {
             return Err(Error::Usage(format!("--stages: {} has no parameters to tune", m.name())));
         }
-        Ok(Settings { stages, rounds: self.rounds, rpm_noise: self.rpm_noise, objective: self.objective })
+        Ok(Settings {
+            stages,
+            rounds: self.rounds,
+            rpm_noise: self.rpm_noise,
+            objective: self.objective,
+        })
     }
 }
 
@@ -83,7 +92,6 @@ pub fn objective_name(o: Objective) -> &'static str {
         Objective::WorstSequence => "worst",
     }
 }
-
 
 pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
     let split = if args.split == "train" { "canonical" } else { args.split.as_str() };
@@ -120,7 +128,9 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
     // RPM (and per-rotor RPM) from events where a sequence has them and no rpm.csv.
     let rpm_stages = super::backend::open_stages(g)?;
     estimate_missing_rpm(&mut loaded, &args.file.open_options(), &rpm_stages, g.quiet)?;
-    if let Some(bad) = loaded.inputs.iter().find(|s| s.id.parse::<u32>().is_ok_and(|id| guard.contains(&id))) {
+    if let Some(bad) =
+        loaded.inputs.iter().find(|s| s.id.parse::<u32>().is_ok_and(|id| guard.contains(&id)))
+    {
         return Err(Error::Usage(format!("sequence {} is in a FRED test split; tune only on training data (or pass --synthetic for a synthetic dataset)", bad.id)));
     }
     if loaded.inputs.is_empty() {
@@ -143,12 +153,24 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
         Objective::Windows => "mean of ADE/FDE at 0.4 s and 0.8 s over all windows",
         Objective::WorstSequence => "the largest, over sequences, of the ADE/FDE at 0.4 s and 0.8 s divided by linear's, averaged over the four",
     };
-    say(format!("Tuning on {} ({} sequences), objective {} = {what}", loaded.split, loaded.inputs.len(), objective_name(settings.objective)));
-    let before: Vec<_> = STAGES.iter().map(|&m| (m, tune::objective_of(&loaded.inputs, m, &start, settings.objective))).collect();
+    say(format!(
+        "Tuning on {} ({} sequences), objective {} = {what}",
+        loaded.split,
+        loaded.inputs.len(),
+        objective_name(settings.objective)
+    ));
+    let before: Vec<_> = STAGES
+        .iter()
+        .map(|&m| (m, tune::objective_of(&loaded.inputs, m, &start, settings.objective)))
+        .collect();
     let quiet = g.quiet;
     let result = tune::run(&loaded.inputs, start, &settings, |e| match e {
-        TuneEvent::StageStart { method, objective } => say(format!("{:<17} start {objective:.4}", method.name())),
-        TuneEvent::StageSkipped { method } => say(format!("{:<17} skipped (no sequence where it can run)", method.name())),
+        TuneEvent::StageStart { method, objective } => {
+            say(format!("{:<17} start {objective:.4}", method.name()))
+        }
+        TuneEvent::StageSkipped { method } => {
+            say(format!("{:<17} skipped (no sequence where it can run)", method.name()))
+        }
         TuneEvent::Accepted { method, param, value, objective } if !quiet => {
             say(format!("{:<17}   {param} = {value:.6} → {objective:.4}", method.name()))
         }
@@ -168,7 +190,9 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
         }
     }
     // The config, and beside it where it came from (the config itself refuses unknown fields).
-    let text = serde_json::to_string_pretty(&tuned).map_err(|e| Error::Runtime(format!("JSON: {e}")))? + "\n";
+    let text = serde_json::to_string_pretty(&tuned)
+        .map_err(|e| Error::Runtime(format!("JSON: {e}")))?
+        + "\n";
     let prov_path = provenance_path(&args.out);
     let inputs: Vec<&std::path::Path> = args.config.iter().map(PathBuf::as_path).collect();
     let prov = serde_json::json!({
@@ -188,7 +212,12 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
     set.commit()?;
     // The written file must read back as a valid config (what `eval --config` will do).
     TrackConfig::read(&args.out)?;
-    say(format!("Wrote {} and {} (tuning took {:.2} s)", args.out.display(), prov_path.display(), t0.elapsed().as_secs_f64()));
+    say(format!(
+        "Wrote {} and {} (tuning took {:.2} s)",
+        args.out.display(),
+        prov_path.display(),
+        t0.elapsed().as_secs_f64()
+    ));
     Ok(())
 }
 
@@ -200,15 +229,29 @@ pub fn provenance_path(p: &std::path::Path) -> PathBuf {
 
 /// RPM and per-rotor RPM from the events of every sequence that has an event file but no RPM
 /// yet, one sequence at a time (each estimation is parallel inside), with a progress bar.
-fn estimate_missing_rpm(loaded: &mut Loaded, open: &crate::formats::OpenOptions, stages: &dyn crate::rpm::BatchStages, quiet: bool) -> Result<()> {
+fn estimate_missing_rpm(
+    loaded: &mut Loaded,
+    open: &crate::formats::OpenOptions,
+    stages: &dyn crate::rpm::BatchStages,
+    quiet: bool,
+) -> Result<()> {
     let todo = load::missing_rpm(loaded, true);
     let bar = super::progress::RunProgress::new(todo.len() as u64, "rpm", quiet);
     for i in todo {
         let seq = &loaded.sequences[i];
-        bar.start(&loaded.inputs[i].id, seq.events.as_deref().and_then(|p| std::fs::metadata(p).ok()).map(|m| m.len()));
-        match load::estimate_rpm_of(loaded, i, true, open, stages, &|w| bar.warn(w), &mut |p| bar.rpm(p)) {
-            Ok(RpmFill::Estimated { events, rate_per_s }) => bar.finish("RPM estimated", Some((events, rate_per_s))),
-            Ok(RpmFill::Damaged { events, rate_per_s }) => bar.finish("RPM not used (damaged event file)", Some((events, rate_per_s))),
+        bar.start(
+            &loaded.inputs[i].id,
+            seq.events.as_deref().and_then(|p| std::fs::metadata(p).ok()).map(|m| m.len()),
+        );
+        match load::estimate_rpm_of(loaded, i, true, open, stages, &|w| bar.warn(w), &mut |p| {
+            bar.rpm(p)
+        }) {
+            Ok(RpmFill::Estimated { events, rate_per_s }) => {
+                bar.finish("RPM estimated", Some((events, rate_per_s)))
+            }
+            Ok(RpmFill::Damaged { events, rate_per_s }) => {
+                bar.finish("RPM not used (damaged event file)", Some((events, rate_per_s)))
+            }
             Ok(RpmFill::Nothing) => bar.finish("no RPM", None),
             Err(e) => {
                 bar.done();

@@ -74,7 +74,12 @@ pub struct CandidateCounts {
 }
 
 /// The candidates of frame time `t_k` (µs, the same time base as the events), in tile order.
-pub fn find(map: &FrequencyMap, t_k: i64, p: &CandidateParams, out: &mut Vec<Candidate>) -> CandidateCounts {
+pub fn find(
+    map: &FrequencyMap,
+    t_k: i64,
+    p: &CandidateParams,
+    out: &mut Vec<Candidate>,
+) -> CandidateCounts {
     out.clear();
     let g = map.geometry();
     let now = t_k as u32;
@@ -98,7 +103,12 @@ pub fn find(map: &FrequencyMap, t_k: i64, p: &CandidateParams, out: &mut Vec<Can
                 for dy in -1i32..=1 {
                     for dx in -1i32..=1 {
                         let (nx, ny) = (x as i32 + dx, y as i32 + dy);
-                        if (dx, dy) == (0, 0) || nx < 0 || ny < 0 || nx >= g.width as i32 || ny >= g.height as i32 {
+                        if (dx, dy) == (0, 0)
+                            || nx < 0
+                            || ny < 0
+                            || nx >= g.width as i32
+                            || ny >= g.height as i32
+                        {
                             continue;
                         }
                         nbr += map.window_stats(map.index(nx as u32, ny as u32)).periods;
@@ -127,7 +137,10 @@ mod tests {
     #[test]
     fn each_test_rejects_what_it_should() {
         let p = p();
-        assert_eq!((p.min_periods, p.steady_permille, p.recent_permille, p.share_permille), (2, 500, 3000, 500));
+        assert_eq!(
+            (p.min_periods, p.steady_permille, p.recent_permille, p.share_permille),
+            (2, 500, 3000, 500)
+        );
         let w = WindowStats { periods: 4, steady: 2, sum: 8000 };
         assert!(is_steady_and_recent(&w, 6000, &p));
         // Too old: more than 3 mean periods (2000 µs) ago.

@@ -118,7 +118,14 @@ impl Clusterer {
         let cells_w = g.width.div_ceil(cell_px);
         let cells_h = g.height.div_ceil(cell_px);
         let n = cells_w as usize * cells_h as usize;
-        Clusterer { cell_px, cells_w, cells_h, stamp: vec![0; n], label: vec![UNLABELLED; n], frame: 0 }
+        Clusterer {
+            cell_px,
+            cells_w,
+            cells_h,
+            stamp: vec![0; n],
+            label: vec![UNLABELLED; n],
+            frame: 0,
+        }
     }
 
     /// Discs of one frame's candidates: all of them (before the size and coherence filters),
@@ -155,7 +162,11 @@ impl Clusterer {
                 for dy in -1..=1 {
                     for dx in -1..=1 {
                         let (nx, ny) = (cx + dx, cy + dy);
-                        if nx < 0 || ny < 0 || nx >= self.cells_w as i64 || ny >= self.cells_h as i64 {
+                        if nx < 0
+                            || ny < 0
+                            || nx >= self.cells_w as i64
+                            || ny >= self.cells_h as i64
+                        {
                             continue;
                         }
                         let nc = (ny * self.cells_w as i64 + nx) as usize;
@@ -170,7 +181,17 @@ impl Clusterer {
         }
         // Every label has at least one candidate, so no box stays empty.
         let empty = PixelBox { x1: u32::MAX, y1: u32::MAX, x2: 0, y2: 0 };
-        let mut discs = vec![Disc { bbox: empty, pixels: 0, periods: 0, period_sum: 0, coherence: 0.0, phase: PhaseSum::default() }; n_discs as usize];
+        let mut discs = vec![
+            Disc {
+                bbox: empty,
+                pixels: 0,
+                periods: 0,
+                period_sum: 0,
+                coherence: 0.0,
+                phase: PhaseSum::default()
+            };
+            n_discs as usize
+        ];
         of.clear();
         for c in cands {
             let d = self.label[((c.y / self.cell_px) * self.cells_w + c.x / self.cell_px) as usize];
@@ -263,7 +284,13 @@ pub fn drones(discs: &[Disc], cfg: &DetectConfig) -> (Vec<Drone>, ClusterCounts)
                 ph.sin += d.phase.sin;
                 ph.n += d.phase.n;
             }
-            None => out.push((r, Drone { bbox: d.bbox, pixels: d.pixels, discs: 1, frequency_hz: 0.0 }, d.periods, d.period_sum, d.phase)),
+            None => out.push((
+                r,
+                Drone { bbox: d.bbox, pixels: d.pixels, discs: 1, frequency_hz: 0.0 },
+                d.periods,
+                d.period_sum,
+                d.phase,
+            )),
         }
     }
     let mut drones: Vec<Drone> = Vec::new();
@@ -340,7 +367,10 @@ mod tests {
         c.extend(square(100, 50, 12, 5000));
         let forward = run(&c).0;
         c.reverse();
-        assert_eq!(run(&c).0.iter().map(|d| (d.bbox, d.pixels)).collect::<Vec<_>>(), forward.iter().map(|d| (d.bbox, d.pixels)).collect::<Vec<_>>());
+        assert_eq!(
+            run(&c).0.iter().map(|d| (d.bbox, d.pixels)).collect::<Vec<_>>(),
+            forward.iter().map(|d| (d.bbox, d.pixels)).collect::<Vec<_>>()
+        );
         assert_eq!(forward[0].bbox, PixelBox { x1: 8, y1: 10, x2: 20, y2: 22 });
     }
 
@@ -365,7 +395,8 @@ mod tests {
         // A coherent 5×5 patch (25 px: over min_disc_pixels, under coherence_min_pixels)
         // passes the disc test and is rejected as a drone; the same patch with spread phases
         // is a drone.
-        let lamp: Vec<Candidate> = (0..25).map(|i| cand(60 + i % 5, 60 + i / 5, 10_000, 77)).collect();
+        let lamp: Vec<Candidate> =
+            (0..25).map(|i| cand(60 + i % 5, 60 + i / 5, 10_000, 77)).collect();
         let (discs, drones, counts) = run(&lamp);
         assert_eq!((discs.len(), discs[0].pixels), (1, 25));
         assert!(discs[0].coherence > 0.999);

@@ -120,7 +120,13 @@ impl Default for DetectConfig {
 
 impl Default for TrackerConfig {
     fn default() -> Self {
-        TrackerConfig { iou_gate: 0.1, centre_gate: 1.0, birth_hits: 3, death_misses: 5, velocity_gain: 0.5 }
+        TrackerConfig {
+            iou_gate: 0.1,
+            centre_gate: 1.0,
+            birth_hits: 3,
+            death_misses: 5,
+            velocity_gain: 0.5,
+        }
     }
 }
 
@@ -131,7 +137,8 @@ impl DetectConfig {
     /// Read a configuration file (JSON); missing fields take the defaults.
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::read(path, e))?;
-        let cfg: DetectConfig = serde_json::from_str(&text).map_err(|e| Error::parse(path, e.line(), e.to_string()))?;
+        let cfg: DetectConfig =
+            serde_json::from_str(&text).map_err(|e| Error::parse(path, e.line(), e.to_string()))?;
         cfg.validate().map_err(|msg| Error::parse(path, 1, msg))?;
         Ok(cfg)
     }
@@ -140,30 +147,54 @@ impl DetectConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         let unit = |v: f64| (0.0..=1.0).contains(&v);
         if !(1..=MAX_WINDOW_FRAMES).contains(&self.window_frames) {
-            return Err(format!("window_frames must be 1…{MAX_WINDOW_FRAMES}, got {}", self.window_frames));
+            return Err(format!(
+                "window_frames must be 1…{MAX_WINDOW_FRAMES}, got {}",
+                self.window_frames
+            ));
         }
         // Periods are whole µs below 2^16 (they are kept in 16 bits per pixel).
         if !(self.min_hz >= 16.0 && self.min_hz < self.max_hz && self.max_hz <= 100_000.0) {
-            return Err(format!("need 16 ≤ min_hz < max_hz ≤ 100000, got {} and {}", self.min_hz, self.max_hz));
+            return Err(format!(
+                "need 16 ≤ min_hz < max_hz ≤ 100000, got {} and {}",
+                self.min_hz, self.max_hz
+            ));
         }
         if !(self.steady_tolerance > 0.0 && self.steady_tolerance <= 1.0) {
-            return Err(format!("steady_tolerance must be in (0, 1], got {}", self.steady_tolerance));
+            return Err(format!(
+                "steady_tolerance must be in (0, 1], got {}",
+                self.steady_tolerance
+            ));
         }
         if !(1..=1000).contains(&self.min_periods) {
             return Err(format!("min_periods must be 1…1000, got {}", self.min_periods));
         }
-        if !unit(self.min_steady_fraction) || !unit(self.coherence_max) || !unit(self.group_freq_tolerance) {
-            return Err("min_steady_fraction, coherence_max and group_freq_tolerance must be in [0, 1]".into());
+        if !unit(self.min_steady_fraction)
+            || !unit(self.coherence_max)
+            || !unit(self.group_freq_tolerance)
+        {
+            return Err(
+                "min_steady_fraction, coherence_max and group_freq_tolerance must be in [0, 1]"
+                    .into(),
+            );
         }
         // ≤ 50 keeps `mean period · recent_permille` below 2^32 (16-bit periods, 32-bit products).
         if !(self.recent_periods > 0.0 && self.recent_periods <= 50.0) {
             return Err(format!("recent_periods must be in (0, 50], got {}", self.recent_periods));
         }
         if !(self.hot_neighbour_share >= 0.0 && self.hot_neighbour_share <= 8.0) {
-            return Err(format!("hot_neighbour_share must be in [0, 8], got {}", self.hot_neighbour_share));
+            return Err(format!(
+                "hot_neighbour_share must be in [0, 8], got {}",
+                self.hot_neighbour_share
+            ));
         }
-        if !(self.tile_px.is_power_of_two() && self.tile_px <= 256 && (1..=64).contains(&self.cell_px)) {
-            return Err(format!("tile_px must be a power of two ≤ 256 and cell_px 1…64, got {} and {}", self.tile_px, self.cell_px));
+        if !(self.tile_px.is_power_of_two()
+            && self.tile_px <= 256
+            && (1..=64).contains(&self.cell_px))
+        {
+            return Err(format!(
+                "tile_px must be a power of two ≤ 256 and cell_px 1…64, got {} and {}",
+                self.tile_px, self.cell_px
+            ));
         }
         if !(self.group_gap >= 0.0 && self.group_gap <= 10.0) {
             return Err(format!("group_gap must be in [0, 10], got {}", self.group_gap));
@@ -173,7 +204,10 @@ impl DetectConfig {
             return Err("track.iou_gate and track.velocity_gain must be in [0, 1], track.centre_gate in [0, 10]".into());
         }
         if !(1..=100).contains(&t.birth_hits) || !(1..=1000).contains(&t.death_misses) {
-            return Err(format!("track.birth_hits must be 1…100 and track.death_misses 1…1000, got {} and {}", t.birth_hits, t.death_misses));
+            return Err(format!(
+                "track.birth_hits must be 1…100 and track.death_misses 1…1000, got {} and {}",
+                t.birth_hits, t.death_misses
+            ));
         }
         Ok(())
     }
@@ -193,8 +227,12 @@ mod tests {
 
     #[test]
     fn missing_fields_take_defaults_and_unknown_ones_are_refused() {
-        let c: DetectConfig = serde_json::from_str(r#"{"min_hz": 80, "track": {"birth_hits": 2}}"#).unwrap();
-        assert_eq!((c.min_hz, c.max_hz, c.track.birth_hits, c.track.death_misses), (80.0, 2000.0, 2, 5));
+        let c: DetectConfig =
+            serde_json::from_str(r#"{"min_hz": 80, "track": {"birth_hits": 2}}"#).unwrap();
+        assert_eq!(
+            (c.min_hz, c.max_hz, c.track.birth_hits, c.track.death_misses),
+            (80.0, 2000.0, 2, 5)
+        );
         assert!(serde_json::from_str::<DetectConfig>(r#"{"min_hz_typo": 80}"#).is_err());
         let bad = DetectConfig { min_hz: 3000.0, ..DetectConfig::default() };
         assert!(bad.validate().unwrap_err().contains("min_hz"));

@@ -119,7 +119,9 @@ pub fn step(st: &mut PixelState, slot: &mut Slot, t: u32, on: bool, p: &StepPara
     let start = on & (f != HAVE_ON);
     let counted = start & (f == HAVE_ON | OFF_SINCE) & (d >= p.min_period) & (d <= p.max_period);
     // `d ≤ max_period < 2¹⁶` when counted; otherwise the product is not used (wrapping).
-    let steady = counted & (prev != 0) & (d.abs_diff(prev).wrapping_mul(1000) <= p.tol_permille.wrapping_mul(prev));
+    let steady = counted
+        & (prev != 0)
+        & (d.abs_diff(prev).wrapping_mul(1000) <= p.tol_permille.wrapping_mul(prev));
     let c = slot.counts;
     let n = ((c >> 16) + counted as u32).min(0xFFFF);
     let sc = ((c & 0xFFFF) + steady as u32).min(0xFFFF);
@@ -157,7 +159,18 @@ impl Band {
     /// there; `state`, `slots`, `marked` are those rows' cells and tiles. Returns the periods
     /// recorded.
     #[allow(clippy::too_many_arguments)]
-    fn run(&self, t: &[i64], x: &[u16], y: &[u16], p: &[u8], ty0: u32, ty1: u32, state: &mut [PixelState], slots: &mut [Slot], marked: &mut [u8]) -> u64 {
+    fn run(
+        &self,
+        t: &[i64],
+        x: &[u16],
+        y: &[u16],
+        p: &[u8],
+        ty0: u32,
+        ty1: u32,
+        state: &mut [PixelState],
+        slots: &mut [Slot],
+        marked: &mut [u8],
+    ) -> u64 {
         let (w, h) = (self.geometry.width, self.geometry.height);
         let (shift, tiles_w) = (self.shift, self.tiles_w);
         let mask = (1u32 << shift) - 1;
@@ -168,7 +181,8 @@ impl Band {
         let cell = |i: usize| {
             let (xi, yi) = (x[i] as u32, y[i] as u32);
             let tile = (yi >> shift) * tiles_w + (xi >> shift);
-            (((tile << (2 * shift)) | ((yi & mask) << shift) | (xi & mask)) as usize).wrapping_sub(first)
+            (((tile << (2 * shift)) | ((yi & mask) << shift) | (xi & mask)) as usize)
+                .wrapping_sub(first)
         };
         let mut recorded = 0u64;
         for i in 0..n {
@@ -188,7 +202,8 @@ impl Band {
             }
             let tile = (yi >> shift) * tiles_w + (xi >> shift);
             let idx = cell(i);
-            let counted = step(&mut state[idx], &mut slots[idx], t[i] as u32, p[i] != 0, &self.params);
+            let counted =
+                step(&mut state[idx], &mut slots[idx], t[i] as u32, p[i] != 0, &self.params);
             recorded += counted as u64;
             marked[(tile - ty0 * tiles_w) as usize] |= counted as u8;
         }
@@ -318,7 +333,11 @@ impl FrequencyMap {
         };
         // Half the pool: the parallel decoder feeding this map runs on the same threads, and
         // every band reads the whole batch (on 2 cores one band is fastest, measured).
-        let bands = if n >= PARALLEL_MIN_EVENTS { (rayon::current_num_threads() / 2).clamp(1, MAX_BANDS).min(self.tiles_h as usize) } else { 1 };
+        let bands = if n >= PARALLEL_MIN_EVENTS {
+            (rayon::current_num_threads() / 2).clamp(1, MAX_BANDS).min(self.tiles_h as usize)
+        } else {
+            1
+        };
         let per_tile = 1usize << (2 * self.tile_shift);
         let mut state: &mut [PixelState] = &mut self.state;
         let mut slots: &mut [Slot] = &mut self.slots[base..base + pixels];
@@ -361,7 +380,12 @@ impl FrequencyMap {
         let (tx, ty) = (tile % self.tiles_w, tile / self.tiles_w);
         let x0 = tx * self.tile_px;
         let y0 = ty * self.tile_px;
-        (x0, y0, (x0 + self.tile_px).min(self.geometry.width), (y0 + self.tile_px).min(self.geometry.height))
+        (
+            x0,
+            y0,
+            (x0 + self.tile_px).min(self.geometry.width),
+            (y0 + self.tile_px).min(self.geometry.height),
+        )
     }
 
     /// The cell of pixel (x, y) (inside the sensor): tile by tile, row-major inside a tile.
@@ -436,32 +460,62 @@ mod tests {
     fn periods_run_from_burst_start_to_burst_start_across_an_off() {
         // Bursts of ON at 1000 (+30, +60), OFF between, next burst at 3000, 5000, 7100.
         let ev = [
-            (1000, true), (1030, true), (1060, true), (2000, false), (2010, false),
-            (3000, true), (3050, true), (4000, false), (5000, true), (6000, false), (7100, true),
+            (1000, true),
+            (1030, true),
+            (1060, true),
+            (2000, false),
+            (2010, false),
+            (3000, true),
+            (3050, true),
+            (4000, false),
+            (5000, true),
+            (6000, false),
+            (7100, true),
         ];
         let (sl, st) = run(&ev);
         // Periods 2000, 2000, 2100: three counted; the 2nd is steady (0 %), the 3rd too (5 %).
         assert_eq!((sl.periods(), sl.steady(), sl.sum), (3, 2, 6100));
-        assert_eq!((st.on, st.hit, st.prev_flags >> 2, st.prev_flags & 3), (7100, 7100, 2100, HAVE_ON));
+        assert_eq!(
+            (st.on, st.hit, st.prev_flags >> 2, st.prev_flags & 3),
+            (7100, 7100, 2100, HAVE_ON)
+        );
     }
 
     #[test]
     fn out_of_band_intervals_reset_the_steady_reference() {
         // 2000, then a 20 ms gap (out of band: > 16 666), then 2000 again: the last one has no
         // reference and is not steady; an ON burst without an OFF between never counts.
-        let ev = [(0, true), (500, false), (2000, true), (2500, false), (22000, true), (22500, false), (24000, true), (24100, true)];
+        let ev = [
+            (0, true),
+            (500, false),
+            (2000, true),
+            (2500, false),
+            (22000, true),
+            (22500, false),
+            (24000, true),
+            (24100, true),
+        ];
         let (sl, st) = run(&ev);
         assert_eq!((sl.periods(), sl.steady(), sl.sum), (2, 0, 4000));
         assert_eq!(st.hit, 24000);
         // Too fast for the band (< 500 µs), and a step back in time (wraps to ≥ 2³¹).
-        let (sl, _) = run(&[(1000, true), (1100, false), (1300, true), (1400, false), (1200, true)]);
+        let (sl, _) =
+            run(&[(1000, true), (1100, false), (1300, true), (1400, false), (1200, true)]);
         assert_eq!(sl.periods(), 0);
     }
 
     #[test]
     fn steadiness_uses_the_tolerance_of_the_earlier_period() {
         // 2000 then 2300 (15 %: steady), then 2700 (17.4 % of 2300: not steady).
-        let ev = [(0, true), (1, false), (2000, true), (2001, false), (4300, true), (4301, false), (7000, true)];
+        let ev = [
+            (0, true),
+            (1, false),
+            (2000, true),
+            (2001, false),
+            (4300, true),
+            (4301, false),
+            (7000, true),
+        ];
         let (sl, _) = run(&ev);
         assert_eq!((sl.periods(), sl.steady()), (3, 1));
     }
@@ -509,7 +563,11 @@ mod tests {
         }
         assert!(single.periods_recorded > 1000);
         assert_eq!(banded.periods_recorded, single.periods_recorded);
-        assert!(banded.state == single.state && banded.slots == single.slots && banded.marked == single.marked);
+        assert!(
+            banded.state == single.state
+                && banded.slots == single.slots
+                && banded.marked == single.marked
+        );
     }
 
     #[test]

@@ -171,11 +171,22 @@ impl Detector {
         self.stats.flicker_discs_rejected += cc.flicker_discs as u64;
         self.stats.small_discs_dropped += cc.small_discs as u64;
         self.stats.drones += drones.len() as u64;
-        let dets: Vec<Detection> = drones.iter().map(|d| Detection { bbox: d.bbox, frequency_hz: d.frequency_hz }).collect();
+        let dets: Vec<Detection> = drones
+            .iter()
+            .map(|d| Detection { bbox: d.bbox, frequency_hz: d.frequency_hz })
+            .collect();
         let reported = self.boxes.len();
         self.tracker.update(k, &dets, &mut self.boxes);
         if let Some(s) = &mut self.snap {
-            s.close(k, &self.map, &self.cands, &discs, &drones, &self.boxes[reported..], &self.tracker);
+            s.close(
+                k,
+                &self.map,
+                &self.cands,
+                &discs,
+                &drones,
+                &self.boxes[reported..],
+                &self.tracker,
+            );
         }
         if self.keep_frames {
             self.frames.push(FrameResult { k, drones, discs });
@@ -194,7 +205,9 @@ impl Detector {
 
     /// [`Detector::finish`], with the figure's frame when [`Detector::with_snapshot`] was on
     /// and a frame was evaluated.
-    pub fn finish_with_snapshot(mut self) -> (Vec<TrackedBox>, DetectStats, Vec<FrameResult>, Option<Snapshot>) {
+    pub fn finish_with_snapshot(
+        mut self,
+    ) -> (Vec<TrackedBox>, DetectStats, Vec<FrameResult>, Option<Snapshot>) {
         if let (Some(k), Some(last)) = (self.k, self.stats.last_t) {
             if k.saturating_mul(FRAME_PERIOD_US) <= last {
                 self.close_frame(k);
@@ -253,7 +266,9 @@ mod tests {
     #[test]
     fn the_last_frame_is_evaluated_only_when_the_events_reach_its_time() {
         let g = Geometry { width: 16, height: 16 };
-        let ev = |ts: &[i64]| -> EventBatch { ts.iter().map(|&t| crate::events::Event { t, x: 1, y: 1, p: 1 }).collect() };
+        let ev = |ts: &[i64]| -> EventBatch {
+            ts.iter().map(|&t| crate::events::Event { t, x: 1, y: 1, p: 1 }).collect()
+        };
         let mut d = Detector::new(g, &DetectConfig::default()).keep_frames(true);
         d.push(&ev(&[10, 40_000, 66_666]));
         let (_, s, frames) = d.finish();

@@ -22,7 +22,11 @@ pub fn iou(a: &BBox, b: &BBox) -> f64 {
     let iy = (a.y2.min(b.y2) - a.y1.max(b.y1)).max(0.0);
     let inter = ix * iy;
     let union = (a.x2 - a.x1) * (a.y2 - a.y1) + (b.x2 - b.x1) * (b.y2 - b.y1) - inter;
-    if union > 0.0 { inter / union } else { 0.0 }
+    if union > 0.0 {
+        inter / union
+    } else {
+        0.0
+    }
 }
 
 /// Counts and ratios at one IoU threshold.
@@ -75,7 +79,13 @@ impl Score {
 
     /// Sum the counts of several scores and recompute the ratios.
     pub fn pool<'a>(scores: impl IntoIterator<Item = &'a Score>) -> Score {
-        let mut p = Score { thresholds: THRESHOLDS.iter().map(|&iou| ThresholdScore { iou, ..Default::default() }).collect(), ..Default::default() };
+        let mut p = Score {
+            thresholds: THRESHOLDS
+                .iter()
+                .map(|&iou| ThresholdScore { iou, ..Default::default() })
+                .collect(),
+            ..Default::default()
+        };
         for s in scores {
             p.frames += s.frames;
             p.gt_boxes += s.gt_boxes;
@@ -88,7 +98,8 @@ impl Score {
                 a.fn_ += b.fn_;
                 a.iou_sum += b.iou_sum;
                 a.id_switches += b.id_switches;
-                a.max_id_switches_per_track = a.max_id_switches_per_track.max(b.max_id_switches_per_track);
+                a.max_id_switches_per_track =
+                    a.max_id_switches_per_track.max(b.max_id_switches_per_track);
             }
         }
         for t in &mut p.thresholds {
@@ -120,7 +131,9 @@ pub fn match_frame(gt: &[(u32, BBox)], det: &[(u32, BBox)], thr: f64) -> Vec<(us
             }
         }
     }
-    pairs.sort_by(|a, b| b.0.total_cmp(&a.0).then(gt[a.1].0.cmp(&gt[b.1].0)).then(det[a.2].0.cmp(&det[b.2].0)));
+    pairs.sort_by(|a, b| {
+        b.0.total_cmp(&a.0).then(gt[a.1].0.cmp(&gt[b.1].0)).then(det[a.2].0.cmp(&det[b.2].0))
+    });
     let (mut gu, mut du) = (vec![false; gt.len()], vec![false; det.len()]);
     let mut out = Vec::new();
     for (v, i, j) in pairs {
@@ -142,8 +155,13 @@ pub fn score(truth: &Annotations, detections: &Annotations, from_k: i64) -> Scor
         frames: frames.len() as u64,
         gt_boxes: gt.values().map(|v| v.len() as u64).sum(),
         detected_boxes: det.values().map(|v| v.len() as u64).sum(),
-        gt_tracks: truth.tracks.iter().filter(|t| t.frames.iter().any(|f| f.k >= from_k)).count() as u64,
-        detected_tracks: detections.tracks.iter().filter(|t| t.frames.iter().any(|f| f.k >= from_k)).count() as u64,
+        gt_tracks: truth.tracks.iter().filter(|t| t.frames.iter().any(|f| f.k >= from_k)).count()
+            as u64,
+        detected_tracks: detections
+            .tracks
+            .iter()
+            .filter(|t| t.frames.iter().any(|f| f.k >= from_k))
+            .count() as u64,
         thresholds: Vec::new(),
     };
     let empty = Vec::new();
@@ -225,10 +243,16 @@ mod tests {
             "0.0: 0, 0, 10, 10, 5\n0.033333: 5, 0, 15, 10, 5\n0.066666: 0, 0, 10, 10, 6\n0.066666: 100, 100, 110, 110, 7\n0.133332: 0, 0, 10, 10, 6\n",
         );
         let s = score(&truth, &dets, 0);
-        assert_eq!((s.frames, s.gt_boxes, s.detected_boxes, s.gt_tracks, s.detected_tracks), (5, 4, 5, 1, 3));
+        assert_eq!(
+            (s.frames, s.gt_boxes, s.detected_boxes, s.gt_tracks, s.detected_tracks),
+            (5, 4, 5, 1, 3)
+        );
         let a = s.at(0.5).unwrap();
         assert_eq!((a.tp, a.fp, a.fn_, a.id_switches), (2, 3, 2, 1));
-        assert_eq!((a.precision, a.recall, a.f1, a.mean_iou), (Some(0.4), Some(0.5), Some(4.0 / 9.0), Some(1.0)));
+        assert_eq!(
+            (a.precision, a.recall, a.f1, a.mean_iou),
+            (Some(0.4), Some(0.5), Some(4.0 / 9.0), Some(1.0))
+        );
         let b = s.at(0.3).unwrap();
         assert_eq!((b.tp, b.fp, b.fn_, b.id_switches), (3, 2, 1, 1));
         assert_eq!(b.f1, Some(6.0 / 9.0));
@@ -240,7 +264,10 @@ mod tests {
         // Pooling two copies doubles the counts and keeps the ratios.
         let p = Score::pool([&s, &s]);
         let pa = p.at(0.5).unwrap();
-        assert_eq!((p.frames, pa.tp, pa.fp, pa.fn_, pa.id_switches, pa.max_id_switches_per_track), (10, 4, 6, 4, 2, 1));
+        assert_eq!(
+            (p.frames, pa.tp, pa.fp, pa.fn_, pa.id_switches, pa.max_id_switches_per_track),
+            (10, 4, 6, 4, 2, 1)
+        );
         assert_eq!((pa.f1, pa.mean_iou), (Some(4.0 / 9.0), Some(1.0)));
         // Nothing at all: no ratios.
         let e = score(&Annotations::default(), &Annotations::default(), 0);

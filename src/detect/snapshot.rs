@@ -155,7 +155,14 @@ impl Snapshotter {
         self.best.as_ref().map_or(0, |b| b.0)
     }
 
-    fn capture(&mut self, k: i64, map: &FrequencyMap, cands: &[Candidate], discs: &[Disc], drones: &[Drone]) -> Capture {
+    fn capture(
+        &mut self,
+        k: i64,
+        map: &FrequencyMap,
+        cands: &[Candidate],
+        discs: &[Disc],
+        drones: &[Drone],
+    ) -> Capture {
         self.copies += 1;
         let w = self.geometry.width;
         let mut mean_period_us = vec![0u16; self.counts.len()];
@@ -165,7 +172,8 @@ impl Snapshotter {
                 for x in x0..x1 {
                     let s = map.window_stats(map.index(x, y));
                     if s.periods > 0 && candidates::is_steady(&s, &self.params) {
-                        mean_period_us[(y * w + x) as usize] = (s.sum / s.periods).min(0xFFFF) as u16;
+                        mean_period_us[(y * w + x) as usize] =
+                            (s.sum / s.periods).min(0xFFFF) as u16;
                     }
                 }
             }
@@ -184,7 +192,16 @@ impl Snapshotter {
     /// Frame `k` was evaluated: `new_boxes` are the boxes the tracker reported at this step
     /// (of frame `k` and, at a confirmation, of earlier frames). Opens the next block.
     #[allow(clippy::too_many_arguments)]
-    pub fn close(&mut self, k: i64, map: &FrequencyMap, cands: &[Candidate], discs: &[Disc], drones: &[Drone], new_boxes: &[TrackedBox], tracker: &Tracker) {
+    pub fn close(
+        &mut self,
+        k: i64,
+        map: &FrequencyMap,
+        cands: &[Candidate],
+        discs: &[Disc],
+        drones: &[Drone],
+        new_boxes: &[TrackedBox],
+        tracker: &Tracker,
+    ) {
         let first = *self.first_k.get_or_insert(k);
         let mut lower = 0u32;
         for b in new_boxes {
@@ -344,7 +361,10 @@ mod tests {
         // tentative).
         assert_eq!(copies, 4);
         // The frame's events are the frame's block only.
-        assert_eq!((snap.block_events, snap.events.iter().map(|&c| c as u64).sum::<u64>()), (10, 10));
+        assert_eq!(
+            (snap.block_events, snap.events.iter().map(|&c| c as u64).sum::<u64>()),
+            (10, 10)
+        );
         assert_eq!(snap.events[2 * 64 + 3], 10);
     }
 
@@ -368,7 +388,8 @@ mod tests {
     #[test]
     fn without_boxes_the_frame_with_the_most_events_is_chosen() {
         let events = [5, 9, 3, 9, 2];
-        let frames: Vec<(Vec<Detection>, usize)> = events.iter().map(|&n| (Vec::new(), n)).collect();
+        let frames: Vec<(Vec<Detection>, usize)> =
+            events.iter().map(|&n| (Vec::new(), n)).collect();
         let (snap, copies, boxes) = run(&frames);
         let snap = snap.unwrap();
         assert!(boxes.is_empty());

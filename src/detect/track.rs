@@ -53,7 +53,11 @@ pub fn iou(a: &PixelBox, b: &PixelBox) -> f64 {
     let inter = ix * iy;
     let area = |r: &PixelBox| (r.x2 - r.x1) as f64 * (r.y2 - r.y1) as f64;
     let union = area(a) + area(b) - inter;
-    if union > 0.0 { inter / union } else { 0.0 }
+    if union > 0.0 {
+        inter / union
+    } else {
+        0.0
+    }
 }
 
 /// Predicted box as floats (x1, y1, x2, y2).
@@ -65,7 +69,11 @@ fn fiou(a: FBox, b: &PixelBox) -> f64 {
     let iy = (a.3.min(by2) - a.1.max(by1)).max(0.0);
     let inter = ix * iy;
     let union = (a.2 - a.0) * (a.3 - a.1) + (bx2 - bx1) * (by2 - by1) - inter;
-    if union > 0.0 { inter / union } else { 0.0 }
+    if union > 0.0 {
+        inter / union
+    } else {
+        0.0
+    }
 }
 
 fn centre(b: &PixelBox) -> (f64, f64) {
@@ -88,7 +96,10 @@ impl Tracker {
     /// Tentative tracks (no id yet) matched at frame `k`: boxes of frame `k` that a later
     /// confirmation may still report.
     pub fn tentatives_at(&self, k: i64) -> u32 {
-        self.tracks.iter().filter(|t| t.id.is_none() && t.pending.iter().any(|(pk, _)| *pk == k)).count() as u32
+        self.tracks
+            .iter()
+            .filter(|t| t.id.is_none() && t.pending.iter().any(|(pk, _)| *pk == k))
+            .count() as u32
     }
 
     /// Associate frame `k`'s detections; appends the boxes reported at this step to `out`
@@ -98,19 +109,28 @@ impl Tracker {
         for (ti, t) in self.tracks.iter().enumerate() {
             let steps = (k - t.last_k) as f64;
             let (dx, dy) = (t.vel.0 * steps, t.vel.1 * steps);
-            let pred = (t.bbox.x1 as f64 + dx, t.bbox.y1 as f64 + dy, t.bbox.x2 as f64 + dx, t.bbox.y2 as f64 + dy);
+            let pred = (
+                t.bbox.x1 as f64 + dx,
+                t.bbox.y1 as f64 + dy,
+                t.bbox.x2 as f64 + dx,
+                t.bbox.y2 as f64 + dy,
+            );
             let pc = ((pred.0 + pred.2) / 2.0, (pred.1 + pred.3) / 2.0);
             let side = (pred.2 - pred.0).max(pred.3 - pred.1);
             for (di, d) in dets.iter().enumerate() {
                 let v = fiou(pred, &d.bbox);
                 let c = centre(&d.bbox);
                 let dist = ((c.0 - pc.0).powi(2) + (c.1 - pc.1).powi(2)).sqrt();
-                if v >= self.cfg.iou_gate.max(f64::MIN_POSITIVE) || dist <= self.cfg.centre_gate * side {
+                if v >= self.cfg.iou_gate.max(f64::MIN_POSITIVE)
+                    || dist <= self.cfg.centre_gate * side
+                {
                     pairs.push((v, dist, ti, di));
                 }
             }
         }
-        pairs.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)).then(a.3.cmp(&b.3)));
+        pairs.sort_by(|a, b| {
+            b.0.total_cmp(&a.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)).then(a.3.cmp(&b.3))
+        });
         let mut track_det: Vec<Option<usize>> = vec![None; self.tracks.len()];
         let mut det_used = vec![false; dets.len()];
         for &(_, _, ti, di) in &pairs {
@@ -128,13 +148,22 @@ impl Tracker {
                     let (c0, c1) = (centre(&t.bbox), centre(&d.bbox));
                     let steps = (k - t.last_k).max(1) as f64;
                     let step = ((c1.0 - c0.0) / steps, (c1.1 - c0.1) / steps);
-                    t.vel = if t.hits == 1 && t.id.is_none() { step } else { (t.vel.0 + g * (step.0 - t.vel.0), t.vel.1 + g * (step.1 - t.vel.1)) };
+                    t.vel = if t.hits == 1 && t.id.is_none() {
+                        step
+                    } else {
+                        (t.vel.0 + g * (step.0 - t.vel.0), t.vel.1 + g * (step.1 - t.vel.1))
+                    };
                     t.bbox = d.bbox;
                     t.last_k = k;
                     t.hits += 1;
                     t.misses = 0;
                     match t.id {
-                        Some(id) => out.push(TrackedBox { k, id, bbox: d.bbox, frequency_hz: d.frequency_hz }),
+                        Some(id) => out.push(TrackedBox {
+                            k,
+                            id,
+                            bbox: d.bbox,
+                            frequency_hz: d.frequency_hz,
+                        }),
                         None => {
                             t.pending.push((k, d));
                             if t.hits >= self.cfg.birth_hits {
@@ -143,7 +172,12 @@ impl Tracker {
                                 self.confirmed += 1;
                                 t.id = Some(id);
                                 for (pk, pd) in t.pending.drain(..) {
-                                    out.push(TrackedBox { k: pk, id, bbox: pd.bbox, frequency_hz: pd.frequency_hz });
+                                    out.push(TrackedBox {
+                                        k: pk,
+                                        id,
+                                        bbox: pd.bbox,
+                                        frequency_hz: pd.frequency_hz,
+                                    });
                                 }
                             }
                         }
@@ -162,7 +196,15 @@ impl Tracker {
             if det_used[di] {
                 continue;
             }
-            let mut t = Track { id: None, bbox: d.bbox, last_k: k, vel: (0.0, 0.0), hits: 1, misses: 0, pending: vec![(k, *d)] };
+            let mut t = Track {
+                id: None,
+                bbox: d.bbox,
+                last_k: k,
+                vel: (0.0, 0.0),
+                hits: 1,
+                misses: 0,
+                pending: vec![(k, *d)],
+            };
             if self.cfg.birth_hits <= 1 {
                 let id = self.next_id;
                 self.next_id += 1;
@@ -201,7 +243,10 @@ mod tests {
         tr.update(1, &[det(104, 100)], &mut out);
         assert!(out.is_empty());
         tr.update(2, &[det(108, 100)], &mut out);
-        assert_eq!(out.iter().map(|b| (b.k, b.id, b.bbox.x1)).collect::<Vec<_>>(), vec![(0, 1, 100), (1, 1, 104), (2, 1, 108)]);
+        assert_eq!(
+            out.iter().map(|b| (b.k, b.id, b.bbox.x1)).collect::<Vec<_>>(),
+            vec![(0, 1, 100), (1, 1, 104), (2, 1, 108)]
+        );
         // A one-frame blip elsewhere never gets an id.
         out.clear();
         tr.update(3, &[det(112, 100), det(500, 300)], &mut out);

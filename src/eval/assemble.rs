@@ -41,9 +41,24 @@ pub fn evaluation(f: Finished) -> Result<Evaluation> {
     timings.push(("summary+bootstrap".to_string(), t.elapsed().as_secs_f64()));
     let refs: Vec<&Record> = f.records.iter().collect();
     let provenance = crate::eval::provenance::build(f.data_root, &f.config, f.methods, &refs);
-    let damage = f.records.iter().filter_map(|r| Some((r.id.clone(), r.input.damage.clone()?))).collect();
-    let coverage = f.records.iter().filter_map(|r| Some((r.id.clone(), r.input.rpm_coverage.clone()?))).collect();
-    Ok(Evaluation { split: f.split, sequences: results, methods, timings, config: f.config, failed, provenance, damage, coverage })
+    let damage =
+        f.records.iter().filter_map(|r| Some((r.id.clone(), r.input.damage.clone()?))).collect();
+    let coverage = f
+        .records
+        .iter()
+        .filter_map(|r| Some((r.id.clone(), r.input.rpm_coverage.clone()?)))
+        .collect();
+    Ok(Evaluation {
+        split: f.split,
+        sequences: results,
+        methods,
+        timings,
+        config: f.config,
+        failed,
+        provenance,
+        damage,
+        coverage,
+    })
 }
 
 /// The error of a run that scored no sequence, naming each failure (exit 2).
@@ -93,12 +108,19 @@ impl Outputs {
 /// `seq_plots`, the per-sequence figures too. With no scored sequence, the table is only the
 /// failure list, and the JSON and CSV still record the failures (a shard of a cluster run
 /// whose sequences all failed is finished, and `merge` reads it); there are no figures.
-pub fn emit(ev: &mut Evaluation, out: &Outputs, seq_plots: Option<&crate::eval::plots::SequencePlots>) -> Result<()> {
+pub fn emit(
+    ev: &mut Evaluation,
+    out: &Outputs,
+    seq_plots: Option<&crate::eval::plots::SequencePlots>,
+) -> Result<()> {
     let json_to_stdout = out.json.as_deref() == Some(Path::new("-"));
     let replaced: usize = ev.sequences.iter().map(|s| s.replaced).sum();
     let scored = !ev.sequences.is_empty();
     let text = if scored {
-        format!("{}Annotation lines replaced by a later line for the same frame: {replaced}\n", report::table(ev))
+        format!(
+            "{}Annotation lines replaced by a later line for the same frame: {replaced}\n",
+            report::table(ev)
+        )
     } else {
         report::failure_list(ev)
     };

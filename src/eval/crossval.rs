@@ -31,7 +31,10 @@ pub struct Fold {
 /// Leave-one-sequence-out folds over `ids` (at least two).
 pub fn loo(ids: &[String]) -> Result<Vec<Fold>> {
     if ids.len() < 2 {
-        return Err(Error::Usage(format!("--folds loo needs at least two sequences, found {}", ids.len())));
+        return Err(Error::Usage(format!(
+            "--folds loo needs at least two sequences, found {}",
+            ids.len()
+        )));
     }
     Ok(ids
         .iter()
@@ -54,13 +57,17 @@ pub fn parse_folds(text: &str, path: &Path) -> Result<Vec<Fold>> {
             continue;
         }
         let bad = |msg: String| Error::parse(path, i + 1, msg);
-        let (train, test) = line.split_once("->").ok_or_else(|| bad(format!("expected `TRAIN ids -> TEST ids`, got {line:?}")))?;
+        let (train, test) = line
+            .split_once("->")
+            .ok_or_else(|| bad(format!("expected `TRAIN ids -> TEST ids`, got {line:?}")))?;
         let ids = |side: &str| -> Result<Vec<String>> {
             side.split(|c: char| c == ',' || c.is_whitespace())
                 .filter(|s| !s.is_empty())
                 .map(|s| {
                     let s = s.trim_end_matches('/');
-                    s.parse::<u64>().map(|n| n.to_string()).map_err(|_| bad(format!("{s:?} is not a sequence id")))
+                    s.parse::<u64>()
+                        .map(|n| n.to_string())
+                        .map_err(|_| bad(format!("{s:?} is not a sequence id")))
                 })
                 .collect()
         };
@@ -132,7 +139,12 @@ pub struct Crossval {
 
 /// Tune on one fold's training inputs only. Kept separate so that what tuning sees is exactly
 /// its argument.
-pub fn tune_fold(train: &[SequenceInput], start: TrackConfig, settings: &tune::Settings, log: impl FnMut(&TuneEvent)) -> tune::Tuned {
+pub fn tune_fold(
+    train: &[SequenceInput],
+    start: TrackConfig,
+    settings: &tune::Settings,
+    log: impl FnMut(&TuneEvent),
+) -> tune::Tuned {
     tune::run(train, start, settings, log)
 }
 
@@ -146,13 +158,16 @@ pub fn run(
     mut log: impl FnMut(&str, &TuneEvent),
 ) -> Result<Crossval> {
     let find = |id: &String| {
-        inputs.iter().find(|s| &s.id == id).ok_or_else(|| Error::Usage(format!("fold names sequence {id}, which is not in the dataset")))
+        inputs.iter().find(|s| &s.id == id).ok_or_else(|| {
+            Error::Usage(format!("fold names sequence {id}, which is not in the dataset"))
+        })
     };
     let methods = with_references(methods);
     let mut out = Vec::new();
     let mut pooled: Vec<SequenceResult> = Vec::new();
     for fold in folds {
-        let train: Vec<SequenceInput> = fold.train.iter().map(|id| find(id).cloned()).collect::<Result<_>>()?;
+        let train: Vec<SequenceInput> =
+            fold.train.iter().map(|id| find(id).cloned()).collect::<Result<_>>()?;
         let tuned = tune_fold(&train, start, &opts.tuning, |e| log(&fold.name, e));
         let results: Vec<SequenceResult> = fold
             .test
@@ -187,19 +202,39 @@ struct Blocks {
     sums: Vec<Vec<(f64, f64)>>,
 }
 
-fn blocks(results: &[SequenceResult], methods: &[Method], hi: usize, block: usize) -> Result<Blocks> {
+fn blocks(
+    results: &[SequenceResult],
+    methods: &[Method],
+    hi: usize,
+    block: usize,
+) -> Result<Blocks> {
     let mut windows = Vec::new();
     let mut sums: Vec<Vec<(f64, f64)>> = vec![Vec::new(); methods.len()];
     for r in results {
-        let per: Vec<_> = methods.iter().map(|&m| r.scores(m, hi)).collect::<Option<Vec<_>>>().ok_or_else(|| Error::Runtime(format!("internal: a method is unavailable on sequence {}", r.id)))?;
+        let per: Vec<_> = methods
+            .iter()
+            .map(|&m| r.scores(m, hi))
+            .collect::<Option<Vec<_>>>()
+            .ok_or_else(|| {
+                Error::Runtime(format!("internal: a method is unavailable on sequence {}", r.id))
+            })?;
         let keys = &per[0].windows;
-        if per.iter().any(|h| h.windows.len() != keys.len() || h.windows.iter().zip(keys).any(|(a, b)| (a.track, a.k) != (b.track, b.k))) {
-            return Err(Error::Runtime(format!("internal: methods were scored on different windows of sequence {}", r.id)));
+        if per.iter().any(|h| {
+            h.windows.len() != keys.len()
+                || h.windows.iter().zip(keys).any(|(a, b)| (a.track, a.k) != (b.track, b.k))
+        }) {
+            return Err(Error::Runtime(format!(
+                "internal: methods were scored on different windows of sequence {}",
+                r.id
+            )));
         }
         // Cut where the track changes, k is not consecutive (segment gap), or the block is full.
         let mut start = 0;
         for i in 1..=keys.len() {
-            let cut = i == keys.len() || keys[i].track != keys[i - 1].track || keys[i].k != keys[i - 1].k + 1 || i - start >= block;
+            let cut = i == keys.len()
+                || keys[i].track != keys[i - 1].track
+                || keys[i].k != keys[i - 1].k + 1
+                || i - start >= block;
             if cut {
                 windows.push(i - start);
                 for (m, h) in per.iter().enumerate() {
@@ -230,7 +265,11 @@ fn means(b: &Blocks, idx: impl Iterator<Item = usize> + Clone) -> Vec<(f64, f64)
 
 /// The figures of `methods` over `results` (methods unavailable on any of them are listed, not
 /// scored) with paired block-bootstrap intervals.
-pub fn block_bootstrap(results: &[SequenceResult], methods: &[Method], opts: &Options) -> Result<Figures> {
+pub fn block_bootstrap(
+    results: &[SequenceResult],
+    methods: &[Method],
+    opts: &Options,
+) -> Result<Figures> {
     let mut unavailable = Vec::new();
     let scored: Vec<Method> = methods
         .iter()
@@ -282,12 +321,20 @@ pub fn block_bootstrap(results: &[SequenceResult], methods: &[Method], opts: &Op
         .enumerate()
         .map(|(mi, &m)| {
             let figures = std::array::from_fn(|f| interval(f, &|v| pick(f, v, mi)));
-            let vs_linear = lin.filter(|&l| l != mi).map(|l| std::array::from_fn(|f| interval(f, &|v| pick(f, v, mi) / pick(f, v, l) - 1.0)));
-            let vs_counterpart = m
-                .rpm_free_counterpart()
-                .and_then(|c| Some((c, pos(c)?)))
-                .map(|(c, ci)| (c, std::array::from_fn(|f| interval(f, &|v| pick(f, v, mi) - pick(f, v, ci)))));
-            MethodFigures { method: m, windows: [per_h[0].windows.iter().sum(), per_h[1].windows.iter().sum()], figures, vs_linear, vs_counterpart }
+            let vs_linear = lin.filter(|&l| l != mi).map(|l| {
+                std::array::from_fn(|f| interval(f, &|v| pick(f, v, mi) / pick(f, v, l) - 1.0))
+            });
+            let vs_counterpart =
+                m.rpm_free_counterpart().and_then(|c| Some((c, pos(c)?))).map(|(c, ci)| {
+                    (c, std::array::from_fn(|f| interval(f, &|v| pick(f, v, mi) - pick(f, v, ci))))
+                });
+            MethodFigures {
+                method: m,
+                windows: [per_h[0].windows.iter().sum(), per_h[1].windows.iter().sum()],
+                figures,
+                vs_linear,
+                vs_counterpart,
+            }
         })
         .collect();
     Ok(Figures { methods, unavailable, blocks: [per_h[0].windows.len(), per_h[1].windows.len()] })

@@ -10,10 +10,10 @@
 use crate::error::{Error, Result};
 use crate::eval::rpm_csv;
 use crate::eval::SequenceInput;
+use crate::formats;
 use crate::fred::annotations::ParseOptions;
 use crate::fred::sequence::{AnnotationFile, Sequence};
 use crate::fred::splits::{self, Half};
-use crate::formats;
 use crate::rpm::{self, RpmConfig, RpmEstimate, RpmMethod};
 use crate::track::methods::{RotorRpmSeries, RpmSeries};
 use std::path::{Path, PathBuf};
@@ -21,7 +21,12 @@ use std::path::{Path, PathBuf};
 /// Ids to evaluate: a named split's half, `all` (every numeric folder under `root`, sorted;
 /// one without an annotation file fails when it is scored), or a split file (non-empty, no id
 /// twice).
-pub fn resolve_split(root: &Path, split: &str, half: Half, which: AnnotationFile) -> Result<Vec<String>> {
+pub fn resolve_split(
+    root: &Path,
+    split: &str,
+    half: Half,
+    which: AnnotationFile,
+) -> Result<Vec<String>> {
     let annotation_file = which.file_name();
     if let Some(ids) = splits::named(split, half) {
         return Ok(ids.iter().map(u32::to_string).collect());
@@ -42,16 +47,24 @@ pub fn resolve_split(root: &Path, split: &str, half: Half, which: AnnotationFile
         }
         ids.sort();
         if ids.is_empty() {
-            return Err(Error::Usage(format!("{}: no sequence folders `<id>/{annotation_file}` found", root.display())));
+            return Err(Error::Usage(format!(
+                "{}: no sequence folders `<id>/{annotation_file}` found",
+                root.display()
+            )));
         }
         if !ids.iter().any(|(_, id)| root.join(id).join(annotation_file).is_file()) {
-            return Err(Error::Usage(format!("{}: no sequence folder has a {annotation_file}", root.display())));
+            return Err(Error::Usage(format!(
+                "{}: no sequence folder has a {annotation_file}",
+                root.display()
+            )));
         }
         return Ok(ids.into_iter().map(|(_, s)| s).collect());
     }
     let path = Path::new(split);
     if !path.is_file() {
-        return Err(Error::Usage(format!("--split {split:?}: not canonical, challenging, all, or an existing file")));
+        return Err(Error::Usage(format!(
+            "--split {split:?}: not canonical, challenging, all, or an existing file"
+        )));
     }
     let ids = splits::read(path)?;
     check_ids(&ids, path)?;
@@ -62,11 +75,17 @@ pub fn resolve_split(root: &Path, split: &str, half: Half, which: AnnotationFile
 /// windows twice).
 fn check_ids(ids: &[u32], path: &Path) -> Result<()> {
     if ids.is_empty() {
-        return Err(Error::Usage(format!("--split {}: the file lists no sequence ids", path.display())));
+        return Err(Error::Usage(format!(
+            "--split {}: the file lists no sequence ids",
+            path.display()
+        )));
     }
     let mut seen = std::collections::BTreeSet::new();
     if let Some(dup) = ids.iter().find(|id| !seen.insert(**id)) {
-        return Err(Error::Usage(format!("--split {}: sequence id {dup} is listed more than once", path.display())));
+        return Err(Error::Usage(format!(
+            "--split {}: sequence id {dup} is listed more than once",
+            path.display()
+        )));
     }
     Ok(())
 }
@@ -90,7 +109,13 @@ impl SequenceFiles {
         if let Some(name) = name {
             let path = self.sequence.dir.join(name);
             if !path.is_file() {
-                return Err(Error::read(&path, std::io::Error::new(std::io::ErrorKind::NotFound, "--boxes: no such file in the sequence folder")));
+                return Err(Error::read(
+                    &path,
+                    std::io::Error::new(
+                        std::io::ErrorKind::NotFound,
+                        "--boxes: no such file in the sequence folder",
+                    ),
+                ));
             }
             self.boxes = Some(path);
             self.rpm_csv = None;
@@ -159,7 +184,14 @@ pub fn estimate_rpm_with(
     let Some(mut source) = sequence.open_events(open)? else { return Ok(None) };
     let mut metered = crate::events::Metered::new(source.as_mut());
     use crate::events::EventSource as _;
-    let (rows, _) = rpm::estimate_sequence_on(stages, &mut metered, annotations, &cfg, RpmMethod::Paper, progress)?;
+    let (rows, _) = rpm::estimate_sequence_on(
+        stages,
+        &mut metered,
+        annotations,
+        &cfg,
+        RpmMethod::Paper,
+        progress,
+    )?;
     let dropped = metered.stats().out_of_sensor;
     let read = EventsRead {
         events: metered.events,
@@ -211,15 +243,24 @@ impl EventsRead {
 /// What `eval` and `tune` say when they leave a sequence's RPM unused because its event file
 /// is damaged (the methods that need no events still run).
 pub fn damaged_rpm_warning(id: &str) -> String {
-    format!("sequence {id}: RPM from the damaged event file is not used: RPM methods unavailable there")
+    format!(
+        "sequence {id}: RPM from the damaged event file is not used: RPM methods unavailable there"
+    )
 }
 
 impl EventsRead {
     /// How the events' times meet the annotations ([`crate::fred::align::check_overlap`]): an
     /// error when they do not overlap (unless `offset_given`), a warning when they partly do.
-    pub fn overlap(&self, path: &std::path::Path, annotations: &crate::fred::annotations::Annotations, offset_given: bool) -> Result<Option<String>> {
+    pub fn overlap(
+        &self,
+        path: &std::path::Path,
+        annotations: &crate::fred::annotations::Annotations,
+        offset_given: bool,
+    ) -> Result<Option<String>> {
         match (self.t_first_us, self.t_last_us) {
-            (Some(a), Some(b)) => crate::fred::align::check_overlap((a, b), annotations, path, offset_given),
+            (Some(a), Some(b)) => {
+                crate::fred::align::check_overlap((a, b), annotations, path, offset_given)
+            }
             _ => Ok(None),
         }
     }

@@ -36,7 +36,8 @@ pub struct LoadRequest<'a> {
 pub fn load_sequences(req: &LoadRequest, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<Loaded> {
     let LoadRequest { fred, sequence, split, half, annotation_file, rpm_csv, skip_missing } = *req;
     let which = dataset::annotation_kind(annotation_file)?;
-    let (split_name, jobs): (String, Vec<(String, Result<SequenceFiles>)>) = match (fred, sequence) {
+    let (split_name, jobs): (String, Vec<(String, Result<SequenceFiles>)>) = match (fred, sequence)
+    {
         (_, Some(dir)) => {
             let id = dir.file_name().map_or("sequence".into(), |s| s.to_string_lossy().to_string());
             ("sequence".into(), vec![(id, dataset::find_files(dir, which))])
@@ -48,7 +49,15 @@ pub fn load_sequences(req: &LoadRequest, progress: &(dyn Fn(u64, u64) + Sync)) -
                 ("canonical" | "challenging", Half::Train) => format!("{split} train"),
                 _ => split.to_string(),
             };
-            (name, ids.into_iter().map(|id| { let f = dataset::find_files(&root.join(&id), which); (id, f) }).collect())
+            (
+                name,
+                ids.into_iter()
+                    .map(|id| {
+                        let f = dataset::find_files(&root.join(&id), which);
+                        (id, f)
+                    })
+                    .collect(),
+            )
         }
         (None, None) => return Err(Error::Usage("give --fred DIR or --sequence DIR".into())),
     };
@@ -83,7 +92,11 @@ pub fn load_sequences(req: &LoadRequest, progress: &(dyn Fn(u64, u64) + Sync)) -
 /// The inputs that have an event file but no RPM yet (or no per-rotor RPM when wanted).
 pub fn missing_rpm(loaded: &Loaded, per_rotor: bool) -> Vec<usize> {
     (0..loaded.inputs.len())
-        .filter(|&i| loaded.sequences[i].events.is_some() && (loaded.inputs[i].rpm.is_none() || (per_rotor && loaded.inputs[i].rotor_rpm.is_none())))
+        .filter(|&i| {
+            loaded.sequences[i].events.is_some()
+                && (loaded.inputs[i].rpm.is_none()
+                    || (per_rotor && loaded.inputs[i].rotor_rpm.is_none()))
+        })
         .collect()
 }
 
@@ -112,14 +125,15 @@ pub fn estimate_rpm_of(
 ) -> Result<RpmFill> {
     let s = &mut loaded.inputs[i];
     let seq = &loaded.sequences[i];
-    let estimated = match dataset::estimate_rpm_with(seq, &s.annotations, per_rotor, open, stages, progress) {
-        Ok(e) => e,
-        Err(e @ Error::Unsupported { .. }) => {
-            warn(&format!("sequence {}: {e}; RPM methods unavailable there", s.id));
-            return Ok(RpmFill::Nothing);
-        }
-        Err(e) => return Err(e),
-    };
+    let estimated =
+        match dataset::estimate_rpm_with(seq, &s.annotations, per_rotor, open, stages, progress) {
+            Ok(e) => e,
+            Err(e @ Error::Unsupported { .. }) => {
+                warn(&format!("sequence {}: {e}; RPM methods unavailable there", s.id));
+                return Ok(RpmFill::Nothing);
+            }
+            Err(e) => return Err(e),
+        };
     let Some((rpm, rotors, read)) = estimated else { return Ok(RpmFill::Nothing) };
     let path = seq.events.clone().unwrap_or_default();
     for w in read.warnings(&s.id, &path) {

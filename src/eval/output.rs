@@ -42,7 +42,13 @@ pub fn resolve(path: &Path) -> Result<Target> {
                 let to = std::fs::read_link(&p).map_err(|e| Error::write(path, e))?;
                 p = if to.is_absolute() { to } else { parent_of(&p).join(to) };
             }
-            Ok(m) if m.is_dir() => return Err(write_err(path, std::io::ErrorKind::IsADirectory, "is a folder, expected a file".into())),
+            Ok(m) if m.is_dir() => {
+                return Err(write_err(
+                    path,
+                    std::io::ErrorKind::IsADirectory,
+                    "is a folder, expected a file".into(),
+                ))
+            }
             Ok(m) if m.is_file() => return Ok(Target::Regular(p)),
             Ok(_) => return Ok(Target::Direct(p)),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Target::Regular(p)),
@@ -60,7 +66,11 @@ pub fn check_file(path: &Path, flag: &str) -> Result<()> {
         Target::Regular(p) => {
             let dir = parent_of(&p);
             if !dir.is_dir() {
-                return Err(write_err(path, std::io::ErrorKind::NotFound, format!("folder {} does not exist ({flag})", dir.display())));
+                return Err(write_err(
+                    path,
+                    std::io::ErrorKind::NotFound,
+                    format!("folder {} does not exist ({flag})", dir.display()),
+                ));
             }
             probe(&dir, flag, path)
         }
@@ -70,7 +80,9 @@ pub fn check_file(path: &Path, flag: &str) -> Result<()> {
 /// Name the option in a write error about its path.
 fn flagged(e: Error, flag: &str) -> Error {
     match e {
-        Error::Write { path, source } => write_err(&path, source.kind(), format!("{source} ({flag})")),
+        Error::Write { path, source } => {
+            write_err(&path, source.kind(), format!("{source} ({flag})"))
+        }
         other => other,
     }
 }
@@ -81,11 +93,19 @@ pub fn check_dir(dir: &Path, flag: &str) -> Result<()> {
     if !dir.exists() {
         let parent = parent_of(dir);
         if !parent.is_dir() {
-            return Err(write_err(dir, std::io::ErrorKind::NotFound, format!("folder {} does not exist ({flag})", parent.display())));
+            return Err(write_err(
+                dir,
+                std::io::ErrorKind::NotFound,
+                format!("folder {} does not exist ({flag})", parent.display()),
+            ));
         }
         std::fs::create_dir(dir).map_err(|e| flagged(Error::write(dir, e), flag))?;
     } else if !dir.is_dir() {
-        return Err(write_err(dir, std::io::ErrorKind::NotADirectory, format!("not a folder ({flag})")));
+        return Err(write_err(
+            dir,
+            std::io::ErrorKind::NotADirectory,
+            format!("not a folder ({flag})"),
+        ));
     }
     probe(dir, flag, dir)
 }
@@ -120,7 +140,9 @@ fn temp_beside(dest: &Path, shown: &Path) -> Result<tempfile::NamedTempFile> {
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;
-        let perms = std::fs::metadata(dest).map(|m| m.permissions()).unwrap_or_else(|_| std::fs::Permissions::from_mode(0o644));
+        let perms = std::fs::metadata(dest)
+            .map(|m| m.permissions())
+            .unwrap_or_else(|_| std::fs::Permissions::from_mode(0o644));
         tmp.as_file().set_permissions(perms).map_err(|e| Error::write(shown, e))?;
     }
     Ok(tmp)
@@ -128,7 +150,8 @@ fn temp_beside(dest: &Path, shown: &Path) -> Result<tempfile::NamedTempFile> {
 
 /// Write `bytes` into a FIFO or device in place.
 fn write_direct(dest: &Path, shown: &Path, bytes: &[u8]) -> Result<()> {
-    let mut f = std::fs::OpenOptions::new().write(true).open(dest).map_err(|e| Error::write(shown, e))?;
+    let mut f =
+        std::fs::OpenOptions::new().write(true).open(dest).map_err(|e| Error::write(shown, e))?;
     f.write_all(bytes).and_then(|_| f.flush()).map_err(|e| Error::write(shown, e))
 }
 
@@ -161,10 +184,16 @@ impl Staged {
     pub fn add(&mut self, path: &Path, bytes: &[u8]) -> Result<()> {
         match resolve(path)? {
             Target::Stdout => self.stdout.extend_from_slice(bytes),
-            Target::Direct(dest) => self.files.push(Entry::Direct { dest, shown: path.to_path_buf(), bytes: bytes.to_vec() }),
+            Target::Direct(dest) => self.files.push(Entry::Direct {
+                dest,
+                shown: path.to_path_buf(),
+                bytes: bytes.to_vec(),
+            }),
             Target::Regular(dest) => {
                 let mut tmp = temp_beside(&dest, path)?;
-                tmp.write_all(bytes).and_then(|_| tmp.flush()).map_err(|e| Error::write(path, e))?;
+                tmp.write_all(bytes)
+                    .and_then(|_| tmp.flush())
+                    .map_err(|e| Error::write(path, e))?;
                 self.files.push(Entry::Temp { tmp, dest, shown: path.to_path_buf() });
             }
         }
@@ -173,8 +202,14 @@ impl Staged {
 
     /// Stage a file that a library writes by path (plotters' backends): `write` gets a temporary
     /// path with the destination's extension (the bitmap backend picks the format by it).
-    pub fn add_by_path(&mut self, path: &Path, write: impl FnOnce(&Path) -> std::result::Result<(), String>) -> Result<()> {
-        let by_path = |tmp: &tempfile::NamedTempFile| write(tmp.path()).map_err(|e| Error::write(path, std::io::Error::other(e)));
+    pub fn add_by_path(
+        &mut self,
+        path: &Path,
+        write: impl FnOnce(&Path) -> std::result::Result<(), String>,
+    ) -> Result<()> {
+        let by_path = |tmp: &tempfile::NamedTempFile| {
+            write(tmp.path()).map_err(|e| Error::write(path, std::io::Error::other(e)))
+        };
         match resolve(path)? {
             Target::Regular(dest) => {
                 let tmp = temp_beside(&dest, path)?;
@@ -184,12 +219,19 @@ impl Staged {
             target => {
                 // Nowhere beside a FIFO, device or stdout to stage: a private temporary file,
                 // read back.
-                let suffix = path.extension().map_or(String::new(), |e| format!(".{}", e.to_string_lossy()));
-                let tmp = tempfile::Builder::new().prefix(".rotorcast-").suffix(&suffix).tempfile().map_err(|e| Error::write(path, e))?;
+                let suffix =
+                    path.extension().map_or(String::new(), |e| format!(".{}", e.to_string_lossy()));
+                let tmp = tempfile::Builder::new()
+                    .prefix(".rotorcast-")
+                    .suffix(&suffix)
+                    .tempfile()
+                    .map_err(|e| Error::write(path, e))?;
                 by_path(&tmp)?;
                 let bytes = std::fs::read(tmp.path()).map_err(|e| Error::write(path, e))?;
                 match target {
-                    Target::Direct(dest) => self.files.push(Entry::Direct { dest, shown: path.to_path_buf(), bytes }),
+                    Target::Direct(dest) => {
+                        self.files.push(Entry::Direct { dest, shown: path.to_path_buf(), bytes })
+                    }
                     _ => self.stdout.extend_from_slice(&bytes),
                 }
             }
@@ -232,9 +274,14 @@ enum Sink {
 pub fn create(path: &Path) -> Result<OutputFile> {
     let sink = match resolve(path)? {
         Target::Stdout => Sink::Stdout(std::io::BufWriter::new(std::io::stdout().lock())),
-        Target::Regular(dest) => Sink::Temp(std::io::BufWriter::new(temp_beside(&dest, path)?), dest),
+        Target::Regular(dest) => {
+            Sink::Temp(std::io::BufWriter::new(temp_beside(&dest, path)?), dest)
+        }
         Target::Direct(dest) => Sink::Direct(std::io::BufWriter::new(
-            std::fs::OpenOptions::new().write(true).open(&dest).map_err(|e| Error::write(path, e))?,
+            std::fs::OpenOptions::new()
+                .write(true)
+                .open(&dest)
+                .map_err(|e| Error::write(path, e))?,
         )),
     };
     let shown = if path == Path::new("-") { PathBuf::from("<stdout>") } else { path.to_path_buf() };
@@ -250,7 +297,13 @@ impl OutputFile {
     /// Flush, and rename a regular file's temporary into place.
     pub fn finish(self) -> Result<()> {
         let shown = self.shown;
-        let err = |e: std::io::Error| if shown == Path::new("<stdout>") { Error::stdout(e) } else { Error::write(&shown, e) };
+        let err = |e: std::io::Error| {
+            if shown == Path::new("<stdout>") {
+                Error::stdout(e)
+            } else {
+                Error::write(&shown, e)
+            }
+        };
         match self.sink {
             Sink::Stdout(mut w) => w.flush().map_err(err),
             Sink::Direct(mut w) => w.flush().map_err(err),

@@ -114,7 +114,9 @@ pub fn run_sequence(
     stages: &mut Stages,
 ) -> std::result::Result<Record, Box<Failed>> {
     let early = |error| Box::new(Failed { error, info: InputInfo::default(), key: Value::Null });
-    let files = dataset::find_files(dir, plan.which).and_then(|f| f.with_boxes(plan.boxes)).map_err(early)?;
+    let files = dataset::find_files(dir, plan.which)
+        .and_then(|f| f.with_boxes(plan.boxes))
+        .map_err(early)?;
     let inputs = input_files(&files, plan.rpm_override).map_err(early)?;
     let key = key(plan, &inputs);
     let mut info = InputInfo { files: inputs, ..InputInfo::default() };
@@ -156,10 +158,19 @@ fn score(
         input.rotor_rpm = None;
     }
     let mut damaged = false;
-    let wants_estimate = !header_only && plan.needs_rpm() && (input.rpm.is_none() || (plan.per_rotor() && input.rotor_rpm.is_none()));
+    let wants_estimate = !header_only
+        && plan.needs_rpm()
+        && (input.rpm.is_none() || (plan.per_rotor() && input.rotor_rpm.is_none()));
     if wants_estimate && files.sequence.events.is_some() {
         let t = std::time::Instant::now();
-        let estimated = dataset::estimate_rpm_with(&files.sequence, &input.annotations, plan.per_rotor(), &plan.open, plan.stages, progress);
+        let estimated = dataset::estimate_rpm_with(
+            &files.sequence,
+            &input.annotations,
+            plan.per_rotor(),
+            &plan.open,
+            plan.stages,
+            progress,
+        );
         stages.rpm += t.elapsed().as_secs_f64();
         match estimated {
             Ok(Some((rpm, rotors, read))) => {
@@ -170,7 +181,9 @@ fn score(
                 for w in read.warnings(id, &path) {
                     warn(Notice::Warning(w));
                 }
-                if let Some(w) = read.overlap(&path, &input.annotations, plan.open.ts_shift_us.is_some())? {
+                if let Some(w) =
+                    read.overlap(&path, &input.annotations, plan.open.ts_shift_us.is_some())?
+                {
                     warn(Notice::Warning(format!("sequence {id}: {w}")));
                 }
                 if let Some(d) = read.damage.as_ref().filter(|d| d.is_damaged()) {
@@ -190,7 +203,9 @@ fn score(
             }
             Ok(None) => {}
             // An event format this build cannot read leaves the RPM methods unavailable there.
-            Err(e @ Error::Unsupported { .. }) => warn(Notice::Warning(format!("sequence {id}: {e}; RPM methods unavailable there"))),
+            Err(e @ Error::Unsupported { .. }) => {
+                warn(Notice::Warning(format!("sequence {id}: {e}; RPM methods unavailable there")))
+            }
             Err(e) => return Err(e),
         }
     }
@@ -198,7 +213,9 @@ fn score(
         let coverage = crate::eval::store::Coverage::of(&input.annotations, input.rpm.as_ref());
         if coverage.with_rpm == 0 && input.rpm.is_some() {
             // RPM that covers no frame would make kalman-rpm silently equal to kalman.
-            warn(Notice::Warning(format!("sequence {id}: no annotated frame has an RPM: RPM methods unavailable there")));
+            warn(Notice::Warning(format!(
+                "sequence {id}: no annotated frame has an RPM: RPM methods unavailable there"
+            )));
             input.rpm = None;
             input.rotor_rpm = None;
         }
@@ -209,13 +226,17 @@ fn score(
     if damaged {
         use crate::track::Unavailable;
         for (_, o) in &mut result.methods {
-            if matches!(o, crate::eval::Outcome::Unavailable(Unavailable::NoRpm | Unavailable::NoRotorRpm)) {
+            if matches!(
+                o,
+                crate::eval::Outcome::Unavailable(Unavailable::NoRpm | Unavailable::NoRotorRpm)
+            ) {
                 *o = crate::eval::Outcome::Unavailable(Unavailable::DamagedEvents);
             }
         }
     }
     stages.score += t.elapsed().as_secs_f64();
-    let mut rpm: Vec<RpmRow> = input.rpm.iter().flatten().map(|(&(track, k), &v)| RpmRow { track, k, rpm: v }).collect();
+    let mut rpm: Vec<RpmRow> =
+        input.rpm.iter().flatten().map(|(&(track, k), &v)| RpmRow { track, k, rpm: v }).collect();
     rpm.sort_by_key(|r| (r.k, r.track));
     Ok((result, rpm))
 }

@@ -27,8 +27,11 @@ const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 /// Register the built-in font as `sans-serif` (once per process).
 pub fn register_font() -> Result<()> {
     static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    let ok = *ONCE.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
-    ok.then_some(()).ok_or_else(|| Error::Runtime("the built-in plot font could not be loaded".into()))
+    let ok = *ONCE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
+    });
+    ok.then_some(())
+        .ok_or_else(|| Error::Runtime("the built-in plot font could not be loaded".into()))
 }
 
 /// Plotters' errors as text (the caller names the file).
@@ -90,16 +93,27 @@ pub struct SequencePlots<'a> {
 pub const DEFAULT_SEQUENCES: usize = 3;
 
 /// Stage trajectory overlays and RPM-over-time figures.
-pub fn stage_sequence_plots(sp: &SequencePlots, dir: &Path, set: &mut Staged) -> Result<Vec<PathBuf>> {
+pub fn stage_sequence_plots(
+    sp: &SequencePlots,
+    dir: &Path,
+    set: &mut Staged,
+) -> Result<Vec<PathBuf>> {
     register_font()?;
     let mut paths = Vec::new();
-    let scored: Vec<&crate::eval::store::Record> = sp.records.iter().filter(|r| r.failure.is_none()).collect();
+    let scored: Vec<&crate::eval::store::Record> =
+        sp.records.iter().filter(|r| r.failure.is_none()).collect();
     let chosen: Vec<(&crate::eval::store::Record, (u32, i64))> = if sp.windows.is_empty() {
-        scored.iter().take(DEFAULT_SEQUENCES).filter_map(|r| overlay::typical_window(r, sp.methods).map(|w| (*r, w))).collect()
+        scored
+            .iter()
+            .take(DEFAULT_SEQUENCES)
+            .filter_map(|r| overlay::typical_window(r, sp.methods).map(|w| (*r, w)))
+            .collect()
     } else {
         let mut v = Vec::new();
         for (id, t, k) in sp.windows {
-            let r = scored.iter().find(|r| &r.id == id).ok_or_else(|| Error::Usage(format!("--window {id}:{t}:{k}: sequence {id} has no scored result")))?;
+            let r = scored.iter().find(|r| &r.id == id).ok_or_else(|| {
+                Error::Usage(format!("--window {id}:{t}:{k}: sequence {id} has no scored result"))
+            })?;
             v.push((*r, (*t, *k)));
         }
         v

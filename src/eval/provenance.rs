@@ -11,7 +11,12 @@ pub fn command_line() -> Vec<String> {
     std::env::args_os().map(|a| a.to_string_lossy().into_owned()).collect()
 }
 
-pub fn build(data_root: Option<&Path>, config: &TrackConfig, methods: &[Method], records: &[&Record]) -> Value {
+pub fn build(
+    data_root: Option<&Path>,
+    config: &TrackConfig,
+    methods: &[Method],
+    records: &[&Record],
+) -> Value {
     let sequences: Vec<Value> = records
         .iter()
         .map(|r| {

@@ -4,12 +4,12 @@
 
 use crate::csvio;
 use crate::error::{Error, Result};
+use crate::eval::output::Staged;
 use crate::eval::summary::HorizonSummary;
 use crate::eval::{Evaluation, Outcome};
 use crate::track::{Method, DT_S, HORIZONS};
 use serde_json::{json, Map, Value};
 use std::fmt::Write as _;
-use crate::eval::output::Staged;
 use std::path::Path;
 
 pub use super::plots::write_plots;
@@ -44,31 +44,55 @@ fn cell(v: Option<f64>) -> String {
 pub fn table(ev: &Evaluation) -> String {
     let mut s = String::new();
     let n_seq = ev.sequences.len();
-    let _ = writeln!(s, "Forecasting on {} ({}), pixels; mean over windows [paper, FRED test]", ev.split, plural(n_seq, "sequence", "sequences"));
+    let _ = writeln!(
+        s,
+        "Forecasting on {} ({}), pixels; mean over windows [paper, FRED test]",
+        ev.split,
+        plural(n_seq, "sequence", "sequences")
+    );
     if matches!(ev.config.rpm_norm.range, crate::track::rpm_norm::RangeMode::Track { .. }) {
         let _ = writeln!(s, "note: rpm_norm.range = track (whole-track percentiles, look-ahead): RPM figures are OFFLINE, not forecasts");
     }
-    let header = format!("{:<17} {:>16} {:>16} {:>16} {:>16} {:>15}", "method", "ADE 0.4 s", "ADE 0.8 s", "FDE 0.4 s", "FDE 0.8 s", "windows 0.4/0.8");
+    let header = format!(
+        "{:<17} {:>16} {:>16} {:>16} {:>16} {:>15}",
+        "method", "ADE 0.4 s", "ADE 0.8 s", "FDE 0.4 s", "FDE 0.8 s", "windows 0.4/0.8"
+    );
     let _ = writeln!(s, "{header}");
     let partial = ev.methods.iter().any(|m| m.shared.is_some());
-    let nowhere: Vec<&crate::eval::MethodSummary> = ev.methods.iter().filter(|m| n_seq > 0 && m.unavailable.len() == n_seq).collect();
+    let nowhere: Vec<&crate::eval::MethodSummary> =
+        ev.methods.iter().filter(|m| n_seq > 0 && m.unavailable.len() == n_seq).collect();
     for m in ev.methods.iter().filter(|m| !nowhere.iter().any(|x| x.method == m.method)) {
         let hs = m.shared.as_ref().unwrap_or(&m.horizons);
         let _ = writeln!(s, "{}", row(m.method, hs, true));
     }
     for m in &nowhere {
-        let _ = writeln!(s, "{:<17} ran on no sequence ({}), left out of the comparison", m.method.name(), m.unavailable[0].1);
+        let _ = writeln!(
+            s,
+            "{:<17} ran on no sequence ({}), left out of the comparison",
+            m.method.name(),
+            m.unavailable[0].1
+        );
     }
     if partial {
-        let common = ev.methods.iter().find_map(|m| m.shared.as_ref()).map_or(0, |h| h[0].sequences);
+        let common =
+            ev.methods.iter().find_map(|m| m.shared.as_ref()).map_or(0, |h| h[0].sequences);
         let others = if nowhere.is_empty() { "all methods" } else { "all the other methods" };
         let _ = writeln!(s, "Compared on the windows every method shares: the {common} of {n_seq} sequences where {others} ran.");
-        let _ = writeln!(s, "\nPer-method totals (each over the sequences where it ran; not comparable row to row)");
+        let _ = writeln!(
+            s,
+            "\nPer-method totals (each over the sequences where it ran; not comparable row to row)"
+        );
         let _ = writeln!(s, "{header}");
         for m in &ev.methods {
             let mut r = row(m.method, &m.horizons, false);
             if !m.unavailable.is_empty() {
-                let _ = write!(r, "  unavailable in {} of {}: {}", m.unavailable.len(), n_seq, m.unavailable[0].1);
+                let _ = write!(
+                    r,
+                    "  unavailable in {} of {}: {}",
+                    m.unavailable.len(),
+                    n_seq,
+                    m.unavailable[0].1
+                );
             }
             let _ = writeln!(s, "{r}");
         }
@@ -78,7 +102,8 @@ pub fn table(ev: &Evaluation) -> String {
         s.push_str(&failure_list(ev));
     }
     if !ev.damage.is_empty() {
-        let _ = writeln!(s, "\nDamaged event files ({}); RPM from them not scored:", ev.damage.len());
+        let _ =
+            writeln!(s, "\nDamaged event files ({}); RPM from them not scored:", ev.damage.len());
         for (id, d) in &ev.damage {
             let _ = writeln!(s, "  {id}: {}: {}", d.file.display(), d.description);
         }
@@ -86,7 +111,8 @@ pub fn table(ev: &Evaluation) -> String {
     if !ev.coverage.is_empty() {
         let _ = writeln!(s, "\nRPM coverage (annotated frames with an RPM):");
         for (id, c) in &ev.coverage {
-            let tracks: Vec<String> = c.tracks.iter().map(|(t, (w, n))| format!("track {t} {w}/{n}")).collect();
+            let tracks: Vec<String> =
+                c.tracks.iter().map(|(t, (w, n))| format!("track {t} {w}/{n}")).collect();
             let _ = writeln!(s, "  {id}: {}; {}", c.describe(), tracks.join(", "));
         }
     }
@@ -97,7 +123,16 @@ pub fn table(ev: &Evaluation) -> String {
             q.map_or("—".into(), |q| format!("{:.2} [{:.2}, {:.2}]", q.median, q.q1, q.q3))
         };
         let [h4, h8] = [&m.horizons[0], &m.horizons[1]];
-        let _ = writeln!(s, "{:<17} ADE {} / {}   FDE {} / {}   ({})", m.method.name(), q(h4, false), q(h8, false), q(h4, true), q(h8, true), plural(h4.sequences, "sequence", "sequences"));
+        let _ = writeln!(
+            s,
+            "{:<17} ADE {} / {}   FDE {} / {}   ({})",
+            m.method.name(),
+            q(h4, false),
+            q(h8, false),
+            q(h4, true),
+            q(h8, true),
+            plural(h4.sequences, "sequence", "sequences")
+        );
     }
     if ev.methods.iter().any(|m| m.vs_kalman.iter().any(Option::is_some)) {
         let _ = writeln!(s, "\nDifference to kalman (window mean, negative = better), 95% paired bootstrap interval over sequences");
@@ -109,13 +144,23 @@ pub fn table(ev: &Evaluation) -> String {
                     if let Some((a, f)) = d {
                         let (name, x) = if fde { ("FDE", f) } else { ("ADE", a) };
                         let l = horizon_label(HORIZONS[hi]);
-                        parts.push(format!("{name} {l}: {:+.2} {}", x.window_mean.estimate, x.window_mean.bounds(|v| format!("{v:+.2}"))));
+                        parts.push(format!(
+                            "{name} {l}: {:+.2} {}",
+                            x.window_mean.estimate,
+                            x.window_mean.bounds(|v| format!("{v:+.2}"))
+                        ));
                     }
                 }
             }
             if !parts.is_empty() {
                 let n = m.vs_kalman.iter().flatten().next().map_or(0, |d| d.0.sequences);
-                let _ = writeln!(s, "{:<17} {}  ({})", m.method.name(), parts.join("  "), plural(n, "sequence", "sequences"));
+                let _ = writeln!(
+                    s,
+                    "{:<17} {}  ({})",
+                    m.method.name(),
+                    parts.join("  "),
+                    plural(n, "sequence", "sequences")
+                );
             }
         }
     }
@@ -170,13 +215,24 @@ pub fn json(ev: &Evaluation) -> Value {
         if !vs.is_empty() {
             o.insert("vs_kalman".into(), Value::Object(vs));
         }
-        o.insert("unavailable".into(), json!(m.unavailable.iter().map(|(id, why)| json!({"id": id, "reason": why})).collect::<Vec<_>>()));
+        o.insert(
+            "unavailable".into(),
+            json!(m
+                .unavailable
+                .iter()
+                .map(|(id, why)| json!({"id": id, "reason": why}))
+                .collect::<Vec<_>>()),
+        );
         if let Some(shared) = &m.shared {
-            let sh: Map<String, Value> = shared.iter().map(|h| (horizon_label(h.horizon), horizon_json(h))).collect();
+            let sh: Map<String, Value> =
+                shared.iter().map(|h| (horizon_label(h.horizon), horizon_json(h))).collect();
             o.insert("shared".into(), Value::Object(sh));
         }
         if let Some(p) = paper_row(m.method) {
-            o.insert("paper".into(), json!({"0.4": {"ade": p[0], "fde": p[2]}, "0.8": {"ade": p[1], "fde": p[3]}}));
+            o.insert(
+                "paper".into(),
+                json!({"0.4": {"ade": p[0], "fde": p[2]}, "0.8": {"ade": p[1], "fde": p[3]}}),
+            );
         }
         methods.insert(m.method.name().into(), Value::Object(o));
     }
@@ -204,13 +260,15 @@ pub fn json(ev: &Evaluation) -> Value {
             json!({"id": r.id, "tracks": r.tracks, "frames": r.frames, "replaced": r.replaced, "methods": ms, "unavailable": unavailable, "damage": ev.damage.get(&r.id), "rpm_coverage": ev.coverage.get(&r.id)})
         })
         .collect();
-    let timings: Map<String, Value> = ev.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect();
+    let timings: Map<String, Value> =
+        ev.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect();
     let failed: Vec<Value> = ev.failed.iter().map(|f| json!({"id": f.id, "error": f.error, "file": f.file, "at": f.at, "damage": ev.damage.get(&f.id)})).collect();
     json!({"split": ev.split, "methods": methods, "sequences": sequences, "failed": failed, "timings_s": timings, "config": ev.config, "provenance": ev.provenance})
 }
 
 pub fn json_bytes(ev: &Evaluation) -> Result<Vec<u8>> {
-    let mut text = serde_json::to_vec_pretty(&json(ev)).map_err(|e| Error::Runtime(format!("JSON: {e}")))?;
+    let mut text =
+        serde_json::to_vec_pretty(&json(ev)).map_err(|e| Error::Runtime(format!("JSON: {e}")))?;
     text.push(b'\n');
     Ok(text)
 }
@@ -231,19 +289,56 @@ fn opt(v: Option<f64>) -> String {
 /// needed RPM (empty otherwise).
 pub fn sequence_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(["sequence", "method", "horizon_s", "windows", "ade", "fde", "available", "error", "rpm_frames", "annotated_frames"]).map_err(csvio::write_err(path))?;
+    w.write_record([
+        "sequence",
+        "method",
+        "horizon_s",
+        "windows",
+        "ade",
+        "fde",
+        "available",
+        "error",
+        "rpm_frames",
+        "annotated_frames",
+    ])
+    .map_err(csvio::write_err(path))?;
     for r in &ev.sequences {
         let cov = ev.coverage.get(&r.id);
-        let coverage = [cov.map_or(String::new(), |c| c.with_rpm.to_string()), cov.map_or(String::new(), |c| c.frames.to_string())];
+        let coverage = [
+            cov.map_or(String::new(), |c| c.with_rpm.to_string()),
+            cov.map_or(String::new(), |c| c.frames.to_string()),
+        ];
         for (m, o) in &r.methods {
             for (hi, &h) in HORIZONS.iter().enumerate() {
                 let rec = match o {
                     Outcome::Scored(hs) => {
                         let s = &hs[hi];
                         let mean = s.mean();
-                        [r.id.clone(), m.name().into(), horizon_label(h), s.windows.len().to_string(), opt(mean.map(|x| x.0)), opt(mean.map(|x| x.1)), "true".into(), String::new(), coverage[0].clone(), coverage[1].clone()]
+                        [
+                            r.id.clone(),
+                            m.name().into(),
+                            horizon_label(h),
+                            s.windows.len().to_string(),
+                            opt(mean.map(|x| x.0)),
+                            opt(mean.map(|x| x.1)),
+                            "true".into(),
+                            String::new(),
+                            coverage[0].clone(),
+                            coverage[1].clone(),
+                        ]
                     }
-                    Outcome::Unavailable(_) => [r.id.clone(), m.name().into(), horizon_label(h), "0".into(), String::new(), String::new(), "false".into(), String::new(), coverage[0].clone(), coverage[1].clone()],
+                    Outcome::Unavailable(_) => [
+                        r.id.clone(),
+                        m.name().into(),
+                        horizon_label(h),
+                        "0".into(),
+                        String::new(),
+                        String::new(),
+                        "false".into(),
+                        String::new(),
+                        coverage[0].clone(),
+                        coverage[1].clone(),
+                    ],
                 };
                 w.write_record(&rec).map_err(csvio::write_err(path))?;
             }
@@ -252,7 +347,18 @@ pub fn sequence_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
     for f in &ev.failed {
         for m in &ev.methods {
             for &h in &HORIZONS {
-                let rec = [f.id.clone(), m.method.name().into(), horizon_label(h), "0".into(), String::new(), String::new(), "false".into(), f.error.clone(), String::new(), String::new()];
+                let rec = [
+                    f.id.clone(),
+                    m.method.name().into(),
+                    horizon_label(h),
+                    "0".into(),
+                    String::new(),
+                    String::new(),
+                    "false".into(),
+                    f.error.clone(),
+                    String::new(),
+                    String::new(),
+                ];
                 w.write_record(&rec).map_err(csvio::write_err(path))?;
             }
         }
@@ -263,7 +369,8 @@ pub fn sequence_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
 /// `sequence,track,k,time_s,method,horizon_s,ade,fde`: one row per window, method and horizon.
 pub fn window_csv(ev: &Evaluation, path: &Path) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(["sequence", "track", "k", "time_s", "method", "horizon_s", "ade", "fde"]).map_err(csvio::write_err(path))?;
+    w.write_record(["sequence", "track", "k", "time_s", "method", "horizon_s", "ade", "fde"])
+        .map_err(csvio::write_err(path))?;
     for r in &ev.sequences {
         for (m, o) in &r.methods {
             let Outcome::Scored(hs) = o else { continue };

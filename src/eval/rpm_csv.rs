@@ -29,26 +29,35 @@ pub fn parse_rotors(text: &str, path: &Path) -> Result<Option<RotorRpmSeries>> {
     let mut rows = csvio::records(text, path);
     let Some(header) = rows.next().transpose()? else { return Ok(None) };
     let cols = header.fields();
-    let rotor_cols: Vec<usize> = (1..)
-        .map_while(|i| cols.iter().position(|c| *c == format!("rotor{i}_rpm")))
-        .collect();
+    let rotor_cols: Vec<usize> =
+        (1..).map_while(|i| cols.iter().position(|c| *c == format!("rotor{i}_rpm"))).collect();
     if rotor_cols.is_empty() {
         return Ok(None);
     }
-    let pos = |n: &str| cols.iter().position(|c| *c == n).ok_or_else(|| Error::parse(path, 1, format!("header has no `{n}` column")));
+    let pos = |n: &str| {
+        cols.iter()
+            .position(|c| *c == n)
+            .ok_or_else(|| Error::parse(path, 1, format!("header has no `{n}` column")))
+    };
     let (ct, ci) = (pos("time_s")?, pos("track_id")?);
     let mut out = RotorRpmSeries::new();
     for row in rows {
         let row = row?;
         let f = row.fields();
         let bad = |m: String| Error::parse(path, row.line, m);
-        let t: f64 = f.get(ct).and_then(|s| s.parse().ok()).ok_or_else(|| bad("bad time_s".into()))?;
-        let id: u32 = f.get(ci).and_then(|s| s.parse().ok()).ok_or_else(|| bad("bad track_id".into()))?;
+        let t: f64 =
+            f.get(ct).and_then(|s| s.parse().ok()).ok_or_else(|| bad("bad time_s".into()))?;
+        let id: u32 =
+            f.get(ci).and_then(|s| s.parse().ok()).ok_or_else(|| bad("bad track_id".into()))?;
         let mut v = Vec::new();
         for &c in &rotor_cols {
             match f.get(c).copied().unwrap_or("") {
                 "" => {}
-                s => v.push(s.parse::<f64>().ok().filter(|x| x.is_finite() && *x >= 0.0).ok_or_else(|| bad(format!("rotor rpm {s:?} is not a non-negative number")))?),
+                s => v.push(
+                    s.parse::<f64>().ok().filter(|x| x.is_finite() && *x >= 0.0).ok_or_else(
+                        || bad(format!("rotor rpm {s:?} is not a non-negative number")),
+                    )?,
+                ),
             }
         }
         out.insert((id, frame_index(t)), v);
@@ -70,12 +79,14 @@ pub fn read_truth(path: &Path) -> Result<RpmSeries> {
 /// Parse a CSV with `time_s`, `track_id` and an RPM column named `rpm_col`.
 pub fn parse_column(text: &str, path: &Path, rpm_col: &str) -> Result<RpmSeries> {
     let mut rows = csvio::records(text, path);
-    let header = rows.next().transpose()?.ok_or_else(|| Error::parse(path, 1, "empty file: expected a header `time_s,track_id,rpm`"))?;
+    let header = rows.next().transpose()?.ok_or_else(|| {
+        Error::parse(path, 1, "empty file: expected a header `time_s,track_id,rpm`")
+    })?;
     let cols = header.fields();
     let col = |name: &str| {
-        cols.iter()
-            .position(|c| *c == name)
-            .ok_or_else(|| Error::parse(path, 1, format!("header {:?} has no `{name}` column", header.text)))
+        cols.iter().position(|c| *c == name).ok_or_else(|| {
+            Error::parse(path, 1, format!("header {:?} has no `{name}` column", header.text))
+        })
     };
     let (ct, ci, cr) = (col("time_s")?, col("track_id")?, col(rpm_col)?);
     let mut out = RpmSeries::new();
@@ -83,20 +94,42 @@ pub fn parse_column(text: &str, path: &Path, rpm_col: &str) -> Result<RpmSeries>
         let row = row?;
         let line_no = row.line;
         let f = row.fields();
-        let get = |c: usize| f.get(c).copied().ok_or_else(|| Error::parse(path, line_no, format!("expected {} fields, got {}", cols.len(), f.len())));
-        let t: f64 = get(ct)?.parse().map_err(|_| Error::parse(path, line_no, format!("time_s {:?} is not a number", f[ct])))?;
-        let id: u32 = get(ci)?.parse().map_err(|_| Error::parse(path, line_no, format!("track_id {:?} is not an integer", f[ci])))?;
+        let get = |c: usize| {
+            f.get(c).copied().ok_or_else(|| {
+                Error::parse(
+                    path,
+                    line_no,
+                    format!("expected {} fields, got {}", cols.len(), f.len()),
+                )
+            })
+        };
+        let t: f64 = get(ct)?.parse().map_err(|_| {
+            Error::parse(path, line_no, format!("time_s {:?} is not a number", f[ct]))
+        })?;
+        let id: u32 = get(ci)?.parse().map_err(|_| {
+            Error::parse(path, line_no, format!("track_id {:?} is not an integer", f[ci]))
+        })?;
         let rpm = get(cr)?;
         if !t.is_finite() || t < 0.0 {
-            return Err(Error::parse(path, line_no, format!("time_s {t} is not a non-negative number")));
+            return Err(Error::parse(
+                path,
+                line_no,
+                format!("time_s {t} is not a non-negative number"),
+            ));
         }
         if rpm.is_empty() {
             out.remove(&(id, frame_index(t)));
             continue;
         }
-        let v: f64 = rpm.parse().map_err(|_| Error::parse(path, line_no, format!("{rpm_col} {rpm:?} is not a number")))?;
+        let v: f64 = rpm.parse().map_err(|_| {
+            Error::parse(path, line_no, format!("{rpm_col} {rpm:?} is not a number"))
+        })?;
         if !v.is_finite() || v < 0.0 {
-            return Err(Error::parse(path, line_no, format!("{rpm_col} {v} is not a non-negative number")));
+            return Err(Error::parse(
+                path,
+                line_no,
+                format!("{rpm_col} {v} is not a non-negative number"),
+            ));
         }
         out.insert((id, frame_index(t)), v);
     }

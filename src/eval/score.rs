@@ -97,8 +97,15 @@ pub const MATCH_IOU: f64 = 0.5;
 /// overlaps `bbox` most (IoU ≥ [`MATCH_IOU`], ties to the lower track id); `None` without such
 /// a track or when it misses one of those frames. Windows on tracks that are not annotated
 /// boxes are scored against the drone they stand for at the frame of the forecast.
-pub fn truth_future(truth: &Annotations, k: i64, bbox: &crate::fred::annotations::BBox, h: usize) -> Option<Vec<[f64; 2]>> {
-    let frame_at = |t: &crate::fred::annotations::Track, k: i64| t.frames.binary_search_by_key(&k, |f| f.k).ok().map(|i| t.frames[i]);
+pub fn truth_future(
+    truth: &Annotations,
+    k: i64,
+    bbox: &crate::fred::annotations::BBox,
+    h: usize,
+) -> Option<Vec<[f64; 2]>> {
+    let frame_at = |t: &crate::fred::annotations::Track, k: i64| {
+        t.frames.binary_search_by_key(&k, |f| f.k).ok().map(|i| t.frames[i])
+    };
     let mut best: Option<(&crate::fred::annotations::Track, f64)> = None;
     for t in &truth.tracks {
         if let Some(f) = frame_at(t, k) {
@@ -110,17 +117,23 @@ pub fn truth_future(truth: &Annotations, k: i64, bbox: &crate::fred::annotations
     }
     let (t, _) = best?;
     (1..=h as i64)
-        .map(|s| frame_at(t, k + s).map(|f| {
-            let (x, y) = f.bbox.center();
-            [x, y]
-        }))
+        .map(|s| {
+            frame_at(t, k + s).map(|f| {
+                let (x, y) = f.bbox.center();
+                [x, y]
+            })
+        })
         .collect()
 }
 
 /// Score `methods` on one sequence, on the windows of docs/method.md §4 at both horizons. With
 /// `input.truth`, a window also needs the matched annotated track at all its future frames
 /// ([`truth_future`]), and its errors are against that track's centres.
-pub fn score_sequence(input: &SequenceInput, methods: &[Method], cfg: &TrackConfig) -> Result<SequenceResult> {
+pub fn score_sequence(
+    input: &SequenceInput,
+    methods: &[Method],
+    cfg: &TrackConfig,
+) -> Result<SequenceResult> {
     let ann = &input.annotations;
     let inputs = input.inputs();
     let mut out = Vec::with_capacity(methods.len());

@@ -9,7 +9,8 @@ use crate::error::{Error, Result};
 pub fn parse(spec: &str) -> Result<(usize, usize)> {
     let bad = || Error::Usage(format!("--shard {spec:?}: expected I/N with 0 <= I < N (e.g. 0/4)"));
     let (i, n) = spec.split_once('/').ok_or_else(bad)?;
-    let (i, n): (usize, usize) = (i.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+    let (i, n): (usize, usize) =
+        (i.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
     if n == 0 || i >= n {
         return Err(bad());
     }

@@ -6,8 +6,8 @@
 //! evaluation from these files; numbers round-trip exactly (serde_json `float_roundtrip`).
 
 use crate::error::{Error, Result};
-use crate::eval::score::{HorizonScores, Outcome, SequenceResult, WindowScore};
 use crate::eval::output;
+use crate::eval::score::{HorizonScores, Outcome, SequenceResult, WindowScore};
 use crate::track::{Method, Unavailable};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -47,7 +47,11 @@ pub struct InputFile {
 impl InputFile {
     pub fn of(path: &Path) -> Result<InputFile> {
         let m = std::fs::metadata(path).map_err(|e| Error::read(path, e))?;
-        let modified_ns = m.modified().ok().and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map(|d| d.as_nanos());
+        let modified_ns = m
+            .modified()
+            .ok()
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+            .map(|d| d.as_nanos());
         Ok(InputFile { path: path.to_path_buf(), bytes: m.len(), modified_ns })
     }
 }
@@ -121,10 +125,14 @@ pub struct Coverage {
 }
 
 impl Coverage {
-    pub fn of(annotations: &crate::fred::annotations::Annotations, rpm: Option<&crate::track::methods::RpmSeries>) -> Coverage {
+    pub fn of(
+        annotations: &crate::fred::annotations::Annotations,
+        rpm: Option<&crate::track::methods::RpmSeries>,
+    ) -> Coverage {
         let mut c = Coverage::default();
         for t in &annotations.tracks {
-            let with = rpm.map_or(0, |r| t.frames.iter().filter(|f| r.contains_key(&(t.id, f.k))).count());
+            let with =
+                rpm.map_or(0, |r| t.frames.iter().filter(|f| r.contains_key(&(t.id, f.k))).count());
             c.tracks.insert(t.id, (with, t.frames.len()));
             c.frames += t.frames.len();
             c.with_rpm += with;
@@ -134,7 +142,8 @@ impl Coverage {
 
     /// `with_rpm/frames (p %)`.
     pub fn describe(&self) -> String {
-        let pct = if self.frames > 0 { 100.0 * self.with_rpm as f64 / self.frames as f64 } else { 0.0 };
+        let pct =
+            if self.frames > 0 { 100.0 * self.with_rpm as f64 / self.frames as f64 } else { 0.0 };
         format!("{}/{} frames ({pct:.1} %)", self.with_rpm, self.frames)
     }
 }
@@ -192,19 +201,49 @@ impl Record {
                     horizons: hs
                         .iter()
                         .map(|h| HorizonRecord {
-                            windows: h.windows.iter().map(|w| (w.track, w.k, w.ade, w.fde)).collect(),
+                            windows: h
+                                .windows
+                                .iter()
+                                .map(|w| (w.track, w.k, w.ade, w.fde))
+                                .collect(),
                             step_error_sum: h.step_error_sum.clone(),
                         })
                         .collect(),
                 },
-                Outcome::Unavailable(u) => MethodRecord { method: m.name().into(), unavailable: Some(u.to_string()), horizons: Vec::new() },
+                Outcome::Unavailable(u) => MethodRecord {
+                    method: m.name().into(),
+                    unavailable: Some(u.to_string()),
+                    horizons: Vec::new(),
+                },
             })
             .collect();
-        Record { format: FORMAT, id: r.id.clone(), key, input, failure: None, tracks: r.tracks, frames: r.frames, replaced: r.replaced, methods, rpm }
+        Record {
+            format: FORMAT,
+            id: r.id.clone(),
+            key,
+            input,
+            failure: None,
+            tracks: r.tracks,
+            frames: r.frames,
+            replaced: r.replaced,
+            methods,
+            rpm,
+        }
     }
 
     pub fn failed(key: Value, input: InputInfo, f: Failure) -> Record {
-        Record { format: FORMAT, id: f.id.clone(), key, input, failure: Some(f), tracks: 0, frames: 0, replaced: 0, methods: Vec::new(), rpm: Vec::new() }
+        Record {
+            format: FORMAT,
+            id: f.id.clone(),
+            key,
+            input,
+            failure: Some(f),
+            tracks: 0,
+            frames: 0,
+            replaced: 0,
+            methods: Vec::new(),
+            rpm: Vec::new(),
+        }
     }
 
     /// The scored result back (`None` for a failure). `path` names the file in errors.
@@ -215,14 +254,21 @@ impl Record {
         let bad = |msg: String| Error::parse(path, 1, msg);
         let mut methods = Vec::with_capacity(self.methods.len());
         for m in &self.methods {
-            let method = Method::parse(&m.method).ok_or_else(|| bad(format!("unknown method {:?}", m.method)))?;
+            let method = Method::parse(&m.method)
+                .ok_or_else(|| bad(format!("unknown method {:?}", m.method)))?;
             let outcome = match &m.unavailable {
-                Some(why) => Outcome::Unavailable(unavailable_from(why).ok_or_else(|| bad(format!("unknown reason {why:?}")))?),
+                Some(why) => Outcome::Unavailable(
+                    unavailable_from(why).ok_or_else(|| bad(format!("unknown reason {why:?}")))?,
+                ),
                 None => Outcome::Scored(
                     m.horizons
                         .iter()
                         .map(|h| HorizonScores {
-                            windows: h.windows.iter().map(|&(track, k, ade, fde)| WindowScore { track, k, ade, fde }).collect(),
+                            windows: h
+                                .windows
+                                .iter()
+                                .map(|&(track, k, ade, fde)| WindowScore { track, k, ade, fde })
+                                .collect(),
                             step_error_sum: h.step_error_sum.clone(),
                         })
                         .collect(),
@@ -230,13 +276,26 @@ impl Record {
             };
             methods.push((method, outcome));
         }
-        Ok(Some(SequenceResult { id: self.id.clone(), tracks: self.tracks, frames: self.frames, replaced: self.replaced, methods }))
+        Ok(Some(SequenceResult {
+            id: self.id.clone(),
+            tracks: self.tracks,
+            frames: self.frames,
+            replaced: self.replaced,
+            methods,
+        }))
     }
 }
 
 /// The reason text back to its variant (the record stores what the reports print).
 fn unavailable_from(text: &str) -> Option<Unavailable> {
-    [Unavailable::NoRpm, Unavailable::NoRotorRpm, Unavailable::NoTrueRpm, Unavailable::DamagedEvents].into_iter().find(|u| u.to_string() == text)
+    [
+        Unavailable::NoRpm,
+        Unavailable::NoRotorRpm,
+        Unavailable::NoTrueRpm,
+        Unavailable::DamagedEvents,
+    ]
+    .into_iter()
+    .find(|u| u.to_string() == text)
 }
 
 /// A results folder.
@@ -256,7 +315,13 @@ impl Store {
     pub fn open(dir: &Path) -> Result<Store> {
         let m = dir.join("run.json");
         if !m.is_file() {
-            return Err(Error::read(&m, std::io::Error::new(std::io::ErrorKind::NotFound, "not a results folder of `rotorcast eval --out`")));
+            return Err(Error::read(
+                &m,
+                std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    "not a results folder of `rotorcast eval --out`",
+                ),
+            ));
         }
         Ok(Store { dir: dir.to_path_buf() })
     }
@@ -290,7 +355,11 @@ impl Store {
     /// damaged record (a run killed by a full disk) is recomputed rather than trusted.
     pub fn reusable(&self, id: &str, key: &Value) -> Option<Record> {
         let r: Record = self.record(id).ok().flatten()?;
-        (r.format == FORMAT && &r.key == key && r.failure.is_none() && r.result(&self.record_path(id)).is_ok()).then_some(r)
+        (r.format == FORMAT
+            && &r.key == key
+            && r.failure.is_none()
+            && r.result(&self.record_path(id)).is_ok())
+        .then_some(r)
     }
 }
 

@@ -44,15 +44,25 @@ pub struct BootstrapOptions {
 
 impl Default for BootstrapOptions {
     fn default() -> Self {
-        Self { resamples: crate::eval::bootstrap::DEFAULT_RESAMPLES, seed: crate::eval::bootstrap::DEFAULT_SEED }
+        Self {
+            resamples: crate::eval::bootstrap::DEFAULT_RESAMPLES,
+            seed: crate::eval::bootstrap::DEFAULT_SEED,
+        }
     }
 }
 
-pub fn summarise(results: &[SequenceResult], methods: &[Method], boot: BootstrapOptions) -> Vec<MethodSummary> {
-    let scored = |r: &SequenceResult, m: Method| matches!(r.outcome(m), Some(crate::eval::score::Outcome::Scored(_)));
+pub fn summarise(
+    results: &[SequenceResult],
+    methods: &[Method],
+    boot: BootstrapOptions,
+) -> Vec<MethodSummary> {
+    let scored = |r: &SequenceResult, m: Method| {
+        matches!(r.outcome(m), Some(crate::eval::score::Outcome::Scored(_)))
+    };
     // A method that ran on no sequence (no RPM anywhere, no ground truth for oracle-rpm) is left
     // out of the shared windows, so that the others still have a comparison.
-    let ran: Vec<Method> = methods.iter().copied().filter(|&m| results.iter().any(|r| scored(r, m))).collect();
+    let ran: Vec<Method> =
+        methods.iter().copied().filter(|&m| results.iter().any(|r| scored(r, m))).collect();
     let everywhere = |r: &&SequenceResult| ran.iter().all(|&m| scored(r, m));
     let common: Vec<SequenceResult> = results.iter().filter(everywhere).cloned().collect();
     let partial = common.len() < results.len();
@@ -67,7 +77,9 @@ pub fn summarise(results: &[SequenceResult], methods: &[Method], boot: Bootstrap
             let unavailable = results
                 .iter()
                 .filter_map(|r| match r.outcome(m) {
-                    Some(crate::eval::score::Outcome::Unavailable(u)) => Some((r.id.clone(), u.to_string())),
+                    Some(crate::eval::score::Outcome::Unavailable(u)) => {
+                        Some((r.id.clone(), u.to_string()))
+                    }
                     _ => None,
                 })
                 .collect();
@@ -82,15 +94,28 @@ pub fn summarise(results: &[SequenceResult], methods: &[Method], boot: Bootstrap
                             .filter_map(|r| {
                                 let a = r.scores(m, hi)?;
                                 let b = r.scores(Method::Kalman, hi)?;
-                                let (sa, sb) = if fde { (a.fde_sum(), b.fde_sum()) } else { (a.ade_sum(), b.ade_sum()) };
+                                let (sa, sb) = if fde {
+                                    (a.fde_sum(), b.fde_sum())
+                                } else {
+                                    (a.ade_sum(), b.ade_sum())
+                                };
                                 Some(Paired { sum: sa, sum_ref: sb, windows: a.windows.len() })
                             })
                             .collect()
                     };
-                    Some((paired(&pairs(false), boot.resamples, boot.seed)?, paired(&pairs(true), boot.resamples, boot.seed)?))
+                    Some((
+                        paired(&pairs(false), boot.resamples, boot.seed)?,
+                        paired(&pairs(true), boot.resamples, boot.seed)?,
+                    ))
                 })
                 .collect();
-            let shared = (partial && ran.contains(&m)).then(|| HORIZONS.iter().enumerate().map(|(hi, &h)| horizon_summary(&common, m, hi, h)).collect());
+            let shared = (partial && ran.contains(&m)).then(|| {
+                HORIZONS
+                    .iter()
+                    .enumerate()
+                    .map(|(hi, &h)| horizon_summary(&common, m, hi, h))
+                    .collect()
+            });
             MethodSummary { method: m, horizons, unavailable, vs_kalman, shared }
         })
         .collect()

@@ -66,7 +66,11 @@ pub enum Objective {
 
 /// Per-sequence `[ADE 0.4, ADE 0.8, FDE 0.4, FDE 0.8]` means of `method`; `None` where it has no
 /// window or cannot run.
-fn per_sequence(inputs: &[SequenceInput], method: Method, cfg: &TrackConfig) -> Vec<Option<[f64; 4]>> {
+fn per_sequence(
+    inputs: &[SequenceInput],
+    method: Method,
+    cfg: &TrackConfig,
+) -> Vec<Option<[f64; 4]>> {
     inputs
         .par_iter()
         .map(|s| {
@@ -79,7 +83,12 @@ fn per_sequence(inputs: &[SequenceInput], method: Method, cfg: &TrackConfig) -> 
 }
 
 /// Per sequence (where both run), the mean over the four figures of `method / linear`.
-fn relative_per_sequence(inputs: &[SequenceInput], method: Method, cfg: &TrackConfig, linear: &[Option<[f64; 4]>]) -> Vec<f64> {
+fn relative_per_sequence(
+    inputs: &[SequenceInput],
+    method: Method,
+    cfg: &TrackConfig,
+    linear: &[Option<[f64; 4]>],
+) -> Vec<f64> {
     let m = per_sequence(inputs, method, cfg);
     m.iter()
         .zip(linear)
@@ -89,7 +98,12 @@ fn relative_per_sequence(inputs: &[SequenceInput], method: Method, cfg: &TrackCo
 }
 
 /// Mean over sequences (where both run) and the four figures of `method / linear`.
-pub fn relative_objective(inputs: &[SequenceInput], method: Method, cfg: &TrackConfig, linear: &[Option<[f64; 4]>]) -> Option<f64> {
+pub fn relative_objective(
+    inputs: &[SequenceInput],
+    method: Method,
+    cfg: &TrackConfig,
+    linear: &[Option<[f64; 4]>],
+) -> Option<f64> {
     let ratios = relative_per_sequence(inputs, method, cfg, linear);
     (!ratios.is_empty()).then(|| ratios.iter().sum::<f64>() / ratios.len() as f64)
 }
@@ -103,7 +117,11 @@ struct Scorer {
 
 impl Scorer {
     fn new(inputs: &[SequenceInput], goal: Objective, cfg: &TrackConfig) -> Self {
-        let linear = if goal == Objective::Windows { Vec::new() } else { per_sequence(inputs, Method::Linear, cfg) };
+        let linear = if goal == Objective::Windows {
+            Vec::new()
+        } else {
+            per_sequence(inputs, Method::Linear, cfg)
+        };
         Scorer { goal, linear }
     }
 
@@ -111,13 +129,20 @@ impl Scorer {
         match self.goal {
             Objective::Windows => objective(inputs, method, cfg),
             Objective::RelativeToLinear => relative_objective(inputs, method, cfg, &self.linear),
-            Objective::WorstSequence => relative_per_sequence(inputs, method, cfg, &self.linear).into_iter().reduce(f64::max),
+            Objective::WorstSequence => relative_per_sequence(inputs, method, cfg, &self.linear)
+                .into_iter()
+                .reduce(f64::max),
         }
     }
 }
 
 /// `method`'s objective of `cfg` as `goal` defines it.
-pub fn objective_of(inputs: &[SequenceInput], method: Method, cfg: &TrackConfig, goal: Objective) -> Option<f64> {
+pub fn objective_of(
+    inputs: &[SequenceInput],
+    method: Method,
+    cfg: &TrackConfig,
+    goal: Objective,
+) -> Option<f64> {
     Scorer::new(inputs, goal, cfg).score(inputs, method, cfg)
 }
 
@@ -180,12 +205,14 @@ fn stage_params(method: Method, rpm_noise: bool) -> Vec<Param> {
             }
         };
     }
-    let noise = || vec![
-        p!("noise.q_p", noise.q_p, Q_P),
-        p!("noise.q_v", noise.q_v, Q_V),
-        p!("noise.r_p", noise.r_p, R_P),
-        p!("noise.r_v", noise.r_v, R_V),
-    ];
+    let noise = || {
+        vec![
+            p!("noise.q_p", noise.q_p, Q_P),
+            p!("noise.q_v", noise.q_v, Q_V),
+            p!("noise.r_p", noise.r_p, R_P),
+            p!("noise.r_v", noise.r_v, R_V),
+        ]
+    };
     match method {
         Method::Kalman => noise(),
         Method::KalmanRpm if rpm_noise => {
@@ -196,18 +223,37 @@ fn stage_params(method: Method, rpm_noise: bool) -> Vec<Param> {
         Method::KalmanRpm => vec![
             p!("rpm_norm.smoothing", rpm_norm.smoothing, Scale::Linear(0.01, 1.0, 0.15), Ends::Hi),
             p!("rpm_norm.rdot_scale_s", rpm_norm.rdot_scale_s, Scale::Log(1e-3, 1e3)),
-            p!("rpm_norm.hold_frames", rpm_norm.hold_frames, Scale::Linear(0.0, 90.0, 10.0), Ends::Lo),
+            p!(
+                "rpm_norm.hold_frames",
+                rpm_norm.hold_frames,
+                Scale::Linear(0.0, 90.0, 10.0),
+                Ends::Lo
+            ),
             Param {
                 name: "rpm_norm.range.lo_pct",
-                get: |c| match c.rpm_norm.range { RangeMode::Track { lo_pct, .. } => lo_pct, _ => 0.0 },
-                set: |c, v| if let RangeMode::Track { lo_pct, .. } = &mut c.rpm_norm.range { *lo_pct = v },
+                get: |c| match c.rpm_norm.range {
+                    RangeMode::Track { lo_pct, .. } => lo_pct,
+                    _ => 0.0,
+                },
+                set: |c, v| {
+                    if let RangeMode::Track { lo_pct, .. } = &mut c.rpm_norm.range {
+                        *lo_pct = v
+                    }
+                },
                 scale: Scale::Linear(0.0, 45.0, 5.0),
                 domain: Ends::Lo,
             },
             Param {
                 name: "rpm_norm.range.hi_pct",
-                get: |c| match c.rpm_norm.range { RangeMode::Track { hi_pct, .. } => hi_pct, _ => 100.0 },
-                set: |c, v| if let RangeMode::Track { hi_pct, .. } = &mut c.rpm_norm.range { *hi_pct = v },
+                get: |c| match c.rpm_norm.range {
+                    RangeMode::Track { hi_pct, .. } => hi_pct,
+                    _ => 100.0,
+                },
+                set: |c, v| {
+                    if let RangeMode::Track { hi_pct, .. } = &mut c.rpm_norm.range {
+                        *hi_pct = v
+                    }
+                },
                 scale: Scale::Linear(55.0, 100.0, 5.0),
                 domain: Ends::Hi,
             },
@@ -217,7 +263,12 @@ fn stage_params(method: Method, rpm_noise: bool) -> Vec<Param> {
             p!("imm.manoeuvre_scale", imm.manoeuvre_scale, Scale::Log(1.0, 1e3), Ends::Lo),
             p!("imm.q_a", imm.q_a, Scale::Log(1.0, 1e8)),
             p!("imm.p_stay", imm.p_stay, Scale::Linear(0.5, 0.999, 0.05)),
-            p!("imm.ca_forecast_gain", imm.ca_forecast_gain, Scale::Linear(0.0, 1.0, 0.25), Ends::Both),
+            p!(
+                "imm.ca_forecast_gain",
+                imm.ca_forecast_gain,
+                Scale::Linear(0.0, 1.0, 0.25),
+                Ends::Both
+            ),
             own_noise!("imm.noise.q_p", imm, q_p, Q_P),
             own_noise!("imm.noise.q_v", imm, q_v, Q_V),
             own_noise!("imm.noise.r_p", imm, r_p, R_P),
@@ -228,15 +279,30 @@ fn stage_params(method: Method, rpm_noise: bool) -> Vec<Param> {
             p!("adaptive.min", adaptive.min, Scale::Log(0.01, 1.0), Ends::Hi),
             p!("adaptive.max", adaptive.max, Scale::Log(1.0, 1e3), Ends::Lo),
         ],
-        Method::KalmanRpmRotor => vec![p!("rotor.spread_gain", rotor.spread_gain, Scale::Linear(0.0, 64.0, 2.0), Ends::Lo)],
-        Method::KalmanDamped => vec![p!("damped.decay_per_s", damped.decay_per_s, Scale::Linear(0.0, 6.0, 0.5), Ends::Lo)],
+        Method::KalmanRpmRotor => vec![p!(
+            "rotor.spread_gain",
+            rotor.spread_gain,
+            Scale::Linear(0.0, 64.0, 2.0),
+            Ends::Lo
+        )],
+        Method::KalmanDamped => vec![p!(
+            "damped.decay_per_s",
+            damped.decay_per_s,
+            Scale::Linear(0.0, 6.0, 0.5),
+            Ends::Lo
+        )],
         Method::ImmCt => vec![
             p!("imm_ct.quiet_scale", imm_ct.quiet_scale, Scale::Log(1e-4, 1.0), Ends::Hi),
             p!("imm_ct.q_a", imm_ct.q_a, Scale::Log(1.0, 1e8)),
             p!("imm_ct.turn_rate", imm_ct.turn_rate, Scale::Linear(0.0, 6.0, 0.5), Ends::Lo),
             p!("imm_ct.ct_scale", imm_ct.ct_scale, Scale::Log(1e-4, 10.0)),
             p!("imm_ct.p_stay", imm_ct.p_stay, Scale::Linear(0.5, 0.999, 0.05)),
-            p!("imm_ct.ca_forecast_gain", imm_ct.ca_forecast_gain, Scale::Linear(0.0, 1.0, 0.25), Ends::Both),
+            p!(
+                "imm_ct.ca_forecast_gain",
+                imm_ct.ca_forecast_gain,
+                Scale::Linear(0.0, 1.0, 0.25),
+                Ends::Both
+            ),
             p!("imm_ct.decay_per_s", imm_ct.decay_per_s, Scale::Linear(0.0, 6.0, 0.5), Ends::Lo),
             own_noise!("imm_ct.noise.q_p", imm_ct, q_p, Q_P),
             own_noise!("imm_ct.noise.q_v", imm_ct, q_v, Q_V),
@@ -266,10 +332,24 @@ pub const STAGES: [Method; 8] = [
 /// One accepted change or a stage result, for the log.
 #[derive(Clone, Debug, PartialEq)]
 pub enum TuneEvent {
-    StageStart { method: Method, objective: f64 },
-    StageSkipped { method: Method },
-    Accepted { method: Method, param: &'static str, value: f64, objective: f64 },
-    StageDone { method: Method, objective: f64, evaluations: usize },
+    StageStart {
+        method: Method,
+        objective: f64,
+    },
+    StageSkipped {
+        method: Method,
+    },
+    Accepted {
+        method: Method,
+        param: &'static str,
+        value: f64,
+        objective: f64,
+    },
+    StageDone {
+        method: Method,
+        objective: f64,
+        evaluations: usize,
+    },
     /// A stage ended with `param` on a bound of its search range: the best value may lie beyond.
     OnBound(BoundHit),
 }
@@ -317,7 +397,12 @@ pub struct Settings {
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { stages: STAGES.to_vec(), rounds: DEFAULT_ROUNDS, rpm_noise: false, objective: Objective::default() }
+        Settings {
+            stages: STAGES.to_vec(),
+            rounds: DEFAULT_ROUNDS,
+            rpm_noise: false,
+            objective: Objective::default(),
+        }
     }
 }
 
@@ -331,15 +416,27 @@ pub struct Tuned {
 
 /// Tune `start` on `inputs` with the default [`Settings`] except `rounds`; `log` receives
 /// progress.
-pub fn tune(inputs: &[SequenceInput], start: TrackConfig, rounds: usize, log: impl FnMut(&TuneEvent)) -> TrackConfig {
+pub fn tune(
+    inputs: &[SequenceInput],
+    start: TrackConfig,
+    rounds: usize,
+    log: impl FnMut(&TuneEvent),
+) -> TrackConfig {
     run(inputs, start, &Settings { rounds, ..Settings::default() }, log).config
 }
 
 /// Coordinate search of `start` on `inputs` as `settings` say.
-pub fn run(inputs: &[SequenceInput], start: TrackConfig, settings: &Settings, mut log: impl FnMut(&TuneEvent)) -> Tuned {
+pub fn run(
+    inputs: &[SequenceInput],
+    start: TrackConfig,
+    settings: &Settings,
+    mut log: impl FnMut(&TuneEvent),
+) -> Tuned {
     let Settings { ref stages, rounds, rpm_noise, objective: goal } = *settings;
     let scorer = Scorer::new(inputs, goal, &start);
-    let objective = |inputs: &[SequenceInput], method: Method, cfg: &TrackConfig| scorer.score(inputs, method, cfg);
+    let objective = |inputs: &[SequenceInput], method: Method, cfg: &TrackConfig| {
+        scorer.score(inputs, method, cfg)
+    };
     let mut on_bound = Vec::new();
     let mut cfg = start;
     // The IMMs keep their own copy of Q and R: pinned to the starting noise here, the `kalman`
@@ -366,7 +463,11 @@ pub fn run(inputs: &[SequenceInput], start: TrackConfig, settings: &Settings, mu
                 let cur = (p.get)(&cfg);
                 let candidates: Vec<f64> = match p.scale {
                     Scale::Log(lo, hi) => {
-                        let f: &[f64] = if shrink == 0 { &[0.25, 0.5, 2.0, 4.0] } else { &[std::f64::consts::FRAC_1_SQRT_2, std::f64::consts::SQRT_2] };
+                        let f: &[f64] = if shrink == 0 {
+                            &[0.25, 0.5, 2.0, 4.0]
+                        } else {
+                            &[std::f64::consts::FRAC_1_SQRT_2, std::f64::consts::SQRT_2]
+                        };
                         f.iter().map(|m| (cur * m).clamp(lo, hi)).collect()
                     }
                     Scale::Linear(lo, hi, step) => {
@@ -389,7 +490,12 @@ pub fn run(inputs: &[SequenceInput], start: TrackConfig, settings: &Settings, mu
                             best = o;
                             cfg = trial;
                             improved = true;
-                            log(&TuneEvent::Accepted { method, param: p.name, value: (p.get)(&cfg), objective: o });
+                            log(&TuneEvent::Accepted {
+                                method,
+                                param: p.name,
+                                value: (p.get)(&cfg),
+                                objective: o,
+                            });
                         }
                     }
                 }

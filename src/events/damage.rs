@@ -58,7 +58,10 @@ impl DamageReport {
 
     /// Signs in the decoded data itself (not the file's end).
     fn has_signs(&self) -> bool {
-        self.time_jumps > 0 || self.time_reversals > 0 || self.out_of_sensor > 0 || self.invalid_excess()
+        self.time_jumps > 0
+            || self.time_reversals > 0
+            || self.out_of_sensor > 0
+            || self.invalid_excess()
     }
 
     /// True when the data shows a sign of damage or the file is truncated (module docs).
@@ -86,7 +89,12 @@ impl DamageReport {
             let cut = match t.stray_bytes {
                 // An HDF5 chunk may lie wholly past the end.
                 0 => format!("file ends before {} at byte {} (truncated file?)", t.unit, t.offset),
-                n => format!("file ends inside {} at byte {} ({}; truncated file?)", t.unit, t.offset, plural(n, "stray byte", "stray bytes")),
+                n => format!(
+                    "file ends inside {} at byte {} ({}; truncated file?)",
+                    t.unit,
+                    t.offset,
+                    plural(n, "stray byte", "stray bytes")
+                ),
             };
             parts.push(format!("{cut}, after {}", plural(self.events, "event", "events")));
         }

@@ -150,7 +150,8 @@ mod columns_tests {
 
     #[test]
     fn pushes_append_after_existing_events_and_stop_at_the_limit() {
-        let mut b: EventBatch = [crate::events::Event { t: 1, x: 2, y: 3, p: 1 }].into_iter().collect();
+        let mut b: EventBatch =
+            [crate::events::Event { t: 1, x: 2, y: 3, p: 1 }].into_iter().collect();
         let mut c = Columns::new(&mut b, 3);
         assert_eq!(c.len(), 1);
         assert!(c.room(2) && !c.room(3));
@@ -172,9 +173,15 @@ mod columns_tests {
         use crate::events::{Event, Geometry};
         use crate::formats::{encode_to_vec, open_bytes, Format, OpenOptions};
         let events: EventBatch = (0..300u16)
-            .map(|i| Event { t: 10 + i as i64 * 7, x: (i * 13) % 640, y: (i * 7) % 480, p: (i % 2) as u8 })
+            .map(|i| Event {
+                t: 10 + i as i64 * 7,
+                x: (i * 13) % 640,
+                y: (i * 7) % 480,
+                p: (i % 2) as u8,
+            })
             .collect();
-        for format in [Format::Evt3, Format::Evt2, Format::Evt21, Format::Evt21Legacy, Format::Dat] {
+        for format in [Format::Evt3, Format::Evt2, Format::Evt21, Format::Evt21Legacy, Format::Dat]
+        {
             let bytes = encode_to_vec(format, Geometry::GEN3, &events, &[]).unwrap();
             let name = if format == Format::Dat { "t.dat" } else { "t.raw" };
             let opts = OpenOptions { time_shift: false, ..OpenOptions::default() };

@@ -156,24 +156,29 @@ impl<W: Write> DatWriter<W> {
     }
 
     pub fn with_path(w: W, geometry: Geometry, path: &Path) -> Result<Self> {
-        if geometry.width == 0 || geometry.height == 0 || geometry.width > 1 << 14 || geometry.height > 1 << 14 {
+        if geometry.width == 0
+            || geometry.height == 0
+            || geometry.width > 1 << 14
+            || geometry.height > 1 << 14
+        {
             return Err(Error::Usage(format!(
                 "{}: DAT cannot encode geometry {geometry} (each side 1..=16384)",
                 path.display()
             )));
         }
-        let mut buf = format!(
-            "% Version 2\n% Width {}\n% Height {}\n",
-            geometry.width, geometry.height
-        )
-        .into_bytes();
+        let mut buf =
+            format!("% Version 2\n% Width {}\n% Height {}\n", geometry.width, geometry.height)
+                .into_bytes();
         buf.extend_from_slice(&[CD_TYPE, CD_SIZE]);
         Ok(DatWriter { w, path: path.to_path_buf(), geometry, buf, last: None })
     }
 
     fn check_time(&self, t: i64) -> Result<()> {
         let bad = |why: &str| {
-            Err(Error::Runtime(format!("{}: DAT cannot encode time {t} µs: {why}", self.path.display())))
+            Err(Error::Runtime(format!(
+                "{}: DAT cannot encode time {t} µs: {why}",
+                self.path.display()
+            )))
         };
         if t < 0 {
             return bad("negative");

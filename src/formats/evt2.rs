@@ -233,7 +233,9 @@ impl<W: Write> Evt2Words<W> {
         check_geometry(geometry, path, name)?;
         let (wd, h) = (geometry.width, geometry.height);
         let header = match evt21 {
-            None => format!("% evt 2.0\n% format EVT2;height={h};width={wd}\n% geometry {wd}x{h}\n% end\n"),
+            None => format!(
+                "% evt 2.0\n% format EVT2;height={h};width={wd}\n% geometry {wd}x{h}\n% end\n"
+            ),
             Some(legacy) => {
                 let endian = if legacy { "endianness=legacy;" } else { "" };
                 format!("% evt 2.1\n% format EVT21;{endian}height={h};width={wd}\n% geometry {wd}x{h}\n% end\n")
@@ -256,7 +258,9 @@ impl<W: Write> Evt2Words<W> {
     pub fn word(&mut self, info: u32, mask: u32) {
         match self.evt21 {
             None => self.buf.extend_from_slice(&info.to_le_bytes()),
-            Some(legacy) => self.buf.extend_from_slice(&super::evt21::join(info, mask, legacy).to_le_bytes()),
+            Some(legacy) => {
+                self.buf.extend_from_slice(&super::evt21::join(info, mask, legacy).to_le_bytes())
+            }
         }
     }
 
@@ -276,7 +280,13 @@ impl<W: Write> Evt2Words<W> {
         let due: Vec<Trigger> = self.pending.drain(..n).collect();
         for tr in due {
             let low = self.time_words(tr.t)?;
-            self.word((EXT_TRIGGER << 28) | (low << 22) | (((tr.id & 0x1F) as u32) << 8) | (tr.value & 1) as u32, 0);
+            self.word(
+                (EXT_TRIGGER << 28)
+                    | (low << 22)
+                    | (((tr.id & 0x1F) as u32) << 8)
+                    | (tr.value & 1) as u32,
+                0,
+            );
         }
         Ok(())
     }

@@ -25,7 +25,12 @@ pub struct Evt21Decoder {
 
 impl Evt21Decoder {
     pub fn new(geometry: Geometry, shift: TimeShift, legacy: bool) -> Self {
-        Evt21Decoder { width: geometry.width, height: geometry.height, legacy, time: TimeHigh::new(shift) }
+        Evt21Decoder {
+            width: geometry.width,
+            height: geometry.height,
+            legacy,
+            time: TimeHigh::new(shift),
+        }
     }
 }
 

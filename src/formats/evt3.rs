@@ -116,7 +116,8 @@ impl WordDecoder for Evt3Decoder {
             0
         } else {
             let words = whole_words(data);
-            let Some(i) = words.iter().position(|w| u16::from_le_bytes(*w) >> 12 == TIME_HIGH) else {
+            let Some(i) = words.iter().position(|w| u16::from_le_bytes(*w) >> 12 == TIME_HIGH)
+            else {
                 return 2 * words.len();
             };
             self.time_high((u16::from_le_bytes(words[i]) & 0xFFF) as u32, stats);
@@ -230,11 +231,7 @@ impl WordDecoder for Evt3Decoder {
                 vbase = (w & 0x7FF) as u32;
                 vp = ((w >> 11) & 1) as u8;
             } else if ty == EXT_TRIGGER {
-                triggers.push(Trigger {
-                    t,
-                    id: ((w >> 8) & 0xF) as u8,
-                    value: (w & 1) as u8,
-                });
+                triggers.push(Trigger { t, id: ((w >> 8) & 0xF) as u8, value: (w & 1) as u8 });
             } else {
                 // OTHERS, CONTINUED_4, CONTINUED_12 and unknown types (e.g. 0x9999 padding);
                 // only the latter are out of protocol.
@@ -311,7 +308,9 @@ impl super::parallel::SplitDecoder for Evt3Decoder {
                 ADDR_Y if s.y.is_none() => s.y = Some(w & 0x7FF),
                 VECT_12 if s.vect_base.is_none() => s.vect_bits = s.vect_bits.wrapping_add(12),
                 VECT_8 if s.vect_base.is_none() => s.vect_bits = s.vect_bits.wrapping_add(8),
-                VECT_BASE_X if s.vect_base.is_none() => s.vect_base = Some(((w & 0x7FF) as u32, ((w >> 11) & 1) as u8)),
+                VECT_BASE_X if s.vect_base.is_none() => {
+                    s.vect_base = Some(((w & 0x7FF) as u32, ((w >> 11) & 1) as u8))
+                }
                 _ => {}
             }
         }
@@ -405,14 +404,11 @@ impl<W: Write> Evt3Writer<W> {
 
     #[inline]
     fn word(&mut self, ty: u16, payload: u16) {
-        self.buf
-            .extend_from_slice(&((ty << 12) | (payload & 0xFFF)).to_le_bytes());
+        self.buf.extend_from_slice(&((ty << 12) | (payload & 0xFFF)).to_le_bytes());
     }
 
     fn flush_buf(&mut self) -> Result<()> {
-        self.w
-            .write_all(&self.buf)
-            .map_err(|e| Error::write(&self.path, e))?;
+        self.w.write_all(&self.buf).map_err(|e| Error::write(&self.path, e))?;
         self.buf.clear();
         Ok(())
     }

@@ -22,18 +22,12 @@ pub struct Header {
 impl Header {
     /// The value of the first line with this key (keys compare case-sensitively, as OpenEB does).
     pub fn get(&self, key: &str) -> Option<&str> {
-        self.lines
-            .iter()
-            .find(|(k, _)| k == key)
-            .map(|(_, v)| v.as_str())
+        self.lines.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str())
     }
 
     /// Case-insensitive lookup (DAT files write `Height`, `Width`; raw files `geometry`).
     pub fn get_ci(&self, key: &str) -> Option<&str> {
-        self.lines
-            .iter()
-            .find(|(k, _)| k.eq_ignore_ascii_case(key))
-            .map(|(_, v)| v.as_str())
+        self.lines.iter().find(|(k, _)| k.eq_ignore_ascii_case(key)).map(|(_, v)| v.as_str())
     }
 
     /// The `;key=value` options of the `% format` line (`EVT3;height=720;width=1280`).

@@ -38,10 +38,7 @@ impl<D: Clone> TimeIndex<D> {
             m = m.min(e.min_t);
             suffix_min[i] = m;
         }
-        TimeIndex {
-            entries,
-            suffix_min,
-        }
+        TimeIndex { entries, suffix_min }
     }
 
     pub fn entries(&self) -> &[IndexEntry<D>] {

@@ -55,7 +55,9 @@ pub mod validate;
 use crate::error::Result;
 use crate::events::{EventSource, Geometry};
 pub use create::{create, encode_to_vec};
-pub use open::{detect, format_of, open, open_bytes, open_parallel, open_reader, open_seekable, open_sequential};
+pub use open::{
+    detect, format_of, open, open_bytes, open_parallel, open_reader, open_seekable, open_sequential,
+};
 
 /// The formats this module reads and writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
@@ -121,12 +123,7 @@ pub struct OpenOptions {
 
 impl Default for OpenOptions {
     fn default() -> Self {
-        OpenOptions {
-            time_shift: true,
-            geometry: None,
-            ts_shift_us: None,
-            strict: false,
-        }
+        OpenOptions { time_shift: true, geometry: None, ts_shift_us: None, strict: false }
     }
 }
 

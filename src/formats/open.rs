@@ -179,7 +179,11 @@ pub fn open_seekable(path: &Path, opts: &OpenOptions) -> Result<Box<dyn Seekable
 }
 
 /// Every opened file goes through the damage checks (`validate`).
-fn checked(inner: Box<dyn SeekableSource>, path: &Path, opts: &OpenOptions) -> Box<dyn SeekableSource> {
+fn checked(
+    inner: Box<dyn SeekableSource>,
+    path: &Path,
+    opts: &OpenOptions,
+) -> Box<dyn SeekableSource> {
     Box::new(validate::Validated::new(inner, path, opts.strict, opts.shift()))
 }
 
@@ -209,7 +213,11 @@ pub fn format_of(path: &Path) -> Result<Format> {
 }
 
 /// Decode an in-memory file; `label` names it in errors and decides DAT by its extension.
-pub fn open_bytes(label: &Path, bytes: Vec<u8>, opts: &OpenOptions) -> Result<Box<dyn SeekableSource>> {
+pub fn open_bytes(
+    label: &Path,
+    bytes: Vec<u8>,
+    opts: &OpenOptions,
+) -> Result<Box<dyn SeekableSource>> {
     open_reader(label, Cursor::new(bytes), opts)
 }
 
@@ -221,9 +229,7 @@ fn is_hdf5(path: &Path) -> bool {
 }
 
 fn is_dat(path: &Path) -> bool {
-    path.extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("dat"))
+    path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("dat"))
 }
 
 /// The format a header declares, if any.
@@ -232,11 +238,7 @@ pub fn detect(path: &Path, h: &Header) -> Result<Format> {
         .format_option("endianness")
         .or_else(|| h.get("endianness"))
         .is_some_and(|v| v.eq_ignore_ascii_case("legacy"));
-    let evt21 = if legacy {
-        Format::Evt21Legacy
-    } else {
-        Format::Evt21
-    };
+    let evt21 = if legacy { Format::Evt21Legacy } else { Format::Evt21 };
     if let Some(name) = h.format_name() {
         return match name.to_ascii_uppercase().as_str() {
             "EVT3" | "EVT3.0" | "EVT30" => Ok(Format::Evt3),

@@ -126,7 +126,8 @@ impl<D: WordDecoder> Slot<D> {
     /// Decode the claimed chunk, catching a panic.
     fn decode(mut d: D, c: Decoded) -> SlotOut {
         let bytes = c.bytes;
-        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| decode_chunk(&mut d, c))).map_err(|_| bytes)
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| decode_chunk(&mut d, c)))
+            .map_err(|_| bytes)
     }
 
     /// Decode the chunk unless another thread already took it (a pool task's body, and what
@@ -212,7 +213,8 @@ impl<D: SplitDecoder, R: Read + Send> ParallelReader<D, R> {
         chunks: usize,
     ) -> Self {
         let chunk_bytes = (chunk_bytes / D::WORD).max(1) * D::WORD;
-        let chunks = if chunks == 0 { (8 * rayon::current_num_threads()).clamp(8, 32) } else { chunks };
+        let chunks =
+            if chunks == 0 { (8 * rayon::current_num_threads()).clamp(8, 32) } else { chunks };
         ParallelReader {
             path: path.to_path_buf(),
             geometry,
@@ -431,10 +433,17 @@ mod tests {
     fn evt3_file(n: usize) -> (Vec<u8>, u64) {
         let mut b = EventBatch::default();
         for i in 0..n {
-            b.push(Event { t: i as i64 * 3, x: (i * 7 % 640) as u16, y: (i * 13 % 480) as u16, p: (i % 2) as u8 });
+            b.push(Event {
+                t: i as i64 * 3,
+                x: (i * 7 % 640) as u16,
+                y: (i * 13 % 480) as u16,
+                p: (i % 2) as u8,
+            });
         }
         let bytes = crate::formats::encode_to_vec(Format::Evt3, Geometry::GEN3, &b, &[]).unwrap();
-        let start = super::super::header::read_header(&mut Cursor::new(&bytes), Path::new("t.raw")).unwrap().len;
+        let start = super::super::header::read_header(&mut Cursor::new(&bytes), Path::new("t.raw"))
+            .unwrap()
+            .len;
         (bytes, start)
     }
 
@@ -450,12 +459,24 @@ mod tests {
             let mut file = Cursor::new(bytes.clone());
             file.set_position(start);
             let d = Evt3Decoder::new(Geometry::GEN3, TimeShift::None);
-            let mut r = ParallelReader::new(Path::new("t.raw"), file, start, Geometry::GEN3, d, 4096, chunks);
+            let mut r = ParallelReader::new(
+                Path::new("t.raw"),
+                file,
+                start,
+                Geometry::GEN3,
+                d,
+                4096,
+                chunks,
+            );
             let mut b = EventBatch::default();
             let (mut n, mut batches, mut last) = (0, 0, 0);
             while r.next_batch(&mut b, 5000).unwrap() {
                 if batches == 0 {
-                    assert!(r.ready.len() >= chunks, "no round read ahead: {} queued", r.ready.len());
+                    assert!(
+                        r.ready.len() >= chunks,
+                        "no round read ahead: {} queued",
+                        r.ready.len()
+                    );
                 }
                 assert!(r.ready.len() < 2 * chunks, "{} chunks queued", r.ready.len());
                 let held = r.ready.len() + r.spare.len() + 1;

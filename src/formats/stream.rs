@@ -144,8 +144,7 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
         geometry: Geometry,
         decoder: D,
     ) -> Result<Self> {
-        r.seek(SeekFrom::Start(payload_start))
-            .map_err(|e| Error::read(path, e))?;
+        r.seek(SeekFrom::Start(payload_start)).map_err(|e| Error::read(path, e))?;
         Ok(WordReader {
             path: path.to_path_buf(),
             geometry,
@@ -244,13 +243,7 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
                 }
             }
             let data = &self.buf[self.start..self.start + avail];
-            let used = self.decoder.decode(
-                data,
-                out,
-                limit,
-                &mut self.triggers,
-                &mut self.stats,
-            );
+            let used = self.decoder.decode(data, out, limit, &mut self.triggers, &mut self.stats);
             self.start += used;
             if used == 0 {
                 // No room for one more word's events (cannot happen with reserved capacity;
@@ -266,9 +259,7 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
 
     /// Rewind to `offset` with decoder state `d` (a checkpoint).
     fn restore(&mut self, offset: u64, d: D) -> Result<()> {
-        self.r
-            .seek(SeekFrom::Start(offset))
-            .map_err(|e| Error::read(&self.path, e))?;
+        self.r.seek(SeekFrom::Start(offset)).map_err(|e| Error::read(&self.path, e))?;
         self.buf_offset = offset;
         self.start = 0;
         self.end = 0;
@@ -334,9 +325,7 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
             self.range = saved_range;
         }
         // Just built or already present.
-        self.index
-            .as_ref()
-            .ok_or_else(|| Error::Runtime("time index missing after build".into()))
+        self.index.as_ref().ok_or_else(|| Error::Runtime("time index missing after build".into()))
     }
 
     /// Restrict the stream to events with `t0 <= t < t1` (after the time shift) and position it
@@ -351,11 +340,7 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
         };
         self.restore(offset, d)?;
         self.triggers.clear();
-        self.range = Some(Range {
-            t0,
-            t1,
-            done: t1 <= t0,
-        });
+        self.range = Some(Range { t0, t1, done: t1 <= t0 });
         Ok(())
     }
 
@@ -385,7 +370,9 @@ impl<D: WordDecoder, R: Read + Seek + Send> WordReader<D, R> {
             if range.done {
                 return Ok(!batch.is_empty());
             }
-            if (self.deferred.is_some() && !batch.is_empty()) || self.triggers.len() >= TRIGGER_BACKLOG {
+            if (self.deferred.is_some() && !batch.is_empty())
+                || self.triggers.len() >= TRIGGER_BACKLOG
+            {
                 return Ok(true);
             }
             let mut scratch = std::mem::take(&mut self.spill);

@@ -47,7 +47,8 @@ impl TimeEncoder {
         }
         if high != self.high {
             if high < self.high
-                && (self.high - high >= half || (high >> self.high_bits) != (self.high >> self.high_bits))
+                && (self.high - high >= half
+                    || (high >> self.high_bits) != (self.high >> self.high_bits))
             {
                 return Err(Error::Runtime(format!(
                     "{}: {} cannot encode a time step back from {} to {t} µs",

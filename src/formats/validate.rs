@@ -27,8 +27,10 @@
 
 use super::{IndexSummary, SeekableSource, TimeShift};
 use crate::error::{Error, Result};
+pub use crate::events::damage::{
+    plural, DamageReport, Truncation, BACK_TOLERANCE_US, INVALID_PER_EVENT, INVALID_SLACK,
+};
 use crate::events::{DecodeStats, EventBatch, EventSource};
-pub use crate::events::damage::{plural, DamageReport, Truncation, BACK_TOLERANCE_US, INVALID_PER_EVENT, INVALID_SLACK};
 use std::path::{Path, PathBuf};
 
 /// Shortest forward step counted as a jump, µs: one EVT 3.0 time-base period (2^24 µs),
@@ -105,7 +107,9 @@ impl Checker {
             r.first_event = Some(first_index);
             if let Some(i) = first_bad {
                 r.first_event = Some(first_index + i as u64);
-                r.first_byte_near = bytes.map(|(a, e)| a + (e.saturating_sub(a) as u128 * i as u128 / n_batch.max(1) as u128) as u64);
+                r.first_byte_near = bytes.map(|(a, e)| {
+                    a + (e.saturating_sub(a) as u128 * i as u128 / n_batch.max(1) as u128) as u64
+                });
             }
         }
         now && !was
@@ -149,7 +153,11 @@ impl<S: EventSource + ?Sized> Validated<S> {
     /// The `--strict` error for the damage seen so far, at its first byte offset.
     fn strict_error(&self) -> Error {
         let r = self.checker.report;
-        Error::corrupt(&self.path, r.first_offset().unwrap_or(0), format!("data looks damaged (--strict): {}", r.describe()))
+        Error::corrupt(
+            &self.path,
+            r.first_offset().unwrap_or(0),
+            format!("data looks damaged (--strict): {}", r.describe()),
+        )
     }
 
     /// A fixed shift that puts the file's first event far before 0 is a wrong shift, not data.
@@ -185,7 +193,8 @@ impl<S: EventSource + ?Sized> EventSource for Validated<S> {
                 batch.clear();
                 self.cut = true;
                 let was = self.checker.report.is_damaged();
-                self.checker.report.truncated = Some(Truncation { offset, unit, stray_bytes: stray });
+                self.checker.report.truncated =
+                    Some(Truncation { offset, unit, stray_bytes: stray });
                 if self.strict && !was {
                     return Err(self.strict_error());
                 }
@@ -239,7 +248,8 @@ mod tests {
     #[test]
     fn sorted_times_with_small_steps_back_are_clean() {
         let mut c = Checker::default();
-        let ts: Vec<i64> = (0..10_000).map(|i| i * 10 - if i % 7 == 0 { 4_000 } else { 0 }).collect();
+        let ts: Vec<i64> =
+            (0..10_000).map(|i| i * 10 - if i % 7 == 0 { 4_000 } else { 0 }).collect();
         assert!(!c.observe(&batch(&ts), DecodeStats::default(), Some((0, 10))));
         assert!(!c.report.is_damaged(), "{:?}", c.report);
     }
@@ -253,7 +263,13 @@ mod tests {
         assert_eq!(c.report.first_bytes, Some((6, 10)));
         assert_eq!(c.report.first_event, Some(3));
         assert_eq!(c.report.first_byte_near, Some(6));
-        assert!(c.report.describe().starts_with("first sign in bytes 6..10 (near byte 6, event 3); 1 time jump, 1 step back"), "{}", c.report.describe());
+        assert!(
+            c.report.describe().starts_with(
+                "first sign in bytes 6..10 (near byte 6, event 3); 1 time jump, 1 step back"
+            ),
+            "{}",
+            c.report.describe()
+        );
         let mut c = Checker::default();
         let s = DecodeStats { out_of_sensor: 1, ..DecodeStats::default() };
         assert!(c.observe(&batch(&[0]), s, None));

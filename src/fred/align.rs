@@ -36,7 +36,13 @@ pub struct AlignOptions {
 
 impl Default for AlignOptions {
     fn default() -> Self {
-        AlignOptions { cell_px: 32, max_frames: 600, min_frames: 10, max_cells: 1 << 25, confident_margin: 0.1 }
+        AlignOptions {
+            cell_px: 32,
+            max_frames: 600,
+            min_frames: 10,
+            max_cells: 1 << 25,
+            confident_margin: 0.1,
+        }
     }
 }
 
@@ -95,7 +101,8 @@ impl Histogram {
             if bin >= self.bins() {
                 self.counts.resize((bin + 1) * stride, 0);
             }
-            let (cx, cy) = (b.x[i] as usize / self.cell_px as usize, b.y[i] as usize / self.cell_px as usize);
+            let (cx, cy) =
+                (b.x[i] as usize / self.cell_px as usize, b.y[i] as usize / self.cell_px as usize);
             self.counts[bin * stride + (cy + 1) * (self.cols + 1) + cx + 1] += 1;
         }
     }
@@ -120,7 +127,8 @@ impl Histogram {
         for bin in self.counts.chunks_exact_mut(stride) {
             for r in 1..=self.rows {
                 for c in 1..=self.cols {
-                    bin[r * w + c] += bin[(r - 1) * w + c] + bin[r * w + c - 1] - bin[(r - 1) * w + c - 1];
+                    bin[r * w + c] +=
+                        bin[(r - 1) * w + c] + bin[r * w + c - 1] - bin[(r - 1) * w + c - 1];
                 }
             }
         }
@@ -154,31 +162,61 @@ fn probes(annotations: &Annotations, h: &Histogram, max_frames: usize) -> Vec<Pr
         .iter()
         .step_by(step)
         .filter_map(|(k, b)| {
-            let (c0, c1) = (clamp((b.x1 / cell).floor(), h.cols), clamp((b.x2 / cell).ceil(), h.cols));
-            let (r0, r1) = (clamp((b.y1 / cell).floor(), h.rows), clamp((b.y2 / cell).ceil(), h.rows));
+            let (c0, c1) =
+                (clamp((b.x1 / cell).floor(), h.cols), clamp((b.x2 / cell).ceil(), h.cols));
+            let (r0, r1) =
+                (clamp((b.y1 / cell).floor(), h.rows), clamp((b.y2 / cell).ceil(), h.rows));
             if c1 <= c0 || r1 <= r0 {
                 return None;
             }
             let pad = ((c1 - c0).max(r1 - r0)).div_ceil(2).max(1);
-            let outer = (c0.saturating_sub(pad), r0.saturating_sub(pad), (c1 + pad).min(h.cols), (r1 + pad).min(h.rows));
+            let outer = (
+                c0.saturating_sub(pad),
+                r0.saturating_sub(pad),
+                (c1 + pad).min(h.cols),
+                (r1 + pad).min(h.rows),
+            );
             let area = |(a, b, c, d): (usize, usize, usize, usize)| ((c - a) * (d - b)) as u64;
             let ring_area = area(outer) - area((c0, r0, c1, r1));
-            (ring_area > 0).then(|| Probe { t_us: frame_time_us(*k), inner: (c0, r0, c1, r1), outer, inner_area: area((c0, r0, c1, r1)), ring_area })
+            (ring_area > 0).then(|| Probe {
+                t_us: frame_time_us(*k),
+                inner: (c0, r0, c1, r1),
+                outer,
+                inner_area: area((c0, r0, c1, r1)),
+                ring_area,
+            })
         })
         .collect()
 }
 
 /// Stream `source` once (its times as the file stores them: open it without a time shift) and
 /// find the offset that puts its events on the annotations' clock.
-pub fn estimate_offset(source: &mut dyn EventSource, annotations: &Annotations, path: &std::path::Path, opts: &AlignOptions) -> Result<Alignment> {
-    let ann_times: Vec<i64> = annotations.tracks.iter().flat_map(|t| t.frames.iter().map(|f| frame_time_us(f.k))).collect();
+pub fn estimate_offset(
+    source: &mut dyn EventSource,
+    annotations: &Annotations,
+    path: &std::path::Path,
+    opts: &AlignOptions,
+) -> Result<Alignment> {
+    let ann_times: Vec<i64> = annotations
+        .tracks
+        .iter()
+        .flat_map(|t| t.frames.iter().map(|f| frame_time_us(f.k)))
+        .collect();
     let (Some(&a0), Some(&a1)) = (ann_times.iter().min(), ann_times.iter().max()) else {
         return Err(Error::Usage("align: the annotations have no boxes".into()));
     };
     let g = source.geometry();
     let cell_px = opts.cell_px.max(1);
     let (cols, rows) = (g.width.div_ceil(cell_px) as usize, g.height.div_ceil(cell_px) as usize);
-    let mut h = Histogram { origin_us: 0, bin_us: FRAME_PERIOD_US / 2, cols, rows, cell_px, max_cells: opts.max_cells, counts: Vec::new() };
+    let mut h = Histogram {
+        origin_us: 0,
+        bin_us: FRAME_PERIOD_US / 2,
+        cols,
+        rows,
+        cell_px,
+        max_cells: opts.max_cells,
+        counts: Vec::new(),
+    };
     let mut b = EventBatch::with_capacity(DEFAULT_BATCH);
     let (mut e0, mut e1, mut n) = (i64::MAX, i64::MIN, 0u64);
     let mut started = false;
@@ -222,7 +260,8 @@ pub fn estimate_offset(source: &mut dyn EventSource, annotations: &Annotations, 
     let mut delta = lo - lo.rem_euclid(h.bin_us);
     while delta <= hi {
         crate::cancel::check()?;
-        let (mut s_in, mut a_in, mut s_ring, mut a_ring, mut frames) = (0u64, 0u64, 0u64, 0u64, 0usize);
+        let (mut s_in, mut a_in, mut s_ring, mut a_ring, mut frames) =
+            (0u64, 0u64, 0u64, 0u64, 0usize);
         for p in &probes {
             let start = p.t_us + delta - window_us / 2;
             if start < e0 || start + window_us > e1 {
@@ -243,7 +282,8 @@ pub fn estimate_offset(source: &mut dyn EventSource, annotations: &Annotations, 
         }
         if frames >= opts.min_frames.min(probes.len()).max(1) && a_in > 0 && a_ring > 0 {
             let (d_in, d_ring) = (s_in as f64 / a_in as f64, s_ring as f64 / a_ring as f64);
-            let contrast = if d_in + d_ring > 0.0 { (d_in - d_ring) / (d_in + d_ring) } else { 0.0 };
+            let contrast =
+                if d_in + d_ring > 0.0 { (d_in - d_ring) / (d_in + d_ring) } else { 0.0 };
             scores.push((delta, contrast));
             if best.is_none_or(|(_, c, _)| contrast > c) {
                 best = Some((delta, contrast, frames));
@@ -267,7 +307,8 @@ pub fn estimate_offset(source: &mut dyn EventSource, annotations: &Annotations, 
         .filter(|(d, _)| (d - offset).abs() > 1_000_000)
         .max_by(|a, b| a.1.total_cmp(&b.1))
         .copied();
-    let confident = contrast > 0.0 && runner_up.is_none_or(|(_, c)| contrast - c >= opts.confident_margin);
+    let confident =
+        contrast > 0.0 && runner_up.is_none_or(|(_, c)| contrast - c >= opts.confident_margin);
     Ok(Alignment {
         offset_us: offset,
         resolution_us: h.bin_us,
@@ -290,13 +331,23 @@ const WINDOW_REACH_US: i64 = 100_000;
 /// RPM window can hold an event (they are on another clock) unless the user gave an offset (then a
 /// warning), a warning when more than a second of annotated frames lies outside, else nothing.
 /// `events_us` are the first and last event times after the shift in use.
-pub fn check_overlap(events_us: (i64, i64), annotations: &Annotations, path: &std::path::Path, offset_given: bool) -> Result<Option<String>> {
-    let times: Vec<i64> = annotations.tracks.iter().flat_map(|t| t.frames.iter().map(|f| frame_time_us(f.k))).collect();
+pub fn check_overlap(
+    events_us: (i64, i64),
+    annotations: &Annotations,
+    path: &std::path::Path,
+    offset_given: bool,
+) -> Result<Option<String>> {
+    let times: Vec<i64> = annotations
+        .tracks
+        .iter()
+        .flat_map(|t| t.frames.iter().map(|f| frame_time_us(f.k)))
+        .collect();
     let (Some(&a0), Some(&a1)) = (times.iter().min(), times.iter().max()) else { return Ok(None) };
     let (e0, e1) = (events_us.0.min(events_us.1), events_us.0.max(events_us.1));
     // A frame counts when its RPM window `(t_k − 100 ms, t_k]` (docs/method.md §2, the default
     // window) can hold events, with one frame period of slack before the first event.
-    let inside = times.iter().filter(|&&t| t >= e0 - FRAME_PERIOD_US && t <= e1 + WINDOW_REACH_US).count();
+    let inside =
+        times.iter().filter(|&&t| t >= e0 - FRAME_PERIOD_US && t <= e1 + WINDOW_REACH_US).count();
     let s = |us: i64| format!("{:.3}", us as f64 * 1e-6);
     let ranges = format!("events {} .. {} s, annotations {} .. {} s", s(e0), s(e1), s(a0), s(a1));
     if inside == 0 {

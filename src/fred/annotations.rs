@@ -157,18 +157,13 @@ pub fn parse(text: &str, path: &Path, opts: ParseOptions) -> Result<Annotations>
             }
             Err(msg) => return Err(Error::parse(path, line_no, msg)),
         };
-        let track = tracks.entry(parsed.id).or_insert_with(|| Building {
-            class: None,
-            frames: BTreeMap::new(),
-        });
+        let track = tracks
+            .entry(parsed.id)
+            .or_insert_with(|| Building { class: None, frames: BTreeMap::new() });
         if track.class.is_none() {
             track.class = parsed.class;
         }
-        if track
-            .frames
-            .insert(frame_index(parsed.t), parsed.bbox)
-            .is_some()
-        {
+        if track.frames.insert(frame_index(parsed.t), parsed.bbox).is_some() {
             out.replaced += 1;
         }
     }
@@ -177,11 +172,7 @@ pub fn parse(text: &str, path: &Path, opts: ParseOptions) -> Result<Annotations>
         .map(|(id, b)| Track {
             id,
             class: b.class,
-            frames: b
-                .frames
-                .into_iter()
-                .map(|(k, bbox)| Frame { k, bbox })
-                .collect(),
+            frames: b.frames.into_iter().map(|(k, bbox)| Frame { k, bbox }).collect(),
         })
         .collect();
     Ok(out)
@@ -215,16 +206,13 @@ fn parse_line(line: &str) -> std::result::Result<Line, String> {
     let c = |i: usize, name: &str| {
         let v = parse_number(fields[i], name)?;
         if v.abs() > MAX_COORD_PX {
-            return Err(format!("{name} {v} is more than {MAX_COORD_PX} px from the sensor origin"));
+            return Err(format!(
+                "{name} {v} is more than {MAX_COORD_PX} px from the sensor origin"
+            ));
         }
         Ok(v)
     };
-    let bbox = BBox {
-        x1: c(0, "x1")?,
-        y1: c(1, "y1")?,
-        x2: c(2, "x2")?,
-        y2: c(3, "y2")?,
-    };
+    let bbox = BBox { x1: c(0, "x1")?, y1: c(1, "y1")?, x2: c(2, "x2")?, y2: c(3, "y2")? };
     if bbox.x2 < bbox.x1 || bbox.y2 < bbox.y1 {
         return Err(format!(
             "box corners out of order: ({}, {}) .. ({}, {})",
@@ -251,9 +239,7 @@ fn parse_line(line: &str) -> std::result::Result<Line, String> {
 
 fn parse_number(s: &str, name: &str) -> std::result::Result<f64, String> {
     let s = s.trim();
-    let v: f64 = s
-        .parse()
-        .map_err(|_| format!("{name} {s:?} is not a number"))?;
+    let v: f64 = s.parse().map_err(|_| format!("{name} {s:?} is not a number"))?;
     if !v.is_finite() {
         return Err(format!("{name} {s:?} is not finite"));
     }
@@ -303,14 +289,7 @@ mod tests {
         let text = "0.0: 0, 0, 1, 1\n\n0.033333: 0, zero, 1, 1\n";
         let err = p(text).unwrap_err().to_string();
         assert!(err.starts_with("t.txt:3: y1 \"zero\" is not a number"), "{err}");
-        let a = parse(
-            text,
-            Path::new("t.txt"),
-            ParseOptions {
-                skip_bad_lines: true,
-            },
-        )
-        .unwrap();
+        let a = parse(text, Path::new("t.txt"), ParseOptions { skip_bad_lines: true }).unwrap();
         assert_eq!(a.skipped.len(), 1);
         assert_eq!(a.skipped[0].0, 3);
         assert_eq!(a.frame_count(), 1);

@@ -2,5 +2,5 @@
 
 pub mod align;
 pub mod annotations;
-pub mod splits;
 pub mod sequence;
+pub mod splits;

@@ -97,14 +97,7 @@ impl Sequence {
             Some(EventFileKind::Raw) => read_ts_shift(&dir.join("Event/events.raw.tmp_index"))?,
             _ => None,
         };
-        Ok(Sequence {
-            id,
-            dir: dir.to_path_buf(),
-            events,
-            events_kind,
-            annotations,
-            ts_shift_us,
-        })
+        Ok(Sequence { id, dir: dir.to_path_buf(), events, events_kind, annotations, ts_shift_us })
     }
 
     /// The id as a number when the folder name is one.

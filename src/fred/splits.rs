@@ -43,9 +43,9 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<u32>> {
             continue;
         }
         let s = s.strip_suffix('/').unwrap_or(s);
-        let id = s
-            .parse::<u32>()
-            .map_err(|_| Error::parse(path, i + 1, format!("{line:?} is not a sequence id like `12/`")))?;
+        let id = s.parse::<u32>().map_err(|_| {
+            Error::parse(path, i + 1, format!("{line:?} is not a sequence id like `12/`"))
+        })?;
         ids.push(id);
     }
     Ok(ids)

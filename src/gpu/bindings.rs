@@ -18,7 +18,9 @@ pub fn layout(device: &wgpu::Device, entry: &EntryPoint) -> wgpu::BindGroupLayou
                 ty: match access {
                     Access::Uniform => wgpu::BufferBindingType::Uniform,
                     Access::Read => wgpu::BufferBindingType::Storage { read_only: true },
-                    Access::ReadWrite | Access::Atomic => wgpu::BufferBindingType::Storage { read_only: false },
+                    Access::ReadWrite | Access::Atomic => {
+                        wgpu::BufferBindingType::Storage { read_only: false }
+                    }
                 },
                 has_dynamic_offset: false,
                 min_binding_size: None,
@@ -26,7 +28,10 @@ pub fn layout(device: &wgpu::Device, entry: &EntryPoint) -> wgpu::BindGroupLayou
             count: None,
         })
         .collect();
-    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(entry.name), entries: &entries })
+    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some(entry.name),
+        entries: &entries,
+    })
 }
 
 /// A group's buffers by binding number; each dispatch's bind group takes what its kernel uses.
@@ -52,17 +57,37 @@ impl<'a> BindingTable<'a> {
     }
 
     /// The bind group of `entry` on `layout`.
-    pub fn bind(&self, device: &wgpu::Device, entry: &EntryPoint, layout: &wgpu::BindGroupLayout) -> Result<wgpu::BindGroup> {
+    pub fn bind(
+        &self,
+        device: &wgpu::Device,
+        entry: &EntryPoint,
+        layout: &wgpu::BindGroupLayout,
+    ) -> Result<wgpu::BindGroup> {
         let entries = entry
             .uses
             .iter()
             .map(|&(b, _)| {
-                let (buffer, offset, bytes) = self.0[b.number as usize]
-                    .ok_or_else(|| Error::Runtime(format!("gpu: kernel {} binds {} (binding {}), which the host did not provide", entry.name, b.name, b.number)))?;
+                let (buffer, offset, bytes) = self.0[b.number as usize].ok_or_else(|| {
+                    Error::Runtime(format!(
+                        "gpu: kernel {} binds {} (binding {}), which the host did not provide",
+                        entry.name, b.name, b.number
+                    ))
+                })?;
                 let size = std::num::NonZeroU64::new(padded(bytes));
-                Ok(wgpu::BindGroupEntry { binding: b.number, resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer, offset, size }) })
+                Ok(wgpu::BindGroupEntry {
+                    binding: b.number,
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer,
+                        offset,
+                        size,
+                    }),
+                })
             })
             .collect::<Result<Vec<_>>>()?;
-        Ok(device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(entry.name), layout, entries: &entries }))
+        Ok(device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(entry.name),
+            layout,
+            entries: &entries,
+        }))
     }
 }

@@ -88,19 +88,18 @@ impl GpuDevice {
     /// decides whether that is an error); `Err` when an adapter was found but would not open.
     pub fn open(need: Need) -> Result<Option<GpuDevice>> {
         let instance = instance();
-        let wanted = std::env::var("WGPU_ADAPTER_NAME")
-            .ok()
-            .map(|s| s.to_lowercase());
+        let wanted = std::env::var("WGPU_ADAPTER_NAME").ok().map(|s| s.to_lowercase());
         let power = wgpu::PowerPreference::from_env();
         let mut adapters: Vec<wgpu::Adapter> =
             pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
                 .into_iter()
                 .filter(|a| {
                     let info = a.get_info();
-                    let name_ok = wanted
-                        .as_ref()
-                        .is_none_or(|w| info.name.to_lowercase().contains(w));
-                    name_ok && (need == Need::Any || info.device_type != wgpu::DeviceType::Cpu) && can_run_the_kernels(a)
+                    let name_ok =
+                        wanted.as_ref().is_none_or(|w| info.name.to_lowercase().contains(w));
+                    name_ok
+                        && (need == Need::Any || info.device_type != wgpu::DeviceType::Cpu)
+                        && can_run_the_kernels(a)
                 })
                 .collect();
         adapters.sort_by_key(|a| rank(a.get_info().device_type, power));
@@ -120,10 +119,7 @@ impl GpuDevice {
             trace: wgpu::Trace::Off,
         };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc)).map_err(|e| {
-            Error::Runtime(format!(
-                "gpu: adapter {} would not open a device: {e}",
-                describe(&info)
-            ))
+            Error::Runtime(format!("gpu: adapter {} would not open a device: {e}", describe(&info)))
         })?;
         let lost = Arc::new(Mutex::new(None));
         let flag = Arc::clone(&lost);
@@ -135,33 +131,24 @@ impl GpuDevice {
         // Errors outside an error scope must not abort the process; every batch runs inside
         // scopes (see `stages`), so this only records.
         device.on_uncaptured_error(Arc::new(|e: wgpu::Error| eprintln!("rotorcast: gpu: {e}")));
-        Ok(Some(GpuDevice {
-            device,
-            queue,
-            info,
-            limits,
-            lost,
-        }))
+        Ok(Some(GpuDevice { device, queue, info, limits, lost }))
     }
 
     /// `Err` once the device has been lost.
     pub fn check_lost(&self) -> Result<()> {
         match self.lost.lock().ok().and_then(|f| f.clone()) {
-            Some(why) => Err(Error::Runtime(format!(
-                "gpu: device {} lost ({why})",
-                describe(&self.info)
-            ))),
+            Some(why) => {
+                Err(Error::Runtime(format!("gpu: device {} lost ({why})", describe(&self.info))))
+            }
             None => Ok(()),
         }
     }
 
     /// Block until the queue is idle.
     pub fn wait(&self) -> Result<()> {
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| {
-                Error::Runtime(format!("gpu: waiting for {}: {e}", describe(&self.info)))
-            })?;
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| {
+            Error::Runtime(format!("gpu: waiting for {}: {e}", describe(&self.info)))
+        })?;
         self.check_lost()
     }
 }

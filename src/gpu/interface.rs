@@ -196,12 +196,27 @@ const _: () = {
         i += 1;
     }
     assert!(size_of::<crate::detect::freq_map::PixelState>() == 4 * PIXEL_STATE_FIELDS.len());
-    assert!(PIXEL_STATE_FIELDS[0].1 == 0 && PIXEL_STATE_FIELDS[1].1 == 4 && PIXEL_STATE_FIELDS[2].1 == 8);
+    assert!(
+        PIXEL_STATE_FIELDS[0].1 == 0
+            && PIXEL_STATE_FIELDS[1].1 == 4
+            && PIXEL_STATE_FIELDS[2].1 == 8
+    );
     // A slot is `vec2(counts, sum)`.
-    assert!(size_of::<crate::detect::freq_map::Slot>() == 8 && offset_of!(crate::detect::freq_map::Slot, sum) == 4);
+    assert!(
+        size_of::<crate::detect::freq_map::Slot>() == 8
+            && offset_of!(crate::detect::freq_map::Slot, sum) == 4
+    );
     assert!(size_of::<DetectParams>().is_multiple_of(16));
-    assert!(size_of::<JobEvent>() == 8 && offset_of!(JobEvent, t) == 0 && offset_of!(JobEvent, pixel) == 4);
-    assert!(size_of::<Batch>().is_multiple_of(16) && size_of::<Pass>().is_multiple_of(16) && size_of::<SortTile>().is_multiple_of(16));
+    assert!(
+        size_of::<JobEvent>() == 8
+            && offset_of!(JobEvent, t) == 0
+            && offset_of!(JobEvent, pixel) == 4
+    );
+    assert!(
+        size_of::<Batch>().is_multiple_of(16)
+            && size_of::<Pass>().is_multiple_of(16)
+            && size_of::<SortTile>().is_multiple_of(16)
+    );
     // One lane per digit in the sort and the select, 32 lanes per mask word.
     assert!(WG == 256 && WG.is_multiple_of(32));
     // `bindings::BindingTable` is indexed by binding number.
@@ -307,9 +322,11 @@ pub struct EntryPoint {
 /// of the entries' bindings (an entry's layout holds only its own).
 pub fn prelude(entries: &[EntryPoint]) -> String {
     // `common.wgsl`'s helpers read the batch and the job table, so every stage declares them.
-    const COMMON_USES: EntryPoint = EntryPoint { name: "common.wgsl", uses: &[(BATCH, Access::Uniform), (JOBS, Access::Read)] };
+    const COMMON_USES: EntryPoint =
+        EntryPoint { name: "common.wgsl", uses: &[(BATCH, Access::Uniform), (JOBS, Access::Read)] };
     let entries: Vec<EntryPoint> = entries.iter().copied().chain([COMMON_USES]).collect();
-    let mut s = String::from("// Generated from src/gpu/interface.rs: constants, structs and bindings.\n");
+    let mut s =
+        String::from("// Generated from src/gpu/interface.rs: constants, structs and bindings.\n");
     for (name, value) in CONSTANTS {
         s.push_str(&format!("const {name}: u32 = {value}u;\n"));
     }
@@ -331,8 +348,12 @@ pub fn prelude(entries: &[EntryPoint]) -> String {
         let decl = match access {
             Access::Uniform => format!("var<uniform> {}: {}", b.name, b.element),
             Access::Read => format!("var<storage, read> {}: array<{}>", b.name, b.element),
-            Access::ReadWrite => format!("var<storage, read_write> {}: array<{}>", b.name, b.element),
-            Access::Atomic => format!("var<storage, read_write> {}: array<atomic<{}>>", b.name, b.element),
+            Access::ReadWrite => {
+                format!("var<storage, read_write> {}: array<{}>", b.name, b.element)
+            }
+            Access::Atomic => {
+                format!("var<storage, read_write> {}: array<atomic<{}>>", b.name, b.element)
+            }
         };
         s.push_str(&format!("@group(0) @binding({}) {decl};\n", b.number));
     }
@@ -346,7 +367,9 @@ pub fn union_of(entries: &[EntryPoint]) -> Vec<(Binding, Access)> {
     for e in entries {
         for &(b, a) in e.uses {
             match all.iter().find(|(x, _)| x.number == b.number) {
-                Some(&(_, seen)) => assert_eq!(seen, a, "{}: binding {} used two ways in one file", e.name, b.name),
+                Some(&(_, seen)) => {
+                    assert_eq!(seen, a, "{}: binding {} used two ways in one file", e.name, b.name)
+                }
                 None => all.push((b, a)),
             }
         }

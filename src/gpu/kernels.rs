@@ -119,16 +119,24 @@ impl Pipelines {
         let d = &dev.device;
         let scope = d.push_error_scope(wgpu::ErrorFilter::Validation);
         // Each stage compiled once, when its first kernel needs it.
-        let mut modules: std::collections::HashMap<&str, wgpu::ShaderModule> = std::collections::HashMap::new();
+        let mut modules: std::collections::HashMap<&str, wgpu::ShaderModule> =
+            std::collections::HashMap::new();
         let pipes = Kernel::ALL
             .iter()
             .map(|&kernel| {
                 let (stage, entry) = (kernel.stage(), kernel.name());
                 let module = modules.entry(stage.file).or_insert_with(|| {
-                    d.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(stage.file), source: wgpu::ShaderSource::Wgsl(stage.full_source().into()) })
+                    d.create_shader_module(wgpu::ShaderModuleDescriptor {
+                        label: Some(stage.file),
+                        source: wgpu::ShaderSource::Wgsl(stage.full_source().into()),
+                    })
                 });
                 let layout = bindings::layout(d, kernel.entry());
-                let pl = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(entry), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
+                let pl = d.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                    label: Some(entry),
+                    bind_group_layouts: &[Some(&layout)],
+                    immediate_size: 0,
+                });
                 let pipeline = d.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                     label: Some(entry),
                     layout: Some(&pl),
@@ -141,7 +149,10 @@ impl Pipelines {
             })
             .collect();
         if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Runtime(format!("gpu: building the pipelines on {}: {e}", describe(&dev.info))));
+            return Err(Error::Runtime(format!(
+                "gpu: building the pipelines on {}: {e}",
+                describe(&dev.info)
+            )));
         }
         Ok(Pipelines(pipes))
     }
@@ -160,7 +171,12 @@ mod tests {
     fn every_kernel_is_a_distinct_entry_point_of_its_stage() {
         for (i, k) in Kernel::ALL.iter().enumerate() {
             assert_eq!(*k as usize, i, "Kernel::ALL order");
-            assert_eq!(k.stage().entry(k.name()).map(|e| e.uses), Some(k.entry().uses), "{}", k.name());
+            assert_eq!(
+                k.stage().entry(k.name()).map(|e| e.uses),
+                Some(k.entry().uses),
+                "{}",
+                k.name()
+            );
             assert!(Kernel::ALL[..i].iter().all(|o| o.name() != k.name()), "{} twice", k.name());
         }
     }
@@ -168,7 +184,8 @@ mod tests {
     #[test]
     fn no_kernel_binds_more_storage_buffers_than_the_adapter_check_asks_for() {
         for k in Kernel::ALL {
-            let storage = k.entry().uses.iter().filter(|(_, a)| *a != Access::Uniform).count() as u32;
+            let storage =
+                k.entry().uses.iter().filter(|(_, a)| *a != Access::Uniform).count() as u32;
             assert!(storage <= MAX_STORAGE_BINDINGS, "{}: {storage} storage buffers", k.name());
         }
     }

@@ -43,4 +43,4 @@ pub mod stages;
 pub use device::{describe, GpuDevice, Need};
 pub use kernels::{Kernel, KernelWork};
 pub use stages::detect::{GpuFrequencyMap, GpuMapSnapshot};
-pub use stages::{GroupOutputs, GpuStages, GpuTimings};
+pub use stages::{GpuStages, GpuTimings, GroupOutputs};

@@ -18,11 +18,7 @@ pub fn padded(bytes: u64) -> u64 {
 
 impl Slot {
     pub const fn new(label: &'static str, usage: wgpu::BufferUsages) -> Self {
-        Slot {
-            label,
-            usage,
-            buffer: None,
-        }
+        Slot { label, usage, buffer: None }
     }
 
     /// A buffer of at least `bytes` (padded). Grows by half again past the need, up to `cap`

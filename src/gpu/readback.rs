@@ -33,7 +33,11 @@ pub struct Readback(Vec<(Part, Vec<u32>)>);
 impl Readback {
     /// Part `p`, once.
     pub fn take(&mut self, p: Part) -> Result<Vec<u32>> {
-        let at = self.0.iter().position(|(q, _)| *q == p).ok_or_else(|| Error::Runtime(format!("gpu: the read-back has no {p:?} part")))?;
+        let at = self
+            .0
+            .iter()
+            .position(|(q, _)| *q == p)
+            .ok_or_else(|| Error::Runtime(format!("gpu: the read-back has no {p:?} part")))?;
         Ok(self.0.swap_remove(at).1)
     }
 
@@ -54,7 +58,12 @@ pub struct ReadbackTimes {
 /// Append copies of `parts` (what, buffer, bytes) into the staging buffer to `enc` (which may
 /// hold the group's dispatches: one submission and one wait for both), submit, map, and
 /// return them.
-pub fn read_back(dev: &GpuDevice, staging: &mut Slot, mut enc: wgpu::CommandEncoder, parts: &[(Part, &wgpu::Buffer, u64)]) -> Result<(Readback, ReadbackTimes)> {
+pub fn read_back(
+    dev: &GpuDevice,
+    staging: &mut Slot,
+    mut enc: wgpu::CommandEncoder,
+    parts: &[(Part, &wgpu::Buffer, u64)],
+) -> Result<(Readback, ReadbackTimes)> {
     let t = Instant::now();
     let align = |b: u64| b.div_ceil(256) * 256;
     let total: u64 = parts.iter().map(|&(_, _, b)| align(b)).sum();
@@ -75,15 +84,23 @@ pub fn read_back(dev: &GpuDevice, staging: &mut Slot, mut enc: wgpu::CommandEnco
     dev.wait()?;
     rx.recv()
         .map_err(|_| Error::Runtime("gpu: the read-back mapping never completed".into()))?
-        .map_err(|e| Error::Runtime(format!("gpu: mapping the read-back buffer on {}: {e}", describe(&dev.info))))?;
+        .map_err(|e| {
+            Error::Runtime(format!(
+                "gpu: mapping the read-back buffer on {}: {e}",
+                describe(&dev.info)
+            ))
+        })?;
     let wait = t.elapsed();
     let t = Instant::now();
     let mut out = Readback::default();
     {
-        let view = slice.get_mapped_range().map_err(|e| Error::Runtime(format!("gpu: reading the mapped buffer: {e}")))?;
+        let view = slice
+            .get_mapped_range()
+            .map_err(|e| Error::Runtime(format!("gpu: reading the mapped buffer: {e}")))?;
         let mut at = 0usize;
         for &(p, _, bytes) in parts {
-            out.0.push((p, bytemuck::pod_collect_to_vec::<u8, u32>(&view[at..at + bytes as usize])));
+            out.0
+                .push((p, bytemuck::pod_collect_to_vec::<u8, u32>(&view[at..at + bytes as usize])));
             at += align(bytes) as usize;
         }
     }

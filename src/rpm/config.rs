@@ -85,7 +85,10 @@ impl RpmConfig {
             return bad(format!("percentile {} is not in 1..=100", self.percentile));
         }
         if !(1..=100).contains(&self.refined.percentile) {
-            return bad(format!("refined percentile {} is not in 1..=100", self.refined.percentile));
+            return bad(format!(
+                "refined percentile {} is not in 1..=100",
+                self.refined.percentile
+            ));
         }
         if self.window_us <= 0 || self.bins == 0 || self.bin_us == 0 {
             return bad("window, bins and bin width must be positive".into());

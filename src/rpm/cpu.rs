@@ -47,11 +47,7 @@ pub fn threshold(map: &[u32], percentile: u32, scratch: &mut Vec<u32>) -> Thresh
     let (_, tau, _) = scratch.select_nth_unstable(rank - 1);
     let tau = *tau;
     let propeller = map.iter().filter(|&&f| f > 0 && f >= tau).count() as u32;
-    Threshold {
-        active,
-        tau,
-        propeller,
-    }
+    Threshold { active, tau, propeller }
 }
 
 /// Per-pixel state of the period walk; reused across jobs.
@@ -117,11 +113,7 @@ pub struct BinDivider {
 impl BinDivider {
     pub fn new(b: u32) -> Self {
         let b = b.max(1);
-        BinDivider {
-            b,
-            m: (1u64 << 32).div_ceil(b as u64),
-            exact_below: (1u64 << 32) / b as u64,
-        }
+        BinDivider { b, m: (1u64 << 32).div_ceil(b as u64), exact_below: (1u64 << 32) / b as u64 }
     }
 
     #[inline]
@@ -185,7 +177,11 @@ pub fn period_hist(
         let (on, off_since) = (s >> 1, s & 1 == 1);
         let is_on = e.is_on();
         let delta = e.t.wrapping_sub(on);
-        let counted = is_on & (on != 0) & off_since & (e.t > w0) & (delta.wrapping_sub(1) < range.wrapping_sub(1));
+        let counted = is_on
+            & (on != 0)
+            & off_since
+            & (e.t > w0)
+            & (delta.wrapping_sub(1) < range.wrapping_sub(1));
         if counted {
             // delta < range = bins · bin_us, so the bin is < bins.
             hist[(bin.div(delta) as usize).min(bins - 1)] += 1;
@@ -200,7 +196,13 @@ pub fn period_hist(
 /// `[t, (index in job << 1) | polarity]`, so each cell's events keep (time, file order).
 /// The CPU stages walk the job in time order directly and do not need it; the GPU does, and
 /// this mirror is what its output is tested against.
-pub fn pixel_sort(events: &[JobEvent], pixels: usize, start: &mut Vec<u32>, end: &mut Vec<u32>, sorted: &mut Vec<[u32; 2]>) {
+pub fn pixel_sort(
+    events: &[JobEvent],
+    pixels: usize,
+    start: &mut Vec<u32>,
+    end: &mut Vec<u32>,
+    sorted: &mut Vec<[u32; 2]>,
+) {
     start.clear();
     start.resize(pixels, 0);
     for e in events {
@@ -224,11 +226,25 @@ pub fn pixel_sort(events: &[JobEvent], pixels: usize, start: &mut Vec<u32>, end:
 /// Per-rotor histograms (mirror of `shaders/period_hist.wgsl`'s `rotor_hist`): the walk of
 /// [`for_each_period`] over the cells with a rotor label, one histogram of `params.bins` cells
 /// per rotor, rotor `r` at `hists[r·bins..]`. `hists` is overwritten (`n_rotors · bins` cells).
-pub fn rotor_hist(events: &[JobEvent], params: &StageParams, labels: &[u8], n_rotors: usize, state: &mut WalkState, hists: &mut Vec<u32>) {
+pub fn rotor_hist(
+    events: &[JobEvent],
+    params: &StageParams,
+    labels: &[u8],
+    n_rotors: usize,
+    state: &mut WalkState,
+    hists: &mut Vec<u32>,
+) {
     let bins = params.bins as usize;
     hists.clear();
     hists.resize(n_rotors * bins, 0);
-    for_each_period(events, params, labels.len(), state, |i| labels[i] != super::rotors::NONE, |i, _, delta| {
-        hists[labels[i] as usize * bins + (delta / params.bin_us) as usize] += 1;
-    });
+    for_each_period(
+        events,
+        params,
+        labels.len(),
+        state,
+        |i| labels[i] != super::rotors::NONE,
+        |i, _, delta| {
+            hists[labels[i] as usize * bins + (delta / params.bin_us) as usize] += 1;
+        },
+    );
 }

@@ -6,7 +6,6 @@
 //! job into one [`RpmEstimate`]. Jobs of a batch run in parallel (rayon); every job is
 //! independent, so results do not depend on the thread count.
 
-
 pub mod config;
 pub mod cpu;
 pub mod jobs;
@@ -125,7 +124,13 @@ pub fn needs_split(cfg: &RpmConfig, method: RpmMethod) -> bool {
 }
 
 /// The threshold a method selects its rotor/refined pixels with, given the paper's.
-pub fn rotor_threshold(map: &[u32], thr: Threshold, cfg: &RpmConfig, method: RpmMethod, scratch: &mut Vec<u32>) -> Threshold {
+pub fn rotor_threshold(
+    map: &[u32],
+    thr: Threshold,
+    cfg: &RpmConfig,
+    method: RpmMethod,
+    scratch: &mut Vec<u32>,
+) -> Threshold {
     match method {
         RpmMethod::Paper => thr,
         RpmMethod::Refined => cpu::threshold(map, cfg.refined.percentile, scratch),
@@ -133,12 +138,25 @@ pub fn rotor_threshold(map: &[u32], thr: Threshold, cfg: &RpmConfig, method: Rpm
 }
 
 /// The k-means rotor split of a job's map, when the configuration needs one.
-pub fn split_for(map: &[u32], width: u32, rotor_thr: Threshold, cfg: &RpmConfig, method: RpmMethod) -> Option<rotors::RotorSplit> {
-    needs_split(cfg, method).then(|| rotors::split_rotors(map, width, cfg.rotors, |f| rotor_thr.is_propeller(f)))
+pub fn split_for(
+    map: &[u32],
+    width: u32,
+    rotor_thr: Threshold,
+    cfg: &RpmConfig,
+    method: RpmMethod,
+) -> Option<rotors::RotorSplit> {
+    needs_split(cfg, method)
+        .then(|| rotors::split_rotors(map, width, cfg.rotors, |f| rotor_thr.is_propeller(f)))
 }
 
 /// Run one job of a batch on the CPU.
-pub fn process_job(batch: &JobBatch, i: usize, cfg: &RpmConfig, method: RpmMethod, s: &mut JobScratch) -> RpmEstimate {
+pub fn process_job(
+    batch: &JobBatch,
+    i: usize,
+    cfg: &RpmConfig,
+    method: RpmMethod,
+    s: &mut JobScratch,
+) -> RpmEstimate {
     let desc = &batch.jobs[i];
     let params = &batch.params;
     let events = batch.job_events(i);
@@ -155,11 +173,25 @@ pub fn process_job(batch: &JobBatch, i: usize, cfg: &RpmConfig, method: RpmMetho
     rs.intervals.clear();
     if method == RpmMethod::Refined {
         let map = &s.map;
-        refined::burst_intervals(events, params, pixels, &mut rs.bursts, |i| rotor_thr.is_propeller(map[i]), &mut rs.intervals);
+        refined::burst_intervals(
+            events,
+            params,
+            pixels,
+            &mut rs.bursts,
+            |i| rotor_thr.is_propeller(map[i]),
+            &mut rs.intervals,
+        );
     }
     let rotor_hists = match (&split, cfg.per_rotor) {
         (Some(sp), true) => {
-            cpu::rotor_hist(events, params, &sp.labels, sp.centres.len(), &mut s.walk, &mut s.rotor_hists);
+            cpu::rotor_hist(
+                events,
+                params,
+                &sp.labels,
+                sp.centres.len(),
+                &mut s.walk,
+                &mut s.rotor_hists,
+            );
             Some(s.rotor_hists.as_slice())
         }
         _ => None,
@@ -208,11 +240,20 @@ pub fn finish_job(
     if method == RpmMethod::Refined {
         let n_rotors = split.as_ref().map_or(0, |sp| sp.centres.len());
         let labels = split.as_ref().map(|sp| sp.labels.as_slice());
-        let r = refined::refined_estimate(out.intervals, labels, n_rotors, params, &cfg.refined, meta.blades, paper.samples);
+        let r = refined::refined_estimate(
+            out.intervals,
+            labels,
+            n_rotors,
+            params,
+            &cfg.refined,
+            meta.blades,
+            paper.samples,
+        );
         (est.rpm, est.period_us, est.confidence) = (r.rpm, r.period_us, r.confidence);
     }
     if let (Some(split), Some(hists)) = (&split, rotor_hists) {
-        est.rotors = rotor_estimates(hists, out.intervals, params, desc, meta.blades, method, split, cfg);
+        est.rotors =
+            rotor_estimates(hists, out.intervals, params, desc, meta.blades, method, split, cfg);
     }
     if cfg.keep_plots {
         est.plot = Some(JobPlot {
@@ -250,10 +291,14 @@ fn rotor_estimates(
             let rpm = match method {
                 RpmMethod::Paper => paper.rpm,
                 RpmMethod::Refined => {
-                    let mine: Vec<refined::Interval> =
-                        intervals.iter().copied().filter(|iv| labels[iv.pixel as usize] as usize == r).collect();
+                    let mine: Vec<refined::Interval> = intervals
+                        .iter()
+                        .copied()
+                        .filter(|iv| labels[iv.pixel as usize] as usize == r)
+                        .collect();
                     if paper.samples >= params.min_samples.max(1) {
-                        refined::period_at_tk(&mine, params, &cfg.refined).map(|p| peak::rpm_from_period_us(p, blades))
+                        refined::period_at_tk(&mine, params, &cfg.refined)
+                            .map(|p| peak::rpm_from_period_us(p, blades))
                     } else {
                         None
                     }
@@ -301,7 +346,12 @@ pub fn estimate_sequence(
 /// Both give identical rows (the GPU kernels are tested bit for bit against [`cpu`]).
 pub trait BatchStages: Sync {
     /// Every job of the batch, results in job order.
-    fn process(&self, batch: &JobBatch, cfg: &RpmConfig, method: RpmMethod) -> Result<Vec<RpmEstimate>>;
+    fn process(
+        &self,
+        batch: &JobBatch,
+        cfg: &RpmConfig,
+        method: RpmMethod,
+    ) -> Result<Vec<RpmEstimate>>;
 
     /// The batch size these stages want, `(events, jobs)`, instead of the configuration's
     /// (a GPU sized by its memory); `None` keeps the configuration's.
@@ -315,7 +365,12 @@ pub trait BatchStages: Sync {
 pub struct CpuStages;
 
 impl BatchStages for CpuStages {
-    fn process(&self, batch: &JobBatch, cfg: &RpmConfig, method: RpmMethod) -> Result<Vec<RpmEstimate>> {
+    fn process(
+        &self,
+        batch: &JobBatch,
+        cfg: &RpmConfig,
+        method: RpmMethod,
+    ) -> Result<Vec<RpmEstimate>> {
         Ok(process_batch(batch, cfg, method))
     }
 }
@@ -333,16 +388,25 @@ pub fn estimate_sequence_with(
 
 /// The configuration batches for `stages` are built with: their batch size where they ask for
 /// one ([`BatchStages::batch_size`]), `cfg` otherwise.
-pub fn sized_config<'a>(stages: &dyn BatchStages, cfg: &'a RpmConfig) -> std::borrow::Cow<'a, RpmConfig> {
+pub fn sized_config<'a>(
+    stages: &dyn BatchStages,
+    cfg: &'a RpmConfig,
+) -> std::borrow::Cow<'a, RpmConfig> {
     match stages.batch_size() {
-        Some((batch_events, batch_jobs)) => std::borrow::Cow::Owned(RpmConfig { batch_events, batch_jobs, ..cfg.clone() }),
+        Some((batch_events, batch_jobs)) => {
+            std::borrow::Cow::Owned(RpmConfig { batch_events, batch_jobs, ..cfg.clone() })
+        }
         None => std::borrow::Cow::Borrowed(cfg),
     }
 }
 
 /// Every job batch of a source, in the order the builder hands them out, all in memory (for
 /// benches and tests that time or compare the stages alone).
-pub fn job_batches(source: &mut dyn EventSource, annotations: &Annotations, cfg: &RpmConfig) -> Result<Vec<JobBatch>> {
+pub fn job_batches(
+    source: &mut dyn EventSource,
+    annotations: &Annotations,
+    cfg: &RpmConfig,
+) -> Result<Vec<JobBatch>> {
     let mut out = Vec::new();
     for_each_batch(source, annotations, cfg, false, &mut |b| {
         out.push(b);
@@ -450,7 +514,11 @@ pub fn estimate_sequence_on(
 
 /// A builder for the jobs planned from `annotations` on the source's sensor (configuration and
 /// plan checked), and how many jobs that plan has.
-fn planned_builder(source: &dyn EventSource, annotations: &Annotations, cfg: &RpmConfig) -> Result<(JobBuilder, u64)> {
+fn planned_builder(
+    source: &dyn EventSource,
+    annotations: &Annotations,
+    cfg: &RpmConfig,
+) -> Result<(JobBuilder, u64)> {
     cfg.validate()?;
     let plan = jobs::plan_jobs(annotations, source.geometry(), cfg);
     jobs::check_plan(&plan)?;
@@ -460,7 +528,12 @@ fn planned_builder(source: &dyn EventSource, annotations: &Annotations, cfg: &Rp
 
 /// Take `cur` into the builder and retire the jobs it finishes while the source decodes its
 /// next events into `next`; then `next` becomes `cur`. Returns whether the source had more.
-fn push_while_reading(builder: &mut JobBuilder, source: &mut dyn EventSource, cur: &mut EventBatch, next: &mut EventBatch) -> Result<bool> {
+fn push_while_reading(
+    builder: &mut JobBuilder,
+    source: &mut dyn EventSource,
+    cur: &mut EventBatch,
+    next: &mut EventBatch,
+) -> Result<bool> {
     let (more, _) = rayon::join(
         || read_batch(source, next),
         || {

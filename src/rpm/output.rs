@@ -76,14 +76,27 @@ fn row(r: &RpmEstimate, c: &Columns) -> Row {
     let rotors = c.rotors.map(|k| {
         let cells = (0..k as usize)
             .map(|i| match r.rotors.get(i) {
-                Some(q) => RotorCells { x: Some(q.cx), y: Some(q.cy), rpm: Some(q.rpm), samples: Some(q.samples) },
+                Some(q) => RotorCells {
+                    x: Some(q.cx),
+                    y: Some(q.cy),
+                    rpm: Some(q.rpm),
+                    samples: Some(q.samples),
+                },
                 None => RotorCells::default(),
             })
             .collect();
         (r.rotors.len(), cells)
     });
     let confidence = (c.method == RpmMethod::Refined).then_some(r.confidence);
-    Row { k: r.k, time_s: r.time_s, track_id: r.track_id, rpm: r.rpm, samples: r.samples, confidence, rotors }
+    Row {
+        k: r.k,
+        time_s: r.time_s,
+        track_id: r.track_id,
+        rpm: r.rpm,
+        samples: r.samples,
+        confidence,
+        rotors,
+    }
 }
 
 /// Write the header and one line per estimate.

@@ -21,8 +21,8 @@
 //! No estimate when the paper's rule gives none (`ΣH < min_samples`), so both methods cover the
 //! same jobs.
 
-use super::cpu::WalkState;
 use super::config::StageParams;
+use super::cpu::WalkState;
 use super::jobs::JobEvent;
 // Parameters live in config.rs (no import circle); re-exported here for existing paths.
 pub use super::config::RefinedParams;
@@ -57,7 +57,10 @@ pub fn burst_intervals(
     out.clear();
     // Non-members are marked in the state itself, so the walk reads one array per event.
     state.px.clear();
-    state.px.extend((0..pixels).map(|i| Burst { first: if member(i) { 0 } else { NOT_MEMBER }, ..Burst::default() }));
+    state.px.extend(
+        (0..pixels)
+            .map(|i| Burst { first: if member(i) { 0 } else { NOT_MEMBER }, ..Burst::default() }),
+    );
     let range = params.range_us() as f64;
     let w0 = params.window_start as f64;
     let px = &mut state.px[..pixels];
@@ -114,9 +117,14 @@ pub struct RefinedScratch {
 }
 
 /// The period (µs) at `t_k` of one set of intervals, or `None` with too few.
-pub fn period_at_tk(intervals: &[Interval], params: &StageParams, rp: &RefinedParams) -> Option<f64> {
+pub fn period_at_tk(
+    intervals: &[Interval],
+    params: &StageParams,
+    rp: &RefinedParams,
+) -> Option<f64> {
     let t_end = params.span as f64;
-    let recent: Vec<Interval> = intervals.iter().copied().filter(|iv| iv.t > t_end - rp.fit_window_us).collect();
+    let recent: Vec<Interval> =
+        intervals.iter().copied().filter(|iv| iv.t > t_end - rp.fit_window_us).collect();
     let use_iv: &[Interval] = if recent.len() >= rp.min_intervals { &recent } else { intervals };
     if use_iv.len() < rp.min_intervals {
         return None;
@@ -152,11 +160,8 @@ pub fn period_at_tk(intervals: &[Interval], params: &StageParams, rp: &RefinedPa
         return Some(mode);
     }
     let (a, b) = fit_line(&near)?;
-    let trimmed: Vec<(f64, f64)> = near
-        .iter()
-        .copied()
-        .filter(|&(t, d)| (d - (a + b * t)).abs() <= rp.trim * mode)
-        .collect();
+    let trimmed: Vec<(f64, f64)> =
+        near.iter().copied().filter(|&(t, d)| (d - (a + b * t)).abs() <= rp.trim * mode).collect();
     let (a, _) = if trimmed.len() >= rp.min_intervals { fit_line(&trimmed)? } else { (a, b) };
     // A line read at its end is only trusted near the mode.
     Some(if (a - mode).abs() <= rp.band * mode { a } else { mode })

@@ -22,7 +22,12 @@ pub struct RotorSplit {
 }
 
 /// Split the pixels where `is_propeller(map value)` holds into at most `k` (≤ 254) rotors.
-pub fn split_rotors(map: &[u32], width: u32, k: u32, is_propeller: impl Fn(u32) -> bool) -> RotorSplit {
+pub fn split_rotors(
+    map: &[u32],
+    width: u32,
+    k: u32,
+    is_propeller: impl Fn(u32) -> bool,
+) -> RotorSplit {
     let k = k.clamp(1, 254) as usize;
     let w = width.max(1) as usize;
     let pts: Vec<(usize, f64, f64)> = map
@@ -43,10 +48,11 @@ pub fn split_rotors(map: &[u32], width: u32, k: u32, is_propeller: impl Fn(u32) 
     let mut nearest: Vec<f64> = pts.iter().map(|&(_, x, y)| d2(mean, x, y)).collect();
     let mut centres: Vec<(f64, f64)> = Vec::with_capacity(k);
     while centres.len() < k {
-        let (j, &dj) = nearest
-            .iter()
-            .enumerate()
-            .fold((0, &-1.0), |best, (j, d)| if *d > *best.1 { (j, d) } else { best });
+        let (j, &dj) =
+            nearest
+                .iter()
+                .enumerate()
+                .fold((0, &-1.0), |best, (j, d)| if *d > *best.1 { (j, d) } else { best });
         if dj <= 0.0 && !centres.is_empty() {
             break; // fewer distinct pixels than rotors
         }

@@ -20,8 +20,8 @@ use super::truth;
 use crate::csvio;
 use crate::error::{Error, Result};
 use crate::events::DEFAULT_BATCH;
-use crate::fred::annotations::FRAME_PERIOD_US;
 use crate::formats::{self, Format};
+use crate::fred::annotations::FRAME_PERIOD_US;
 use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -105,27 +105,46 @@ impl DatasetConfig {
             span_px: Some((24.0, 40.0)),
             ..SceneConfig::default()
         };
-        DatasetConfig { sequences: 4, seed, drones: (1, 2), scene, test_fraction: 0.25, ..DatasetConfig::default() }
+        DatasetConfig {
+            sequences: 4,
+            seed,
+            drones: (1, 2),
+            scene,
+            test_fraction: 0.25,
+            ..DatasetConfig::default()
+        }
     }
 
     /// Check the scene template (see [`SceneConfig::validate`]), drone range and split.
     pub fn validate(&self) -> Result<()> {
         self.scene.validate()?;
         if self.drones.0 > self.drones.1 || self.drones.1 > MAX_DRONES {
-            return Err(Error::Usage(format!("drones {}-{}: need min ≤ max ≤ {MAX_DRONES}", self.drones.0, self.drones.1)));
+            return Err(Error::Usage(format!(
+                "drones {}-{}: need min ≤ max ≤ {MAX_DRONES}",
+                self.drones.0, self.drones.1
+            )));
         }
         if self.lamps.0 > self.lamps.1 || self.lamps.1 > MAX_LAMPS {
-            return Err(Error::Usage(format!("lamps {}-{}: need min ≤ max ≤ {MAX_LAMPS}", self.lamps.0, self.lamps.1)));
+            return Err(Error::Usage(format!(
+                "lamps {}-{}: need min ≤ max ≤ {MAX_LAMPS}",
+                self.lamps.0, self.lamps.1
+            )));
         }
         if self.movers.0 > self.movers.1 || self.movers.1 > MAX_MOVERS {
-            return Err(Error::Usage(format!("movers {}-{}: need min ≤ max ≤ {MAX_MOVERS}", self.movers.0, self.movers.1)));
+            return Err(Error::Usage(format!(
+                "movers {}-{}: need min ≤ max ≤ {MAX_MOVERS}",
+                self.movers.0, self.movers.1
+            )));
         }
         if self.scene.sensor.hot_rate.0 > self.scene.sensor.hot_rate.1 {
             let (lo, hi) = self.scene.sensor.hot_rate;
             return Err(Error::Usage(format!("hot-pixel rate {lo}-{hi}: need min ≤ max")));
         }
         if self.sequences > MAX_SEQUENCES {
-            return Err(Error::Usage(format!("{} sequences: at most {MAX_SEQUENCES}", self.sequences)));
+            return Err(Error::Usage(format!(
+                "{} sequences: at most {MAX_SEQUENCES}",
+                self.sequences
+            )));
         }
         let se = &self.scene.sensor;
         let pixels = self.scene.geometry.width as u64 * self.scene.geometry.height as u64;
@@ -169,7 +188,9 @@ impl DatasetConfig {
         let seed = hash(&[self.seed, 0xDA7A, id as u64]);
         let (lo, hi) = self.drones;
         let drones = lo + (hash(&[seed, 0xD2]) % (hi - lo + 1) as u64) as usize;
-        let count = |(lo, hi): (usize, usize), key: u64| lo + (hash(&[seed, key]) % (hi - lo + 1) as u64) as usize;
+        let count = |(lo, hi): (usize, usize), key: u64| {
+            lo + (hash(&[seed, key]) % (hi - lo + 1) as u64) as usize
+        };
         let (lamps, movers) = (count(self.lamps, 0x1A), count(self.movers, 0x30));
         Scene::new(SceneConfig { drones, lamps, movers, ..self.scene.clone() }, seed)
     }
@@ -177,7 +198,8 @@ impl DatasetConfig {
     /// Test ids are the last `max(1, round(n·fraction))` ids; the rest train.
     pub fn split(&self) -> (Vec<u32>, Vec<u32>) {
         let n = self.sequences;
-        let n_test = if n == 0 { 0 } else { ((n as f64 * self.test_fraction).round() as usize).clamp(1, n) };
+        let n_test =
+            if n == 0 { 0 } else { ((n as f64 * self.test_fraction).round() as usize).clamp(1, n) };
         let ids: Vec<u32> = (0..n as u32).collect();
         (ids[..n - n_test].to_vec(), ids[n - n_test..].to_vec())
     }
@@ -230,7 +252,11 @@ pub fn fred_time(k: i64) -> String {
 /// A coordinate as FRED's files print whole-pixel floats (`511.0`).
 fn fred_float(v: f64) -> String {
     let s = format!("{v}");
-    if s.contains('.') { s } else { format!("{s}.0") }
+    if s.contains('.') {
+        s
+    } else {
+        format!("{s}.0")
+    }
 }
 
 fn write_text(path: &Path, text: &[u8]) -> Result<()> {
@@ -291,10 +317,19 @@ pub fn write_truth(dir: &Path, scene: &Scene) -> Result<usize> {
             );
             let mean_rpm = d.mean_rpm();
             for (rotor, &v) in d.rotor_rpm.iter().enumerate() {
-                let row = RpmRow { k, time_s: &time, track_id: d.track_id, rotor, blades: d.blades, rpm: v, mean_rpm };
+                let row = RpmRow {
+                    k,
+                    time_s: &time,
+                    track_id: d.track_id,
+                    rotor,
+                    blades: d.blades,
+                    rpm: v,
+                    mean_rpm,
+                };
                 rpm.serialize(row).map_err(csvio::write_err(&rpm_path))?;
             }
-            let row = TrackRow { k, time_s: &time, track_id: d.track_id, cx: d.center.0, cy: d.center.1 };
+            let row =
+                TrackRow { k, time_s: &time, track_id: d.track_id, cx: d.center.0, cy: d.center.1 };
             track.serialize(row).map_err(csvio::write_err(&track_path))?;
         }
     }
@@ -340,9 +375,24 @@ pub fn distractors_csv(scene: &Scene, path: &Path) -> Result<Vec<u8>> {
     let g = scene.config.geometry;
     let mut w = csvio::writer();
     w.write_record(truth::DISTRACTOR_COLUMNS).map_err(csvio::write_err(path))?;
-    let mut row = |kind: &str, id: u32, k: Option<i64>, frequency_hz: Option<f64>, b: crate::fred::annotations::BBox| {
+    let mut row = |kind: &str,
+                   id: u32,
+                   k: Option<i64>,
+                   frequency_hz: Option<f64>,
+                   b: crate::fred::annotations::BBox| {
         let time_s = k.map(fred_time);
-        w.serialize(DistractorRow { kind, id, k, time_s, frequency_hz, x1: b.x1, y1: b.y1, x2: b.x2, y2: b.y2 }).map_err(csvio::write_err(path))
+        w.serialize(DistractorRow {
+            kind,
+            id,
+            k,
+            time_s,
+            frequency_hz,
+            x1: b.x1,
+            y1: b.y1,
+            x2: b.x2,
+            y2: b.y2,
+        })
+        .map_err(csvio::write_err(path))
     };
     for l in &scene.lamps {
         if let Some(b) = l.bbox(g) {
@@ -361,12 +411,18 @@ pub fn distractors_csv(scene: &Scene, path: &Path) -> Result<Vec<u8>> {
 }
 
 /// Write one sequence folder `<root>/<id>/`; `progress` gets simulated µs as they are done.
-pub fn write_sequence(root: &Path, id: u32, scene: &Scene, progress: &mut dyn FnMut(i64)) -> Result<SequenceSummary> {
+pub fn write_sequence(
+    root: &Path,
+    id: u32,
+    scene: &Scene,
+    progress: &mut dyn FnMut(i64),
+) -> Result<SequenceSummary> {
     let dir = root.join(id.to_string());
     let ev_dir = dir.join("Event");
     std::fs::create_dir_all(&ev_dir).map_err(|e| Error::write(&ev_dir, e))?;
     let boxes = write_truth(&dir, scene)?;
-    let json = serde_json::to_string_pretty(scene).map_err(|e| Error::Runtime(format!("scene.json: {e}")))?;
+    let json = serde_json::to_string_pretty(scene)
+        .map_err(|e| Error::Runtime(format!("scene.json: {e}")))?;
     write_text(&dir.join("scene.json"), json.as_bytes())?;
     let raw = ev_dir.join("events.raw");
     let mut sink = formats::create(&raw, Format::Evt3, scene.config.geometry)?;
@@ -398,7 +454,11 @@ pub fn write_dataset(root: &Path, cfg: &DatasetConfig) -> Result<DatasetSummary>
 ///
 /// Everything is written into a temporary folder beside `root`, renamed to `root` at the end
 /// (`root` must then be absent or empty): a failed or interrupted run leaves no partial dataset.
-pub fn write_dataset_with_progress(root: &Path, cfg: &DatasetConfig, progress: &(dyn Fn(i64) + Sync)) -> Result<DatasetSummary> {
+pub fn write_dataset_with_progress(
+    root: &Path,
+    cfg: &DatasetConfig,
+    progress: &(dyn Fn(i64) + Sync),
+) -> Result<DatasetSummary> {
     cfg.validate()?;
     let parent = match root.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,

@@ -16,7 +16,6 @@ use crate::events::Geometry;
 use crate::fred::annotations::BBox;
 use std::f64::consts::{PI, TAU};
 
-
 /// A flickering lamp.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Lamp {
@@ -104,7 +103,8 @@ impl Mover {
     pub fn segment(&self, t_s: f64) -> [f64; 4] {
         match self.motion {
             MoverMotion::Glide { mid, velocity, t_mid, half_length } => {
-                let (cx, cy) = (mid.0 + velocity.0 * (t_s - t_mid), mid.1 + velocity.1 * (t_s - t_mid));
+                let (cx, cy) =
+                    (mid.0 + velocity.0 * (t_s - t_mid), mid.1 + velocity.1 * (t_s - t_mid));
                 let v = velocity.0.hypot(velocity.1).max(1e-9);
                 let (hx, hy) = (half_length * velocity.0 / v, half_length * velocity.1 / v);
                 [cx - hx, cy - hy, cx + hx, cy + hy]
@@ -128,7 +128,13 @@ impl Mover {
     pub fn bbox(&self, t_s: f64, g: Geometry) -> Option<BBox> {
         let [ax, ay, bx, by] = self.segment(t_s);
         let r = self.radius + 0.5;
-        clip_box((ax.min(bx) - r).floor(), (ay.min(by) - r).floor(), (ax.max(bx) + r).ceil(), (ay.max(by) + r).ceil(), g)
+        clip_box(
+            (ax.min(bx) - r).floor(),
+            (ay.min(by) - r).floor(),
+            (ax.max(bx) + r).ceil(),
+            (ay.max(by) + r).ceil(),
+            g,
+        )
     }
 }
 
@@ -168,7 +174,9 @@ pub fn capsule_row(s: &[f64; 4], r: f64, y: f64) -> Option<(f64, f64)> {
         let (ux, uy) = ((bx - ax) / len, (by - ay) / len);
         // Slab: |n·(p − a)| ≤ r and 0 ≤ u·(p − a) ≤ len, each linear in x on this row.
         let (mut a, mut b) = (f64::NEG_INFINITY, f64::INFINITY);
-        for (k, c, l, h) in [(-uy, ux * (y - ay) + uy * ax, -r, r), (ux, uy * (y - ay) - ux * ax, 0.0, len)] {
+        for (k, c, l, h) in
+            [(-uy, ux * (y - ay) + uy * ax, -r, r), (ux, uy * (y - ay) - ux * ax, 0.0, len)]
+        {
             if k.abs() < 1e-12 {
                 if c < l || c > h {
                     (a, b) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -190,7 +198,13 @@ pub fn capsule_row(s: &[f64; 4], r: f64, y: f64) -> Option<(f64, f64)> {
 /// Draw the scene's lamps, clear of `avoid` (drone boxes `(x1, y1, x2, y2)` over all frames)
 /// and of each other by 4 px where possible: a lamp is redrawn up to 50 times and the draw
 /// that meets the fewest boxes is kept.
-pub fn draw_lamps(count: usize, geometry: Geometry, rng: &mut Rng, avoid: &[(f64, f64, f64, f64)], first_id: u32) -> Vec<Lamp> {
+pub fn draw_lamps(
+    count: usize,
+    geometry: Geometry,
+    rng: &mut Rng,
+    avoid: &[(f64, f64, f64, f64)],
+    first_id: u32,
+) -> Vec<Lamp> {
     let (w, h) = (geometry.width as f64, geometry.height as f64);
     let mut lamps: Vec<Lamp> = Vec::with_capacity(count);
     for i in 0..count {
@@ -232,7 +246,13 @@ pub fn draw_lamps(count: usize, geometry: Geometry, rng: &mut Rng, avoid: &[(f64
 }
 
 /// Draw the scene's movers: about half birds, half branches.
-pub fn draw_movers(count: usize, geometry: Geometry, duration_s: f64, rng: &mut Rng, first_id: u32) -> Vec<Mover> {
+pub fn draw_movers(
+    count: usize,
+    geometry: Geometry,
+    duration_s: f64,
+    rng: &mut Rng,
+    first_id: u32,
+) -> Vec<Mover> {
     let (w, h) = (geometry.width as f64, geometry.height as f64);
     let dur = duration_s;
     (0..count)
@@ -280,17 +300,36 @@ mod tests {
     fn capsule_row_is_the_set_of_points_within_the_radius() {
         let mut rng = Rng::new(&[42]);
         for _ in 0..200 {
-            let s = [rng.range(0.0, 50.0), rng.range(0.0, 50.0), rng.range(0.0, 50.0), rng.range(0.0, 50.0)];
+            let s = [
+                rng.range(0.0, 50.0),
+                rng.range(0.0, 50.0),
+                rng.range(0.0, 50.0),
+                rng.range(0.0, 50.0),
+            ];
             let r = rng.range(0.5, 6.0);
             let y = rng.range(-5.0, 55.0);
-            let inside: Vec<f64> = (0..2400).map(|i| -10.0 + i as f64 * 0.03).filter(|&x| segment_distance(x, y, &s) <= r).collect();
+            let inside: Vec<f64> = (0..2400)
+                .map(|i| -10.0 + i as f64 * 0.03)
+                .filter(|&x| segment_distance(x, y, &s) <= r)
+                .collect();
             match capsule_row(&s, r, y) {
-                None => assert!(inside.is_empty(), "{s:?} r {r} y {y}: {} points inside", inside.len()),
+                None => {
+                    assert!(inside.is_empty(), "{s:?} r {r} y {y}: {} points inside", inside.len())
+                }
                 // A row that grazes the capsule between two samples.
-                Some((lo, hi)) if inside.is_empty() => assert!(hi - lo < 0.06, "{s:?} r {r} y {y}: {lo}..{hi}"),
+                Some((lo, hi)) if inside.is_empty() => {
+                    assert!(hi - lo < 0.06, "{s:?} r {r} y {y}: {lo}..{hi}")
+                }
                 Some((lo, hi)) => {
-                    assert!(inside.iter().all(|&x| x >= lo - 1e-9 && x <= hi + 1e-9), "{s:?} r {r} y {y}");
-                    assert!((inside[0] - lo).abs() < 0.031 && (inside[inside.len() - 1] - hi).abs() < 0.031, "{s:?} r {r} y {y}: {lo}..{hi}");
+                    assert!(
+                        inside.iter().all(|&x| x >= lo - 1e-9 && x <= hi + 1e-9),
+                        "{s:?} r {r} y {y}"
+                    );
+                    assert!(
+                        (inside[0] - lo).abs() < 0.031
+                            && (inside[inside.len() - 1] - hi).abs() < 0.031,
+                        "{s:?} r {r} y {y}: {lo}..{hi}"
+                    );
                 }
             }
         }

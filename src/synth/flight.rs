@@ -52,8 +52,10 @@ impl Bounds {
     fn clamp_center(&self, x: f64, y: f64, s: f64) -> (f64, f64) {
         let mx = self.half_extent.0 * s + 3.0;
         let my = self.half_extent.1 * s + 3.0;
-        let cx = if 2.0 * mx >= self.width { self.width / 2.0 } else { x.clamp(mx, self.width - mx) };
-        let cy = if 2.0 * my >= self.height { self.height / 2.0 } else { y.clamp(my, self.height - my) };
+        let cx =
+            if 2.0 * mx >= self.width { self.width / 2.0 } else { x.clamp(mx, self.width - mx) };
+        let cy =
+            if 2.0 * my >= self.height { self.height / 2.0 } else { y.clamp(my, self.height - my) };
         (cx, cy)
     }
 
@@ -253,7 +255,12 @@ mod tests {
     #[test]
     fn path_velocity_and_acceleration_are_derivatives_of_position() {
         let mut rng = Rng::new(&[3]);
-        let b = Bounds { width: 1280.0, height: 720.0, half_extent: (40.0, 30.0), scale_range: (0.8, 1.2) };
+        let b = Bounds {
+            width: 1280.0,
+            height: 720.0,
+            half_extent: (40.0, 30.0),
+            scale_range: (0.8, 1.2),
+        };
         let p = Path::plan(&mut rng, &b, 20.0, (200.0, 900.0));
         let h = 1e-4;
         for i in 0..200 {

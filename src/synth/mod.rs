@@ -9,14 +9,16 @@
 
 pub mod dataset;
 pub mod distract;
-pub mod limits;
 pub mod flight;
+pub mod limits;
 pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod truth;
 
+pub use dataset::{
+    write_dataset, write_dataset_with_progress, DatasetConfig, DatasetSummary, SequenceSummary,
+};
+pub use distract::{Lamp, Mover, MoverMotion};
 pub use render::{GenStats, Generator, Origin};
 pub use scene::{DroneClass, DroneTruth, MotionKind, Scene, SceneConfig, SensorConfig};
-pub use distract::{Lamp, Mover, MoverMotion};
-pub use dataset::{write_dataset, write_dataset_with_progress, DatasetConfig, DatasetSummary, SequenceSummary};

@@ -32,8 +32,8 @@ use super::distract::capsule_row;
 use super::limits::{MAX_DRONES, MAX_DURATION_US, MAX_LAMPS, MAX_MOVERS, MAX_SIDE};
 use super::rng::{hash, splitmix64, unit, Rng};
 use super::scene::{Drone, Pose, Scene};
-use crate::events::{EventBatch, EventSink};
 use crate::error::Result;
+use crate::events::{EventBatch, EventSink};
 use std::f64::consts::{PI, TAU};
 
 /// What produced an event (for tests and diagnostics; not written to files).
@@ -54,7 +54,8 @@ pub enum Origin {
 /// First origin codes of lamps and movers: above every drone's.
 const LAMP_CODE: u64 = 2 + 2 * MAX_DRONES as u64;
 const MOVER_CODE: u64 = LAMP_CODE + MAX_LAMPS as u64;
-const _: () = assert!(MOVER_CODE + MAX_MOVERS as u64 <= 1 << 11, "origin codes must fit the key's 11 bits");
+const _: () =
+    assert!(MOVER_CODE + MAX_MOVERS as u64 <= 1 << 11, "origin codes must fit the key's 11 bits");
 
 impl Origin {
     fn code(self) -> u64 {
@@ -111,7 +112,11 @@ fn approx_normal(bits: u64) -> f64 {
 #[inline]
 fn floor(x: f64) -> f64 {
     let i = x as i64 as f64;
-    if i > x { i - 1.0 } else { i }
+    if i > x {
+        i - 1.0
+    } else {
+        i
+    }
 }
 
 /// atan2 to within 1e-5 rad (Abramowitz & Stegun 4.4.49); at blade speeds that is < 0.1 µs.
@@ -125,14 +130,19 @@ fn atan2(y: f64, x: f64) -> f64 {
     }
     let a = mn / mx;
     let s = a * a;
-    let mut r = a * (0.9998660 + s * (-0.3302995 + s * (0.1801410 + s * (-0.0851330 + s * 0.0208351))));
+    let mut r =
+        a * (0.9998660 + s * (-0.3302995 + s * (0.1801410 + s * (-0.0851330 + s * 0.0208351))));
     if ay > ax {
         r = FRAC_PI_2 - r;
     }
     if x < 0.0 {
         r = PI - r;
     }
-    if y < 0.0 { -r } else { r }
+    if y < 0.0 {
+        -r
+    } else {
+        r
+    }
 }
 
 /// Counts of what was emitted.
@@ -203,7 +213,11 @@ impl<'a> Generator<'a> {
             scene,
             slice: 0,
             n_slices: (dur + slice_us - 1) / slice_us,
-            phases: scene.drones.iter().map(|d| d.rotors.iter().map(|r| r.phase0).collect()).collect(),
+            phases: scene
+                .drones
+                .iter()
+                .map(|d| d.rotors.iter().map(|r| r.phase0).collect())
+                .collect(),
             lum: vec![0.0; n],
             lref: vec![0.0; n],
             last_fire: vec![NEVER; n],
@@ -297,7 +311,14 @@ impl<'a> Generator<'a> {
         true
     }
 
-    fn emit(&mut self, n: usize, dt_us: i64, out: &mut EventBatch, mut origins: Option<&mut Vec<Origin>>, rng: &mut Rng) {
+    fn emit(
+        &mut self,
+        n: usize,
+        dt_us: i64,
+        out: &mut EventBatch,
+        mut origins: Option<&mut Vec<Origin>>,
+        rng: &mut Rng,
+    ) {
         let s = &self.scene.config.sensor;
         let w = self.scene.config.geometry.width as usize;
         let start = out.len();
@@ -505,7 +526,8 @@ impl<'a> Generator<'a> {
                 let idx = y as usize * w + x as usize;
                 if self.use_sdf_cache
                     && self.sdf_owner[idx] == owner
-                    && (self.sdf_cache[idx].abs() as f64) - (travel - self.sdf_travel[idx] as f64) > 1.0
+                    && (self.sdf_cache[idx].abs() as f64) - (travel - self.sdf_travel[idx] as f64)
+                        > 1.0
                 {
                     continue;
                 }
@@ -517,7 +539,8 @@ impl<'a> Generator<'a> {
                 let l_old = self.lum[idx];
                 self.lum[idx] = l_new;
                 let r = self.lref[idx];
-                self.lref[idx] = self.ideal_pixel(r, l_old, l_new, t0, dt, x, y, Origin::Body(di), rng);
+                self.lref[idx] =
+                    self.ideal_pixel(r, l_old, l_new, t0, dt, x, y, Origin::Body(di), rng);
             }
         }
     }
@@ -527,7 +550,18 @@ impl<'a> Generator<'a> {
     /// interpolated time. Returns the new reference.
     #[allow(clippy::too_many_arguments)]
     #[inline]
-    fn ideal_pixel(&mut self, mut r: f32, l_old: f32, l_new: f32, t0: i64, dt: f64, x: u32, y: u32, origin: Origin, rng: &mut Rng) -> f32 {
+    fn ideal_pixel(
+        &mut self,
+        mut r: f32,
+        l_old: f32,
+        l_new: f32,
+        t0: i64,
+        dt: f64,
+        x: u32,
+        y: u32,
+        origin: Origin,
+        rng: &mut Rng,
+    ) -> f32 {
         let c = self.threshold(x, y) as f32;
         if (l_new - r).abs() < c {
             return r;
@@ -562,15 +596,19 @@ impl<'a> Generator<'a> {
                 let off = unit(splitmix64(&mut st)) * c;
                 // Reference levels off + j·c inside [lmin, lmax]: falling, the pixel fires OFF
                 // down to the lowest, rising ON up to the highest.
-                let (j_lo, j_hi) = (((lmin - off) / c).ceil() as i64, ((lmax - off) / c).floor() as i64);
-                let phase_of = |j: i64| (((off + j as f64 * c).exp() - base) / amp).clamp(0.0, 1.0).asin();
+                let (j_lo, j_hi) =
+                    (((lmin - off) / c).ceil() as i64, ((lmax - off) / c).floor() as i64);
+                let phase_of =
+                    |j: i64| (((off + j as f64 * c).exp() - base) / amp).clamp(0.0, 1.0).asin();
                 for j in j_lo..j_hi {
                     rows.push((phase_of(j + 1), x as u16, y as u16, 1));
                     rows.push((PI - phase_of(j), x as u16, y as u16, 0));
                 }
             }
         }
-        rows.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then((a.2, a.1, a.3).cmp(&(b.2, b.1, b.3))));
+        rows.sort_unstable_by(|a, b| {
+            a.0.total_cmp(&b.0).then((a.2, a.1, a.3).cmp(&(b.2, b.1, b.3)))
+        });
         LampTable {
             phase: rows.iter().map(|r| r.0).collect(),
             x: rows.iter().map(|r| r.1).collect(),
@@ -617,7 +655,8 @@ impl<'a> Generator<'a> {
         let (ts0, ts1) = (t0 as f64 * 1e-6, t1 as f64 * 1e-6);
         let scene = self.scene;
         let movers = &scene.movers;
-        let segs: Vec<([f64; 4], [f64; 4])> = movers.iter().map(|m| (m.segment(ts0), m.segment(ts1))).collect();
+        let segs: Vec<([f64; 4], [f64; 4])> =
+            movers.iter().map(|m| (m.segment(ts0), m.segment(ts1))).collect();
         // Per mover: its box at t1 (pixels outside it have no coverage) and its log brightness.
         let boxes: Vec<[f64; 4]> = movers
             .iter()
@@ -633,7 +672,8 @@ impl<'a> Generator<'a> {
             let (s0, s1) = &segs[mi];
             let (r, inner) = (movers[mi].radius + 0.51, movers[mi].radius - 0.51);
             let ylo = (s0[1].min(s0[3]).min(s1[1]).min(s1[3]) - r).floor().max(0.0) as u32;
-            let yhi = ((s0[1].max(s0[3]).max(s1[1]).max(s1[3]) + r).ceil().max(0.0) as u32).min(g.height);
+            let yhi =
+                ((s0[1].max(s0[3]).max(s1[1]).max(s1[3]) + r).ceil().max(0.0) as u32).min(g.height);
             for y in ylo..yhi {
                 let yc = y as f64 + 0.5;
                 let (a, b) = (capsule_row(s0, r, yc), capsule_row(s1, r, yc));
@@ -649,7 +689,9 @@ impl<'a> Generator<'a> {
                 if xb < xa {
                     continue;
                 }
-                let (ilo, ihi) = match (inner > 0.0).then(|| (capsule_row(s0, inner, yc), capsule_row(s1, inner, yc))) {
+                let (ilo, ihi) = match (inner > 0.0)
+                    .then(|| (capsule_row(s0, inner, yc), capsule_row(s1, inner, yc)))
+                {
                     Some((Some(a), Some(b))) => (a.0.max(b.0), a.1.min(b.1)),
                     _ => (f64::INFINITY, f64::NEG_INFINITY),
                 };
@@ -683,7 +725,17 @@ impl<'a> Generator<'a> {
                     match rng.as_deref_mut() {
                         Some(rng) => {
                             let r = self.mover_ref[idx];
-                            self.mover_ref[idx] = self.ideal_pixel(r, l_old, l_new, t0, dt, x, y, Origin::Mover(mi), rng);
+                            self.mover_ref[idx] = self.ideal_pixel(
+                                r,
+                                l_old,
+                                l_new,
+                                t0,
+                                dt,
+                                x,
+                                y,
+                                Origin::Mover(mi),
+                                rng,
+                            );
                         }
                         None => self.mover_ref[idx] = l_new,
                     }
@@ -792,7 +844,10 @@ mod tests {
     }
 
     #[test]
-    #[cfg_attr(miri, ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code")]
+    #[cfg_attr(
+        miri,
+        ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code"
+    )]
     fn fast_atan2_and_floor_match_std() {
         for i in 0..20_000 {
             let a = i as f64 * 0.000314159 * 2.0 - 3.1;
@@ -806,7 +861,10 @@ mod tests {
     }
 
     #[test]
-    #[cfg_attr(miri, ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code")]
+    #[cfg_attr(
+        miri,
+        ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code"
+    )]
     fn body_distance_cache_changes_no_event() {
         let cfg = SceneConfig {
             geometry: Geometry { width: 320, height: 240 },
@@ -824,7 +882,10 @@ mod tests {
     }
 
     #[test]
-    #[cfg_attr(miri, ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code")]
+    #[cfg_attr(
+        miri,
+        ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code"
+    )]
     fn events_are_time_sorted_and_inside_the_sensor() {
         let cfg = SceneConfig {
             geometry: Geometry { width: 200, height: 150 },

@@ -39,12 +39,8 @@ impl Rng {
     /// A generator for one independent stream, e.g. `Rng::new(&[seed, STREAM, index])`.
     pub fn new(key: &[u64]) -> Rng {
         let mut sm = hash(key);
-        let s = [
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-        ];
+        let s =
+            [splitmix64(&mut sm), splitmix64(&mut sm), splitmix64(&mut sm), splitmix64(&mut sm)];
         Rng { s }
     }
 
@@ -121,7 +117,10 @@ mod tests {
     use super::*;
 
     #[test]
-    #[cfg_attr(miri, ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code")]
+    #[cfg_attr(
+        miri,
+        ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code"
+    )]
     fn streams_are_reproducible_and_distinct() {
         let a: Vec<u64> = (0..4).map(|_| Rng::new(&[1, 2]).next_u64()).collect();
         assert!(a.windows(2).all(|w| w[0] == w[1]));
@@ -129,7 +128,10 @@ mod tests {
     }
 
     #[test]
-    #[cfg_attr(miri, ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code")]
+    #[cfg_attr(
+        miri,
+        ignore = "pure arithmetic over millions of samples, hours under Miri; touches no unsafe code"
+    )]
     fn poisson_and_normal_have_the_right_moments() {
         let mut r = Rng::new(&[7]);
         let n = 200_000;

@@ -9,8 +9,8 @@
 //! drone is seen at an angle.
 
 use super::distract::{self, Lamp, Mover};
-use super::limits::{MAX_DRONES, MAX_DURATION_US, MAX_LAMPS, MAX_MOVERS, MAX_SIDE};
 use super::flight::{Bounds, Path, PathState, RotorRpm, RpmProfile};
+use super::limits::{MAX_DRONES, MAX_DURATION_US, MAX_LAMPS, MAX_MOVERS, MAX_SIDE};
 use super::rng::Rng;
 use crate::error::{Error, Result};
 use crate::events::Geometry;
@@ -64,17 +64,16 @@ impl DroneClass {
     /// Parse a FRED class name (case-insensitive), or a short alias (`mini2`, `fpv`, …).
     pub fn from_name(s: &str) -> Option<DroneClass> {
         let l = s.trim().to_ascii_lowercase();
-        DroneClass::ALL
-            .into_iter()
-            .find(|c| c.name().to_ascii_lowercase() == l)
-            .or(match l.as_str() {
+        DroneClass::ALL.into_iter().find(|c| c.name().to_ascii_lowercase() == l).or(
+            match l.as_str() {
                 "mini2" => Some(DroneClass::DjiMini2),
                 "mini3" => Some(DroneClass::DjiMini3),
                 "tello" => Some(DroneClass::DjiTelloEdu),
                 "cineape20" | "fpv" => Some(DroneClass::DarwinFpvCineape20),
                 "air75" => Some(DroneClass::BetafpvAir75),
                 _ => None,
-            })
+            },
+        )
     }
 
     pub fn profile(self) -> ClassProfile {
@@ -250,17 +249,34 @@ impl SceneConfig {
     pub fn validate(&self) -> Result<()> {
         let s = self;
         let usage = |m: String| Err(Error::Usage(m));
-        if s.geometry.width == 0 || s.geometry.height == 0 || s.geometry.width > MAX_SIDE || s.geometry.height > MAX_SIDE {
-            return usage(format!("sensor {} must be between 1x1 and {MAX_SIDE}x{MAX_SIDE}", s.geometry));
+        if s.geometry.width == 0
+            || s.geometry.height == 0
+            || s.geometry.width > MAX_SIDE
+            || s.geometry.height > MAX_SIDE
+        {
+            return usage(format!(
+                "sensor {} must be between 1x1 and {MAX_SIDE}x{MAX_SIDE}",
+                s.geometry
+            ));
         }
-        if s.duration_s.is_nan() || s.duration_s <= 0.0 || s.duration_s * 1e6 > MAX_DURATION_US as f64 {
-            return usage(format!("duration {} s must be in (0, {}] s", s.duration_s, MAX_DURATION_US / 1_000_000));
+        if s.duration_s.is_nan()
+            || s.duration_s <= 0.0
+            || s.duration_s * 1e6 > MAX_DURATION_US as f64
+        {
+            return usage(format!(
+                "duration {} s must be in (0, {}] s",
+                s.duration_s,
+                MAX_DURATION_US / 1_000_000
+            ));
         }
         if s.drones > MAX_DRONES {
             return usage(format!("{} drones: at most {MAX_DRONES}", s.drones));
         }
         if s.lamps > MAX_LAMPS || s.movers > MAX_MOVERS {
-            return usage(format!("{} lamps, {} movers: at most {MAX_LAMPS} and {MAX_MOVERS}", s.lamps, s.movers));
+            return usage(format!(
+                "{} lamps, {} movers: at most {MAX_LAMPS} and {MAX_MOVERS}",
+                s.lamps, s.movers
+            ));
         }
         if s.enter_leave && s.motion == MotionKind::Steady {
             return usage("drones that enter and leave the view cannot also be steady".into());
@@ -274,10 +290,22 @@ impl SceneConfig {
         let se = &s.sensor;
         let prob = |p: f64| (0.0..=1.0).contains(&p);
         let non_neg = |v: f64| v >= 0.0 && v.is_finite();
-        if !prob(se.drop_prob) || !prob(se.noise_on_fraction) || !non_neg(se.noise_rate) || !non_neg(se.jitter_us) {
-            return usage("drop probability and ON fraction must be in [0, 1], noise rate and jitter ≥ 0".into());
+        if !prob(se.drop_prob)
+            || !prob(se.noise_on_fraction)
+            || !non_neg(se.noise_rate)
+            || !non_neg(se.jitter_us)
+        {
+            return usage(
+                "drop probability and ON fraction must be in [0, 1], noise rate and jitter ≥ 0"
+                    .into(),
+            );
         }
-        if !non_neg(se.hot_rate.0) || !non_neg(se.hot_rate.1) || se.refractory_us < 0 || se.max_edge_us.is_nan() || se.max_edge_us <= 0.0 {
+        if !non_neg(se.hot_rate.0)
+            || !non_neg(se.hot_rate.1)
+            || se.refractory_us < 0
+            || se.max_edge_us.is_nan()
+            || se.max_edge_us <= 0.0
+        {
             return usage("hot-pixel rates, refractory period and edge time must be ≥ 0".into());
         }
         if se.max_rate.is_some_and(|r| r.is_nan() || r <= 0.0) {
@@ -289,12 +317,18 @@ impl SceneConfig {
             }
         }
         let unit_open = |v: f64| v > 0.0 && v < 1.0;
-        if se.threshold.is_nan() || se.threshold <= 0.0 || !unit_open(se.blade_brightness) || !unit_open(se.body_brightness) {
-            return usage("threshold must be > 0 and blade/body brightness in (0, 1) (darker than the sky)".into());
+        if se.threshold.is_nan()
+            || se.threshold <= 0.0
+            || !unit_open(se.blade_brightness)
+            || !unit_open(se.body_brightness)
+        {
+            return usage(
+                "threshold must be > 0 and blade/body brightness in (0, 1) (darker than the sky)"
+                    .into(),
+            );
         }
         Ok(())
     }
-
 }
 
 /// One rotor's fixed geometry.
@@ -490,7 +524,8 @@ impl Drone {
     }
 
     fn draw(cfg: &SceneConfig, track_id: u32, rng: &mut Rng) -> Drone {
-        let pool: &[DroneClass] = if cfg.classes.is_empty() { &DroneClass::ALL } else { &cfg.classes };
+        let pool: &[DroneClass] =
+            if cfg.classes.is_empty() { &DroneClass::ALL } else { &cfg.classes };
         let class = pool[rng.below(pool.len() as u64) as usize];
         let prof = class.profile();
         let blades = cfg.blades.unwrap_or(prof.blades).max(1);
@@ -530,7 +565,8 @@ impl Drone {
             path: Path::fixed([0.0, 0.0, 1.0]),
             rpm: RpmProfile { rotors: Vec::new(), lead_s: 0.0, a_ref: 1.0, steady: true },
         };
-        let (x1, y1, x2, y2) = drone.extent(&Pose { cx: 0.0, cy: 0.0, s: px_per_unit, f: foreshortening });
+        let (x1, y1, x2, y2) =
+            drone.extent(&Pose { cx: 0.0, cy: 0.0, s: px_per_unit, f: foreshortening });
         let bounds = Bounds {
             width: cfg.geometry.width as f64,
             height: cfg.geometry.height as f64,
@@ -546,7 +582,8 @@ impl Drone {
         };
         if cfg.enter_leave {
             // The first drone always enters or leaves (or both), the others half the time.
-            let mode = if track_id == 1 { 1 + rng.below(3) } else { rng.below(6).saturating_sub(2) };
+            let mode =
+                if track_id == 1 { 1 + rng.below(3) } else { rng.below(6).saturating_sub(2) };
             // Entries and exits are brisk: the class's hardest acceleration.
             let a = prof.accel.1;
             if mode & 1 != 0 {
@@ -564,7 +601,9 @@ impl Drone {
                 let (x, y) = drone.rotor_plane(i);
                 let (dx, dy) = (x, y * foreshortening);
                 let n = (dx * dx + dy * dy).sqrt().max(1e-9);
-                let fl = |rng: &mut Rng| (rng.range(0.005, 0.02), rng.range(0.2, 1.0), rng.range(0.0, TAU));
+                let fl = |rng: &mut Rng| {
+                    (rng.range(0.005, 0.02), rng.range(0.2, 1.0), rng.range(0.0, TAU))
+                };
                 RotorRpm {
                     hover: (hover * (1.0 + 0.03 * rng.normal())).clamp(prof.rpm_min, prof.rpm_max),
                     min: prof.rpm_min,
@@ -640,7 +679,13 @@ impl Scene {
                 .collect()
         };
         let lamps = distract::draw_lamps(config.lamps, config.geometry, &mut drng, &avoid, 1);
-        let movers = distract::draw_movers(config.movers, config.geometry, config.duration_s, &mut drng, 1 + lamps.len() as u32);
+        let movers = distract::draw_movers(
+            config.movers,
+            config.geometry,
+            config.duration_s,
+            &mut drng,
+            1 + lamps.len() as u32,
+        );
         Scene { config, seed, drones, hot_pixels, lamps, movers }
     }
 
@@ -672,7 +717,8 @@ impl Scene {
         let mut sum = 0.0;
         for j in 1..=n {
             let t = (t0_s + j as f64 * step).max(0.0);
-            sum += (0..d.rotors.len()).map(|r| d.rotor_rpm(r, t)).sum::<f64>() / d.rotors.len() as f64;
+            sum +=
+                (0..d.rotors.len()).map(|r| d.rotor_rpm(r, t)).sum::<f64>() / d.rotors.len() as f64;
         }
         sum / n as f64
     }

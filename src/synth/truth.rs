@@ -8,11 +8,13 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The columns of `truth_rpm.csv`.
-pub const RPM_COLUMNS: [&str; 7] = ["k", "time_s", "track_id", "rotor", "blades", "rpm", "mean_rpm"];
+pub const RPM_COLUMNS: [&str; 7] =
+    ["k", "time_s", "track_id", "rotor", "blades", "rpm", "mean_rpm"];
 /// The columns of `truth_track.csv`.
 pub const TRACK_COLUMNS: [&str; 5] = ["k", "time_s", "track_id", "cx", "cy"];
 /// The columns of `distractors.csv`.
-pub const DISTRACTOR_COLUMNS: [&str; 9] = ["kind", "id", "k", "time_s", "frequency_hz", "x1", "y1", "x2", "y2"];
+pub const DISTRACTOR_COLUMNS: [&str; 9] =
+    ["kind", "id", "k", "time_s", "frequency_hz", "x1", "y1", "x2", "y2"];
 
 /// The drone's RPM truth at one frame: mean over its rotors, and each rotor's.
 #[derive(Clone, Debug, PartialEq)]
@@ -62,7 +64,12 @@ pub fn read_rpm(path: &Path) -> Result<BTreeMap<(u32, i64), FrameRpm>> {
         let blades: u32 = f[4].parse().map_err(|_| bad("bad blade count"))?;
         let rpm: f64 = f[5].parse().map_err(|_| bad("bad rpm"))?;
         let mean_rpm: f64 = f[6].parse().map_err(|_| bad("bad mean rpm"))?;
-        let e = out.entry((track, k)).or_insert(FrameRpm { time_s, blades, mean_rpm, rotor_rpm: Vec::new() });
+        let e = out.entry((track, k)).or_insert(FrameRpm {
+            time_s,
+            blades,
+            mean_rpm,
+            rotor_rpm: Vec::new(),
+        });
         if rotor != e.rotor_rpm.len() {
             return Err(bad("rotor rows out of order"));
         }
@@ -102,7 +109,11 @@ pub struct DistractorBox {
 pub fn read_distractors(path: &Path) -> Result<Vec<DistractorBox>> {
     let mut out = Vec::new();
     for_each_row(path, &DISTRACTOR_COLUMNS, |f, bad| {
-        fn opt<T: std::str::FromStr>(v: &str, bad: &dyn Fn(&str) -> Error, what: &str) -> Result<Option<T>> {
+        fn opt<T: std::str::FromStr>(
+            v: &str,
+            bad: &dyn Fn(&str) -> Error,
+            what: &str,
+        ) -> Result<Option<T>> {
             if v.is_empty() {
                 return Ok(None);
             }

@@ -123,7 +123,8 @@ pub struct RotorConfig {
 /// `rotorcast tune` writes on FRED canonical-train sequences 0 and 132 (the real training
 /// annotations at hand; `scripts/retune-defaults.sh`), a fixed point of its search.
 const IMM_NOISE: Noise = Noise { q_p: 0.113137, q_v: 565.685, r_p: 2.0, r_v: 4000.0 };
-const IMM_CT_NOISE: Noise = Noise { q_p: 0.22627416997969524, q_v: 565.685424949238, r_p: 2.0, r_v: 5656.85 };
+const IMM_CT_NOISE: Noise =
+    Noise { q_p: 0.22627416997969524, q_v: 565.685424949238, r_p: 2.0, r_v: 5656.85 };
 
 impl Default for ImmConfig {
     fn default() -> Self {
@@ -144,12 +145,7 @@ impl Default for ImmConfig {
 /// stretches (recent NIS below the track's usual), not by raising it after manoeuvres.
 impl Default for AdaptiveConfig {
     fn default() -> Self {
-        Self {
-            ema: 0.212132,
-            baseline_ema: 0.01,
-            min: 0.02209708691207961,
-            max: 1.0,
-        }
+        Self { ema: 0.212132, baseline_ema: 0.01, min: 0.02209708691207961, max: 1.0 }
     }
 }
 
@@ -203,8 +199,8 @@ impl TrackConfig {
     /// Read a config file written by `rotorcast tune` (or by hand).
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::read(path, e))?;
-        let cfg: TrackConfig = serde_json::from_str(&text)
-            .map_err(|e| Error::parse(path, e.line(), e.to_string()))?;
+        let cfg: TrackConfig =
+            serde_json::from_str(&text).map_err(|e| Error::parse(path, e.line(), e.to_string()))?;
         cfg.validate().map_err(|msg| Error::parse(path, 1, msg))?;
         Ok(cfg)
     }
@@ -230,7 +226,9 @@ impl TrackConfig {
             return Err(format!("imm scales and variances must be finite and > 0, got {i:?}"));
         }
         if !(prob(i.p_stay) && gain(i.ca_forecast_gain)) {
-            return Err(format!("imm.p_stay must be in (0,1) and ca_forecast_gain in [0,1], got {i:?}"));
+            return Err(format!(
+                "imm.p_stay must be in (0,1) and ca_forecast_gain in [0,1], got {i:?}"
+            ));
         }
         for n in [self.imm.noise, self.imm_ct.noise].into_iter().flatten() {
             if !n.is_valid() {
@@ -238,10 +236,22 @@ impl TrackConfig {
             }
         }
         let a = &self.adaptive;
-        if !(a.ema > 0.0 && a.ema <= 1.0 && a.baseline_ema > 0.0 && a.baseline_ema <= a.ema && pos(a.min) && a.min <= a.max && a.max.is_finite()) {
-            return Err(format!("adaptive needs 0 < baseline_ema ≤ ema ≤ 1 and 0 < min ≤ max, got {a:?}"));
+        if !(a.ema > 0.0
+            && a.ema <= 1.0
+            && a.baseline_ema > 0.0
+            && a.baseline_ema <= a.ema
+            && pos(a.min)
+            && a.min <= a.max
+            && a.max.is_finite())
+        {
+            return Err(format!(
+                "adaptive needs 0 < baseline_ema ≤ ema ≤ 1 and 0 < min ≤ max, got {a:?}"
+            ));
         }
-        for (name, b) in [("velocity_baseline", self.measure.velocity_baseline), ("extended_velocity_baseline", self.measure.extended_velocity_baseline)] {
+        for (name, b) in [
+            ("velocity_baseline", self.measure.velocity_baseline),
+            ("extended_velocity_baseline", self.measure.extended_velocity_baseline),
+        ] {
             if !(1..=30).contains(&b) {
                 return Err(format!("measure.{name} must be 1…30 frames, got {b}"));
             }
@@ -251,14 +261,26 @@ impl TrackConfig {
             return Err(format!("damped.decay_per_s must be ≥ 0, got {}", self.damped.decay_per_s));
         }
         let t = &self.imm_ct;
-        if !(pos(t.quiet_scale) && pos(t.q_a) && pos(t.a_var0) && pos(t.ct_scale) && nonneg(t.turn_rate) && nonneg(t.decay_per_s)) {
+        if !(pos(t.quiet_scale)
+            && pos(t.q_a)
+            && pos(t.a_var0)
+            && pos(t.ct_scale)
+            && nonneg(t.turn_rate)
+            && nonneg(t.decay_per_s))
+        {
             return Err(format!("imm_ct scales and variances must be finite and > 0 (turn_rate, decay_per_s ≥ 0), got {t:?}"));
         }
         if !(prob(t.p_stay) && gain(t.ca_forecast_gain)) {
-            return Err(format!("imm_ct.p_stay must be in (0,1) and ca_forecast_gain in [0,1], got {t:?}"));
+            return Err(format!(
+                "imm_ct.p_stay must be in (0,1) and ca_forecast_gain in [0,1], got {t:?}"
+            ));
         }
         let g = &self.imm_rpm;
-        if !(g.r_gain.is_finite() && g.rdot_gain.is_finite() && g.r_gain.abs() <= 20.0 && g.rdot_gain.abs() <= 20.0) {
+        if !(g.r_gain.is_finite()
+            && g.rdot_gain.is_finite()
+            && g.r_gain.abs() <= 20.0
+            && g.rdot_gain.abs() <= 20.0)
+        {
             return Err(format!("imm_rpm gains must be finite, |gain| ≤ 20, got {g:?}"));
         }
         if !(self.rotor.spread_gain.is_finite() && self.rotor.spread_gain >= 0.0) {

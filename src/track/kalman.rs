@@ -60,14 +60,8 @@ impl<const N: usize> LinearKalman<N> {
         self.p = symmetrise(i_kh * self.p * i_kh.transpose() + k * r * k.transpose());
         let nis = (nu.transpose() * s_inv * nu)[(0, 0)];
         let log_det: f64 = chol.l().diagonal().iter().map(|d| 2.0 * d.ln()).sum();
-        let log_likelihood =
-            -0.5 * (nis + log_det + M as f64 * (2.0 * std::f64::consts::PI).ln());
-        Some(Innovation {
-            nu,
-            s,
-            nis,
-            log_likelihood,
-        })
+        let log_likelihood = -0.5 * (nis + log_det + M as f64 * (2.0 * std::f64::consts::PI).ln());
+        Some(Innovation { nu, s, nis, log_likelihood })
     }
 }
 
@@ -103,12 +97,7 @@ impl Default for Noise {
     /// on hand-drawn whole-pixel boxes, barely counts: the filter then smooths positions with
     /// q_v / r_p setting how fast it follows a change of velocity.
     fn default() -> Self {
-        Self {
-            q_p: 2.44140625e-8,
-            q_v: 400.0,
-            r_p: 1.0,
-            r_v: 4.096e10,
-        }
+        Self { q_p: 2.44140625e-8, q_v: 400.0, r_p: 1.0, r_v: 4.096e10 }
     }
 }
 
@@ -128,9 +117,7 @@ impl Noise {
 
     /// All four variances finite and positive.
     pub fn is_valid(&self) -> bool {
-        [self.q_p, self.q_v, self.r_p, self.r_v]
-            .iter()
-            .all(|v| v.is_finite() && *v > 0.0)
+        [self.q_p, self.q_v, self.r_p, self.r_v].iter().all(|v| v.is_finite() && *v > 0.0)
     }
 }
 
@@ -148,12 +135,7 @@ impl CvKalman {
     /// Start at the second frame of a segment: `x = z`, `P = R`.
     pub fn start(z: Vector4<f64>, noise: Noise, dt: f64) -> Self {
         let r = noise.r();
-        Self {
-            filter: LinearKalman::new(z, r),
-            f: cv_transition(dt),
-            r,
-            noise,
-        }
+        Self { filter: LinearKalman::new(z, r), f: cv_transition(dt), r, noise }
     }
 
     /// Predict one frame ahead with velocity-noise scale `alpha_v`, then fuse `z`.

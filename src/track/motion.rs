@@ -29,10 +29,7 @@ impl Motion {
             let g = -(-lt).exp_m1() / self.decay;
             (g, (t - g) / self.decay)
         };
-        [
-            self.p[0] + self.v[0] * g + self.a[0] * h,
-            self.p[1] + self.v[1] * g + self.a[1] * h,
-        ]
+        [self.p[0] + self.v[0] * g + self.a[0] * h, self.p[1] + self.v[1] * g + self.a[1] * h]
     }
 
     /// `Σ wᵢ mᵢ` (weights are expected to sum to one; the parts share one decay rate, which the

@@ -105,7 +105,11 @@ impl RpmNorm {
 
     /// Normalised RPM for each frame of a track (same order as `frames`). `rpm_at(k)` gives the
     /// estimate at frame k, if any; non-finite or non-positive values count as no estimate.
-    pub fn normalise(&self, frames: &[Frame], rpm_at: impl Fn(i64) -> Option<f64>) -> Vec<Option<NormRpm>> {
+    pub fn normalise(
+        &self,
+        frames: &[Frame],
+        rpm_at: impl Fn(i64) -> Option<f64>,
+    ) -> Vec<Option<NormRpm>> {
         let hold = self.hold_frames as i64;
         // 1. smoothed RPM per frame (None where no estimate).
         let mut smoothed: Vec<Option<f64>> = Vec::with_capacity(frames.len());
@@ -138,7 +142,9 @@ impl RpmNorm {
         for (f, s) in frames.iter().zip(&smoothed) {
             let Some(s) = *s else {
                 out.push(match (self.missing, last) {
-                    (Missing::Hold, Some((k0, r))) if f.k - k0 <= hold => Some(NormRpm { r, rdot: 0.0 }),
+                    (Missing::Hold, Some((k0, r))) if f.k - k0 <= hold => {
+                        Some(NormRpm { r, rdot: 0.0 })
+                    }
                     _ => None,
                 });
                 continue;

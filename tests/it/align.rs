@@ -12,7 +12,19 @@ fn bin() -> Command {
 
 fn synth(dir: &Path, seed: u64) -> PathBuf {
     let out = bin()
-        .args(["--quiet", "synth", "--sequences", "1", "--duration", "6", "--drones", "1", "--noise-rate", "20000", "--seed"])
+        .args([
+            "--quiet",
+            "synth",
+            "--sequences",
+            "1",
+            "--duration",
+            "6",
+            "--drones",
+            "1",
+            "--noise-rate",
+            "20000",
+            "--seed",
+        ])
         .arg(seed.to_string())
         .arg("--out")
         .arg(dir)
@@ -28,7 +40,8 @@ fn shifted_copy(seq: &Path, offset_us: i64, to: &Path) -> PathBuf {
     std::fs::create_dir_all(to.join("Event")).unwrap();
     std::fs::copy(seq.join("coordinates.txt"), to.join("coordinates.txt")).unwrap();
     let mut src = formats::open(&seq.join("Event/events.raw"), &OpenOptions::default()).unwrap();
-    let mut sink = formats::create(&to.join("Event/events.hdf5"), Format::Hdf5, src.geometry()).unwrap();
+    let mut sink =
+        formats::create(&to.join("Event/events.hdf5"), Format::Hdf5, src.geometry()).unwrap();
     let mut b = EventBatch::with_capacity(DEFAULT_BATCH);
     while src.next_batch(&mut b, DEFAULT_BATCH).unwrap() {
         let mut out = EventBatch::with_capacity(b.len());
@@ -75,11 +88,17 @@ fn times_that_do_not_overlap_are_an_error_naming_both_ranges_and_coverage_is_rep
     let seq = synth(&dir.path().join("synth"), 6);
     let far = shifted_copy(&seq, 5_000_000_000, &dir.path().join("far"));
     let want = "event times and annotation times do not overlap (events 5000.0";
-    for args in [&["rpm", "--out", "-"][..], &["eval", "--methods", "linear,kalman,kalman-rpm"][..]] {
+    for args in [&["rpm", "--out", "-"][..], &["eval", "--methods", "linear,kalman,kalman-rpm"][..]]
+    {
         let out = run(args, &far);
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains(want) && err.contains("annotations 0.000 .. ") && err.contains("rotorcast align"), "{args:?}: {err}");
+        assert!(
+            err.contains(want)
+                && err.contains("annotations 0.000 .. ")
+                && err.contains("rotorcast align"),
+            "{args:?}: {err}"
+        );
         assert!(err.contains("events.hdf5"), "{err}");
     }
     // With the offset align finds, the same sequence is scored and its coverage reported.
@@ -87,7 +106,16 @@ fn times_that_do_not_overlap_are_an_error_naming_both_ranges_and_coverage_is_rep
     let json = dir.path().join("eval.json");
     let csv = dir.path().join("eval.csv");
     let out = bin()
-        .args(["--backend", "cpu", "eval", "--methods", "linear,kalman,kalman-rpm", "--event-time-offset-us", &offset, "--sequence"])
+        .args([
+            "--backend",
+            "cpu",
+            "eval",
+            "--methods",
+            "linear,kalman,kalman-rpm",
+            "--event-time-offset-us",
+            &offset,
+            "--sequence",
+        ])
         .arg(&far)
         .arg("--json")
         .arg(&json)
@@ -117,5 +145,9 @@ fn times_that_partly_overlap_warn_with_both_ranges() {
     let out = run(&["rpm", "--out", "-"], &early);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
-    assert!(err.contains("annotated frames lie outside the events' times (events 0.0") && err.contains("annotations 0.000 .. "), "{err}");
+    assert!(
+        err.contains("annotated frames lie outside the events' times (events 0.0")
+            && err.contains("annotations 0.000 .. "),
+        "{err}"
+    );
 }

@@ -39,7 +39,8 @@ fn damaged_evt3_warns_once_naming_file_offset_and_counts() {
     let p = damaged_copy(dir.path());
     let (code, out, err) = rotorcast(&["info", s(&p)]);
     assert_eq!(code, 0, "{err}");
-    let warnings: Vec<&str> = err.lines().filter(|l| l.starts_with("rotorcast: warning:")).collect();
+    let warnings: Vec<&str> =
+        err.lines().filter(|l| l.starts_with("rotorcast: warning:")).collect();
     assert_eq!(warnings.len(), 1, "{err}");
     let w = warnings[0];
     assert!(w.contains("damaged.raw") && w.contains("first sign in bytes"), "{w}");
@@ -60,7 +61,14 @@ fn damaged_evt3_warns_once_naming_file_offset_and_counts() {
     // --quiet hides progress and notes, never a warning about the data.
     let (code, _, quiet) = rotorcast(&["--quiet", "info", s(&p)]);
     assert_eq!(code, 0);
-    assert_eq!(quiet.lines().filter(|l| l.starts_with("rotorcast: warning:") && l.contains("data looks damaged")).count(), 1, "{quiet}");
+    assert_eq!(
+        quiet
+            .lines()
+            .filter(|l| l.starts_with("rotorcast: warning:") && l.contains("data looks damaged"))
+            .count(),
+        1,
+        "{quiet}"
+    );
 }
 
 #[test]
@@ -68,7 +76,8 @@ fn strict_makes_damage_an_error_on_every_command_that_reads_events() {
     let dir = tempfile::tempdir().unwrap();
     let p = damaged_copy(dir.path());
     let boxes = dir.path().join("coordinates.txt");
-    std::fs::write(&boxes, "0.0: 600, 300, 700, 400, 1\r\n0.033333: 600, 300, 700, 400, 1\r\n").unwrap();
+    std::fs::write(&boxes, "0.0: 600, 300, 700, 400, 1\r\n0.033333: 600, 300, 700, 400, 1\r\n")
+        .unwrap();
     for args in [
         vec!["info", "--strict", s(&p)],
         vec!["decode", "--strict", s(&p)],
@@ -76,7 +85,10 @@ fn strict_makes_damage_an_error_on_every_command_that_reads_events() {
     ] {
         let (code, _, err) = rotorcast(&args);
         assert_eq!(code, 2, "{args:?}: {err}");
-        assert!(err.contains("damaged.raw: corrupt data at byte offset") && err.contains("--strict"), "{args:?}: {err}");
+        assert!(
+            err.contains("damaged.raw: corrupt data at byte offset") && err.contains("--strict"),
+            "{args:?}: {err}"
+        );
     }
     // Clean data passes --strict.
     let clean = common::vendored("gen41_street_evt3.raw");
@@ -86,7 +98,10 @@ fn strict_makes_damage_an_error_on_every_command_that_reads_events() {
 
 #[test]
 fn clean_real_fixtures_give_no_warning() {
-    let mut files = vec![common::vendored("gen41_street_evt3.raw"), common::vendored("hdf5/a_small_50k/events.hdf5")];
+    let mut files = vec![
+        common::vendored("gen41_street_evt3.raw"),
+        common::vendored("hdf5/a_small_50k/events.hdf5"),
+    ];
     for f in [
         "events/evk4_evt3.raw",
         "events/evk4_same_as_evt3.dat",
@@ -117,7 +132,18 @@ fn clean_synthetic_recordings_give_no_warning() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("set");
     let (code, _, err) = rotorcast(&[
-        "--quiet", "synth", "--out", s(&out), "--sequences", "2", "--duration", "1.5", "--drones", "1-3", "--seed", "5",
+        "--quiet",
+        "synth",
+        "--out",
+        s(&out),
+        "--sequences",
+        "2",
+        "--duration",
+        "1.5",
+        "--drones",
+        "1-3",
+        "--seed",
+        "5",
     ]);
     assert_eq!(code, 0, "{err}");
     for id in ["0", "1"] {
@@ -153,7 +179,8 @@ fn out_of_range_options_exit_2_naming_the_option() {
         assert!(err.contains("--event-time-offset-us") && err.contains("before time 0"), "{err}");
     }
     // A sane offset still works.
-    let (code, out, err) = rotorcast(&["info", "--json", "--event-time-offset-us", "11000000", s(&v)]);
+    let (code, out, err) =
+        rotorcast(&["info", "--json", "--event-time-offset-us", "11000000", s(&v)]);
     assert_eq!(code, 0, "{err}");
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(j["t_min_us"], 718_656);
@@ -182,8 +209,13 @@ fn refined_help_describes_the_fixed_25_ms_line_fit() {
 fn synth_refuses_more_than_a_camera_produces_and_leaves_no_folder() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("set");
-    for (opt, v, says) in [("--drones", "1000", "camera"), ("--hot-pixels", "1000000000", "hot pixels"), ("--sequences", "1000000", "sequences")] {
-        let (code, _, err) = rotorcast(&["--quiet", "synth", "--out", s(&out), opt, v, "--duration", "1"]);
+    for (opt, v, says) in [
+        ("--drones", "1000", "camera"),
+        ("--hot-pixels", "1000000000", "hot pixels"),
+        ("--sequences", "1000000", "sequences"),
+    ] {
+        let (code, _, err) =
+            rotorcast(&["--quiet", "synth", "--out", s(&out), opt, v, "--duration", "1"]);
         assert_eq!(code, 2, "{opt} {v}: {err}");
         assert!(err.contains(says), "{opt} {v}: {err}");
         assert!(!out.exists(), "{opt} {v} left {}", out.display());
@@ -191,12 +223,35 @@ fn synth_refuses_more_than_a_camera_produces_and_leaves_no_folder() {
     // A run that fails while writing leaves nothing either: the out folder's parent is a file.
     let blocker = dir.path().join("file");
     std::fs::write(&blocker, "x").unwrap();
-    let (code, _, err) = rotorcast(&["--quiet", "synth", "--out", s(&blocker.join("set")), "--sequences", "1", "--duration", "0.2"]);
+    let (code, _, err) = rotorcast(&[
+        "--quiet",
+        "synth",
+        "--out",
+        s(&blocker.join("set")),
+        "--sequences",
+        "1",
+        "--duration",
+        "0.2",
+    ]);
     assert_ne!(code, 0, "{err}");
     // A successful run renames its temporary folder: only the dataset is left.
-    let (code, _, err) = rotorcast(&["--quiet", "synth", "--out", s(&out), "--sequences", "1", "--duration", "0.3", "--drones", "1"]);
+    let (code, _, err) = rotorcast(&[
+        "--quiet",
+        "synth",
+        "--out",
+        s(&out),
+        "--sequences",
+        "1",
+        "--duration",
+        "0.3",
+        "--drones",
+        "1",
+    ]);
     assert_eq!(code, 0, "{err}");
-    let names: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     assert!(names.iter().all(|n| !n.starts_with(".rotorcast-synth-")), "{names:?}");
     assert!(out.join("0/Event/events.raw").exists() && out.join("train_split.txt").exists());
 }
@@ -208,7 +263,8 @@ fn outputs_fixture(dir: &Path) -> (PathBuf, PathBuf) {
     std::fs::create_dir_all(&seq).unwrap();
     std::fs::copy(common::vendored("seq60_coordinates.txt"), seq.join("coordinates.txt")).unwrap();
     let boxes = dir.join("boxes.txt");
-    std::fs::write(&boxes, "0.0: 600, 300, 700, 400, 1\r\n0.033333: 600, 300, 700, 400, 1\r\n").unwrap();
+    std::fs::write(&boxes, "0.0: 600, 300, 700, 400, 1\r\n0.033333: 600, 300, 700, 400, 1\r\n")
+        .unwrap();
     (seq, boxes)
 }
 
@@ -223,7 +279,14 @@ fn outputs_are_written_through_symlinks_fifos_and_devices() {
     let street = common::vendored("gen41_street_evt3.raw");
     let elsewhere = dir.path().join("elsewhere");
     std::fs::create_dir_all(&elsewhere).unwrap();
-    let temporaries = |d: &Path| std::fs::read_dir(d).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with(".rotorcast-")).count();
+    let temporaries = |d: &Path| {
+        std::fs::read_dir(d)
+            .unwrap()
+            .filter(|e| {
+                e.as_ref().unwrap().file_name().to_string_lossy().starts_with(".rotorcast-")
+            })
+            .count()
+    };
     // A symlink to an existing file and one to a file not yet there, for each command.
     for (name, args) in [
         ("decode.csv", vec!["decode", "--limit", "10", s(&street), "--csv"]),
@@ -241,10 +304,22 @@ fn outputs_are_written_through_symlinks_fifos_and_devices() {
             a.push(s(&link));
             let (code, _, err) = rotorcast(&[&["--quiet"], &a[..]].concat());
             assert_eq!(code, 0, "{a:?}: {err}");
-            assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink(), "{a:?}: the link was replaced");
+            assert!(
+                std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink(),
+                "{a:?}: the link was replaced"
+            );
             assert_eq!(std::fs::read_link(&link).unwrap(), target);
             let text = std::fs::read_to_string(&target).unwrap();
-            assert!(text.starts_with(if name.ends_with(".json") { "{" } else if name == "rpm.csv" { "k,time_s," } else { "t,x,y,p\n" }), "{a:?}: {text}");
+            assert!(
+                text.starts_with(if name.ends_with(".json") {
+                    "{"
+                } else if name == "rpm.csv" {
+                    "k,time_s,"
+                } else {
+                    "t,x,y,p\n"
+                }),
+                "{a:?}: {text}"
+            );
         }
     }
     assert_eq!((temporaries(dir.path()), temporaries(&elsewhere)), (0, 0));
@@ -257,7 +332,10 @@ fn outputs_are_written_through_symlinks_fifos_and_devices() {
     ] {
         let (code, _, err) = rotorcast(&[&["--quiet"], &args[..]].concat());
         assert_eq!(code, 1, "{args:?}: {err}");
-        assert!(err.contains("/dev/full: cannot write: No space left on device"), "{args:?}: {err}");
+        assert!(
+            err.contains("/dev/full: cannot write: No space left on device"),
+            "{args:?}: {err}"
+        );
         assert!(std::fs::metadata("/dev/full").unwrap().file_type().is_char_device());
     }
     // A FIFO: its reader gets the bytes; the FIFO stays a FIFO.
@@ -267,7 +345,8 @@ fn outputs_are_written_through_symlinks_fifos_and_devices() {
         let fifo = fifo.clone();
         std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
     };
-    let (code, _, err) = rotorcast(&["decode", "--limit", "2", "--no-time-shift", s(&street), "--csv", s(&fifo)]);
+    let (code, _, err) =
+        rotorcast(&["decode", "--limit", "2", "--no-time-shift", s(&street), "--csv", s(&fifo)]);
     assert_eq!(code, 0, "{err}");
     let got = reader.join().unwrap();
     assert_eq!(got.lines().count(), 3, "{got}");
@@ -298,7 +377,13 @@ fn an_output_that_cannot_be_written_exits_1_on_every_command() {
             assert!(err.contains(&format!("{}: cannot write: ", out.display())), "{args:?}: {err}");
         }
     }
-    let (code, _, err) = rotorcast(&["eval", "--sequence", s(&seq), "--plots", s(&dir.path().join("no/such/plots"))]);
+    let (code, _, err) = rotorcast(&[
+        "eval",
+        "--sequence",
+        s(&seq),
+        "--plots",
+        s(&dir.path().join("no/such/plots")),
+    ]);
     assert_eq!(code, 1, "{err}");
 }
 
@@ -311,15 +396,24 @@ fn help_names_hdf5_every_method_and_the_seeds() {
         assert!(out.contains(".hdf5") && out.contains("HDF5"), "{cmd}: {out}");
     }
     let (_, out, _) = rotorcast(&["eval", "--help"]);
-    let methods = out.split("--methods").nth(1).unwrap().split("--annotations").next().unwrap().to_string();
+    let methods =
+        out.split("--methods").nth(1).unwrap().split("--annotations").next().unwrap().to_string();
     for m in rotorcast::track::Method::ALL {
-        assert!(methods.contains(&format!(" {},", m.name())) || methods.contains(&format!(" {}\n", m.name())), "eval --help omits {}: {methods}", m.name());
+        assert!(
+            methods.contains(&format!(" {},", m.name()))
+                || methods.contains(&format!(" {}\n", m.name())),
+            "eval --help omits {}: {methods}",
+            m.name()
+        );
     }
     for cmd in ["crossval", "synth"] {
         let (_, out, _) = rotorcast(&[cmd, "--help"]);
         // `--seed <SEED>  Text [default: …]`, not only `[default: …]`.
         let line = out.lines().find(|l| l.trim_start().starts_with("--seed <SEED>")).unwrap();
         let help = line.trim_start().trim_start_matches("--seed <SEED>").trim_start();
-        assert!(help.chars().next().is_some_and(char::is_alphabetic), "{cmd} --seed has no help: {line}");
+        assert!(
+            help.chars().next().is_some_and(char::is_alphabetic),
+            "{cmd} --seed has no help: {line}"
+        );
     }
 }

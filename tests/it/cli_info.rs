@@ -39,7 +39,13 @@ fn info_json_reports_the_vendored_evt3_file() {
     assert_eq!(v["peak_rate_per_s"].as_u64(), Some(mean.round() as u64));
     assert!(mean > 2e7, "{mean}");
     let (_, text, _) = rotorcast(&["info", "--no-time-shift", p.to_str().unwrap()]);
-    assert!(text.contains(&format!("peak rate       {} events/s (recording shorter than 1 s: its mean rate)", mean.round() as u64)), "{text}");
+    assert!(
+        text.contains(&format!(
+            "peak rate       {} events/s (recording shorter than 1 s: its mean rate)",
+            mean.round() as u64
+        )),
+        "{text}"
+    );
     assert!(text.contains("time shift      off (--no-time-shift)"), "{text}");
     assert_eq!((v["time_shift"].as_bool(), v["time_shift_us"].as_i64()), (Some(false), Some(0)));
     let shifted = json(&["info", "--json", p.to_str().unwrap()]);
@@ -54,17 +60,33 @@ fn info_shows_the_time_shift_it_applied() {
     let p = common::vendored("gen41_street_evt3.raw");
     let bytes = std::fs::read(&p).unwrap();
     let header = rotorcast::formats::header::read_header(&mut &bytes[..], &p).unwrap().len as usize;
-    let first_high = bytes[header..].chunks_exact(2).map(|w| u16::from_le_bytes([w[0], w[1]])).find(|w| w >> 12 == 0x8).unwrap() & 0xFFF;
+    let first_high = bytes[header..]
+        .chunks_exact(2)
+        .map(|w| u16::from_le_bytes([w[0], w[1]]))
+        .find(|w| w >> 12 == 0x8)
+        .unwrap()
+        & 0xFFF;
     let expect = (first_high as i64 - 1) * 4096;
     assert_eq!(expect, 11_714_560);
     let v = json(&["info", "--json", p.to_str().unwrap()]);
-    assert_eq!((v["time_shift"].as_bool(), v["time_shift_us"].as_i64()), (Some(true), Some(expect)), "{v}");
+    assert_eq!(
+        (v["time_shift"].as_bool(), v["time_shift_us"].as_i64()),
+        (Some(true), Some(expect)),
+        "{v}"
+    );
     let (_, text, _) = rotorcast(&["info", p.to_str().unwrap()]);
-    assert!(text.contains(&format!("time shift      OpenEB default: {expect} µs subtracted")), "{text}");
+    assert!(
+        text.contains(&format!("time shift      OpenEB default: {expect} µs subtracted")),
+        "{text}"
+    );
 
     let h5 = common::vendored("hdf5/a_small_50k/events.hdf5");
     let v = json(&["info", "--json", h5.to_str().unwrap()]);
-    assert_eq!((v["time_shift"].as_bool(), v["time_shift_us"].as_i64()), (Some(false), Some(0)), "{v}");
+    assert_eq!(
+        (v["time_shift"].as_bool(), v["time_shift_us"].as_i64()),
+        (Some(false), Some(0)),
+        "{v}"
+    );
     let (_, text, _) = rotorcast(&["info", h5.to_str().unwrap()]);
     assert!(text.contains("time shift      none (HDF5 times are used as stored"), "{text}");
 
@@ -72,19 +94,41 @@ fn info_shows_the_time_shift_it_applied() {
     let events: EventBatch = (0..100i64).map(|i| Event { t: 5000 + i, x: 1, y: 2, p: 1 }).collect();
     let dir = tempfile::tempdir().unwrap();
     let dat = dir.path().join("e.dat");
-    std::fs::write(&dat, rotorcast::formats::encode_to_vec(rotorcast::formats::Format::Dat, Geometry::GEN3, &events, &[]).unwrap()).unwrap();
+    std::fs::write(
+        &dat,
+        rotorcast::formats::encode_to_vec(
+            rotorcast::formats::Format::Dat,
+            Geometry::GEN3,
+            &events,
+            &[],
+        )
+        .unwrap(),
+    )
+    .unwrap();
     let v = json(&["info", "--json", dat.to_str().unwrap()]);
-    assert_eq!((v["time_shift"].as_bool(), v["time_shift_us"].as_i64(), v["t_first_us"].as_i64()), (Some(false), Some(0), Some(5000)), "{v}");
+    assert_eq!(
+        (v["time_shift"].as_bool(), v["time_shift_us"].as_i64(), v["t_first_us"].as_i64()),
+        (Some(false), Some(0), Some(5000)),
+        "{v}"
+    );
     let (_, text, _) = rotorcast(&["info", dat.to_str().unwrap()]);
     assert!(text.contains("time shift      none (DAT times are used as recorded)"), "{text}");
     let v = json(&["info", "--json", "--event-time-offset-us", "1000", dat.to_str().unwrap()]);
-    assert_eq!((v["time_shift"].as_bool(), v["time_shift_us"].as_i64(), v["t_first_us"].as_i64()), (Some(true), Some(1000), Some(4000)), "{v}");
-    let (_, text, _) = rotorcast(&["info", "--event-time-offset-us", "1000", dat.to_str().unwrap()]);
+    assert_eq!(
+        (v["time_shift"].as_bool(), v["time_shift_us"].as_i64(), v["t_first_us"].as_i64()),
+        (Some(true), Some(1000), Some(4000)),
+        "{v}"
+    );
+    let (_, text, _) =
+        rotorcast(&["info", "--event-time-offset-us", "1000", dat.to_str().unwrap()]);
     assert!(text.contains("time shift      fixed: 1000 µs subtracted"), "{text}");
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn info_json_reports_evk4_rates_and_ignored_words() {
     let p = common::shared_fixture("events/evk4_evt3.raw");
     let v = json(&["info", "--json", p.to_str().unwrap()]);
@@ -101,7 +145,10 @@ fn info_json_reports_evk4_rates_and_ignored_words() {
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn info_text_names_format_and_counts() {
     let p = common::shared_fixture("events/gen3_spinner_evt2.raw");
     let (code, out, _) = rotorcast(&["info", p.to_str().unwrap()]);
@@ -117,14 +164,30 @@ fn info_text_names_format_and_counts() {
 fn a_file_cut_inside_a_word_or_record_is_damage_at_its_offset() {
     use rotorcast::events::{Event, EventBatch, Geometry};
     use rotorcast::formats::{encode_to_vec, Format};
-    let events: EventBatch = (0..5000i64).map(|i| Event { t: 1000 + 7 * i, x: (i % 600) as u16, y: (i % 400) as u16, p: (i % 2) as u8 }).collect();
+    let events: EventBatch = (0..5000i64)
+        .map(|i| Event {
+            t: 1000 + 7 * i,
+            x: (i % 600) as u16,
+            y: (i % 400) as u16,
+            p: (i % 2) as u8,
+        })
+        .collect();
     let dir = tempfile::tempdir().unwrap();
-    for (format, name, word) in [(Format::Evt3, "cut3.raw", 2u64), (Format::Evt2, "cut2.raw", 4), (Format::Evt21, "cut21.raw", 8), (Format::Dat, "cut.dat", 8)] {
+    for (format, name, word) in [
+        (Format::Evt3, "cut3.raw", 2u64),
+        (Format::Evt2, "cut2.raw", 4),
+        (Format::Evt21, "cut21.raw", 8),
+        (Format::Dat, "cut.dat", 8),
+    ] {
         let bytes = encode_to_vec(format, Geometry::GEN3, &events, &[]).unwrap();
         let whole = dir.path().join(format!("whole-{name}"));
         std::fs::write(&whole, &bytes).unwrap();
         let full = json(&["info", "--json", whole.to_str().unwrap()]);
-        assert_eq!((full["events"].as_u64(), full["damaged"].as_bool()), (Some(5000), Some(false)), "{name}: {full}");
+        assert_eq!(
+            (full["events"].as_u64(), full["damaged"].as_bool()),
+            (Some(5000), Some(false)),
+            "{name}: {full}"
+        );
         assert!(full["damage"]["truncated"].is_null(), "{name}: {full}");
         // Drop the last byte: the last word (record) is cut, it starts `word` bytes before the end.
         let p = dir.path().join(name);
@@ -137,19 +200,40 @@ fn a_file_cut_inside_a_word_or_record_is_damage_at_its_offset() {
             Format::Evt21 => "an 8-byte word".to_string(),
             _ => format!("a {word}-byte word"),
         };
-        let stray = if word == 2 { "1 stray byte;".to_string() } else { format!("{} stray bytes;", word - 1) };
+        let stray = if word == 2 {
+            "1 stray byte;".to_string()
+        } else {
+            format!("{} stray bytes;", word - 1)
+        };
         let said = format!("file ends inside {unit} at byte {at} ({stray} truncated file?)");
-        assert!(out.lines().any(|l| l.starts_with("damage          ") && l.contains(&said)), "{name}: {out}");
-        assert_eq!(err.lines().filter(|l| l.starts_with("rotorcast: warning: ") && l.contains(&said)).count(), 1, "{name}: {err}");
+        assert!(
+            out.lines().any(|l| l.starts_with("damage          ") && l.contains(&said)),
+            "{name}: {out}"
+        );
+        assert_eq!(
+            err.lines()
+                .filter(|l| l.starts_with("rotorcast: warning: ") && l.contains(&said))
+                .count(),
+            1,
+            "{name}: {err}"
+        );
         let v = json(&["info", "--json", p.to_str().unwrap()]);
         assert_eq!(v["damaged"], true, "{name}: {v}");
         assert_eq!(v["damage"]["truncated"]["offset"].as_u64(), Some(at), "{name}: {v}");
         assert_eq!(v["damage"]["truncated"]["stray_bytes"].as_u64(), Some(word - 1), "{name}: {v}");
         let n = v["events"].as_u64().unwrap();
-        assert!((4985..5000).contains(&n), "{name}: the events before the cut are all counted: {n}");
+        assert!(
+            (4985..5000).contains(&n),
+            "{name}: the events before the cut are all counted: {n}"
+        );
         let (code, _, err) = rotorcast(&["info", "--strict", p.to_str().unwrap()]);
         assert_eq!(code, 2, "{name}: {err}");
-        assert!(err.contains(&format!("{name}: corrupt data at byte offset {at}: data looks damaged (--strict): {said}")), "{name}: {err}");
+        assert!(
+            err.contains(&format!(
+                "{name}: corrupt data at byte offset {at}: data looks damaged (--strict): {said}"
+            )),
+            "{name}: {err}"
+        );
     }
 }
 
@@ -160,7 +244,15 @@ fn an_hdf5_file_cut_inside_a_chunk_is_damage_at_the_chunk() {
     let src = common::vendored("hdf5/a_small_50k/events.hdf5");
     let c = rotorcast::formats::hdf5::Container::open(&src).unwrap();
     // The first chunk (in event order) whose bytes end past those of every chunk before it.
-    let (i, chunk) = c.chunks.iter().enumerate().skip(1).find(|(i, ch)| c.chunks[..*i].iter().all(|b| b.address + (b.stored_size as u64) <= ch.address)).unwrap();
+    let (i, chunk) = c
+        .chunks
+        .iter()
+        .enumerate()
+        .skip(1)
+        .find(|(i, ch)| {
+            c.chunks[..*i].iter().all(|b| b.address + (b.stored_size as u64) <= ch.address)
+        })
+        .unwrap();
     let bytes = std::fs::read(&src).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("cut.hdf5");
@@ -176,7 +268,10 @@ fn an_hdf5_file_cut_inside_a_chunk_is_damage_at_the_chunk() {
     assert!(out.contains(&said) && err.contains(&said), "{out}{err}");
     let (code, _, err) = rotorcast(&["info", "--strict", p.to_str().unwrap()]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains(&format!("cut.hdf5: corrupt data at byte offset {}", chunk.address)), "{err}");
+    assert!(
+        err.contains(&format!("cut.hdf5: corrupt data at byte offset {}", chunk.address)),
+        "{err}"
+    );
 }
 
 /// A file cut on a word boundary ends like a complete one: nothing in a word stream says it
@@ -235,7 +330,11 @@ fn a_geometry_that_contradicts_the_header_is_a_usage_error_not_damage() {
         args.extend(["--geometry", "640x480", v.to_str().unwrap()]);
         let (code, _, err) = rotorcast(&args);
         assert_eq!(code, 2, "{cmd:?}: {err}");
-        assert!(err.contains("--geometry 640x480 contradicts") && err.contains("gen41_street_evt3.raw, whose header gives 1280x720"), "{err}");
+        assert!(
+            err.contains("--geometry 640x480 contradicts")
+                && err.contains("gen41_street_evt3.raw, whose header gives 1280x720"),
+            "{err}"
+        );
         assert!(!err.contains("damage"), "{err}");
     }
     // The header's own geometry, restated, is accepted.

@@ -11,7 +11,8 @@ fn root() -> &'static Path {
 }
 
 /// Folders of the repository's own files (no build outputs).
-const TREE: [&str; 9] = ["src", "tests", "shaders", "scripts", "docs", "benches", "python", ".ci", "examples"];
+const TREE: [&str; 9] =
+    ["src", "tests", "shaders", "scripts", "docs", "benches", "python", ".ci", "examples"];
 const SKIP: [&str; 4] = ["target", "__pycache__", ".pytest_cache", "node_modules"];
 
 fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
@@ -41,7 +42,8 @@ fn repo_files() -> Vec<PathBuf> {
 }
 
 fn markdown_pages(files: &[PathBuf]) -> Vec<PathBuf> {
-    let mut pages: Vec<PathBuf> = files.iter().filter(|p| p.extension().is_some_and(|x| x == "md")).cloned().collect();
+    let mut pages: Vec<PathBuf> =
+        files.iter().filter(|p| p.extension().is_some_and(|x| x == "md")).cloned().collect();
     pages.retain(|p| p.exists());
     pages
 }
@@ -65,7 +67,17 @@ fn link_targets(line: &str) -> Vec<&str> {
 
 /// Backticked spans on a line that name a repository file.
 fn cited_paths(line: &str) -> Vec<&str> {
-    let prefixes = ["src/", "tests/", "shaders/", "scripts/", "docs/", "benches/", "python/", ".ci/", "examples/"];
+    let prefixes = [
+        "src/",
+        "tests/",
+        "shaders/",
+        "scripts/",
+        "docs/",
+        "benches/",
+        "python/",
+        ".ci/",
+        "examples/",
+    ];
     let bare_ext = [".md", ".toml", ".wgsl", ".sh", ".py"];
     line.split('`')
         .skip(1)
@@ -73,7 +85,10 @@ fn cited_paths(line: &str) -> Vec<&str> {
         .filter(|s| !s.is_empty() && !s.contains(char::is_whitespace))
         // Patterns and placeholders (`tests/it/NAME.rs`, `sequences/<id>.json`, globs) name no one file.
         .filter(|s| !s.contains(['*', '<', '{', '$', '…']) && !s.contains("NAME"))
-        .filter(|s| prefixes.iter().any(|p| s.starts_with(p)) || (!s.contains('/') && bare_ext.iter().any(|e| s.ends_with(e))))
+        .filter(|s| {
+            prefixes.iter().any(|p| s.starts_with(p))
+                || (!s.contains('/') && bare_ext.iter().any(|e| s.ends_with(e)))
+        })
         .map(|s| s.split(':').next().unwrap_or(s).trim_end_matches(['.', ',']))
         .collect()
 }
@@ -81,7 +96,11 @@ fn cited_paths(line: &str) -> Vec<&str> {
 #[test]
 fn every_relative_link_and_cited_file_exists() {
     let files = repo_files();
-    let names: HashSet<String> = files.iter().filter_map(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned()).collect();
+    let names: HashSet<String> = files
+        .iter()
+        .filter_map(|p| p.file_name())
+        .map(|n| n.to_string_lossy().into_owned())
+        .collect();
     let exists = |cited: &str, from_dir: &Path| -> bool {
         if !cited.contains('/') {
             return names.contains(cited);
@@ -119,7 +138,9 @@ fn every_relative_link_and_cited_file_exists() {
             }
         }
     }
-    for src in files.iter().filter(|p| p.extension().is_some_and(|x| x == "rs" || x == "py" || x == "sh")) {
+    for src in
+        files.iter().filter(|p| p.extension().is_some_and(|x| x == "rs" || x == "py" || x == "sh"))
+    {
         let Ok(text) = std::fs::read_to_string(src) else { continue };
         let rel = src.strip_prefix(root()).unwrap().display().to_string();
         for (n, line) in text.lines().enumerate() {
@@ -135,13 +156,19 @@ fn every_relative_link_and_cited_file_exists() {
             }
         }
     }
-    assert!(links > 20 && cites > 50, "checked {links} links and {cites} citations (too few: the scan is broken)");
+    assert!(
+        links > 20 && cites > 50,
+        "checked {links} links and {cites} citations (too few: the scan is broken)"
+    );
     assert!(missing.is_empty(), "{} broken:\n{}", missing.len(), missing.join("\n"));
 }
 
 #[test]
 fn the_link_and_citation_scanners_find_what_they_should() {
-    assert_eq!(link_targets("see [a](docs/a.md) and [b](https://x.org/y) or [c](#top)"), ["docs/a.md", "https://x.org/y", "#top"]);
+    assert_eq!(
+        link_targets("see [a](docs/a.md) and [b](https://x.org/y) or [c](#top)"),
+        ["docs/a.md", "https://x.org/y", "#top"]
+    );
     assert_eq!(cited_paths("in `src/gpu/interface.rs:12`, `common.wgsl` and `x + y`, not `tests/it/NAME.rs`, `docs/*.md` nor `src/…`"), ["src/gpu/interface.rs", "common.wgsl"]);
 }
 

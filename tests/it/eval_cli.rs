@@ -17,7 +17,11 @@ fn layout(dir: &Path, seqs: &[u32]) {
     for s in seqs {
         let d = dir.join(s.to_string());
         std::fs::create_dir_all(&d).unwrap();
-        std::fs::copy(common::vendored(&format!("seq{s}_coordinates.txt")), d.join("coordinates.txt")).unwrap();
+        std::fs::copy(
+            common::vendored(&format!("seq{s}_coordinates.txt")),
+            d.join("coordinates.txt"),
+        )
+        .unwrap();
     }
 }
 
@@ -26,7 +30,9 @@ fn eval_scores_linear_and_kalman_on_each_real_annotation_file() {
     let tmp = tempfile::tempdir().unwrap();
     layout(tmp.path(), &[0, 60, 132, 230]);
     for s in [0u32, 60, 132, 230] {
-        let ann = read(&common::vendored(&format!("seq{s}_coordinates.txt")), ParseOptions::default()).unwrap();
+        let ann =
+            read(&common::vendored(&format!("seq{s}_coordinates.txt")), ParseOptions::default())
+                .unwrap();
         let json = tmp.path().join(format!("{s}.json"));
         let out = bin()
             .args(["--quiet", "eval", "--sequence"])
@@ -37,18 +43,29 @@ fn eval_scores_linear_and_kalman_on_each_real_annotation_file() {
             .unwrap();
         assert!(out.status.success(), "seq {s}: {}", String::from_utf8_lossy(&out.stderr));
         let table = String::from_utf8_lossy(&out.stdout);
-        assert!(table.contains("linear") && table.contains("[16.45]") && table.contains("Time per stage"), "{table}");
+        assert!(
+            table.contains("linear")
+                && table.contains("[16.45]")
+                && table.contains("Time per stage"),
+            "{table}"
+        );
         let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
         for m in ["linear", "kalman"] {
             for (h, hz) in [("0.4", 12), ("0.8", 24)] {
                 let r = &v["methods"][m][h];
-                assert_eq!(r["windows"].as_u64().unwrap() as usize, count(&ann, hz), "seq {s} {m} {h}");
+                assert_eq!(
+                    r["windows"].as_u64().unwrap() as usize,
+                    count(&ann, hz),
+                    "seq {s} {m} {h}"
+                );
                 let (ade, fde) = (r["ade"].as_f64().unwrap(), r["fde"].as_f64().unwrap());
                 // Real drones move: errors are positive, FDE exceeds ADE, 0.8 s exceeds 0.4 s.
                 assert!(ade > 0.5 && fde > ade, "seq {s} {m} {h}: {ade} {fde}");
                 assert_eq!(v["sequences"][0]["methods"][m][h]["windows"], r["windows"]);
             }
-            assert!(v["methods"][m]["0.8"]["ade"].as_f64() > v["methods"][m]["0.4"]["ade"].as_f64());
+            assert!(
+                v["methods"][m]["0.8"]["ade"].as_f64() > v["methods"][m]["0.4"]["ade"].as_f64()
+            );
         }
         assert_eq!(v["methods"]["kalman-rpm"]["0.4"]["windows"], 0);
         assert!(v["methods"]["kalman-rpm"]["0.4"]["ade"].is_null());
@@ -102,10 +119,17 @@ fn a_split_file_over_a_fred_root_gives_csv_plots_and_a_bootstrap_against_kalman(
         assert!(svg.starts_with("<svg") && svg.contains("kalman"), "{f}");
     }
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
-    assert_eq!(v["methods"]["kalman-rpm"]["0.4"]["windows"].as_u64().unwrap() as usize, count(&ann, 12));
+    assert_eq!(
+        v["methods"]["kalman-rpm"]["0.4"]["windows"].as_u64().unwrap() as usize,
+        count(&ann, 12)
+    );
     let b = &v["methods"]["imm"]["vs_kalman"]["0.4"]["ade"];
     assert_eq!(b["sequences"], 2);
-    let (lo, est, hi) = (b["window_mean"]["lo"].as_f64().unwrap(), b["window_mean"]["estimate"].as_f64().unwrap(), b["window_mean"]["hi"].as_f64().unwrap());
+    let (lo, est, hi) = (
+        b["window_mean"]["lo"].as_f64().unwrap(),
+        b["window_mean"]["estimate"].as_f64().unwrap(),
+        b["window_mean"]["hi"].as_f64().unwrap(),
+    );
     assert!(lo <= est && est <= hi, "{lo} {est} {hi}");
     assert_eq!(v["methods"]["kalman-rpm"]["vs_kalman"]["0.4"]["ade"]["sequences"], 1);
     // kalman-rpm ran on one sequence: resampling it gives itself, so there is no interval (JSON
@@ -113,14 +137,36 @@ fn a_split_file_over_a_fred_root_gives_csv_plots_and_a_bootstrap_against_kalman(
     let k = &v["methods"]["kalman-rpm"]["vs_kalman"]["0.4"]["ade"]["window_mean"];
     assert!(k["estimate"].is_f64() && k["lo"].is_null() && k["hi"].is_null(), "{k}");
     let table = String::from_utf8_lossy(&out.stdout).to_string();
-    let diff_line = |t: &str, m: &str| t.lines().skip_while(|l| !l.starts_with("Difference to kalman")).find(|l| l.starts_with(&format!("{m} "))).unwrap_or_else(|| panic!("no {m} line: {t}")).to_string();
+    let diff_line = |t: &str, m: &str| {
+        t.lines()
+            .skip_while(|l| !l.starts_with("Difference to kalman"))
+            .find(|l| l.starts_with(&format!("{m} ")))
+            .unwrap_or_else(|| panic!("no {m} line: {t}"))
+            .to_string()
+    };
     let kr = diff_line(&table, "kalman-rpm");
     assert!(kr.contains("ADE 0.4: ") && kr.contains(" [n/a]") && !kr.contains("n/a,"), "{kr}");
     assert!(kr.ends_with("(1 sequence)"), "{kr}");
     let imm = diff_line(&table, "imm");
     assert!(!imm.contains("n/a") && imm.ends_with("(2 sequences)"), "{imm}");
     // --bootstrap 0: no resample, so no interval for any method.
-    let out = bin().args(["--quiet", "eval", "--bootstrap", "0", "--methods", "linear,kalman,imm", "--json", "-", "--fred"]).arg(tmp.path()).arg("--split").arg(&split).output().unwrap();
+    let out = bin()
+        .args([
+            "--quiet",
+            "eval",
+            "--bootstrap",
+            "0",
+            "--methods",
+            "linear,kalman,imm",
+            "--json",
+            "-",
+            "--fred",
+        ])
+        .arg(tmp.path())
+        .arg("--split")
+        .arg(&split)
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let w = &v["methods"]["imm"]["vs_kalman"]["0.8"]["fde"]["window_mean"];
@@ -132,7 +178,11 @@ fn a_split_file_over_a_fred_root_gives_csv_plots_and_a_bootstrap_against_kalman(
 #[test]
 fn bad_input_exits_with_code_two_naming_the_file() {
     let tmp = tempfile::tempdir().unwrap();
-    let out = bin().args(["--quiet", "eval", "--sequence"]).arg(tmp.path().join("nope")).output().unwrap();
+    let out = bin()
+        .args(["--quiet", "eval", "--sequence"])
+        .arg(tmp.path().join("nope"))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("nope"));
 
@@ -152,15 +202,31 @@ fn bad_input_exits_with_code_two_naming_the_file() {
 
     let cfg = tmp.path().join("cfg.json");
     std::fs::write(&cfg, "{\"noise\": {\"q_p\": 1.0, \"qv\": 2.0}}").unwrap();
-    let out = bin().args(["--quiet", "eval", "--sequence"]).arg(&d).arg("--config").arg(&cfg).output().unwrap();
+    let out = bin()
+        .args(["--quiet", "eval", "--sequence"])
+        .arg(&d)
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("cfg.json:1:"));
 
-    let out = bin().args(["--quiet", "eval", "--sequence"]).arg(&d).args(["--methods", "kalman,magic"]).output().unwrap();
+    let out = bin()
+        .args(["--quiet", "eval", "--sequence"])
+        .arg(&d)
+        .args(["--methods", "kalman,magic"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown method \"magic\""));
 
-    let out = bin().args(["--quiet", "eval", "--fred"]).arg(tmp.path()).args(["--split", "canonical"]).output().unwrap();
+    let out = bin()
+        .args(["--quiet", "eval", "--fred"])
+        .arg(tmp.path())
+        .args(["--split", "canonical"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2), "canonical test sequences are not in this folder");
 }
 
@@ -171,7 +237,10 @@ fn a_split_with_absent_sequences_names_the_first_or_skips_them_when_asked() {
     let out = bin().args(["eval", "--fred"]).arg(tmp.path()).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("sequence 8 of split `canonical test`") && err.contains("--skip-missing"), "{err}");
+    assert!(
+        err.contains("sequence 8 of split `canonical test`") && err.contains("--skip-missing"),
+        "{err}"
+    );
     let json = tmp.path().join("e.json");
     let out = bin()
         .args(["--quiet", "eval", "--skip-missing", "--methods", "linear,kalman", "--json"])
@@ -181,8 +250,10 @@ fn a_split_with_absent_sequences_names_the_first_or_skips_them_when_asked() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    let ids: Vec<&str> = v["sequences"].as_array().unwrap().iter().map(|s| s["id"].as_str().unwrap()).collect();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let ids: Vec<&str> =
+        v["sequences"].as_array().unwrap().iter().map(|s| s["id"].as_str().unwrap()).collect();
     assert_eq!(ids, vec!["60", "230"]);
     // Windows of the two files together: the sum of their own (docs/method.md §4).
     assert_eq!(v["methods"]["kalman"]["0.4"]["windows"].as_u64(), Some(3283 + 3467));
@@ -192,16 +263,28 @@ fn a_split_with_absent_sequences_names_the_first_or_skips_them_when_asked() {
 fn methods_that_ran_nowhere_leave_the_headline_table_its_rows() {
     let dir = tempfile::tempdir().unwrap();
     layout(dir.path(), &[0, 60]);
-    let out = bin().args(["--quiet", "eval", "--split", "all", "--methods", "all", "--fred"]).arg(dir.path()).output().unwrap();
+    let out = bin()
+        .args(["--quiet", "eval", "--split", "all", "--methods", "all", "--fred"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
     let headline: Vec<&str> = text.lines().skip(2).take_while(|l| !l.is_empty()).collect();
     for m in ["linear", "kalman", "imm", "adaptive", "kalman-damped", "imm-ct"] {
-        let row = headline.iter().find(|l| l.split_whitespace().next() == Some(m)).unwrap_or_else(|| panic!("{m} not in\n{text}"));
+        let row = headline
+            .iter()
+            .find(|l| l.split_whitespace().next() == Some(m))
+            .unwrap_or_else(|| panic!("{m} not in\n{text}"));
         assert!(!row.contains('—') && row.ends_with("4714/4311"), "{row}");
     }
     for m in ["kalman-rpm", "kalman-rpm-rotor", "oracle-rpm", "imm-rpm"] {
-        assert!(headline.iter().any(|l| l.starts_with(m) && l.contains("ran on no sequence") && l.contains("left out of the comparison")), "{m}:\n{text}");
+        assert!(
+            headline.iter().any(|l| l.starts_with(m)
+                && l.contains("ran on no sequence")
+                && l.contains("left out of the comparison")),
+            "{m}:\n{text}"
+        );
     }
     assert!(!text.contains("the 0 of 2 sequences"), "{text}");
 }
@@ -217,12 +300,33 @@ fn eval_boxes_forecasts_from_other_boxes_and_scores_against_the_annotations() {
     let mut text = String::new();
     for t in &ann.tracks {
         for f in &t.frames {
-            text.push_str(&format!("{:.6}: {}, {}, {}, {}, {}\n", f.k as f64 * 0.033333, f.bbox.x1, f.bbox.y1, f.bbox.x2, f.bbox.y2, t.id + 10));
+            text.push_str(&format!(
+                "{:.6}: {}, {}, {}, {}, {}\n",
+                f.k as f64 * 0.033333,
+                f.bbox.x1,
+                f.bbox.y1,
+                f.bbox.x2,
+                f.bbox.y2,
+                t.id + 10
+            ));
         }
     }
     std::fs::write(d.join("detections.txt"), text).unwrap();
     let run = |extra: &[&str], json: &str| {
-        let out = bin().args(["--quiet", "eval", "--methods", "linear,kalman,imm-ct", "--json", json, "--sequence"]).arg(&d).args(extra).output().unwrap();
+        let out = bin()
+            .args([
+                "--quiet",
+                "eval",
+                "--methods",
+                "linear,kalman,imm-ct",
+                "--json",
+                json,
+                "--sequence",
+            ])
+            .arg(&d)
+            .args(extra)
+            .output()
+            .unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let v: serde_json::Value = serde_json::from_slice(&std::fs::read(json).unwrap()).unwrap();
         v
@@ -237,16 +341,35 @@ fn eval_boxes_forecasts_from_other_boxes_and_scores_against_the_annotations() {
     }
     assert!(a["methods"]["linear"]["0.4"]["ade"].as_f64().unwrap() > 1.0);
     // Boxes 40 px off every drone overlap none: no window is scored.
-    let shifted: String = std::fs::read_to_string(d.join("detections.txt")).unwrap().lines().map(|l| {
-        let (t, rest) = l.split_once(": ").unwrap();
-        let v: Vec<f64> = rest.split(", ").map(|x| x.parse().unwrap()).collect();
-        format!("{t}: {}, {}, {}, {}, {}\n", v[0] + 40.0, v[1] + 40.0, v[2] + 40.0, v[3] + 40.0, v[4])
-    }).collect();
+    let shifted: String = std::fs::read_to_string(d.join("detections.txt"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let (t, rest) = l.split_once(": ").unwrap();
+            let v: Vec<f64> = rest.split(", ").map(|x| x.parse().unwrap()).collect();
+            format!(
+                "{t}: {}, {}, {}, {}, {}\n",
+                v[0] + 40.0,
+                v[1] + 40.0,
+                v[2] + 40.0,
+                v[3] + 40.0,
+                v[4]
+            )
+        })
+        .collect();
     std::fs::write(d.join("far.txt"), shifted).unwrap();
     let c = run(&["--boxes", "far.txt"], tmp.path().join("c.json").to_str().unwrap());
     assert_eq!(c["methods"]["linear"]["0.4"]["windows"], 0, "{}", c["methods"]["linear"]);
     // A missing file names itself, exit 2.
-    let out = bin().args(["--quiet", "eval", "--boxes", "absent.txt", "--sequence"]).arg(&d).output().unwrap();
+    let out = bin()
+        .args(["--quiet", "eval", "--boxes", "absent.txt", "--sequence"])
+        .arg(&d)
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("absent.txt"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("absent.txt"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

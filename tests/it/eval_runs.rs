@@ -19,7 +19,19 @@ fn ok(out: &Output) {
 /// A small synthetic dataset (1 drone, 2 s per sequence).
 fn synth(root: &Path, sequences: usize) {
     ok(&bin()
-        .args(["--quiet", "synth", "--drones", "1", "--duration", "2", "--seed", "3", "--sequences", &sequences.to_string(), "--out"])
+        .args([
+            "--quiet",
+            "synth",
+            "--drones",
+            "1",
+            "--duration",
+            "2",
+            "--seed",
+            "3",
+            "--sequences",
+            &sequences.to_string(),
+            "--out",
+        ])
         .arg(root)
         .output()
         .unwrap());
@@ -50,11 +62,21 @@ fn comparable(mut v: Value) -> Value {
 }
 
 fn sequence<'a>(v: &'a Value, id: &str) -> &'a Value {
-    v["sequences"].as_array().unwrap().iter().find(|s| s["id"] == id).unwrap_or_else(|| panic!("no sequence {id}"))
+    v["sequences"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["id"] == id)
+        .unwrap_or_else(|| panic!("no sequence {id}"))
 }
 
 fn failure<'a>(v: &'a Value, id: &str) -> &'a Value {
-    v["failed"].as_array().unwrap().iter().find(|s| s["id"] == id).unwrap_or_else(|| panic!("sequence {id} not listed as failed: {}", v["failed"]))
+    v["failed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["id"] == id)
+        .unwrap_or_else(|| panic!("sequence {id} not listed as failed: {}", v["failed"]))
 }
 
 #[test]
@@ -74,7 +96,8 @@ fn damaged_sequences_are_listed_and_the_others_scored_as_in_a_clean_run() {
     // inside a 16-bit EVT3 word (the payload after the header has an odd length).
     let ev0 = bad.join("0/Event/events.raw");
     let n = std::fs::metadata(&ev0).unwrap().len();
-    let header = std::fs::read(&ev0).unwrap().windows(6).position(|w| w == b"% end\n").unwrap() as u64 + 6;
+    let header =
+        std::fs::read(&ev0).unwrap().windows(6).position(|w| w == b"% end\n").unwrap() as u64 + 6;
     let cut = n / 2 + 1 + (n / 2 + 1 - header + 1) % 2;
     assert_eq!((cut - header) % 2, 1);
     std::fs::OpenOptions::new().write(true).open(&ev0).unwrap().set_len(cut).unwrap();
@@ -92,7 +115,8 @@ fn damaged_sequences_are_listed_and_the_others_scored_as_in_a_clean_run() {
     std::fs::write(&ev1, &bytes).unwrap();
     // 2: a malformed annotation line (line 11).
     let ann2 = bad.join("2/coordinates.txt");
-    let mut lines: Vec<String> = std::fs::read_to_string(&ann2).unwrap().lines().map(String::from).collect();
+    let mut lines: Vec<String> =
+        std::fs::read_to_string(&ann2).unwrap().lines().map(String::from).collect();
     lines[10] = "0.333333: 1, 2, zz, 4".into();
     std::fs::write(&ann2, lines.join("\n") + "\n").unwrap();
     // 3: events deleted: annotations remain, so linear and kalman still score; kalman-rpm has no RPM.
@@ -117,34 +141,70 @@ fn damaged_sequences_are_listed_and_the_others_scored_as_in_a_clean_run() {
         assert_eq!(s0["methods"][m], sequence(&reference, "0")["methods"][m], "{m}");
     }
     assert!(s0["methods"].get("kalman-rpm").is_none(), "{s0}");
-    assert!(s0["unavailable"]["kalman-rpm"].as_str().unwrap().contains("event file is damaged"), "{s0}");
+    assert!(
+        s0["unavailable"]["kalman-rpm"].as_str().unwrap().contains("event file is damaged"),
+        "{s0}"
+    );
     let d0 = &s0["damage"];
     let at = cut - 1;
-    assert_eq!((d0["at"].as_str(), d0["truncated"].as_bool()), (Some(format!("byte {at}").as_str()), Some(true)), "{d0}");
+    assert_eq!(
+        (d0["at"].as_str(), d0["truncated"].as_bool()),
+        (Some(format!("byte {at}").as_str()), Some(true)),
+        "{d0}"
+    );
     assert!(d0["file"].as_str().unwrap().ends_with("0/Event/events.raw"), "{d0}");
     assert_eq!(d0["report"]["truncated"]["offset"].as_u64(), Some(at), "{d0}");
     assert!(sequence(&v, "4")["damage"].is_null());
     // One warning line per problem, each with one prefix, also under --quiet.
     let err = String::from_utf8_lossy(&out.stderr);
     let w0: Vec<&str> = err.lines().filter(|l| l.contains("sequence 0")).collect();
-    assert!(w0.iter().any(|l| l.contains(&format!("at byte {at} (1 stray byte; truncated file?)"))), "{err}");
-    assert!(w0.iter().all(|l| l.starts_with("rotorcast: warning: sequence 0: ") && l.matches("warning").count() == 1), "{err}");
+    assert!(
+        w0.iter().any(|l| l.contains(&format!("at byte {at} (1 stray byte; truncated file?)"))),
+        "{err}"
+    );
+    assert!(
+        w0.iter().all(|l| l.starts_with("rotorcast: warning: sequence 0: ")
+            && l.matches("warning").count() == 1),
+        "{err}"
+    );
     let f1 = failure(&v, "1");
-    assert!(f1["file"].as_str().unwrap().ends_with("1/Event/events.raw") && f1["error"].as_str().unwrap().contains("header"), "{f1}");
+    assert!(
+        f1["file"].as_str().unwrap().ends_with("1/Event/events.raw")
+            && f1["error"].as_str().unwrap().contains("header"),
+        "{f1}"
+    );
     let f2 = failure(&v, "2");
-    assert!(f2["file"].as_str().unwrap().ends_with("2/coordinates.txt") && f2["at"] == "line 11", "{f2}");
+    assert!(
+        f2["file"].as_str().unwrap().ends_with("2/coordinates.txt") && f2["at"] == "line 11",
+        "{f2}"
+    );
     let f5 = failure(&v, "5");
     assert!(f5["file"].as_str().unwrap().ends_with("5/coordinates.txt"), "{f5}");
     assert_eq!(v["failed"].as_array().unwrap().len(), 3);
     // The table and the CSV list them too.
     let table = String::from_utf8_lossy(&out.stdout);
-    assert!(table.contains("Failed sequences (3)") && table.contains("coordinates.txt:11:"), "{table}");
-    assert!(table.contains("Damaged event files (1)") && table.contains(&format!("at byte {at}")), "{table}");
+    assert!(
+        table.contains("Failed sequences (3)") && table.contains("coordinates.txt:11:"),
+        "{table}"
+    );
+    assert!(
+        table.contains("Damaged event files (1)") && table.contains(&format!("at byte {at}")),
+        "{table}"
+    );
     let csv = std::fs::read_to_string(b.join("e.csv")).unwrap();
-    assert!(csv.lines().any(|l| l.starts_with("2,kalman,0.4,0,,,false,") && l.contains("coordinates.txt:11:")), "{csv}");
+    assert!(
+        csv.lines()
+            .any(|l| l.starts_with("2,kalman,0.4,0,,,false,") && l.contains("coordinates.txt:11:")),
+        "{csv}"
+    );
     // Only sequences 0, 3 and 4 scored: their windows, as the clean run counted them.
-    let w = |v: &Value, id: &str| sequence(v, id)["methods"]["kalman"]["0.8"]["windows"].as_u64().unwrap();
-    assert_eq!(v["methods"]["kalman"]["0.8"]["windows"].as_u64().unwrap(), w(&reference, "0") + w(&reference, "3") + w(&reference, "4"));
+    let w = |v: &Value, id: &str| {
+        sequence(v, id)["methods"]["kalman"]["0.8"]["windows"].as_u64().unwrap()
+    };
+    assert_eq!(
+        v["methods"]["kalman"]["0.8"]["windows"].as_u64().unwrap(),
+        w(&reference, "0") + w(&reference, "3") + w(&reference, "4")
+    );
 
     let out = eval(&bad, &["--fail-fast"], &b);
     assert_eq!(out.status.code(), Some(2));
@@ -153,7 +213,11 @@ fn damaged_sequences_are_listed_and_the_others_scored_as_in_a_clean_run() {
     let out = eval(&bad, &["--strict"], &b);
     assert_eq!(out.status.code(), Some(3));
     let f0 = failure(&json(&b.join("e.json")), "0").clone();
-    assert!(f0["file"].as_str().unwrap().ends_with("0/Event/events.raw") && f0["at"] == format!("byte {at}"), "{f0}");
+    assert!(
+        f0["file"].as_str().unwrap().ends_with("0/Event/events.raw")
+            && f0["at"] == format!("byte {at}"),
+        "{f0}"
+    );
 
     // Nothing scorable at all: exit 2, not a table of dashes.
     let none = tmp.path().join("none");
@@ -165,21 +229,44 @@ fn damaged_sequences_are_listed_and_the_others_scored_as_in_a_clean_run() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("no sequence could be scored"));
     // ... and its JSON still lists the failures.
     let v = json(&b.join("e.json"));
-    assert_eq!((v["sequences"].as_array().unwrap().len(), v["failed"].as_array().unwrap().len()), (0, 2), "{v}");
+    assert_eq!(
+        (v["sequences"].as_array().unwrap().len(), v["failed"].as_array().unwrap().len()),
+        (0, 2),
+        "{v}"
+    );
 }
 
 #[test]
 fn split_files_that_repeat_an_id_or_list_none_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let split = tmp.path().join("ids.txt");
-    for (text, want) in [("3/\n4/\n3/\n", "sequence id 3 is listed more than once"), ("\n\n", "lists no sequence ids")] {
+    for (text, want) in [
+        ("3/\n4/\n3/\n", "sequence id 3 is listed more than once"),
+        ("\n\n", "lists no sequence ids"),
+    ] {
         std::fs::write(&split, text).unwrap();
-        let out = bin().args(["--quiet", "eval", "--fred"]).arg(tmp.path()).arg("--split").arg(&split).output().unwrap();
+        let out = bin()
+            .args(["--quiet", "eval", "--fred"])
+            .arg(tmp.path())
+            .arg("--split")
+            .arg(&split)
+            .output()
+            .unwrap();
         assert_eq!(out.status.code(), Some(2));
-        assert!(String::from_utf8_lossy(&out.stderr).contains(want), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(want),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     // Output paths are checked before any work; one that cannot be written is exit 1.
-    let out = bin().args(["--quiet", "eval", "--fred"]).arg(tmp.path()).arg("--json").arg(tmp.path().join("no/such/dir/e.json")).output().unwrap();
+    let out = bin()
+        .args(["--quiet", "eval", "--fred"])
+        .arg(tmp.path())
+        .arg("--json")
+        .arg(tmp.path().join("no/such/dir/e.json"))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("does not exist"));
 }
@@ -205,12 +292,18 @@ fn a_killed_run_resumes_to_the_uninterrupted_outputs() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let records = |dir: &Path| std::fs::read_dir(dir.join("sequences")).map_or(0, |d| d.filter(|e| e.as_ref().is_ok_and(|e| {
-            // Temporary files of an unfinished write start with a dot.
-            let name = e.file_name().to_string_lossy().to_string();
-            name.ends_with(".json") && !name.starts_with('.')
-        }))
-        .count());
+    let records = |dir: &Path| {
+        std::fs::read_dir(dir.join("sequences")).map_or(0, |d| {
+            d.filter(|e| {
+                e.as_ref().is_ok_and(|e| {
+                    // Temporary files of an unfinished write start with a dot.
+                    let name = e.file_name().to_string_lossy().to_string();
+                    name.ends_with(".json") && !name.starts_with('.')
+                })
+            })
+            .count()
+        })
+    };
     let t = std::time::Instant::now();
     while records(&res) < 2 && t.elapsed().as_secs() < 60 {
         std::thread::sleep(std::time::Duration::from_millis(2));
@@ -244,12 +337,24 @@ fn a_killed_run_resumes_to_the_uninterrupted_outputs() {
     assert!(err.lines().any(|l| l.contains("sequence 0:") && l.contains("scored")), "{err}");
     assert_eq!(comparable(json(&part.join("e.json"))), comparable(json(&full.join("e.json"))));
     for f in ["e.csv", "e.windows.csv"] {
-        assert_eq!(std::fs::read_to_string(part.join(f)).unwrap(), std::fs::read_to_string(full.join(f)).unwrap(), "{f}");
+        assert_eq!(
+            std::fs::read_to_string(part.join(f)).unwrap(),
+            std::fs::read_to_string(full.join(f)).unwrap(),
+            "{f}"
+        );
     }
     // A changed configuration invalidates every record.
     let cfg = tmp.path().join("cfg.json");
     std::fs::write(&cfg, "{\"noise\": {\"q_v\": 900.0}}").unwrap();
-    let out = bin().args(["eval", "--split", "all", "--methods", METHODS, "--resume", "--fred"]).arg(&root).arg("--out").arg(&res).arg("--config").arg(&cfg).output().unwrap();
+    let out = bin()
+        .args(["eval", "--split", "all", "--methods", METHODS, "--resume", "--fred"])
+        .arg(&root)
+        .arg("--out")
+        .arg(&res)
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
     ok(&out);
     assert!(!String::from_utf8_lossy(&out.stderr).contains("reused"));
 }
@@ -267,7 +372,17 @@ fn three_shards_merged_equal_the_single_run() {
     for i in 0..3 {
         let d = tmp.path().join(format!("shard{i}"));
         let out = bin()
-            .args(["--quiet", "eval", "--split", "all", "--methods", METHODS, "--shard", &format!("{i}/3"), "--fred"])
+            .args([
+                "--quiet",
+                "eval",
+                "--split",
+                "all",
+                "--methods",
+                METHODS,
+                "--shard",
+                &format!("{i}/3"),
+                "--fred",
+            ])
             .arg(&root)
             .arg("--out")
             .arg(&d)
@@ -275,7 +390,9 @@ fn three_shards_merged_equal_the_single_run() {
             .unwrap();
         ok(&out);
         let m = json(&d.join("run.json"));
-        covered.extend(m["shard_ids"].as_array().unwrap().iter().map(|v| v.as_str().unwrap().to_string()));
+        covered.extend(
+            m["shard_ids"].as_array().unwrap().iter().map(|v| v.as_str().unwrap().to_string()),
+        );
         dirs.push(d);
     }
     covered.sort();
@@ -297,7 +414,11 @@ fn three_shards_merged_equal_the_single_run() {
     assert!(m["methods"]["kalman-rpm"]["vs_kalman"]["0.8"]["ade"]["window_mean"]["lo"].is_f64());
     assert_eq!(comparable(m), comparable(s));
     for f in ["e.csv", "e.windows.csv"] {
-        assert_eq!(std::fs::read_to_string(merged.join(f)).unwrap(), std::fs::read_to_string(single.join(f)).unwrap(), "{f}");
+        assert_eq!(
+            std::fs::read_to_string(merged.join(f)).unwrap(),
+            std::fs::read_to_string(single.join(f)).unwrap(),
+            "{f}"
+        );
     }
     // A missing shard is named.
     let out = bin().args(["--quiet", "merge"]).args([&dirs[0], &dirs[1]]).output().unwrap();
@@ -337,7 +458,12 @@ fn a_shard_whose_sequences_all_fail_is_finished_and_merges() {
             .env("SLURM_ARRAY_TASK_ID", i.to_string())
             .output()
             .unwrap();
-        assert_eq!(out.status.code(), Some(0), "shard {i}: {}", String::from_utf8_lossy(&out.stderr));
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "shard {i}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let m = json(&res.join(format!("shard-{i}/run.json")));
         if m["shard_ids"] == serde_json::json!(["1"]) {
             shard_of_1 = Some(i);
@@ -348,7 +474,10 @@ fn a_shard_whose_sequences_all_fail_is_finished_and_merges() {
     let v = json(&tmp.path().join(format!("s{i}.json")));
     assert_eq!(v["sequences"], serde_json::json!([]));
     let f = failure(&v, "1");
-    assert!(f["file"].as_str().unwrap().ends_with("1/coordinates.txt") && f["at"] == "line 5", "{f}");
+    assert!(
+        f["file"].as_str().unwrap().ends_with("1/coordinates.txt") && f["at"] == "line 5",
+        "{f}"
+    );
     assert!(v["methods"]["kalman"]["0.4"]["ade"].is_null(), "{v}");
     let out = bin()
         .args(["--quiet", "eval", "--split", "all", "--methods", "all", "--fred"])
@@ -361,7 +490,14 @@ fn a_shard_whose_sequences_all_fail_is_finished_and_merges() {
     assert!(String::from_utf8_lossy(&out.stdout).contains("Failed sequences (1), not scored:"));
     // merge combines it with the other shard: sequence 0 scored, sequence 1 listed.
     let merged = tmp.path().join("merged.json");
-    let out = bin().args(["--quiet", "merge"]).arg(res.join("shard-0")).arg(res.join("shard-1")).arg("--json").arg(&merged).output().unwrap();
+    let out = bin()
+        .args(["--quiet", "merge"])
+        .arg(res.join("shard-0"))
+        .arg(res.join("shard-1"))
+        .arg("--json")
+        .arg(&merged)
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
     let v = json(&merged);
     assert!(sequence(&v, "0")["methods"]["kalman"]["0.4"]["windows"].as_u64().unwrap() > 0);
@@ -402,14 +538,27 @@ fn a_closed_stdout_ends_quietly_and_a_header_only_rpm_csv_leaves_rpm_methods_una
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
     // --quiet leaves only the warning about the data: the header-only file.
     let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.lines().collect::<Vec<_>>(), ["rotorcast: warning: sequence 1: ".to_string() + &root.join("1/rpm.csv").display().to_string() + " has no RPM rows (header only): RPM methods unavailable there"], "{err}");
+    assert_eq!(
+        err.lines().collect::<Vec<_>>(),
+        ["rotorcast: warning: sequence 1: ".to_string()
+            + &root.join("1/rpm.csv").display().to_string()
+            + " has no RPM rows (header only): RPM methods unavailable there"],
+        "{err}"
+    );
     let v = json(&tmp.path().join("e.json"));
     assert!(sequence(&v, "1")["unavailable"]["kalman-rpm"].is_string(), "{}", sequence(&v, "1"));
     assert!(sequence(&v, "0")["methods"]["kalman-rpm"]["0.4"]["windows"].as_u64().unwrap() > 0);
     // Without --quiet the header-only file is named in the same warning, beside the progress.
-    let out = bin().args(["eval", "--split", "all", "--methods", METHODS, "--fred"]).arg(&root).output().unwrap();
+    let out = bin()
+        .args(["eval", "--split", "all", "--methods", METHODS, "--fred"])
+        .arg(&root)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("1/rpm.csv has no RPM rows (header only)") && err.contains("[2/2] sequence 1"), "{err}");
+    assert!(
+        err.contains("1/rpm.csv has no RPM rows (header only)") && err.contains("[2/2] sequence 1"),
+        "{err}"
+    );
 }
 
 /// `tune` once estimated RPM without the checks `eval` runs on what it read, so a
@@ -450,9 +599,16 @@ fn tune_warns_about_damaged_events_as_eval_does() {
         .output()
         .unwrap();
     ok(&tune);
-    let eval = bin().args(["eval", "--methods", "kalman-rpm", "--sequence"]).arg(root.join("0")).output().unwrap();
+    let eval = bin()
+        .args(["eval", "--methods", "kalman-rpm", "--sequence"])
+        .arg(root.join("0"))
+        .output()
+        .unwrap();
     ok(&eval);
     let (wt, we) = (warnings(&tune), warnings(&eval));
-    assert!(wt.iter().any(|w| w.contains("events.raw") && w.contains("byte ")), "tune printed no damage warning: {wt:?}");
+    assert!(
+        wt.iter().any(|w| w.contains("events.raw") && w.contains("byte ")),
+        "tune printed no damage warning: {wt:?}"
+    );
     assert_eq!(wt, we, "tune and eval warn differently");
 }

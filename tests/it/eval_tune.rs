@@ -14,7 +14,9 @@ use rotorcast::track::{Method, TrackConfig};
 use std::process::Command;
 
 fn input(s: u32) -> SequenceInput {
-    let annotations = read(&common::vendored(&format!("seq{s}_coordinates.txt")), ParseOptions::default()).unwrap();
+    let annotations =
+        read(&common::vendored(&format!("seq{s}_coordinates.txt")), ParseOptions::default())
+            .unwrap();
     SequenceInput { id: s.to_string(), annotations, ..Default::default() }
 }
 
@@ -55,25 +57,55 @@ fn tune_writes_a_config_that_eval_reads_and_refuses_test_sequences() {
     for s in [0u32, 60, 132] {
         let d = tmp.path().join(s.to_string());
         std::fs::create_dir_all(&d).unwrap();
-        std::fs::copy(common::vendored(&format!("seq{s}_coordinates.txt")), d.join("coordinates.txt")).unwrap();
+        std::fs::copy(
+            common::vendored(&format!("seq{s}_coordinates.txt")),
+            d.join("coordinates.txt"),
+        )
+        .unwrap();
     }
     let ids = tmp.path().join("ids.txt");
     std::fs::write(&ids, "0/\n132/\n").unwrap();
     let cfg = tmp.path().join("tuned.json");
     let bin = env!("CARGO_BIN_EXE_rotorcast");
-    let out = Command::new(bin).args(["--quiet", "tune", "--rounds", "1", "--fred"]).arg(tmp.path()).arg("--split").arg(&ids).arg("--out").arg(&cfg).output().unwrap();
+    let out = Command::new(bin)
+        .args(["--quiet", "tune", "--rounds", "1", "--fred"])
+        .arg(tmp.path())
+        .arg("--split")
+        .arg(&ids)
+        .arg("--out")
+        .arg(&cfg)
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     // The shipped defaults are the search's fixed point on these files: the command writes them.
     let tuned = TrackConfig::read(&cfg).unwrap();
     assert_eq!(tuned, TrackConfig::default());
-    let out = Command::new(bin).args(["--quiet", "eval", "--methods", "kalman", "--sequence"]).arg(tmp.path().join("0")).arg("--config").arg(&cfg).output().unwrap();
+    let out = Command::new(bin)
+        .args(["--quiet", "eval", "--methods", "kalman", "--sequence"])
+        .arg(tmp.path().join("0"))
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     // Sequence 60 is in the canonical test split.
     std::fs::write(&ids, "0/\n60/\n").unwrap();
-    let out = Command::new(bin).args(["--quiet", "tune", "--fred"]).arg(tmp.path()).arg("--split").arg(&ids).arg("--out").arg(&cfg).output().unwrap();
+    let out = Command::new(bin)
+        .args(["--quiet", "tune", "--fred"])
+        .arg(tmp.path())
+        .arg("--split")
+        .arg(&ids)
+        .arg("--out")
+        .arg(&cfg)
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("sequence 60 is in a FRED test split"));
-    let out = Command::new(bin).args(["--quiet", "tune", "--split", "all", "--fred"]).arg(tmp.path()).output().unwrap();
+    let out = Command::new(bin)
+        .args(["--quiet", "tune", "--split", "all", "--fred"])
+        .arg(tmp.path())
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2), "all without --synthetic");
 }
 
@@ -82,7 +114,11 @@ fn test_dir(ids: &[u32]) -> tempfile::TempDir {
     for s in ids {
         let d = tmp.path().join(s.to_string());
         std::fs::create_dir_all(&d).unwrap();
-        std::fs::copy(common::vendored(&format!("seq{s}_coordinates.txt")), d.join("coordinates.txt")).unwrap();
+        std::fs::copy(
+            common::vendored(&format!("seq{s}_coordinates.txt")),
+            d.join("coordinates.txt"),
+        )
+        .unwrap();
     }
     tmp
 }
@@ -93,12 +129,19 @@ fn shipped_defaults_are_what_tune_writes_on_the_training_annotations() {
     // accepts no change, and no parameter ends on a bound of its search range.
     let inputs = [input(0), input(132)];
     let mut events = Vec::new();
-    let tuned = tune::run(&inputs, TrackConfig::default(), &Settings::default(), |e| events.push(e.clone()));
+    let tuned = tune::run(&inputs, TrackConfig::default(), &Settings::default(), |e| {
+        events.push(e.clone())
+    });
     assert_eq!(tuned.config, TrackConfig::default());
     assert!(!events.iter().any(|e| matches!(e, TuneEvent::Accepted { .. })), "{events:?}");
     assert_eq!(tuned.on_bound, vec![]);
     // Only the stages that need RPM were skipped (annotation-only data).
-    let skipped: Vec<Method> = events.iter().filter_map(|e| if let TuneEvent::StageSkipped { method } = e { Some(*method) } else { None }).collect();
+    let skipped: Vec<Method> = events
+        .iter()
+        .filter_map(
+            |e| if let TuneEvent::StageSkipped { method } = e { Some(*method) } else { None },
+        )
+        .collect();
     assert_eq!(skipped, [Method::KalmanRpm, Method::KalmanRpmRotor, Method::ImmRpm]);
 }
 
@@ -126,12 +169,20 @@ fn defaults_tuned_on_train_hold_on_the_canonical_test_annotations() {
     assert!((linear[0] - 9.58).abs() < 0.005, "{linear:?}");
     let best = pooled(&test, Method::ImmCt, &cfg);
     for f in 0..4 {
-        assert!(best[f] <= 0.9 * linear[f], "imm-ct figure {f}: {} vs linear {}", best[f], linear[f]);
+        assert!(
+            best[f] <= 0.9 * linear[f],
+            "imm-ct figure {f}: {} vs linear {}",
+            best[f],
+            linear[f]
+        );
     }
     // The paper's kalman: better than linear on three figures, 0.2 % behind on ADE 0.4 s
     // (9.60 vs 9.58 px), better on average over the four.
     let kalman = pooled(&test, Method::Kalman, &cfg);
-    assert!(kalman[1] < linear[1] && kalman[2] < linear[2] && kalman[3] < linear[3], "{kalman:?} vs {linear:?}");
+    assert!(
+        kalman[1] < linear[1] && kalman[2] < linear[2] && kalman[3] < linear[3],
+        "{kalman:?} vs {linear:?}"
+    );
     assert!(kalman[0] < 1.003 * linear[0], "{kalman:?} vs {linear:?}");
     let rel: f64 = (0..4).map(|f| kalman[f] / linear[f]).sum::<f64>() / 4.0;
     assert!(rel < 1.0, "{rel}");
@@ -165,7 +216,9 @@ fn a_parameter_left_on_a_search_bound_is_warned_about_in_the_log_and_the_provena
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("rotorcast: warning: noise.q_p (kalman) ended on the lower bound of its search range [0.00000001, 10000]"), "{err}");
-    let prov: serde_json::Value = serde_json::from_slice(&std::fs::read(tmp.path().join("tuned.provenance.json")).unwrap()).unwrap();
+    let prov: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("tuned.provenance.json")).unwrap())
+            .unwrap();
     assert_eq!(prov["on_bound"][0]["param"], "noise.q_p");
     assert_eq!(prov["on_bound"][0]["value"], 1e-8);
     assert_eq!(prov["objective"], "relative");
@@ -173,7 +226,11 @@ fn a_parameter_left_on_a_search_bound_is_warned_about_in_the_log_and_the_provena
     std::fs::write(&start, r#"{"damped": {"decay_per_s": 0.0}}"#).unwrap();
     let out = tune(&["--rounds", "1", "--stages", "kalman-damped", "--objective", "worst"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(!String::from_utf8_lossy(&out.stderr).contains("warning"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        !String::from_utf8_lossy(&out.stderr).contains("warning"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]
@@ -183,12 +240,32 @@ fn crossval_holds_out_the_configuration_tune_writes() {
     let ids = tmp.path().join("ids.txt");
     std::fs::write(&ids, "0/\n").unwrap();
     let tuned = tmp.path().join("tuned.json");
-    let out = Command::new(bin).args(["--quiet", "tune", "--rounds", "2", "--fred"]).arg(tmp.path()).arg("--split").arg(&ids).arg("--out").arg(&tuned).output().unwrap();
+    let out = Command::new(bin)
+        .args(["--quiet", "tune", "--rounds", "2", "--fred"])
+        .arg(tmp.path())
+        .arg("--split")
+        .arg(&ids)
+        .arg("--out")
+        .arg(&tuned)
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let folds = tmp.path().join("folds.txt");
     std::fs::write(&folds, "0 -> 132\n").unwrap();
     let out = Command::new(bin)
-        .args(["--quiet", "crossval", "--rounds", "2", "--bootstrap", "10", "--methods", "kalman,imm-ct", "--json", "-", "--fred"])
+        .args([
+            "--quiet",
+            "crossval",
+            "--rounds",
+            "2",
+            "--bootstrap",
+            "10",
+            "--methods",
+            "kalman,imm-ct",
+            "--json",
+            "-",
+            "--fred",
+        ])
         .arg(tmp.path())
         .arg("--folds")
         .arg(&folds)
@@ -198,17 +275,24 @@ fn crossval_holds_out_the_configuration_tune_writes() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     let json_start = stdout.find("\n{").map_or(0, |i| i + 1);
     let cv: serde_json::Value = serde_json::from_str(&stdout[json_start..]).unwrap();
-    let written: serde_json::Value = serde_json::from_slice(&std::fs::read(&tuned).unwrap()).unwrap();
+    let written: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&tuned).unwrap()).unwrap();
     assert_eq!(cv["folds"][0]["tuned_config"], written);
     assert_eq!(cv["objective"], "relative");
     assert_eq!(cv["stages"].as_array().unwrap().len(), 8);
-    assert!(stdout.contains("Each fold tuned as `rotorcast tune` does: objective relative, 2 rounds, all stages"), "{stdout}");
+    assert!(
+        stdout.contains(
+            "Each fold tuned as `rotorcast tune` does: objective relative, 2 rounds, all stages"
+        ),
+        "{stdout}"
+    );
 }
 
 #[test]
 fn docs_list_every_shipped_parameter_with_its_value() {
     // docs/method.md's table of shipped parameters: one row per leaf of the default config.
-    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/method.md")).unwrap();
+    let doc =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/method.md")).unwrap();
     let rows: std::collections::BTreeMap<String, String> = doc
         .lines()
         .filter_map(|l| {
@@ -232,10 +316,14 @@ fn docs_list_every_shipped_parameter_with_its_value() {
     walk(&cfg, String::new(), &mut leaves);
     assert!(leaves.len() > 40, "{}", leaves.len());
     for (name, value) in leaves {
-        let doc_value = rows.get(&name).unwrap_or_else(|| panic!("docs/method.md has no row for {name}"));
-        let parsed: serde_json::Value = serde_json::from_str(doc_value).unwrap_or_else(|_| panic!("{name}: {doc_value:?} is not a value"));
+        let doc_value =
+            rows.get(&name).unwrap_or_else(|| panic!("docs/method.md has no row for {name}"));
+        let parsed: serde_json::Value = serde_json::from_str(doc_value)
+            .unwrap_or_else(|_| panic!("{name}: {doc_value:?} is not a value"));
         match (&parsed, &value) {
-            (serde_json::Value::Number(a), serde_json::Value::Number(b)) => assert_eq!(a.as_f64(), b.as_f64(), "{name}"),
+            (serde_json::Value::Number(a), serde_json::Value::Number(b)) => {
+                assert_eq!(a.as_f64(), b.as_f64(), "{name}")
+            }
             _ => assert_eq!(parsed, value, "{name}"),
         }
     }

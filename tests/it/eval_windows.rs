@@ -12,7 +12,9 @@ use std::path::Path;
 /// repeated line for frame 61); track 2: frames 100..=115 (16 frames, exactly history + 12 − 1).
 fn crafted() -> String {
     let mut s = String::new();
-    let mut line = |k: i64, id: u32, x: f64| s.push_str(&format!("{:.6}: {}, 10, {}, 20, {id}\n", k as f64 * 0.033333, x, x + 4.0));
+    let mut line = |k: i64, id: u32, x: f64| {
+        s.push_str(&format!("{:.6}: {}, 10, {}, 20, {id}\n", k as f64 * 0.033333, x, x + 4.0))
+    };
     for k in (0..=30).chain(40..=49).chain(60..=76) {
         line(k, 1, k as f64);
     }
@@ -31,10 +33,14 @@ fn windows_need_five_frames_of_history_and_the_whole_future_within_a_segment() {
     assert_eq!(count(&ann, 12), 16);
     // H = 24: 31−28=3, 0, 0, 0.
     assert_eq!(count(&ann, 24), 3);
-    assert_eq!((count_in_segment(16, 12), count_in_segment(17, 12), count_in_segment(4, 0)), (0, 1, 0));
+    assert_eq!(
+        (count_in_segment(16, 12), count_in_segment(17, 12), count_in_segment(4, 0)),
+        (0, 1, 0)
+    );
 
     let input = SequenceInput { id: "c".into(), annotations: ann, ..Default::default() };
-    let r = score_sequence(&input, &[Method::Linear, Method::Kalman], &TrackConfig::default()).unwrap();
+    let r =
+        score_sequence(&input, &[Method::Linear, Method::Kalman], &TrackConfig::default()).unwrap();
     for m in [Method::Linear, Method::Kalman] {
         let ks: Vec<i64> = r.scores(m, 0).unwrap().windows.iter().map(|w| w.k).collect();
         let want: Vec<i64> = (4..=18).chain([64]).collect();
@@ -70,7 +76,12 @@ fn linear_on_a_drone_that_stops_has_the_hand_computed_errors() {
         })
         .collect();
     let ann = parse(&text, Path::new("stop.txt"), ParseOptions::default()).unwrap();
-    let r = score_sequence(&SequenceInput { id: "s".into(), annotations: ann, ..Default::default() }, &[Method::Linear], &TrackConfig::default()).unwrap();
+    let r = score_sequence(
+        &SequenceInput { id: "s".into(), annotations: ann, ..Default::default() },
+        &[Method::Linear],
+        &TrackConfig::default(),
+    )
+    .unwrap();
     let w = &r.scores(Method::Linear, 0).unwrap().windows;
     assert_eq!(w.len(), 1);
     assert!((w[0].ade - 6.5).abs() < 1e-9 && (w[0].fde - 12.0).abs() < 1e-9, "{:?}", w[0]);
@@ -81,7 +92,10 @@ fn linear_on_a_drone_that_stops_has_the_hand_computed_errors() {
 fn paired_bootstrap_point_estimates_and_determinism() {
     // Sequence A: method 10 vs kalman 4 over 2 windows; B: 3 vs 3 over 1 window.
     // Window-weighted difference (6 + 0)/3 = 2; mean of per-sequence differences (3 + 0)/2 = 1.5.
-    let items = [Paired { sum: 10.0, sum_ref: 4.0, windows: 2 }, Paired { sum: 3.0, sum_ref: 3.0, windows: 1 }];
+    let items = [
+        Paired { sum: 10.0, sum_ref: 4.0, windows: 2 },
+        Paired { sum: 3.0, sum_ref: 3.0, windows: 1 },
+    ];
     let d = paired(&items, 500, 1).unwrap();
     assert_eq!((d.sequences, d.windows), (2, 3));
     assert_eq!((d.window_mean.estimate, d.sequence_mean.estimate), (2.0, 1.5));
@@ -103,9 +117,15 @@ fn one_sequence_or_no_resamples_give_no_interval() {
     let one = [Paired { sum: 10.0, sum_ref: 4.0, windows: 2 }];
     let d = paired(&one, 500, 1).unwrap();
     assert_eq!(d.window_mean.estimate, 3.0);
-    assert_eq!((d.window_mean.lo, d.window_mean.hi, d.sequence_mean.lo, d.sequence_mean.hi), (None, None, None, None));
+    assert_eq!(
+        (d.window_mean.lo, d.window_mean.hi, d.sequence_mean.lo, d.sequence_mean.hi),
+        (None, None, None, None)
+    );
     assert_eq!(d.window_mean.bounds(|v| format!("{v:+.2}")), "[n/a]");
-    let two = [Paired { sum: 10.0, sum_ref: 4.0, windows: 2 }, Paired { sum: 3.0, sum_ref: 3.0, windows: 1 }];
+    let two = [
+        Paired { sum: 10.0, sum_ref: 4.0, windows: 2 },
+        Paired { sum: 3.0, sum_ref: 3.0, windows: 1 },
+    ];
     let d = paired(&two, 0, 1).unwrap();
     assert_eq!((d.window_mean.estimate, d.window_mean.lo, d.window_mean.hi), (2.0, None, None));
     // Windows without any sequence weight do not count as units.
@@ -130,11 +150,26 @@ fn forecasts_from_other_boxes_are_scored_against_the_matched_annotated_track() {
     let truth = parse(&crafted(), Path::new("crafted.txt"), ParseOptions::default()).unwrap();
     let methods = [Method::Linear, Method::Kalman, Method::ImmCt];
     let cfg = TrackConfig::default();
-    let plain = score_sequence(&SequenceInput { id: "c".into(), annotations: truth.clone(), ..Default::default() }, &methods, &cfg).unwrap();
+    let plain = score_sequence(
+        &SequenceInput { id: "c".into(), annotations: truth.clone(), ..Default::default() },
+        &methods,
+        &cfg,
+    )
+    .unwrap();
     // The same boxes under other ids: the same windows and errors, under the boxes' ids.
     let relabelled = crafted().replace(", 1\n", ", 7\n").replace(", 2\n", ", 9\n");
     let boxes = parse(&relabelled, Path::new("boxes.txt"), ParseOptions::default()).unwrap();
-    let r = score_sequence(&SequenceInput { id: "c".into(), annotations: boxes, truth: Some(truth.clone()), ..Default::default() }, &methods, &cfg).unwrap();
+    let r = score_sequence(
+        &SequenceInput {
+            id: "c".into(),
+            annotations: boxes,
+            truth: Some(truth.clone()),
+            ..Default::default()
+        },
+        &methods,
+        &cfg,
+    )
+    .unwrap();
     for m in methods {
         for hi in 0..2 {
             let (a, b) = (plain.scores(m, hi).unwrap(), r.scores(m, hi).unwrap());
@@ -146,13 +181,26 @@ fn forecasts_from_other_boxes_are_scored_against_the_matched_annotated_track() {
         }
     }
     // Boxes 6 px to the right of track 1's (4 px wide, 10 high: IoU 0) match nothing: no window.
-    let far = crafted().lines().map(|l| {
-        let (t, rest) = l.split_once(": ").unwrap();
-        let v: Vec<f64> = rest.split(", ").take(4).map(|x| x.parse().unwrap()).collect();
-        format!("{t}: {}, {}, {}, {}, 3\n", v[0] + 6.0, v[1], v[2] + 6.0, v[3])
-    }).collect::<String>();
+    let far = crafted()
+        .lines()
+        .map(|l| {
+            let (t, rest) = l.split_once(": ").unwrap();
+            let v: Vec<f64> = rest.split(", ").take(4).map(|x| x.parse().unwrap()).collect();
+            format!("{t}: {}, {}, {}, {}, 3\n", v[0] + 6.0, v[1], v[2] + 6.0, v[3])
+        })
+        .collect::<String>();
     let far = parse(&far, Path::new("far.txt"), ParseOptions::default()).unwrap();
-    let r = score_sequence(&SequenceInput { id: "c".into(), annotations: far.clone(), truth: Some(truth.clone()), ..Default::default() }, &[Method::Linear], &cfg).unwrap();
+    let r = score_sequence(
+        &SequenceInput {
+            id: "c".into(),
+            annotations: far.clone(),
+            truth: Some(truth.clone()),
+            ..Default::default()
+        },
+        &[Method::Linear],
+        &cfg,
+    )
+    .unwrap();
     assert_eq!(r.scores(Method::Linear, 0).unwrap().windows.len(), 0);
     // 1 px to the right (IoU 3/5 = 0.6 ≥ 0.5): matched, and the future is the annotated one.
     let b = far.tracks[0].frames[10].bbox;
@@ -162,5 +210,8 @@ fn forecasts_from_other_boxes_are_scored_against_the_matched_annotated_track() {
     assert_eq!(f, vec![[13.0, 15.0], [14.0, 15.0], [15.0, 15.0]]);
     // A future frame the annotated track misses (the gap after frame 30): no window.
     let at28 = truth.tracks[0].frames[28].bbox;
-    assert!(truth_future(&truth, 28, &at28, 2).is_some() && truth_future(&truth, 28, &at28, 3).is_none());
+    assert!(
+        truth_future(&truth, 28, &at28, 2).is_some()
+            && truth_future(&truth, 28, &at28, 3).is_none()
+    );
 }

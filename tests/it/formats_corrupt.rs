@@ -45,7 +45,8 @@ fn truncated_mid_word_is_damage_at_the_offset_of_the_stray_bytes() {
         let payload = header_len(&b) + if format == Format::Dat { 2 } else { 0 };
         b.truncate(b.len() - 1);
         let expect = payload + (b.len() - payload) / word * word;
-        let mut src = formats::open_bytes(Path::new(label), b.clone(), &OpenOptions::default()).unwrap();
+        let mut src =
+            formats::open_bytes(Path::new(label), b.clone(), &OpenOptions::default()).unwrap();
         let (events, _) = read_all(&mut *src).unwrap();
         assert!(events.len() >= 990, "{format}: {}", events.len());
         let r = src.damage().unwrap();
@@ -80,13 +81,21 @@ fn real_fixture_truncated_at_an_odd_byte_is_damaged_at_the_end_only() {
     let strict = OpenOptions { strict: true, ..OpenOptions::default() };
     let e = decode_with("street_cut.raw", b.clone(), &strict);
     let msg = e.to_string();
-    assert!(msg.contains("street_cut.raw") && msg.contains(&format!("byte offset {}", b.len() - 1)), "{msg}");
+    assert!(
+        msg.contains("street_cut.raw") && msg.contains(&format!("byte offset {}", b.len() - 1)),
+        "{msg}"
+    );
     assert_eq!(e.exit_code(), 2);
     // Without strict: the only damage is the cut (no sign in the data before it).
-    let mut src = formats::open_bytes(Path::new("street_cut.raw"), b.clone(), &OpenOptions::default()).unwrap();
+    let mut src =
+        formats::open_bytes(Path::new("street_cut.raw"), b.clone(), &OpenOptions::default())
+            .unwrap();
     read_all(&mut *src).unwrap();
     let r = src.damage().unwrap();
-    assert_eq!((r.time_jumps, r.time_reversals, r.out_of_sensor, r.truncated.map(|t| t.offset)), (0, 0, 0, Some(b.len() as u64 - 1)));
+    assert_eq!(
+        (r.time_jumps, r.time_reversals, r.out_of_sensor, r.truncated.map(|t| t.offset)),
+        (0, 0, 0, Some(b.len() as u64 - 1))
+    );
 }
 
 #[test]

@@ -66,7 +66,10 @@ fn raw() -> OpenOptions {
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn evk4_evt3_matches_readme_facts() {
     let p = common::shared_fixture("events/evk4_evt3.raw");
     let f = facts(&p, &raw());
@@ -78,7 +81,10 @@ fn evk4_evt3_matches_readme_facts() {
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn evk4_evt3_default_shift_subtracts_first_time_high_minus_one() {
     let p = common::shared_fixture("events/evk4_evt3.raw");
     let f = facts(&p, &OpenOptions::default());
@@ -93,7 +99,10 @@ fn evk4_evt3_default_shift_subtracts_first_time_high_minus_one() {
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn evk4_dat_matches_evt3_with_constant_time_difference() {
     let (raw_p, dat_p) = (
         common::shared_fixture("events/evk4_evt3.raw"),
@@ -115,7 +124,10 @@ fn evk4_dat_matches_evt3_with_constant_time_difference() {
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn gen3_sparklers_evt2_matches_readme_facts() {
     let p = common::shared_fixture("events/gen3_sparklers_evt2.raw");
     let src = formats::open(&p, &raw()).unwrap();
@@ -126,7 +138,10 @@ fn gen3_sparklers_evt2_matches_readme_facts() {
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn gen3_spinner_evt2_matches_readme_facts() {
     let p = common::shared_fixture("events/gen3_spinner_evt2.raw");
     let f = facts(&p, &raw());
@@ -200,7 +215,8 @@ fn ts_shift_us_replaces_the_default_shift() {
     let opts = OpenOptions { ts_shift_us: Some(11_000_000), ..Default::default() };
     let f = facts(&p, &opts);
     assert_eq!(f.t_min, 718_656);
-    let opts = OpenOptions { time_shift: false, ts_shift_us: Some(11_000_000), ..Default::default() };
+    let opts =
+        OpenOptions { time_shift: false, ts_shift_us: Some(11_000_000), ..Default::default() };
     assert_eq!(facts(&p, &opts).t_min, 11_718_656, "--no-time-shift wins");
 }
 
@@ -209,11 +225,14 @@ fn a_geometry_option_must_agree_with_the_header() {
     let p = common::vendored("gen41_street_evt3.raw");
     let g = Geometry { width: 640, height: 480 };
     match formats::open(&p, &OpenOptions { geometry: Some(g), ..raw() }) {
-        Err(rotorcast::Error::Usage(m)) => assert!(m.contains("640x480") && m.contains("1280x720"), "{m}"),
+        Err(rotorcast::Error::Usage(m)) => {
+            assert!(m.contains("640x480") && m.contains("1280x720"), "{m}")
+        }
         Err(e) => panic!("{e}"),
         Ok(_) => panic!("a contradicting geometry was taken"),
     }
-    let mut src = formats::open(&p, &OpenOptions { geometry: Some(Geometry::GEN41), ..raw() }).unwrap();
+    let mut src =
+        formats::open(&p, &OpenOptions { geometry: Some(Geometry::GEN41), ..raw() }).unwrap();
     let (ev, _) = read_all(&mut *src).unwrap();
     assert_eq!(ev.len(), 219_596);
 }

@@ -9,7 +9,12 @@ use rotorcast::error::Error;
 use rotorcast::fred::annotations::{parse, ParseOptions};
 use std::path::Path;
 
-const FILES: [&str; 4] = ["seq0_coordinates.txt", "seq60_coordinates.txt", "seq132_coordinates.txt", "seq230_coordinates.txt"];
+const FILES: [&str; 4] = [
+    "seq0_coordinates.txt",
+    "seq60_coordinates.txt",
+    "seq132_coordinates.txt",
+    "seq230_coordinates.txt",
+];
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
@@ -114,9 +119,12 @@ proptest! {
 /// The case: `1e13` s wrapped `33333·k` to a negative time with exit 0.
 #[test]
 fn an_annotation_time_of_1e13_is_a_parse_error_naming_the_line() {
-    let e = parse("0.0: 0, 0, 1, 1\n1e13: 0, 0, 1, 1\n", Path::new("c.txt"), ParseOptions::default()).unwrap_err();
+    let e =
+        parse("0.0: 0, 0, 1, 1\n1e13: 0, 0, 1, 1\n", Path::new("c.txt"), ParseOptions::default())
+            .unwrap_err();
     assert!(matches!(e, Error::Parse { line: 2, .. }), "{e}");
     assert!(e.to_string().starts_with("c.txt:2: time"), "{e}");
-    let e = parse("0.0: 0, 0, 1e300, 1\n", Path::new("c.txt"), ParseOptions::default()).unwrap_err();
+    let e =
+        parse("0.0: 0, 0, 1e300, 1\n", Path::new("c.txt"), ParseOptions::default()).unwrap_err();
     assert!(e.to_string().starts_with("c.txt:1: x2"), "{e}");
 }

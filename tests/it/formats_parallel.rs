@@ -61,21 +61,42 @@ fn le_bytes(words: &[u16]) -> Vec<u8> {
 fn sequential(label: &Path, bytes: &[u8], opts: &OpenOptions) -> Outcome {
     match formats::open_bytes(label, bytes.to_vec(), opts) {
         Ok(mut s) => drain(s.as_mut(), 4096),
-        Err(e) => Outcome { events: Default::default(), triggers: vec![], stats: Default::default(), error: Some(e.to_string()) },
+        Err(e) => Outcome {
+            events: Default::default(),
+            triggers: vec![],
+            stats: Default::default(),
+            error: Some(e.to_string()),
+        },
     }
 }
 
-fn parallel(label: &Path, bytes: &[u8], opts: &OpenOptions, chunk: usize, chunks: usize, threads: usize, max: usize) -> Outcome {
+fn parallel(
+    label: &Path,
+    bytes: &[u8],
+    opts: &OpenOptions,
+    chunk: usize,
+    chunks: usize,
+    threads: usize,
+    max: usize,
+) -> Outcome {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-    pool.install(|| match formats::open_parallel(label, Cursor::new(bytes.to_vec()), opts, chunk, chunks) {
-        Ok(mut s) => drain(s.as_mut(), max),
-        Err(e) => Outcome { events: Default::default(), triggers: vec![], stats: Default::default(), error: Some(e.to_string()) },
+    pool.install(|| {
+        match formats::open_parallel(label, Cursor::new(bytes.to_vec()), opts, chunk, chunks) {
+            Ok(mut s) => drain(s.as_mut(), max),
+            Err(e) => Outcome {
+                events: Default::default(),
+                triggers: vec![],
+                stats: Default::default(),
+                error: Some(e.to_string()),
+            },
+        }
     })
 }
 
 /// A file of `format` with the writer's header and `payload` as its words.
 fn with_header(format: Format, payload: &[u8]) -> Vec<u8> {
-    let mut bytes = formats::encode_to_vec(format, Geometry::GEN3, &EventBatch::default(), &[]).unwrap();
+    let mut bytes =
+        formats::encode_to_vec(format, Geometry::GEN3, &EventBatch::default(), &[]).unwrap();
     bytes.extend_from_slice(payload);
     bytes
 }
@@ -153,11 +174,19 @@ fn settings() -> impl Strategy<Value = (usize, usize, usize, usize)> {
     (1usize..700, 1usize..6, 1usize..4, prop_oneof![Just(1usize), 1usize..100, Just(4096)])
 }
 
-fn check(format: Format, bytes: &[u8], opts: &OpenOptions, (chunk, chunks, threads, max): (usize, usize, usize, usize)) {
+fn check(
+    format: Format,
+    bytes: &[u8],
+    opts: &OpenOptions,
+    (chunk, chunks, threads, max): (usize, usize, usize, usize),
+) {
     let l = label(format);
     let want = sequential(l, bytes, opts);
     let got = parallel(l, bytes, opts, chunk, chunks, threads, max);
-    assert_eq!(got, want, "{format:?}, chunk {chunk}, {chunks} chunks, {threads} threads, batch {max}");
+    assert_eq!(
+        got, want,
+        "{format:?}, chunk {chunk}, {chunks} chunks, {threads} threads, batch {max}"
+    );
 }
 
 fn opts_strategy() -> impl Strategy<Value = OpenOptions> {
@@ -237,14 +266,25 @@ const FIXTURES: [&str; 5] = [
 
 /// Real files, every chunk size from one word up to several rounds' worth.
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn real_fixtures_decode_identically_for_every_chunk_size_and_thread_count() {
     for rel in FIXTURES {
         let (path, bytes) = fixture(rel);
         let opts = OpenOptions::default();
         let want = sequential(&path, &bytes, &opts);
         assert!(want.error.is_none() && want.events.len() > 100_000, "{rel}");
-        for (chunk, chunks, threads) in [(8, 3, 2), (1000, 2, 1), (4096, 4, 3), (65536, 8, 2), (128 << 10, 0, 4), (formats::parallel::CHUNK_BYTES, 0, 2), (3 << 20, 2, 2)] {
+        for (chunk, chunks, threads) in [
+            (8, 3, 2),
+            (1000, 2, 1),
+            (4096, 4, 3),
+            (65536, 8, 2),
+            (128 << 10, 0, 4),
+            (formats::parallel::CHUNK_BYTES, 0, 2),
+            (3 << 20, 2, 2),
+        ] {
             let got = parallel(&path, &bytes, &opts, chunk, chunks, threads, 50_000);
             assert!(got == want, "{rel}: chunk {chunk}, {chunks} chunks, {threads} threads differ");
         }
@@ -254,11 +294,15 @@ fn real_fixtures_decode_identically_for_every_chunk_size_and_thread_count() {
 /// Damaged real files: a truncated last word, and random bytes written over the payload
 /// (out-of-protocol words, wild time jumps). Same events and the same error.
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn damaged_fixtures_decode_identically() {
     for rel in FIXTURES {
         let (path, clean) = fixture(rel);
-        let mut cases = vec![clean[..clean.len() - 1].to_vec(), clean[..clean.len() / 2 + 3].to_vec()];
+        let mut cases =
+            vec![clean[..clean.len() - 1].to_vec(), clean[..clean.len() / 2 + 3].to_vec()];
         let mut state = 0x2545_F491_4F6C_DD1Du64;
         for _ in 0..3 {
             let mut b = clean.clone();
@@ -274,8 +318,14 @@ fn damaged_fixtures_decode_identically() {
         for (i, bytes) in cases.iter().enumerate() {
             let want = sequential(&path, bytes, &OpenOptions::default());
             for (chunk, threads) in [(6, 2), (4096, 3), (100_000, 2)] {
-                let got = parallel(&path, bytes, &OpenOptions::default(), chunk, 3, threads, 10_000);
-                assert!(got == want, "{rel} damage case {i}: chunk {chunk}, {threads} threads differ ({:?} vs {:?})", got.error, want.error);
+                let got =
+                    parallel(&path, bytes, &OpenOptions::default(), chunk, 3, threads, 10_000);
+                assert!(
+                    got == want,
+                    "{rel} damage case {i}: chunk {chunk}, {threads} threads differ ({:?} vs {:?})",
+                    got.error,
+                    want.error
+                );
             }
         }
     }
@@ -284,10 +334,16 @@ fn damaged_fixtures_decode_identically() {
 /// `open` (parallel) gives what `open_sequential` gives on a file, --geometry (the header's own,
 /// restated) included.
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn open_uses_the_parallel_reader_with_the_sequential_results() {
     let path = common::shared_fixture("events/evk4_evt3.raw");
-    for opts in [OpenOptions::default(), OpenOptions { geometry: Some(Geometry::GEN41), ..OpenOptions::default() }] {
+    for opts in [
+        OpenOptions::default(),
+        OpenOptions { geometry: Some(Geometry::GEN41), ..OpenOptions::default() },
+    ] {
         let want = drain(formats::open_sequential(&path, &opts).unwrap().as_mut(), 1 << 17);
         let got = drain(formats::open(&path, &opts).unwrap().as_mut(), 1 << 17);
         assert!(got == want);
@@ -306,7 +362,8 @@ fn evt3_decoder_stops_after_the_event_that_fills_the_batch() {
     let words: [u16; 5] = [0x8001, 0x0005, 0x2807, 0x6003, 0x2008];
     let bytes = le_bytes(&words);
     let mut d = Evt3Decoder::new(Geometry::GEN41, TimeShift::None);
-    let (mut out, mut trig, mut stats) = (EventBatch::default(), Vec::new(), DecodeStats::default());
+    let (mut out, mut trig, mut stats) =
+        (EventBatch::default(), Vec::new(), DecodeStats::default());
     // Room for one word's worth of events: the first event fills the batch.
     let used = d.decode(&bytes, &mut out, Evt3Decoder::MAX_PER_WORD, &mut trig, &mut stats);
     assert_eq!(used, 6, "TIME_HIGH, ADDR_Y and ADDR_X only");
@@ -350,7 +407,10 @@ impl std::io::Seek for FailingReader {
 /// comes out first, as from a file that ends there, then the error, naming the file; the
 /// interrupted reads before it are retried, not reported.
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn a_read_error_comes_after_every_event_read_before_it() {
     let (path, bytes) = fixture("events/evk4_evt3.raw");
     let opts = OpenOptions::default();
@@ -376,7 +436,10 @@ fn a_read_error_comes_after_every_event_read_before_it() {
 /// being decoded on the pool: the tasks finish on their own data (no hang, no crash when the
 /// pool goes too), and the batch it got is the sequential reader's first.
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn a_reader_dropped_while_chunks_decode_ahead_leaves_nothing_behind() {
     let (path, bytes) = fixture("events/evk4_evt3.raw");
     let opts = OpenOptions::default();
@@ -384,7 +447,8 @@ fn a_reader_dropped_while_chunks_decode_ahead_leaves_nothing_behind() {
     for _ in 0..20 {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
         let got = pool.install(|| {
-            let mut src = formats::open_parallel(&path, Cursor::new(bytes.clone()), &opts, 2048, 8).unwrap();
+            let mut src =
+                formats::open_parallel(&path, Cursor::new(bytes.clone()), &opts, 2048, 8).unwrap();
             let mut b = EventBatch::default();
             assert!(src.next_batch(&mut b, 1000).unwrap());
             b
@@ -392,7 +456,12 @@ fn a_reader_dropped_while_chunks_decode_ahead_leaves_nothing_behind() {
         drop(pool);
         let n = got.len();
         assert!(n > 0 && n <= 1000);
-        assert!(got.t == all.t[..n] && got.x == all.x[..n] && got.y == all.y[..n] && got.p == all.p[..n]);
+        assert!(
+            got.t == all.t[..n]
+                && got.x == all.x[..n]
+                && got.y == all.y[..n]
+                && got.p == all.p[..n]
+        );
     }
 }
 
@@ -440,13 +509,24 @@ fn a_decoder_panic_on_the_pool_is_an_error_after_the_events_before_it() {
     let path = Path::new("toy.raw");
     // 100 words a chunk: the poisoned word (index 2999) is in chunk 29, bytes 5800..6000.
     let got = pool.install(|| {
-        let r = ParallelReader::new(path, Cursor::new(bytes), 0, Geometry::GEN3, ToyDecoder(panicky), 200, 4);
+        let r = ParallelReader::new(
+            path,
+            Cursor::new(bytes),
+            0,
+            Geometry::GEN3,
+            ToyDecoder(panicky),
+            200,
+            4,
+        );
         drain(&mut { r }, 64)
     });
     let want: Vec<i64> = (1..=2900).collect();
     assert_eq!(got.events.t, want);
     let err = got.error.expect("an error");
-    assert!(err.contains("toy.raw") && err.contains("bytes 5800..6000") && err.contains("a bug"), "{err}");
+    assert!(
+        err.contains("toy.raw") && err.contains("bytes 5800..6000") && err.contains("a bug"),
+        "{err}"
+    );
 }
 
 /// Who decoded the gated toy decoder's marked words, for the test below (the only user).
@@ -567,13 +647,24 @@ fn the_reader_decodes_a_later_chunk_while_a_task_decodes_the_one_it_needs() {
         gate_wait("the pool's other thread to be held", |g| g.held);
         let got = pool.install(|| {
             gate_set(|g| g.reader = Some(std::thread::current().id()));
-            let r = ParallelReader::new(Path::new("gate.raw"), Cursor::new(bytes.clone()), 0, Geometry::GEN3, ToyDecoder(gated), 20, 4);
+            let r = ParallelReader::new(
+                Path::new("gate.raw"),
+                Cursor::new(bytes.clone()),
+                0,
+                Geometry::GEN3,
+                ToyDecoder(gated),
+                20,
+                4,
+            );
             drain(&mut { r }, 7)
         });
         assert_eq!(got.error, None, "run {run}");
         assert_eq!(got.events.t, want, "run {run}");
         let g = gate();
-        assert!(g.gated_on_task && !g.gated_on_reader, "run {run}: the gated chunk did not go to a pool task");
+        assert!(
+            g.gated_on_task && !g.gated_on_reader,
+            "run {run}: the gated chunk did not go to a pool task"
+        );
         assert!(g.later_on_reader, "run {run}: the reader did not decode the later chunk");
     }
 }

@@ -9,7 +9,8 @@ use rotorcast::events::{read_all, Event, EventBatch, Geometry, Trigger};
 use rotorcast::formats::{self, Format, OpenOptions};
 use std::path::Path;
 
-const ALL: [Format; 5] = [Format::Evt3, Format::Evt2, Format::Evt21, Format::Evt21Legacy, Format::Dat];
+const ALL: [Format; 5] =
+    [Format::Evt3, Format::Evt2, Format::Evt21, Format::Evt21Legacy, Format::Dat];
 
 #[derive(Clone, Debug)]
 enum Step {
@@ -184,10 +185,18 @@ fn corpus() -> Vec<(Format, Vec<u8>)> {
     let ev = build(
         Geometry::GEN3,
         &(0..300u16)
-            .map(|i| if i % 3 == 0 {
-                Step::Run { x0: i % 600, y: i % 480, p: (i % 2) as u8, keep: 0xF0F0_FF0F, len: 40 }
-            } else {
-                Step::Single { dt: (i % 7) as i64, x: i * 2, y: i, p: 1 }
+            .map(|i| {
+                if i % 3 == 0 {
+                    Step::Run {
+                        x0: i % 600,
+                        y: i % 480,
+                        p: (i % 2) as u8,
+                        keep: 0xF0F0_FF0F,
+                        len: 40,
+                    }
+                } else {
+                    Step::Single { dt: (i % 7) as i64, x: i * 2, y: i, p: 1 }
+                }
             })
             .collect::<Vec<_>>(),
         1 << 23,
@@ -264,6 +273,9 @@ fn mutations_reach_both_decoding_and_errors() {
                 Some((_, true)) | None => errors += 1,
             }
         }
-        assert!(ok_with_events > 20 && errors > 20, "{f}: {ok_with_events} decoded, {errors} errors or cut");
+        assert!(
+            ok_with_events > 20 && errors > 20,
+            "{f}: {ok_with_events} decoded, {errors} errors or cut"
+        );
     }
 }

@@ -4,7 +4,8 @@ use rotorcast::events::{read_all, Event, EventBatch, Geometry, Trigger};
 use rotorcast::formats::{self, evt3::Evt3Writer, Format, OpenOptions};
 use std::path::Path;
 
-const ALL: [Format; 5] = [Format::Evt3, Format::Evt2, Format::Evt21, Format::Evt21Legacy, Format::Dat];
+const ALL: [Format; 5] =
+    [Format::Evt3, Format::Evt2, Format::Evt21, Format::Evt21Legacy, Format::Dat];
 
 fn no_shift() -> OpenOptions {
     OpenOptions { time_shift: false, ..Default::default() }
@@ -44,7 +45,8 @@ fn tricky_stream(g: Geometry) -> EventBatch {
 fn evt3_writer_round_trips_in_memory_with_vectors_wraps_and_triggers() {
     let g = Geometry::GEN41;
     let events = tricky_stream(g);
-    let triggers = vec![Trigger { t: 5_000, id: 3, value: 1 }, Trigger { t: 20_000_000, id: 0, value: 0 }];
+    let triggers =
+        vec![Trigger { t: 5_000, id: 3, value: 1 }, Trigger { t: 20_000_000, id: 0, value: 0 }];
     let mut w = Evt3Writer::new(Vec::new(), g).unwrap();
     rotorcast::events::EventSink::write_triggers(&mut w, &triggers).unwrap();
     w.write(&events).unwrap();
@@ -68,7 +70,10 @@ fn every_format_round_trips_the_tricky_stream() {
     }
 }
 
-fn evt3_words(words: &[u16], g: Geometry) -> (EventBatch, Vec<Trigger>, rotorcast::events::DecodeStats) {
+fn evt3_words(
+    words: &[u16],
+    g: Geometry,
+) -> (EventBatch, Vec<Trigger>, rotorcast::events::DecodeStats) {
     let mut bytes = format!("% format EVT3;height={};width={}\n", g.height, g.width).into_bytes();
     for w in words {
         bytes.extend_from_slice(&w.to_le_bytes());
@@ -136,7 +141,8 @@ fn evt3_wrap_rules() {
 fn long_recordings_unwrap_in_every_format() {
     let g = Geometry::GEN3;
     let step = (1i64 << 31) - 1;
-    let events: EventBatch = (0..20i64).map(|k| Event { t: k * step, x: k as u16, y: 1, p: 1 }).collect();
+    let events: EventBatch =
+        (0..20i64).map(|k| Event { t: k * step, x: k as u16, y: 1, p: 1 }).collect();
     let last = 19 * step;
     for (f, wraps) in [
         (Format::Evt3, last >> 24),
@@ -162,7 +168,15 @@ fn evt3_vectors_after_a_single_event_restate_their_base() {
     let mut b = EventBatch::default();
     // A vector at base 400 (OFF), leaving the base at 408; a single ON event elsewhere; then an
     // OFF event at x 408, which the old base could have reached without a VECT_BASE_X.
-    for e in [(0, 400, 1, 0), (0, 401, 1, 0), (0, 500, 2, 1), (0, 408, 3, 0), (0, 409, 3, 0), (5, 20, 4, 1), (5, 300, 5, 0)] {
+    for e in [
+        (0, 400, 1, 0),
+        (0, 401, 1, 0),
+        (0, 500, 2, 1),
+        (0, 408, 3, 0),
+        (0, 409, 3, 0),
+        (5, 20, 4, 1),
+        (5, 300, 5, 0),
+    ] {
         b.push(Event { t: e.0, x: e.1, y: e.2, p: e.3 });
     }
     let mut tricky = tricky_stream(g);
@@ -180,7 +194,10 @@ fn evt3_vectors_after_a_single_event_restate_their_base() {
                 0x3 => after_addr_x = false,
                 0x4 | 0x5 => {
                     vectors += 1;
-                    assert!(!after_addr_x, "a vector word {w:#06x} follows an ADDR_X with no VECT_BASE_X between");
+                    assert!(
+                        !after_addr_x,
+                        "a vector word {w:#06x} follows an ADDR_X with no VECT_BASE_X between"
+                    );
                 }
                 _ => {}
             }

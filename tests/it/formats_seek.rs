@@ -21,7 +21,10 @@ fn range(src: &mut dyn SeekableSource, t0: i64, t1: i64, max: usize) -> EventBat
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn evk4_ranges_match_a_full_filter() {
     let p = common::shared_fixture("events/evk4_evt3.raw");
     let opts = OpenOptions::default();
@@ -60,14 +63,21 @@ fn unsorted_streams_seek_exactly_in_every_format() {
         s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         t += (s >> 60) as i64; // 0..15 µs
         let jitter = if i % 1000 == 999 { -40 } else { 0 }; // a step back now and then
-        ev.push(Event { t: (t + jitter).max(0), x: ((s >> 20) % 320) as u16, y: ((s >> 40) % 240) as u16, p: (s & 1) as u8 });
+        ev.push(Event {
+            t: (t + jitter).max(0),
+            x: ((s >> 20) % 320) as u16,
+            y: ((s >> 40) % 240) as u16,
+            p: (s & 1) as u8,
+        });
     }
     for f in [Format::Evt3, Format::Evt2, Format::Evt21, Format::Evt21Legacy, Format::Dat] {
         let bytes = formats::encode_to_vec(f, g, &ev, &[]).unwrap();
         let label = if f == Format::Dat { "m.dat" } else { "m.raw" };
         let opts = OpenOptions { time_shift: false, ..Default::default() };
         let mut src = formats::open_bytes(Path::new(label), bytes, &opts).unwrap();
-        for (t0, t1) in [(100_000, 100_100), (1_000_000, 2_000_000), (0, 50), (2_999_950, 3_100_000)] {
+        for (t0, t1) in
+            [(100_000, 100_100), (1_000_000, 2_000_000), (0, 50), (2_999_950, 3_100_000)]
+        {
             assert_eq!(range(&mut *src, t0, t1, 777), filtered(&ev, t0, t1), "{f} [{t0}, {t1})");
         }
     }

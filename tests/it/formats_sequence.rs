@@ -20,7 +20,11 @@ fn raw_sequence_uses_the_tmp_index_shift() {
     let root = tempfile::tempdir().unwrap();
     let d = seq_dir(root.path(), "60");
     fs::copy(common::vendored("gen41_street_evt3.raw"), d.join("Event/events.raw")).unwrap();
-    fs::write(d.join("Event/events.raw.tmp_index"), b"% Date 2024-01-01\n% ts_shift_us 11718000\n% end\n\x01\x02\x03").unwrap();
+    fs::write(
+        d.join("Event/events.raw.tmp_index"),
+        b"% Date 2024-01-01\n% ts_shift_us 11718000\n% end\n\x01\x02\x03",
+    )
+    .unwrap();
     let s = Sequence::open(&d, AnnotationFile::Coordinates).unwrap();
     assert_eq!(s.id, "60");
     assert_eq!(s.number(), Some(60));
@@ -45,7 +49,8 @@ fn hdf5_is_preferred_and_read_with_times_as_stored() {
     let root = tempfile::tempdir().unwrap();
     let d = seq_dir(root.path(), "7");
     fs::copy(common::vendored("gen41_street_evt3.raw"), d.join("Event/events.raw")).unwrap();
-    fs::copy(common::vendored("hdf5/a_small_50k/events.hdf5"), d.join("Event/events.hdf5")).unwrap();
+    fs::copy(common::vendored("hdf5/a_small_50k/events.hdf5"), d.join("Event/events.hdf5"))
+        .unwrap();
     let s = Sequence::open(&d, AnnotationFile::Coordinates).unwrap();
     assert_eq!(s.events_kind, Some(EventFileKind::Hdf5));
     assert_eq!(s.ts_shift_us, None, "the raw file's index does not apply to the HDF5 file");

@@ -22,7 +22,11 @@ fn real_annotation_files_have_the_known_tracks_and_replacements() {
         assert_eq!(a.lines, lines, "{name} lines");
         assert_eq!(a.tracks.len(), tracks, "{name} tracks");
         assert_eq!(a.replaced, replaced, "{name} replaced");
-        assert_eq!(a.frame_count() + a.replaced, a.lines, "{name}: every line is a frame or a replacement");
+        assert_eq!(
+            a.frame_count() + a.replaced,
+            a.lines,
+            "{name}: every line is a frame or a replacement"
+        );
     }
 }
 

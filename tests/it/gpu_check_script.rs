@@ -73,10 +73,16 @@ fn log_of(out: &Path) -> String {
 }
 
 #[test]
-#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
+#[cfg_attr(
+    not(gpu_adapter),
+    ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
+)]
 fn quick_gpu_check_passes_names_the_adapter_and_finds_gpu_csvs_equal_to_cpu_csv() {
     let adapter = adapter();
-    let ok = format!("[ \"$CI\" = 1 ] || exit 8; echo fake gpu test: ok; {}; exit 0", result("ok", 1, 0, 0));
+    let ok = format!(
+        "[ \"$CI\" = 1 ] || exit 8; echo fake gpu test: ok; {}; exit 0",
+        result("ok", 1, 0, 0)
+    );
     let tests = test_dir(&[("gpu_fake", &ok)]);
     let out = tempfile::tempdir().unwrap();
     let t0 = Instant::now();
@@ -84,40 +90,89 @@ fn quick_gpu_check_passes_names_the_adapter_and_finds_gpu_csvs_equal_to_cpu_csv(
     let took = t0.elapsed().as_secs_f64();
     let log = log_of(out.path());
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "gpu-check.sh exited {:?}:\n{log}\nstderr: {}", o.status, String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "gpu-check.sh exited {:?}:\n{log}\nstderr: {}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
     // The log is the whole output (tee), complete when the script returns.
     assert_eq!(stdout, log, "the log differs from the output");
     for n in 1..=5 {
-        assert!(log.contains(&format!("==== gpu-check step {n}: ")), "no header of step {n}:\n{log}");
+        assert!(
+            log.contains(&format!("==== gpu-check step {n}: ")),
+            "no header of step {n}:\n{log}"
+        );
     }
-    assert!(log.contains(&format!("bench: gpu rows on adapter: {adapter}")), "no adapter line for {adapter}:\n{log}");
-    assert!(log.contains(&format!("adapter:   {adapter}")), "the summary does not name {adapter}:\n{log}");
-    assert!(log.lines().any(|l| l.starts_with("paper stages") && l.contains("paper, gpu total")), "no bench row `gpu total`:\n{log}");
-    assert!(log.contains("--- gpu_fake: PASS") && log.contains("fake gpu test: ok"), "step 3 did not run the fake test module:\n{log}");
-    assert!(!log.contains("it-1111") && !log.contains("it-0000.d"), "step 3 ran a file that is no test binary:\n{log}");
-    assert!(!log.contains("--- gpu_check_script") && !log.contains("--- detect") && !log.contains("unexpected arguments"), "step 3 ran a module that is no GPU test:\n{log}");
+    assert!(
+        log.contains(&format!("bench: gpu rows on adapter: {adapter}")),
+        "no adapter line for {adapter}:\n{log}"
+    );
+    assert!(
+        log.contains(&format!("adapter:   {adapter}")),
+        "the summary does not name {adapter}:\n{log}"
+    );
+    assert!(
+        log.lines().any(|l| l.starts_with("paper stages") && l.contains("paper, gpu total")),
+        "no bench row `gpu total`:\n{log}"
+    );
+    assert!(
+        log.contains("--- gpu_fake: PASS") && log.contains("fake gpu test: ok"),
+        "step 3 did not run the fake test module:\n{log}"
+    );
+    assert!(
+        !log.contains("it-1111") && !log.contains("it-0000.d"),
+        "step 3 ran a file that is no test binary:\n{log}"
+    );
+    assert!(
+        !log.contains("--- gpu_check_script")
+            && !log.contains("--- detect")
+            && !log.contains("unexpected arguments"),
+        "step 3 ran a module that is no GPU test:\n{log}"
+    );
     assert!(log.contains("tests:     1 passed, 0 failed"), "{log}");
-    assert!(log.contains("the GPU rows equal the CPU rows: all "), "no CSV comparison line:\n{log}");
+    assert!(
+        log.contains("the GPU rows equal the CPU rows: all "),
+        "no CSV comparison line:\n{log}"
+    );
     assert!(log.contains("result:    PASS") && !log.contains("FAIL:"), "{log}");
     // The rpm table: one CPU row and one GPU row per batch size (one alone where the binary
     // has no --batch-events yet), each with the file's event count and a rate.
-    let rows: Vec<&str> = log.lines().filter(|l| l.starts_with("  cpu ") || l.starts_with("  gpu ")).collect();
+    let rows: Vec<&str> =
+        log.lines().filter(|l| l.starts_with("  cpu ") || l.starts_with("  gpu ")).collect();
     let gpu_rows = rows.iter().filter(|l| l.starts_with("  gpu ")).count();
-    assert!(rows.iter().filter(|l| l.starts_with("  cpu ")).count() == 1 && (gpu_rows == 1 || gpu_rows == 3), "rpm table rows {rows:?}");
+    assert!(
+        rows.iter().filter(|l| l.starts_with("  cpu ")).count() == 1
+            && (gpu_rows == 1 || gpu_rows == 3),
+        "rpm table rows {rows:?}"
+    );
     for r in &rows {
         let cols: Vec<&str> = r.split_whitespace().collect();
         assert_eq!(cols.len(), 5, "{r}");
-        assert!(cols[2].parse::<f64>().unwrap() > 0.0 && cols[3].parse::<u64>().unwrap() > 1_000_000, "{r}");
+        assert!(
+            cols[2].parse::<f64>().unwrap() > 0.0 && cols[3].parse::<u64>().unwrap() > 1_000_000,
+            "{r}"
+        );
         assert!(cols[4].parse::<f64>().unwrap() > 0.0, "{r}");
     }
     // What OUT holds: few, small files (a device machine returns at most 8), the bench JSON
     // and the CSVs among them; the synthetic sequence stayed in the work folder.
-    let mut files: Vec<String> = std::fs::read_dir(out.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let mut files: Vec<String> = std::fs::read_dir(out.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     files.sort();
     assert!(files.len() <= 8 && files.iter().all(|f| !out.path().join(f).is_dir()), "{files:?}");
     assert_eq!(files.iter().filter(|f| f.starts_with("rpm-gpu-")).count(), gpu_rows, "{files:?}");
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.path().join("bench-gpu.json")).unwrap()).unwrap();
-    assert!(json.as_array().is_some_and(|a| a.iter().any(|f| f["variant"].as_str().is_some_and(|v| v.contains("gpu total")))), "{json}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.path().join("bench-gpu.json")).unwrap())
+            .unwrap();
+    assert!(
+        json.as_array().is_some_and(|a| a
+            .iter()
+            .any(|f| f["variant"].as_str().is_some_and(|v| v.contains("gpu total")))),
+        "{json}"
+    );
     eprintln!("gpu-check.sh --quick ran in {took:.1} s");
 }
 
@@ -128,7 +183,8 @@ fn gpu_check_counts_failures_runs_every_step_and_exits_1() {
     let fails = format!("echo failing on purpose; {}; exit 101", result("FAILED", 0, 1, 0));
     let passes = format!("{}; exit 0", result("ok", 1, 0, 0));
     let ignores = format!("{}; exit 0", result("ok", 0, 0, 2));
-    let tests = test_dir(&[("gpu_fails", &fails), ("gpu_passes", &passes), ("gpu_ignores", &ignores)]);
+    let tests =
+        test_dir(&[("gpu_fails", &fails), ("gpu_passes", &passes), ("gpu_ignores", &ignores)]);
     let wrapper = tests.path().join("rotorcast-wrapper");
     std::fs::write(
         &wrapper,
@@ -170,12 +226,25 @@ exec "{real}" "${{args[@]}}"
         .unwrap();
     let log = log_of(out.path());
     assert_eq!(o.status.code(), Some(1), "{log}");
-    assert!(log.contains("no GPU adapter found") && log.contains("FAIL: step 2: "), "step 2 shows the binary's error:\n{log}");
-    assert!(log.contains("--- gpu_fails: FAIL, exit 101") && log.contains("--- gpu_passes: PASS"), "{log}");
-    assert!(log.contains("--- gpu_ignores: FAIL, 2 ignored") && log.contains("FAIL: step 3: gpu_ignores: 2 tests ignored"), "an ignored GPU test passed step 3:\n{log}");
+    assert!(
+        log.contains("no GPU adapter found") && log.contains("FAIL: step 2: "),
+        "step 2 shows the binary's error:\n{log}"
+    );
+    assert!(
+        log.contains("--- gpu_fails: FAIL, exit 101") && log.contains("--- gpu_passes: PASS"),
+        "{log}"
+    );
+    assert!(
+        log.contains("--- gpu_ignores: FAIL, 2 ignored")
+            && log.contains("FAIL: step 3: gpu_ignores: 2 tests ignored"),
+        "an ignored GPU test passed step 3:\n{log}"
+    );
     assert!(log.contains("tests:     1 passed, 2 failed (gpu_fails gpu_ignores)"), "{log}");
     assert!(log.contains("FAIL: step 4: bench exited 1"), "{log}");
-    assert!(log.contains("DIFFERS from rpm-cpu.csv") && log.contains("MISMATCH: "), "step 5 let a differing CSV pass:\n{log}");
+    assert!(
+        log.contains("DIFFERS from rpm-cpu.csv") && log.contains("MISMATCH: "),
+        "step 5 let a differing CSV pass:\n{log}"
+    );
     assert!(log.contains("result:    FAIL"), "{log}");
 
     let o = Command::new("bash").arg(script()).arg("--no-such-option").output().unwrap();

@@ -23,13 +23,32 @@ fn stderr(o: &Output) -> String {
 /// One 0.5 s sequence with four drones, written by `synth`.
 fn sequence(dir: &Path) -> String {
     let out = dir.join("ds");
-    let o = rotorcast(&["--quiet", "synth", "--out", out.to_str().unwrap(), "--sequences", "1", "--duration", "0.5", "--drones", "4", "--seed", "5"], &[]);
+    let o = rotorcast(
+        &[
+            "--quiet",
+            "synth",
+            "--out",
+            out.to_str().unwrap(),
+            "--sequences",
+            "1",
+            "--duration",
+            "0.5",
+            "--drones",
+            "4",
+            "--seed",
+            "5",
+        ],
+        &[],
+    );
     assert!(o.status.success(), "synth: {}", stderr(&o));
     out.join("0").to_string_lossy().into_owned()
 }
 
 #[test]
-#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
+#[cfg_attr(
+    not(gpu_adapter),
+    ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
+)]
 fn gpu_and_cpu_write_identical_csv_for_every_method() {
     gpu_common::gpu();
     let dir = tempfile::tempdir().unwrap();
@@ -39,20 +58,37 @@ fn gpu_and_cpu_write_identical_csv_for_every_method() {
             let mut csv = Vec::new();
             for backend in ["cpu", "gpu"] {
                 let path = dir.path().join(format!("{method}-{per_rotor}-{backend}.csv"));
-                let mut args = vec!["--backend", backend, "rpm", "--sequence", &seq, "--rpm-method", method, "--out", path.to_str().unwrap()];
+                let mut args = vec![
+                    "--backend",
+                    backend,
+                    "rpm",
+                    "--sequence",
+                    &seq,
+                    "--rpm-method",
+                    method,
+                    "--out",
+                    path.to_str().unwrap(),
+                ];
                 if per_rotor {
                     args.push("--per-rotor");
                 }
                 let o = rotorcast(&args, &[]);
                 let err = stderr(&o);
                 assert!(o.status.success(), "{backend} {method}: {err}");
-                let said = if backend == "gpu" { "rpm: GPU stages, adapter: " } else { "rpm: CPU stages, " };
+                let said = if backend == "gpu" {
+                    "rpm: GPU stages, adapter: "
+                } else {
+                    "rpm: CPU stages, "
+                };
                 assert!(err.contains(said), "{backend} must say which path ran: {err}");
                 csv.push(std::fs::read(&path).unwrap());
             }
             let rows = csv[0].iter().filter(|&&b| b == b'\n').count();
             assert!(rows > 40, "{method}: {rows} lines");
-            assert!(csv[0] == csv[1], "{method}, per_rotor {per_rotor}: GPU CSV differs from CPU CSV");
+            assert!(
+                csv[0] == csv[1],
+                "{method}, per_rotor {per_rotor}: GPU CSV differs from CPU CSV"
+            );
         }
     }
 }
@@ -61,10 +97,17 @@ fn gpu_and_cpu_write_identical_csv_for_every_method() {
 fn backend_gpu_without_a_matching_adapter_exits_1_and_says_what_it_looked_for() {
     let dir = tempfile::tempdir().unwrap();
     let seq = sequence(dir.path());
-    let o = rotorcast(&["--backend", "gpu", "rpm", "--sequence", &seq], &[("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere")]);
+    let o = rotorcast(
+        &["--backend", "gpu", "rpm", "--sequence", &seq],
+        &[("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere")],
+    );
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let err = stderr(&o);
-    assert!(err.contains("no GPU adapter found") && err.contains("WGPU_ADAPTER_NAME=no-such-adapter-anywhere"), "{err}");
+    assert!(
+        err.contains("no GPU adapter found")
+            && err.contains("WGPU_ADAPTER_NAME=no-such-adapter-anywhere"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -79,10 +122,18 @@ fn backend_cpu_and_auto_name_the_path_they_ran() {
     let o = rotorcast(&["--backend", "auto", "rpm", "--sequence", &seq, "--out", "-"], &[]);
     assert!(o.status.success());
     let err = stderr(&o);
-    assert!(err.contains("rpm: CPU stages, ") && err.contains("(no hardware GPU adapter)") || err.contains("rpm: GPU stages, adapter: "), "{err}");
+    assert!(
+        err.contains("rpm: CPU stages, ") && err.contains("(no hardware GPU adapter)")
+            || err.contains("rpm: GPU stages, adapter: "),
+        "{err}"
+    );
     if let Some(g) = gpu_common::found() {
         if g.info().device_type == wgpu::DeviceType::Cpu {
-            assert!(err.contains("(no hardware GPU adapter)"), "auto must not take {}: {err}", g.adapter());
+            assert!(
+                err.contains("(no hardware GPU adapter)"),
+                "auto must not take {}: {err}",
+                g.adapter()
+            );
         }
     }
 }
@@ -93,8 +144,14 @@ use crate::common;
 /// centred box at every frame (40 frames; whole-sensor jobs are slow on lavapipe): the GPU writes the CPU's CSV byte for byte for both
 /// methods, with and without rotors.
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
-#[cfg_attr(all(shared_fixtures, not(gpu_adapter)), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
+#[cfg_attr(
+    all(shared_fixtures, not(gpu_adapter)),
+    ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
+)]
 fn gpu_and_cpu_agree_on_a_real_recording_with_a_whole_sensor_box() {
     let events = common::shared_fixture("events/evk4_evt3.raw");
     gpu_common::gpu();
@@ -112,7 +169,20 @@ fn gpu_and_cpu_agree_on_a_real_recording_with_a_whole_sensor_box() {
             let mut csv = Vec::new();
             for backend in ["cpu", "gpu"] {
                 let out = dir.path().join(format!("{method}-{per_rotor}-{backend}.csv"));
-                let mut args = vec!["--quiet", "--backend", backend, "rpm", "--events", events.to_str().unwrap(), "--boxes", boxes.to_str().unwrap(), "--rpm-method", method, "--out", out.to_str().unwrap()];
+                let mut args = vec![
+                    "--quiet",
+                    "--backend",
+                    backend,
+                    "rpm",
+                    "--events",
+                    events.to_str().unwrap(),
+                    "--boxes",
+                    boxes.to_str().unwrap(),
+                    "--rpm-method",
+                    method,
+                    "--out",
+                    out.to_str().unwrap(),
+                ];
                 if per_rotor {
                     args.push("--per-rotor");
                 }
@@ -120,7 +190,11 @@ fn gpu_and_cpu_agree_on_a_real_recording_with_a_whole_sensor_box() {
                 assert!(o.status.success(), "{backend} {method}: {}", stderr(&o));
                 csv.push(std::fs::read_to_string(&out).unwrap());
             }
-            let with_rpm = csv[0].lines().skip(1).filter(|l| l.split(',').nth(2).is_some_and(|v| !v.is_empty())).count();
+            let with_rpm = csv[0]
+                .lines()
+                .skip(1)
+                .filter(|l| l.split(',').nth(2).is_some_and(|v| !v.is_empty()))
+                .count();
             assert_eq!(csv[0].lines().count(), 81, "{method}: a header and 80 rows");
             // About half the jobs of the first 1.3 s have an estimate (40 of 80 when written).
             assert!(with_rpm >= 30, "{method}: {with_rpm} rows with an RPM");

@@ -23,7 +23,10 @@ struct Pair<'g> {
 
 impl<'g> Pair<'g> {
     fn new(g: &'g GpuStages, geometry: Geometry, cfg: &DetectConfig) -> Self {
-        Pair { cpu: FrequencyMap::new(geometry, cfg), gpu: GpuFrequencyMap::new(g, geometry, cfg).expect("gpu map") }
+        Pair {
+            cpu: FrequencyMap::new(geometry, cfg),
+            gpu: GpuFrequencyMap::new(g, geometry, cfg).expect("gpu map"),
+        }
     }
 
     fn accumulate(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
@@ -79,7 +82,12 @@ impl<'g> Pair<'g> {
 
 /// Columns of `(t, x, y, p)` events.
 fn columns(ev: &[(i64, u16, u16, u8)]) -> (Vec<i64>, Vec<u16>, Vec<u16>, Vec<u8>) {
-    (ev.iter().map(|e| e.0).collect(), ev.iter().map(|e| e.1).collect(), ev.iter().map(|e| e.2).collect(), ev.iter().map(|e| e.3).collect())
+    (
+        ev.iter().map(|e| e.0).collect(),
+        ev.iter().map(|e| e.1).collect(),
+        ev.iter().map(|e| e.2).collect(),
+        ev.iter().map(|e| e.3).collect(),
+    )
 }
 
 /// A pixel `(x, y)` and its events `(t, on)`.
@@ -101,7 +109,10 @@ fn interleave(pixels: &[PixelEvents]) -> Vec<(i64, u16, u16, u8)> {
 }
 
 #[test]
-#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
+#[cfg_attr(
+    not(gpu_adapter),
+    ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
+)]
 fn every_case_of_the_per_event_contract_matches_the_cpu() {
     let g = gpu();
     let cfg = DetectConfig::default();
@@ -115,14 +126,54 @@ fn every_case_of_the_per_event_contract_matches_the_cpu() {
     let pixels = vec![
         // Burst continuation (ON, ON, ON), OFF since, then periods 2000, 2000 (steady), and an
         // ON burst without an OFF between (never counts).
-        ((0, 0), vec![on(1000), on(1030), on(1060), off(2000), off(2010), on(3000), on(3050), off(4000), on(5000), on(5200)]),
+        (
+            (0, 0),
+            vec![
+                on(1000),
+                on(1030),
+                on(1060),
+                off(2000),
+                off(2010),
+                on(3000),
+                on(3050),
+                off(4000),
+                on(5000),
+                on(5200),
+            ],
+        ),
         // OFF before any ON does nothing; then the band's edges exactly: min_period, max_period.
-        ((39, 19), vec![off(10), off(20), on(100), off(200), on(100 + lo), off(200 + lo), on(100 + lo + hi)]),
+        (
+            (39, 19),
+            vec![
+                off(10),
+                off(20),
+                on(100),
+                off(200),
+                on(100 + lo),
+                off(200 + lo),
+                on(100 + lo + hi),
+            ],
+        ),
         // Just outside the band at both ends: min_period − 1, max_period + 1.
         ((8, 8), vec![on(0), off(10), on(lo - 1), off(lo + 5), on(lo + hi)]),
         // The steady tolerance's edge: 2000 then 2300 (exactly 15 %: steady), then 2645
         // (2300 · 1.15 = 2645: steady), then 2000 → 2301 after a reset-free run (not steady).
-        ((17, 3), vec![on(0), off(1), on(2000), off(2001), on(4300), off(4301), on(6945), off(6946), on(8945), off(8946), on(11246)]),
+        (
+            (17, 3),
+            vec![
+                on(0),
+                off(1),
+                on(2000),
+                off(2001),
+                on(4300),
+                off(4301),
+                on(6945),
+                off(6946),
+                on(8945),
+                off(8946),
+                on(11246),
+            ],
+        ),
         // Times stepping back: a burst start before `on` gives a wrapped d, out of band.
         ((31, 12), vec![on(5000), off(5100), on(4990), off(5000), on(6990), off(7000), on(8990)]),
         // An out-of-band gap resets the steady reference.
@@ -167,12 +218,24 @@ fn every_case_of_the_per_event_contract_matches_the_cpu() {
 }
 
 #[test]
-#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
+#[cfg_attr(
+    not(gpu_adapter),
+    ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
+)]
 fn a_synthetic_scene_with_one_drone_matches_the_cpu_frame_by_frame() {
     let g = gpu();
     use rotorcast::synth::{Scene, SceneConfig};
     let geometry = Geometry { width: 320, height: 240 };
-    let scene = Scene::new(SceneConfig { geometry, duration_s: 0.25, drones: 1, span_px: Some((60.0, 90.0)), ..SceneConfig::default() }, 3);
+    let scene = Scene::new(
+        SceneConfig {
+            geometry,
+            duration_s: 0.25,
+            drones: 1,
+            span_px: Some((60.0, 90.0)),
+            ..SceneConfig::default()
+        },
+        3,
+    );
     let events = scene.events(0, scene.duration_us() + 1);
     assert!(events.len() > 10_000, "{} events", events.len());
     let cfg = DetectConfig::default();
@@ -182,7 +245,12 @@ fn a_synthetic_scene_with_one_drone_matches_the_cpu_frame_by_frame() {
     let mut checks = 0;
     for (n, chunk) in (0..events.len()).step_by(20_000).enumerate() {
         let end = (chunk + 20_000).min(events.len());
-        let b = EventBatch { t: events.t[chunk..end].to_vec(), x: events.x[chunk..end].to_vec(), y: events.y[chunk..end].to_vec(), p: events.p[chunk..end].to_vec() };
+        let b = EventBatch {
+            t: events.t[chunk..end].to_vec(),
+            x: events.x[chunk..end].to_vec(),
+            y: events.y[chunk..end].to_vec(),
+            p: events.p[chunk..end].to_vec(),
+        };
         m.push(&b, &mut k);
         if n % 4 == 3 {
             m.assert_equal(&format!("after batch {n}"));
@@ -190,16 +258,24 @@ fn a_synthetic_scene_with_one_drone_matches_the_cpu_frame_by_frame() {
         }
     }
     m.assert_equal("at the end");
-    assert!(checks >= 1 && m.cpu.periods_recorded > 100, "a drone's rotors record periods: {}", m.cpu.periods_recorded);
+    assert!(
+        checks >= 1 && m.cpu.periods_recorded > 100,
+        "a drone's rotors record periods: {}",
+        m.cpu.periods_recorded
+    );
     assert!(!m.cpu.active_tiles().is_empty());
 }
 
 /// Random events on a small sensor (some outside it), times mostly rising with steps back,
 /// over several frames.
 fn random_events() -> impl Strategy<Value = Vec<(u32, u16, u16, u8)>> {
-    prop::collection::vec((0u32..4000, 0u16..13, 0u16..10, 0u8..2, 0u32..10), 1..600).prop_map(|v| {
-        v.into_iter().map(|(dt, x, y, p, back)| (if back == 0 { u32::MAX - 50 } else { dt }, x, y, p)).collect()
-    })
+    prop::collection::vec((0u32..4000, 0u16..13, 0u16..10, 0u8..2, 0u32..10), 1..600).prop_map(
+        |v| {
+            v.into_iter()
+                .map(|(dt, x, y, p, back)| (if back == 0 { u32::MAX - 50 } else { dt }, x, y, p))
+                .collect()
+        },
+    )
 }
 
 proptest! {

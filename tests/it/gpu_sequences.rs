@@ -5,9 +5,11 @@
 use crate::gpu_common;
 
 use gpu_common::{assert_stages_equal, gpu};
-use rotorcast::events::{EventBatch, VecSource};
 use rotorcast::bench::accuracy::{scene_annotations, scene_config};
-use rotorcast::rpm::{estimate_sequence_on, job_batches, BatchStages, CpuStages, RpmConfig, RpmMethod};
+use rotorcast::events::{EventBatch, VecSource};
+use rotorcast::rpm::{
+    estimate_sequence_on, job_batches, BatchStages, CpuStages, RpmConfig, RpmMethod,
+};
 use rotorcast::synth::{Scene, SceneConfig};
 use std::sync::OnceLock;
 
@@ -15,14 +17,18 @@ use std::sync::OnceLock;
 fn scene() -> &'static (Scene, EventBatch) {
     static S: OnceLock<(Scene, EventBatch)> = OnceLock::new();
     S.get_or_init(|| {
-        let scene = Scene::new(SceneConfig { duration_s: 0.4, drones: 6, ..SceneConfig::default() }, 11);
+        let scene =
+            Scene::new(SceneConfig { duration_s: 0.4, drones: 6, ..SceneConfig::default() }, 11);
         let events = scene.events(0, scene.duration_us() + 1);
         (scene, events)
     })
 }
 
 #[test]
-#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
+#[cfg_attr(
+    not(gpu_adapter),
+    ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
+)]
 fn every_batch_of_a_six_drone_scene_matches_stage_by_stage() {
     let g = gpu();
     let (scene, events) = scene();
@@ -38,7 +44,10 @@ fn every_batch_of_a_six_drone_scene_matches_stage_by_stage() {
 }
 
 #[test]
-#[cfg_attr(not(gpu_adapter), ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)")]
+#[cfg_attr(
+    not(gpu_adapter),
+    ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
+)]
 fn six_drone_rows_are_identical_for_every_method_with_and_without_rotors() {
     let g = gpu();
     let (scene, events) = scene();
@@ -51,16 +60,26 @@ fn six_drone_rows_are_identical_for_every_method_with_and_without_rotors() {
         (RpmMethod::Refined, true, 50_000),
     ];
     for (method, per_rotor, batch_events) in combos {
-        let cfg = scene_config(scene, &RpmConfig { per_rotor, batch_events, keep_plots: true, ..RpmConfig::default() });
+        let cfg = scene_config(
+            scene,
+            &RpmConfig { per_rotor, batch_events, keep_plots: true, ..RpmConfig::default() },
+        );
         let run = |stages: &dyn BatchStages| {
             let mut src = VecSource::new(scene.config.geometry, events.clone(), vec![]);
             estimate_sequence_on(stages, &mut src, &ann, &cfg, method, &mut |_| {}).unwrap().0
         };
         let (cpu, gpu_rows) = (run(&CpuStages), run(g));
         assert_eq!(cpu.len(), ann.frame_count());
-        assert!(cpu.iter().filter(|r| r.rpm.is_some()).count() > cpu.len() / 2, "most jobs have an RPM");
+        assert!(
+            cpu.iter().filter(|r| r.rpm.is_some()).count() > cpu.len() / 2,
+            "most jobs have an RPM"
+        );
         for (c, r) in cpu.iter().zip(&gpu_rows) {
-            assert_eq!(c, r, "{method:?}, per_rotor {per_rotor}, batch {batch_events}: track {} frame {}", c.track_id, c.k);
+            assert_eq!(
+                c, r,
+                "{method:?}, per_rotor {per_rotor}, batch {batch_events}: track {} frame {}",
+                c.track_id, c.k
+            );
         }
     }
 }

@@ -31,17 +31,9 @@ fn every_reference_vector_decodes_to_its_expected_events_with_its_encoding() {
         assert_eq!(want.len() as u64, m[name]["n"].as_u64().unwrap(), "{name}");
         assert_eq!(stream.len() as u64, m[name]["ecf_bytes"].as_u64().unwrap());
         let h = ecf::header(&stream).unwrap();
-        assert_eq!(
-            h.coords.name(),
-            m[name]["variant"].as_str().unwrap(),
-            "{name}"
-        );
+        assert_eq!(h.coords.name(), m[name]["variant"].as_str().unwrap(), "{name}");
         let mut got = EventBatch::default();
-        assert_eq!(
-            ecf::decode(&stream, &mut got).unwrap(),
-            want.len(),
-            "{name}"
-        );
+        assert_eq!(ecf::decode(&stream, &mut got).unwrap(), want.len(), "{name}");
         assert_same_events(&got, &want, name);
     }
 }
@@ -63,27 +55,16 @@ fn our_encoder_picks_the_reference_encoding_and_reproduces_its_bytes() {
         };
         let mut ours = vec![];
         let coords = ecf::encode(&slice(&input), None, &mut ours).unwrap();
-        assert_eq!(
-            coords,
-            ecf::header(&stream).unwrap().coords,
-            "{name}: encoding choice"
-        );
+        assert_eq!(coords, ecf::header(&stream).unwrap().coords, "{name}: encoding choice");
         let mut back = EventBatch::default();
         ecf::decode(&ours, &mut back).unwrap();
         assert_same_events(&back, &events, name);
         if ours != stream {
-            assert_eq!(
-                ours.len(),
-                stream.len(),
-                "{name}: same size even where padding differs"
-            );
+            assert_eq!(ours.len(), stream.len(), "{name}: same size even where padding differs");
             differing.push(name);
         }
     }
-    assert_eq!(
-        differing, stale,
-        "vectors whose bytes differ from the reference encoder's"
-    );
+    assert_eq!(differing, stale, "vectors whose bytes differ from the reference encoder's");
 }
 
 #[test]
@@ -93,10 +74,7 @@ fn backwards_timestamps_are_clamped_like_the_reference_v09() {
     assert_ne!(input.t, expected.t, "the vector is lossy");
     let mut s = vec![];
     ecf::encode(&slice(&input), None, &mut s).unwrap();
-    assert_eq!(
-        s,
-        std::fs::read(vector("v09_unsorted_ts_lossy", "ecf")).unwrap()
-    );
+    assert_eq!(s, std::fs::read(vector("v09_unsorted_ts_lossy", "ecf")).unwrap());
     let mut got = EventBatch::default();
     ecf::decode(&s, &mut got).unwrap();
     assert_same_events(&got, &expected, "v09");
@@ -116,17 +94,9 @@ fn backwards_timestamps_are_clamped_like_the_reference_v09() {
 #[test]
 fn the_encoder_rejects_what_ecf_cannot_store() {
     let ev = |x, y, p, t| Event { x, y, p, t };
-    for bad in [
-        ev(2048, 0, 0, 0),
-        ev(0, 2048, 0, 0),
-        ev(0, 0, 2, 0),
-        ev(0, 0, 0, -1),
-    ] {
+    for bad in [ev(2048, 0, 0, 0), ev(0, 2048, 0, 0), ev(0, 0, 2, 0), ev(0, 0, 0, -1)] {
         let b: EventBatch = [bad].into_iter().collect();
-        assert!(
-            ecf::encode(&slice(&b), None, &mut vec![]).is_err(),
-            "{bad:?}"
-        );
+        assert!(ecf::encode(&slice(&b), None, &mut vec![]).is_err(), "{bad:?}");
     }
     let b: EventBatch = (0..65_536).map(|i| ev(0, 0, 0, i)).collect();
     assert!(matches!(

@@ -22,11 +22,7 @@ fn check_whole_file(dir: &Path, n_events: usize, n_chunks: usize) -> EventBatch 
     let mut src = hdf5::open(&dir.join("events.hdf5")).unwrap();
     assert_eq!(src.len(), n_events as u64);
     assert_eq!(src.container().chunks.len(), n_chunks);
-    assert_eq!(
-        src.geometry(),
-        Geometry::GEN41,
-        "no geometry attributes: FRED default"
-    );
+    assert_eq!(src.geometry(), Geometry::GEN41, "no geometry attributes: FRED default");
     assert!(!src.container().geometry_from_file);
     let (got, _) = read_all(&mut src).unwrap();
     assert_same_events(&got, &truth, &dir.display().to_string());
@@ -53,7 +49,10 @@ fn a_small_50k_decodes_to_its_ground_truth_including_the_short_last_chunk() {
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn b_multichunk_2m_decodes_to_its_ground_truth_with_its_ten_triggers() {
     let dir = folder("b_multichunk_2M");
     let truth = check_whole_file(&dir, 2_000_003, 123);
@@ -65,11 +64,7 @@ fn b_multichunk_2m_decodes_to_its_ground_truth_with_its_ten_triggers() {
     while src.next_batch(&mut b, 100_000).unwrap() {
         last_t = *b.t.last().unwrap();
         for tr in src.take_triggers() {
-            assert!(
-                tr.t <= last_t,
-                "trigger at {} released before events reach it",
-                tr.t
-            );
+            assert!(tr.t <= last_t, "trigger at {} released before events reach it", tr.t);
             triggers.push(tr);
         }
     }
@@ -83,7 +78,10 @@ fn b_multichunk_2m_decodes_to_its_ground_truth_with_its_ten_triggers() {
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn c_empty_yields_no_events_and_no_triggers() {
     let dir = folder("c_empty");
     check_whole_file(&dir, 0, 0);
@@ -96,7 +94,10 @@ fn c_empty_yields_no_events_and_no_triggers() {
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn d_deep_btree_with_4375_sixteen_event_chunks_decodes_to_its_ground_truth() {
     let dir = folder("d_deep_btree_chunk16");
     check_whole_file(&dir, 70_000, 4375);
@@ -121,7 +122,10 @@ fn seeking_by_time_through_the_index_matches_the_ground_truth() {
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn seeking_in_the_shared_fixtures_matches_their_ground_truth() {
     check_seeking("b_multichunk_2M");
     check_seeking("d_deep_btree_chunk16");
@@ -164,10 +168,7 @@ fn index_seek_points_are_at_or_before_the_first_event_at_their_time() {
     for t in (truth.t[0]..*truth.t.last().unwrap()).step_by(997) {
         let first_at = truth.t.iter().position(|&ti| ti >= t).unwrap() as u64;
         let sp = ix.seek_point(t);
-        assert!(
-            sp <= first_at,
-            "seek point {sp} after first event {first_at} at t {t}"
-        );
+        assert!(sp <= first_at, "seek point {sp} after first event {first_at} at t {t}");
         // And useful: the point lies within 5 index steps (10 ms) before the wanted time.
         assert!(
             truth.t[sp as usize] >= t - 5 * hdf5::container::INDEX_STEP_US,
@@ -180,9 +181,7 @@ fn index_seek_points_are_at_or_before_the_first_event_at_their_time() {
 
 #[test]
 fn a_missing_file_is_a_read_error_naming_it() {
-    let e = hdf5::open(Path::new("/nonexistent/events.hdf5"))
-        .err()
-        .unwrap();
+    let e = hdf5::open(Path::new("/nonexistent/events.hdf5")).err().unwrap();
     assert!(e.to_string().contains("/nonexistent/events.hdf5"), "{e}");
     assert_eq!(e.exit_code(), 2);
 }
@@ -191,33 +190,21 @@ fn a_missing_file_is_a_read_error_naming_it() {
 fn events_outside_an_overridden_geometry_are_dropped_and_counted() {
     let dir = folder("a_small_50k");
     let truth = read_truth(&dir.join("events.bin"));
-    let g = Geometry {
-        width: 640,
-        height: 480,
-    };
-    let inside: EventBatch = truth
-        .iter()
-        .filter(|e| g.contains(e.x as u32, e.y as u32))
-        .collect();
+    let g = Geometry { width: 640, height: 480 };
+    let inside: EventBatch = truth.iter().filter(|e| g.contains(e.x as u32, e.y as u32)).collect();
     assert!(inside.len() < truth.len() && !inside.is_empty());
     let mut src = hdf5::open(&dir.join("events.hdf5")).unwrap();
     src.set_geometry(g);
     let (got, _) = read_all(&mut src).unwrap();
     assert_same_events(&got, &inside, "inside 640x480");
-    assert_eq!(
-        src.stats().out_of_sensor,
-        (truth.len() - inside.len()) as u64
-    );
+    assert_eq!(src.stats().out_of_sensor, (truth.len() - inside.len()) as u64);
 }
 
 #[test]
 fn a_corrupt_chunk_is_an_error_naming_file_chunk_and_byte_offset() {
     let dir = folder("a_small_50k");
     let original = std::fs::read(dir.join("events.hdf5")).unwrap();
-    let chunk = hdf5::open(&dir.join("events.hdf5"))
-        .unwrap()
-        .container()
-        .chunks[2];
+    let chunk = hdf5::open(&dir.join("events.hdf5")).unwrap().container().chunks[2];
     let tmp = tempfile::tempdir().unwrap();
     let at = chunk.address as usize;
 
@@ -237,17 +224,9 @@ fn a_corrupt_chunk_is_an_error_naming_file_chunk_and_byte_offset() {
             Err(e) => break e,
         }
     };
-    assert_eq!(
-        delivered,
-        2 * 16_384,
-        "chunks 0 and 1 are intact and delivered"
-    );
+    assert_eq!(delivered, 2 * 16_384, "chunks 0 and 1 are intact and delivered");
     match &err {
-        rotorcast::Error::Corrupt {
-            path: p,
-            offset,
-            msg,
-        } => {
+        rotorcast::Error::Corrupt { path: p, offset, msg } => {
             assert_eq!(p, &path);
             assert_eq!(*offset, chunk.address);
             assert!(msg.contains("chunk 2 (events 32768..49152)"), "{msg}");
@@ -256,10 +235,7 @@ fn a_corrupt_chunk_is_an_error_naming_file_chunk_and_byte_offset() {
         other => panic!("wrong error {other:?}"),
     }
     assert_eq!(err.exit_code(), 2);
-    assert!(
-        !src.next_batch(&mut b, 16_384).unwrap(),
-        "the stream ends after an error"
-    );
+    assert!(!src.next_batch(&mut b, 16_384).unwrap(), "the stream ends after an error");
 
     // Garbage inside the timestamps: the offset lies inside the chunk's stored bytes.
     let mut data = original;
@@ -272,10 +248,7 @@ fn a_corrupt_chunk_is_an_error_naming_file_chunk_and_byte_offset() {
     match err {
         rotorcast::Error::Corrupt { offset, msg, .. } => {
             assert!((chunk.address..chunk.address + chunk.stored_size as u64).contains(&offset));
-            assert!(
-                msg.contains("chunk 2") && msg.contains("16 nibbles"),
-                "{msg}"
-            );
+            assert!(msg.contains("chunk 2") && msg.contains("16 nibbles"), "{msg}");
         }
         other => panic!("wrong error {other:?}"),
     }

@@ -123,14 +123,8 @@ fn count_panics() {
 }
 
 fn config(default_cases: u32) -> Config {
-    let cases = std::env::var("HDF5_FUZZ_CASES")
-        .ok()
-        .and_then(|s| s.parse().ok());
-    Config {
-        cases: cases.unwrap_or(default_cases),
-        failure_persistence: None,
-        ..Config::default()
-    }
+    let cases = std::env::var("HDF5_FUZZ_CASES").ok().and_then(|s| s.parse().ok());
+    Config { cases: cases.unwrap_or(default_cases), failure_persistence: None, ..Config::default() }
 }
 
 /// Largest allocation any valid input here needs: a 16-bit-count chunk's columns, the biggest
@@ -157,18 +151,10 @@ fn mutation(hot_len: usize) -> impl Strategy<Value = Mutation> {
         prop::collection::vec(any::<u8>(), 1..64).prop_map(|extra| Mutation::Extend { extra }),
         (
             pos.clone(),
-            prop_oneof![
-                any::<u32>(),
-                Just(u32::MAX),
-                Just(0xFFFF << 2),
-                Just(0x3FFFF << 2)
-            ]
+            prop_oneof![any::<u32>(), Just(u32::MAX), Just(0xFFFF << 2), Just(0x3FFFF << 2)]
         )
             .prop_map(|(at, value)| Mutation::ForgeU32 { at, value }),
-        (
-            pos,
-            prop_oneof![any::<u64>(), Just(u64::MAX), Just(1 << 40), Just(0)]
-        )
+        (pos, prop_oneof![any::<u64>(), Just(u64::MAX), Just(1 << 40), Just(0)])
             .prop_map(|(at, value)| Mutation::ForgeU64 { at, value }),
     ]
 }
@@ -215,10 +201,7 @@ fn vector_bytes(name: &str) -> Vec<u8> {
 #[test]
 fn mutated_ecf_streams_decode_or_fail_cleanly() {
     let _g = exclusive();
-    let vectors: Vec<Vec<u8>> = hdf5_support::VECTORS
-        .iter()
-        .map(|n| vector_bytes(n))
-        .collect();
+    let vectors: Vec<Vec<u8>> = hdf5_support::VECTORS.iter().map(|n| vector_bytes(n)).collect();
     let mut runner = TestRunner::new(config(3000));
     let strategy = (0..vectors.len(), prop::collection::vec(mutation(64), 1..6));
     let (ok, err) = (std::cell::Cell::new(0u32), std::cell::Cell::new(0u32));
@@ -255,12 +238,8 @@ fn mutated_ecf_streams_decode_or_fail_cleanly() {
 fn random_bytes_after_a_valid_header_decode_or_fail_cleanly() {
     let _g = exclusive();
     let mut runner = TestRunner::new(config(2000));
-    let strategy = (
-        0u32..=0xFFFF,
-        0u32..4,
-        any::<u64>(),
-        prop::collection::vec(any::<u8>(), 0..2000),
-    );
+    let strategy =
+        (0u32..=0xFFFF, 0u32..4, any::<u64>(), prop::collection::vec(any::<u8>(), 0..2000));
     runner
         .run(&strategy, |(n, flags, t0, body)| {
             let mut s = (n << 2 | flags).to_le_bytes().to_vec();
@@ -348,11 +327,7 @@ fn fuzz_container(fixture: &str, default_cases: u32) {
     let (ok, err, kinds) = (ok.get(), err.get(), kinds.into_inner());
     eprintln!("{fixture} container fuzz: {ok} read, {err} rejected; error kinds {kinds:#?}");
     assert!(err > 0, "mutations were detected at all");
-    assert_eq!(
-        PANICS.load(Ordering::SeqCst),
-        0,
-        "a panic happened (see stderr)"
-    );
+    assert_eq!(PANICS.load(Ordering::SeqCst), 0, "a panic happened (see stderr)");
     assert!(
         LARGEST.load(Ordering::Relaxed) < ALLOC_LIMIT,
         "largest allocation {}",
@@ -366,13 +341,19 @@ fn mutated_a_small_50k_containers_read_or_fail_cleanly() {
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn mutated_deep_btree_containers_read_or_fail_cleanly() {
     fuzz_container("d_deep_btree_chunk16", 60);
 }
 
 #[test]
-#[cfg_attr(not(shared_fixtures), ignore = "needs ../shared/fixtures (absent at build time; CI has it)")]
+#[cfg_attr(
+    not(shared_fixtures),
+    ignore = "needs ../shared/fixtures (absent at build time; CI has it)"
+)]
 fn mutated_empty_containers_read_or_fail_cleanly() {
     fuzz_container("c_empty", 150);
 }

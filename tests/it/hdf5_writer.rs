@@ -33,18 +33,8 @@ fn write(
 #[test]
 fn a_written_copy_of_a_small_50k_reads_back_identically_with_index_and_triggers() {
     let truth = read_truth(&common::vendored("hdf5/a_small_50k/events.bin"));
-    let triggers = vec![
-        Trigger {
-            t: 2000,
-            id: 0,
-            value: 1,
-        },
-        Trigger {
-            t: 600_000,
-            id: 3,
-            value: 0,
-        },
-    ];
+    let triggers =
+        vec![Trigger { t: 2000, id: 0, value: 1 }, Trigger { t: 600_000, id: 3, value: 0 }];
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("copy.hdf5");
     write(&path, Geometry::GEN41, &truth, &triggers, 9999);
@@ -70,11 +60,7 @@ fn a_written_copy_of_a_small_50k_reads_back_identically_with_index_and_triggers(
     // Prophesee-written original.
     let original = hdf5::open(&common::vendored("hdf5/a_small_50k/events.hdf5")).unwrap();
     let sizes = |s: &hdf5::Hdf5Source| {
-        s.container()
-            .chunks
-            .iter()
-            .map(|c| c.stored_size)
-            .collect::<Vec<_>>()
+        s.container().chunks.iter().map(|c| c.stored_size).collect::<Vec<_>>()
     };
     assert_eq!(sizes(&src), sizes(&original));
 }
@@ -116,31 +102,13 @@ fn many_chunks_build_a_multi_level_chunk_btree_that_reads_back() {
 fn events_the_codec_cannot_store_or_absurd_time_spans_are_errors_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("bad.hdf5");
-    let wide: EventBatch = [Event {
-        t: 0,
-        x: 3000,
-        y: 1,
-        p: 0,
-    }]
-    .into_iter()
-    .collect();
+    let wide: EventBatch = [Event { t: 0, x: 3000, y: 1, p: 0 }].into_iter().collect();
     let mut w: Box<dyn EventSink> = Box::new(hdf5::create(&path, Geometry::GEN41).unwrap());
     w.write_batch(&wide).unwrap();
     let e = w.finish().unwrap_err();
-    assert!(
-        e.to_string().contains("bad.hdf5") && e.to_string().contains("x = 3000"),
-        "{e}"
-    );
+    assert!(e.to_string().contains("bad.hdf5") && e.to_string().contains("x = 3000"), "{e}");
     // A jump of 2^62 µs would need an index of 2^52 entries: refused, not allocated.
-    let jump: EventBatch = [0, 1 << 62]
-        .iter()
-        .map(|&t| Event {
-            t,
-            x: 1,
-            y: 1,
-            p: 0,
-        })
-        .collect();
+    let jump: EventBatch = [0, 1 << 62].iter().map(|&t| Event { t, x: 1, y: 1, p: 0 }).collect();
     let mut w = hdf5::create(&path, Geometry::GEN41).unwrap();
     let e = w.write_batch(&jump).unwrap_err();
     assert!(e.to_string().contains("time index"), "{e}");

@@ -11,16 +11,23 @@ fn bin() -> Command {
 
 /// The number after `word` in `line` (digits and a decimal point).
 fn after(line: &str, word: &str) -> f64 {
-    let rest = &line[line.find(word).unwrap_or_else(|| panic!("{word:?} not in {line:?}")) + word.len()..];
-    let num: String = rest.trim_start().chars().take_while(|c| c.is_ascii_digit() || *c == '.').collect();
+    let rest =
+        &line[line.find(word).unwrap_or_else(|| panic!("{word:?} not in {line:?}")) + word.len()..];
+    let num: String =
+        rest.trim_start().chars().take_while(|c| c.is_ascii_digit() || *c == '.').collect();
     num.parse().unwrap_or_else(|_| panic!("no number after {word:?} in {line:?}"))
 }
 
 /// The number before `word` in `line`.
 fn before(line: &str, word: &str) -> f64 {
     let head = &line[..line.find(word).unwrap_or_else(|| panic!("{word:?} not in {line:?}"))];
-    let num: String = head.trim_end().chars().rev().take_while(|c| c.is_ascii_digit() || *c == '.').collect();
-    num.chars().rev().collect::<String>().parse().unwrap_or_else(|_| panic!("no number before {word:?} in {line:?}"))
+    let num: String =
+        head.trim_end().chars().rev().take_while(|c| c.is_ascii_digit() || *c == '.').collect();
+    num.chars()
+        .rev()
+        .collect::<String>()
+        .parse()
+        .unwrap_or_else(|_| panic!("no number before {word:?} in {line:?}"))
 }
 
 #[test]
@@ -28,7 +35,19 @@ fn rpm_peak_rss_is_under_the_readme_bound_on_thirty_drones() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("d30");
     let synth = bin()
-        .args(["--quiet", "synth", "--sequences", "1", "--duration", "0.6", "--drones", "30", "--seed", "5", "--out"])
+        .args([
+            "--quiet",
+            "synth",
+            "--sequences",
+            "1",
+            "--duration",
+            "0.6",
+            "--drones",
+            "30",
+            "--seed",
+            "5",
+            "--out",
+        ])
         .arg(&data)
         .output()
         .unwrap();
@@ -42,7 +61,10 @@ fn rpm_peak_rss_is_under_the_readme_bound_on_thirty_drones() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "rpm: {stderr}");
-    let line = stderr.lines().find(|l| l.starts_with("rpm: memory:")).unwrap_or_else(|| panic!("no memory line in {stderr}"));
+    let line = stderr
+        .lines()
+        .find(|l| l.starts_with("rpm: memory:"))
+        .unwrap_or_else(|| panic!("no memory line in {stderr}"));
     let events = before(stderr.lines().find(|l| l.contains(" events, ")).unwrap(), "events,");
     let jobs = before(stderr.lines().find(|l| l.contains(" jobs, ")).unwrap(), "jobs, ");
     let kept = after(line, "kept at most");
@@ -76,7 +98,14 @@ fn rpm_peak_rss_is_under_the_readme_bound_on_thirty_drones() {
     let rows = 300.0 * jobs;
     let bound_mb = (p0 + reading + double_buffer + tracks + batches + scratch + rows) / 1e6;
     println!("peak RSS {rss_mb} MB, docs/host.md bound {bound_mb:.1} MB (E = {e:.0})");
-    assert!(rss_mb <= bound_mb, "peak RSS {rss_mb} MB over the docs/host.md bound {bound_mb:.1} MB: {line}");
+    assert!(
+        rss_mb <= bound_mb,
+        "peak RSS {rss_mb} MB over the docs/host.md bound {bound_mb:.1} MB: {line}"
+    );
     // And the bound is not loose by orders of magnitude: the track buffers are resident.
-    assert!(rss_mb >= 12.0 * kept / 1e6, "peak RSS {rss_mb} MB below the kept events' {} MB", 12.0 * kept / 1e6);
+    assert!(
+        rss_mb >= 12.0 * kept / 1e6,
+        "peak RSS {rss_mb} MB below the kept events' {} MB",
+        12.0 * kept / 1e6
+    );
 }

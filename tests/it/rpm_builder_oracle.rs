@@ -15,7 +15,11 @@ use std::collections::BTreeMap;
 const G: Geometry = Geometry { width: 64, height: 48 };
 
 /// Every job's events by the definition, keyed by (track id, k).
-fn reference(events: &[Event], ann: &Annotations, cfg: &RpmConfig) -> BTreeMap<(u32, i64), Vec<JobEvent>> {
+fn reference(
+    events: &[Event],
+    ann: &Annotations,
+    cfg: &RpmConfig,
+) -> BTreeMap<(u32, i64), Vec<JobEvent>> {
     let mut out = BTreeMap::new();
     for track in &ann.tracks {
         for f in &track.frames {
@@ -29,7 +33,12 @@ fn reference(events: &[Event], ann: &Annotations, cfg: &RpmConfig) -> BTreeMap<(
                 let arrived_in_time = newest <= t_k + cfg.reorder_slack_us;
                 newest = newest.max(e.t);
                 let (x, y) = (e.x as u32, e.y as u32);
-                if arrived_in_time && (x0..x1).contains(&x) && (y0..y1).contains(&y) && t_lo < e.t && e.t <= t_k {
+                if arrived_in_time
+                    && (x0..x1).contains(&x)
+                    && (y0..y1).contains(&y)
+                    && t_lo < e.t
+                    && e.t <= t_k
+                {
                     let pixel = (((y - y0) * width + (x - x0)) << 1) | e.p as u32;
                     mine.push(JobEvent { t: (e.t - t_lo) as u32, pixel });
                 }
@@ -41,21 +50,39 @@ fn reference(events: &[Event], ann: &Annotations, cfg: &RpmConfig) -> BTreeMap<(
     out
 }
 
-fn built(events: &[Event], ann: &Annotations, cfg: &RpmConfig, push_size: usize) -> BTreeMap<(u32, i64), Vec<JobEvent>> {
+fn built(
+    events: &[Event],
+    ann: &Annotations,
+    cfg: &RpmConfig,
+    push_size: usize,
+) -> BTreeMap<(u32, i64), Vec<JobEvent>> {
     built_with_stats(events, ann, cfg, push_size).0
 }
 
 /// The builder's jobs, checking that each comes once and all come in plan order (t_k, track).
-fn built_with_stats(events: &[Event], ann: &Annotations, cfg: &RpmConfig, push_size: usize) -> (BTreeMap<(u32, i64), Vec<JobEvent>>, BuildStats) {
+fn built_with_stats(
+    events: &[Event],
+    ann: &Annotations,
+    cfg: &RpmConfig,
+    push_size: usize,
+) -> (BTreeMap<(u32, i64), Vec<JobEvent>>, BuildStats) {
     let mut b = JobBuilder::new(jobs::plan_jobs(ann, G, cfg), cfg);
     let mut out = BTreeMap::new();
     let mut last = (i64::MIN, 0u32);
     let mut collect = |batch: rotorcast::rpm::JobBatch| {
         for i in 0..batch.len() {
             let m = &batch.meta[i];
-            assert!((m.t_k, m.track_id) > last, "job ({}, {}) out of plan order", m.t_k, m.track_id);
+            assert!(
+                (m.t_k, m.track_id) > last,
+                "job ({}, {}) out of plan order",
+                m.t_k,
+                m.track_id
+            );
             last = (m.t_k, m.track_id);
-            assert!(out.insert((m.track_id, m.k), batch.job_events(i).to_vec()).is_none(), "job twice");
+            assert!(
+                out.insert((m.track_id, m.k), batch.job_events(i).to_vec()).is_none(),
+                "job twice"
+            );
         }
     };
     for piece in events.chunks(push_size.max(1)) {
@@ -92,7 +119,10 @@ fn scene_with(
 ) -> impl Strategy<Value = Annotations> {
     (1usize..9, 2i64..7).prop_flat_map(move |(drones, frames)| {
         proptest::collection::vec(
-            ((x.clone(), y.clone(), w.clone(), h.clone(), vx.clone(), vy.clone()), proptest::collection::vec(any::<bool>(), frames as usize)),
+            (
+                (x.clone(), y.clone(), w.clone(), h.clone(), vx.clone(), vy.clone()),
+                proptest::collection::vec(any::<bool>(), frames as usize),
+            ),
             drones,
         )
         .prop_map(|ds| {
@@ -107,8 +137,14 @@ fn scene_with(
                         .enumerate()
                         .filter(|(_, &p)| p)
                         .map(|(k, _)| {
-                            let (x1, y1) = ((x + vx * k as i32) as f64 + 0.3, (y + vy * k as i32) as f64 + 0.6);
-                            Frame { k: k as i64, bbox: BBox { x1, y1, x2: x1 + w as f64, y2: y1 + h as f64 } }
+                            let (x1, y1) = (
+                                (x + vx * k as i32) as f64 + 0.3,
+                                (y + vy * k as i32) as f64 + 0.6,
+                            );
+                            Frame {
+                                k: k as i64,
+                                bbox: BBox { x1, y1, x2: x1 + w as f64, y2: y1 + h as f64 },
+                            }
                         })
                         .collect(),
                 })
@@ -121,21 +157,23 @@ fn scene_with(
 /// Events over the annotated span in file order: mostly rising times with equal times and
 /// small steps back (as real EVT 3.0 streams have), some beyond the reorder slack.
 fn stream() -> impl Strategy<Value = Vec<Event>> {
-    proptest::collection::vec((0i64..200, 0u8..20, 0u16..64, 0u16..48, 0u8..2), 0..3000).prop_map(|steps| {
-        let mut t = -130_000i64;
-        steps
-            .into_iter()
-            .map(|(dt, back, x, y, p)| {
-                t += dt * 2;
-                let te = match back {
-                    0 => t - 1500,  // within the slack
-                    1 => t - 4000,  // beyond it: late for jobs that just finished
-                    _ => t,
-                };
-                Event { t: te, x, y, p }
-            })
-            .collect()
-    })
+    proptest::collection::vec((0i64..200, 0u8..20, 0u16..64, 0u16..48, 0u8..2), 0..3000).prop_map(
+        |steps| {
+            let mut t = -130_000i64;
+            steps
+                .into_iter()
+                .map(|(dt, back, x, y, p)| {
+                    t += dt * 2;
+                    let te = match back {
+                        0 => t - 1500, // within the slack
+                        1 => t - 4000, // beyond it: late for jobs that just finished
+                        _ => t,
+                    };
+                    Event { t: te, x, y, p }
+                })
+                .collect()
+        },
+    )
 }
 
 proptest! {
@@ -190,7 +228,12 @@ fn many_overlapping_drones_over_many_chunks_equal_the_definition() {
         .map(|i| {
             let r = next();
             let back = if r % 97 == 0 { 900 } else { 0 };
-            Event { t: -130_000 + i * (t_end + 130_000) / n - back, x: (r >> 8) as u16 % 64, y: (r >> 24) as u16 % 48, p: (r >> 40) as u8 & 1 }
+            Event {
+                t: -130_000 + i * (t_end + 130_000) / n - back,
+                x: (r >> 8) as u16 % 64,
+                y: (r >> 24) as u16 % 48,
+                p: (r >> 40) as u8 & 1,
+            }
         })
         .collect();
     let want = reference(&events, &ann, &cfg);
@@ -212,7 +255,12 @@ fn dense_streams_over_many_chunks_equal_the_definition() {
     let case = (big_scene, 10_000usize..60_000, any::<u64>(), 1usize..40_000, 1usize..70_000);
     runner
         .run(&case, |(ann, n, seed, push, batch_events)| {
-            let cfg = RpmConfig { window_us: 40_000, lookback_us: 10_000, batch_events, ..RpmConfig::default() };
+            let cfg = RpmConfig {
+                window_us: 40_000,
+                lookback_us: 10_000,
+                batch_events,
+                ..RpmConfig::default()
+            };
             let mut s = seed | 1;
             let mut next = || {
                 s ^= s << 13;
@@ -229,15 +277,32 @@ fn dense_streams_over_many_chunks_equal_the_definition() {
                         1 => 4000,
                         _ => 0,
                     };
-                    Event { t: -60_000 + i * span / n as i64 - back, x: (r >> 8) as u16 % 64, y: (r >> 24) as u16 % 48, p: (r >> 40) as u8 & 1 }
+                    Event {
+                        t: -60_000 + i * span / n as i64 - back,
+                        x: (r >> 8) as u16 % 64,
+                        y: (r >> 24) as u16 % 48,
+                        p: (r >> 40) as u8 & 1,
+                    }
                 })
                 .collect();
             let want = reference(&events, &ann, &cfg);
             let (got, st) = built_with_stats(&events, &ann, &cfg, push);
             prop_assert_eq!(&got, &want);
-            let slot_bound = 9.0 / 8.0 * st.max_track_kept as f64 + 2.0 * 9216.0 * st.max_live_tracks as f64;
-            prop_assert!(st.max_track_slots as f64 <= slot_bound, "{} slots > {}", st.max_track_slots, slot_bound);
-            prop_assert!(st.max_batch_slots <= batch_events + st.max_job_candidates, "{} > {} + {}", st.max_batch_slots, batch_events, st.max_job_candidates);
+            let slot_bound =
+                9.0 / 8.0 * st.max_track_kept as f64 + 2.0 * 9216.0 * st.max_live_tracks as f64;
+            prop_assert!(
+                st.max_track_slots as f64 <= slot_bound,
+                "{} slots > {}",
+                st.max_track_slots,
+                slot_bound
+            );
+            prop_assert!(
+                st.max_batch_slots <= batch_events + st.max_job_candidates,
+                "{} > {} + {}",
+                st.max_batch_slots,
+                batch_events,
+                st.max_job_candidates
+            );
             Ok(())
         })
         .unwrap();

@@ -30,7 +30,8 @@ fn rpm_on_a_sequence_folder_prints_one_row_per_box_matching_the_library() {
     assert_eq!(lines.len() - 1, summary.boxes);
     // The library on the in-memory events and the parsed boxes gives the same numbers.
     let ann = read(&seq.join("coordinates.txt"), ParseOptions::default()).unwrap();
-    let mut src = VecSource::new(scene.config.geometry, scene.events(0, scene.duration_us() + 1), vec![]);
+    let mut src =
+        VecSource::new(scene.config.geometry, scene.events(0, scene.duration_us() + 1), vec![]);
     let rows = estimate_sequence(&mut src, &ann, &RpmConfig::default(), RpmMethod::Paper).unwrap();
     assert_eq!(rows.len(), summary.boxes);
     for (line, r) in lines[1..].iter().zip(&rows) {
@@ -67,7 +68,10 @@ fn refined_and_per_rotor_add_their_columns_and_write_to_a_file() {
     );
     let row: Vec<&str> = lines.nth(10).unwrap().split(',').collect();
     assert_eq!(row.len(), 15);
-    assert_eq!(row[0].parse::<i64>().unwrap(), rotorcast::fred::annotations::frame_index(row[1].parse().unwrap()));
+    assert_eq!(
+        row[0].parse::<i64>().unwrap(),
+        rotorcast::fred::annotations::frame_index(row[1].parse().unwrap())
+    );
     assert!(row[0] != "0");
     assert_eq!(row[6], "2");
     let c: f64 = row[5].parse().unwrap();
@@ -80,7 +84,8 @@ fn a_missing_event_file_or_bad_option_exits_with_2_naming_the_problem() {
     let boxes = dir.path().join("coordinates.txt");
     std::fs::write(&boxes, "0.0: 1, 1, 5, 5\n").unwrap();
     let missing = dir.path().join("nope.raw");
-    let out = bin().args(["rpm", "--events"]).arg(&missing).arg("--boxes").arg(&boxes).output().unwrap();
+    let out =
+        bin().args(["rpm", "--events"]).arg(&missing).arg("--boxes").arg(&boxes).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("nope.raw"));
     let out = bin().args(["rpm", "--sequence"]).arg(dir.path().join("absent")).output().unwrap();

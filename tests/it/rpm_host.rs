@@ -11,7 +11,11 @@ use std::process::Command;
 fn annotations(boxes: &[(u32, BBox)], frames: std::ops::Range<i64>) -> Annotations {
     let tracks = boxes
         .iter()
-        .map(|&(id, bbox)| Track { id, class: None, frames: frames.clone().map(|k| Frame { k, bbox }).collect() })
+        .map(|&(id, bbox)| Track {
+            id,
+            class: None,
+            frames: frames.clone().map(|k| Frame { k, bbox }).collect(),
+        })
         .collect();
     Annotations { tracks, replaced: 0, skipped: vec![], lines: 0 }
 }
@@ -79,7 +83,12 @@ fn track_buffers_do_not_grow_with_the_source_batch() {
     // 200 ms of sparse events, handed over in one 131 072-event batch: few land in any box.
     let mut ev = EventBatch::default();
     for i in 0..131_072i64 {
-        ev.push(Event { t: i * 200_000 / 131_072, x: (i * 7 % 1280) as u16, y: (i * 13 % 720) as u16, p: (i & 1) as u8 });
+        ev.push(Event {
+            t: i * 200_000 / 131_072,
+            x: (i * 7 % 1280) as u16,
+            y: (i * 13 % 720) as u16,
+            p: (i & 1) as u8,
+        });
     }
     b.push(&ev);
     b.finish();
@@ -101,7 +110,8 @@ fn track_buffers_do_not_grow_with_the_source_batch() {
 /// frame on a 65535² sensor, with no events: together their cells pass u32 offsets.
 fn huge_box_batches() -> Vec<JobBatch> {
     let g = Geometry { width: 65535, height: 65535 };
-    let boxes: Vec<(u32, BBox)> = (1..=4).map(|i| (i, BBox { x1: 0.0, y1: 0.0, x2: 46_000.0, y2: 46_000.0 })).collect();
+    let boxes: Vec<(u32, BBox)> =
+        (1..=4).map(|i| (i, BBox { x1: 0.0, y1: 0.0, x2: 46_000.0, y2: 46_000.0 })).collect();
     let ann = annotations(&boxes, 0..1);
     let cfg = RpmConfig::default();
     let plan = jobs::plan_jobs(&ann, g, &cfg);
@@ -138,7 +148,8 @@ fn a_box_too_large_to_index_is_refused() {
     let mut ev = EventBatch::default();
     ev.push(Event { t: 100_000, x: 65534, y: 65534, p: 1 });
     let mut src = VecSource::new(g, ev, vec![]);
-    let err = estimate_sequence(&mut src, &ann, &RpmConfig::default(), RpmMethod::Paper).unwrap_err();
+    let err =
+        estimate_sequence(&mut src, &ann, &RpmConfig::default(), RpmMethod::Paper).unwrap_err();
     assert!(matches!(err, rotorcast::error::Error::Usage(_)), "{err}");
     assert!(err.to_string().contains("track 7 frame 3"), "{err}");
 }
@@ -149,7 +160,8 @@ fn parameter_structs_live_in_config() {
     let cfg = RpmConfig::default();
     let p: rotorcast::rpm::config::StageParams = rotorcast::rpm::jobs::StageParams::new(&cfg);
     assert_eq!((p.window_start, p.span, p.bins, p.bin_us), (25_600, 125_600, 256, 100));
-    let r: rotorcast::rpm::config::RefinedParams = rotorcast::rpm::refined::RefinedParams::default();
+    let r: rotorcast::rpm::config::RefinedParams =
+        rotorcast::rpm::refined::RefinedParams::default();
     assert_eq!(r, cfg.refined);
 }
 
@@ -182,14 +194,18 @@ fn rpm_rows_are_byte_identical_for_any_thread_count() {
 /// earlier jobs and must come out first, so rows stay in plan order.
 #[test]
 fn batches_split_for_u32_offsets_come_out_in_plan_order() {
-    let ids: Vec<Vec<u32>> = huge_box_batches().iter().map(|b| b.meta.iter().map(|m| m.track_id).collect()).collect();
+    let ids: Vec<Vec<u32>> =
+        huge_box_batches().iter().map(|b| b.meta.iter().map(|m| m.track_id).collect()).collect();
     assert_eq!(ids, vec![vec![1, 2], vec![3, 4]]);
 }
 
 /// Frame times beyond what a kept event stores unclamped are refused up front.
 #[test]
 fn a_frame_time_past_the_builder_limit_is_refused() {
-    let ann = annotations(&[(1, BBox { x1: 0.0, y1: 0.0, x2: 10.0, y2: 10.0 })], (1i64 << 40)..(1i64 << 40) + 1);
+    let ann = annotations(
+        &[(1, BBox { x1: 0.0, y1: 0.0, x2: 10.0, y2: 10.0 })],
+        (1i64 << 40)..(1i64 << 40) + 1,
+    );
     let plan = jobs::plan_jobs(&ann, Geometry::GEN41, &RpmConfig::default());
     let e = jobs::check_plan(&plan).unwrap_err().to_string();
     assert!(e.contains("frame time") && e.contains("track 1"), "{e}");
@@ -206,16 +222,24 @@ fn dense_two_drone_stream(n: usize) -> (EventBatch, Annotations) {
         BBox { x1: x, y1: y, x2: x + 60.0, y2: y + 40.0 }
     };
     let tracks = (0..2u32)
-        .map(|id| Track { id: id + 1, class: None, frames: frames.clone().map(|k| Frame { k, bbox: bbox(id, k) }).collect() })
+        .map(|id| Track {
+            id: id + 1,
+            class: None,
+            frames: frames.clone().map(|k| Frame { k, bbox: bbox(id, k) }).collect(),
+        })
         .collect();
     let mut b = EventBatch::default();
     for i in 0..n {
-        let t = (i as i64) / 2 - rng.next_u64().is_multiple_of(64) as i64 * (rng.next_u64() % 4) as i64;
+        let t =
+            (i as i64) / 2 - rng.next_u64().is_multiple_of(64) as i64 * (rng.next_u64() % 4) as i64;
         let (x, y) = if rng.next_u64().is_multiple_of(4) {
             ((rng.next_u64() % 1280) as u16, (rng.next_u64() % 720) as u16)
         } else {
             let bb = bbox((rng.next_u64() % 2) as u32, (t.max(0) as f64 / 33_333.0).round() as i64);
-            ((bb.x1 as u64 + rng.next_u64() % 60) as u16, (bb.y1 as u64 + rng.next_u64() % 40) as u16)
+            (
+                (bb.x1 as u64 + rng.next_u64() % 60) as u16,
+                (bb.y1 as u64 + rng.next_u64() % 40) as u16,
+            )
         };
         b.push(Event { t: t.max(0), x, y, p: (rng.next_u64() & 1) as u8 });
     }
@@ -229,7 +253,15 @@ type BuiltJob = (rotorcast::rpm::JobMeta, (u32, u32, u32, u32), Vec<rotorcast::r
 fn jobs_of(batches: &[JobBatch]) -> Vec<BuiltJob> {
     batches
         .iter()
-        .flat_map(|b| (0..b.len()).map(move |i| (b.meta[i].clone(), (b.jobs[i].x0, b.jobs[i].y0, b.jobs[i].width, b.jobs[i].height), b.job_events(i).to_vec())))
+        .flat_map(|b| {
+            (0..b.len()).map(move |i| {
+                (
+                    b.meta[i].clone(),
+                    (b.jobs[i].x0, b.jobs[i].y0, b.jobs[i].width, b.jobs[i].height),
+                    b.job_events(i).to_vec(),
+                )
+            })
+        })
         .collect()
 }
 
@@ -246,10 +278,16 @@ fn job_events_do_not_depend_on_the_thread_count() {
             pool.install(|| {
                 let mut src = VecSource::new(Geometry::GEN41, events.clone(), vec![]);
                 let mut out = Vec::new();
-                let stats = rotorcast::rpm::for_each_batch(&mut src, &ann, &RpmConfig::default(), false, &mut |b| {
-                    out.push(b);
-                    None
-                })
+                let stats = rotorcast::rpm::for_each_batch(
+                    &mut src,
+                    &ann,
+                    &RpmConfig::default(),
+                    false,
+                    &mut |b| {
+                        out.push(b);
+                        None
+                    },
+                )
                 .unwrap();
                 (jobs_of(&out), stats)
             })
@@ -260,7 +298,11 @@ fn job_events_do_not_depend_on_the_thread_count() {
         assert!(stats1.late_events == 0, "{stats1:?}");
         for threads in [2, 3, 8] {
             let (jobs_n, stats_n) = build(threads);
-            assert!(jobs_n == jobs1, "{threads} threads, {} tracks: job events differ", ann.tracks.len());
+            assert!(
+                jobs_n == jobs1,
+                "{threads} threads, {} tracks: job events differ",
+                ann.tracks.len()
+            );
             assert_eq!(stats_n, stats1, "{threads} threads");
         }
     }

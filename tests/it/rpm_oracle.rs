@@ -9,7 +9,11 @@ use rotorcast::rpm::{estimate_sequence, RpmConfig, RpmMethod};
 use std::path::Path;
 
 /// docs/method.md §2 steps 1–3 for one job, from the whole stream.
-fn reference(events: &[Event], (x0, y0, x1, y1): (u16, u16, u16, u16), t_k: i64) -> (Vec<u32>, u32, Vec<u32>) {
+fn reference(
+    events: &[Event],
+    (x0, y0, x1, y1): (u16, u16, u16, u16),
+    t_k: i64,
+) -> (Vec<u32>, u32, Vec<u32>) {
     let (w, h) = ((x1 - x0) as usize, (y1 - y0) as usize);
     let in_box = |e: &Event| e.x >= x0 && e.x < x1 && e.y >= y0 && e.y < y1;
     let mut map = vec![0u32; w * h];
@@ -48,13 +52,21 @@ fn reference(events: &[Event], (x0, y0, x1, y1): (u16, u16, u16, u16), t_k: i64)
 
 fn stream() -> impl Strategy<Value = Vec<Event>> {
     // Up to 3000 events over 0.3 s on a 6×5 patch, with steps back of up to 500 µs.
-    prop::collection::vec((0i64..300_000, 0u16..6, 0u16..5, 0u8..2, 0i64..500, prop::bool::weighted(0.05)), 0..3000)
-        .prop_map(|mut raw| {
-            raw.sort_by_key(|r| r.0);
-            raw.into_iter()
-                .map(|(t, x, y, p, back, step)| Event { t: if step { (t - back).max(0) } else { t }, x: 10 + x, y: 20 + y, p })
-                .collect()
-        })
+    prop::collection::vec(
+        (0i64..300_000, 0u16..6, 0u16..5, 0u8..2, 0i64..500, prop::bool::weighted(0.05)),
+        0..3000,
+    )
+    .prop_map(|mut raw| {
+        raw.sort_by_key(|r| r.0);
+        raw.into_iter()
+            .map(|(t, x, y, p, back, step)| Event {
+                t: if step { (t - back).max(0) } else { t },
+                x: 10 + x,
+                y: 20 + y,
+                p,
+            })
+            .collect()
+    })
 }
 
 proptest! {

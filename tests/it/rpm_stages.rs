@@ -4,7 +4,9 @@
 use rotorcast::events::{Event, EventBatch, Geometry, VecSource};
 use rotorcast::fred::annotations::{parse, Annotations, BBox, ParseOptions};
 use rotorcast::rpm::jobs::{pixel_box, plan_jobs, JobBuilder, StageParams};
-use rotorcast::rpm::{cpu, estimate_sequence, estimate_sequence_with, peak, RpmConfig, RpmEstimate, RpmMethod};
+use rotorcast::rpm::{
+    cpu, estimate_sequence, estimate_sequence_with, peak, RpmConfig, RpmEstimate, RpmMethod,
+};
 use std::path::Path;
 
 const ON: u8 = 1;
@@ -19,10 +21,7 @@ fn ann(text: &str) -> Annotations {
 }
 
 fn cfg_plots() -> RpmConfig {
-    RpmConfig {
-        keep_plots: true,
-        ..RpmConfig::default()
-    }
+    RpmConfig { keep_plots: true, ..RpmConfig::default() }
 }
 
 fn run(events: &[Event], boxes: &str, cfg: &RpmConfig) -> Vec<RpmEstimate> {
@@ -133,7 +132,10 @@ fn an_empty_box_and_a_box_without_events_have_no_rpm_and_zero_samples() {
     for r in &rows {
         assert_eq!((r.rpm, r.samples, r.window_events), (None, 0, 0));
     }
-    assert_eq!(pixel_box(&BBox { x1: 700.0, y1: 10.0, x2: 720.0, y2: 30.0 }, Geometry::GEN3), (640, 10, 640, 30));
+    assert_eq!(
+        pixel_box(&BBox { x1: 700.0, y1: 10.0, x2: 720.0, y2: 30.0 }, Geometry::GEN3),
+        (640, 10, 640, 30)
+    );
 }
 
 #[test]
@@ -235,7 +237,8 @@ fn overlapping_windows_share_events_and_every_job_gets_a_row() {
     let a = ann(&boxes);
     let mut src = VecSource::new(Geometry::GEN3, events.iter().copied().collect(), vec![]);
     let (rows, stats) =
-        estimate_sequence_with(&mut src, &a, &RpmConfig::default(), RpmMethod::Paper, &mut |_| {}).unwrap();
+        estimate_sequence_with(&mut src, &a, &RpmConfig::default(), RpmMethod::Paper, &mut |_| {})
+            .unwrap();
     let keys: Vec<(i64, u32)> = rows.iter().map(|r| (r.k, r.track_id)).collect();
     assert_eq!(keys, vec![(3, 1), (3, 2), (4, 1), (4, 2), (5, 1), (5, 2), (6, 1), (6, 2)]);
     // Track 1's job k holds the events of (t_k − 125.6 ms, t_k]: t_k = 99 999, 133 332, 166 665, 199 998.
@@ -278,9 +281,10 @@ fn an_event_later_than_the_reorder_slack_is_counted_as_late() {
     let cfg = RpmConfig { reorder_slack_us: 100, ..RpmConfig::default() };
     let a = ann("0.099999: 0, 0, 4, 4\n");
     let mut b = JobBuilder::new(plan_jobs(&a, Geometry::GEN3, &cfg), &cfg);
-    let evs: EventBatch = [ev(1000, 1, 1, ON), ev(990, 1, 1, OFF), ev(800, 1, 1, OFF), ev(2000, 9, 9, ON)]
-        .into_iter()
-        .collect();
+    let evs: EventBatch =
+        [ev(1000, 1, 1, ON), ev(990, 1, 1, OFF), ev(800, 1, 1, OFF), ev(2000, 9, 9, ON)]
+            .into_iter()
+            .collect();
     b.push(&evs);
     b.finish();
     assert_eq!(b.stats().late_events, 1);

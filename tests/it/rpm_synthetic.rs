@@ -2,8 +2,10 @@
 //! of 1.5 s: seeds 1 and 2, 2- and 3-blade rotors, one and two drones.
 
 use rayon::prelude::*;
+use rotorcast::bench::accuracy::{
+    mean_rpm_errors, per_rotor_error_lists, scene_annotations, scene_config, Accuracy,
+};
 use rotorcast::events::{EventBatch, VecSource};
-use rotorcast::bench::accuracy::{mean_rpm_errors, per_rotor_error_lists, scene_annotations, scene_config, Accuracy};
 use rotorcast::rpm::{estimate_sequence, RpmConfig, RpmEstimate, RpmMethod};
 use rotorcast::synth::{Scene, SceneConfig};
 use std::sync::OnceLock;
@@ -51,17 +53,26 @@ fn accuracy(method: RpmMethod) -> Accuracy {
     let (errors, frames) = cases()
         .par_iter()
         .map(|c| mean_rpm_errors(&c.scene, &run(c, &RpmConfig::default(), method)))
-        .reduce(|| (Vec::new(), 0), |(mut e, f), (e2, f2)| {
-            e.extend(e2);
-            (e, f + f2)
-        });
+        .reduce(
+            || (Vec::new(), 0),
+            |(mut e, f), (e2, f2)| {
+                e.extend(e2);
+                (e, f + f2)
+            },
+        );
     Accuracy::from_errors(errors, frames)
 }
 
 #[test]
 fn paper_estimates_nearly_every_frame_within_its_known_bias() {
     let a = accuracy(RpmMethod::Paper);
-    eprintln!("paper: median {:.4}, p90 {:.4}, coverage {:.3}, frames {}", a.median, a.p90, a.coverage(), a.frames);
+    eprintln!(
+        "paper: median {:.4}, p90 {:.4}, coverage {:.3}, frames {}",
+        a.median,
+        a.p90,
+        a.coverage(),
+        a.frames
+    );
     assert_eq!(a.frames, 12 * 46, "scored jobs: 12 drones, 1.5 s = frames 0..=45");
     // Frame 0 has no events before it (1 of 46 frames per drone): coverage ≤ 0.978 by
     // construction; measured 0.978.
@@ -100,12 +111,15 @@ fn per_rotor_estimates_find_four_rotors_and_match_each_rotors_truth() {
             .par_iter()
             .map(|c| {
                 let rows = run(c, &base, method);
-                let counts: Vec<usize> = rows.iter().filter(|r| r.rpm.is_some()).map(|r| r.rotors.len()).collect();
+                let counts: Vec<usize> =
+                    rows.iter().filter(|r| r.rpm.is_some()).map(|r| r.rotors.len()).collect();
                 (counts, per_rotor_error_lists(&c.scene, &rows).1)
             })
             .collect();
-        let rotor_counts: Vec<usize> = per_case.iter().flat_map(|(n, _)| n.iter().copied()).collect();
-        let four = rotor_counts.iter().filter(|&&n| n == 4).count() as f64 / rotor_counts.len() as f64;
+        let rotor_counts: Vec<usize> =
+            per_case.iter().flat_map(|(n, _)| n.iter().copied()).collect();
+        let four =
+            rotor_counts.iter().filter(|&&n| n == 4).count() as f64 / rotor_counts.len() as f64;
         let errors: Vec<f64> = per_case.iter().flat_map(|(_, (e, _))| e.iter().copied()).collect();
         let each = Accuracy::from_errors(errors, per_case.iter().map(|(_, (_, n))| n).sum());
         eprintln!("{method:?} each rotor vs its own truth: median {:.4}, p90 {:.4}, coverage {:.3}; 4 rotors in {four:.3}", each.median, each.p90, each.coverage());

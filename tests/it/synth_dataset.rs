@@ -53,7 +53,8 @@ fn written_evt3_decodes_to_exactly_the_generated_events() {
         assert_eq!(got, want, "sequence {}", s.id);
         // The first event is within the first TIME_HIGH period, so OpenEB's default shift is
         // zero and times line up with the annotations as decoded by default too.
-        let (shifted, _) = read_all(&mut *formats::open(&raw, &OpenOptions::default()).unwrap()).unwrap();
+        let (shifted, _) =
+            read_all(&mut *formats::open(&raw, &OpenOptions::default()).unwrap()).unwrap();
         assert_eq!(shifted.t, want.t);
     }
 }
@@ -65,7 +66,8 @@ fn coordinates_and_truth_files_match_the_in_memory_truth() {
     let summary = write_dataset(dir.path(), &cfg).unwrap();
     for s in &summary.sequences {
         let scene = cfg.scene(s.id);
-        let ann = annotations::read(&s.dir.join("coordinates.txt"), ParseOptions::default()).unwrap();
+        let ann =
+            annotations::read(&s.dir.join("coordinates.txt"), ParseOptions::default()).unwrap();
         assert_eq!(ann.tracks.len(), scene.drones.len());
         assert_eq!(ann.replaced, 0);
         for (track, drone) in ann.tracks.iter().zip(&scene.drones) {
@@ -104,7 +106,8 @@ fn coordinates_and_truth_files_match_the_in_memory_truth() {
             }
         }
         let bad = s.dir.join("bad.csv");
-        std::fs::write(&bad, "k,time_s,track_id,rotor,blades,rpm,mean_rpm\n0,0.0,1,0,2,5000.0\n").unwrap();
+        std::fs::write(&bad, "k,time_s,track_id,rotor,blades,rpm,mean_rpm\n0,0.0,1,0,2,5000.0\n")
+            .unwrap();
         let e = truth::read_rpm(&bad).unwrap_err();
         assert!(e.to_string().contains("bad.csv:2"), "{e}");
     }
@@ -125,9 +128,13 @@ fn same_seed_gives_identical_files_for_any_thread_count_and_another_seed_differs
     assert_eq!(a.len(), 3 * 5 + 2);
     assert!(a == b, "same seed, different files");
     let c = run(8, 2);
-    let raw = |f: &[(String, Vec<u8>)]| f.iter().find(|(n, _)| n.ends_with("events.raw")).unwrap().1.clone();
+    let raw = |f: &[(String, Vec<u8>)]| {
+        f.iter().find(|(n, _)| n.ends_with("events.raw")).unwrap().1.clone()
+    };
     assert_ne!(raw(&a), raw(&c));
-    let coords = |f: &[(String, Vec<u8>)]| f.iter().find(|(n, _)| n.ends_with("coordinates.txt")).unwrap().1.clone();
+    let coords = |f: &[(String, Vec<u8>)]| {
+        f.iter().find(|(n, _)| n.ends_with("coordinates.txt")).unwrap().1.clone()
+    };
     assert_ne!(coords(&a), coords(&c));
 }
 
@@ -154,7 +161,18 @@ fn cli_writes_a_dataset_and_rejects_bad_options() {
     let st = std::process::Command::new(bin)
         .args(["--quiet", "synth", "--out"])
         .arg(&out)
-        .args(["--sequences", "2", "--duration", "0.3", "--drones", "2", "--blades", "3", "--seed", "4"])
+        .args([
+            "--sequences",
+            "2",
+            "--duration",
+            "0.3",
+            "--drones",
+            "2",
+            "--blades",
+            "3",
+            "--seed",
+            "4",
+        ])
         .status()
         .unwrap();
     assert!(st.success());
@@ -213,7 +231,10 @@ fn default_options_write_the_same_bytes_as_before_distractors_existed() {
     const BEFORE: u64 = 0x6545_1f6d_d616_efeb;
     let dir = tempfile::tempdir().unwrap();
     let base = ["--sequences", "2", "--duration", "0.3", "--seed", "11"];
-    for (name, extra) in [("plain", &[][..]), ("explicit", &["--lamps", "0", "--movers", "0-0", "--hot-rate", "100-1000"][..])] {
+    for (name, extra) in [
+        ("plain", &[][..]),
+        ("explicit", &["--lamps", "0", "--movers", "0-0", "--hot-rate", "100-1000"][..]),
+    ] {
         let out = dir.path().join(name);
         let o = synth_cli(&out, &[&base[..], extra].concat());
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -255,7 +276,9 @@ fn distractor_truth_matches_the_scene_and_the_files_are_a_function_of_the_seed()
     assert!(a == b, "same seed, different files");
     let plain = DatasetConfig { lamps: (0, 0), movers: (0, 0), ..with_distractors(3) };
     let (c, _) = run(&plain, 2);
-    let raw = |f: &[(String, Vec<u8>)]| f.iter().find(|(n, _)| n.ends_with("events.raw")).unwrap().1.clone();
+    let raw = |f: &[(String, Vec<u8>)]| {
+        f.iter().find(|(n, _)| n.ends_with("events.raw")).unwrap().1.clone()
+    };
     assert_ne!(raw(&a), raw(&c), "the distractors add events");
     for id in 0..2u32 {
         let scene = cfg.scene(id);
@@ -271,10 +294,15 @@ fn distractor_truth_matches_the_scene_and_the_files_are_a_function_of_the_seed()
             assert!(lamp.flicker_hz() == 100.0 || lamp.flicker_hz() == 120.0);
             assert_eq!(Some(row.bbox), lamp.bbox(g));
             // Clear of every drone's box at every frame (this scene leaves room for that).
-            let ann = annotations::read(&seq.join("coordinates.txt"), ParseOptions::default()).unwrap();
+            let ann =
+                annotations::read(&seq.join("coordinates.txt"), ParseOptions::default()).unwrap();
             for f in ann.tracks.iter().flat_map(|t| &t.frames) {
                 let (p, q) = (row.bbox, f.bbox);
-                assert!(p.x2 <= q.x1 || q.x2 <= p.x1 || p.y2 <= q.y1 || q.y2 <= p.y1, "lamp {p:?} meets drone box {q:?} at k {}", f.k);
+                assert!(
+                    p.x2 <= q.x1 || q.x2 <= p.x1 || p.y2 <= q.y1 || q.y2 <= p.y1,
+                    "lamp {p:?} meets drone box {q:?} at k {}",
+                    f.k
+                );
             }
         }
         let mut movers = 0;
@@ -283,13 +311,30 @@ fn distractor_truth_matches_the_scene_and_the_files_are_a_function_of_the_seed()
             assert_eq!(row.kind, m.kind());
             let k = row.k.expect("movers have a row per frame");
             assert!((row.time_s.unwrap() - k as f64 * 0.033333).abs() < 1e-6);
-            assert_eq!(Some(row.bbox), m.bbox((k * 33_333) as f64 * 1e-6, g), "mover {} k {k}", m.id);
+            assert_eq!(
+                Some(row.bbox),
+                m.bbox((k * 33_333) as f64 * 1e-6, g),
+                "mover {} k {k}",
+                m.id
+            );
             movers += 1;
         }
-        let in_view: usize = scene.movers.iter().map(|m| (0..scene.frames()).filter(|&k| m.bbox((k * 33_333) as f64 * 1e-6, g).is_some()).count()).sum();
+        let in_view: usize = scene
+            .movers
+            .iter()
+            .map(|m| {
+                (0..scene.frames())
+                    .filter(|&k| m.bbox((k * 33_333) as f64 * 1e-6, g).is_some())
+                    .count()
+            })
+            .sum();
         assert_eq!(movers, in_view);
         let json = std::fs::read_to_string(seq.join("scene.json")).unwrap();
-        assert!(json.contains("\"lamps\"") && json.contains("\"movers\"") && json.contains("\"enter_leave\": true"));
+        assert!(
+            json.contains("\"lamps\"")
+                && json.contains("\"movers\"")
+                && json.contains("\"enter_leave\": true")
+        );
     }
 }
 
@@ -324,7 +369,15 @@ fn drones_entering_and_leaving_are_annotated_only_in_view_with_clipped_boxes() {
             let drone = &scene.drones[i];
             for f in &t.frames {
                 let b = f.bbox;
-                assert!(b.x1 >= 0.0 && b.y1 >= 0.0 && b.x2 <= w && b.y2 <= h && b.x2 > b.x1 && b.y2 > b.y1, "{b:?}");
+                assert!(
+                    b.x1 >= 0.0
+                        && b.y1 >= 0.0
+                        && b.x2 <= w
+                        && b.y2 <= h
+                        && b.x2 > b.x1
+                        && b.y2 > b.y1,
+                    "{b:?}"
+                );
                 assert_eq!(Some(b), scene.truth_at(f.k)[i].bbox);
                 let (x1, y1, x2, y2) = drone.extent(&drone.pose((f.k * 33_333) as f64 * 1e-6));
                 if x1 < 0.0 || y1 < 0.0 || x2 > w || y2 > h {
@@ -338,29 +391,65 @@ fn drones_entering_and_leaving_are_annotated_only_in_view_with_clipped_boxes() {
         // Every frame a drone is in view is annotated, and only those have truth rows.
         for k in 0..scene.frames() {
             for t in scene.truth_at(k) {
-                assert_eq!(t.bbox.is_some(), annotated.contains(&(t.track_id, k)), "track {} k {k}", t.track_id);
+                assert_eq!(
+                    t.bbox.is_some(),
+                    annotated.contains(&(t.track_id, k)),
+                    "track {} k {k}",
+                    t.track_id
+                );
                 out_of_view += t.bbox.is_none() as usize;
             }
         }
-        assert!(rpm.keys().copied().eq(annotated.iter().copied()) && centres.keys().copied().eq(annotated.iter().copied()));
+        assert!(
+            rpm.keys().copied().eq(annotated.iter().copied())
+                && centres.keys().copied().eq(annotated.iter().copied())
+        );
         // The first drone always starts or ends out of view.
-        let first = &ann.tracks.iter().find(|t| t.id == 1).expect("drone 1 is in view at some frame").frames;
-        assert!(first[0].k > 0 || first[first.len() - 1].k < scene.frames() - 1, "sequence {id}: drone 1 never leaves the view");
+        let first = &ann
+            .tracks
+            .iter()
+            .find(|t| t.id == 1)
+            .expect("drone 1 is in view at some frame")
+            .frames;
+        assert!(
+            first[0].k > 0 || first[first.len() - 1].k < scene.frames() - 1,
+            "sequence {id}: drone 1 never leaves the view"
+        );
     }
-    assert!(clipped > 20 && out_of_view > 50, "{clipped} clipped boxes, {out_of_view} drone-frames out of view");
+    assert!(
+        clipped > 20 && out_of_view > 50,
+        "{clipped} clipped boxes, {out_of_view} drone-frames out of view"
+    );
 }
 
 #[test]
 fn cli_distractor_options_and_their_usage_errors() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("ds");
-    let args = ["--sequences", "1", "--duration", "0.3", "--geometry", "320x240", "--lamps", "2", "--movers", "1", "--hot-pixels", "5"];
-    let o = synth_cli(&out, &[&args[..], &["--hot-rate", "5000", "--enter-leave", "--seed", "3"]].concat());
+    let args = [
+        "--sequences",
+        "1",
+        "--duration",
+        "0.3",
+        "--geometry",
+        "320x240",
+        "--lamps",
+        "2",
+        "--movers",
+        "1",
+        "--hot-pixels",
+        "5",
+    ];
+    let o = synth_cli(
+        &out,
+        &[&args[..], &["--hot-rate", "5000", "--enter-leave", "--seed", "3"]].concat(),
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rows = truth::read_distractors(&out.join("0/distractors.csv")).unwrap();
     assert_eq!(rows.iter().filter(|r| r.kind == "lamp").count(), 2);
     assert!(rows.iter().any(|r| r.kind == "bird" || r.kind == "branch"));
-    let scene: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("0/scene.json")).unwrap()).unwrap();
+    let scene: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("0/scene.json")).unwrap()).unwrap();
     let hot = scene["hot_pixels"].as_array().unwrap();
     assert_eq!(hot.len(), 5);
     assert!(hot.iter().all(|h| h[2].as_f64() == Some(5000.0)), "{hot:?}");

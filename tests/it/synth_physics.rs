@@ -91,7 +91,10 @@ fn blade_passage_rate_at_a_disc_pixel_is_blades_times_rev_per_s() {
             let span_s = (pass.last().unwrap().0 - pass[0].0) as f64 * 1e-6;
             let rate = (pass.len() - 1) as f64 / span_s;
             let want = nb * rev_s;
-            assert!((rate / want - 1.0).abs() < 0.01, "{class:?} ({x},{y}): {rate:.1}/s, want {want:.1}/s");
+            assert!(
+                (rate / want - 1.0).abs() < 0.01,
+                "{class:?} ({x},{y}): {rate:.1}/s, want {want:.1}/s"
+            );
             // 1–3 events per edge (no drops in the clean sensor).
             assert!(pass.iter().all(|p| (1..=3).contains(&p.1)), "{class:?} ({x},{y}): {:?}", pass);
         }
@@ -122,7 +125,10 @@ fn trailing_edge_interval_is_the_blade_period_with_noise_jitter_and_drops() {
         deltas.sort_unstable();
         let median = deltas[deltas.len() / 2] as f64;
         let period_us = 1e6 / (d.blades as f64 * d.rotor_rpm(ri, 0.0) / 60.0);
-        assert!((median / period_us - 1.0).abs() < 0.01, "({x},{y}): median {median} µs, period {period_us:.1}");
+        assert!(
+            (median / period_us - 1.0).abs() < 0.01,
+            "({x},{y}): median {median} µs, period {period_us:.1}"
+        );
         checked += 1;
     }
     assert!(checked >= 12);
@@ -148,7 +154,10 @@ fn only_sensor(noise: f64, hot: usize, drop: f64) -> SceneConfig {
 fn noise_hot_pixel_and_drop_rates_are_as_configured() {
     // Poisson counts: allow 4 σ.
     let check = |got: usize, want: f64, what: &str| {
-        assert!((got as f64 - want).abs() < 4.0 * want.sqrt(), "{what}: {got} events, want {want:.0}");
+        assert!(
+            (got as f64 - want).abs() < 4.0 * want.sqrt(),
+            "{what}: {got} events, want {want:.0}"
+        );
     };
     let scene = Scene::new(only_sensor(200_000.0, 0, 0.0), 1);
     let ev = scene.events(0, scene.duration_us());
@@ -177,7 +186,11 @@ fn rate_cap_limits_the_event_rate() {
 #[test]
 fn default_scenes_have_fred_like_event_rates() {
     for seed in 0..6 {
-        let cfg = SceneConfig { duration_s: 0.25, drones: 1 + seed as usize % 2, ..SceneConfig::default() };
+        let cfg = SceneConfig {
+            duration_s: 0.25,
+            drones: 1 + seed as usize % 2,
+            ..SceneConfig::default()
+        };
         let scene = Scene::new(cfg, seed);
         let rate = scene.events(0, scene.duration_us()).len() as f64 / 0.25;
         assert!((1e5..4e6).contains(&rate), "seed {seed}: {rate:.0} events/s");
@@ -202,7 +215,10 @@ fn every_drone_event_near_frame_k_lies_in_its_annotated_box() {
         // Drones are drawn apart (occlusion is not modelled): their boxes never meet.
         let boxes: Vec<_> = scene.truth_at(k).iter().map(|t| t.bbox.unwrap()).collect();
         let (a, b) = (boxes[0], boxes[1]);
-        assert!(a.x2 <= b.x1 || b.x2 <= a.x1 || a.y2 <= b.y1 || b.y2 <= a.y1, "frame {k}: {a:?} meets {b:?}");
+        assert!(
+            a.x2 <= b.x1 || b.x2 <= a.x1 || a.y2 <= b.y1 || b.y2 <= a.y1,
+            "frame {k}: {a:?} meets {b:?}"
+        );
         for (i, truth) in scene.truth_at(k).iter().enumerate() {
             let b = truth.bbox.expect("drones stay in view");
             let (mut x1, mut x2) = (f64::MAX, f64::MIN);
@@ -213,7 +229,10 @@ fn every_drone_event_near_frame_k_lies_in_its_annotated_box() {
                 }
                 let (x, y) = (ev.x[j] as f64, ev.y[j] as f64);
                 assert!(
-                    x >= b.x1 - 1.0 && x + 1.0 <= b.x2 + 1.0 && y >= b.y1 - 1.0 && y + 1.0 <= b.y2 + 1.0,
+                    x >= b.x1 - 1.0
+                        && x + 1.0 <= b.x2 + 1.0
+                        && y >= b.y1 - 1.0
+                        && y + 1.0 <= b.y2 + 1.0,
                     "frame {k} drone {i}: event ({x},{y}) outside box {b:?}"
                 );
                 x1 = x1.min(x);
@@ -222,19 +241,30 @@ fn every_drone_event_near_frame_k_lies_in_its_annotated_box() {
             }
             if n > 200 {
                 // The box is also tight: the events span most of it.
-                assert!(x2 - x1 > 0.7 * (b.x2 - b.x1), "frame {k} drone {i}: events span {x1}..{x2} of {b:?}");
+                assert!(
+                    x2 - x1 > 0.7 * (b.x2 - b.x1),
+                    "frame {k} drone {i}: events span {x1}..{x2} of {b:?}"
+                );
                 frames_checked += 1;
             }
         }
     }
     assert!(frames_checked > 100, "{frames_checked}");
     // Both sources of drone events occur.
-    assert!(origin.iter().any(|o| matches!(o, Origin::Body(_))) && origin.iter().any(|o| matches!(o, Origin::Rotor(_))));
+    assert!(
+        origin.iter().any(|o| matches!(o, Origin::Body(_)))
+            && origin.iter().any(|o| matches!(o, Origin::Rotor(_)))
+    );
 }
 
 #[test]
 fn rpm_rises_before_the_acceleration_it_produces() {
-    let cfg = SceneConfig { duration_s: 40.0, drones: 1, classes: vec![DroneClass::DjiMini2], ..SceneConfig::default() };
+    let cfg = SceneConfig {
+        duration_s: 40.0,
+        drones: 1,
+        classes: vec![DroneClass::DjiMini2],
+        ..SceneConfig::default()
+    };
     for seed in 0..3 {
         let scene = Scene::new(cfg.clone(), seed);
         let d = &scene.drones[0];
@@ -258,7 +288,11 @@ fn rpm_rises_before_the_acceleration_it_produces() {
         let lags: Vec<f64> = (-50..=50).map(|i| i as f64 * 0.01).collect();
         let best = lags.iter().copied().max_by(|a, b| corr(*a).total_cmp(&corr(*b))).unwrap();
         assert!(corr(best) > 0.6, "seed {seed}: correlation {}", corr(best));
-        assert!((best - d.rpm.lead_s).abs() <= 0.03, "seed {seed}: RPM leads by {best} s, model {}", d.rpm.lead_s);
+        assert!(
+            (best - d.rpm.lead_s).abs() <= 0.03,
+            "seed {seed}: RPM leads by {best} s, model {}",
+            d.rpm.lead_s
+        );
         let (lo, hi) = rpm.iter().fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
         assert!(lo >= 4000.0 && hi <= 12000.0 && hi - lo > 1000.0, "seed {seed}: RPM {lo}..{hi}");
     }
@@ -276,7 +310,9 @@ fn lamps_only(duration_s: f64) -> Scene {
     };
     let mut scene = Scene::new(cfg, 17);
     // Both mains frequencies, a large and a small disc.
-    for (l, (cx, cy, r, mains)) in scene.lamps.iter_mut().zip([(60.0, 70.0, 22.0, 50.0), (155.0, 60.0, 9.0, 60.0)]) {
+    for (l, (cx, cy, r, mains)) in
+        scene.lamps.iter_mut().zip([(60.0, 70.0, 22.0, 50.0), (155.0, 60.0, 9.0, 60.0)])
+    {
         (l.cx, l.cy, l.radius, l.mains_hz) = (cx, cy, r, mains);
     }
     scene
@@ -300,7 +336,10 @@ fn lamps_flicker_at_twice_the_mains_with_every_pixel_in_phase() {
         let b = lamp.bbox(g).unwrap();
         for &j in &mine {
             let (x, y) = (ev.x[j] as f64, ev.y[j] as f64);
-            assert!(x >= b.x1 && x < b.x2 && y >= b.y1 && y < b.y2, "lamp {li}: event at ({x},{y}) outside {b:?}");
+            assert!(
+                x >= b.x1 && x < b.x2 && y >= b.y1 && y < b.y2,
+                "lamp {li}: event at ({x},{y}) outside {b:?}"
+            );
             assert!(lamp.coverage(ev.x[j] as u32, ev.y[j] as u32) > 0.0);
         }
         // The lamp's event count per 0.25 ms repeats with the flicker period: the best lag of
@@ -311,15 +350,21 @@ fn lamps_flicker_at_twice_the_mains_with_every_pixel_in_phase() {
             count[(ev.t[j] / 250) as usize] += 1.0;
         }
         let mean = count.iter().sum::<f64>() / bins as f64;
-        let ac = |lag: usize| (0..bins - lag).map(|i| (count[i] - mean) * (count[i + lag] - mean)).sum::<f64>();
+        let ac = |lag: usize| {
+            (0..bins - lag).map(|i| (count[i] - mean) * (count[i + lag] - mean)).sum::<f64>()
+        };
         let best = (8..120).max_by(|&a, &b| ac(a).total_cmp(&ac(b))).unwrap() as f64 * 250.0;
-        assert!((best / period_us - 1.0).abs() < 0.05, "lamp {li}: count period {best} µs, want {period_us:.0}");
+        assert!(
+            (best / period_us - 1.0).abs() < 0.05,
+            "lamp {li}: count period {best} µs, want {period_us:.0}"
+        );
         // Per pixel, the intervals between the first ONs of successive rises (ON events that
         // follow an OFF) peak at the flicker period too, in 100 µs bins: a lamp looks like a
         // 100 or 120 Hz blade passage.
         let mut hist = vec![0u32; 300];
         // Per pixel: the last rise's first ON, and whether the last event was an OFF.
-        let mut state: std::collections::HashMap<(u16, u16), (Option<i64>, bool)> = Default::default();
+        let mut state: std::collections::HashMap<(u16, u16), (Option<i64>, bool)> =
+            Default::default();
         for &j in &mine {
             let s = state.entry((ev.x[j], ev.y[j])).or_insert((None, false));
             if ev.p[j] == 0 {
@@ -336,20 +381,38 @@ fn lamps_flicker_at_twice_the_mains_with_every_pixel_in_phase() {
         }
         let peak = (0..hist.len()).max_by_key(|&i| (hist[i], std::cmp::Reverse(i))).unwrap();
         let t_peak = (peak as f64 + 0.5) * 100.0;
-        assert!((t_peak / period_us - 1.0).abs() < 0.05, "lamp {li}: interval peak {t_peak} µs, want {period_us:.0}");
+        assert!(
+            (t_peak / period_us - 1.0).abs() < 0.05,
+            "lamp {li}: interval peak {t_peak} µs, want {period_us:.0}"
+        );
         // ON while the brightness rises (θ mod π in [0, π/2)), OFF while it falls.
-        let rising = |j: usize| lamp.theta(ev.t[j] as f64 * 1e-6).rem_euclid(std::f64::consts::PI) < std::f64::consts::FRAC_PI_2;
-        let (on, on_rising) = mine.iter().filter(|&&j| ev.p[j] == 1).fold((0, 0), |(n, r), &j| (n + 1, r + rising(j) as usize));
-        let (off, off_rising) = mine.iter().filter(|&&j| ev.p[j] == 0).fold((0, 0), |(n, r), &j| (n + 1, r + rising(j) as usize));
-        assert!(on_rising as f64 > 0.97 * on as f64 && (off_rising as f64) < 0.03 * off as f64, "lamp {li}: {on_rising}/{on} ON, {off_rising}/{off} OFF rising");
+        let rising = |j: usize| {
+            lamp.theta(ev.t[j] as f64 * 1e-6).rem_euclid(std::f64::consts::PI)
+                < std::f64::consts::FRAC_PI_2
+        };
+        let (on, on_rising) = mine
+            .iter()
+            .filter(|&&j| ev.p[j] == 1)
+            .fold((0, 0), |(n, r), &j| (n + 1, r + rising(j) as usize));
+        let (off, off_rising) = mine
+            .iter()
+            .filter(|&&j| ev.p[j] == 0)
+            .fold((0, 0), |(n, r), &j| (n + 1, r + rising(j) as usize));
+        assert!(
+            on_rising as f64 > 0.97 * on as f64 && (off_rising as f64) < 0.03 * off as f64,
+            "lamp {li}: {on_rising}/{on} ON, {off_rising}/{off} OFF rising"
+        );
         // In phase over the whole disc: the mean event time within the period (circular
         // mean) at the centre, at the last fully covered ring and at the anti-aliased rim.
-        let dist = |j: usize| (ev.x[j] as f64 + 0.5 - lamp.cx).hypot(ev.y[j] as f64 + 0.5 - lamp.cy);
+        let dist =
+            |j: usize| (ev.x[j] as f64 + 0.5 - lamp.cx).hypot(ev.y[j] as f64 + 0.5 - lamp.cy);
         let r = lamp.radius;
-        let groups: [(&str, f64, f64); 3] = [("centre", 0.0, r / 3.0), ("edge", r - 2.5, r - 0.5), ("rim", r - 0.5, r + 0.5)];
+        let groups: [(&str, f64, f64); 3] =
+            [("centre", 0.0, r / 3.0), ("edge", r - 2.5, r - 0.5), ("rim", r - 0.5, r + 0.5)];
         let mut means = Vec::new();
         for (name, lo, hi) in groups {
-            let sel: Vec<usize> = mine.iter().copied().filter(|&j| (lo..hi).contains(&dist(j))).collect();
+            let sel: Vec<usize> =
+                mine.iter().copied().filter(|&j| (lo..hi).contains(&dist(j))).collect();
             assert!(sel.len() > 200, "lamp {li} {name}: {} events", sel.len());
             let m = circular_mean(sel.iter().map(|&j| 2.0 * lamp.theta(ev.t[j] as f64 * 1e-6)));
             means.push((name, m / std::f64::consts::TAU * period_us));
@@ -358,8 +421,15 @@ fn lamps_flicker_at_twice_the_mains_with_every_pixel_in_phase() {
             // Just after the dimmest instant (θ ≡ 0 mod π): ON and OFF fire at mirrored levels
             // around it, except that a rise ends with an ON at the pixel's highest level and a
             // fall with an OFF at its lowest, which tips the mean to the rising side.
-            assert!(m > 0.0 && m < period_us / 4.0, "lamp {li} {name}: mean {m:.0} µs from the trough");
-            assert!((m - means[0].1).abs() < 500.0, "lamp {li}: {name} {m:.0} µs vs centre {:.0} µs", means[0].1);
+            assert!(
+                m > 0.0 && m < period_us / 4.0,
+                "lamp {li} {name}: mean {m:.0} µs from the trough"
+            );
+            assert!(
+                (m - means[0].1).abs() < 500.0,
+                "lamp {li}: {name} {m:.0} µs vs centre {:.0} µs",
+                means[0].1
+            );
         }
     }
 }
@@ -377,8 +447,20 @@ fn movers_fire_along_their_path_inside_their_truth_boxes_with_no_periodic_signal
     };
     let mut scene = Scene::new(cfg, 23);
     // A bird gliding right and a little down, and a branch swinging in from the left edge.
-    scene.movers[0].motion = MoverMotion::Glide { mid: (160.0, 120.0), velocity: (150.0, 40.0), t_mid: 0.5, half_length: 8.0 };
-    scene.movers[1].motion = MoverMotion::Swing { pivot: (-3.0, 200.0), length: 150.0, angle: -0.3, swing: 0.15, hz: 0.8, phase: 0.0 };
+    scene.movers[0].motion = MoverMotion::Glide {
+        mid: (160.0, 120.0),
+        velocity: (150.0, 40.0),
+        t_mid: 0.5,
+        half_length: 8.0,
+    };
+    scene.movers[1].motion = MoverMotion::Swing {
+        pivot: (-3.0, 200.0),
+        length: 150.0,
+        angle: -0.3,
+        swing: 0.15,
+        hz: 0.8,
+        phase: 0.0,
+    };
     for m in &mut scene.movers {
         m.radius = 3.0;
     }
@@ -399,18 +481,28 @@ fn movers_fire_along_their_path_inside_their_truth_boxes_with_no_periodic_signal
             let (x, y) = (ev.x[j] as f64, ev.y[j] as f64);
             inside += (x >= b.x1 && x < b.x2 && y >= b.y1 && y < b.y2) as usize;
         }
-        assert!(near > 100 && inside as f64 >= 0.98 * near as f64, "mover {mi}: {inside} of {near} events in their box");
+        assert!(
+            near > 100 && inside as f64 >= 0.98 * near as f64,
+            "mover {mi}: {inside} of {near} events in their box"
+        );
         // Events follow the motion: the event centroid moves with the mover's.
         let centroid = |t0: i64, t1: i64| {
-            let sel: Vec<usize> = mine.iter().copied().filter(|&j| ev.t[j] >= t0 && ev.t[j] < t1).collect();
+            let sel: Vec<usize> =
+                mine.iter().copied().filter(|&j| ev.t[j] >= t0 && ev.t[j] < t1).collect();
             let n = sel.len() as f64;
-            (sel.iter().map(|&j| ev.x[j] as f64).sum::<f64>() / n, sel.iter().map(|&j| ev.y[j] as f64).sum::<f64>() / n)
+            (
+                sel.iter().map(|&j| ev.x[j] as f64).sum::<f64>() / n,
+                sel.iter().map(|&j| ev.y[j] as f64).sum::<f64>() / n,
+            )
         };
         let (a, b) = (centroid(100_000, 150_000), centroid(850_000, 900_000));
         let (sa, sb) = (m.segment(0.125), m.segment(0.875));
         let want = ((sb[0] + sb[2] - sa[0] - sa[2]) / 2.0, (sb[1] + sb[3] - sa[1] - sa[3]) / 2.0);
         if mi == 0 {
-            assert!(((b.0 - a.0) - want.0).abs() < 5.0 && ((b.1 - a.1) - want.1).abs() < 5.0, "bird moved {a:?} → {b:?}, want {want:?}");
+            assert!(
+                ((b.0 - a.0) - want.0).abs() < 5.0 && ((b.1 - a.1) - want.1).abs() < 5.0,
+                "bird moved {a:?} → {b:?}, want {want:?}"
+            );
         }
         // No pixel fires like a rotor: a few events per edge passage, never hundreds.
         let mut per_pixel: std::collections::HashMap<(u16, u16), u32> = Default::default();

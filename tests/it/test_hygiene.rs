@@ -20,7 +20,9 @@ fn test_sources() -> Vec<(String, String)> {
     let mut out = Vec::new();
     for e in std::fs::read_dir(&dir).unwrap() {
         let p = e.unwrap().path();
-        if p.extension().is_some_and(|x| x == "rs") && p.file_name().is_some_and(|n| n != "test_hygiene.rs" && n != "main.rs") {
+        if p.extension().is_some_and(|x| x == "rs")
+            && p.file_name().is_some_and(|n| n != "test_hygiene.rs" && n != "main.rs")
+        {
             out.push((p.display().to_string(), std::fs::read_to_string(&p).unwrap()));
         }
     }
@@ -49,7 +51,8 @@ fn gpu_tests_are_ignored_only_where_no_adapter_opens() {
     if cfg!(gpu_adapter) {
         return;
     }
-    let dev = rotorcast::gpu::GpuDevice::open(rotorcast::gpu::Need::Any).expect("an adapter was found but failed to open");
+    let dev = rotorcast::gpu::GpuDevice::open(rotorcast::gpu::Need::Any)
+        .expect("an adapter was found but failed to open");
     if let Some(d) = dev {
         panic!(
             "the GPU tests were built ignored (no cfg(gpu_adapter): no Vulkan driver manifest found at build time, CI unset), \
@@ -65,18 +68,34 @@ fn every_test_file_is_a_module_of_the_one_test_binary() {
     // A file directly in tests/ would not be built at all (Cargo.toml: `autotests = false`).
     for e in std::fs::read_dir(&dir).unwrap() {
         let p = e.unwrap().path();
-        assert!(p.extension().is_none_or(|x| x != "rs"), "{}: tests go in tests/it/ (with a `mod` line in tests/it/main.rs)", p.display());
+        assert!(
+            p.extension().is_none_or(|x| x != "rs"),
+            "{}: tests go in tests/it/ (with a `mod` line in tests/it/main.rs)",
+            p.display()
+        );
     }
     let main = std::fs::read_to_string(dir.join("it/main.rs")).unwrap();
     for e in std::fs::read_dir(dir.join("it")).unwrap() {
         let p = e.unwrap().path();
         // proptest reads a module's saved failures from tests/proptest-regressions/NAME.txt
         // (its default: beside the folder of main.rs), not from beside the module.
-        assert!(p.extension().is_none_or(|x| x != "proptest-regressions"), "{}: proptest never reads it here (tests/proptest-regressions/NAME.txt)", p.display());
+        assert!(
+            p.extension().is_none_or(|x| x != "proptest-regressions"),
+            "{}: proptest never reads it here (tests/proptest-regressions/NAME.txt)",
+            p.display()
+        );
         let name = p.file_stem().unwrap().to_string_lossy().into_owned();
-        let module = if p.is_dir() { p.join("mod.rs").is_file() } else { p.extension().is_some_and(|x| x == "rs") && name != "main" };
+        let module = if p.is_dir() {
+            p.join("mod.rs").is_file()
+        } else {
+            p.extension().is_some_and(|x| x == "rs") && name != "main"
+        };
         if module {
-            assert!(main.lines().any(|l| l.trim_start().starts_with(&format!("mod {name};"))), "tests/it/main.rs lacks `mod {name};`: {} is never compiled", p.display());
+            assert!(
+                main.lines().any(|l| l.trim_start().starts_with(&format!("mod {name};"))),
+                "tests/it/main.rs lacks `mod {name};`: {} is never compiled",
+                p.display()
+            );
         }
     }
 }
@@ -84,13 +103,18 @@ fn every_test_file_is_a_module_of_the_one_test_binary() {
 #[test]
 fn no_test_returns_early_or_prints_a_skip_instead_of_being_ignored() {
     for (path, text) in test_sources() {
-        assert!(!text.contains("eprintln!(\"skipping") && !text.contains("println!(\"skipping"), "{path}: prints a skip instead of #[ignore]");
+        assert!(
+            !text.contains("eprintln!(\"skipping") && !text.contains("println!(\"skipping"),
+            "{path}: prints a skip instead of #[ignore]"
+        );
         assert!(!text.contains("SKIPPED"), "{path}: prints a skip instead of #[ignore]");
         for bad in ["else { return", "else {\n        return", "else { continue"] {
             for (i, _) in text.match_indices(bad) {
                 let before = &text[text[..i].rfind('\n').map_or(0, |k| k + 1)..i];
                 assert!(
-                    !before.contains("shared_fixture") && !before.contains("folder(") && !before.contains("gpu"),
+                    !before.contains("shared_fixture")
+                        && !before.contains("folder(")
+                        && !before.contains("gpu"),
                     "{path}: a fixture or adapter lookup returns early: {before}"
                 );
             }
@@ -107,11 +131,17 @@ fn every_test_reading_shared_fixtures_is_marked_ignorable() {
             // The test's own body: up to the next top-level item.
             let body = part.split("\n}\n").next().unwrap_or(part);
             let uses = body.contains("shared_fixture(")
-                || ["b_multichunk_2M", "c_empty", "d_deep_btree_chunk16"].iter().any(|n| body.contains(&format!("(\"{n}\"")));
+                || ["b_multichunk_2M", "c_empty", "d_deep_btree_chunk16"]
+                    .iter()
+                    .any(|n| body.contains(&format!("(\"{n}\"")));
             let guarded = body.contains("cfg!(shared_fixtures)");
             if uses && !guarded {
                 let attrs: String = part.lines().take(3).collect::<Vec<_>>().join("\n");
-                assert!(attrs.contains(marker), "{path}: a test reads ../shared without {marker}: {}", attrs);
+                assert!(
+                    attrs.contains(marker),
+                    "{path}: a test reads ../shared without {marker}: {}",
+                    attrs
+                );
             }
         }
     }
@@ -125,7 +155,10 @@ fn every_test_needing_a_gpu_adapter_is_marked_ignorable() {
         for part in &parts[1..] {
             let body = part.split("\n}\n").next().unwrap_or(part);
             // `gpu_common::found()` is for tests that check either way; these need an adapter.
-            let uses = ["gpu()", "own_gpu()", "= adapter()", "GpuStages::open(", "GpuDevice::open("].iter().any(|c| body.contains(c));
+            let uses =
+                ["gpu()", "own_gpu()", "= adapter()", "GpuStages::open(", "GpuDevice::open("]
+                    .iter()
+                    .any(|c| body.contains(c));
             if uses {
                 let attrs: String = part.lines().take(3).collect::<Vec<_>>().join("\n");
                 assert!(GPU_MARKER.iter().all(|m| attrs.contains(m)), "{path}: a test needs a GPU adapter without #[cfg_attr(not(gpu_adapter), ignore = …)]: {attrs}");

@@ -27,7 +27,17 @@ fn one_predict_update_step_matches_the_hand_computation() {
     assert!(close(x[2], 10.0 + 9.0 / 11.0), "{x}");
     assert!(close(x[1], 0.0) && close(x[3], 0.0));
     let p = kf.filter.p;
-    for (i, j, v) in [(0, 0, 8.0), (0, 2, 1.0), (2, 0, 1.0), (2, 2, 7.0), (1, 1, 8.0), (1, 3, 1.0), (3, 3, 7.0), (0, 1, 0.0), (0, 3, 0.0)] {
+    for (i, j, v) in [
+        (0, 0, 8.0),
+        (0, 2, 1.0),
+        (2, 0, 1.0),
+        (2, 2, 7.0),
+        (1, 1, 8.0),
+        (1, 3, 1.0),
+        (3, 3, 7.0),
+        (0, 1, 0.0),
+        (0, 3, 0.0),
+    ] {
         assert!(close(p[(i, j)], v / 11.0), "P[{i},{j}] = {} want {v}/11", p[(i, j)]);
     }
     assert!(close(inn.nis, 12.0 / 11.0), "NIS {}", inn.nis);
@@ -55,7 +65,12 @@ fn covariance_stays_exactly_symmetric_and_positive_over_many_noisy_steps() {
         ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
     };
     for i in 0..5000 {
-        let z = Vector4::new(100.0 + i as f64 + 5.0 * rnd(), 50.0 + 3.0 * rnd(), 30.0 + 80.0 * rnd(), -20.0 + 80.0 * rnd());
+        let z = Vector4::new(
+            100.0 + i as f64 + 5.0 * rnd(),
+            50.0 + 3.0 * rnd(),
+            30.0 + 80.0 * rnd(),
+            -20.0 + 80.0 * rnd(),
+        );
         kf.step(&z, 1.0 + (i % 7) as f64).unwrap();
         let p = kf.filter.p;
         assert_eq!(p, p.transpose(), "step {i}");
@@ -107,7 +122,10 @@ fn papers_kalman_scores(centres: &[Vec<[f64; 2]>], n: &Noise, horizon: usize) ->
                 let k = [[a * ia + b * ib, a * ib + b * id], [b * ia + d * ib, b * ib + d * id]];
                 let zz = z(i, ax);
                 let nu = [zz[0] - xp[0], zz[1] - xp[1]];
-                x[ax] = [xp[0] + k[0][0] * nu[0] + k[0][1] * nu[1], xp[1] + k[1][0] * nu[0] + k[1][1] * nu[1]];
+                x[ax] = [
+                    xp[0] + k[0][0] * nu[0] + k[0][1] * nu[1],
+                    xp[1] + k[1][0] * nu[0] + k[1][1] * nu[1],
+                ];
                 // Joseph form: (I − K) P (I − K)ᵀ + K R Kᵀ.
                 let m = [[1.0 - k[0][0], -k[0][1]], [-k[1][0], 1.0 - k[1][1]]];
                 let pm = [[a, b], [b, d]];
@@ -134,7 +152,9 @@ fn papers_kalman_scores(centres: &[Vec<[f64; 2]>], n: &Noise, horizon: usize) ->
             let (mut sum, mut last) = (0.0, 0.0);
             for h in 1..=horizon {
                 let t = h as f64 * dt;
-                let e = ((s[0][0] + s[0][1] * t - c[k + h][0]).powi(2) + (s[1][0] + s[1][1] * t - c[k + h][1]).powi(2)).sqrt();
+                let e = ((s[0][0] + s[0][1] * t - c[k + h][0]).powi(2)
+                    + (s[1][0] + s[1][1] * t - c[k + h][1]).powi(2))
+                .sqrt();
                 sum += e;
                 last = e;
             }
@@ -152,19 +172,34 @@ fn kalman_with_the_shipped_defaults_is_the_papers_filter_on_the_real_annotation_
     let noise = rotorcast::track::TrackConfig::default().noise;
     let dir = tempfile::tempdir().unwrap();
     for seq in [0, 60, 132, 230] {
-        let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("tests/data/seq{seq}_coordinates.txt"));
+        let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join(format!("tests/data/seq{seq}_coordinates.txt"));
         let ann = read(&file, ParseOptions::default()).unwrap();
         let centres: Vec<Vec<[f64; 2]>> = ann
             .tracks
             .iter()
             .flat_map(|t| t.segments())
-            .map(|s| s.iter().map(|f| [(f.bbox.x1 + f.bbox.x2) / 2.0, (f.bbox.y1 + f.bbox.y2) / 2.0]).collect())
+            .map(|s| {
+                s.iter()
+                    .map(|f| [(f.bbox.x1 + f.bbox.x2) / 2.0, (f.bbox.y1 + f.bbox.y2) / 2.0])
+                    .collect()
+            })
             .collect();
         let d = dir.path().join(seq.to_string());
         std::fs::create_dir_all(&d).unwrap();
         std::fs::copy(&file, d.join("coordinates.txt")).unwrap();
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_rotorcast"))
-            .args(["--quiet", "eval", "--methods", "kalman", "--bootstrap", "0", "--json", "-", "--sequence"])
+            .args([
+                "--quiet",
+                "eval",
+                "--methods",
+                "kalman",
+                "--bootstrap",
+                "0",
+                "--json",
+                "-",
+                "--sequence",
+            ])
             .arg(&d)
             .output()
             .unwrap();
@@ -176,7 +211,10 @@ fn kalman_with_the_shipped_defaults_is_the_papers_filter_on_the_real_annotation_
             assert_eq!(got["windows"].as_u64().unwrap() as usize, windows, "seq {seq} {label}");
             for (name, want) in [("ade", ade), ("fde", fde)] {
                 let g = got[name].as_f64().unwrap();
-                assert!((g - want).abs() <= 1e-9 * want, "seq {seq} {label} {name}: rotorcast {g}, the paper's filter {want}");
+                assert!(
+                    (g - want).abs() <= 1e-9 * want,
+                    "seq {seq} {label} {name}: rotorcast {g}, the paper's filter {want}"
+                );
             }
         }
     }

@@ -31,7 +31,14 @@ fn with_rpm(ann: rotorcast::fred::annotations::Annotations) -> SequenceInput {
             rotors.insert((t.id, f.k), vec![v, v * 1.2, v * 0.9, v]);
         }
     }
-    SequenceInput { id: "cv".into(), annotations: ann, true_rpm: Some(rpm.clone()), rpm: Some(rpm), rotor_rpm: Some(rotors), truth: None }
+    SequenceInput {
+        id: "cv".into(),
+        annotations: ann,
+        true_rpm: Some(rpm.clone()),
+        rpm: Some(rpm),
+        rotor_rpm: Some(rotors),
+        truth: None,
+    }
 }
 
 #[test]
@@ -52,7 +59,12 @@ fn a_constant_velocity_track_is_forecast_with_zero_error_by_every_method() {
     for (m, o) in &r.methods {
         let Outcome::Scored(hs) = o else { panic!("{} unavailable", m.name()) };
         // windows: (60−16)+(55−16)+(70−16) at H=12, (60−28)+(55−28)+(70−28) at H=24.
-        assert_eq!((hs[0].windows.len(), hs[1].windows.len()), (44 + 39 + 54, 32 + 27 + 42), "{}", m.name());
+        assert_eq!(
+            (hs[0].windows.len(), hs[1].windows.len()),
+            (44 + 39 + 54, 32 + 27 + 42),
+            "{}",
+            m.name()
+        );
         for h in hs {
             let worst = h.windows.iter().map(|w| w.ade.max(w.fde)).fold(0.0, f64::max);
             assert!(worst < 1e-6, "{}: worst error {worst} px", m.name());
@@ -79,11 +91,28 @@ fn kalman_rpm_modulates_q_only_when_rpm_varies_and_is_unavailable_without_rpm() 
     let rpm = forecast_track(Method::KalmanRpm, &cfg, track, &varying.inputs()).unwrap();
     assert_ne!(kalman, rpm);
     let constant: RpmSeries = track.frames.iter().map(|f| ((0, f.k), 9000.0)).collect();
-    let flat = forecast_track(Method::KalmanRpm, &cfg, track, &RpmInputs { rpm: Some(&constant), ..Default::default() }).unwrap();
+    let flat = forecast_track(
+        Method::KalmanRpm,
+        &cfg,
+        track,
+        &RpmInputs { rpm: Some(&constant), ..Default::default() },
+    )
+    .unwrap();
     assert_eq!(kalman, flat);
-    assert_eq!(forecast_track(Method::KalmanRpm, &cfg, track, &RpmInputs::default()), Err(Unavailable::NoRpm));
-    assert_eq!(forecast_track(Method::OracleRpm, &cfg, track, &RpmInputs::default()), Err(Unavailable::NoTrueRpm));
-    let r = score_sequence(&SequenceInput { id: "m".into(), annotations: ann, ..Default::default() }, &Method::PAPER, &cfg).unwrap();
+    assert_eq!(
+        forecast_track(Method::KalmanRpm, &cfg, track, &RpmInputs::default()),
+        Err(Unavailable::NoRpm)
+    );
+    assert_eq!(
+        forecast_track(Method::OracleRpm, &cfg, track, &RpmInputs::default()),
+        Err(Unavailable::NoTrueRpm)
+    );
+    let r = score_sequence(
+        &SequenceInput { id: "m".into(), annotations: ann, ..Default::default() },
+        &Method::PAPER,
+        &cfg,
+    )
+    .unwrap();
     assert_eq!(r.outcome(Method::KalmanRpm), Some(&Outcome::Unavailable(Unavailable::NoRpm)));
     assert!(r.scores(Method::Kalman, 0).unwrap().windows.len() == 80 - 16);
 }
@@ -141,11 +170,17 @@ fn rpm_normalisation_matches_hand_values() {
     let unit = RpmNorm { missing: Missing::Unit, ..cfg };
     assert_eq!(unit.normalise(&frames(&[3]), rpm), vec![None]);
     // EMA β = 0.5 with the track's own min/max (0 and 100 percentiles).
-    let ema = RpmNorm { range: RangeMode::Track { lo_pct: 0.0, hi_pct: 100.0 }, smoothing: 0.5, ..cfg };
+    let ema =
+        RpmNorm { range: RangeMode::Track { lo_pct: 0.0, hi_pct: 100.0 }, smoothing: 0.5, ..cfg };
     let s = ema.normalise(&frames(&[0, 1, 2]), |k| Some([1000.0, 3000.0, 3000.0][k as usize]));
     // smoothed 1000, 2000, 2500 → range [1000, 2500] → r = 0, 2/3, 1.
     let got: Vec<f64> = s.iter().map(|n| n.unwrap().r).collect();
-    assert!((got[0] - 0.0).abs() < 1e-12 && (got[1] - 2.0 / 3.0).abs() < 1e-12 && (got[2] - 1.0).abs() < 1e-12, "{got:?}");
+    assert!(
+        (got[0] - 0.0).abs() < 1e-12
+            && (got[1] - 2.0 / 3.0).abs() < 1e-12
+            && (got[2] - 1.0).abs() < 1e-12,
+        "{got:?}"
+    );
 }
 
 #[test]
@@ -159,7 +194,12 @@ fn imm_follows_a_constant_acceleration_track_better_than_kalman() {
         })
         .collect();
     let ann = parse(&text, Path::new("ca.txt"), ParseOptions::default()).unwrap();
-    let r = score_sequence(&SequenceInput { id: "ca".into(), annotations: ann, ..Default::default() }, &[Method::Kalman, Method::Imm], &TrackConfig::default()).unwrap();
+    let r = score_sequence(
+        &SequenceInput { id: "ca".into(), annotations: ann, ..Default::default() },
+        &[Method::Kalman, Method::Imm],
+        &TrackConfig::default(),
+    )
+    .unwrap();
     let (k, _) = r.scores(Method::Kalman, 1).unwrap().mean().unwrap();
     let (i, _) = r.scores(Method::Imm, 1).unwrap().mean().unwrap();
     // Constant velocity under-predicts ½·a·(0.8 s)² = 128 px at the end of the horizon.
@@ -186,10 +226,17 @@ fn adaptive_raises_q_after_a_manoeuvre_and_equals_kalman_when_it_cannot_adapt() 
     cfg.measure.extended_velocity_baseline = cfg.measure.velocity_baseline;
     let kalman = forecast_track(Method::Kalman, &cfg, track, &RpmInputs::default()).unwrap();
     let adaptive = forecast_track(Method::Adaptive, &cfg, track, &RpmInputs::default()).unwrap();
-    assert_eq!(kalman[0][..52], adaptive[0][..52], "NIS is small on the straight part: α_v stays at its floor 1");
+    assert_eq!(
+        kalman[0][..52],
+        adaptive[0][..52],
+        "NIS is small on the straight part: α_v stays at its floor 1"
+    );
     assert_ne!(kalman, adaptive, "after the reversal α_v rises above 1");
     let mut frozen = cfg;
     frozen.adaptive.min = 1.0;
     frozen.adaptive.max = 1.0;
-    assert_eq!(kalman, forecast_track(Method::Adaptive, &frozen, track, &RpmInputs::default()).unwrap());
+    assert_eq!(
+        kalman,
+        forecast_track(Method::Adaptive, &frozen, track, &RpmInputs::default()).unwrap()
+    );
 }

@@ -11,25 +11,49 @@ use std::path::Path;
 fn track_of(points: impl Iterator<Item = (f64, f64)>) -> Track {
     let text: String = points
         .enumerate()
-        .map(|(k, (x, y))| format!("{:.6}: {}, {}, {}, {}\n", k as f64 * DT_S, x - 10.0, y - 8.0, x + 10.0, y + 8.0))
+        .map(|(k, (x, y))| {
+            format!(
+                "{:.6}: {}, {}, {}, {}\n",
+                k as f64 * DT_S,
+                x - 10.0,
+                y - 8.0,
+                x + 10.0,
+                y + 8.0
+            )
+        })
         .collect();
     parse(&text, Path::new("t.txt"), ParseOptions::default()).unwrap().tracks.remove(0)
 }
 
 /// Straight at 270 px/s, then an abrupt reversal (a manoeuvre), then straight again.
 fn reversal() -> Track {
-    track_of((0..120).map(|k| (if k < 60 { 200.0 + 9.0 * k as f64 } else { 740.0 - 9.0 * (k - 60) as f64 }, 300.0)))
+    track_of((0..120).map(|k| {
+        (if k < 60 { 200.0 + 9.0 * k as f64 } else { 740.0 - 9.0 * (k - 60) as f64 }, 300.0)
+    }))
 }
 
 /// Mean ADE at 0.8 s of `m` over the track's windows.
 fn ade(m: Method, cfg: &TrackConfig, t: &Track, inputs: &RpmInputs) -> f64 {
     let f = forecast_track(m, cfg, t, inputs).unwrap().remove(0);
-    let c: Vec<[f64; 2]> = t.frames.iter().map(|f| { let (x, y) = f.bbox.center(); [x, y] }).collect();
+    let c: Vec<[f64; 2]> = t
+        .frames
+        .iter()
+        .map(|f| {
+            let (x, y) = f.bbox.center();
+            [x, y]
+        })
+        .collect();
     let mut sum = 0.0;
     let mut n = 0;
     for i in 4..c.len() - 24 {
         let mo = f[i].unwrap();
-        sum += (1..=24).map(|h| { let p = mo.at(h as f64 * DT_S); ((p[0] - c[i + h][0]).powi(2) + (p[1] - c[i + h][1]).powi(2)).sqrt() }).sum::<f64>() / 24.0;
+        sum += (1..=24)
+            .map(|h| {
+                let p = mo.at(h as f64 * DT_S);
+                ((p[0] - c[i + h][0]).powi(2) + (p[1] - c[i + h][1]).powi(2)).sqrt()
+            })
+            .sum::<f64>()
+            / 24.0;
         n += 1;
     }
     sum / n as f64
@@ -55,7 +79,10 @@ fn adaptive_differs_from_kalman_with_the_shipped_config_on_a_manoeuvring_track()
     up.noise.r_v = 32000.0;
     up.adaptive.max = 8.0;
     up.adaptive.ema = 0.3;
-    assert!(ade(Method::Adaptive, &up, &t, &RpmInputs::default()) < ade(Method::Kalman, &up, &t, &RpmInputs::default()));
+    assert!(
+        ade(Method::Adaptive, &up, &t, &RpmInputs::default())
+            < ade(Method::Kalman, &up, &t, &RpmInputs::default())
+    );
     // Frozen at α_v = 1 it is kalman exactly.
     let mut frozen = cfg;
     frozen.adaptive.min = 1.0;
@@ -68,7 +95,9 @@ fn default_rpm_normalisation_is_causal_so_future_rpm_cannot_change_a_forecast() 
     // Fails with the old default RangeMode::Track (whole-track percentiles).
     assert_eq!(TrackConfig::default().rpm_norm.range, RangeMode::Causal);
     // Whole-pixel jitter so that the velocity noise (and with it RPM's α_v) matters throughout.
-    let t = track_of((0..120).map(|k| (200.0 + 4.0 * k as f64 + ((k * 37) % 7) as f64 - 3.0, 300.0 + ((k * 13) % 5) as f64)));
+    let t = track_of((0..120).map(|k| {
+        (200.0 + 4.0 * k as f64 + ((k * 37) % 7) as f64 - 3.0, 300.0 + ((k * 13) % 5) as f64)
+    }));
     let mut rpm = RpmSeries::new();
     for f in &t.frames {
         rpm.insert((t.id, f.k), 8000.0 + 3000.0 * (0.3 * f.k as f64).sin());
@@ -79,15 +108,22 @@ fn default_rpm_normalisation_is_causal_so_future_rpm_cannot_change_a_forecast() 
     }
     for m in [Method::KalmanRpm, Method::ImmRpm] {
         let cfg = TrackConfig::default();
-        let a = forecast_track(m, &cfg, &t, &RpmInputs { rpm: Some(&rpm), ..Default::default() }).unwrap();
-        let b = forecast_track(m, &cfg, &t, &RpmInputs { rpm: Some(&future), ..Default::default() }).unwrap();
+        let a = forecast_track(m, &cfg, &t, &RpmInputs { rpm: Some(&rpm), ..Default::default() })
+            .unwrap();
+        let b =
+            forecast_track(m, &cfg, &t, &RpmInputs { rpm: Some(&future), ..Default::default() })
+                .unwrap();
         assert!(a[0][..=80] == b[0][..=80], "{}: a forecast at k ≤ 80 saw RPM after 80", m.name());
         assert!(a[0][81..] != b[0][81..], "{}: RPM must still matter", m.name());
         // The offline option looks ahead (that is why it is not the default).
         let mut off = cfg;
-        off.rpm_norm = RpmNorm { range: RangeMode::Track { lo_pct: 10.0, hi_pct: 90.0 }, ..cfg.rpm_norm };
-        let a = forecast_track(m, &off, &t, &RpmInputs { rpm: Some(&rpm), ..Default::default() }).unwrap();
-        let b = forecast_track(m, &off, &t, &RpmInputs { rpm: Some(&future), ..Default::default() }).unwrap();
+        off.rpm_norm =
+            RpmNorm { range: RangeMode::Track { lo_pct: 10.0, hi_pct: 90.0 }, ..cfg.rpm_norm };
+        let a = forecast_track(m, &off, &t, &RpmInputs { rpm: Some(&rpm), ..Default::default() })
+            .unwrap();
+        let b =
+            forecast_track(m, &off, &t, &RpmInputs { rpm: Some(&future), ..Default::default() })
+                .unwrap();
         assert!(a[0][..=80] != b[0][..=80], "{}: track range looks ahead", m.name());
     }
 }
@@ -133,7 +169,10 @@ fn velocity_measurement_uses_the_configured_baseline() {
 #[test]
 fn coordinated_turn_imm_follows_a_circle_better_than_the_cv_models() {
     // Circle of radius 150 px at 1.5 rad/s (225 px/s).
-    let t = track_of((0..150).map(|k| { let a = 1.5 * k as f64 * DT_S; (600.0 + 150.0 * a.cos(), 400.0 + 150.0 * a.sin()) }));
+    let t = track_of((0..150).map(|k| {
+        let a = 1.5 * k as f64 * DT_S;
+        (600.0 + 150.0 * a.cos(), 400.0 + 150.0 * a.sin())
+    }));
     let mut cfg = TrackConfig::default();
     cfg.imm_ct.turn_rate = 1.5;
     cfg.imm_ct.decay_per_s = 0.0;
@@ -152,10 +191,17 @@ fn imm_rpm_is_imm_ct_without_gain_and_shifts_modes_with_rpm() {
     let inputs = RpmInputs { rpm: Some(&rpm), ..Default::default() };
     let mut cfg = TrackConfig::default();
     let ct = forecast_track(Method::ImmCt, &cfg, &t, &inputs).unwrap();
-    assert_ne!(ct, forecast_track(Method::ImmRpm, &cfg, &t, &inputs).unwrap(), "default gains tilt the modes");
+    assert_ne!(
+        ct,
+        forecast_track(Method::ImmRpm, &cfg, &t, &inputs).unwrap(),
+        "default gains tilt the modes"
+    );
     cfg.imm_rpm.r_gain = 0.0;
     cfg.imm_rpm.rdot_gain = 0.0;
     assert_eq!(ct, forecast_track(Method::ImmRpm, &cfg, &t, &inputs).unwrap());
-    assert!(forecast_track(Method::ImmRpm, &cfg, &t, &RpmInputs::default()).is_err(), "no RPM: unavailable");
+    assert!(
+        forecast_track(Method::ImmRpm, &cfg, &t, &RpmInputs::default()).is_err(),
+        "no RPM: unavailable"
+    );
     assert_eq!(Method::ImmRpm.rpm_free_counterpart(), Some(Method::ImmCt));
 }

@@ -19,7 +19,9 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::{Path, PathBuf};
 
 use super::overlay::frame_grey;
-use super::style::{colour_bar_range, image_chart, legend, line, style, Chart, Dash, Entry, ImageAxes, Mark, Shape};
+use super::style::{
+    colour_bar_range, image_chart, legend, line, style, Chart, Dash, Entry, ImageAxes, Mark, Shape,
+};
 use super::{e2s, register_font};
 
 /// The ground truth drawn over the event frame: its file's name and its boxes at the frame.
@@ -32,7 +34,11 @@ pub struct Truth {
 impl Truth {
     /// The boxes of `ann` at frame `k`.
     pub fn at(file: impl Into<String>, ann: &Annotations, k: i64) -> Truth {
-        let boxes = ann.tracks.iter().flat_map(|t| t.frames.iter().filter(|f| f.k == k).map(|f| (t.id, f.bbox))).collect();
+        let boxes = ann
+            .tracks
+            .iter()
+            .flat_map(|t| t.frames.iter().filter(|f| f.k == k).map(|f| (t.id, f.bbox)))
+            .collect();
         Truth { file: file.into(), boxes }
     }
 }
@@ -52,7 +58,12 @@ pub fn file_stem(id: &str, k: i64) -> String {
 }
 
 /// Stage `detect_<id>_k<k>.svg` and `.png` into `dir`.
-pub fn stage(set: &mut Staged, dir: &Path, fig: &DetectFigure, paths: &mut Vec<PathBuf>) -> Result<()> {
+pub fn stage(
+    set: &mut Staged,
+    dir: &Path,
+    fig: &DetectFigure,
+    paths: &mut Vec<PathBuf>,
+) -> Result<()> {
     register_font()?;
     let stem = file_stem(fig.id, fig.snapshot.k);
     let size = figure_size(fig.snapshot);
@@ -60,7 +71,9 @@ pub fn stage(set: &mut Staged, dir: &Path, fig: &DetectFigure, paths: &mut Vec<P
     let mut text = String::new();
     {
         let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
-        draw(fig, &root).and_then(|_| root.present().map_err(e2s)).map_err(|e| Error::write(&svg, std::io::Error::other(e)))?;
+        draw(fig, &root)
+            .and_then(|_| root.present().map_err(e2s))
+            .map_err(|e| Error::write(&svg, std::io::Error::other(e)))?;
     }
     // The images are embedded PNGs, which plotters-svg types as `png`: SVG readers want the
     // MIME type.
@@ -80,7 +93,8 @@ pub fn stage(set: &mut Staged, dir: &Path, fig: &DetectFigure, paths: &mut Vec<P
 const FIG_W: u32 = 2200;
 /// Width of the column right of each image: its legend, then its colour bar.
 const SIDE_W: u32 = 250;
-const AXES: ImageAxes = ImageAxes { y_label: 65, x_label: 50, pad: 12, tick_font: 15, desc_font: 16 };
+const AXES: ImageAxes =
+    ImageAxes { y_label: 65, x_label: 50, pad: 12, tick_font: 15, desc_font: 16 };
 /// Height above and below the plot areas: title, panel caption, x axis, margins.
 const CHROME_H: u32 = 170;
 
@@ -104,7 +118,17 @@ pub fn track_colour(id: u32) -> RGBColor {
 
 /// Viridis (a perceptually uniform map that prints in grey scale) on `v ∈ [0, 1]`.
 fn viridis(v: f64) -> RGBColor {
-    const STOPS: [(u8, u8, u8); 9] = [(68, 1, 84), (71, 44, 122), (59, 81, 139), (44, 113, 142), (33, 144, 141), (39, 173, 129), (92, 200, 99), (170, 220, 50), (253, 231, 37)];
+    const STOPS: [(u8, u8, u8); 9] = [
+        (68, 1, 84),
+        (71, 44, 122),
+        (59, 81, 139),
+        (44, 113, 142),
+        (33, 144, 141),
+        (39, 173, 129),
+        (92, 200, 99),
+        (170, 220, 50),
+        (253, 231, 37),
+    ];
     let x = v.clamp(0.0, 1.0) * (STOPS.len() - 1) as f64;
     let i = (x.floor() as usize).min(STOPS.len() - 2);
     let f = x - i as f64;
@@ -129,7 +153,8 @@ fn nice_step(span: f64) -> f64 {
 /// The frequency axis: the 1st to 99th percentile of the steady pixels' frequencies, widened to
 /// round values (the band when no pixel is steady).
 fn frequency_range(s: &Snapshot, cfg: &DetectConfig) -> (f64, f64) {
-    let mut hz: Vec<f64> = s.mean_period_us.iter().filter(|&&p| p > 0).map(|&p| 1e6 / p as f64).collect();
+    let mut hz: Vec<f64> =
+        s.mean_period_us.iter().filter(|&&p| p > 0).map(|&p| 1e6 / p as f64).collect();
     let (mut lo, mut hi) = if hz.is_empty() {
         (cfg.min_hz, cfg.max_hz)
     } else {
@@ -150,7 +175,11 @@ fn frequency_range(s: &Snapshot, cfg: &DetectConfig) -> (f64, f64) {
 
 /// The pixels of a plot area of `size` backend pixels showing the whole sensor: each gets the
 /// colour `pick` gives the sensor pixels it covers (several when the image is shrunk).
-fn raster(size: (u32, u32), sensor: (u32, u32), pick: impl Fn(u32, u32, u32, u32) -> RGBColor) -> Vec<u8> {
+fn raster(
+    size: (u32, u32),
+    sensor: (u32, u32),
+    pick: impl Fn(u32, u32, u32, u32) -> RGBColor,
+) -> Vec<u8> {
     let (pw, ph) = (size.0.max(1), size.1.max(1));
     let (sw, sh) = sensor;
     let span = |i: u32, n: u32, s: u32| {
@@ -171,7 +200,11 @@ fn raster(size: (u32, u32), sensor: (u32, u32), pick: impl Fn(u32, u32, u32, u32
 }
 
 /// Draw a raster over the whole plot area of `chart`.
-fn blit<DB: DrawingBackend>(chart: &Chart<DB>, sensor: (u32, u32), pick: impl Fn(u32, u32, u32, u32) -> RGBColor) -> Result<(), String> {
+fn blit<DB: DrawingBackend>(
+    chart: &Chart<DB>,
+    sensor: (u32, u32),
+    pick: impl Fn(u32, u32, u32, u32) -> RGBColor,
+) -> Result<(), String> {
     let area = chart.plotting_area().strip_coord_spec();
     let (xr, yr) = chart.plotting_area().get_pixel_range();
     let size = ((xr.end - xr.start).max(1) as u32, (yr.end - yr.start).max(1) as u32);
@@ -206,12 +239,20 @@ fn draw<DB: DrawingBackend>(f: &DetectFigure, root: &DrawingArea<DB, Shift>) -> 
         ChosenBy::Boxes => plural(s.boxes.len(), "detected box", "detected boxes"),
         ChosenBy::Events => "no box reported (the frame with the most events)".into(),
     };
-    let title = format!("Sequence {}, frame {} (t = {:.3} s): {found}{truth}", f.id, s.k, s.t_us() as f64 * 1e-6);
+    let title = format!(
+        "Sequence {}, frame {} (t = {:.3} s): {found}{truth}",
+        f.id,
+        s.k,
+        s.t_us() as f64 * 1e-6
+    );
     let root = root.titled(&title, ("sans-serif", 26)).map_err(e2s)?;
     let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
 
     // Left: the event frame with the boxes.
-    let caption = format!("Events of the frame's 33 ms block ({})", plural(s.block_events as usize, "event", "events"));
+    let caption = format!(
+        "Events of the frame's 33 ms block ({})",
+        plural(s.block_events as usize, "event", "events")
+    );
     let left = left.titled(&caption, ("sans-serif", 18)).map_err(e2s)?;
     let (image, side) = left.split_horizontally(left.dim_in_pixel().0 - SIDE_W);
     let mut chart = image_chart(&image, full, &AXES)?;
@@ -219,7 +260,11 @@ fn draw<DB: DrawingBackend>(f: &DetectFigure, root: &DrawingArea<DB, Shift>) -> 
     // wash out the rest (pixels above it are drawn at its colour).
     let mut nz: Vec<u16> = s.events.iter().copied().filter(|&c| c > 0).collect();
     nz.sort_unstable();
-    let clip = nz.get(((nz.len().saturating_sub(1)) as f64 * 0.995).round() as usize).copied().unwrap_or(1).max(1) as f64;
+    let clip = nz
+        .get(((nz.len().saturating_sub(1)) as f64 * 0.995).round() as usize)
+        .copied()
+        .unwrap_or(1)
+        .max(1) as f64;
     let clipped = nz.last().is_some_and(|&m| m as f64 > clip);
     blit(&chart, (sw, sh), |x0, x1, y0, y1| {
         let mut m = 0u16;
@@ -227,7 +272,11 @@ fn draw<DB: DrawingBackend>(f: &DetectFigure, root: &DrawingArea<DB, Shift>) -> 
             let row = &s.events[(y * sw) as usize..];
             m = m.max(row[x0 as usize..x1 as usize].iter().copied().max().unwrap_or(0));
         }
-        if m == 0 { WHITE } else { frame_grey((m as f64 / clip).min(1.0)) }
+        if m == 0 {
+            WHITE
+        } else {
+            frame_grey((m as f64 / clip).min(1.0))
+        }
     })?;
     let px = chart.plotting_area().get_pixel_range().0;
     let scale = (px.end - px.start).max(1) as f64 / sw.max(1) as f64;
@@ -239,33 +288,60 @@ fn draw<DB: DrawingBackend>(f: &DetectFigure, root: &DrawingArea<DB, Shift>) -> 
     let label_font = 16;
     for b in &s.boxes {
         let c = track_colour(b.id);
-        chart.draw_series([PathElement::new(outline(pixel_box(&b.bbox)), c.stroke_width(3))]).map_err(e2s)?;
+        chart
+            .draw_series([PathElement::new(outline(pixel_box(&b.bbox)), c.stroke_width(3))])
+            .map_err(e2s)?;
         // Above the box, or below it when the box touches the top.
         let room = (label_font as f64 + 6.0) / scale;
-        let (y, v) = if (b.bbox.y1 as f64) < room { (b.bbox.y2 as f64 + 3.0 / scale, VPos::Top) } else { (b.bbox.y1 as f64 - 3.0 / scale, VPos::Bottom) };
+        let (y, v) = if (b.bbox.y1 as f64) < room {
+            (b.bbox.y2 as f64 + 3.0 / scale, VPos::Top)
+        } else {
+            (b.bbox.y1 as f64 - 3.0 / scale, VPos::Bottom)
+        };
         let style = ("sans-serif", label_font).into_font().color(&c).pos(Pos::new(HPos::Left, v));
-        chart.draw_series([Text::new(format!("{}: {:.0} Hz", b.id, b.frequency_hz), (b.bbox.x1 as f64, y), style)]).map_err(e2s)?;
+        chart
+            .draw_series([Text::new(
+                format!("{}: {:.0} Hz", b.id, b.frequency_hz),
+                (b.bbox.x1 as f64, y),
+                style,
+            )])
+            .map_err(e2s)?;
     }
     let mut keys = Vec::new();
     const MAX_KEYS: usize = 8;
     for b in s.boxes.iter().take(if s.boxes.len() > MAX_KEYS { MAX_KEYS - 1 } else { MAX_KEYS }) {
-        keys.push(Entry::new(Mark::line((0, 0), track_colour(b.id), Dash::Solid, 3), format!("track {}: {:.0} Hz", b.id, b.frequency_hz)));
+        keys.push(Entry::new(
+            Mark::line((0, 0), track_colour(b.id), Dash::Solid, 3),
+            format!("track {}: {:.0} Hz", b.id, b.frequency_hz),
+        ));
     }
     if s.boxes.len() > MAX_KEYS {
-        keys.push(Entry::new(Mark::line((0, 0), WHITE, Dash::Solid, 1), format!("… {} more tracks", s.boxes.len() - (MAX_KEYS - 1))));
+        keys.push(Entry::new(
+            Mark::line((0, 0), WHITE, Dash::Solid, 1),
+            format!("… {} more tracks", s.boxes.len() - (MAX_KEYS - 1)),
+        ));
     }
     if let Some(t) = &f.truth {
         let mut e = Entry::new(Mark::line((0, 0), TRUTH, Dash::Short, 2), "ground truth");
         e.note = Some(t.file.clone());
         keys.push(e);
     }
-    let used = if keys.is_empty() { 0 } else { legend(&side, Some("boxes (track: frequency)"), keys, 15)? };
-    let label = if clipped { "events per pixel (33 ms, clipped)" } else { "events per pixel (33 ms)" };
+    let used = if keys.is_empty() {
+        0
+    } else {
+        legend(&side, Some("boxes (track: frequency)"), keys, 15)?
+    };
+    let label =
+        if clipped { "events per pixel (33 ms, clipped)" } else { "events per pixel (33 ms)" };
     bar_below(&side, used, (0.0, clip), label, frame_grey)?;
 
     // Right: the frequency map with the candidates and the discs.
     let window_ms = f.cfg.window_frames as f64 * 100.0 / 3.0;
-    let caption = format!("Frequency map over the {window_ms:.0} ms window: {}, {}", plural(s.candidates.len(), "candidate pixel", "candidate pixels"), plural(s.drones.len(), "drone", "drones"));
+    let caption = format!(
+        "Frequency map over the {window_ms:.0} ms window: {}, {}",
+        plural(s.candidates.len(), "candidate pixel", "candidate pixels"),
+        plural(s.drones.len(), "drone", "drones")
+    );
     let right = right.titled(&caption, ("sans-serif", 18)).map_err(e2s)?;
     let (image, side) = right.split_horizontally(right.dim_in_pixel().0 - SIDE_W);
     let mut chart = image_chart(&image, full, &AXES)?;
@@ -296,17 +372,25 @@ fn draw<DB: DrawingBackend>(f: &DetectFigure, root: &DrawingArea<DB, Shift>) -> 
         steady.map_or(WHITE, |p| faded(colour(1e6 / p as f64)))
     })?;
     let (mut kept, mut orphan, mut small, mut flicker) = (0, 0, 0, 0);
-    let in_drone = |b: &PixelBox| s.drones.iter().any(|d| d.bbox.x1 <= b.x1 && d.bbox.y1 <= b.y1 && b.x2 <= d.bbox.x2 && b.y2 <= d.bbox.y2);
+    let in_drone = |b: &PixelBox| {
+        s.drones.iter().any(|d| {
+            d.bbox.x1 <= b.x1 && d.bbox.y1 <= b.y1 && b.x2 <= d.bbox.x2 && b.y2 <= d.bbox.y2
+        })
+    };
     for d in &s.discs {
         let b = pixel_box(&d.bbox);
         match disc_verdict(d, f.cfg) {
             DiscVerdict::Kept if in_drone(&d.bbox) => {
                 kept += 1;
-                chart.draw_series([PathElement::new(outline(b), BLACK.stroke_width(2))]).map_err(e2s)?;
+                chart
+                    .draw_series([PathElement::new(outline(b), BLACK.stroke_width(2))])
+                    .map_err(e2s)?;
             }
             DiscVerdict::Kept => {
                 orphan += 1;
-                chart.draw_series([PathElement::new(outline(b), DROPPED_DRONE.stroke_width(2))]).map_err(e2s)?;
+                chart
+                    .draw_series([PathElement::new(outline(b), DROPPED_DRONE.stroke_width(2))])
+                    .map_err(e2s)?;
             }
             DiscVerdict::Small => {
                 small += 1;
@@ -325,15 +409,24 @@ fn draw<DB: DrawingBackend>(f: &DetectFigure, root: &DrawingArea<DB, Shift>) -> 
         Entry::new(Mark::line((0, 0), BLACK, Dash::Solid, 2), format!("disc of a drone ({kept})")),
     ];
     if orphan > 0 {
-        let mut e = Entry::new(Mark::line((0, 0), DROPPED_DRONE, Dash::Solid, 2), format!("disc, drone dropped ({orphan})"));
+        let mut e = Entry::new(
+            Mark::line((0, 0), DROPPED_DRONE, Dash::Solid, 2),
+            format!("disc, drone dropped ({orphan})"),
+        );
         e.note = Some("too few pixels, or in phase".into());
         keys.push(e);
     }
     if small > 0 {
-        keys.push(Entry::new(Mark::line((0, 0), SMALL_DISC, Dash::Dot, 2), format!("disc too small ({small})")));
+        keys.push(Entry::new(
+            Mark::line((0, 0), SMALL_DISC, Dash::Dot, 2),
+            format!("disc too small ({small})"),
+        ));
     }
     if flicker > 0 {
-        keys.push(Entry::new(Mark::line((0, 0), FLICKER_DISC, Dash::Short, 2), format!("disc in phase: flicker ({flicker})")));
+        keys.push(Entry::new(
+            Mark::line((0, 0), FLICKER_DISC, Dash::Short, 2),
+            format!("disc in phase: flicker ({flicker})"),
+        ));
     }
     let used = legend(&side, None, keys, 15)?;
     bar_below(&side, used, (lo, hi), "blade-pass frequency (Hz)", viridis)?;
@@ -341,7 +434,13 @@ fn draw<DB: DrawingBackend>(f: &DetectFigure, root: &DrawingArea<DB, Shift>) -> 
 }
 
 /// A colour bar in `side` below the legend's `used` pixels.
-fn bar_below<DB: DrawingBackend>(side: &DrawingArea<DB, Shift>, used: i32, range: (f64, f64), label: &str, colour: impl Fn(f64) -> RGBColor) -> Result<(), String> {
+fn bar_below<DB: DrawingBackend>(
+    side: &DrawingArea<DB, Shift>,
+    used: i32,
+    range: (f64, f64),
+    label: &str,
+    colour: impl Fn(f64) -> RGBColor,
+) -> Result<(), String> {
     let (_, below) = side.split_vertically((used + 16) as u32);
     let h = below.dim_in_pixel().1.min(320);
     let (bar, _) = below.split_vertically(h);

@@ -13,7 +13,10 @@ use super::style::{axes, legend, line, method_style, Entry, Mark};
 /// A method's curve: its index in the run's list, its name, (seconds ahead, mean error).
 type Curve<'a> = (usize, &'a str, Vec<(f64, f64)>);
 
-pub fn draw<DB: DrawingBackend>(ev: &Evaluation, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+pub fn draw<DB: DrawingBackend>(
+    ev: &Evaluation,
+    root: &DrawingArea<DB, Shift>,
+) -> Result<(), String> {
     root.fill(&WHITE).map_err(e2s)?;
     let (w, h_px) = root.dim_in_pixel();
     let (root, foot) = root.split_vertically(h_px - 30);
@@ -27,13 +30,23 @@ pub fn draw<DB: DrawingBackend>(ev: &Evaluation, root: &DrawingArea<DB, Shift>) 
         .enumerate()
         .map(|(i, m)| {
             let hs = m.shared.as_ref().unwrap_or(&m.horizons);
-            let pts = hs[hi].step_mean.iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(s, v)| ((s + 1) as f64 * DT_S, *v)).collect();
+            let pts = hs[hi]
+                .step_mean
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| v.is_finite())
+                .map(|(s, v)| ((s + 1) as f64 * DT_S, *v))
+                .collect();
             (i, m.method.name(), pts)
         })
         .collect();
     let ymax = curves.iter().flat_map(|c| c.2.iter().map(|p| p.1)).fold(1.0, f64::max) * 1.05;
     let shared = ev.methods.iter().any(|m| m.shared.is_some());
-    let caption = format!("Mean displacement error vs time ahead ({}{})", ev.split, if shared { ", windows all methods share" } else { "" });
+    let caption = format!(
+        "Mean displacement error vs time ahead ({}{})",
+        ev.split,
+        if shared { ", windows all methods share" } else { "" }
+    );
     let mut chart = ChartBuilder::on(&plot)
         .caption(caption, ("sans-serif", 22))
         .margin(15)
@@ -80,8 +93,11 @@ fn coinciding(curves: &[Curve]) -> Vec<String> {
         }
         let mut group = vec![curves[a].1];
         for b in a + 1..curves.len() {
-            let close = curves[a].2.len() == curves[b].2.len()
-                && curves[a].2.iter().zip(&curves[b].2).all(|(p, q)| (p.1 - q.1).abs() <= 0.005 * p.1.abs().max(q.1.abs()).max(1e-9));
+            let close =
+                curves[a].2.len() == curves[b].2.len()
+                    && curves[a].2.iter().zip(&curves[b].2).all(|(p, q)| {
+                        (p.1 - q.1).abs() <= 0.005 * p.1.abs().max(q.1.abs()).max(1e-9)
+                    });
             if close && !used[b] {
                 used[b] = true;
                 group.push(curves[b].1);

@@ -16,7 +16,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
-use super::style::{colour_bar, image_chart, legend, line, method_style, Dash, Entry, ImageAxes, Mark, Shape, Style};
+use super::style::{
+    colour_bar, image_chart, legend, line, method_style, Dash, Entry, ImageAxes, Mark, Shape, Style,
+};
 use super::{e2s, figure};
 
 /// Events counted per pixel over a crop of the sensor.
@@ -57,11 +59,21 @@ pub fn typical_window(record: &Record, methods: &[Method]) -> Option<(u32, i64)>
 /// Rebuild the window's tracks and forecasts from the record (its annotation file and RPM rows)
 /// and render the event frame from the sequence's event file. `None` when the window is gone
 /// (the annotations changed since).
-pub fn build(record: &Record, which: AnnotationFile, methods: &[Method], cfg: &TrackConfig, open: &crate::formats::OpenOptions, (tid, k): (u32, i64)) -> Result<Option<Overlay>> {
-    let Some(ann_path) = record.input.files.first().map(|f| f.path.clone()) else { return Ok(None) };
+pub fn build(
+    record: &Record,
+    which: AnnotationFile,
+    methods: &[Method],
+    cfg: &TrackConfig,
+    open: &crate::formats::OpenOptions,
+    (tid, k): (u32, i64),
+) -> Result<Option<Overlay>> {
+    let Some(ann_path) = record.input.files.first().map(|f| f.path.clone()) else {
+        return Ok(None);
+    };
     let ann = annotations::read(&ann_path, ParseOptions::default())?;
     let Some(track) = ann.track(tid) else { return Ok(None) };
-    let rpm: crate::track::methods::RpmSeries = record.rpm.iter().map(|r| ((r.track, r.k), r.rpm)).collect();
+    let rpm: crate::track::methods::RpmSeries =
+        record.rpm.iter().map(|r| ((r.track, r.k), r.rpm)).collect();
     let truth = match record.input.files.iter().find(|f| f.path.ends_with("truth_rpm.csv")) {
         Some(f) => Some(crate::eval::rpm_csv::read_truth(&f.path)?),
         None => None,
@@ -72,10 +84,20 @@ pub fn build(record: &Record, which: AnnotationFile, methods: &[Method], cfg: &T
         true => crate::eval::rpm_csv::read_with_rotors(rpm_csv)?.1,
         false => None,
     };
-    let inputs = RpmInputs { rpm: (!record.rpm.is_empty()).then_some(&rpm), rotor_rpm: rotor_rpm.as_ref(), true_rpm: truth.as_ref() };
+    let inputs = RpmInputs {
+        rpm: (!record.rpm.is_empty()).then_some(&rpm),
+        rotor_rpm: rotor_rpm.as_ref(),
+        true_rpm: truth.as_ref(),
+    };
     let h = HORIZONS[HORIZONS.len() - 1];
     let segs = track.segments();
-    let Some((si, i)) = segs.iter().enumerate().find_map(|(si, s)| s.iter().position(|f| f.k == k).map(|i| (si, i))) else { return Ok(None) };
+    let Some((si, i)) = segs
+        .iter()
+        .enumerate()
+        .find_map(|(si, s)| s.iter().position(|f| f.k == k).map(|i| (si, i)))
+    else {
+        return Ok(None);
+    };
     let c = centres(segs[si]);
     if i < 4 || i + h >= c.len() {
         return Ok(None);
@@ -91,7 +113,15 @@ pub fn build(record: &Record, which: AnnotationFile, methods: &[Method], cfg: &T
         };
         forecasts.push((m, path));
     }
-    let mut ov = Overlay { id: record.id.clone(), track: tid, k, past: c[i - 4..=i].to_vec(), future: c[i + 1..=i + h].to_vec(), forecasts, frame: None };
+    let mut ov = Overlay {
+        id: record.id.clone(),
+        track: tid,
+        k,
+        past: c[i - 4..=i].to_vec(),
+        future: c[i + 1..=i + h].to_vec(),
+        forecasts,
+        frame: None,
+    };
     let dir = ann_path.parent().unwrap_or(Path::new("."));
     if let Ok(seq) = Sequence::open(dir, which) {
         ov.frame = event_frame(&seq, open, &ov, frame_time_us(k))?;
@@ -100,7 +130,11 @@ pub fn build(record: &Record, which: AnnotationFile, methods: &[Method], cfg: &T
 }
 
 fn bounds(ov: &Overlay) -> (f64, f64, f64, f64) {
-    let all = ov.past.iter().chain(&ov.future).chain(ov.forecasts.iter().filter_map(|f| f.1.as_ref().ok()).flatten());
+    let all = ov
+        .past
+        .iter()
+        .chain(&ov.future)
+        .chain(ov.forecasts.iter().filter_map(|f| f.1.as_ref().ok()).flatten());
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for p in all {
         x0 = x0.min(p[0]);
@@ -122,7 +156,12 @@ fn bounds(ov: &Overlay) -> (f64, f64, f64, f64) {
     (cx - w / 2.0, cy - hh / 2.0, cx + w / 2.0, cy + hh / 2.0)
 }
 
-fn event_frame(seq: &Sequence, open: &crate::formats::OpenOptions, ov: &Overlay, t_k: i64) -> Result<Option<EventFrame>> {
+fn event_frame(
+    seq: &Sequence,
+    open: &crate::formats::OpenOptions,
+    ov: &Overlay,
+    t_k: i64,
+) -> Result<Option<EventFrame>> {
     let Some(mut src) = seq.open_events(open)? else { return Ok(None) };
     let g = src.geometry();
     let (bx0, by0, bx1, by1) = bounds(ov);
@@ -169,7 +208,8 @@ pub(super) fn frame_grey(v: f64) -> RGBColor {
 }
 
 /// The overlay's axes: label areas, margin and fonts.
-const OVERLAY_AXES: ImageAxes = ImageAxes { y_label: 65, x_label: 50, pad: 12, tick_font: 14, desc_font: 15 };
+const OVERLAY_AXES: ImageAxes =
+    ImageAxes { y_label: 65, x_label: 50, pad: 12, tick_font: 14, desc_font: 15 };
 
 fn draw<DB: DrawingBackend>(ov: &Overlay, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
     root.fill(&WHITE).map_err(e2s)?;
@@ -177,7 +217,13 @@ fn draw<DB: DrawingBackend>(ov: &Overlay, root: &DrawingArea<DB, Shift>) -> Resu
         Some(f) => (f.x0 as f64, f.y0 as f64, (f.x0 + f.width) as f64, (f.y0 + f.height) as f64),
         None => bounds(ov),
     };
-    let caption = format!("Sequence {}, track {}, frame {} (t = {:.2} s): 0.8 s forecasts", ov.id, ov.track, ov.k, frame_time_us(ov.k) as f64 * 1e-6);
+    let caption = format!(
+        "Sequence {}, track {}, frame {} (t = {:.2} s): 0.8 s forecasts",
+        ov.id,
+        ov.track,
+        ov.k,
+        frame_time_us(ov.k) as f64 * 1e-6
+    );
     let root = root.titled(&caption, ("sans-serif", 22)).map_err(e2s)?;
     let (plot, side) = root.split_horizontally(root.dim_in_pixel().0 - SIDE_W);
     let mut chart = image_chart(&plot, (x0, y0, x1, y1), &OVERLAY_AXES)?;
@@ -208,7 +254,9 @@ fn draw<DB: DrawingBackend>(ov: &Overlay, root: &DrawingArea<DB, Shift>) -> Resu
                 line(&mut chart, &l, st.colour, st.dash, 2)?;
                 // Marker at 0.8 s and a smaller one at 0.4 s.
                 let mid = HORIZONS[0].min(pts.len()).saturating_sub(1);
-                chart.draw_series(pts.get(mid).map(|p| Mark::new((p[0], p[1]), st, 4))).map_err(e2s)?;
+                chart
+                    .draw_series(pts.get(mid).map(|p| Mark::new((p[0], p[1]), st, 4)))
+                    .map_err(e2s)?;
                 chart.draw_series(l.last().map(|p| Mark::new(*p, st, 7))).map_err(e2s)?;
             }
             Err(why) => key.note = Some(format!("no forecast: {why}")),

@@ -39,7 +39,15 @@ pub enum Shape {
 }
 
 /// Seven shapes: coprime with the ten colours, so (colour, shape) first repeats at series 70.
-pub const SHAPES: [Shape; 7] = [Shape::Circle, Shape::Triangle, Shape::Square, Shape::Diamond, Shape::TriangleDown, Shape::Plus, Shape::Cross];
+pub const SHAPES: [Shape; 7] = [
+    Shape::Circle,
+    Shape::Triangle,
+    Shape::Square,
+    Shape::Diamond,
+    Shape::TriangleDown,
+    Shape::Plus,
+    Shape::Cross,
+];
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Dash {
@@ -74,7 +82,11 @@ pub struct Style {
 /// every (colour, shape, dash) triple for the first 140, so any two series differ in colour
 /// and in marker or dash.
 pub fn style(i: usize) -> Style {
-    Style { colour: PALETTE[i % PALETTE.len()], shape: SHAPES[i % SHAPES.len()], dash: DASHES[i % DASHES.len()] }
+    Style {
+        colour: PALETTE[i % PALETTE.len()],
+        shape: SHAPES[i % SHAPES.len()],
+        dash: DASHES[i % DASHES.len()],
+    }
 }
 
 /// A method's style, by its place in [`Method::ALL`], so that a method looks the same in every
@@ -87,10 +99,30 @@ impl Shape {
     /// Outline, relative to the centre, of a marker of radius `r` pixels.
     fn outline(self, r: i32) -> Vec<BackendCoord> {
         let rf = r as f64;
-        let poly = |pts: &[(f64, f64)]| pts.iter().map(|&(x, y)| ((x * rf).round() as i32, (y * rf).round() as i32)).collect();
-        let plus = [(-0.35, -1.0), (0.35, -1.0), (0.35, -0.35), (1.0, -0.35), (1.0, 0.35), (0.35, 0.35), (0.35, 1.0), (-0.35, 1.0), (-0.35, 0.35), (-1.0, 0.35), (-1.0, -0.35), (-0.35, -0.35)];
+        let poly = |pts: &[(f64, f64)]| {
+            pts.iter().map(|&(x, y)| ((x * rf).round() as i32, (y * rf).round() as i32)).collect()
+        };
+        let plus = [
+            (-0.35, -1.0),
+            (0.35, -1.0),
+            (0.35, -0.35),
+            (1.0, -0.35),
+            (1.0, 0.35),
+            (0.35, 0.35),
+            (0.35, 1.0),
+            (-0.35, 1.0),
+            (-0.35, 0.35),
+            (-1.0, 0.35),
+            (-1.0, -0.35),
+            (-0.35, -0.35),
+        ];
         match self {
-            Shape::Circle => poly(&(0..16).map(|i| i as f64 * std::f64::consts::PI / 8.0).map(|a| (a.cos(), a.sin())).collect::<Vec<_>>()),
+            Shape::Circle => poly(
+                &(0..16)
+                    .map(|i| i as f64 * std::f64::consts::PI / 8.0)
+                    .map(|a| (a.cos(), a.sin()))
+                    .collect::<Vec<_>>(),
+            ),
             Shape::Triangle => poly(&[(0.0, -1.15), (1.0, 0.7), (-1.0, 0.7)]),
             Shape::TriangleDown => poly(&[(0.0, 1.15), (1.0, -0.7), (-1.0, -0.7)]),
             Shape::Square => poly(&[(-0.8, -0.8), (0.8, -0.8), (0.8, 0.8), (-0.8, 0.8)]),
@@ -144,7 +176,12 @@ impl<'a, C: 'a> PointCollection<'a, C> for &'a Mark<C> {
 const KEY_HALF: i32 = 16;
 
 impl<C, DB: DrawingBackend> Drawable<DB> for Mark<C> {
-    fn draw<I: Iterator<Item = BackendCoord>>(&self, mut pos: I, backend: &mut DB, _: (u32, u32)) -> Result<(), DrawingErrorKind<DB::ErrorType>> {
+    fn draw<I: Iterator<Item = BackendCoord>>(
+        &self,
+        mut pos: I,
+        backend: &mut DB,
+        _: (u32, u32),
+    ) -> Result<(), DrawingErrorKind<DB::ErrorType>> {
         let Some((x, y)) = pos.next() else { return Ok(()) };
         if let Some((dash, width)) = self.line {
             let stroke = self.colour.stroke_width(width);
@@ -161,7 +198,8 @@ impl<C, DB: DrawingBackend> Drawable<DB> for Mark<C> {
             }
         }
         if let Some(shape) = self.shape {
-            let pts: Vec<BackendCoord> = shape.outline(self.size).into_iter().map(|(dx, dy)| (x + dx, y + dy)).collect();
+            let pts: Vec<BackendCoord> =
+                shape.outline(self.size).into_iter().map(|(dx, dy)| (x + dx, y + dy)).collect();
             backend.fill_polygon(pts.iter().copied(), &self.colour)?;
             // A white rim keeps markers that overlap each other (or a dark image) apart.
             let mut rim = pts.clone();
@@ -175,11 +213,22 @@ impl<C, DB: DrawingBackend> Drawable<DB> for Mark<C> {
 pub type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// A series' line in its dash.
-pub fn line<DB: DrawingBackend>(chart: &mut Chart<DB>, pts: &[(f64, f64)], colour: RGBColor, dash: Dash, width: u32) -> Result<(), String> {
+pub fn line<DB: DrawingBackend>(
+    chart: &mut Chart<DB>,
+    pts: &[(f64, f64)],
+    colour: RGBColor,
+    dash: Dash,
+    width: u32,
+) -> Result<(), String> {
     let stroke = colour.stroke_width(width);
     match dash.pattern() {
-        None => chart.draw_series(LineSeries::new(pts.iter().copied(), stroke)).map(|_| ()).map_err(e2s),
-        Some((on, off)) => chart.draw_series(DashedLineSeries::new(pts.iter().copied(), on, off, stroke)).map(|_| ()).map_err(e2s),
+        None => {
+            chart.draw_series(LineSeries::new(pts.iter().copied(), stroke)).map(|_| ()).map_err(e2s)
+        }
+        Some((on, off)) => chart
+            .draw_series(DashedLineSeries::new(pts.iter().copied(), on, off, stroke))
+            .map(|_| ())
+            .map_err(e2s),
     }
 }
 
@@ -198,10 +247,16 @@ impl Entry {
 
 /// Draws the entries as a column from the top of `area` (which lies beside the data); returns
 /// the height used.
-pub fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: Option<&str>, entries: Vec<Entry>, font: u32) -> Result<i32, String> {
+pub fn legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: Option<&str>,
+    entries: Vec<Entry>,
+    font: u32,
+) -> Result<i32, String> {
     let row = font as i32 + 9;
     let mut y = 8;
-    let left = TextStyle::from(("sans-serif", font).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
+    let left =
+        TextStyle::from(("sans-serif", font).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
     if let Some(t) = title {
         area.draw_text(t, &left, (6, y + row / 2)).map_err(e2s)?;
         y += row;
@@ -214,7 +269,10 @@ pub fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: Option<&
         area.draw_text(&e.label, &left, (12 + 2 * KEY_HALF, mid)).map_err(e2s)?;
         y += row;
         if let Some(note) = e.note {
-            let small = ("sans-serif", font - 3).into_font().color(&RGBColor(80, 80, 80)).pos(Pos::new(HPos::Left, VPos::Center));
+            let small = ("sans-serif", font - 3)
+                .into_font()
+                .color(&RGBColor(80, 80, 80))
+                .pos(Pos::new(HPos::Left, VPos::Center));
             for l in wrap(&note, 30) {
                 area.draw_text(&l, &small, (12 + 2 * KEY_HALF, y + row / 3)).map_err(e2s)?;
                 y += row * 3 / 4;
@@ -269,7 +327,13 @@ pub fn tick(v: &f64) -> String {
 /// Margins (left, right, top, bottom) around a chart of `area` pixels with label areas
 /// `y_labels` wide and `x_labels` high, so that its plot area shows `units` (width, height of
 /// the data range) with square pixels, as large as fits and centred; `pad` on every side at least.
-pub fn square_margins(area: (u32, u32), y_labels: u32, x_labels: u32, units: (f64, f64), pad: u32) -> (u32, u32, u32, u32) {
+pub fn square_margins(
+    area: (u32, u32),
+    y_labels: u32,
+    x_labels: u32,
+    units: (f64, f64),
+    pad: u32,
+) -> (u32, u32, u32, u32) {
     let aw = area.0.saturating_sub(y_labels + 2 * pad) as f64;
     let ah = area.1.saturating_sub(x_labels + 2 * pad) as f64;
     let s = (aw / units.0.max(1e-9)).min(ah / units.1.max(1e-9));
@@ -279,13 +343,25 @@ pub fn square_margins(area: (u32, u32), y_labels: u32, x_labels: u32, units: (f6
 }
 
 /// A vertical colour bar over `0..=max` in `area`, its axis named `label` (with units).
-pub fn colour_bar<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, max: f64, label: &str, colour: impl Fn(f64) -> RGBColor, font: u32) -> Result<(), String> {
+pub fn colour_bar<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    max: f64,
+    label: &str,
+    colour: impl Fn(f64) -> RGBColor,
+    font: u32,
+) -> Result<(), String> {
     colour_bar_range(area, (0.0, max), label, colour, font)
 }
 
 /// A vertical colour bar over `lo..=hi` in `area` (`colour` takes the position in it, 0…1), its
 /// axis named `label` (with units).
-pub fn colour_bar_range<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, (lo, hi): (f64, f64), label: &str, colour: impl Fn(f64) -> RGBColor, font: u32) -> Result<(), String> {
+pub fn colour_bar_range<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    (lo, hi): (f64, f64),
+    label: &str,
+    colour: impl Fn(f64) -> RGBColor,
+    font: u32,
+) -> Result<(), String> {
     // Ticks on the right, the bar short of the axis: the bitmap backend draws tick labels a few
     // pixels left of where the SVG one does, which the gap keeps off the bar.
     let mut chart = ChartBuilder::on(area)
@@ -310,10 +386,15 @@ pub fn colour_bar_range<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, (lo, 
     chart
         .draw_series((0..STEPS).map(|i| {
             let (a, b) = (i as f64 / STEPS as f64, (i + 1) as f64 / STEPS as f64);
-            Rectangle::new([(0.0, lo + a * (hi - lo)), (1.0, lo + b * (hi - lo))], colour((a + b) / 2.0).filled())
+            Rectangle::new(
+                [(0.0, lo + a * (hi - lo)), (1.0, lo + b * (hi - lo))],
+                colour((a + b) / 2.0).filled(),
+            )
         }))
         .map_err(e2s)?;
-    chart.draw_series([Rectangle::new([(0.0, lo), (1.0, hi)], BLACK.stroke_width(1))]).map_err(e2s)?;
+    chart
+        .draw_series([Rectangle::new([(0.0, lo), (1.0, hi)], BLACK.stroke_width(1))])
+        .map_err(e2s)?;
     Ok(())
 }
 
@@ -330,7 +411,12 @@ pub struct ImageAxes {
 /// The axes of a data chart in the figures' style: no light grid lines, ticks through
 /// [`tick`], the axis descriptions `x_desc` and `y_desc`, tick labels at `font` px and the
 /// descriptions one px larger.
-pub fn axes<DB: DrawingBackend>(chart: &mut Chart<DB>, x_desc: &str, y_desc: &str, font: u32) -> Result<(), String> {
+pub fn axes<DB: DrawingBackend>(
+    chart: &mut Chart<DB>,
+    x_desc: &str,
+    y_desc: &str,
+    font: u32,
+) -> Result<(), String> {
     chart
         .configure_mesh()
         .light_line_style(TRANSPARENT)
@@ -346,8 +432,13 @@ pub fn axes<DB: DrawingBackend>(chart: &mut Chart<DB>, x_desc: &str, y_desc: &st
 
 /// A chart over the pixel box `[x0, x1) × [y0, y1)` in `area`, with square pixels, y growing
 /// downwards as in images, and axes in px.
-pub fn image_chart<'a, DB: DrawingBackend>(area: &'a DrawingArea<DB, Shift>, (x0, y0, x1, y1): (f64, f64, f64, f64), a: &ImageAxes) -> Result<Chart<'a, DB>, String> {
-    let (ml, mr, mt, mb) = square_margins(area.dim_in_pixel(), a.y_label, a.x_label, (x1 - x0, y1 - y0), a.pad);
+pub fn image_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    (x0, y0, x1, y1): (f64, f64, f64, f64),
+    a: &ImageAxes,
+) -> Result<Chart<'a, DB>, String> {
+    let (ml, mr, mt, mb) =
+        square_margins(area.dim_in_pixel(), a.y_label, a.x_label, (x1 - x0, y1 - y0), a.pad);
     let mut chart = ChartBuilder::on(area)
         .margin_left(ml)
         .margin_right(mr)

@@ -107,10 +107,7 @@ impl Container {
             read_metadata(path, &file, file_len)
         }))
         .unwrap_or_else(|_| {
-            Err(Error::header(
-                path,
-                "HDF5 metadata parser failed (malformed file)",
-            ))
+            Err(Error::header(path, "HDF5 metadata parser failed (malformed file)"))
         })?;
         Ok(Container {
             path: path.to_path_buf(),
@@ -244,9 +241,7 @@ impl Container {
         read_exact_at(&self.file, &mut b[..need], c.address)
             .map_err(|e| Error::read(&self.path, e))?;
         let at = if c.ecf { 4 } else { 8 };
-        Ok(i64::from_le_bytes(
-            b[at..at + 8].try_into().unwrap_or([0; 8]),
-        ))
+        Ok(i64::from_le_bytes(b[at..at + 8].try_into().unwrap_or([0; 8])))
     }
 }
 
@@ -290,11 +285,9 @@ fn compound_members(dt: &Datatype) -> Option<(u32, Vec<(String, Member)>)> {
             members
                 .iter()
                 .filter_map(|m| match &m.datatype {
-                    Datatype::FixedPoint {
-                        size,
-                        byte_order,
-                        layout,
-                    } if *byte_order == hdf5_pure::DatatypeByteOrder::LittleEndian => {
+                    Datatype::FixedPoint { size, byte_order, layout }
+                        if *byte_order == hdf5_pure::DatatypeByteOrder::LittleEndian =>
+                    {
                         Some((m.name.clone(), (m.byte_offset, *size, layout.signed)))
                     }
                     _ => None,
@@ -316,9 +309,7 @@ fn check_record(
     let dt = ds.datatype().map_err(|e| h5err(path, name, e))?;
     let ok = compound_members(&dt).is_some_and(|(s, members)| {
         s as usize == size as usize
-            && want
-                .iter()
-                .all(|(n, m)| members.iter().any(|(mn, mm)| mn == n && mm == m))
+            && want.iter().all(|(n, m)| members.iter().any(|(mn, mm)| mn == n && mm == m))
     });
     if ok {
         Ok(())
@@ -334,10 +325,9 @@ fn dataset_len(path: &Path, name: &str, ds: &hdf5_pure::Dataset) -> Result<u64> 
     let shape = ds.shape().map_err(|e| h5err(path, name, e))?;
     match shape.as_slice() {
         [n] => Ok(*n),
-        _ => Err(Error::unsupported(
-            path,
-            format!("{name}: shape {shape:?} is not one-dimensional"),
-        )),
+        _ => {
+            Err(Error::unsupported(path, format!("{name}: shape {shape:?} is not one-dimensional")))
+        }
     }
 }
 
@@ -366,10 +356,7 @@ fn read_records(
     if !ds.filters().is_empty() {
         return Err(Error::unsupported(
             path,
-            format!(
-                "{name}: filtered ({:?}); only unfiltered is supported",
-                ds.filters()
-            ),
+            format!("{name}: filtered ({:?}); only unfiltered is supported", ds.filters()),
         ));
     }
     let mut out = vec![0u8; n as usize * record];
@@ -378,10 +365,7 @@ fn read_records(
             return Err(Error::corrupt(
                 path,
                 at,
-                format!(
-                    "{name}: {} bytes at {at} run past the end of the file",
-                    buf.len()
-                ),
+                format!("{name}: {} bytes at {at} run past the end of the file", buf.len()),
             ));
         }
         read_exact_at(file, buf, at).map_err(|e| Error::read(path, e))
@@ -401,10 +385,7 @@ fn read_records(
             let per = match chunk_shape.as_slice() {
                 [c] if *c > 0 => *c,
                 other => {
-                    return Err(Error::unsupported(
-                        path,
-                        format!("{name}: chunk shape {other:?}"),
-                    ))
+                    return Err(Error::unsupported(path, format!("{name}: chunk shape {other:?}")))
                 }
             };
             let chunks = ds.chunks().map_err(|e| h5err(path, name, e))?;
@@ -455,20 +436,13 @@ fn read_records(
 
 fn read_metadata(path: &Path, file: &std::fs::File, file_len: u64) -> Result<Metadata> {
     let h5 = hdf5_pure::File::open_streaming(path).map_err(|e| h5err(path, "open", e))?;
-    let ev = h5
-        .dataset("/CD/events")
-        .map_err(|e| h5err(path, "/CD/events", e))?;
+    let ev = h5.dataset("/CD/events").map_err(|e| h5err(path, "/CD/events", e))?;
     check_record(
         path,
         "/CD/events",
         &ev,
         EVENT_RECORD as u32,
-        &[
-            ("x", (0, 2, false)),
-            ("y", (2, 2, false)),
-            ("p", (4, 2, true)),
-            ("t", (8, 8, true)),
-        ],
+        &[("x", (0, 2, false)), ("y", (2, 2, false)), ("p", (4, 2, true)), ("t", (8, 8, true))],
     )?;
     let len = dataset_len(path, "/CD/events", &ev)?;
     let chunk_len = match ev.chunk_shape().map_err(|e| h5err(path, "/CD/events", e))? {
@@ -532,9 +506,7 @@ fn chunk_table(
     filtered: bool,
     file_len: u64,
 ) -> Result<(Vec<ChunkInfo>, Option<Cut>)> {
-    let mut raw = ev
-        .chunks()
-        .map_err(|e| h5err(path, "/CD/events chunk index", e))?;
+    let mut raw = ev.chunks().map_err(|e| h5err(path, "/CD/events chunk index", e))?;
     raw.sort_by_key(|c| c.offset.first().copied().unwrap_or(u64::MAX));
     let needed = len.div_ceil(chunk_len as u64);
     let mut chunks = Vec::with_capacity(needed.min(raw.len() as u64) as usize);
@@ -556,14 +528,15 @@ fn chunk_table(
         }
         let events = (len - first).min(chunk_len as u64) as usize;
         let ecf = filtered && c.filter_mask & 1 == 0;
-        let limit = if ecf {
-            ecf::MAX_STREAM_BYTES as u64
-        } else {
-            (chunk_len * EVENT_RECORD) as u64
-        };
+        let limit =
+            if ecf { ecf::MAX_STREAM_BYTES as u64 } else { (chunk_len * EVENT_RECORD) as u64 };
         if c.storage_size <= limit && c.address.saturating_add(c.storage_size) > file_len {
             // A plausible chunk that the file ends inside or before: a truncated file.
-            let cut = Cut { chunk: chunks.len(), offset: c.address.min(file_len), stray: file_len.saturating_sub(c.address) };
+            let cut = Cut {
+                chunk: chunks.len(),
+                offset: c.address.min(file_len),
+                stray: file_len.saturating_sub(c.address),
+            };
             return Ok((chunks, Some(cut)));
         }
         if c.storage_size > limit {
@@ -627,10 +600,7 @@ fn read_index(
     if ids.windows(2).any(|w| w[1] < w[0]) {
         return Ok(None); // not a usable seek index; seeking falls back to chunk start times
     }
-    Ok(Some(TimeIndex {
-        t_first: offset.checked_neg().unwrap_or(i64::MAX),
-        ids,
-    }))
+    Ok(Some(TimeIndex { t_first: offset.checked_neg().unwrap_or(i64::MAX), ids }))
 }
 
 fn read_triggers(
@@ -645,11 +615,7 @@ fn read_triggers(
         name,
         ds,
         TRIGGER_RECORD as u32,
-        &[
-            ("p", (0, 2, true)),
-            ("t", (8, 8, true)),
-            ("id", (16, 2, true)),
-        ],
+        &[("p", (0, 2, true)), ("t", (8, 8, true)), ("id", (16, 2, true))],
     )?;
     let raw = read_records(path, name, ds, TRIGGER_RECORD, file, file_len)?;
     raw.chunks_exact(TRIGGER_RECORD)
@@ -665,40 +631,24 @@ fn read_triggers(
                     format!("{name}: trigger {k} has value {p} / id {id} (need 0..=1 / 0..=255)"),
                 ));
             }
-            Ok(Trigger {
-                t,
-                id: id as u8,
-                value: p as u8,
-            })
+            Ok(Trigger { t, id: id as u8, value: p as u8 })
         })
         .collect()
 }
 
 fn attr_i64(v: &AttrValue) -> Option<i64> {
-    v.as_i64()
-        .or_else(|| v.as_str().and_then(|s| s.trim().parse().ok()))
+    v.as_i64().or_else(|| v.as_str().and_then(|s| s.trim().parse().ok()))
 }
 
 /// Geometry from root attributes `width` + `height` (numbers or strings) or `geometry`
 /// (`"1280x720"`), when present and sane.
 fn geometry_from_attrs(attrs: &std::collections::HashMap<String, AttrValue>) -> Option<Geometry> {
-    let dim = |k: &str| {
-        attrs
-            .get(k)
-            .and_then(attr_i64)
-            .filter(|v| (1..=1 << 16).contains(v))
-    };
+    let dim = |k: &str| attrs.get(k).and_then(attr_i64).filter(|v| (1..=1 << 16).contains(v));
     if let (Some(w), Some(h)) = (dim("width"), dim("height")) {
-        return Some(Geometry {
-            width: w as u32,
-            height: h as u32,
-        });
+        return Some(Geometry { width: w as u32, height: h as u32 });
     }
     let g = attrs.get("geometry")?.as_str()?;
     let (w, h) = g.trim().split_once(['x', 'X'])?;
     let (w, h): (u32, u32) = (w.trim().parse().ok()?, h.trim().parse().ok()?);
-    (w > 0 && h > 0 && w <= 1 << 16 && h <= 1 << 16).then_some(Geometry {
-        width: w,
-        height: h,
-    })
+    (w > 0 && h > 0 && w <= 1 << 16 && h <= 1 << 16).then_some(Geometry { width: w, height: h })
 }

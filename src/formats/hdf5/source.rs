@@ -98,12 +98,8 @@ impl Hdf5Source {
         };
         self.seek_event(start);
         self.skip_before = Some(t);
-        self.next_trigger = self
-            .c
-            .triggers
-            .iter()
-            .position(|tr| tr.t >= t)
-            .unwrap_or(self.c.triggers.len());
+        self.next_trigger =
+            self.c.triggers.iter().position(|tr| tr.t >= t).unwrap_or(self.c.triggers.len());
         Ok(())
     }
 
@@ -128,8 +124,7 @@ impl Hdf5Source {
         if self.carry_chunk != Some(ci) {
             self.carry.clear();
             self.carry_chunk = None;
-            self.c
-                .decode_chunk_append(ci, &mut self.scratch, &mut self.carry)?;
+            self.c.decode_chunk_append(ci, &mut self.scratch, &mut self.carry)?;
             self.carry_chunk = Some(ci);
         }
         Ok(self.carry.t[(index - self.c.chunks[ci].first_event) as usize])
@@ -208,15 +203,7 @@ impl Hdf5Source {
                 let (y1, y2) = std::mem::take(&mut y).split_at_mut(m);
                 let (p1, p2) = std::mem::take(&mut p).split_at_mut(m);
                 (t, x, y, p) = (t2, x2, y2, p2);
-                parts.push((
-                    i,
-                    OutColumns {
-                        t: t1,
-                        x: x1,
-                        y: y1,
-                        p: p1,
-                    },
-                ));
+                parts.push((i, OutColumns { t: t1, x: x1, y: y1, p: p1 }));
             }
         }
         let c = &self.c;
@@ -226,12 +213,7 @@ impl Hdf5Source {
             .into_par_iter()
             .map_init(Vec::new, |buf, (i, cols)| {
                 let OutColumns { t, x, y, p } = cols;
-                let reborrowed = OutColumns {
-                    t: &mut *t,
-                    x: &mut *x,
-                    y: &mut *y,
-                    p: &mut *p,
-                };
+                let reborrowed = OutColumns { t: &mut *t, x: &mut *x, y: &mut *y, p: &mut *p };
                 c.decode_chunk(i, buf, reborrowed)?;
                 Ok(count_outside(x, y, g))
             })
@@ -281,10 +263,7 @@ impl Hdf5Source {
 
 /// Events of columns `x`, `y` outside `g` (branch-free, so it vectorises).
 fn count_outside(x: &[u16], y: &[u16], g: Geometry) -> usize {
-    x.iter()
-        .zip(y)
-        .map(|(&x, &y)| ((x as u32 >= g.width) | (y as u32 >= g.height)) as usize)
-        .sum()
+    x.iter().zip(y).map(|(&x, &y)| ((x as u32 >= g.width) | (y as u32 >= g.height)) as usize).sum()
 }
 
 /// Make every column at least `n` long (zeroing only the growth).
@@ -355,7 +334,12 @@ impl EventSource for Hdf5Source {
         // chunk is reported once, as the word readers report a cut word.
         if let (Some(cut), false, None) = (self.c.cut, self.cut_reported, self.end_time) {
             self.cut_reported = true;
-            return Err(crate::error::Error::Truncated { path: self.c.path.clone(), offset: cut.offset, unit: "an event chunk of /CD/events", stray: cut.stray });
+            return Err(crate::error::Error::Truncated {
+                path: self.c.path.clone(),
+                offset: cut.offset,
+                unit: "an event chunk of /CD/events",
+                stray: cut.stray,
+            });
         }
         Ok(false)
     }

@@ -59,8 +59,7 @@ pub fn create(path: &Path, geometry: Geometry) -> Result<Hdf5Writer> {
     let file = std::fs::File::create(path).map_err(|e| Error::write(path, e))?;
     let mut out = std::io::BufWriter::with_capacity(1 << 20, file);
     // The superblock is written last, once the root's address is known.
-    out.write_all(&[0; SUPERBLOCK_BYTES as usize])
-        .map_err(|e| Error::write(path, e))?;
+    out.write_all(&[0; SUPERBLOCK_BYTES as usize]).map_err(|e| Error::write(path, e))?;
     Ok(Hdf5Writer {
         path: path.to_path_buf(),
         out,
@@ -80,9 +79,7 @@ pub fn create(path: &Path, geometry: Geometry) -> Result<Hdf5Writer> {
 impl Hdf5Writer {
     fn put(&mut self, bytes: &[u8]) -> Result<u64> {
         let address = self.at;
-        self.out
-            .write_all(bytes)
-            .map_err(|e| Error::write(&self.path, e))?;
+        self.out.write_all(bytes).map_err(|e| Error::write(&self.path, e))?;
         self.at += bytes.len() as u64;
         Ok(address)
     }
@@ -99,11 +96,7 @@ impl Hdf5Writer {
         let bytes = std::mem::take(&mut self.scratch);
         let address = self.put(&bytes)?;
         self.scratch = bytes;
-        self.chunks.push(Stored {
-            first: self.n_events,
-            address,
-            size: self.scratch.len() as u32,
-        });
+        self.chunks.push(Stored { first: self.n_events, address, size: self.scratch.len() as u32 });
         self.n_events += self.pending.len() as u64;
         self.pending.clear();
         Ok(())
@@ -161,11 +154,8 @@ impl EventSink for Hdf5Writer {
         self.flush_chunk()?;
         let n = self.n_events;
         // /CD/events: ECF chunks already on disk; its B-tree now.
-        let ev_chunks: Vec<(u64, u64, u32)> = self
-            .chunks
-            .iter()
-            .map(|c| (c.first, c.address, c.size))
-            .collect();
+        let ev_chunks: Vec<(u64, u64, u32)> =
+            self.chunks.iter().map(|c| (c.first, c.address, c.size)).collect();
         let ev_btree = self.chunk_btree(&ev_chunks, CHUNK_EVENTS as u64)?;
         // /CD/indexes and /EXT_TRIGGER/events: unfiltered, written whole chunks at a time.
         let index_rows: Vec<u8> = if n == 0 {
@@ -194,17 +184,9 @@ impl EventSink for Hdf5Writer {
 
         let ev_type = compound(
             EVENT_RECORD as u32,
-            &[
-                ("x", 0, 2, false),
-                ("y", 2, 2, false),
-                ("p", 4, 2, true),
-                ("t", 8, 8, true),
-            ],
+            &[("x", 0, 2, false), ("y", 2, 2, false), ("p", 4, 2, true), ("t", 8, 8, true)],
         );
-        let ix_type = compound(
-            INDEX_RECORD as u32,
-            &[("id", 0, 8, false), ("ts", 8, 8, true)],
-        );
+        let ix_type = compound(INDEX_RECORD as u32, &[("id", 0, 8, false), ("ts", 8, 8, true)]);
         let tr_type = compound(
             TRIGGER_RECORD as u32,
             &[("p", 0, 2, true), ("t", 8, 8, true), ("id", 16, 2, true)],
@@ -213,27 +195,14 @@ impl EventSink for Hdf5Writer {
             dataset_messages(n, &ev_type, CHUNK_EVENTS as u32, EVENT_RECORD, ev_btree);
         ev_msgs.push((0x000B, ecf_pipeline()));
         let ev_oh = self.put(&object_header(&ev_msgs))?;
-        let mut ix_msgs = dataset_messages(
-            n_index,
-            &ix_type,
-            CHUNK_EVENTS as u32,
-            INDEX_RECORD,
-            index_btree,
-        );
+        let mut ix_msgs =
+            dataset_messages(n_index, &ix_type, CHUNK_EVENTS as u32, INDEX_RECORD, index_btree);
         if let Some(first) = self.t_first {
-            ix_msgs.push((
-                0x000C,
-                string_attr("offset", &first.saturating_neg().to_string()),
-            ));
+            ix_msgs.push((0x000C, string_attr("offset", &first.saturating_neg().to_string())));
         }
         let ix_oh = self.put(&object_header(&ix_msgs))?;
-        let tr_msgs = dataset_messages(
-            n_trig,
-            &tr_type,
-            CHUNK_EVENTS as u32,
-            TRIGGER_RECORD,
-            trig_btree,
-        );
+        let tr_msgs =
+            dataset_messages(n_trig, &tr_type, CHUNK_EVENTS as u32, TRIGGER_RECORD, trig_btree);
         let tr_oh = self.put(&object_header(&tr_msgs))?;
 
         let cd = self.group(&[("events", ev_oh), ("indexes", ix_oh)], vec![])?;
@@ -283,10 +252,7 @@ impl Hdf5Writer {
         let mut depth = 0u8;
         loop {
             let mut next = vec![];
-            let groups: Vec<_> = level
-                .chunks(2 * CHUNK_BTREE_K)
-                .map(|g| g.to_vec())
-                .collect();
+            let groups: Vec<_> = level.chunks(2 * CHUNK_BTREE_K).map(|g| g.to_vec()).collect();
             let single = groups.len() == 1;
             for (gi, g) in groups.iter().enumerate() {
                 let end_key = groups.get(gi + 1).map_or(end, |ng| ng[0].0 .1);
@@ -350,10 +316,7 @@ impl Hdf5Writer {
         tree.extend_from_slice(&0u64.to_le_bytes());
         tree.extend_from_slice(&snod_addr.to_le_bytes());
         tree.extend_from_slice(&offsets.last().copied().unwrap_or(0).to_le_bytes());
-        tree.resize(
-            24 + (2 * GROUP_INTERNAL_K + 1) * 8 + 2 * GROUP_INTERNAL_K * 8,
-            0,
-        );
+        tree.resize(24 + (2 * GROUP_INTERNAL_K + 1) * 8 + 2 * GROUP_INTERNAL_K * 8, 0);
         let tree_addr = self.put(&tree)?;
         let mut stab = tree_addr.to_le_bytes().to_vec();
         stab.extend_from_slice(&heap_addr.to_le_bytes());
@@ -434,12 +397,7 @@ fn dataset_messages(
     layout.extend_from_slice(&btree.to_le_bytes());
     layout.extend_from_slice(&chunk.to_le_bytes());
     layout.extend_from_slice(&(record as u32).to_le_bytes());
-    vec![
-        (0x0001, space),
-        (0x0003, dtype.to_vec()),
-        (0x0005, fill),
-        (0x0008, layout),
-    ]
+    vec![(0x0001, space), (0x0003, dtype.to_vec()), (0x0005, fill), (0x0008, layout)]
 }
 
 /// Filter pipeline (v1) with the one optional ECF filter, no client data.

@@ -28,8 +28,14 @@ pub(super) struct SortPasses {
 impl SortPasses {
     /// Push the sort's passes into `passes`: a map of `map_len` cells, `n_tiles` sort tiles,
     /// and `largest_cell` the largest cell index of a box with events (none: no sort pass).
-    pub(super) fn push(passes: &mut Vec<Pass>, map_len: usize, largest_cell: Option<u32>, n_tiles: usize) -> Self {
-        let sort_passes = largest_cell.map_or(0, |c| (u32::BITS - c.leading_zeros()).div_ceil(8).max(1));
+    pub(super) fn push(
+        passes: &mut Vec<Pass>,
+        map_len: usize,
+        largest_cell: Option<u32>,
+        n_tiles: usize,
+    ) -> Self {
+        let sort_passes =
+            largest_cell.map_or(0, |c| (u32::BITS - c.leading_zeros()).div_ceil(8).max(1));
         let count_len = WG as usize * n_tiles;
         let mut pass_of = |p: Pass| {
             passes.push(p);
@@ -39,7 +45,13 @@ impl SortPasses {
         let scan_cells = pass_of(scan_pass(map_len, map_len, 0, map_len as u32));
         let sort = (0..sort_passes)
             .map(|p| {
-                let sort = pass_of(Pass { shift: 8 * p, first: (p == 0) as u32, last: (p + 1 == sort_passes) as u32, n_tiles: n_tiles as u32, ..Pass::default() });
+                let sort = pass_of(Pass {
+                    shift: 8 * p,
+                    first: (p == 0) as u32,
+                    last: (p + 1 == sort_passes) as u32,
+                    n_tiles: n_tiles as u32,
+                    ..Pass::default()
+                });
                 let scan = pass_of(scan_pass(count_len, 0, 0, NO_OUTPUT));
                 (sort, scan)
             })
@@ -87,11 +99,20 @@ pub(super) struct SortBuffers<'b> {
 impl<'b> SortBuffers<'b> {
     /// The buffers for `n_jobs` jobs, `n_events` event slots, `n_passes` uniform passes and
     /// the sort's `plan` (its map's cells among them), from `slots` (grown as needed).
-    pub(super) fn get(slots: &'b mut SortSlots, device: &wgpu::Device, cap: u64, n_jobs: usize, n_events: usize, n_passes: usize, plan: &SortPasses) -> Self {
+    pub(super) fn get(
+        slots: &'b mut SortSlots,
+        device: &wgpu::Device,
+        cap: u64,
+        n_jobs: usize,
+        n_events: usize,
+        n_passes: usize,
+        plan: &SortPasses,
+    ) -> Self {
         let map_len = plan.map_len;
         let (map_b, off_b, ev_b) = (u32s(map_len), u32s(2 * map_len), 8 * n_events as u64);
         let jobs_b = std::mem::size_of::<JobDesc>() as u64 * n_jobs as u64;
-        let (counts_b, tiles_b) = (u32s(plan.count_len), std::mem::size_of::<SortTile>() as u64 * plan.n_tiles as u64);
+        let (counts_b, tiles_b) =
+            (u32s(plan.count_len), std::mem::size_of::<SortTile>() as u64 * plan.n_tiles as u64);
         SortBuffers {
             batch: slots.batch.get(device, BATCH_BYTES, cap),
             passes: slots.passes.get(device, n_passes as u64 * UNIFORM_STRIDE, cap),
@@ -116,12 +137,24 @@ impl<'b> SortBuffers<'b> {
 
     /// Queue the group's inputs: the batch and pass uniforms, the jobs, the events and the sort
     /// tiles. Returns the bytes written.
-    pub(super) fn upload(&self, queue: &wgpu::Queue, batch: &Batch, passes: &[Pass], jobs: &[JobDesc], events: &[JobEvent], tiles: &[SortTile]) -> u64 {
+    pub(super) fn upload(
+        &self,
+        queue: &wgpu::Queue,
+        batch: &Batch,
+        passes: &[Pass],
+        jobs: &[JobDesc],
+        events: &[JobEvent],
+        tiles: &[SortTile],
+    ) -> u64 {
         queue.write_buffer(self.batch, 0, bytemuck::bytes_of(batch));
         for (k, p) in passes.iter().enumerate() {
             queue.write_buffer(self.passes, k as u64 * UNIFORM_STRIDE, bytemuck::bytes_of(p));
         }
-        for (buffer, bytes) in [(self.jobs, bytemuck::cast_slice(jobs)), (self.events, bytemuck::cast_slice(events)), (self.sort_tiles, bytemuck::cast_slice(tiles))] {
+        for (buffer, bytes) in [
+            (self.jobs, bytemuck::cast_slice(jobs)),
+            (self.events, bytemuck::cast_slice(events)),
+            (self.sort_tiles, bytemuck::cast_slice(tiles)),
+        ] {
             if !bytes.is_empty() {
                 queue.write_buffer(buffer, 0, bytes);
             }
@@ -152,7 +185,15 @@ impl<'b> SortBuffers<'b> {
 impl GpuStages {
     /// A scan of `len` elements of `data` (a buffer and the bytes bound) with the parameters
     /// of pass `k`.
-    pub(super) fn scan_steps<'b>(&self, steps: &mut Vec<Step>, bufs: &SortBuffers<'b>, t: BindingTable<'b>, data: (&'b wgpu::Buffer, u64), len: u64, k: u64) -> Result<()> {
+    pub(super) fn scan_steps<'b>(
+        &self,
+        steps: &mut Vec<Step>,
+        bufs: &SortBuffers<'b>,
+        t: BindingTable<'b>,
+        data: (&'b wgpu::Buffer, u64),
+        len: u64,
+        k: u64,
+    ) -> Result<()> {
         let t = bufs.on_pass(t, k).with(iface::SCAN_DATA, data.0, data.1);
         let blocks = len.div_ceil(TILE as u64);
         let items = ITEMS as u64;
@@ -166,15 +207,32 @@ impl GpuStages {
     /// cells' ranges, then each sort pass (count, scan, scatter; pass p reads the pairs that
     /// pass p − 1 wrote, the first reads only the events). `t` holds at least
     /// [`SortBuffers::table`]'s bindings.
-    pub(super) fn cell_sort_steps<'b>(&self, bufs: &SortBuffers<'b>, t: BindingTable<'b>, plan: &SortPasses, cells: u64) -> Result<Vec<Step>> {
+    pub(super) fn cell_sort_steps<'b>(
+        &self,
+        bufs: &SortBuffers<'b>,
+        t: BindingTable<'b>,
+        plan: &SortPasses,
+        cells: u64,
+    ) -> Result<Vec<Step>> {
         let (n, items) = (bufs.n_events as u64, ITEMS as u64);
         let mut steps = vec![self.step(Kernel::FreqMap, &t, n.div_ceil(WG as u64), n, 1)?];
         self.scan_steps(&mut steps, bufs, t, (bufs.offsets, bufs.off_b), cells, plan.scan_cells)?;
         for (p, &(sort_k, scan_k)) in plan.sort.iter().enumerate() {
             let (from, to) = (bufs.pairs[(p + 1) % 2], bufs.pairs[p % 2]);
-            let t = bufs.on_pass(t, sort_k).with(iface::PAIRS_IN, from, bufs.ev_b).with(iface::PAIRS_OUT, to, bufs.ev_b);
+            let t = bufs.on_pass(t, sort_k).with(iface::PAIRS_IN, from, bufs.ev_b).with(
+                iface::PAIRS_OUT,
+                to,
+                bufs.ev_b,
+            );
             steps.push(self.step(Kernel::SortCount, &t, plan.n_tiles as u64, n, items)?);
-            self.scan_steps(&mut steps, bufs, t, (bufs.tile_counts, bufs.counts_b), plan.count_len as u64, scan_k)?;
+            self.scan_steps(
+                &mut steps,
+                bufs,
+                t,
+                (bufs.tile_counts, bufs.counts_b),
+                plan.count_len as u64,
+                scan_k,
+            )?;
             steps.push(self.step(Kernel::SortScatter, &t, plan.n_tiles as u64, n, items)?);
         }
         Ok(steps)

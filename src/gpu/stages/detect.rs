@@ -81,7 +81,12 @@ impl<'g> GpuFrequencyMap<'g> {
         let device = &gpu.dev.device;
         let buffer = |label: &'static str, bytes: u64, usage: wgpu::BufferUsages| {
             // wgpu zero-fills new buffers: the map starts empty, as the CPU's.
-            device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: padded(bytes), usage, mapped_at_creation: false })
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: padded(bytes),
+                usage,
+                mapped_at_creation: false,
+            })
         };
         use wgpu::BufferUsages as U;
         let out = U::STORAGE | U::COPY_SRC | U::COPY_DST;
@@ -143,12 +148,29 @@ impl<'g> GpuFrequencyMap<'g> {
         let cap = gpu.binding_cap();
         let n = events.len();
         let cells = self.cells;
-        let job = JobDesc { x0: 0, y0: 0, width: cells as u32, height: 1, event_offset: 0, event_count: n as u32, map_offset: 0, _pad: 0 };
+        let job = JobDesc {
+            x0: 0,
+            y0: 0,
+            width: cells as u32,
+            height: 1,
+            event_offset: 0,
+            event_count: n as u32,
+            map_offset: 0,
+            _pad: 0,
+        };
         let jobs = [job];
         let tiles = sort_tiles(&jobs);
         let n_tiles = tiles.len();
         // `freq` is never counted (no event is after `window_start`): only the offsets are used.
-        let batch = Batch { n_jobs: 1, n_events: n as u32, map_len: cells as u32, n_sort_tiles: n_tiles as u32, window_start: u32::MAX, walk_limit: gpu.walk_limit, ..Batch::default() };
+        let batch = Batch {
+            n_jobs: 1,
+            n_events: n as u32,
+            map_len: cells as u32,
+            n_sort_tiles: n_tiles as u32,
+            window_start: u32::MAX,
+            walk_limit: gpu.walk_limit,
+            ..Batch::default()
+        };
         let detect = DetectParams {
             min_period: self.params.min_period,
             max_period: self.params.max_period,
@@ -160,10 +182,19 @@ impl<'g> GpuFrequencyMap<'g> {
             walk_limit: gpu.walk_limit,
         };
         let mut passes = Vec::new();
-        let plan = SortPasses::push(&mut passes, cells, Some((cells as u32).saturating_sub(1)), tiles.len());
+        let plan = SortPasses::push(
+            &mut passes,
+            cells,
+            Some((cells as u32).saturating_sub(1)),
+            tiles.len(),
+        );
 
-        let mut pool = gpu.pool.lock().map_err(|_| Error::Runtime("gpu: the buffer pool's lock is poisoned".into()))?;
-        let bufs = SortBuffers::get(&mut pool.sort, device, cap, jobs.len(), n, passes.len(), &plan);
+        let mut pool = gpu
+            .pool
+            .lock()
+            .map_err(|_| Error::Runtime("gpu: the buffer pool's lock is poisoned".into()))?;
+        let bufs =
+            SortBuffers::get(&mut pool.sort, device, cap, jobs.len(), n, passes.len(), &plan);
         let mut bytes = bufs.upload(queue, &batch, &passes, &jobs, events, &tiles);
         queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&detect));
         bytes += DETECT_BYTES;
@@ -180,7 +211,13 @@ impl<'g> GpuFrequencyMap<'g> {
         let mut steps = gpu.cell_sort_steps(&bufs, t, &plan, cells as u64)?;
         // The longest chain is one pixel's events in the block: counted only when profiling.
         let chain = if gpu.profiling() { longest_cell(events, cells) } else { 0 };
-        steps.push(gpu.step(Kernel::DetectWalk, &t, (cells as u64).div_ceil(WG as u64), cells as u64, chain)?);
+        steps.push(gpu.step(
+            Kernel::DetectWalk,
+            &t,
+            (cells as u64).div_ceil(WG as u64),
+            cells as u64,
+            chain,
+        )?);
         let mut enc = device.create_command_encoder(&Default::default());
         enc.clear_buffer(bufs.offsets, 0, Some(padded(bufs.off_b)));
         let (enc, compute) = gpu.run_steps(enc, &steps)?;
@@ -209,7 +246,10 @@ impl<'g> GpuFrequencyMap<'g> {
     /// pixel had more events in one block than a walk may take (its state would be partial).
     pub fn read(&self) -> Result<GpuMapSnapshot> {
         let gpu = self.gpu;
-        let mut pool = gpu.pool.lock().map_err(|_| Error::Runtime("gpu: the buffer pool's lock is poisoned".into()))?;
+        let mut pool = gpu
+            .pool
+            .lock()
+            .map_err(|_| Error::Runtime("gpu: the buffer pool's lock is poisoned".into()))?;
         let enc = gpu.dev.device.create_command_encoder(&Default::default());
         let parts = [
             (Part::DetectState, &self.state, 12 * self.cells as u64),
@@ -231,11 +271,15 @@ impl<'g> GpuFrequencyMap<'g> {
         let sl = words(got.take(Part::DetectSlots)?, 2 * self.cells * self.window);
         let periods = got.take(Part::DetectPeriods)?;
         Ok(GpuMapSnapshot {
-            states: st.chunks_exact(3).map(|c| PixelState { on: c[0], hit: c[1], prev_flags: c[2] }).collect(),
+            states: st
+                .chunks_exact(3)
+                .map(|c| PixelState { on: c[0], hit: c[1], prev_flags: c[2] })
+                .collect(),
             slots: sl.chunks_exact(2).map(|c| Slot { counts: c[0], sum: c[1] }).collect(),
             tile_flags: words(got.take(Part::DetectFlags)?, self.tiles * self.window),
             current_slot: self.cur,
-            periods_recorded: periods.first().copied().unwrap_or(0) as u64 | (periods.get(1).copied().unwrap_or(0) as u64) << 32,
+            periods_recorded: periods.first().copied().unwrap_or(0) as u64
+                | (periods.get(1).copied().unwrap_or(0) as u64) << 32,
         })
     }
 }

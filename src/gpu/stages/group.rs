@@ -2,11 +2,15 @@
 //! and read back what the finishing step needs; the rotor histograms' second round.
 
 use super::cell_sort::{scan_pass, SortBuffers, SortPasses};
-use super::layout::{cell_tiles, job_intervals, job_local_order, longest_piece, sort_tiles, valid_events};
+use super::layout::{
+    cell_tiles, job_intervals, job_local_order, longest_piece, sort_tiles, valid_events,
+};
 use super::{u32s, GpuStages, GroupOutputs, WantedOutputs, BATCH_BYTES, JOB_BYTES, PASS_BYTES};
 use crate::error::Result;
 use crate::gpu::bindings::BindingTable;
-use crate::gpu::interface::{self as iface, Batch, Pass, NO_OUTPUT, SELECT_HIST_WORDS, SELECT_ROUNDS, SELECT_STATE_WORDS, WG};
+use crate::gpu::interface::{
+    self as iface, Batch, Pass, NO_OUTPUT, SELECT_HIST_WORDS, SELECT_ROUNDS, SELECT_STATE_WORDS, WG,
+};
 use crate::gpu::kernels::Kernel;
 use crate::gpu::pool::{padded, BufferPool, UNIFORM_STRIDE};
 use crate::gpu::readback::{read_back, Part};
@@ -15,7 +19,14 @@ use std::time::Instant;
 
 impl GpuStages {
     /// Upload a group, run its stages, read back what `want` asks for.
-    pub(super) fn pass_stages<'b>(&self, pool: &'b mut BufferPool, jobs: &[JobDesc], events: &[JobEvent], params: &StageParams, want: WantedOutputs) -> Result<GroupOutputs> {
+    pub(super) fn pass_stages<'b>(
+        &self,
+        pool: &'b mut BufferPool,
+        jobs: &[JobDesc],
+        events: &[JobEvent],
+        params: &StageParams,
+        want: WantedOutputs,
+    ) -> Result<GroupOutputs> {
         let (device, queue) = (&self.dev.device, &self.dev.queue);
         let cap = self.binding_cap();
         let n_jobs = jobs.len();
@@ -44,20 +55,23 @@ impl GpuStages {
             walk_limit: self.walk_limit,
             ..Batch::default()
         };
-        let largest_cell = jobs.iter().filter(|d| d.event_count > 0).map(|d| d.pixels() as u32 - 1).max();
+        let largest_cell =
+            jobs.iter().filter(|d| d.event_count > 0).map(|d| d.pixels() as u32 - 1).max();
         let mut passes: Vec<Pass> = Vec::new();
         let plan = SortPasses::push(&mut passes, map_len, largest_cell, n_tiles);
         let mut pass_of = |p: Pass| {
             passes.push(p);
             passes.len() as u64 - 1
         };
-        let rounds: Vec<u64> = (0..SELECT_ROUNDS).map(|round| pass_of(Pass { round, ..Pass::default() })).collect();
+        let rounds: Vec<u64> =
+            (0..SELECT_ROUNDS).map(|round| pass_of(Pass { round, ..Pass::default() })).collect();
         let walks = [pass_of(Pass::default()), pass_of(Pass { walk_cuts: 1, ..Pass::default() })];
         let scan_intervals = pass_of(scan_pass(n_jobs, 0, n_jobs, NO_OUTPUT));
         let total_events = valid_events(jobs);
 
         let (thr_bytes, hist_b) = (16 * n_jobs as u64, u32s(n_jobs * bins));
-        let (state_b, shist_b) = (u32s(n_jobs * SELECT_STATE_WORDS as usize), u32s(n_jobs * SELECT_HIST_WORDS as usize));
+        let (state_b, shist_b) =
+            (u32s(n_jobs * SELECT_STATE_WORDS as usize), u32s(n_jobs * SELECT_HIST_WORDS as usize));
         let tiles_b = 8 * cell_tiles.len() as u64;
         let iv_b = if want.refined.is_some() { 16 * n as u64 } else { 0 };
         let bufs = SortBuffers::get(&mut pool.sort, device, cap, n_jobs, n, passes.len(), &plan);
@@ -105,27 +119,67 @@ impl GpuStages {
             for &k in &rounds {
                 let t = with_pass(t, k);
                 steps.push(self.step(Kernel::ThresholdHist, &t, n_ct, cells, items)?);
-                steps.push(self.step(Kernel::ThresholdSelect, &t, n_jobs as u64, n_jobs as u64 * WG as u64, 1)?);
+                steps.push(self.step(
+                    Kernel::ThresholdSelect,
+                    &t,
+                    n_jobs as u64,
+                    n_jobs as u64 * WG as u64,
+                    1,
+                )?);
             }
             let chain = if self.profiling() { longest_piece(jobs, events) } else { 0 };
             let t_refined = t.with(iface::THR, thr_refined, thr_bytes);
-            for (kernel, t) in std::iter::once((Kernel::PeriodHist, t)).chain(want.refined.map(|_| (Kernel::BurstIntervals, t_refined))) {
+            for (kernel, t) in std::iter::once((Kernel::PeriodHist, t))
+                .chain(want.refined.map(|_| (Kernel::BurstIntervals, t_refined)))
+            {
                 // The refined method's cells are those of its own threshold.
-                steps.extend(self.walk_steps(kernel, &with_pass(t, walks[0]), &with_pass(t, walks[1]), cells, total_events, chain)?);
+                steps.extend(self.walk_steps(
+                    kernel,
+                    &with_pass(t, walks[0]),
+                    &with_pass(t, walks[1]),
+                    cells,
+                    total_events,
+                    chain,
+                )?);
             }
             if want.refined.is_some() {
                 // Each job's intervals from its start in the compacted buffer: a scan of the counts.
-                self.scan_steps(&mut steps, &bufs, t, (icount, u32s(2 * n_jobs)), n_jobs as u64, scan_intervals)?;
-                steps.push(self.step(Kernel::CompactIntervals, &t, n_tiles as u64, total_events, items)?);
+                self.scan_steps(
+                    &mut steps,
+                    &bufs,
+                    t,
+                    (icount, u32s(2 * n_jobs)),
+                    n_jobs as u64,
+                    scan_intervals,
+                )?;
+                steps.push(self.step(
+                    Kernel::CompactIntervals,
+                    &t,
+                    n_tiles as u64,
+                    total_events,
+                    items,
+                )?);
             }
             let mut enc = device.create_command_encoder(&Default::default());
-            for (buf, bytes) in [(bufs.freq, map_b), (bufs.offsets, off_b), (state, state_b), (shist, shist_b), (hist, hist_b), (icount, u32s(2 * n_jobs)), (too_long, u32s(n_jobs))] {
+            for (buf, bytes) in [
+                (bufs.freq, map_b),
+                (bufs.offsets, off_b),
+                (state, state_b),
+                (shist, shist_b),
+                (hist, hist_b),
+                (icount, u32s(2 * n_jobs)),
+                (too_long, u32s(n_jobs)),
+            ] {
                 enc.clear_buffer(buf, 0, Some(padded(bytes)));
             }
             self.run_steps(enc, &steps)?
         };
 
-        let mut parts: Vec<(Part, &wgpu::Buffer, u64)> = vec![(Part::Thr, thr_paper, thr_bytes), (Part::Hist, hist, hist_b), (Part::TooLong, too_long, u32s(n_jobs))];
+        let mut parts: Vec<(Part, &wgpu::Buffer, u64)> = vec![
+            (Part::Thr, thr_paper, thr_bytes),
+            (Part::Hist, hist, hist_b),
+            (Part::TooLong, too_long, u32s(n_jobs)),
+        ];
         if want.map {
             parts.push((Part::Map, bufs.freq, map_b));
         }
@@ -133,7 +187,10 @@ impl GpuStages {
             parts.extend([(Part::Offsets, bufs.offsets, off_b), (Part::Sorted, bufs.sorted, ev_b)]);
         }
         if want.refined.is_some() {
-            parts.extend([(Part::ThrRefined, thr_refined, thr_bytes), (Part::IntervalCount, icount, u32s(2 * n_jobs))]);
+            parts.extend([
+                (Part::ThrRefined, thr_refined, thr_bytes),
+                (Part::IntervalCount, icount, u32s(2 * n_jobs)),
+            ]);
         }
         let (mut got, times) = read_back(&self.dev, &mut pool.staging, enc, &parts)?;
         self.add_timings(|t| {
@@ -144,12 +201,23 @@ impl GpuStages {
             t.jobs += n_jobs as u64;
             t.events += n as u64;
         });
-        let mut out = GroupOutputs { thr: got.take_quads(Part::Thr)?, hist: got.take(Part::Hist)?, too_long: got.take(Part::TooLong)?, ..Default::default() };
+        let mut out = GroupOutputs {
+            thr: got.take_quads(Part::Thr)?,
+            hist: got.take(Part::Hist)?,
+            too_long: got.take(Part::TooLong)?,
+            ..Default::default()
+        };
         if want.map {
             out.map = Some(got.take(Part::Map)?);
         }
         if want.sorted {
-            let (offsets, sorted) = job_local_order(jobs, map_len, n, got.take(Part::Offsets)?, got.take(Part::Sorted)?);
+            let (offsets, sorted) = job_local_order(
+                jobs,
+                map_len,
+                n,
+                got.take(Part::Offsets)?,
+                got.take(Part::Sorted)?,
+            );
             (out.offsets, out.sorted) = (Some(offsets), Some(sorted));
         }
         if want.refined.is_some() {
@@ -158,12 +226,18 @@ impl GpuStages {
             let counts = got.take(Part::IntervalCount)?;
             let total = counts.last().map_or(0, |&base| base as u64 + counts[n_jobs - 1] as u64);
             let enc = device.create_command_encoder(&Default::default());
-            let (mut more, times) = read_back(&self.dev, &mut pool.staging, enc, &[(Part::IntervalsCompact, compact, 16 * total)])?;
+            let (mut more, times) = read_back(
+                &self.dev,
+                &mut pool.staging,
+                enc,
+                &[(Part::IntervalsCompact, compact, 16 * total)],
+            )?;
             self.add_timings(|t| {
                 t.compute += times.wait;
                 t.readback += times.copy_out;
             });
-            out.intervals = Some(job_intervals(jobs, &counts, &more.take(Part::IntervalsCompact)?)?);
+            out.intervals =
+                Some(job_intervals(jobs, &counts, &more.take(Part::IntervalsCompact)?)?);
         }
         Ok(out)
     }
@@ -171,7 +245,17 @@ impl GpuStages {
     /// Per (job, rotor) histograms of a group whose stages just ran (its sorted events and
     /// offsets are still on the device). `labels` covers the group's map cells ([`NONE`]: none).
     #[allow(clippy::too_many_arguments)] // the group's sizes and its rotor layout
-    pub(super) fn pass_rotors(&self, pool: &mut BufferPool, n_jobs: usize, n_events: usize, n_events_valid: u64, params: &StageParams, labels: &[u32], rotor_base: &[u32], n_rotors: usize) -> Result<(Vec<u32>, Vec<u32>)> {
+    pub(super) fn pass_rotors(
+        &self,
+        pool: &mut BufferPool,
+        n_jobs: usize,
+        n_events: usize,
+        n_events_valid: u64,
+        params: &StageParams,
+        labels: &[u32],
+        rotor_base: &[u32],
+        n_rotors: usize,
+    ) -> Result<(Vec<u32>, Vec<u32>)> {
         let (device, queue) = (&self.dev.device, &self.dev.queue);
         let cap = self.binding_cap();
         let map_len = labels.len();
@@ -202,15 +286,31 @@ impl GpuStages {
         // This pass's own walk parameters, over the stage pass's (which has finished).
         let upass = pool.sort.passes.get(device, 2 * UNIFORM_STRIDE, cap);
         for (k, walk_cuts) in [0u32, 1].into_iter().enumerate() {
-            queue.write_buffer(upass, k as u64 * UNIFORM_STRIDE, bytemuck::bytes_of(&Pass { walk_cuts, ..Pass::default() }));
+            queue.write_buffer(
+                upass,
+                k as u64 * UNIFORM_STRIDE,
+                bytemuck::bytes_of(&Pass { walk_cuts, ..Pass::default() }),
+            );
         }
         let on_pass = |k: u64| table.at(iface::PASS, upass, k * UNIFORM_STRIDE, PASS_BYTES);
-        let steps = self.walk_steps(Kernel::RotorHist, &on_pass(0), &on_pass(1), map_len as u64, n_events_valid, 0)?;
+        let steps = self.walk_steps(
+            Kernel::RotorHist,
+            &on_pass(0),
+            &on_pass(1),
+            map_len as u64,
+            n_events_valid,
+            0,
+        )?;
         let mut enc = device.create_command_encoder(&Default::default());
         enc.clear_buffer(hist, 0, Some(padded(hist_b)));
         let (enc, compute) = self.run_steps(enc, &steps)?;
         // The flags still hold the stage pass's, so this is their union.
-        let (mut got, times) = read_back(&self.dev, &mut pool.staging, enc, &[(Part::RotorHist, hist, hist_b), (Part::TooLong, too_long, u32s(n_jobs))])?;
+        let (mut got, times) = read_back(
+            &self.dev,
+            &mut pool.staging,
+            enc,
+            &[(Part::RotorHist, hist, hist_b), (Part::TooLong, too_long, u32s(n_jobs))],
+        )?;
         self.add_timings(|t| {
             t.upload += upload;
             t.compute += compute + times.wait;

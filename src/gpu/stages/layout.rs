@@ -24,9 +24,7 @@ impl GpuStages {
                 ..*d
             })
             .collect();
-        let e_end = jobs
-            .last()
-            .map_or(0, |d| (d.event_offset + d.event_count) as usize);
+        let e_end = jobs.last().map_or(0, |d| (d.event_offset + d.event_count) as usize);
         (jobs, &batch.events[e0 as usize..e0 as usize + e_end])
     }
 
@@ -35,9 +33,7 @@ impl GpuStages {
         jobs: &[JobDesc],
         splits: &[Option<RotorSplit>],
     ) -> (Vec<u32>, Vec<u32>, usize) {
-        let map_len = jobs
-            .last()
-            .map_or(0, |d| d.map_offset as usize + d.pixels());
+        let map_len = jobs.last().map_or(0, |d| d.map_offset as usize + d.pixels());
         let mut labels = vec![NONE as u32; map_len];
         let mut base = Vec::with_capacity(jobs.len());
         let mut total = 0usize;
@@ -58,7 +54,13 @@ impl GpuStages {
 /// The GPU's batch-wide order (cells in job order, each job's sorted events from its first
 /// cell's start) in the layout of the CPU mirror: each job's offsets from 0, its sorted events
 /// in its own slots.
-pub(super) fn job_local_order(jobs: &[JobDesc], map_len: usize, n: usize, offsets: Vec<u32>, sorted: Vec<u32>) -> (Vec<u32>, Vec<[u32; 2]>) {
+pub(super) fn job_local_order(
+    jobs: &[JobDesc],
+    map_len: usize,
+    n: usize,
+    offsets: Vec<u32>,
+    sorted: Vec<u32>,
+) -> (Vec<u32>, Vec<[u32; 2]>) {
     let mut local = offsets.clone();
     let mut out = vec![[0u32; 2]; n];
     for d in jobs {
@@ -80,19 +82,38 @@ pub(super) fn job_local_order(jobs: &[JobDesc], map_len: usize, n: usize, offset
 
 /// Each job's burst intervals, in the CPU walk's order, from the compacted read-back: `counts`
 /// holds each job's count, then its start.
-pub(super) fn job_intervals(jobs: &[JobDesc], counts: &[u32], raw: &[u32]) -> Result<Vec<Vec<Interval>>> {
+pub(super) fn job_intervals(
+    jobs: &[JobDesc],
+    counts: &[u32],
+    raw: &[u32],
+) -> Result<Vec<Vec<Interval>>> {
     let n = jobs.len();
     jobs.iter()
         .enumerate()
         .map(|(k, d)| {
             let (count, base) = (counts[k] as usize, counts[n + k] as usize);
             // A job has at most one interval per event: more is a broken readback.
-            let region = (count <= d.event_count as usize).then(|| raw.get(4 * base..4 * (base + count))).flatten();
-            let region = region.ok_or_else(|| Error::Runtime(format!("gpu: read back {count} intervals at {base} for a job of {} events", d.event_count)))?;
-            let mut mine: Vec<[u32; 4]> = region.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
+            let region = (count <= d.event_count as usize)
+                .then(|| raw.get(4 * base..4 * (base + count)))
+                .flatten();
+            let region = region.ok_or_else(|| {
+                Error::Runtime(format!(
+                    "gpu: read back {count} intervals at {base} for a job of {} events",
+                    d.event_count
+                ))
+            })?;
+            let mut mine: Vec<[u32; 4]> =
+                region.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
             // The closing OFF's index in the job is the CPU walk's emission order.
             mine.sort_unstable_by_key(|iv| iv[0]);
-            Ok(mine.iter().map(|iv| Interval { t: iv[1] as f64 * 0.5, delta: iv[2] as f64 * 0.5, pixel: iv[3] }).collect())
+            Ok(mine
+                .iter()
+                .map(|iv| Interval {
+                    t: iv[1] as f64 * 0.5,
+                    delta: iv[2] as f64 * 0.5,
+                    pixel: iv[3],
+                })
+                .collect())
         })
         .collect()
 }
@@ -107,7 +128,9 @@ pub(super) fn cell_tiles(jobs: &[JobDesc]) -> Vec<[u32; 2]> {
     let tile = TILE as usize;
     jobs.iter()
         .enumerate()
-        .flat_map(|(j, d)| (0..d.pixels().div_ceil(tile)).map(move |k| [j as u32, (k * tile) as u32]))
+        .flat_map(|(j, d)| {
+            (0..d.pixels().div_ceil(tile)).map(move |k| [j as u32, (k * tile) as u32])
+        })
         .collect()
 }
 
@@ -117,7 +140,14 @@ pub(super) fn sort_tiles(jobs: &[JobDesc]) -> Vec<SortTile> {
     for (j, d) in jobs.iter().enumerate() {
         let job_tiles = d.event_count.div_ceil(TILE);
         let job_first_tile = out.len() as u32;
-        out.extend((0..job_tiles).map(|k| SortTile { job: j as u32, first: k * TILE, job_first_tile, job_tiles, compact_base, ..SortTile::default() }));
+        out.extend((0..job_tiles).map(|k| SortTile {
+            job: j as u32,
+            first: k * TILE,
+            job_first_tile,
+            job_tiles,
+            compact_base,
+            ..SortTile::default()
+        }));
         compact_base += d.event_count;
     }
     out

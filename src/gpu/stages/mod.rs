@@ -40,11 +40,14 @@ use crate::error::{Error, Result};
 use crate::rpm::cpu::Threshold;
 use crate::rpm::refined::Interval;
 use crate::rpm::rotors::RotorSplit;
-use crate::rpm::{self, BatchStages, JobBatch, JobDesc, JobScratch, RpmConfig, RpmEstimate, RpmMethod, StageOutputs};
+use crate::rpm::{
+    self, BatchStages, JobBatch, JobDesc, JobScratch, RpmConfig, RpmEstimate, RpmMethod,
+    StageOutputs,
+};
 use rayon::prelude::*;
 
-pub mod detect;
 mod cell_sort;
+pub mod detect;
 mod group;
 mod layout;
 mod record;
@@ -147,8 +150,6 @@ fn u32s(n: usize) -> u64 {
     4 * n as u64
 }
 
-
-
 impl GpuStages {
     /// Open an adapter that `need` accepts and build the pipelines; `Ok(None)` when none exists.
     pub fn open(need: Need) -> Result<Option<GpuStages>> {
@@ -162,7 +163,8 @@ impl GpuStages {
     pub fn on(dev: GpuDevice) -> Result<GpuStages> {
         let pipes = Pipelines::build(&dev)?;
         let batch = Self::batch_size_for(&dev.info, &dev.limits);
-        let walk_limit = if dev.info.device_type == wgpu::DeviceType::Cpu { WALK_LIMIT } else { u32::MAX };
+        let walk_limit =
+            if dev.info.device_type == wgpu::DeviceType::Cpu { WALK_LIMIT } else { u32::MAX };
         Ok(GpuStages {
             dev,
             pipes,
@@ -179,7 +181,10 @@ impl GpuStages {
     /// batches: it runs on the CPU's cores), a hardware one takes as many event slots as its
     /// largest binding holds at 16 bytes a slot (the refined method's intervals), up to
     /// [`HARDWARE_BATCH_EVENTS`], and [`HARDWARE_BATCH_JOBS`] jobs.
-    pub fn batch_size_for(info: &wgpu::AdapterInfo, limits: &wgpu::Limits) -> Option<(usize, usize)> {
+    pub fn batch_size_for(
+        info: &wgpu::AdapterInfo,
+        limits: &wgpu::Limits,
+    ) -> Option<(usize, usize)> {
         if info.device_type == wgpu::DeviceType::Cpu {
             return None;
         }
@@ -208,7 +213,10 @@ impl GpuStages {
             Some((e, j)) => format!("batches of {e} event slots, {j} jobs"),
             None => {
                 let c = crate::rpm::RpmConfig::default();
-                format!("batches as configured (default {} event slots, {} jobs)", c.batch_events, c.batch_jobs)
+                format!(
+                    "batches as configured (default {} event slots, {} jobs)",
+                    c.batch_events, c.batch_jobs
+                )
             }
         }
     }
@@ -245,7 +253,8 @@ impl GpuStages {
 
     /// The largest storage binding a group may use.
     pub fn binding_cap(&self) -> u64 {
-        let device = self.dev.limits.max_storage_buffer_binding_size.min(self.dev.limits.max_buffer_size);
+        let device =
+            self.dev.limits.max_storage_buffer_binding_size.min(self.dev.limits.max_buffer_size);
         self.binding_limit.map_or(device, |l| l.min(device))
     }
 
@@ -268,7 +277,13 @@ impl GpuStages {
 
     /// The end of the largest group of whole jobs from `first` that fits the device's limits
     /// (`first` itself when job `first` alone does not fit).
-    fn group_end(&self, batch: &JobBatch, first: usize, cfg: &RpmConfig, method: RpmMethod) -> usize {
+    fn group_end(
+        &self,
+        batch: &JobBatch,
+        first: usize,
+        cfg: &RpmConfig,
+        method: RpmMethod,
+    ) -> usize {
         let cap = self.binding_cap();
         // Per event slot: the events, both sort buffers and `sorted` (8 bytes each), and the
         // refined method's intervals (16).
@@ -291,7 +306,8 @@ impl GpuStages {
             // and the refined method's thresholds and counts (with alignment); then, alone,
             // the refined intervals (at most one per event).
             let refined = method == RpmMethod::Refined;
-            let first = jobs * (16 + 4 * bins + 4) + 4 * c + if refined { jobs * 24 } else { 0 } + 6 * 256;
+            let first =
+                jobs * (16 + 4 * bins + 4) + 4 * c + if refined { jobs * 24 } else { 0 } + 6 * 256;
             let staging = first.max(if refined { 16 * e } else { 0 });
             let fits = e * slot_bytes <= cap
                 && t <= max_tiles
@@ -317,7 +333,10 @@ impl GpuStages {
         let out = f();
         let errors = [pollster::block_on(validation.pop()), pollster::block_on(oom.pop())];
         if let Some(e) = errors.into_iter().flatten().next() {
-            return Err(Error::Runtime(format!("gpu: {what} on {}: {e}", describe(&self.dev.info))));
+            return Err(Error::Runtime(format!(
+                "gpu: {what} on {}: {e}",
+                describe(&self.dev.info)
+            )));
         }
         self.dev.check_lost()?;
         out
@@ -349,11 +368,7 @@ impl GpuStages {
         let out = self.scoped("running the RPM stages", || {
             self.pass_stages(&mut pool, &jobs, events, &batch.params, want)
         })?;
-        let thr = |v: [u32; 4]| Threshold {
-            active: v[0],
-            tau: v[1],
-            propeller: v[2],
-        };
+        let thr = |v: [u32; 4]| Threshold { active: v[0], tau: v[1], propeller: v[2] };
         let map_of = |d: &JobDesc| {
             out.map
                 .as_deref()
@@ -388,7 +403,9 @@ impl GpuStages {
         };
         drop(pool);
         let too_long: Vec<bool> = match &rotor_hist {
-            Some((_, _, flags)) => out.too_long.iter().zip(flags).map(|(&a, &b)| a | b != 0).collect(),
+            Some((_, _, flags)) => {
+                out.too_long.iter().zip(flags).map(|(&a, &b)| a | b != 0).collect()
+            }
             None => out.too_long.iter().map(|&a| a != 0).collect(),
         };
         let bins = batch.params.bins as usize;
@@ -408,10 +425,8 @@ impl GpuStages {
                         &mut JobScratch::default(),
                     );
                 }
-                let rotor_hists = rotor_hist
-                    .as_ref()
-                    .zip(split.as_ref())
-                    .map(|((h, base, _), sp)| {
+                let rotor_hists =
+                    rotor_hist.as_ref().zip(split.as_ref()).map(|((h, base, _), sp)| {
                         let at = base[k] as usize * bins;
                         &h[at..at + sp.centres.len() * bins]
                     });
@@ -423,15 +438,7 @@ impl GpuStages {
                     rotor_thr: rotor_thr[k],
                     intervals: out.intervals.as_ref().map_or(&empty, |iv| &iv[k]),
                 };
-                rpm::finish_job(
-                    batch,
-                    range.start + k,
-                    cfg,
-                    method,
-                    &stage,
-                    split,
-                    rotor_hists,
-                )
+                rpm::finish_job(batch, range.start + k, cfg, method, &stage, split, rotor_hists)
             })
             .collect();
         let fallback = too_long.iter().filter(|&&f| f).count() as u64;
@@ -452,30 +459,18 @@ impl GpuStages {
         if batch.is_empty() {
             return Ok(GroupOutputs::default());
         }
-        let cfg = RpmConfig {
-            per_rotor: rotor_labels.is_some(),
-            ..RpmConfig::default()
-        };
-        let method = if refined_percentile.is_some() {
-            RpmMethod::Refined
-        } else {
-            RpmMethod::Paper
-        };
+        let cfg = RpmConfig { per_rotor: rotor_labels.is_some(), ..RpmConfig::default() };
+        let method =
+            if refined_percentile.is_some() { RpmMethod::Refined } else { RpmMethod::Paper };
         if self.group_end(batch, 0, &cfg, method) < batch.len() {
             return Err(Error::Runtime(
                 "gpu: debug_outputs needs a batch that fits the device in one group".into(),
             ));
         }
         let (jobs, events) = Self::group_layout(batch, 0..batch.len());
-        let want = WantedOutputs {
-            map: true,
-            sorted: true,
-            refined: refined_percentile,
-        };
-        let mut pool = self
-            .pool
-            .lock()
-            .map_err(|_| Error::Runtime("gpu: buffer pool poisoned".into()))?;
+        let want = WantedOutputs { map: true, sorted: true, refined: refined_percentile };
+        let mut pool =
+            self.pool.lock().map_err(|_| Error::Runtime("gpu: buffer pool poisoned".into()))?;
         let mut out = self.scoped("running the RPM stages", || {
             self.pass_stages(&mut pool, &jobs, events, &batch.params, want)
         })?;
@@ -483,7 +478,16 @@ impl GpuStages {
             let splits: Vec<Option<RotorSplit>> = splits.iter().cloned().map(Some).collect();
             let (labels, base, total) = Self::rotor_layout(&jobs, &splits);
             let (hist, flags) = self.scoped("running the rotor histograms", || {
-                self.pass_rotors(&mut pool, jobs.len(), events.len(), valid_events(&jobs), &batch.params, &labels, &base, total)
+                self.pass_rotors(
+                    &mut pool,
+                    jobs.len(),
+                    events.len(),
+                    valid_events(&jobs),
+                    &batch.params,
+                    &labels,
+                    &base,
+                    total,
+                )
             })?;
             out.rotor_hist = Some(hist);
             for (a, b) in out.too_long.iter_mut().zip(flags) {
@@ -493,7 +497,6 @@ impl GpuStages {
         Ok(out)
     }
 }
-
 
 impl BatchStages for GpuStages {
     fn batch_size(&self) -> Option<(usize, usize)> {
@@ -512,13 +515,7 @@ impl BatchStages for GpuStages {
             let end = self.group_end(batch, i, cfg, method);
             if end == i {
                 // Too large for any binding of this device: the CPU stages give the same row.
-                rows.push(rpm::process_job(
-                    batch,
-                    i,
-                    cfg,
-                    method,
-                    &mut JobScratch::default(),
-                ));
+                rows.push(rpm::process_job(batch, i, cfg, method, &mut JobScratch::default()));
                 self.add_timings(|t| t.cpu_fallback_jobs += 1);
                 i += 1;
                 continue;

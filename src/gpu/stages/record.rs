@@ -17,15 +17,35 @@ pub(super) struct Step {
 }
 
 impl GpuStages {
-    pub(super) fn step(&self, kernel: Kernel, table: &BindingTable, grid_of: u64, items: u64, chain: u64) -> Result<Step> {
+    pub(super) fn step(
+        &self,
+        kernel: Kernel,
+        table: &BindingTable,
+        grid_of: u64,
+        items: u64,
+        chain: u64,
+    ) -> Result<Step> {
         let p = self.pipes.get(kernel);
         let group = table.bind(&self.dev.device, kernel.entry(), &p.layout)?;
-        Ok(Step { kernel, group, grid: grid(grid_of), work: KernelWork { dispatches: 1, workgroups: grid_of, items, longest_chain: chain } })
+        Ok(Step {
+            kernel,
+            group,
+            grid: grid(grid_of),
+            work: KernelWork { dispatches: 1, workgroups: grid_of, items, longest_chain: chain },
+        })
     }
 
     /// A cell walk's two dispatches: one invocation per cell for each cell's first piece
     /// (`cells`), one per cut of `sorted` for the pieces that start inside a cell (`cuts`).
-    pub(super) fn walk_steps(&self, kernel: Kernel, cells: &BindingTable, cuts: &BindingTable, n_cells: u64, n_events: u64, chain: u64) -> Result<[Step; 2]> {
+    pub(super) fn walk_steps(
+        &self,
+        kernel: Kernel,
+        cells: &BindingTable,
+        cuts: &BindingTable,
+        n_cells: u64,
+        n_events: u64,
+        chain: u64,
+    ) -> Result<[Step; 2]> {
         let n_cuts = n_events.saturating_sub(1) / WALK_SEGMENT as u64;
         Ok([
             self.step(kernel, cells, n_cells.div_ceil(WG as u64), n_cells, chain)?,
@@ -46,9 +66,16 @@ impl GpuStages {
     /// Record `steps` into `enc`, which the read-back submits with its copies (one wait for
     /// both); profiling, submit each step alone, wait for it and time it, and hand back a fresh
     /// encoder and the compute time.
-    pub(super) fn run_steps(&self, enc: wgpu::CommandEncoder, steps: &[Step]) -> Result<(wgpu::CommandEncoder, Duration)> {
+    pub(super) fn run_steps(
+        &self,
+        enc: wgpu::CommandEncoder,
+        steps: &[Step],
+    ) -> Result<(wgpu::CommandEncoder, Duration)> {
         let record = |enc: &mut wgpu::CommandEncoder, steps: &[Step]| {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("rpm stages"), timestamp_writes: None });
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("rpm stages"),
+                timestamp_writes: None,
+            });
             for s in steps {
                 if s.grid.0 > 0 {
                     pass.set_pipeline(&self.pipes.get(s.kernel).pipeline);
@@ -81,7 +108,6 @@ impl GpuStages {
             Ok((enc, Duration::ZERO))
         }
     }
-
 }
 
 /// `groups` workgroups as a grid `(x, y)` with `x ≤ 65 535` and as few spare workgroups as it

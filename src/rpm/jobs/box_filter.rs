@@ -56,7 +56,8 @@ pub const SCALAR_LOOPS_ENV: &str = "ROTORCAST_SCALAR_LOOPS";
 pub fn vector_loops_available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512vl")
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -73,7 +74,8 @@ pub fn vector_loops() -> bool {
         1 => false,
         2 => true,
         _ => {
-            let scalar = std::env::var_os(SCALAR_LOOPS_ENV).is_some_and(|v| !v.is_empty() && v != "0");
+            let scalar =
+                std::env::var_os(SCALAR_LOOPS_ENV).is_some_and(|v| !v.is_empty() && v != "0");
             let on = vector_loops_available() && !scalar;
             LOOPS.store(1 + on as u8, Relaxed);
             on
@@ -89,7 +91,15 @@ pub fn set_vector_loops(on: bool) {
 
 /// Keep the events (file order) inside `rect`: their time and pixel words go to the first slots
 /// of `out_t` and `out_xy`, which have room for every event. Returns how many were kept.
-pub(crate) fn keep(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &[u16], p: &[u8], out_t: &mut [i64], out_xy: &mut [u32]) -> usize {
+pub(crate) fn keep(
+    rect: (u32, u32, u32, u32),
+    t: &[i64],
+    x: &[u16],
+    y: &[u16],
+    p: &[u8],
+    out_t: &mut [i64],
+    out_xy: &mut [u32],
+) -> usize {
     #[cfg(target_arch = "x86_64")]
     if vector_loops() {
         // SAFETY: vector_loops() is true only where vector_loops_available() found AVX-512 F and VL.
@@ -100,7 +110,15 @@ pub(crate) fn keep(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &[u16], 
 
 /// [`keep`], one event at a time. Every event is stored and the count advances only when it
 /// belongs: no branch to mispredict.
-pub(crate) fn keep_scalar(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &[u16], p: &[u8], out_t: &mut [i64], out_xy: &mut [u32]) -> usize {
+pub(crate) fn keep_scalar(
+    rect: (u32, u32, u32, u32),
+    t: &[i64],
+    x: &[u16],
+    y: &[u16],
+    p: &[u8],
+    out_t: &mut [i64],
+    out_xy: &mut [u32],
+) -> usize {
     let n = t.len();
     let (x, y, p) = (&x[..n], &y[..n], &p[..n]);
     let (out_t, out_xy) = (&mut out_t[..n], &mut out_xy[..n]);
@@ -142,7 +160,13 @@ fn steps_back(prev: i64, next: i64) -> bool {
 /// Take a job's candidates (time and pixel words of kept events, file order): those in `b`,
 /// job-relative ([`JobEvent`]), go to the first slots of `dst`, which has room for every
 /// candidate. Returns how many; `order` is carried over these candidates.
-pub(crate) fn take(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent], order: &mut CandidateOrder) -> usize {
+pub(crate) fn take(
+    b: &TakeBox,
+    t_on: &[i64],
+    xy: &[u32],
+    dst: &mut [JobEvent],
+    order: &mut CandidateOrder,
+) -> usize {
     #[cfg(target_arch = "x86_64")]
     if vector_loops() {
         // SAFETY: vector_loops() is true only where vector_loops_available() found AVX-512 F and VL.
@@ -154,7 +178,13 @@ pub(crate) fn take(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent], 
 /// [`take`], one candidate at a time, branch-free as [`keep_scalar`]. `lx < width` and
 /// `ly < height` with `width · height ≤ 2³¹` (the builder's job box) keep the index `<< 1`
 /// inside `u32`.
-pub(crate) fn take_scalar(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent], order: &mut CandidateOrder) -> usize {
+pub(crate) fn take_scalar(
+    b: &TakeBox,
+    t_on: &[i64],
+    xy: &[u32],
+    dst: &mut [JobEvent],
+    order: &mut CandidateOrder,
+) -> usize {
     let n = t_on.len();
     let (xy, dst) = (&xy[..n], &mut dst[..n]);
     let mut fill = 0;
@@ -163,7 +193,10 @@ pub(crate) fn take_scalar(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobE
         let (lx, ly) = ((xy[j] & 0xffff).wrapping_sub(b.x0), (xy[j] >> 16).wrapping_sub(b.y0));
         let rel = (t_on[j] >> 1).wrapping_sub(b.t_lo) as u64;
         let inside = (lx < b.width) & (ly < b.height) & (rel.wrapping_sub(1) < b.span);
-        dst[fill] = JobEvent { t: rel as u32, pixel: (ly.wrapping_mul(b.width).wrapping_add(lx) << 1) | (t_on[j] & 1) as u32 };
+        dst[fill] = JobEvent {
+            t: rel as u32,
+            pixel: (ly.wrapping_mul(b.width).wrapping_add(lx) << 1) | (t_on[j] & 1) as u32,
+        };
         fill += inside as usize;
         back |= steps_back(last, t_on[j]);
         last = t_on[j];
@@ -180,14 +213,26 @@ pub(crate) fn take_scalar(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobE
 /// The CPU must support AVX-512 F and VL.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl")]
-unsafe fn keep_avx512(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &[u16], p: &[u8], out_t: &mut [i64], out_xy: &mut [u32]) -> usize {
+unsafe fn keep_avx512(
+    rect: (u32, u32, u32, u32),
+    t: &[i64],
+    x: &[u16],
+    y: &[u16],
+    p: &[u8],
+    out_t: &mut [i64],
+    out_xy: &mut [u32],
+) -> usize {
     use std::arch::x86_64::*;
     let n = t.len();
     let (x, y, p) = (&x[..n], &y[..n], &p[..n]);
     let (out_t, out_xy) = (&mut out_t[..n], &mut out_xy[..n]);
     let (x0, y0) = (_mm_set1_epi32(rect.0 as i32), _mm_set1_epi32(rect.1 as i32));
     let (w, h) = (_mm_set1_epi32(rect.2 as i32), _mm_set1_epi32(rect.3 as i32));
-    let (lo, hi, one) = (_mm256_set1_epi64x(-KEPT_T_LIMIT), _mm256_set1_epi64x(KEPT_T_LIMIT), _mm256_set1_epi64x(1));
+    let (lo, hi, one) = (
+        _mm256_set1_epi64x(-KEPT_T_LIMIT),
+        _mm256_set1_epi64x(KEPT_T_LIMIT),
+        _mm256_set1_epi64x(1),
+    );
     let mut fill = 0;
     let mut j = 0;
     while j + 4 <= n {
@@ -197,18 +242,38 @@ unsafe fn keep_avx512(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &[u16
             let tv = _mm256_loadu_si256(t.as_ptr().add(j).cast());
             let xv = _mm_cvtepu16_epi32(_mm_loadl_epi64(x.as_ptr().add(j).cast()));
             let yv = _mm_cvtepu16_epi32(_mm_loadl_epi64(y.as_ptr().add(j).cast()));
-            let pv = _mm256_cvtepu8_epi64(_mm_cvtsi32_si128(p.as_ptr().add(j).cast::<i32>().read_unaligned()));
+            let pv = _mm256_cvtepu8_epi64(_mm_cvtsi32_si128(
+                p.as_ptr().add(j).cast::<i32>().read_unaligned(),
+            ));
             let on = _mm256_maskz_mov_epi64(_mm256_test_epi64_mask(pv, pv), one);
-            let t_on = _mm256_or_si256(_mm256_slli_epi64::<1>(_mm256_min_epi64(_mm256_max_epi64(tv, lo), hi)), on);
+            let t_on = _mm256_or_si256(
+                _mm256_slli_epi64::<1>(_mm256_min_epi64(_mm256_max_epi64(tv, lo), hi)),
+                on,
+            );
             let xy = _mm_or_si128(xv, _mm_slli_epi32::<16>(yv));
-            let inside = _mm_cmplt_epu32_mask(_mm_sub_epi32(xv, x0), w) & _mm_cmplt_epu32_mask(_mm_sub_epi32(yv, y0), h);
-            _mm256_storeu_si256(out_t.as_mut_ptr().add(fill).cast(), _mm256_maskz_compress_epi64(inside, t_on));
-            _mm_storeu_si128(out_xy.as_mut_ptr().add(fill).cast(), _mm_maskz_compress_epi32(inside, xy));
+            let inside = _mm_cmplt_epu32_mask(_mm_sub_epi32(xv, x0), w)
+                & _mm_cmplt_epu32_mask(_mm_sub_epi32(yv, y0), h);
+            _mm256_storeu_si256(
+                out_t.as_mut_ptr().add(fill).cast(),
+                _mm256_maskz_compress_epi64(inside, t_on),
+            );
+            _mm_storeu_si128(
+                out_xy.as_mut_ptr().add(fill).cast(),
+                _mm_maskz_compress_epi32(inside, xy),
+            );
             fill += inside.count_ones() as usize;
         }
         j += 4;
     }
-    fill + keep_scalar(rect, &t[j..], &x[j..], &y[j..], &p[j..], &mut out_t[fill..], &mut out_xy[fill..])
+    fill + keep_scalar(
+        rect,
+        &t[j..],
+        &x[j..],
+        &y[j..],
+        &p[j..],
+        &mut out_t[fill..],
+        &mut out_xy[fill..],
+    )
 }
 
 /// [`take`] four candidates at a time, packed and stored as in [`keep_avx512`]; the last < 4
@@ -219,14 +284,21 @@ unsafe fn keep_avx512(rect: (u32, u32, u32, u32), t: &[i64], x: &[u16], y: &[u16
 /// The CPU must support AVX-512 F and VL.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl")]
-unsafe fn take_avx512(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent], order: &mut CandidateOrder) -> usize {
+unsafe fn take_avx512(
+    b: &TakeBox,
+    t_on: &[i64],
+    xy: &[u32],
+    dst: &mut [JobEvent],
+    order: &mut CandidateOrder,
+) -> usize {
     use std::arch::x86_64::*;
     let n = t_on.len();
     let (xy, dst) = (&xy[..n], &mut dst[..n]);
     let (x0, y0) = (_mm_set1_epi32(b.x0 as i32), _mm_set1_epi32(b.y0 as i32));
     let (w, h) = (_mm_set1_epi32(b.width as i32), _mm_set1_epi32(b.height as i32));
     let (t_lo, span) = (_mm256_set1_epi64x(b.t_lo), _mm256_set1_epi64x(b.span as i64));
-    let (one, low16, low32) = (_mm256_set1_epi64x(1), _mm_set1_epi32(0xffff), _mm256_set1_epi64x(0xffff_ffff));
+    let (one, low16, low32) =
+        (_mm256_set1_epi64x(1), _mm_set1_epi32(0xffff), _mm256_set1_epi64x(0xffff_ffff));
     let mut prev = _mm256_set1_epi64x(order.last);
     let mut back: __mmask8 = 0;
     let mut fill = 0;
@@ -242,11 +314,20 @@ unsafe fn take_avx512(b: &TakeBox, t_on: &[i64], xy: &[u32], dst: &mut [JobEvent
             let lx = _mm_sub_epi32(_mm_and_si128(v, low16), x0);
             let ly = _mm_sub_epi32(_mm_srli_epi32::<16>(v), y0);
             let rel = _mm256_sub_epi64(_mm256_srai_epi64::<1>(tv), t_lo);
-            let inside = _mm_cmplt_epu32_mask(lx, w) & _mm_cmplt_epu32_mask(ly, h) & _mm256_cmplt_epu64_mask(_mm256_sub_epi64(rel, one), span);
+            let inside = _mm_cmplt_epu32_mask(lx, w)
+                & _mm_cmplt_epu32_mask(ly, h)
+                & _mm256_cmplt_epu64_mask(_mm256_sub_epi64(rel, one), span);
             let on = _mm256_cvtepi64_epi32(_mm256_and_si256(tv, one));
-            let pixel = _mm_or_si128(_mm_slli_epi32::<1>(_mm_add_epi32(_mm_mullo_epi32(ly, w), lx)), on);
-            let ev = _mm256_or_si256(_mm256_and_si256(rel, low32), _mm256_slli_epi64::<32>(_mm256_cvtepu32_epi64(pixel)));
-            _mm256_storeu_si256(dst.as_mut_ptr().add(fill).cast(), _mm256_maskz_compress_epi64(inside, ev));
+            let pixel =
+                _mm_or_si128(_mm_slli_epi32::<1>(_mm_add_epi32(_mm_mullo_epi32(ly, w), lx)), on);
+            let ev = _mm256_or_si256(
+                _mm256_and_si256(rel, low32),
+                _mm256_slli_epi64::<32>(_mm256_cvtepu32_epi64(pixel)),
+            );
+            _mm256_storeu_si256(
+                dst.as_mut_ptr().add(fill).cast(),
+                _mm256_maskz_compress_epi64(inside, ev),
+            );
             fill += inside.count_ones() as usize;
             // Lane i against lane i − 1: [prev₃, tv₀, tv₁, tv₂] (steps_back, four at a time).
             let before = _mm256_alignr_epi64::<3>(tv, prev);
@@ -297,9 +378,13 @@ mod tests {
     fn take_by_definition(b: &TakeBox, t_on: &[i64], xy: &[u32]) -> Vec<JobEvent> {
         (0..t_on.len())
             .filter_map(|j| {
-                let (x, y, t) = ((xy[j] & 0xffff) as i128, (xy[j] >> 16) as i128, (t_on[j] >> 1) as i128);
+                let (x, y, t) =
+                    ((xy[j] & 0xffff) as i128, (xy[j] >> 16) as i128, (t_on[j] >> 1) as i128);
                 let (lx, ly, rel) = (x - b.x0 as i128, y - b.y0 as i128, t - b.t_lo as i128);
-                let inside = (0..b.width as i128).contains(&lx) && (0..b.height as i128).contains(&ly) && rel >= 1 && rel <= b.span as i128;
+                let inside = (0..b.width as i128).contains(&lx)
+                    && (0..b.height as i128).contains(&ly)
+                    && rel >= 1
+                    && rel <= b.span as i128;
                 let pixel = ((ly * b.width as i128 + lx) as u32) << 1 | (t_on[j] & 1) as u32;
                 inside.then_some(JobEvent { t: rel as u32, pixel })
             })
@@ -307,10 +392,16 @@ mod tests {
     }
 
     /// Run `keep` through `f` into guarded outputs; the guard slots must be untouched.
-    fn guarded_keep(n: usize, f: impl FnOnce(&mut [i64], &mut [u32]) -> usize) -> (usize, Vec<i64>, Vec<u32>) {
+    fn guarded_keep(
+        n: usize,
+        f: impl FnOnce(&mut [i64], &mut [u32]) -> usize,
+    ) -> (usize, Vec<i64>, Vec<u32>) {
         let (mut t, mut xy) = (vec![SENTINEL_T; n + GUARD], vec![SENTINEL_XY; n + GUARD]);
         let kept = f(&mut t[..n], &mut xy[..n]);
-        assert!(t[n..].iter().all(|&v| v == SENTINEL_T) && xy[n..].iter().all(|&v| v == SENTINEL_XY), "keep wrote past its slots");
+        assert!(
+            t[n..].iter().all(|&v| v == SENTINEL_T) && xy[n..].iter().all(|&v| v == SENTINEL_XY),
+            "keep wrote past its slots"
+        );
         (kept, t, xy)
     }
 

@@ -126,7 +126,8 @@ impl JobBuilder {
             // The live set only changes when the newest time reaches `next_change`, so the
             // events before that see fixed track boxes: find that segment, then keep its events
             // track by track in tight loops.
-            let (len, max_t, late) = scan_segment(&t[i..], self.next_change, self.slack, self.max_t);
+            let (len, max_t, late) =
+                scan_segment(&t[i..], self.next_change, self.slack, self.max_t);
             let end = i + len;
             self.max_t = max_t;
             self.stats.late_events += late;
@@ -138,7 +139,8 @@ impl JobBuilder {
                 // Many drones: each event meets only the boxes on its row. Groups of tracks
                 // scan the segment in parallel (each group's tracks get the same events).
                 use rayon::prelude::*;
-                let mut act: Vec<&mut TrackBuf> = self.tracks.iter_mut().filter(|tb| tb.rect.2 > 0).collect();
+                let mut act: Vec<&mut TrackBuf> =
+                    self.tracks.iter_mut().filter(|tb| tb.rect.2 > 0).collect();
                 let groups = rayon::current_num_threads().clamp(1, active / ROW_BIN_TRACKS);
                 let size = active.div_ceil(groups);
                 act.par_chunks_mut(size).for_each(|g| keep_by_rows(g, seg_t, seg_x, seg_y, seg_p));
@@ -171,7 +173,8 @@ impl JobBuilder {
 
     /// End of stream: every remaining job (also those never reached) is finished.
     pub fn finish(&mut self) {
-        let rest: Vec<JobSpec> = self.next_planned.take().into_iter().chain(self.plan.by_ref()).collect();
+        let rest: Vec<JobSpec> =
+            self.next_planned.take().into_iter().chain(self.plan.by_ref()).collect();
         for spec in rest {
             let job = self.new_live(spec);
             self.live.push(job);
@@ -217,7 +220,8 @@ impl JobBuilder {
             if !self.sealed.is_empty() {
                 return true;
             }
-            let (events, jobs) = self.building.as_ref().map_or((0, 0), |b| (self.building_used, b.len()));
+            let (events, jobs) =
+                self.building.as_ref().map_or((0, 0), |b| (self.building_used, b.len()));
             if jobs > 0 && (events >= self.batch_events || jobs >= self.batch_jobs) {
                 return true;
             }
@@ -281,7 +285,10 @@ impl JobBuilder {
     /// when there is enough work (disjoint slices, the same batches for any thread count).
     pub(super) fn retire_all(&mut self, jobs: Vec<LiveJob>) {
         let mut group: Vec<Retiring> = Vec::with_capacity(jobs.len());
-        let (mut events_end, mut map_end) = self.building.as_ref().map_or((0, 0), |b| (self.building_used as u64, b.map_len as u64));
+        let (mut events_end, mut map_end) = self
+            .building
+            .as_ref()
+            .map_or((0, 0), |b| (self.building_used as u64, b.map_len as u64));
         for job in jobs {
             let dims = self.job_box(&job.spec);
             let cand = job.candidates(&self.tracks[job.track]);
@@ -289,7 +296,8 @@ impl JobBuilder {
             // job whole is sealed (after the jobs before it) and a new one started.
             events_end += cand as u64;
             map_end += dims.0 as u64 * dims.1 as u64;
-            let has_jobs = !group.is_empty() || self.building.as_ref().is_some_and(|b| !b.is_empty());
+            let has_jobs =
+                !group.is_empty() || self.building.as_ref().is_some_and(|b| !b.is_empty());
             if has_jobs && (events_end > u32::MAX as u64 || map_end > u32::MAX as u64) {
                 self.append_group(std::mem::take(&mut group));
                 let full = self.take_building();
@@ -345,7 +353,14 @@ impl JobBuilder {
         let parallel = total >= PAR_TAKE_WORK && threads > 1;
         let per_job = if parallel { (2 * threads).div_ceil(group.len()) } else { 1 };
         let take = |(r, dst): (&Retiring, &mut [JobEvent])| {
-            take_events(&r.job, r.width, r.height, &tracks[r.job.track], dst, per_job.min(r.candidates / TAKE_PIECE).max(1))
+            take_events(
+                &r.job,
+                r.width,
+                r.height,
+                &tracks[r.job.track],
+                dst,
+                per_job.min(r.candidates / TAKE_PIECE).max(1),
+            )
         };
         let counts: Vec<usize> = if parallel {
             use rayon::prelude::*;
@@ -356,7 +371,9 @@ impl JobBuilder {
         // Each job keeps the slots it was given: the candidates its box and span tests rejected
         // leave a gap after its events, so nothing is moved.
         let mut at = base;
-        for (Retiring { job, width, height, candidates: cand }, count) in group.into_iter().zip(counts) {
+        for (Retiring { job, width, height, candidates: cand }, count) in
+            group.into_iter().zip(counts)
+        {
             batch.jobs.push(JobDesc {
                 x0: job.spec.x0,
                 y0: job.spec.y0,
@@ -392,11 +409,8 @@ impl JobBuilder {
             self.next_planned = self.plan.next();
         }
         // Live jobs are in plan order, so those past their end form a prefix.
-        let done = self
-            .live
-            .iter()
-            .take_while(|j| self.max_t > j.spec.meta.t_k + self.slack)
-            .count();
+        let done =
+            self.live.iter().take_while(|j| self.max_t > j.spec.meta.t_k + self.slack).count();
         let finished: Vec<LiveJob> = self.live.drain(..done).collect();
         self.mark_finished(finished);
         self.stats.max_live_jobs = self.stats.max_live_jobs.max(self.live.len());
@@ -439,11 +453,7 @@ impl JobBuilder {
             .as_ref()
             .map(|s| s.meta.t_k - self.window_us - self.lookback_us + 1)
             .unwrap_or(i64::MAX);
-        let end = self
-            .live
-            .first()
-            .map(|j| j.spec.meta.t_k + self.slack + 1)
-            .unwrap_or(i64::MAX);
+        let end = self.live.first().map(|j| j.spec.meta.t_k + self.slack + 1).unwrap_or(i64::MAX);
         start.min(end)
     }
 }

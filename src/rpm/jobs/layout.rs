@@ -2,8 +2,8 @@
 //! finished jobs, laid out for upload as-is to a GPU (`#[repr(C)]`, `bytemuck::Pod`, plain
 //! `u32` fields; `src/gpu/interface.rs` checks the kernels' view of them).
 
-use crate::rpm::config::StageParams;
 use crate::fred::annotations::BBox;
+use crate::rpm::config::StageParams;
 use bytemuck::{Pod, Zeroable};
 
 /// One row of the job table.

@@ -25,9 +25,9 @@ mod layout;
 mod live_job;
 mod plan;
 mod take;
-mod track_buffer;
 #[cfg(test)]
 mod tests;
+mod track_buffer;
 
 // Parameters live in config.rs (no import circle); re-exported here for existing paths.
 pub use super::config::StageParams;

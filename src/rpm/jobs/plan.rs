@@ -1,9 +1,9 @@
 //! The job plan: one job per (track, annotated frame), its pixel box and time, checked up front.
 
 use super::layout::JobMeta;
-use crate::rpm::config::RpmConfig;
 use crate::events::Geometry;
 use crate::fred::annotations::{frame_time_us, Annotations, BBox};
+use crate::rpm::config::RpmConfig;
 
 /// A planned job: where and when it collects events.
 #[derive(Clone, Debug, PartialEq)]

@@ -1,23 +1,37 @@
 //! Taking a finishing job's events from its track buffer: the box and span test over its
 //! candidates, in parallel pieces for a large job, then a sort by time where one stepped back.
 
+use super::box_filter;
 use super::layout::JobEvent;
 use super::live_job::LiveJob;
 use super::track_buffer::*;
-use super::box_filter;
 
 /// Write a job's events into `dst` (one slot per candidate) and return how many: the
 /// candidates of its track buffer inside its box (`width × height` at the spec's origin) and
 /// span, job-relative, stably sorted by time. With `pieces > 1` the candidates are taken in
 /// that many parallel pieces, whose events are then moved together (a copy of those past the
 /// first piece): the same events.
-pub(super) fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf, dst: &mut [JobEvent], pieces: usize) -> usize {
+pub(super) fn take_events(
+    job: &LiveJob,
+    width: u32,
+    height: u32,
+    tb: &TrackBuf,
+    dst: &mut [JobEvent],
+    pieces: usize,
+) -> usize {
     if width == 0 || height == 0 {
         return 0;
     }
     let s = &job.spec;
     // width·height ≤ 2³¹ (job_box), as box_filter::take needs.
-    let b = box_filter::TakeBox { x0: s.x0, y0: s.y0, width, height, t_lo: job.t_lo, span: (s.meta.t_k - job.t_lo) as u64 };
+    let b = box_filter::TakeBox {
+        x0: s.x0,
+        y0: s.y0,
+        width,
+        height,
+        t_lo: job.t_lo,
+        span: (s.meta.t_k - job.t_lo) as u64,
+    };
     let (from, to) = job.range_in(tb);
     let dst = &mut dst[..to - from];
     let (fill, ascending) = if pieces <= 1 {
@@ -57,7 +71,14 @@ pub(super) fn take_events(job: &LiveJob, width: u32, height: u32, tb: &TrackBuf,
 /// Write the candidates at track-buffer positions `from..to` that lie inside `b` into `dst`
 /// (one slot per candidate), job-relative and in file order; return how many, and whether the
 /// candidates (after the time word `before`, `i64::MIN` for none) run in time order.
-pub(super) fn take_range(b: &box_filter::TakeBox, tb: &TrackBuf, from: usize, to: usize, before: i64, dst: &mut [JobEvent]) -> (usize, bool) {
+pub(super) fn take_range(
+    b: &box_filter::TakeBox,
+    tb: &TrackBuf,
+    from: usize,
+    to: usize,
+    before: i64,
+    dst: &mut [JobEvent],
+) -> (usize, bool) {
     let mut fill = 0;
     let mut order = box_filter::CandidateOrder::after(before);
     let dst = &mut dst[..to - from];

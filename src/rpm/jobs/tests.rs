@@ -15,13 +15,24 @@ fn buffer_and_job(t: &[i64]) -> (TrackBuf, LiveJob) {
     let n = t.len();
     tb.keep_inside(t, &vec![1; n], &vec![1; n], &vec![1; n]);
     let bbox = BBox { x1: 1.0, y1: 1.0, x2: 2.0, y2: 2.0 };
-    let spec = JobSpec { meta: JobMeta { track_id: 0, k: 0, t_k: 1 << 20, blades: 2, bbox }, x0: 1, y0: 1, x1: 2, y1: 2 };
+    let spec = JobSpec {
+        meta: JobMeta { track_id: 0, k: 0, t_k: 1 << 20, blades: 2, bbox },
+        x0: 1,
+        y0: 1,
+        x1: 2,
+        y1: 2,
+    };
     let job = LiveJob { spec, t_lo: 0, track: 0, start: 0, end: n };
     (tb, job)
 }
 
 /// What `scan_segment` must give, event by event.
-fn scan_by_definition(t: &[i64], next_change: i64, slack: i64, mut max_t: i64) -> (usize, i64, u64) {
+fn scan_by_definition(
+    t: &[i64],
+    next_change: i64,
+    slack: i64,
+    mut max_t: i64,
+) -> (usize, i64, u64) {
     let mut late = 0;
     for (j, &ti) in t.iter().enumerate() {
         if ti >= next_change {
@@ -60,7 +71,9 @@ fn a_backward_step_between_parallel_pieces_still_sorts_the_job() {
     let n = 6 * CHUNK + 7;
     for (start, pieces) in [(0, 2), (0, 3), (5, 2), (CHUNK + 3, 3)] {
         let cut = start + (n - start).div_ceil(pieces);
-        let t: Vec<i64> = (0..n as i64).map(|i| if i < cut as i64 { 1000 + 2 * i } else { 997 + 2 * i }).collect();
+        let t: Vec<i64> = (0..n as i64)
+            .map(|i| if i < cut as i64 { 1000 + 2 * i } else { 997 + 2 * i })
+            .collect();
         assert!(t[cut] < t[cut - 1] && t.windows(2).filter(|w| w[1] < w[0]).count() == 1);
         let (tb, mut job) = buffer_and_job(&t);
         job.start = start;
@@ -84,6 +97,9 @@ fn equal_times_across_parallel_pieces_keep_file_order() {
         let mut dst = vec![JobEvent::default(); t.len()];
         let n = take_events(&job, 1, 1, &tb, &mut dst, pieces);
         assert_eq!(n, t.len());
-        assert!(dst.iter().zip(&t).all(|(e, &ti)| e.t == ti as u32 && e.pixel == 1), "{pieces} pieces");
+        assert!(
+            dst.iter().zip(&t).all(|(e, &ti)| e.t == ti as u32 && e.pixel == 1),
+            "{pieces} pieces"
+        );
     }
 }

@@ -16,7 +16,10 @@ pub(super) struct Chunk {
 
 impl Chunk {
     pub(super) fn new() -> Chunk {
-        Chunk { t_on: vec![0; CHUNK_SLOTS].into_boxed_slice(), xy: vec![0; CHUNK_SLOTS].into_boxed_slice() }
+        Chunk {
+            t_on: vec![0; CHUNK_SLOTS].into_boxed_slice(),
+            xy: vec![0; CHUNK_SLOTS].into_boxed_slice(),
+        }
     }
 }
 
@@ -98,7 +101,14 @@ impl TrackBuf {
     /// threads than the other live tracks can use: the parts first count their events inside
     /// `rect`, which fixes where each part's events go in the buffer, then write them there in
     /// parallel. The kept events, their order and the chunks are exactly `keep_inside`'s.
-    pub(super) fn keep_inside_par(&mut self, t: &[i64], x: &[u16], y: &[u16], p: &[u8], parts: usize) {
+    pub(super) fn keep_inside_par(
+        &mut self,
+        t: &[i64],
+        x: &[u16],
+        y: &[u16],
+        p: &[u8],
+        parts: usize,
+    ) {
         use rayon::prelude::*;
         let n = t.len();
         let step = n.div_ceil(parts.max(1)).max(1);
@@ -125,7 +135,8 @@ impl TrackBuf {
             self.chunks.push_back(c);
         }
         // Each part's positions as slices of the chunks, in order.
-        let mut regions: Vec<Vec<(&mut [i64], &mut [u32])>> = counts.iter().map(|_| Vec::new()).collect();
+        let mut regions: Vec<Vec<(&mut [i64], &mut [u32])>> =
+            counts.iter().map(|_| Vec::new()).collect();
         let mut k = 0;
         for (c, chunk) in self.chunks.iter_mut().enumerate() {
             let (lo, hi) = (c * CHUNK, (c + 1) * CHUNK);
@@ -174,7 +185,15 @@ impl TrackBuf {
         let rect = self.rect;
         // The tail chunk always has room below CHUNK: the candidates fit in its slots.
         let (tail, at) = self.tail();
-        let fill = box_filter::keep(rect, t, x, y, p, &mut tail.t_on[at..at + n], &mut tail.xy[at..at + n]);
+        let fill = box_filter::keep(
+            rect,
+            t,
+            x,
+            y,
+            p,
+            &mut tail.t_on[at..at + n],
+            &mut tail.xy[at..at + n],
+        );
         self.fill += fill;
         let end = at + fill;
         if end >= CHUNK {
@@ -213,7 +232,11 @@ impl TrackBuf {
     }
 
     /// The kept events at positions `from..to` (relative to `base`), chunk by chunk.
-    pub(super) fn pieces(&self, from: usize, to: usize) -> impl Iterator<Item = (&[i64], &[u32])> + '_ {
+    pub(super) fn pieces(
+        &self,
+        from: usize,
+        to: usize,
+    ) -> impl Iterator<Item = (&[i64], &[u32])> + '_ {
         let (first, last) = (from / CHUNK, to.div_ceil(CHUNK));
         (first..last.min(self.chunks.len())).map(move |c| {
             let lo = from.max(c * CHUNK) - c * CHUNK;
@@ -251,7 +274,13 @@ impl TrackBuf {
 /// Keep a segment's events (file order) in each of `tracks` whose box contains them, through
 /// a row index of the boxes: each event is tested against the boxes covering its row only, so
 /// the cost grows with the events and the boxes' rows, not with events × tracks.
-pub(super) fn keep_by_rows(tracks: &mut [&mut TrackBuf], t: &[i64], x: &[u16], y: &[u16], p: &[u8]) {
+pub(super) fn keep_by_rows(
+    tracks: &mut [&mut TrackBuf],
+    t: &[i64],
+    x: &[u16],
+    y: &[u16],
+    p: &[u8],
+) {
     let y_lo = tracks.iter().map(|tb| tb.rect.1).min().unwrap_or(0);
     let y_hi = tracks.iter().map(|tb| tb.rect.1 + tb.rect.3).max().unwrap_or(0);
     let rows = (y_hi - y_lo) as usize;
@@ -283,7 +312,10 @@ pub(super) fn keep_by_rows(tracks: &mut [&mut TrackBuf], t: &[i64], x: &[u16], y
         for &k in &index[start[r] as usize..start[r + 1] as usize] {
             let tb = &mut *tracks[k as usize];
             if (x[j] as u32).wrapping_sub(tb.rect.0) < tb.rect.2 {
-                tb.keep_one(box_filter::kept_time(t[j], p[j] != 0), box_filter::kept_xy(x[j], y[j]));
+                tb.keep_one(
+                    box_filter::kept_time(t[j], p[j] != 0),
+                    box_filter::kept_xy(x[j], y[j]),
+                );
             }
         }
     }
@@ -298,7 +330,12 @@ pub(super) const SCAN_BLOCK: usize = 64;
 /// events in time order whose first is not late and whose last is before `next_change` has no
 /// late event and ends at its last time, so it is taken whole by one vectorisable order check;
 /// other blocks (and every block when `slack < 0`) go event by event.
-pub(super) fn scan_segment(t: &[i64], next_change: i64, slack: i64, mut max_t: i64) -> (usize, i64, u64) {
+pub(super) fn scan_segment(
+    t: &[i64],
+    next_change: i64,
+    slack: i64,
+    mut max_t: i64,
+) -> (usize, i64, u64) {
     let n = t.len();
     let mut late = 0u64;
     let mut end = 0;
@@ -307,7 +344,10 @@ pub(super) fn scan_segment(t: &[i64], next_change: i64, slack: i64, mut max_t: i
         let block = &t[end..block_end];
         if slack >= 0 && block.len() == SCAN_BLOCK {
             let (first, last) = (block[0], block[SCAN_BLOCK - 1]);
-            let ascending = block[1..].iter().zip(&block[..SCAN_BLOCK - 1]).fold(true, |ok, (b, a)| ok & (a <= b));
+            let ascending = block[1..]
+                .iter()
+                .zip(&block[..SCAN_BLOCK - 1])
+                .fold(true, |ok, (b, a)| ok & (a <= b));
             if ascending && last < next_change && first >= max_t.saturating_sub(slack) {
                 max_t = max_t.max(last);
                 end = block_end;

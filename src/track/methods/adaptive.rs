@@ -14,7 +14,12 @@ use crate::track::kalman::{CvKalman, Noise};
 use crate::track::motion::Motion;
 use crate::track::DT_S;
 
-pub fn run_adaptive(c: &[[f64; 2]], noise: &Noise, baseline: usize, cfg: &AdaptiveConfig) -> Vec<Option<Motion>> {
+pub fn run_adaptive(
+    c: &[[f64; 2]],
+    noise: &Noise,
+    baseline: usize,
+    cfg: &AdaptiveConfig,
+) -> Vec<Option<Motion>> {
     let mut out = vec![None; c.len()];
     if c.len() < 2 {
         return out;

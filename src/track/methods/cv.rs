@@ -9,7 +9,12 @@ use nalgebra::Vector4;
 
 /// `alpha(i)` is the scale of Q for the prediction into segment frame `i`; `baseline` the
 /// velocity measurement's baseline in frames ([`measurement`]).
-pub fn run_cv(c: &[[f64; 2]], noise: &Noise, baseline: usize, mut alpha: impl FnMut(usize) -> f64) -> Vec<Option<Motion>> {
+pub fn run_cv(
+    c: &[[f64; 2]],
+    noise: &Noise,
+    baseline: usize,
+    mut alpha: impl FnMut(usize) -> f64,
+) -> Vec<Option<Motion>> {
     let mut out = vec![None; c.len()];
     if c.len() < 2 {
         return out;
@@ -24,10 +29,5 @@ pub fn run_cv(c: &[[f64; 2]], noise: &Noise, baseline: usize, mut alpha: impl Fn
 }
 
 pub(super) fn motion(x: &Vector4<f64>) -> Motion {
-    Motion {
-        p: [x[0], x[1]],
-        v: [x[2], x[3]],
-        a: [0.0; 2],
-        decay: 0.0,
-    }
+    Motion { p: [x[0], x[1]], v: [x[2], x[3]], a: [0.0; 2], decay: 0.0 }
 }

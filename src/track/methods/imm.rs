@@ -85,26 +85,69 @@ fn ct_f(omega: f64, dt: f64) -> M6 {
 }
 
 fn q6(noise: &Noise, v_scale: f64, q_a: f64) -> M6 {
-    M6::from_diagonal(&V6::from([noise.q_p, noise.q_p, v_scale * noise.q_v, v_scale * noise.q_v, q_a, q_a]))
+    M6::from_diagonal(&V6::from([
+        noise.q_p,
+        noise.q_p,
+        v_scale * noise.q_v,
+        v_scale * noise.q_v,
+        q_a,
+        q_a,
+    ]))
 }
 
 /// The bank of `imm`.
 pub(super) fn imm_models(noise: &Noise, cfg: &ImmConfig) -> Vec<Model> {
     vec![
-        Model { f: cv_f(DT_S), q: q6(noise, cfg.quiet_scale, 0.0), a_var0: 0.0, forecast: Forecast::Cv, manoeuvre: false },
-        Model { f: cv_f(DT_S), q: q6(noise, cfg.manoeuvre_scale, 0.0), a_var0: 0.0, forecast: Forecast::Cv, manoeuvre: true },
-        Model { f: ca_f(DT_S), q: q6(noise, cfg.quiet_scale, cfg.q_a), a_var0: cfg.a_var0, forecast: Forecast::Ca(cfg.ca_forecast_gain), manoeuvre: true },
+        Model {
+            f: cv_f(DT_S),
+            q: q6(noise, cfg.quiet_scale, 0.0),
+            a_var0: 0.0,
+            forecast: Forecast::Cv,
+            manoeuvre: false,
+        },
+        Model {
+            f: cv_f(DT_S),
+            q: q6(noise, cfg.manoeuvre_scale, 0.0),
+            a_var0: 0.0,
+            forecast: Forecast::Cv,
+            manoeuvre: true,
+        },
+        Model {
+            f: ca_f(DT_S),
+            q: q6(noise, cfg.quiet_scale, cfg.q_a),
+            a_var0: cfg.a_var0,
+            forecast: Forecast::Ca(cfg.ca_forecast_gain),
+            manoeuvre: true,
+        },
     ]
 }
 
 /// The bank of `imm-ct` and `imm-rpm`.
 pub(super) fn ct_models(noise: &Noise, cfg: &ImmCtConfig) -> Vec<Model> {
     let mut v = vec![
-        Model { f: cv_f(DT_S), q: q6(noise, cfg.quiet_scale, 0.0), a_var0: 0.0, forecast: Forecast::Cv, manoeuvre: false },
-        Model { f: ca_f(DT_S), q: q6(noise, cfg.quiet_scale, cfg.q_a), a_var0: cfg.a_var0, forecast: Forecast::Ca(cfg.ca_forecast_gain), manoeuvre: true },
+        Model {
+            f: cv_f(DT_S),
+            q: q6(noise, cfg.quiet_scale, 0.0),
+            a_var0: 0.0,
+            forecast: Forecast::Cv,
+            manoeuvre: false,
+        },
+        Model {
+            f: ca_f(DT_S),
+            q: q6(noise, cfg.quiet_scale, cfg.q_a),
+            a_var0: cfg.a_var0,
+            forecast: Forecast::Ca(cfg.ca_forecast_gain),
+            manoeuvre: true,
+        },
     ];
     for w in [cfg.turn_rate, -cfg.turn_rate] {
-        v.push(Model { f: ct_f(w, DT_S), q: q6(noise, cfg.ct_scale, 0.0), a_var0: 0.0, forecast: Forecast::Turn(w), manoeuvre: true });
+        v.push(Model {
+            f: ct_f(w, DT_S),
+            q: q6(noise, cfg.ct_scale, 0.0),
+            a_var0: 0.0,
+            forecast: Forecast::Turn(w),
+            manoeuvre: true,
+        });
     }
     v
 }
@@ -165,12 +208,14 @@ pub(super) fn run_bank(
         let z = measurement(c, i, baseline);
         for j in 0..n {
             mixed[j].predict(&ms[j].f, &ms[j].q);
-            log_l[j] = mixed[j].update(&z, &h, &r).map_or(f64::NEG_INFINITY, |inn| inn.log_likelihood);
+            log_l[j] =
+                mixed[j].update(&z, &h, &r).map_or(f64::NEG_INFINITY, |inn| inn.log_likelihood);
         }
         std::mem::swap(&mut filters, &mut mixed);
         // Model probabilities (log-sum-exp for range safety), the prior tilted by `tilt`.
         let s = tilt(i);
-        let prior: Vec<f64> = (0..n).map(|j| if ms[j].manoeuvre { cbar[j] * s.exp() } else { cbar[j] }).collect();
+        let prior: Vec<f64> =
+            (0..n).map(|j| if ms[j].manoeuvre { cbar[j] * s.exp() } else { cbar[j] }).collect();
         let max = log_l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         if max.is_finite() {
             let mut total = 0.0;
@@ -201,11 +246,22 @@ fn mixture(filters: &[LinearKalman<6>], ms: &[Model], mu: &[f64], decay: f64) ->
     }))
 }
 
-pub fn run_imm(c: &[[f64; 2]], noise: &Noise, baseline: usize, cfg: &ImmConfig) -> Vec<Option<Motion>> {
+pub fn run_imm(
+    c: &[[f64; 2]],
+    noise: &Noise,
+    baseline: usize,
+    cfg: &ImmConfig,
+) -> Vec<Option<Motion>> {
     run_bank(c, noise, baseline, &imm_models(noise, cfg), cfg.p_stay, 0.0, |_| 0.0)
 }
 
 /// `imm-ct`, or `imm-rpm` with a non-zero `tilt`.
-pub fn run_imm_ct(c: &[[f64; 2]], noise: &Noise, baseline: usize, cfg: &ImmCtConfig, tilt: impl FnMut(usize) -> f64) -> Vec<Option<Motion>> {
+pub fn run_imm_ct(
+    c: &[[f64; 2]],
+    noise: &Noise,
+    baseline: usize,
+    cfg: &ImmCtConfig,
+    tilt: impl FnMut(usize) -> f64,
+) -> Vec<Option<Motion>> {
     run_bank(c, noise, baseline, &ct_models(noise, cfg), cfg.p_stay, cfg.decay_per_s, tilt)
 }

@@ -8,10 +8,7 @@ pub fn run_linear(c: &[[f64; 2]]) -> Vec<Option<Motion>> {
         .map(|i| {
             (i >= 4).then(|| Motion {
                 p: c[i],
-                v: [
-                    (c[i][0] - c[i - 4][0]) / (4.0 * DT_S),
-                    (c[i][1] - c[i - 4][1]) / (4.0 * DT_S),
-                ],
+                v: [(c[i][0] - c[i - 4][0]) / (4.0 * DT_S), (c[i][1] - c[i - 4][1]) / (4.0 * DT_S)],
                 a: [0.0; 2],
                 decay: 0.0,
             })

@@ -190,20 +190,27 @@ pub fn forecast_track(
         Method::KalmanRpm | Method::OracleRpm => {
             let series = if method == Method::KalmanRpm { inputs.rpm } else { inputs.true_rpm };
             let series = series.ok_or(Unavailable::NoRpm)?;
-            let norm = cfg.rpm_norm.normalise(&track.frames, |k| series.get(&(track.id, k)).copied());
+            let norm =
+                cfg.rpm_norm.normalise(&track.frames, |k| series.get(&(track.id, k)).copied());
             Some(norm.into_iter().map(alpha_rpm).collect())
         }
         Method::ImmRpm => {
             let series = inputs.rpm.ok_or(Unavailable::NoRpm)?;
-            let norm = cfg.rpm_norm.normalise(&track.frames, |k| series.get(&(track.id, k)).copied());
+            let norm =
+                cfg.rpm_norm.normalise(&track.frames, |k| series.get(&(track.id, k)).copied());
             let g = cfg.imm_rpm;
-            Some(norm.into_iter().map(|n| n.map_or(0.0, |n| g.r_gain * n.r + g.rdot_gain * n.rdot.max(0.0))).collect())
+            Some(
+                norm.into_iter()
+                    .map(|n| n.map_or(0.0, |n| g.r_gain * n.r + g.rdot_gain * n.rdot.max(0.0)))
+                    .collect(),
+            )
         }
         Method::KalmanRpmRotor => {
             let series = inputs.rotor_rpm.ok_or(Unavailable::NoRotorRpm)?;
             let mean_at = |k: i64| {
                 let r = series.get(&(track.id, k))?;
-                let valid: Vec<f64> = r.iter().copied().filter(|v| v.is_finite() && *v > 0.0).collect();
+                let valid: Vec<f64> =
+                    r.iter().copied().filter(|v| v.is_finite() && *v > 0.0).collect();
                 (!valid.is_empty()).then(|| valid.iter().sum::<f64>() / valid.len() as f64)
             };
             let norm = cfg.rpm_norm.normalise(&track.frames, mean_at);
@@ -212,7 +219,9 @@ pub fn forecast_track(
                     .frames
                     .iter()
                     .zip(norm)
-                    .map(|(f, n)| rotor_alpha(n, series.get(&(track.id, f.k)), cfg.rotor.spread_gain))
+                    .map(|(f, n)| {
+                        rotor_alpha(n, series.get(&(track.id, f.k)), cfg.rotor.spread_gain)
+                    })
                     .collect(),
             )
         }
@@ -224,7 +233,9 @@ pub fn forecast_track(
         let c = centres(seg);
         // The paper's filters measure velocity as the paper does; the further ones as tuned.
         let b = match method {
-            Method::Kalman | Method::KalmanRpm | Method::KalmanRpmRotor | Method::OracleRpm => cfg.measure.velocity_baseline,
+            Method::Kalman | Method::KalmanRpm | Method::KalmanRpmRotor | Method::OracleRpm => {
+                cfg.measure.velocity_baseline
+            }
             _ => cfg.measure.extended_velocity_baseline,
         } as usize;
         let a = alphas.as_deref().unwrap_or(&[]);
@@ -237,9 +248,15 @@ pub fn forecast_track(
                 m
             }
             Method::Imm => run_imm(&c, &cfg.imm.noise.unwrap_or(cfg.noise), b, &cfg.imm),
-            Method::ImmCt => run_imm_ct(&c, &cfg.imm_ct.noise.unwrap_or(cfg.noise), b, &cfg.imm_ct, |_| 0.0),
+            Method::ImmCt => {
+                run_imm_ct(&c, &cfg.imm_ct.noise.unwrap_or(cfg.noise), b, &cfg.imm_ct, |_| 0.0)
+            }
             // `a` holds the per-frame tilt for imm-rpm (0 where no RPM).
-            Method::ImmRpm => run_imm_ct(&c, &cfg.imm_ct.noise.unwrap_or(cfg.noise), b, &cfg.imm_ct, |i| a.get(offset + i).copied().unwrap_or(0.0)),
+            Method::ImmRpm => {
+                run_imm_ct(&c, &cfg.imm_ct.noise.unwrap_or(cfg.noise), b, &cfg.imm_ct, |i| {
+                    a.get(offset + i).copied().unwrap_or(0.0)
+                })
+            }
             Method::Adaptive => run_adaptive(&c, &cfg.noise, b, &cfg.adaptive),
             Method::KalmanRpm | Method::OracleRpm | Method::KalmanRpmRotor => {
                 run_cv(&c, &cfg.noise, b, |i| a.get(offset + i).copied().unwrap_or(1.0))
@@ -260,7 +277,9 @@ pub fn rotor_alpha(n: Option<NormRpm>, rotors: Option<&Vec<f64>>, gain: f64) -> 
             return None;
         }
         let mean = valid.iter().sum::<f64>() / valid.len() as f64;
-        let (lo, hi) = valid.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        let (lo, hi) = valid
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
         Some(((hi - lo) / mean).clamp(0.0, 1.0))
     });
     base + gain * spread.unwrap_or(0.0)

@@ -33,7 +33,8 @@ pub fn found() -> Option<&'static GpuStages> {
 }
 
 /// What a GPU test says when it runs without an adapter.
-pub const NO_ADAPTER: &str = "no GPU adapter found, yet this GPU test runs: build.rs set cfg(gpu_adapter) \
+pub const NO_ADAPTER: &str =
+    "no GPU adapter found, yet this GPU test runs: build.rs set cfg(gpu_adapter) \
      (CI is set, a Vulkan driver manifest was found, or the platform has Metal or DX12) or the \
      test was run with --ignored. .ci/run installs lavapipe (mesa-vulkan-drivers); `touch \
      build.rs` after removing a driver";
@@ -47,15 +48,14 @@ pub fn gpu() -> &'static GpuStages {
 /// and counters, which the shared instance sums over every test running at once.
 pub fn own_gpu() -> GpuStages {
     gpu();
-    GpuStages::open(Need::Any).expect("the adapter opened before").expect("the adapter is still there")
+    GpuStages::open(Need::Any)
+        .expect("the adapter opened before")
+        .expect("the adapter is still there")
 }
 
 /// A batch from hand-made jobs: `(x0, y0, width, height, events in time order)`.
 pub fn batch(params: StageParams, jobs: Vec<(u32, u32, u32, u32, Vec<JobEvent>)>) -> JobBatch {
-    let mut b = JobBatch {
-        params,
-        ..JobBatch::default()
-    };
+    let mut b = JobBatch { params, ..JobBatch::default() };
     for (n, (x0, y0, width, height, events)) in jobs.into_iter().enumerate() {
         b.jobs.push(JobDesc {
             x0,
@@ -144,14 +144,7 @@ pub fn cpu_job(b: &JobBatch, i: usize, refined_percentile: u32, rotors: u32) -> 
     );
     let split = split_rotors(&map, d.width, rotors, |f| thr.is_propeller(f));
     let mut rotor_hist = Vec::new();
-    cpu::rotor_hist(
-        ev,
-        p,
-        &split.labels,
-        split.centres.len(),
-        &mut walk,
-        &mut rotor_hist,
-    );
+    cpu::rotor_hist(ev, p, &split.labels, split.centres.len(), &mut walk, &mut rotor_hist);
     CpuJob {
         map,
         thr: quad(thr, sum),
@@ -168,34 +161,21 @@ pub fn cpu_job(b: &JobBatch, i: usize, refined_percentile: u32, rotors: u32) -> 
 
 /// Run every stage of `b` on the GPU and on the CPU and assert each output equal, per job.
 pub fn assert_stages_equal(gpu: &GpuStages, b: &JobBatch, refined_percentile: u32, rotors: u32) {
-    let cpu: Vec<CpuJob> = (0..b.len())
-        .map(|i| cpu_job(b, i, refined_percentile, rotors))
-        .collect();
+    let cpu: Vec<CpuJob> =
+        (0..b.len()).map(|i| cpu_job(b, i, refined_percentile, rotors)).collect();
     let splits: Vec<RotorSplit> = cpu.iter().map(|c| c.split.clone()).collect();
-    let g = gpu
-        .debug_outputs(b, Some(refined_percentile), Some(&splits))
-        .expect("gpu stages");
-    let (map, offsets, sorted) = (
-        g.map.as_ref().unwrap(),
-        g.offsets.as_ref().unwrap(),
-        g.sorted.as_ref().unwrap(),
-    );
+    let g = gpu.debug_outputs(b, Some(refined_percentile), Some(&splits)).expect("gpu stages");
+    let (map, offsets, sorted) =
+        (g.map.as_ref().unwrap(), g.offsets.as_ref().unwrap(), g.sorted.as_ref().unwrap());
     let bins = b.params.bins as usize;
     let mut rotor_at = 0;
     for (i, c) in cpu.iter().enumerate() {
         let d = &b.jobs[i];
         let cells = d.map_offset as usize..d.map_offset as usize + d.pixels();
         let evs = d.event_offset as usize..(d.event_offset + d.event_count) as usize;
-        let what = format!(
-            "job {i} ({}x{} box, {} events)",
-            d.width, d.height, d.event_count
-        );
+        let what = format!("job {i} ({}x{} box, {} events)", d.width, d.height, d.event_count);
         assert_eq!(&map[cells.clone()], &c.map[..], "freq_map, {what}");
-        assert_eq!(
-            &offsets[cells.clone()],
-            &c.start[..],
-            "pixel_sort starts, {what}"
-        );
+        assert_eq!(&offsets[cells.clone()], &c.start[..], "pixel_sort starts, {what}");
         let ends: Vec<u32> = cells.clone().map(|k| offsets[b.map_len + k]).collect();
         if let Some(k) = (0..ends.len()).find(|&k| ends[k] != c.end[k]) {
             panic!(
@@ -205,21 +185,9 @@ pub fn assert_stages_equal(gpu: &GpuStages, b: &JobBatch, refined_percentile: u3
         }
         assert_eq!(&sorted[evs], &c.sorted[..], "pixel_sort order, {what}");
         assert_eq!(g.thr[i], c.thr, "threshold [|A|, τ, |P|, ΣF], {what}");
-        assert_eq!(
-            &g.hist[i * bins..(i + 1) * bins],
-            &c.hist[..],
-            "period_hist, {what}"
-        );
-        assert_eq!(
-            g.thr_refined.as_ref().unwrap()[i],
-            c.thr_refined,
-            "refined threshold, {what}"
-        );
-        assert_eq!(
-            g.intervals.as_ref().unwrap()[i],
-            c.intervals,
-            "burst_intervals, {what}"
-        );
+        assert_eq!(&g.hist[i * bins..(i + 1) * bins], &c.hist[..], "period_hist, {what}");
+        assert_eq!(g.thr_refined.as_ref().unwrap()[i], c.thr_refined, "refined threshold, {what}");
+        assert_eq!(g.intervals.as_ref().unwrap()[i], c.intervals, "burst_intervals, {what}");
         let n = c.split.centres.len() * bins;
         assert_eq!(
             &g.rotor_hist.as_ref().unwrap()[rotor_at..rotor_at + n],
@@ -228,6 +196,9 @@ pub fn assert_stages_equal(gpu: &GpuStages, b: &JobBatch, refined_percentile: u3
         );
         rotor_at += n;
         let longest = (0..d.pixels()).map(|k| c.end[k] - c.start[k]).max().unwrap_or(0);
-        assert!(g.too_long[i] == 0 || longest > rotorcast::gpu::interface::WALK_LIMIT, "spurious too-long flag, {what} (longest cell {longest} events)");
+        assert!(
+            g.too_long[i] == 0 || longest > rotorcast::gpu::interface::WALK_LIMIT,
+            "spurious too-long flag, {what} (longest cell {longest} events)"
+        );
     }
 }

@@ -6,12 +6,7 @@ use std::path::Path;
 /// Parse a ground-truth file: N records of 14 bytes `x:u16, y:u16, p:i16, t:i64` (LE).
 pub fn read_truth(path: &Path) -> EventBatch {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert_eq!(
-        bytes.len() % 14,
-        0,
-        "{}: not a multiple of 14 bytes",
-        path.display()
-    );
+    assert_eq!(bytes.len() % 14, 0, "{}: not a multiple of 14 bytes", path.display());
     bytes
         .chunks_exact(14)
         .map(|r| {
@@ -31,11 +26,7 @@ pub fn read_truth(path: &Path) -> EventBatch {
 pub fn assert_same_events(got: &EventBatch, want: &EventBatch, what: &str) {
     assert_eq!(got.len(), want.len(), "{what}: event count");
     if let Some(i) = (0..got.len()).find(|&i| got.get(i) != want.get(i)) {
-        panic!(
-            "{what}: event {i} differs: got {:?}, want {:?}",
-            got.get(i),
-            want.get(i)
-        );
+        panic!("{what}: event {i} differs: got {:?}, want {:?}", got.get(i), want.get(i));
     }
 }
 

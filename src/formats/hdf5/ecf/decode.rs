@@ -46,10 +46,7 @@ pub fn decode(stream: &[u8], out: &mut EventBatch) -> Result<usize, EcfError> {
 pub fn decode_into(stream: &[u8], out: OutColumns<'_>) -> Result<usize, EcfError> {
     let Header { n, coords, t0 } = header(stream)?;
     if out.t.len() != n || out.x.len() != n || out.y.len() != n || out.p.len() != n {
-        return err(
-            0,
-            format!("stream holds {n} events, caller expected {}", out.t.len()),
-        );
+        return err(0, format!("stream holds {n} events, caller expected {}", out.t.len()));
     }
     let mut pos = decode_times(stream, HEADER_BYTES, t0, out.t)?;
     match coords {
@@ -65,13 +62,7 @@ pub fn decode_into(stream: &[u8], out: OutColumns<'_>) -> Result<usize, EcfError
         }
     }
     if pos != stream.len() {
-        return err(
-            pos,
-            format!(
-                "{} trailing bytes after the last section",
-                stream.len() - pos
-            ),
-        );
+        return err(pos, format!("{} trailing bytes after the last section", stream.len() - pos));
     }
     Ok(n)
 }
@@ -179,10 +170,7 @@ fn section<'a>(s: &'a [u8], pos: usize, len: usize, what: &str) -> Result<&'a [u
         Some(sec) => Ok(sec),
         None => err(
             pos,
-            format!(
-                "{what} section needs {len} bytes, only {} left",
-                s.len().saturating_sub(pos)
-            ),
+            format!("{what} section needs {len} bytes, only {} left", s.len().saturating_sub(pos)),
         ),
     }
 }
@@ -193,12 +181,7 @@ fn unpack24(g: &[u8]) -> [u32; 4] {
     let w0 = u32::from_le_bytes([g[0], g[1], g[2], g[3]]);
     let w1 = u32::from_le_bytes([g[4], g[5], g[6], g[7]]);
     let w2 = u32::from_le_bytes([g[8], g[9], g[10], g[11]]);
-    [
-        w0 >> 8,
-        (w0 & 0xFF) | (w1 >> 16) << 8,
-        (w1 & 0xFFFF) | (w2 >> 24) << 16,
-        w2 & 0xFF_FFFF,
-    ]
+    [w0 >> 8, (w0 & 0xFF) | (w1 >> 16) << 8, (w1 & 0xFFFF) | (w2 >> 24) << 16, w2 & 0xFF_FFFF]
 }
 
 /// Four 12-bit values from 3 little-endian u16 words (`g` holds at least 6 bytes).
@@ -207,12 +190,7 @@ fn unpack12(g: &[u8]) -> [u16; 4] {
     let w0 = u16::from_le_bytes([g[0], g[1]]);
     let w1 = u16::from_le_bytes([g[2], g[3]]);
     let w2 = u16::from_le_bytes([g[4], g[5]]);
-    [
-        w0 >> 4,
-        (w0 & 0xF) | (w1 >> 8) << 4,
-        (w1 & 0xFF) | (w2 >> 12) << 8,
-        w2 & 0xFFF,
-    ]
+    [w0 >> 4, (w0 & 0xF) | (w1 >> 8) << 4, (w1 & 0xFF) | (w2 >> 12) << 8, w2 & 0xFFF]
 }
 
 /// Section P24: y, x, p in 24 bits, 4 events per 3 little-endian u32 words.
@@ -259,10 +237,7 @@ fn decode_p12(s: &[u8], pos: usize, x: &mut [u16], p: &mut [u8]) -> Result<usize
     let sec = section(s, pos, groups * 6, "packed x/p")?;
     let full = n / 4;
     let (xs, ps) = (&mut x[..full * 4], &mut p[..full * 4]);
-    for ((g, xg), pg) in sec
-        .chunks_exact(6)
-        .zip(xs.chunks_exact_mut(4))
-        .zip(ps.chunks_exact_mut(4))
+    for ((g, xg), pg) in sec.chunks_exact(6).zip(xs.chunks_exact_mut(4)).zip(ps.chunks_exact_mut(4))
     {
         let v = unpack12(g);
         for j in 0..4 {
@@ -287,7 +262,13 @@ fn decode_y_runs(s: &[u8], pos: usize, y: &mut [u16]) -> Result<usize, EcfError>
 
 /// Section R: bytes `p << 7 | count`, count 127 meaning "next u16".
 fn decode_p_runs(s: &[u8], pos: usize, p: &mut [u8]) -> Result<usize, EcfError> {
-    decode_runs::<u8, 1, 128>(s, pos, p, |b| (b >> 7) as u8, ["polarity runs", "polarity run length", "polarity run"])
+    decode_runs::<u8, 1, 128>(
+        s,
+        pos,
+        p,
+        |b| (b >> 7) as u8,
+        ["polarity runs", "polarity run length", "polarity run"],
+    )
 }
 
 /// A run-length section (Y, R): `W`-byte words `value << log2(FAST) | count`, count `FAST − 1`

@@ -39,11 +39,7 @@ pub enum EncodeError {
     #[error("{0} events in one ECF chunk, at most {MAX_EVENTS} fit")]
     TooMany(usize),
     #[error("event {index}: {field} = {value} does not fit ECF (x, y ≤ 2047, p ∈ {{0, 1}})")]
-    OutOfRange {
-        index: usize,
-        field: &'static str,
-        value: i64,
-    },
+    OutOfRange { index: usize, field: &'static str, value: i64 },
     #[error("event {index}: negative timestamp {t} (ECF stores unsigned times)")]
     NegativeTime { index: usize, t: i64 },
     #[error("column lengths differ")]
@@ -56,11 +52,7 @@ pub enum EncodeError {
 /// 5 of the run's base); else RowsMasked.
 pub fn choose_coords(ev: &EventSlice<'_>) -> Coords {
     let n = ev.len();
-    let sample = if n < 16 {
-        n
-    } else {
-        (0.25 * n as f64 + 0.5) as usize
-    };
+    let sample = if n < 16 { n } else { (0.25 * n as f64 + 0.5) as usize };
     let rows = {
         let threshold = (sample as f64 * 0.20 + 0.5) as usize;
         let mut same = 0;
@@ -114,11 +106,7 @@ pub fn encode(
         return Err(EncodeError::TooMany(n));
     }
     for i in 0..n {
-        let bad = |field, value: i64| EncodeError::OutOfRange {
-            index: i,
-            field,
-            value,
-        };
+        let bad = |field, value: i64| EncodeError::OutOfRange { index: i, field, value };
         if ev.x[i] > MAX_COORD {
             return Err(bad("x", ev.x[i] as i64));
         }
@@ -129,19 +117,11 @@ pub fn encode(
             return Err(bad("p", ev.p[i] as i64));
         }
         if ev.t[i] < 0 {
-            return Err(EncodeError::NegativeTime {
-                index: i,
-                t: ev.t[i],
-            });
+            return Err(EncodeError::NegativeTime { index: i, t: ev.t[i] });
         }
     }
-    let coords = coords.unwrap_or_else(|| {
-        if n == 0 {
-            Coords::Packed24
-        } else {
-            choose_coords(ev)
-        }
-    });
+    let coords =
+        coords.unwrap_or_else(|| if n == 0 { Coords::Packed24 } else { choose_coords(ev) });
     out.extend_from_slice(&((n as u32) << 2 | coords.header_bits()).to_le_bytes());
     encode_times(ev.t, out);
     match coords {

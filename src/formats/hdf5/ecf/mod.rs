@@ -78,10 +78,7 @@ impl fmt::Display for EcfError {
 impl std::error::Error for EcfError {}
 
 fn err<T>(offset: usize, msg: impl Into<String>) -> Result<T, EcfError> {
-    Err(EcfError {
-        offset,
-        msg: msg.into(),
-    })
+    Err(EcfError { offset, msg: msg.into() })
 }
 
 /// The header of a stream: event count and coordinate encoding.
@@ -97,19 +94,13 @@ pub fn header(stream: &[u8]) -> Result<Header, EcfError> {
     if stream.len() < HEADER_BYTES {
         return err(
             0,
-            format!(
-                "stream of {} bytes is shorter than the 12-byte header",
-                stream.len()
-            ),
+            format!("stream of {} bytes is shorter than the 12-byte header", stream.len()),
         );
     }
     let h = u32::from_le_bytes([stream[0], stream[1], stream[2], stream[3]]);
     let n = (h >> 2) as usize;
     if n > MAX_EVENTS {
-        return err(
-            0,
-            format!("header claims {n} events, more than {MAX_EVENTS}"),
-        );
+        return err(0, format!("header claims {n} events, more than {MAX_EVENTS}"));
     }
     // F1 is tested first, as the reference decoder does.
     let coords = if h & 0b10 != 0 {
@@ -129,20 +120,13 @@ mod tests {
     use crate::events::EventBatch;
 
     fn batch(rows: &[(i64, u16, u16, u8)]) -> EventBatch {
-        rows.iter()
-            .map(|&(t, x, y, p)| crate::events::Event { t, x, y, p })
-            .collect()
+        rows.iter().map(|&(t, x, y, p)| crate::events::Event { t, x, y, p }).collect()
     }
 
     #[test]
     fn each_encoding_round_trips_a_small_chunk() {
-        let b = batch(&[
-            (5, 1, 2, 1),
-            (5, 2, 2, 0),
-            (40, 3, 2, 1),
-            (41, 2047, 2047, 0),
-            (41, 0, 0, 1),
-        ]);
+        let b =
+            batch(&[(5, 1, 2, 1), (5, 2, 2, 0), (40, 3, 2, 1), (41, 2047, 2047, 0), (41, 0, 0, 1)]);
         for c in Coords::ALL {
             let mut s = vec![];
             encode(&EventSlice::of(&b, 0..b.len()), Some(c), &mut s).unwrap();
