@@ -168,3 +168,27 @@ fn every_test_needing_a_gpu_adapter_is_marked_ignorable() {
     }
     assert!(marked >= 10, "found the GPU tests ({marked})");
 }
+
+/// The code is formatted as `rustfmt.toml` says (`cargo fmt --check`, the library's crate and
+/// the Python module's), so a change shows only what it changes.
+#[test]
+fn the_code_is_formatted_with_rustfmt_toml() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    for manifest in ["Cargo.toml", "python/Cargo.toml"] {
+        let out = std::process::Command::new(&cargo)
+            .args(["fmt", "--check", "--manifest-path", manifest])
+            .current_dir(root)
+            .output()
+            .expect("run cargo fmt (rustfmt is part of the default Rust toolchain)");
+        let diff = String::from_utf8_lossy(&out.stdout);
+        let files: Vec<&str> = diff.lines().filter_map(|l| l.strip_prefix("Diff in ")).collect();
+        assert!(
+            out.status.success(),
+            "{manifest}: `cargo fmt` would change {} places ({}); run `cargo fmt`{}",
+            files.len(),
+            files.iter().take(5).copied().collect::<Vec<_>>().join(", "),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
