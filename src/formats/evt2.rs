@@ -258,9 +258,7 @@ impl<W: Write> Evt2Words<W> {
     pub fn word(&mut self, info: u32, mask: u32) {
         match self.evt21 {
             None => self.buf.extend_from_slice(&info.to_le_bytes()),
-            Some(legacy) => {
-                self.buf.extend_from_slice(&super::evt21::join(info, mask, legacy).to_le_bytes())
-            }
+            Some(legacy) => self.buf.extend_from_slice(&join(info, mask, legacy).to_le_bytes()),
         }
     }
 
@@ -344,4 +342,25 @@ pub(crate) fn flush<W: Write>(w: &mut W, buf: &mut Vec<u8>, path: &Path) -> Resu
     w.write_all(buf).map_err(|e| Error::write(path, e))?;
     buf.clear();
     Ok(())
+}
+
+/// EVT 2.1's word layout, shared by its decoder (`evt21`) and the EVT 2.x writer here: a
+/// stored 64-bit word split into (info, mask); `legacy` is the old layout with the halves swapped.
+#[inline(always)]
+pub(super) fn halves(v: u64, legacy: bool) -> (u32, u32) {
+    if legacy {
+        (v as u32, (v >> 32) as u32)
+    } else {
+        ((v >> 32) as u32, v as u32)
+    }
+}
+
+/// The stored 64-bit EVT 2.1 word of (info, mask), the inverse of [`halves`].
+#[inline(always)]
+pub(super) fn join(info: u32, mask: u32, legacy: bool) -> u64 {
+    if legacy {
+        ((mask as u64) << 32) | info as u64
+    } else {
+        ((info as u64) << 32) | mask as u64
+    }
 }

@@ -6,7 +6,7 @@
 //! layout stores the info half first, then the mask. Time base, wraps, shift, triggers and
 //! unknown words as EVT 2.0.
 
-use super::evt2::{check_pixel, Evt2Words, TimeHigh, TIME_HIGH};
+use super::evt2::{check_pixel, halves, join, Evt2Words, TimeHigh, TIME_HIGH};
 use super::stream::Out;
 use super::TimeShift;
 use crate::error::Result;
@@ -59,25 +59,6 @@ impl super::parallel::SplitDecoder for Evt21Decoder {
 
     fn advance(&mut self, s: &Self::Summary) {
         self.time.advance(if self.legacy { &s.1 } else { &s.0 });
-    }
-}
-
-/// Split a stored 64-bit word into (info, mask).
-#[inline(always)]
-fn halves(v: u64, legacy: bool) -> (u32, u32) {
-    if legacy {
-        (v as u32, (v >> 32) as u32)
-    } else {
-        ((v >> 32) as u32, v as u32)
-    }
-}
-
-#[inline(always)]
-pub(super) fn join(info: u32, mask: u32, legacy: bool) -> u64 {
-    if legacy {
-        ((mask as u64) << 32) | info as u64
-    } else {
-        ((info as u64) << 32) | mask as u64
     }
 }
 
