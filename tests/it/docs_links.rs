@@ -1,7 +1,7 @@
 //! The documentation points only at what the repository holds: every relative link in the
 //! Markdown pages resolves, and every file a page or a source comment cites in backticks
-//! (`src/…`, `docs/…`, `shaders/…`, a bare `name.wgsl`, …) exists. The dated lab notebook in
-//! `docs/perf-log/` keeps the paths of its day, so only its links are checked.
+//! (`src/…`, `docs/…`, `shaders/…`, or a bare shader or page name) exists. The dated lab
+//! notebook in `docs/perf-log/` keeps the paths of its day, so only its links are checked.
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};

@@ -122,6 +122,19 @@ fn no_test_returns_early_or_prints_a_skip_instead_of_being_ignored() {
     }
 }
 
+/// A test's attributes after its `#[test]` (up to its `fn`), on one line with the spaces that
+/// rustfmt puts inside a wrapped attribute removed: `#[cfg_attr(not(x), ignore = "…")]`.
+fn attributes(part: &str) -> String {
+    let head: Vec<&str> = part.lines().take_while(|l| !l.trim_start().starts_with("fn ")).collect();
+    head.join(" ")
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ")
+        .replace("( ", "(")
+        .replace(", )", ")")
+        .replace(" )", ")")
+}
+
 #[test]
 fn every_test_reading_shared_fixtures_is_marked_ignorable() {
     let marker = "#[cfg_attr(not(shared_fixtures), ignore";
@@ -136,7 +149,7 @@ fn every_test_reading_shared_fixtures_is_marked_ignorable() {
                     .any(|n| body.contains(&format!("(\"{n}\"")));
             let guarded = body.contains("cfg!(shared_fixtures)");
             if uses && !guarded {
-                let attrs: String = part.lines().take(3).collect::<Vec<_>>().join("\n");
+                let attrs = attributes(part);
                 assert!(
                     attrs.contains(marker),
                     "{path}: a test reads ../shared without {marker}: {}",
@@ -160,7 +173,7 @@ fn every_test_needing_a_gpu_adapter_is_marked_ignorable() {
                     .iter()
                     .any(|c| body.contains(c));
             if uses {
-                let attrs: String = part.lines().take(3).collect::<Vec<_>>().join("\n");
+                let attrs = attributes(part);
                 assert!(GPU_MARKER.iter().all(|m| attrs.contains(m)), "{path}: a test needs a GPU adapter without #[cfg_attr(not(gpu_adapter), ignore = …)]: {attrs}");
                 marked += 1;
             }
