@@ -6,7 +6,7 @@
 //! layout stores the info half first, then the mask. Time base, wraps, shift, triggers and
 //! unknown words as EVT 2.0.
 
-use super::evt2::{check_pixel, halves, join, Evt2Words, TimeHigh, TIME_HIGH};
+use super::evt2::{check_pixel, halves, Evt2Words, TimeHigh, TIME_HIGH};
 use super::stream::Out;
 use super::TimeShift;
 use crate::error::Result;
