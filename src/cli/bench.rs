@@ -58,14 +58,12 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
         }
         figs.extend(bench::decode::run((args.decode_millions * 1e6) as usize, args.repeats)?);
     }
+    // The RPM rows: one thread (the baseline) and, on a machine with more, all of them.
+    let thread_counts = if threads > 1 { vec![1, threads] } else { vec![1] };
     if stages.contains(&"rpm") {
-        let mut t = vec![1];
-        if threads > 1 {
-            t.push(threads);
-        }
         let o = BenchOptions {
             seconds: args.rpm_seconds,
-            threads: t,
+            threads: thread_counts.clone(),
             methods: vec![RpmMethod::Paper, RpmMethod::Refined],
             repeats: args.repeats,
             ..BenchOptions::default()
@@ -87,13 +85,9 @@ pub fn run(args: BenchArgs, g: &GlobalOpts) -> Result<()> {
         }
     }
     if stages.contains(&"host") {
-        let mut t = vec![1];
-        if threads > 1 {
-            t.push(threads);
-        }
         let o = BenchOptions {
             seconds: args.rpm_seconds,
-            threads: t,
+            threads: thread_counts.clone(),
             repeats: args.repeats,
             ..BenchOptions::default()
         };

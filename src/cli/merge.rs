@@ -23,6 +23,20 @@ pub struct MergeArgs {
     pub outputs: Outputs,
 }
 
+/// The methods a results folder's `run.json` names (the first of `dirs`, which `collect`
+/// checked the others against); an unknown name is an error naming that file.
+pub fn run_methods(m: &Manifest, dirs: &[PathBuf]) -> Result<Vec<Method>> {
+    let run_json =
+        || dirs.first().map_or_else(|| PathBuf::from("run.json"), |d| d.join("run.json"));
+    m.methods
+        .iter()
+        .map(|n| {
+            Method::parse(n)
+                .ok_or_else(|| Error::parse(run_json(), 1, format!("unknown method {n:?}")))
+        })
+        .collect()
+}
+
 /// The shard folders' runs must be shares of one run: same split, methods, configuration and
 /// bootstrap. Returns the common manifest and each id's record, in split order.
 pub fn collect(dirs: &[PathBuf]) -> Result<(Manifest, Vec<Record>)> {
@@ -83,15 +97,7 @@ pub fn run(args: MergeArgs, _g: &GlobalOpts) -> Result<()> {
     outputs.check()?;
     let t = Instant::now();
     let (m, records) = collect(&args.dirs)?;
-    let methods = m
-        .methods
-        .iter()
-        .map(|n| {
-            Method::parse(n).ok_or_else(|| {
-                Error::parse(args.dirs[0].join("run.json"), 1, format!("unknown method {n:?}"))
-            })
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let methods = run_methods(&m, &args.dirs)?;
     let n_failed = records.iter().filter(|r| r.failure.is_some()).count();
     let total = records.len();
     let finished = Finished {

@@ -3,12 +3,11 @@
 //! overlays for chosen windows over the event frame, RPM over time.
 
 use super::GlobalOpts;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::eval::assemble::{self, Finished};
 use crate::eval::output::{check_dir, Staged};
 use crate::eval::plots::{self, SequencePlots};
 use crate::eval::BootstrapOptions;
-use crate::track::Method;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -41,15 +40,7 @@ fn window_arg(s: &str) -> std::result::Result<(String, u32, i64), String> {
 pub fn run(args: PlotArgs, g: &GlobalOpts) -> Result<()> {
     check_dir(&args.out, "--out")?;
     let (m, records) = super::merge::collect(&args.dirs)?;
-    let methods = m
-        .methods
-        .iter()
-        .map(|n| {
-            Method::parse(n).ok_or_else(|| {
-                Error::parse(args.dirs[0].join("run.json"), 1, format!("unknown method {n:?}"))
-            })
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let methods = super::merge::run_methods(&m, &args.dirs)?;
     let finished = Finished {
         split: m.split.clone(),
         records: records.clone(),

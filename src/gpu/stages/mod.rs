@@ -42,7 +42,7 @@ use crate::rpm::refined::Interval;
 use crate::rpm::rotors::RotorSplit;
 use crate::rpm::{
     self, BatchStages, JobBatch, JobDesc, JobScratch, RpmConfig, RpmEstimate, RpmMethod,
-    StageOutputs,
+    StageOutputs, StageParams,
 };
 use rayon::prelude::*;
 
@@ -325,6 +325,25 @@ impl GpuStages {
         end
     }
 
+    /// The per-rotor round of a group whose stages just ran: the rotor layout of `splits`,
+    /// then the rotor histograms. Returns the histograms, each job's first rotor, and the
+    /// round's too-long flags.
+    fn rotor_round(
+        &self,
+        pool: &mut BufferPool,
+        jobs: &[JobDesc],
+        n_events: usize,
+        params: &StageParams,
+        splits: &[Option<RotorSplit>],
+    ) -> Result<(Vec<u32>, Vec<u32>, Vec<u32>)> {
+        let (labels, base, total) = Self::rotor_layout(jobs, splits);
+        let (hist, flags) = self.scoped("running the rotor histograms", || {
+            let valid = valid_events(jobs);
+            self.pass_rotors(pool, jobs.len(), n_events, valid, params, &labels, &base, total)
+        })?;
+        Ok((hist, base, flags))
+    }
+
     /// Run `f` inside validation and out-of-memory error scopes; a captured error is returned
     /// as a runtime error naming the adapter, and so is a lost device.
     fn scoped<T>(&self, what: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
@@ -384,20 +403,7 @@ impl GpuStages {
             .map(|(d, &rt)| map_of(d).and_then(|m| rpm::split_for(m, d.width, rt, cfg, method)))
             .collect();
         let rotor_hist = if cfg.per_rotor {
-            let (labels, base, total) = Self::rotor_layout(&jobs, &splits);
-            Some(self.scoped("running the rotor histograms", || {
-                self.pass_rotors(
-                    &mut pool,
-                    jobs.len(),
-                    events.len(),
-                    valid_events(&jobs),
-                    &batch.params,
-                    &labels,
-                    &base,
-                    total,
-                )
-            })?)
-            .map(|(h, flags)| (h, base, flags))
+            Some(self.rotor_round(&mut pool, &jobs, events.len(), &batch.params, &splits)?)
         } else {
             None
         };
@@ -476,19 +482,8 @@ impl GpuStages {
         })?;
         if let Some(splits) = rotor_labels {
             let splits: Vec<Option<RotorSplit>> = splits.iter().cloned().map(Some).collect();
-            let (labels, base, total) = Self::rotor_layout(&jobs, &splits);
-            let (hist, flags) = self.scoped("running the rotor histograms", || {
-                self.pass_rotors(
-                    &mut pool,
-                    jobs.len(),
-                    events.len(),
-                    valid_events(&jobs),
-                    &batch.params,
-                    &labels,
-                    &base,
-                    total,
-                )
-            })?;
+            let (hist, _, flags) =
+                self.rotor_round(&mut pool, &jobs, events.len(), &batch.params, &splits)?;
             out.rotor_hist = Some(hist);
             for (a, b) in out.too_long.iter_mut().zip(flags) {
                 *a |= b;
