@@ -87,6 +87,8 @@ pub fn records<'t>(text: &'t str, path: &'t Path) -> impl Iterator<Item = Result
         .from_reader(text.as_bytes());
     std::iter::from_fn(move || loop {
         let mut record = csv::StringRecord::new();
+        // Where the reader stands: the record starts here, after any empty lines it skips.
+        let pos = reader.position().clone();
         match reader.read_record(&mut record) {
             Ok(false) => return None,
             Err(e) => {
@@ -97,8 +99,6 @@ pub fn records<'t>(text: &'t str, path: &'t Path) -> impl Iterator<Item = Result
                 if record.len() == 1 && record[0].trim().is_empty() {
                     continue;
                 }
-                // The position is where the reader stood: before any empty lines it skipped.
-                let pos = record.position().expect("a record read has a position");
                 let skipped = text.as_bytes()[pos.byte() as usize..]
                     .iter()
                     .take_while(|&&b| b == b'\n')

@@ -225,8 +225,11 @@ impl Snapshotter {
         }
         // A frame is final when no tentative track covers it; tentative tracks cover the
         // latest frames, so the final ones are at the front.
-        while self.pending.front().is_some_and(|p| p.upper == p.lower) {
-            let p = self.pending.pop_front().unwrap();
+        while let Some(p) = self.pending.pop_front() {
+            if p.upper != p.lower {
+                self.pending.push_front(p);
+                break;
+            }
             if p.lower > self.best_count() {
                 self.best = Some((p.lower, p.capture));
             }
