@@ -64,7 +64,7 @@ pub fn run(args: AlignArgs, _g: &GlobalOpts) -> Result<()> {
     } else {
         describe(&a, &events)
     };
-    crate::eval::output::print(&text)
+    crate::eval::output_path::print(&text)
 }
 
 fn s(us: i64) -> String {

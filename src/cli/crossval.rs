@@ -63,7 +63,7 @@ pub fn run(args: CrossvalArgs, g: &GlobalOpts) -> Result<()> {
         return Err(Error::Usage("--block and --bootstrap must be at least 1".into()));
     }
     if let Some(p) = &args.json {
-        crate::eval::output::check_file(p, "--json")?;
+        crate::eval::output_path::check_file(p, "--json")?;
     }
     let start = super::eval::read_config(args.config.as_deref())?;
     let which = dataset::annotation_kind(&args.annotations)?;
@@ -125,10 +125,10 @@ pub fn run(args: CrossvalArgs, g: &GlobalOpts) -> Result<()> {
         TuneEvent::OnBound(hit) => eprintln!("rotorcast: warning: [{fold}] {hit}"),
         _ => {}
     })?;
-    crate::eval::output::print(&table(&cv, &start, &opts))?;
+    crate::eval::output_path::print(&table(&cv, &start, &opts))?;
     if let Some(out) = &args.json {
         let text = serde_json::to_string_pretty(&to_json(&cv, &opts)).unwrap_or_default() + "\n";
-        crate::eval::output::write_file(out, text.as_bytes())?;
+        crate::eval::output_path::write_file(out, text.as_bytes())?;
     }
     Ok(())
 }

@@ -65,7 +65,7 @@ pub fn run(args: DecodeArgs, _g: &GlobalOpts) -> Result<()> {
     let mut src = formats::open(&args.events, &opts)?;
     // The shared output helper: through symlinks, in place for FIFOs and devices, atomically
     // for regular files (a failed decode leaves no half CSV behind).
-    let mut w = crate::eval::output::create(args.csv.as_deref().unwrap_or(Path::new("-")))?;
+    let mut w = crate::eval::output_path::create(args.csv.as_deref().unwrap_or(Path::new("-")))?;
     let label = w.path().to_path_buf();
     let result = write_all(&mut *src, &mut w, args.limit, &label).and_then(|()| w.finish());
     super::warn_if_damaged(&*src, &args.events);

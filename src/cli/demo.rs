@@ -103,7 +103,7 @@ pub fn run(args: DemoArgs, g: &GlobalOpts) -> Result<()> {
             );
             let mut src = formats::open(&s.dir.join("Event/events.raw"), &OpenOptions::default())?;
             let dir = root.join("plots");
-            let mut set = crate::eval::output::Staged::default();
+            let mut set = crate::eval::output_path::Staged::default();
             super::rpm::stage_heatmaps(
                 src.as_mut(),
                 &s.id.to_string(),

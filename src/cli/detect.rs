@@ -88,7 +88,7 @@ pub const PROVENANCE: &str = "detections.provenance.json";
 #[derive(Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Provenance {
     tool_version: String,
-    events: crate::eval::store::InputFile,
+    events: crate::eval::results_dir::InputFile,
     ts_shift_us: Option<i64>,
     time_shift: bool,
     event_time_offset_us: Option<i64>,
@@ -106,7 +106,7 @@ impl Provenance {
     ) -> Result<Provenance> {
         Ok(Provenance {
             tool_version: env!("CARGO_PKG_VERSION").into(),
-            events: crate::eval::store::InputFile::of(events)?,
+            events: crate::eval::results_dir::InputFile::of(events)?,
             ts_shift_us: ts_shift,
             time_shift: !file.no_time_shift,
             event_time_offset_us: file.event_time_offset_us,
@@ -271,7 +271,7 @@ fn file_id(path: &Path) -> String {
 
 /// Stage the figure of a run into `dir` (nothing when no frame was evaluated); returns its SVG.
 fn stage_figure(
-    set: &mut crate::eval::output::Staged,
+    set: &mut crate::eval::output_path::Staged,
     dir: &Path,
     id: &str,
     r: &DetectRun,
@@ -316,7 +316,7 @@ pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
         return run_split(&args, root, &cfg, g);
     }
     if let Some(d) = &args.plots {
-        crate::eval::output::check_dir(d, "--plots")?;
+        crate::eval::output_path::check_dir(d, "--plots")?;
     }
     let (path, shift, default_out) = match (&args.sequence, &args.events) {
         (Some(dir), _) => {
@@ -329,7 +329,7 @@ pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
         }
     };
     let out = args.out.clone().unwrap_or(default_out);
-    crate::eval::output::check_file(&out, "--out")?;
+    crate::eval::output_path::check_file(&out, "--out")?;
     let truth = match &args.plots {
         Some(_) => read_truth(args.truth.as_deref(), args.sequence.as_deref())?,
         None => None,
@@ -338,7 +338,7 @@ pub fn run(args: DetectArgs, g: &GlobalOpts) -> Result<()> {
     if !g.quiet {
         eprintln!("{}", r.summary(&path.display().to_string()));
     }
-    let mut set = crate::eval::output::Staged::default();
+    let mut set = crate::eval::output_path::Staged::default();
     set.add(&out, detect::output::coordinates_text(&r.boxes).as_bytes())?;
     let mut svg = None;
     if let Some(d) = &args.plots {
@@ -367,7 +367,7 @@ fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts)
     let shard = args.shard.as_deref().map(crate::eval::shard::parse).transpose()?;
     let ids = args.split.resolve(root, AnnotationFile::Coordinates)?;
     if let Some(d) = &args.out {
-        crate::eval::output::check_dir(d, "--out")?;
+        crate::eval::output_path::check_dir(d, "--out")?;
     }
     let mine: Vec<&String> = match shard {
         Some((i, n)) => {
@@ -385,7 +385,7 @@ fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts)
         None => ids.iter().collect(),
     };
     if let Some(d) = &args.plots {
-        crate::eval::output::check_dir(d, "--plots")?;
+        crate::eval::output_path::check_dir(d, "--plots")?;
     }
     let mut failed = Vec::new();
     let mut reused = 0;
@@ -408,7 +408,7 @@ fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts)
                 None => None,
             };
             let r = run_file(&path, shift, &args.file, cfg, g.quiet, args.plots.is_some())?;
-            let mut set = crate::eval::output::Staged::default();
+            let mut set = crate::eval::output_path::Staged::default();
             set.add(
                 &out_dir.join(DEFAULT_DETECTIONS),
                 detect::output::coordinates_text(&r.boxes).as_bytes(),
@@ -421,7 +421,10 @@ fn run_split(args: &DetectArgs, root: &Path, cfg: &DetectConfig, g: &GlobalOpts)
             // After the detections: a provenance file vouches only for finished output.
             let text = serde_json::to_string_pretty(&provenance)
                 .map_err(|e| Error::Runtime(format!("provenance JSON: {e}")))?;
-            crate::eval::output::write_file(&out_dir.join(PROVENANCE), (text + "\n").as_bytes())?;
+            crate::eval::output_path::write_file(
+                &out_dir.join(PROVENANCE),
+                (text + "\n").as_bytes(),
+            )?;
             Ok(Some((r, svg)))
         };
         match one() {
@@ -528,7 +531,7 @@ pub fn run_score(args: DetectScoreArgs, g: &GlobalOpts) -> Result<()> {
     }
     let which = crate::eval::dataset::annotation_kind(&args.annotations)?;
     for p in [&args.json, &args.csv].into_iter().flatten() {
-        crate::eval::output::check_file(
+        crate::eval::output_path::check_file(
             p,
             if Some(p) == args.json.as_ref() { "--json" } else { "--csv" },
         )?;
@@ -587,7 +590,7 @@ pub fn run_score(args: DetectScoreArgs, g: &GlobalOpts) -> Result<()> {
         pooled,
         failed,
     };
-    let mut set = crate::eval::output::Staged::default();
+    let mut set = crate::eval::output_path::Staged::default();
     if let Some(p) = &args.json {
         let text = serde_json::to_string_pretty(&report)
             .map_err(|e| Error::Runtime(format!("scores JSON: {e}")))?;

@@ -7,10 +7,10 @@ use super::GlobalOpts;
 use crate::error::{Error, Result};
 use crate::eval::assemble::{self, Finished, Outputs};
 use crate::eval::dataset;
-use crate::eval::pipeline::{self, Plan};
 use crate::eval::plots::SequencePlots;
+use crate::eval::results_dir::{self, Failure, Manifest, Record, Store};
+use crate::eval::sequence_run::{self, Plan};
 use crate::eval::shard;
-use crate::eval::store::{self, Failure, Manifest, Record, Store};
 use crate::eval::BootstrapOptions;
 use crate::fred::splits::Half;
 use crate::track::{Method, TrackConfig};
@@ -228,7 +228,7 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
     };
     if let Some(st) = &store {
         st.write_manifest(&Manifest {
-            format: store::FORMAT,
+            format: results_dir::FORMAT,
             tool_version: env!("CARGO_PKG_VERSION").into(),
             split: sel.split.clone(),
             ids: sel.seqs.iter().map(|(id, _)| id.clone()).collect(),
@@ -257,50 +257,55 @@ pub fn run(args: EvalArgs, g: &GlobalOpts) -> Result<()> {
         stages: &rpm_stages,
     };
     let bar = RunProgress::new(mine.len() as u64, "eval", g.quiet);
-    let warn = |n: pipeline::Notice| match n {
-        pipeline::Notice::Warning(w) => bar.warn(&w),
-        pipeline::Notice::Note(w) if !args.own_rpm_cache => bar.println(&format!("rotorcast: {w}")),
-        pipeline::Notice::Note(_) => {}
+    let warn = |n: sequence_run::Notice| match n {
+        sequence_run::Notice::Warning(w) => bar.warn(&w),
+        sequence_run::Notice::Note(w) if !args.own_rpm_cache => {
+            bar.println(&format!("rotorcast: {w}"))
+        }
+        sequence_run::Notice::Note(_) => {}
     };
     let mut records = Vec::with_capacity(mine.len());
     let mut first_error = None;
-    let mut stages = pipeline::Stages::default();
+    let mut stages = sequence_run::Stages::default();
     for &i in &mine {
         let (id, dir) = &sel.seqs[i];
         bar.start(id, event_bytes(dir));
         if let (true, Some(st)) = (args.resume, &store) {
             let key = dataset::find_files(dir, which)
                 .and_then(|f| f.with_boxes(plan.boxes))
-                .and_then(|f| pipeline::input_files(&f, plan.rpm_override))
-                .map(|inputs| pipeline::key(&plan, &inputs));
+                .and_then(|f| sequence_run::input_files(&f, plan.rpm_override))
+                .map(|inputs| sequence_run::key(&plan, &inputs));
             if let Some(r) = key.ok().and_then(|k| st.reusable(id, &k)) {
                 bar.finish("reused (--resume: same inputs and configuration)", None);
                 records.push(r);
                 continue;
             }
         }
-        let record =
-            match pipeline::run_sequence(id, dir, &plan, &mut |p| bar.rpm(p), &warn, &mut stages) {
-                Ok(r) => {
-                    bar.finish("scored", r.input.events.map(|n| (n, r.input.events_per_s)));
-                    r
+        let record = match sequence_run::run_sequence(
+            id,
+            dir,
+            &plan,
+            &mut |p| bar.rpm(p),
+            &warn,
+            &mut stages,
+        ) {
+            Ok(r) => {
+                bar.finish("scored", r.input.events.map(|n| (n, r.input.events_per_s)));
+                r
+            }
+            Err(failed) => {
+                let sequence_run::Failed { error: e, info, key } = *failed;
+                // A cancelled run stops here: the sequences after it would only fail the same way.
+                if args.fail_fast || matches!(e, Error::Cancelled) {
+                    bar.done();
+                    return Err(e);
                 }
-                Err(failed) => {
-                    let pipeline::Failed { error: e, info, key } = *failed;
-                    // A cancelled run stops here: the sequences after it would only fail the same way.
-                    if args.fail_fast || matches!(e, Error::Cancelled) {
-                        bar.done();
-                        return Err(e);
-                    }
-                    bar.finish(
-                        &format!("FAILED: {e}"),
-                        info.events.map(|n| (n, info.events_per_s)),
-                    );
-                    let rec = Record::failed(key, info, Failure::new(id, &e));
-                    first_error.get_or_insert(e);
-                    rec
-                }
-            };
+                bar.finish(&format!("FAILED: {e}"), info.events.map(|n| (n, info.events_per_s)));
+                let rec = Record::failed(key, info, Failure::new(id, &e));
+                first_error.get_or_insert(e);
+                rec
+            }
+        };
         if let Some(st) = &store {
             st.write_record(&record)?;
         }

@@ -6,7 +6,7 @@ use super::GlobalOpts;
 use crate::error::{Error, Result};
 use crate::eval::assemble::{self, Finished, Outputs};
 use crate::eval::plots::SequencePlots;
-use crate::eval::store::{Manifest, Record, Store};
+use crate::eval::results_dir::{Manifest, Record, Store};
 use crate::eval::BootstrapOptions;
 use crate::track::Method;
 use clap::Args;

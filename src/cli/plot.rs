@@ -5,7 +5,7 @@
 use super::GlobalOpts;
 use crate::error::Result;
 use crate::eval::assemble::{self, Finished};
-use crate::eval::output::{check_dir, Staged};
+use crate::eval::output_path::{check_dir, Staged};
 use crate::eval::plots::{self, SequencePlots};
 use crate::eval::BootstrapOptions;
 use clap::Args;

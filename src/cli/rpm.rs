@@ -218,10 +218,10 @@ fn open_inputs(args: &RpmArgs) -> Result<(Box<dyn crate::events::EventSource>, P
 
 pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
     if args.out != "-" {
-        crate::eval::output::check_file(Path::new(&args.out), "--out")?;
+        crate::eval::output_path::check_file(Path::new(&args.out), "--out")?;
     }
     if let Some(d) = &args.plots {
-        crate::eval::output::check_dir(d, "--plots")?;
+        crate::eval::output_path::check_dir(d, "--plots")?;
     }
     if !args.frames.is_empty() {
         check_frames(
@@ -236,7 +236,7 @@ pub fn run(args: RpmArgs, g: &GlobalOpts) -> Result<()> {
     }
     let mut csv = Vec::new();
     write_csv(&mut csv, &est.rows, &est.columns).map_err(|e| Error::write(&args.out, e))?;
-    let mut set = crate::eval::output::Staged::default();
+    let mut set = crate::eval::output_path::Staged::default();
     set.add(Path::new(&args.out), &csv)?;
     if let Some(dir) = &args.plots {
         stage_heatmaps(
@@ -303,7 +303,7 @@ pub fn stage_heatmaps(
     method: RpmMethod,
     frames: &[i64],
     dir: &Path,
-    set: &mut crate::eval::output::Staged,
+    set: &mut crate::eval::output_path::Staged,
     g: &GlobalOpts,
 ) -> Result<Vec<PathBuf>> {
     crate::eval::plots::register_font()?;

@@ -104,7 +104,7 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
         _ => ["canonical", "challenging"].iter().flat_map(|n| splits::named(n, Half::Test).unwrap_or_default()).collect(),
     };
     let start = super::eval::read_config(args.config.as_deref())?;
-    crate::eval::output::check_file(&args.out, "--out")?;
+    crate::eval::output_path::check_file(&args.out, "--out")?;
     if args.out == std::path::Path::new("-") {
         return Err(Error::Usage("--out -: the tuned config is a file; give a path".into()));
     }
@@ -144,7 +144,7 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
     // A closed stdout (`| head`) stops the printing, not the tuning: the config file is the product.
     let closed = std::cell::Cell::new(false);
     let say = |line: String| {
-        if !closed.get() && crate::eval::output::print(&(line + "\n")).is_err() {
+        if !closed.get() && crate::eval::output_path::print(&(line + "\n")).is_err() {
             closed.set(true);
         }
     };
@@ -206,7 +206,7 @@ pub fn run(args: TuneArgs, g: &GlobalOpts) -> Result<()> {
         "objective": objective_name(settings.objective),
         "on_bound": result.on_bound.iter().map(|h| h.to_json()).collect::<Vec<_>>(),
     });
-    let mut set = crate::eval::output::Staged::default();
+    let mut set = crate::eval::output_path::Staged::default();
     set.add(&args.out, text.as_bytes())?;
     set.add(&prov_path, &serde_json::to_vec_pretty(&prov).unwrap_or_default())?;
     set.commit()?;

@@ -3,8 +3,8 @@
 //! records, every output staged and renamed into place together.
 
 use crate::error::{Error, Result};
-use crate::eval::output::Staged;
-use crate::eval::store::Record;
+use crate::eval::output_path::Staged;
+use crate::eval::results_dir::Record;
 use crate::eval::{report, BootstrapOptions, Evaluation};
 use crate::track::{Method, TrackConfig};
 use std::path::{Path, PathBuf};
@@ -87,7 +87,7 @@ pub struct Outputs {
 impl Outputs {
     /// Check every path before any computation.
     pub fn check(&self) -> Result<()> {
-        use crate::eval::output::{check_dir, check_file};
+        use crate::eval::output_path::{check_dir, check_file};
         if let Some(p) = &self.json {
             check_file(p, "--json")?;
         }
@@ -153,7 +153,7 @@ fn say(text: &str, to_stderr: bool) -> Result<()> {
         eprint!("{text}");
         Ok(())
     } else {
-        crate::eval::output::print(text)
+        crate::eval::output_path::print(text)
     }
 }
 

@@ -8,15 +8,15 @@ pub mod crossval;
 pub mod dataset;
 pub mod load;
 pub mod metrics;
-pub mod output;
-pub mod pipeline;
+pub mod output_path;
 pub mod plots;
 pub mod provenance;
 pub mod report;
+pub mod results_dir;
 pub mod rpm_csv;
 pub mod score;
+pub mod sequence_run;
 pub mod shard;
-pub mod store;
 pub mod summary;
 pub mod tune;
 pub mod windows;
@@ -35,13 +35,13 @@ pub struct Evaluation {
     pub timings: Vec<(String, f64)>,
     pub config: crate::track::TrackConfig,
     /// Sequences that could not be scored, with why (file and offset or line).
-    pub failed: Vec<store::Failure>,
+    pub failed: Vec<results_dir::Failure>,
     /// Tool, command line, data root, configuration and inputs (JSON outputs carry it).
     pub provenance: serde_json::Value,
     /// Damaged event files by sequence id (scored sequences and failed ones).
-    pub damage: std::collections::BTreeMap<String, store::Damage>,
+    pub damage: std::collections::BTreeMap<String, results_dir::Damage>,
     /// RPM coverage of the sequences whose methods needed RPM.
-    pub coverage: std::collections::BTreeMap<String, store::Coverage>,
+    pub coverage: std::collections::BTreeMap<String, results_dir::Coverage>,
 }
 
 /// Score every sequence (in parallel) and summarise; results keep the input order.

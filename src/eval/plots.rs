@@ -7,7 +7,7 @@
 //! renamed into place with the run's other outputs.
 
 use crate::error::{Error, Result};
-use crate::eval::output::Staged;
+use crate::eval::output_path::Staged;
 use crate::eval::Evaluation;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -80,7 +80,7 @@ pub fn stage_plots(ev: &Evaluation, dir: &Path, set: &mut Staged) -> Result<Vec<
 
 /// What the per-sequence figures need beyond the evaluation.
 pub struct SequencePlots<'a> {
-    pub records: &'a [crate::eval::store::Record],
+    pub records: &'a [crate::eval::results_dir::Record],
     pub methods: &'a [crate::track::Method],
     pub config: &'a crate::track::TrackConfig,
     pub open: crate::formats::OpenOptions,
@@ -100,9 +100,9 @@ pub fn stage_sequence_plots(
 ) -> Result<Vec<PathBuf>> {
     register_font()?;
     let mut paths = Vec::new();
-    let scored: Vec<&crate::eval::store::Record> =
+    let scored: Vec<&crate::eval::results_dir::Record> =
         sp.records.iter().filter(|r| r.failure.is_none()).collect();
-    let chosen: Vec<(&crate::eval::store::Record, (u32, i64))> = if sp.windows.is_empty() {
+    let chosen: Vec<(&crate::eval::results_dir::Record, (u32, i64))> = if sp.windows.is_empty() {
         scored
             .iter()
             .take(DEFAULT_SEQUENCES)

@@ -1,7 +1,7 @@
 //! What every JSON output says about how it was made: tool and version, the command line, the
 //! data root, the configuration, and each sequence's input files (sizes) and events read.
 
-use crate::eval::store::Record;
+use crate::eval::results_dir::Record;
 use crate::track::{Method, TrackConfig};
 use serde_json::{json, Value};
 use std::path::Path;

@@ -1,10 +1,10 @@
 //! Reports of an [`Evaluation`]: the paper-style table, the JSON (schema in docs/method.md),
 //! per-sequence and per-window CSV, and the figures ([`super::plots`]). Files are written atomically
-//! ([`crate::eval::output`]).
+//! ([`crate::eval::output_path`]).
 
 use crate::csvio;
 use crate::error::{Error, Result};
-use crate::eval::output::Staged;
+use crate::eval::output_path::Staged;
 use crate::eval::summary::HorizonSummary;
 use crate::eval::{Evaluation, Outcome};
 use crate::track::{Method, DT_S, HORIZONS};

@@ -11,7 +11,7 @@ use crate::detect::cluster::{disc_verdict, DiscVerdict, PixelBox};
 use crate::detect::snapshot::{ChosenBy, Snapshot};
 use crate::detect::DetectConfig;
 use crate::error::{Error, Result};
-use crate::eval::output::Staged;
+use crate::eval::output_path::Staged;
 use crate::fred::annotations::{Annotations, BBox};
 use plotters::coord::Shift;
 use plotters::prelude::*;

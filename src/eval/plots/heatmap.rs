@@ -4,7 +4,7 @@
 //! pixels; sequence, track and frame are in the title and the file name.
 
 use crate::error::Result;
-use crate::eval::output::Staged;
+use crate::eval::output_path::Staged;
 use crate::rpm::RpmEstimate;
 use plotters::coord::Shift;
 use plotters::prelude::*;

@@ -5,8 +5,8 @@
 //! one without a forecast at the window says why.
 
 use crate::error::Result;
-use crate::eval::output::Staged;
-use crate::eval::store::Record;
+use crate::eval::output_path::Staged;
+use crate::eval::results_dir::Record;
 use crate::events::{EventBatch, DEFAULT_BATCH};
 use crate::fred::annotations::{self, frame_time_us, ParseOptions};
 use crate::fred::sequence::{AnnotationFile, Sequence};

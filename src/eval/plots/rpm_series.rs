@@ -2,8 +2,8 @@
 //! data, the true mean rotor RPM (line) in the same colour, the legend beside the data.
 
 use crate::error::Result;
-use crate::eval::output::Staged;
-use crate::eval::store::RpmRow;
+use crate::eval::output_path::Staged;
+use crate::eval::results_dir::RpmRow;
 use crate::track::methods::RpmSeries;
 use crate::track::DT_S;
 use plotters::coord::Shift;

@@ -6,7 +6,7 @@
 //! evaluation from these files; numbers round-trip exactly (serde_json `float_roundtrip`).
 
 use crate::error::{Error, Result};
-use crate::eval::output;
+use crate::eval::output_path;
 use crate::eval::score::{HorizonScores, Outcome, SequenceResult, WindowScore};
 use crate::track::{Method, Unavailable};
 use serde::{Deserialize, Serialize};
@@ -306,8 +306,8 @@ pub struct Store {
 impl Store {
     /// Open (creating) the folder and its `sequences/`; fails at once when it cannot be written.
     pub fn create(dir: &Path) -> Result<Store> {
-        output::check_dir(dir, "--out")?;
-        output::check_dir(&dir.join("sequences"), "--out")?;
+        output_path::check_dir(dir, "--out")?;
+        output_path::check_dir(&dir.join("sequences"), "--out")?;
         Ok(Store { dir: dir.to_path_buf() })
     }
 
@@ -365,7 +365,7 @@ impl Store {
 
 fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<()> {
     let text = serde_json::to_vec(v).map_err(|e| Error::Runtime(format!("JSON: {e}")))?;
-    output::write_file(path, &text)
+    output_path::write_file(path, &text)
 }
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {

@@ -4,7 +4,7 @@
 
 use crate::error::{Error, Result};
 use crate::eval::dataset::{self, SequenceFiles};
-use crate::eval::store::{InputFile, InputInfo, Record, RpmRow};
+use crate::eval::results_dir::{InputFile, InputInfo, Record, RpmRow};
 use crate::fred::sequence::AnnotationFile;
 use crate::rpm::Progress;
 use crate::track::{Method, TrackConfig};
@@ -190,7 +190,7 @@ fn score(
                     // The methods that need no events are scored; RPM from damaged events is
                     // not (a truncated file has none after the cut, random bytes give wrong
                     // periods), and the record says why.
-                    info.damage = Some(crate::eval::store::Damage::new(&path, d));
+                    info.damage = Some(crate::eval::results_dir::Damage::new(&path, d));
                     damaged = true;
                     warn(Notice::Warning(dataset::damaged_rpm_warning(id)));
                 }
@@ -210,7 +210,8 @@ fn score(
         }
     }
     if plan.needs_rpm() {
-        let coverage = crate::eval::store::Coverage::of(&input.annotations, input.rpm.as_ref());
+        let coverage =
+            crate::eval::results_dir::Coverage::of(&input.annotations, input.rpm.as_ref());
         if coverage.with_rpm == 0 && input.rpm.is_some() {
             // RPM that covers no frame would make kalman-rpm silently equal to kalman.
             warn(Notice::Warning(format!(
