@@ -62,14 +62,10 @@ struct RotorCells {
     x: Option<f64>,
     #[serde(serialize_with = "csvio::fixed_opt::<2, _>")]
     y: Option<f64>,
-    /// `Some(None)`: found, without an estimate.
-    #[serde(serialize_with = "rotor_rpm")]
-    rpm: Option<Option<f64>>,
+    /// Empty for a rotor not found and for one found without an estimate.
+    #[serde(serialize_with = "csvio::fixed_opt::<3, _>")]
+    rpm: Option<f64>,
     samples: Option<u32>,
-}
-
-fn rotor_rpm<S: serde::Serializer>(v: &Option<Option<f64>>, s: S) -> Result<S::Ok, S::Error> {
-    csvio::fixed_opt::<3, S>(&v.flatten(), s)
 }
 
 fn row(r: &RpmEstimate, c: &Columns) -> Row {
@@ -79,7 +75,7 @@ fn row(r: &RpmEstimate, c: &Columns) -> Row {
                 Some(q) => RotorCells {
                     x: Some(q.cx),
                     y: Some(q.cy),
-                    rpm: Some(q.rpm),
+                    rpm: q.rpm,
                     samples: Some(q.samples),
                 },
                 None => RotorCells::default(),
