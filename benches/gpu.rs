@@ -14,7 +14,9 @@ fn stages(c: &mut Criterion) {
         Some(g) => g,
         None => &CpuStages,
     };
-    let batches = rotorcast::bench::gpu::build_batches(&input, sizing).expect("batches");
+    // The CPU's batches take every job on the host; the GPU's are ranged where it takes them.
+    let batches = rotorcast::bench::gpu::build_batches(&input, sizing, false).expect("batches");
+    let gpu_batches = rotorcast::bench::gpu::build_batches(&input, sizing, true).expect("batches");
     match &gpu {
         Some(g) => eprintln!("gpu bench: adapter: {}", g.adapter()),
         None => eprintln!("gpu bench: no adapter; CPU rows only"),
@@ -22,14 +24,14 @@ fn stages(c: &mut Criterion) {
     let mut group = c.benchmark_group("rpm_stages");
     group.sample_size(10);
     group.throughput(Throughput::Elements(input.events.len() as u64));
-    let run = |s: &dyn BatchStages| {
-        for b in &batches {
+    let run = |s: &dyn BatchStages, batches: &[rotorcast::rpm::JobBatch]| {
+        for b in batches {
             std::hint::black_box(s.process(b, &input.config, RpmMethod::Paper).expect("stages"));
         }
     };
-    group.bench_function("paper/cpu", |b| b.iter(|| run(&CpuStages)));
+    group.bench_function("paper/cpu", |b| b.iter(|| run(&CpuStages, &batches)));
     if let Some(g) = &gpu {
-        group.bench_function("paper/gpu", |b| b.iter(|| run(g)));
+        group.bench_function("paper/gpu", |b| b.iter(|| run(g, &gpu_batches)));
     }
     group.finish();
 }

@@ -13,12 +13,16 @@ fn freq_map(
     if (i >= batch.n_events) {
         return;
     }
-    // Slots between jobs' events (candidates a job's box or span test rejected) belong to no job.
+    // Slots past a job's events (candidates the host's take rejected) belong to no job.
     let job = jobs[job_of_event(i)];
     if (i - job.event_offset >= job.event_count) {
         return;
     }
     let e = events[i];
+    // A ranged job's candidate that its box or span test rejected (`job_take`).
+    if (e.y == GAP_PIXEL) {
+        return;
+    }
     let cell = job.map_offset + (e.y >> 1u);
     atomicAdd(&offsets[batch.map_len + cell], 1u);
     if (e.x > batch.window_start) {

@@ -12,8 +12,8 @@
 // position plus its rank among the tile's earlier events of the same digit (lane masks and
 // popcounts; the digit's last event of the round advances the digit's base). No workgroup waits on another, whatever the number of jobs.
 //
-// The first pass reads the events (with the gaps between jobs, which no tile covers); every
-// later one reads the previous pass's pairs, compacted job after job. The last pass writes
+// The first pass reads the event slots (the gaps, which a tile skips, included); every later
+// one reads the previous pass's pairs, compacted job after job. The last pass writes
 // `sorted`: `vec2(t, (index in job << 1) | polarity)`, the index ordering the refined
 // method's intervals as the CPU walk emits them.
 
@@ -26,23 +26,44 @@ fn digit_of(key: u32) -> u32 {
     return (key >> pass_params.shift) & (WG - 1u);
 }
 
-// The tile's `k`-th event as (cell in job, slot in `events`), or `valid` false past the job's end.
+// What a pass reads for one tile's job: its items `base .. base + count` of the pass's input.
+// The first pass reads the job's event slots (gaps included: a ranged job's rejected
+// candidates, see `job_take`); every later one reads the pairs the pass before wrote,
+// compacted job after job, where the job's items start at its first cell's start and number
+// its cells' events (`offsets`). Looked up once per invocation, not once per item.
+struct TileInput {
+    base: u32,
+    count: u32,
+}
+
+fn tile_input(t: SortTile) -> TileInput {
+    let job = jobs[t.job];
+    if (pass_params.first != 0u) {
+        return TileInput(job.event_offset, job.event_count);
+    }
+    let base = offsets[job.map_offset];
+    let end = offsets[batch.map_len + job.map_offset + job.width * job.height - 1u];
+    return TileInput(base, end - base);
+}
+
+// The tile's `k`-th item as (cell in job, slot in `events`), or `valid` false: past the job's
+// items, or a gap.
 struct Item {
     pair: vec2<u32>,
     valid: bool,
 }
 
-fn item(t: SortTile, k: u32) -> Item {
-    let job = jobs[t.job];
+fn item(t: SortTile, input: TileInput, k: u32) -> Item {
     let i = t.first + k;
-    if (i >= job.event_count) {
+    if (i >= input.count) {
         return Item(vec2<u32>(0u, 0u), false);
     }
+    let at = input.base + i;
     if (pass_params.first != 0u) {
-        let slot = job.event_offset + i;
-        return Item(vec2<u32>(events[slot].y >> 1u, slot), true);
+        let e = events[at];
+        return Item(vec2<u32>(e.y >> 1u, at), e.y != GAP_PIXEL);
     }
-    return Item(pairs_in[t.compact_base + i], true);
+    return Item(pairs_in[at], true);
 }
 
 // Where the tile's count of `digit` lives in `tile_counts`.
@@ -61,13 +82,15 @@ fn sort_count(
     atomicStore(&digit_count[lid], 0u);
     workgroupBarrier();
     var t = SortTile();
+    var input = TileInput(0u, 0u);
     if (live) {
         t = sort_tiles[tile];
+        input = tile_input(t);
     }
     for (var k = 0u; k < ITEMS; k++) {
         var it = Item(vec2<u32>(0u, 0u), false);
         if (live) {
-            it = item(t, k * WG + lid);
+            it = item(t, input, k * WG + lid);
         }
         if (it.valid) {
             atomicAdd(&digit_count[digit_of(it.pair.x)], 1u);
@@ -97,8 +120,10 @@ fn sort_scatter(
     let tile = group_index(wid, nwg);
     let live = tile < pass_params.n_tiles;
     var t = SortTile();
+    var input = TileInput(0u, 0u);
     if (live) {
         t = sort_tiles[tile];
+        input = tile_input(t);
         digit_base[lid] = tile_counts[count_index(t, tile, lid)];
     }
     for (var w = 0u; w < 8u; w++) {
@@ -110,7 +135,7 @@ fn sort_scatter(
     for (var k = 0u; k < ITEMS; k++) {
         var it = Item(vec2<u32>(0u, 0u), false);
         if (live) {
-            it = item(t, k * WG + lid);
+            it = item(t, input, k * WG + lid);
         }
         let valid = it.valid;
         let d = digit_of(it.pair.x);

@@ -11,14 +11,33 @@ use crate::rpm::{BatchStages, CpuStages, JobBatch, RpmMethod};
 use std::time::Instant;
 
 /// Every job batch of the bench input, as the job builder hands them out to `stages` (at the
-/// batch size they ask for, the configuration's otherwise).
-pub fn build_batches(input: &BenchInput, stages: &dyn BatchStages) -> Result<Vec<JobBatch>> {
+/// batch size they ask for, the configuration's otherwise), with ranged jobs when `ranges` is
+/// set and the stages take them; without, every job taken on the host (the CPU's layout).
+pub fn build_batches(
+    input: &BenchInput,
+    stages: &dyn BatchStages,
+    ranges: bool,
+) -> Result<Vec<JobBatch>> {
     let mut src = VecSource::new(input.scene.config.geometry, input.events.clone(), vec![]);
-    crate::rpm::job_batches(
-        &mut src,
-        &input.annotations,
-        &crate::rpm::sized_config(stages, &input.config),
-    )
+    crate::rpm::job_batches_for(stages, &mut src, &input.annotations, &input.config, ranges)
+}
+
+/// The event copies the host made to build `batches`: every candidate slot of a job it took,
+/// and every kept event copied into a stream for ranged jobs.
+pub fn host_copies(batches: &[JobBatch]) -> u64 {
+    let mut n = 0u64;
+    for b in batches {
+        n += b.streams.iter().map(|s| s.events.len() as u64).sum::<u64>();
+        for (i, d) in b.jobs.iter().enumerate() {
+            if b.ranges.get(i).is_some_and(|r| !r.is_host()) {
+                continue;
+            }
+            // A host-taken job owns the slots up to the next job's (its rejected candidates).
+            let end = b.jobs.get(i + 1).map_or(b.events.len(), |e| e.event_offset as usize);
+            n += (end - d.event_offset as usize) as u64;
+        }
+    }
+    n
 }
 
 /// One measured setting of the stages alone.
@@ -35,20 +54,30 @@ pub struct StageFigure {
     /// Best wall time of the GPU stages, and that run's phase split.
     pub gpu_seconds: f64,
     pub gpu: GpuTimings,
+    /// The same over the CPU's batches (every job taken on the host), when the GPU's are
+    /// ranged: the layout before ranges, in the same run.
+    pub host_taken: Option<(f64, GpuTimings)>,
+    /// Event copies the host made to build the GPU's batches and the CPU's.
+    pub host_copies: u64,
+    pub host_copies_host_taken: u64,
     /// One more run with every kernel waited for and timed apart (slower in all).
     pub profiled: GpuTimings,
 }
 
-/// Time the stages of every batch on the CPU and on the GPU (best of `repeats`), and check
-/// that both give the same rows.
+/// Time the stages on the CPU over `cpu_batches` and on the GPU over `gpu_batches` (the same
+/// jobs; the GPU's may be ranged, and then the GPU also runs the CPU's), best of `repeats`,
+/// and check that every run gives the same rows.
 pub fn run(
     input: &BenchInput,
-    batches: &[JobBatch],
+    cpu_batches: &[JobBatch],
+    gpu_batches: &[JobBatch],
     gpu: &GpuStages,
     method: RpmMethod,
     repeats: usize,
 ) -> Result<StageFigure> {
-    let time = |stages: &dyn BatchStages| -> Result<(f64, Vec<crate::rpm::RpmEstimate>)> {
+    let time_on = |stages: &dyn BatchStages,
+                   batches: &[JobBatch]|
+     -> Result<(f64, Vec<crate::rpm::RpmEstimate>)> {
         let t = Instant::now();
         let mut rows = Vec::new();
         for b in batches {
@@ -56,15 +85,17 @@ pub fn run(
         }
         Ok((t.elapsed().as_secs_f64(), rows))
     };
+    let ranged = gpu_batches.iter().any(JobBatch::has_ranges);
+    let mut host_taken: Option<(f64, GpuTimings)> = None;
     let (mut cpu_best, mut gpu_best, mut split) =
         (f64::INFINITY, f64::INFINITY, GpuTimings::default());
     let mut reference = None;
     for _ in 0..repeats.max(1) {
-        let (dt, rows) = time(&CpuStages)?;
+        let (dt, rows) = time_on(&CpuStages, cpu_batches)?;
         cpu_best = cpu_best.min(dt);
         reference.get_or_insert(rows);
         gpu.reset_timings();
-        let (dt, rows) = time(gpu)?;
+        let (dt, rows) = time_on(gpu, gpu_batches)?;
         if Some(&rows) != reference.as_ref() {
             return Err(Error::Runtime(format!(
                 "bench: GPU rows differ from CPU rows on {}",
@@ -74,10 +105,23 @@ pub fn run(
         if dt < gpu_best {
             (gpu_best, split) = (dt, gpu.timings());
         }
+        if ranged {
+            gpu.reset_timings();
+            let (dt, rows) = time_on(gpu, cpu_batches)?;
+            if Some(&rows) != reference.as_ref() {
+                return Err(Error::Runtime(format!(
+                    "bench: GPU rows (jobs taken on the host) differ from CPU rows on {}",
+                    gpu.adapter()
+                )));
+            }
+            if host_taken.is_none_or(|(best, _)| dt < best) {
+                host_taken = Some((dt, gpu.timings()));
+            }
+        }
     }
     gpu.reset_timings();
     gpu.set_profile(true);
-    let profiled = time(gpu);
+    let profiled = time_on(gpu, gpu_batches);
     gpu.set_profile(false);
     if Some(&profiled?.1) != reference.as_ref() {
         return Err(Error::Runtime(format!(
@@ -89,9 +133,12 @@ pub fn run(
     Ok(StageFigure {
         method,
         events: input.events.len() as u64,
-        assigned: batches.iter().flat_map(|b| &b.jobs).map(|d| d.event_count as u64).sum(),
-        jobs: batches.iter().map(JobBatch::len).sum(),
-        batches: batches.len(),
+        assigned: cpu_batches.iter().flat_map(|b| &b.jobs).map(|d| d.event_count as u64).sum(),
+        jobs: gpu_batches.iter().map(JobBatch::len).sum(),
+        batches: gpu_batches.len(),
+        host_taken,
+        host_copies: host_copies(gpu_batches),
+        host_copies_host_taken: host_copies(cpu_batches),
         cpu_seconds: cpu_best,
         gpu_seconds: gpu_best,
         gpu: split,

@@ -1,7 +1,7 @@
 //! `--backend auto|gpu|cpu`: where the RPM stages run, chosen once per command and announced on
 //! stderr (`rpm: CPU stages, …` or `rpm: GPU stages, adapter: NAME (BACKEND, DEVICE TYPE)`).
 
-use super::{Backend, GlobalOpts};
+use super::{Backend, GlobalOpts, GpuTake};
 use crate::error::{Error, Result};
 use crate::gpu::{GpuStages, Need};
 use crate::rpm::{BatchStages, CpuStages, JobBatch, RpmConfig, RpmEstimate, RpmMethod};
@@ -27,6 +27,10 @@ impl BatchStages for Stages {
 
     fn batch_size(&self) -> Option<(usize, usize)> {
         self.gpu().and_then(|g| g.batch_size())
+    }
+
+    fn job_ranges(&self) -> bool {
+        self.gpu().is_some_and(|g| g.job_ranges())
     }
 }
 
@@ -72,6 +76,11 @@ fn looked_for() -> String {
 /// included, and is an error (exit 1) when there is none.
 pub fn open_stages(g: &GlobalOpts) -> Result<Stages> {
     let sized = |s: GpuStages| {
+        let s = match g.gpu_take {
+            GpuTake::Auto => s,
+            GpuTake::Device => s.with_job_ranges(true),
+            GpuTake::Host => s.with_job_ranges(false),
+        };
         Box::new(match g.batch_events {
             Some(n) => s.with_batch_events(n),
             None => s,

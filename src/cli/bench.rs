@@ -164,7 +164,9 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
     }
     let o = BenchOptions { seconds: args.rpm_seconds, ..BenchOptions::default() };
     let input = crate::bench::rpm::BenchInput::generate(&o);
-    let batches = crate::bench::gpu::build_batches(&input, gpu)?;
+    // The CPU's batches (every job taken on the host) and the GPU's (ranged where it takes them).
+    let batches = crate::bench::gpu::build_batches(&input, gpu, false)?;
+    let gpu_batches = crate::bench::gpu::build_batches(&input, gpu, true)?;
     let mut figs = Vec::new();
     // The kernel column is as wide as the longest kernel name, so the rows line up.
     let wk = crate::gpu::Kernel::ALL
@@ -179,7 +181,7 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
     );
     let threads = rayon::current_num_threads();
     for method in [RpmMethod::Paper, RpmMethod::Refined] {
-        let f = crate::bench::gpu::run(&input, &batches, gpu, method, args.repeats)?;
+        let f = crate::bench::gpu::run(&input, &batches, &gpu_batches, gpu, method, args.repeats)?;
         let m = format!("{method:?}").to_lowercase();
         let row = |variant: String, seconds: f64, baseline: bool| Figure {
             stage: format!("{m} stages"),
@@ -194,6 +196,9 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
         figs.push(row(format!("{m}, gpu upload"), f.gpu.upload.as_secs_f64(), false));
         figs.push(row(format!("{m}, gpu compute"), f.gpu.compute.as_secs_f64(), false));
         figs.push(row(format!("{m}, gpu readback"), f.gpu.readback.as_secs_f64(), false));
+        if let Some((dt, _)) = f.host_taken {
+            figs.push(row(format!("{m}, gpu total (jobs taken on the host)"), dt, false));
+        }
         for k in crate::gpu::Kernel::ALL {
             let dt = f.profiled.kernels[k as usize].as_secs_f64();
             let w = f.profiled.work[k as usize];
@@ -225,6 +230,20 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
             f.gpu.groups,
             f.gpu.cpu_fallback_jobs
         ));
+        let per_event = |n: u64| n as f64 / f.events.max(1) as f64;
+        work.push_str(&format!(
+            "{m}: host copies {:.2} per file event building the GPU's batches, {:.2} building the CPU's (every job taken on the host)\n",
+            per_event(f.host_copies),
+            per_event(f.host_copies_host_taken),
+        ));
+        if let Some((_, t)) = f.host_taken {
+            work.push_str(&format!(
+                "{m}: with every job taken on the host the GPU uploads {:.2} bytes and {:.2} event slots per file event ({} bytes)\n",
+                per_event(t.upload_bytes),
+                per_event(t.events),
+                t.upload_bytes
+            ));
+        }
         if !g.quiet {
             eprintln!(
                 "bench: {m}: {} batches, {} jobs, {} event copies; gpu {} groups, {} jobs on the CPU fallback",
@@ -232,10 +251,10 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
             );
         }
     }
-    let slots: u64 = batches.iter().map(|b| b.events.len() as u64).sum();
+    let slots: u64 = gpu_batches.iter().map(|b| b.events.len() as u64).sum();
     work.push_str(&format!(
-        "(items: event slots for freq_map and the sort, map cells for the threshold and the cell walks, elements for the scans, bins for the select; {slots} event slots in {} batches)\n",
-        batches.len(),
+        "(items: event slots for job_take, freq_map and the sort, map cells for the threshold and the cell walks, elements for the scans, bins for the select; {slots} event slots in {} batches)\n",
+        gpu_batches.len(),
     ));
     Ok((figs, work))
 }

@@ -50,6 +50,13 @@ pub struct GlobalOpts {
     /// keeps 1 048 576). Rows do not depend on it.
     #[arg(long, global = true, value_name = "N", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1 << 30), help_heading = "Global options")]
     pub batch_events: Option<usize>,
+    /// Who takes each job's events from its track's kept events on the GPU path: `device` (a
+    /// kept event goes up once per batch and a kernel tests each job's box and span), `host`
+    /// (the host takes them as the CPU path does and uploads each job's own), `auto`: `device`
+    /// on a hardware adapter, `host` on a software one such as lavapipe, whose kernels run on
+    /// the host's own cores. Rows do not depend on it.
+    #[arg(long, global = true, value_enum, default_value_t = GpuTake::Auto, help_heading = "Global options")]
+    pub gpu_take: GpuTake,
 }
 
 /// How event files are opened; shared by every command that reads events.
@@ -102,6 +109,13 @@ pub fn warn_if_damaged(src: &dyn crate::events::EventSource, path: &std::path::P
     if let Some(r) = src.damage().filter(|r| r.is_damaged()) {
         warn(&r.warning(path));
     }
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GpuTake {
+    Auto,
+    Device,
+    Host,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -184,6 +198,23 @@ pub fn report_memory(command: &str, stats: &crate::rpm::BuildStats, quiet: bool)
         stats.max_job_candidates,
         stats.max_batch_slots,
         mb(stats.max_batch_slots * std::mem::size_of::<crate::rpm::JobEvent>()),
+    );
+}
+
+/// How the jobs were laid out and what the host copied for them: one `jobs:` line on stderr.
+pub fn report_job_layout(command: &str, stats: &crate::rpm::BuildStats, quiet: bool) {
+    if quiet {
+        return;
+    }
+    let per_event = |n: u64| n as f64 / stats.events_seen.max(1) as f64;
+    eprintln!(
+        "{command}: jobs: {} as ranges of their track's kept events (taken by the device), {} taken on the host ({} of them for candidates that step back in time); host copies per file event {:.2} ({:.2} kept events into streams, {:.2} candidate slots)",
+        stats.ranged_jobs,
+        stats.jobs - stats.ranged_jobs,
+        stats.stepped_back_jobs,
+        per_event(stats.kept_copied + stats.slots_taken),
+        per_event(stats.kept_copied),
+        per_event(stats.slots_taken),
     );
 }
 

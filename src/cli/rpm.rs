@@ -177,6 +177,7 @@ pub fn estimate(args: &RpmArgs, g: &GlobalOpts) -> Result<Estimated> {
             stats.late_events
         );
     }
+    super::report_job_layout("rpm", &stats, g.quiet);
     super::report_memory("rpm", &stats, g.quiet);
     let columns =
         Columns { method: args.rpm_method, rotors: args.per_rotor.then_some(args.rotors) };

@@ -42,8 +42,14 @@ pub const SELECT_ROUNDS: u32 = 4;
 /// The most storage buffers one kernel binds: the adapter must allow as many per stage.
 pub const MAX_STORAGE_BINDINGS: u32 = 8;
 
+/// A slot that holds no event (a ranged job's candidate its box or span test rejected), in
+/// the pixel word: [`crate::rpm::jobs::ranges::GAP_PIXEL`].
+pub const GAP_PIXEL: u32 = crate::rpm::jobs::ranges::GAP_PIXEL;
+/// A job taken on the host, in its take row: [`crate::rpm::jobs::ranges::HOST_TAKEN`].
+pub const HOST_TAKEN: u32 = crate::rpm::jobs::ranges::HOST_TAKEN;
+
 /// The constants the prelude declares, in its order.
-pub const CONSTANTS: [(&str, u32); 10] = [
+pub const CONSTANTS: [(&str, u32); 12] = [
     ("WG", WG),
     ("ITEMS", ITEMS),
     ("TILE", TILE),
@@ -54,6 +60,8 @@ pub const CONSTANTS: [(&str, u32); 10] = [
     ("SELECT_STATE_WORDS", SELECT_STATE_WORDS),
     ("SELECT_HIST_WORDS", SELECT_HIST_WORDS),
     ("SELECT_ROUNDS", SELECT_ROUNDS),
+    ("GAP_PIXEL", GAP_PIXEL),
+    ("HOST_TAKEN", HOST_TAKEN),
 ];
 
 /// A struct of `u32` fields the kernels read: the Rust struct and its field list (from which the
@@ -135,12 +143,6 @@ gpu_struct! {
         /// digit-major over its own tiles.
         pub job_first_tile: u32,
         pub job_tiles: u32,
-        /// Where the job's events start in the compacted order (`sorted`, and the pairs of
-        /// every pass after the first): the events of the jobs before it.
-        pub compact_base: u32,
-        pub _pad0: u32,
-        pub _pad1: u32,
-        pub _pad2: u32,
     }
 }
 
@@ -207,6 +209,12 @@ const _: () = {
             && offset_of!(crate::detect::freq_map::Slot, sum) == 4
     );
     assert!(size_of::<DetectParams>().is_multiple_of(16));
+    // A kept event is `vec2<u32>(t, xy)`.
+    assert!(
+        size_of::<crate::rpm::KeptEvent>() == 8
+            && offset_of!(crate::rpm::KeptEvent, t) == 0
+            && offset_of!(crate::rpm::KeptEvent, xy) == 4
+    );
     assert!(
         size_of::<JobEvent>() == 8
             && offset_of!(JobEvent, t) == 0
@@ -257,7 +265,8 @@ macro_rules! bindings {
 bindings! {
     BATCH = 0 "batch" "Batch";
     JOBS = 1 "jobs" "Job";
-    /// The group's event slots, `vec2(t, local pixel << 1 | polarity)`.
+    /// The group's event slots, `vec2(t, local pixel << 1 | polarity)`; a gap's pixel word is
+    /// [`GAP_PIXEL`].
     EVENTS = 2 "events" "vec2<u32>";
     /// `F` per map cell.
     FREQ = 3 "freq" "u32";
@@ -306,6 +315,11 @@ bindings! {
     PX_SLOTS = 27 "px_slots" "vec2<u32>";
     TILE_FLAGS = 28 "tile_flags" "u32";
     DETECT_PERIODS = 29 "detect_periods" "u32";
+    /// The group's kept events for its ranged jobs, `vec2((t − base) << 1 | on, x | y << 16)`
+    /// ([`crate::rpm::KeptEvent`]).
+    KEPT = 30 "kept" "vec2<u32>";
+    /// Per job, `vec2(first candidate in kept, t_lo − base)`, or `x` = [`HOST_TAKEN`].
+    JOB_TAKES = 31 "job_takes" "vec2<u32>";
 }
 
 /// The bindings an entry point uses, and how.

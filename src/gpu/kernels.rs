@@ -10,6 +10,7 @@ use crate::error::{Error, Result};
 /// Every kernel, in dispatch order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kernel {
+    JobTake,
     FreqMap,
     ScanReduce,
     ScanTop,
@@ -27,7 +28,8 @@ pub enum Kernel {
 }
 
 impl Kernel {
-    pub const ALL: [Kernel; 14] = [
+    pub const ALL: [Kernel; 15] = [
+        Kernel::JobTake,
         Kernel::FreqMap,
         Kernel::ScanReduce,
         Kernel::ScanTop,
@@ -46,9 +48,10 @@ impl Kernel {
 
     /// Each kernel's stage and entry point, in [`Kernel::ALL`] order (the entry points are
     /// indexed when compiling, so a wrong index does not build).
-    const TABLE: [(Stage, &'static EntryPoint); 14] = {
+    const TABLE: [(Stage, &'static EntryPoint); 15] = {
         use shaders::*;
         [
+            (JOB_TAKE, &JOB_TAKE.entry_points[0]),
             (FREQ_MAP, &FREQ_MAP.entry_points[0]),
             (SCAN, &SCAN.entry_points[0]),
             (SCAN, &SCAN.entry_points[1]),

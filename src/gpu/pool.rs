@@ -102,6 +102,9 @@ pub struct BufferPool {
     pub rotor_base: Slot,
     pub rotor_hist: Slot,
     pub staging: Slot,
+    /// Ranged jobs' kept events and take rows.
+    pub kept: Slot,
+    pub job_takes: Slot,
 }
 
 /// Bytes between per-dispatch uniforms (the largest uniform-offset alignment a device may ask for).
@@ -128,6 +131,8 @@ impl BufferPool {
             rotor_base: Slot::new("rotor base", input),
             rotor_hist: Slot::new("rotor hist", output),
             staging: Slot::new("staging", U::MAP_READ | U::COPY_DST),
+            kept: Slot::new("kept events", input),
+            job_takes: Slot::new("job takes", input),
         }
     }
 }

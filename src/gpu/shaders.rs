@@ -45,6 +45,21 @@ pub const FREQ_MAP: Stage = stage!(
     }]
 );
 
+/// Ranged jobs' slots from their candidates, before `freq_map`.
+pub const JOB_TAKE: Stage = stage!(
+    "job_take.wgsl",
+    [EntryPoint {
+        name: "job_take",
+        uses: &[
+            (i::BATCH, Uniform),
+            (i::JOBS, Read),
+            (i::EVENTS, ReadWrite),
+            (i::KEPT, Read),
+            (i::JOB_TAKES, Read)
+        ],
+    }]
+);
+
 const SCAN_USES: i::Uses =
     &[(i::PASS, Uniform), (i::SCAN_DATA, ReadWrite), (i::BLOCK_SUMS, ReadWrite)];
 pub const SCAN: Stage = stage!(
@@ -62,7 +77,9 @@ pub const PIXEL_SORT: Stage = stage!(
         EntryPoint {
             name: "sort_count",
             uses: &[
+                (i::BATCH, Uniform),
                 (i::JOBS, Read),
+                (i::OFFSETS, Read),
                 (i::PASS, Uniform),
                 (i::EVENTS, Read),
                 (i::PAIRS_IN, Read),
@@ -73,7 +90,9 @@ pub const PIXEL_SORT: Stage = stage!(
         EntryPoint {
             name: "sort_scatter",
             uses: &[
+                (i::BATCH, Uniform),
                 (i::JOBS, Read),
+                (i::OFFSETS, Read),
                 (i::PASS, Uniform),
                 (i::EVENTS, Read),
                 (i::PAIRS_IN, Read),
@@ -213,8 +232,16 @@ pub const DETECT_FREQ_MAP: Stage = stage!(
 );
 
 /// Every stage, in dispatch order.
-pub const STAGES: [Stage; 7] =
-    [FREQ_MAP, SCAN, PIXEL_SORT, THRESHOLD, PERIOD_HIST, BURST_INTERVALS, DETECT_FREQ_MAP];
+pub const STAGES: [Stage; 8] = [
+    JOB_TAKE,
+    FREQ_MAP,
+    SCAN,
+    PIXEL_SORT,
+    THRESHOLD,
+    PERIOD_HIST,
+    BURST_INTERVALS,
+    DETECT_FREQ_MAP,
+];
 
 impl Stage {
     /// The full source handed to the shader compiler.

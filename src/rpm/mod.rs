@@ -15,7 +15,9 @@ pub mod refined;
 pub mod rotors;
 
 pub use config::RpmConfig;
-pub use jobs::{BuildStats, JobBatch, JobBuilder, JobDesc, JobEvent, JobMeta, StageParams};
+pub use jobs::{
+    BuildStats, JobBatch, JobBuilder, JobDesc, JobEvent, JobMeta, JobRange, KeptEvent, StageParams,
+};
 
 use crate::error::Result;
 use crate::events::{EventBatch, EventSource, DEFAULT_BATCH};
@@ -159,7 +161,7 @@ pub fn process_job(
 ) -> RpmEstimate {
     let desc = &batch.jobs[i];
     let params = &batch.params;
-    let events = batch.job_events(i);
+    let events = &*batch.job_events(i);
     let pixels = desc.pixels();
     s.map.resize(pixels, 0);
     s.hist.resize(params.bins as usize, 0);
@@ -358,6 +360,12 @@ pub trait BatchStages: Sync {
     fn batch_size(&self) -> Option<(usize, usize)> {
         None
     }
+
+    /// Whether these stages take ranged jobs' events themselves (a device: see
+    /// [`jobs::ranges`]); the CPU stages want every job taken by the builder.
+    fn job_ranges(&self) -> bool {
+        false
+    }
 }
 
 /// The CPU stages, jobs in parallel on the rayon pool.
@@ -407,8 +415,32 @@ pub fn job_batches(
     annotations: &Annotations,
     cfg: &RpmConfig,
 ) -> Result<Vec<JobBatch>> {
+    job_batches_laid_out(source, annotations, cfg, false)
+}
+
+/// [`job_batches`] at the batch size `stages` want ([`sized_config`]), with ranged jobs when
+/// `ranges` is set and the stages take them ([`BatchStages::job_ranges`]).
+pub fn job_batches_for(
+    stages: &dyn BatchStages,
+    source: &mut dyn EventSource,
+    annotations: &Annotations,
+    cfg: &RpmConfig,
+    ranges: bool,
+) -> Result<Vec<JobBatch>> {
+    let ranges = ranges && stages.job_ranges();
+    job_batches_laid_out(source, annotations, &sized_config(stages, cfg), ranges)
+}
+
+fn job_batches_laid_out(
+    source: &mut dyn EventSource,
+    annotations: &Annotations,
+    cfg: &RpmConfig,
+    ranges: bool,
+) -> Result<Vec<JobBatch>> {
     let mut out = Vec::new();
-    for_each_batch(source, annotations, cfg, false, &mut |b| {
+    let (mut builder, _) = planned_builder(source, annotations, cfg)?;
+    builder.set_job_ranges(ranges);
+    stream_batches(builder, source, false, &mut |b| {
         out.push(b);
         None
     })?;
@@ -426,7 +458,17 @@ pub fn for_each_batch(
     overlap: bool,
     each: &mut dyn FnMut(JobBatch) -> Option<JobBatch>,
 ) -> Result<BuildStats> {
-    let (mut builder, _) = planned_builder(source, annotations, cfg)?;
+    let (builder, _) = planned_builder(source, annotations, cfg)?;
+    stream_batches(builder, source, overlap, each)
+}
+
+/// [`for_each_batch`] with a builder made.
+fn stream_batches(
+    mut builder: JobBuilder,
+    source: &mut dyn EventSource,
+    overlap: bool,
+    each: &mut dyn FnMut(JobBatch) -> Option<JobBatch>,
+) -> Result<BuildStats> {
     let mut cur = EventBatch::with_capacity(DEFAULT_BATCH);
     let mut next = EventBatch::with_capacity(DEFAULT_BATCH);
     let mut more = read_batch(source, &mut cur)?;
@@ -467,6 +509,7 @@ pub fn estimate_sequence_on(
 ) -> Result<(Vec<RpmEstimate>, BuildStats)> {
     let cfg = &*sized_config(stages, cfg);
     let (mut builder, jobs_total) = planned_builder(source, annotations, cfg)?;
+    builder.set_job_ranges(stages.job_ranges());
     // Double buffer: the source decodes `next` while the builder takes `cur`.
     let mut cur = EventBatch::with_capacity(DEFAULT_BATCH);
     let mut next = EventBatch::with_capacity(DEFAULT_BATCH);

@@ -45,6 +45,7 @@ mod fred_annotations;
 mod gpu_check_script;
 mod gpu_cli;
 mod gpu_detect;
+mod gpu_ranges;
 mod gpu_sequences;
 mod gpu_shaders;
 mod gpu_stages;

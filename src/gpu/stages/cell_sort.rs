@@ -135,31 +135,36 @@ impl<'b> SortBuffers<'b> {
         }
     }
 
-    /// Queue the group's inputs: the batch and pass uniforms, the jobs, the events and the sort
-    /// tiles. Returns the bytes written.
+    /// Queue the group's inputs: the batch and pass uniforms, the jobs, the host's event
+    /// slots (each run at its first slot) and the sort tiles. Returns the bytes written.
     pub(super) fn upload(
         &self,
         queue: &wgpu::Queue,
         batch: &Batch,
         passes: &[Pass],
         jobs: &[JobDesc],
-        events: &[JobEvent],
+        events: &[(u64, &[JobEvent])],
         tiles: &[SortTile],
     ) -> u64 {
         queue.write_buffer(self.batch, 0, bytemuck::bytes_of(batch));
         for (k, p) in passes.iter().enumerate() {
             queue.write_buffer(self.passes, k as u64 * UNIFORM_STRIDE, bytemuck::bytes_of(p));
         }
-        for (buffer, bytes) in [
-            (self.jobs, bytemuck::cast_slice(jobs)),
-            (self.events, bytemuck::cast_slice(events)),
-            (self.sort_tiles, bytemuck::cast_slice(tiles)),
-        ] {
-            if !bytes.is_empty() {
-                queue.write_buffer(buffer, 0, bytes);
+        let mut bytes = BATCH_BYTES + passes.len() as u64 * PASS_BYTES;
+        let runs = events.iter().map(|&(at, e)| (self.events, 8 * at, bytemuck::cast_slice(e)));
+        for (buffer, at, data) in [
+            (self.jobs, 0, bytemuck::cast_slice(jobs)),
+            (self.sort_tiles, 0, bytemuck::cast_slice(tiles)),
+        ]
+        .into_iter()
+        .chain(runs)
+        {
+            if !data.is_empty() {
+                queue.write_buffer(buffer, at, data);
+                bytes += data.len() as u64;
             }
         }
-        BATCH_BYTES + passes.len() as u64 * PASS_BYTES + self.jobs_b + self.ev_b + self.tiles_b
+        bytes
     }
 
     /// The bindings of the sort's buffers; a stage adds its own.

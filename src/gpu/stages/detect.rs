@@ -195,7 +195,7 @@ impl<'g> GpuFrequencyMap<'g> {
             .map_err(|_| Error::Runtime("gpu: the buffer pool's lock is poisoned".into()))?;
         let bufs =
             SortBuffers::get(&mut pool.sort, device, cap, jobs.len(), n, passes.len(), &plan);
-        let mut bytes = bufs.upload(queue, &batch, &passes, &jobs, events, &tiles);
+        let mut bytes = bufs.upload(queue, &batch, &passes, &jobs, &[(0, events)], &tiles);
         queue.write_buffer(&self.uniform, 0, bytemuck::bytes_of(&detect));
         bytes += DETECT_BYTES;
 

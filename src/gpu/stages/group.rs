@@ -3,7 +3,7 @@
 
 use super::cell_sort::{scan_pass, SortBuffers, SortPasses};
 use super::layout::{
-    cell_tiles, job_intervals, job_local_order, longest_piece, sort_tiles, valid_events,
+    cell_tiles, job_intervals, job_local_order, job_slots, sort_tiles, GroupInput,
 };
 use super::{u32s, GpuStages, GroupOutputs, WantedOutputs, BATCH_BYTES, JOB_BYTES, PASS_BYTES};
 use crate::error::Result;
@@ -14,23 +14,25 @@ use crate::gpu::interface::{
 use crate::gpu::kernels::Kernel;
 use crate::gpu::pool::{padded, BufferPool, UNIFORM_STRIDE};
 use crate::gpu::readback::{read_back, Part};
-use crate::rpm::{JobDesc, JobEvent, StageParams};
+use crate::rpm::StageParams;
 use std::time::Instant;
 
 impl GpuStages {
-    /// Upload a group, run its stages, read back what `want` asks for.
+    /// Upload a group, run its stages, read back what `want` asks for. `chain` is the cell
+    /// walks' longest chain (measured by the caller when profiling, 0 otherwise).
     pub(super) fn pass_stages<'b>(
         &self,
         pool: &'b mut BufferPool,
-        jobs: &[JobDesc],
-        events: &[JobEvent],
+        input: &GroupInput,
         params: &StageParams,
         want: WantedOutputs,
+        chain: u64,
     ) -> Result<GroupOutputs> {
         let (device, queue) = (&self.dev.device, &self.dev.queue);
         let cap = self.binding_cap();
+        let jobs = &input.jobs[..];
         let n_jobs = jobs.len();
-        let n = events.len();
+        let n = input.n_slots;
         let map_len = jobs.last().map_or(0, |d| d.map_offset as usize + d.pixels());
         let bins = params.bins as usize;
         let cell_tiles = cell_tiles(jobs);
@@ -67,7 +69,7 @@ impl GpuStages {
             (0..SELECT_ROUNDS).map(|round| pass_of(Pass { round, ..Pass::default() })).collect();
         let walks = [pass_of(Pass::default()), pass_of(Pass { walk_cuts: 1, ..Pass::default() })];
         let scan_intervals = pass_of(scan_pass(n_jobs, 0, n_jobs, NO_OUTPUT));
-        let total_events = valid_events(jobs);
+        let total_events = job_slots(jobs);
 
         let (thr_bytes, hist_b) = (16 * n_jobs as u64, u32s(n_jobs * bins));
         let (state_b, shist_b) =
@@ -86,14 +88,27 @@ impl GpuStages {
         let compact = pool.intervals_compact.get(device, iv_b, cap);
         let intervals = pool.intervals.get(device, iv_b, cap);
         let too_long = pool.too_long.get(device, u32s(n_jobs), cap);
+        let (kept_b, takes_b) = (8 * input.kept_len as u64, 8 * input.takes.len() as u64);
+        let kept = pool.kept.get(device, kept_b, cap);
+        let takes = pool.job_takes.get(device, takes_b, cap);
 
         let t_upload = Instant::now();
         let upload = {
-            let mut bytes = bufs.upload(queue, &batch, &passes, jobs, events, &sort_tiles);
+            let mut bytes =
+                bufs.upload(queue, &batch, &passes, jobs, &input.host_events, &sort_tiles);
             if !cell_tiles.is_empty() {
                 queue.write_buffer(tiles_buf, 0, bytemuck::cast_slice(&cell_tiles));
                 bytes += tiles_b;
             }
+            let mut at = 0;
+            for k in &input.kept {
+                queue.write_buffer(kept, at, bytemuck::cast_slice(k));
+                at += 8 * k.len() as u64;
+            }
+            if !input.takes.is_empty() {
+                queue.write_buffer(takes, 0, bytemuck::cast_slice(&input.takes));
+            }
+            bytes += kept_b + takes_b;
             self.add_timings(|t| t.upload_bytes += bytes);
             self.upload_time(t_upload)?
         };
@@ -110,10 +125,18 @@ impl GpuStages {
                 .with(iface::TOO_LONG, too_long, u32s(n_jobs))
                 .with(iface::CELL_TILES, tiles_buf, tiles_b)
                 .with(iface::SELECT_STATE, state, state_b)
-                .with(iface::SELECT_HIST, shist, shist_b);
+                .with(iface::SELECT_HIST, shist, shist_b)
+                .with(iface::KEPT, kept, kept_b)
+                .with(iface::JOB_TAKES, takes, takes_b);
             let with_pass = |t: BindingTable<'b>, k: u64| bufs.on_pass(t, k);
             let (cells, items) = (map_len as u64, iface::ITEMS as u64);
-            let mut steps = self.cell_sort_steps(&bufs, t, &plan, cells)?;
+            let mut steps = Vec::new();
+            if !input.takes.is_empty() {
+                // Ranged jobs' slots from their candidates, before anything reads the slots.
+                let slots = n as u64;
+                steps.push(self.step(Kernel::JobTake, &t, slots.div_ceil(WG as u64), slots, 1)?);
+            }
+            steps.extend(self.cell_sort_steps(&bufs, t, &plan, cells)?);
             let n_ct = cell_tiles.len() as u64;
             steps.push(self.step(Kernel::ThresholdStats, &t, n_ct, cells, items)?);
             for &k in &rounds {
@@ -127,7 +150,6 @@ impl GpuStages {
                     1,
                 )?);
             }
-            let chain = if self.profiling() { longest_piece(jobs, events) } else { 0 };
             let t_refined = t.with(iface::THR, thr_refined, thr_bytes);
             for (kernel, t) in std::iter::once((Kernel::PeriodHist, t))
                 .chain(want.refined.map(|_| (Kernel::BurstIntervals, t_refined)))

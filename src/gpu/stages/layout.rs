@@ -3,17 +3,29 @@
 
 use super::GpuStages;
 use crate::error::{Error, Result};
-use crate::gpu::interface::{SortTile, TILE, WALK_SEGMENT};
+use crate::gpu::interface::{SortTile, HOST_TAKEN, TILE, WALK_SEGMENT};
 use crate::rpm::refined::Interval;
 use crate::rpm::rotors::{RotorSplit, NONE};
-use crate::rpm::{JobBatch, JobDesc, JobEvent};
+use crate::rpm::{JobBatch, JobDesc, JobEvent, KeptEvent};
+
+/// A group's inputs as the device takes them: its jobs rebased to the group, the host's event
+/// slots to upload (device slot, events), and for ranged jobs their take rows and the kept
+/// events they take from.
+pub(super) struct GroupInput<'a> {
+    pub jobs: Vec<JobDesc>,
+    /// Event slots of the group (the gaps between and inside jobs included).
+    pub n_slots: usize,
+    pub host_events: Vec<(u64, &'a [JobEvent])>,
+    /// Per job `[first candidate in kept, t_lo − base]` ([`HOST_TAKEN`] first: host), empty
+    /// when no job is ranged.
+    pub takes: Vec<[u32; 2]>,
+    pub kept: Vec<&'a [KeptEvent]>,
+    pub kept_len: usize,
+}
 
 impl GpuStages {
-    /// The group `range` of `batch`, rebased to start at its first job's events and cells.
-    pub(super) fn group_layout(
-        batch: &JobBatch,
-        range: std::ops::Range<usize>,
-    ) -> (Vec<JobDesc>, &[JobEvent]) {
+    /// The group `range` of `batch`, rebased to start at its first job's slots and cells.
+    pub(super) fn group_layout(batch: &JobBatch, range: std::ops::Range<usize>) -> GroupInput<'_> {
         let first = &batch.jobs[range.start];
         let (e0, m0) = (first.event_offset, first.map_offset);
         let jobs: Vec<JobDesc> = batch.jobs[range.clone()]
@@ -24,8 +36,57 @@ impl GpuStages {
                 ..*d
             })
             .collect();
-        let e_end = jobs.last().map_or(0, |d| (d.event_offset + d.event_count) as usize);
-        (jobs, &batch.events[e0 as usize..e0 as usize + e_end])
+        let n_slots = jobs.last().map_or(0, |d| (d.event_offset + d.event_count) as usize);
+        let slots = |from: usize, to: usize| &batch.events[e0 as usize + from..e0 as usize + to];
+        let ranges = batch.ranges.get(range.clone()).filter(|_| batch.has_ranges());
+        let Some(ranges) = ranges else {
+            let host_events = if n_slots > 0 { vec![(0, slots(0, n_slots))] } else { vec![] };
+            return GroupInput {
+                jobs,
+                n_slots,
+                host_events,
+                takes: vec![],
+                kept: vec![],
+                kept_len: 0,
+            };
+        };
+        // Each stream's candidates the group's jobs take: from the first one's to the last one's.
+        let mut span_of: Vec<(u32, usize, usize)> = Vec::new();
+        for (d, r) in jobs.iter().zip(ranges).filter(|(_, r)| !r.is_host()) {
+            let (a, b) = (r.first as usize, r.first as usize + d.event_count as usize);
+            match span_of.iter_mut().find(|s| s.0 == r.stream) {
+                Some(s) => (s.1, s.2) = (s.1.min(a), s.2.max(b)),
+                None => span_of.push((r.stream, a, b)),
+            }
+        }
+        let (mut kept, mut base_of, mut kept_len) = (Vec::new(), Vec::new(), 0usize);
+        for &(stream, a, b) in &span_of {
+            kept.push(&batch.streams[stream as usize].events[a..b]);
+            base_of.push((stream, kept_len as i64 - a as i64));
+            kept_len += b - a;
+        }
+        let mut host_events: Vec<(u64, &[JobEvent])> = Vec::new();
+        let mut takes = Vec::with_capacity(jobs.len());
+        let mut after_host = false;
+        for (d, r) in jobs.iter().zip(ranges) {
+            let (from, to) = (d.event_offset as usize, (d.event_offset + d.event_count) as usize);
+            if r.is_host() {
+                takes.push([HOST_TAKEN, 0]);
+                if from < to {
+                    // Host jobs one after another go up in one write (with the gaps between).
+                    match host_events.last_mut() {
+                        Some((at, e)) if after_host => *e = slots(*at as usize, to),
+                        _ => host_events.push((from as u64, slots(from, to))),
+                    }
+                }
+                after_host = true;
+                continue;
+            }
+            after_host = false;
+            let shift = base_of.iter().find(|b| b.0 == r.stream).map_or(0, |b| b.1);
+            takes.push([(r.first as i64 + shift) as u32, r.time_offset]);
+        }
+        GroupInput { jobs, n_slots, host_events, takes, kept, kept_len }
     }
 
     /// Labels of every cell of a group (255 where none) and each job's first rotor index.
@@ -68,11 +129,13 @@ pub(super) fn job_local_order(
         let Some(&base) = offsets.get(cells.start).filter(|_| !cells.is_empty()) else {
             continue;
         };
+        // The job's events: its cells' (a ranged job's slots hold gaps too).
+        let count = offsets[map_len + cells.end - 1] - base;
         for c in cells {
             local[c] -= base;
             local[map_len + c] -= base;
         }
-        for q in 0..d.event_count as usize {
+        for q in 0..count as usize {
             let g = 2 * (base as usize + q);
             out[d.event_offset as usize + q] = [sorted[g], sorted[g + 1]];
         }
@@ -118,8 +181,9 @@ pub(super) fn job_intervals(
         .collect()
 }
 
-/// The events of a group's jobs (the slots between them left out).
-pub(super) fn valid_events(jobs: &[JobDesc]) -> u64 {
+/// The slots of a group's jobs (the slots between them left out): its events, or more where
+/// ranged jobs' slots hold gaps.
+pub(super) fn job_slots(jobs: &[JobDesc]) -> u64 {
     jobs.iter().map(|d| d.event_count as u64).sum()
 }
 
@@ -134,9 +198,9 @@ pub(super) fn cell_tiles(jobs: &[JobDesc]) -> Vec<[u32; 2]> {
         .collect()
 }
 
-/// The sort's work list: TILE events of one job per tile, each job's tiles together.
+/// The sort's work list: TILE slots of one job per tile, each job's tiles together.
 pub(super) fn sort_tiles(jobs: &[JobDesc]) -> Vec<SortTile> {
-    let (mut out, mut compact_base) = (Vec::new(), 0u32);
+    let mut out = Vec::new();
     for (j, d) in jobs.iter().enumerate() {
         let job_tiles = d.event_count.div_ceil(TILE);
         let job_first_tile = out.len() as u32;
@@ -145,22 +209,20 @@ pub(super) fn sort_tiles(jobs: &[JobDesc]) -> Vec<SortTile> {
             first: k * TILE,
             job_first_tile,
             job_tiles,
-            compact_base,
-            ..SortTile::default()
         }));
-        compact_base += d.event_count;
     }
     out
 }
 
-/// The cell walks' longest serial chain: the most events of one cell in any job, cut at
-/// [`WALK_SEGMENT`] (the walk back to a piece's start state comes on top, a few events).
-pub(super) fn longest_piece(jobs: &[JobDesc], events: &[JobEvent]) -> u64 {
+/// The cell walks' longest serial chain: the most events of one cell in any of `batch`'s jobs
+/// `range`, cut at [`WALK_SEGMENT`] (the walk back to a piece's start state comes on top, a
+/// few events).
+pub(super) fn longest_piece(batch: &JobBatch, range: std::ops::Range<usize>) -> u64 {
     let (mut counts, mut best) = (Vec::new(), 0u32);
-    for d in jobs {
+    for i in range {
         counts.clear();
-        counts.resize(d.pixels(), 0u32);
-        for e in &events[d.event_offset as usize..(d.event_offset + d.event_count) as usize] {
+        counts.resize(batch.jobs[i].pixels(), 0u32);
+        for e in batch.job_events(i).iter() {
             let c = &mut counts[e.index()];
             *c += 1;
             best = best.max(*c);

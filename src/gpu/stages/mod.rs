@@ -52,7 +52,7 @@ mod group;
 mod layout;
 mod record;
 
-use layout::valid_events;
+use layout::{job_slots, longest_piece};
 
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -133,6 +133,9 @@ pub struct GpuStages {
     batch: Option<(usize, usize)>,
     /// How far a cell walk may walk back ([`WALK_LIMIT`] on software adapters).
     walk_limit: u32,
+    /// Take ranged jobs' events on the device ([`rpm::jobs::ranges`]); off, the builder takes
+    /// every job's on the host, as for the CPU path. On by default on hardware adapters.
+    job_ranges: bool,
 }
 
 /// Jobs per batch on a hardware adapter: enough that a batch of small boxes still fills the
@@ -163,8 +166,8 @@ impl GpuStages {
     pub fn on(dev: GpuDevice) -> Result<GpuStages> {
         let pipes = Pipelines::build(&dev)?;
         let batch = Self::batch_size_for(&dev.info, &dev.limits);
-        let walk_limit =
-            if dev.info.device_type == wgpu::DeviceType::Cpu { WALK_LIMIT } else { u32::MAX };
+        let software = dev.info.device_type == wgpu::DeviceType::Cpu;
+        let walk_limit = if software { WALK_LIMIT } else { u32::MAX };
         Ok(GpuStages {
             dev,
             pipes,
@@ -174,6 +177,9 @@ impl GpuStages {
             profile: std::sync::atomic::AtomicBool::new(false),
             batch,
             walk_limit,
+            // A software adapter's kernels run on the host's cores, where the host's own take
+            // is faster than the kernel's and an upload is a copy in memory.
+            job_ranges: !software,
         })
     }
 
@@ -200,6 +206,18 @@ impl GpuStages {
         self
     }
 
+    /// Ranged jobs (the default on hardware adapters) or every job taken on the host (the
+    /// default on software ones).
+    pub fn with_job_ranges(mut self, on: bool) -> Self {
+        self.job_ranges = on;
+        self
+    }
+
+    /// Whether ranged jobs are taken on the device.
+    pub fn job_ranges(&self) -> bool {
+        self.job_ranges
+    }
+
     /// Batches of `events` event slots (`--batch-events`), whatever the adapter.
     pub fn with_batch_events(mut self, events: usize) -> Self {
         let jobs = self.batch.map_or(crate::rpm::RpmConfig::default().batch_jobs, |(_, j)| j);
@@ -209,7 +227,7 @@ impl GpuStages {
 
     /// `N event slots, M jobs per batch`, or what the configuration gives.
     pub fn describe_batches(&self) -> String {
-        match self.batch {
+        let batches = match self.batch {
             Some((e, j)) => format!("batches of {e} event slots, {j} jobs"),
             None => {
                 let c = crate::rpm::RpmConfig::default();
@@ -218,7 +236,9 @@ impl GpuStages {
                     c.batch_events, c.batch_jobs
                 )
             }
-        }
+        };
+        let taker = if self.job_ranges { "device" } else { "host" };
+        format!("{batches}, jobs' events taken on the {taker}")
     }
 
     /// `NAME (BACKEND, DEVICE TYPE)` of the adapter.
@@ -338,7 +358,7 @@ impl GpuStages {
     ) -> Result<(Vec<u32>, Vec<u32>, Vec<u32>)> {
         let (labels, base, total) = Self::rotor_layout(jobs, splits);
         let (hist, flags) = self.scoped("running the rotor histograms", || {
-            let valid = valid_events(jobs);
+            let valid = job_slots(jobs);
             self.pass_rotors(pool, jobs.len(), n_events, valid, params, &labels, &base, total)
         })?;
         Ok((hist, base, flags))
@@ -374,18 +394,20 @@ impl GpuStages {
         cfg: &RpmConfig,
         method: RpmMethod,
     ) -> Result<Vec<RpmEstimate>> {
-        let (jobs, events) = Self::group_layout(batch, range.clone());
+        let input = Self::group_layout(batch, range.clone());
         let want = WantedOutputs {
             map: rpm::needs_split(cfg, method) || cfg.keep_plots,
             sorted: false,
             refined: (method == RpmMethod::Refined).then_some(cfg.refined.percentile),
         };
+        let chain = if self.profiling() { longest_piece(batch, range.clone()) } else { 0 };
+        let jobs = &input.jobs;
         let mut pool = self
             .pool
             .lock()
             .map_err(|_| Error::Runtime("gpu: buffer pool poisoned by an earlier panic".into()))?;
         let out = self.scoped("running the RPM stages", || {
-            self.pass_stages(&mut pool, &jobs, events, &batch.params, want)
+            self.pass_stages(&mut pool, &input, &batch.params, want, chain)
         })?;
         let thr = |v: [u32; 4]| Threshold { active: v[0], tau: v[1], propeller: v[2] };
         let map_of = |d: &JobDesc| {
@@ -403,7 +425,7 @@ impl GpuStages {
             .map(|(d, &rt)| map_of(d).and_then(|m| rpm::split_for(m, d.width, rt, cfg, method)))
             .collect();
         let rotor_hist = if cfg.per_rotor {
-            Some(self.rotor_round(&mut pool, &jobs, events.len(), &batch.params, &splits)?)
+            Some(self.rotor_round(&mut pool, jobs, input.n_slots, &batch.params, &splits)?)
         } else {
             None
         };
@@ -473,17 +495,18 @@ impl GpuStages {
                 "gpu: debug_outputs needs a batch that fits the device in one group".into(),
             ));
         }
-        let (jobs, events) = Self::group_layout(batch, 0..batch.len());
+        let input = Self::group_layout(batch, 0..batch.len());
         let want = WantedOutputs { map: true, sorted: true, refined: refined_percentile };
+        let chain = if self.profiling() { longest_piece(batch, 0..batch.len()) } else { 0 };
         let mut pool =
             self.pool.lock().map_err(|_| Error::Runtime("gpu: buffer pool poisoned".into()))?;
         let mut out = self.scoped("running the RPM stages", || {
-            self.pass_stages(&mut pool, &jobs, events, &batch.params, want)
+            self.pass_stages(&mut pool, &input, &batch.params, want, chain)
         })?;
         if let Some(splits) = rotor_labels {
             let splits: Vec<Option<RotorSplit>> = splits.iter().cloned().map(Some).collect();
             let (hist, _, flags) =
-                self.rotor_round(&mut pool, &jobs, events.len(), &batch.params, &splits)?;
+                self.rotor_round(&mut pool, &input.jobs, input.n_slots, &batch.params, &splits)?;
             out.rotor_hist = Some(hist);
             for (a, b) in out.too_long.iter_mut().zip(flags) {
                 *a |= b;
@@ -496,6 +519,10 @@ impl GpuStages {
 impl BatchStages for GpuStages {
     fn batch_size(&self) -> Option<(usize, usize)> {
         self.batch
+    }
+
+    fn job_ranges(&self) -> bool {
+        self.job_ranges
     }
 
     fn process(

@@ -4,6 +4,7 @@
 use super::layout::{JobBatch, JobDesc, JobEvent};
 use super::live_job::LiveJob;
 use super::plan::{JobSpec, MAX_JOB_PIXELS};
+use super::ranges::{rangeable, JobRange};
 use super::take::take_events;
 use super::track_buffer::*;
 use super::BuildStats;
@@ -54,6 +55,8 @@ pub struct JobBuilder {
     pub(super) next_change: i64,
     pub(super) stats: BuildStats,
     pub(super) spare_batch: Option<JobBatch>,
+    /// Build jobs as ranges of their track's stream ([`super::ranges`]) for a device.
+    pub(super) ranges: bool,
 }
 
 /// Event × track tests in a segment above which tracks take their events in parallel.
@@ -107,9 +110,16 @@ impl JobBuilder {
             next_change: i64::MIN,
             stats: BuildStats::default(),
             spare_batch: None,
+            ranges: false,
         };
         b.next_change = b.compute_next_change();
         b
+    }
+
+    /// Build jobs as ranges of their track's kept events, taken by the device
+    /// ([`super::ranges`]), instead of taking each job's events on the host.
+    pub fn set_job_ranges(&mut self, on: bool) {
+        self.ranges = on;
     }
 
     pub fn stats(&self) -> BuildStats {
@@ -324,8 +334,15 @@ impl JobBuilder {
             // `events` is not cleared: every slot a job owns is written before it is read, so
             // the reused buffer is zeroed only where it grows (no memset per batch).
             b.map_len = 0;
+            b.ranges.clear();
+            for k in &mut b.streams {
+                k.clear();
+            }
             b
         });
+        if self.ranges && batch.streams.len() < self.tracks.len() {
+            batch.streams.resize_with(self.tracks.len(), Default::default);
+        }
         let base = self.building_used;
         let total: usize = group.iter().map(|g| g.candidates).sum();
         // Capacity is reserved exactly: one batch's worth up front, more only for a group that
@@ -346,13 +363,44 @@ impl JobBuilder {
             rest = tail;
         }
         let tracks = &self.tracks;
+        // Ranged jobs first, in plan order (each extends its track's stream): their slots are
+        // the device's to fill, the host takes only the others.
+        let ranged: Vec<Option<JobRange>> = group
+            .iter()
+            .map(|g| {
+                let rangeable = self.ranges && g.candidates > 0 && rangeable(g.width, g.height);
+                if !rangeable {
+                    return None;
+                }
+                let tb = &tracks[g.job.track];
+                let (from, to) = g.job.range_in(tb);
+                let span = (g.job.spec.meta.t_k - g.job.t_lo) as u64;
+                let stream = &mut batch.streams[g.job.track];
+                let r = stream.append(
+                    tb,
+                    (tb.base + from, tb.base + to),
+                    g.job.t_lo,
+                    span,
+                    &mut self.stats.kept_copied,
+                );
+                match r {
+                    Some(_) => self.stats.ranged_jobs += 1,
+                    None => self.stats.stepped_back_jobs += 1,
+                }
+                r.map(|r| JobRange { stream: g.job.track as u32, ..r })
+            })
+            .collect();
         // The jobs that finish together are few (one per drone): on several threads each job's
         // candidates are cut into pieces too (about two per thread over the group, none under
         // TAKE_PIECE), so that a thread that comes free mid-group (e.g. from decoding) shares them.
         let threads = rayon::current_num_threads();
         let parallel = total >= PAR_TAKE_WORK && threads > 1;
         let per_job = if parallel { (2 * threads).div_ceil(group.len()) } else { 1 };
-        let take = |(r, dst): (&Retiring, &mut [JobEvent])| {
+        let take = |((r, dst), ranged): ((&Retiring, &mut [JobEvent]), &Option<JobRange>)| {
+            if ranged.is_some() {
+                // One slot per candidate, filled by the device.
+                return r.candidates;
+            }
             take_events(
                 &r.job,
                 r.width,
@@ -364,16 +412,23 @@ impl JobBuilder {
         };
         let counts: Vec<usize> = if parallel {
             use rayon::prelude::*;
-            group.par_iter().zip(slices.into_par_iter()).map(take).collect()
+            group.par_iter().zip(slices.into_par_iter()).zip(&ranged).map(take).collect()
         } else {
-            group.iter().zip(slices).map(take).collect()
+            group.iter().zip(slices).zip(&ranged).map(take).collect()
         };
         // Each job keeps the slots it was given: the candidates its box and span tests rejected
         // leave a gap after its events, so nothing is moved.
         let mut at = base;
-        for (Retiring { job, width, height, candidates: cand }, count) in
-            group.into_iter().zip(counts)
+        for ((Retiring { job, width, height, candidates: cand }, count), ranged) in
+            group.into_iter().zip(counts).zip(ranged)
         {
+            if self.ranges {
+                batch.ranges.push(ranged.unwrap_or(JobRange::HOST));
+            }
+            if ranged.is_none() {
+                self.stats.events_assigned += count as u64;
+                self.stats.slots_taken += cand as u64;
+            }
             batch.jobs.push(JobDesc {
                 x0: job.spec.x0,
                 y0: job.spec.y0,
@@ -387,7 +442,6 @@ impl JobBuilder {
             batch.map_len += width as usize * height as usize;
             batch.meta.push(job.spec.meta);
             self.stats.jobs += 1;
-            self.stats.events_assigned += count as u64;
             self.stats.max_job_candidates = self.stats.max_job_candidates.max(cand);
             at += cand;
         }

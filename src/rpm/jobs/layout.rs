@@ -2,9 +2,11 @@
 //! finished jobs, laid out for upload as-is to a GPU (`#[repr(C)]`, `bytemuck::Pod`, plain
 //! `u32` fields; `src/gpu/interface.rs` checks the kernels' view of them).
 
+use super::ranges::{job_take, JobRange, KeptStream, GAP_PIXEL};
 use crate::fred::annotations::BBox;
 use crate::rpm::config::StageParams;
 use bytemuck::{Pod, Zeroable};
+use std::borrow::Cow;
 
 /// One row of the job table.
 #[repr(C)]
@@ -65,6 +67,11 @@ pub struct JobMeta {
 }
 
 /// A batch of finished jobs, ready for the per-job stages.
+///
+/// Each job owns the slots `event_offset .. + event_count` of `events`. A job taken on the
+/// host (every job, when `ranges` is empty) has its events there. A ranged job (see
+/// [`super::ranges`]) has one slot per candidate, a range of its track's stream in `streams`,
+/// and the device fills the slots; on the host [`JobBatch::job_events`] takes them.
 #[derive(Clone, Debug, Default)]
 pub struct JobBatch {
     pub params: StageParams,
@@ -73,6 +80,10 @@ pub struct JobBatch {
     pub events: Vec<JobEvent>,
     /// Cells of the batch-wide map buffer (Σ width·height).
     pub map_len: usize,
+    /// Per job, how it takes its events; empty when every job was taken on the host.
+    pub ranges: Vec<JobRange>,
+    /// The tracks' kept events that the ranged jobs take from.
+    pub streams: Vec<KeptStream>,
 }
 
 impl JobBatch {
@@ -82,8 +93,30 @@ impl JobBatch {
     pub fn is_empty(&self) -> bool {
         self.jobs.is_empty()
     }
-    pub fn job_events(&self, i: usize) -> &[JobEvent] {
+    /// Job `i`'s events, in (time, file) order: its slots, or for a ranged job its candidates
+    /// that pass the box and span test ([`job_take`], as the device takes them).
+    pub fn job_events(&self, i: usize) -> Cow<'_, [JobEvent]> {
         let j = &self.jobs[i];
-        &self.events[j.event_offset as usize..(j.event_offset + j.event_count) as usize]
+        let slots = j.event_offset as usize..(j.event_offset + j.event_count) as usize;
+        match self.ranges.get(i).filter(|r| !r.is_host()) {
+            None => Cow::Borrowed(&self.events[slots]),
+            Some(r) => {
+                let kept = &self.streams[r.stream as usize].events;
+                let candidates = &kept[r.first as usize..r.first as usize + slots.len()];
+                let span = self.params.span;
+                Cow::Owned(
+                    candidates
+                        .iter()
+                        .map(|&k| job_take(j, r.time_offset, span, k))
+                        .filter(|e| e.pixel != GAP_PIXEL)
+                        .collect(),
+                )
+            }
+        }
+    }
+
+    /// Whether some job is ranged (its slots are filled by the device).
+    pub fn has_ranges(&self) -> bool {
+        self.ranges.iter().any(|r| !r.is_host())
     }
 }

@@ -24,6 +24,7 @@ mod builder;
 mod layout;
 mod live_job;
 mod plan;
+pub mod ranges;
 mod take;
 #[cfg(test)]
 mod tests;
@@ -34,6 +35,7 @@ pub use super::config::StageParams;
 pub use builder::JobBuilder;
 pub use layout::{JobBatch, JobDesc, JobEvent, JobMeta};
 pub use plan::{check_plan, pixel_box, plan_jobs, JobSpec, MAX_JOB_PIXELS, MAX_PLAN_TIME_US};
+pub use ranges::{JobRange, KeptEvent, KeptStream};
 pub use track_buffer::{CHUNK, CHUNK_SLOTS, KEEP_STEP, TRACK_SLOT_BYTES};
 
 /// Counters of a job build.
@@ -41,8 +43,18 @@ pub use track_buffer::{CHUNK, CHUNK_SLOTS, KEEP_STEP, TRACK_SLOT_BYTES};
 pub struct BuildStats {
     /// Events read from the source.
     pub events_seen: u64,
-    /// Event copies made into jobs (an event in three jobs counts three times).
+    /// Event copies the host made into jobs (an event in three jobs counts three times);
+    /// ranged jobs' events are taken by the device and not counted.
     pub events_assigned: u64,
+    /// Candidate slots the host's take wrote (every candidate of a job taken on the host,
+    /// those its tests rejected too).
+    pub slots_taken: u64,
+    /// Kept events copied into batches' streams, for ranged jobs.
+    pub kept_copied: u64,
+    /// Jobs built as ranges (taken by the device), and ranged-layout jobs taken on the host
+    /// because their candidates step back in time.
+    pub ranged_jobs: u64,
+    pub stepped_back_jobs: u64,
     /// Events that arrived more than the reorder slack behind the newest time seen.
     pub late_events: u64,
     /// Jobs built.

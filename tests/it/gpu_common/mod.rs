@@ -10,9 +10,13 @@
 use rotorcast::fred::annotations::BBox;
 use rotorcast::gpu::{GpuStages, Need};
 use rotorcast::rpm::cpu::{self, Threshold, WalkState};
+use rotorcast::rpm::jobs::ranges::{job_take, GAP_PIXEL};
 use rotorcast::rpm::refined::{self, BurstState, Interval};
 use rotorcast::rpm::rotors::{split_rotors, RotorSplit};
-use rotorcast::rpm::{JobBatch, JobDesc, JobEvent, JobMeta, StageParams};
+use rotorcast::rpm::{
+    BatchStages, JobBatch, JobDesc, JobEvent, JobMeta, RpmConfig, RpmEstimate, RpmMethod,
+    StageParams,
+};
 use std::sync::OnceLock;
 
 /// The shared stages on the adapter wgpu finds, if any (opened once per test run).
@@ -93,10 +97,50 @@ pub fn with_gaps(b: JobBatch, gaps: &[usize]) -> JobBatch {
     let mut out = JobBatch { jobs: Vec::new(), events: Vec::new(), ..b.clone() };
     for (i, d) in b.jobs.iter().enumerate() {
         out.jobs.push(JobDesc { event_offset: out.events.len() as u32, ..*d });
-        out.events.extend_from_slice(b.job_events(i));
+        out.events.extend_from_slice(&b.job_events(i));
         out.events.extend(std::iter::repeat_n(junk, gaps.get(i).copied().unwrap_or(0)));
     }
     out
+}
+
+/// Each event's slot in job `i` of `b`: its index, or for a ranged job the index of the
+/// candidate it came from (the slots between hold gaps).
+pub fn event_slots(b: &JobBatch, i: usize) -> Vec<u32> {
+    let d = &b.jobs[i];
+    match b.ranges.get(i).filter(|r| !r.is_host()) {
+        None => (0..d.event_count).collect(),
+        Some(r) => {
+            let kept = &b.streams[r.stream as usize].events;
+            let candidates = &kept[r.first as usize..(r.first + d.event_count) as usize];
+            (0..d.event_count)
+                .filter(|&k| {
+                    let e = job_take(d, r.time_offset, b.params.span, candidates[k as usize]);
+                    e.pixel != GAP_PIXEL
+                })
+                .collect()
+        }
+    }
+}
+
+/// Stages that take ranged jobs' events on the device whatever the adapter: the shared
+/// stages' batches built as ranges.
+pub struct Ranged<'a>(pub &'a GpuStages);
+
+impl BatchStages for Ranged<'_> {
+    fn process(
+        &self,
+        batch: &JobBatch,
+        cfg: &RpmConfig,
+        method: RpmMethod,
+    ) -> rotorcast::Result<Vec<RpmEstimate>> {
+        self.0.process(batch, cfg, method)
+    }
+    fn batch_size(&self) -> Option<(usize, usize)> {
+        self.0.batch_size()
+    }
+    fn job_ranges(&self) -> bool {
+        true
+    }
 }
 
 /// Every stage of one job on the CPU, in the GPU's output layout.
@@ -123,6 +167,7 @@ pub fn cpu_job(b: &JobBatch, i: usize, refined_percentile: u32, rotors: u32) -> 
     let ev = b.job_events(i);
     let pixels = d.pixels();
     let mut map = vec![0; pixels];
+    let ev = &ev[..];
     cpu::freq_map(ev, p, &mut map);
     let sum = map.iter().sum();
     let mut scratch = Vec::new();
@@ -172,8 +217,8 @@ pub fn assert_stages_equal(gpu: &GpuStages, b: &JobBatch, refined_percentile: u3
     for (i, c) in cpu.iter().enumerate() {
         let d = &b.jobs[i];
         let cells = d.map_offset as usize..d.map_offset as usize + d.pixels();
-        let evs = d.event_offset as usize..(d.event_offset + d.event_count) as usize;
-        let what = format!("job {i} ({}x{} box, {} events)", d.width, d.height, d.event_count);
+        let evs = d.event_offset as usize..d.event_offset as usize + c.sorted.len();
+        let what = format!("job {i} ({}x{} box, {} events)", d.width, d.height, c.sorted.len());
         assert_eq!(&map[cells.clone()], &c.map[..], "freq_map, {what}");
         assert_eq!(&offsets[cells.clone()], &c.start[..], "pixel_sort starts, {what}");
         let ends: Vec<u32> = cells.clone().map(|k| offsets[b.map_len + k]).collect();
@@ -183,7 +228,11 @@ pub fn assert_stages_equal(gpu: &GpuStages, b: &JobBatch, refined_percentile: u3
                 ends[k], c.end[k], c.start[k]
             );
         }
-        assert_eq!(&sorted[evs], &c.sorted[..], "pixel_sort order, {what}");
+        // `sorted` carries each event's slot in its job: for a ranged job, its candidate's.
+        let slots = event_slots(b, i);
+        let want: Vec<[u32; 2]> =
+            c.sorted.iter().map(|&[t, w]| [t, slots[(w >> 1) as usize] << 1 | (w & 1)]).collect();
+        assert_eq!(&sorted[evs], &want[..], "pixel_sort order, {what}");
         assert_eq!(g.thr[i], c.thr, "threshold [|A|, τ, |P|, ΣF], {what}");
         assert_eq!(&g.hist[i * bins..(i + 1) * bins], &c.hist[..], "period_hist, {what}");
         assert_eq!(g.thr_refined.as_ref().unwrap()[i], c.thr_refined, "refined threshold, {what}");
