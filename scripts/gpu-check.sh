@@ -10,12 +10,14 @@
 #      adapter fails them; an ignored test is a failure too), pass/fail each;
 #   4. `bench --only gpu` (JSON in OUT/bench-gpu.json);
 #   5. whole `rpm` runs on a synthetic sequence at three `--batch-events` sizes beside one CPU
-#      run, timed, each GPU CSV compared byte for byte with the CPU CSV.
+#      run, timed, jobs' events taken on the device (`--gpu-take device`), plus one at the middle
+#      size taken on the host (`--gpu-take host`), each GPU CSV compared byte for byte with the
+#      CPU CSV.
 # Then a summary; the exit status is 0 only if every step passed (2: bad arguments).
 #
 # Usage: scripts/gpu-check.sh [--bin PATH_TO_rotorcast] [--tests DIR_WITH_THE_TEST_BINARY]
 #                             [--out DIR] [--quick] [--work DIR] [--budget SECONDS]
-# OUT receives at most six files (gpu-check.log, bench-gpu.json, rpm-cpu.csv, rpm-gpu-*.csv),
+# OUT receives at most seven files (gpu-check.log, bench-gpu.json, rpm-cpu.csv, rpm-gpu-*.csv),
 # small enough to come back from a device machine; the synthetic sequence (over 100 MB for
 # 16 s) and the per-command captures go to the work folder (default: a temporary folder,
 # removed at the end; one given with --work is kept).
@@ -359,7 +361,7 @@ else
 fi
 
 # ---------------------------------------------------------------------------------------------
-step 5 "whole rpm, GPU at batch sizes ${BATCHES[*]} beside the CPU"
+step 5 "whole rpm, GPU at batch sizes ${BATCHES[*]} (and one taking jobs' events on the host) beside the CPU"
 SEQ=$WORK/syn/0
 RPM_TABLE=()
 CSV_NOTE="not compared"
@@ -380,20 +382,28 @@ else
     echo "sequence: $SEQ, ${FILE_EVENTS:-unknown} events in ${event_files[0]:-no event file}"
 
     help=$("$BIN" --help 2>&1 || true)
-    if [[ $help == *--batch-events* ]]; then
-        gpu_rows=("${BATCHES[@]}")
+    # GPU rows: "BATCH TAKE", TAKE being who takes the jobs' events (`-`: the binary's default,
+    # for a binary without --gpu-take).
+    gpu_rows=()
+    if [[ $help == *--batch-events* && $help == *--gpu-take* ]]; then
+        for n in "${BATCHES[@]}"; do gpu_rows+=("$n device"); done
+        gpu_rows+=("${BATCHES[1]} host")
+    elif [[ $help == *--batch-events* ]]; then
+        echo "note: this binary has no --gpu-take option: its default take at each batch size"
+        for n in "${BATCHES[@]}"; do gpu_rows+=("$n -"); done
     else
         echo "note: this binary has no --batch-events option: one GPU row at its default batch size"
-        gpu_rows=(default)
+        gpu_rows=("default -")
     fi
 
-    # rpm_row BACKEND BATCH CSV: one timed run (BATCH `-` or `default`: no --batch-events);
-    # appends a table row, returns the run's status.
+    # rpm_row BACKEND BATCH TAKE CSV: one timed run (BATCH `-` or `default`: no --batch-events;
+    # TAKE `-`: no --gpu-take); appends a table row, returns the run's status.
     rpm_row() {
-        local backend=$1 batch=$2 csv=$3 t0 t1 secs events rate rc=0 opts=(--backend "$1") err
+        local backend=$1 batch=$2 take=$3 csv=$4 t0 t1 secs events rate rc=0 opts=(--backend "$1") err
         err=$WORK/$(basename "$csv" .csv).stderr
         if [[ $batch != - && $batch != default ]]; then opts+=(--batch-events "$batch"); fi
-        echo "--- $backend, batch events $batch: $(basename "$BIN") ${opts[*]} rpm --sequence $SEQ --out $csv"
+        if [[ $take != - ]]; then opts+=(--gpu-take "$take"); fi
+        echo "--- $backend, batch events $batch, take $take: $(basename "$BIN") ${opts[*]} rpm --sequence $SEQ --out $csv"
         t0=$(date +%s.%N)
         guarded 150 10 "rpm $backend $batch" "$BIN" "${opts[@]}" rpm --sequence "$SEQ" --out "$csv" \
             2>"$err" || rc=$?
@@ -405,26 +415,29 @@ else
             events=$(sed -n 's/^rpm: \([0-9][0-9]*\) events, .*/\1/p' "$err" | head -1)
         fi
         if [[ $rc -ne 0 ]]; then
-            RPM_TABLE+=("$(printf '%-8s %14s %10s %14s %12s' "$backend" "$batch" "$secs" "${events:--}" "FAILED($rc)")")
+            RPM_TABLE+=("$(printf '%-8s %14s %7s %10s %14s %12s' "$backend" "$batch" "$take" "$secs" "${events:--}" "FAILED($rc)")")
             return "$rc"
         fi
         rate=$(awk -v n="${events:-0}" -v s="$secs" 'BEGIN { if (s > 0 && n > 0) printf "%.1f", n / s / 1e6; else print "-" }')
-        RPM_TABLE+=("$(printf '%-8s %14s %10s %14s %12s' "$backend" "$batch" "$secs" "${events:--}" "$rate")")
+        RPM_TABLE+=("$(printf '%-8s %14s %7s %10s %14s %12s' "$backend" "$batch" "$take" "$secs" "${events:--}" "$rate")")
     }
 
     cpu_ok=1
-    rpm_row cpu - "$OUT/rpm-cpu.csv" || { cpu_ok=0; fail "step 5: the CPU rpm run failed"; }
+    rpm_row cpu - - "$OUT/rpm-cpu.csv" || { cpu_ok=0; fail "step 5: the CPU rpm run failed"; }
     gpu_csvs=()
-    for n in "${gpu_rows[@]}"; do
-        if rpm_row gpu "$n" "$OUT/rpm-gpu-$n.csv"; then
-            gpu_csvs+=("$OUT/rpm-gpu-$n.csv")
+    for row in "${gpu_rows[@]}"; do
+        read -r n take <<<"$row"
+        csv=$OUT/rpm-gpu-$n.csv
+        if [[ $take != - ]]; then csv=$OUT/rpm-gpu-$n-$take.csv; fi
+        if rpm_row gpu "$n" "$take" "$csv"; then
+            gpu_csvs+=("$csv")
         else
-            fail "step 5: the GPU rpm run at batch events $n failed"
+            fail "step 5: the GPU rpm run at batch events $n, take $take failed"
         fi
     done
 
     echo
-    RPM_HEADER=$(printf '%-8s %14s %10s %14s %12s' backend "batch events" seconds "file events" "M events/s")
+    RPM_HEADER=$(printf '%-8s %14s %7s %10s %14s %12s' backend "batch events" take seconds "file events" "M events/s")
     echo "$RPM_HEADER"
     printf '%s\n' "${RPM_TABLE[@]}"
 

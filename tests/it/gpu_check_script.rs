@@ -136,24 +136,34 @@ fn quick_gpu_check_passes_names_the_adapter_and_finds_gpu_csvs_equal_to_cpu_csv(
         "no CSV comparison line:\n{log}"
     );
     assert!(log.contains("result:    PASS") && !log.contains("FAIL:"), "{log}");
-    // The rpm table: one CPU row and one GPU row per batch size (one alone where the binary
-    // has no --batch-events yet), each with the file's event count and a rate.
+    // The rpm table: one CPU row, one GPU row per batch size with the jobs' events taken on the
+    // device and one more at the middle size taken on the host, each with the file's event
+    // count and a rate.
     let rows: Vec<&str> =
         log.lines().filter(|l| l.starts_with("  cpu ") || l.starts_with("  gpu ")).collect();
     let gpu_rows = rows.iter().filter(|l| l.starts_with("  gpu ")).count();
-    assert!(
-        rows.iter().filter(|l| l.starts_with("  cpu ")).count() == 1
-            && (gpu_rows == 1 || gpu_rows == 3),
+    assert_eq!(rows.iter().filter(|l| l.starts_with("  cpu ")).count(), 1, "{rows:?}");
+    let takes: Vec<(&str, &str)> = rows
+        .iter()
+        .filter(|l| l.starts_with("  gpu "))
+        .map(|l| {
+            let cols: Vec<&str> = l.split_whitespace().collect();
+            (cols[1], cols[2])
+        })
+        .collect();
+    assert_eq!(
+        takes,
+        [("262144", "device"), ("1048576", "device"), ("4194304", "device"), ("1048576", "host")],
         "rpm table rows {rows:?}"
     );
     for r in &rows {
         let cols: Vec<&str> = r.split_whitespace().collect();
-        assert_eq!(cols.len(), 5, "{r}");
+        assert_eq!(cols.len(), 6, "{r}");
         assert!(
-            cols[2].parse::<f64>().unwrap() > 0.0 && cols[3].parse::<u64>().unwrap() > 1_000_000,
+            cols[3].parse::<f64>().unwrap() > 0.0 && cols[4].parse::<u64>().unwrap() > 1_000_000,
             "{r}"
         );
-        assert!(cols[4].parse::<f64>().unwrap() > 0.0, "{r}");
+        assert!(cols[5].parse::<f64>().unwrap() > 0.0, "{r}");
     }
     // What OUT holds: few, small files (a device machine returns at most 8), the bench JSON
     // and the CSVs among them; the synthetic sequence stayed in the work folder.

@@ -1,5 +1,6 @@
-//! The real binary: `rotorcast rpm --backend gpu` and `--backend cpu` write byte-identical CSV
-//! for each estimator, with and without `--per-rotor`, on a synthetic multi-drone sequence;
+//! The real binary: `rotorcast rpm --backend gpu` (jobs' events taken on the host and on the
+//! device) and `--backend cpu` write byte-identical CSV for each estimator, with and without
+//! `--per-rotor`, on a synthetic multi-drone sequence and on a real recording;
 //! every run names its path on stderr; `--backend gpu` without a usable adapter exits 1.
 
 use crate::gpu_common;
@@ -56,11 +57,13 @@ fn gpu_and_cpu_write_identical_csv_for_every_method() {
     for method in ["paper", "refined"] {
         for per_rotor in [false, true] {
             let mut csv = Vec::new();
-            for backend in ["cpu", "gpu"] {
-                let path = dir.path().join(format!("{method}-{per_rotor}-{backend}.csv"));
+            for (backend, take) in [("cpu", "auto"), ("gpu", "host"), ("gpu", "device")] {
+                let path = dir.path().join(format!("{method}-{per_rotor}-{backend}-{take}.csv"));
                 let mut args = vec![
                     "--backend",
                     backend,
+                    "--gpu-take",
+                    take,
                     "rpm",
                     "--sequence",
                     &seq,
@@ -81,14 +84,30 @@ fn gpu_and_cpu_write_identical_csv_for_every_method() {
                     "rpm: CPU stages, "
                 };
                 assert!(err.contains(said), "{backend} must say which path ran: {err}");
+                // Who took each job's events: all on the host on the CPU path and with `host`,
+                // none there with `device` (synthetic times never step back).
+                let jobs = err.lines().find(|l| l.starts_with("rpm: jobs: ")).unwrap_or("");
+                let counts: Vec<u64> = jobs
+                    .split(|c: char| !c.is_ascii_digit())
+                    .filter_map(|w| w.parse().ok())
+                    .take(2)
+                    .collect();
+                let [ranged, host] = counts[..] else { panic!("no job layout line: {err}") };
+                assert!(ranged + host > 40, "{jobs}");
+                match (backend, take) {
+                    ("gpu", "device") => assert_eq!(host, 0, "{jobs}"),
+                    _ => assert_eq!(ranged, 0, "{jobs}"),
+                }
                 csv.push(std::fs::read(&path).unwrap());
             }
             let rows = csv[0].iter().filter(|&&b| b == b'\n').count();
             assert!(rows > 40, "{method}: {rows} lines");
-            assert!(
-                csv[0] == csv[1],
-                "{method}, per_rotor {per_rotor}: GPU CSV differs from CPU CSV"
-            );
+            for (gpu, take) in [(&csv[1], "host"), (&csv[2], "device")] {
+                assert!(
+                    csv[0] == *gpu,
+                    "{method}, per_rotor {per_rotor}, take {take}: GPU CSV differs from CPU CSV"
+                );
+            }
         }
     }
 }
@@ -167,12 +186,21 @@ fn gpu_and_cpu_agree_on_a_real_recording_with_a_whole_sensor_box() {
     for method in ["paper", "refined"] {
         for per_rotor in [false, true] {
             let mut csv = Vec::new();
-            for backend in ["cpu", "gpu"] {
-                let out = dir.path().join(format!("{method}-{per_rotor}-{backend}.csv"));
+            // The device take on the real stream's times once per method (whole-sensor jobs
+            // are slow on lavapipe).
+            let takes: &[(&str, &str)] = if per_rotor {
+                &[("cpu", "auto"), ("gpu", "host")]
+            } else {
+                &[("cpu", "auto"), ("gpu", "host"), ("gpu", "device")]
+            };
+            for &(backend, take) in takes {
+                let out = dir.path().join(format!("{method}-{per_rotor}-{backend}-{take}.csv"));
                 let mut args = vec![
                     "--quiet",
                     "--backend",
                     backend,
+                    "--gpu-take",
+                    take,
                     "rpm",
                     "--events",
                     events.to_str().unwrap(),
@@ -198,7 +226,12 @@ fn gpu_and_cpu_agree_on_a_real_recording_with_a_whole_sensor_box() {
             assert_eq!(csv[0].lines().count(), 81, "{method}: a header and 80 rows");
             // About half the jobs of the first 1.3 s have an estimate (40 of 80 when written).
             assert!(with_rpm >= 30, "{method}: {with_rpm} rows with an RPM");
-            assert!(csv[0] == csv[1], "{method}, per_rotor {per_rotor}: GPU CSV differs from CPU CSV on the real recording");
+            for (gpu, &(_, take)) in csv.iter().zip(takes).skip(1) {
+                assert!(
+                    csv[0] == *gpu,
+                    "{method}, per_rotor {per_rotor}, take {take}: GPU CSV differs from CPU CSV on the real recording"
+                );
+            }
         }
     }
 }
