@@ -27,7 +27,7 @@ pub fn build_batches(
 pub fn host_copies(batches: &[JobBatch]) -> u64 {
     let mut n = 0u64;
     for b in batches {
-        n += b.streams.iter().map(|s| s.events.len() as u64).sum::<u64>();
+        n += b.streams.iter().map(|s| s.len() as u64).sum::<u64>();
         for (i, d) in b.jobs.iter().enumerate() {
             if b.ranges.get(i).is_some_and(|r| !r.is_host()) {
                 continue;

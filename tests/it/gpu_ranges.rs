@@ -65,7 +65,7 @@ fn ranged_batches_give_the_host_takes_events_and_every_stage_bit_for_bit() {
             assert_eq!(h.job_events(i), r.job_events(i), "job {i}: the host take's events");
         }
         // Each track's kept events go in once: fewer than the candidate slots of its jobs.
-        let kept: usize = r.streams.iter().map(|s| s.events.len()).sum();
+        let kept: usize = r.streams.iter().map(Vec::len).sum();
         assert!(kept < r.events.len(), "{kept} kept events for {} slots", r.events.len());
         assert_stages_equal(g, r, cfg.refined.percentile, cfg.rotors);
     }

@@ -61,7 +61,7 @@ impl GpuStages {
         }
         let (mut kept, mut base_of, mut kept_len) = (Vec::new(), Vec::new(), 0usize);
         for &(stream, a, b) in &span_of {
-            kept.push(&batch.streams[stream as usize].events[a..b]);
+            kept.push(&batch.streams[stream as usize][a..b]);
             base_of.push((stream, kept_len as i64 - a as i64));
             kept_len += b - a;
         }

@@ -1,10 +1,10 @@
 //! The job builder: streams the events once, keeps each track's in its buffer, starts and
 //! retires jobs in plan order, and hands out batches of finished jobs.
 
-use super::layout::{JobBatch, JobDesc, JobEvent};
+use super::layout::{JobBatch, JobDesc, JobEvent, JobRange};
 use super::live_job::LiveJob;
 use super::plan::{JobSpec, MAX_JOB_PIXELS};
-use super::ranges::{rangeable, JobRange};
+use super::ranges::{rangeable, StreamWriter};
 use super::take::take_events;
 use super::track_buffer::*;
 use super::BuildStats;
@@ -57,6 +57,8 @@ pub struct JobBuilder {
     pub(super) spare_batch: Option<JobBatch>,
     /// Build jobs as ranges of their track's stream ([`super::ranges`]) for a device.
     pub(super) ranges: bool,
+    /// Per track, the writer of its stream in the batch being built.
+    stream_writers: Vec<StreamWriter>,
 }
 
 /// Event × track tests in a segment above which tracks take their events in parallel.
@@ -111,6 +113,7 @@ impl JobBuilder {
             stats: BuildStats::default(),
             spare_batch: None,
             ranges: false,
+            stream_writers: Vec::new(),
         };
         b.next_change = b.compute_next_change();
         b
@@ -326,6 +329,7 @@ impl JobBuilder {
         }
         let params = self.params;
         let batch_events = self.batch_events;
+        let fresh = self.building.is_none();
         let batch = self.building.get_or_insert_with(|| {
             let mut b = self.spare_batch.take().unwrap_or_default();
             b.params = params;
@@ -340,8 +344,19 @@ impl JobBuilder {
             }
             b
         });
-        if self.ranges && batch.streams.len() < self.tracks.len() {
-            batch.streams.resize_with(self.tracks.len(), Default::default);
+        if fresh {
+            for w in &mut self.stream_writers {
+                w.clear();
+            }
+        }
+        if self.ranges {
+            let n = self.tracks.len();
+            if batch.streams.len() < n {
+                batch.streams.resize_with(n, Default::default);
+            }
+            if self.stream_writers.len() < n {
+                self.stream_writers.resize_with(n, Default::default);
+            }
         }
         let base = self.building_used;
         let total: usize = group.iter().map(|g| g.candidates).sum();
@@ -375,8 +390,8 @@ impl JobBuilder {
                 let tb = &tracks[g.job.track];
                 let (from, to) = g.job.range_in(tb);
                 let span = (g.job.spec.meta.t_k - g.job.t_lo) as u64;
-                let stream = &mut batch.streams[g.job.track];
-                let r = stream.append(
+                let r = self.stream_writers[g.job.track].append(
+                    &mut batch.streams[g.job.track],
                     tb,
                     (tb.base + from, tb.base + to),
                     g.job.t_lo,

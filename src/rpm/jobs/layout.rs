@@ -2,11 +2,9 @@
 //! finished jobs, laid out for upload as-is to a GPU (`#[repr(C)]`, `bytemuck::Pod`, plain
 //! `u32` fields; `src/gpu/interface.rs` checks the kernels' view of them).
 
-use super::ranges::{job_take, JobRange, KeptStream, GAP_PIXEL};
 use crate::fred::annotations::BBox;
 use crate::rpm::config::StageParams;
 use bytemuck::{Pod, Zeroable};
-use std::borrow::Cow;
 
 /// One row of the job table.
 #[repr(C)]
@@ -66,12 +64,50 @@ pub struct JobMeta {
     pub bbox: BBox,
 }
 
+/// "Taken on the host" in [`JobRange::stream`]: the job's events are in the batch's slots.
+pub const HOST_TAKEN: u32 = u32::MAX;
+
+/// The pixel word of a slot that holds no event: a candidate the box or span test rejected.
+/// It is the local index 2³¹ − 1 with ON, which no job of fewer than 2³¹ pixels has; a job
+/// of exactly 2³¹ pixels is taken on the host.
+pub const GAP_PIXEL: u32 = u32::MAX;
+
+/// One kept event of a batch's stream ([`super::ranges`]).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct KeptEvent {
+    /// `(t − base) << 1 | on`, `t − base` clamped to `0 ..= SEGMENT_TIME_LIMIT`
+    /// ([`super::ranges::SEGMENT_TIME_LIMIT`]), `base` the segment's.
+    pub t: u32,
+    /// `x | y << 16`, sensor pixels.
+    pub xy: u32,
+}
+
+/// How one job of a batch takes its events.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct JobRange {
+    /// The stream of [`JobBatch::streams`] holding its candidates, or [`HOST_TAKEN`].
+    pub stream: u32,
+    /// Its first candidate in that stream; the job's `event_count` slots are its candidates.
+    pub first: u32,
+    /// `t_lo − base` of the candidates' segment, µs.
+    pub time_offset: u32,
+}
+
+impl JobRange {
+    pub const HOST: JobRange = JobRange { stream: HOST_TAKEN, first: 0, time_offset: 0 };
+
+    pub fn is_host(&self) -> bool {
+        self.stream == HOST_TAKEN
+    }
+}
+
 /// A batch of finished jobs, ready for the per-job stages.
 ///
 /// Each job owns the slots `event_offset .. + event_count` of `events`. A job taken on the
 /// host (every job, when `ranges` is empty) has its events there. A ranged job (see
 /// [`super::ranges`]) has one slot per candidate, a range of its track's stream in `streams`,
-/// and the device fills the slots; on the host [`JobBatch::job_events`] takes them.
+/// and the device fills the slots; on the host `JobBatch::job_events` (in `ranges`) takes them.
 #[derive(Clone, Debug, Default)]
 pub struct JobBatch {
     pub params: StageParams,
@@ -82,8 +118,8 @@ pub struct JobBatch {
     pub map_len: usize,
     /// Per job, how it takes its events; empty when every job was taken on the host.
     pub ranges: Vec<JobRange>,
-    /// The tracks' kept events that the ranged jobs take from.
-    pub streams: Vec<KeptStream>,
+    /// The tracks' kept events that the ranged jobs take from, one stream per track.
+    pub streams: Vec<Vec<KeptEvent>>,
 }
 
 impl JobBatch {
@@ -93,28 +129,6 @@ impl JobBatch {
     pub fn is_empty(&self) -> bool {
         self.jobs.is_empty()
     }
-    /// Job `i`'s events, in (time, file) order: its slots, or for a ranged job its candidates
-    /// that pass the box and span test ([`job_take`], as the device takes them).
-    pub fn job_events(&self, i: usize) -> Cow<'_, [JobEvent]> {
-        let j = &self.jobs[i];
-        let slots = j.event_offset as usize..(j.event_offset + j.event_count) as usize;
-        match self.ranges.get(i).filter(|r| !r.is_host()) {
-            None => Cow::Borrowed(&self.events[slots]),
-            Some(r) => {
-                let kept = &self.streams[r.stream as usize].events;
-                let candidates = &kept[r.first as usize..r.first as usize + slots.len()];
-                let span = self.params.span;
-                Cow::Owned(
-                    candidates
-                        .iter()
-                        .map(|&k| job_take(j, r.time_offset, span, k))
-                        .filter(|e| e.pixel != GAP_PIXEL)
-                        .collect(),
-                )
-            }
-        }
-    }
-
     /// Whether some job is ranged (its slots are filled by the device).
     pub fn has_ranges(&self) -> bool {
         self.ranges.iter().any(|r| !r.is_host())

@@ -33,9 +33,8 @@ mod track_buffer;
 // Parameters live in config.rs (no import circle); re-exported here for existing paths.
 pub use super::config::StageParams;
 pub use builder::JobBuilder;
-pub use layout::{JobBatch, JobDesc, JobEvent, JobMeta};
+pub use layout::{JobBatch, JobDesc, JobEvent, JobMeta, JobRange, KeptEvent};
 pub use plan::{check_plan, pixel_box, plan_jobs, JobSpec, MAX_JOB_PIXELS, MAX_PLAN_TIME_US};
-pub use ranges::{JobRange, KeptEvent, KeptStream};
 pub use track_buffer::{CHUNK, CHUNK_SLOTS, KEEP_STEP, TRACK_SLOT_BYTES};
 
 /// Counters of a job build.

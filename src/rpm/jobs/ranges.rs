@@ -10,52 +10,15 @@
 //! streams do, by a few µs) would need a sort by time after the take: the host takes it as
 //! before ([`HOST_TAKEN`]), so every job's events are in (time, file) order on both sides.
 
-use super::layout::{JobDesc, JobEvent};
+use super::layout::{JobBatch, JobDesc, JobEvent};
+pub use super::layout::{JobRange, KeptEvent, GAP_PIXEL, HOST_TAKEN};
 use super::track_buffer::TrackBuf;
-use bytemuck::{Pod, Zeroable};
+use std::borrow::Cow;
 
 /// Most µs after its segment's base that a kept event's time word holds exactly (31 bits: the
 /// lowest bit of the word is the polarity). Earlier times are stored as 0 and later ones as
 /// this limit, both outside every span of the segment's jobs, exactly as the true times are.
 pub const SEGMENT_TIME_LIMIT: i64 = (1 << 31) - 1;
-
-/// "Taken on the host" in [`JobRange::stream`]: the job's events are in the batch's slots.
-pub const HOST_TAKEN: u32 = u32::MAX;
-
-/// The pixel word of a slot that holds no event: a candidate the box or span test rejected.
-/// It is the local index 2³¹ − 1 with ON, which no job of fewer than 2³¹ pixels has; a job
-/// of exactly 2³¹ pixels is taken on the host.
-pub const GAP_PIXEL: u32 = u32::MAX;
-
-/// One kept event of a batch's stream.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
-pub struct KeptEvent {
-    /// `(t − base) << 1 | on`, `t − base` clamped to `0 ..= SEGMENT_TIME_LIMIT`.
-    pub t: u32,
-    /// `x | y << 16`, sensor pixels.
-    pub xy: u32,
-}
-
-/// How one job of a batch takes its events.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct JobRange {
-    /// The stream of [`JobBatch::streams`](super::JobBatch) holding its candidates, or
-    /// [`HOST_TAKEN`].
-    pub stream: u32,
-    /// Its first candidate in that stream; the job's `event_count` slots are its candidates.
-    pub first: u32,
-    /// `t_lo − base` of the candidates' segment, µs.
-    pub time_offset: u32,
-}
-
-impl JobRange {
-    pub const HOST: JobRange = JobRange { stream: HOST_TAKEN, first: 0, time_offset: 0 };
-
-    pub fn is_host(&self) -> bool {
-        self.stream == HOST_TAKEN
-    }
-}
 
 /// The segment of a stream being extended: stream index `index` holds the track's kept event
 /// at position `start`, and the positions up to `end` are copied.
@@ -67,10 +30,10 @@ struct Segment {
     base: i64,
 }
 
-/// One track's kept events in a batch.
+/// Writes one track's stream of a batch ([`JobBatch::streams`]): where its segment stands and
+/// where its times step back.
 #[derive(Clone, Debug, Default)]
-pub struct KeptStream {
-    pub events: Vec<KeptEvent>,
+pub struct StreamWriter {
     /// Stream indices whose event is earlier than the one before it in the same segment.
     steps_back: Vec<u32>,
     segment: Option<Segment>,
@@ -78,20 +41,20 @@ pub struct KeptStream {
     last_t: i64,
 }
 
-impl KeptStream {
-    /// Empty, keeping its buffers.
+impl StreamWriter {
+    /// For a new batch's (empty) stream, keeping its buffers.
     pub(super) fn clear(&mut self) {
-        self.events.clear();
         self.steps_back.clear();
         self.segment = None;
     }
 
-    /// Make a job's candidates (track-buffer positions `from..to`, absolute) part of this
-    /// stream, copying the kept events it does not hold yet. Returns the job's range, or
-    /// `None` when the job must be taken on the host (its candidates step back in time).
-    /// `copied` counts the kept events copied.
+    /// Make a job's candidates (track-buffer positions `from..to`, absolute) part of `events`,
+    /// this writer's stream, copying the kept events it does not hold yet. Returns the job's
+    /// range, or `None` when the job must be taken on the host (its candidates step back in
+    /// time). `copied` counts the kept events copied.
     pub(super) fn append(
         &mut self,
+        events: &mut Vec<KeptEvent>,
         tb: &TrackBuf,
         (from, to): (usize, usize),
         t_lo: i64,
@@ -108,7 +71,7 @@ impl KeptStream {
             Some(s) if fits(&s) => s,
             _ => {
                 self.last_t = i64::MIN;
-                Segment { start: from, end: from, index: self.events.len(), base: t_lo }
+                Segment { start: from, end: from, index: events.len(), base: t_lo }
             }
         };
         if to > seg.end {
@@ -117,11 +80,11 @@ impl KeptStream {
                 for (&w, &p) in t_on.iter().zip(xy) {
                     let t = w >> 1;
                     if t < self.last_t {
-                        self.steps_back.push(self.events.len() as u32);
+                        self.steps_back.push(events.len() as u32);
                     }
                     self.last_t = t;
                     let rel = t.saturating_sub(seg.base).clamp(0, SEGMENT_TIME_LIMIT) as u32;
-                    self.events.push(KeptEvent { t: rel << 1 | (w & 1) as u32, xy: p });
+                    events.push(KeptEvent { t: rel << 1 | (w & 1) as u32, xy: p });
                 }
             }
             *copied += (b - a) as u64;
@@ -156,6 +119,30 @@ pub fn job_take(job: &JobDesc, time_offset: u32, span: u32, k: KeptEvent) -> Job
     }
 }
 
+impl JobBatch {
+    /// Job `i`'s events, in (time, file) order: its slots, or for a ranged job its candidates
+    /// that pass the box and span test ([`job_take`], as the device takes them).
+    pub fn job_events(&self, i: usize) -> Cow<'_, [JobEvent]> {
+        let j = &self.jobs[i];
+        let slots = j.event_offset as usize..(j.event_offset + j.event_count) as usize;
+        match self.ranges.get(i).filter(|r| !r.is_host()) {
+            None => Cow::Borrowed(&self.events[slots]),
+            Some(r) => {
+                let kept = &self.streams[r.stream as usize];
+                let candidates = &kept[r.first as usize..r.first as usize + slots.len()];
+                let span = self.params.span;
+                Cow::Owned(
+                    candidates
+                        .iter()
+                        .map(|&k| job_take(j, r.time_offset, span, k))
+                        .filter(|e| e.pixel != GAP_PIXEL)
+                        .collect(),
+                )
+            }
+        }
+    }
+}
+
 /// Whether a job of this box may be ranged: it has pixels, and fewer than 2³¹ (see
 /// [`GAP_PIXEL`]).
 pub(super) fn rangeable(width: u32, height: u32) -> bool {
@@ -180,20 +167,20 @@ mod tests {
     #[test]
     fn a_stream_copies_each_kept_event_once_and_finds_steps_back() {
         let tb = kept(&[10, 20, 15, 30, 40, 50]);
-        let mut s = KeptStream::default();
+        let (mut s, mut events) = (StreamWriter::default(), Vec::new());
         let mut copied = 0;
         // Candidates 0..3 hold the step back (15 after 20): taken on the host.
-        assert_eq!(s.append(&tb, (0, 3), 0, 100, &mut copied), None);
+        assert_eq!(s.append(&mut events, &tb, (0, 3), 0, 100, &mut copied), None);
         // Candidates 2..6 start at the step: ranged, from the same segment, nothing copied twice.
-        let r = s.append(&tb, (2, 6), 5, 100, &mut copied).unwrap();
+        let r = s.append(&mut events, &tb, (2, 6), 5, 100, &mut copied).unwrap();
         assert_eq!((r.first, r.time_offset), (2, 5));
         assert_eq!(copied, 6);
-        assert_eq!(s.events.len(), 6);
+        assert_eq!(events.len(), 6);
         // Times after the segment's base (0), doubled, with the polarity.
-        assert_eq!(s.events[3], KeptEvent { t: 30 << 1 | 1, xy: 1 | 2 << 16 });
+        assert_eq!(events[3], KeptEvent { t: 30 << 1 | 1, xy: 1 | 2 << 16 });
         let job = JobDesc { x0: 0, y0: 0, width: 8, height: 8, ..JobDesc::default() };
         let taken: Vec<u32> =
-            s.events[2..6].iter().map(|&k| job_take(&job, r.time_offset, 30, k).t).collect();
+            events[2..6].iter().map(|&k| job_take(&job, r.time_offset, 30, k).t).collect();
         // t_lo 5, span 30: 15 → 10, 30 → 25, 40 and 50 past the span.
         assert_eq!(taken, [10, 25, 0, 0]);
     }
@@ -202,21 +189,21 @@ mod tests {
     fn a_job_past_the_segments_time_range_starts_a_new_segment() {
         let big = SEGMENT_TIME_LIMIT;
         let tb = kept(&[1, big / 2, big - 10, big + 10]);
-        let mut s = KeptStream::default();
+        let (mut s, mut events) = (StreamWriter::default(), Vec::new());
         let mut copied = 0;
-        let a = s.append(&tb, (0, 3), 0, 100, &mut copied).unwrap();
+        let a = s.append(&mut events, &tb, (0, 3), 0, 100, &mut copied).unwrap();
         assert_eq!((a.first, a.time_offset), (0, 0));
         // Its span would pass 2³¹ − 1 µs after the first base: a new segment from t_lo.
-        let b = s.append(&tb, (1, 4), big - 50, 100, &mut copied).unwrap();
+        let b = s.append(&mut events, &tb, (1, 4), big - 50, 100, &mut copied).unwrap();
         assert_eq!((b.first, b.time_offset), (3, 0));
         assert_eq!(copied, 3 + 3);
         let job = JobDesc { x0: 0, y0: 0, width: 8, height: 8, ..JobDesc::default() };
         let taken: Vec<u32> =
-            s.events[3..6].iter().map(|&k| job_take(&job, b.time_offset, 100, k).t).collect();
+            events[3..6].iter().map(|&k| job_take(&job, b.time_offset, 100, k).t).collect();
         // t_lo = 2³¹ − 51: the event at 2³⁰ − 1 is before it, the next two inside.
         assert_eq!(taken, [0, 40, 60]);
         // An event before a segment's base is stored as 0 and never taken.
-        assert_eq!(s.events[3].t >> 1, 0);
+        assert_eq!(events[3].t >> 1, 0);
     }
 
     #[test]

@@ -110,7 +110,7 @@ pub fn event_slots(b: &JobBatch, i: usize) -> Vec<u32> {
     match b.ranges.get(i).filter(|r| !r.is_host()) {
         None => (0..d.event_count).collect(),
         Some(r) => {
-            let kept = &b.streams[r.stream as usize].events;
+            let kept = &b.streams[r.stream as usize];
             let candidates = &kept[r.first as usize..(r.first + d.event_count) as usize];
             (0..d.event_count)
                 .filter(|&k| {
