@@ -75,15 +75,35 @@ pub fn run(
     method: RpmMethod,
     repeats: usize,
 ) -> Result<StageFigure> {
+    // As `rpm` runs them: each batch is queued before the one before it is read back and
+    // finished, so the device runs one while the host finishes the other.
+    let cfg = &input.config;
     let time_on = |stages: &dyn BatchStages,
                    batches: &[JobBatch]|
      -> Result<(f64, Vec<crate::rpm::RpmEstimate>)> {
         let t = Instant::now();
         let mut rows = Vec::new();
-        for b in batches {
-            rows.extend(stages.process(b, &input.config, method)?);
+        let mut started = match batches.first() {
+            Some(b) => stages.start(b, cfg, method)?,
+            None => None,
+        };
+        for (i, b) in batches.iter().enumerate() {
+            let next = match batches.get(i + 1) {
+                Some(n) => stages.start(n, cfg, method)?,
+                None => None,
+            };
+            rows.extend(stages.finish(b, started, cfg, method)?);
+            started = next;
         }
         Ok((t.elapsed().as_secs_f64(), rows))
+    };
+    // Profiling waits for each kernel, so batches run one at a time.
+    let time_profiled = |stages: &dyn BatchStages| -> Result<Vec<crate::rpm::RpmEstimate>> {
+        let mut rows = Vec::new();
+        for b in gpu_batches {
+            rows.extend(stages.process(b, cfg, method)?);
+        }
+        Ok(rows)
     };
     let ranged = gpu_batches.iter().any(JobBatch::has_ranges);
     let mut host_taken: Option<(f64, GpuTimings)> = None;
@@ -121,9 +141,9 @@ pub fn run(
     }
     gpu.reset_timings();
     gpu.set_profile(true);
-    let profiled = time_on(gpu, gpu_batches);
+    let profiled = time_profiled(gpu);
     gpu.set_profile(false);
-    if Some(&profiled?.1) != reference.as_ref() {
+    if Some(&profiled?) != reference.as_ref() {
         return Err(Error::Runtime(format!(
             "bench: profiled GPU rows differ from CPU rows on {}",
             gpu.adapter()

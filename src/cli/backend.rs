@@ -4,7 +4,9 @@
 use super::{Backend, GlobalOpts, GpuTake};
 use crate::error::{Error, Result};
 use crate::gpu::{GpuStages, Need};
-use crate::rpm::{BatchStages, CpuStages, JobBatch, RpmConfig, RpmEstimate, RpmMethod};
+use crate::rpm::{
+    BatchStages, CpuStages, JobBatch, RpmConfig, RpmEstimate, RpmMethod, StartedBatch,
+};
 
 /// The stages a command runs its RPM jobs on.
 pub enum Stages {
@@ -31,6 +33,31 @@ impl BatchStages for Stages {
 
     fn job_ranges(&self) -> bool {
         self.gpu().is_some_and(|g| g.job_ranges())
+    }
+
+    fn start(
+        &self,
+        batch: &JobBatch,
+        cfg: &RpmConfig,
+        method: RpmMethod,
+    ) -> Result<Option<StartedBatch>> {
+        match self {
+            Stages::Cpu(c) => c.start(batch, cfg, method),
+            Stages::Gpu(g) => g.start(batch, cfg, method),
+        }
+    }
+
+    fn finish(
+        &self,
+        batch: &JobBatch,
+        started: Option<StartedBatch>,
+        cfg: &RpmConfig,
+        method: RpmMethod,
+    ) -> Result<Vec<RpmEstimate>> {
+        match self {
+            Stages::Cpu(c) => c.finish(batch, started, cfg, method),
+            Stages::Gpu(g) => g.finish(batch, started, cfg, method),
+        }
     }
 }
 

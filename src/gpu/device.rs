@@ -144,6 +144,15 @@ impl GpuDevice {
         }
     }
 
+    /// Block until submission `index` (and every one before it) has finished.
+    pub fn wait_for(&self, index: wgpu::SubmissionIndex) -> Result<()> {
+        let wait = wgpu::PollType::Wait { submission_index: Some(index), timeout: None };
+        self.device.poll(wait).map_err(|e| {
+            Error::Runtime(format!("gpu: waiting for {}: {e}", describe(&self.info)))
+        })?;
+        self.check_lost()
+    }
+
     /// Block until the queue is idle.
     pub fn wait(&self) -> Result<()> {
         self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| {

@@ -61,49 +61,82 @@ pub struct ReadbackTimes {
 pub fn read_back(
     dev: &GpuDevice,
     staging: &mut Slot,
-    mut enc: wgpu::CommandEncoder,
+    enc: wgpu::CommandEncoder,
     parts: &[(Part, &wgpu::Buffer, u64)],
 ) -> Result<(Readback, ReadbackTimes)> {
+    // The wait from the submission on: a software adapter may run the work inside it.
     let t = Instant::now();
+    let (out, times) = submit_read_back(dev, staging, enc, parts).wait(dev)?;
+    Ok((out, ReadbackTimes { wait: t.elapsed() - times.copy_out, ..times }))
+}
+
+/// A read-back submitted with the work before it and not waited for yet: the host may upload
+/// and submit the next group meanwhile (into other buffers).
+pub struct PendingReadback {
+    staging: wgpu::Buffer,
+    /// Each part's offset in the staging buffer and its bytes.
+    layout: Vec<(Part, u64, u64)>,
+    total: u64,
+    index: wgpu::SubmissionIndex,
+    mapped: std::sync::mpsc::Receiver<std::result::Result<(), wgpu::BufferAsyncError>>,
+}
+
+/// [`read_back`] up to the submission and the mapping request.
+pub fn submit_read_back(
+    dev: &GpuDevice,
+    staging: &mut Slot,
+    mut enc: wgpu::CommandEncoder,
+    parts: &[(Part, &wgpu::Buffer, u64)],
+) -> PendingReadback {
     let align = |b: u64| b.div_ceil(256) * 256;
     let total: u64 = parts.iter().map(|&(_, _, b)| align(b)).sum();
-    let staging = staging.get(&dev.device, total, dev.limits.max_buffer_size);
+    let staging = staging.get(&dev.device, total, dev.limits.max_buffer_size).clone();
     let mut at = 0;
-    for &(_, buf, bytes) in parts {
+    let mut layout = Vec::with_capacity(parts.len());
+    for &(p, buf, bytes) in parts {
         if bytes > 0 {
-            enc.copy_buffer_to_buffer(buf, 0, staging, at, bytes);
+            enc.copy_buffer_to_buffer(buf, 0, &staging, at, bytes);
         }
+        layout.push((p, at, bytes));
         at += align(bytes);
     }
-    dev.queue.submit([enc.finish()]);
-    let (tx, rx) = std::sync::mpsc::channel();
-    let slice = staging.slice(..padded(total));
-    slice.map_async(wgpu::MapMode::Read, move |r| {
+    let index = dev.queue.submit([enc.finish()]);
+    let (tx, mapped) = std::sync::mpsc::channel();
+    staging.slice(..padded(total)).map_async(wgpu::MapMode::Read, move |r| {
         let _ = tx.send(r);
     });
-    dev.wait()?;
-    rx.recv()
-        .map_err(|_| Error::Runtime("gpu: the read-back mapping never completed".into()))?
-        .map_err(|e| {
-            Error::Runtime(format!(
-                "gpu: mapping the read-back buffer on {}: {e}",
-                describe(&dev.info)
-            ))
-        })?;
-    let wait = t.elapsed();
-    let t = Instant::now();
-    let mut out = Readback::default();
-    {
-        let view = slice
-            .get_mapped_range()
-            .map_err(|e| Error::Runtime(format!("gpu: reading the mapped buffer: {e}")))?;
-        let mut at = 0usize;
-        for &(p, _, bytes) in parts {
-            out.0
-                .push((p, bytemuck::pod_collect_to_vec::<u8, u32>(&view[at..at + bytes as usize])));
-            at += align(bytes) as usize;
+    PendingReadback { staging, layout, total, index, mapped }
+}
+
+impl PendingReadback {
+    /// Wait for this submission (not for any submitted after it) and copy the parts out.
+    pub fn wait(self, dev: &GpuDevice) -> Result<(Readback, ReadbackTimes)> {
+        let t = Instant::now();
+        dev.wait_for(self.index)?;
+        self.mapped
+            .recv()
+            .map_err(|_| Error::Runtime("gpu: the read-back mapping never completed".into()))?
+            .map_err(|e| {
+                Error::Runtime(format!(
+                    "gpu: mapping the read-back buffer on {}: {e}",
+                    describe(&dev.info)
+                ))
+            })?;
+        let wait = t.elapsed();
+        let t = Instant::now();
+        let mut out = Readback::default();
+        {
+            let view = self
+                .staging
+                .slice(..padded(self.total))
+                .get_mapped_range()
+                .map_err(|e| Error::Runtime(format!("gpu: reading the mapped buffer: {e}")))?;
+            for &(p, at, bytes) in &self.layout {
+                let (a, b) = (at as usize, (at + bytes) as usize);
+                out.0.push((p, bytemuck::pod_collect_to_vec::<u8, u32>(&view[a..b])));
+            }
         }
+        self.staging.unmap();
+        Ok((out, ReadbackTimes { wait, copy_out: t.elapsed() }))
     }
-    staging.unmap();
-    Ok((out, ReadbackTimes { wait, copy_out: t.elapsed() }))
 }

@@ -366,7 +366,35 @@ pub trait BatchStages: Sync {
     fn job_ranges(&self) -> bool {
         false
     }
+
+    /// Queue a batch's work on a device and return without waiting for it, so that it runs
+    /// while the host finishes the batch before; [`BatchStages::finish`] gives its rows.
+    /// Stages with nothing to queue (the CPU's) start nothing.
+    fn start(
+        &self,
+        _batch: &JobBatch,
+        _cfg: &RpmConfig,
+        _method: RpmMethod,
+    ) -> Result<Option<StartedBatch>> {
+        Ok(None)
+    }
+
+    /// The rows of a batch, given what [`BatchStages::start`] queued for it.
+    fn finish(
+        &self,
+        batch: &JobBatch,
+        started: Option<StartedBatch>,
+        cfg: &RpmConfig,
+        method: RpmMethod,
+    ) -> Result<Vec<RpmEstimate>> {
+        debug_assert!(started.is_none(), "these stages start nothing");
+        self.process(batch, cfg, method)
+    }
 }
+
+/// What [`BatchStages::start`] queued for a batch, owned by the stages that started it (a
+/// device's buffers and pending read-back); only those stages' `finish` can use it.
+pub struct StartedBatch(pub Box<dyn std::any::Any + Send>);
 
 /// The CPU stages, jobs in parallel on the rayon pool.
 #[derive(Clone, Copy, Debug, Default)]
@@ -515,29 +543,41 @@ pub fn estimate_sequence_on(
     let mut next = EventBatch::with_capacity(DEFAULT_BATCH);
     let mut have_cur = read_batch(source, &mut cur)?;
     let mut out: Vec<RpmEstimate> = Vec::with_capacity(jobs_total as usize);
-    let mut pending: Option<JobBatch> = None;
+    // The batch being finished (its rows) while the next is built and, on a device, queued
+    // behind it: the device runs batch n + 1 while the host reads back and finishes batch n.
+    let mut pending: Option<(JobBatch, Option<StartedBatch>)> = None;
     let mut exhausted = false;
     while !exhausted || pending.is_some() {
         let work = pending.take();
         let (done, next_batch) = rayon::join(
-            || work.map(|b| stages.process(&b, cfg, method).map(|rows| (rows, b))),
-            || -> Result<Option<JobBatch>> {
-                while !exhausted {
-                    // Finished jobs beyond one batch go out before more is read.
-                    if let Some(b) = builder.take_batch(false) {
-                        return Ok(Some(b));
+            || work.map(|(b, s)| stages.finish(&b, s, cfg, method).map(|rows| (rows, b))),
+            || -> Result<Option<(JobBatch, Option<StartedBatch>)>> {
+                let built = (|| {
+                    while !exhausted {
+                        // Finished jobs beyond one batch go out before more is read.
+                        if let Some(b) = builder.take_batch(false) {
+                            return Ok(Some(b));
+                        }
+                        if have_cur {
+                            have_cur =
+                                push_while_reading(&mut builder, source, &mut cur, &mut next)?;
+                        } else {
+                            builder.finish();
+                            exhausted = true;
+                        }
+                        if let Some(b) = builder.take_batch(exhausted) {
+                            return Ok(Some(b));
+                        }
                     }
-                    if have_cur {
-                        have_cur = push_while_reading(&mut builder, source, &mut cur, &mut next)?;
-                    } else {
-                        builder.finish();
-                        exhausted = true;
+                    Ok(builder.take_batch(true))
+                })()?;
+                match built {
+                    Some(b) => {
+                        let started = stages.start(&b, cfg, method)?;
+                        Ok(Some((b, started)))
                     }
-                    if let Some(b) = builder.take_batch(exhausted) {
-                        return Ok(Some(b));
-                    }
+                    None => Ok(None),
                 }
-                Ok(builder.take_batch(true))
             },
         );
         if let Some(done) = done {

@@ -83,3 +83,39 @@ fn six_drone_rows_are_identical_for_every_method_with_and_without_rotors() {
         }
     }
 }
+
+/// Batches queued on the device before the ones before them are finished (as `rpm` runs
+/// them, one ahead; here every batch at once, each in its own buffers) give the rows of
+/// batches run one at a time and of the CPU, for both methods, with rotors (a second round
+/// behind the queued batches) and without.
+#[test]
+#[cfg_attr(
+    not(gpu_adapter),
+    ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
+)]
+fn batches_queued_before_the_previous_ones_finish_give_the_same_rows() {
+    let g = gpu();
+    let (scene, events) = scene();
+    for (method, per_rotor) in [(RpmMethod::Paper, true), (RpmMethod::Refined, false)] {
+        let cfg = scene_config(
+            scene,
+            &RpmConfig { per_rotor, batch_events: 100_000, ..RpmConfig::default() },
+        );
+        let mut src = VecSource::new(scene.config.geometry, events.clone(), vec![]);
+        let all = job_batches(&mut src, &scene_annotations(scene), &cfg).unwrap();
+        assert!(all.len() >= 4, "{} batches", all.len());
+        let cpu: Vec<_> =
+            all.iter().flat_map(|b| CpuStages.process(b, &cfg, method).unwrap()).collect();
+        let one_at_a_time: Vec<_> =
+            all.iter().flat_map(|b| g.process(b, &cfg, method).unwrap()).collect();
+        let started: Vec<_> = all.iter().map(|b| g.start(b, &cfg, method).unwrap()).collect();
+        assert!(started.iter().all(Option::is_some), "every batch fits the device");
+        let queued: Vec<_> = all
+            .iter()
+            .zip(started)
+            .flat_map(|(b, s)| g.finish(b, s, &cfg, method).unwrap())
+            .collect();
+        assert_eq!(cpu, one_at_a_time, "{method:?}, per_rotor {per_rotor}");
+        assert_eq!(cpu, queued, "{method:?}, per_rotor {per_rotor}: queued batches");
+    }
+}

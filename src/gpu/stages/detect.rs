@@ -20,9 +20,10 @@ use crate::error::{Error, Result};
 use crate::events::Geometry;
 use crate::gpu::interface::{self as iface, Batch, DetectParams, WG};
 use crate::gpu::kernels::Kernel;
-use crate::gpu::pool::padded;
+use crate::gpu::pool::{padded, BufferPool};
 use crate::gpu::readback::{read_back, Part};
 use crate::rpm::{JobDesc, JobEvent};
+use std::sync::Mutex;
 
 const DETECT_BYTES: u64 = std::mem::size_of::<DetectParams>() as u64;
 
@@ -60,6 +61,9 @@ pub struct GpuFrequencyMap<'g> {
     uniform: wgpu::Buffer,
     /// The block's events as the sort takes them, reused across calls.
     events: Vec<JobEvent>,
+    /// The sort's buffers and the staging buffer, this map's own (blocks are queued one after
+    /// another into the same buffers; the queue runs them in order).
+    pool: Mutex<BufferPool>,
 }
 
 impl<'g> GpuFrequencyMap<'g> {
@@ -107,6 +111,7 @@ impl<'g> GpuFrequencyMap<'g> {
             too_long: buffer("detect too long", 4, out),
             uniform: buffer("detect params", DETECT_BYTES, U::UNIFORM | U::COPY_DST),
             events: Vec::new(),
+            pool: Mutex::new(BufferPool::new()),
         })
     }
 
@@ -189,7 +194,7 @@ impl<'g> GpuFrequencyMap<'g> {
             tiles.len(),
         );
 
-        let mut pool = gpu
+        let mut pool = self
             .pool
             .lock()
             .map_err(|_| Error::Runtime("gpu: the buffer pool's lock is poisoned".into()))?;
@@ -246,7 +251,7 @@ impl<'g> GpuFrequencyMap<'g> {
     /// pixel had more events in one block than a walk may take (its state would be partial).
     pub fn read(&self) -> Result<GpuMapSnapshot> {
         let gpu = self.gpu;
-        let mut pool = gpu
+        let mut pool = self
             .pool
             .lock()
             .map_err(|_| Error::Runtime("gpu: the buffer pool's lock is poisoned".into()))?;

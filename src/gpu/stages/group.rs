@@ -13,21 +13,49 @@ use crate::gpu::interface::{
 };
 use crate::gpu::kernels::Kernel;
 use crate::gpu::pool::{padded, BufferPool, UNIFORM_STRIDE};
-use crate::gpu::readback::{read_back, Part};
-use crate::rpm::StageParams;
-use std::time::Instant;
+use crate::gpu::readback::{read_back, submit_read_back, Part, PendingReadback};
+use crate::rpm::{JobDesc, StageParams};
+use std::time::{Duration, Instant};
+
+/// A group whose stages are submitted, with the read-back of their results, and not waited
+/// for yet.
+pub(super) struct PendingGroup {
+    readback: PendingReadback,
+    want: WantedOutputs,
+    n_slots: usize,
+    map_len: usize,
+    /// The refined method's compacted intervals, read back once their total is known.
+    compact: wgpu::Buffer,
+    upload: Duration,
+    compute: Duration,
+}
 
 impl GpuStages {
     /// Upload a group, run its stages, read back what `want` asks for. `chain` is the cell
     /// walks' longest chain (measured by the caller when profiling, 0 otherwise).
-    pub(super) fn pass_stages<'b>(
+    pub(super) fn pass_stages(
+        &self,
+        pool: &mut BufferPool,
+        input: &GroupInput,
+        params: &StageParams,
+        want: WantedOutputs,
+        chain: u64,
+    ) -> Result<GroupOutputs> {
+        let pending = self.submit_stages(pool, input, params, want, chain)?;
+        self.collect_stages(pool, &input.jobs, pending)
+    }
+
+    /// [`GpuStages::pass_stages`] up to the submission: the group's uploads, dispatches and
+    /// read-back copies are queued, and the host is free to upload the next group (into
+    /// another pool) while the device runs this one.
+    pub(super) fn submit_stages<'b>(
         &self,
         pool: &'b mut BufferPool,
         input: &GroupInput,
         params: &StageParams,
         want: WantedOutputs,
         chain: u64,
-    ) -> Result<GroupOutputs> {
+    ) -> Result<PendingGroup> {
         let (device, queue) = (&self.dev.device, &self.dev.queue);
         let cap = self.binding_cap();
         let jobs = &input.jobs[..];
@@ -214,7 +242,32 @@ impl GpuStages {
                 (Part::IntervalCount, icount, u32s(2 * n_jobs)),
             ]);
         }
-        let (mut got, times) = read_back(&self.dev, &mut pool.staging, enc, &parts)?;
+        // The submission counts as compute: a software adapter may run the work inside it.
+        let t_submit = Instant::now();
+        let readback = submit_read_back(&self.dev, &mut pool.staging, enc, &parts);
+        Ok(PendingGroup {
+            readback,
+            want,
+            n_slots: n,
+            map_len,
+            compact: compact.clone(),
+            upload,
+            compute: compute + t_submit.elapsed(),
+        })
+    }
+
+    /// Wait for a submitted group (`jobs`: its jobs, as submitted) and put its results in
+    /// each job's layout; the refined intervals come in a second read-back.
+    pub(super) fn collect_stages(
+        &self,
+        pool: &mut BufferPool,
+        jobs: &[JobDesc],
+        pending: PendingGroup,
+    ) -> Result<GroupOutputs> {
+        let PendingGroup { readback, want, n_slots: n, map_len, compact, upload, compute } =
+            pending;
+        let n_jobs = jobs.len();
+        let (mut got, times) = readback.wait(&self.dev)?;
         self.add_timings(|t| {
             t.upload += upload;
             t.compute += compute + times.wait;
@@ -247,12 +300,12 @@ impl GpuStages {
             // Only now is the intervals' total known: a second read-back of just those.
             let counts = got.take(Part::IntervalCount)?;
             let total = counts.last().map_or(0, |&base| base as u64 + counts[n_jobs - 1] as u64);
-            let enc = device.create_command_encoder(&Default::default());
+            let enc = self.dev.device.create_command_encoder(&Default::default());
             let (mut more, times) = read_back(
                 &self.dev,
                 &mut pool.staging,
                 enc,
-                &[(Part::IntervalsCompact, compact, 16 * total)],
+                &[(Part::IntervalsCompact, &compact, 16 * total)],
             )?;
             self.add_timings(|t| {
                 t.compute += times.wait;

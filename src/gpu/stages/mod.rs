@@ -42,7 +42,7 @@ use crate::rpm::refined::Interval;
 use crate::rpm::rotors::RotorSplit;
 use crate::rpm::{
     self, BatchStages, JobBatch, JobDesc, JobScratch, RpmConfig, RpmEstimate, RpmMethod,
-    StageOutputs, StageParams,
+    StageOutputs, StageParams, StartedBatch,
 };
 use rayon::prelude::*;
 
@@ -119,11 +119,24 @@ struct WantedOutputs {
     refined: Option<u32>,
 }
 
+/// A group uploaded and queued ([`GpuStages::start_group`]): its pool, its jobs (rebased to
+/// the group) and the pending read-back.
+struct StartedGroup {
+    range: std::ops::Range<usize>,
+    pool: BufferPool,
+    jobs: Vec<JobDesc>,
+    n_slots: usize,
+    pending: group::PendingGroup,
+}
+
 /// The GPU stages on one device; shared across threads (buffers behind a lock).
 pub struct GpuStages {
     dev: GpuDevice,
     pipes: Pipelines,
-    pool: Mutex<BufferPool>,
+    /// Buffer pools not in use. A group checks one out from its upload until its rows are
+    /// finished, so the group the device runs and the next one, uploaded meanwhile, never
+    /// share buffers (two pools in the pipeline of `rpm::estimate_sequence_on`).
+    pools: Mutex<Vec<BufferPool>>,
     timings: Mutex<GpuTimings>,
     /// A smaller largest-binding size than the device's (tests of batch splitting).
     binding_limit: Option<u64>,
@@ -171,7 +184,7 @@ impl GpuStages {
         Ok(GpuStages {
             dev,
             pipes,
-            pool: Mutex::new(BufferPool::new()),
+            pools: Mutex::new(Vec::new()),
             timings: Mutex::new(GpuTimings::default()),
             binding_limit: None,
             profile: std::sync::atomic::AtomicBool::new(false),
@@ -387,13 +400,29 @@ impl GpuStages {
         Ok(t.elapsed())
     }
 
-    fn process_group(
+    /// A free buffer pool (a new one when every pool is in use).
+    fn checkout_pool(&self) -> Result<BufferPool> {
+        let mut free = self
+            .pools
+            .lock()
+            .map_err(|_| Error::Runtime("gpu: buffer pools poisoned by an earlier panic".into()))?;
+        Ok(free.pop().unwrap_or_default())
+    }
+
+    fn return_pool(&self, pool: BufferPool) {
+        if let Ok(mut free) = self.pools.lock() {
+            free.push(pool);
+        }
+    }
+
+    /// Upload the group `range` of `batch` and queue its stages, without waiting for them.
+    fn start_group(
         &self,
         batch: &JobBatch,
         range: std::ops::Range<usize>,
         cfg: &RpmConfig,
         method: RpmMethod,
-    ) -> Result<Vec<RpmEstimate>> {
+    ) -> Result<StartedGroup> {
         let input = Self::group_layout(batch, range.clone());
         let want = WantedOutputs {
             map: rpm::needs_split(cfg, method) || cfg.keep_plots,
@@ -401,14 +430,24 @@ impl GpuStages {
             refined: (method == RpmMethod::Refined).then_some(cfg.refined.percentile),
         };
         let chain = if self.profiling() { longest_piece(batch, range.clone()) } else { 0 };
-        let jobs = &input.jobs;
-        let mut pool = self
-            .pool
-            .lock()
-            .map_err(|_| Error::Runtime("gpu: buffer pool poisoned by an earlier panic".into()))?;
-        let out = self.scoped("running the RPM stages", || {
-            self.pass_stages(&mut pool, &input, &batch.params, want, chain)
+        let mut pool = self.checkout_pool()?;
+        let pending = self.scoped("running the RPM stages", || {
+            self.submit_stages(&mut pool, &input, &batch.params, want, chain)
         })?;
+        Ok(StartedGroup { range, pool, jobs: input.jobs, n_slots: input.n_slots, pending })
+    }
+
+    /// Wait for a started group and finish its jobs' rows.
+    fn finish_group(
+        &self,
+        batch: &JobBatch,
+        group: StartedGroup,
+        cfg: &RpmConfig,
+        method: RpmMethod,
+    ) -> Result<Vec<RpmEstimate>> {
+        let StartedGroup { range, mut pool, jobs, n_slots, pending } = group;
+        let out = self
+            .scoped("running the RPM stages", || self.collect_stages(&mut pool, &jobs, pending))?;
         let thr = |v: [u32; 4]| Threshold { active: v[0], tau: v[1], propeller: v[2] };
         let map_of = |d: &JobDesc| {
             out.map
@@ -425,11 +464,11 @@ impl GpuStages {
             .map(|(d, &rt)| map_of(d).and_then(|m| rpm::split_for(m, d.width, rt, cfg, method)))
             .collect();
         let rotor_hist = if cfg.per_rotor {
-            Some(self.rotor_round(&mut pool, jobs, input.n_slots, &batch.params, &splits)?)
+            Some(self.rotor_round(&mut pool, &jobs, n_slots, &batch.params, &splits)?)
         } else {
             None
         };
-        drop(pool);
+        self.return_pool(pool);
         let too_long: Vec<bool> = match &rotor_hist {
             Some((_, _, flags)) => {
                 out.too_long.iter().zip(flags).map(|(&a, &b)| a | b != 0).collect()
@@ -498,8 +537,7 @@ impl GpuStages {
         let input = Self::group_layout(batch, 0..batch.len());
         let want = WantedOutputs { map: true, sorted: true, refined: refined_percentile };
         let chain = if self.profiling() { longest_piece(batch, 0..batch.len()) } else { 0 };
-        let mut pool =
-            self.pool.lock().map_err(|_| Error::Runtime("gpu: buffer pool poisoned".into()))?;
+        let mut pool = self.checkout_pool()?;
         let mut out = self.scoped("running the RPM stages", || {
             self.pass_stages(&mut pool, &input, &batch.params, want, chain)
         })?;
@@ -512,6 +550,7 @@ impl GpuStages {
                 *a |= b;
             }
         }
+        self.return_pool(pool);
         Ok(out)
     }
 }
@@ -531,8 +570,41 @@ impl BatchStages for GpuStages {
         cfg: &RpmConfig,
         method: RpmMethod,
     ) -> Result<Vec<RpmEstimate>> {
+        let started = self.start(batch, cfg, method)?;
+        self.finish(batch, started, cfg, method)
+    }
+
+    /// Queues the batch's first group (the whole batch, unless it exceeds the device's limits).
+    fn start(
+        &self,
+        batch: &JobBatch,
+        cfg: &RpmConfig,
+        method: RpmMethod,
+    ) -> Result<Option<StartedBatch>> {
+        let end = if batch.is_empty() { 0 } else { self.group_end(batch, 0, cfg, method) };
+        if end == 0 {
+            return Ok(None);
+        }
+        let group = self.start_group(batch, 0..end, cfg, method)?;
+        Ok(Some(StartedBatch(Box::new(group))))
+    }
+
+    fn finish(
+        &self,
+        batch: &JobBatch,
+        started: Option<StartedBatch>,
+        cfg: &RpmConfig,
+        method: RpmMethod,
+    ) -> Result<Vec<RpmEstimate>> {
         let mut rows = Vec::with_capacity(batch.len());
         let mut i = 0;
+        if let Some(StartedBatch(group)) = started {
+            let group = group
+                .downcast::<StartedGroup>()
+                .map_err(|_| Error::Runtime("gpu: a batch started by other stages".into()))?;
+            i = group.range.end;
+            rows.extend(self.finish_group(batch, *group, cfg, method)?);
+        }
         while i < batch.len() {
             let end = self.group_end(batch, i, cfg, method);
             if end == i {
@@ -542,7 +614,8 @@ impl BatchStages for GpuStages {
                 i += 1;
                 continue;
             }
-            rows.extend(self.process_group(batch, i..end, cfg, method)?);
+            let group = self.start_group(batch, i..end, cfg, method)?;
+            rows.extend(self.finish_group(batch, group, cfg, method)?);
             i = end;
         }
         Ok(rows)

@@ -15,7 +15,7 @@ use rotorcast::rpm::refined::{self, BurstState, Interval};
 use rotorcast::rpm::rotors::{split_rotors, RotorSplit};
 use rotorcast::rpm::{
     BatchStages, JobBatch, JobDesc, JobEvent, JobMeta, RpmConfig, RpmEstimate, RpmMethod,
-    StageParams,
+    StageParams, StartedBatch,
 };
 use std::sync::OnceLock;
 
@@ -140,6 +140,23 @@ impl BatchStages for Ranged<'_> {
     }
     fn job_ranges(&self) -> bool {
         true
+    }
+    fn start(
+        &self,
+        batch: &JobBatch,
+        cfg: &RpmConfig,
+        method: RpmMethod,
+    ) -> rotorcast::Result<Option<StartedBatch>> {
+        self.0.start(batch, cfg, method)
+    }
+    fn finish(
+        &self,
+        batch: &JobBatch,
+        started: Option<StartedBatch>,
+        cfg: &RpmConfig,
+        method: RpmMethod,
+    ) -> rotorcast::Result<Vec<RpmEstimate>> {
+        self.0.finish(batch, started, cfg, method)
     }
 }
 
