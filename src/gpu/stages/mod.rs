@@ -21,7 +21,9 @@
 //! | refined intervals | a scan of the counts, `compact_intervals` | one per [`TILE`] events of a job |
 //!
 //! The copies of the results into a staging buffer go in the same submission, which the host
-//! waits for once (profiling waits for each kernel instead, to time it). With
+//! waits for once (profiling waits for each kernel instead, to time it). A batch is queued by
+//! [`BatchStages::start`] and read back by [`BatchStages::finish`]: `rpm` queues the next batch
+//! before it finishes the current one, each group checking out a buffer pool of its own. With
 //! `--per-rotor` the rotor labels (k-means on the CPU, from the read-back map) go up and
 //! `rotor_hist` runs in a second round. [`GpuTimings`] splits the host's time into upload
 //! (queueing the writes), compute (the wait for the dispatches and copies) and readback
