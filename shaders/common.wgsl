@@ -12,7 +12,8 @@ fn linear_id(wid: vec3<u32>, nwg: vec3<u32>, lid: u32) -> u32 {
 }
 
 // The job holding batch event `i`: the last job whose events start at or before `i` (a job's
-// slots run to the next job's start; those past its `event_count` are gaps that no stage reads).
+// slots run to the next job's start; those past its `event_count` are gaps that no stage reads,
+// and inside a ranged job's `event_count` a candidate its take rejected is a `GAP_PIXEL` slot).
 fn job_of_event(i: u32) -> u32 {
     var lo = 0u;
     var hi = batch.n_jobs;

@@ -73,6 +73,21 @@ fn ranged_batches_give_the_host_takes_events_and_every_stage_bit_for_bit() {
     let boxed = ranged.iter().flat_map(|b| &b.jobs).filter(|d| d.event_count > 0).count();
     assert_eq!(ranged_jobs, boxed);
     assert!(ranged_jobs > 0);
+    // The upload: each kept event once per batch instead of once per window that holds it
+    // (stages of their own, so no other test's uploads are counted).
+    let own = gpu_common::own_gpu();
+    let upload = |batches: &[rotorcast::rpm::JobBatch]| {
+        own.reset_timings();
+        for b in batches {
+            own.process(b, &cfg, RpmMethod::Paper).unwrap();
+        }
+        own.timings().upload_bytes
+    };
+    let (host_bytes, ranged_bytes) = (upload(&host), upload(&ranged));
+    assert!(
+        ranged_bytes * 10 < host_bytes * 6,
+        "{ranged_bytes} bytes uploaded ranged, {host_bytes} host-taken"
+    );
 }
 
 #[test]
@@ -167,4 +182,103 @@ fn ranged_jobs_past_the_bindings_fall_back_to_the_cpu_with_the_same_rows() {
         assert!(stats.ranged_jobs > 0);
         assert!(t.cpu_fallback_jobs > 0 && t.jobs > 0, "{method:?}: {t:?}");
     }
+}
+
+/// A hand-built ranged batch at the edges of the take: candidates whose time words were
+/// clamped to 0 and to the segment's limit, times at and before a job's `t_lo`, past its
+/// span, pixels just outside its box, two ranged jobs sharing one stream at different time
+/// offsets and a host-taken job between them. Every stage matches the CPU's, which takes the
+/// events with `job_take`.
+#[test]
+#[cfg_attr(
+    not(gpu_adapter),
+    ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
+)]
+fn clamped_times_and_box_edges_are_taken_as_the_host_takes_them() {
+    use rotorcast::fred::annotations::BBox;
+    use rotorcast::rpm::jobs::ranges::SEGMENT_TIME_LIMIT;
+    use rotorcast::rpm::{JobBatch, JobDesc, JobEvent, JobMeta, JobRange, KeptEvent, StageParams};
+    let g = gpu();
+    let cfg = RpmConfig::default();
+    let params = StageParams::new(&cfg);
+    let span = params.span;
+    let (x0, y0, w, h) = (100u32, 50u32, 8u32, 8u32);
+    let off = 1_000_000u32;
+    let kept = |t: u32, on: u32, x: u32, y: u32| KeptEvent { t: t << 1 | on, xy: x | y << 16 };
+    let mut stream = vec![kept(0, 1, x0 + 1, y0 + 1), kept(0, 0, x0 + 2, y0 + 2)];
+    stream.extend((0..5).map(|j| kept(off - 100 + 20 * j, j % 2, x0 + 3, y0 + 3)));
+    stream.push(kept(off, 1, x0 + 3, y0 + 3));
+    // Square waves at two cells, with an event just outside each edge of the box beside them.
+    let edges = [(x0 - 1, y0), (x0 + w, y0), (x0, y0 - 1), (x0, y0 + h)];
+    for j in 0..200u32 {
+        let t = off + 1 + j * 250;
+        let (cx, cy) = if j % 4 < 2 { (x0, y0) } else { (x0 + w - 1, y0 + h - 1) };
+        stream.push(kept(t, j % 2, cx, cy));
+        let (ex, ey) = edges[j as usize % 4];
+        stream.push(kept(t, 1, ex, ey));
+    }
+    let after = stream.len();
+    stream.extend((0..4).map(|j| kept(off + span + 1 + j, 1, x0, y0)));
+    stream.extend([
+        kept(SEGMENT_TIME_LIMIT as u32, 1, x0, y0),
+        kept(SEGMENT_TIME_LIMIT as u32, 0, x0, y0),
+    ]);
+    // Job 0 takes the whole stream from `off`; job 2 the second half from 25 ms later.
+    let second = 201;
+    let host: Vec<JobEvent> =
+        (0..50).map(|j| JobEvent { t: 1 + 400 * j, pixel: (j % 4) << 1 | (j & 1) }).collect();
+    let descs = [
+        (x0, y0, w, h, stream.len() as u32),
+        (10, 10, 2, 2, host.len() as u32),
+        (x0, y0, w, h, (stream.len() - second) as u32),
+    ];
+    let mut b = JobBatch { params, ..JobBatch::default() };
+    for (n, &(x, y, width, height, slots)) in descs.iter().enumerate() {
+        b.jobs.push(JobDesc {
+            x0: x,
+            y0: y,
+            width,
+            height,
+            event_offset: b.events.len() as u32,
+            event_count: slots,
+            map_offset: b.map_len as u32,
+            _pad: 0,
+        });
+        b.map_len += (width * height) as usize;
+        if n == 1 {
+            b.events.extend(&host);
+        } else {
+            b.events.extend(std::iter::repeat_n(JobEvent::default(), slots as usize));
+        }
+        b.meta.push(JobMeta {
+            track_id: n as u32,
+            k: n as i64,
+            t_k: 33_333 * n as i64,
+            blades: 2,
+            bbox: BBox {
+                x1: x as f64,
+                y1: y as f64,
+                x2: (x + width) as f64,
+                y2: (y + height) as f64,
+            },
+        });
+    }
+    b.ranges = vec![
+        JobRange { stream: 0, first: 0, time_offset: off },
+        JobRange::HOST,
+        JobRange { stream: 0, first: second as u32, time_offset: off + 25_000 },
+    ];
+    b.streams = vec![stream.clone()];
+    // What the take keeps: job 0 the 200 wave events (the four past its span are not), job 2
+    // the 100 from its own t_lo 25 ms later and those four, which its span holds; nothing
+    // clamped, outside the box or at a t_lo.
+    let first_events = b.job_events(0);
+    assert_eq!(first_events.len(), 200);
+    assert!(first_events.iter().all(|e| e.t >= 1 && e.t <= span));
+    let later = b.job_events(2);
+    assert_eq!(later.len(), 104);
+    assert_eq!((later[0].t, later[99].t, later[100].t), (1, 1 + 99 * 250, span - 25_000 + 1));
+    assert!(after > second);
+    assert_eq!(&*b.job_events(1), &host[..]);
+    assert_stages_equal(g, &b, cfg.refined.percentile, cfg.rotors);
 }

@@ -38,7 +38,9 @@ impl GpuStages {
             .collect();
         let n_slots = jobs.last().map_or(0, |d| (d.event_offset + d.event_count) as usize);
         let slots = |from: usize, to: usize| &batch.events[e0 as usize + from..e0 as usize + to];
-        let ranges = batch.ranges.get(range.clone()).filter(|_| batch.has_ranges());
+        // A group of host-taken jobs only (or of a batch built without ranges) uploads its
+        // slots in one write and dispatches no take.
+        let ranges = batch.ranges.get(range.clone()).filter(|r| r.iter().any(|r| !r.is_host()));
         let Some(ranges) = ranges else {
             let host_events = if n_slots > 0 { vec![(0, slots(0, n_slots))] } else { vec![] };
             return GroupInput {
@@ -73,13 +75,14 @@ impl GpuStages {
             if r.is_host() {
                 takes.push([HOST_TAKEN, 0]);
                 if from < to {
-                    // Host jobs one after another go up in one write (with the gaps between).
+                    // Host jobs one after another go up in one write (with the gaps between),
+                    // never over a ranged job's slots.
                     match host_events.last_mut() {
                         Some((at, e)) if after_host => *e = slots(*at as usize, to),
                         _ => host_events.push((from as u64, slots(from, to))),
                     }
+                    after_host = true;
                 }
-                after_host = true;
                 continue;
             }
             after_host = false;

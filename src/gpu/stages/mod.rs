@@ -22,8 +22,9 @@
 //!
 //! The copies of the results into a staging buffer go in the same submission, which the host
 //! waits for once (profiling waits for each kernel instead, to time it). A batch is queued by
-//! [`BatchStages::start`] and read back by [`BatchStages::finish`]: `rpm` queues the next batch
-//! before it finishes the current one, each group checking out a buffer pool of its own. With
+//! [`BatchStages::start`] and read back by [`BatchStages::finish`]: while `rpm` finishes one
+//! batch it builds the next and queues it as soon as it is built, each group checking out a
+//! buffer pool of its own. With
 //! `--per-rotor` the rotor labels (k-means on the CPU, from the read-back map) go up and
 //! `rotor_hist` runs in a second round. [`GpuTimings`] splits the host's time into upload
 //! (queueing the writes), compute (the wait for the dispatches and copies) and readback

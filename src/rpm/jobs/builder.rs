@@ -383,13 +383,12 @@ impl JobBuilder {
         let ranged: Vec<Option<JobRange>> = group
             .iter()
             .map(|g| {
-                let rangeable = self.ranges && g.candidates > 0 && rangeable(g.width, g.height);
-                if !rangeable {
+                let span = (g.job.spec.meta.t_k - g.job.t_lo) as u64;
+                if !(self.ranges && g.candidates > 0 && rangeable(g.width, g.height, span)) {
                     return None;
                 }
                 let tb = &tracks[g.job.track];
                 let (from, to) = g.job.range_in(tb);
-                let span = (g.job.spec.meta.t_k - g.job.t_lo) as u64;
                 let r = self.stream_writers[g.job.track].append(
                     &mut batch.streams[g.job.track],
                     tb,

@@ -16,7 +16,9 @@ pub struct JobDesc {
     /// Box size after rounding outward and clipping; 0 when the box is empty.
     pub width: u32,
     pub height: u32,
-    /// This job's events are `events[event_offset .. event_offset + event_count]`.
+    /// This job's slots are `events[event_offset .. event_offset + event_count]`: its events
+    /// when taken on the host; for a ranged job one per candidate, filled by the device
+    /// (gaps included; the host reads its events through `JobBatch::job_events`).
     pub event_offset: u32,
     pub event_count: u32,
     /// This job's maps (width × height cells) start here in a batch-wide map buffer.

@@ -6,7 +6,10 @@
 //! `u32` fields (`#[repr(C)]`, `bytemuck::Pod`). Slices are disjoint and in job order; the slots
 //! between them (a job's candidates that failed its box or span test) belong to no job and
 //! hold stale values, so a stage reads a job's events through its slice only. Times inside a job are µs after the
-//! job's look-back start, so they fit `u32`; pixels are indices into the job's box.
+//! job's look-back start, so they fit `u32`; pixels are indices into the job's box. For a device
+//! that takes the jobs' events itself, a job may instead be a range of its track's kept events
+//! ([`ranges`]): its slice is then one slot per candidate, filled on the device, and the host
+//! reads its events through [`JobBatch::job_events`].
 //!
 //! Building: per track, the events inside the union box of its live jobs are kept once, in file
 //! order; a finishing job takes its own (box and span test) from that buffer, and the prefix no

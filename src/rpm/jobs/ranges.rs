@@ -143,11 +143,12 @@ impl JobBatch {
     }
 }
 
-/// Whether a job of this box may be ranged: it has pixels, and fewer than 2³¹ (see
-/// [`GAP_PIXEL`]).
-pub(super) fn rangeable(width: u32, height: u32) -> bool {
+/// Whether a job of this box and span (µs) may be ranged: it has pixels, and fewer than 2³¹
+/// (see [`GAP_PIXEL`]), and its span is shorter than a segment's time range, so that a time
+/// clamped to [`SEGMENT_TIME_LIMIT`] always lies past it.
+pub(super) fn rangeable(width: u32, height: u32, span: u64) -> bool {
     let pixels = width as u64 * height as u64;
-    pixels > 0 && pixels < super::plan::MAX_JOB_PIXELS
+    pixels > 0 && pixels < super::plan::MAX_JOB_PIXELS && span < SEGMENT_TIME_LIMIT as u64
 }
 
 #[cfg(test)]
