@@ -195,9 +195,8 @@ fn ranged_jobs_past_the_bindings_fall_back_to_the_cpu_with_the_same_rows() {
     ignore = "no GPU adapter on this machine (install mesa-vulkan-drivers for lavapipe)"
 )]
 fn clamped_times_and_box_edges_are_taken_as_the_host_takes_them() {
-    use rotorcast::fred::annotations::BBox;
     use rotorcast::rpm::jobs::ranges::SEGMENT_TIME_LIMIT;
-    use rotorcast::rpm::{JobBatch, JobDesc, JobEvent, JobMeta, JobRange, KeptEvent, StageParams};
+    use rotorcast::rpm::{JobEvent, JobRange, KeptEvent, StageParams};
     let g = gpu();
     let cfg = RpmConfig::default();
     let params = StageParams::new(&cfg);
@@ -227,42 +226,16 @@ fn clamped_times_and_box_edges_are_taken_as_the_host_takes_them() {
     let second = 201;
     let host: Vec<JobEvent> =
         (0..50).map(|j| JobEvent { t: 1 + 400 * j, pixel: (j % 4) << 1 | (j & 1) }).collect();
-    let descs = [
-        (x0, y0, w, h, stream.len() as u32),
-        (10, 10, 2, 2, host.len() as u32),
-        (x0, y0, w, h, (stream.len() - second) as u32),
-    ];
-    let mut b = JobBatch { params, ..JobBatch::default() };
-    for (n, &(x, y, width, height, slots)) in descs.iter().enumerate() {
-        b.jobs.push(JobDesc {
-            x0: x,
-            y0: y,
-            width,
-            height,
-            event_offset: b.events.len() as u32,
-            event_count: slots,
-            map_offset: b.map_len as u32,
-            _pad: 0,
-        });
-        b.map_len += (width * height) as usize;
-        if n == 1 {
-            b.events.extend(&host);
-        } else {
-            b.events.extend(std::iter::repeat_n(JobEvent::default(), slots as usize));
-        }
-        b.meta.push(JobMeta {
-            track_id: n as u32,
-            k: n as i64,
-            t_k: 33_333 * n as i64,
-            blades: 2,
-            bbox: BBox {
-                x1: x as f64,
-                y1: y as f64,
-                x2: (x + width) as f64,
-                y2: (y + height) as f64,
-            },
-        });
-    }
+    // The ranged jobs' slots (one per candidate) are the device's to fill.
+    let slots = |n: usize| vec![JobEvent::default(); n];
+    let mut b = gpu_common::batch(
+        params,
+        vec![
+            (x0, y0, w, h, slots(stream.len())),
+            (10, 10, 2, 2, host.clone()),
+            (x0, y0, w, h, slots(stream.len() - second)),
+        ],
+    );
     b.ranges = vec![
         JobRange { stream: 0, first: 0, time_offset: off },
         JobRange::HOST,
