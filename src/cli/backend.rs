@@ -21,18 +21,15 @@ impl BatchStages for Stages {
         cfg: &RpmConfig,
         method: RpmMethod,
     ) -> Result<Vec<RpmEstimate>> {
-        match self {
-            Stages::Cpu(c) => c.process(batch, cfg, method),
-            Stages::Gpu(g) => g.process(batch, cfg, method),
-        }
+        self.inner().process(batch, cfg, method)
     }
 
     fn batch_size(&self) -> Option<(usize, usize)> {
-        self.gpu().and_then(|g| g.batch_size())
+        self.inner().batch_size()
     }
 
     fn job_ranges(&self) -> bool {
-        self.gpu().is_some_and(|g| g.job_ranges())
+        self.inner().job_ranges()
     }
 
     fn start(
@@ -41,10 +38,7 @@ impl BatchStages for Stages {
         cfg: &RpmConfig,
         method: RpmMethod,
     ) -> Result<Option<StartedBatch>> {
-        match self {
-            Stages::Cpu(c) => c.start(batch, cfg, method),
-            Stages::Gpu(g) => g.start(batch, cfg, method),
-        }
+        self.inner().start(batch, cfg, method)
     }
 
     fn finish(
@@ -54,14 +48,19 @@ impl BatchStages for Stages {
         cfg: &RpmConfig,
         method: RpmMethod,
     ) -> Result<Vec<RpmEstimate>> {
-        match self {
-            Stages::Cpu(c) => c.finish(batch, started, cfg, method),
-            Stages::Gpu(g) => g.finish(batch, started, cfg, method),
-        }
+        self.inner().finish(batch, started, cfg, method)
     }
 }
 
 impl Stages {
+    /// The stages themselves.
+    fn inner(&self) -> &dyn BatchStages {
+        match self {
+            Stages::Cpu(c) => c,
+            Stages::Gpu(g) => &**g,
+        }
+    }
+
     pub fn gpu(&self) -> Option<&GpuStages> {
         match self {
             Stages::Gpu(g) => Some(g),

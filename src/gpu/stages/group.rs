@@ -3,7 +3,8 @@
 
 use super::cell_sort::{scan_pass, SortBuffers, SortPasses};
 use super::layout::{
-    cell_tiles, job_intervals, job_local_order, job_slots, sort_tiles, GroupInput,
+    cell_tiles, group_cells, group_slots, job_intervals, job_local_order, job_slots, sort_tiles,
+    GroupInput,
 };
 use super::{u32s, GpuStages, GroupOutputs, WantedOutputs, BATCH_BYTES, JOB_BYTES, PASS_BYTES};
 use crate::error::Result;
@@ -22,8 +23,6 @@ use std::time::{Duration, Instant};
 pub(super) struct PendingGroup {
     readback: PendingReadback,
     want: WantedOutputs,
-    n_slots: usize,
-    map_len: usize,
     /// The refined method's compacted intervals, read back once their total is known.
     compact: wgpu::Buffer,
     upload: Duration,
@@ -60,8 +59,7 @@ impl GpuStages {
         let cap = self.binding_cap();
         let jobs = &input.jobs[..];
         let n_jobs = jobs.len();
-        let n = input.n_slots;
-        let map_len = jobs.last().map_or(0, |d| d.map_offset as usize + d.pixels());
+        let (n, map_len) = (group_slots(jobs), group_cells(jobs));
         let bins = params.bins as usize;
         let cell_tiles = cell_tiles(jobs);
         // The sort: TILE events of one job per workgroup, one pass per 8 bits of the largest
@@ -248,8 +246,6 @@ impl GpuStages {
         Ok(PendingGroup {
             readback,
             want,
-            n_slots: n,
-            map_len,
             compact: compact.clone(),
             upload,
             compute: compute + t_submit.elapsed(),
@@ -264,9 +260,8 @@ impl GpuStages {
         jobs: &[JobDesc],
         pending: PendingGroup,
     ) -> Result<GroupOutputs> {
-        let PendingGroup { readback, want, n_slots: n, map_len, compact, upload, compute } =
-            pending;
-        let n_jobs = jobs.len();
+        let PendingGroup { readback, want, compact, upload, compute } = pending;
+        let (n_jobs, n, map_len) = (jobs.len(), group_slots(jobs), group_cells(jobs));
         let (mut got, times) = readback.wait(&self.dev)?;
         self.add_timings(|t| {
             t.upload += upload;

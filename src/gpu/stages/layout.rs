@@ -13,8 +13,6 @@ use crate::rpm::{JobBatch, JobDesc, JobEvent, KeptEvent};
 /// events they take from.
 pub(super) struct GroupInput<'a> {
     pub jobs: Vec<JobDesc>,
-    /// Event slots of the group (the gaps between and inside jobs included).
-    pub n_slots: usize,
     pub host_events: Vec<(u64, &'a [JobEvent])>,
     /// Per job `[first candidate in kept, t_lo − base]` ([`HOST_TAKEN`] first: host), empty
     /// when no job is ranged.
@@ -36,36 +34,30 @@ impl GpuStages {
                 ..*d
             })
             .collect();
-        let n_slots = jobs.last().map_or(0, |d| (d.event_offset + d.event_count) as usize);
+        let n_slots = group_slots(&jobs);
         let slots = |from: usize, to: usize| &batch.events[e0 as usize + from..e0 as usize + to];
         // A group of host-taken jobs only (or of a batch built without ranges) uploads its
         // slots in one write and dispatches no take.
         let ranges = batch.ranges.get(range.clone()).filter(|r| r.iter().any(|r| !r.is_host()));
         let Some(ranges) = ranges else {
             let host_events = if n_slots > 0 { vec![(0, slots(0, n_slots))] } else { vec![] };
-            return GroupInput {
-                jobs,
-                n_slots,
-                host_events,
-                takes: vec![],
-                kept: vec![],
-                kept_len: 0,
-            };
+            return GroupInput { jobs, host_events, takes: vec![], kept: vec![], kept_len: 0 };
         };
-        // Each stream's candidates the group's jobs take: from the first one's to the last one's.
-        let mut span_of: Vec<(u32, usize, usize)> = Vec::new();
+        // Each stream's candidates the group's jobs take (from the first one's to the last
+        // one's), uploaded one after another: (stream, first, end, where it goes up).
+        let mut spans: Vec<(u32, usize, usize, usize)> = Vec::new();
         for (d, r) in jobs.iter().zip(ranges).filter(|(_, r)| !r.is_host()) {
             let (a, b) = (r.first as usize, r.first as usize + d.event_count as usize);
-            match span_of.iter_mut().find(|s| s.0 == r.stream) {
+            match spans.iter_mut().find(|s| s.0 == r.stream) {
                 Some(s) => (s.1, s.2) = (s.1.min(a), s.2.max(b)),
-                None => span_of.push((r.stream, a, b)),
+                None => spans.push((r.stream, a, b, 0)),
             }
         }
-        let (mut kept, mut base_of, mut kept_len) = (Vec::new(), Vec::new(), 0usize);
-        for &(stream, a, b) in &span_of {
-            kept.push(&batch.streams[stream as usize][a..b]);
-            base_of.push((stream, kept_len as i64 - a as i64));
-            kept_len += b - a;
+        let (mut kept, mut kept_len) = (Vec::with_capacity(spans.len()), 0usize);
+        for (stream, a, b, at) in &mut spans {
+            kept.push(&batch.streams[*stream as usize][*a..*b]);
+            *at = kept_len;
+            kept_len += *b - *a;
         }
         let mut host_events: Vec<(u64, &[JobEvent])> = Vec::new();
         let mut takes = Vec::with_capacity(jobs.len());
@@ -86,10 +78,11 @@ impl GpuStages {
                 continue;
             }
             after_host = false;
-            let shift = base_of.iter().find(|b| b.0 == r.stream).map_or(0, |b| b.1);
-            takes.push([(r.first as i64 + shift) as u32, r.time_offset]);
+            // Every ranged job's stream has a span, which starts at or before its first.
+            let (_, a, _, at) = spans.iter().find(|s| s.0 == r.stream).copied().unwrap_or_default();
+            takes.push([(at + r.first as usize - a) as u32, r.time_offset]);
         }
-        GroupInput { jobs, n_slots, host_events, takes, kept, kept_len }
+        GroupInput { jobs, host_events, takes, kept, kept_len }
     }
 
     /// Labels of every cell of a group (255 where none) and each job's first rotor index.
@@ -97,7 +90,7 @@ impl GpuStages {
         jobs: &[JobDesc],
         splits: &[Option<RotorSplit>],
     ) -> (Vec<u32>, Vec<u32>, usize) {
-        let map_len = jobs.last().map_or(0, |d| d.map_offset as usize + d.pixels());
+        let map_len = group_cells(jobs);
         let mut labels = vec![NONE as u32; map_len];
         let mut base = Vec::with_capacity(jobs.len());
         let mut total = 0usize;
@@ -182,6 +175,16 @@ pub(super) fn job_intervals(
                 .collect())
         })
         .collect()
+}
+
+/// Event slots of a group, rebased to its first job: the gaps between and inside jobs included.
+pub(super) fn group_slots(jobs: &[JobDesc]) -> usize {
+    jobs.last().map_or(0, |d| (d.event_offset + d.event_count) as usize)
+}
+
+/// Map cells of a group, rebased to its first job.
+pub(super) fn group_cells(jobs: &[JobDesc]) -> usize {
+    jobs.last().map_or(0, |d| d.map_offset as usize + d.pixels())
 }
 
 /// The slots of a group's jobs (the slots between them left out): its events, or more where

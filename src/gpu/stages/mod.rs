@@ -55,7 +55,7 @@ mod group;
 mod layout;
 mod record;
 
-use layout::{job_slots, longest_piece};
+use layout::{group_slots, job_slots, longest_piece};
 
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -128,7 +128,6 @@ struct StartedGroup {
     range: std::ops::Range<usize>,
     pool: BufferPool,
     jobs: Vec<JobDesc>,
-    n_slots: usize,
     pending: group::PendingGroup,
 }
 
@@ -368,14 +367,13 @@ impl GpuStages {
         &self,
         pool: &mut BufferPool,
         jobs: &[JobDesc],
-        n_events: usize,
         params: &StageParams,
         splits: &[Option<RotorSplit>],
     ) -> Result<(Vec<u32>, Vec<u32>, Vec<u32>)> {
         let (labels, base, total) = Self::rotor_layout(jobs, splits);
         let (hist, flags) = self.scoped("running the rotor histograms", || {
-            let valid = job_slots(jobs);
-            self.pass_rotors(pool, jobs.len(), n_events, valid, params, &labels, &base, total)
+            let (slots, valid) = (group_slots(jobs), job_slots(jobs));
+            self.pass_rotors(pool, jobs.len(), slots, valid, params, &labels, &base, total)
         })?;
         Ok((hist, base, flags))
     }
@@ -437,7 +435,7 @@ impl GpuStages {
         let pending = self.scoped("running the RPM stages", || {
             self.submit_stages(&mut pool, &input, &batch.params, want, chain)
         })?;
-        Ok(StartedGroup { range, pool, jobs: input.jobs, n_slots: input.n_slots, pending })
+        Ok(StartedGroup { range, pool, jobs: input.jobs, pending })
     }
 
     /// Wait for a started group and finish its jobs' rows.
@@ -448,7 +446,7 @@ impl GpuStages {
         cfg: &RpmConfig,
         method: RpmMethod,
     ) -> Result<Vec<RpmEstimate>> {
-        let StartedGroup { range, mut pool, jobs, n_slots, pending } = group;
+        let StartedGroup { range, mut pool, jobs, pending } = group;
         let out = self
             .scoped("running the RPM stages", || self.collect_stages(&mut pool, &jobs, pending))?;
         let thr = |v: [u32; 4]| Threshold { active: v[0], tau: v[1], propeller: v[2] };
@@ -467,7 +465,7 @@ impl GpuStages {
             .map(|(d, &rt)| map_of(d).and_then(|m| rpm::split_for(m, d.width, rt, cfg, method)))
             .collect();
         let rotor_hist = if cfg.per_rotor {
-            Some(self.rotor_round(&mut pool, &jobs, n_slots, &batch.params, &splits)?)
+            Some(self.rotor_round(&mut pool, &jobs, &batch.params, &splits)?)
         } else {
             None
         };
@@ -547,7 +545,7 @@ impl GpuStages {
         if let Some(splits) = rotor_labels {
             let splits: Vec<Option<RotorSplit>> = splits.iter().cloned().map(Some).collect();
             let (hist, _, flags) =
-                self.rotor_round(&mut pool, &input.jobs, input.n_slots, &batch.params, &splits)?;
+                self.rotor_round(&mut pool, &input.jobs, &batch.params, &splits)?;
             out.rotor_hist = Some(hist);
             for (a, b) in out.too_long.iter_mut().zip(flags) {
                 *a |= b;
