@@ -29,9 +29,9 @@ fn stages(c: &mut Criterion) {
             std::hint::black_box(s.process(b, &input.config, RpmMethod::Paper).expect("stages"));
         }
     };
-    group.bench_function("paper/cpu", |b| b.iter(|| run(&CpuStages, &batches)));
+    group.bench_function("paper/cpu", |b| b.iter(|| run(&CpuStages, &batches.batches)));
     if let Some(g) = &gpu {
-        group.bench_function("paper/gpu", |b| b.iter(|| run(g, &gpu_batches)));
+        group.bench_function("paper/gpu", |b| b.iter(|| run(g, &gpu_batches.batches)));
     }
     group.finish();
 }

@@ -10,6 +10,13 @@ use crate::gpu::stages::{GpuStages, GpuTimings};
 use crate::rpm::{BatchStages, CpuStages, JobBatch, RpmMethod};
 use std::time::Instant;
 
+/// A bench input's job batches and the event copies the host made to build them (candidate
+/// slots of the jobs it took, kept events copied into streams for ranged jobs).
+pub struct BuiltBatches {
+    pub batches: Vec<JobBatch>,
+    pub host_copies: u64,
+}
+
 /// Every job batch of the bench input, as the job builder hands them out to `stages` (at the
 /// batch size they ask for, the configuration's otherwise), with ranged jobs when `ranges` is
 /// set and the stages take them; without, every job taken on the host (the CPU's layout).
@@ -17,27 +24,11 @@ pub fn build_batches(
     input: &BenchInput,
     stages: &dyn BatchStages,
     ranges: bool,
-) -> Result<Vec<JobBatch>> {
+) -> Result<BuiltBatches> {
     let mut src = VecSource::new(input.scene.config.geometry, input.events.clone(), vec![]);
-    crate::rpm::job_batches_for(stages, &mut src, &input.annotations, &input.config, ranges)
-}
-
-/// The event copies the host made to build `batches`: every candidate slot of a job it took,
-/// and every kept event copied into a stream for ranged jobs.
-pub fn host_copies(batches: &[JobBatch]) -> u64 {
-    let mut n = 0u64;
-    for b in batches {
-        n += b.streams.iter().map(|s| s.len() as u64).sum::<u64>();
-        for (i, d) in b.jobs.iter().enumerate() {
-            if b.ranges.get(i).is_some_and(|r| !r.is_host()) {
-                continue;
-            }
-            // A host-taken job owns the slots up to the next job's (its rejected candidates).
-            let end = b.jobs.get(i + 1).map_or(b.events.len(), |e| e.event_offset as usize);
-            n += (end - d.event_offset as usize) as u64;
-        }
-    }
-    n
+    let (batches, stats) =
+        crate::rpm::job_batches_for(stages, &mut src, &input.annotations, &input.config, ranges)?;
+    Ok(BuiltBatches { batches, host_copies: stats.kept_copied + stats.slots_taken })
 }
 
 /// One measured setting of the stages alone.
@@ -69,12 +60,13 @@ pub struct StageFigure {
 /// and check that every run gives the same rows.
 pub fn run(
     input: &BenchInput,
-    cpu_batches: &[JobBatch],
-    gpu_batches: &[JobBatch],
+    cpu_built: &BuiltBatches,
+    gpu_built: &BuiltBatches,
     gpu: &GpuStages,
     method: RpmMethod,
     repeats: usize,
 ) -> Result<StageFigure> {
+    let (cpu_batches, gpu_batches) = (&cpu_built.batches[..], &gpu_built.batches[..]);
     // As `rpm` runs them: each batch is queued before the one before it is read back and
     // finished, so the device runs one while the host finishes the other.
     let cfg = &input.config;
@@ -157,8 +149,8 @@ pub fn run(
         jobs: gpu_batches.iter().map(JobBatch::len).sum(),
         batches: gpu_batches.len(),
         host_taken,
-        host_copies: host_copies(gpu_batches),
-        host_copies_host_taken: host_copies(cpu_batches),
+        host_copies: gpu_built.host_copies,
+        host_copies_host_taken: cpu_built.host_copies,
         cpu_seconds: cpu_best,
         gpu_seconds: gpu_best,
         gpu: split,

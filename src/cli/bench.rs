@@ -251,10 +251,10 @@ fn gpu_figures(args: &BenchArgs, g: &GlobalOpts) -> Result<(Vec<Figure>, String)
             );
         }
     }
-    let slots: u64 = gpu_batches.iter().map(|b| b.events.len() as u64).sum();
+    let slots: u64 = gpu_batches.batches.iter().map(|b| b.events.len() as u64).sum();
     work.push_str(&format!(
         "(items: event slots for job_take, freq_map and the sort, map cells for the threshold and the cell walks, elements for the scans, bins for the select; {slots} event slots in {} batches)\n",
-        gpu_batches.len(),
+        gpu_batches.batches.len(),
     ));
     Ok((figs, work))
 }

@@ -443,18 +443,19 @@ pub fn job_batches(
     annotations: &Annotations,
     cfg: &RpmConfig,
 ) -> Result<Vec<JobBatch>> {
-    job_batches_laid_out(source, annotations, cfg, false)
+    Ok(job_batches_laid_out(source, annotations, cfg, false)?.0)
 }
 
 /// [`job_batches`] at the batch size `stages` want ([`sized_config`]), with ranged jobs when
-/// `ranges` is set and the stages take them ([`BatchStages::job_ranges`]).
+/// `ranges` is set and the stages take them ([`BatchStages::job_ranges`]), and the build's
+/// counters.
 pub fn job_batches_for(
     stages: &dyn BatchStages,
     source: &mut dyn EventSource,
     annotations: &Annotations,
     cfg: &RpmConfig,
     ranges: bool,
-) -> Result<Vec<JobBatch>> {
+) -> Result<(Vec<JobBatch>, BuildStats)> {
     let ranges = ranges && stages.job_ranges();
     job_batches_laid_out(source, annotations, &sized_config(stages, cfg), ranges)
 }
@@ -464,15 +465,15 @@ fn job_batches_laid_out(
     annotations: &Annotations,
     cfg: &RpmConfig,
     ranges: bool,
-) -> Result<Vec<JobBatch>> {
+) -> Result<(Vec<JobBatch>, BuildStats)> {
     let mut out = Vec::new();
     let (mut builder, _) = planned_builder(source, annotations, cfg)?;
     builder.set_job_ranges(ranges);
-    stream_batches(builder, source, false, &mut |b| {
+    let stats = stream_batches(builder, source, false, &mut |b| {
         out.push(b);
         None
     })?;
-    Ok(out)
+    Ok((out, stats))
 }
 
 /// Stream a source through a job builder and hand every batch, in order, to `each`, which
@@ -538,61 +539,75 @@ pub fn estimate_sequence_on(
     let cfg = &*sized_config(stages, cfg);
     let (mut builder, jobs_total) = planned_builder(source, annotations, cfg)?;
     builder.set_job_ranges(stages.job_ranges());
-    // Double buffer: the source decodes `next` while the builder takes `cur`.
-    let mut cur = EventBatch::with_capacity(DEFAULT_BATCH);
-    let mut next = EventBatch::with_capacity(DEFAULT_BATCH);
-    let mut have_cur = read_batch(source, &mut cur)?;
+    let mut feed = BatchFeed::new(builder, source)?;
     let mut out: Vec<RpmEstimate> = Vec::with_capacity(jobs_total as usize);
     // The batch being finished (its rows) while the next is built and, on a device, queued
     // behind it: the device runs batch n + 1 while the host reads back and finishes batch n.
     let mut pending: Option<(JobBatch, Option<StartedBatch>)> = None;
-    let mut exhausted = false;
-    while !exhausted || pending.is_some() {
+    while !feed.exhausted || pending.is_some() {
         let work = pending.take();
         let (done, next_batch) = rayon::join(
             || work.map(|(b, s)| stages.finish(&b, s, cfg, method).map(|rows| (rows, b))),
             || -> Result<Option<(JobBatch, Option<StartedBatch>)>> {
-                let built = (|| {
-                    while !exhausted {
-                        // Finished jobs beyond one batch go out before more is read.
-                        if let Some(b) = builder.take_batch(false) {
-                            return Ok(Some(b));
-                        }
-                        if have_cur {
-                            have_cur =
-                                push_while_reading(&mut builder, source, &mut cur, &mut next)?;
-                        } else {
-                            builder.finish();
-                            exhausted = true;
-                        }
-                        if let Some(b) = builder.take_batch(exhausted) {
-                            return Ok(Some(b));
-                        }
-                    }
-                    Ok(builder.take_batch(true))
-                })()?;
-                match built {
-                    Some(b) => {
-                        let started = stages.start(&b, cfg, method)?;
-                        Ok(Some((b, started)))
-                    }
-                    None => Ok(None),
-                }
+                let Some(b) = feed.next_batch(source)? else { return Ok(None) };
+                let started = stages.start(&b, cfg, method)?;
+                Ok(Some((b, started)))
             },
         );
         if let Some(done) = done {
             let (rows, used) = done?;
-            builder.recycle(used);
+            feed.builder.recycle(used);
             out.extend(rows);
             progress(Progress {
-                events_read: builder.stats().events_seen,
+                events_read: feed.builder.stats().events_seen,
                 jobs_done: out.len() as u64,
                 jobs_total,
             });
         }
         pending = next_batch?;
     }
-    Ok((out, builder.stats()))
+    Ok((out, feed.builder.stats()))
+}
+
+/// The builder fed from a source, one batch of finished jobs at a time. Double buffer: the
+/// source decodes `next` while the builder takes `cur`.
+struct BatchFeed {
+    builder: JobBuilder,
+    cur: EventBatch,
+    next: EventBatch,
+    have_cur: bool,
+    /// The source is read to its end and the builder finished.
+    exhausted: bool,
+}
+
+impl BatchFeed {
+    fn new(builder: JobBuilder, source: &mut dyn EventSource) -> Result<Self> {
+        let mut cur = EventBatch::with_capacity(DEFAULT_BATCH);
+        let have_cur = read_batch(source, &mut cur)?;
+        let next = EventBatch::with_capacity(DEFAULT_BATCH);
+        Ok(BatchFeed { builder, cur, next, have_cur, exhausted: false })
+    }
+
+    /// The next batch of finished jobs, reading as much as it takes; `None` at the end.
+    fn next_batch(&mut self, source: &mut dyn EventSource) -> Result<Option<JobBatch>> {
+        while !self.exhausted {
+            // Finished jobs beyond one batch go out before more is read.
+            if let Some(b) = self.builder.take_batch(false) {
+                return Ok(Some(b));
+            }
+            if self.have_cur {
+                self.have_cur =
+                    push_while_reading(&mut self.builder, source, &mut self.cur, &mut self.next)?;
+            } else {
+                self.builder.finish();
+                self.exhausted = true;
+            }
+            if let Some(b) = self.builder.take_batch(self.exhausted) {
+                return Ok(Some(b));
+            }
+        }
+        Ok(self.builder.take_batch(true))
+    }
 }
 
 /// A builder for the jobs planned from `annotations` on the source's sensor (configuration and

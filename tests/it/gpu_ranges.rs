@@ -52,7 +52,7 @@ fn ranged_batches_give_the_host_takes_events_and_every_stage_bit_for_bit() {
     let cfg = scene_config(scene, &RpmConfig { batch_events: 1 << 20, ..RpmConfig::default() });
     let src = || VecSource::new(scene.config.geometry, events.clone(), vec![]);
     let host = job_batches(&mut src(), ann, &cfg).unwrap();
-    let ranged = job_batches_for(&Ranged(g), &mut src(), ann, &cfg, true).unwrap();
+    let (ranged, _) = job_batches_for(&Ranged(g), &mut src(), ann, &cfg, true).unwrap();
     // The same jobs in the same batches, each owning the same slots (its candidates).
     assert_eq!(host.len(), ranged.len());
     assert!(ranged.len() >= 2, "several batches, got {}", ranged.len());
